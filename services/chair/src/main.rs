@@ -1,0 +1,138 @@
+//! `chair`: the launcher. For now it runs scenarios in one process
+//! (`chair sim`), evaluates them and writes `summary.json` and `ticks.csv`.
+
+mod output;
+
+use anyhow::{Context, Result};
+use chair_config::{ConfigDir, Override};
+use clap::{Parser, Subcommand};
+use std::path::PathBuf;
+
+#[derive(Parser)]
+#[command(
+    name = "chair",
+    version,
+    about = "Slope-aware power-assisted wheelchair: simulate, evaluate, (later) run the process set",
+    after_help = "Examples:\n  chair sim paper-estimation --out runs/est\n  chair sim uphill-effort --set control.k_p=120 --set scenario.seed=7\n  chair scenarios\n  chair check --set estimator.mode=two-sensor"
+)]
+struct Cli {
+    /// Folder with chair.toml and scenarios/ [default: $CHAIR_CONFIG_DIR, ./config, or the repository's config/]
+    #[arg(long, global = true, value_name = "DIR")]
+    config: Option<PathBuf>,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run a scenario in one process (plant, sensors, estimator, controller) and evaluate it.
+    Sim {
+        /// Scenario name (in config/scenarios/) or path to a scenario .toml
+        scenario: String,
+        /// Where summary.json and ticks.csv go
+        #[arg(long, value_name = "DIR", default_value = "runs/latest")]
+        out: PathBuf,
+        /// Override a configuration key, e.g. control.k_p=120 or scenario.seed=7 (repeatable)
+        #[arg(long = "set", value_name = "KEY=VALUE", value_parser = parse_override)]
+        set: Vec<Override>,
+        /// Print the summary as JSON instead of a table
+        #[arg(long)]
+        json: bool,
+    },
+    /// Validate chair.toml (and a scenario, if given) with overrides, and report.
+    Check {
+        scenario: Option<String>,
+        #[arg(long = "set", value_name = "KEY=VALUE", value_parser = parse_override)]
+        set: Vec<Override>,
+    },
+    /// List the scenarios with their descriptions.
+    Scenarios,
+}
+
+fn parse_override(s: &str) -> Result<Override, String> {
+    s.parse().map_err(|e: chair_config::ConfigError| e.to_string())
+}
+
+fn config_dir(flag: Option<PathBuf>) -> ConfigDir {
+    if let Some(dir) = flag.or_else(|| std::env::var_os("CHAIR_CONFIG_DIR").map(PathBuf::from)) {
+        return ConfigDir(dir);
+    }
+    let local = PathBuf::from("config");
+    if local.join("chair.toml").exists() {
+        return ConfigDir(local);
+    }
+    ConfigDir(PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../config")))
+}
+
+fn main() -> std::process::ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    match run(Cli::parse()) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(cli: Cli) -> Result<()> {
+    let dir = config_dir(cli.config);
+    match cli.command {
+        Command::Sim {
+            scenario,
+            out,
+            set,
+            json,
+        } => {
+            let rc = chair_config::load_run(&dir, &scenario, &set)?;
+            let summary = output::simulate(&rc, &out)
+                .with_context(|| format!("scenario {}", rc.scenario.name))?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&summary)?);
+            } else {
+                print!("{}", output::table(&summary));
+            }
+            Ok(())
+        }
+        Command::Check { scenario, set } => {
+            match scenario {
+                Some(s) => {
+                    let rc = chair_config::load_run(&dir, &s, &set)?;
+                    println!(
+                        "ok: {} with {} ({} control mode(s), estimator {})",
+                        rc.scenario_path.display(),
+                        dir.chair_file().display(),
+                        rc.scenario.modes.len(),
+                        rc.chair.estimator.mode.name()
+                    );
+                }
+                None => {
+                    let c = chair_config::load_chair(&dir.chair_file(), &set)?;
+                    println!(
+                        "ok: {} ({} Hz, estimator {}, control {})",
+                        dir.chair_file().display(),
+                        c.rate_hz,
+                        c.estimator.mode.name(),
+                        c.control.mode.name()
+                    );
+                }
+            }
+            Ok(())
+        }
+        Command::Scenarios => {
+            for name in dir.scenario_names() {
+                match chair_config::load_scenario(&dir, &name) {
+                    Ok(s) => println!("{name:28} {}", s.scenario.description),
+                    Err(e) => println!("{name:28} (invalid: {e})"),
+                }
+            }
+            Ok(())
+        }
+    }
+}

@@ -1,0 +1,310 @@
+//! Semantic checks of a loaded configuration. Each refusal names the key, its
+//! value and why.
+
+use crate::ConfigError;
+use model::estimator::assess_pair;
+use model::lti::{ContinuousTf, TfSpec};
+use model::params::{ChairConfig, EstimatorMode, InclinometerParams};
+use model::plant::Road;
+use model::scenario::{Scenario, UserParams};
+use nalgebra::SMatrix;
+
+type R = Result<(), ConfigError>;
+
+/// TOML admits `nan` and `inf`; no physical parameter here may be either.
+pub(crate) fn finite_numbers(t: &toml::Table, prefix: &str) -> R {
+    fn walk(v: &toml::Value, key: &str) -> R {
+        match v {
+            toml::Value::Float(f) if !f.is_finite() => {
+                Err(ConfigError::invalid(key, f, "must be a finite number"))
+            }
+            toml::Value::Table(t) => finite_numbers(t, key),
+            toml::Value::Array(a) => a
+                .iter()
+                .enumerate()
+                .try_for_each(|(i, v)| walk(v, &format!("{key}[{i}]"))),
+            _ => Ok(()),
+        }
+    }
+    t.iter().try_for_each(|(k, v)| {
+        let key = if prefix.is_empty() {
+            k.clone()
+        } else {
+            format!("{prefix}.{k}")
+        };
+        walk(v, &key)
+    })
+}
+
+fn positive(key: &str, v: f64) -> R {
+    if v > 0.0 {
+        Ok(())
+    } else {
+        Err(ConfigError::invalid(key, v, "must be greater than zero"))
+    }
+}
+
+fn non_negative(key: &str, v: f64) -> R {
+    if v >= 0.0 {
+        Ok(())
+    } else {
+        Err(ConfigError::invalid(key, v, "must not be negative"))
+    }
+}
+
+fn within(key: &str, v: f64, lo: f64, hi: f64) -> R {
+    if (lo..=hi).contains(&v) {
+        Ok(())
+    } else {
+        Err(ConfigError::invalid(key, v, format!("must lie within [{lo}, {hi}]")))
+    }
+}
+
+fn spec_text(s: &TfSpec) -> String {
+    format!("{{ num = {:?}, den = {:?} }}", s.num, s.den)
+}
+
+/// A transfer function that builds, and whose poles all lie in the left half-plane.
+fn stable_tf(key: &str, s: &TfSpec) -> Result<ContinuousTf, ConfigError> {
+    let tf = s
+        .build()
+        .map_err(|e| ConfigError::invalid(key, spec_text(s), e.to_string()))?;
+    let den: Vec<f64> = s.den.iter().map(|c| c / s.den[0]).collect();
+    let n = den.len() - 1;
+    if n > 0 {
+        // Companion matrix of the monic denominator: its eigenvalues are the poles.
+        let mut m = SMatrix::<f64, 4, 4>::zeros();
+        for i in 1..n {
+            m[(i, i - 1)] = 1.0;
+        }
+        for j in 0..n {
+            m[(0, j)] = -den[j + 1];
+        }
+        let block = m.view((0, 0), (n, n)).clone_owned();
+        let unstable = block
+            .complex_eigenvalues()
+            .iter()
+            .any(|p| p.re >= 0.0 || !p.re.is_finite());
+        if unstable {
+            return Err(ConfigError::invalid(
+                key,
+                spec_text(s),
+                "has a pole in the right half-plane or on the imaginary axis: a sensor model must be stable",
+            ));
+        }
+    }
+    Ok(tf)
+}
+
+fn inclinometer(key: &str, p: &InclinometerParams) -> R {
+    let g_theta = stable_tf(&format!("{key}.g_theta"), &p.g_theta)?;
+    if (g_theta.dc_gain() - 1.0).abs() > 0.2 {
+        return Err(ConfigError::invalid(
+            &format!("{key}.g_theta"),
+            spec_text(&p.g_theta),
+            format!(
+                "DC gain {:.3}: an inclinometer reads the slope at rest (gain 1 expected)",
+                g_theta.dc_gain()
+            ),
+        ));
+    }
+    if g_theta.relative_degree() > 2 {
+        return Err(ConfigError::invalid(
+            &format!("{key}.g_theta"),
+            spec_text(&p.g_theta),
+            "relative degree above 2 cannot be inverted with the second-order F_theta",
+        ));
+    }
+    let g_accel = stable_tf(&format!("{key}.g_accel"), &p.g_accel)?;
+    if g_accel.relative_degree() < 2 {
+        return Err(ConfigError::invalid(
+            &format!("{key}.g_accel"),
+            spec_text(&p.g_accel),
+            "must have relative degree 2 or more (the encoder path applies s^2 G_A to position)",
+        ));
+    }
+    non_negative(&format!("{key}.noise_deg"), p.noise_deg)?;
+    non_negative(&format!("{key}.resolution_deg"), p.resolution_deg)?;
+    within(&format!("{key}.range_deg"), p.range_deg, 1.0, 90.0)?;
+    within(&format!("{key}.bias_deg"), p.bias_deg, -10.0, 10.0)
+}
+
+pub fn validate_chair(c: &ChairConfig) -> R {
+    within("rate_hz", c.rate_hz, 1.0, 10_000.0)?;
+    let ch = &c.chair;
+    positive("chair.mass_kg", ch.mass_kg)?;
+    non_negative("chair.viscous_nspm", ch.viscous_nspm)?;
+    within("chair.rolling_mu", ch.rolling_mu, 0.0, 0.5)?;
+    positive("chair.wheel_radius_m", ch.wheel_radius_m)?;
+    positive("chair.track_width_m", ch.track_width_m)?;
+    positive("chair.yaw_inertia_kgm2", ch.yaw_inertia_kgm2)?;
+    non_negative("chair.yaw_damping_nms", ch.yaw_damping_nms)?;
+    within("chair.gravity_mps2", ch.gravity_mps2, 1.0, 20.0)?;
+    non_negative("chair.brake_torque_nm", ch.brake_torque_nm)?;
+    within("chair.substeps", f64::from(ch.substeps), 1.0, 1000.0)?;
+
+    let s = &c.sensors;
+    non_negative("sensors.torque.noise_nm", s.torque.noise_nm)?;
+    non_negative("sensors.torque.resolution_nm", s.torque.resolution_nm)?;
+    positive("sensors.torque.range_nm", s.torque.range_nm)?;
+    within("sensors.torque.bias_nm", s.torque.bias_nm, -50.0, 50.0)?;
+    within(
+        "sensors.encoder.counts_per_rev",
+        f64::from(s.encoder.counts_per_rev),
+        1.0,
+        1e7,
+    )?;
+    inclinometer("sensors.incl1", &s.incl1)?;
+    inclinometer("sensors.incl2", &s.incl2)?;
+
+    let e = &c.estimator;
+    for (key, f) in [
+        ("estimator.filter_theta", e.filter_theta),
+        ("estimator.filter_accel", e.filter_accel),
+    ] {
+        within(&format!("{key}.omega_radps"), f.omega_radps, 0.01, 0.45 * std::f64::consts::TAU * c.rate_hz)?;
+        within(&format!("{key}.zeta"), f.zeta, 0.1, 5.0)?;
+    }
+    positive("estimator.disagree_deg", e.disagree_deg)?;
+    non_negative("estimator.disagree_s", e.disagree_s)?;
+    within("estimator.two_sensor_max_condition", e.two_sensor_max_condition, 1.0, 1e6)?;
+    non_negative("estimator.warmup_s", e.warmup_s)?;
+    positive("estimator.motion.jerk_psd", e.motion.jerk_psd)?;
+    positive("estimator.kalman.jerk_psd", e.kalman.jerk_psd)?;
+    positive("estimator.kalman.slope_psd", e.kalman.slope_psd)?;
+    positive("estimator.kalman.incl_noise_deg", e.kalman.incl_noise_deg)?;
+    if e.mode == EstimatorMode::TwoSensor {
+        two_sensor_pair(c)?;
+    }
+
+    let k = &c.control;
+    non_negative("control.k_p", k.k_p)?;
+    non_negative("control.k_d", k.k_d)?;
+    positive("control.lambda", k.lambda)?;
+    for i in 0..3 {
+        let (lo, v, hi) = (k.phi_min[i], k.phi_hat_0[i], k.phi_max[i]);
+        non_negative(&format!("control.gamma[{i}]"), k.gamma[i])?;
+        non_negative(&format!("control.phi_min[{i}]"), lo)?;
+        if !(lo <= v && v <= hi) {
+            return Err(ConfigError::invalid(
+                &format!("control.phi_hat_0[{i}]"),
+                v,
+                format!("must lie within control.phi_min[{i}] = {lo} and control.phi_max[{i}] = {hi}"),
+            ));
+        }
+    }
+    positive("control.friction_sign_speed_mps", k.friction_sign_speed_mps)?;
+    within("control.proportional_gain", k.proportional_gain, 0.0, 5.0)?;
+    positive("control.reference.mass_kg", k.reference.mass_kg)?;
+    non_negative("control.reference.viscous_nspm", k.reference.viscous_nspm)?;
+    within("control.reference.rolling_mu", k.reference.rolling_mu, 0.0, 0.5)?;
+    positive("control.reference.yaw_inertia_kgm2", k.reference.yaw_inertia_kgm2)?;
+    non_negative("control.reference.yaw_damping_nms", k.reference.yaw_damping_nms)?;
+    non_negative("control.yaw.k_p", k.yaw.k_p)?;
+    non_negative("control.yaw.k_d", k.yaw.k_d)?;
+
+    let f = &c.safety;
+    positive("safety.motor_torque_max_nm", f.motor_torque_max_nm)?;
+    within("safety.speed_max_mps", f.speed_max_mps, 0.1, 10.0 / 3.6 * 1.5)?;
+    within("safety.speed_soft_mps", f.speed_soft_mps, 0.05, f.speed_max_mps)?;
+    within("safety.downhill_speed_soft_mps", f.downhill_speed_soft_mps, 0.05, f.speed_soft_mps)?;
+    within("safety.downhill_slope_deg", f.downhill_slope_deg, 0.0, 30.0)?;
+    positive("safety.governor_gain_per_s", f.governor_gain_per_s)?;
+    positive("safety.hands_on_nm", f.hands_on_nm)?;
+    within("safety.hands_off_nm", f.hands_off_nm, 0.0, f.hands_on_nm)?;
+    within("safety.hold_slope_deg", f.hold_slope_deg, 0.0, 30.0)?;
+    positive("safety.still_speed_mps", f.still_speed_mps)?;
+    non_negative("safety.hold_after_s", f.hold_after_s)?;
+    positive("safety.rollback_speed_mps", f.rollback_speed_mps)?;
+    non_negative("safety.safe_brake_speed_mps", f.safe_brake_speed_mps)
+}
+
+/// The coupled estimator needs two sensors that see slope and acceleration
+/// differently: identical, identically mounted inclinometers both read about
+/// `th + a/g` and the pair is singular.
+fn two_sensor_pair(c: &ChairConfig) -> R {
+    let e = &c.estimator;
+    let s = &c.sensors;
+    let a = assess_pair(
+        &s.incl1,
+        &s.incl2,
+        &e.filter_theta,
+        &e.filter_accel,
+        c.chair.gravity_mps2,
+    )
+    .map_err(|err| ConfigError::invalid("estimator.mode", "\"two-sensor\"", err.to_string()))?;
+    if !(a.max_condition <= e.two_sensor_max_condition) {
+        return Err(ConfigError::invalid(
+            "estimator.mode",
+            "\"two-sensor\"",
+            format!(
+                "the inclinometer pair sensors.incl1 ({}) / sensors.incl2 ({}) cannot separate slope from \
+                 acceleration: condition number {:.3e} exceeds estimator.two_sensor_max_condition = {} \
+                 (two identical, identically mounted inclinometers both read about th + a/g, so the pair is singular); \
+                 use estimator.mode = \"encoder\" or a second sensor with a different acceleration response",
+                s.incl1.model, s.incl2.model, a.max_condition, e.two_sensor_max_condition
+            ),
+        ));
+    }
+    if !(a.max_loop_gain < 1.0) {
+        return Err(ConfigError::invalid(
+            "estimator.mode",
+            "\"two-sensor\"",
+            format!(
+                "the coupled eqs. (5)+(6) loop gain reaches {:.3} (must stay below 1 to be stable); \
+                 sensors.incl1 must be the sensor less sensitive to acceleration, so swap incl1 and incl2",
+                a.max_loop_gain
+            ),
+        ));
+    }
+    Ok(())
+}
+
+pub fn validate_scenario(s: &Scenario) -> R {
+    if s.name.trim().is_empty() {
+        return Err(ConfigError::invalid("name", "\"\"", "must not be empty"));
+    }
+    within("duration_s", s.duration_s, 0.01, 24.0 * 3600.0)?;
+    if s.modes.is_empty() {
+        return Err(ConfigError::invalid("modes", "[]", "needs at least one control mode"));
+    }
+    for (i, m) in s.modes.iter().enumerate() {
+        if s.modes[..i].contains(m) {
+            return Err(ConfigError::invalid("modes", m.name(), "is listed twice"));
+        }
+    }
+    Road::new(&s.road).map_err(|e| ConfigError::invalid("road.points", format!("{:?}", s.road.points), e.to_string()))?;
+    if let UserParams::Strokes(u) = &s.user {
+        within("user.stroke_hz", u.stroke_hz, 0.05, 5.0)?;
+        within("user.contact_fraction", u.contact_fraction, 0.05, 0.95)?;
+        within("user.target_speed_mps", u.target_speed_mps, 0.0, 5.0)?;
+        within("user.initial_peak_nm", u.initial_peak_nm, 0.0, u.max_peak_nm)?;
+        within("user.max_peak_nm", u.max_peak_nm, 0.0, 400.0)?;
+        non_negative("user.regulation_nm_per_mps", u.regulation_nm_per_mps)?;
+        within("user.steer_bias", u.steer_bias, -1.0, 1.0)?;
+        non_negative("user.start_s", u.start_s)?;
+        for (i, [a, b]) in u.hands_free.iter().enumerate() {
+            if !(a < b) || *a < 0.0 {
+                return Err(ConfigError::invalid(
+                    &format!("user.hands_free[{i}]"),
+                    format!("[{a}, {b}]"),
+                    "must be [from_s, to_s] with 0 <= from_s < to_s",
+                ));
+            }
+        }
+    }
+    let ev = &s.evaluation;
+    non_negative("evaluation.from_s", ev.from_s)?;
+    positive("evaluation.settle_band_deg", ev.settle_band_deg)?;
+    for (key, w) in [
+        ("evaluation.level_window_s", ev.level_window_s),
+        ("evaluation.uphill_window_s", ev.uphill_window_s),
+    ] {
+        if let Some([a, b]) = w {
+            if !(a < b) {
+                return Err(ConfigError::invalid(key, format!("[{a}, {b}]"), "must be [from_s, to_s] with from_s < to_s"));
+            }
+        }
+    }
+    Ok(())
+}

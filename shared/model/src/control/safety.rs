@@ -1,0 +1,209 @@
+//! The safety layer around every control mode: motor torque limit, speed
+//! governor (with a lower limit downhill), hill hold and anti-rollback with the
+//! parking brake, and the safe state (zero drive torque, brake) on non-finite
+//! or faulty inputs. Whatever it is given, its output torque is finite and
+//! within the limit, and it never drives the motors with the brake closed.
+
+use crate::params::{ChairParams, SafetyParams};
+use msgs::{EstimateFlags, SafetyReason, SafetyState};
+
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SafetyInput {
+    /// What the control law asks of the motors, [left, right].
+    pub tau_m_request_nm: [f64; 2],
+    /// Measured push-rim torques.
+    pub tau_h_nm: [f64; 2],
+    pub speed_mps: f64,
+    pub slope_rad: f64,
+    pub flags: EstimateFlags,
+    /// False when a sensor reading of this cycle was missing.
+    pub sensors_present: bool,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SafetyOutput {
+    pub tau_m_nm: [f64; 2],
+    pub brake: bool,
+    pub state: SafetyState,
+    pub reasons: SafetyReason,
+}
+
+pub struct SafetyLayer {
+    p: SafetyParams,
+    chair: ChairParams,
+    t_s: f64,
+    state: SafetyState,
+    hands_on: bool,
+    still_s: f64,
+    safe_state_entries: u32,
+}
+
+impl SafetyLayer {
+    pub fn new(p: &SafetyParams, chair: &ChairParams, t_s: f64) -> Self {
+        Self {
+            p: p.clone(),
+            chair: chair.clone(),
+            t_s,
+            state: SafetyState::Assist,
+            hands_on: false,
+            still_s: 0.0,
+            safe_state_entries: 0,
+        }
+    }
+
+    pub fn state(&self) -> SafetyState {
+        self.state
+    }
+
+    pub fn safe_state_entries(&self) -> u32 {
+        self.safe_state_entries
+    }
+
+    pub fn step(&mut self, i: &SafetyInput) -> SafetyOutput {
+        let p = &self.p;
+        let mut reasons = SafetyReason::EMPTY;
+        let finite = i.speed_mps.is_finite()
+            && i.slope_rad.is_finite()
+            && i.tau_h_nm.iter().all(|v| v.is_finite())
+            && i.tau_m_request_nm.iter().all(|v| v.is_finite());
+        if !finite {
+            reasons.insert(SafetyReason::NON_FINITE_INPUT);
+        }
+        if i.flags.intersects(EstimateFlags::UNUSABLE) {
+            reasons.insert(SafetyReason::ESTIMATE_FAULT);
+        }
+        if !i.sensors_present {
+            reasons.insert(SafetyReason::SENSOR_MISSING);
+        }
+        if !reasons.is_empty() {
+            if self.state != SafetyState::SafeStop {
+                self.safe_state_entries += 1;
+            }
+            self.state = SafetyState::SafeStop;
+            // Brake when slow or on a slope (or when the slope is unknown);
+            // otherwise coast: viscous friction stops the chair without a jolt.
+            let slow = !i.speed_mps.is_finite() || i.speed_mps.abs() < p.safe_brake_speed_mps;
+            let steep = !i.slope_rad.is_finite() || i.slope_rad.abs() > p.hold_slope_deg.to_radians();
+            return SafetyOutput {
+                tau_m_nm: [0.0; 2],
+                brake: slow || steep,
+                state: self.state,
+                reasons,
+            };
+        }
+
+        let tau_h_total = i.tau_h_nm[0] + i.tau_h_nm[1];
+        if tau_h_total.abs() > p.hands_on_nm {
+            self.hands_on = true;
+        } else if tau_h_total.abs() < p.hands_off_nm {
+            self.hands_on = false;
+        }
+        if i.speed_mps.abs() < p.still_speed_mps {
+            self.still_s += self.t_s;
+        } else {
+            self.still_s = 0.0;
+        }
+        let on_slope = i.slope_rad.abs() > p.hold_slope_deg.to_radians();
+        let rolling_back = i.slope_rad > p.hold_slope_deg.to_radians()
+            && i.speed_mps < -p.rollback_speed_mps;
+
+        match self.state {
+            SafetyState::Hold | SafetyState::SafeStop if self.hands_on || !on_slope => {
+                self.state = SafetyState::Assist;
+            }
+            SafetyState::SafeStop => self.state = SafetyState::Hold,
+            SafetyState::Assist | SafetyState::Limited
+                if !self.hands_on && on_slope && (self.still_s >= p.hold_after_s || rolling_back) =>
+            {
+                self.state = SafetyState::Hold;
+                reasons.insert(if rolling_back {
+                    SafetyReason::ROLLBACK
+                } else {
+                    SafetyReason::HILL_HOLD
+                });
+            }
+            _ => {}
+        }
+        if self.state == SafetyState::Hold {
+            reasons.insert(SafetyReason::HILL_HOLD);
+            return SafetyOutput {
+                tau_m_nm: [0.0; 2],
+                brake: true,
+                state: self.state,
+                reasons,
+            };
+        }
+
+        let mut tau = i.tau_m_request_nm;
+        let limited = self.govern_speed(i, tau_h_total, &mut tau, &mut reasons);
+        let max = p.motor_torque_max_nm;
+        for t in &mut tau {
+            if t.abs() > max {
+                reasons.insert(SafetyReason::TORQUE_LIMIT);
+                *t = t.clamp(-max, max);
+            }
+        }
+        self.state = if limited {
+            SafetyState::Limited
+        } else {
+            SafetyState::Assist
+        };
+        SafetyOutput {
+            tau_m_nm: tau,
+            brake: false,
+            state: self.state,
+            reasons,
+        }
+    }
+
+    /// Cap the common-mode motor torque so that above the soft speed limit the
+    /// chair decelerates at `governor_gain * overspeed` by the nominal model.
+    fn govern_speed(
+        &self,
+        i: &SafetyInput,
+        tau_h_total: f64,
+        tau: &mut [f64; 2],
+        reasons: &mut SafetyReason,
+    ) -> bool {
+        let p = &self.p;
+        let c = &self.chair;
+        let downhill = i.slope_rad * i.speed_mps.signum() < -p.downhill_slope_deg.to_radians();
+        let soft = if downhill {
+            p.downhill_speed_soft_mps.min(p.speed_soft_mps)
+        } else {
+            p.speed_soft_mps
+        };
+        let speed = i.speed_mps.abs();
+        if speed <= soft {
+            return false;
+        }
+        let dir = i.speed_mps.signum();
+        let g = c.gravity_mps2;
+        // Forward-positive total torque that gives the wanted deceleration, by eq. (2).
+        let wanted_accel = -dir * p.governor_gain_per_s * (speed - soft);
+        let resist = c.viscous_nspm * i.speed_mps
+            + c.mass_kg * g * (c.rolling_mu * i.slope_rad.cos() * dir + i.slope_rad.sin());
+        let tau_total_cap = c.wheel_radius_m * (c.mass_kg * wanted_accel + resist);
+        let tau_m_cap = tau_total_cap - tau_h_total;
+        let common = tau[0] + tau[1];
+        let over = if dir > 0.0 {
+            common > tau_m_cap
+        } else {
+            common < tau_m_cap
+        };
+        if over {
+            let shift = 0.5 * (tau_m_cap - common);
+            tau[0] += shift;
+            tau[1] += shift;
+            reasons.insert(if downhill {
+                SafetyReason::DOWNHILL_LIMIT
+            } else {
+                SafetyReason::SPEED_LIMIT
+            });
+        }
+        true
+    }
+}
+
+#[cfg(test)]
+mod tests;

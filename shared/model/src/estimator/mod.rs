@@ -1,0 +1,225 @@
+//! The estimator: encoder odometry, speed and acceleration, the slope by the
+//! configured mode (eq. (5) with encoder acceleration, the coupled eqs. (5)+(6),
+//! raw, or a Kalman baseline) and the redundancy check between the two
+//! inclinometers. Allocation-free per step; never propagates a NaN into its
+//! filters (a bad reading is replaced by the last good one and flagged).
+
+mod kalman;
+mod slope;
+
+pub use kalman::{MotionFilter, SlopeKalman};
+pub use slope::{EncoderCompensated, PairAssessment, TwoSensor, assess_pair};
+
+use crate::lti::LtiError;
+use crate::params::{ChairConfig, EstimatorMode};
+use msgs::{Estimate, EstimateFlags, Header, Message, SensorSample, SensorStatus};
+
+/// Unwraps the 32-bit wheel counters into distance.
+#[derive(Debug, Clone, Copy, Default)]
+struct Odometry {
+    last: Option<[i32; 2]>,
+    total: [i64; 2],
+}
+
+impl Odometry {
+    fn update(&mut self, counts: [i32; 2]) -> [i64; 2] {
+        if let Some(last) = self.last {
+            for i in 0..2 {
+                self.total[i] += i64::from(counts[i].wrapping_sub(last[i]));
+            }
+        } else {
+            self.total = counts.map(i64::from);
+        }
+        self.last = Some(counts);
+        self.total
+    }
+}
+
+/// The last good value of a reading, substituted when the current one is bad.
+#[derive(Debug, Clone, Copy, Default)]
+struct LastGood(f64);
+
+impl LastGood {
+    /// Returns the value to use and whether the reading was good.
+    fn take(&mut self, v: f64, present: bool, range: f64) -> (f64, bool) {
+        if present && v.is_finite() && v.abs() < range {
+            self.0 = v;
+            (v, true)
+        } else {
+            (self.0, false)
+        }
+    }
+}
+
+pub struct Estimator {
+    mode: EstimatorMode,
+    t_s: f64,
+    metres_per_count: f64,
+    track_width_m: f64,
+    incl_range_rad: f64,
+    torque_range_nm: f64,
+    odometry: Odometry,
+    forward: MotionFilter,
+    yaw: MotionFilter,
+    comp: [EncoderCompensated; 2],
+    two_sensor: Option<TwoSensor>,
+    kalman: SlopeKalman,
+    disagree_rad: f64,
+    disagree_ticks: u32,
+    disagree_count: u32,
+    warmup_ticks: u64,
+    ticks: u64,
+    last_incl: [LastGood; 2],
+    last_torque: [LastGood; 2],
+}
+
+impl Estimator {
+    pub fn new(cfg: &ChairConfig) -> Result<Self, LtiError> {
+        let t_s = cfg.period_s();
+        let e = &cfg.estimator;
+        let s = &cfg.sensors;
+        let metres_per_count = std::f64::consts::TAU * cfg.chair.wheel_radius_m
+            / f64::from(s.encoder.counts_per_rev.max(1));
+        // Quantisation noise of one count, as a standard deviation.
+        let position_noise = metres_per_count / 12f64.sqrt();
+        let two_sensor = if e.mode == EstimatorMode::TwoSensor {
+            Some(TwoSensor::new(
+                &s.incl1,
+                &s.incl2,
+                &e.filter_theta,
+                &e.filter_accel,
+                t_s,
+            )?)
+        } else {
+            None
+        };
+        Ok(Self {
+            mode: e.mode,
+            t_s,
+            metres_per_count,
+            track_width_m: cfg.chair.track_width_m,
+            incl_range_rad: s.incl1.range_deg.min(s.incl2.range_deg).to_radians(),
+            torque_range_nm: s.torque.range_nm,
+            odometry: Odometry::default(),
+            forward: MotionFilter::new(t_s, e.motion.jerk_psd, position_noise),
+            yaw: MotionFilter::new(
+                t_s,
+                e.motion.jerk_psd,
+                position_noise * 2f64.sqrt() / cfg.chair.track_width_m,
+            ),
+            comp: [
+                EncoderCompensated::new(&s.incl1, &e.filter_theta, t_s)?,
+                EncoderCompensated::new(&s.incl2, &e.filter_theta, t_s)?,
+            ],
+            two_sensor,
+            kalman: SlopeKalman::new(
+                t_s,
+                e.kalman.jerk_psd,
+                e.kalman.slope_psd,
+                position_noise,
+                e.kalman.incl_noise_deg.to_radians(),
+                cfg.chair.gravity_mps2,
+            ),
+            disagree_rad: e.disagree_deg.to_radians(),
+            disagree_ticks: (e.disagree_s / t_s).ceil() as u32,
+            disagree_count: 0,
+            warmup_ticks: (e.warmup_s / t_s).ceil() as u64,
+            ticks: 0,
+            last_incl: [LastGood::default(); 2],
+            last_torque: [LastGood::default(); 2],
+        })
+    }
+
+    pub fn mode(&self) -> EstimatorMode {
+        self.mode
+    }
+
+    pub fn period_s(&self) -> f64 {
+        self.t_s
+    }
+
+    pub fn step(&mut self, s: &SensorSample) -> Estimate {
+        let mut flags = EstimateFlags::EMPTY;
+        let st = s.status;
+        let (y1, ok1) =
+            self.last_incl[0].take(s.incl1_rad, st.contains(SensorStatus::INCL1), self.incl_range_rad);
+        let (y2, ok2) =
+            self.last_incl[1].take(s.incl2_rad, st.contains(SensorStatus::INCL2), self.incl_range_rad);
+        let (_, okl) = self.last_torque[0].take(
+            s.tau_h_left_nm,
+            st.contains(SensorStatus::TORQUE_LEFT),
+            self.torque_range_nm,
+        );
+        let (_, okr) = self.last_torque[1].take(
+            s.tau_h_right_nm,
+            st.contains(SensorStatus::TORQUE_RIGHT),
+            self.torque_range_nm,
+        );
+        let present = st.contains(SensorStatus::ALL);
+        flags.set(EstimateFlags::INPUT_MISSING, !present);
+        flags.set(
+            EstimateFlags::IMPLAUSIBLE,
+            (!ok1 || !ok2 || !okl || !okr) && present,
+        );
+
+        let counts = self
+            .odometry
+            .update([s.encoder_left_counts, s.encoder_right_counts]);
+        let wheel = counts.map(|c| c as f64 * self.metres_per_count);
+        let position = 0.5 * (wheel[0] + wheel[1]);
+        let heading = (wheel[1] - wheel[0]) / self.track_width_m;
+
+        if self.ticks == 0 {
+            // Start as if at rest: no start-up transient in any filter.
+            self.forward.reset(position);
+            self.yaw.reset(heading);
+            self.comp[0].settle(y1, position);
+            self.comp[1].settle(y2, position);
+            self.kalman.reset(position, y1);
+            if let Some(ts) = &mut self.two_sensor {
+                ts.settle(y1, y2, y1);
+            }
+        }
+        let [x, v, a_enc] = self.forward.step(position);
+        let [yaw, yaw_rate, _] = self.yaw.step(heading);
+        let th1 = self.comp[0].step(y1, position);
+        let th2 = self.comp[1].step(y2, position);
+        let th_kf = self.kalman.step(position, y1);
+        let (slope, accel) = match (self.mode, &mut self.two_sensor) {
+            (EstimatorMode::TwoSensor, Some(ts)) => ts.step(y1, y2),
+            (EstimatorMode::Raw, _) => (y1, a_enc),
+            (EstimatorMode::Kalman, _) => (th_kf, a_enc),
+            _ => (th1, a_enc),
+        };
+
+        if (th1 - th2).abs() > self.disagree_rad {
+            self.disagree_count = self.disagree_count.saturating_add(1);
+        } else {
+            self.disagree_count = 0;
+        }
+        flags.set(
+            EstimateFlags::INCL_DISAGREE,
+            self.disagree_count > self.disagree_ticks,
+        );
+        flags.set(EstimateFlags::WARMING_UP, self.ticks < self.warmup_ticks);
+        self.ticks += 1;
+
+        Estimate {
+            header: Header::new(Estimate::VERSION, s.header.tick, s.header.stamp_ns),
+            slope_rad: slope,
+            slope_raw_rad: y1,
+            accel_mps2: accel,
+            speed_mps: v,
+            position_m: x,
+            yaw_rad: yaw,
+            yaw_rate_radps: yaw_rate,
+            slope_check_rad: th2,
+            slope_kf_rad: th_kf,
+            flags,
+            _reserved: 0,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,23 @@
+//! The chair's physics and algorithms as pure code: no I/O, no clocks, no
+//! allocation per control step. Every service runs this code unchanged.
+//!
+//! - [`plant`]: eq. (2) of the paper with a yaw degree of freedom, the road, stiction, brake.
+//! - [`lti`]: continuous transfer functions, Tustin and exact discretisation.
+//! - [`sensors`]: torque sensors, encoders, inclinometer noise and quantisation.
+//! - [`estimator`]: slope by eq. (5) / eqs. (5)+(6) / raw / Kalman; speed; redundancy.
+//! - [`control`]: level-ground reference, eqs. (7)-(8), baselines, safety layer.
+//! - [`user`]: simulated push strokes or a recorded torque profile.
+//! - [`sim`], [`metrics`]: the in-process simulation and its evaluation.
+
+pub mod control;
+pub mod estimator;
+pub mod lti;
+pub mod metrics;
+pub mod params;
+pub mod plant;
+pub mod scenario;
+pub mod sensors;
+pub mod sim;
+pub mod user;
+
+pub use plant::RoadError;

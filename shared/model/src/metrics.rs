@@ -1,0 +1,342 @@
+//! Evaluation of a run from its tick records: estimation errors, parameter
+//! errors, tracking, effort per push stroke, hands-free hold, turning, safety.
+//! Every figure of `summary.json` is computed here.
+
+use crate::params::ChairConfig;
+use crate::scenario::{Scenario, UserParams};
+use crate::sim::{SimRun, TickRecord};
+use serde::Serialize;
+use std::collections::BTreeMap;
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SlopeMetrics {
+    pub rmse_deg: f64,
+    pub rmse_raw_deg: f64,
+    pub rmse_kalman_deg: f64,
+    /// Second inclinometer, compensated the same way as the first.
+    pub rmse_check_deg: f64,
+    /// From the chair being fully on the last slope until the estimate stays in the band.
+    pub settle_s: Option<f64>,
+    /// When the chair was fully on the last slope.
+    pub fully_on_slope_s: Option<f64>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct AccelMetrics {
+    pub rmse_mps2: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[allow(non_snake_case)]
+pub struct ParamMetrics {
+    pub M_kg: f64,
+    pub K_nspm: f64,
+    pub mu_M_kg: f64,
+    pub M_err_pct: f64,
+    pub K_err_pct: f64,
+    pub mu_M_err_pct: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TrackingMetrics {
+    pub rms_m: f64,
+    pub max_abs_m: f64,
+}
+
+/// Effort: RMS of the human torque over the contact phase of each stroke.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EffortMetrics {
+    /// Mean of the per-stroke RMS over every stroke but the first.
+    pub rms_nm: Option<f64>,
+    pub strokes: usize,
+    pub level_rms_nm: Option<f64>,
+    pub uphill_rms_nm: Option<f64>,
+    pub ratio_uphill_level: Option<f64>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct HandsFreeMetrics {
+    /// Largest distance from where the chair came to rest, over the hands-free interval.
+    pub drift_m: f64,
+    /// Speed at the end of the hands-free interval.
+    pub final_speed_mps: f64,
+    pub rest_at_s: Option<f64>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TurnMetrics {
+    pub heading_change_deg: f64,
+    /// Heading change of the level-ground reference for the same pushes.
+    pub reference_heading_change_deg: f64,
+    pub heading_err_pct: f64,
+    /// True when the chair turned the way the reference (the user) steered.
+    pub same_direction: bool,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SafetyMetrics {
+    pub max_abs_tau_m_nm: f64,
+    pub max_speed_mps: f64,
+    /// Largest backward travel on an uphill slope while the hands were off.
+    pub rollback_m: f64,
+    pub safe_state_entries: u32,
+    /// Ticks with motor torque commanded while the brake was commanded.
+    pub torque_with_brake_ticks: usize,
+}
+
+/// The evaluation of one control mode's run.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ModeSummary {
+    pub mode: String,
+    pub slope: SlopeMetrics,
+    pub accel: AccelMetrics,
+    pub params: ParamMetrics,
+    pub tracking: TrackingMetrics,
+    pub effort: EffortMetrics,
+    pub handsfree: Option<HandsFreeMetrics>,
+    pub turn: Option<TurnMetrics>,
+    pub safety: SafetyMetrics,
+    pub ticks: u64,
+    pub command_stream_sha256: String,
+}
+
+/// `summary.json`: the primary mode's figures at top level, every mode's in `by_mode`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Summary {
+    pub scenario: String,
+    pub estimator_mode: String,
+    pub seed: u64,
+    pub duration_s: f64,
+    #[serde(flatten)]
+    pub primary: ModeSummary,
+    pub by_mode: BTreeMap<String, ModeSummary>,
+}
+
+fn rms(values: impl Iterator<Item = f64>) -> f64 {
+    let (sum, n) = values.fold((0.0, 0usize), |(s, n), v| (s + v * v, n + 1));
+    if n == 0 { f64::NAN } else { (sum / n as f64).sqrt() }
+}
+
+fn pct_err(estimate: f64, truth: f64) -> f64 {
+    100.0 * (estimate - truth).abs() / truth.abs()
+}
+
+/// Contact phases: (first, last) record index of each stroke.
+pub fn strokes(records: &[TickRecord]) -> Vec<(usize, usize)> {
+    let mut out = Vec::new();
+    let mut start = None;
+    for (i, r) in records.iter().enumerate() {
+        match (r.hands_on != 0, start) {
+            (true, None) => start = Some(i),
+            (false, Some(s)) => {
+                out.push((s, i - 1));
+                start = None;
+            }
+            _ => {}
+        }
+    }
+    if let Some(s) = start {
+        out.push((s, records.len() - 1));
+    }
+    out
+}
+
+fn stroke_rms(records: &[TickRecord], (a, b): (usize, usize)) -> f64 {
+    rms(records[a..=b]
+        .iter()
+        .map(|r| r.tau_h_left_nm + r.tau_h_right_nm))
+}
+
+fn mean(v: &[f64]) -> Option<f64> {
+    (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+}
+
+fn effort(records: &[TickRecord], scenario: &Scenario) -> EffortMetrics {
+    let all = strokes(records);
+    let per_stroke: Vec<(f64, f64, f64)> = all
+        .iter()
+        .map(|&(a, b)| (records[a].t_s, records[b].t_s, stroke_rms(records, (a, b))))
+        .collect();
+    let in_window = |w: Option<[f64; 2]>| -> Option<f64> {
+        let [lo, hi] = w?;
+        let v: Vec<f64> = per_stroke
+            .iter()
+            .filter(|(a, b, _)| *a >= lo && *b <= hi)
+            .map(|(_, _, r)| *r)
+            .collect();
+        mean(&v)
+    };
+    let level = in_window(scenario.evaluation.level_window_s);
+    let uphill = in_window(scenario.evaluation.uphill_window_s);
+    let rest: Vec<f64> = per_stroke.iter().skip(1).map(|(_, _, r)| *r).collect();
+    EffortMetrics {
+        rms_nm: mean(&rest),
+        strokes: all.len(),
+        level_rms_nm: level,
+        uphill_rms_nm: uphill,
+        ratio_uphill_level: match (level, uphill) {
+            (Some(l), Some(u)) if l > 0.0 => Some(u / l),
+            _ => None,
+        },
+    }
+}
+
+fn hands_free(records: &[TickRecord], scenario: &Scenario, still_mps: f64) -> Option<HandsFreeMetrics> {
+    let UserParams::Strokes(u) = &scenario.user else {
+        return None;
+    };
+    let [from, to] = u
+        .hands_free
+        .iter()
+        .copied()
+        .max_by(|a, b| (a[1] - a[0]).total_cmp(&(b[1] - b[0])))?;
+    let window: Vec<&TickRecord> = records
+        .iter()
+        .filter(|r| r.t_s >= from && r.t_s < to)
+        .collect();
+    let last = window.last()?;
+    let rest = window.iter().position(|r| r.v_mps.abs() < still_mps);
+    let drift = rest.map_or(f64::NAN, |i| {
+        let x0 = window[i].x_m;
+        window[i..]
+            .iter()
+            .map(|r| (r.x_m - x0).abs())
+            .fold(0.0, f64::max)
+    });
+    Some(HandsFreeMetrics {
+        drift_m: drift,
+        final_speed_mps: last.v_mps.abs(),
+        rest_at_s: rest.map(|i| window[i].t_s),
+    })
+}
+
+fn turn(records: &[TickRecord]) -> Option<TurnMetrics> {
+    let (first, last) = (records.first()?, records.last()?);
+    let actual = last.yaw_deg - first.yaw_deg;
+    let reference = last.yaw_d_deg - first.yaw_d_deg;
+    (reference.abs() > 1.0).then(|| TurnMetrics {
+        heading_change_deg: actual,
+        reference_heading_change_deg: reference,
+        heading_err_pct: pct_err(actual, reference),
+        same_direction: actual.signum() == reference.signum(),
+    })
+}
+
+fn slope(records: &[TickRecord], scenario: &Scenario) -> SlopeMetrics {
+    let from = scenario.evaluation.from_s;
+    let eval: Vec<&TickRecord> = records.iter().filter(|r| r.t_s >= from).collect();
+    let err = |f: fn(&TickRecord) -> f64| rms(eval.iter().map(|r| f(r) - r.slope_deg));
+    // Fully on the last slope: from here to the end the true slope no longer changes.
+    let final_slope = records.last().map_or(0.0, |r| r.slope_deg);
+    let changed = records.iter().any(|r| (r.slope_deg - final_slope).abs() > 0.5);
+    let fully_on = changed
+        .then(|| {
+            records
+                .iter()
+                .rposition(|r| (r.slope_deg - final_slope).abs() > 0.01)
+                .map(|i| (i + 1).min(records.len() - 1))
+        })
+        .flatten();
+    let band = scenario.evaluation.settle_band_deg;
+    let settle = fully_on.map(|i0| {
+        let last_out = records[i0..]
+            .iter()
+            .rposition(|r| (r.slope_est_deg - r.slope_deg).abs() > band);
+        match last_out {
+            None => 0.0,
+            Some(j) => records[(i0 + j + 1).min(records.len() - 1)].t_s - records[i0].t_s,
+        }
+    });
+    SlopeMetrics {
+        rmse_deg: err(|r| r.slope_est_deg),
+        rmse_raw_deg: err(|r| r.slope_raw_deg),
+        rmse_kalman_deg: err(|r| r.slope_kf_deg),
+        rmse_check_deg: err(|r| r.slope_check_deg),
+        settle_s: settle,
+        fully_on_slope_s: fully_on.map(|i| records[i].t_s),
+    }
+}
+
+fn safety(records: &[TickRecord], run: &SimRun, hold_slope_deg: f64) -> SafetyMetrics {
+    let mut rollback: f64 = 0.0;
+    let mut peak: Option<f64> = None;
+    for r in records {
+        if r.hands_on == 0 && r.slope_deg > hold_slope_deg {
+            let p = peak.get_or_insert(r.x_m);
+            *p = p.max(r.x_m);
+            rollback = rollback.max(*p - r.x_m);
+        } else {
+            peak = None;
+        }
+    }
+    SafetyMetrics {
+        max_abs_tau_m_nm: records
+            .iter()
+            .map(|r| r.cmd_tau_m_left_nm.abs().max(r.cmd_tau_m_right_nm.abs()))
+            .fold(0.0, f64::max),
+        max_speed_mps: records.iter().map(|r| r.v_mps.abs()).fold(0.0, f64::max),
+        rollback_m: rollback,
+        safe_state_entries: run.safe_state_entries,
+        torque_with_brake_ticks: records
+            .iter()
+            .filter(|r| r.cmd_brake != 0 && (r.cmd_tau_m_left_nm != 0.0 || r.cmd_tau_m_right_nm != 0.0))
+            .count(),
+    }
+}
+
+pub fn evaluate(cfg: &ChairConfig, scenario: &Scenario, run: &SimRun) -> ModeSummary {
+    let records = &run.records;
+    let from = scenario.evaluation.from_s;
+    let ch = &cfg.chair;
+    let [m, k, mu_m] = run.final_phi_hat;
+    let true_mu_m = ch.rolling_mu * ch.mass_kg;
+    let engaged: Vec<&TickRecord> = records
+        .iter()
+        .filter(|r| r.t_s >= from && r.safety_state <= 1)
+        .collect();
+    ModeSummary {
+        mode: run.mode.name().to_string(),
+        slope: slope(records, scenario),
+        accel: AccelMetrics {
+            rmse_mps2: rms(records
+                .iter()
+                .filter(|r| r.t_s >= from)
+                .map(|r| r.accel_est_mps2 - r.a_mps2)),
+        },
+        params: ParamMetrics {
+            M_kg: m,
+            K_nspm: k,
+            mu_M_kg: mu_m,
+            M_err_pct: pct_err(m, ch.mass_kg),
+            K_err_pct: pct_err(k, ch.viscous_nspm),
+            mu_M_err_pct: pct_err(mu_m, true_mu_m),
+        },
+        tracking: TrackingMetrics {
+            rms_m: rms(engaged.iter().map(|r| r.e_m)),
+            max_abs_m: engaged.iter().map(|r| r.e_m.abs()).fold(0.0, f64::max),
+        },
+        effort: effort(records, scenario),
+        handsfree: hands_free(records, scenario, cfg.safety.still_speed_mps),
+        turn: turn(records),
+        safety: safety(records, run, cfg.safety.hold_slope_deg),
+        ticks: records.len() as u64,
+        command_stream_sha256: run.command_stream_sha256.clone(),
+    }
+}
+
+/// Evaluate the runs of every mode of a scenario (the first is the primary).
+pub fn summarise(cfg: &ChairConfig, scenario: &Scenario, runs: &[SimRun]) -> Option<Summary> {
+    let by_mode: BTreeMap<String, ModeSummary> = runs
+        .iter()
+        .map(|r| (r.mode.name().to_string(), evaluate(cfg, scenario, r)))
+        .collect();
+    let primary = by_mode.get(runs.first()?.mode.name())?.clone();
+    Some(Summary {
+        scenario: scenario.name.clone(),
+        estimator_mode: cfg.estimator.mode.name().to_string(),
+        seed: scenario.seed,
+        duration_s: scenario.duration_s,
+        primary,
+        by_mode,
+    })
+}

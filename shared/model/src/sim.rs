@@ -1,0 +1,267 @@
+//! The in-process simulation: plant, sensors, estimator and controller in
+//! lockstep, one control period per tick, recording every signal of every
+//! tick. Pure: no files, no clocks; the same inputs give the same bits.
+
+use crate::control::Controller;
+use crate::estimator::Estimator;
+use crate::lti::LtiError;
+use crate::params::{ChairConfig, ControlModeParam};
+use crate::plant::{DriveInput, Plant, Road, RoadError};
+use crate::scenario::Scenario;
+use crate::sensors::Sensors;
+use crate::user;
+use msgs::{ControllerTelemetry, Estimate, MotorCommand, PlantTruth, SensorSample};
+use serde::Serialize;
+use sha2::{Digest, Sha256};
+
+/// Every signal of one tick, flat, for `ticks.csv` (angles in degrees for reading).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct TickRecord {
+    pub tick: u64,
+    pub t_s: f64,
+    // Truth.
+    pub x_m: f64,
+    pub v_mps: f64,
+    pub a_mps2: f64,
+    pub slope_deg: f64,
+    pub yaw_deg: f64,
+    pub world_x_m: f64,
+    pub world_y_m: f64,
+    pub tau_h_left_nm: f64,
+    pub tau_h_right_nm: f64,
+    pub hands_on: u8,
+    // Sensors.
+    pub meas_tau_h_left_nm: f64,
+    pub meas_tau_h_right_nm: f64,
+    pub encoder_left_counts: i32,
+    pub encoder_right_counts: i32,
+    pub incl1_deg: f64,
+    pub incl2_deg: f64,
+    // Estimate.
+    pub slope_est_deg: f64,
+    pub slope_raw_deg: f64,
+    pub slope_check_deg: f64,
+    pub slope_kf_deg: f64,
+    pub accel_est_mps2: f64,
+    pub speed_est_mps: f64,
+    pub position_est_m: f64,
+    pub yaw_est_deg: f64,
+    pub estimate_flags: u32,
+    // Controller.
+    pub x_d_m: f64,
+    pub xd_dot_mps: f64,
+    pub xd_ddot_mps2: f64,
+    pub e_m: f64,
+    pub e_dot_mps: f64,
+    pub s_mps: f64,
+    pub m_hat_kg: f64,
+    pub k_hat_nspm: f64,
+    pub mu_m_hat_kg: f64,
+    pub tau_total_nm: f64,
+    pub yaw_d_deg: f64,
+    pub safety_reasons: u32,
+    // Command (what the controller sent) and what the motors applied.
+    pub cmd_tau_m_left_nm: f64,
+    pub cmd_tau_m_right_nm: f64,
+    pub cmd_brake: u8,
+    pub safety_state: u8,
+    pub mode: u8,
+}
+
+impl TickRecord {
+    pub fn new(
+        t_s: f64,
+        truth: &PlantTruth,
+        s: &SensorSample,
+        e: &Estimate,
+        c: &MotorCommand,
+        tel: &ControllerTelemetry,
+    ) -> Self {
+        let deg = f64::to_degrees;
+        Self {
+            tick: s.header.tick,
+            t_s,
+            x_m: truth.x_m,
+            v_mps: truth.v_mps,
+            a_mps2: truth.a_mps2,
+            slope_deg: deg(truth.slope_rad),
+            yaw_deg: deg(truth.yaw_rad),
+            world_x_m: truth.world_x_m,
+            world_y_m: truth.world_y_m,
+            tau_h_left_nm: truth.tau_h_left_nm,
+            tau_h_right_nm: truth.tau_h_right_nm,
+            hands_on: truth.hands_on,
+            meas_tau_h_left_nm: s.tau_h_left_nm,
+            meas_tau_h_right_nm: s.tau_h_right_nm,
+            encoder_left_counts: s.encoder_left_counts,
+            encoder_right_counts: s.encoder_right_counts,
+            incl1_deg: deg(s.incl1_rad),
+            incl2_deg: deg(s.incl2_rad),
+            slope_est_deg: deg(e.slope_rad),
+            slope_raw_deg: deg(e.slope_raw_rad),
+            slope_check_deg: deg(e.slope_check_rad),
+            slope_kf_deg: deg(e.slope_kf_rad),
+            accel_est_mps2: e.accel_mps2,
+            speed_est_mps: e.speed_mps,
+            position_est_m: e.position_m,
+            yaw_est_deg: deg(e.yaw_rad),
+            estimate_flags: e.flags.bits,
+            x_d_m: tel.x_d_m,
+            xd_dot_mps: tel.xd_dot_mps,
+            xd_ddot_mps2: tel.xd_ddot_mps2,
+            e_m: tel.e_m,
+            e_dot_mps: tel.e_dot_mps,
+            s_mps: tel.s_mps,
+            m_hat_kg: tel.phi_hat[0],
+            k_hat_nspm: tel.phi_hat[1],
+            mu_m_hat_kg: tel.phi_hat[2],
+            tau_total_nm: tel.tau_total_nm,
+            yaw_d_deg: deg(tel.yaw_d_rad),
+            safety_reasons: tel.reasons.bits,
+            cmd_tau_m_left_nm: c.tau_m_left_nm,
+            cmd_tau_m_right_nm: c.tau_m_right_nm,
+            cmd_brake: c.brake,
+            safety_state: c.safety,
+            mode: c.mode,
+        }
+    }
+}
+
+/// Hash of a command stream: every tick's command, field by field, little-endian.
+#[derive(Clone, Default)]
+pub struct CommandHasher(Sha256);
+
+impl CommandHasher {
+    pub fn add(&mut self, c: &MotorCommand) {
+        self.0.update(c.header.tick.to_le_bytes());
+        self.0.update(c.tau_m_left_nm.to_le_bytes());
+        self.0.update(c.tau_m_right_nm.to_le_bytes());
+        self.0.update([c.brake, c.mode, c.safety]);
+    }
+    pub fn hex(self) -> String {
+        self.0
+            .finalize()
+            .iter()
+            .map(|b| format!("{b:02x}"))
+            .collect()
+    }
+}
+
+/// Why a simulation cannot be built.
+#[derive(Debug, Clone, PartialEq)]
+pub enum SimError {
+    Lti(LtiError),
+    Road(RoadError),
+}
+
+impl std::fmt::Display for SimError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Lti(e) => write!(f, "transfer function: {e}"),
+            Self::Road(e) => write!(f, "road: {e}"),
+        }
+    }
+}
+impl std::error::Error for SimError {}
+impl From<LtiError> for SimError {
+    fn from(e: LtiError) -> Self {
+        Self::Lti(e)
+    }
+}
+impl From<RoadError> for SimError {
+    fn from(e: RoadError) -> Self {
+        Self::Road(e)
+    }
+}
+
+/// A finished run of one control mode.
+pub struct SimRun {
+    pub mode: ControlModeParam,
+    pub records: Vec<TickRecord>,
+    pub command_stream_sha256: String,
+    pub final_phi_hat: [f64; 3],
+    pub safe_state_entries: u32,
+}
+
+/// Ground truth as the message the plant service will publish.
+pub fn truth_message(plant: &Plant, tick: u64, stamp_ns: u64) -> PlantTruth {
+    use msgs::{Header, Message};
+    let s = plant.state();
+    PlantTruth {
+        header: Header::new(PlantTruth::VERSION, tick, stamp_ns),
+        x_m: s.x_m,
+        v_mps: s.v_mps,
+        a_mps2: s.a_mps2,
+        slope_rad: s.slope_rad,
+        yaw_rad: s.yaw_rad,
+        yaw_rate_radps: s.yaw_rate_radps,
+        world_x_m: s.world_x_m,
+        world_y_m: s.world_y_m,
+        tau_h_left_nm: s.tau_h_nm[0],
+        tau_h_right_nm: s.tau_h_nm[1],
+        tau_m_left_nm: s.tau_m_nm[0],
+        tau_m_right_nm: s.tau_m_nm[1],
+        brake: u8::from(s.brake),
+        hands_on: u8::from(s.hands_on),
+        _reserved: [0; 6],
+    }
+}
+
+/// Run `scenario` with `cfg` and the control `mode`.
+pub fn run(cfg: &ChairConfig, scenario: &Scenario, mode: ControlModeParam) -> Result<SimRun, SimError> {
+    let mut cfg = cfg.clone();
+    cfg.control.mode = mode;
+    let t_s = cfg.period_s();
+    let period_ns = (t_s * 1e9).round() as u64;
+    let road = Road::new(&scenario.road)?;
+    let mut plant = Plant::new(
+        &cfg.chair,
+        [&cfg.sensors.incl1, &cfg.sensors.incl2],
+        road,
+        t_s,
+    )?;
+    let mut sensors = Sensors::new(
+        &cfg.sensors,
+        cfg.chair.wheel_radius_m,
+        cfg.chair.track_width_m,
+        scenario.seed,
+    );
+    let mut estimator = Estimator::new(&cfg)?;
+    let mut controller = Controller::new(&cfg);
+    let mut human = user::from_params(&scenario.user);
+    plant.start(human.as_mut());
+
+    let ticks = (scenario.duration_s / t_s).round().max(0.0) as u64;
+    let mut records = Vec::with_capacity(ticks as usize);
+    let mut hasher = CommandHasher::default();
+    for tick in 0..ticks {
+        let stamp_ns = tick * period_ns;
+        let truth = truth_message(&plant, tick, stamp_ns);
+        let sample = sensors.sample(tick, stamp_ns, &plant);
+        let estimate = estimator.step(&sample);
+        let (command, telemetry) = controller.step(&sample, &estimate);
+        hasher.add(&command);
+        records.push(TickRecord::new(
+            tick as f64 * t_s,
+            &truth,
+            &sample,
+            &estimate,
+            &command,
+            &telemetry,
+        ));
+        plant.advance(
+            DriveInput {
+                tau_m_nm: [command.tau_m_left_nm, command.tau_m_right_nm],
+                brake: command.brake_engaged(),
+            },
+            human.as_mut(),
+        );
+    }
+    Ok(SimRun {
+        mode,
+        records,
+        command_stream_sha256: hasher.hex(),
+        final_phi_hat: controller.phi_hat(),
+        safe_state_entries: controller.safe_state_entries(),
+    })
+}

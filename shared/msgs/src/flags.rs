@@ -1,0 +1,123 @@
+//! Bit sets carried in messages. Plain `u32` newtypes so they cross process
+//! boundaries as they are; each bit is a named constant.
+
+use iceoryx2::prelude::ZeroCopySend;
+
+macro_rules! bit_set {
+    ($(#[$doc:meta])* $name:ident, $type_name:literal, { $($(#[$bdoc:meta])* $bit:ident = $val:expr),* $(,)? }) => {
+        $(#[$doc])*
+        #[repr(C)]
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash, ZeroCopySend)]
+        #[type_name($type_name)]
+        pub struct $name {
+            pub bits: u32,
+        }
+
+        impl $name {
+            $($(#[$bdoc])* pub const $bit: Self = Self { bits: $val };)*
+            pub const EMPTY: Self = Self { bits: 0 };
+            /// Every named bit, with its name, for logs and summaries.
+            pub const NAMED: &'static [(&'static str, Self)] = &[$((stringify!($bit), Self::$bit)),*];
+
+            pub const fn contains(self, other: Self) -> bool {
+                self.bits & other.bits == other.bits
+            }
+            pub const fn intersects(self, other: Self) -> bool {
+                self.bits & other.bits != 0
+            }
+            pub const fn union(self, other: Self) -> Self {
+                Self { bits: self.bits | other.bits }
+            }
+            pub fn insert(&mut self, other: Self) {
+                self.bits |= other.bits;
+            }
+            pub fn set(&mut self, other: Self, on: bool) {
+                if on { self.bits |= other.bits } else { self.bits &= !other.bits }
+            }
+            pub const fn is_empty(self) -> bool {
+                self.bits == 0
+            }
+            /// Names of the bits set, `|`-separated (empty string when none).
+            pub fn names(self) -> String {
+                Self::NAMED
+                    .iter()
+                    .filter(|(_, b)| self.contains(*b))
+                    .map(|(n, _)| *n)
+                    .collect::<Vec<_>>()
+                    .join("|")
+            }
+        }
+    };
+}
+
+bit_set!(
+    /// Which readings of a cycle arrived and decoded as valid.
+    SensorStatus, "chair::SensorStatus", {
+        TORQUE_LEFT = 1 << 0,
+        TORQUE_RIGHT = 1 << 1,
+        ENCODER_LEFT = 1 << 2,
+        ENCODER_RIGHT = 1 << 3,
+        INCL1 = 1 << 4,
+        INCL2 = 1 << 5,
+    }
+);
+
+impl SensorStatus {
+    /// Every reading present.
+    pub const ALL: Self = Self { bits: 0b11_1111 };
+}
+
+bit_set!(
+    /// Quality of an estimate; any bit set means "do not trust blindly".
+    EstimateFlags, "chair::EstimateFlags", {
+        /// The two inclinometers disagree beyond the configured bound.
+        INCL_DISAGREE = 1 << 0,
+        /// An input of this cycle was missing; the estimate is extrapolated.
+        INPUT_MISSING = 1 << 1,
+        /// A reading was outside its physical range or not finite.
+        IMPLAUSIBLE = 1 << 2,
+        /// The estimator has not yet converged after a (re)start.
+        WARMING_UP = 1 << 3,
+        /// A push-rim torque sensor looks stuck.
+        TORQUE_STUCK = 1 << 4,
+    }
+);
+
+impl EstimateFlags {
+    /// Flags after which the slope estimate must not drive the motors.
+    pub const UNUSABLE: Self = Self {
+        bits: Self::INCL_DISAGREE.bits | Self::IMPLAUSIBLE.bits | Self::TORQUE_STUCK.bits,
+    };
+}
+
+bit_set!(
+    /// Why the safety layer limited or overrode the control law.
+    SafetyReason, "chair::SafetyReason", {
+        TORQUE_LIMIT = 1 << 0,
+        SPEED_LIMIT = 1 << 1,
+        DOWNHILL_LIMIT = 1 << 2,
+        HILL_HOLD = 1 << 3,
+        ROLLBACK = 1 << 4,
+        NON_FINITE_INPUT = 1 << 5,
+        ESTIMATE_FAULT = 1 << 6,
+        SENSOR_MISSING = 1 << 7,
+    }
+);
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bits_insert_and_name() {
+        let mut f = EstimateFlags::EMPTY;
+        assert!(f.is_empty());
+        f.insert(EstimateFlags::INCL_DISAGREE);
+        f.set(EstimateFlags::WARMING_UP, true);
+        assert!(f.contains(EstimateFlags::INCL_DISAGREE));
+        assert!(f.intersects(EstimateFlags::UNUSABLE));
+        assert_eq!(f.names(), "INCL_DISAGREE|WARMING_UP");
+        f.set(EstimateFlags::INCL_DISAGREE, false);
+        assert!(!f.intersects(EstimateFlags::UNUSABLE));
+    }
+}
