@@ -50,7 +50,8 @@ enum Command {
 }
 
 fn parse_override(s: &str) -> Result<Override, String> {
-    s.parse().map_err(|e: chair_config::ConfigError| e.to_string())
+    s.parse()
+        .map_err(|e: chair_config::ConfigError| e.to_string())
 }
 
 fn config_dir(flag: Option<PathBuf>) -> ConfigDir {
@@ -61,7 +62,10 @@ fn config_dir(flag: Option<PathBuf>) -> ConfigDir {
     if local.join("chair.toml").exists() {
         return ConfigDir(local);
     }
-    ConfigDir(PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../config")))
+    ConfigDir(PathBuf::from(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../config"
+    )))
 }
 
 fn main() -> std::process::ExitCode {

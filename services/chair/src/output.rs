@@ -8,11 +8,13 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 fn write_ticks(path: &Path, records: &[TickRecord]) -> Result<()> {
-    let mut w = csv::Writer::from_path(path).with_context(|| format!("creating {}", path.display()))?;
+    let mut w =
+        csv::Writer::from_path(path).with_context(|| format!("creating {}", path.display()))?;
     for r in records {
         w.serialize(r)?;
     }
-    w.flush().with_context(|| format!("writing {}", path.display()))?;
+    w.flush()
+        .with_context(|| format!("writing {}", path.display()))?;
     Ok(())
 }
 
@@ -46,7 +48,7 @@ fn opt(v: Option<f64>, digits: usize) -> String {
 
 /// A readable table of the summary, one column per control mode.
 pub fn table(s: &Summary) -> String {
-    let modes: Vec<_> = s.by_mode.values().collect();
+    let modes: Vec<_> = s.modes.iter().filter_map(|m| s.by_mode.get(m)).collect();
     let mut out = String::new();
     let _ = writeln!(
         out,
@@ -66,23 +68,53 @@ pub fn table(s: &Summary) -> String {
         out.push('\n');
     };
     row("slope.rmse_deg", &|m| format!("{:.3}", m.slope.rmse_deg));
-    row("slope.rmse_raw_deg", &|m| format!("{:.3}", m.slope.rmse_raw_deg));
-    row("slope.rmse_kalman_deg", &|m| format!("{:.3}", m.slope.rmse_kalman_deg));
+    row("slope.rmse_raw_deg", &|m| {
+        format!("{:.3}", m.slope.rmse_raw_deg)
+    });
+    row("slope.rmse_kalman_deg", &|m| {
+        format!("{:.3}", m.slope.rmse_kalman_deg)
+    });
     row("slope.settle_s", &|m| opt(m.slope.settle_s, 2));
     row("accel.rmse_mps2", &|m| format!("{:.3}", m.accel.rmse_mps2));
-    row("params.M_kg (err %)", &|m| format!("{:.1} ({:.1})", m.params.M_kg, m.params.M_err_pct));
-    row("params.K_nspm (err %)", &|m| format!("{:.1} ({:.1})", m.params.K_nspm, m.params.K_err_pct));
-    row("params.mu_M_kg (err %)", &|m| format!("{:.2} ({:.0})", m.params.mu_M_kg, m.params.mu_M_err_pct));
-    row("tracking.rms_m", &|m| format!("{:.4}", m.tracking.rms_m));
+    row("params.M_kg (err %)", &|m| {
+        format!("{:.1} ({:.1})", m.params.M_kg, m.params.M_err_pct)
+    });
+    row("params.K_nspm (err %)", &|m| {
+        format!("{:.1} ({:.1})", m.params.K_nspm, m.params.K_err_pct)
+    });
+    row("params.mu_M_kg (err %)", &|m| {
+        format!("{:.2} ({:.0})", m.params.mu_M_kg, m.params.mu_M_err_pct)
+    });
+    row("tracking.rms_m", &|m| {
+        opt(m.tracking.as_ref().map(|t| t.rms_m), 4)
+    });
     row("effort.rms_nm", &|m| opt(m.effort.rms_nm, 2));
-    row("effort.ratio_uphill_level", &|m| opt(m.effort.ratio_uphill_level, 3));
-    row("handsfree.drift_m", &|m| opt(m.handsfree.as_ref().map(|h| h.drift_m), 4));
-    row("handsfree.final_speed_mps", &|m| opt(m.handsfree.as_ref().map(|h| h.final_speed_mps), 4));
-    row("turn.heading_err_pct", &|m| opt(m.turn.as_ref().map(|t| t.heading_err_pct), 1));
-    row("safety.max_abs_tau_m_nm", &|m| format!("{:.2}", m.safety.max_abs_tau_m_nm));
-    row("safety.max_speed_mps", &|m| format!("{:.3}", m.safety.max_speed_mps));
-    row("safety.rollback_m", &|m| format!("{:.4}", m.safety.rollback_m));
-    row("safety.safe_state_entries", &|m| m.safety.safe_state_entries.to_string());
-    row("command_stream_sha256", &|m| m.command_stream_sha256[..12].to_string());
+    row("effort.ratio_uphill_level", &|m| {
+        opt(m.effort.ratio_uphill_level, 3)
+    });
+    row("handsfree.drift_m", &|m| {
+        opt(m.handsfree.as_ref().and_then(|h| h.drift_m), 4)
+    });
+    row("handsfree.final_speed_mps", &|m| {
+        opt(m.handsfree.as_ref().map(|h| h.final_speed_mps), 4)
+    });
+    row("turn.heading_err_pct", &|m| {
+        opt(m.turn.as_ref().map(|t| t.heading_err_pct), 1)
+    });
+    row("safety.max_abs_tau_m_nm", &|m| {
+        format!("{:.2}", m.safety.max_abs_tau_m_nm)
+    });
+    row("safety.max_speed_mps", &|m| {
+        format!("{:.3}", m.safety.max_speed_mps)
+    });
+    row("safety.rollback_m", &|m| {
+        format!("{:.4}", m.safety.rollback_m)
+    });
+    row("safety.safe_state_entries", &|m| {
+        m.safety.safe_state_entries.to_string()
+    });
+    row("command_stream_sha256", &|m| {
+        m.command_stream_sha256[..12].to_string()
+    });
     out
 }

@@ -53,7 +53,11 @@ pub enum ConfigError {
 }
 
 impl ConfigError {
-    pub(crate) fn invalid(key: &str, value: impl std::fmt::Display, reason: impl Into<String>) -> Self {
+    pub(crate) fn invalid(
+        key: &str,
+        value: impl std::fmt::Display,
+        reason: impl Into<String>,
+    ) -> Self {
         Self::Invalid {
             key: key.to_string(),
             value: value.to_string(),
@@ -76,7 +80,9 @@ impl ConfigDir {
         if p.extension().is_some_and(|e| e == "toml") || p.components().count() > 1 {
             p.to_path_buf()
         } else {
-            self.0.join("scenarios").join(format!("{name_or_path}.toml"))
+            self.0
+                .join("scenarios")
+                .join(format!("{name_or_path}.toml"))
         }
     }
 
@@ -104,14 +110,18 @@ fn read(path: &Path) -> Result<String, ConfigError> {
 }
 
 fn parse_table(path: &Path, text: &str) -> Result<toml::Table, ConfigError> {
-    text.parse::<toml::Table>().map_err(|e| ConfigError::Syntax {
-        path: path.to_path_buf(),
-        message: e.to_string(),
-    })
+    text.parse::<toml::Table>()
+        .map_err(|e| ConfigError::Syntax {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })
 }
 
 /// Deserialise a table, reporting the path of the field at fault.
-fn typed<T: serde::de::DeserializeOwned>(origin: &str, table: toml::Table) -> Result<T, ConfigError> {
+fn typed<T: serde::de::DeserializeOwned>(
+    origin: &str,
+    table: toml::Table,
+) -> Result<T, ConfigError> {
     let value = toml::Value::Table(table);
     serde_path_to_error::deserialize(value).map_err(|e| {
         let key = e.path().to_string();
@@ -125,7 +135,11 @@ fn typed<T: serde::de::DeserializeOwned>(origin: &str, table: toml::Table) -> Re
 }
 
 /// Parse and validate a chair configuration from text, with overrides applied in order.
-pub fn chair_from_str(origin: &Path, text: &str, overrides: &[Override]) -> Result<ChairConfig, ConfigError> {
+pub fn chair_from_str(
+    origin: &Path,
+    text: &str,
+    overrides: &[Override],
+) -> Result<ChairConfig, ConfigError> {
     let mut table = parse_table(origin, text)?;
     for o in overrides {
         o.apply(&mut table, &origin.display().to_string())?;
@@ -168,7 +182,10 @@ pub fn load_scenario(dir: &ConfigDir, name_or_path: &str) -> Result<LoadedScenar
             return Err(ConfigError::Schema {
                 origin,
                 key: "set".into(),
-                message: format!("expected a table of chair.toml keys, found {}", other.type_str()),
+                message: format!(
+                    "expected a table of chair.toml keys, found {}",
+                    other.type_str()
+                ),
             });
         }
     };
@@ -226,10 +243,15 @@ pub struct RunConfig {
 
 /// Load chair and scenario. Overrides whose key starts with `scenario.` change
 /// the scenario (`scenario.seed=7`); all others change `chair.toml`.
-pub fn load_run(dir: &ConfigDir, scenario: &str, overrides: &[Override]) -> Result<RunConfig, ConfigError> {
+pub fn load_run(
+    dir: &ConfigDir,
+    scenario: &str,
+    overrides: &[Override],
+) -> Result<RunConfig, ConfigError> {
     let loaded = load_scenario(dir, scenario)?;
-    let (scenario_overrides, chair_overrides): (Vec<&Override>, Vec<&Override>) =
-        overrides.iter().partition(|o| o.key.starts_with("scenario."));
+    let (scenario_overrides, chair_overrides): (Vec<&Override>, Vec<&Override>) = overrides
+        .iter()
+        .partition(|o| o.key.starts_with("scenario."));
     let mut scenario = loaded.scenario;
     if !scenario_overrides.is_empty() {
         let origin = loaded.path.display().to_string();

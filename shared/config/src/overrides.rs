@@ -17,7 +17,9 @@ impl std::str::FromStr for Override {
             text: text.to_string(),
             reason: reason.to_string(),
         };
-        let (key, raw) = text.split_once('=').ok_or_else(|| bad("expected key=value"))?;
+        let (key, raw) = text
+            .split_once('=')
+            .ok_or_else(|| bad("expected key=value"))?;
         let key = key.trim();
         let raw = raw.trim();
         if key.is_empty() || key.split('.').any(|part| part.is_empty()) {

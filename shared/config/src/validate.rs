@@ -56,7 +56,11 @@ fn within(key: &str, v: f64, lo: f64, hi: f64) -> R {
     if (lo..=hi).contains(&v) {
         Ok(())
     } else {
-        Err(ConfigError::invalid(key, v, format!("must lie within [{lo}, {hi}]")))
+        Err(ConfigError::invalid(
+            key,
+            v,
+            format!("must lie within [{lo}, {hi}]"),
+        ))
     }
 }
 
@@ -162,12 +166,22 @@ pub fn validate_chair(c: &ChairConfig) -> R {
         ("estimator.filter_theta", e.filter_theta),
         ("estimator.filter_accel", e.filter_accel),
     ] {
-        within(&format!("{key}.omega_radps"), f.omega_radps, 0.01, 0.45 * std::f64::consts::TAU * c.rate_hz)?;
+        within(
+            &format!("{key}.omega_radps"),
+            f.omega_radps,
+            0.01,
+            0.45 * std::f64::consts::TAU * c.rate_hz,
+        )?;
         within(&format!("{key}.zeta"), f.zeta, 0.1, 5.0)?;
     }
     positive("estimator.disagree_deg", e.disagree_deg)?;
     non_negative("estimator.disagree_s", e.disagree_s)?;
-    within("estimator.two_sensor_max_condition", e.two_sensor_max_condition, 1.0, 1e6)?;
+    within(
+        "estimator.two_sensor_max_condition",
+        e.two_sensor_max_condition,
+        1.0,
+        1e6,
+    )?;
     non_negative("estimator.warmup_s", e.warmup_s)?;
     positive("estimator.motion.jerk_psd", e.motion.jerk_psd)?;
     positive("estimator.kalman.jerk_psd", e.kalman.jerk_psd)?;
@@ -189,7 +203,9 @@ pub fn validate_chair(c: &ChairConfig) -> R {
             return Err(ConfigError::invalid(
                 &format!("control.phi_hat_0[{i}]"),
                 v,
-                format!("must lie within control.phi_min[{i}] = {lo} and control.phi_max[{i}] = {hi}"),
+                format!(
+                    "must lie within control.phi_min[{i}] = {lo} and control.phi_max[{i}] = {hi}"
+                ),
             ));
         }
     }
@@ -197,17 +213,43 @@ pub fn validate_chair(c: &ChairConfig) -> R {
     within("control.proportional_gain", k.proportional_gain, 0.0, 5.0)?;
     positive("control.reference.mass_kg", k.reference.mass_kg)?;
     non_negative("control.reference.viscous_nspm", k.reference.viscous_nspm)?;
-    within("control.reference.rolling_mu", k.reference.rolling_mu, 0.0, 0.5)?;
-    positive("control.reference.yaw_inertia_kgm2", k.reference.yaw_inertia_kgm2)?;
-    non_negative("control.reference.yaw_damping_nms", k.reference.yaw_damping_nms)?;
+    within(
+        "control.reference.rolling_mu",
+        k.reference.rolling_mu,
+        0.0,
+        0.5,
+    )?;
+    positive(
+        "control.reference.yaw_inertia_kgm2",
+        k.reference.yaw_inertia_kgm2,
+    )?;
+    non_negative(
+        "control.reference.yaw_damping_nms",
+        k.reference.yaw_damping_nms,
+    )?;
     non_negative("control.yaw.k_p", k.yaw.k_p)?;
     non_negative("control.yaw.k_d", k.yaw.k_d)?;
 
     let f = &c.safety;
     positive("safety.motor_torque_max_nm", f.motor_torque_max_nm)?;
-    within("safety.speed_max_mps", f.speed_max_mps, 0.1, 10.0 / 3.6 * 1.5)?;
-    within("safety.speed_soft_mps", f.speed_soft_mps, 0.05, f.speed_max_mps)?;
-    within("safety.downhill_speed_soft_mps", f.downhill_speed_soft_mps, 0.05, f.speed_soft_mps)?;
+    within(
+        "safety.speed_max_mps",
+        f.speed_max_mps,
+        0.1,
+        10.0 / 3.6 * 1.5,
+    )?;
+    within(
+        "safety.speed_soft_mps",
+        f.speed_soft_mps,
+        0.05,
+        f.speed_max_mps,
+    )?;
+    within(
+        "safety.downhill_speed_soft_mps",
+        f.downhill_speed_soft_mps,
+        0.05,
+        f.speed_soft_mps,
+    )?;
     within("safety.downhill_slope_deg", f.downhill_slope_deg, 0.0, 30.0)?;
     positive("safety.governor_gain_per_s", f.governor_gain_per_s)?;
     positive("safety.hands_on_nm", f.hands_on_nm)?;
@@ -266,19 +308,30 @@ pub fn validate_scenario(s: &Scenario) -> R {
     }
     within("duration_s", s.duration_s, 0.01, 24.0 * 3600.0)?;
     if s.modes.is_empty() {
-        return Err(ConfigError::invalid("modes", "[]", "needs at least one control mode"));
+        return Err(ConfigError::invalid(
+            "modes",
+            "[]",
+            "needs at least one control mode",
+        ));
     }
     for (i, m) in s.modes.iter().enumerate() {
         if s.modes[..i].contains(m) {
             return Err(ConfigError::invalid("modes", m.name(), "is listed twice"));
         }
     }
-    Road::new(&s.road).map_err(|e| ConfigError::invalid("road.points", format!("{:?}", s.road.points), e.to_string()))?;
+    Road::new(&s.road).map_err(|e| {
+        ConfigError::invalid("road.points", format!("{:?}", s.road.points), e.to_string())
+    })?;
     if let UserParams::Strokes(u) = &s.user {
         within("user.stroke_hz", u.stroke_hz, 0.05, 5.0)?;
         within("user.contact_fraction", u.contact_fraction, 0.05, 0.95)?;
         within("user.target_speed_mps", u.target_speed_mps, 0.0, 5.0)?;
-        within("user.initial_peak_nm", u.initial_peak_nm, 0.0, u.max_peak_nm)?;
+        within(
+            "user.initial_peak_nm",
+            u.initial_peak_nm,
+            0.0,
+            u.max_peak_nm,
+        )?;
         within("user.max_peak_nm", u.max_peak_nm, 0.0, 400.0)?;
         non_negative("user.regulation_nm_per_mps", u.regulation_nm_per_mps)?;
         within("user.steer_bias", u.steer_bias, -1.0, 1.0)?;
@@ -302,7 +355,11 @@ pub fn validate_scenario(s: &Scenario) -> R {
     ] {
         if let Some([a, b]) = w {
             if !(a < b) {
-                return Err(ConfigError::invalid(key, format!("[{a}, {b}]"), "must be [from_s, to_s] with from_s < to_s"));
+                return Err(ConfigError::invalid(
+                    key,
+                    format!("[{a}, {b}]"),
+                    "must be [from_s, to_s] with from_s < to_s",
+                ));
             }
         }
     }

@@ -2,7 +2,7 @@
 //! errors, tracking, effort per push stroke, hands-free hold, turning, safety.
 //! Every figure of `summary.json` is computed here.
 
-use crate::params::ChairConfig;
+use crate::params::{ChairConfig, ControlModeParam};
 use crate::scenario::{Scenario, UserParams};
 use crate::sim::{SimRun, TickRecord};
 use serde::Serialize;
@@ -15,7 +15,8 @@ pub struct SlopeMetrics {
     pub rmse_kalman_deg: f64,
     /// Second inclinometer, compensated the same way as the first.
     pub rmse_check_deg: f64,
-    /// From the chair being fully on the last slope until the estimate stays in the band.
+    /// From the chair being fully on the last slope until the estimate enters
+    /// the band and stays in it for [`SETTLE_HOLD_S`].
     pub settle_s: Option<f64>,
     /// When the chair was fully on the last slope.
     pub fully_on_slope_s: Option<f64>,
@@ -56,8 +57,9 @@ pub struct EffortMetrics {
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct HandsFreeMetrics {
-    /// Largest distance from where the chair came to rest, over the hands-free interval.
-    pub drift_m: f64,
+    /// Largest distance from where the chair came to rest, over the rest of the
+    /// hands-free interval (none if it never came to rest).
+    pub drift_m: Option<f64>,
     /// Speed at the end of the hands-free interval.
     pub final_speed_mps: f64,
     pub rest_at_s: Option<f64>,
@@ -91,7 +93,8 @@ pub struct ModeSummary {
     pub slope: SlopeMetrics,
     pub accel: AccelMetrics,
     pub params: ParamMetrics,
-    pub tracking: TrackingMetrics,
+    /// Adaptive mode only (the baselines track no reference).
+    pub tracking: Option<TrackingMetrics>,
     pub effort: EffortMetrics,
     pub handsfree: Option<HandsFreeMetrics>,
     pub turn: Option<TurnMetrics>,
@@ -107,14 +110,30 @@ pub struct Summary {
     pub estimator_mode: String,
     pub seed: u64,
     pub duration_s: f64,
+    /// The control modes run, primary first.
+    pub modes: Vec<String>,
     #[serde(flatten)]
     pub primary: ModeSummary,
     pub by_mode: BTreeMap<String, ModeSummary>,
 }
 
+/// The estimate counts as settled once it stays in the band this long.
+pub const SETTLE_HOLD_S: f64 = 1.0;
+
+fn dt(records: &[TickRecord]) -> f64 {
+    match records {
+        [a, b, ..] => b.t_s - a.t_s,
+        _ => 1.0,
+    }
+}
+
 fn rms(values: impl Iterator<Item = f64>) -> f64 {
     let (sum, n) = values.fold((0.0, 0usize), |(s, n), v| (s + v * v, n + 1));
-    if n == 0 { f64::NAN } else { (sum / n as f64).sqrt() }
+    if n == 0 {
+        f64::NAN
+    } else {
+        (sum / n as f64).sqrt()
+    }
 }
 
 fn pct_err(estimate: f64, truth: f64) -> f64 {
@@ -181,7 +200,11 @@ fn effort(records: &[TickRecord], scenario: &Scenario) -> EffortMetrics {
     }
 }
 
-fn hands_free(records: &[TickRecord], scenario: &Scenario, still_mps: f64) -> Option<HandsFreeMetrics> {
+fn hands_free(
+    records: &[TickRecord],
+    scenario: &Scenario,
+    still_mps: f64,
+) -> Option<HandsFreeMetrics> {
     let UserParams::Strokes(u) = &scenario.user else {
         return None;
     };
@@ -196,7 +219,7 @@ fn hands_free(records: &[TickRecord], scenario: &Scenario, still_mps: f64) -> Op
         .collect();
     let last = window.last()?;
     let rest = window.iter().position(|r| r.v_mps.abs() < still_mps);
-    let drift = rest.map_or(f64::NAN, |i| {
+    let drift = rest.map(|i| {
         let x0 = window[i].x_m;
         window[i..]
             .iter()
@@ -210,7 +233,13 @@ fn hands_free(records: &[TickRecord], scenario: &Scenario, still_mps: f64) -> Op
     })
 }
 
-fn turn(records: &[TickRecord]) -> Option<TurnMetrics> {
+fn turn(records: &[TickRecord], scenario: &Scenario) -> Option<TurnMetrics> {
+    let UserParams::Strokes(u) = &scenario.user else {
+        return None;
+    };
+    if u.steer_bias == 0.0 {
+        return None;
+    }
     let (first, last) = (records.first()?, records.last()?);
     let actual = last.yaw_deg - first.yaw_deg;
     let reference = last.yaw_d_deg - first.yaw_d_deg;
@@ -228,7 +257,9 @@ fn slope(records: &[TickRecord], scenario: &Scenario) -> SlopeMetrics {
     let err = |f: fn(&TickRecord) -> f64| rms(eval.iter().map(|r| f(r) - r.slope_deg));
     // Fully on the last slope: from here to the end the true slope no longer changes.
     let final_slope = records.last().map_or(0.0, |r| r.slope_deg);
-    let changed = records.iter().any(|r| (r.slope_deg - final_slope).abs() > 0.5);
+    let changed = records
+        .iter()
+        .any(|r| (r.slope_deg - final_slope).abs() > 0.5);
     let fully_on = changed
         .then(|| {
             records
@@ -238,14 +269,20 @@ fn slope(records: &[TickRecord], scenario: &Scenario) -> SlopeMetrics {
         })
         .flatten();
     let band = scenario.evaluation.settle_band_deg;
-    let settle = fully_on.map(|i0| {
-        let last_out = records[i0..]
-            .iter()
-            .rposition(|r| (r.slope_est_deg - r.slope_deg).abs() > band);
-        match last_out {
-            None => 0.0,
-            Some(j) => records[(i0 + j + 1).min(records.len() - 1)].t_s - records[i0].t_s,
+    let hold = (SETTLE_HOLD_S / dt(records)).round() as usize;
+    let settle = fully_on.and_then(|i0| {
+        let mut inside = 0usize;
+        for (j, r) in records[i0..].iter().enumerate() {
+            if (r.slope_est_deg - r.slope_deg).abs() <= band {
+                inside += 1;
+                if inside >= hold || i0 + j + 1 == records.len() {
+                    return Some(records[i0 + j + 1 - inside].t_s - records[i0].t_s);
+                }
+            } else {
+                inside = 0;
+            }
         }
+        None
     });
     SlopeMetrics {
         rmse_deg: err(|r| r.slope_est_deg),
@@ -279,7 +316,9 @@ fn safety(records: &[TickRecord], run: &SimRun, hold_slope_deg: f64) -> SafetyMe
         safe_state_entries: run.safe_state_entries,
         torque_with_brake_ticks: records
             .iter()
-            .filter(|r| r.cmd_brake != 0 && (r.cmd_tau_m_left_nm != 0.0 || r.cmd_tau_m_right_nm != 0.0))
+            .filter(|r| {
+                r.cmd_brake != 0 && (r.cmd_tau_m_left_nm != 0.0 || r.cmd_tau_m_right_nm != 0.0)
+            })
             .count(),
     }
 }
@@ -311,13 +350,13 @@ pub fn evaluate(cfg: &ChairConfig, scenario: &Scenario, run: &SimRun) -> ModeSum
             K_err_pct: pct_err(k, ch.viscous_nspm),
             mu_M_err_pct: pct_err(mu_m, true_mu_m),
         },
-        tracking: TrackingMetrics {
+        tracking: (run.mode == ControlModeParam::Adaptive).then(|| TrackingMetrics {
             rms_m: rms(engaged.iter().map(|r| r.e_m)),
             max_abs_m: engaged.iter().map(|r| r.e_m.abs()).fold(0.0, f64::max),
-        },
+        }),
         effort: effort(records, scenario),
         handsfree: hands_free(records, scenario, cfg.safety.still_speed_mps),
-        turn: turn(records),
+        turn: turn(records, scenario),
         safety: safety(records, run, cfg.safety.hold_slope_deg),
         ticks: records.len() as u64,
         command_stream_sha256: run.command_stream_sha256.clone(),
@@ -336,6 +375,7 @@ pub fn summarise(cfg: &ChairConfig, scenario: &Scenario, runs: &[SimRun]) -> Opt
         estimator_mode: cfg.estimator.mode.name().to_string(),
         seed: scenario.seed,
         duration_s: scenario.duration_s,
+        modes: runs.iter().map(|r| r.mode.name().to_string()).collect(),
         primary,
         by_mode,
     })

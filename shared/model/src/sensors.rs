@@ -3,8 +3,8 @@
 //! plant, as physics). All randomness comes from one seeded generator, drawn in
 //! a fixed order, so a run is reproducible bit for bit.
 
-use crate::plant::Plant;
 use crate::params::{InclinometerParams, SensorParams};
+use crate::plant::Plant;
 use msgs::{Header, Message, SensorSample, SensorStatus};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;

@@ -208,7 +208,11 @@ pub fn truth_message(plant: &Plant, tick: u64, stamp_ns: u64) -> PlantTruth {
 }
 
 /// Run `scenario` with `cfg` and the control `mode`.
-pub fn run(cfg: &ChairConfig, scenario: &Scenario, mode: ControlModeParam) -> Result<SimRun, SimError> {
+pub fn run(
+    cfg: &ChairConfig,
+    scenario: &Scenario,
+    mode: ControlModeParam,
+) -> Result<SimRun, SimError> {
     let mut cfg = cfg.clone();
     cfg.control.mode = mode;
     let t_s = cfg.period_s();
@@ -242,7 +246,7 @@ pub fn run(cfg: &ChairConfig, scenario: &Scenario, mode: ControlModeParam) -> Re
         let (command, telemetry) = controller.step(&sample, &estimate);
         hasher.add(&command);
         records.push(TickRecord::new(
-            tick as f64 * t_s,
+            tick as f64 / cfg.rate_hz,
             &truth,
             &sample,
             &estimate,

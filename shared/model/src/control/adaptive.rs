@@ -91,8 +91,11 @@ impl AdaptiveController {
         if adapt && s.is_finite() && y.iter().all(|v| v.is_finite()) {
             let phi_dot = -self.gamma.component_mul(&y) * s;
             // Projection onto the box [phi_min, phi_max] (Gamma is diagonal).
-            self.phi_hat = (self.phi_hat + phi_dot * t_s)
-                .zip_zip_map(&self.phi_min, &self.phi_max, |v, lo, hi| v.clamp(lo, hi));
+            self.phi_hat = (self.phi_hat + phi_dot * t_s).zip_zip_map(
+                &self.phi_min,
+                &self.phi_max,
+                |v, lo, hi| v.clamp(lo, hi),
+            );
         }
         AdaptiveOutput {
             tau_nm: tau,

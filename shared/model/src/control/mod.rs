@@ -29,6 +29,8 @@ pub struct Controller {
     yaw_k_p: f64,
     yaw_k_d: f64,
     proportional_gain: f64,
+    hands_off_nm: f64,
+    still_speed_mps: f64,
     reference: LevelGroundReference,
     adaptive: AdaptiveController,
     safety: SafetyLayer,
@@ -49,6 +51,8 @@ impl Controller {
             yaw_k_p: c.yaw.k_p,
             yaw_k_d: c.yaw.k_d,
             proportional_gain: c.proportional_gain,
+            hands_off_nm: cfg.safety.hands_off_nm,
+            still_speed_mps: cfg.safety.still_speed_mps,
             reference: LevelGroundReference::new(
                 &c.reference,
                 ch.wheel_radius_m,
@@ -75,16 +79,37 @@ impl Controller {
     }
 
     /// One cycle: this tick's sensors and estimate in, this tick's command out.
-    pub fn step(&mut self, s: &SensorSample, est: &Estimate) -> (MotorCommand, ControllerTelemetry) {
+    pub fn step(
+        &mut self,
+        s: &SensorSample,
+        est: &Estimate,
+    ) -> (MotorCommand, ControllerTelemetry) {
         let tau_h = [s.tau_h_left_nm, s.tau_h_right_nm];
         if !self.started {
-            self.reference
-                .resync(est.position_m, est.speed_mps, est.yaw_rad, est.yaw_rate_radps);
+            self.reference.resync(
+                est.position_m,
+                est.speed_mps,
+                est.yaw_rad,
+                est.yaw_rate_radps,
+            );
             self.started = true;
         }
-        let engaged = matches!(self.safety.state(), SafetyState::Assist | SafetyState::Limited);
+        if (tau_h[0] + tau_h[1]).abs() < self.hands_off_nm {
+            self.reference.rest_where_the_chair_stops(
+                est.position_m,
+                est.speed_mps.abs() < self.still_speed_mps,
+            );
+        }
+        let engaged = matches!(
+            self.safety.state(),
+            SafetyState::Assist | SafetyState::Limited
+        );
         let d = self.reference.step(
-            if tau_h.iter().all(|t| t.is_finite()) { tau_h } else { [0.0; 2] },
+            if tau_h.iter().all(|t| t.is_finite()) {
+                tau_h
+            } else {
+                [0.0; 2]
+            },
             self.t_s,
         );
         let (r, w) = (self.wheel_radius_m, self.track_width_m);
@@ -143,7 +168,11 @@ impl Controller {
             _reserved: [0; 5],
         };
         let telemetry = ControllerTelemetry {
-            header: Header::new(ControllerTelemetry::VERSION, s.header.tick, s.header.stamp_ns),
+            header: Header::new(
+                ControllerTelemetry::VERSION,
+                s.header.tick,
+                s.header.stamp_ns,
+            ),
             x_d_m: d.x_m,
             xd_dot_mps: d.v_mps,
             xd_ddot_mps2: d.a_mps2,

@@ -27,6 +27,8 @@ pub struct LevelGroundReference {
     /// The reference never asks for more speed than this (either direction).
     speed_max_mps: f64,
     d: Desired,
+    /// Direction of the last motion of the reference (+1 forward, -1 backward, 0 none).
+    last_direction: f64,
 }
 
 impl LevelGroundReference {
@@ -44,6 +46,7 @@ impl LevelGroundReference {
             gravity,
             speed_max_mps,
             d: Desired::default(),
+            last_direction: 0.0,
         }
     }
 
@@ -76,11 +79,26 @@ impl LevelGroundReference {
             ..self.d
         };
         // Trapezoidal position update keeps x_d consistent with the speed clamp.
+        if v_next != 0.0 {
+            self.last_direction = v_next.signum();
+        }
         self.d.x_m += 0.5 * (self.d.v_mps + v_next) * t_s;
         self.d.v_mps = v_next;
         self.d.yaw_rad += self.d.yaw_rate_radps * t_s + 0.5 * yaw_accel * t_s * t_s;
         self.d.yaw_rate_radps += yaw_accel * t_s;
         now
+    }
+
+    /// A chair that coasts to a stop with the hands off stays where it stopped:
+    /// when the chair is ahead of the reference and either has stopped or the
+    /// reference is already at rest, the reference comes to rest at the chair
+    /// instead of pulling it back (on a slope: rolling it back).
+    pub fn rest_where_the_chair_stops(&mut self, x_m: f64, chair_stopped: bool) {
+        let ahead = (x_m - self.d.x_m) * self.last_direction > 0.0;
+        if ahead && (self.d.v_mps == 0.0 || chair_stopped) {
+            self.d.x_m = x_m;
+            self.d.v_mps = 0.0;
+        }
     }
 
     pub fn desired(&self) -> &Desired {
@@ -130,6 +148,26 @@ mod tests {
         let x = r.desired().x_m;
         r.step([0.0, 0.0], 0.01);
         assert_eq!(r.desired().x_m, x);
+    }
+
+    #[test]
+    fn a_chair_coasting_past_the_rest_position_moves_it_but_never_backwards() {
+        let mut r = reference();
+        for _ in 0..100 {
+            r.step([20.0, 20.0], 0.01);
+        }
+        for _ in 0..1000 {
+            r.step([0.0, 0.0], 0.01);
+        }
+        let rest = r.desired().x_m;
+        r.rest_where_the_chair_stops(rest + 0.02, false);
+        assert_eq!(r.desired().x_m, rest + 0.02);
+        r.rest_where_the_chair_stops(rest - 0.05, true);
+        assert_eq!(
+            r.desired().x_m,
+            rest + 0.02,
+            "a chair rolling back is held, not followed"
+        );
     }
 
     #[test]

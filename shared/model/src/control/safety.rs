@@ -83,7 +83,8 @@ impl SafetyLayer {
             // Brake when slow or on a slope (or when the slope is unknown);
             // otherwise coast: viscous friction stops the chair without a jolt.
             let slow = !i.speed_mps.is_finite() || i.speed_mps.abs() < p.safe_brake_speed_mps;
-            let steep = !i.slope_rad.is_finite() || i.slope_rad.abs() > p.hold_slope_deg.to_radians();
+            let steep =
+                !i.slope_rad.is_finite() || i.slope_rad.abs() > p.hold_slope_deg.to_radians();
             return SafetyOutput {
                 tau_m_nm: [0.0; 2],
                 brake: slow || steep,
@@ -104,8 +105,8 @@ impl SafetyLayer {
             self.still_s = 0.0;
         }
         let on_slope = i.slope_rad.abs() > p.hold_slope_deg.to_radians();
-        let rolling_back = i.slope_rad > p.hold_slope_deg.to_radians()
-            && i.speed_mps < -p.rollback_speed_mps;
+        let rolling_back =
+            i.slope_rad > p.hold_slope_deg.to_radians() && i.speed_mps < -p.rollback_speed_mps;
 
         match self.state {
             SafetyState::Hold | SafetyState::SafeStop if self.hands_on || !on_slope => {
@@ -113,7 +114,9 @@ impl SafetyLayer {
             }
             SafetyState::SafeStop => self.state = SafetyState::Hold,
             SafetyState::Assist | SafetyState::Limited
-                if !self.hands_on && on_slope && (self.still_s >= p.hold_after_s || rolling_back) =>
+                if !self.hands_on
+                    && on_slope
+                    && (self.still_s >= p.hold_after_s || rolling_back) =>
             {
                 self.state = SafetyState::Hold;
                 reasons.insert(if rolling_back {

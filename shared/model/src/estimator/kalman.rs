@@ -89,7 +89,8 @@ impl SlopeKalman {
         gravity: f64,
     ) -> Self {
         let mut f = Matrix4::identity();
-        f.fixed_view_mut::<3, 3>(0, 0).copy_from(&ca_transition(t_s));
+        f.fixed_view_mut::<3, 3>(0, 0)
+            .copy_from(&ca_transition(t_s));
         let mut q = Matrix4::zeros();
         q.fixed_view_mut::<3, 3>(0, 0)
             .copy_from(&jerk_noise(t_s, jerk_psd));

@@ -141,10 +141,16 @@ impl Estimator {
     pub fn step(&mut self, s: &SensorSample) -> Estimate {
         let mut flags = EstimateFlags::EMPTY;
         let st = s.status;
-        let (y1, ok1) =
-            self.last_incl[0].take(s.incl1_rad, st.contains(SensorStatus::INCL1), self.incl_range_rad);
-        let (y2, ok2) =
-            self.last_incl[1].take(s.incl2_rad, st.contains(SensorStatus::INCL2), self.incl_range_rad);
+        let (y1, ok1) = self.last_incl[0].take(
+            s.incl1_rad,
+            st.contains(SensorStatus::INCL1),
+            self.incl_range_rad,
+        );
+        let (y2, ok2) = self.last_incl[1].take(
+            s.incl2_rad,
+            st.contains(SensorStatus::INCL2),
+            self.incl_range_rad,
+        );
         let (_, okl) = self.last_torque[0].take(
             s.tau_h_left_nm,
             st.contains(SensorStatus::TORQUE_LEFT),

@@ -164,7 +164,11 @@ pub fn assess_pair(
     let mut max_loop_gain: f64 = 0.0;
     for i in 0..=400 {
         // Log-spaced from 1e-3 rad/s to 10x the band, plus DC.
-        let w = if i == 0 { 0.0 } else { 1e-3 * (10.0 * band / 1e-3).powf(f64::from(i) / 400.0) };
+        let w = if i == 0 {
+            0.0
+        } else {
+            1e-3 * (10.0 * band / 1e-3).powf(f64::from(i) / 400.0)
+        };
         let m = [
             [gt1.freq_response(w), ga1.freq_response(w) * gravity_mps2],
             [gt2.freq_response(w), ga2.freq_response(w) * gravity_mps2],
@@ -190,5 +194,9 @@ fn condition_2x2(m: [[Complex<f64>; 2]; 2]) -> f64 {
     let disc = (fro2 * fro2 - 4.0 * det * det).max(0.0).sqrt();
     let s1 = ((fro2 + disc) / 2.0).sqrt();
     let s2 = ((fro2 - disc) / 2.0).max(0.0).sqrt();
-    if s2 <= s1 * 1e-12 { f64::INFINITY } else { s1 / s2 }
+    if s2 <= s1 * 1e-12 {
+        f64::INFINITY
+    } else {
+        s1 / s2
+    }
 }

@@ -19,7 +19,10 @@ pub enum LtiError {
     NotFinite,
     LeadingZeroDenominator,
     /// Numerator degree above denominator degree.
-    Improper { num_degree: usize, den_degree: usize },
+    Improper {
+        num_degree: usize,
+        den_degree: usize,
+    },
     /// Order above [`MAX_ORDER`].
     TooHighOrder(usize),
     BadPeriod,
@@ -126,7 +129,10 @@ impl ContinuousTf {
 
     /// Relative degree (denominator minus numerator degree).
     pub fn relative_degree(&self) -> usize {
-        let num_degree = (0..=self.order).rev().find(|&i| self.num[i] != 0.0).unwrap_or(0);
+        let num_degree = (0..=self.order)
+            .rev()
+            .find(|&i| self.num[i] != 0.0)
+            .unwrap_or(0);
         self.order - num_degree
     }
 
@@ -156,7 +162,11 @@ impl ContinuousTf {
             return Err(LtiError::Empty);
         };
         let order = num_degree + filter.order;
-        let num_deg_out = self.order + (0..=filter.order).rev().find(|&i| filter.num[i] != 0.0).unwrap_or(0);
+        let num_deg_out = self.order
+            + (0..=filter.order)
+                .rev()
+                .find(|&i| filter.num[i] != 0.0)
+                .unwrap_or(0);
         if order > MAX_ORDER {
             return Err(LtiError::TooHighOrder(order));
         }

@@ -9,7 +9,10 @@ fn close(a: f64, b: f64, tol: f64) -> bool {
 #[test]
 fn zoh_first_order_step_matches_the_analytic_response_at_every_sample() {
     let a = 13.2;
-    let mut sys = ContinuousTf::first_order_low_pass(a).unwrap().zoh(T).unwrap();
+    let mut sys = ContinuousTf::first_order_low_pass(a)
+        .unwrap()
+        .zoh(T)
+        .unwrap();
     for k in 0..200 {
         let t = k as f64 * T;
         let expected = 1.0 - (-a * t).exp();
@@ -30,7 +33,8 @@ fn zoh_second_order_step_matches_the_underdamped_analytic_response() {
     for k in 0..300 {
         let t = k as f64 * T;
         // 1 - e^{-zeta w t} cos(wd t - phi) / sqrt(1 - zeta^2)
-        let expected = 1.0 - (-zeta * w * t).exp() * (wd * t - phi).cos() / (1.0 - zeta * zeta).sqrt();
+        let expected =
+            1.0 - (-zeta * w * t).exp() * (wd * t - phi).cos() / (1.0 - zeta * zeta).sqrt();
         assert!(close(sys.output(1.0), expected, 1e-10), "k={k}");
         sys.advance(1.0);
     }
@@ -150,7 +154,10 @@ fn state_space_realisation_has_the_same_frequency_response() {
         let n = g.order();
         let block = si_a.view((0, 0), (n, n)).clone_owned();
         let b = ss.b.map(|v| Complex::new(v, 0.0)).rows(0, n).clone_owned();
-        let c = ss.c.map(|v| Complex::new(v, 0.0)).columns(0, n).clone_owned();
+        let c =
+            ss.c.map(|v| Complex::new(v, 0.0))
+                .columns(0, n)
+                .clone_owned();
         let x = block.lu().solve(&b).unwrap();
         let h = (c * x)[0] + ss.d;
         assert!((h - g.freq_response(w)).norm() < 1e-12, "w={w}");

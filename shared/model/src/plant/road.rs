@@ -97,7 +97,10 @@ mod tests {
     fn bad_profiles_are_refused() {
         let bad = |points: Vec<[f64; 2]>| Road::new(&RoadParams { points }).unwrap_err();
         assert_eq!(bad(vec![]), RoadError::Empty);
-        assert_eq!(bad(vec![[0.0, 0.0], [0.0, 1.0]]), RoadError::NotIncreasing(1));
+        assert_eq!(
+            bad(vec![[0.0, 0.0], [0.0, 1.0]]),
+            RoadError::NotIncreasing(1)
+        );
         assert_eq!(bad(vec![[0.0, f64::NAN]]), RoadError::NotFinite(0));
         assert_eq!(bad(vec![[0.0, 45.0]]), RoadError::TooSteep(0));
     }
