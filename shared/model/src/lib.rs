@@ -20,4 +20,7 @@ pub mod sensors;
 pub mod sim;
 pub mod user;
 
+#[cfg(test)]
+pub(crate) mod testutil;
+
 pub use plant::RoadError;

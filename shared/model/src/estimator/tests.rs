@@ -1,1 +1,223 @@
+use super::*;
+use crate::lti::TfSpec;
+use crate::params::{ChairConfig, InclinometerParams};
+use crate::plant::{DriveInput, Human, Plant, Road};
+use crate::scenario::RoadParams;
+use crate::sensors::Sensors;
+use crate::testutil::{chair_config, uv1w};
+use msgs::SensorStatus;
 
+/// Pushes that make the chair surge back and forth: strong accelerations.
+struct Surging;
+impl Human for Surging {
+    fn torque(&mut self, t: f64, _v: f64) -> [f64; 2] {
+        let tau = 40.0 + 35.0 * (std::f64::consts::TAU * 0.7 * t).sin();
+        [tau / 2.0; 2]
+    }
+    fn hands_on(&self) -> bool {
+        true
+    }
+}
+
+/// Worst |slope error| of estimate and raw reading after `settle_s`, on a
+/// constant `slope_deg`.
+fn worst_errors(cfg: &ChairConfig, slope_deg: f64, settle_s: f64) -> (f64, f64) {
+    let mut plant = Plant::new(
+        &cfg.chair,
+        [&cfg.sensors.incl1, &cfg.sensors.incl2],
+        Road::new(&RoadParams {
+            points: vec![[0.0, slope_deg]],
+        })
+        .unwrap(),
+        cfg.period_s(),
+    )
+    .unwrap();
+    let mut sensors = Sensors::new(&cfg.sensors, 0.3, 0.56, 1);
+    let mut est = Estimator::new(cfg).unwrap();
+    let mut human = Surging;
+    plant.start(&mut human);
+    let (mut worst, mut worst_raw) = (0.0f64, 0.0f64);
+    for tick in 0..1000 {
+        let s = sensors.sample(tick, 0, &plant);
+        let e = est.step(&s);
+        let truth = plant.state().slope_rad;
+        if tick as f64 * cfg.period_s() > settle_s {
+            worst = worst.max((e.slope_rad - truth).abs());
+            worst_raw = worst_raw.max((e.slope_raw_rad - truth).abs());
+        }
+        plant.advance(DriveInput::default(), &mut human);
+    }
+    (worst.to_degrees(), worst_raw.to_degrees())
+}
+
+#[test]
+fn encoder_compensation_removes_the_acceleration_from_the_reading() {
+    // A fine encoder isolates the method's own error; with 4096 counts per
+    // revolution the quantisation adds about 0.17 degrees peak (scenarios cover it).
+    let mut cfg = chair_config();
+    cfg.sensors.encoder.counts_per_rev = 1_000_000;
+    let (worst, worst_raw) = worst_errors(&cfg, 4.0, 1.0);
+    assert!(
+        worst_raw > 5.0,
+        "the surge must disturb the raw reading ({worst_raw} deg)"
+    );
+    assert!(worst < 0.01, "compensated error {worst} deg");
+    cfg.sensors.encoder.counts_per_rev = 4096;
+    let (worst, _) = worst_errors(&cfg, 4.0, 1.0);
+    assert!(
+        worst < 0.25,
+        "compensated error with 4096 counts/rev {worst} deg"
+    );
+}
+
+#[test]
+fn raw_mode_is_the_uncompensated_reading() {
+    let mut cfg = chair_config();
+    cfg.estimator.mode = EstimatorMode::Raw;
+    let (worst, worst_raw) = worst_errors(&cfg, 4.0, 1.0);
+    assert_eq!(worst, worst_raw);
+}
+
+/// A sensor with a tenth of the UV-1W's acceleration response (assumed model).
+fn low_accel_sensor() -> InclinometerParams {
+    InclinometerParams {
+        model: "low-accel".into(),
+        g_theta: TfSpec {
+            num: vec![20.0],
+            den: vec![1.0, 20.0],
+        },
+        g_accel: TfSpec {
+            num: vec![0.1 * 36.0 / 9.81],
+            den: vec![1.0, 8.4, 36.0],
+        },
+        ..uv1w()
+    }
+}
+
+#[test]
+fn two_sensor_mode_solves_eqs_5_and_6_for_a_pair_that_differs() {
+    let mut cfg = chair_config();
+    cfg.estimator.mode = EstimatorMode::TwoSensor;
+    cfg.sensors.incl1 = low_accel_sensor();
+    cfg.sensors.encoder.counts_per_rev = 1_000_000;
+    let (worst, worst_raw) = worst_errors(&cfg, 4.0, 1.0);
+    assert!(
+        worst < 0.2,
+        "two-sensor error {worst} deg (raw {worst_raw})"
+    );
+}
+
+#[test]
+fn an_identical_pair_is_singular_and_a_differing_pair_is_not() {
+    let cfg = chair_config();
+    let e = &cfg.estimator;
+    let same = assess_pair(&uv1w(), &uv1w(), &e.filter_theta, &e.filter_accel, 9.81).unwrap();
+    assert!(same.max_condition > 1e6, "{same:?}");
+    let differ = assess_pair(
+        &low_accel_sensor(),
+        &uv1w(),
+        &e.filter_theta,
+        &e.filter_accel,
+        9.81,
+    )
+    .unwrap();
+    assert!(differ.max_condition < 50.0, "{differ:?}");
+    assert!(differ.max_loop_gain < 1.0, "{differ:?}");
+    // Swapped, the coupled loop would be unstable.
+    let swapped = assess_pair(
+        &uv1w(),
+        &low_accel_sensor(),
+        &e.filter_theta,
+        &e.filter_accel,
+        9.81,
+    )
+    .unwrap();
+    assert!(swapped.max_loop_gain > 1.0, "{swapped:?}");
+}
+
+fn sample(tick: u64, incl1: f64, incl2: f64) -> SensorSample {
+    SensorSample {
+        header: Header::new(SensorSample::VERSION, tick, 0),
+        incl1_rad: incl1,
+        incl2_rad: incl2,
+        status: SensorStatus::ALL,
+        ..Default::default()
+    }
+}
+
+#[test]
+fn disagreeing_inclinometers_raise_a_fault_after_the_debounce_time() {
+    let cfg = chair_config();
+    let mut est = Estimator::new(&cfg).unwrap();
+    let th = 2f64.to_radians();
+    for tick in 0..100 {
+        assert!(
+            !est.step(&sample(tick, th, th))
+                .flags
+                .contains(EstimateFlags::INCL_DISAGREE)
+        );
+    }
+    // Inclinometer 2 jumps by 5 degrees: flagged after 0.3 s (30 ticks), not before.
+    let bad = th + 5f64.to_radians();
+    let first_flag = (100..200)
+        .find(|&tick| {
+            est.step(&sample(tick, th, bad))
+                .flags
+                .contains(EstimateFlags::INCL_DISAGREE)
+        })
+        .unwrap();
+    assert!(
+        (130..=140).contains(&first_flag),
+        "flagged at tick {first_flag}"
+    );
+}
+
+#[test]
+fn a_non_finite_reading_is_flagged_and_never_reaches_the_filters() {
+    let cfg = chair_config();
+    let mut est = Estimator::new(&cfg).unwrap();
+    for tick in 0..50 {
+        est.step(&sample(tick, 0.01, 0.01));
+    }
+    let e = est.step(&sample(50, f64::NAN, 0.01));
+    assert!(e.flags.contains(EstimateFlags::IMPLAUSIBLE));
+    assert!(e.slope_rad.is_finite());
+    let e = est.step(&sample(51, 0.01, 0.01));
+    assert!(!e.flags.contains(EstimateFlags::IMPLAUSIBLE));
+    assert!((e.slope_rad - 0.01).abs() < 1e-3);
+    // A missing reading is flagged as missing, not implausible.
+    let mut s = sample(52, 0.01, 0.01);
+    s.status = SensorStatus::ALL.union(SensorStatus::INCL2);
+    s.status.set(SensorStatus::INCL1, false);
+    let e = est.step(&s);
+    assert!(e.flags.contains(EstimateFlags::INPUT_MISSING));
+}
+
+#[test]
+fn encoder_counters_wrap_without_a_jump_in_position() {
+    let cfg = chair_config();
+    let mut est = Estimator::new(&cfg).unwrap();
+    let mut s = sample(0, 0.0, 0.0);
+    s.encoder_left_counts = i32::MAX - 5;
+    s.encoder_right_counts = i32::MAX - 5;
+    let x0 = est.step(&s).position_m;
+    for tick in 1..20 {
+        s.header.tick = tick;
+        s.encoder_left_counts = s.encoder_left_counts.wrapping_add(2);
+        s.encoder_right_counts = s.encoder_right_counts.wrapping_add(2);
+        let x = est.step(&s).position_m;
+        assert!(x - x0 < 0.1 && x >= x0 - 1e-3, "tick {tick}: {x} vs {x0}");
+    }
+}
+
+#[test]
+fn the_estimate_carries_the_tick_and_stamp_of_its_sensor_sample() {
+    let cfg = chair_config();
+    let mut est = Estimator::new(&cfg).unwrap();
+    let mut s = sample(42, 0.0, 0.0);
+    s.header.stamp_ns = 4242;
+    let e = est.step(&s);
+    assert_eq!((e.header.tick, e.header.stamp_ns), (42, 4242));
+    assert!(e.has_current_version());
+    assert!(e.flags.contains(EstimateFlags::WARMING_UP));
+}

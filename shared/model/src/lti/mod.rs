@@ -306,6 +306,7 @@ impl ContinuousTf {
             c: ss.c,
             d: ss.d,
             x: SVector::zeros(),
+            order: self.order,
         })
     }
 }
@@ -343,6 +344,8 @@ pub struct ZohSystem {
     c: SMatrix<f64, 1, MAX_ORDER>,
     d: f64,
     x: SVector<f64, MAX_ORDER>,
+    /// Live states; the rest is padding.
+    order: usize,
 }
 
 impl ZohSystem {
@@ -356,13 +359,19 @@ impl ZohSystem {
     }
     /// Put the system at rest with constant input `u` (its steady state).
     pub fn settle_at(&mut self, u: f64) {
-        // x = (I - Ad)^-1 Bd u; padding states have Ad = 1, Bd = 0 and stay 0.
-        let m = SMatrix::<f64, MAX_ORDER, MAX_ORDER>::identity() - self.ad;
-        let rhs = self.bd * u;
-        self.x = m.lu().solve(&rhs).unwrap_or_else(SVector::zeros);
-        for i in 0..MAX_ORDER {
-            if !self.x[i].is_finite() {
-                self.x[i] = 0.0;
+        // x = (I - Ad)^-1 Bd u on the live states; padding states stay 0.
+        let n = self.order;
+        self.x = SVector::zeros();
+        if n == 0 {
+            return;
+        }
+        let m = (SMatrix::<f64, MAX_ORDER, MAX_ORDER>::identity() - self.ad)
+            .view((0, 0), (n, n))
+            .clone_owned();
+        let rhs = (self.bd * u).rows(0, n).clone_owned();
+        if let Some(x) = m.lu().solve(&rhs) {
+            for i in 0..n {
+                self.x[i] = if x[i].is_finite() { x[i] } else { 0.0 };
             }
         }
     }

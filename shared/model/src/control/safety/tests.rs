@@ -1,1 +1,165 @@
+use super::*;
+use crate::testutil::chair_config;
+use proptest::prelude::*;
 
+fn layer() -> SafetyLayer {
+    let cfg = chair_config();
+    SafetyLayer::new(&cfg.safety, &cfg.chair, 0.01)
+}
+
+fn input(request: f64, tau_h: f64, speed: f64, slope_deg: f64) -> SafetyInput {
+    SafetyInput {
+        tau_m_request_nm: [request; 2],
+        tau_h_nm: [tau_h / 2.0; 2],
+        speed_mps: speed,
+        slope_rad: slope_deg.to_radians(),
+        flags: EstimateFlags::EMPTY,
+        sensors_present: true,
+    }
+}
+
+#[test]
+fn clamps_motor_torque_to_the_limit() {
+    let out = layer().step(&input(500.0, 20.0, 0.5, 0.0));
+    assert_eq!(out.tau_m_nm, [40.0, 40.0]);
+    assert!(out.reasons.contains(SafetyReason::TORQUE_LIMIT));
+    assert!(!out.brake);
+}
+
+/// Acceleration eq. (2) predicts for the chair of `chair_config()`.
+fn predicted_accel(out: &SafetyOutput, i: &SafetyInput) -> f64 {
+    let (m, k, mu, r, g) = (90.0, 120.0, 0.01, 0.3, 9.81);
+    let tau = out.tau_m_nm[0] + out.tau_m_nm[1] + i.tau_h_nm[0] + i.tau_h_nm[1];
+    let th = i.slope_rad;
+    (tau / r - k * i.speed_mps - m * g * (mu * th.cos() * i.speed_mps.signum() + th.sin())) / m
+}
+
+#[test]
+fn above_the_soft_speed_limit_the_governor_makes_the_chair_slow_down() {
+    let i = input(40.0, 80.0, 1.6, 0.0);
+    let out = layer().step(&i);
+    assert!(out.tau_m_nm[0] < 40.0, "{out:?}");
+    assert_eq!(out.state, SafetyState::Limited);
+    assert!(out.reasons.contains(SafetyReason::SPEED_LIMIT));
+    // Deceleration of governor_gain (3/s) times the overspeed (0.1 m/s).
+    assert!((predicted_accel(&out, &i) + 0.3).abs() < 1e-9);
+    // A user pushing backwards fast is governed the same way.
+    let i = input(-40.0, -80.0, -1.6, 0.0);
+    let out = layer().step(&i);
+    assert!((predicted_accel(&out, &i) - 0.3).abs() < 1e-9);
+}
+
+#[test]
+fn downhill_the_soft_limit_is_lower() {
+    // 1.4 m/s is below the level soft limit but above the downhill one.
+    let level = layer().step(&input(40.0, 60.0, 1.4, 0.0));
+    assert_eq!(level.state, SafetyState::Assist);
+    assert_eq!(level.tau_m_nm, [40.0, 40.0]);
+    let i = input(40.0, 60.0, 1.4, -6.0);
+    let down = layer().step(&i);
+    assert!(down.reasons.contains(SafetyReason::DOWNHILL_LIMIT));
+    assert!(predicted_accel(&down, &i) < 0.0);
+}
+
+/// Scenario with fake time: the user lets go on a 4 degree slope; the chair
+/// stands still; after `hold_after_s` the brake closes with zero torque; when the
+/// user pushes again the brake opens.
+#[test]
+fn hill_hold_scenario() {
+    let mut s = layer();
+    for _ in 0..99 {
+        let out = s.step(&input(9.0, 0.0, 0.0, 4.0));
+        assert_eq!(out.state, SafetyState::Assist);
+        assert!(!out.brake);
+    }
+    let out = s.step(&input(9.0, 0.0, 0.0, 4.0));
+    assert_eq!(out.state, SafetyState::Hold);
+    assert!(out.brake);
+    assert_eq!(out.tau_m_nm, [0.0, 0.0]);
+    // Still held while the hands stay off.
+    assert!(s.step(&input(9.0, 1.0, 0.0, 4.0)).brake);
+    // The user grips and pushes: released at once.
+    let out = s.step(&input(9.0, 10.0, 0.0, 4.0));
+    assert_eq!(out.state, SafetyState::Assist);
+    assert!(!out.brake);
+}
+
+#[test]
+fn rolling_back_with_the_hands_off_closes_the_brake_at_once() {
+    let mut s = layer();
+    let out = s.step(&input(0.0, 0.0, -0.05, 4.0));
+    assert!(out.brake);
+    assert!(out.reasons.contains(SafetyReason::ROLLBACK));
+    // Going backwards on purpose, hands on the rims, is not rollback.
+    let mut s = layer();
+    assert!(!s.step(&input(0.0, -10.0, -0.2, 4.0)).brake);
+}
+
+#[test]
+fn faulty_inputs_give_the_safe_state_and_it_is_counted_once() {
+    let mut s = layer();
+    let mut faulty = input(10.0, 0.0, 0.0, 4.0);
+    faulty.flags = EstimateFlags::INCL_DISAGREE;
+    for _ in 0..5 {
+        let out = s.step(&faulty);
+        assert_eq!(out.state, SafetyState::SafeStop);
+        assert_eq!(out.tau_m_nm, [0.0, 0.0]);
+        assert!(out.brake, "at rest on a slope the safe state brakes");
+    }
+    assert_eq!(s.safe_state_entries(), 1);
+    // Moving fast on level ground the safe state coasts instead of locking the wheels.
+    let mut fast = input(10.0, 0.0, 1.2, 0.0);
+    fast.sensors_present = false;
+    let out = s.step(&fast);
+    assert_eq!(out.state, SafetyState::SafeStop);
+    assert!(!out.brake);
+    // Fault gone, hands off, on the slope: held, not released into a roll.
+    let out = s.step(&input(10.0, 0.0, 0.0, 4.0));
+    assert_eq!(out.state, SafetyState::Hold);
+    assert!(out.brake);
+}
+
+fn any_f64() -> impl Strategy<Value = f64> {
+    prop_oneof![
+        4 => -1e4..1e4f64,
+        1 => Just(f64::NAN),
+        1 => Just(f64::INFINITY),
+        1 => Just(f64::NEG_INFINITY),
+        1 => Just(f64::MAX),
+        1 => Just(-f64::MAX),
+        1 => Just(0.0),
+    ]
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 4096, rng_seed: proptest::test_runner::RngSeed::Fixed(7), ..ProptestConfig::default() })]
+
+    /// Whatever it is given, the output is finite, within the limit, and
+    /// never drives the motors with the brake closed.
+    #[test]
+    fn never_commands_torque_beyond_the_limit(
+        steps in proptest::collection::vec(
+            (any_f64(), any_f64(), any_f64(), any_f64(), any_f64(), any_f64(), any::<u32>(), any::<bool>()),
+            1..40,
+        )
+    ) {
+        let mut s = layer();
+        for (rl, rr, hl, hr, v, th, flags, present) in steps {
+            let out = s.step(&SafetyInput {
+                tau_m_request_nm: [rl, rr],
+                tau_h_nm: [hl, hr],
+                speed_mps: v,
+                slope_rad: th,
+                flags: EstimateFlags { bits: flags & 0x1f },
+                sensors_present: present,
+            });
+            for t in out.tau_m_nm {
+                prop_assert!(t.is_finite());
+                prop_assert!(t.abs() <= 40.0);
+            }
+            if out.brake {
+                prop_assert_eq!(out.tau_m_nm, [0.0, 0.0]);
+            }
+        }
+    }
+}

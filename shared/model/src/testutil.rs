@@ -1,0 +1,114 @@
+//! The default chair configuration for unit tests, built in code so tests do
+//! not read files (the config crate tests the shipped `config/chair.toml`).
+
+use crate::lti::TfSpec;
+use crate::params::*;
+
+pub fn uv1w() -> InclinometerParams {
+    InclinometerParams {
+        model: "UV-1W".into(),
+        g_theta: TfSpec {
+            num: vec![13.2],
+            den: vec![1.0, 13.2],
+        },
+        g_accel: TfSpec {
+            num: vec![144.0 / 9.81],
+            den: vec![1.0, 16.8, 144.0],
+        },
+        g_accel_assumed: true,
+        noise_deg: 0.0,
+        bias_deg: 0.0,
+        resolution_deg: 0.0,
+        range_deg: 45.0,
+    }
+}
+
+pub fn chair_config() -> ChairConfig {
+    ChairConfig {
+        rate_hz: 100.0,
+        chair: ChairParams {
+            mass_kg: 90.0,
+            viscous_nspm: 120.0,
+            rolling_mu: 0.01,
+            wheel_radius_m: 0.3,
+            track_width_m: 0.56,
+            yaw_inertia_kgm2: 6.0,
+            yaw_damping_nms: 10.0,
+            gravity_mps2: 9.81,
+            brake_torque_nm: 200.0,
+            substeps: 10,
+        },
+        sensors: SensorParams {
+            torque: TorqueSensorParams {
+                noise_nm: 0.0,
+                bias_nm: 0.0,
+                resolution_nm: 0.0,
+                range_nm: 150.0,
+            },
+            encoder: EncoderParams {
+                counts_per_rev: 4096,
+            },
+            incl1: uv1w(),
+            incl2: uv1w(),
+        },
+        estimator: EstimatorParams {
+            mode: EstimatorMode::Encoder,
+            filter_theta: LowPassParams {
+                omega_radps: 25.0,
+                zeta: 0.707,
+            },
+            filter_accel: LowPassParams {
+                omega_radps: 40.0,
+                zeta: 0.707,
+            },
+            disagree_deg: 1.5,
+            disagree_s: 0.3,
+            two_sensor_max_condition: 50.0,
+            warmup_s: 0.5,
+            motion: MotionFilterParams { jerk_psd: 50.0 },
+            kalman: SlopeKalmanParams {
+                jerk_psd: 1000.0,
+                slope_psd: 1e-4,
+                incl_noise_deg: 1.0,
+            },
+        },
+        control: ControlParams {
+            mode: ControlModeParam::Adaptive,
+            k_p: 100.0,
+            k_d: 20.0,
+            lambda: 2.0,
+            gamma: [200.0, 600.0, 5.0],
+            phi_hat_0: [75.0, 90.0, 0.5],
+            phi_min: [30.0, 0.0, 0.0],
+            phi_max: [250.0, 400.0, 20.0],
+            friction_sign_speed_mps: 0.05,
+            proportional_gain: 1.0,
+            reference: ReferenceParams {
+                mass_kg: 90.0,
+                viscous_nspm: 120.0,
+                rolling_mu: 0.01,
+                yaw_inertia_kgm2: 6.0,
+                yaw_damping_nms: 10.0,
+            },
+            yaw: YawControlParams {
+                k_p: 20.0,
+                k_d: 8.0,
+            },
+        },
+        safety: SafetyParams {
+            motor_torque_max_nm: 40.0,
+            speed_max_mps: 1.6667,
+            speed_soft_mps: 1.5,
+            downhill_speed_soft_mps: 1.3,
+            downhill_slope_deg: 2.0,
+            governor_gain_per_s: 3.0,
+            hands_on_nm: 4.0,
+            hands_off_nm: 2.0,
+            hold_slope_deg: 1.5,
+            still_speed_mps: 0.01,
+            hold_after_s: 1.0,
+            rollback_speed_mps: 0.03,
+            safe_brake_speed_mps: 0.3,
+        },
+    }
+}
