@@ -1,1 +1,68 @@
+//! Helpers for the system tests: find the built binaries, run scenarios,
+//! read their outputs.
 
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+/// The workspace's target folder for the profile the tests were built in.
+fn target_dir() -> PathBuf {
+    // .../target/<profile>/deps/<test-binary>
+    let exe = std::env::current_exe().expect("current exe");
+    exe.parent()
+        .and_then(Path::parent)
+        .expect("test binary lives in target/<profile>/deps")
+        .to_path_buf()
+}
+
+/// Path of a workspace binary; panics with a hint when it was not built.
+pub fn bin(name: &str) -> PathBuf {
+    let p = target_dir().join(name);
+    assert!(
+        p.exists(),
+        "{} not found: build the workspace's binaries first (cargo nextest run --workspace builds them)",
+        p.display()
+    );
+    p
+}
+
+pub fn repo_root() -> PathBuf {
+    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
+}
+
+/// Run `chair ARGS` with the repository's config; returns the process output.
+pub fn chair(args: &[&str]) -> Output {
+    Command::new(bin("chair"))
+        .args(args)
+        .arg("--config")
+        .arg(repo_root().join("config"))
+        .env("RUST_LOG", "warn")
+        .output()
+        .expect("run chair")
+}
+
+/// `chair sim SCENARIO --out DIR EXTRA...`, asserting success; returns summary.json.
+pub fn sim(scenario: &str, out: &Path, extra: &[&str]) -> Value {
+    let mut args = vec!["sim", scenario, "--out", out.to_str().unwrap()];
+    args.extend_from_slice(extra);
+    let o = chair(&args);
+    assert!(
+        o.status.success(),
+        "chair sim {scenario} failed:\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let text = std::fs::read_to_string(out.join("summary.json")).expect("summary.json");
+    serde_json::from_str(&text).expect("summary.json is JSON")
+}
+
+/// A number at a dotted path (`slope.rmse_deg`, `by_mode.none.effort.rms_nm`).
+pub fn num(v: &Value, path: &str) -> f64 {
+    let mut cur = v;
+    for part in path.split('.') {
+        cur = cur
+            .get(part)
+            .unwrap_or_else(|| panic!("summary has no `{path}` (stopped at `{part}`)"));
+    }
+    cur.as_f64()
+        .unwrap_or_else(|| panic!("`{path}` is not a number: {cur}"))
+}

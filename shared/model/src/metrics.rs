@@ -276,7 +276,7 @@ fn slope(records: &[TickRecord], scenario: &Scenario) -> SlopeMetrics {
             if (r.slope_est_deg - r.slope_deg).abs() <= band {
                 inside += 1;
                 if inside >= hold || i0 + j + 1 == records.len() {
-                    return Some(records[i0 + j + 1 - inside].t_s - records[i0].t_s);
+                    return Some((j + 1 - inside) as f64 * dt(records));
                 }
             } else {
                 inside = 0;
