@@ -28,6 +28,7 @@ enum Command {
     /// Run a scenario in one process (plant, sensors, estimator, controller) and evaluate it.
     Sim {
         /// Scenario name (in config/scenarios/) or path to a scenario .toml
+        #[arg(default_value = "hands-free-hold")]
         scenario: String,
         /// Where summary.json and ticks.csv go
         #[arg(long, value_name = "DIR", default_value = "runs/latest")]

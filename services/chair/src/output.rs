@@ -2,7 +2,7 @@
 
 use anyhow::{Context, Result};
 use chair_config::RunConfig;
-use model::metrics::{Summary, summarise};
+use model::metrics::{ModeSummary, ParamMetrics, Summary, summarise};
 use model::sim::{self, TickRecord};
 use std::fmt::Write as _;
 use std::path::Path;
@@ -60,7 +60,7 @@ pub fn table(s: &Summary) -> String {
         let _ = write!(out, "{:>14}", m.mode);
     }
     out.push('\n');
-    let mut row = |label: &str, f: &dyn Fn(&model::metrics::ModeSummary) -> String| {
+    let mut row = |label: &str, f: &dyn Fn(&ModeSummary) -> String| {
         let _ = write!(out, "{label:34}");
         for m in &modes {
             let _ = write!(out, "{:>14}", f(m));
@@ -76,14 +76,17 @@ pub fn table(s: &Summary) -> String {
     });
     row("slope.settle_s", &|m| opt(m.slope.settle_s, 2));
     row("accel.rmse_mps2", &|m| format!("{:.3}", m.accel.rmse_mps2));
+    let params = |m: &ModeSummary, f: &dyn Fn(&ParamMetrics) -> String| {
+        m.params.as_ref().map_or_else(|| "-".to_string(), f)
+    };
     row("params.M_kg (err %)", &|m| {
-        format!("{:.1} ({:.1})", m.params.M_kg, m.params.M_err_pct)
+        params(m, &|p| format!("{:.1} ({:.1})", p.M_kg, p.M_err_pct))
     });
     row("params.K_nspm (err %)", &|m| {
-        format!("{:.1} ({:.1})", m.params.K_nspm, m.params.K_err_pct)
+        params(m, &|p| format!("{:.1} ({:.1})", p.K_nspm, p.K_err_pct))
     });
     row("params.mu_M_kg (err %)", &|m| {
-        format!("{:.2} ({:.0})", m.params.mu_M_kg, m.params.mu_M_err_pct)
+        params(m, &|p| format!("{:.2} ({:.0})", p.mu_M_kg, p.mu_M_err_pct))
     });
     row("tracking.rms_m", &|m| {
         opt(m.tracking.as_ref().map(|t| t.rms_m), 4)

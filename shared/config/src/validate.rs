@@ -275,7 +275,7 @@ fn two_sensor_pair(c: &ChairConfig) -> R {
         c.chair.gravity_mps2,
     )
     .map_err(|err| ConfigError::invalid("estimator.mode", "\"two-sensor\"", err.to_string()))?;
-    if !(a.max_condition <= e.two_sensor_max_condition) {
+    if a.max_condition.is_nan() || a.max_condition > e.two_sensor_max_condition {
         return Err(ConfigError::invalid(
             "estimator.mode",
             "\"two-sensor\"",
@@ -288,7 +288,7 @@ fn two_sensor_pair(c: &ChairConfig) -> R {
             ),
         ));
     }
-    if !(a.max_loop_gain < 1.0) {
+    if a.max_loop_gain.is_nan() || a.max_loop_gain >= 1.0 {
         return Err(ConfigError::invalid(
             "estimator.mode",
             "\"two-sensor\"",
@@ -337,7 +337,7 @@ pub fn validate_scenario(s: &Scenario) -> R {
         within("user.steer_bias", u.steer_bias, -1.0, 1.0)?;
         non_negative("user.start_s", u.start_s)?;
         for (i, [a, b]) in u.hands_free.iter().enumerate() {
-            if !(a < b) || *a < 0.0 {
+            if a >= b || *a < 0.0 {
                 return Err(ConfigError::invalid(
                     &format!("user.hands_free[{i}]"),
                     format!("[{a}, {b}]"),
@@ -353,14 +353,14 @@ pub fn validate_scenario(s: &Scenario) -> R {
         ("evaluation.level_window_s", ev.level_window_s),
         ("evaluation.uphill_window_s", ev.uphill_window_s),
     ] {
-        if let Some([a, b]) = w {
-            if !(a < b) {
-                return Err(ConfigError::invalid(
-                    key,
-                    format!("[{a}, {b}]"),
-                    "must be [from_s, to_s] with from_s < to_s",
-                ));
-            }
+        if let Some([a, b]) = w
+            && a >= b
+        {
+            return Err(ConfigError::invalid(
+                key,
+                format!("[{a}, {b}]"),
+                "must be [from_s, to_s] with from_s < to_s",
+            ));
         }
     }
     Ok(())

@@ -92,7 +92,8 @@ pub struct ModeSummary {
     pub mode: String,
     pub slope: SlopeMetrics,
     pub accel: AccelMetrics,
-    pub params: ParamMetrics,
+    /// Adaptive mode only (the baselines identify nothing).
+    pub params: Option<ParamMetrics>,
     /// Adaptive mode only (the baselines track no reference).
     pub tracking: Option<TrackingMetrics>,
     pub effort: EffortMetrics,
@@ -342,14 +343,14 @@ pub fn evaluate(cfg: &ChairConfig, scenario: &Scenario, run: &SimRun) -> ModeSum
                 .filter(|r| r.t_s >= from)
                 .map(|r| r.accel_est_mps2 - r.a_mps2)),
         },
-        params: ParamMetrics {
+        params: (run.mode == ControlModeParam::Adaptive).then(|| ParamMetrics {
             M_kg: m,
             K_nspm: k,
             mu_M_kg: mu_m,
             M_err_pct: pct_err(m, ch.mass_kg),
             K_err_pct: pct_err(k, ch.viscous_nspm),
             mu_M_err_pct: pct_err(mu_m, true_mu_m),
-        },
+        }),
         tracking: (run.mode == ControlModeParam::Adaptive).then(|| TrackingMetrics {
             rms_m: rms(engaged.iter().map(|r| r.e_m)),
             max_abs_m: engaged.iter().map(|r| r.e_m.abs()).fold(0.0, f64::max),

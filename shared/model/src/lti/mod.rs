@@ -204,9 +204,7 @@ impl ContinuousTf {
             });
         }
         let mut num = [0.0; N1];
-        for i in 0..=self.order - k {
-            num[i + k] = self.num[i];
-        }
+        num[k..=self.order].copy_from_slice(&self.num[..=self.order - k]);
         Ok(Self { num, ..*self })
     }
 
@@ -315,14 +313,13 @@ impl ContinuousTf {
 fn binomial_product(k: usize, m: usize) -> [f64; N1] {
     let mut p = [0.0; N1];
     p[0] = 1.0;
-    let mut deg = 0;
-    for factor in std::iter::repeat_n(-1.0, k).chain(std::iter::repeat_n(1.0, m)) {
+    let factors = std::iter::repeat_n(-1.0, k).chain(std::iter::repeat_n(1.0, m));
+    for (deg, factor) in factors.enumerate() {
         // multiply by (z + factor)
         for i in (0..=deg + 1).rev() {
             let shifted = if i > 0 { p[i - 1] } else { 0.0 };
             p[i] = shifted + factor * p[i];
         }
-        deg += 1;
     }
     p
 }
