@@ -192,7 +192,7 @@ fn summary_has_every_documented_field_and_ticks_csv_every_tick() {
 
 #[test]
 fn bad_command_lines_print_usage() {
-    let o = chair(&["sim"]);
+    let o = chair(&["sim", "--bogus"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("Usage"));
     let o = chair(&["sim", "paper-estimation", "--set", "nonsense"]);
