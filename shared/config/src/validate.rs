@@ -230,6 +230,35 @@ pub fn validate_chair(c: &ChairConfig) -> R {
     non_negative("control.yaw.k_p", k.yaw.k_p)?;
     non_negative("control.yaw.k_d", k.yaw.k_d)?;
 
+    positive("driver.watchdog_s", c.driver.watchdog_s)?;
+    positive("driver.torque_max_nm", c.driver.torque_max_nm)?;
+    c.can
+        .frames
+        .validate()
+        .map_err(|(key, reason)| ConfigError::invalid(&key, "(see reason)", reason))?;
+    if c.can.interface.trim().is_empty() {
+        return Err(ConfigError::invalid(
+            "can.interface",
+            "\"\"",
+            "must name a socketcan interface",
+        ));
+    }
+    let motor_range = c
+        .can
+        .frames
+        .motor_left
+        .range
+        .min(c.can.frames.motor_right.range);
+    if c.safety.motor_torque_max_nm > motor_range {
+        return Err(ConfigError::invalid(
+            "safety.motor_torque_max_nm",
+            c.safety.motor_torque_max_nm,
+            format!(
+                "exceeds what the motor command frames carry (can.frames.motor_*.range = {motor_range})"
+            ),
+        ));
+    }
+
     let f = &c.safety;
     positive("safety.motor_torque_max_nm", f.motor_torque_max_nm)?;
     within(

@@ -10,6 +10,7 @@
 //! - [`sim`], [`metrics`]: the in-process simulation and its evaluation.
 
 pub mod control;
+pub mod devices;
 pub mod estimator;
 pub mod lti;
 pub mod metrics;

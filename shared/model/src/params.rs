@@ -16,6 +16,8 @@ pub struct ChairConfig {
     pub estimator: EstimatorParams,
     pub control: ControlParams,
     pub safety: SafetyParams,
+    pub driver: DriverParams,
+    pub can: can::CanParams,
 }
 
 impl ChairConfig {
@@ -232,6 +234,16 @@ pub struct YawControlParams {
     pub k_p: f64,
     /// N m per rad/s of yaw-rate error.
     pub k_d: f64,
+}
+
+/// The motor driver's own protection, independent of the software.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DriverParams {
+    /// No complete command for this long: zero torque and brake.
+    pub watchdog_s: f64,
+    /// The driver never applies more than this per wheel.
+    pub torque_max_nm: f64,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -3,14 +3,16 @@
 //! tick. Pure: no files, no clocks; the same inputs give the same bits.
 
 use crate::control::Controller;
+use crate::devices::SimulatedChair;
 use crate::estimator::Estimator;
 use crate::lti::LtiError;
 use crate::params::{ChairConfig, ControlModeParam};
-use crate::plant::{DriveInput, Plant, Road, RoadError};
+use crate::plant::{Plant, RoadError};
 use crate::scenario::Scenario;
-use crate::sensors::Sensors;
-use crate::user;
-use msgs::{ControllerTelemetry, Estimate, MotorCommand, PlantTruth, SensorSample};
+use can::{Codec, Gateway};
+use msgs::{
+    CanFrame, ControllerTelemetry, Estimate, MotorCommand, PlantTruth, SafetyState, SensorSample,
+};
 use serde::Serialize;
 use sha2::{Digest, Sha256};
 
@@ -132,11 +134,11 @@ impl TickRecord {
 pub struct CommandHasher(Sha256);
 
 impl CommandHasher {
-    pub fn add(&mut self, c: &MotorCommand) {
-        self.0.update(c.header.tick.to_le_bytes());
-        self.0.update(c.tau_m_left_nm.to_le_bytes());
-        self.0.update(c.tau_m_right_nm.to_le_bytes());
-        self.0.update([c.brake, c.mode, c.safety]);
+    pub fn add(&mut self, tick: u64, tau_m_nm: [f64; 2], brake: u8, mode: u8, safety: u8) {
+        self.0.update(tick.to_le_bytes());
+        self.0.update(tau_m_nm[0].to_le_bytes());
+        self.0.update(tau_m_nm[1].to_le_bytes());
+        self.0.update([brake, mode, safety]);
     }
     pub fn hex(self) -> String {
         self.0
@@ -174,13 +176,47 @@ impl From<RoadError> for SimError {
     }
 }
 
-/// A finished run of one control mode.
+/// A finished run of one control mode: its records, and what follows from them.
 pub struct SimRun {
     pub mode: ControlModeParam,
     pub records: Vec<TickRecord>,
     pub command_stream_sha256: String,
     pub final_phi_hat: [f64; 3],
     pub safe_state_entries: u32,
+}
+
+impl SimRun {
+    /// Everything is derived from the records, so a run of the process set and
+    /// an in-process run that recorded the same ticks summarise identically.
+    pub fn from_records(mode: ControlModeParam, records: Vec<TickRecord>) -> Self {
+        let mut hasher = CommandHasher::default();
+        let mut entries = 0;
+        let mut previous = SafetyState::Assist as u8;
+        for r in &records {
+            hasher.add(
+                r.tick,
+                [r.cmd_tau_m_left_nm, r.cmd_tau_m_right_nm],
+                r.cmd_brake,
+                r.mode,
+                r.safety_state,
+            );
+            let stop = SafetyState::SafeStop as u8;
+            if r.safety_state == stop && previous != stop {
+                entries += 1;
+            }
+            previous = r.safety_state;
+        }
+        let final_phi_hat = records
+            .last()
+            .map_or([f64::NAN; 3], |r| [r.m_hat_kg, r.k_hat_nspm, r.mu_m_hat_kg]);
+        Self {
+            mode,
+            records,
+            command_stream_sha256: hasher.hex(),
+            final_phi_hat,
+            safe_state_entries: entries,
+        }
+    }
 }
 
 /// Ground truth as the message the plant service will publish.
@@ -207,7 +243,8 @@ pub fn truth_message(plant: &Plant, tick: u64, stamp_ns: u64) -> PlantTruth {
     }
 }
 
-/// Run `scenario` with `cfg` and the control `mode`.
+/// Run `scenario` with `cfg` and the control `mode`, in lockstep, every value
+/// passing through the same CAN encode and decode as in the process set.
 pub fn run(
     cfg: &ChairConfig,
     scenario: &Scenario,
@@ -217,34 +254,29 @@ pub fn run(
     cfg.control.mode = mode;
     let t_s = cfg.period_s();
     let period_ns = (t_s * 1e9).round() as u64;
-    let road = Road::new(&scenario.road)?;
-    let mut plant = Plant::new(
-        &cfg.chair,
-        [&cfg.sensors.incl1, &cfg.sensors.incl2],
-        road,
-        t_s,
-    )?;
-    let mut sensors = Sensors::new(
-        &cfg.sensors,
-        cfg.chair.wheel_radius_m,
-        cfg.chair.track_width_m,
-        scenario.seed,
-    );
+    let mut chair = SimulatedChair::new(&cfg, scenario)?;
+    let mut gateway = Gateway::new(Codec::new(&cfg.can.frames));
     let mut estimator = Estimator::new(&cfg)?;
     let mut controller = Controller::new(&cfg);
-    let mut human = user::from_params(&scenario.user);
-    plant.start(human.as_mut());
 
-    let ticks = (scenario.duration_s / t_s).round().max(0.0) as u64;
+    let ticks = ticks_of(&cfg, scenario);
     let mut records = Vec::with_capacity(ticks as usize);
-    let mut hasher = CommandHasher::default();
+    let mut bus: Vec<CanFrame> = Vec::with_capacity(16);
     for tick in 0..ticks {
-        let stamp_ns = tick * period_ns;
-        let truth = truth_message(&plant, tick, stamp_ns);
-        let sample = sensors.sample(tick, stamp_ns, &plant);
+        let sync = gateway.sync(tick, tick * period_ns);
+        bus.clear();
+        let truth = chair
+            .on_frame(&sync, &mut |f| bus.push(f))
+            .expect("a SYNC frame always yields the plant's truth");
+        for f in &bus {
+            gateway.on_frame(f);
+        }
+        let sample = gateway.sample();
         let estimate = estimator.step(&sample);
         let (command, telemetry) = controller.step(&sample, &estimate);
-        hasher.add(&command);
+        for f in gateway.command_frames(Some(&command), tick) {
+            chair.on_frame(&f, &mut |_| {});
+        }
         records.push(TickRecord::new(
             tick as f64 / cfg.rate_hz,
             &truth,
@@ -253,19 +285,11 @@ pub fn run(
             &command,
             &telemetry,
         ));
-        plant.advance(
-            DriveInput {
-                tau_m_nm: [command.tau_m_left_nm, command.tau_m_right_nm],
-                brake: command.brake_engaged(),
-            },
-            human.as_mut(),
-        );
     }
-    Ok(SimRun {
-        mode,
-        records,
-        command_stream_sha256: hasher.hex(),
-        final_phi_hat: controller.phi_hat(),
-        safe_state_entries: controller.safe_state_entries(),
-    })
+    Ok(SimRun::from_records(mode, records))
+}
+
+/// Number of ticks a scenario lasts at the configured rate.
+pub fn ticks_of(cfg: &ChairConfig, scenario: &Scenario) -> u64 {
+    (scenario.duration_s * cfg.rate_hz).round().max(0.0) as u64
 }

@@ -110,5 +110,37 @@ pub fn chair_config() -> ChairConfig {
             rollback_speed_mps: 0.03,
             safe_brake_speed_mps: 0.3,
         },
+        driver: DriverParams {
+            watchdog_s: 0.05,
+            torque_max_nm: 50.0,
+        },
+        can: can_params(),
+    }
+}
+
+pub fn can_params() -> can::CanParams {
+    let spec = |id, dlc, scale, range| can::FrameSpec {
+        id,
+        dlc,
+        scale,
+        range,
+        rate_hz: 100.0,
+    };
+    can::CanParams {
+        transport: can::TransportKind::Sim,
+        interface: "vcan0".into(),
+        frames: can::FrameTable {
+            sync: spec(0x080, 4, 1.0, f64::MAX),
+            torque_left: spec(0x181, 2, 0.01, 150.0),
+            torque_right: spec(0x182, 2, 0.01, 150.0),
+            encoder_left: spec(0x191, 4, 1.0, f64::MAX),
+            encoder_right: spec(0x192, 4, 1.0, f64::MAX),
+            incl1: spec(0x1A1, 2, 0.01, 45.0),
+            incl2: spec(0x1A2, 2, 0.01, 45.0),
+            motor_left: spec(0x201, 4, 0.01, 100.0),
+            motor_right: spec(0x202, 4, 0.01, 100.0),
+            brake: spec(0x210, 3, 1.0, f64::MAX),
+            motor_status: spec(0x281, 4, 1.0, f64::MAX),
+        },
     }
 }

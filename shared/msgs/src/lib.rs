@@ -277,6 +277,38 @@ pub struct Health {
 }
 message!(Health, 1, 56);
 
+/// A classic CAN 2.0 frame (11-bit or 29-bit identifier, up to 8 data bytes),
+/// as carried by the simulated bus.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
+#[type_name("chair::CanFrame")]
+pub struct CanFrame {
+    pub id: u32,
+    /// Data length code: number of valid bytes in `data` (0..=8).
+    pub dlc: u8,
+    pub _reserved: [u8; 3],
+    pub data: [u8; 8],
+}
+const _: () = assert!(core::mem::size_of::<CanFrame>() == 16);
+
+impl CanFrame {
+    pub fn new(id: u32, payload: &[u8]) -> Self {
+        let mut data = [0u8; 8];
+        let n = payload.len().min(8);
+        data[..n].copy_from_slice(&payload[..n]);
+        Self {
+            id,
+            dlc: n as u8,
+            _reserved: [0; 3],
+            data,
+        }
+    }
+    /// The valid data bytes (empty for a DLC above 8).
+    pub fn payload(&self) -> &[u8] {
+        self.data.get(..usize::from(self.dlc)).unwrap_or(&[])
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
