@@ -130,7 +130,7 @@ impl FrameTable {
             if !(f.scale.is_finite() && f.scale > 0.0) {
                 return Err((key("scale"), format!("{} must be positive", f.scale)));
             }
-            if !(f.range > 0.0) || f.range.is_nan() {
+            if f.range.is_nan() || f.range <= 0.0 {
                 return Err((key("range"), format!("{} must be positive", f.range)));
             }
             if !(f.rate_hz.is_finite() && f.rate_hz >= 0.0) {
