@@ -2,6 +2,7 @@
 //! (`chair sim`), evaluates them and writes `summary.json` and `ticks.csv`.
 
 mod output;
+mod run;
 
 use anyhow::{Context, Result};
 use chair_config::{ConfigDir, Override};
@@ -36,6 +37,25 @@ enum Command {
         /// Override a configuration key, e.g. control.k_p=120 or scenario.seed=7 (repeatable)
         #[arg(long = "set", value_name = "KEY=VALUE", value_parser = parse_override)]
         set: Vec<Override>,
+        /// Print the summary as JSON instead of a table
+        #[arg(long)]
+        json: bool,
+    },
+    /// Run a scenario on the process set (io, estimator, controller, plant as
+    /// separate processes over iceoryx2 and CAN) and evaluate it like `sim`.
+    Run {
+        /// Scenario name (in config/scenarios/) or path to a scenario .toml
+        #[arg(default_value = "hands-free-hold")]
+        scenario: String,
+        /// Where summary.json and ticks.csv go
+        #[arg(long, value_name = "DIR", default_value = "runs/latest")]
+        out: PathBuf,
+        /// Override a configuration key, e.g. control.k_p=120 or scenario.seed=7 (repeatable)
+        #[arg(long = "set", value_name = "KEY=VALUE", value_parser = parse_override)]
+        set: Vec<Override>,
+        /// SYNC on absolute deadlines (real time) instead of lockstep
+        #[arg(long)]
+        realtime: bool,
         /// Print the summary as JSON instead of a table
         #[arg(long)]
         json: bool,
@@ -98,6 +118,52 @@ fn run(cli: Cli) -> Result<()> {
             let rc = chair_config::load_run(&dir, &scenario, &set)?;
             let summary = output::simulate(&rc, &out)
                 .with_context(|| format!("scenario {}", rc.scenario.name))?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&summary)?);
+            } else {
+                print!("{}", output::table(&summary));
+            }
+            Ok(())
+        }
+        Command::Run {
+            scenario,
+            out,
+            set,
+            realtime,
+            json,
+        } => {
+            let rc = chair_config::load_run(&dir, &scenario, &set)?;
+            let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+            for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+                signal_hook::flag::register(sig, std::sync::Arc::clone(&stop))?;
+            }
+            let iox = dir.0.join("iceoryx2.toml");
+            if iox.exists() {
+                bus::use_iceoryx2_config(&iox)?;
+            }
+            let dead = bus::cleanup_dead_nodes();
+            if dead > 0 {
+                tracing::info!(dead, "cleaned up iceoryx2 resources of dead processes");
+            }
+            std::fs::create_dir_all(&out)?;
+            let config_dir = std::fs::canonicalize(&dir.0)?;
+            let opts = run::RunOptions {
+                config_dir: &config_dir,
+                overrides: &set,
+                realtime,
+                out: &out,
+                stop,
+            };
+            let mut runs = Vec::new();
+            let mut timing = None;
+            for mode in &rc.scenario.modes {
+                let (r, t) = run::run_mode(&rc, *mode, &opts).with_context(|| {
+                    format!("scenario {}, mode {}", rc.scenario.name, mode.name())
+                })?;
+                timing.get_or_insert(t);
+                runs.push(r);
+            }
+            let summary = output::write_outputs(&rc, &out, &runs, timing)?;
             if json {
                 println!("{}", serde_json::to_string_pretty(&summary)?);
             } else {

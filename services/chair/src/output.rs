@@ -2,8 +2,8 @@
 
 use anyhow::{Context, Result};
 use chair_config::RunConfig;
-use model::metrics::{ModeSummary, ParamMetrics, Summary, summarise};
-use model::sim::{self, TickRecord};
+use model::metrics::{ModeSummary, ParamMetrics, Summary, TimingSummary, summarise};
+use model::sim::{self, SimRun, TickRecord};
 use std::fmt::Write as _;
 use std::path::Path;
 
@@ -18,23 +18,35 @@ fn write_ticks(path: &Path, records: &[TickRecord]) -> Result<()> {
     Ok(())
 }
 
-/// Run every mode of the scenario; the primary mode's ticks go to `ticks.csv`,
-/// the others' to `ticks-MODE.csv`.
+/// Run every mode of the scenario in this process (`chair sim`).
 pub fn simulate(rc: &RunConfig, out: &Path) -> Result<Summary> {
-    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let mut runs = Vec::new();
-    for (i, mode) in rc.scenario.modes.iter().enumerate() {
-        let run = sim::run(&rc.chair, &rc.scenario, *mode)?;
+    for mode in &rc.scenario.modes {
+        runs.push(sim::run(&rc.chair, &rc.scenario, *mode)?);
+    }
+    write_outputs(rc, out, &runs, None)
+}
+
+/// Write every mode's ticks (the primary mode's to `ticks.csv`, the others'
+/// to `ticks-MODE.csv`) and `summary.json`; the same for `chair sim` and `chair run`.
+pub fn write_outputs(
+    rc: &RunConfig,
+    out: &Path,
+    runs: &[SimRun],
+    timing: Option<TimingSummary>,
+) -> Result<Summary> {
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    for (i, run) in runs.iter().enumerate() {
         let name = if i == 0 {
             "ticks.csv".to_string()
         } else {
-            format!("ticks-{}.csv", mode.name())
+            format!("ticks-{}.csv", run.mode.name())
         };
         write_ticks(&out.join(&name), &run.records)?;
-        tracing::info!(mode = mode.name(), ticks = run.records.len(), file = %out.join(&name).display(), "simulated");
-        runs.push(run);
+        tracing::info!(mode = run.mode.name(), ticks = run.records.len(), file = %out.join(&name).display(), "ticks written");
     }
-    let summary = summarise(&rc.chair, &rc.scenario, &runs).context("scenario has no modes")?;
+    let mut summary = summarise(&rc.chair, &rc.scenario, runs).context("scenario has no modes")?;
+    summary.timing = timing;
     let path = out.join("summary.json");
     std::fs::write(&path, serde_json::to_string_pretty(&summary)? + "\n")
         .with_context(|| format!("writing {}", path.display()))?;
@@ -119,5 +131,12 @@ pub fn table(s: &Summary) -> String {
     row("command_stream_sha256", &|m| {
         m.command_stream_sha256[..12].to_string()
     });
+    if let Some(t) = &s.timing {
+        let _ = writeln!(
+            out,
+            "timing (primary mode): {} deadline misses, SYNC->motor frames p50 {} us, p99 {} us, max {} us, {:.0}x real time",
+            t.deadline_misses, t.latency_us.p50, t.latency_us.p99, t.latency_us.max, t.speedup
+        );
+    }
     out
 }

@@ -104,6 +104,32 @@ pub struct ModeSummary {
     pub command_stream_sha256: String,
 }
 
+/// Percentiles of one latency distribution (microseconds).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+pub struct LatencyUs {
+    pub p50: f64,
+    pub p99: f64,
+    pub p999: f64,
+    pub max: f64,
+}
+
+/// How the process set kept time (primary mode's run).
+#[derive(Debug, Clone, PartialEq, Serialize, Default)]
+pub struct TimingSummary {
+    pub realtime: bool,
+    pub deadline_misses: u64,
+    /// From SYNC sent to motor frames sent, per cycle.
+    pub latency_us: LatencyUs,
+    /// Cycles whose command did not arrive in time (safe frames sent instead).
+    pub missing_commands: u64,
+    pub incomplete_cycles: u64,
+    /// Rejected CAN frames seen by io, all kinds.
+    pub can_errors: u64,
+    /// Simulated time over wall time of the run.
+    pub speedup: f64,
+    pub wall_s: f64,
+}
+
 /// `summary.json`: the primary mode's figures at top level, every mode's in `by_mode`.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Summary {
@@ -113,6 +139,9 @@ pub struct Summary {
     pub duration_s: f64,
     /// The control modes run, primary first.
     pub modes: Vec<String>,
+    /// Timing of the process set (`chair run` only; what a real run measured).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub timing: Option<TimingSummary>,
     #[serde(flatten)]
     pub primary: ModeSummary,
     pub by_mode: BTreeMap<String, ModeSummary>,
@@ -377,6 +406,7 @@ pub fn summarise(cfg: &ChairConfig, scenario: &Scenario, runs: &[SimRun]) -> Opt
         seed: scenario.seed,
         duration_s: scenario.duration_s,
         modes: runs.iter().map(|r| r.mode.name().to_string()).collect(),
+        timing: None,
         primary,
         by_mode,
     })

@@ -1,0 +1,367 @@
+//! `chair run`: the process set. Starts plant, estimator and controller, waits
+//! until each reports ready, starts io (the clock master), records every
+//! topic of every tick, stops everything, and evaluates the run exactly as
+//! `chair sim` does. No child outlives the launcher (each dies with it by
+//! `PR_SET_PDEATHSIG`), and what dead processes leave in iceoryx2 is cleaned
+//! before a run starts.
+
+use anyhow::{Context, Result, bail};
+use bus::{Bus, BusConfig, Subscriber, topics};
+use chair_config::{Override, RunConfig};
+use model::metrics::{LatencyUs, TimingSummary};
+use model::params::ControlModeParam;
+use model::sim::{SimRun, TickRecord, ticks_of};
+use msgs::{ControllerTelemetry, Estimate, Health, MotorCommand, PlantTruth, SensorSample};
+use std::collections::BTreeMap;
+use std::os::unix::process::CommandExt;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+pub struct RunOptions<'a> {
+    pub config_dir: &'a Path,
+    pub overrides: &'a [Override],
+    pub realtime: bool,
+    pub out: &'a Path,
+    pub stop: Arc<AtomicBool>,
+}
+
+/// One started service process.
+struct Proc {
+    name: &'static str,
+    child: Child,
+}
+
+fn bin_dir() -> Result<PathBuf> {
+    let exe = std::env::current_exe().context("locating the chair executable")?;
+    Ok(exe
+        .parent()
+        .context("executable has no folder")?
+        .to_path_buf())
+}
+
+fn spawn(name: &'static str, args: &[String]) -> Result<Proc> {
+    let path = bin_dir()?.join(format!("chair-{name}"));
+    if !path.exists() {
+        bail!(
+            "{} not found next to chair: build every binary (cargo build --workspace)",
+            path.display()
+        );
+    }
+    let mut cmd = Command::new(&path);
+    cmd.args(args);
+    // SAFETY: prctl is async-signal-safe; it only sets this child's death signal.
+    unsafe {
+        cmd.pre_exec(|| {
+            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            Ok(())
+        });
+    }
+    let child = cmd
+        .spawn()
+        .with_context(|| format!("starting {}", path.display()))?;
+    tracing::debug!(service = name, pid = child.id(), "started");
+    Ok(Proc { name, child })
+}
+
+fn signal(p: &Proc, sig: i32) {
+    // SAFETY: kill(2) on our own child's pid.
+    unsafe { libc::kill(p.child.id() as libc::pid_t, sig) };
+}
+
+/// SIGTERM everyone, wait, SIGKILL whoever is left; reap all.
+fn stop_all(procs: &mut Vec<Proc>) {
+    for p in procs.iter() {
+        signal(p, libc::SIGTERM);
+    }
+    let deadline = Instant::now() + Duration::from_secs(3);
+    while Instant::now() < deadline
+        && procs
+            .iter_mut()
+            .any(|p| matches!(p.child.try_wait(), Ok(None)))
+    {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    for p in procs.iter_mut() {
+        if matches!(p.child.try_wait(), Ok(None)) {
+            tracing::warn!(service = p.name, "did not stop on SIGTERM; killing it");
+            let _ = p.child.kill();
+        }
+        let _ = p.child.wait();
+    }
+    procs.clear();
+}
+
+/// Everything recorded of one tick.
+#[derive(Default)]
+struct Partial {
+    truth: Option<PlantTruth>,
+    sensors: Option<SensorSample>,
+    estimate: Option<Estimate>,
+    command: Option<MotorCommand>,
+    control: Option<ControllerTelemetry>,
+}
+
+struct Recorder {
+    truth: Subscriber<PlantTruth>,
+    sensors: Subscriber<SensorSample>,
+    estimate: Subscriber<Estimate>,
+    command: Subscriber<MotorCommand>,
+    control: Subscriber<ControllerTelemetry>,
+    health: Subscriber<Health>,
+    ticks: BTreeMap<u64, Partial>,
+    ready: [bool; 8],
+    io_done: bool,
+}
+
+impl Recorder {
+    fn new(bus: &Bus) -> Result<Self> {
+        Ok(Self {
+            truth: bus.subscriber(&topics::TRUTH)?,
+            sensors: bus.subscriber(&topics::SENSORS)?,
+            estimate: bus.subscriber(&topics::ESTIMATE)?,
+            command: bus.subscriber(&topics::COMMAND)?,
+            control: bus.subscriber(&topics::CONTROL)?,
+            health: bus.subscriber(&topics::HEALTH)?,
+            ticks: BTreeMap::new(),
+            ready: [false; 8],
+            io_done: false,
+        })
+    }
+
+    /// Take everything waiting on every topic.
+    fn drain(&mut self) -> Result<()> {
+        macro_rules! take {
+            ($sub:expr, $field:ident) => {
+                while let Some(v) = $sub.try_recv()? {
+                    self.ticks.entry(v.header.tick).or_default().$field = Some(v);
+                }
+            };
+        }
+        take!(self.truth, truth);
+        take!(self.sensors, sensors);
+        take!(self.estimate, estimate);
+        take!(self.command, command);
+        take!(self.control, control);
+        while let Some(h) = self.health.try_recv()? {
+            let i = usize::from(h.service).min(7);
+            if h.state == service::state::READY {
+                self.ready[i] = true;
+            }
+            if h.service == service::ServiceId::Io as u8 && h.state == service::state::DONE {
+                self.io_done = true;
+            }
+        }
+        Ok(())
+    }
+
+    /// Sleep until any topic announces a sample (or `timeout`), then drain.
+    fn wait_and_drain(&mut self, timeout: Duration) -> Result<()> {
+        use iceoryx2::prelude::*;
+        let ws = WaitSetBuilder::new()
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<bus::Ipc>()
+            .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
+        {
+            let guards = [
+                ws.attach_notification(self.truth.listener()),
+                ws.attach_notification(self.sensors.listener()),
+                ws.attach_notification(self.estimate.listener()),
+                ws.attach_notification(self.command.listener()),
+                ws.attach_notification(self.control.listener()),
+                ws.attach_notification(self.health.listener()),
+            ];
+            if guards.iter().all(|g| g.is_ok()) {
+                let _ = ws
+                    .wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, timeout);
+            } else {
+                std::thread::sleep(timeout.min(Duration::from_millis(1)));
+            }
+        }
+        self.drain()
+    }
+
+    fn complete_up_to(&self, n: u64) -> bool {
+        (0..n).all(|t| {
+            self.ticks.get(&t).is_some_and(|p| {
+                p.truth.is_some()
+                    && p.sensors.is_some()
+                    && p.estimate.is_some()
+                    && p.command.is_some()
+                    && p.control.is_some()
+            })
+        })
+    }
+
+    fn records(&self, n: u64, rate_hz: f64) -> Result<Vec<TickRecord>> {
+        (0..n)
+            .map(|t| {
+                let p = self
+                    .ticks
+                    .get(&t)
+                    .with_context(|| format!("tick {t}: nothing recorded"))?;
+                let missing = |what: &str| format!("tick {t}: no {what} sample recorded");
+                Ok(TickRecord::new(
+                    t as f64 / rate_hz,
+                    p.truth.as_ref().with_context(|| missing("truth"))?,
+                    p.sensors.as_ref().with_context(|| missing("sensors"))?,
+                    p.estimate.as_ref().with_context(|| missing("estimate"))?,
+                    p.command.as_ref().with_context(|| missing("command"))?,
+                    p.control.as_ref().with_context(|| missing("control"))?,
+                ))
+            })
+            .collect()
+    }
+}
+
+/// Timing of a run, from io's report.
+fn timing_from_report(path: &Path, simulated_s: f64) -> Result<TimingSummary> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let v: serde_json::Value = serde_json::from_str(&text)?;
+    let f = |p: &str| {
+        v.pointer(p)
+            .and_then(serde_json::Value::as_f64)
+            .unwrap_or(f64::NAN)
+    };
+    let u = |p: &str| {
+        v.pointer(p)
+            .and_then(serde_json::Value::as_u64)
+            .unwrap_or(0)
+    };
+    let wall_s = f("/wall_s");
+    let can = v.pointer("/can_errors").and_then(|c| c.as_object());
+    Ok(TimingSummary {
+        realtime: v
+            .pointer("/realtime")
+            .and_then(serde_json::Value::as_bool)
+            .unwrap_or(false),
+        deadline_misses: u("/deadline_misses"),
+        latency_us: LatencyUs {
+            p50: f("/latency_us/p50"),
+            p99: f("/latency_us/p99"),
+            p999: f("/latency_us/p999"),
+            max: f("/latency_us/max"),
+        },
+        missing_commands: u("/missing_commands"),
+        incomplete_cycles: u("/incomplete_cycles"),
+        can_errors: can.map_or(0, |m| {
+            m.values().filter_map(serde_json::Value::as_u64).sum()
+        }),
+        speedup: simulated_s / wall_s,
+        wall_s,
+    })
+}
+
+/// Run one control mode of the scenario through the process set.
+pub fn run_mode(
+    rc: &RunConfig,
+    mode: ControlModeParam,
+    opts: &RunOptions,
+) -> Result<(SimRun, TimingSummary)> {
+    let prefix = format!("chair-run-{}-{}", std::process::id(), mode.name());
+    let bus_cfg = BusConfig {
+        prefix: prefix.clone(),
+        lockstep: !opts.realtime,
+    };
+    let bus = Bus::open(&format!("{prefix}/chair"), &bus_cfg)?;
+    let mut rec = Recorder::new(&bus)?;
+    let ticks = ticks_of(&rc.chair, &rc.scenario);
+
+    let mut args: Vec<String> = vec![
+        "--config".into(),
+        opts.config_dir.display().to_string(),
+        "--scenario".into(),
+        rc.scenario_path.display().to_string(),
+        "--prefix".into(),
+        prefix.clone(),
+    ];
+    if opts.realtime {
+        args.push("--realtime".into());
+    }
+    for o in opts.overrides {
+        args.push("--set".into());
+        args.push(format!("{}={}", o.key, o.value));
+    }
+    args.push("--set".into());
+    args.push(format!("control.mode=\"{}\"", mode.name()));
+
+    let mut procs = Vec::new();
+    let result = (|| -> Result<(SimRun, TimingSummary)> {
+        for name in ["plant", "estimator", "controller"] {
+            procs.push(spawn(name, &args)?);
+        }
+        let need = [
+            service::ServiceId::Plant,
+            service::ServiceId::Estimator,
+            service::ServiceId::Controller,
+        ];
+        let ready_by = Instant::now() + Duration::from_secs(30);
+        while !need.iter().all(|s| rec.ready[*s as usize]) {
+            check_children(&mut procs, &opts.stop)?;
+            if Instant::now() > ready_by {
+                bail!("services not ready within 30 s");
+            }
+            rec.wait_and_drain(Duration::from_millis(50))?;
+        }
+        tracing::info!(mode = mode.name(), ticks, "services ready; starting io");
+        let report = opts.out.join(format!("io-{}.json", mode.name()));
+        let mut io_args = args.clone();
+        io_args.extend([
+            "--ticks".into(),
+            ticks.to_string(),
+            "--report".into(),
+            report.display().to_string(),
+        ]);
+        procs.push(spawn("io", &io_args)?);
+        let io = procs.len() - 1;
+        loop {
+            rec.wait_and_drain(Duration::from_millis(50))?;
+            if opts.stop.load(Ordering::Relaxed) {
+                bail!("interrupted");
+            }
+            if let Some(status) = procs[io].child.try_wait()? {
+                if !status.success() {
+                    bail!("chair-io failed ({status})");
+                }
+                break;
+            }
+            check_children(&mut procs, &opts.stop)?;
+        }
+        // io is done: collect what is still in flight.
+        let settle_by = Instant::now() + Duration::from_secs(5);
+        while !rec.complete_up_to(ticks) && Instant::now() < settle_by {
+            rec.wait_and_drain(Duration::from_millis(20))?;
+        }
+        let records = rec.records(ticks, rc.chair.rate_hz)?;
+        let timing = timing_from_report(&report, ticks as f64 / rc.chair.rate_hz)?;
+        Ok((SimRun::from_records(mode, records), timing))
+    })();
+    stop_all(&mut procs);
+    drop(rec);
+    drop(bus);
+    let dead = bus::cleanup_dead_nodes();
+    if dead > 0 {
+        tracing::debug!(dead, "removed resources of dead nodes");
+    }
+    result
+}
+
+/// Fail fast when a service died or the user asked to stop.
+fn check_children(procs: &mut [Proc], stop: &AtomicBool) -> Result<()> {
+    if stop.load(Ordering::Relaxed) {
+        bail!("interrupted");
+    }
+    for p in procs.iter_mut() {
+        if let Some(status) = p.child.try_wait()? {
+            if p.name != "io" || !status.success() {
+                bail!("chair-{} exited unexpectedly ({status})", p.name);
+            }
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,102 @@
+//! `chair-controller`: wakes on each estimate, pairs it with the sensor sample
+//! of the same tick, runs the controller and safety layer of the physics core,
+//! publishes the motor command (the only publisher `chair/command` admits) and
+//! its telemetry.
+
+use anyhow::Result;
+use bus::topics;
+use clap::Parser;
+use model::control::Controller;
+use msgs::{ControllerTelemetry, Estimate, MotorCommand, SensorSample};
+use service::{CommonArgs, Context, ServiceId, state};
+use std::time::Duration;
+
+#[derive(Parser)]
+#[command(
+    name = "chair-controller",
+    version,
+    about = "Adaptive assist, baselines and safety layer"
+)]
+struct Args {
+    #[command(flatten)]
+    common: CommonArgs,
+}
+
+fn main() -> std::process::ExitCode {
+    match run(Args::parse()) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            tracing::error!("{e:#}");
+            eprintln!("chair-controller: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+/// Sensor samples waiting for their estimate, by tick.
+const PENDING: usize = 16;
+
+fn run(args: Args) -> Result<()> {
+    let mut ctx = Context::start(ServiceId::Controller, &args.common)?;
+    let mut controller = Controller::new(&ctx.cfg);
+    // The command publisher first: a second controller fails here, before anything else.
+    let commands = ctx.bus.publisher::<MotorCommand>(&topics::COMMAND)?;
+    let telemetry = ctx.bus.publisher::<ControllerTelemetry>(&topics::CONTROL)?;
+    let sensors = ctx.bus.subscriber::<SensorSample>(&topics::SENSORS)?;
+    let estimates = ctx.bus.subscriber::<Estimate>(&topics::ESTIMATE)?;
+    let period = Duration::from_secs_f64(ctx.cfg.period_s());
+    let silence = (period * 5).max(Duration::from_millis(100));
+    // Never wait on the sensor sample beyond one cycle in real time.
+    let pair_wait = if ctx.args.realtime {
+        period
+    } else {
+        Duration::from_secs(1)
+    };
+    let heartbeat_ticks = ctx.cfg.rate_hz.round().max(1.0) as u64;
+    ctx.health(state::READY, 0);
+    tracing::info!(mode = controller.mode().name(), "controller ready");
+    let mut pending: [Option<SensorSample>; PENDING] = [None; PENDING];
+    let (mut last_tick, mut silent, mut started) = (0, false, false);
+    while !ctx.stop_requested() {
+        let Some(e) = estimates.recv_timeout(silence)? else {
+            if started && !silent {
+                ctx.stale_inputs += 1;
+                tracing::warn!(last_tick, "no estimate for {silence:?}");
+                ctx.health(state::DEGRADED, last_tick);
+            }
+            silent = true;
+            continue;
+        };
+        silent = false;
+        started = true;
+        let k = e.header.tick;
+        let slot = (k % PENDING as u64) as usize;
+        let sample = loop {
+            if let Some(s) = pending[slot].filter(|s| s.header.tick == k) {
+                break Some(s);
+            }
+            match sensors.recv_timeout(pair_wait)? {
+                Some(s) => pending[(s.header.tick % PENDING as u64) as usize] = Some(s),
+                None => break None,
+            }
+        };
+        let Some(s) = sample else {
+            ctx.stale_inputs += 1;
+            tracing::warn!(
+                tick = k,
+                "estimate without its sensor sample; no command this tick"
+            );
+            continue;
+        };
+        let (command, tel) = controller.step(&s, &e);
+        commands.send(command)?;
+        telemetry.send(tel)?;
+        last_tick = k;
+        if k % heartbeat_ticks == 0 {
+            ctx.health(state::READY, k);
+        }
+    }
+    tracing::info!(last_tick, "controller stopping");
+    ctx.health(state::STOPPING, last_tick);
+    Ok(())
+}

@@ -1,0 +1,70 @@
+//! `chair-estimator`: wakes on each sensor sample, runs the estimator of the
+//! physics core, publishes the estimate. Reports silence on its input.
+
+use anyhow::Result;
+use bus::topics;
+use clap::Parser;
+use model::estimator::Estimator;
+use msgs::{Estimate, SensorSample};
+use service::{CommonArgs, Context, ServiceId, state};
+use std::time::Duration;
+
+#[derive(Parser)]
+#[command(
+    name = "chair-estimator",
+    version,
+    about = "Slope, speed and acceleration estimation"
+)]
+struct Args {
+    #[command(flatten)]
+    common: CommonArgs,
+}
+
+fn main() -> std::process::ExitCode {
+    match run(Args::parse()) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            tracing::error!("{e:#}");
+            eprintln!("chair-estimator: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(args: Args) -> Result<()> {
+    let mut ctx = Context::start(ServiceId::Estimator, &args.common)?;
+    let mut estimator = Estimator::new(&ctx.cfg)?;
+    let sensors = ctx.bus.subscriber::<SensorSample>(&topics::SENSORS)?;
+    let estimates = ctx.bus.publisher::<Estimate>(&topics::ESTIMATE)?;
+    let period = Duration::from_secs_f64(ctx.cfg.period_s());
+    // Silence longer than a few periods is reported (once per episode).
+    let silence = (period * 5).max(Duration::from_millis(100));
+    let heartbeat_ticks = ctx.cfg.rate_hz.round().max(1.0) as u64;
+    ctx.health(state::READY, 0);
+    tracing::info!(mode = estimator.mode().name(), "estimator ready");
+    let (mut last_tick, mut silent, mut started) = (0, false, false);
+    while !ctx.stop_requested() {
+        let Some(s) = sensors.recv_timeout(silence)? else {
+            if started && !silent {
+                ctx.stale_inputs += 1;
+                tracing::warn!(last_tick, "no sensor sample for {silence:?}");
+                ctx.health(state::DEGRADED, last_tick);
+            }
+            silent = true;
+            continue;
+        };
+        if silent && started {
+            tracing::info!(tick = s.header.tick, "sensor samples are back");
+        }
+        silent = false;
+        started = true;
+        last_tick = s.header.tick;
+        estimates.send(estimator.step(&s))?;
+        if last_tick % heartbeat_ticks == 0 {
+            ctx.health(state::READY, last_tick);
+        }
+    }
+    tracing::info!(last_tick, "estimator stopping");
+    ctx.health(state::STOPPING, last_tick);
+    Ok(())
+}

@@ -1,0 +1,81 @@
+//! `chair-plant`: the simulated chair, its user, sensors and motor driver,
+//! speaking only CAN. On each SYNC it advances exactly one period with the
+//! last motor command and answers with the cycle's sensor frames; ground truth
+//! goes to its own topic for evaluation.
+
+use anyhow::{Context as _, Result};
+use bus::{CanSide, topics};
+use can::{Transport, TransportKind};
+use clap::Parser;
+use model::devices::SimulatedChair;
+use msgs::{CanFrame, PlantTruth};
+use service::{CommonArgs, Context, ServiceId, state};
+use std::time::Duration;
+
+#[derive(Parser)]
+#[command(
+    name = "chair-plant",
+    version,
+    about = "Simulated chair, user, sensors and motor driver on the CAN bus"
+)]
+struct Args {
+    #[command(flatten)]
+    common: CommonArgs,
+}
+
+fn main() -> std::process::ExitCode {
+    match run(Args::parse()) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            tracing::error!("{e:#}");
+            eprintln!("chair-plant: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(args: Args) -> Result<()> {
+    let mut ctx = Context::start(ServiceId::Plant, &args.common)?;
+    let scenario = ctx.scenario()?.clone();
+    let mut chair =
+        SimulatedChair::new(&ctx.cfg, &scenario).context("building the simulated chair")?;
+    let mut can: Box<dyn Transport> = match ctx.cfg.can.transport {
+        TransportKind::Sim => Box::new(ctx.bus.sim_can(CanSide::Devices)?),
+        TransportKind::Socketcan => {
+            Box::new(can::socket::SocketTransport::open(&ctx.cfg.can.interface)?)
+        }
+    };
+    let truth = ctx.bus.publisher::<PlantTruth>(&topics::TRUTH)?;
+    let heartbeat_ticks = ctx.cfg.rate_hz.round().max(1.0) as u64;
+    ctx.health(state::READY, 0);
+    tracing::info!(scenario = %scenario.name, "plant ready");
+    let mut replies: Vec<CanFrame> = Vec::with_capacity(16);
+    let mut last_tick = 0;
+    while !ctx.stop_requested() {
+        let Some(frame) = can.recv_timeout(Duration::from_millis(100))? else {
+            continue;
+        };
+        replies.clear();
+        let t = chair.on_frame(&frame, &mut |f| replies.push(f));
+        for f in &replies {
+            can.send(f)?;
+        }
+        if let Some(t) = t {
+            truth.send(t)?;
+            last_tick = t.header.tick;
+            if last_tick % heartbeat_ticks == 0 {
+                ctx.health(state::READY, last_tick);
+            }
+        }
+    }
+    let e = chair.errors();
+    tracing::info!(
+        last_tick,
+        unknown_id = e.unknown_id,
+        wrong_dlc = e.wrong_dlc,
+        out_of_range = e.out_of_range,
+        "plant stopping"
+    );
+    ctx.health(state::STOPPING, last_tick);
+    Ok(())
+}

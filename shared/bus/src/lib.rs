@@ -1,0 +1,416 @@
+//! The iceoryx2 glue every service uses.
+//!
+//! - One [`Bus`] (an iceoryx2 node with a readable name) per process.
+//! - Topics are defined once, in [`topics`], with their limits; each is a
+//!   publish-subscribe service plus an event service of the same name, so a
+//!   subscriber's process sleeps in the kernel until a sample is announced
+//!   (no sleep loops, no busy polling).
+//! - `chair/command` admits exactly one publisher: a second controller is
+//!   refused by iceoryx2 itself ([`BusError::PublisherRefused`]).
+//! - The simulated CAN bus is two topics of [`msgs::CanFrame`] behind
+//!   [`can::Transport`] ([`SimCan`]).
+//! - Dead nodes (processes killed without cleanup) are found and their
+//!   resources removed with [`cleanup_dead_nodes`].
+
+pub mod topics;
+
+use iceoryx2::node::NodeView;
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::prelude::*;
+use std::fmt::Debug;
+use std::time::{Duration, Instant};
+pub use topics::Topic;
+
+/// Services run as separate processes: one iceoryx2 service type for all.
+pub type Ipc = ipc::Service;
+
+#[derive(Debug, thiserror::Error)]
+pub enum BusError {
+    #[error("iceoryx2 node `{name}`: {reason}")]
+    Node { name: String, reason: String },
+    #[error("service `{service}`: {reason}")]
+    Service { service: String, reason: String },
+    #[error(
+        "service `{service}` refused a publisher ({reason}): it admits {max} publisher(s) and one is already running"
+    )]
+    PublisherRefused {
+        service: String,
+        max: usize,
+        reason: String,
+    },
+    #[error("service `{service}`: {reason}")]
+    Port { service: String, reason: String },
+    #[error("service `{service}`: send failed: {reason}")]
+    Send { service: String, reason: String },
+    #[error("service `{service}`: receive failed: {reason}")]
+    Receive { service: String, reason: String },
+    #[error("iceoryx2 config {path}: {reason}")]
+    Config { path: String, reason: String },
+}
+
+/// How the services of one run are set up.
+#[derive(Debug, Clone)]
+pub struct BusConfig {
+    /// Prefix of every service name (`chair` on the chair; tests use one per run).
+    pub prefix: String,
+    /// Lockstep: nothing is ever dropped (publishers wait for full buffers), so
+    /// a run is deterministic. Real time: the oldest sample is overwritten
+    /// instead, so a slow reader never stalls the control loop.
+    pub lockstep: bool,
+}
+
+/// Use the iceoryx2 config file shipped in `config/` (call before any [`Bus::open`]).
+pub fn use_iceoryx2_config(path: &std::path::Path) -> Result<(), BusError> {
+    let bad = |reason: String| BusError::Config {
+        path: path.display().to_string(),
+        reason,
+    };
+    let text = path
+        .to_str()
+        .ok_or_else(|| bad("path is not UTF-8".into()))?;
+    let file = FilePath::new(text.as_bytes()).map_err(|e| bad(format!("{e:?}")))?;
+    Config::setup_global_config_from_file(&file).map_err(|e| bad(format!("{e:?}")))?;
+    Ok(())
+}
+
+/// One process's connection to the bus.
+pub struct Bus {
+    node: Node<Ipc>,
+    cfg: BusConfig,
+}
+
+impl Bus {
+    /// Create this process's node, `name` as it shows in `iox2 node list`.
+    pub fn open(name: &str, cfg: &BusConfig) -> Result<Self, BusError> {
+        let err = |reason: String| BusError::Node {
+            name: name.to_string(),
+            reason,
+        };
+        let node_name = NodeName::new(name).map_err(|e| err(format!("{e:?}")))?;
+        let node = NodeBuilder::new()
+            .name(&node_name)
+            // Signals are ours to handle; iceoryx2 only reports them to wait calls.
+            .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
+            .create::<Ipc>()
+            .map_err(|e| err(format!("{e:?}")))?;
+        Ok(Self {
+            node,
+            cfg: cfg.clone(),
+        })
+    }
+
+    pub fn config(&self) -> &BusConfig {
+        &self.cfg
+    }
+
+    pub fn node(&self) -> &Node<Ipc> {
+        &self.node
+    }
+
+    fn names(&self, topic: &Topic) -> Result<(String, ServiceName), BusError> {
+        let full = topic.name(&self.cfg.prefix);
+        let service = ServiceName::new(&full).map_err(|e| BusError::Service {
+            service: full.clone(),
+            reason: format!("invalid name: {e:?}"),
+        })?;
+        Ok((full, service))
+    }
+
+    fn pubsub<T: Debug + ZeroCopySend + Copy + 'static>(
+        &self,
+        topic: &Topic,
+    ) -> Result<(String, PortFactoryPubSub<T>), BusError> {
+        let (full, name) = self.names(topic)?;
+        let service = self
+            .node
+            .service_builder(&name)
+            .publish_subscribe::<T>()
+            .max_publishers(topic.max_publishers)
+            .max_subscribers(topic.max_subscribers)
+            .history_size(topic.history)
+            .subscriber_max_buffer_size(topic.buffer)
+            .enable_safe_overflow(!self.cfg.lockstep)
+            .open_or_create()
+            .map_err(|e| BusError::Service {
+                service: full.clone(),
+                reason: format!("{e:?}"),
+            })?;
+        Ok((full, service))
+    }
+
+    fn event(&self, topic: &Topic) -> Result<PortFactoryEvent, BusError> {
+        let (full, name) = self.names(topic)?;
+        self.node
+            .service_builder(&name)
+            .event()
+            .max_notifiers(topic.max_publishers)
+            .max_listeners(topic.max_subscribers)
+            .open_or_create()
+            .map_err(|e| BusError::Service {
+                service: full,
+                reason: format!("event: {e:?}"),
+            })
+    }
+
+    pub fn publisher<T: Debug + ZeroCopySend + Copy + 'static>(
+        &self,
+        topic: &Topic,
+    ) -> Result<Publisher<T>, BusError> {
+        let (full, service) = self.pubsub::<T>(topic)?;
+        let strategy = if self.cfg.lockstep {
+            BackpressureStrategy::RetryUntilDelivered
+        } else {
+            BackpressureStrategy::DiscardData
+        };
+        let port = service
+            .publisher_builder()
+            .backpressure_strategy(strategy)
+            .create()
+            .map_err(|e| {
+                let reason = format!("{e:?}");
+                if reason.contains("ExceedsMaxSupportedPublishers") {
+                    BusError::PublisherRefused {
+                        service: full.clone(),
+                        max: topic.max_publishers,
+                        reason,
+                    }
+                } else {
+                    BusError::Port {
+                        service: full.clone(),
+                        reason,
+                    }
+                }
+            })?;
+        let notifier = self
+            .event(topic)?
+            .notifier_builder()
+            .create()
+            .map_err(|e| BusError::Port {
+                service: full.clone(),
+                reason: format!("notifier: {e:?}"),
+            })?;
+        Ok(Publisher {
+            port,
+            notifier,
+            service: full,
+        })
+    }
+
+    pub fn subscriber<T: Debug + ZeroCopySend + Copy + 'static>(
+        &self,
+        topic: &Topic,
+    ) -> Result<Subscriber<T>, BusError> {
+        let (full, service) = self.pubsub::<T>(topic)?;
+        let port = service
+            .subscriber_builder()
+            .buffer_size(topic.buffer)
+            .create()
+            .map_err(|e| BusError::Port {
+                service: full.clone(),
+                reason: format!("{e:?}"),
+            })?;
+        let listener = self
+            .event(topic)?
+            .listener_builder()
+            .create()
+            .map_err(|e| BusError::Port {
+                service: full.clone(),
+                reason: format!("listener: {e:?}"),
+            })?;
+        Ok(Subscriber {
+            port,
+            listener,
+            service: full,
+        })
+    }
+
+    /// The simulated CAN bus as seen from `side`.
+    pub fn sim_can(&self, side: CanSide) -> Result<SimCan, BusError> {
+        let (tx, rx) = match side {
+            CanSide::Gateway => (&topics::CAN_DOWN, &topics::CAN_UP),
+            CanSide::Devices => (&topics::CAN_UP, &topics::CAN_DOWN),
+        };
+        Ok(SimCan {
+            tx: self.publisher(tx)?,
+            rx: self.subscriber(rx)?,
+        })
+    }
+}
+
+type PortFactoryPubSub<T> =
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, T, ()>;
+type PortFactoryEvent = iceoryx2::service::port_factory::event::PortFactory<Ipc>;
+
+/// A typed publisher that announces every sample on the topic's event service.
+pub struct Publisher<T: Debug + ZeroCopySend + Copy + 'static> {
+    port: iceoryx2::port::publisher::Publisher<Ipc, T, ()>,
+    notifier: Notifier<Ipc>,
+    service: String,
+}
+
+impl<T: Debug + ZeroCopySend + Copy + 'static> Publisher<T> {
+    pub fn send(&self, value: T) -> Result<(), BusError> {
+        let err = |reason: String| BusError::Send {
+            service: self.service.clone(),
+            reason,
+        };
+        self.port
+            .send_copy(value)
+            .map_err(|e| err(format!("{e:?}")))?;
+        self.notifier
+            .notify()
+            .map_err(|e| err(format!("notify: {e:?}")))?;
+        Ok(())
+    }
+
+    pub fn service(&self) -> &str {
+        &self.service
+    }
+}
+
+/// A typed subscriber with the listener that wakes it.
+pub struct Subscriber<T: Debug + ZeroCopySend + Copy + 'static> {
+    port: iceoryx2::port::subscriber::Subscriber<Ipc, T, ()>,
+    listener: Listener<Ipc>,
+    service: String,
+}
+
+impl<T: Debug + ZeroCopySend + Copy + 'static> Subscriber<T> {
+    /// The next sample, if one is waiting (never blocks).
+    pub fn try_recv(&self) -> Result<Option<T>, BusError> {
+        // Consume pending wake-ups first so the next wait sleeps until new data.
+        let _ = self.listener.try_wait(|_| {});
+        match self.port.receive() {
+            Ok(Some(sample)) => Ok(Some(*sample)),
+            Ok(None) => Ok(None),
+            Err(e) => Err(BusError::Receive {
+                service: self.service.clone(),
+                reason: format!("{e:?}"),
+            }),
+        }
+    }
+
+    /// The next sample, sleeping until one is announced or `timeout` passes.
+    pub fn recv_timeout(&self, timeout: Duration) -> Result<Option<T>, BusError> {
+        let deadline = Instant::now() + timeout;
+        loop {
+            if let Some(v) = self.try_recv()? {
+                return Ok(Some(v));
+            }
+            let now = Instant::now();
+            if now >= deadline {
+                return Ok(None);
+            }
+            match self.listener.timed_wait(|_| {}, deadline - now) {
+                Ok(_) => {}
+                // A signal woke us: return to the caller, which checks its stop flag.
+                Err(ListenerWaitError::InterruptSignal) => return self.try_recv(),
+                Err(e) => {
+                    return Err(BusError::Receive {
+                        service: self.service.clone(),
+                        reason: format!("wait: {e:?}"),
+                    });
+                }
+            }
+        }
+    }
+
+    /// The listener to attach to a [`WaitSet`] (notification or deadline).
+    pub fn listener(&self) -> &Listener<Ipc> {
+        &self.listener
+    }
+
+    pub fn service(&self) -> &str {
+        &self.service
+    }
+}
+
+/// Which end of the simulated CAN bus.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CanSide {
+    /// io: sends SYNC and commands, receives sensor frames.
+    Gateway,
+    /// The simulated devices: the other way round.
+    Devices,
+}
+
+/// The simulated CAN bus carried over iceoryx2.
+pub struct SimCan {
+    tx: Publisher<msgs::CanFrame>,
+    rx: Subscriber<msgs::CanFrame>,
+}
+
+impl SimCan {
+    pub fn listener(&self) -> &Listener<Ipc> {
+        self.rx.listener()
+    }
+    pub fn try_recv(&self) -> Result<Option<msgs::CanFrame>, can::TransportError> {
+        self.rx
+            .try_recv()
+            .map_err(|e| can::TransportError(e.to_string()))
+    }
+}
+
+impl can::Transport for SimCan {
+    fn send(&mut self, frame: &msgs::CanFrame) -> Result<(), can::TransportError> {
+        self.tx
+            .send(*frame)
+            .map_err(|e| can::TransportError(e.to_string()))
+    }
+
+    fn recv_timeout(
+        &mut self,
+        timeout: Duration,
+    ) -> Result<Option<msgs::CanFrame>, can::TransportError> {
+        self.rx
+            .recv_timeout(timeout)
+            .map_err(|e| can::TransportError(e.to_string()))
+    }
+}
+
+/// Nodes of this machine, as iceoryx2 sees them.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct NodeCensus {
+    pub alive: Vec<String>,
+    pub dead: Vec<String>,
+}
+
+/// List every node; with `cleanup`, remove the resources of the dead ones.
+pub fn census(cleanup: bool) -> NodeCensus {
+    let mut out = NodeCensus::default();
+    let _ = Node::<Ipc>::list(Config::global_config(), |state| {
+        match state {
+            NodeState::Alive(view) => out.alive.push(node_label(view.details())),
+            NodeState::Dead(view) => {
+                out.dead.push(node_label(view.details()));
+                if cleanup && let Err(e) = view.try_remove_stale_resources() {
+                    tracing::warn!(error = ?e, "could not remove a dead node's resources");
+                }
+            }
+            _ => {}
+        }
+        CallbackProgression::Continue
+    });
+    out
+}
+
+fn node_label(details: &Option<iceoryx2::node::NodeDetails>) -> String {
+    details
+        .as_ref()
+        .map(|d| d.name().as_str().to_string())
+        .unwrap_or_else(|| "(unnamed)".into())
+}
+
+/// Remove what dead processes left behind; returns how many dead nodes were found.
+pub fn cleanup_dead_nodes() -> usize {
+    census(true).dead.len()
+}
+
+/// True when a sample stamped `sample_tick` is more than `max_age_ticks` behind `now_tick`.
+pub fn is_stale(sample_tick: u64, now_tick: u64, max_age_ticks: u64) -> bool {
+    now_tick.saturating_sub(sample_tick) > max_age_ticks
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,86 @@
+use super::*;
+use msgs::{Header, Message, MotorCommand};
+
+fn cfg(tag: &str) -> BusConfig {
+    BusConfig {
+        prefix: format!("chair-test-{tag}-{}", std::process::id()),
+        lockstep: true,
+    }
+}
+
+#[test]
+fn a_published_sample_wakes_the_subscriber() {
+    let c = cfg("wake");
+    let a = Bus::open("pub", &c).unwrap();
+    let b = Bus::open("sub", &c).unwrap();
+    let sub = b.subscriber::<MotorCommand>(&topics::COMMAND).unwrap();
+    let publ = a.publisher::<MotorCommand>(&topics::COMMAND).unwrap();
+    assert_eq!(sub.try_recv().unwrap(), None);
+    let cmd = MotorCommand {
+        header: Header::new(MotorCommand::VERSION, 7, 70),
+        tau_m_left_nm: 1.5,
+        ..Default::default()
+    };
+    publ.send(cmd).unwrap();
+    let got = sub.recv_timeout(Duration::from_secs(2)).unwrap().unwrap();
+    assert_eq!(got, cmd);
+}
+
+#[test]
+fn silence_is_noticed_by_the_timeout() {
+    let c = cfg("silence");
+    let b = Bus::open("sub", &c).unwrap();
+    let sub = b.subscriber::<MotorCommand>(&topics::COMMAND).unwrap();
+    let t0 = Instant::now();
+    assert_eq!(sub.recv_timeout(Duration::from_millis(50)).unwrap(), None);
+    assert!(t0.elapsed() >= Duration::from_millis(50));
+}
+
+#[test]
+fn a_second_command_publisher_is_refused_by_iceoryx2() {
+    let c = cfg("second");
+    let a = Bus::open("controller-1", &c).unwrap();
+    let b = Bus::open("controller-2", &c).unwrap();
+    let _first = a.publisher::<MotorCommand>(&topics::COMMAND).unwrap();
+    let err = b.publisher::<MotorCommand>(&topics::COMMAND).err().unwrap();
+    assert!(
+        matches!(err, BusError::PublisherRefused { max: 1, .. }),
+        "{err}"
+    );
+    assert!(err.to_string().contains("command"));
+}
+
+#[test]
+fn the_simulated_can_bus_carries_frames_both_ways() {
+    use can::Transport;
+    let c = cfg("can");
+    let io = Bus::open("io", &c).unwrap();
+    let plant = Bus::open("plant", &c).unwrap();
+    let mut gw = io.sim_can(CanSide::Gateway).unwrap();
+    let mut dev = plant.sim_can(CanSide::Devices).unwrap();
+    let f = msgs::CanFrame::new(0x80, &[1, 0, 0, 0]);
+    gw.send(&f).unwrap();
+    assert_eq!(dev.recv_timeout(Duration::from_secs(2)).unwrap(), Some(f));
+    let g = msgs::CanFrame::new(0x181, &[2, 0]);
+    dev.send(&g).unwrap();
+    assert_eq!(gw.recv_timeout(Duration::from_secs(2)).unwrap(), Some(g));
+    assert_eq!(gw.recv_timeout(Duration::from_millis(10)).unwrap(), None);
+}
+
+#[test]
+fn our_nodes_are_listed_alive() {
+    let c = cfg("census");
+    let _bus = Bus::open("census-probe", &c).unwrap();
+    let n = census(false);
+    assert!(n.alive.iter().any(|name| name == "census-probe"), "{n:?}");
+}
+
+#[test]
+fn staleness_by_tick() {
+    assert!(!is_stale(10, 12, 2));
+    assert!(is_stale(10, 13, 2));
+    assert!(
+        !is_stale(15, 12, 2),
+        "a sample from the future is not stale"
+    );
+}

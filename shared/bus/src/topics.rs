@@ -1,0 +1,58 @@
+//! Every topic, its owner and its limits, defined once.
+//!
+//! | topic | publisher | subscribers |
+//! |---|---|---|
+//! | `sensors` | io | estimator, controller, logger, viewer, chair |
+//! | `estimate` | estimator | controller, logger, viewer, chair |
+//! | `command` | controller (exactly one) | io, logger, viewer, chair |
+//! | `control` | controller | logger, viewer, chair |
+//! | `truth` | plant (simulation only) | logger, viewer, chair |
+//! | `health` | every service | chair, logger |
+//! | `can/down` | io (SYNC, commands) | plant |
+//! | `can/up` | plant (sensor frames) | io |
+
+/// A topic: the part of the service name after the run's prefix, and its limits.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Topic {
+    pub suffix: &'static str,
+    pub max_publishers: usize,
+    pub max_subscribers: usize,
+    /// Samples a late subscriber may ask for.
+    pub history: usize,
+    /// Samples a subscriber's buffer holds.
+    pub buffer: usize,
+}
+
+impl Topic {
+    /// Full iceoryx2 service name, for example `chair/command`.
+    pub fn name(&self, prefix: &str) -> String {
+        format!("{prefix}/{}", self.suffix)
+    }
+}
+
+const fn topic(suffix: &'static str, max_publishers: usize, buffer: usize) -> Topic {
+    Topic {
+        suffix,
+        max_publishers,
+        max_subscribers: 8,
+        history: 0,
+        buffer,
+    }
+}
+
+pub const SENSORS: Topic = topic("sensors", 1, 64);
+pub const ESTIMATE: Topic = topic("estimate", 1, 64);
+/// Exactly one publisher: a second controller must be refused by iceoryx2.
+pub const COMMAND: Topic = topic("command", 1, 64);
+pub const CONTROL: Topic = topic("control", 1, 64);
+pub const TRUTH: Topic = topic("truth", 1, 64);
+pub const HEALTH: Topic = Topic {
+    history: 1,
+    ..topic("health", 8, 64)
+};
+pub const CAN_DOWN: Topic = topic("can/down", 1, 64);
+pub const CAN_UP: Topic = topic("can/up", 1, 64);
+
+pub const ALL: [Topic; 8] = [
+    SENSORS, ESTIMATE, COMMAND, CONTROL, TRUTH, HEALTH, CAN_DOWN, CAN_UP,
+];

@@ -1,0 +1,174 @@
+//! What every chair process shares: the common command line, loading the
+//! configuration exactly as `chair sim` does, structured logging, the bus, the
+//! health topic and termination signals. A service's `main` is then a short
+//! event loop around the physics core.
+
+use anyhow::{Context as _, Result};
+use bus::{Bus, BusConfig, Publisher, topics};
+use chair_config::{ConfigDir, Override};
+use model::params::ChairConfig;
+use model::scenario::Scenario;
+use msgs::{Header, Health, Message};
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// Which process a health sample is from.
+#[repr(u8)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ServiceId {
+    Io = 0,
+    Estimator = 1,
+    Controller = 2,
+    Plant = 3,
+    Logger = 4,
+    Viewer = 5,
+    Chair = 6,
+}
+
+impl ServiceId {
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::Io => "io",
+            Self::Estimator => "estimator",
+            Self::Controller => "controller",
+            Self::Plant => "plant",
+            Self::Logger => "logger",
+            Self::Viewer => "viewer",
+            Self::Chair => "chair",
+        }
+    }
+}
+
+/// `Health::state` values.
+pub mod state {
+    pub const STARTING: u8 = 0;
+    pub const READY: u8 = 1;
+    pub const DEGRADED: u8 = 2;
+    pub const STOPPING: u8 = 3;
+    /// io only: the scenario's last tick has gone out.
+    pub const DONE: u8 = 4;
+}
+
+/// The command line every service takes (the launcher passes the same to all).
+#[derive(clap::Args, Debug, Clone)]
+pub struct CommonArgs {
+    /// Folder with chair.toml, iceoryx2.toml and scenarios/
+    #[arg(long, value_name = "DIR")]
+    pub config: PathBuf,
+    /// Scenario (simulation); omit on the chair's hardware
+    #[arg(long)]
+    pub scenario: Option<String>,
+    /// Override a configuration key (repeatable), validated like the file
+    #[arg(long = "set", value_name = "KEY=VALUE", value_parser = parse_override)]
+    pub set: Vec<Override>,
+    /// Prefix of every iceoryx2 service name of this run
+    #[arg(long, default_value = "chair")]
+    pub prefix: String,
+    /// Real time (SYNC on absolute deadlines); without it, lockstep
+    #[arg(long)]
+    pub realtime: bool,
+}
+
+fn parse_override(s: &str) -> Result<Override, String> {
+    s.parse()
+        .map_err(|e: chair_config::ConfigError| e.to_string())
+}
+
+/// Structured logs on stderr (journald reads them on the chair); level from
+/// `RUST_LOG`, `info` by default. Nothing is logged per tick at info.
+pub fn init_tracing(service: &str) {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,iceoryx2=warn"));
+    tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_target(false)
+        .init();
+    tracing::debug!(service, "logging started");
+}
+
+/// A running service: configuration, bus, health publisher, stop flag.
+pub struct Context {
+    pub id: ServiceId,
+    pub cfg: ChairConfig,
+    pub scenario: Option<Scenario>,
+    pub bus: Bus,
+    pub args: CommonArgs,
+    health: Publisher<Health>,
+    stop: Arc<AtomicBool>,
+    heartbeat: u64,
+    pub stale_inputs: u64,
+    pub deadline_misses: u64,
+}
+
+impl Context {
+    pub fn start(id: ServiceId, args: &CommonArgs) -> Result<Self> {
+        init_tracing(id.name());
+        let stop = Arc::new(AtomicBool::new(false));
+        for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+            signal_hook::flag::register(signal, Arc::clone(&stop)).context("signal handler")?;
+        }
+        let dir = ConfigDir(args.config.clone());
+        let iox = args.config.join("iceoryx2.toml");
+        if iox.exists() {
+            bus::use_iceoryx2_config(&iox)?;
+        }
+        let (cfg, scenario) = match &args.scenario {
+            Some(s) => {
+                let rc = chair_config::load_run(&dir, s, &args.set)?;
+                (rc.chair, Some(rc.scenario))
+            }
+            None => (
+                chair_config::load_chair(&dir.chair_file(), &args.set)?,
+                None,
+            ),
+        };
+        let bus_cfg = BusConfig {
+            prefix: args.prefix.clone(),
+            lockstep: !args.realtime,
+        };
+        let bus = Bus::open(&format!("{}/{}", args.prefix, id.name()), &bus_cfg)?;
+        let health = bus.publisher::<Health>(&topics::HEALTH)?;
+        Ok(Self {
+            id,
+            cfg,
+            scenario,
+            bus,
+            args: args.clone(),
+            health,
+            stop,
+            heartbeat: 0,
+            stale_inputs: 0,
+            deadline_misses: 0,
+        })
+    }
+
+    /// The scenario, required by simulation-only services.
+    pub fn scenario(&self) -> Result<&Scenario> {
+        self.scenario
+            .as_ref()
+            .context("this service needs --scenario (it is part of the simulation)")
+    }
+
+    pub fn stop_requested(&self) -> bool {
+        self.stop.load(Ordering::Relaxed)
+    }
+
+    /// Publish a heartbeat with `state` and the counters.
+    pub fn health(&mut self, state: u8, tick: u64) {
+        self.heartbeat += 1;
+        let h = Health {
+            header: Header::new(Health::VERSION, tick, 0),
+            heartbeat: self.heartbeat,
+            stale_inputs: self.stale_inputs,
+            deadline_misses: self.deadline_misses,
+            service: self.id as u8,
+            state,
+            _reserved: [0; 6],
+        };
+        if let Err(e) = self.health.send(h) {
+            tracing::warn!(error = %e, "health not published");
+        }
+    }
+}
