@@ -121,11 +121,13 @@ struct Recorder {
 impl Recorder {
     fn new(bus: &Bus) -> Result<Self> {
         Ok(Self {
-            truth: bus.subscriber(&topics::TRUTH)?,
-            sensors: bus.subscriber(&topics::SENSORS)?,
-            estimate: bus.subscriber(&topics::ESTIMATE)?,
+            // Woken once per tick by the command (the last sample of a cycle but
+            // the telemetry) and by health; everything else is drained then.
+            truth: bus.quiet_subscriber(&topics::TRUTH)?,
+            sensors: bus.quiet_subscriber(&topics::SENSORS)?,
+            estimate: bus.quiet_subscriber(&topics::ESTIMATE)?,
             command: bus.subscriber(&topics::COMMAND)?,
-            control: bus.subscriber(&topics::CONTROL)?,
+            control: bus.quiet_subscriber(&topics::CONTROL)?,
             health: bus.subscriber(&topics::HEALTH)?,
             ticks: BTreeMap::new(),
             ready: [false; 8],
@@ -167,15 +169,13 @@ impl Recorder {
             .create::<bus::Ipc>()
             .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
         {
-            let guards = [
-                ws.attach_notification(self.truth.listener()),
-                ws.attach_notification(self.sensors.listener()),
-                ws.attach_notification(self.estimate.listener()),
-                ws.attach_notification(self.command.listener()),
-                ws.attach_notification(self.control.listener()),
-                ws.attach_notification(self.health.listener()),
-            ];
-            if guards.iter().all(|g| g.is_ok()) {
+            let listeners = [self.command.listener(), self.health.listener()];
+            let guards: Vec<_> = listeners
+                .iter()
+                .flatten()
+                .map(|l| ws.attach_notification(*l))
+                .collect();
+            if guards.len() == 2 && guards.iter().all(|g| g.is_ok()) {
                 let _ = ws
                     .wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, timeout);
             } else {

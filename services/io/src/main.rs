@@ -131,6 +131,7 @@ fn run(args: Args) -> Result<()> {
         let stamp_ns = if realtime { sync_ns } else { tick * period_ns };
         let cycle_start = Instant::now();
         can.send(&gateway.sync(tick, stamp_ns))?;
+        can.flush()?;
 
         // The cycle's sensor frames, until all are in or the budget is spent.
         let mut complete = false;
@@ -163,6 +164,7 @@ fn run(args: Args) -> Result<()> {
         for f in gateway.command_frames(command.as_ref(), tick) {
             can.send(&f)?;
         }
+        can.flush()?;
         latency_us.saturating_record((monotonic_ns() - sync_ns) / 1000);
 
         if tick % heartbeat_ticks == 0 {

@@ -60,6 +60,9 @@ fn run(args: Args) -> Result<()> {
         for f in &replies {
             can.send(f)?;
         }
+        if !replies.is_empty() {
+            can.flush()?;
+        }
         if let Some(t) = t {
             truth.send(t)?;
             last_tick = t.header.tick;

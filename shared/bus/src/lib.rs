@@ -129,7 +129,7 @@ impl Bus {
             .max_publishers(topic.max_publishers)
             .max_subscribers(topic.max_subscribers)
             .history_size(topic.history)
-            .subscriber_max_buffer_size(topic.buffer)
+            .subscriber_max_buffer_size(topic.recorder_buffer.max(topic.buffer))
             .enable_safe_overflow(!self.cfg.lockstep)
             .open_or_create()
             .map_err(|e| BusError::Service {
@@ -197,27 +197,52 @@ impl Bus {
         })
     }
 
+    /// A subscriber woken by every announced sample.
     pub fn subscriber<T: Debug + ZeroCopySend + Copy + 'static>(
         &self,
         topic: &Topic,
     ) -> Result<Subscriber<T>, BusError> {
+        self.make_subscriber(topic, topic.buffer, true)
+    }
+
+    /// A subscriber that is never woken (no cost to the publishers), with a
+    /// buffer of `buffer` samples (at most the topic's `recorder_buffer`), for a
+    /// recorder that drains it when something else wakes it.
+    pub fn quiet_subscriber<T: Debug + ZeroCopySend + Copy + 'static>(
+        &self,
+        topic: &Topic,
+    ) -> Result<Subscriber<T>, BusError> {
+        self.make_subscriber(topic, topic.recorder_buffer, false)
+    }
+
+    fn make_subscriber<T: Debug + ZeroCopySend + Copy + 'static>(
+        &self,
+        topic: &Topic,
+        buffer: usize,
+        listen: bool,
+    ) -> Result<Subscriber<T>, BusError> {
         let (full, service) = self.pubsub::<T>(topic)?;
         let port = service
             .subscriber_builder()
-            .buffer_size(topic.buffer)
+            .buffer_size(buffer)
             .create()
             .map_err(|e| BusError::Port {
                 service: full.clone(),
                 reason: format!("{e:?}"),
             })?;
-        let listener = self
-            .event(topic)?
-            .listener_builder()
-            .create()
-            .map_err(|e| BusError::Port {
-                service: full.clone(),
-                reason: format!("listener: {e:?}"),
-            })?;
+        let listener = if listen {
+            Some(
+                self.event(topic)?
+                    .listener_builder()
+                    .create()
+                    .map_err(|e| BusError::Port {
+                        service: full.clone(),
+                        reason: format!("listener: {e:?}"),
+                    })?,
+            )
+        } else {
+            None
+        };
         Ok(Subscriber {
             port,
             listener,
@@ -250,17 +275,37 @@ pub struct Publisher<T: Debug + ZeroCopySend + Copy + 'static> {
 }
 
 impl<T: Debug + ZeroCopySend + Copy + 'static> Publisher<T> {
-    pub fn send(&self, value: T) -> Result<(), BusError> {
+    /// Publish and wake the subscribers; returns how many subscribers got it.
+    pub fn send(&self, value: T) -> Result<usize, BusError> {
         let err = |reason: String| BusError::Send {
             service: self.service.clone(),
             reason,
         };
-        self.port
+        let n = self
+            .port
             .send_copy(value)
             .map_err(|e| err(format!("{e:?}")))?;
         self.notifier
             .notify()
             .map_err(|e| err(format!("notify: {e:?}")))?;
+        Ok(n)
+    }
+
+    /// Publish without waking anyone; [`Self::notify`] wakes subscribers once
+    /// for a batch (a cycle's CAN frames).
+    pub fn send_quietly(&self, value: T) -> Result<(), BusError> {
+        self.port.send_copy(value).map_err(|e| BusError::Send {
+            service: self.service.clone(),
+            reason: format!("{e:?}"),
+        })?;
+        Ok(())
+    }
+
+    pub fn notify(&self) -> Result<(), BusError> {
+        self.notifier.notify().map_err(|e| BusError::Send {
+            service: self.service.clone(),
+            reason: format!("notify: {e:?}"),
+        })?;
         Ok(())
     }
 
@@ -272,7 +317,8 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Publisher<T> {
 /// A typed subscriber with the listener that wakes it.
 pub struct Subscriber<T: Debug + ZeroCopySend + Copy + 'static> {
     port: iceoryx2::port::subscriber::Subscriber<Ipc, T, ()>,
-    listener: Listener<Ipc>,
+    /// None for a quiet subscriber, which is drained when its owner wakes for another reason.
+    listener: Option<Listener<Ipc>>,
     service: String,
 }
 
@@ -280,7 +326,9 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Subscriber<T> {
     /// The next sample, if one is waiting (never blocks).
     pub fn try_recv(&self) -> Result<Option<T>, BusError> {
         // Consume pending wake-ups first so the next wait sleeps until new data.
-        let _ = self.listener.try_wait(|_| {});
+        if let Some(l) = &self.listener {
+            let _ = l.try_wait(|_| {});
+        }
         match self.port.receive() {
             Ok(Some(sample)) => Ok(Some(*sample)),
             Ok(None) => Ok(None),
@@ -302,7 +350,13 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Subscriber<T> {
             if now >= deadline {
                 return Ok(None);
             }
-            match self.listener.timed_wait(|_| {}, deadline - now) {
+            let Some(listener) = &self.listener else {
+                return Err(BusError::Receive {
+                    service: self.service.clone(),
+                    reason: "a quiet subscriber cannot wait".into(),
+                });
+            };
+            match listener.timed_wait(|_| {}, deadline - now) {
                 Ok(_) => {}
                 // A signal woke us: return to the caller, which checks its stop flag.
                 Err(ListenerWaitError::InterruptSignal) => return self.try_recv(),
@@ -317,8 +371,8 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Subscriber<T> {
     }
 
     /// The listener to attach to a [`WaitSet`] (notification or deadline).
-    pub fn listener(&self) -> &Listener<Ipc> {
-        &self.listener
+    pub fn listener(&self) -> Option<&Listener<Ipc>> {
+        self.listener.as_ref()
     }
 
     pub fn service(&self) -> &str {
@@ -342,7 +396,7 @@ pub struct SimCan {
 }
 
 impl SimCan {
-    pub fn listener(&self) -> &Listener<Ipc> {
+    pub fn listener(&self) -> Option<&Listener<Ipc>> {
         self.rx.listener()
     }
     pub fn try_recv(&self) -> Result<Option<msgs::CanFrame>, can::TransportError> {
@@ -353,9 +407,16 @@ impl SimCan {
 }
 
 impl can::Transport for SimCan {
+    /// Frames are published at once; the other side is woken by [`can::Transport::flush`].
     fn send(&mut self, frame: &msgs::CanFrame) -> Result<(), can::TransportError> {
         self.tx
-            .send(*frame)
+            .send_quietly(*frame)
+            .map_err(|e| can::TransportError(e.to_string()))
+    }
+
+    fn flush(&mut self) -> Result<(), can::TransportError> {
+        self.tx
+            .notify()
             .map_err(|e| can::TransportError(e.to_string()))
     }
 

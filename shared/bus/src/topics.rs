@@ -9,7 +9,7 @@
 //! | `truth` | plant (simulation only) | logger, viewer, chair |
 //! | `health` | every service | chair, logger |
 //! | `can/down` | io (SYNC, commands) | plant |
-//! | `can/up` | plant (sensor frames) | io |
+//! | `can/up` | plant (sensor frames), other devices | io |
 
 /// A topic: the part of the service name after the run's prefix, and its limits.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -21,6 +21,8 @@ pub struct Topic {
     pub history: usize,
     /// Samples a subscriber's buffer holds.
     pub buffer: usize,
+    /// Samples a recorder's (quiet subscriber's) buffer holds.
+    pub recorder_buffer: usize,
 }
 
 impl Topic {
@@ -37,6 +39,7 @@ const fn topic(suffix: &'static str, max_publishers: usize, buffer: usize) -> To
         max_subscribers: 8,
         history: 0,
         buffer,
+        recorder_buffer: 1024,
     }
 }
 
@@ -50,8 +53,10 @@ pub const HEALTH: Topic = Topic {
     history: 1,
     ..topic("health", 8, 64)
 };
-pub const CAN_DOWN: Topic = topic("can/down", 1, 64);
-pub const CAN_UP: Topic = topic("can/up", 1, 64);
+/// A CAN bus has many nodes: io and, in tests, an injector of bad frames.
+pub const CAN_DOWN: Topic = topic("can/down", 2, 64);
+/// The simulated devices and, in tests, an injector of bad frames.
+pub const CAN_UP: Topic = topic("can/up", 2, 64);
 
 pub const ALL: [Topic; 8] = [
     SENSORS, ESTIMATE, COMMAND, CONTROL, TRUTH, HEALTH, CAN_DOWN, CAN_UP,

@@ -394,6 +394,10 @@ impl Codec {
 /// frame arrives or the timeout passes.
 pub trait Transport {
     fn send(&mut self, frame: &CanFrame) -> Result<(), TransportError>;
+    /// Deliver what was sent (a bus that batches wake-ups wakes the other side here).
+    fn flush(&mut self) -> Result<(), TransportError> {
+        Ok(())
+    }
     fn recv_timeout(
         &mut self,
         timeout: std::time::Duration,

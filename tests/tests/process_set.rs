@@ -1,0 +1,250 @@
+//! The process set end to end: separate processes over iceoryx2 and the
+//! simulated CAN bus, started and stopped by `chair run`.
+
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+use system_tests::{bin, chair, num, repo_root, sim};
+
+fn tmp() -> tempfile::TempDir {
+    tempfile::tempdir().unwrap()
+}
+
+fn run(scenario: &str, out: &Path) -> serde_json::Value {
+    let o = chair(&["run", scenario, "--out", out.to_str().unwrap()]);
+    assert!(
+        o.status.success(),
+        "chair run {scenario} failed:\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
+}
+
+fn without_timing(mut v: serde_json::Value) -> serde_json::Value {
+    v.as_object_mut().unwrap().remove("timing");
+    v
+}
+
+/// The multi-process set is bit-identical to the in-process reference.
+#[test]
+fn lockstep_run_equals_sim_bit_for_bit() {
+    for scenario in ["paper-estimation", "hands-free-hold", "turn-on-slope"] {
+        let (a, b) = (tmp(), tmp());
+        let s = sim(scenario, a.path(), &[]);
+        let r = run(scenario, b.path());
+        for mode in s["modes"].as_array().unwrap() {
+            let m = mode.as_str().unwrap();
+            assert_eq!(
+                s["by_mode"][m]["command_stream_sha256"], r["by_mode"][m]["command_stream_sha256"],
+                "{scenario}/{m}"
+            );
+        }
+        assert_eq!(
+            without_timing(s),
+            without_timing(r.clone()),
+            "{scenario}: summaries differ"
+        );
+        let ticks = |d: &Path| std::fs::read(d.join("ticks.csv")).unwrap();
+        assert!(
+            ticks(a.path()) == ticks(b.path()),
+            "{scenario}: ticks.csv differ"
+        );
+        assert_eq!(num(&r, "timing.deadline_misses"), 0.0);
+        assert_eq!(num(&r, "timing.missing_commands"), 0.0);
+        assert!(num(&r, "timing.latency_us.p50") > 0.0);
+    }
+}
+
+fn config_args(prefix: &str) -> Vec<String> {
+    vec![
+        "--config".into(),
+        repo_root().join("config").display().to_string(),
+        "--scenario".into(),
+        "paper-estimation".into(),
+        "--prefix".into(),
+        prefix.into(),
+    ]
+}
+
+#[test]
+fn a_second_controller_is_refused_by_the_ipc_layer() {
+    let prefix = format!("chair-test-second-{}", std::process::id());
+    let mut first = Command::new(bin("chair-controller"))
+        .args(config_args(&prefix))
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    // Wait until the first one's node is alive.
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while !bus::census(false)
+        .alive
+        .iter()
+        .any(|n| n == &format!("{prefix}/controller"))
+    {
+        assert!(Instant::now() < deadline, "first controller never came up");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let second = Command::new(bin("chair-controller"))
+        .args(config_args(&prefix))
+        .output()
+        .unwrap();
+    first.kill().unwrap();
+    first.wait().unwrap();
+    assert!(!second.status.success());
+    let err = String::from_utf8_lossy(&second.stderr);
+    assert!(
+        err.contains("refused a publisher") && err.contains("command"),
+        "{err}"
+    );
+}
+
+fn spawn_run(scenario: &str, out: &Path) -> Child {
+    Command::new(bin("chair"))
+        .args(["run", scenario, "--out", out.to_str().unwrap(), "--config"])
+        .arg(repo_root().join("config"))
+        .env("RUST_LOG", "warn")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap()
+}
+
+/// Processes whose command line mentions `needle` (our run's prefix).
+fn processes_mentioning(needle: &str) -> Vec<u32> {
+    std::fs::read_dir("/proc")
+        .unwrap()
+        .flatten()
+        .filter_map(|e| e.file_name().to_str()?.parse::<u32>().ok())
+        .filter(|pid| {
+            std::fs::read(format!("/proc/{pid}/cmdline"))
+                .map(|c| String::from_utf8_lossy(&c).contains(needle))
+                .unwrap_or(false)
+        })
+        .collect()
+}
+
+fn nodes_with(prefix: &str) -> (usize, usize) {
+    let c = bus::census(false);
+    let f = |v: &Vec<String>| v.iter().filter(|n| n.starts_with(prefix)).count();
+    (f(&c.alive), f(&c.dead))
+}
+
+fn wait_for_nodes(prefix: &str, n: usize) {
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while nodes_with(prefix).0 < n {
+        assert!(Instant::now() < deadline, "the run never came up");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+#[test]
+fn sigint_stops_the_run_and_leaves_nothing_behind() {
+    let d = tmp();
+    let mut launcher = spawn_run("uphill-effort", d.path());
+    let prefix = format!("chair-run-{}-", launcher.id());
+    wait_for_nodes(&prefix, 5);
+    std::thread::sleep(Duration::from_millis(300));
+    unsafe { libc::kill(launcher.id() as i32, libc::SIGINT) };
+    let status = launcher.wait().unwrap();
+    assert!(
+        !status.success(),
+        "an interrupted run must not report success"
+    );
+    assert!(
+        processes_mentioning(&prefix).is_empty(),
+        "children survived"
+    );
+    assert_eq!(nodes_with(&prefix), (0, 0), "iceoryx2 nodes left behind");
+    assert!(
+        !d.path().join("summary.json").exists(),
+        "no summary for an interrupted run"
+    );
+}
+
+#[test]
+fn after_a_sigkill_of_the_launcher_a_new_run_cleans_up_and_succeeds() {
+    let d = tmp();
+    let mut launcher = spawn_run("uphill-effort", d.path());
+    let prefix = format!("chair-run-{}-", launcher.id());
+    wait_for_nodes(&prefix, 5);
+    launcher.kill().unwrap();
+    launcher.wait().unwrap();
+    // The children die with the launcher (PR_SET_PDEATHSIG).
+    let deadline = Instant::now() + Duration::from_secs(5);
+    while !processes_mentioning(&prefix).is_empty() {
+        assert!(Instant::now() < deadline, "children survived the launcher");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let e = tmp();
+    let s = run("paper-estimation", e.path());
+    assert_eq!(num(&s, "ticks"), 1500.0);
+    assert_eq!(
+        nodes_with(&prefix),
+        (0, 0),
+        "the dead run's nodes were not cleaned"
+    );
+}
+
+#[test]
+fn a_malformed_can_frame_is_counted_and_does_not_disturb_the_run() {
+    let (a, b) = (tmp(), tmp());
+    let reference = sim("hands-free-hold", a.path(), &[]);
+    let mut launcher = spawn_run("hands-free-hold", b.path());
+    let prefix = format!("chair-run-{}-adaptive", launcher.id());
+    wait_for_nodes(&prefix, 5);
+    // Another device on the bus sends garbage towards io.
+    let injector = bus::Bus::open(
+        "test-injector",
+        &bus::BusConfig {
+            prefix: prefix.clone(),
+            lockstep: true,
+        },
+    )
+    .unwrap();
+    let up = injector
+        .publisher::<msgs::CanFrame>(&bus::topics::CAN_UP)
+        .unwrap();
+    let mut wrong_dlc = msgs::CanFrame::new(0x181, &[1, 2, 3]);
+    wrong_dlc.dlc = 3;
+    for f in [msgs::CanFrame::new(0x7FF, &[0; 8]), wrong_dlc] {
+        assert_eq!(up.send(f).unwrap(), 1, "io must be listening");
+    }
+    // The injector stays on the bus until the run is over (its samples live in its memory).
+    assert!(launcher.wait().unwrap().success());
+    drop(up);
+    drop(injector);
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(b.path().join("summary.json")).unwrap())
+            .unwrap();
+    assert_eq!(num(&r, "timing.can_errors"), 2.0);
+    assert_eq!(
+        reference["command_stream_sha256"],
+        r["command_stream_sha256"]
+    );
+}
+
+#[test]
+fn a_short_real_time_run_reports_its_timing() {
+    let d = tmp();
+    let o = chair(&[
+        "run",
+        "paper-estimation",
+        "--realtime",
+        "--out",
+        d.path().to_str().unwrap(),
+        "--set",
+        "scenario.duration_s=2.0",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.path().join("summary.json")).unwrap())
+            .unwrap();
+    assert_eq!(s["timing"]["realtime"], true);
+    assert_eq!(num(&s, "ticks"), 200.0);
+    for p in ["p50", "p99", "p999", "max"] {
+        assert!(num(&s, &format!("timing.latency_us.{p}")) > 0.0);
+    }
+    // Real time runs at about 1x: 2 s of simulated time take about 2 s.
+    let speedup = num(&s, "timing.speedup");
+    assert!((0.3..1.5).contains(&speedup), "speed-up {speedup}");
+}
