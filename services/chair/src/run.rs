@@ -357,10 +357,10 @@ fn check_children(procs: &mut [Proc], stop: &AtomicBool) -> Result<()> {
         bail!("interrupted");
     }
     for p in procs.iter_mut() {
-        if let Some(status) = p.child.try_wait()? {
-            if p.name != "io" || !status.success() {
-                bail!("chair-{} exited unexpectedly ({status})", p.name);
-            }
+        if let Some(status) = p.child.try_wait()?
+            && (p.name != "io" || !status.success())
+        {
+            bail!("chair-{} exited unexpectedly ({status})", p.name);
         }
     }
     Ok(())
