@@ -92,7 +92,7 @@ fn run(args: Args) -> Result<()> {
         commands.send(command)?;
         telemetry.send(tel)?;
         last_tick = k;
-        if k % heartbeat_ticks == 0 {
+        if k.is_multiple_of(heartbeat_ticks) {
             ctx.health(state::READY, k);
         }
     }

@@ -60,7 +60,7 @@ fn run(args: Args) -> Result<()> {
         started = true;
         last_tick = s.header.tick;
         estimates.send(estimator.step(&s))?;
-        if last_tick % heartbeat_ticks == 0 {
+        if last_tick.is_multiple_of(heartbeat_ticks) {
             ctx.health(state::READY, last_tick);
         }
     }

@@ -167,7 +167,7 @@ fn run(args: Args) -> Result<()> {
         can.flush()?;
         latency_us.saturating_record((monotonic_ns() - sync_ns) / 1000);
 
-        if tick % heartbeat_ticks == 0 {
+        if tick.is_multiple_of(heartbeat_ticks) {
             ctx.health(state::READY, tick);
         }
         tick += 1;

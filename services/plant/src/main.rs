@@ -66,7 +66,7 @@ fn run(args: Args) -> Result<()> {
         if let Some(t) = t {
             truth.send(t)?;
             last_tick = t.header.tick;
-            if last_tick % heartbeat_ticks == 0 {
+            if last_tick.is_multiple_of(heartbeat_ticks) {
                 ctx.health(state::READY, last_tick);
             }
         }
