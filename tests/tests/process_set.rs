@@ -206,8 +206,13 @@ fn a_malformed_can_frame_is_counted_and_does_not_disturb_the_run() {
         .unwrap();
     let mut wrong_dlc = msgs::CanFrame::new(0x181, &[1, 2, 3]);
     wrong_dlc.dlc = 3;
+    // io's node exists a moment before its CAN subscriber: retry until io gets each frame.
+    let deadline = Instant::now() + Duration::from_secs(10);
     for f in [msgs::CanFrame::new(0x7FF, &[0; 8]), wrong_dlc] {
-        assert_eq!(up.send(f).unwrap(), 1, "io must be listening");
+        while up.send(f).unwrap() == 0 {
+            assert!(Instant::now() < deadline, "io never listened on can/up");
+            std::thread::sleep(Duration::from_millis(5));
+        }
     }
     // The injector stays on the bus until the run is over (its samples live in its memory).
     assert!(launcher.wait().unwrap().success());
@@ -247,4 +252,20 @@ fn a_short_real_time_run_reports_its_timing() {
     // Real time runs at about 1x: 2 s of simulated time take about 2 s.
     let speedup = num(&s, "timing.speedup");
     assert!((0.3..1.5).contains(&speedup), "speed-up {speedup}");
+}
+
+/// This kernel has no AF_CAN: the hardware profile must fail loudly, at once,
+/// naming the interface, and leave no process behind.
+#[test]
+fn the_hardware_profile_fails_clearly_without_a_can_interface() {
+    let o = chair(&[
+        "run",
+        "--hardware",
+        "--set",
+        "can.interface=\"can-missing0\"",
+    ]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("can-missing0"), "{err}");
+    assert!(processes_mentioning("--prefix chair --realtime").is_empty());
 }

@@ -56,6 +56,10 @@ enum Command {
         /// SYNC on absolute deadlines (real time) instead of lockstep
         #[arg(long)]
         realtime: bool,
+        /// On the chair: io on the socketcan interface of chair.toml, real time,
+        /// no plant, no evaluation; runs until SIGTERM (the scenario is ignored)
+        #[arg(long)]
+        hardware: bool,
         /// Print the summary as JSON instead of a table
         #[arg(long)]
         json: bool,
@@ -130,8 +134,24 @@ fn run(cli: Cli) -> Result<()> {
             out,
             set,
             realtime,
+            hardware,
             json,
         } => {
+            let stop_flag = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+            if hardware {
+                for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+                    signal_hook::flag::register(sig, std::sync::Arc::clone(&stop_flag))?;
+                }
+                let iox = dir.0.join("iceoryx2.toml");
+                if iox.exists() {
+                    bus::use_iceoryx2_config(&iox)?;
+                }
+                // Validate before starting anything.
+                chair_config::load_chair(&dir.chair_file(), &set)?;
+                bus::cleanup_dead_nodes();
+                let config_dir = std::fs::canonicalize(&dir.0)?;
+                return run::run_hardware(&config_dir, &set, &stop_flag);
+            }
             let rc = chair_config::load_run(&dir, &scenario, &set)?;
             let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
             for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {

@@ -365,3 +365,68 @@ fn check_children(procs: &mut [Proc], stop: &AtomicBool) -> Result<()> {
     }
     Ok(())
 }
+
+/// On the chair: estimator, controller and io on the real CAN bus, in real
+/// time, until SIGTERM; no plant, no evaluation. A service that exits ends the
+/// run with an error, so systemd restarts the whole set.
+pub fn run_hardware(config_dir: &Path, overrides: &[Override], stop: &AtomicBool) -> Result<()> {
+    let prefix = "chair";
+    let mut args: Vec<String> = vec![
+        "--config".into(),
+        config_dir.display().to_string(),
+        "--prefix".into(),
+        prefix.into(),
+        "--realtime".into(),
+        "--set".into(),
+        "can.transport=\"socketcan\"".into(),
+    ];
+    for o in overrides {
+        args.push("--set".into());
+        args.push(format!("{}={}", o.key, o.value));
+    }
+    let bus = Bus::open(
+        &format!("{prefix}/chair"),
+        &BusConfig {
+            prefix: prefix.into(),
+            lockstep: false,
+        },
+    )?;
+    let mut rec = Recorder::new(&bus)?;
+    let mut procs = Vec::new();
+    let result = (|| -> Result<()> {
+        for name in ["estimator", "controller"] {
+            procs.push(spawn(name, &args)?);
+        }
+        let ready_by = Instant::now() + Duration::from_secs(30);
+        while !(rec.ready[service::ServiceId::Estimator as usize]
+            && rec.ready[service::ServiceId::Controller as usize])
+        {
+            check_children(&mut procs, stop)?;
+            if Instant::now() > ready_by {
+                bail!("services not ready within 30 s");
+            }
+            rec.wait_and_drain(Duration::from_millis(50))?;
+        }
+        procs.push(spawn("io", &args)?);
+        tracing::info!("chair running on the CAN bus");
+        loop {
+            // Drain so the recorder's buffers never hold the publishers back.
+            rec.wait_and_drain(Duration::from_millis(200))?;
+            rec.ticks.clear();
+            if stop.load(Ordering::Relaxed) {
+                tracing::info!("stop requested");
+                return Ok(());
+            }
+            for p in procs.iter_mut() {
+                if let Some(status) = p.child.try_wait()? {
+                    bail!("chair-{} exited ({status})", p.name);
+                }
+            }
+        }
+    })();
+    stop_all(&mut procs);
+    drop(rec);
+    drop(bus);
+    bus::cleanup_dead_nodes();
+    result
+}

@@ -444,9 +444,17 @@ pub fn census(cleanup: bool) -> NodeCensus {
         match state {
             NodeState::Alive(view) => out.alive.push(node_label(view.details())),
             NodeState::Dead(view) => {
-                out.dead.push(node_label(view.details()));
+                let label = node_label(view.details());
+                let named = view.details().is_some();
+                out.dead.push(label.clone());
                 if cleanup && let Err(e) = view.try_remove_stale_resources() {
-                    tracing::warn!(error = ?e, "could not remove a dead node's resources");
+                    // A node killed while being created has no details and
+                    // cannot be cleaned by iceoryx2; it holds nothing of ours.
+                    if named {
+                        tracing::warn!(node = %label, error = ?e, "could not remove a dead node's resources");
+                    } else {
+                        tracing::debug!(error = ?e, "could not remove a half-created dead node");
+                    }
                 }
             }
             _ => {}

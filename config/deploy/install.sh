@@ -1,0 +1,16 @@
+#!/usr/bin/env bash
+# Install the built binaries and config on the chair's computer (run there as root).
+# Usage: install.sh TARGET_DIR_WITH_BINARIES   (for example target/aarch64-unknown-linux-gnu/release)
+set -euo pipefail
+src=${1:?folder with chair, chair-io, chair-estimator, chair-controller}
+here=$(cd "$(dirname "$0")/../.." && pwd)
+install -d /opt/chair/bin /opt/chair/config
+for b in chair chair-io chair-estimator chair-controller; do
+    install -m 0755 "$src/$b" /opt/chair/bin/
+done
+cp -r "$here/config/chair.toml" "$here/config/iceoryx2.toml" /opt/chair/config/
+sed -i 's/^transport = "sim"/transport = "socketcan"/' /opt/chair/config/chair.toml
+install -m 0644 "$here/config/deploy/chair.service" /etc/systemd/system/chair.service
+install -m 0644 "$here/config/deploy/80-can0.network" /etc/systemd/network/80-can0.network
+systemctl daemon-reload
+echo "installed; start with: systemctl enable --now systemd-networkd chair.service"
