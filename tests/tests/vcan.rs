@@ -1,0 +1,29 @@
+//! The socketcan transport against a real Linux CAN stack: `tools/vcan/run`
+//! boots Debian 12's kernel in qemu with vcan0 and runs `tools/vcan/guest-test`
+//! there (our transport with can-utils' candump and cansend; io and the plant
+//! over vcan0, bit-identical to `chair sim`). Where qemu or the kernel cannot
+//! be fetched, the harness exits non-zero and this test fails, saying why.
+
+use std::process::Command;
+use system_tests::repo_root;
+
+#[test]
+fn socketcan_transport_and_process_set_work_over_vcan_in_a_qemu_guest() {
+    let o = Command::new(repo_root().join("tools/vcan/run"))
+        .output()
+        .expect("run tools/vcan/run");
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        o.status.success(),
+        "the vcan harness failed (qemu, the kernel or a guest check):\n--- stdout\n{stdout}\n--- stderr\n{stderr}"
+    );
+    for check in [
+        "PASS canprobe send is seen by candump",
+        "PASS cansend is received by canprobe",
+        "PASS chair run over vcan0",
+        "PASS run over vcan0 is bit-identical to chair sim",
+    ] {
+        assert!(stdout.contains(check), "missing `{check}` in:\n{stdout}");
+    }
+}

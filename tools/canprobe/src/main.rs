@@ -1,0 +1,81 @@
+//! `canprobe`: exercise the chair's socketcan transport against a kernel CAN
+//! interface, in the notation of can-utils (`123#DEADBEEF`), so its frames can
+//! be checked with `candump` and `cansend`.
+
+use can::Transport;
+use can::socket::SocketTransport;
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+use std::time::Duration;
+
+#[derive(Parser)]
+#[command(
+    name = "canprobe",
+    version,
+    about = "Send and receive frames through the chair's socketcan transport"
+)]
+struct Cli {
+    /// CAN interface, for example vcan0
+    #[arg(long, default_value = "vcan0")]
+    interface: String,
+    #[command(subcommand)]
+    command: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Send one frame, written as cansend does: ID#HEXDATA (11-bit id)
+    Send { frame: String },
+    /// Print N received frames as ID#HEXDATA, one per line
+    Recv {
+        #[arg(default_value_t = 1)]
+        count: usize,
+        /// Give up after this many seconds without a frame
+        #[arg(long, default_value_t = 10.0)]
+        timeout_s: f64,
+    },
+}
+
+fn parse(frame: &str) -> Result<msgs::CanFrame, String> {
+    let (id, data) = frame.split_once('#').ok_or("expected ID#HEXDATA")?;
+    let id = u32::from_str_radix(id, 16).map_err(|e| format!("id: {e}"))?;
+    if data.len() % 2 != 0 || data.len() > 16 {
+        return Err("data must be 0 to 8 bytes in hex".into());
+    }
+    let bytes: Result<Vec<u8>, _> = (0..data.len())
+        .step_by(2)
+        .map(|i| u8::from_str_radix(&data[i..i + 2], 16))
+        .collect();
+    Ok(msgs::CanFrame::new(
+        id,
+        &bytes.map_err(|e| format!("data: {e}"))?,
+    ))
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = (|| -> Result<(), String> {
+        let mut t = SocketTransport::open(&cli.interface).map_err(|e| e.to_string())?;
+        match cli.command {
+            Cmd::Send { frame } => t.send(&parse(&frame)?).map_err(|e| e.to_string()),
+            Cmd::Recv { count, timeout_s } => {
+                for _ in 0..count {
+                    let f = t
+                        .recv_timeout(Duration::from_secs_f64(timeout_s))
+                        .map_err(|e| e.to_string())?
+                        .ok_or("timed out")?;
+                    let hex: String = f.payload().iter().map(|b| format!("{b:02X}")).collect();
+                    println!("{:03X}#{hex}", f.id);
+                }
+                Ok(())
+            }
+        }
+    })();
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("canprobe: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
