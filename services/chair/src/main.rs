@@ -24,35 +24,32 @@ struct Cli {
     command: Command,
 }
 
+/// What `sim` and `run` share.
+#[derive(clap::Args)]
+struct ScenarioArgs {
+    /// Scenario name (in config/scenarios/) or path to a scenario .toml
+    #[arg(default_value = "hands-free-hold")]
+    scenario: String,
+    /// Where summary.json and ticks.csv go
+    #[arg(long, value_name = "DIR", default_value = "runs/latest")]
+    out: PathBuf,
+    /// Override a configuration key, e.g. control.k_p=120 or scenario.seed=7 (repeatable)
+    #[arg(long = "set", value_name = "KEY=VALUE", value_parser = parse_override)]
+    set: Vec<Override>,
+    /// Print the summary as JSON instead of a table
+    #[arg(long)]
+    json: bool,
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// Run a scenario in one process (plant, sensors, estimator, controller) and evaluate it.
-    Sim {
-        /// Scenario name (in config/scenarios/) or path to a scenario .toml
-        #[arg(default_value = "hands-free-hold")]
-        scenario: String,
-        /// Where summary.json and ticks.csv go
-        #[arg(long, value_name = "DIR", default_value = "runs/latest")]
-        out: PathBuf,
-        /// Override a configuration key, e.g. control.k_p=120 or scenario.seed=7 (repeatable)
-        #[arg(long = "set", value_name = "KEY=VALUE", value_parser = parse_override)]
-        set: Vec<Override>,
-        /// Print the summary as JSON instead of a table
-        #[arg(long)]
-        json: bool,
-    },
+    Sim(ScenarioArgs),
     /// Run a scenario on the process set (io, estimator, controller, plant as
     /// separate processes over iceoryx2 and CAN) and evaluate it like `sim`.
     Run {
-        /// Scenario name (in config/scenarios/) or path to a scenario .toml
-        #[arg(default_value = "hands-free-hold")]
-        scenario: String,
-        /// Where summary.json and ticks.csv go
-        #[arg(long, value_name = "DIR", default_value = "runs/latest")]
-        out: PathBuf,
-        /// Override a configuration key, e.g. control.k_p=120 or scenario.seed=7 (repeatable)
-        #[arg(long = "set", value_name = "KEY=VALUE", value_parser = parse_override)]
-        set: Vec<Override>,
+        #[command(flatten)]
+        args: ScenarioArgs,
         /// SYNC on absolute deadlines (real time) instead of lockstep
         #[arg(long)]
         realtime: bool,
@@ -60,9 +57,6 @@ enum Command {
         /// no plant, no evaluation; runs until SIGTERM (the scenario is ignored)
         #[arg(long)]
         hardware: bool,
-        /// Print the summary as JSON instead of a table
-        #[arg(long)]
-        json: bool,
     },
     /// Validate chair.toml (and a scenario, if given) with overrides, and report.
     Check {
@@ -72,6 +66,15 @@ enum Command {
     },
     /// List the scenarios with their descriptions.
     Scenarios,
+}
+
+fn print_summary(summary: &model::metrics::Summary, json: bool) -> Result<()> {
+    if json {
+        println!("{}", serde_json::to_string_pretty(summary)?);
+    } else {
+        print!("{}", output::table(summary));
+    }
+    Ok(())
 }
 
 fn parse_override(s: &str) -> Result<Override, String> {
@@ -113,83 +116,34 @@ fn main() -> std::process::ExitCode {
 fn run(cli: Cli) -> Result<()> {
     let dir = config_dir(cli.config);
     match cli.command {
-        Command::Sim {
-            scenario,
-            out,
-            set,
-            json,
-        } => {
-            let rc = chair_config::load_run(&dir, &scenario, &set)?;
-            let summary = output::simulate(&rc, &out)
+        Command::Sim(a) => {
+            let rc = chair_config::load_run(&dir, &a.scenario, &a.set)?;
+            let summary = output::simulate(&rc, &a.out)
                 .with_context(|| format!("scenario {}", rc.scenario.name))?;
-            if json {
-                println!("{}", serde_json::to_string_pretty(&summary)?);
-            } else {
-                print!("{}", output::table(&summary));
-            }
-            Ok(())
+            print_summary(&summary, a.json)
         }
         Command::Run {
-            scenario,
-            out,
-            set,
+            args: a,
             realtime,
             hardware,
-            json,
         } => {
-            let stop_flag = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-            if hardware {
-                for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-                    signal_hook::flag::register(sig, std::sync::Arc::clone(&stop_flag))?;
-                }
-                let iox = dir.0.join("iceoryx2.toml");
-                if iox.exists() {
-                    bus::use_iceoryx2_config(&iox)?;
-                }
-                // Validate before starting anything.
-                chair_config::load_chair(&dir.chair_file(), &set)?;
-                bus::cleanup_dead_nodes();
-                let config_dir = std::fs::canonicalize(&dir.0)?;
-                return run::run_hardware(&config_dir, &set, &stop_flag);
-            }
-            let rc = chair_config::load_run(&dir, &scenario, &set)?;
-            let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-            for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-                signal_hook::flag::register(sig, std::sync::Arc::clone(&stop))?;
-            }
-            let iox = dir.0.join("iceoryx2.toml");
-            if iox.exists() {
-                bus::use_iceoryx2_config(&iox)?;
-            }
-            let dead = bus::cleanup_dead_nodes();
-            if dead > 0 {
-                tracing::info!(dead, "cleaned up iceoryx2 resources of dead processes");
-            }
-            std::fs::create_dir_all(&out)?;
+            let stop = run::prepare(&dir)?;
             let config_dir = std::fs::canonicalize(&dir.0)?;
+            if hardware {
+                // Validate before starting anything.
+                chair_config::load_chair(&dir.chair_file(), &a.set)?;
+                return run::run_hardware(&config_dir, &a.set, &stop);
+            }
+            let rc = chair_config::load_run(&dir, &a.scenario, &a.set)?;
             let opts = run::RunOptions {
                 config_dir: &config_dir,
-                overrides: &set,
+                overrides: &a.set,
                 realtime,
-                out: &out,
+                out: &a.out,
                 stop,
             };
-            let mut runs = Vec::new();
-            let mut timing = None;
-            for mode in &rc.scenario.modes {
-                let (r, t) = run::run_mode(&rc, *mode, &opts).with_context(|| {
-                    format!("scenario {}, mode {}", rc.scenario.name, mode.name())
-                })?;
-                timing.get_or_insert(t);
-                runs.push(r);
-            }
-            let summary = output::write_outputs(&rc, &out, &runs, timing)?;
-            if json {
-                println!("{}", serde_json::to_string_pretty(&summary)?);
-            } else {
-                print!("{}", output::table(&summary));
-            }
-            Ok(())
+            let summary = run::run_scenario(&rc, &opts)?;
+            print_summary(&summary, a.json)
         }
         Command::Check { scenario, set } => {
             match scenario {

@@ -257,6 +257,38 @@ fn timing_from_report(path: &Path, simulated_s: f64) -> Result<TimingSummary> {
     })
 }
 
+/// Before any run: termination signals set the returned flag, iceoryx2 uses
+/// the shipped config, and what dead processes left is cleaned.
+pub fn prepare(dir: &chair_config::ConfigDir) -> Result<Arc<AtomicBool>> {
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, Arc::clone(&stop))?;
+    }
+    let iox = dir.0.join("iceoryx2.toml");
+    if iox.exists() {
+        bus::use_iceoryx2_config(&iox)?;
+    }
+    let dead = bus::cleanup_dead_nodes();
+    if dead > 0 {
+        tracing::info!(dead, "cleaned up iceoryx2 resources of dead processes");
+    }
+    Ok(stop)
+}
+
+/// Every mode of the scenario through the process set, then the same outputs as `chair sim`.
+pub fn run_scenario(rc: &RunConfig, opts: &RunOptions) -> Result<model::metrics::Summary> {
+    std::fs::create_dir_all(opts.out)?;
+    let mut runs = Vec::new();
+    let mut timing = None;
+    for mode in &rc.scenario.modes {
+        let (r, t) = run_mode(rc, *mode, opts)
+            .with_context(|| format!("scenario {}, mode {}", rc.scenario.name, mode.name()))?;
+        timing.get_or_insert(t);
+        runs.push(r);
+    }
+    crate::output::write_outputs(rc, opts.out, &runs, timing)
+}
+
 /// Run one control mode of the scenario through the process set.
 pub fn run_mode(
     rc: &RunConfig,

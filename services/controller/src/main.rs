@@ -23,14 +23,7 @@ struct Args {
 }
 
 fn main() -> std::process::ExitCode {
-    match run(Args::parse()) {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            tracing::error!("{e:#}");
-            eprintln!("chair-controller: {e:#}");
-            std::process::ExitCode::FAILURE
-        }
-    }
+    service::exit_code("chair-controller", run(Args::parse()))
 }
 
 /// Sensor samples waiting for their estimate, by tick.

@@ -21,14 +21,7 @@ struct Args {
 }
 
 fn main() -> std::process::ExitCode {
-    match run(Args::parse()) {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            tracing::error!("{e:#}");
-            eprintln!("chair-estimator: {e:#}");
-            std::process::ExitCode::FAILURE
-        }
-    }
+    service::exit_code("chair-estimator", run(Args::parse()))
 }
 
 fn run(args: Args) -> Result<()> {

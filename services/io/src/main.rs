@@ -32,14 +32,7 @@ struct Args {
 }
 
 fn main() -> std::process::ExitCode {
-    match run(Args::parse()) {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            tracing::error!("{e:#}");
-            eprintln!("chair-io: {e:#}");
-            std::process::ExitCode::FAILURE
-        }
-    }
+    service::exit_code("chair-io", run(Args::parse()))
 }
 
 fn monotonic_ns() -> u64 {

@@ -24,14 +24,7 @@ struct Args {
 }
 
 fn main() -> std::process::ExitCode {
-    match run(Args::parse()) {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            tracing::error!("{e:#}");
-            eprintln!("chair-plant: {e:#}");
-            std::process::ExitCode::FAILURE
-        }
-    }
+    service::exit_code("chair-plant", run(Args::parse()))
 }
 
 fn run(args: Args) -> Result<()> {

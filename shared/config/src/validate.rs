@@ -259,6 +259,14 @@ pub fn validate_chair(c: &ChairConfig) -> R {
         ));
     }
 
+    if !["error", "warn", "info", "debug", "trace"].contains(&c.logging.level.as_str()) {
+        return Err(ConfigError::invalid(
+            "logging.level",
+            format!("{:?}", c.logging.level),
+            "must be one of error, warn, info, debug, trace",
+        ));
+    }
+
     let f = &c.safety;
     positive("safety.motor_torque_max_nm", f.motor_torque_max_nm)?;
     within(

@@ -18,6 +18,15 @@ pub struct ChairConfig {
     pub safety: SafetyParams,
     pub driver: DriverParams,
     pub can: can::CanParams,
+    pub logging: LoggingParams,
+}
+
+/// Log level of every service when `RUST_LOG` is not set.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LoggingParams {
+    /// error, warn, info, debug or trace (nothing is logged per tick at info).
+    pub level: String,
 }
 
 impl ChairConfig {

@@ -115,6 +115,9 @@ pub fn chair_config() -> ChairConfig {
             torque_max_nm: 50.0,
         },
         can: can_params(),
+        logging: LoggingParams {
+            level: "info".into(),
+        },
     }
 }
 

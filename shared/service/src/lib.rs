@@ -40,6 +40,19 @@ impl ServiceId {
     }
 }
 
+/// A service's `main`: run it, and on failure log the error and exit non-zero.
+pub fn exit_code(name: &str, result: Result<()>) -> std::process::ExitCode {
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            tracing::error!("{e:#}");
+            // Also on plain stderr: the error may come before logging is set up.
+            eprintln!("{name}: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
 /// `Health::state` values.
 pub mod state {
     pub const STARTING: u8 = 0;
@@ -76,10 +89,10 @@ fn parse_override(s: &str) -> Result<Override, String> {
 }
 
 /// Structured logs on stderr (journald reads them on the chair); level from
-/// `RUST_LOG`, `info` by default. Nothing is logged per tick at info.
-pub fn init_tracing(service: &str) {
+/// `RUST_LOG`, else `logging.level` of chair.toml. Nothing is logged per tick at info.
+pub fn init_tracing(service: &str, level: &str) {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,iceoryx2=warn"));
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(format!("{level},iceoryx2=warn")));
     tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
@@ -104,7 +117,6 @@ pub struct Context {
 
 impl Context {
     pub fn start(id: ServiceId, args: &CommonArgs) -> Result<Self> {
-        init_tracing(id.name());
         let stop = Arc::new(AtomicBool::new(false));
         for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
             signal_hook::flag::register(signal, Arc::clone(&stop)).context("signal handler")?;

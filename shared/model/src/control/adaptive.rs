@@ -109,29 +109,9 @@ impl AdaptiveController {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::params::{ReferenceParams, YawControlParams};
 
     fn params() -> ControlParams {
-        ControlParams {
-            mode: crate::params::ControlModeParam::Adaptive,
-            k_p: 100.0,
-            k_d: 20.0,
-            lambda: 2.0,
-            gamma: [50.0, 50.0, 1.0],
-            phi_hat_0: [70.0, 90.0, 0.5],
-            phi_min: [30.0, 0.0, 0.0],
-            phi_max: [250.0, 400.0, 10.0],
-            friction_sign_speed_mps: 0.05,
-            proportional_gain: 1.0,
-            reference: ReferenceParams {
-                mass_kg: 90.0,
-                viscous_nspm: 120.0,
-                rolling_mu: 0.01,
-                yaw_inertia_kgm2: 6.0,
-                yaw_damping_nms: 15.0,
-            },
-            yaw: YawControlParams { k_p: 0.0, k_d: 0.0 },
-        }
+        crate::testutil::chair_config().control
     }
 
     #[test]
