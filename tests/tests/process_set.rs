@@ -269,3 +269,57 @@ fn the_hardware_profile_fails_clearly_without_a_can_interface() {
     assert!(err.contains("can-missing0"), "{err}");
     assert!(processes_mentioning("--prefix chair --realtime").is_empty());
 }
+
+/// The stock iceoryx2 CLI (installed by tools/test) sees our services and
+/// nodes as an outside tool would.
+#[test]
+fn the_stock_iox2_cli_lists_our_services_and_nodes() {
+    let iox2 = repo_root().join("target/tools/bin/iox2");
+    assert!(
+        iox2.exists(),
+        "{} missing: tools/test installs iceoryx2-cli 0.10.0 there",
+        iox2.display()
+    );
+    let path = format!(
+        "{}:{}",
+        iox2.parent().unwrap().display(),
+        std::env::var("PATH").unwrap_or_default()
+    );
+    let d = tmp();
+    let mut launcher = spawn_run("uphill-effort", d.path());
+    let prefix = format!("chair-run-{}-adaptive", launcher.id());
+    wait_for_nodes(&prefix, 5);
+    let cli = |args: &[&str]| {
+        let o = Command::new(&iox2)
+            .args(args)
+            .env("PATH", &path)
+            .output()
+            .unwrap();
+        assert!(
+            o.status.success(),
+            "iox2 {args:?}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        String::from_utf8_lossy(&o.stdout).into_owned()
+    };
+    let services = cli(&["service", "--format", "JSON", "list"]);
+    let nodes = cli(&["node", "--format", "JSON", "list"]);
+    unsafe { libc::kill(launcher.id() as i32, libc::SIGTERM) };
+    launcher.wait().unwrap();
+    for topic in [
+        "sensors", "estimate", "command", "control", "truth", "health", "can/down", "can/up",
+    ] {
+        let name = format!("\"{prefix}/{topic}\"");
+        assert!(
+            services.contains(&name),
+            "iox2 does not list {name}:\n{services}"
+        );
+    }
+    for node in ["chair", "io", "estimator", "controller", "plant"] {
+        let name = format!("\"{prefix}/{node}\"");
+        assert!(
+            nodes.contains(&name),
+            "iox2 does not list node {name}:\n{nodes}"
+        );
+    }
+}

@@ -49,44 +49,46 @@ fn run(args: Args) -> Result<()> {
     ctx.health(state::READY, 0);
     tracing::info!(mode = controller.mode().name(), "controller ready");
     let mut pending: [Option<SensorSample>; PENDING] = [None; PENDING];
+    // Woken by each estimate; the deadline wakes us when the estimates stop.
+    let ws = bus::waitset()?;
+    let guard = estimates.attach_deadline(&ws, silence)?;
     let (mut last_tick, mut silent, mut started) = (0, false, false);
     while !ctx.stop_requested() {
-        let Some(e) = estimates.recv_timeout(silence)? else {
-            if started && !silent {
-                ctx.stale_inputs += 1;
-                tracing::warn!(last_tick, "no estimate for {silence:?}");
-                ctx.health(state::DEGRADED, last_tick);
-            }
+        if bus::wait_or_deadline(&ws, &guard)? && started && !silent {
             silent = true;
-            continue;
-        };
-        silent = false;
-        started = true;
-        let k = e.header.tick;
-        let slot = (k % PENDING as u64) as usize;
-        let sample = loop {
-            if let Some(s) = pending[slot].filter(|s| s.header.tick == k) {
-                break Some(s);
-            }
-            match sensors.recv_timeout(pair_wait)? {
-                Some(s) => pending[(s.header.tick % PENDING as u64) as usize] = Some(s),
-                None => break None,
-            }
-        };
-        let Some(s) = sample else {
             ctx.stale_inputs += 1;
-            tracing::warn!(
-                tick = k,
-                "estimate without its sensor sample; no command this tick"
-            );
-            continue;
-        };
-        let (command, tel) = controller.step(&s, &e);
-        commands.send(command)?;
-        telemetry.send(tel)?;
-        last_tick = k;
-        if k.is_multiple_of(heartbeat_ticks) {
-            ctx.health(state::READY, k);
+            tracing::warn!(last_tick, "no estimate for {silence:?}");
+            ctx.health(state::DEGRADED, last_tick);
+        }
+        while let Some(e) = estimates.try_recv()? {
+            silent = false;
+            started = true;
+            let k = e.header.tick;
+            let slot = (k % PENDING as u64) as usize;
+            let sample = loop {
+                if let Some(s) = pending[slot].filter(|s| s.header.tick == k) {
+                    break Some(s);
+                }
+                match sensors.recv_timeout(pair_wait)? {
+                    Some(s) => pending[(s.header.tick % PENDING as u64) as usize] = Some(s),
+                    None => break None,
+                }
+            };
+            let Some(s) = sample else {
+                ctx.stale_inputs += 1;
+                tracing::warn!(
+                    tick = k,
+                    "estimate without its sensor sample; no command this tick"
+                );
+                continue;
+            };
+            let (command, tel) = controller.step(&s, &e);
+            commands.send(command)?;
+            telemetry.send(tel)?;
+            last_tick = k;
+            if k.is_multiple_of(heartbeat_ticks) {
+                ctx.health(state::READY, k);
+            }
         }
     }
     tracing::info!(last_tick, "controller stopping");

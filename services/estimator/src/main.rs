@@ -35,26 +35,28 @@ fn run(args: Args) -> Result<()> {
     let heartbeat_ticks = ctx.cfg.rate_hz.round().max(1.0) as u64;
     ctx.health(state::READY, 0);
     tracing::info!(mode = estimator.mode().name(), "estimator ready");
+    // Woken by each sample; the deadline wakes us when the samples stop.
+    let ws = bus::waitset()?;
+    let guard = sensors.attach_deadline(&ws, silence)?;
     let (mut last_tick, mut silent, mut started) = (0, false, false);
     while !ctx.stop_requested() {
-        let Some(s) = sensors.recv_timeout(silence)? else {
-            if started && !silent {
-                ctx.stale_inputs += 1;
-                tracing::warn!(last_tick, "no sensor sample for {silence:?}");
-                ctx.health(state::DEGRADED, last_tick);
-            }
+        if bus::wait_or_deadline(&ws, &guard)? && started && !silent {
             silent = true;
-            continue;
-        };
-        if silent && started {
-            tracing::info!(tick = s.header.tick, "sensor samples are back");
+            ctx.stale_inputs += 1;
+            tracing::warn!(last_tick, "no sensor sample for {silence:?}");
+            ctx.health(state::DEGRADED, last_tick);
         }
-        silent = false;
-        started = true;
-        last_tick = s.header.tick;
-        estimates.send(estimator.step(&s))?;
-        if last_tick.is_multiple_of(heartbeat_ticks) {
-            ctx.health(state::READY, last_tick);
+        while let Some(s) = sensors.try_recv()? {
+            if silent {
+                tracing::info!(tick = s.header.tick, "sensor samples are back");
+            }
+            silent = false;
+            started = true;
+            last_tick = s.header.tick;
+            estimates.send(estimator.step(&s))?;
+            if last_tick.is_multiple_of(heartbeat_ticks) {
+                ctx.health(state::READY, last_tick);
+            }
         }
     }
     tracing::info!(last_tick, "estimator stopping");

@@ -375,6 +375,23 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Subscriber<T> {
         self.listener.as_ref()
     }
 
+    /// Attach this subscriber to `ws`, expecting a sample at least every `deadline`.
+    pub fn attach_deadline<'w>(
+        &'w self,
+        ws: &'w WaitSet<Ipc>,
+        deadline: Duration,
+    ) -> Result<WaitSetGuard<'w, 'w, Ipc>, BusError> {
+        let listener = self.listener.as_ref().ok_or_else(|| BusError::Port {
+            service: self.service.clone(),
+            reason: "a quiet subscriber cannot be attached".into(),
+        })?;
+        ws.attach_deadline(listener, deadline)
+            .map_err(|e| BusError::Port {
+                service: self.service.clone(),
+                reason: format!("attach: {e:?}"),
+            })
+    }
+
     pub fn service(&self) -> &str {
         &self.service
     }
@@ -428,6 +445,40 @@ impl can::Transport for SimCan {
             .recv_timeout(timeout)
             .map_err(|e| can::TransportError(e.to_string()))
     }
+}
+
+pub use iceoryx2::prelude::{CallbackProgression, WaitSet, WaitSetAttachmentId, WaitSetGuard};
+
+/// A WaitSet for a service's event loop. Signals are the service's own to
+/// handle (a signal interrupts the wait; the loop then checks its stop flag).
+pub fn waitset() -> Result<WaitSet<Ipc>, BusError> {
+    WaitSetBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<Ipc>()
+        .map_err(|e| BusError::Node {
+            name: "waitset".into(),
+            reason: format!("{e:?}"),
+        })
+}
+
+/// Sleep until the guarded listener is notified or its deadline passes.
+/// Returns true when the deadline was missed (silence on the topic).
+pub fn wait_or_deadline(
+    ws: &WaitSet<Ipc>,
+    guard: &WaitSetGuard<'_, '_, Ipc>,
+) -> Result<bool, BusError> {
+    let mut missed = false;
+    ws.wait_and_process_once(|id| {
+        if id.has_missed_deadline(guard) {
+            missed = true;
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| BusError::Receive {
+        service: "waitset".into(),
+        reason: format!("{e:?}"),
+    })?;
+    Ok(missed)
 }
 
 /// Nodes of this machine, as iceoryx2 sees them.
