@@ -20,8 +20,11 @@ fn run(scenario: &str, out: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
 }
 
+/// What only a process-set run has: its timing and its recording.
 fn without_timing(mut v: serde_json::Value) -> serde_json::Value {
-    v.as_object_mut().unwrap().remove("timing");
+    let o = v.as_object_mut().unwrap();
+    o.remove("timing");
+    o.remove("recording");
     v
 }
 

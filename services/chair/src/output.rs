@@ -47,11 +47,16 @@ pub fn write_outputs(
     }
     let mut summary = summarise(&rc.chair, &rc.scenario, runs).context("scenario has no modes")?;
     summary.timing = timing;
+    write_summary(out, &summary)?;
+    Ok(summary)
+}
+
+pub fn write_summary(out: &Path, summary: &Summary) -> Result<()> {
     let path = out.join("summary.json");
-    std::fs::write(&path, serde_json::to_string_pretty(&summary)? + "\n")
+    std::fs::write(&path, serde_json::to_string_pretty(summary)? + "\n")
         .with_context(|| format!("writing {}", path.display()))?;
     tracing::info!(file = %path.display(), "summary written");
-    Ok(summary)
+    Ok(())
 }
 
 fn opt(v: Option<f64>, digits: usize) -> String {

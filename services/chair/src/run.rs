@@ -6,12 +6,13 @@
 //! before a run starts.
 
 use anyhow::{Context, Result, bail};
-use bus::{Bus, BusConfig, Subscriber, topics};
+use bus::{Bus, BusConfig};
 use chair_config::{Override, RunConfig};
 use model::metrics::{LatencyUs, TimingSummary};
 use model::params::ControlModeParam;
 use model::sim::{SimRun, TickRecord, ticks_of};
-use msgs::{ControllerTelemetry, Estimate, Health, MotorCommand, PlantTruth, SensorSample};
+use msgs::{ControllerTelemetry, Estimate, MotorCommand, PlantTruth, SensorSample};
+use service::recorder::{Sample, TopicRecorder};
 use std::collections::BTreeMap;
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
@@ -75,6 +76,7 @@ fn signal(p: &Proc, sig: i32) {
 
 /// SIGTERM everyone, wait, SIGKILL whoever is left; reap all.
 fn stop_all(procs: &mut Vec<Proc>) {
+    // Every sample is in the logger's buffers by now; it drains them on SIGTERM.
     for p in procs.iter() {
         signal(p, libc::SIGTERM);
     }
@@ -107,82 +109,36 @@ struct Partial {
 }
 
 struct Recorder {
-    truth: Subscriber<PlantTruth>,
-    sensors: Subscriber<SensorSample>,
-    estimate: Subscriber<Estimate>,
-    command: Subscriber<MotorCommand>,
-    control: Subscriber<ControllerTelemetry>,
-    health: Subscriber<Health>,
+    topics: TopicRecorder,
     ticks: BTreeMap<u64, Partial>,
     ready: [bool; 8],
-    io_done: bool,
 }
 
 impl Recorder {
     fn new(bus: &Bus) -> Result<Self> {
         Ok(Self {
-            // Woken once per tick by the command (the last sample of a cycle but
-            // the telemetry) and by health; everything else is drained then.
-            truth: bus.quiet_subscriber(&topics::TRUTH)?,
-            sensors: bus.quiet_subscriber(&topics::SENSORS)?,
-            estimate: bus.quiet_subscriber(&topics::ESTIMATE)?,
-            command: bus.subscriber(&topics::COMMAND)?,
-            control: bus.quiet_subscriber(&topics::CONTROL)?,
-            health: bus.subscriber(&topics::HEALTH)?,
+            topics: TopicRecorder::new(bus)?,
             ticks: BTreeMap::new(),
             ready: [false; 8],
-            io_done: false,
         })
     }
 
-    /// Take everything waiting on every topic.
-    fn drain(&mut self) -> Result<()> {
-        macro_rules! take {
-            ($sub:expr, $field:ident) => {
-                while let Some(v) = $sub.try_recv()? {
-                    self.ticks.entry(v.header.tick).or_default().$field = Some(v);
-                }
-            };
-        }
-        take!(self.truth, truth);
-        take!(self.sensors, sensors);
-        take!(self.estimate, estimate);
-        take!(self.command, command);
-        take!(self.control, control);
-        while let Some(h) = self.health.try_recv()? {
-            let i = usize::from(h.service).min(7);
-            if h.state == service::state::READY {
-                self.ready[i] = true;
-            }
-            if h.service == service::ServiceId::Io as u8 && h.state == service::state::DONE {
-                self.io_done = true;
-            }
-        }
-        Ok(())
-    }
-
-    /// Sleep until any topic announces a sample (or `timeout`), then drain.
+    /// Sleep until a command or health sample is announced (or `timeout`), then take everything.
     fn wait_and_drain(&mut self, timeout: Duration) -> Result<()> {
-        use iceoryx2::prelude::*;
-        let ws = WaitSetBuilder::new()
-            .signal_handling_mode(SignalHandlingMode::Disabled)
-            .create::<bus::Ipc>()
-            .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
-        {
-            let listeners = [self.command.listener(), self.health.listener()];
-            let guards: Vec<_> = listeners
-                .iter()
-                .flatten()
-                .map(|l| ws.attach_notification(*l))
-                .collect();
-            if guards.len() == 2 && guards.iter().all(|g| g.is_ok()) {
-                let _ = ws
-                    .wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, timeout);
-            } else {
-                std::thread::sleep(timeout.min(Duration::from_millis(1)));
+        self.topics.wait(timeout)?;
+        let (ticks, ready) = (&mut self.ticks, &mut self.ready);
+        self.topics.drain(&mut |s| match s {
+            Sample::Truth(v) => ticks.entry(v.header.tick).or_default().truth = Some(v),
+            Sample::Sensors(v) => ticks.entry(v.header.tick).or_default().sensors = Some(v),
+            Sample::Estimate(v) => ticks.entry(v.header.tick).or_default().estimate = Some(v),
+            Sample::Command(v) => ticks.entry(v.header.tick).or_default().command = Some(v),
+            Sample::Control(v) => ticks.entry(v.header.tick).or_default().control = Some(v),
+            Sample::Health(h) => {
+                if h.state == service::state::READY {
+                    ready[usize::from(h.service).min(7)] = true;
+                }
             }
-        }
-        self.drain()
+        })
     }
 
     fn complete_up_to(&self, n: u64) -> bool {
@@ -286,7 +242,11 @@ pub fn run_scenario(rc: &RunConfig, opts: &RunOptions) -> Result<model::metrics:
         timing.get_or_insert(t);
         runs.push(r);
     }
-    crate::output::write_outputs(rc, opts.out, &runs, timing)
+    let mut summary = crate::output::write_outputs(rc, opts.out, &runs, timing)?;
+    let primary = rc.scenario.modes[0];
+    summary.recording = Some(recording_name(rc, primary));
+    crate::output::write_summary(opts.out, &summary)?;
+    Ok(summary)
 }
 
 /// Run one control mode of the scenario through the process set.
@@ -327,10 +287,20 @@ pub fn run_mode(
         for name in ["plant", "estimator", "controller"] {
             procs.push(spawn(name, &args)?);
         }
+        let mut logger_args = args.clone();
+        logger_args.extend([
+            "--recording".into(),
+            opts.out
+                .join(recording_name(rc, mode))
+                .display()
+                .to_string(),
+        ]);
+        procs.push(spawn("logger", &logger_args)?);
         let need = [
             service::ServiceId::Plant,
             service::ServiceId::Estimator,
             service::ServiceId::Controller,
+            service::ServiceId::Logger,
         ];
         let ready_by = Instant::now() + Duration::from_secs(30);
         while !need.iter().all(|s| rec.ready[*s as usize]) {
@@ -381,6 +351,16 @@ pub fn run_mode(
         tracing::debug!(dead, "removed resources of dead nodes");
     }
     result
+}
+
+/// The recording of a mode's run: `recording.rrd` for the primary mode,
+/// `recording-MODE.rrd` for the others (like `ticks.csv`).
+pub fn recording_name(rc: &RunConfig, mode: ControlModeParam) -> String {
+    if rc.scenario.modes.first() == Some(&mode) {
+        "recording.rrd".into()
+    } else {
+        format!("recording-{}.rrd", mode.name())
+    }
 }
 
 /// Fail fast when a service died or the user asked to stop.

@@ -142,6 +142,9 @@ pub struct Summary {
     /// Timing of the process set (`chair run` only; what a real run measured).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub timing: Option<TimingSummary>,
+    /// The Rerun recording of the primary mode, in the run's folder (`chair run` only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub recording: Option<String>,
     #[serde(flatten)]
     pub primary: ModeSummary,
     pub by_mode: BTreeMap<String, ModeSummary>,
@@ -407,6 +410,7 @@ pub fn summarise(cfg: &ChairConfig, scenario: &Scenario, runs: &[SimRun]) -> Opt
         duration_s: scenario.duration_s,
         modes: runs.iter().map(|r| r.mode.name().to_string()).collect(),
         timing: None,
+        recording: None,
         primary,
         by_mode,
     })

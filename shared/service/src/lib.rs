@@ -3,6 +3,8 @@
 //! health topic and termination signals. A service's `main` is then a short
 //! event loop around the physics core.
 
+pub mod recorder;
+
 use anyhow::{Context as _, Result};
 use bus::{Bus, BusConfig, Publisher, topics};
 use chair_config::{ConfigDir, Override};

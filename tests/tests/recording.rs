@@ -1,0 +1,129 @@
+//! Recordings: the logger's `.rrd` read back with the stock Python rerun-sdk
+//! 0.36.3 (installed by tools/test into .venv) equals `ticks.csv` tick by tick,
+//! and survives a SIGKILL of the logger itself.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+use system_tests::{bin, chair, repo_root, sim};
+
+fn python() -> PathBuf {
+    let p = repo_root().join(".venv/bin/python");
+    assert!(
+        p.exists(),
+        "{} missing: tools/test installs rerun-sdk 0.36.3 there",
+        p.display()
+    );
+    p
+}
+
+fn check(rrd: &Path, ticks: &Path, prefix: bool) -> String {
+    let mut cmd = Command::new(python());
+    cmd.arg(repo_root().join("tests/python/check_recording.py"));
+    if prefix {
+        cmd.arg("--prefix");
+    }
+    let o = cmd.arg(rrd).arg(ticks).output().unwrap();
+    let out = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(
+        o.status.success(),
+        "recording {} does not match {}:\n{out}\n{}",
+        rrd.display(),
+        ticks.display(),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    out
+}
+
+#[test]
+fn the_recording_read_back_with_rerun_sdk_equals_ticks_csv() {
+    let d = tempfile::tempdir().unwrap();
+    let o = chair(&[
+        "run",
+        "hands-free-hold",
+        "--out",
+        d.path().to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.path().join("summary.json")).unwrap())
+            .unwrap();
+    assert_eq!(s["recording"], "recording.rrd");
+    let out = check(
+        &d.path().join("recording.rrd"),
+        &d.path().join("ticks.csv"),
+        false,
+    );
+    assert!(
+        out.contains("ok /slope/estimate") && out.contains("ok /params/M"),
+        "{out}"
+    );
+    for mode in ["proportional", "none"] {
+        check(
+            &d.path().join(format!("recording-{mode}.rrd")),
+            &d.path().join(format!("ticks-{mode}.csv")),
+            false,
+        );
+    }
+}
+
+fn pid_of(needle: &[&str]) -> Option<i32> {
+    std::fs::read_dir("/proc").ok()?.flatten().find_map(|e| {
+        let pid: i32 = e.file_name().to_str()?.parse().ok()?;
+        let cmd = String::from_utf8_lossy(&std::fs::read(format!("/proc/{pid}/cmdline")).ok()?)
+            .into_owned();
+        needle.iter().all(|n| cmd.contains(n)).then_some(pid)
+    })
+}
+
+#[test]
+fn a_sigkill_of_the_logger_leaves_a_readable_recording_up_to_the_kill() {
+    let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    sim("uphill-effort", a.path(), &[]);
+    let mut launcher = Command::new(bin("chair"))
+        .args([
+            "run",
+            "uphill-effort",
+            "--out",
+            b.path().to_str().unwrap(),
+            "--config",
+        ])
+        .arg(repo_root().join("config"))
+        .env("RUST_LOG", "warn")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let prefix = format!("chair-run-{}-adaptive", launcher.id());
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let logger = loop {
+        if let Some(pid) = pid_of(&["chair-logger", &prefix]) {
+            break pid;
+        }
+        assert!(Instant::now() < deadline, "the logger never started");
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    // Let it record for a while, then kill it without warning.
+    std::thread::sleep(Duration::from_millis(1500));
+    unsafe { libc::kill(logger, libc::SIGKILL) };
+    assert!(
+        !launcher.wait().unwrap().success(),
+        "a run whose logger died must fail"
+    );
+    let out = check(
+        &b.path().join("recording.rrd"),
+        &a.path().join("ticks.csv"),
+        true,
+    );
+    let last: i64 = out
+        .lines()
+        .find_map(|l| {
+            l.strip_prefix("last tick ")?
+                .split(' ')
+                .next()?
+                .parse()
+                .ok()
+        })
+        .unwrap();
+    assert!(last > 100, "only {last} ticks survived the kill:\n{out}");
+}
