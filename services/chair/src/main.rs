@@ -53,6 +53,9 @@ enum Command {
         /// SYNC on absolute deadlines (real time) instead of lockstep
         #[arg(long)]
         realtime: bool,
+        /// Do not start the logger (no recording), for example to measure its cost
+        #[arg(long)]
+        no_record: bool,
         /// On the chair: io on the socketcan interface of chair.toml, real time,
         /// no plant, no evaluation; runs until SIGTERM (the scenario is ignored)
         #[arg(long)]
@@ -125,6 +128,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Run {
             args: a,
             realtime,
+            no_record,
             hardware,
         } => {
             let stop = run::prepare(&dir)?;
@@ -139,6 +143,7 @@ fn run(cli: Cli) -> Result<()> {
                 config_dir: &config_dir,
                 overrides: &a.set,
                 realtime,
+                record: !no_record,
                 out: &a.out,
                 stop,
             };

@@ -25,6 +25,8 @@ pub struct RunOptions<'a> {
     pub config_dir: &'a Path,
     pub overrides: &'a [Override],
     pub realtime: bool,
+    /// Start the logger and write a recording.
+    pub record: bool,
     pub out: &'a Path,
     pub stop: Arc<AtomicBool>,
 }
@@ -243,9 +245,10 @@ pub fn run_scenario(rc: &RunConfig, opts: &RunOptions) -> Result<model::metrics:
         runs.push(r);
     }
     let mut summary = crate::output::write_outputs(rc, opts.out, &runs, timing)?;
-    let primary = rc.scenario.modes[0];
-    summary.recording = Some(recording_name(rc, primary));
-    crate::output::write_summary(opts.out, &summary)?;
+    if opts.record {
+        summary.recording = Some(recording_name(rc, rc.scenario.modes[0]));
+        crate::output::write_summary(opts.out, &summary)?;
+    }
     Ok(summary)
 }
 
@@ -287,21 +290,18 @@ pub fn run_mode(
         for name in ["plant", "estimator", "controller"] {
             procs.push(spawn(name, &args)?);
         }
-        let mut logger_args = args.clone();
-        logger_args.extend([
-            "--recording".into(),
-            opts.out
-                .join(recording_name(rc, mode))
-                .display()
-                .to_string(),
-        ]);
-        procs.push(spawn("logger", &logger_args)?);
-        let need = [
+        let mut need = vec![
             service::ServiceId::Plant,
             service::ServiceId::Estimator,
             service::ServiceId::Controller,
-            service::ServiceId::Logger,
         ];
+        if opts.record {
+            let mut logger_args = args.clone();
+            let file = opts.out.join(recording_name(rc, mode));
+            logger_args.extend(["--recording".into(), file.display().to_string()]);
+            procs.push(spawn("logger", &logger_args)?);
+            need.push(service::ServiceId::Logger);
+        }
         let ready_by = Instant::now() + Duration::from_secs(30);
         while !need.iter().all(|s| rec.ready[*s as usize]) {
             check_children(&mut procs, &opts.stop)?;

@@ -45,8 +45,27 @@ fn main() -> std::process::ExitCode {
 #[derive(Default)]
 struct Last {
     mode: Option<(u8, u8)>,
-    faults: Option<(u32, u32)>,
+    faults: Option<u32>,
     health: [Option<u8>; 8],
+}
+
+/// Samples lost before the logger saw them (real time only: a slow reader's
+/// oldest samples are overwritten rather than holding the control loop back).
+#[derive(Default)]
+struct Gaps {
+    last_tick: [Option<u64>; 5],
+    dropped: u64,
+}
+
+impl Gaps {
+    fn see(&mut self, topic: usize, tick: u64) {
+        if let Some(last) = self.last_tick[topic]
+            && tick > last + 1
+        {
+            self.dropped += tick - last - 1;
+        }
+        self.last_tick[topic] = Some(tick);
+    }
 }
 
 struct Logger {
@@ -54,6 +73,7 @@ struct Logger {
     rate_hz: f64,
     truth_params: [f64; 3],
     last: Last,
+    gaps: Gaps,
 }
 
 impl Logger {
@@ -75,6 +95,14 @@ impl Logger {
 
     fn log(&mut self, s: &Sample) -> Result<()> {
         let deg = f64::to_degrees;
+        match s {
+            Sample::Truth(v) => self.gaps.see(0, v.header.tick),
+            Sample::Sensors(v) => self.gaps.see(1, v.header.tick),
+            Sample::Estimate(v) => self.gaps.see(2, v.header.tick),
+            Sample::Command(v) => self.gaps.see(3, v.header.tick),
+            Sample::Control(v) => self.gaps.see(4, v.header.tick),
+            Sample::Health(_) => {}
+        }
         match s {
             Sample::Truth(t) => {
                 self.at(t.header.tick);
@@ -126,7 +154,7 @@ impl Logger {
                 self.scalar("position/reference", t.x_d_m)?;
                 self.scalar("tracking/e", t.e_m)?;
                 self.scalar("tracking/s", t.s_mps)?;
-                let faults = (t.reasons.bits, 0);
+                let faults = t.reasons.bits;
                 if self.last.faults != Some(faults) {
                     self.last.faults = Some(faults);
                     let names = t.reasons.names();
@@ -195,6 +223,7 @@ fn run(args: Args) -> Result<()> {
         rate_hz: ctx.cfg.rate_hz,
         truth_params: [ch.mass_kg, ch.viscous_nspm, ch.rolling_mu * ch.mass_kg],
         last: Last::default(),
+        gaps: Gaps::default(),
     };
     let topics = TopicRecorder::new(&ctx.bus)?;
     let flush_every = Duration::from_millis(args.flush_ms.max(1));
@@ -203,6 +232,7 @@ fn run(args: Args) -> Result<()> {
     let mut last_flush = Instant::now();
     let mut samples = 0u64;
     let mut failure = None;
+    let mut reported_drops = 0;
     while !ctx.stop_requested() {
         topics.wait(flush_every)?;
         topics.drain(&mut |s| {
@@ -222,6 +252,15 @@ fn run(args: Args) -> Result<()> {
                 .flush_blocking()
                 .context("flushing the recording")?;
             last_flush = Instant::now();
+            if logger.gaps.dropped > reported_drops {
+                reported_drops = logger.gaps.dropped;
+                ctx.stale_inputs = reported_drops;
+                tracing::warn!(
+                    dropped = reported_drops,
+                    "the logger fell behind: samples were dropped, nobody was blocked"
+                );
+                ctx.health(state::DEGRADED, 0);
+            }
         }
     }
     // Whatever arrived before the stop request.
@@ -233,7 +272,7 @@ fn run(args: Args) -> Result<()> {
         .rec
         .flush_blocking()
         .context("flushing the recording")?;
-    tracing::info!(samples, recording = %args.recording.display(), "logger stopping");
+    tracing::info!(samples, dropped = logger.gaps.dropped, recording = %args.recording.display(), "logger stopping");
     ctx.health(state::STOPPING, 0);
     Ok(())
 }
