@@ -127,3 +127,87 @@ fn a_sigkill_of_the_logger_leaves_a_readable_recording_up_to_the_kill() {
         .unwrap();
     assert!(last > 100, "only {last} ticks survived the kill:\n{out}");
 }
+
+/// Live telemetry: `chair run --view` serves the samples over gRPC on the
+/// configured port, decimated to viewer.rate_hz, with the blueprint; the stock
+/// `rerun` CLI receives the stream into a file, which reads back.
+#[test]
+fn the_viewer_serves_decimated_live_telemetry_with_its_blueprint() {
+    let port = 20000 + (std::process::id() % 20000) as u16;
+    let d = tempfile::tempdir().unwrap();
+    let mut launcher = Command::new(bin("chair"))
+        .args([
+            "run",
+            "paper-adaptive",
+            "--view",
+            "--out",
+            d.path().to_str().unwrap(),
+            "--config",
+        ])
+        .arg(repo_root().join("config"))
+        .args(["--set", &format!("viewer.port={port}")])
+        .env("RUST_LOG", "warn")
+        .env("PATH", "/usr/bin:/bin")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let prefix = format!("chair-run-{}-adaptive", launcher.id());
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while pid_of(&["chair-viewer", &prefix]).is_none() {
+        assert!(Instant::now() < deadline, "the viewer never started");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_millis(500));
+    let live = d.path().join("live.rrd");
+    let mut receiver = Command::new(repo_root().join(".venv/bin/rerun"))
+        .args([
+            "--bind",
+            "127.0.0.1",
+            "--port",
+            &(port + 1).to_string(),
+            "--save",
+        ])
+        .arg(&live)
+        .arg(format!("rerun+http://127.0.0.1:{port}/proxy"))
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect(".venv/bin/rerun (tools/test installs rerun-sdk 0.36.3)");
+    assert!(launcher.wait().unwrap().success());
+    // The stream ends when the viewer service stops; give the CLI a moment to save.
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while receiver.try_wait().unwrap().is_none() && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let _ = receiver.kill();
+    let _ = receiver.wait();
+    let script = r#"
+import sys, rerun.experimental as rx
+r = rx.RrdReader(sys.argv[1])
+st = r.stream().collect()
+df = st.reader(index="tick", contents=["/slope/estimate"]).to_pandas()
+ticks = [int(t) for t, v in zip(df["tick"], df["/slope/estimate:Scalars:scalars"]) if v is not None]
+print(len(ticks), all(t % 4 == 0 for t in ticks), len(r.blueprints()))
+"#;
+    let o = Command::new(python())
+        .arg("-c")
+        .arg(script)
+        .arg(&live)
+        .output()
+        .unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    let mut it = out.split_whitespace();
+    let n: usize = it.next().and_then(|v| v.parse().ok()).unwrap_or(0);
+    assert!(
+        n > 50,
+        "only {n} live samples received: {out} {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert_eq!(
+        it.next(),
+        Some("True"),
+        "not decimated to every 4th tick (100 Hz -> 25 Hz)"
+    );
+    assert_eq!(it.next(), Some("1"), "no blueprint in the live stream");
+}

@@ -56,6 +56,9 @@ enum Command {
         /// Do not start the logger (no recording), for example to measure its cost
         #[arg(long)]
         no_record: bool,
+        /// Also serve live telemetry (chair-viewer) and open the stock Rerun viewer on it
+        #[arg(long)]
+        view: bool,
         /// On the chair: io on the socketcan interface of chair.toml, real time,
         /// no plant, no evaluation; runs until SIGTERM (the scenario is ignored)
         #[arg(long)]
@@ -129,6 +132,7 @@ fn run(cli: Cli) -> Result<()> {
             args: a,
             realtime,
             no_record,
+            view,
             hardware,
         } => {
             let stop = run::prepare(&dir)?;
@@ -144,6 +148,7 @@ fn run(cli: Cli) -> Result<()> {
                 overrides: &a.set,
                 realtime,
                 record: !no_record,
+                view,
                 out: &a.out,
                 stop,
             };

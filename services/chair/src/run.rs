@@ -27,6 +27,8 @@ pub struct RunOptions<'a> {
     pub realtime: bool,
     /// Start the logger and write a recording.
     pub record: bool,
+    /// Start the viewer service (live telemetry over gRPC).
+    pub view: bool,
     pub out: &'a Path,
     pub stop: Arc<AtomicBool>,
 }
@@ -233,9 +235,26 @@ pub fn prepare(dir: &chair_config::ConfigDir) -> Result<Arc<AtomicBool>> {
     Ok(stop)
 }
 
+/// Open the stock Rerun viewer on the live telemetry, if it is installed.
+fn open_stock_viewer(rc: &RunConfig) {
+    let v = &rc.chair.viewer;
+    let url = format!("rerun+http://{}:{}/proxy", v.address, v.port);
+    match Command::new("rerun").arg("--connect").arg(&url).spawn() {
+        Ok(_) => tracing::info!(%url, "stock Rerun viewer started"),
+        Err(e) => tracing::warn!(
+            %url,
+            error = %e,
+            "the stock viewer is not installed (pip install rerun-sdk==0.36.3); connect one with rerun --connect"
+        ),
+    }
+}
+
 /// Every mode of the scenario through the process set, then the same outputs as `chair sim`.
 pub fn run_scenario(rc: &RunConfig, opts: &RunOptions) -> Result<model::metrics::Summary> {
     std::fs::create_dir_all(opts.out)?;
+    if opts.view {
+        open_stock_viewer(rc);
+    }
     let mut runs = Vec::new();
     let mut timing = None;
     for mode in &rc.scenario.modes {
@@ -295,6 +314,10 @@ pub fn run_mode(
             service::ServiceId::Estimator,
             service::ServiceId::Controller,
         ];
+        if opts.view {
+            procs.push(spawn("viewer", &args)?);
+            need.push(service::ServiceId::Viewer);
+        }
         if opts.record {
             let mut logger_args = args.clone();
             let file = opts.out.join(recording_name(rc, mode));

@@ -267,6 +267,25 @@ pub fn validate_chair(c: &ChairConfig) -> R {
         ));
     }
 
+    let v = &c.viewer;
+    if v.address.parse::<std::net::IpAddr>().is_err() {
+        return Err(ConfigError::invalid(
+            "viewer.address",
+            format!("{:?}", v.address),
+            "must be an IP address",
+        ));
+    }
+    within("viewer.rate_hz", v.rate_hz, 0.1, c.rate_hz)?;
+    let limit = v.memory_limit.trim();
+    let digits = limit.trim_end_matches(|ch: char| ch.is_ascii_alphabetic());
+    if digits.is_empty() || digits.parse::<f64>().is_err() {
+        return Err(ConfigError::invalid(
+            "viewer.memory_limit",
+            format!("{limit:?}"),
+            "must be a size such as \"64MiB\"",
+        ));
+    }
+
     let f = &c.safety;
     positive("safety.motor_torque_max_nm", f.motor_torque_max_nm)?;
     within(

@@ -19,6 +19,20 @@ pub struct ChairConfig {
     pub driver: DriverParams,
     pub can: can::CanParams,
     pub logging: LoggingParams,
+    pub viewer: ViewerParams,
+}
+
+/// Live telemetry served to Rerun viewers over gRPC.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ViewerParams {
+    /// Address to listen on; 127.0.0.1 exposes nothing beyond the chair.
+    pub address: String,
+    pub port: u16,
+    /// Ticks per second sent to viewers (decimated from the control rate).
+    pub rate_hz: f64,
+    /// Most telemetry the server keeps for late viewers, e.g. "64MiB".
+    pub memory_limit: String,
 }
 
 /// Log level of every service when `RUST_LOG` is not set.

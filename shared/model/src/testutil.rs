@@ -118,6 +118,12 @@ pub fn chair_config() -> ChairConfig {
         logging: LoggingParams {
             level: "info".into(),
         },
+        viewer: ViewerParams {
+            address: "127.0.0.1".into(),
+            port: 9876,
+            rate_hz: 25.0,
+            memory_limit: "64MiB".into(),
+        },
     }
 }
 
