@@ -8,7 +8,7 @@ use bus::topics;
 use clap::Parser;
 use model::control::Controller;
 use msgs::{ControllerTelemetry, Estimate, MotorCommand, SensorSample};
-use service::{CommonArgs, Context, ServiceId, state};
+use service::{CommonArgs, Context, ServiceId, Silence, state};
 use std::time::Duration;
 
 #[derive(Parser)]
@@ -52,18 +52,14 @@ fn run(args: Args) -> Result<()> {
     // Woken by each estimate; the deadline wakes us when the estimates stop.
     let ws = bus::waitset()?;
     let guard = estimates.attach_deadline(&ws, silence)?;
-    let (mut last_tick, mut silent, mut started) = (0, false, false);
+    let mut silence_of = Silence::default();
     while !ctx.stop_requested() {
-        if bus::wait_or_deadline(&ws, &guard)? && started && !silent {
-            silent = true;
-            ctx.stale_inputs += 1;
-            tracing::warn!(last_tick, "no estimate for {silence:?}");
-            ctx.health(state::DEGRADED, last_tick);
+        if bus::wait_or_deadline(&ws, &guard)? {
+            silence_of.missed(&mut ctx, "estimate");
         }
         while let Some(e) = estimates.try_recv()? {
-            silent = false;
-            started = true;
             let k = e.header.tick;
+            silence_of.heard(k, "estimate");
             let slot = (k % PENDING as u64) as usize;
             let sample = loop {
                 if let Some(s) = pending[slot].filter(|s| s.header.tick == k) {
@@ -85,12 +81,12 @@ fn run(args: Args) -> Result<()> {
             let (command, tel) = controller.step(&s, &e);
             commands.send(command)?;
             telemetry.send(tel)?;
-            last_tick = k;
             if k.is_multiple_of(heartbeat_ticks) {
                 ctx.health(state::READY, k);
             }
         }
     }
+    let last_tick = silence_of.last_tick;
     tracing::info!(last_tick, "controller stopping");
     ctx.health(state::STOPPING, last_tick);
     Ok(())

@@ -6,7 +6,7 @@ use bus::topics;
 use clap::Parser;
 use model::estimator::Estimator;
 use msgs::{Estimate, SensorSample};
-use service::{CommonArgs, Context, ServiceId, state};
+use service::{CommonArgs, Context, ServiceId, Silence, state};
 use std::time::Duration;
 
 #[derive(Parser)]
@@ -38,27 +38,20 @@ fn run(args: Args) -> Result<()> {
     // Woken by each sample; the deadline wakes us when the samples stop.
     let ws = bus::waitset()?;
     let guard = sensors.attach_deadline(&ws, silence)?;
-    let (mut last_tick, mut silent, mut started) = (0, false, false);
+    let mut silence_of = Silence::default();
     while !ctx.stop_requested() {
-        if bus::wait_or_deadline(&ws, &guard)? && started && !silent {
-            silent = true;
-            ctx.stale_inputs += 1;
-            tracing::warn!(last_tick, "no sensor sample for {silence:?}");
-            ctx.health(state::DEGRADED, last_tick);
+        if bus::wait_or_deadline(&ws, &guard)? {
+            silence_of.missed(&mut ctx, "sensor sample");
         }
         while let Some(s) = sensors.try_recv()? {
-            if silent {
-                tracing::info!(tick = s.header.tick, "sensor samples are back");
-            }
-            silent = false;
-            started = true;
-            last_tick = s.header.tick;
+            silence_of.heard(s.header.tick, "sensor sample");
             estimates.send(estimator.step(&s))?;
-            if last_tick.is_multiple_of(heartbeat_ticks) {
-                ctx.health(state::READY, last_tick);
+            if s.header.tick.is_multiple_of(heartbeat_ticks) {
+                ctx.health(state::READY, s.header.tick);
             }
         }
     }
+    let last_tick = silence_of.last_tick;
     tracing::info!(last_tick, "estimator stopping");
     ctx.health(state::STOPPING, last_tick);
     Ok(())

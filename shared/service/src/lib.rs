@@ -55,6 +55,37 @@ pub fn exit_code(name: &str, result: Result<()>) -> std::process::ExitCode {
     }
 }
 
+/// Tracks silence on a service's input: reported once per episode (a
+/// warning, `stale_inputs`, a DEGRADED heartbeat), and its end logged.
+#[derive(Debug, Default)]
+pub struct Silence {
+    started: bool,
+    silent: bool,
+    pub last_tick: u64,
+}
+
+impl Silence {
+    /// The input's deadline passed without a sample.
+    pub fn missed(&mut self, ctx: &mut Context, what: &str) {
+        if self.started && !self.silent {
+            self.silent = true;
+            ctx.stale_inputs += 1;
+            tracing::warn!(last_tick = self.last_tick, "no {what} within the deadline");
+            ctx.health(state::DEGRADED, self.last_tick);
+        }
+    }
+
+    /// A sample of tick `tick` arrived.
+    pub fn heard(&mut self, tick: u64, what: &str) {
+        if self.silent {
+            tracing::info!(tick, "{what} is back");
+        }
+        self.silent = false;
+        self.started = true;
+        self.last_tick = tick;
+    }
+}
+
 /// `Health::state` values.
 pub mod state {
     pub const STARTING: u8 = 0;
