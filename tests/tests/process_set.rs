@@ -261,11 +261,15 @@ fn a_short_real_time_run_reports_its_timing() {
 /// naming the interface, and leave no process behind.
 #[test]
 fn the_hardware_profile_fails_clearly_without_a_can_interface() {
+    let d = tmp();
+    let dir = format!("recording.directory=\"{}\"", d.path().display());
     let o = chair(&[
         "run",
         "--hardware",
         "--set",
         "can.interface=\"can-missing0\"",
+        "--set",
+        &dir,
     ]);
     assert!(!o.status.success());
     let err = String::from_utf8_lossy(&o.stderr);

@@ -432,10 +432,20 @@ pub fn run_hardware(config_dir: &Path, overrides: &[Override], stop: &AtomicBool
         for name in ["estimator", "controller"] {
             procs.push(spawn(name, &args)?);
         }
+        // Rotating recordings of every drive (chair.toml [recording]).
+        let dir = chair_config::load_chair(&config_dir.join("chair.toml"), overrides)?
+            .recording
+            .directory;
+        let mut logger_args = args.clone();
+        logger_args.extend(["--rotate-dir".into(), dir]);
+        procs.push(spawn("logger", &logger_args)?);
         let ready_by = Instant::now() + Duration::from_secs(30);
-        while !(rec.ready[service::ServiceId::Estimator as usize]
-            && rec.ready[service::ServiceId::Controller as usize])
-        {
+        let need = [
+            service::ServiceId::Estimator,
+            service::ServiceId::Controller,
+            service::ServiceId::Logger,
+        ];
+        while !need.iter().all(|s| rec.ready[*s as usize]) {
             check_children(&mut procs, stop)?;
             if Instant::now() > ready_by {
                 bail!("services not ready within 30 s");

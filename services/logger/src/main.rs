@@ -30,9 +30,18 @@ use telemetry::Writer;
 struct Args {
     #[command(flatten)]
     common: CommonArgs,
-    /// The recording to write
-    #[arg(long, value_name = "FILE")]
-    recording: PathBuf,
+    /// The recording to write (one file, for a simulated run)
+    #[arg(
+        long,
+        value_name = "FILE",
+        required_unless_present = "rotate_dir",
+        conflicts_with = "rotate_dir"
+    )]
+    recording: Option<PathBuf>,
+    /// On the chair: rotating recordings in this folder, by size, with the
+    /// retention of chair.toml's [recording]
+    #[arg(long, value_name = "DIR")]
+    rotate_dir: Option<PathBuf>,
     /// Longest time between flushes to the file (the loss bound after a crash)
     #[arg(long, default_value_t = 100)]
     flush_ms: u64,
@@ -42,16 +51,77 @@ fn main() -> std::process::ExitCode {
     service::exit_code("chair-logger", run(Args::parse()))
 }
 
+/// Where the recording goes: one file, or a rotating series.
+struct Target {
+    dir: Option<PathBuf>,
+    file: PathBuf,
+    start_unix_s: u64,
+    sequence: u32,
+    max_bytes: u64,
+    keep: usize,
+}
+
+impl Target {
+    fn open(&self) -> Result<rerun::RecordingStream> {
+        if let Some(dir) = self.file.parent() {
+            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        }
+        let rec = RecordingStreamBuilder::new("chair")
+            .save(&self.file)
+            .with_context(|| format!("creating {}", self.file.display()))?;
+        telemetry::send_blueprint(&rec)?;
+        Ok(rec)
+    }
+
+    /// Rotating: past the size limit, the next file (and the oldest beyond the limit deleted).
+    fn next_if_full(&mut self) -> Result<Option<rerun::RecordingStream>> {
+        let Some(dir) = self.dir.clone() else {
+            return Ok(None);
+        };
+        let size = std::fs::metadata(&self.file).map(|m| m.len()).unwrap_or(0);
+        if size < self.max_bytes {
+            return Ok(None);
+        }
+        self.sequence += 1;
+        self.file = dir.join(telemetry::rotation::file_name(
+            self.start_unix_s,
+            self.sequence,
+        ));
+        let rec = self.open()?;
+        let names: Vec<String> = std::fs::read_dir(&dir)?
+            .flatten()
+            .filter_map(|e| e.file_name().into_string().ok())
+            .collect();
+        for old in telemetry::rotation::to_delete(&names, self.keep) {
+            if let Err(e) = std::fs::remove_file(dir.join(&old)) {
+                tracing::warn!(file = %old, error = %e, "could not delete an old recording");
+            }
+        }
+        tracing::info!(file = %self.file.display(), "recording rotated");
+        Ok(Some(rec))
+    }
+}
+
 fn run(args: Args) -> Result<()> {
     let mut ctx = Context::start(ServiceId::Logger, &args.common)?;
-    if let Some(dir) = args.recording.parent() {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    }
-    let rec = RecordingStreamBuilder::new("chair")
-        .save(&args.recording)
-        .with_context(|| format!("creating {}", args.recording.display()))?;
+    let r = &ctx.cfg.recording;
+    let start_unix_s = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    let mut target = Target {
+        file: match (&args.recording, &args.rotate_dir) {
+            (Some(f), _) => f.clone(),
+            (None, Some(d)) => d.join(telemetry::rotation::file_name(start_unix_s, 0)),
+            (None, None) => anyhow::bail!("give --recording FILE or --rotate-dir DIR"),
+        },
+        dir: args.rotate_dir.clone(),
+        start_unix_s,
+        sequence: 0,
+        max_bytes: (r.max_file_mib * 1024.0 * 1024.0) as u64,
+        keep: r.keep_files as usize,
+    };
+    let rec = target.open()?;
     let ch = &ctx.cfg.chair;
-    telemetry::send_blueprint(&rec)?;
     let mut logger = Writer::new(
         rec,
         ctx.cfg.rate_hz,
@@ -60,7 +130,7 @@ fn run(args: Args) -> Result<()> {
     let topics = TopicRecorder::new(&ctx.bus)?;
     let flush_every = Duration::from_millis(args.flush_ms.max(1));
     ctx.health(state::READY, 0);
-    tracing::info!(recording = %args.recording.display(), "logger ready");
+    tracing::info!(recording = %target.file.display(), "logger ready");
     let mut last_flush = Instant::now();
     let mut samples = 0u64;
     let mut failure = None;
@@ -84,6 +154,9 @@ fn run(args: Args) -> Result<()> {
                 .flush_blocking()
                 .context("flushing the recording")?;
             last_flush = Instant::now();
+            if let Some(rec) = target.next_if_full()? {
+                logger.restart(rec);
+            }
             if logger.dropped() > reported_drops {
                 reported_drops = logger.dropped();
                 ctx.stale_inputs = reported_drops;
@@ -104,7 +177,7 @@ fn run(args: Args) -> Result<()> {
         .rec
         .flush_blocking()
         .context("flushing the recording")?;
-    tracing::info!(samples, dropped = logger.dropped(), recording = %args.recording.display(), "logger stopping");
+    tracing::info!(samples, dropped = logger.dropped(), recording = %target.file.display(), "logger stopping");
     ctx.health(state::STOPPING, 0);
     Ok(())
 }

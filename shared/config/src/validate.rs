@@ -286,6 +286,21 @@ pub fn validate_chair(c: &ChairConfig) -> R {
         ));
     }
 
+    within("recording.max_file_mib", c.recording.max_file_mib, 0.1, 1e6)?;
+    within(
+        "recording.keep_files",
+        f64::from(c.recording.keep_files),
+        1.0,
+        1e6,
+    )?;
+    if c.recording.directory.trim().is_empty() {
+        return Err(ConfigError::invalid(
+            "recording.directory",
+            "\"\"",
+            "must name a folder",
+        ));
+    }
+
     let f = &c.safety;
     positive("safety.motor_torque_max_nm", f.motor_torque_max_nm)?;
     within(

@@ -20,6 +20,18 @@ pub struct ChairConfig {
     pub can: can::CanParams,
     pub logging: LoggingParams,
     pub viewer: ViewerParams,
+    pub recording: RecordingParams,
+}
+
+/// Recordings on the chair (`chair run --hardware`): rotated by size, oldest deleted.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RecordingParams {
+    pub directory: String,
+    /// A file is closed and a new one begun beyond this size.
+    pub max_file_mib: f64,
+    /// At most this many files are kept; the oldest are deleted.
+    pub keep_files: u32,
 }
 
 /// Live telemetry served to Rerun viewers over gRPC.

@@ -124,6 +124,11 @@ pub fn chair_config() -> ChairConfig {
             rate_hz: 25.0,
             memory_limit: "64MiB".into(),
         },
+        recording: RecordingParams {
+            directory: "/var/lib/chair/recordings".into(),
+            max_file_mib: 256.0,
+            keep_files: 50,
+        },
     }
 }
 

@@ -78,6 +78,12 @@ impl Writer {
         }
     }
 
+    /// Continue in a new recording (rotation): text logs are repeated there.
+    pub fn restart(&mut self, rec: RecordingStream) {
+        self.rec = rec;
+        self.last = Last::default();
+    }
+
     /// The writer is given every `stride`-th tick (a decimating viewer).
     pub fn with_stride(mut self, stride: u64) -> Self {
         self.gaps.stride = stride.max(1);
@@ -260,4 +266,47 @@ fn service_name(id: u8) -> &'static str {
     .into_iter()
     .find(|s| *s as u8 == id)
     .map_or("unknown", |s| s.name())
+}
+
+/// Rotating recordings on the chair: file names sort by age.
+pub mod rotation {
+    /// `drive-<start unix seconds>-<sequence>.rrd`, zero-padded so names sort by age.
+    pub fn file_name(start_unix_s: u64, sequence: u32) -> String {
+        format!("drive-{start_unix_s:012}-{sequence:05}.rrd")
+    }
+
+    /// Of the recordings `names` in a folder, those to delete so that at most
+    /// `keep` remain (the oldest first). Names that are not ours are never touched.
+    pub fn to_delete(names: &[String], keep: usize) -> Vec<String> {
+        let mut ours: Vec<&String> = names
+            .iter()
+            .filter(|n| n.starts_with("drive-") && n.ends_with(".rrd"))
+            .collect();
+        ours.sort();
+        let excess = ours.len().saturating_sub(keep);
+        ours.into_iter().take(excess).cloned().collect()
+    }
+
+    #[cfg(test)]
+    mod tests {
+        use super::*;
+
+        #[test]
+        fn the_oldest_files_beyond_the_limit_go_and_nothing_else() {
+            let names: Vec<String> = [
+                file_name(1_700_000_000, 2),
+                "notes.txt".into(),
+                file_name(1_600_000_000, 0),
+                file_name(1_700_000_000, 1),
+                "other.rrd".into(),
+            ]
+            .into();
+            assert_eq!(
+                to_delete(&names, 1),
+                vec![file_name(1_600_000_000, 0), file_name(1_700_000_000, 1)]
+            );
+            assert!(to_delete(&names, 10).is_empty());
+            assert!(file_name(99, 1) < file_name(100, 0), "names sort by age");
+        }
+    }
 }
