@@ -211,3 +211,64 @@ print(len(ticks), all(t % 4 == 0 for t in ticks), len(r.blueprints()))
     );
     assert_eq!(it.next(), Some("1"), "no blueprint in the live stream");
 }
+
+/// On the chair the logger rotates its recordings by size and keeps a bounded
+/// number: here a second logger joins a run with a 0.1 MiB limit and keeps 2.
+#[test]
+fn recordings_rotate_by_size_and_the_oldest_are_deleted() {
+    let (d, rot) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let mut launcher = Command::new(bin("chair"))
+        .args([
+            "run",
+            "paper-adaptive",
+            "--out",
+            d.path().to_str().unwrap(),
+            "--config",
+        ])
+        .arg(repo_root().join("config"))
+        .env("RUST_LOG", "warn")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let prefix = format!("chair-run-{}-adaptive", launcher.id());
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while pid_of(&["chair-plant", &prefix]).is_none() {
+        assert!(Instant::now() < deadline, "the run never started");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let mut logger = Command::new(bin("chair-logger"))
+        .args(["--config"])
+        .arg(repo_root().join("config"))
+        .args(["--prefix", &prefix, "--rotate-dir"])
+        .arg(rot.path())
+        .args([
+            "--set",
+            "recording.max_file_mib=0.1",
+            "--set",
+            "recording.keep_files=2",
+        ])
+        .args(["--flush-ms", "20"])
+        .env("RUST_LOG", "warn")
+        .spawn()
+        .unwrap();
+    assert!(launcher.wait().unwrap().success());
+    unsafe { libc::kill(logger.id() as i32, libc::SIGTERM) };
+    assert!(logger.wait().unwrap().success());
+    let mut files: Vec<String> = std::fs::read_dir(rot.path())
+        .unwrap()
+        .flatten()
+        .map(|e| e.file_name().into_string().unwrap())
+        .collect();
+    files.sort();
+    assert_eq!(files.len(), 2, "keep_files = 2: {files:?}");
+    assert!(
+        files
+            .iter()
+            .all(|f| f.starts_with("drive-") && f.ends_with(".rrd"))
+    );
+    assert!(
+        !files[0].ends_with("-00000.rrd"),
+        "the first file should have been rotated away: {files:?}"
+    );
+}
