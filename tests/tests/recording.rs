@@ -272,3 +272,39 @@ fn recordings_rotate_by_size_and_the_oldest_are_deleted() {
         "the first file should have been rotated away: {files:?}"
     );
 }
+
+/// The stock viewer renders a recording headless on our blueprint, and the
+/// picture has plots in it (tools/screenshot; Mesa's software Vulkan).
+#[test]
+fn the_stock_viewer_renders_a_recording_on_our_blueprint() {
+    let d = tempfile::tempdir().unwrap();
+    let o = chair(&[
+        "run",
+        "hands-free-hold",
+        "--out",
+        d.path().to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let shot = d.path().join("shot.png");
+    let o = Command::new(repo_root().join("tools/screenshot"))
+        .arg(d.path().join("recording.rrd"))
+        .arg(&shot)
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "the headless viewer failed: {}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let o = Command::new(python())
+        .arg(repo_root().join("tests/python/not_blank.py"))
+        .arg(&shot)
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "the screenshot looks blank: {}",
+        String::from_utf8_lossy(&o.stdout)
+    );
+}
