@@ -137,6 +137,7 @@ impl Recorder {
             Sample::Estimate(v) => ticks.entry(v.header.tick).or_default().estimate = Some(v),
             Sample::Command(v) => ticks.entry(v.header.tick).or_default().command = Some(v),
             Sample::Control(v) => ticks.entry(v.header.tick).or_default().control = Some(v),
+            Sample::Timing(_) => {}
             Sample::Health(h) => {
                 if h.state == service::state::READY {
                     ready[usize::from(h.service).min(7)] = true;

@@ -13,7 +13,7 @@ use bus::{CanSide, topics};
 use can::{Codec, Gateway, Transport, TransportKind};
 use clap::Parser;
 use hdrhistogram::Histogram;
-use msgs::{MotorCommand, SensorSample};
+use msgs::{CycleTiming, Header, Message, MotorCommand, SensorSample};
 use service::{CommonArgs, Context, ServiceId, state};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -89,6 +89,8 @@ fn run(args: Args) -> Result<()> {
     let mut gateway = Gateway::new(Codec::new(&ctx.cfg.can.frames));
     let sensors = ctx.bus.publisher::<SensorSample>(&topics::SENSORS)?;
     let commands = ctx.bus.subscriber::<MotorCommand>(&topics::COMMAND)?;
+    // Read by recorders only: published without waking anyone.
+    let timing = ctx.bus.publisher::<CycleTiming>(&topics::TIMING)?;
     // Lockstep never gives up on a healthy set; the bound only stops a hang.
     let wait_budget = if realtime {
         period
@@ -158,7 +160,16 @@ fn run(args: Args) -> Result<()> {
             can.send(&f)?;
         }
         can.flush()?;
-        latency_us.saturating_record((monotonic_ns() - sync_ns) / 1000);
+        let cycle_us = (monotonic_ns() - sync_ns) / 1000;
+        latency_us.saturating_record(cycle_us);
+        let missed = realtime && monotonic_ns() > t0 + (tick + 1) * period_ns;
+        timing.send_quietly(CycleTiming {
+            header: Header::new(CycleTiming::VERSION, tick, stamp_ns),
+            latency_us: cycle_us as f64,
+            deadline_missed: u8::from(missed),
+            command_missing: u8::from(command.is_none()),
+            _reserved: [0; 6],
+        })?;
 
         if tick.is_multiple_of(heartbeat_ticks) {
             ctx.health(state::READY, tick);

@@ -35,6 +35,7 @@ fn tick_of(s: &Sample) -> Option<u64> {
         Sample::Estimate(v) => Some(v.header.tick),
         Sample::Command(v) => Some(v.header.tick),
         Sample::Control(v) => Some(v.header.tick),
+        Sample::Timing(v) => Some(v.header.tick),
         Sample::Health(_) => None,
     }
 }

@@ -7,6 +7,7 @@
 //! | `command` | controller (exactly one) | io, logger, viewer, chair |
 //! | `control` | controller | logger, viewer, chair |
 //! | `truth` | plant (simulation only) | logger, viewer, chair |
+//! | `timing` | io | logger, viewer |
 //! | `health` | every service | chair, logger |
 //! | `can/down` | io (SYNC, commands) | plant |
 //! | `can/up` | plant (sensor frames), other devices | io |
@@ -49,6 +50,8 @@ pub const ESTIMATE: Topic = topic("estimate", 1, 64);
 pub const COMMAND: Topic = topic("command", 1, 64);
 pub const CONTROL: Topic = topic("control", 1, 64);
 pub const TRUTH: Topic = topic("truth", 1, 64);
+/// io's per-cycle timing (read by recorders only).
+pub const TIMING: Topic = topic("timing", 1, 64);
 pub const HEALTH: Topic = Topic {
     history: 1,
     ..topic("health", 8, 64)

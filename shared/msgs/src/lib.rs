@@ -277,6 +277,22 @@ pub struct Health {
 }
 message!(Health, 1, 56);
 
+/// How one cycle kept time, published by io after the cycle's motor frames.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("chair::CycleTiming")]
+pub struct CycleTiming {
+    pub header: Header,
+    /// From SYNC sent to the motor frames sent.
+    pub latency_us: f64,
+    /// 1 when the cycle overran its deadline (real time only).
+    pub deadline_missed: u8,
+    /// 1 when no command came in time and the safe frames were sent.
+    pub command_missing: u8,
+    pub _reserved: [u8; 6],
+}
+message!(CycleTiming, 1, 40);
+
 /// A classic CAN 2.0 frame (11-bit or 29-bit identifier, up to 8 data bytes),
 /// as carried by the simulated bus.
 #[repr(C)]

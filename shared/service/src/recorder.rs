@@ -5,7 +5,9 @@
 
 use anyhow::Result;
 use bus::{Bus, Subscriber, topics};
-use msgs::{ControllerTelemetry, Estimate, Health, MotorCommand, PlantTruth, SensorSample};
+use msgs::{
+    ControllerTelemetry, CycleTiming, Estimate, Health, MotorCommand, PlantTruth, SensorSample,
+};
 use std::time::Duration;
 
 /// One sample of any recorded topic.
@@ -16,6 +18,7 @@ pub enum Sample {
     Estimate(Estimate),
     Command(MotorCommand),
     Control(ControllerTelemetry),
+    Timing(CycleTiming),
     Health(Health),
 }
 
@@ -25,6 +28,7 @@ pub struct TopicRecorder {
     estimate: Subscriber<Estimate>,
     command: Subscriber<MotorCommand>,
     control: Subscriber<ControllerTelemetry>,
+    timing: Subscriber<CycleTiming>,
     health: Subscriber<Health>,
 }
 
@@ -36,6 +40,7 @@ impl TopicRecorder {
             estimate: bus.quiet_subscriber(&topics::ESTIMATE)?,
             command: bus.subscriber(&topics::COMMAND)?,
             control: bus.quiet_subscriber(&topics::CONTROL)?,
+            timing: bus.quiet_subscriber(&topics::TIMING)?,
             health: bus.subscriber(&topics::HEALTH)?,
         })
     }
@@ -56,6 +61,9 @@ impl TopicRecorder {
         }
         while let Some(v) = self.control.try_recv()? {
             f(Sample::Control(v));
+        }
+        while let Some(v) = self.timing.try_recv()? {
+            f(Sample::Timing(v));
         }
         while let Some(v) = self.health.try_recv()? {
             f(Sample::Health(v));

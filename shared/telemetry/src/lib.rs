@@ -10,7 +10,7 @@ use rerun::{RecordingStream, Scalars, TextLog};
 use service::recorder::Sample;
 
 /// The stock viewer's panels: slope, acceleration, speed, torques per wheel,
-/// parameter estimates against truth, mode and faults.
+/// parameter estimates against truth, loop latency, mode and faults.
 pub fn blueprint() -> Blueprint {
     let series = |name: &str, contents: &[&str]| {
         TimeSeriesView::new(name).with_contents(contents.iter().copied())
@@ -46,6 +46,11 @@ pub fn blueprint() -> Blueprint {
         series(
             "Rolling mu*M (kg): estimate, true",
             &["/params/mu_M", "/params/true/mu_M"],
+        )
+        .into(),
+        series(
+            "Loop latency, SYNC to motor frames (us)",
+            &["/timing/latency_us"],
         )
         .into(),
         TextLogView::new("Mode, faults, health")
@@ -160,7 +165,7 @@ impl Writer {
             Sample::Estimate(v) => self.gaps.see(2, v.header.tick),
             Sample::Command(v) => self.gaps.see(3, v.header.tick),
             Sample::Control(v) => self.gaps.see(4, v.header.tick),
-            Sample::Health(_) => {}
+            Sample::Timing(_) | Sample::Health(_) => {}
         }
         match s {
             Sample::Truth(t) => {
@@ -224,6 +229,11 @@ impl Writer {
                     };
                     self.text("faults", text, level)?;
                 }
+            }
+            Sample::Timing(t) => {
+                self.at(t.header.tick);
+                self.scalar("timing/latency_us", t.latency_us)?;
+                self.scalar("timing/deadline_missed", f64::from(t.deadline_missed))?;
             }
             Sample::Health(h) => {
                 let i = usize::from(h.service).min(7);
