@@ -79,7 +79,8 @@ fn pid_of(needle: &[&str]) -> Option<i32> {
 #[test]
 fn a_sigkill_of_the_logger_leaves_a_readable_recording_up_to_the_kill() {
     let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
-    sim("uphill-effort", a.path(), &[]);
+    let one_mode = ["--set", "scenario.modes=[\"adaptive\"]"];
+    sim("uphill-effort", a.path(), &one_mode);
     let mut launcher = Command::new(bin("chair"))
         .args([
             "run",
@@ -89,6 +90,7 @@ fn a_sigkill_of_the_logger_leaves_a_readable_recording_up_to_the_kill() {
             "--config",
         ])
         .arg(repo_root().join("config"))
+        .args(one_mode)
         .env("RUST_LOG", "warn")
         .stdout(Stdio::null())
         .stderr(Stdio::null())
@@ -106,10 +108,22 @@ fn a_sigkill_of_the_logger_leaves_a_readable_recording_up_to_the_kill() {
     // Let it record for a while, then kill it without warning.
     std::thread::sleep(Duration::from_millis(1500));
     unsafe { libc::kill(logger, libc::SIGKILL) };
+    // The logger is not on the control path: the run carries on and says so.
     assert!(
-        !launcher.wait().unwrap().success(),
-        "a run whose logger died must fail"
+        launcher.wait().unwrap().success(),
+        "the run must carry on without its logger"
     );
+    let read = |d: &Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(d.join("summary.json")).unwrap()).unwrap()
+    };
+    let (s, reference) = (read(b.path()), read(a.path()));
+    assert_eq!(
+        s["command_stream_sha256"],
+        reference["command_stream_sha256"]
+    );
+    let lost = s["recording_incomplete_from_tick"]
+        .as_i64()
+        .expect("the summary must say the recording is incomplete");
     let out = check(
         &b.path().join("recording.rrd"),
         &a.path().join("ticks.csv"),
@@ -117,15 +131,25 @@ fn a_sigkill_of_the_logger_leaves_a_readable_recording_up_to_the_kill() {
     );
     let last: i64 = out
         .lines()
-        .find_map(|l| {
+        .filter_map(|l| {
             l.strip_prefix("last tick ")?
                 .split(' ')
                 .next()?
                 .parse()
                 .ok()
         })
+        .min()
         .unwrap();
     assert!(last > 100, "only {last} ticks survived the kill:\n{out}");
+    assert!(
+        last <= lost,
+        "the recording holds tick {last}, after the loss at {lost}"
+    );
+    // Within the flush bound (100 ms of wall time; lockstep runs up to ~50x real time at 100 Hz).
+    assert!(
+        lost - last < 1000,
+        "lost at {lost}, recorded up to {last}: more than the bound"
+    );
 }
 
 /// Live telemetry: `chair run --view` serves the samples over gRPC on the

@@ -258,26 +258,27 @@ pub fn run_scenario(rc: &RunConfig, opts: &RunOptions) -> Result<model::metrics:
     }
     let mut runs = Vec::new();
     let mut timing = None;
-    for mode in &rc.scenario.modes {
-        let (r, t) = run_mode(rc, *mode, opts)
+    let mut lost = None;
+    for (i, mode) in rc.scenario.modes.iter().enumerate() {
+        let o = run_mode(rc, *mode, opts)
             .with_context(|| format!("scenario {}, mode {}", rc.scenario.name, mode.name()))?;
-        timing.get_or_insert(t);
-        runs.push(r);
+        if i == 0 {
+            timing = Some(o.timing);
+            lost = o.recording_lost_at;
+        }
+        runs.push(o.run);
     }
     let mut summary = crate::output::write_outputs(rc, opts.out, &runs, timing)?;
     if opts.record {
         summary.recording = Some(recording_name(rc, rc.scenario.modes[0]));
+        summary.recording_incomplete_from_tick = lost;
         crate::output::write_summary(opts.out, &summary)?;
     }
     Ok(summary)
 }
 
 /// Run one control mode of the scenario through the process set.
-pub fn run_mode(
-    rc: &RunConfig,
-    mode: ControlModeParam,
-    opts: &RunOptions,
-) -> Result<(SimRun, TimingSummary)> {
+pub fn run_mode(rc: &RunConfig, mode: ControlModeParam, opts: &RunOptions) -> Result<ModeOutcome> {
     let prefix = format!("chair-run-{}-{}", std::process::id(), mode.name());
     let bus_cfg = BusConfig {
         prefix: prefix.clone(),
@@ -306,6 +307,7 @@ pub fn run_mode(
     args.push(format!("control.mode=\"{}\"", mode.name()));
 
     let mut procs = Vec::new();
+    let mut logger_lost_at = None;
     let result = (|| -> Result<(SimRun, TimingSummary)> {
         for name in ["plant", "estimator", "controller"] {
             procs.push(spawn(name, &args)?);
@@ -328,7 +330,7 @@ pub fn run_mode(
         }
         let ready_by = Instant::now() + Duration::from_secs(30);
         while !need.iter().all(|s| rec.ready[*s as usize]) {
-            check_children(&mut procs, &opts.stop)?;
+            check_children(&mut procs, &opts.stop, 0, &mut logger_lost_at)?;
             if Instant::now() > ready_by {
                 bail!("services not ready within 30 s");
             }
@@ -344,19 +346,23 @@ pub fn run_mode(
             report.display().to_string(),
         ]);
         procs.push(spawn("io", &io_args)?);
-        let io = procs.len() - 1;
         loop {
             rec.wait_and_drain(Duration::from_millis(50))?;
             if opts.stop.load(Ordering::Relaxed) {
                 bail!("interrupted");
             }
-            if let Some(status) = procs[io].child.try_wait()? {
+            let io = procs
+                .iter_mut()
+                .find(|p| p.name == "io")
+                .context("io is gone")?;
+            if let Some(status) = io.child.try_wait()? {
                 if !status.success() {
                     bail!("chair-io failed ({status})");
                 }
                 break;
             }
-            check_children(&mut procs, &opts.stop)?;
+            let now = rec.ticks.keys().next_back().copied().unwrap_or(0);
+            check_children(&mut procs, &opts.stop, now, &mut logger_lost_at)?;
         }
         // io is done: collect what is still in flight.
         let settle_by = Instant::now() + Duration::from_secs(5);
@@ -374,7 +380,20 @@ pub fn run_mode(
     if dead > 0 {
         tracing::debug!(dead, "removed resources of dead nodes");
     }
-    result
+    let (run, timing) = result?;
+    Ok(ModeOutcome {
+        run,
+        timing,
+        recording_lost_at: logger_lost_at,
+    })
+}
+
+/// One mode's run through the process set.
+pub struct ModeOutcome {
+    pub run: SimRun,
+    pub timing: TimingSummary,
+    /// The tick at which the logger died, if it did: the recording stops there.
+    pub recording_lost_at: Option<u64>,
 }
 
 /// The recording of a mode's run: `recording.rrd` for the primary mode,
@@ -387,17 +406,35 @@ pub fn recording_name(rc: &RunConfig, mode: ControlModeParam) -> String {
     }
 }
 
-/// Fail fast when a service died or the user asked to stop.
-fn check_children(procs: &mut [Proc], stop: &AtomicBool) -> Result<()> {
+/// Fail fast when a control-path service died or the user asked to stop. The
+/// logger is not on the control path: when it dies the run carries on, and the
+/// tick it was lost at is noted in `logger_lost_at`.
+fn check_children(
+    procs: &mut Vec<Proc>,
+    stop: &AtomicBool,
+    now_tick: u64,
+    logger_lost_at: &mut Option<u64>,
+) -> Result<()> {
     if stop.load(Ordering::Relaxed) {
         bail!("interrupted");
     }
-    for p in procs.iter_mut() {
-        if let Some(status) = p.child.try_wait()?
-            && (p.name != "io" || !status.success())
-        {
-            bail!("chair-{} exited unexpectedly ({status})", p.name);
+    let mut i = 0;
+    while i < procs.len() {
+        let p = &mut procs[i];
+        if let Some(status) = p.child.try_wait()? {
+            if p.name == "logger" {
+                tracing::warn!(tick = now_tick, %status, "the logger died; the run carries on without a complete recording");
+                logger_lost_at.get_or_insert(now_tick);
+                procs.remove(i);
+                // Its subscriptions would hold lockstep publishers back forever: remove them.
+                bus::cleanup_dead_nodes();
+                continue;
+            }
+            if p.name != "io" || !status.success() {
+                bail!("chair-{} exited unexpectedly ({status})", p.name);
+            }
         }
+        i += 1;
     }
     Ok(())
 }
@@ -447,7 +484,7 @@ pub fn run_hardware(config_dir: &Path, overrides: &[Override], stop: &AtomicBool
             service::ServiceId::Logger,
         ];
         while !need.iter().all(|s| rec.ready[*s as usize]) {
-            check_children(&mut procs, stop)?;
+            check_children(&mut procs, stop, 0, &mut None)?;
             if Instant::now() > ready_by {
                 bail!("services not ready within 30 s");
             }
@@ -463,11 +500,7 @@ pub fn run_hardware(config_dir: &Path, overrides: &[Override], stop: &AtomicBool
                 tracing::info!("stop requested");
                 return Ok(());
             }
-            for p in procs.iter_mut() {
-                if let Some(status) = p.child.try_wait()? {
-                    bail!("chair-{} exited ({status})", p.name);
-                }
-            }
+            check_children(&mut procs, stop, 0, &mut None)?;
         }
     })();
     stop_all(&mut procs);

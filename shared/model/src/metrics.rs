@@ -145,6 +145,10 @@ pub struct Summary {
     /// The Rerun recording of the primary mode, in the run's folder (`chair run` only).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub recording: Option<String>,
+    /// Set when the logger died during the run: the recording holds the ticks
+    /// before this one (within the logger's flush bound), none after.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub recording_incomplete_from_tick: Option<u64>,
     #[serde(flatten)]
     pub primary: ModeSummary,
     pub by_mode: BTreeMap<String, ModeSummary>,
@@ -411,6 +415,7 @@ pub fn summarise(cfg: &ChairConfig, scenario: &Scenario, runs: &[SimRun]) -> Opt
         modes: runs.iter().map(|r| r.mode.name().to_string()).collect(),
         timing: None,
         recording: None,
+        recording_incomplete_from_tick: None,
         primary,
         by_mode,
     })
