@@ -7,6 +7,23 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 use system_tests::{bin, chair, repo_root, sim};
 
+/// `chair run ARGS --out OUT` in the background, quiet, with the repository's config.
+fn spawn_run(args: &[&str], out: &Path) -> std::process::Child {
+    Command::new(bin("chair"))
+        .arg("run")
+        .args(args)
+        .arg("--out")
+        .arg(out)
+        .arg("--config")
+        .arg(repo_root().join("config"))
+        .env("RUST_LOG", "warn")
+        .env("PATH", "/usr/bin:/bin")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap()
+}
+
 fn python() -> PathBuf {
     let p = repo_root().join(".venv/bin/python");
     assert!(
@@ -81,21 +98,7 @@ fn a_sigkill_of_the_logger_leaves_a_readable_recording_up_to_the_kill() {
     let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
     let one_mode = ["--set", "scenario.modes=[\"adaptive\"]"];
     sim("uphill-effort", a.path(), &one_mode);
-    let mut launcher = Command::new(bin("chair"))
-        .args([
-            "run",
-            "uphill-effort",
-            "--out",
-            b.path().to_str().unwrap(),
-            "--config",
-        ])
-        .arg(repo_root().join("config"))
-        .args(one_mode)
-        .env("RUST_LOG", "warn")
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let mut launcher = spawn_run(&["uphill-effort", "--set", one_mode[1]], b.path());
     let prefix = format!("chair-run-{}-adaptive", launcher.id());
     let deadline = Instant::now() + Duration::from_secs(20);
     let logger = loop {
@@ -159,23 +162,15 @@ fn a_sigkill_of_the_logger_leaves_a_readable_recording_up_to_the_kill() {
 fn the_viewer_serves_decimated_live_telemetry_with_its_blueprint() {
     let port = 20000 + (std::process::id() % 20000) as u16;
     let d = tempfile::tempdir().unwrap();
-    let mut launcher = Command::new(bin("chair"))
-        .args([
-            "run",
+    let mut launcher = spawn_run(
+        &[
             "paper-adaptive",
             "--view",
-            "--out",
-            d.path().to_str().unwrap(),
-            "--config",
-        ])
-        .arg(repo_root().join("config"))
-        .args(["--set", &format!("viewer.port={port}")])
-        .env("RUST_LOG", "warn")
-        .env("PATH", "/usr/bin:/bin")
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+            "--set",
+            &format!("viewer.port={port}"),
+        ],
+        d.path(),
+    );
     let prefix = format!("chair-run-{}-adaptive", launcher.id());
     let deadline = Instant::now() + Duration::from_secs(30);
     while pid_of(&["chair-viewer", &prefix]).is_none() {
@@ -241,20 +236,7 @@ print(len(ticks), all(t % 4 == 0 for t in ticks), len(r.blueprints()))
 #[test]
 fn recordings_rotate_by_size_and_the_oldest_are_deleted() {
     let (d, rot) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
-    let mut launcher = Command::new(bin("chair"))
-        .args([
-            "run",
-            "paper-adaptive",
-            "--out",
-            d.path().to_str().unwrap(),
-            "--config",
-        ])
-        .arg(repo_root().join("config"))
-        .env("RUST_LOG", "warn")
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let mut launcher = spawn_run(&["paper-adaptive"], d.path());
     let prefix = format!("chair-run-{}-adaptive", launcher.id());
     let deadline = Instant::now() + Duration::from_secs(20);
     while pid_of(&["chair-plant", &prefix]).is_none() {
