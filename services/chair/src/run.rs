@@ -127,9 +127,9 @@ impl Recorder {
         })
     }
 
-    /// Sleep until a command or health sample is announced (or `timeout`), then take everything.
+    /// Sleep a recorder's period, then take everything.
     fn wait_and_drain(&mut self, timeout: Duration) -> Result<()> {
-        self.topics.wait(timeout)?;
+        self.topics.wait(timeout);
         let (ticks, ready) = (&mut self.ticks, &mut self.ready);
         self.topics.drain(&mut |s| match s {
             Sample::Truth(v) => ticks.entry(v.header.tick).or_default().truth = Some(v),

@@ -1,14 +1,17 @@
-//! `chair-controller`: wakes on each estimate, pairs it with the sensor sample
-//! of the same tick, runs the controller and safety layer of the physics core,
-//! publishes the motor command (the only publisher `chair/command` admits) and
-//! its telemetry.
+//! `chair-controller`: wakes on each sensor sample from io, waits (briefly)
+//! for the estimate of the same tick, runs the controller and safety layer of
+//! the physics core, publishes the motor command (the only publisher
+//! `chair/command` admits), its telemetry, and each change of the safety state
+//! on `mode`. Without this tick's estimate it reuses the last one for up to
+//! `safety.estimate_max_age_ticks` (degraded), then commands the safe stop:
+//! io always gets a command while the controller lives.
 
-use anyhow::Result;
+use anyhow::{Context as _, Result};
 use bus::topics;
 use clap::Parser;
 use model::control::Controller;
-use msgs::{ControllerTelemetry, Estimate, MotorCommand, SensorSample};
-use service::{CommonArgs, Context, ServiceId, Silence, state};
+use msgs::{ControllerTelemetry, Estimate, Header, Message, ModeChange, MotorCommand, SensorSample};
+use service::{CommonArgs, Context, InputBudget, ServiceId, Silence, state};
 use std::time::Duration;
 
 #[derive(Parser)]
@@ -20,74 +23,134 @@ use std::time::Duration;
 struct Args {
     #[command(flatten)]
     common: CommonArgs,
+    /// Parameter estimates M,K,muM to start from (a restarted controller
+    /// carries on from what the previous one last published)
+    #[arg(long, value_name = "M,K,MU_M", value_parser = parse_phi)]
+    resume_phi: Option<[f64; 3]>,
+}
+
+fn parse_phi(s: &str) -> Result<[f64; 3], String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f64>().map_err(|e| format!("{x:?}: {e}")))
+        .collect::<Result<_, _>>()?;
+    match v[..] {
+        [m, k, mu] if v.iter().all(|x| x.is_finite()) => Ok([m, k, mu]),
+        _ => Err(format!("expected three finite numbers M,K,muM, got {s:?}")),
+    }
 }
 
 fn main() -> std::process::ExitCode {
     service::exit_code("chair-controller", run(Args::parse()))
 }
 
-/// Sensor samples waiting for their estimate, by tick.
-const PENDING: usize = 16;
-
 fn run(args: Args) -> Result<()> {
     let mut ctx = Context::start(ServiceId::Controller, &args.common)?;
     let mut controller = Controller::new(&ctx.cfg);
+    if let Some(phi) = args.resume_phi {
+        controller.resume(phi);
+        tracing::info!(?phi, "resuming from the last published parameter estimates");
+    }
     // The command publisher first: a second controller fails here, before anything else.
     let commands = ctx.bus.publisher::<MotorCommand>(&topics::COMMAND)?;
     let telemetry = ctx.bus.publisher::<ControllerTelemetry>(&topics::CONTROL)?;
+    let modes = ctx.bus.publisher::<ModeChange>(&topics::MODE)?;
     let sensors = ctx.bus.subscriber::<SensorSample>(&topics::SENSORS)?;
     let estimates = ctx.bus.subscriber::<Estimate>(&topics::ESTIMATE)?;
     let period = Duration::from_secs_f64(ctx.cfg.period_s());
     let silence = (period * 5).max(Duration::from_millis(100));
-    // Never wait on the sensor sample beyond one cycle in real time.
-    let pair_wait = if ctx.args.realtime {
-        period
-    } else {
-        Duration::from_secs(1)
-    };
+    // Half of io's wait, so the safe command still reaches io in time.
+    let mut budget = InputBudget::new(&ctx, period / 2, 0.5);
     let heartbeat_ticks = ctx.cfg.rate_hz.round().max(1.0) as u64;
     ctx.health(state::READY, 0);
     tracing::info!(mode = controller.mode().name(), "controller ready");
-    let mut pending: [Option<SensorSample>; PENDING] = [None; PENDING];
-    // Woken by each estimate; the deadline wakes us when the estimates stop.
+    // Woken by each sensor sample; the deadline wakes us when they stop.
     let ws = bus::waitset()?;
-    let guard = estimates.attach_deadline(&ws, silence)?;
+    let guard = sensors.attach_deadline(&ws, silence)?;
     let mut silence_of = Silence::default();
+    let mut last_estimate: Option<Estimate> = None;
+    let mut last_state = None;
     while !ctx.stop_requested() {
         if bus::wait_or_deadline(&ws, &guard)? {
-            silence_of.missed(&mut ctx, "estimate");
+            silence_of.missed(&mut ctx, "sensor sample");
         }
-        while let Some(e) = estimates.try_recv()? {
-            let k = e.header.tick;
-            silence_of.heard(k, "estimate");
-            let slot = (k % PENDING as u64) as usize;
-            let sample = loop {
-                if let Some(s) = pending[slot].filter(|s| s.header.tick == k) {
-                    break Some(s);
-                }
-                match sensors.recv_timeout(pair_wait)? {
-                    Some(s) => pending[(s.header.tick % PENDING as u64) as usize] = Some(s),
-                    None => break None,
-                }
-            };
-            let Some(s) = sample else {
+        // Only the newest sample matters: io has moved on from older ones.
+        let mut newest = None;
+        while let Some(s) = sensors.try_recv()? {
+            if newest.is_some() {
                 ctx.stale_inputs += 1;
-                tracing::warn!(
-                    tick = k,
-                    "estimate without its sensor sample; no command this tick"
-                );
-                continue;
-            };
-            let (command, tel) = controller.step(&s, &e);
-            commands.send(command)?;
-            telemetry.send(tel)?;
-            if k.is_multiple_of(heartbeat_ticks) {
-                ctx.health(state::READY, k);
             }
+            newest = Some(s);
+        }
+        let Some(s) = newest else { continue };
+        let k = s.header.tick;
+        silence_of.heard(k, "sensor sample");
+        let estimate = wait_for_estimate(&estimates, k, budget.wait(), &mut last_estimate)?;
+        budget.arrived(estimate.is_some());
+        let (command, tel) = match (estimate, last_estimate) {
+            (Some(e), _) => controller.step(&s, &e),
+            (None, Some(e)) => {
+                controller.step_with_estimate_age(&s, &e, k.saturating_sub(e.header.tick))
+            }
+            // No estimate yet at all: the safe stop, by the same rules.
+            (None, None) => controller.step_with_estimate_age(&s, &Estimate::default(), u64::MAX),
+        };
+        commands.send(command)?;
+        telemetry.send(tel)?;
+        if last_state != Some(command.safety) {
+            let change = ModeChange {
+                header: Header::new(ModeChange::VERSION, k, s.header.stamp_ns),
+                reasons: tel.reasons,
+                estimate_flags: last_estimate.map_or(msgs::EstimateFlags::EMPTY, |e| e.flags),
+                from: last_state.unwrap_or(command.safety),
+                to: command.safety,
+                mode: command.mode,
+                _reserved: [0; 5],
+            };
+            modes.send(change).context("publishing the mode change")?;
+            tracing::info!(
+                tick = k,
+                state = msgs::SafetyState::from_u8(command.safety).map_or("?", |s| s.name()),
+                reasons = %tel.reasons.names(),
+                "safety state changed"
+            );
+            last_state = Some(command.safety);
+        }
+        if k.is_multiple_of(heartbeat_ticks) {
+            ctx.health(state::READY, k);
         }
     }
     let last_tick = silence_of.last_tick;
     tracing::info!(last_tick, "controller stopping");
     ctx.health(state::STOPPING, last_tick);
     Ok(())
+}
+
+/// The estimate of tick `k`, waiting up to `wait` for it; every estimate seen
+/// on the way updates `last`.
+fn wait_for_estimate(
+    estimates: &bus::Subscriber<Estimate>,
+    k: u64,
+    wait: Duration,
+    last: &mut Option<Estimate>,
+) -> Result<Option<Estimate>> {
+    let deadline = std::time::Instant::now() + wait;
+    loop {
+        while let Some(e) = estimates.try_recv()? {
+            *last = Some(e);
+        }
+        if let Some(e) = last.filter(|e| e.header.tick == k) {
+            return Ok(Some(e));
+        }
+        if last.is_some_and(|e| e.header.tick > k) {
+            return Ok(None);
+        }
+        let left = deadline.saturating_duration_since(std::time::Instant::now());
+        if left.is_zero() {
+            return Ok(None);
+        }
+        if let Some(e) = estimates.recv_timeout(left)? {
+            *last = Some(e);
+        }
+    }
 }

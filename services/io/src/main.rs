@@ -7,6 +7,12 @@
 //! run is deterministic and much faster than real time. Real time: SYNC on
 //! absolute deadlines of CLOCK_MONOTONIC; a cycle that overruns its deadline
 //! is counted.
+//!
+//! Without a command in time io sends zero torque itself, braking when the
+//! chair is slow or on a slope (by its own encoders and raw inclinometer,
+//! `model::control::fallback_brake`). When io itself was not running (a
+//! stall, a restart) it does not replay the lost cycles: it skips to the tick
+//! wall time has reached, and the simulated chair advances through them.
 
 use anyhow::{Context as _, Result};
 use bus::{CanSide, topics};
@@ -29,6 +35,9 @@ struct Args {
     /// Write timing and error counters as JSON here on exit
     #[arg(long, value_name = "FILE")]
     report: Option<PathBuf>,
+    /// First tick to send (a restarted io carries on where the last one stopped)
+    #[arg(long, default_value_t = 0)]
+    first_tick: u64,
 }
 
 fn main() -> std::process::ExitCode {
@@ -68,6 +77,47 @@ struct Counters {
     incomplete_cycles: u64,
     missing_commands: u64,
     stale_commands: u64,
+    skipped_ticks: u64,
+}
+
+/// io's own view of the chair, for its fallback when no command comes:
+/// speed from the encoders, slope from the raw inclinometers.
+struct Fallback {
+    metres_per_count: f64,
+    period_s: f64,
+    last_counts: Option<[i32; 2]>,
+    speed_mps: f64,
+}
+
+impl Fallback {
+    fn observe(&mut self, s: &SensorSample) {
+        use msgs::SensorStatus;
+        let counts = [s.encoder_left_counts, s.encoder_right_counts];
+        let encoders = SensorStatus::ENCODER_LEFT | SensorStatus::ENCODER_RIGHT;
+        if !s.status.contains(encoders) {
+            self.speed_mps = f64::NAN;
+            self.last_counts = None;
+            return;
+        }
+        if let Some(last) = self.last_counts {
+            let d = f64::from(counts[0].wrapping_sub(last[0]))
+                + f64::from(counts[1].wrapping_sub(last[1]));
+            self.speed_mps = 0.5 * d * self.metres_per_count / self.period_s;
+        }
+        self.last_counts = Some(counts);
+    }
+
+    fn brake(&self, p: &model::params::SafetyParams, s: &SensorSample) -> bool {
+        use msgs::SensorStatus;
+        let slope = if s.status.contains(SensorStatus::INCL1) {
+            Some(s.incl1_rad)
+        } else if s.status.contains(SensorStatus::INCL2) {
+            Some(s.incl2_rad)
+        } else {
+            None
+        };
+        model::control::fallback_brake(p, self.speed_mps, slope)
+    }
 }
 
 fn run(args: Args) -> Result<()> {
@@ -91,11 +141,15 @@ fn run(args: Args) -> Result<()> {
     let commands = ctx.bus.subscriber::<MotorCommand>(&topics::COMMAND)?;
     // Read by recorders only: published without waking anyone.
     let timing = ctx.bus.publisher::<CycleTiming>(&topics::TIMING)?;
-    // Lockstep never gives up on a healthy set; the bound only stops a hang.
-    let wait_budget = if realtime {
-        period
-    } else {
-        Duration::from_secs(2)
+    // Real time: inputs must be in within the period. Lockstep: see InputBudget.
+    let mut budget = service::InputBudget::new(&ctx, period, 1.0);
+    let lockstep_gap = Duration::from_secs_f64(ctx.cfg.supervision.lockstep_budget_ms * 1e-3);
+    let mut fallback = Fallback {
+        metres_per_count: std::f64::consts::TAU * ctx.cfg.chair.wheel_radius_m
+            / f64::from(ctx.cfg.sensors.encoder.counts_per_rev.max(1)),
+        period_s: ctx.cfg.period_s(),
+        last_counts: None,
+        speed_mps: f64::NAN,
     };
     let heartbeat_ticks = ctx.cfg.rate_hz.round().max(1.0) as u64;
     let mut latency_us =
@@ -110,11 +164,24 @@ fn run(args: Args) -> Result<()> {
         "io ready, starting SYNC"
     );
 
-    let t0 = monotonic_ns();
+    let mut tick = args.first_tick;
+    // Deadlines follow the tick numbering, also for a restarted io.
+    let t0 = monotonic_ns().saturating_sub(tick * period_ns);
     let started = Instant::now();
     let mut last_sync_ns = None;
-    let mut tick = 0u64;
+    // Start and allowed wait of the last cycle.
+    let mut last_cycle: Option<(Instant, Duration)> = None;
     while ticks.is_none_or(|n| tick < n) && !ctx.stop_requested() {
+        // Lockstep: time io did not run (it was stopped) passes for the chair too.
+        if let Some((start, waited)) = last_cycle
+            && !realtime
+            && start.elapsed() > waited + lockstep_gap
+        {
+            let skip = (start.elapsed() - waited).as_nanos() as u64 / period_ns;
+            tracing::warn!(tick, skip, "io was not running; skipping the lost ticks");
+            n.skipped_ticks += skip;
+            tick += skip;
+        }
         let sync_ns = monotonic_ns();
         if let Some(prev) = last_sync_ns
             && realtime
@@ -129,6 +196,8 @@ fn run(args: Args) -> Result<()> {
         can.flush()?;
 
         // The cycle's sensor frames, until all are in or the budget is spent.
+        let wait_budget = budget.wait();
+        last_cycle = Some((cycle_start, wait_budget));
         let mut complete = false;
         while !complete {
             let left = wait_budget.saturating_sub(cycle_start.elapsed());
@@ -141,7 +210,9 @@ fn run(args: Args) -> Result<()> {
             n.incomplete_cycles += 1;
             tracing::debug!(tick, "sensor frames missing this cycle");
         }
-        sensors.send(gateway.sample())?;
+        let sample = gateway.sample();
+        fallback.observe(&sample);
+        sensors.send(sample)?;
 
         // The controller's command for this tick; an older one is stale.
         let command = loop {
@@ -152,11 +223,16 @@ fn run(args: Args) -> Result<()> {
                 None => break None,
             }
         };
-        if command.is_none() {
-            n.missing_commands += 1;
-            tracing::debug!(tick, "no command in time: safe motor frames");
-        }
-        for f in gateway.command_frames(command.as_ref(), tick) {
+        budget.arrived(complete && command.is_some());
+        let frames = match &command {
+            Some(c) => gateway.command_frames(Some(c), tick),
+            None => {
+                n.missing_commands += 1;
+                tracing::debug!(tick, "no command in time: fallback motor frames");
+                gateway.fallback_frames(tick, fallback.brake(&ctx.cfg.safety, &sample))
+            }
+        };
+        for f in frames {
             can.send(&f)?;
         }
         can.flush()?;
@@ -177,8 +253,15 @@ fn run(args: Args) -> Result<()> {
         tick += 1;
         if realtime {
             let next = t0 + tick * period_ns;
-            if monotonic_ns() > next {
+            let now = monotonic_ns();
+            if now > next {
                 ctx.deadline_misses += 1;
+                // More than a whole period late (io was stalled): skip to now.
+                let behind = (now - next) / period_ns;
+                if behind > 0 {
+                    n.skipped_ticks += behind;
+                    tick += behind;
+                }
             } else {
                 sleep_until(next);
             }
@@ -211,6 +294,7 @@ fn run(args: Args) -> Result<()> {
             "missing_commands": n.missing_commands,
             "stale_commands": n.stale_commands,
             "incomplete_cycles": n.incomplete_cycles,
+            "skipped_ticks": n.skipped_ticks,
             "latency_us": {
                 "p50": pct(&latency_us, 0.5), "p99": pct(&latency_us, 0.99),
                 "p999": pct(&latency_us, 0.999), "max": latency_us.max(),

@@ -11,6 +11,12 @@
 //! `torque/motor/{left,right}` (commanded), `params/{M,K,mu_M}` and
 //! `params/true/{M,K,mu_M}`, `tracking/{e,s}`, `brake`, `mode` and `faults`
 //! (text logs on change), `health/SERVICE` (text log on change).
+//!
+//! After each flush the ticks now safely in the file are written to
+//! `FILE.progress.json` (`{"first_tick":..,"flushed_tick":..}`, replaced
+//! atomically), so the supervisor knows what a killed logger's file holds.
+//! In real time the logger runs SCHED_IDLE: it only takes a core the control
+//! chain leaves idle.
 
 use anyhow::{Context as _, Result};
 use clap::Parser;
@@ -102,8 +108,29 @@ impl Target {
     }
 }
 
+/// `FILE.progress.json`: the ticks the file holds for certain (written to a
+/// temporary file and renamed, so a kill never leaves half of it).
+fn write_progress(file: &std::path::Path, first_tick: u64, flushed_tick: u64) {
+    let path = progress_path(file);
+    let tmp = path.with_extension("tmp");
+    let text = format!("{{\"first_tick\":{first_tick},\"flushed_tick\":{flushed_tick}}}\n");
+    if let Err(e) = std::fs::write(&tmp, text).and_then(|()| std::fs::rename(&tmp, &path)) {
+        tracing::warn!(file = %path.display(), error = %e, "progress not written");
+    }
+}
+
+fn progress_path(file: &std::path::Path) -> PathBuf {
+    let mut name = file.file_name().unwrap_or_default().to_os_string();
+    name.push(".progress.json");
+    file.with_file_name(name)
+}
+
 fn run(args: Args) -> Result<()> {
     let mut ctx = Context::start(ServiceId::Logger, &args.common)?;
+    if ctx.args.realtime {
+        // Before rerun starts its threads: they inherit the policy.
+        service::recorder::yield_to_the_control_path();
+    }
     let r = &ctx.cfg.recording;
     let start_unix_s = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
@@ -132,13 +159,19 @@ fn run(args: Args) -> Result<()> {
     ctx.health(state::READY, 0);
     tracing::info!(recording = %target.file.display(), "logger ready");
     let mut last_flush = Instant::now();
+    let mut ticks: Option<[u64; 2]> = None;
     let mut samples = 0u64;
     let mut failure = None;
     let mut reported_drops = 0;
     while !ctx.stop_requested() {
-        topics.wait(flush_every)?;
+        topics.wait(flush_every);
         topics.drain(&mut |s| {
             samples += 1;
+            if !matches!(s, service::recorder::Sample::Health(_)) {
+                let t = s.tick();
+                let r = ticks.get_or_insert([t, t]);
+                *r = [r[0].min(t), r[1].max(t)];
+            }
             if let Err(e) = logger.log(&s)
                 && failure.is_none()
             {
@@ -154,6 +187,9 @@ fn run(args: Args) -> Result<()> {
                 .flush_blocking()
                 .context("flushing the recording")?;
             last_flush = Instant::now();
+            if let Some([first, flushed]) = ticks {
+                write_progress(&target.file, first, flushed);
+            }
             if let Some(rec) = target.next_if_full()? {
                 logger.restart(rec);
             }
@@ -171,12 +207,20 @@ fn run(args: Args) -> Result<()> {
     // Whatever arrived before the stop request.
     topics.drain(&mut |s| {
         samples += 1;
+        if !matches!(s, service::recorder::Sample::Health(_)) {
+            let t = s.tick();
+            let r = ticks.get_or_insert([t, t]);
+            *r = [r[0].min(t), r[1].max(t)];
+        }
         let _ = logger.log(&s);
     })?;
     logger
         .rec
         .flush_blocking()
         .context("flushing the recording")?;
+    if let Some([first, flushed]) = ticks {
+        write_progress(&target.file, first, flushed);
+    }
     tracing::info!(samples, dropped = logger.dropped(), recording = %target.file.display(), "logger stopping");
     ctx.health(state::STOPPING, 0);
     Ok(())

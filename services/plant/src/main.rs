@@ -8,7 +8,8 @@ use bus::{CanSide, topics};
 use can::{Transport, TransportKind};
 use clap::Parser;
 use model::devices::SimulatedChair;
-use msgs::{CanFrame, PlantTruth};
+use model::faults::{FaultKind, FaultSpec, FaultTarget};
+use msgs::{CanFrame, FaultRequest, PlantTruth};
 use service::{CommonArgs, Context, ServiceId, state};
 use std::time::Duration;
 
@@ -27,6 +28,18 @@ fn main() -> std::process::ExitCode {
     service::exit_code("chair-plant", run(Args::parse()))
 }
 
+/// A request for a fault the simulated devices carry out, if it is one.
+fn device_fault(r: &FaultRequest) -> Option<FaultSpec> {
+    let spec = FaultSpec {
+        at_s: 0.0,
+        target: *FaultTarget::ALL.get(usize::from(r.target))?,
+        kind: *FaultKind::ALL.get(usize::from(r.kind))?,
+        duration_s: r.duration_s,
+        magnitude: r.magnitude,
+    };
+    (!spec.kind.is_process_fault() && spec.problem().is_none()).then_some(spec)
+}
+
 fn run(args: Args) -> Result<()> {
     let mut ctx = Context::start(ServiceId::Plant, &args.common)?;
     let scenario = ctx.scenario()?.clone();
@@ -39,25 +52,44 @@ fn run(args: Args) -> Result<()> {
         }
     };
     let truth = ctx.bus.publisher::<PlantTruth>(&topics::TRUTH)?;
+    // `chair fault` requests, heard only when fault injection is enabled.
+    let faults = if ctx.cfg.faults.enabled {
+        Some(ctx.bus.quiet_subscriber::<FaultRequest>(&topics::FAULTS)?)
+    } else {
+        None
+    };
     let heartbeat_ticks = ctx.cfg.rate_hz.round().max(1.0) as u64;
     ctx.health(state::READY, 0);
     tracing::info!(scenario = %scenario.name, "plant ready");
-    let mut replies: Vec<CanFrame> = Vec::with_capacity(16);
+    let mut replies: Vec<CanFrame> = Vec::with_capacity(80);
+    let mut truths: Vec<PlantTruth> = Vec::with_capacity(16);
     let mut last_tick = 0;
     while !ctx.stop_requested() {
+        if let Some(requests) = &faults {
+            while let Some(r) = requests.try_recv()? {
+                match device_fault(&r) {
+                    Some(spec) => {
+                        tracing::warn!(target = spec.target.name(), kind = spec.kind.name(), "fault injected");
+                        chair.inject(spec);
+                    }
+                    None => tracing::debug!(?r, "not a device fault; the supervisor's"),
+                }
+            }
+        }
         let Some(frame) = can.recv_timeout(Duration::from_millis(100))? else {
             continue;
         };
         replies.clear();
-        let t = chair.on_frame(&frame, &mut |f| replies.push(f));
+        truths.clear();
+        chair.on_frame(&frame, &mut |f| replies.push(f), &mut |t| truths.push(t));
         for f in &replies {
             can.send(f)?;
         }
         if !replies.is_empty() {
             can.flush()?;
         }
-        if let Some(t) = t {
-            truth.send(t)?;
+        for t in &truths {
+            truth.send(*t)?;
             last_tick = t.header.tick;
             if last_tick.is_multiple_of(heartbeat_ticks) {
                 ctx.health(state::READY, last_tick);

@@ -42,6 +42,9 @@ fn tick_of(s: &Sample) -> Option<u64> {
 
 fn run(args: Args) -> Result<()> {
     let mut ctx = Context::start(ServiceId::Viewer, &args.common)?;
+    if ctx.args.realtime {
+        service::recorder::yield_to_the_control_path();
+    }
     let v = ctx.cfg.viewer.clone();
     let memory_limit = MemoryLimit::parse(&v.memory_limit)
         .map_err(|e| anyhow::anyhow!("viewer.memory_limit = {:?}: {e}", v.memory_limit))?;
@@ -73,7 +76,7 @@ fn run(args: Args) -> Result<()> {
     );
     let mut failure = None;
     while !ctx.stop_requested() {
-        topics.wait(Duration::from_millis(100))?;
+        topics.wait(Duration::from_millis(100));
         topics.drain(&mut |s| {
             if tick_of(&s).is_none_or(|t| t.is_multiple_of(every))
                 && let Err(e) = writer.log(&s)

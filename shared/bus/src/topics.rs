@@ -9,6 +9,8 @@
 //! | `truth` | plant (simulation only) | logger, viewer, chair |
 //! | `timing` | io | logger, viewer |
 //! | `health` | every service | chair, logger |
+//! | `mode` | controller | logger, chair |
+//! | `faults` | `chair fault` (when enabled) | chair, plant |
 //! | `can/down` | io (SYNC, commands) | plant |
 //! | `can/up` | plant (sensor frames), other devices | io |
 
@@ -56,11 +58,15 @@ pub const HEALTH: Topic = Topic {
     history: 1,
     ..topic("health", 8, 64)
 };
+/// Changes of the safety state, with reasons.
+pub const MODE: Topic = topic("mode", 1, 64);
+/// Fault injection requests; history 0, so nothing is replayed to a late plant.
+pub const FAULTS: Topic = topic("faults", 2, 16);
 /// A CAN bus has many nodes: io and, in tests, an injector of bad frames.
 pub const CAN_DOWN: Topic = topic("can/down", 2, 64);
 /// The simulated devices and, in tests, an injector of bad frames.
 pub const CAN_UP: Topic = topic("can/up", 2, 64);
 
-pub const ALL: [Topic; 8] = [
-    SENSORS, ESTIMATE, COMMAND, CONTROL, TRUTH, HEALTH, CAN_DOWN, CAN_UP,
+pub const ALL: [Topic; 10] = [
+    SENSORS, ESTIMATE, COMMAND, CONTROL, TRUTH, HEALTH, MODE, FAULTS, CAN_DOWN, CAN_UP,
 ];

@@ -134,6 +134,12 @@ pub fn command_frames(
 
 /// Zero torque, brake on: what io sends when it has no valid command.
 pub fn safe_command_frames(codec: &Codec, tick: u16) -> [CanFrame; 3] {
+    fallback_command_frames(codec, tick, true)
+}
+
+/// Zero torque, brake as given: io's fallback when no command came in time
+/// (the brake decided by `model::control::fallback_brake`).
+pub fn fallback_command_frames(codec: &Codec, tick: u16, brake: bool) -> [CanFrame; 3] {
     let f = |s| {
         codec
             .encode(&s)
@@ -143,7 +149,7 @@ pub fn safe_command_frames(codec: &Codec, tick: u16) -> [CanFrame; 3] {
         f(Signal::MotorLeft { nm: 0.0, tick }),
         f(Signal::MotorRight { nm: 0.0, tick }),
         f(Signal::Brake {
-            engaged: true,
+            engaged: brake,
             tick,
         }),
     ]
@@ -233,6 +239,11 @@ impl Gateway {
             Some(c) => command_frames(&self.codec, c, &mut self.errors),
             None => safe_command_frames(&self.codec, tick as u16),
         }
+    }
+
+    /// Zero torque with the brake as given, for a tick without a command.
+    pub fn fallback_frames(&self, tick: u64, brake: bool) -> [CanFrame; 3] {
+        fallback_command_frames(&self.codec, tick as u16, brake)
     }
 
     pub fn errors(&self) -> ErrorCounters {

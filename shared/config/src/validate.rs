@@ -183,6 +183,25 @@ pub fn validate_chair(c: &ChairConfig) -> R {
         1e6,
     )?;
     non_negative("estimator.warmup_s", e.warmup_s)?;
+    within("estimator.stuck_s", e.stuck_s, 0.05, 60.0)?;
+    for (key, t) in [
+        ("sensors.torque", (c.sensors.torque.noise_nm, c.sensors.torque.resolution_nm)),
+        ("sensors.incl1", (c.sensors.incl1.noise_deg, c.sensors.incl1.resolution_deg)),
+        ("sensors.incl2", (c.sensors.incl2.noise_deg, c.sensors.incl2.resolution_deg)),
+    ] {
+        // A quiet sensor repeats itself legitimately; stuck detection would trip on it.
+        if t.0 < t.1 && e.stuck_s < 1.0 {
+            return Err(ConfigError::invalid(
+                "estimator.stuck_s",
+                e.stuck_s,
+                format!(
+                    "{key}: noise {} is below its resolution {}, so a live sensor may repeat a \
+                     reading; use stuck_s >= 1 s",
+                    t.0, t.1
+                ),
+            ));
+        }
+    }
     positive("estimator.motion.jerk_psd", e.motion.jerk_psd)?;
     positive("estimator.kalman.jerk_psd", e.kalman.jerk_psd)?;
     positive("estimator.kalman.slope_psd", e.kalman.slope_psd)?;
@@ -301,6 +320,22 @@ pub fn validate_chair(c: &ChairConfig) -> R {
         ));
     }
 
+    let sv = &c.supervision;
+    within("supervision.lockstep_budget_ms", sv.lockstep_budget_ms, 1.0, 60_000.0)?;
+    within("supervision.heartbeat_timeout_s", sv.heartbeat_timeout_s, 1.5, 600.0)?;
+    for name in ["io", "estimator", "controller", "logger", "viewer"] {
+        let p = sv.policy(name).expect("every service has a policy");
+        within(&format!("supervision.{name}.window_s"), p.window_s, 0.0, 86_400.0)?;
+        within(&format!("supervision.{name}.backoff_ms"), p.backoff_ms, 0.0, 60_000.0)?;
+        if p.max_restarts > 1000 {
+            return Err(ConfigError::invalid(
+                &format!("supervision.{name}.max_restarts"),
+                p.max_restarts,
+                "more than 1000 restarts is a crash loop, not a policy",
+            ));
+        }
+    }
+
     let f = &c.safety;
     positive("safety.motor_torque_max_nm", f.motor_torque_max_nm)?;
     within(
@@ -329,7 +364,21 @@ pub fn validate_chair(c: &ChairConfig) -> R {
     positive("safety.still_speed_mps", f.still_speed_mps)?;
     non_negative("safety.hold_after_s", f.hold_after_s)?;
     positive("safety.rollback_speed_mps", f.rollback_speed_mps)?;
-    non_negative("safety.safe_brake_speed_mps", f.safe_brake_speed_mps)
+    non_negative("safety.safe_brake_speed_mps", f.safe_brake_speed_mps)?;
+    within(
+        "safety.degraded_torque_fraction",
+        f.degraded_torque_fraction,
+        0.0,
+        1.0,
+    )?;
+    if f.estimate_max_age_ticks > 100 {
+        return Err(ConfigError::invalid(
+            "safety.estimate_max_age_ticks",
+            f.estimate_max_age_ticks,
+            "reusing an estimate for more than 100 ticks is not a safety bound",
+        ));
+    }
+    Ok(())
 }
 
 /// The coupled estimator needs two sensors that see slope and acceleration
@@ -415,6 +464,22 @@ pub fn validate_scenario(s: &Scenario) -> R {
                     "must be [from_s, to_s] with 0 <= from_s < to_s",
                 ));
             }
+        }
+    }
+    for (i, f) in s.faults.iter().enumerate() {
+        if let Some(problem) = f.problem() {
+            return Err(ConfigError::invalid(
+                &format!("faults[{i}]"),
+                format!("{} {}", f.target.name(), f.kind.name()),
+                problem,
+            ));
+        }
+        if f.at_s >= s.duration_s {
+            return Err(ConfigError::invalid(
+                &format!("faults[{i}].at_s"),
+                f.at_s,
+                format!("is not within the run (duration_s = {})", s.duration_s),
+            ));
         }
     }
     let ev = &s.evaluation;

@@ -5,10 +5,11 @@
 //! thin loop around [`SimulatedChair`]; `chair sim` wires it to a gateway in
 //! one process, so both see the same quantised values.
 
+use crate::faults::{DeviceFaults, FaultSpec};
 use crate::params::{ChairConfig, DriverParams};
 use crate::plant::{DriveInput, Human, Plant, Road};
 use crate::scenario::Scenario;
-use crate::sensors::Sensors;
+use crate::sensors::{SensorReading, Sensors};
 use crate::sim::{SimError, truth_message};
 use crate::user;
 use can::{Codec, CommandAssembler, DriveCommand, ErrorCounters, Signal, sensor_frames};
@@ -74,6 +75,9 @@ impl MotorDriver {
     }
 }
 
+/// Most periods one SYNC may advance the chair through (an io outage).
+const MAX_CATCH_UP_TICKS: u64 = 100_000;
+
 /// Plant, user, sensors and motor driver behind one CAN interface.
 pub struct SimulatedChair {
     plant: Plant,
@@ -83,8 +87,12 @@ pub struct SimulatedChair {
     codec: Codec,
     commands: CommandAssembler,
     errors: ErrorCounters,
+    faults: DeviceFaults,
     period_ns: u64,
-    started: bool,
+    t_s: f64,
+    /// Tick of the last SYNC; `None` before the first.
+    last_tick: Option<u64>,
+    frames: Vec<CanFrame>,
 }
 
 impl SimulatedChair {
@@ -111,39 +119,77 @@ impl SimulatedChair {
             codec: Codec::new(&cfg.can.frames),
             commands: CommandAssembler::default(),
             errors: ErrorCounters::default(),
+            faults: DeviceFaults::new(&scenario.faults, scenario.seed),
             period_ns: (t_s * 1e9).round() as u64,
-            started: false,
+            t_s,
+            last_tick: None,
+            frames: Vec::with_capacity(80),
         })
     }
 
+    /// A device fault from now on (`chair fault`), timed from the current tick.
+    pub fn inject(&mut self, mut spec: FaultSpec) {
+        spec.at_s = self.last_tick.unwrap_or(0) as f64 * self.t_s;
+        self.faults.inject(spec);
+    }
+
     /// A frame from the bus. A SYNC advances the chair one period (after the
-    /// first), sends the cycle's frames through `reply` and returns the truth.
+    /// first), sends the cycle's frames through `reply` and the truth through
+    /// `truth`. A SYNC that skips ticks (io restarted after an outage) first
+    /// advances the chair through the skipped periods, with no command
+    /// arriving, and reports their truth too: physics does not stop when io does.
     pub fn on_frame(
         &mut self,
         f: &CanFrame,
         reply: &mut dyn FnMut(CanFrame),
-    ) -> Option<PlantTruth> {
+        truth: &mut dyn FnMut(PlantTruth),
+    ) {
         let sig = match self.codec.decode(f) {
             Ok(sig) => sig,
             Err(e) => {
                 self.errors.count(&e);
-                return None;
+                return;
             }
         };
         match sig {
             Signal::Sync { tick } => {
-                if self.started {
-                    let input = self.driver.on_sync();
-                    self.plant.advance(input, self.human.as_mut());
-                }
-                self.started = true;
                 let tick = u64::from(tick);
+                if let Some(last) = self.last_tick {
+                    // Bounded, so a corrupted or wrapped SYNC counter cannot stall the bus.
+                    for skipped in last + 1..tick.min(last + 1 + MAX_CATCH_UP_TICKS) {
+                        self.advance();
+                        truth(truth_message(
+                            &self.plant,
+                            skipped,
+                            skipped * self.period_ns,
+                        ));
+                    }
+                    self.advance();
+                }
+                self.last_tick = Some(tick);
                 let stamp_ns = tick * self.period_ns;
-                let sample = self.sensors.sample(tick, stamp_ns, &self.plant);
-                for frame in sensor_frames(&self.codec, &sample, &mut self.errors)
-                    .into_iter()
-                    .flatten()
-                {
+                let t_s = tick as f64 * self.t_s;
+                let mut sample = self.sensors.sample(tick, stamp_ns, &self.plant);
+                self.faults.on_readings(t_s, &mut sample);
+                self.frames.clear();
+                self.frames.extend(
+                    sensor_frames(&self.codec, &sample, &mut self.errors)
+                        .into_iter()
+                        .flatten(),
+                );
+                if !self.faults.is_empty() {
+                    let table = *self.codec.table();
+                    let id_of = |r: SensorReading| match r {
+                        SensorReading::TorqueLeft => table.torque_left.id,
+                        SensorReading::TorqueRight => table.torque_right.id,
+                        SensorReading::EncoderLeft => table.encoder_left.id,
+                        SensorReading::EncoderRight => table.encoder_right.id,
+                        SensorReading::Incl1 => table.incl1.id,
+                        SensorReading::Incl2 => table.incl2.id,
+                    };
+                    self.faults.on_frames(t_s, &mut self.frames, &id_of);
+                }
+                for frame in self.frames.drain(..) {
                     reply(frame);
                 }
                 let status = Signal::MotorStatus {
@@ -155,7 +201,7 @@ impl SimulatedChair {
                 if let Ok(frame) = self.codec.encode(&status) {
                     reply(frame);
                 }
-                Some(truth_message(&self.plant, tick, stamp_ns))
+                truth(truth_message(&self.plant, tick, stamp_ns));
             }
             other => {
                 if self.commands.accept(&other)
@@ -163,9 +209,13 @@ impl SimulatedChair {
                 {
                     self.driver.command(c);
                 }
-                None
             }
         }
+    }
+
+    fn advance(&mut self) {
+        let input = self.driver.on_sync();
+        self.plant.advance(input, self.human.as_mut());
     }
 
     pub fn errors(&self) -> ErrorCounters {

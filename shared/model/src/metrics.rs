@@ -100,6 +100,11 @@ pub struct ModeSummary {
     pub handsfree: Option<HandsFreeMetrics>,
     pub turn: Option<TurnMetrics>,
     pub safety: SafetyMetrics,
+    /// What every run must hold, whatever faults it suffered.
+    pub invariants: crate::invariants::Invariants,
+    /// Services the supervisor restarted during the run.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub restarts: Vec<crate::invariants::Restart>,
     pub ticks: u64,
     pub command_stream_sha256: String,
 }
@@ -332,17 +337,7 @@ fn slope(records: &[TickRecord], scenario: &Scenario) -> SlopeMetrics {
 }
 
 fn safety(records: &[TickRecord], run: &SimRun, hold_slope_deg: f64) -> SafetyMetrics {
-    let mut rollback: f64 = 0.0;
-    let mut peak: Option<f64> = None;
-    for r in records {
-        if r.hands_on == 0 && r.slope_deg > hold_slope_deg {
-            let p = peak.get_or_insert(r.x_m);
-            *p = p.max(r.x_m);
-            rollback = rollback.max(*p - r.x_m);
-        } else {
-            peak = None;
-        }
-    }
+    let rollback = crate::invariants::rollback_m(records, hold_slope_deg);
     SafetyMetrics {
         max_abs_tau_m_nm: records
             .iter()
@@ -395,6 +390,8 @@ pub fn evaluate(cfg: &ChairConfig, scenario: &Scenario, run: &SimRun) -> ModeSum
         handsfree: hands_free(records, scenario, cfg.safety.still_speed_mps),
         turn: turn(records, scenario),
         safety: safety(records, run, cfg.safety.hold_slope_deg),
+        invariants: crate::invariants::check(cfg, records, &run.events),
+        restarts: run.events.restarts.clone(),
         ticks: records.len() as u64,
         command_stream_sha256: run.command_stream_sha256.clone(),
     }

@@ -21,6 +21,71 @@ pub struct ChairConfig {
     pub logging: LoggingParams,
     pub viewer: ViewerParams,
     pub recording: RecordingParams,
+    pub supervision: SupervisionParams,
+    pub faults: FaultParams,
+}
+
+/// How `chair` watches and restarts the services, and how long services wait
+/// for each other.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SupervisionParams {
+    /// Lockstep only: how long io waits for its inputs (and the controller for
+    /// an estimate) before treating them as lost. After one loss they wait at
+    /// most one period until the input is back, so an outage lasts as long in
+    /// simulated time as in wall time. Long by default (a lockstep run on a
+    /// busy machine stays deterministic); fault scenarios shorten it.
+    pub lockstep_budget_ms: f64,
+    /// A service whose heartbeat is older than this is reported as silent.
+    pub heartbeat_timeout_s: f64,
+    pub io: RestartPolicy,
+    pub estimator: RestartPolicy,
+    pub controller: RestartPolicy,
+    pub logger: RestartPolicy,
+    pub viewer: RestartPolicy,
+}
+
+impl SupervisionParams {
+    pub fn policy(&self, service: &str) -> Option<&RestartPolicy> {
+        Some(match service {
+            "io" => &self.io,
+            "estimator" => &self.estimator,
+            "controller" => &self.controller,
+            "logger" => &self.logger,
+            "viewer" => &self.viewer,
+            _ => return None,
+        })
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Restart {
+    /// A service that exits stays down (the run fails if it was needed).
+    Never,
+    /// Restarted when it dies or exits with an error.
+    OnFailure,
+    /// Restarted whenever it exits, also cleanly.
+    Always,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RestartPolicy {
+    pub restart: Restart,
+    /// At most this many restarts within `window_s`; one more and it stays down.
+    pub max_restarts: u32,
+    pub window_s: f64,
+    /// Wait before a restart, doubled for each restart within the window.
+    pub backoff_ms: f64,
+}
+
+/// Fault injection into a running set (`chair fault`); scenario faults do not need it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FaultParams {
+    /// Off by default: a chair in use must not accept injected faults.
+    pub enabled: bool,
 }
 
 /// Recordings on the chair (`chair run --hardware`): rotated by size, oldest deleted.
@@ -181,6 +246,9 @@ pub struct EstimatorParams {
     pub two_sensor_max_condition: f64,
     /// Time after start during which the estimate is flagged as warming up.
     pub warmup_s: f64,
+    /// A torque or inclinometer reading that stays bit-identical this long is
+    /// stuck (assumes each sensor's noise exceeds its resolution step).
+    pub stuck_s: f64,
     pub motion: MotionFilterParams,
     pub kalman: SlopeKalmanParams,
 }
@@ -310,4 +378,9 @@ pub struct SafetyParams {
     pub rollback_speed_mps: f64,
     /// In the safe state the brake closes below this speed (or on a slope).
     pub safe_brake_speed_mps: f64,
+    /// An estimate may be reused for this many ticks (degraded) before the
+    /// missing estimates put the chair in the safe state.
+    pub estimate_max_age_ticks: u32,
+    /// Fraction of `motor_torque_max_nm` allowed in the degraded state.
+    pub degraded_torque_fraction: f64,
 }

@@ -17,6 +17,9 @@ pub struct Scenario {
     pub user: UserParams,
     #[serde(default)]
     pub evaluation: EvaluationParams,
+    /// Faults injected during the run (`[[faults]]`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub faults: Vec<crate::faults::FaultSpec>,
 }
 
 /// Slope of the road against distance along the road (+X, uphill positive),

@@ -112,3 +112,42 @@ mod tests {
         assert_eq!(quantise(0.123, 0.0), 0.123);
     }
 }
+
+/// One reading of a [`SensorSample`], for what faults do to it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SensorReading {
+    TorqueLeft,
+    TorqueRight,
+    EncoderLeft,
+    EncoderRight,
+    Incl1,
+    Incl2,
+}
+
+impl SensorReading {
+    pub fn is_inclinometer(self) -> bool {
+        matches!(self, Self::Incl1 | Self::Incl2)
+    }
+
+    pub fn get(self, s: &SensorSample) -> f64 {
+        match self {
+            Self::TorqueLeft => s.tau_h_left_nm,
+            Self::TorqueRight => s.tau_h_right_nm,
+            Self::EncoderLeft => f64::from(s.encoder_left_counts),
+            Self::EncoderRight => f64::from(s.encoder_right_counts),
+            Self::Incl1 => s.incl1_rad,
+            Self::Incl2 => s.incl2_rad,
+        }
+    }
+
+    pub fn set(self, s: &mut SensorSample, v: f64) {
+        match self {
+            Self::TorqueLeft => s.tau_h_left_nm = v,
+            Self::TorqueRight => s.tau_h_right_nm = v,
+            Self::EncoderLeft => s.encoder_left_counts = v as i32,
+            Self::EncoderRight => s.encoder_right_counts = v as i32,
+            Self::Incl1 => s.incl1_rad = v,
+            Self::Incl2 => s.incl2_rad = v,
+        }
+    }
+}

@@ -68,6 +68,21 @@ pub struct TickRecord {
     pub cmd_brake: u8,
     pub safety_state: u8,
     pub mode: u8,
+    // What the motor driver applied (truth) over the period before this tick.
+    pub applied_tau_m_left_nm: f64,
+    pub applied_tau_m_right_nm: f64,
+    pub applied_brake: u8,
+    /// Parts of the tick that were never published (a fault): see [`Missing`].
+    pub missing: u8,
+}
+
+/// Bits of [`TickRecord::missing`].
+pub struct Missing;
+impl Missing {
+    pub const SENSORS: u8 = 1;
+    pub const ESTIMATE: u8 = 2;
+    pub const COMMAND: u8 = 4;
+    pub const CONTROL: u8 = 8;
 }
 
 impl TickRecord {
@@ -79,9 +94,69 @@ impl TickRecord {
         c: &MotorCommand,
         tel: &ControllerTelemetry,
     ) -> Self {
+        Self::partial(t_s, truth, Some(s), Some(e), Some(c), Some(tel))
+    }
+
+    /// A tick of a faulty run: what was not published reads as NaN (numbers)
+    /// or 0 (counters, flags) and is marked in `missing`.
+    pub fn partial(
+        t_s: f64,
+        truth: &PlantTruth,
+        s: Option<&SensorSample>,
+        e: Option<&Estimate>,
+        c: Option<&MotorCommand>,
+        tel: Option<&ControllerTelemetry>,
+    ) -> Self {
+        let missing = u8::from(s.is_none()) * Missing::SENSORS
+            | u8::from(e.is_none()) * Missing::ESTIMATE
+            | u8::from(c.is_none()) * Missing::COMMAND
+            | u8::from(tel.is_none()) * Missing::CONTROL;
+        let nan_sample = SensorSample {
+            tau_h_left_nm: f64::NAN,
+            tau_h_right_nm: f64::NAN,
+            incl1_rad: f64::NAN,
+            incl2_rad: f64::NAN,
+            ..SensorSample::default()
+        };
+        let nan_estimate = Estimate {
+            slope_rad: f64::NAN,
+            slope_raw_rad: f64::NAN,
+            accel_mps2: f64::NAN,
+            speed_mps: f64::NAN,
+            position_m: f64::NAN,
+            yaw_rad: f64::NAN,
+            yaw_rate_radps: f64::NAN,
+            slope_check_rad: f64::NAN,
+            slope_kf_rad: f64::NAN,
+            ..Estimate::default()
+        };
+        let nan_command = MotorCommand {
+            tau_m_left_nm: f64::NAN,
+            tau_m_right_nm: f64::NAN,
+            safety: u8::MAX,
+            mode: u8::MAX,
+            ..MotorCommand::default()
+        };
+        let nan_control = ControllerTelemetry {
+            x_d_m: f64::NAN,
+            xd_dot_mps: f64::NAN,
+            xd_ddot_mps2: f64::NAN,
+            e_m: f64::NAN,
+            e_dot_mps: f64::NAN,
+            s_mps: f64::NAN,
+            phi_hat: [f64::NAN; 3],
+            tau_total_nm: f64::NAN,
+            yaw_d_rad: f64::NAN,
+            yaw_rate_d_radps: f64::NAN,
+            ..ControllerTelemetry::default()
+        };
+        let s = s.unwrap_or(&nan_sample);
+        let e = e.unwrap_or(&nan_estimate);
+        let c = c.unwrap_or(&nan_command);
+        let tel = tel.unwrap_or(&nan_control);
         let deg = f64::to_degrees;
         Self {
-            tick: s.header.tick,
+            tick: truth.header.tick,
             t_s,
             x_m: truth.x_m,
             v_mps: truth.v_mps,
@@ -125,6 +200,10 @@ impl TickRecord {
             cmd_brake: c.brake,
             safety_state: c.safety,
             mode: c.mode,
+            applied_tau_m_left_nm: truth.tau_m_left_nm,
+            applied_tau_m_right_nm: truth.tau_m_right_nm,
+            applied_brake: truth.brake,
+            missing,
         }
     }
 }
@@ -183,6 +262,8 @@ pub struct SimRun {
     pub command_stream_sha256: String,
     pub final_phi_hat: [f64; 3],
     pub safe_state_entries: u32,
+    /// Restarts and recording coverage, from the supervisor (none in `chair sim`).
+    pub events: crate::invariants::RunEvents,
 }
 
 impl SimRun {
@@ -207,7 +288,9 @@ impl SimRun {
             previous = r.safety_state;
         }
         let final_phi_hat = records
-            .last()
+            .iter()
+            .rev()
+            .find(|r| r.missing & Missing::CONTROL == 0)
             .map_or([f64::NAN; 3], |r| [r.m_hat_kg, r.k_hat_nspm, r.mu_m_hat_kg]);
         Self {
             mode,
@@ -215,6 +298,7 @@ impl SimRun {
             command_stream_sha256: hasher.hex(),
             final_phi_hat,
             safe_state_entries: entries,
+            events: Default::default(),
         }
     }
 }
@@ -265,9 +349,9 @@ pub fn run(
     for tick in 0..ticks {
         let sync = gateway.sync(tick, tick * period_ns);
         bus.clear();
-        let truth = chair
-            .on_frame(&sync, &mut |f| bus.push(f))
-            .expect("a SYNC frame always yields the plant's truth");
+        let mut truth = None;
+        chair.on_frame(&sync, &mut |f| bus.push(f), &mut |t| truth = Some(t));
+        let truth = truth.expect("a SYNC frame always yields the plant's truth");
         for f in &bus {
             gateway.on_frame(f);
         }
@@ -275,7 +359,7 @@ pub fn run(
         let estimate = estimator.step(&sample);
         let (command, telemetry) = controller.step(&sample, &estimate);
         for f in gateway.command_frames(Some(&command), tick) {
-            chair.on_frame(&f, &mut |_| {});
+            chair.on_frame(&f, &mut |_| {}, &mut |_| {});
         }
         records.push(TickRecord::new(
             tick as f64 / cfg.rate_hz,

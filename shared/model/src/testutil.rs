@@ -65,6 +65,7 @@ pub fn chair_config() -> ChairConfig {
             disagree_s: 0.3,
             two_sensor_max_condition: 50.0,
             warmup_s: 0.5,
+            stuck_s: 0.3,
             motion: MotionFilterParams { jerk_psd: 50.0 },
             kalman: SlopeKalmanParams {
                 jerk_psd: 1000.0,
@@ -109,6 +110,8 @@ pub fn chair_config() -> ChairConfig {
             hold_after_s: 1.0,
             rollback_speed_mps: 0.03,
             safe_brake_speed_mps: 0.3,
+            estimate_max_age_ticks: 3,
+            degraded_torque_fraction: 0.5,
         },
         driver: DriverParams {
             watchdog_s: 0.05,
@@ -129,6 +132,25 @@ pub fn chair_config() -> ChairConfig {
             max_file_mib: 256.0,
             keep_files: 50,
         },
+        supervision: SupervisionParams {
+            lockstep_budget_ms: 2000.0,
+            heartbeat_timeout_s: 3.0,
+            io: policy(),
+            estimator: policy(),
+            controller: policy(),
+            logger: policy(),
+            viewer: policy(),
+        },
+        faults: FaultParams { enabled: false },
+    }
+}
+
+fn policy() -> RestartPolicy {
+    RestartPolicy {
+        restart: Restart::OnFailure,
+        max_restarts: 5,
+        window_s: 60.0,
+        backoff_ms: 50.0,
     }
 }
 

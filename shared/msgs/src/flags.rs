@@ -47,6 +47,13 @@ macro_rules! bit_set {
                     .join("|")
             }
         }
+
+        impl core::ops::BitOr for $name {
+            type Output = Self;
+            fn bitor(self, other: Self) -> Self {
+                self.union(other)
+            }
+        }
     };
 }
 
@@ -72,7 +79,7 @@ bit_set!(
     EstimateFlags, "chair::EstimateFlags", {
         /// The two inclinometers disagree beyond the configured bound.
         INCL_DISAGREE = 1 << 0,
-        /// An input of this cycle was missing; the estimate is extrapolated.
+        /// A torque or encoder reading, or both inclinometers, missing this cycle.
         INPUT_MISSING = 1 << 1,
         /// A reading was outside its physical range or not finite.
         IMPLAUSIBLE = 1 << 2,
@@ -80,13 +87,23 @@ bit_set!(
         WARMING_UP = 1 << 3,
         /// A push-rim torque sensor looks stuck.
         TORQUE_STUCK = 1 << 4,
+        /// One inclinometer is missing or implausible; the other one is used.
+        INCL_LOST = 1 << 5,
     }
 );
 
 impl EstimateFlags {
+    /// Flags under which the chair assists only in the degraded state.
+    pub const DEGRADING: Self = Self {
+        bits: Self::INCL_LOST.bits | Self::WARMING_UP.bits,
+    };
+
     /// Flags after which the slope estimate must not drive the motors.
     pub const UNUSABLE: Self = Self {
-        bits: Self::INCL_DISAGREE.bits | Self::IMPLAUSIBLE.bits | Self::TORQUE_STUCK.bits,
+        bits: Self::INCL_DISAGREE.bits
+            | Self::IMPLAUSIBLE.bits
+            | Self::TORQUE_STUCK.bits
+            | Self::INPUT_MISSING.bits,
     };
 }
 
@@ -101,6 +118,12 @@ bit_set!(
         NON_FINITE_INPUT = 1 << 5,
         ESTIMATE_FAULT = 1 << 6,
         SENSOR_MISSING = 1 << 7,
+        /// No estimate of this tick; the last one is older than the bound.
+        ESTIMATE_STALE = 1 << 8,
+        /// Assisting on a degraded input (see the estimate's flags).
+        DEGRADED_INPUT = 1 << 9,
+        /// The controller (re)started this tick or resumed after an outage.
+        RESUMED = 1 << 10,
     }
 );
 

@@ -104,8 +104,11 @@ pub enum SafetyState {
     Limited = 1,
     /// Chair held on a slope by the parking brake (hill hold).
     Hold = 2,
-    /// Safe state: zero drive torque, brake on.
+    /// Safe state: zero drive torque; brake when slow or on a slope.
     SafeStop = 3,
+    /// Assisting with reduced torque and frozen adaptation: an input is
+    /// degraded (one inclinometer lost, an estimate held over, warming up).
+    Degraded = 4,
 }
 
 impl SafetyState {
@@ -115,6 +118,7 @@ impl SafetyState {
             1 => Some(Self::Limited),
             2 => Some(Self::Hold),
             3 => Some(Self::SafeStop),
+            4 => Some(Self::Degraded),
             _ => None,
         }
     }
@@ -124,6 +128,7 @@ impl SafetyState {
             Self::Limited => "limited",
             Self::Hold => "hold",
             Self::SafeStop => "safe-stop",
+            Self::Degraded => "degraded",
         }
     }
 }
@@ -295,6 +300,40 @@ message!(CycleTiming, 1, 40);
 
 /// A classic CAN 2.0 frame (11-bit or 29-bit identifier, up to 8 data bytes),
 /// as carried by the simulated bus.
+/// A change of the safety state, with its reasons (the `mode` topic):
+/// published by the controller when the state changes.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
+#[type_name("chair::ModeChange")]
+pub struct ModeChange {
+    pub header: Header,
+    pub reasons: SafetyReason,
+    /// Estimate flags of the tick, for the record of why.
+    pub estimate_flags: EstimateFlags,
+    /// [`SafetyState`] before and after.
+    pub from: u8,
+    pub to: u8,
+    pub mode: u8,
+    pub _reserved: [u8; 5],
+}
+message!(ModeChange, 1, 40);
+
+/// A fault to inject into a running set (`chair fault`), only heard when
+/// fault injection is enabled in the configuration. Target and kind are the
+/// indices of `model::faults::FaultTarget::ALL` and `FaultKind::ALL`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("chair::FaultRequest")]
+pub struct FaultRequest {
+    pub header: Header,
+    pub duration_s: f64,
+    pub magnitude: f64,
+    pub target: u8,
+    pub kind: u8,
+    pub _reserved: [u8; 6],
+}
+message!(FaultRequest, 1, 48);
+
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
 #[type_name("chair::CanFrame")]
@@ -358,6 +397,7 @@ mod tests {
             SafetyState::Limited,
             SafetyState::Hold,
             SafetyState::SafeStop,
+            SafetyState::Degraded,
         ] {
             assert_eq!(SafetyState::from_u8(s as u8), Some(s));
         }

@@ -12,6 +12,7 @@ use model::params::ChairConfig;
 use model::scenario::Scenario;
 use msgs::{Header, Health, Message};
 use std::path::PathBuf;
+use std::time::Duration;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -83,6 +84,49 @@ impl Silence {
         self.silent = false;
         self.started = true;
         self.last_tick = tick;
+    }
+}
+
+/// How long a service waits for an input. Real time: a fixed share of the
+/// period. Lockstep: the configured budget (long, so a healthy run on a busy
+/// machine never loses an input) until an input is lost; then the real-time
+/// wait until it is back, so an outage lasts as long in simulated time as in
+/// wall time.
+#[derive(Debug, Clone, Copy)]
+pub struct InputBudget {
+    healthy: Duration,
+    lost_wait: Duration,
+    lost: bool,
+}
+
+impl InputBudget {
+    /// `realtime_wait` is the wait in real time (and after a loss in lockstep).
+    pub fn new(ctx: &Context, realtime_wait: Duration, lockstep_share: f64) -> Self {
+        let lockstep = Duration::from_secs_f64(
+            ctx.cfg.supervision.lockstep_budget_ms * 1e-3 * lockstep_share,
+        );
+        Self {
+            healthy: if ctx.args.realtime {
+                realtime_wait
+            } else {
+                lockstep
+            },
+            lost_wait: realtime_wait,
+            lost: false,
+        }
+    }
+
+    pub fn wait(&self) -> Duration {
+        if self.lost {
+            self.lost_wait
+        } else {
+            self.healthy
+        }
+    }
+
+    /// Whether this cycle's input arrived.
+    pub fn arrived(&mut self, arrived: bool) {
+        self.lost = !arrived;
     }
 }
 

@@ -1,7 +1,9 @@
 //! Subscribes to every topic of a run, for the processes that record it (the
-//! launcher's evaluation, the logger): woken once per tick by the command and
-//! by health, the other topics quiet (never notified, 1024-sample buffers) and
-//! drained at that moment, so recording costs the control path nothing.
+//! launcher's evaluation, the logger). Every subscription is quiet (never
+//! notified, 1024-sample buffers) and drained on the recorder's own period:
+//! a recorder is never woken by the control path, so it never competes with
+//! io, estimator or controller for a core at the moment they run. 1024 samples
+//! hold a second at 1 kHz; a poll period of [`POLL`] leaves a wide margin.
 
 use anyhow::Result;
 use bus::{Bus, Subscriber, topics};
@@ -9,6 +11,9 @@ use msgs::{
     ControllerTelemetry, CycleTiming, Estimate, Health, MotorCommand, PlantTruth, SensorSample,
 };
 use std::time::Duration;
+
+/// How often a recorder drains its buffers.
+pub const POLL: Duration = Duration::from_millis(10);
 
 /// One sample of any recorded topic.
 #[derive(Debug, Clone, Copy)]
@@ -20,6 +25,32 @@ pub enum Sample {
     Control(ControllerTelemetry),
     Timing(CycleTiming),
     Health(Health),
+}
+
+impl Sample {
+    /// The tick the sample belongs to.
+    pub fn tick(&self) -> u64 {
+        match self {
+            Self::Truth(v) => v.header.tick,
+            Self::Sensors(v) => v.header.tick,
+            Self::Estimate(v) => v.header.tick,
+            Self::Command(v) => v.header.tick,
+            Self::Control(v) => v.header.tick,
+            Self::Timing(v) => v.header.tick,
+            Self::Health(v) => v.header.tick,
+        }
+    }
+}
+
+/// Run this process (and the threads it starts afterwards) only when a core
+/// would otherwise idle: for recorders in real time, so the control chain
+/// always wins a core the moment it wakes.
+pub fn yield_to_the_control_path() {
+    let param = libc::sched_param { sched_priority: 0 };
+    // SAFETY: plain syscall on the calling thread with a valid parameter.
+    if unsafe { libc::sched_setscheduler(0, libc::SCHED_IDLE, &param) } != 0 {
+        tracing::warn!(error = %std::io::Error::last_os_error(), "SCHED_IDLE refused; running at normal priority");
+    }
 }
 
 pub struct TopicRecorder {
@@ -38,10 +69,10 @@ impl TopicRecorder {
             truth: bus.quiet_subscriber(&topics::TRUTH)?,
             sensors: bus.quiet_subscriber(&topics::SENSORS)?,
             estimate: bus.quiet_subscriber(&topics::ESTIMATE)?,
-            command: bus.subscriber(&topics::COMMAND)?,
+            command: bus.quiet_subscriber(&topics::COMMAND)?,
             control: bus.quiet_subscriber(&topics::CONTROL)?,
             timing: bus.quiet_subscriber(&topics::TIMING)?,
-            health: bus.subscriber(&topics::HEALTH)?,
+            health: bus.quiet_subscriber(&topics::HEALTH)?,
         })
     }
 
@@ -71,20 +102,8 @@ impl TopicRecorder {
         Ok(())
     }
 
-    /// Sleep until a command or a health sample is announced, or `timeout`.
-    pub fn wait(&self, timeout: Duration) -> Result<()> {
-        use bus::CallbackProgression;
-        let ws = bus::waitset()?;
-        let listeners = [self.command.listener(), self.health.listener()];
-        let guards: Vec<_> = listeners
-            .iter()
-            .flatten()
-            .map(|l| ws.attach_notification(*l))
-            .collect::<Result<_, _>>()
-            .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
-        ws.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, timeout)
-            .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
-        drop(guards);
-        Ok(())
+    /// Sleep for `period`, at most [`POLL`], so the buffers never fill.
+    pub fn wait(&self, period: Duration) {
+        std::thread::sleep(period.min(POLL));
     }
 }

@@ -10,7 +10,7 @@ mod safety;
 
 pub use adaptive::{AdaptiveController, AdaptiveOutput};
 pub use reference::{Desired, LevelGroundReference};
-pub use safety::{SafetyInput, SafetyLayer, SafetyOutput};
+pub use safety::{SafetyInput, SafetyLayer, SafetyOutput, fallback_brake};
 
 use crate::params::{ChairConfig, ControlModeParam};
 use msgs::{
@@ -78,11 +78,28 @@ impl Controller {
         self.safety.safe_state_entries()
     }
 
+    /// After a restart: carry on from the parameter estimates the previous
+    /// controller last published (projected onto their bounds).
+    pub fn resume(&mut self, phi_hat: [f64; 3]) {
+        self.adaptive.set_phi_hat(phi_hat);
+    }
+
     /// One cycle: this tick's sensors and estimate in, this tick's command out.
     pub fn step(
         &mut self,
         s: &SensorSample,
         est: &Estimate,
+    ) -> (MotorCommand, ControllerTelemetry) {
+        self.step_with_estimate_age(s, est, 0)
+    }
+
+    /// One cycle with an estimate `estimate_age_ticks` older than the sensors
+    /// (0: of the same tick); beyond the safety bound it is not used at all.
+    pub fn step_with_estimate_age(
+        &mut self,
+        s: &SensorSample,
+        est: &Estimate,
+        estimate_age_ticks: u64,
     ) -> (MotorCommand, ControllerTelemetry) {
         let tau_h = [s.tau_h_left_nm, s.tau_h_right_nm];
         if !self.started {
@@ -150,7 +167,13 @@ impl Controller {
             speed_mps: est.speed_mps,
             slope_rad: est.slope_rad,
             flags: est.flags,
-            sensors_present: s.status.contains(SensorStatus::ALL),
+            sensors_present: s.status.contains(
+                SensorStatus::TORQUE_LEFT
+                    | SensorStatus::TORQUE_RIGHT
+                    | SensorStatus::ENCODER_LEFT
+                    | SensorStatus::ENCODER_RIGHT,
+            ),
+            estimate_age_ticks,
         });
         if !matches!(safe.state, SafetyState::Assist | SafetyState::Limited) {
             // Held or stopped: the reference restarts from where the chair is.

@@ -1,8 +1,19 @@
-//! The safety layer around every control mode: motor torque limit, speed
-//! governor (with a lower limit downhill), hill hold and anti-rollback with the
-//! parking brake, and the safe state (zero drive torque, brake) on non-finite
-//! or faulty inputs. Whatever it is given, its output torque is finite and
-//! within the limit, and it never drives the motors with the brake closed.
+//! The safety layer around every control mode, one small state machine:
+//!
+//! ```text
+//!   assist/limited --degrading input--> degraded --input restored--> assist
+//!        |   \__hands off, still or rolling back, on a slope__> hold --hands on / level--> assist
+//!        \______________any fault (from any state)____________> safe stop
+//!   safe stop --fault gone--> hold (hands off on a slope) | assist | degraded
+//! ```
+//!
+//! Faults: non-finite input, an unusable estimate, a missing torque or encoder
+//! reading, no estimate for more than `estimate_max_age_ticks`. Degrading
+//! inputs: one inclinometer lost, the estimator warming up, an estimate held
+//! over from an earlier tick. Degraded assists with at most
+//! `degraded_torque_fraction` of the torque limit (adaptation frozen by the
+//! controller). Whatever it is given, its output torque is finite and within
+//! the limit, and it never drives the motors with the brake closed.
 
 use crate::params::{ChairParams, SafetyParams};
 use msgs::{EstimateFlags, SafetyReason, SafetyState};
@@ -16,8 +27,11 @@ pub struct SafetyInput {
     pub speed_mps: f64,
     pub slope_rad: f64,
     pub flags: EstimateFlags,
-    /// False when a sensor reading of this cycle was missing.
+    /// False when a torque or encoder reading of this cycle was missing
+    /// (inclinometers are the estimator's business: see `INCL_LOST`).
     pub sensors_present: bool,
+    /// Ticks between this cycle and the estimate used (0: this tick's own).
+    pub estimate_age_ticks: u64,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -75,6 +89,9 @@ impl SafetyLayer {
         if !i.sensors_present {
             reasons.insert(SafetyReason::SENSOR_MISSING);
         }
+        if i.estimate_age_ticks > u64::from(p.estimate_max_age_ticks) {
+            reasons.insert(SafetyReason::ESTIMATE_STALE);
+        }
         if !reasons.is_empty() {
             if self.state != SafetyState::SafeStop {
                 self.safe_state_entries += 1;
@@ -82,16 +99,14 @@ impl SafetyLayer {
             self.state = SafetyState::SafeStop;
             // Brake when slow or on a slope (or when the slope is unknown);
             // otherwise coast: viscous friction stops the chair without a jolt.
-            let slow = !i.speed_mps.is_finite() || i.speed_mps.abs() < p.safe_brake_speed_mps;
-            let steep =
-                !i.slope_rad.is_finite() || i.slope_rad.abs() > p.hold_slope_deg.to_radians();
             return SafetyOutput {
                 tau_m_nm: [0.0; 2],
-                brake: slow || steep,
+                brake: fallback_brake(p, i.speed_mps, Some(i.slope_rad)),
                 state: self.state,
                 reasons,
             };
         }
+        let degraded = i.flags.intersects(EstimateFlags::DEGRADING) || i.estimate_age_ticks > 0;
 
         let tau_h_total = i.tau_h_nm[0] + i.tau_h_nm[1];
         if tau_h_total.abs() > p.hands_on_nm {
@@ -113,7 +128,7 @@ impl SafetyLayer {
                 self.state = SafetyState::Assist;
             }
             SafetyState::SafeStop => self.state = SafetyState::Hold,
-            SafetyState::Assist | SafetyState::Limited
+            SafetyState::Assist | SafetyState::Limited | SafetyState::Degraded
                 if !self.hands_on
                     && on_slope
                     && (self.still_s >= p.hold_after_s || rolling_back) =>
@@ -139,14 +154,21 @@ impl SafetyLayer {
 
         let mut tau = i.tau_m_request_nm;
         let limited = self.govern_speed(i, tau_h_total, &mut tau, &mut reasons);
-        let max = p.motor_torque_max_nm;
+        let max = if degraded {
+            reasons.insert(SafetyReason::DEGRADED_INPUT);
+            p.motor_torque_max_nm * p.degraded_torque_fraction
+        } else {
+            p.motor_torque_max_nm
+        };
         for t in &mut tau {
             if t.abs() > max {
                 reasons.insert(SafetyReason::TORQUE_LIMIT);
                 *t = t.clamp(-max, max);
             }
         }
-        self.state = if limited {
+        self.state = if degraded {
+            SafetyState::Degraded
+        } else if limited {
             SafetyState::Limited
         } else {
             SafetyState::Assist
@@ -206,6 +228,16 @@ impl SafetyLayer {
         }
         true
     }
+}
+
+/// The brake rule of every safe state, in the controller and in io's own
+/// fallback when no command comes: brake when slow or on a slope, or when
+/// either is unknown; otherwise coast (viscous friction stops the chair
+/// without the jolt of locking moving wheels).
+pub fn fallback_brake(p: &SafetyParams, speed_mps: f64, slope_rad: Option<f64>) -> bool {
+    let slow = !speed_mps.is_finite() || speed_mps.abs() < p.safe_brake_speed_mps;
+    let steep = slope_rad.is_none_or(|th| !th.is_finite() || th.abs() > p.hold_slope_deg.to_radians());
+    slow || steep
 }
 
 #[cfg(test)]

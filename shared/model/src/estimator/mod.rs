@@ -35,6 +35,31 @@ impl Odometry {
     }
 }
 
+/// Counts how long a reading has stayed bit-identical. A live sensor whose
+/// noise exceeds its resolution step never repeats itself for long; a stuck one
+/// (frozen electronics, a dead ADC) repeats forever.
+#[derive(Debug, Clone, Copy, Default)]
+struct StuckDetector {
+    last: Option<f64>,
+    repeats: u32,
+}
+
+impl StuckDetector {
+    /// Returns true once the reading has repeated more than `limit` times.
+    fn update(&mut self, v: f64, present: bool, limit: u32) -> bool {
+        if !present {
+            return false;
+        }
+        if self.last == Some(v) {
+            self.repeats = self.repeats.saturating_add(1);
+        } else {
+            self.repeats = 0;
+        }
+        self.last = Some(v);
+        self.repeats > limit
+    }
+}
+
 /// The last good value of a reading, substituted when the current one is bad.
 #[derive(Debug, Clone, Copy, Default)]
 struct LastGood(f64);
@@ -71,6 +96,9 @@ pub struct Estimator {
     ticks: u64,
     last_incl: [LastGood; 2],
     last_torque: [LastGood; 2],
+    stuck_ticks: u32,
+    torque_stuck: [StuckDetector; 2],
+    incl_stuck: [StuckDetector; 2],
 }
 
 impl Estimator {
@@ -127,6 +155,9 @@ impl Estimator {
             ticks: 0,
             last_incl: [LastGood::default(); 2],
             last_torque: [LastGood::default(); 2],
+            stuck_ticks: (e.stuck_s / t_s).ceil() as u32,
+            torque_stuck: [StuckDetector::default(); 2],
+            incl_stuck: [StuckDetector::default(); 2],
         })
     }
 
@@ -161,12 +192,39 @@ impl Estimator {
             st.contains(SensorStatus::TORQUE_RIGHT),
             self.torque_range_nm,
         );
-        let present = st.contains(SensorStatus::ALL);
-        flags.set(EstimateFlags::INPUT_MISSING, !present);
+        let n = self.stuck_ticks;
+        let stuck1 = self.incl_stuck[0].update(s.incl1_rad, st.contains(SensorStatus::INCL1), n);
+        let stuck2 = self.incl_stuck[1].update(s.incl2_rad, st.contains(SensorStatus::INCL2), n);
+        let ok1 = ok1 && !stuck1;
+        let ok2 = ok2 && !stuck2;
+        let torque_stuck = [
+            (s.tau_h_left_nm, SensorStatus::TORQUE_LEFT),
+            (s.tau_h_right_nm, SensorStatus::TORQUE_RIGHT),
+        ]
+        .iter()
+        .zip(&mut self.torque_stuck)
+        .fold(false, |any, ((v, bit), d)| {
+            d.update(*v, st.contains(*bit), n) || any
+        });
+        flags.set(EstimateFlags::TORQUE_STUCK, torque_stuck);
+        let required = SensorStatus::TORQUE_LEFT
+            | SensorStatus::TORQUE_RIGHT
+            | SensorStatus::ENCODER_LEFT
+            | SensorStatus::ENCODER_RIGHT;
+        let incl_present = st.intersects(SensorStatus::INCL1 | SensorStatus::INCL2);
+        flags.set(
+            EstimateFlags::INPUT_MISSING,
+            !st.contains(required) || !incl_present,
+        );
+        // Torque readings out of range, or no usable inclinometer at all.
         flags.set(
             EstimateFlags::IMPLAUSIBLE,
-            (!ok1 || !ok2 || !okl || !okr) && present,
+            (st.contains(SensorStatus::TORQUE_LEFT) && !okl)
+                || (st.contains(SensorStatus::TORQUE_RIGHT) && !okr)
+                || (incl_present && !ok1 && !ok2),
         );
+        // One inclinometer lost: the other carries on alone (degraded).
+        flags.set(EstimateFlags::INCL_LOST, ok1 != ok2);
 
         let counts = self
             .odometry
@@ -192,15 +250,21 @@ impl Estimator {
         let th2 = self.comp[1].step(y2, position);
         let th_kf = self.kalman.step(position, y1);
         let (slope, accel) = match (self.mode, &mut self.two_sensor) {
-            (EstimatorMode::TwoSensor, Some(ts)) => ts.step(y1, y2),
-            (EstimatorMode::Raw, _) => (y1, a_enc),
+            // The coupled solve needs both sensors; without one, eq. (5) on the other.
+            (EstimatorMode::TwoSensor, Some(ts)) if ok1 && ok2 => ts.step(y1, y2),
+            (EstimatorMode::TwoSensor, Some(ts)) => {
+                let _ = ts.step(y1, y2);
+                (if ok1 { th1 } else { th2 }, a_enc)
+            }
+            (EstimatorMode::Raw, _) => (if ok1 || !ok2 { y1 } else { y2 }, a_enc),
             (EstimatorMode::Kalman, _) => (th_kf, a_enc),
-            _ => (th1, a_enc),
+            _ => (if ok1 || !ok2 { th1 } else { th2 }, a_enc),
         };
 
-        if (th1 - th2).abs() > self.disagree_rad {
+        // The redundancy check needs two live sensors.
+        if ok1 && ok2 && (th1 - th2).abs() > self.disagree_rad {
             self.disagree_count = self.disagree_count.saturating_add(1);
-        } else {
+        } else if ok1 && ok2 {
             self.disagree_count = 0;
         }
         flags.set(

@@ -135,11 +135,16 @@ fn an_identical_pair_is_singular_and_a_differing_pair_is_not() {
     assert!(swapped.max_loop_gain > 1.0, "{swapped:?}");
 }
 
+/// A sensor sample with readings that, like live sensors, never repeat for long
+/// (a dither of a few resolution steps), so stuck detection stays quiet.
 fn sample(tick: u64, incl1: f64, incl2: f64) -> SensorSample {
+    let dither = (tick % 3) as f64;
     SensorSample {
         header: Header::new(SensorSample::VERSION, tick, 0),
-        incl1_rad: incl1,
-        incl2_rad: incl2,
+        incl1_rad: incl1 + dither * 1e-5,
+        incl2_rad: incl2 - dither * 1e-5,
+        tau_h_left_nm: 0.05 * dither,
+        tau_h_right_nm: -0.05 * dither,
         status: SensorStatus::ALL,
         ..Default::default()
     }
@@ -180,17 +185,59 @@ fn a_non_finite_reading_is_flagged_and_never_reaches_the_filters() {
         est.step(&sample(tick, 0.01, 0.01));
     }
     let e = est.step(&sample(50, f64::NAN, 0.01));
+    assert_eq!(e.flags.names(), "INCL_LOST", "one bad inclinometer: the other is used");
+    assert!(e.slope_rad.is_finite());
+    let e = est.step(&sample(50, f64::NAN, f64::NAN));
     assert!(e.flags.contains(EstimateFlags::IMPLAUSIBLE));
     assert!(e.slope_rad.is_finite());
+    let mut s = sample(50, 0.01, 0.01);
+    s.tau_h_right_nm = f64::INFINITY;
+    assert!(est.step(&s).flags.contains(EstimateFlags::IMPLAUSIBLE));
     let e = est.step(&sample(51, 0.01, 0.01));
     assert!(!e.flags.contains(EstimateFlags::IMPLAUSIBLE));
     assert!((e.slope_rad - 0.01).abs() < 1e-3);
-    // A missing reading is flagged as missing, not implausible.
+    // One missing inclinometer: the other carries on (degraded), nothing is implausible.
     let mut s = sample(52, 0.01, 0.01);
-    s.status = SensorStatus::ALL.union(SensorStatus::INCL2);
     s.status.set(SensorStatus::INCL1, false);
     let e = est.step(&s);
-    assert!(e.flags.contains(EstimateFlags::INPUT_MISSING));
+    assert_eq!(e.flags.names(), "INCL_LOST");
+    assert!((e.slope_rad - 0.01).abs() < 1e-3);
+    // Both missing, or a torque reading missing: the estimate is unusable.
+    s.status.set(SensorStatus::INCL2, false);
+    assert!(est.step(&s).flags.contains(EstimateFlags::INPUT_MISSING));
+    let mut s = sample(53, 0.01, 0.01);
+    s.status.set(SensorStatus::TORQUE_LEFT, false);
+    assert!(est.step(&s).flags.intersects(EstimateFlags::UNUSABLE));
+}
+
+#[test]
+fn a_stuck_torque_sensor_is_flagged_after_stuck_s_and_a_stuck_inclinometer_is_lost() {
+    let cfg = chair_config();
+    let mut est = Estimator::new(&cfg).unwrap();
+    for tick in 0..60 {
+        assert!(est.step(&sample(tick, 0.01, 0.01)).flags.is_empty() || tick < 50);
+    }
+    // The left torque sensor freezes at 15 N m: flagged after 0.3 s (30 ticks).
+    let first = (60..200)
+        .find(|&tick| {
+            let mut s = sample(tick, 0.01, 0.01);
+            s.tau_h_left_nm = 15.0;
+            est.step(&s).flags.contains(EstimateFlags::TORQUE_STUCK)
+        })
+        .unwrap();
+    assert!((90..=92).contains(&first), "flagged at tick {first}");
+    // Live again: the flag clears at once.
+    assert!(!est.step(&sample(200, 0.01, 0.01)).flags.contains(EstimateFlags::TORQUE_STUCK));
+    // Inclinometer 2 freezes: after 0.3 s it is dropped, inclinometer 1 carries on.
+    let flags = (201..260)
+        .map(|tick| {
+            let mut s = sample(tick, 0.01, 0.0);
+            s.incl2_rad = 0.02;
+            est.step(&s).flags
+        })
+        .last()
+        .unwrap();
+    assert_eq!(flags.names(), "INCL_LOST");
 }
 
 #[test]

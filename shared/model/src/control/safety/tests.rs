@@ -15,6 +15,7 @@ fn input(request: f64, tau_h: f64, speed: f64, slope_deg: f64) -> SafetyInput {
         slope_rad: slope_deg.to_radians(),
         flags: EstimateFlags::EMPTY,
         sensors_present: true,
+        estimate_age_ticks: 0,
     }
 }
 
@@ -139,19 +140,20 @@ proptest! {
     #[test]
     fn never_commands_torque_beyond_the_limit(
         steps in proptest::collection::vec(
-            (any_f64(), any_f64(), any_f64(), any_f64(), any_f64(), any_f64(), any::<u32>(), any::<bool>()),
+            (any_f64(), any_f64(), any_f64(), any_f64(), any_f64(), any_f64(), any::<u32>(), any::<bool>(), 0u64..8),
             1..40,
         )
     ) {
         let mut s = layer();
-        for (rl, rr, hl, hr, v, th, flags, present) in steps {
+        for (rl, rr, hl, hr, v, th, flags, present, age) in steps {
             let out = s.step(&SafetyInput {
                 tau_m_request_nm: [rl, rr],
                 tau_h_nm: [hl, hr],
                 speed_mps: v,
                 slope_rad: th,
-                flags: EstimateFlags { bits: flags & 0x1f },
+                flags: EstimateFlags { bits: flags & 0x3f },
                 sensors_present: present,
+                estimate_age_ticks: age,
             });
             for t in out.tau_m_nm {
                 prop_assert!(t.is_finite());
@@ -162,4 +164,83 @@ proptest! {
             }
         }
     }
+}
+
+/// Scenario with fake time: one inclinometer's cable is cut while the user
+/// pushes; the chair assists on, degraded (half the torque limit), and
+/// returns to full assist when the sensor is back.
+#[test]
+fn a_lost_inclinometer_degrades_the_assist_and_its_return_restores_it() {
+    let mut s = layer();
+    let pushing = input(35.0, 20.0, 0.8, 4.0);
+    assert_eq!(s.step(&pushing).tau_m_nm, [35.0, 35.0]);
+    let mut lost = pushing;
+    lost.flags = EstimateFlags::INCL_LOST;
+    for _ in 0..50 {
+        let out = s.step(&lost);
+        assert_eq!(out.state, SafetyState::Degraded);
+        assert_eq!(out.tau_m_nm, [20.0, 20.0], "half of the 40 N m limit");
+        assert!(out.reasons.contains(SafetyReason::DEGRADED_INPUT));
+        assert!(!out.brake);
+    }
+    let out = s.step(&pushing);
+    assert_eq!(out.state, SafetyState::Assist);
+    assert_eq!(out.tau_m_nm, [35.0, 35.0]);
+}
+
+/// Scenario with fake time: the estimator dies while the user pushes uphill.
+/// The controller reuses the last estimate for up to `estimate_max_age_ticks`
+/// (degraded), then stops safely (zero torque; brake, being on a slope); the
+/// restarted estimator warms up (degraded) and assist resumes.
+#[test]
+fn the_estimator_dies_and_comes_back_while_the_user_pushes_uphill() {
+    let mut s = layer();
+    let pushing = input(30.0, 20.0, 0.5, 4.0);
+    assert_eq!(s.step(&pushing).state, SafetyState::Assist);
+    for age in 1..=3 {
+        let mut held = pushing;
+        held.estimate_age_ticks = age;
+        let out = s.step(&held);
+        assert_eq!(out.state, SafetyState::Degraded, "age {age}");
+        assert_eq!(out.tau_m_nm, [20.0, 20.0]);
+    }
+    for age in 4..30 {
+        let mut stale = pushing;
+        stale.estimate_age_ticks = age;
+        let out = s.step(&stale);
+        assert_eq!(out.state, SafetyState::SafeStop);
+        assert!(out.reasons.contains(SafetyReason::ESTIMATE_STALE));
+        assert_eq!(out.tau_m_nm, [0.0, 0.0]);
+        assert!(out.brake, "on a 4 degree slope the safe state brakes");
+    }
+    assert_eq!(s.safe_state_entries(), 1);
+    // The new estimator's first estimates are flagged as warming up.
+    let mut warming = input(30.0, 20.0, 0.0, 4.0);
+    warming.flags = EstimateFlags::WARMING_UP;
+    let out = s.step(&warming);
+    assert_eq!(out.state, SafetyState::Degraded, "hands on: assist, degraded");
+    assert!(!out.brake);
+    let out = s.step(&input(30.0, 20.0, 0.0, 4.0));
+    assert_eq!(out.state, SafetyState::Assist);
+}
+
+#[test]
+fn a_missing_estimate_with_the_hands_off_on_a_slope_ends_in_hold_not_assist() {
+    let mut s = layer();
+    let mut stale = input(5.0, 0.0, 0.0, 4.0);
+    stale.estimate_age_ticks = 10;
+    assert_eq!(s.step(&stale).state, SafetyState::SafeStop);
+    let out = s.step(&input(5.0, 0.0, 0.0, 4.0));
+    assert_eq!(out.state, SafetyState::Hold);
+    assert!(out.brake);
+}
+
+#[test]
+fn io_fallback_brakes_when_slow_or_on_a_slope_or_when_unsure() {
+    let p = chair_config().safety;
+    assert!(fallback_brake(&p, 0.0, Some(0.0)), "at rest");
+    assert!(fallback_brake(&p, 1.0, Some(4f64.to_radians())), "on a slope");
+    assert!(fallback_brake(&p, 1.0, None), "slope unknown");
+    assert!(fallback_brake(&p, f64::NAN, Some(0.0)), "speed unknown");
+    assert!(!fallback_brake(&p, 1.0, Some(0.0)), "moving on level ground: coast");
 }

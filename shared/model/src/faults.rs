@@ -1,0 +1,489 @@
+//! Faults a scenario can schedule (`[[faults]]`) or `chair fault` can inject
+//! into a running set, and the devices' side of them: what a faulty sensor or
+//! CAN node does to the frames the simulated chair sends. Process faults
+//! (kill, stall) are carried out by the supervisor in `chair`; everything else
+//! by the simulated devices, on simulated time, so it is deterministic.
+
+use crate::sensors::SensorReading;
+use msgs::{CanFrame, SensorSample};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+use serde::{Deserialize, Serialize};
+
+/// What goes wrong.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FaultKind {
+    /// SIGKILL of a service (restarted by its policy).
+    Kill,
+    /// SIGSTOP for `duration_s`, then SIGCONT.
+    Stall,
+    /// The target's CAN frames are not sent.
+    CanDrop,
+    /// One bit of each of the target's frames is flipped (payload or length).
+    CanCorrupt,
+    /// The target's frames go out one cycle late.
+    CanDelay,
+    /// The target floods the bus with `magnitude` junk frames per cycle.
+    CanBabble,
+    /// The sensor keeps sending the value it had when the fault began.
+    SensorStuck,
+    /// `magnitude` (degrees or N m) is added to the sensor's reading.
+    SensorBias,
+    /// Gaussian noise of standard deviation `magnitude` is added.
+    NoiseBurst,
+    /// A push-rim torque sensor stuck at `magnitude` N m (or, if zero, its value at the start).
+    TorqueStuck,
+    /// The inclinometer's frames stop (a cut cable).
+    InclDisconnect,
+}
+
+impl FaultKind {
+    pub const ALL: [Self; 11] = [
+        Self::Kill,
+        Self::Stall,
+        Self::CanDrop,
+        Self::CanCorrupt,
+        Self::CanDelay,
+        Self::CanBabble,
+        Self::SensorStuck,
+        Self::SensorBias,
+        Self::NoiseBurst,
+        Self::TorqueStuck,
+        Self::InclDisconnect,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Kill => "kill",
+            Self::Stall => "stall",
+            Self::CanDrop => "can-drop",
+            Self::CanCorrupt => "can-corrupt",
+            Self::CanDelay => "can-delay",
+            Self::CanBabble => "can-babble",
+            Self::SensorStuck => "sensor-stuck",
+            Self::SensorBias => "sensor-bias",
+            Self::NoiseBurst => "noise-burst",
+            Self::TorqueStuck => "torque-stuck",
+            Self::InclDisconnect => "incl-disconnect",
+        }
+    }
+
+    pub fn parse(s: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|k| k.name() == s)
+    }
+
+    /// Carried out by the supervisor on a process, not by a device.
+    pub fn is_process_fault(self) -> bool {
+        matches!(self, Self::Kill | Self::Stall)
+    }
+
+    /// The targets this kind applies to.
+    pub fn targets(self) -> &'static [FaultTarget] {
+        use FaultTarget::*;
+        match self {
+            // The plant is the simulated world, not a part of the chair: killing
+            // it would stop physics rather than test the chair.
+            Self::Kill | Self::Stall => &[Io, Estimator, Controller, Logger, Viewer],
+            Self::CanDrop | Self::CanCorrupt | Self::CanDelay => &[
+                TorqueLeft,
+                TorqueRight,
+                EncoderLeft,
+                EncoderRight,
+                Incl1,
+                Incl2,
+            ],
+            Self::CanBabble => &[Bus],
+            Self::SensorStuck | Self::SensorBias | Self::NoiseBurst => {
+                &[TorqueLeft, TorqueRight, Incl1, Incl2]
+            }
+            Self::TorqueStuck => &[TorqueLeft, TorqueRight],
+            Self::InclDisconnect => &[Incl1, Incl2],
+        }
+    }
+
+    /// Whether `duration_s` means something for this kind (a kill is instantaneous).
+    pub fn has_duration(self) -> bool {
+        self != Self::Kill
+    }
+}
+
+/// Where it goes wrong: a service, a sensor (its readings and its CAN frames) or the bus.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FaultTarget {
+    Io,
+    Estimator,
+    Controller,
+    Logger,
+    Viewer,
+    TorqueLeft,
+    TorqueRight,
+    EncoderLeft,
+    EncoderRight,
+    Incl1,
+    Incl2,
+    Bus,
+}
+
+impl FaultTarget {
+    pub const ALL: [Self; 12] = [
+        Self::Io,
+        Self::Estimator,
+        Self::Controller,
+        Self::Logger,
+        Self::Viewer,
+        Self::TorqueLeft,
+        Self::TorqueRight,
+        Self::EncoderLeft,
+        Self::EncoderRight,
+        Self::Incl1,
+        Self::Incl2,
+        Self::Bus,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Io => "io",
+            Self::Estimator => "estimator",
+            Self::Controller => "controller",
+            Self::Logger => "logger",
+            Self::Viewer => "viewer",
+            Self::TorqueLeft => "torque-left",
+            Self::TorqueRight => "torque-right",
+            Self::EncoderLeft => "encoder-left",
+            Self::EncoderRight => "encoder-right",
+            Self::Incl1 => "incl1",
+            Self::Incl2 => "incl2",
+            Self::Bus => "bus",
+        }
+    }
+
+    pub fn parse(s: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|t| t.name() == s)
+    }
+
+    /// The sensor reading this target is, if it is a sensor.
+    fn reading(self) -> Option<SensorReading> {
+        Some(match self {
+            Self::TorqueLeft => SensorReading::TorqueLeft,
+            Self::TorqueRight => SensorReading::TorqueRight,
+            Self::EncoderLeft => SensorReading::EncoderLeft,
+            Self::EncoderRight => SensorReading::EncoderRight,
+            Self::Incl1 => SensorReading::Incl1,
+            Self::Incl2 => SensorReading::Incl2,
+            _ => return None,
+        })
+    }
+}
+
+/// One scheduled fault.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FaultSpec {
+    /// Scenario time at which it begins.
+    pub at_s: f64,
+    pub target: FaultTarget,
+    pub kind: FaultKind,
+    /// How long it lasts (ignored by `kill`).
+    #[serde(default)]
+    pub duration_s: f64,
+    /// Bias (deg or N m), noise standard deviation (deg or N m), stuck torque
+    /// (N m) or babbling frames per cycle, by kind.
+    #[serde(default)]
+    pub magnitude: f64,
+}
+
+impl FaultSpec {
+    /// Why this fault cannot be carried out, if it cannot.
+    pub fn problem(&self) -> Option<String> {
+        if !self.at_s.is_finite() || self.at_s < 0.0 {
+            return Some(format!("at_s = {} must be a time >= 0", self.at_s));
+        }
+        if !self.duration_s.is_finite() || self.duration_s < 0.0 {
+            return Some(format!("duration_s = {} must be >= 0", self.duration_s));
+        }
+        if self.kind.has_duration() && self.duration_s == 0.0 {
+            return Some(format!("{} needs a duration_s > 0", self.kind.name()));
+        }
+        if !self.magnitude.is_finite() {
+            return Some(format!("magnitude = {} must be finite", self.magnitude));
+        }
+        if self.kind == FaultKind::CanBabble && !(1.0..=64.0).contains(&self.magnitude) {
+            return Some(format!(
+                "can-babble needs magnitude = frames per cycle in 1..=64, not {}",
+                self.magnitude
+            ));
+        }
+        if !self.kind.targets().contains(&self.target) {
+            let names: Vec<_> = self.kind.targets().iter().map(|t| t.name()).collect();
+            return Some(format!(
+                "{} does not apply to {} (it applies to {})",
+                self.kind.name(),
+                self.target.name(),
+                names.join(", ")
+            ));
+        }
+        None
+    }
+
+    pub fn active_at(&self, t_s: f64) -> bool {
+        t_s >= self.at_s && t_s < self.at_s + self.duration_s
+    }
+}
+
+/// The device faults of a run, applied by the simulated chair each cycle.
+pub struct DeviceFaults {
+    faults: Vec<Active>,
+    rng: ChaCha8Rng,
+    /// Frames held back one cycle by `can-delay`.
+    delayed: Vec<CanFrame>,
+    babble_id: u32,
+}
+
+struct Active {
+    spec: FaultSpec,
+    /// Value held by `sensor-stuck` / `torque-stuck`, taken when it began.
+    held: Option<f64>,
+}
+
+impl DeviceFaults {
+    /// The device faults among `specs` (process faults are the supervisor's).
+    pub fn new(specs: &[FaultSpec], seed: u64) -> Self {
+        Self {
+            faults: specs
+                .iter()
+                .filter(|s| !s.kind.is_process_fault())
+                .map(|&spec| Active { spec, held: None })
+                .collect(),
+            rng: ChaCha8Rng::seed_from_u64(seed ^ 0xFA17_5EED),
+            delayed: Vec::new(),
+            // The highest-priority 11-bit id no device uses: a babbling node wins arbitration.
+            babble_id: 0x001,
+        }
+    }
+
+    /// Add a fault while running (`chair fault`).
+    pub fn inject(&mut self, spec: FaultSpec) {
+        if !spec.kind.is_process_fault() {
+            self.faults.push(Active { spec, held: None });
+        }
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.faults.is_empty() && self.delayed.is_empty()
+    }
+
+    /// Change the readings of a cycle, before they are encoded.
+    pub fn on_readings(&mut self, t_s: f64, s: &mut SensorSample) {
+        for a in &mut self.faults {
+            let spec = a.spec;
+            if !spec.active_at(t_s) {
+                a.held = None;
+                continue;
+            }
+            let Some(reading) = spec.target.reading() else {
+                continue;
+            };
+            let value = reading.get(s);
+            // Degrees in scenarios for inclinometers, N m for torque sensors.
+            let unit = if reading.is_inclinometer() {
+                1f64.to_radians()
+            } else {
+                1.0
+            };
+            let new = match spec.kind {
+                FaultKind::SensorStuck => *a.held.get_or_insert(value),
+                FaultKind::TorqueStuck => *a.held.get_or_insert(if spec.magnitude != 0.0 {
+                    spec.magnitude
+                } else {
+                    value
+                }),
+                FaultKind::SensorBias => value + spec.magnitude * unit,
+                FaultKind::NoiseBurst => {
+                    let sd = (spec.magnitude * unit).abs();
+                    value
+                        + Normal::new(0.0, sd)
+                            .map(|n| n.sample(&mut self.rng))
+                            .unwrap_or(0.0)
+                }
+                _ => continue,
+            };
+            reading.set(s, new);
+        }
+    }
+
+    /// Change the frames of a cycle on their way to the bus: drop, corrupt,
+    /// delay, and add a babbling node's frames. `frames` is replaced by what
+    /// goes out.
+    pub fn on_frames(
+        &mut self,
+        t_s: f64,
+        frames: &mut Vec<CanFrame>,
+        id_of: &dyn Fn(SensorReading) -> u32,
+    ) {
+        let mut out: Vec<CanFrame> = std::mem::take(&mut self.delayed);
+        for f in frames.drain(..) {
+            let mut f = Some(f);
+            for a in &self.faults {
+                let spec = a.spec;
+                let Some(frame) = f.as_mut() else { break };
+                if !spec.active_at(t_s) {
+                    continue;
+                }
+                let hits = spec
+                    .target
+                    .reading()
+                    .is_some_and(|r| id_of(r) == frame.id);
+                if !hits {
+                    continue;
+                }
+                match spec.kind {
+                    FaultKind::CanDrop | FaultKind::InclDisconnect => f = None,
+                    FaultKind::CanCorrupt => {
+                        let bits = u32::from(frame.dlc.max(1)) * 8;
+                        let bit = self.rng.random_range(0..bits + 1);
+                        if bit == bits {
+                            // A length error instead of a payload bit.
+                            frame.dlc = (frame.dlc + 1) % 9;
+                        } else {
+                            frame.data[(bit / 8) as usize] ^= 1 << (bit % 8);
+                        }
+                    }
+                    FaultKind::CanDelay => {
+                        self.delayed.push(*frame);
+                        f = None;
+                    }
+                    _ => {}
+                }
+            }
+            out.extend(f);
+        }
+        for a in &self.faults {
+            if a.spec.kind == FaultKind::CanBabble && a.spec.active_at(t_s) {
+                for _ in 0..a.spec.magnitude as usize {
+                    let mut junk = [0u8; 8];
+                    self.rng.fill(&mut junk);
+                    out.push(CanFrame::new(self.babble_id, &junk));
+                }
+            }
+        }
+        *frames = out;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spec(target: FaultTarget, kind: FaultKind, magnitude: f64) -> FaultSpec {
+        FaultSpec {
+            at_s: 1.0,
+            target,
+            kind,
+            duration_s: 0.5,
+            magnitude,
+        }
+    }
+
+    #[test]
+    fn every_kind_names_and_parses_back_and_has_targets() {
+        for k in FaultKind::ALL {
+            assert_eq!(FaultKind::parse(k.name()), Some(k));
+            assert!(!k.targets().is_empty());
+        }
+        for t in FaultTarget::ALL {
+            assert_eq!(FaultTarget::parse(t.name()), Some(t));
+        }
+        assert_eq!(FaultKind::parse("explode"), None);
+    }
+
+    #[test]
+    fn problems_are_named() {
+        let mut s = spec(FaultTarget::Controller, FaultKind::SensorBias, 1.0);
+        assert!(s.problem().unwrap().contains("does not apply to controller"));
+        s = spec(FaultTarget::Controller, FaultKind::Stall, 0.0);
+        s.duration_s = 0.0;
+        assert!(s.problem().unwrap().contains("needs a duration_s"));
+        s = spec(FaultTarget::Bus, FaultKind::CanBabble, 0.0);
+        assert!(s.problem().unwrap().contains("frames per cycle"));
+        s = spec(FaultTarget::Controller, FaultKind::Kill, 0.0);
+        s.duration_s = 0.0;
+        assert_eq!(s.problem(), None);
+    }
+
+    #[test]
+    fn readings_change_only_while_the_fault_is_active() {
+        let mut d = DeviceFaults::new(
+            &[
+                spec(FaultTarget::Incl1, FaultKind::SensorBias, 2.0),
+                spec(FaultTarget::TorqueLeft, FaultKind::TorqueStuck, 15.0),
+                spec(FaultTarget::Incl2, FaultKind::SensorStuck, 0.0),
+            ],
+            1,
+        );
+        let sample = |v: f64| SensorSample {
+            incl1_rad: v,
+            incl2_rad: v,
+            tau_h_left_nm: v,
+            ..Default::default()
+        };
+        let mut s = sample(0.1);
+        d.on_readings(0.99, &mut s);
+        assert_eq!(s, sample(0.1));
+        d.on_readings(1.0, &mut s);
+        assert!((s.incl1_rad - (0.1 + 2f64.to_radians())).abs() < 1e-12);
+        assert_eq!(s.tau_h_left_nm, 15.0);
+        assert_eq!(s.incl2_rad, 0.1);
+        let mut s = sample(0.3);
+        d.on_readings(1.2, &mut s);
+        assert_eq!(s.incl2_rad, 0.1, "stuck at the value it had when it began");
+        let mut s = sample(0.3);
+        d.on_readings(1.5, &mut s);
+        assert_eq!(s, sample(0.3), "over at at_s + duration_s");
+    }
+
+    #[test]
+    fn frames_are_dropped_corrupted_delayed_and_babbled() {
+        let id = |r: SensorReading| match r {
+            SensorReading::Incl1 => 0x1A1,
+            SensorReading::Incl2 => 0x1A2,
+            SensorReading::TorqueLeft => 0x181,
+            _ => 0x7FF,
+        };
+        let frames = || {
+            vec![
+                CanFrame::new(0x1A1, &[1, 2]),
+                CanFrame::new(0x1A2, &[3, 4]),
+                CanFrame::new(0x181, &[5, 6]),
+            ]
+        };
+        let mut d = DeviceFaults::new(
+            &[
+                spec(FaultTarget::Incl1, FaultKind::CanDrop, 0.0),
+                spec(FaultTarget::Incl2, FaultKind::CanDelay, 0.0),
+                spec(FaultTarget::TorqueLeft, FaultKind::CanCorrupt, 0.0),
+                spec(FaultTarget::Bus, FaultKind::CanBabble, 3.0),
+            ],
+            7,
+        );
+        let mut f = frames();
+        d.on_frames(1.0, &mut f, &id);
+        assert!(f.iter().all(|f| f.id != 0x1A1 && f.id != 0x1A2));
+        let torque = f.iter().find(|f| f.id == 0x181).unwrap();
+        assert_ne!(*torque, CanFrame::new(0x181, &[5, 6]), "one bit flipped");
+        assert_eq!(f.iter().filter(|f| f.id == 0x001).count(), 3);
+        // After the fault, the delayed frame comes first, a cycle late.
+        let mut f = frames();
+        d.on_frames(2.0, &mut f, &id);
+        assert_eq!(f[0], CanFrame::new(0x1A2, &[3, 4]));
+        assert_eq!(&f[1..], &frames()[..]);
+    }
+
+    #[test]
+    fn process_faults_are_not_the_devices_business() {
+        let d = DeviceFaults::new(&[spec(FaultTarget::Io, FaultKind::Stall, 0.0)], 1);
+        assert!(d.is_empty());
+    }
+}

@@ -1,0 +1,324 @@
+//! The invariants every run must hold, whatever faults it suffered
+//! (DESIGN.md §7), checked from its tick records and the supervisor's
+//! events. Each is reported with its bound, the worst value seen, and whether
+//! it held; `summary.json` lists them under `invariants`.
+
+use crate::params::ChairConfig;
+use crate::sim::{Missing, TickRecord};
+use msgs::SafetyState;
+use serde::Serialize;
+use std::collections::BTreeMap;
+
+/// Largest rollback on a slope the chair may allow (with the hands off).
+pub const ROLLBACK_BOUND_M: f64 = 0.03;
+/// Assist must resume within this long of a restarted service becoming ready.
+pub const RESUME_BOUND_S: f64 = 0.5;
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Invariant {
+    pub bound: f64,
+    pub worst: f64,
+    pub unit: &'static str,
+    pub held: bool,
+}
+
+impl Invariant {
+    fn at_most(bound: f64, worst: f64, unit: &'static str) -> Self {
+        Self {
+            bound,
+            worst,
+            unit,
+            // NaN (nothing measurable where something had to be) is broken.
+            held: worst <= bound,
+        }
+    }
+}
+
+/// A service the supervisor restarted: it went down at `down_tick` and the new
+/// one reported ready at `ready_tick` (`None`: never, within the run).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Restart {
+    pub service: String,
+    pub down_tick: u64,
+    pub ready_tick: Option<u64>,
+}
+
+/// What the recording holds, as the logger reported it: the tick ranges it
+/// wrote, inclusive.
+#[derive(Debug, Clone, PartialEq, Serialize, Default)]
+pub struct RecordingCoverage {
+    pub ranges: Vec<[u64; 2]>,
+    /// The logger flushes at least this often (in ticks): a killed logger's
+    /// file lacks at most this many ticks before its death.
+    pub flush_bound_ticks: u64,
+}
+
+/// What happened around the records: restarts, and the recording if any.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct RunEvents {
+    pub restarts: Vec<Restart>,
+    pub recording: Option<RecordingCoverage>,
+}
+
+pub type Invariants = BTreeMap<String, Invariant>;
+
+pub fn check(cfg: &ChairConfig, records: &[TickRecord], events: &RunEvents) -> Invariants {
+    let p = &cfg.safety;
+    let mut out = Invariants::new();
+    let applied = |r: &TickRecord| {
+        r.applied_tau_m_left_nm
+            .abs()
+            .max(r.applied_tau_m_right_nm.abs())
+    };
+    out.insert(
+        "motor_torque_within_limit".into(),
+        Invariant::at_most(
+            p.motor_torque_max_nm,
+            records.iter().map(applied).fold(0.0, f64::max),
+            "N m",
+        ),
+    );
+    out.insert(
+        "speed_within_limit".into(),
+        Invariant::at_most(
+            p.speed_max_mps,
+            records.iter().map(|r| r.v_mps.abs()).fold(0.0, f64::max),
+            "m/s",
+        ),
+    );
+    out.insert(
+        "rollback_on_slope".into(),
+        Invariant::at_most(
+            ROLLBACK_BOUND_M,
+            rollback_m(records, p.hold_slope_deg),
+            "m",
+        ),
+    );
+    out.insert(
+        "no_torque_while_braked".into(),
+        Invariant::at_most(
+            0.0,
+            records
+                .iter()
+                .filter(|r| r.applied_brake != 0)
+                .map(applied)
+                .fold(0.0, f64::max),
+            "N m",
+        ),
+    );
+    out.insert(
+        "assist_resumes_after_restart".into(),
+        Invariant::at_most(
+            RESUME_BOUND_S,
+            resume_s(records, &events.restarts, cfg.period_s()),
+            "s",
+        ),
+    );
+    if let Some(rec) = &events.recording {
+        out.insert(
+            "recording_gaps_outside_logger_downtime".into(),
+            Invariant::at_most(
+                0.0,
+                unrecorded_ticks(records, rec, &events.restarts) as f64,
+                "ticks",
+            ),
+        );
+    }
+    out
+}
+
+/// Largest backward travel on an uphill slope while the hands are off,
+/// measured from the furthest point reached since they came off.
+pub fn rollback_m(records: &[TickRecord], hold_slope_deg: f64) -> f64 {
+    let mut rollback: f64 = 0.0;
+    let mut peak: Option<f64> = None;
+    for r in records {
+        if r.hands_on == 0 && r.slope_deg > hold_slope_deg {
+            let p = peak.get_or_insert(r.x_m);
+            *p = p.max(r.x_m);
+            rollback = rollback.max(*p - r.x_m);
+        } else {
+            peak = None;
+        }
+    }
+    rollback
+}
+
+/// Worst time from a restarted service being ready to the controller
+/// commanding normally again (anything but the safe stop); infinite when it
+/// never does within the run and the run went on for longer than the bound.
+fn resume_s(records: &[TickRecord], restarts: &[Restart], period_s: f64) -> f64 {
+    let normal = |r: &TickRecord| {
+        r.missing & Missing::COMMAND == 0
+            && SafetyState::from_u8(r.safety_state).is_some_and(|s| s != SafetyState::SafeStop)
+    };
+    let last_tick = records.last().map_or(0, |r| r.tick);
+    restarts
+        .iter()
+        .filter_map(|rs| {
+            let Some(ready) = rs.ready_tick else {
+                // Never ready again: broken unless the run ended within the bound.
+                let down_for = last_tick.saturating_sub(rs.down_tick) as f64 * period_s;
+                return Some(if down_for > RESUME_BOUND_S * 4.0 {
+                    f64::INFINITY
+                } else {
+                    0.0
+                });
+            };
+            let resumed = records.iter().find(|r| r.tick >= ready && normal(r));
+            Some(match resumed {
+                Some(r) => (r.tick - ready) as f64 * period_s,
+                None if (last_tick.saturating_sub(ready) as f64 * period_s) < RESUME_BOUND_S => 0.0,
+                None => f64::INFINITY,
+            })
+        })
+        .fold(0.0, f64::max)
+}
+
+/// Ticks the recording lacks outside the logger's own downtime.
+fn unrecorded_ticks(records: &[TickRecord], rec: &RecordingCoverage, restarts: &[Restart]) -> u64 {
+    let logger_down = |t: u64| {
+        restarts
+            .iter()
+            .filter(|r| r.service == "logger")
+            .any(|r| {
+                t + rec.flush_bound_ticks >= r.down_tick && r.ready_tick.is_none_or(|ready| t <= ready)
+            })
+    };
+    let recorded = |t: u64| rec.ranges.iter().any(|[a, b]| (*a..=*b).contains(&t));
+    records
+        .iter()
+        // Ticks with nothing but truth (io down) cannot be recorded by anyone.
+        .filter(|r| r.missing & Missing::SENSORS == 0)
+        .filter(|r| !recorded(r.tick) && !logger_down(r.tick))
+        .count() as u64
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::testutil::chair_config;
+
+    fn record(tick: u64) -> TickRecord {
+        TickRecord {
+            tick,
+            t_s: tick as f64 * 0.01,
+            x_m: 0.0,
+            v_mps: 0.0,
+            a_mps2: 0.0,
+            slope_deg: 0.0,
+            yaw_deg: 0.0,
+            world_x_m: 0.0,
+            world_y_m: 0.0,
+            tau_h_left_nm: 0.0,
+            tau_h_right_nm: 0.0,
+            hands_on: 1,
+            meas_tau_h_left_nm: 0.0,
+            meas_tau_h_right_nm: 0.0,
+            encoder_left_counts: 0,
+            encoder_right_counts: 0,
+            incl1_deg: 0.0,
+            incl2_deg: 0.0,
+            slope_est_deg: 0.0,
+            slope_raw_deg: 0.0,
+            slope_check_deg: 0.0,
+            slope_kf_deg: 0.0,
+            accel_est_mps2: 0.0,
+            speed_est_mps: 0.0,
+            position_est_m: 0.0,
+            yaw_est_deg: 0.0,
+            estimate_flags: 0,
+            x_d_m: 0.0,
+            xd_dot_mps: 0.0,
+            xd_ddot_mps2: 0.0,
+            e_m: 0.0,
+            e_dot_mps: 0.0,
+            s_mps: 0.0,
+            m_hat_kg: 0.0,
+            k_hat_nspm: 0.0,
+            mu_m_hat_kg: 0.0,
+            tau_total_nm: 0.0,
+            yaw_d_deg: 0.0,
+            safety_reasons: 0,
+            cmd_tau_m_left_nm: 0.0,
+            cmd_tau_m_right_nm: 0.0,
+            cmd_brake: 0,
+            safety_state: 0,
+            mode: 2,
+            applied_tau_m_left_nm: 0.0,
+            applied_tau_m_right_nm: 0.0,
+            applied_brake: 0,
+            missing: 0,
+        }
+    }
+
+    #[test]
+    fn a_healthy_run_holds_every_invariant() {
+        let records: Vec<_> = (0..100).map(record).collect();
+        let inv = check(&chair_config(), &records, &RunEvents::default());
+        assert_eq!(inv.len(), 5);
+        assert!(inv.values().all(|i| i.held), "{inv:?}");
+    }
+
+    #[test]
+    fn each_violation_is_caught() {
+        let cfg = chair_config();
+        let mut records: Vec<_> = (0..200).map(record).collect();
+        records[10].applied_tau_m_left_nm = -41.0;
+        records[20].v_mps = 1.7;
+        records[30].applied_brake = 1;
+        records[30].applied_tau_m_right_nm = 0.5;
+        // Hands off on 4 degrees, 5 cm backwards from the furthest point.
+        for (i, r) in records[40..50].iter_mut().enumerate() {
+            r.hands_on = 0;
+            r.slope_deg = 4.0;
+            r.x_m = 1.0 - 0.005 * i as f64 + if i == 0 { 0.0 } else { 0.0 };
+        }
+        // A restart ready at tick 60; safe stop until tick 120: 0.6 s.
+        for r in &mut records[60..120] {
+            r.safety_state = SafetyState::SafeStop as u8;
+        }
+        let events = RunEvents {
+            restarts: vec![Restart {
+                service: "estimator".into(),
+                down_tick: 55,
+                ready_tick: Some(60),
+            }],
+            recording: Some(RecordingCoverage {
+                ranges: vec![[0, 149], [160, 199]],
+                flush_bound_ticks: 10,
+            }),
+        };
+        let inv = check(&cfg, &records, &events);
+        let worst = |k: &str| (inv[k].worst, inv[k].held);
+        assert_eq!(worst("motor_torque_within_limit"), (41.0, false));
+        assert_eq!(worst("speed_within_limit"), (1.7, false));
+        assert_eq!(worst("no_torque_while_braked"), (0.5, false));
+        let (rollback, held) = worst("rollback_on_slope");
+        assert!((rollback - 0.045).abs() < 1e-9 && !held);
+        let (resume, held) = worst("assist_resumes_after_restart");
+        assert!((resume - 0.6).abs() < 1e-9 && !held);
+        assert_eq!(
+            worst("recording_gaps_outside_logger_downtime"),
+            (10.0, false)
+        );
+    }
+
+    #[test]
+    fn recording_gaps_during_the_loggers_own_downtime_are_allowed() {
+        let records: Vec<_> = (0..100).map(record).collect();
+        let events = RunEvents {
+            restarts: vec![Restart {
+                service: "logger".into(),
+                down_tick: 40,
+                ready_tick: Some(55),
+            }],
+            recording: Some(RecordingCoverage {
+                ranges: vec![[0, 34], [56, 99]],
+                flush_bound_ticks: 10,
+            }),
+        };
+        let inv = check(&chair_config(), &records, &events);
+        assert!(inv["recording_gaps_outside_logger_downtime"].held);
+    }
+}
