@@ -3,6 +3,7 @@
 
 mod output;
 mod run;
+mod supervisor;
 
 use anyhow::{Context, Result};
 use chair_config::{ConfigDir, Override};

@@ -1,22 +1,24 @@
 //! `chair run`: the process set. Starts plant, estimator and controller, waits
 //! until each reports ready, starts io (the clock master), records every
-//! topic of every tick, stops everything, and evaluates the run exactly as
-//! `chair sim` does. No child outlives the launcher (each dies with it by
-//! `PR_SET_PDEATHSIG`), and what dead processes leave in iceoryx2 is cleaned
-//! before a run starts.
+//! topic of every tick, supervises (restarts by policy, process faults of the
+//! scenario or of `chair fault`), stops everything, and evaluates the run
+//! exactly as `chair sim` does, with the invariants. No child outlives the
+//! launcher (each dies with it by `PR_SET_PDEATHSIG`), and what dead processes
+//! leave in iceoryx2 is cleaned before a run starts and when one dies.
 
 use anyhow::{Context, Result, bail};
 use bus::{Bus, BusConfig};
 use chair_config::{Override, RunConfig};
 use model::metrics::{LatencyUs, TimingSummary};
 use model::params::ControlModeParam;
+use model::faults::{FaultKind, FaultSpec, FaultTarget};
+use model::invariants::RecordingCoverage;
 use model::sim::{SimRun, TickRecord, ticks_of};
-use msgs::{ControllerTelemetry, Estimate, MotorCommand, PlantTruth, SensorSample};
+use msgs::{ControllerTelemetry, Estimate, FaultRequest, MotorCommand, PlantTruth, SensorSample};
 use service::recorder::{Sample, TopicRecorder};
 use std::collections::BTreeMap;
-use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command};
+use std::process::Command;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -33,74 +35,7 @@ pub struct RunOptions<'a> {
     pub stop: Arc<AtomicBool>,
 }
 
-/// One started service process.
-struct Proc {
-    name: &'static str,
-    child: Child,
-}
-
-fn bin_dir() -> Result<PathBuf> {
-    let exe = std::env::current_exe().context("locating the chair executable")?;
-    Ok(exe
-        .parent()
-        .context("executable has no folder")?
-        .to_path_buf())
-}
-
-fn spawn(name: &'static str, args: &[String]) -> Result<Proc> {
-    let path = bin_dir()?.join(format!("chair-{name}"));
-    if !path.exists() {
-        bail!(
-            "{} not found next to chair: build every binary (cargo build --workspace)",
-            path.display()
-        );
-    }
-    let mut cmd = Command::new(&path);
-    cmd.args(args);
-    // SAFETY: prctl is async-signal-safe; it only sets this child's death signal.
-    unsafe {
-        cmd.pre_exec(|| {
-            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL) != 0 {
-                return Err(std::io::Error::last_os_error());
-            }
-            Ok(())
-        });
-    }
-    let child = cmd
-        .spawn()
-        .with_context(|| format!("starting {}", path.display()))?;
-    tracing::debug!(service = name, pid = child.id(), "started");
-    Ok(Proc { name, child })
-}
-
-fn signal(p: &Proc, sig: i32) {
-    // SAFETY: kill(2) on our own child's pid.
-    unsafe { libc::kill(p.child.id() as libc::pid_t, sig) };
-}
-
-/// SIGTERM everyone, wait, SIGKILL whoever is left; reap all.
-fn stop_all(procs: &mut Vec<Proc>) {
-    // Every sample is in the logger's buffers by now; it drains them on SIGTERM.
-    for p in procs.iter() {
-        signal(p, libc::SIGTERM);
-    }
-    let deadline = Instant::now() + Duration::from_secs(3);
-    while Instant::now() < deadline
-        && procs
-            .iter_mut()
-            .any(|p| matches!(p.child.try_wait(), Ok(None)))
-    {
-        std::thread::sleep(Duration::from_millis(10));
-    }
-    for p in procs.iter_mut() {
-        if matches!(p.child.try_wait(), Ok(None)) {
-            tracing::warn!(service = p.name, "did not stop on SIGTERM; killing it");
-            let _ = p.child.kill();
-        }
-        let _ = p.child.wait();
-    }
-    procs.clear();
-}
+use crate::supervisor::{Action, Supervisor, recording_part};
 
 /// Everything recorded of one tick.
 #[derive(Default)]
@@ -116,6 +51,12 @@ struct Recorder {
     topics: TopicRecorder,
     ticks: BTreeMap<u64, Partial>,
     ready: [bool; 8],
+    /// Services whose new instance reported ready (first heartbeat), since last taken.
+    started: Vec<u8>,
+    /// Last parameter estimates the controller published.
+    last_phi: Option<[f64; 3]>,
+    /// Newest tick of any sample, and when it was seen.
+    newest: Option<(u64, Instant)>,
 }
 
 impl Recorder {
@@ -124,26 +65,52 @@ impl Recorder {
             topics: TopicRecorder::new(bus)?,
             ticks: BTreeMap::new(),
             ready: [false; 8],
+            started: Vec::new(),
+            last_phi: None,
+            newest: None,
         })
+    }
+
+    fn newest_tick(&self) -> u64 {
+        self.newest.map_or(0, |(t, _)| t)
     }
 
     /// Sleep a recorder's period, then take everything.
     fn wait_and_drain(&mut self, timeout: Duration) -> Result<()> {
         self.topics.wait(timeout);
-        let (ticks, ready) = (&mut self.ticks, &mut self.ready);
-        self.topics.drain(&mut |s| match s {
-            Sample::Truth(v) => ticks.entry(v.header.tick).or_default().truth = Some(v),
-            Sample::Sensors(v) => ticks.entry(v.header.tick).or_default().sensors = Some(v),
-            Sample::Estimate(v) => ticks.entry(v.header.tick).or_default().estimate = Some(v),
-            Sample::Command(v) => ticks.entry(v.header.tick).or_default().command = Some(v),
-            Sample::Control(v) => ticks.entry(v.header.tick).or_default().control = Some(v),
-            Sample::Timing(_) => {}
-            Sample::Health(h) => {
-                if h.state == service::state::READY {
-                    ready[usize::from(h.service).min(7)] = true;
+        let (ticks, ready, started) = (&mut self.ticks, &mut self.ready, &mut self.started);
+        let (last_phi, newest) = (&mut self.last_phi, &mut self.newest);
+        self.topics.drain(&mut |s| {
+            if let Sample::Truth(v) = &s
+                && newest.is_none_or(|(t, _)| v.header.tick > t)
+            {
+                *newest = Some((v.header.tick, Instant::now()));
+            }
+            match s {
+                Sample::Truth(v) => ticks.entry(v.header.tick).or_default().truth = Some(v),
+                Sample::Sensors(v) => ticks.entry(v.header.tick).or_default().sensors = Some(v),
+                Sample::Estimate(v) => ticks.entry(v.header.tick).or_default().estimate = Some(v),
+                Sample::Command(v) => ticks.entry(v.header.tick).or_default().command = Some(v),
+                Sample::Control(v) => {
+                    *last_phi = Some(v.phi_hat);
+                    ticks.entry(v.header.tick).or_default().control = Some(v);
+                }
+                Sample::Timing(_) => {}
+                Sample::Health(h) => {
+                    if h.state == service::state::READY {
+                        ready[usize::from(h.service).min(7)] = true;
+                        if h.heartbeat == 1 {
+                            started.push(h.service);
+                        }
+                    }
                 }
             }
         })
+    }
+
+    /// Truth for every tick below `n`: nothing more will come for a faulty run.
+    fn truth_up_to(&self, n: u64) -> bool {
+        (0..n).all(|t| self.ticks.get(&t).is_some_and(|p| p.truth.is_some()))
     }
 
     fn complete_up_to(&self, n: u64) -> bool {
@@ -158,7 +125,9 @@ impl Recorder {
         })
     }
 
-    fn records(&self, n: u64, rate_hz: f64) -> Result<Vec<TickRecord>> {
+    /// Every tick's record. A healthy run has every part of every tick; a
+    /// faulty one may lack parts (marked in `missing`), never the truth.
+    fn records(&self, n: u64, rate_hz: f64, faulty: bool) -> Result<Vec<TickRecord>> {
         (0..n)
             .map(|t| {
                 let p = self
@@ -166,13 +135,20 @@ impl Recorder {
                     .get(&t)
                     .with_context(|| format!("tick {t}: nothing recorded"))?;
                 let missing = |what: &str| format!("tick {t}: no {what} sample recorded");
-                Ok(TickRecord::new(
+                let truth = p.truth.as_ref().with_context(|| missing("truth"))?;
+                if !faulty {
+                    p.sensors.as_ref().with_context(|| missing("sensors"))?;
+                    p.estimate.as_ref().with_context(|| missing("estimate"))?;
+                    p.command.as_ref().with_context(|| missing("command"))?;
+                    p.control.as_ref().with_context(|| missing("control"))?;
+                }
+                Ok(TickRecord::partial(
                     t as f64 / rate_hz,
-                    p.truth.as_ref().with_context(|| missing("truth"))?,
-                    p.sensors.as_ref().with_context(|| missing("sensors"))?,
-                    p.estimate.as_ref().with_context(|| missing("estimate"))?,
-                    p.command.as_ref().with_context(|| missing("command"))?,
-                    p.control.as_ref().with_context(|| missing("control"))?,
+                    truth,
+                    p.sensors.as_ref(),
+                    p.estimate.as_ref(),
+                    p.command.as_ref(),
+                    p.control.as_ref(),
                 ))
             })
             .collect()
@@ -258,20 +234,24 @@ pub fn run_scenario(rc: &RunConfig, opts: &RunOptions) -> Result<model::metrics:
     }
     let mut runs = Vec::new();
     let mut timing = None;
-    let mut lost = None;
+    let mut parts = Vec::new();
     for (i, mode) in rc.scenario.modes.iter().enumerate() {
         let o = run_mode(rc, *mode, opts)
             .with_context(|| format!("scenario {}, mode {}", rc.scenario.name, mode.name()))?;
         if i == 0 {
             timing = Some(o.timing);
-            lost = o.recording_lost_at;
+            parts = o.recording_parts;
         }
         runs.push(o.run);
     }
     let mut summary = crate::output::write_outputs(rc, opts.out, &runs, timing)?;
     if opts.record {
         summary.recording = Some(recording_name(rc, rc.scenario.modes[0]));
-        summary.recording_incomplete_from_tick = lost;
+        let names = |p: &PathBuf| p.file_name().map(|n| n.to_string_lossy().into_owned());
+        summary.recording_parts = parts.iter().filter_map(names).collect();
+        summary.recording_incomplete_from_tick = runs[0].events.recording.as_ref().and_then(|c| {
+            first_unrecorded(c, runs[0].records.len() as u64)
+        });
         crate::output::write_summary(opts.out, &summary)?;
     }
     Ok(summary)
@@ -286,7 +266,13 @@ pub fn run_mode(rc: &RunConfig, mode: ControlModeParam, opts: &RunOptions) -> Re
     };
     let bus = Bus::open(&format!("{prefix}/chair"), &bus_cfg)?;
     let mut rec = Recorder::new(&bus)?;
+    let fault_requests = if rc.chair.faults.enabled {
+        Some(bus.quiet_subscriber::<FaultRequest>(&bus::topics::FAULTS)?)
+    } else {
+        None
+    };
     let ticks = ticks_of(&rc.chair, &rc.scenario);
+    let period_s = rc.chair.period_s();
 
     let mut args: Vec<String> = vec![
         "--config".into(),
@@ -305,95 +291,220 @@ pub fn run_mode(rc: &RunConfig, mode: ControlModeParam, opts: &RunOptions) -> Re
     }
     args.push("--set".into());
     args.push(format!("control.mode=\"{}\"", mode.name()));
-
-    let mut procs = Vec::new();
-    let mut logger_lost_at = None;
-    let result = (|| -> Result<(SimRun, TimingSummary)> {
-        for name in ["plant", "estimator", "controller"] {
-            procs.push(spawn(name, &args)?);
+    let recording = opts.out.join(recording_name(rc, mode));
+    let report = opts.out.join(format!("io-{}.json", mode.name()));
+    // The arguments of one start of a service (restarts carry on from the last state).
+    let start_args = |name: &str, rec: &Recorder, generation: u32| -> Vec<String> {
+        let mut a = args.clone();
+        match name {
+            "logger" => a.extend([
+                "--recording".into(),
+                recording_part(&recording, generation).display().to_string(),
+            ]),
+            "io" => {
+                // The ticks that passed while io was down pass for the chair too.
+                let first = rec.newest.map_or(0, |(t, at)| {
+                    t + 1 + (at.elapsed().as_secs_f64() / period_s) as u64
+                });
+                a.extend([
+                    "--ticks".into(),
+                    ticks.to_string(),
+                    "--report".into(),
+                    report.display().to_string(),
+                    "--first-tick".into(),
+                    first.to_string(),
+                ]);
+            }
+            "controller" => {
+                if let (Some([m, k, mu]), true) = (rec.last_phi, generation > 1) {
+                    a.extend(["--resume-phi".into(), format!("{m},{k},{mu}")]);
+                }
+            }
+            _ => {}
         }
+        a
+    };
+
+    let mut sup = Supervisor::new(&rc.chair.supervision);
+    let mut scheduled: Vec<FaultSpec> = rc
+        .scenario
+        .faults
+        .iter()
+        .filter(|f| f.kind.is_process_fault())
+        .copied()
+        .collect();
+    let faulty = !rc.scenario.faults.is_empty() || rc.chair.faults.enabled;
+    let result = (|| -> Result<(SimRun, TimingSummary)> {
         let mut need = vec![
             service::ServiceId::Plant,
             service::ServiceId::Estimator,
             service::ServiceId::Controller,
         ];
+        let mut names = vec!["plant", "estimator", "controller"];
         if opts.view {
-            procs.push(spawn("viewer", &args)?);
+            names.push("viewer");
             need.push(service::ServiceId::Viewer);
         }
         if opts.record {
-            let mut logger_args = args.clone();
-            let file = opts.out.join(recording_name(rc, mode));
-            logger_args.extend(["--recording".into(), file.display().to_string()]);
-            procs.push(spawn("logger", &logger_args)?);
+            names.push("logger");
             need.push(service::ServiceId::Logger);
+        }
+        for name in names {
+            sup.start(name, &start_args(name, &rec, 1))?;
         }
         let ready_by = Instant::now() + Duration::from_secs(30);
         while !need.iter().all(|s| rec.ready[*s as usize]) {
-            check_children(&mut procs, &opts.stop, 0, &mut logger_lost_at)?;
+            interrupted(&opts.stop)?;
+            sup.poll(0)?;
             if Instant::now() > ready_by {
                 bail!("services not ready within 30 s");
             }
             rec.wait_and_drain(Duration::from_millis(50))?;
         }
+        rec.started.clear();
         tracing::info!(mode = mode.name(), ticks, "services ready; starting io");
-        let report = opts.out.join(format!("io-{}.json", mode.name()));
-        let mut io_args = args.clone();
-        io_args.extend([
-            "--ticks".into(),
-            ticks.to_string(),
-            "--report".into(),
-            report.display().to_string(),
-        ]);
-        procs.push(spawn("io", &io_args)?);
+        sup.start("io", &start_args("io", &rec, 1))?;
         loop {
-            rec.wait_and_drain(Duration::from_millis(50))?;
-            if opts.stop.load(Ordering::Relaxed) {
-                bail!("interrupted");
+            rec.wait_and_drain(Duration::from_millis(10))?;
+            interrupted(&opts.stop)?;
+            let now_tick = rec.newest_tick();
+            for id in std::mem::take(&mut rec.started) {
+                let name = service_name(id);
+                // A restarted io starts where the chair is: its first tick.
+                let tick = if name == "io" {
+                    rec.newest_tick() + 1
+                } else {
+                    now_tick
+                };
+                sup.ready(name, tick);
             }
-            let io = procs
-                .iter_mut()
-                .find(|p| p.name == "io")
-                .context("io is gone")?;
-            if let Some(status) = io.child.try_wait()? {
-                if !status.success() {
-                    bail!("chair-io failed ({status})");
+            // Faults due by simulated time, and any requested by `chair fault`.
+            scheduled.retain(|f| {
+                let due = now_tick as f64 * period_s >= f.at_s;
+                if due {
+                    sup.inject(f);
                 }
+                !due
+            });
+            if let Some(requests) = &fault_requests {
+                while let Some(r) = requests.try_recv()? {
+                    if let Some(f) = process_fault(&r) {
+                        sup.inject(&f);
+                    }
+                }
+            }
+            for action in sup.poll(now_tick)? {
+                let Action::Restart(name) = action;
+                let generation = sup
+                    .services
+                    .iter()
+                    .find(|s| s.name == name)
+                    .map_or(1, |s| s.generation + 1);
+                sup.start(name, &start_args(name, &rec, generation))?;
+            }
+            if sup.exited_cleanly("io") {
                 break;
             }
-            let now = rec.ticks.keys().next_back().copied().unwrap_or(0);
-            check_children(&mut procs, &opts.stop, now, &mut logger_lost_at)?;
         }
+        sup.begin_stop();
         // io is done: collect what is still in flight.
         let settle_by = Instant::now() + Duration::from_secs(5);
         while !rec.complete_up_to(ticks) && Instant::now() < settle_by {
+            if faulty && rec.truth_up_to(ticks) {
+                // Parts lost to a fault never come; one more drain for the stragglers.
+                std::thread::sleep(Duration::from_millis(50));
+                rec.wait_and_drain(Duration::ZERO)?;
+                break;
+            }
             rec.wait_and_drain(Duration::from_millis(20))?;
         }
-        let records = rec.records(ticks, rc.chair.rate_hz)?;
+        let records = rec.records(ticks, rc.chair.rate_hz, faulty)?;
         let timing = timing_from_report(&report, ticks as f64 / rc.chair.rate_hz)?;
-        Ok((SimRun::from_records(mode, records), timing))
+        let mut run = SimRun::from_records(mode, records);
+        run.events.restarts = sup.events.clone();
+        Ok((run, timing))
     })();
-    stop_all(&mut procs);
+    sup.stop_all();
     drop(rec);
+    drop(fault_requests);
     drop(bus);
     let dead = bus::cleanup_dead_nodes();
     if dead > 0 {
         tracing::debug!(dead, "removed resources of dead nodes");
     }
-    let (run, timing) = result?;
+    let (mut run, timing) = result?;
+    let logger_starts = sup
+        .services
+        .iter()
+        .find(|s| s.name == "logger")
+        .map_or(0, |s| s.generation);
+    let parts: Vec<PathBuf> = (1..=logger_starts)
+        .map(|g| recording_part(&recording, g))
+        .collect();
+    if opts.record {
+        let coverage = recording_coverage(&parts, rc.chair.rate_hz);
+        run.events.recording = Some(coverage);
+    }
     Ok(ModeOutcome {
         run,
         timing,
-        recording_lost_at: logger_lost_at,
+        recording_parts: parts,
     })
+}
+
+fn interrupted(stop: &AtomicBool) -> Result<()> {
+    if stop.load(Ordering::Relaxed) {
+        bail!("interrupted");
+    }
+    Ok(())
+}
+
+fn service_name(id: u8) -> &'static str {
+    use service::ServiceId as S;
+    [S::Io, S::Estimator, S::Controller, S::Plant, S::Logger, S::Viewer, S::Chair]
+        .into_iter()
+        .find(|s| *s as u8 == id)
+        .map_or("?", |s| s.name())
+}
+
+/// A `chair fault` request for the supervisor (kill, stall), if it is one.
+fn process_fault(r: &FaultRequest) -> Option<FaultSpec> {
+    let spec = FaultSpec {
+        at_s: 0.0,
+        target: *FaultTarget::ALL.get(usize::from(r.target))?,
+        kind: *FaultKind::ALL.get(usize::from(r.kind))?,
+        duration_s: r.duration_s,
+        magnitude: r.magnitude,
+    };
+    (spec.kind.is_process_fault() && spec.problem().is_none()).then_some(spec)
+}
+
+/// What the recording's files hold for certain, from each logger's progress
+/// file (written after every flush, so a killed logger's is true too).
+fn recording_coverage(parts: &[PathBuf], rate_hz: f64) -> RecordingCoverage {
+    let ranges = parts
+        .iter()
+        .filter_map(|p| {
+            let mut name = p.file_name()?.to_os_string();
+            name.push(".progress.json");
+            let text = std::fs::read_to_string(p.with_file_name(name)).ok()?;
+            let v: serde_json::Value = serde_json::from_str(&text).ok()?;
+            Some([v["first_tick"].as_u64()?, v["flushed_tick"].as_u64()?])
+        })
+        .collect();
+    RecordingCoverage {
+        ranges,
+        // The logger flushes every 100 ms; a tick's samples may straddle two flushes.
+        flush_bound_ticks: (0.2 * rate_hz).ceil() as u64,
+    }
 }
 
 /// One mode's run through the process set.
 pub struct ModeOutcome {
     pub run: SimRun,
     pub timing: TimingSummary,
-    /// The tick at which the logger died, if it did: the recording stops there.
-    pub recording_lost_at: Option<u64>,
+    /// The recording's files: one, or more when the logger was restarted.
+    pub recording_parts: Vec<PathBuf>,
 }
 
 /// The recording of a mode's run: `recording.rrd` for the primary mode,
@@ -406,42 +517,15 @@ pub fn recording_name(rc: &RunConfig, mode: ControlModeParam) -> String {
     }
 }
 
-/// Fail fast when a control-path service died or the user asked to stop. The
-/// logger is not on the control path: when it dies the run carries on, and the
-/// tick it was lost at is noted in `logger_lost_at`.
-fn check_children(
-    procs: &mut Vec<Proc>,
-    stop: &AtomicBool,
-    now_tick: u64,
-    logger_lost_at: &mut Option<u64>,
-) -> Result<()> {
-    if stop.load(Ordering::Relaxed) {
-        bail!("interrupted");
-    }
-    let mut i = 0;
-    while i < procs.len() {
-        let p = &mut procs[i];
-        if let Some(status) = p.child.try_wait()? {
-            if p.name == "logger" {
-                tracing::warn!(tick = now_tick, %status, "the logger died; the run carries on without a complete recording");
-                logger_lost_at.get_or_insert(now_tick);
-                procs.remove(i);
-                // Its subscriptions would hold lockstep publishers back forever: remove them.
-                bus::cleanup_dead_nodes();
-                continue;
-            }
-            if p.name != "io" || !status.success() {
-                bail!("chair-{} exited unexpectedly ({status})", p.name);
-            }
-        }
-        i += 1;
-    }
-    Ok(())
+/// The first tick the recording does not hold, if any.
+fn first_unrecorded(c: &RecordingCoverage, ticks: u64) -> Option<u64> {
+    (0..ticks).find(|t| !c.ranges.iter().any(|[a, b]| (*a..=*b).contains(t)))
 }
 
 /// On the chair: estimator, controller and io on the real CAN bus, in real
-/// time, until SIGTERM; no plant, no evaluation. A service that exits ends the
-/// run with an error, so systemd restarts the whole set.
+/// time, until SIGTERM; no plant, no evaluation. Services are restarted by
+/// their policies; one that may not be restarted again ends the run with an
+/// error, so systemd restarts the whole set.
 pub fn run_hardware(config_dir: &Path, overrides: &[Override], stop: &AtomicBool) -> Result<()> {
     let prefix = "chair";
     let mut args: Vec<String> = vec![
@@ -465,18 +549,33 @@ pub fn run_hardware(config_dir: &Path, overrides: &[Override], stop: &AtomicBool
         },
     )?;
     let mut rec = Recorder::new(&bus)?;
-    let mut procs = Vec::new();
-    let result = (|| -> Result<()> {
-        for name in ["estimator", "controller"] {
-            procs.push(spawn(name, &args)?);
+    let chair = chair_config::load_chair(&config_dir.join("chair.toml"), overrides)?;
+    let period_s = chair.period_s();
+    let mut sup = Supervisor::new(&chair.supervision);
+    let start_args = |name: &str, rec: &Recorder, generation: u32| -> Vec<String> {
+        let mut a = args.clone();
+        match name {
+            // Rotating recordings of every drive (chair.toml [recording]).
+            "logger" => a.extend(["--rotate-dir".into(), chair.recording.directory.clone()]),
+            "io" => {
+                let first = rec.newest.map_or(0, |(t, at)| {
+                    t + 1 + (at.elapsed().as_secs_f64() / period_s) as u64
+                });
+                a.extend(["--first-tick".into(), first.to_string()]);
+            }
+            "controller" => {
+                if let (Some([m, k, mu]), true) = (rec.last_phi, generation > 1) {
+                    a.extend(["--resume-phi".into(), format!("{m},{k},{mu}")]);
+                }
+            }
+            _ => {}
         }
-        // Rotating recordings of every drive (chair.toml [recording]).
-        let dir = chair_config::load_chair(&config_dir.join("chair.toml"), overrides)?
-            .recording
-            .directory;
-        let mut logger_args = args.clone();
-        logger_args.extend(["--rotate-dir".into(), dir]);
-        procs.push(spawn("logger", &logger_args)?);
+        a
+    };
+    let result = (|| -> Result<()> {
+        for name in ["estimator", "controller", "logger"] {
+            sup.start(name, &start_args(name, &rec, 1))?;
+        }
         let ready_by = Instant::now() + Duration::from_secs(30);
         let need = [
             service::ServiceId::Estimator,
@@ -484,26 +583,37 @@ pub fn run_hardware(config_dir: &Path, overrides: &[Override], stop: &AtomicBool
             service::ServiceId::Logger,
         ];
         while !need.iter().all(|s| rec.ready[*s as usize]) {
-            check_children(&mut procs, stop, 0, &mut None)?;
+            interrupted(stop)?;
+            sup.poll(0)?;
             if Instant::now() > ready_by {
                 bail!("services not ready within 30 s");
             }
             rec.wait_and_drain(Duration::from_millis(50))?;
         }
-        procs.push(spawn("io", &args)?);
+        sup.start("io", &start_args("io", &rec, 1))?;
         tracing::info!("chair running on the CAN bus");
         loop {
             // Drain so the recorder's buffers never hold the publishers back.
-            rec.wait_and_drain(Duration::from_millis(200))?;
+            rec.wait_and_drain(Duration::from_millis(10))?;
+            // Keep only what a restart needs: the newest tick and phi_hat.
             rec.ticks.clear();
             if stop.load(Ordering::Relaxed) {
                 tracing::info!("stop requested");
                 return Ok(());
             }
-            check_children(&mut procs, stop, 0, &mut None)?;
+            rec.started.clear();
+            for action in sup.poll(rec.newest_tick())? {
+                let Action::Restart(name) = action;
+                let generation = sup
+                    .services
+                    .iter()
+                    .find(|s| s.name == name)
+                    .map_or(1, |s| s.generation + 1);
+                sup.start(name, &start_args(name, &rec, generation))?;
+            }
         }
     })();
-    stop_all(&mut procs);
+    sup.stop_all();
     drop(rec);
     drop(bus);
     bus::cleanup_dead_nodes();

@@ -154,6 +154,9 @@ pub struct Summary {
     /// before this one (within the logger's flush bound), none after.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub recording_incomplete_from_tick: Option<u64>,
+    /// The recording's files, in order: more than one when the logger was restarted.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub recording_parts: Vec<String>,
     #[serde(flatten)]
     pub primary: ModeSummary,
     pub by_mode: BTreeMap<String, ModeSummary>,
@@ -413,6 +416,7 @@ pub fn summarise(cfg: &ChairConfig, scenario: &Scenario, runs: &[SimRun]) -> Opt
         timing: None,
         recording: None,
         recording_incomplete_from_tick: None,
+        recording_parts: Vec::new(),
         primary,
         by_mode,
     })
