@@ -13,7 +13,7 @@ use model::metrics::{LatencyUs, TimingSummary};
 use model::params::ControlModeParam;
 use model::faults::{FaultKind, FaultSpec, FaultTarget};
 use model::invariants::RecordingCoverage;
-use model::sim::{SimRun, TickRecord, ticks_of};
+use model::sim::{Missing, SimRun, TickRecord, ticks_of};
 use msgs::{ControllerTelemetry, Estimate, FaultRequest, MotorCommand, PlantTruth, SensorSample};
 use service::recorder::{Sample, TopicRecorder};
 use std::collections::BTreeMap;
@@ -57,6 +57,8 @@ struct Recorder {
     last_phi: Option<[f64; 3]>,
     /// Newest tick of any sample, and when it was seen.
     newest: Option<(u64, Instant)>,
+    /// The newest tick over the last second, by wall time.
+    history: std::collections::VecDeque<(Instant, u64)>,
 }
 
 impl Recorder {
@@ -68,6 +70,7 @@ impl Recorder {
             started: Vec::new(),
             last_phi: None,
             newest: None,
+            history: Default::default(),
         })
     }
 
@@ -75,9 +78,30 @@ impl Recorder {
         self.newest.map_or(0, |(t, _)| t)
     }
 
+    /// The newest tick as it was `ago` (wall time) before now.
+    fn tick_ago(&self, ago: Duration) -> u64 {
+        let then = Instant::now() - ago;
+        self.history
+            .iter()
+            .rev()
+            .find(|(at, _)| *at <= then)
+            .or(self.history.front())
+            .map_or(0, |(_, t)| *t)
+    }
+
     /// Sleep a recorder's period, then take everything.
     fn wait_and_drain(&mut self, timeout: Duration) -> Result<()> {
         self.topics.wait(timeout);
+        if let Some((t, at)) = self.newest {
+            self.history.push_back((at, t));
+            while self
+                .history
+                .front()
+                .is_some_and(|(at, _)| at.elapsed() > Duration::from_secs(1))
+            {
+                self.history.pop_front();
+            }
+        }
         let (ticks, ready, started) = (&mut self.ticks, &mut self.ready, &mut self.started);
         let (last_phi, newest) = (&mut self.last_phi, &mut self.newest);
         self.topics.drain(&mut |s| {
@@ -355,7 +379,7 @@ pub fn run_mode(rc: &RunConfig, mode: ControlModeParam, opts: &RunOptions) -> Re
         let ready_by = Instant::now() + Duration::from_secs(30);
         while !need.iter().all(|s| rec.ready[*s as usize]) {
             interrupted(&opts.stop)?;
-            sup.poll(0)?;
+            sup.poll(0, 0)?;
             if Instant::now() > ready_by {
                 bail!("services not ready within 30 s");
             }
@@ -393,7 +417,10 @@ pub fn run_mode(rc: &RunConfig, mode: ControlModeParam, opts: &RunOptions) -> Re
                     }
                 }
             }
-            for action in sup.poll(now_tick)? {
+            // A killed logger's file holds what it flushed: up to two flush
+            // periods (wall time) before its death.
+            let logger_since = rec.tick_ago(Duration::from_millis(200));
+            for action in sup.poll(now_tick, logger_since)? {
                 let Action::Restart(name) = action;
                 let generation = sup
                     .services
@@ -422,6 +449,23 @@ pub fn run_mode(rc: &RunConfig, mode: ControlModeParam, opts: &RunOptions) -> Re
         let timing = timing_from_report(&report, ticks as f64 / rc.chair.rate_hz)?;
         let mut run = SimRun::from_records(mode, records);
         run.events.restarts = sup.events.clone();
+        // The launcher notices readiness on its own poll; the service's first
+        // output after the restart is the earlier, exact evidence of it.
+        for r in &mut run.events.restarts {
+            let output = match r.service.as_str() {
+                "estimator" => Missing::ESTIMATE,
+                "controller" => Missing::COMMAND,
+                _ => continue,
+            };
+            let first = run
+                .records
+                .iter()
+                .find(|t| t.tick > r.down_tick && t.missing & output == 0)
+                .map(|t| t.tick);
+            if let (Some(first), Some(seen)) = (first, r.ready_tick) {
+                r.ready_tick = Some(first.min(seen));
+            }
+        }
         Ok((run, timing))
     })();
     sup.stop_all();
@@ -442,7 +486,7 @@ pub fn run_mode(rc: &RunConfig, mode: ControlModeParam, opts: &RunOptions) -> Re
         .map(|g| recording_part(&recording, g))
         .collect();
     if opts.record {
-        let coverage = recording_coverage(&parts, rc.chair.rate_hz);
+        let coverage = recording_coverage(&parts);
         run.events.recording = Some(coverage);
     }
     Ok(ModeOutcome {
@@ -481,7 +525,7 @@ fn process_fault(r: &FaultRequest) -> Option<FaultSpec> {
 
 /// What the recording's files hold for certain, from each logger's progress
 /// file (written after every flush, so a killed logger's is true too).
-fn recording_coverage(parts: &[PathBuf], rate_hz: f64) -> RecordingCoverage {
+fn recording_coverage(parts: &[PathBuf]) -> RecordingCoverage {
     let ranges = parts
         .iter()
         .filter_map(|p| {
@@ -494,8 +538,9 @@ fn recording_coverage(parts: &[PathBuf], rate_hz: f64) -> RecordingCoverage {
         .collect();
     RecordingCoverage {
         ranges,
-        // The logger flushes every 100 ms; a tick's samples may straddle two flushes.
-        flush_bound_ticks: (0.2 * rate_hz).ceil() as u64,
+        // The supervisor dates a logger's death back by two flush periods of
+        // wall time; one more tick for samples straddling a flush.
+        flush_bound_ticks: 1,
     }
 }
 
@@ -584,7 +629,7 @@ pub fn run_hardware(config_dir: &Path, overrides: &[Override], stop: &AtomicBool
         ];
         while !need.iter().all(|s| rec.ready[*s as usize]) {
             interrupted(stop)?;
-            sup.poll(0)?;
+            sup.poll(0, 0)?;
             if Instant::now() > ready_by {
                 bail!("services not ready within 30 s");
             }
@@ -602,7 +647,7 @@ pub fn run_hardware(config_dir: &Path, overrides: &[Override], stop: &AtomicBool
                 return Ok(());
             }
             rec.started.clear();
-            for action in sup.poll(rec.newest_tick())? {
+            for action in sup.poll(rec.newest_tick(), rec.tick_ago(Duration::from_millis(200)))? {
                 let Action::Restart(name) = action;
                 let generation = sup
                     .services

@@ -160,9 +160,10 @@ impl Supervisor {
     }
 
     /// Reap, resume stalled services, and decide restarts. `now_tick` is the
-    /// newest tick seen. An exit that the policy does not cover, of a service
+    /// newest tick seen; a dead logger's downtime begins at `logger_since`
+    /// (its last flush). An exit that the policy does not cover, of a service
     /// the run needs, is an error.
-    pub fn poll(&mut self, now_tick: u64) -> Result<Vec<Action>> {
+    pub fn poll(&mut self, now_tick: u64, logger_since: u64) -> Result<Vec<Action>> {
         let mut actions = Vec::new();
         let now = Instant::now();
         for i in 0..self.services.len() {
@@ -205,7 +206,11 @@ impl Supervisor {
             let allowed = (s.restarts.len() as u32) < s.policy.max_restarts;
             self.events.push(RestartEvent {
                 service: name.to_string(),
-                down_tick: now_tick,
+                down_tick: if name == "logger" {
+                    logger_since
+                } else {
+                    now_tick
+                },
                 ready_tick: None,
             });
             let s = &mut self.services[i];

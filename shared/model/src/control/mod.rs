@@ -2,7 +2,8 @@
 //! torques; on the common (forward) mode the adaptive law of eqs. (7)-(8), or
 //! a baseline (torque-proportional assist, no assist); on the difference of the
 //! wheels its own level-ground yaw reference, so the assist never fights the
-//! user's steering; and the safety layer around all of it.
+//! user's steering; and the safety layer around all of it. On a degraded
+//! input the adaptive mode assists in proportion to the rim torque instead.
 
 mod adaptive;
 mod reference;
@@ -14,8 +15,8 @@ pub use safety::{SafetyInput, SafetyLayer, SafetyOutput, fallback_brake};
 
 use crate::params::{ChairConfig, ControlModeParam};
 use msgs::{
-    ControlMode, ControllerTelemetry, Estimate, Header, Message, MotorCommand, SafetyState,
-    SensorSample, SensorStatus,
+    ControlMode, ControllerTelemetry, Estimate, EstimateFlags, Header, Message, MotorCommand,
+    SafetyState, SensorSample, SensorStatus,
 };
 
 pub struct Controller {
@@ -34,7 +35,9 @@ pub struct Controller {
     reference: LevelGroundReference,
     adaptive: AdaptiveController,
     safety: SafetyLayer,
-    started: bool,
+    /// Tick of the last step (`None` before the first).
+    last_tick: Option<u64>,
+    max_gap_ticks: u64,
 }
 
 impl Controller {
@@ -62,7 +65,8 @@ impl Controller {
             ),
             adaptive: AdaptiveController::new(c, ch.wheel_radius_m, ch.gravity_mps2),
             safety: SafetyLayer::new(&cfg.safety, ch, cfg.period_s()),
-            started: false,
+            last_tick: None,
+            max_gap_ticks: u64::from(cfg.safety.estimate_max_age_ticks).max(1),
         }
     }
 
@@ -102,15 +106,22 @@ impl Controller {
         estimate_age_ticks: u64,
     ) -> (MotorCommand, ControllerTelemetry) {
         let tau_h = [s.tau_h_left_nm, s.tau_h_right_nm];
-        if !self.started {
+        // At the start, and after an outage of io (ticks skipped), the
+        // reference restarts from the chair instead of chasing where it
+        // would have gone meanwhile.
+        let tick = s.header.tick;
+        let resumed = self
+            .last_tick
+            .is_none_or(|last| tick.saturating_sub(last) > self.max_gap_ticks);
+        if resumed && est.speed_mps.is_finite() {
             self.reference.resync(
                 est.position_m,
                 est.speed_mps,
                 est.yaw_rad,
                 est.yaw_rate_radps,
             );
-            self.started = true;
         }
+        self.last_tick = Some(tick);
         if (tau_h[0] + tau_h[1]).abs() < self.hands_off_nm {
             self.reference.rest_where_the_chair_stops(
                 est.position_m,
@@ -131,9 +142,17 @@ impl Controller {
         );
         let (r, w) = (self.wheel_radius_m, self.track_width_m);
         let mut out = AdaptiveOutput::default();
+        // On a degraded input (an estimate held over, warming up after a restart,
+        // one inclinometer lost) the slope is not trusted: the assist falls back
+        // to the rim torque alone, which never opposes the user's push.
+        let degraded =
+            est.flags.intersects(EstimateFlags::DEGRADING) || estimate_age_ticks > 0;
         let request = match self.mode {
             ControlModeParam::None => [0.0; 2],
             ControlModeParam::Proportional => tau_h.map(|t| self.proportional_gain * t),
+            ControlModeParam::Adaptive if degraded => {
+                tau_h.map(|t| if t.is_finite() { self.proportional_gain * t } else { 0.0 })
+            }
             ControlModeParam::Adaptive => {
                 out = self.adaptive.step(
                     est.position_m,
@@ -175,9 +194,17 @@ impl Controller {
             ),
             estimate_age_ticks,
         });
-        if !matches!(safe.state, SafetyState::Assist | SafetyState::Limited) {
+        match safe.state {
+            SafetyState::Assist | SafetyState::Limited => {}
+            // Degraded: the reference follows the chair, so full assist resumes without a jolt.
+            SafetyState::Degraded if est.speed_mps.is_finite() => self.reference.resync(
+                est.position_m,
+                est.speed_mps,
+                est.yaw_rad,
+                est.yaw_rate_radps,
+            ),
             // Held or stopped: the reference restarts from where the chair is.
-            self.reference.resync(est.position_m, 0.0, est.yaw_rad, 0.0);
+            _ => self.reference.resync(est.position_m, 0.0, est.yaw_rad, 0.0),
         }
         let header = Header::new(MotorCommand::VERSION, s.header.tick, s.header.stamp_ns);
         let mode: ControlMode = self.mode.to_msg();

@@ -97,6 +97,7 @@ pub struct Estimator {
     last_incl: [LastGood; 2],
     last_torque: [LastGood; 2],
     stuck_ticks: u32,
+    last_tick: Option<u64>,
     torque_stuck: [StuckDetector; 2],
     incl_stuck: [StuckDetector; 2],
 }
@@ -156,6 +157,7 @@ impl Estimator {
             last_incl: [LastGood::default(); 2],
             last_torque: [LastGood::default(); 2],
             stuck_ticks: (e.stuck_s / t_s).ceil() as u32,
+            last_tick: None,
             torque_stuck: [StuckDetector::default(); 2],
             incl_stuck: [StuckDetector::default(); 2],
         })
@@ -171,6 +173,15 @@ impl Estimator {
 
     pub fn step(&mut self, s: &SensorSample) -> Estimate {
         let mut flags = EstimateFlags::EMPTY;
+        // Ticks skipped (io was stalled or restarted): the filters' notion of
+        // one period per step no longer holds; start over, warming up again.
+        if self
+            .last_tick
+            .is_some_and(|last| s.header.tick != last.wrapping_add(1))
+        {
+            self.ticks = 0;
+        }
+        self.last_tick = Some(s.header.tick);
         let st = s.status;
         let (y1, ok1) = self.last_incl[0].take(
             s.incl1_rad,

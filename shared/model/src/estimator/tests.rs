@@ -187,17 +187,17 @@ fn a_non_finite_reading_is_flagged_and_never_reaches_the_filters() {
     let e = est.step(&sample(50, f64::NAN, 0.01));
     assert_eq!(e.flags.names(), "INCL_LOST", "one bad inclinometer: the other is used");
     assert!(e.slope_rad.is_finite());
-    let e = est.step(&sample(50, f64::NAN, f64::NAN));
+    let e = est.step(&sample(51, f64::NAN, f64::NAN));
     assert!(e.flags.contains(EstimateFlags::IMPLAUSIBLE));
     assert!(e.slope_rad.is_finite());
-    let mut s = sample(50, 0.01, 0.01);
+    let mut s = sample(52, 0.01, 0.01);
     s.tau_h_right_nm = f64::INFINITY;
     assert!(est.step(&s).flags.contains(EstimateFlags::IMPLAUSIBLE));
-    let e = est.step(&sample(51, 0.01, 0.01));
+    let e = est.step(&sample(53, 0.01, 0.01));
     assert!(!e.flags.contains(EstimateFlags::IMPLAUSIBLE));
     assert!((e.slope_rad - 0.01).abs() < 1e-3);
     // One missing inclinometer: the other carries on (degraded), nothing is implausible.
-    let mut s = sample(52, 0.01, 0.01);
+    let mut s = sample(54, 0.01, 0.01);
     s.status.set(SensorStatus::INCL1, false);
     let e = est.step(&s);
     assert_eq!(e.flags.names(), "INCL_LOST");
@@ -205,7 +205,7 @@ fn a_non_finite_reading_is_flagged_and_never_reaches_the_filters() {
     // Both missing, or a torque reading missing: the estimate is unusable.
     s.status.set(SensorStatus::INCL2, false);
     assert!(est.step(&s).flags.contains(EstimateFlags::INPUT_MISSING));
-    let mut s = sample(53, 0.01, 0.01);
+    let mut s = sample(55, 0.01, 0.01);
     s.status.set(SensorStatus::TORQUE_LEFT, false);
     assert!(est.step(&s).flags.intersects(EstimateFlags::UNUSABLE));
 }
