@@ -2,6 +2,7 @@
 //! (`chair sim`), evaluates them and writes `summary.json` and `ticks.csv`.
 
 mod output;
+mod matrix;
 mod run;
 mod supervisor;
 
@@ -73,6 +74,41 @@ enum Command {
     },
     /// List the scenarios with their descriptions.
     Scenarios,
+    /// Run every applicable fault on each base scenario at seeded times
+    /// (lockstep process set) and report the invariants; fails if any broke.
+    FaultMatrix {
+        /// Where each run's outputs and matrix.json go
+        #[arg(long, value_name = "DIR", default_value = "runs/fault-matrix")]
+        out: PathBuf,
+        /// Injection times per fault and base scenario
+        #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u64).range(1..=20))]
+        times: u64,
+        /// Only faults or bases whose name contains this, e.g. "controller kill"
+        #[arg(long)]
+        only: Option<String>,
+        #[arg(long = "set", value_name = "KEY=VALUE", value_parser = parse_override)]
+        set: Vec<Override>,
+    },
+    /// Inject a fault into a running set (refused unless faults.enabled = true).
+    Fault {
+        /// io, estimator, controller, logger, viewer (kill, stall); torque-left,
+        /// torque-right, encoder-left, encoder-right, incl1, incl2, bus (the rest)
+        target: String,
+        /// kill, stall, can-drop, can-corrupt, can-delay, can-babble,
+        /// sensor-stuck, sensor-bias, noise-burst, torque-stuck, incl-disconnect
+        kind: String,
+        /// How long it lasts (all kinds but kill)
+        #[arg(long, default_value_t = 1.0)]
+        duration_s: f64,
+        /// Bias (deg or N m), noise (deg or N m), stuck torque (N m) or babbling frames per cycle
+        #[arg(long, default_value_t = 0.0)]
+        magnitude: f64,
+        /// The running set's prefix (`chair` on the chair; `chair-run-PID-MODE` for `chair run`)
+        #[arg(long, default_value = "chair")]
+        prefix: String,
+        #[arg(long = "set", value_name = "KEY=VALUE", value_parser = parse_override)]
+        set: Vec<Override>,
+    },
 }
 
 fn print_summary(summary: &model::metrics::Summary, json: bool) -> Result<()> {
@@ -180,6 +216,38 @@ fn run(cli: Cli) -> Result<()> {
                 }
             }
             Ok(())
+        }
+        Command::FaultMatrix {
+            out,
+            times,
+            only,
+            set,
+        } => {
+            let stop = run::prepare(&dir)?;
+            let (table, all_held) = matrix::run_matrix(&matrix::MatrixOptions {
+                dir: &dir,
+                overrides: &set,
+                out: &out,
+                times: times as usize,
+                only: only.as_deref(),
+                stop,
+            })?;
+            print!("{table}");
+            if !all_held {
+                anyhow::bail!("invariants broke; see {}", out.join("matrix.json").display());
+            }
+            Ok(())
+        }
+        Command::Fault {
+            target,
+            kind,
+            duration_s,
+            magnitude,
+            prefix,
+            set,
+        } => {
+            let cfg = chair_config::load_chair(&dir.chair_file(), &set)?;
+            run::inject_fault(&dir, &cfg, &prefix, &target, &kind, duration_s, magnitude)
         }
         Command::Scenarios => {
             for name in dir.scenario_names() {

@@ -184,6 +184,7 @@ pub fn validate_chair(c: &ChairConfig) -> R {
     )?;
     non_negative("estimator.warmup_s", e.warmup_s)?;
     within("estimator.stuck_s", e.stuck_s, 0.05, 60.0)?;
+    within("estimator.max_wheel_speed_mps", e.max_wheel_speed_mps, 0.5, 20.0)?;
     for (key, t) in [
         ("sensors.torque", (c.sensors.torque.noise_nm, c.sensors.torque.resolution_nm)),
         ("sensors.incl1", (c.sensors.incl1.noise_deg, c.sensors.incl1.resolution_deg)),

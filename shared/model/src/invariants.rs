@@ -155,6 +155,8 @@ fn resume_s(records: &[TickRecord], restarts: &[Restart], period_s: f64) -> f64 
     let last_tick = records.last().map_or(0, |r| r.tick);
     restarts
         .iter()
+        // The logger and viewer are not on the control path.
+        .filter(|rs| matches!(rs.service.as_str(), "io" | "estimator" | "controller"))
         .filter_map(|rs| {
             let Some(ready) = rs.ready_tick else {
                 // Never ready again: broken unless the run ended within the bound.

@@ -249,6 +249,8 @@ pub struct EstimatorParams {
     /// A torque or inclinometer reading that stays bit-identical this long is
     /// stuck (assumes each sensor's noise exceeds its resolution step).
     pub stuck_s: f64,
+    /// Fastest a wheel rim can move; an encoder step beyond it is implausible.
+    pub max_wheel_speed_mps: f64,
     pub motion: MotionFilterParams,
     pub kalman: SlopeKalmanParams,
 }

@@ -66,6 +66,7 @@ pub fn chair_config() -> ChairConfig {
             two_sensor_max_condition: 50.0,
             warmup_s: 0.5,
             stuck_s: 0.3,
+            max_wheel_speed_mps: 4.0,
             motion: MotionFilterParams { jerk_psd: 50.0 },
             kalman: SlopeKalmanParams {
                 jerk_psd: 1000.0,

@@ -22,6 +22,14 @@ struct Odometry {
 }
 
 impl Odometry {
+    /// Whether the step to `counts` is physically possible: at most
+    /// `max_counts` per wheel and tick (a corrupted frame jumps by far more).
+    fn plausible(&self, counts: [i32; 2], max_counts: i64) -> bool {
+        self.last.is_none_or(|last| {
+            (0..2).all(|i| i64::from(counts[i].wrapping_sub(last[i])).abs() <= max_counts)
+        })
+    }
+
     fn update(&mut self, counts: [i32; 2]) -> [i64; 2] {
         if let Some(last) = self.last {
             for i in 0..2 {
@@ -97,6 +105,7 @@ pub struct Estimator {
     last_incl: [LastGood; 2],
     last_torque: [LastGood; 2],
     stuck_ticks: u32,
+    max_counts_per_tick: i64,
     last_tick: Option<u64>,
     torque_stuck: [StuckDetector; 2],
     incl_stuck: [StuckDetector; 2],
@@ -157,6 +166,7 @@ impl Estimator {
             last_incl: [LastGood::default(); 2],
             last_torque: [LastGood::default(); 2],
             stuck_ticks: (e.stuck_s / t_s).ceil() as u32,
+            max_counts_per_tick: (e.max_wheel_speed_mps * t_s / metres_per_count).ceil() as i64 + 1,
             last_tick: None,
             torque_stuck: [StuckDetector::default(); 2],
             incl_stuck: [StuckDetector::default(); 2],
@@ -237,9 +247,17 @@ impl Estimator {
         // One inclinometer lost: the other carries on alone (degraded).
         flags.set(EstimateFlags::INCL_LOST, ok1 != ok2);
 
-        let counts = self
-            .odometry
-            .update([s.encoder_left_counts, s.encoder_right_counts]);
+        let raw = [s.encoder_left_counts, s.encoder_right_counts];
+        let encoders = SensorStatus::ENCODER_LEFT | SensorStatus::ENCODER_RIGHT;
+        let counts = if !st.contains(encoders) {
+            self.odometry.total
+        } else if self.odometry.plausible(raw, self.max_counts_per_tick) {
+            self.odometry.update(raw)
+        } else {
+            // A jump no wheel can make (a corrupted frame): not used, flagged.
+            flags.insert(EstimateFlags::IMPLAUSIBLE);
+            self.odometry.total
+        };
         let wheel = counts.map(|c| c as f64 * self.metres_per_count);
         let position = 0.5 * (wheel[0] + wheel[1]);
         let heading = (wheel[1] - wheel[0]) / self.track_width_m;

@@ -268,3 +268,37 @@ fn the_estimate_carries_the_tick_and_stamp_of_its_sensor_sample() {
     assert!(e.has_current_version());
     assert!(e.flags.contains(EstimateFlags::WARMING_UP));
 }
+
+#[test]
+fn an_encoder_jump_no_wheel_can_make_is_flagged_and_not_used() {
+    let cfg = chair_config();
+    let mut est = Estimator::new(&cfg).unwrap();
+    let mut x = 0.0;
+    for tick in 0..20 {
+        x = est.step(&sample(tick, 0.0, 0.0)).position_m;
+    }
+    // A flipped high bit of the left counter (a corrupted frame).
+    let mut s = sample(20, 0.0, 0.0);
+    s.encoder_left_counts ^= 1 << 20;
+    let e = est.step(&s);
+    assert!(e.flags.contains(EstimateFlags::IMPLAUSIBLE));
+    assert!((e.position_m - x).abs() < 1e-3, "{} vs {x}", e.position_m);
+    // The next good frame carries on without a jump.
+    let e = est.step(&sample(21, 0.0, 0.0));
+    assert!(!e.flags.contains(EstimateFlags::IMPLAUSIBLE));
+    assert!((e.position_m - x).abs() < 1e-3);
+}
+
+#[test]
+fn skipped_ticks_restart_the_filters_with_a_warm_up() {
+    let cfg = chair_config();
+    let mut est = Estimator::new(&cfg).unwrap();
+    for tick in 0..100 {
+        est.step(&sample(tick, 0.02, 0.02));
+    }
+    assert!(!est.step(&sample(100, 0.02, 0.02)).flags.contains(EstimateFlags::WARMING_UP));
+    // io was stalled: ticks 101..150 never came.
+    let e = est.step(&sample(150, 0.02, 0.02));
+    assert!(e.flags.contains(EstimateFlags::WARMING_UP));
+    assert!((e.slope_rad - 0.02).abs() < 1e-3);
+}
