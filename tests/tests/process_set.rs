@@ -20,11 +20,20 @@ fn run(scenario: &str, out: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
 }
 
-/// What only a process-set run has: its timing and its recording.
+/// What only a process-set run has: its timing and its recording (and the
+/// recording's invariant).
 fn without_timing(mut v: serde_json::Value) -> serde_json::Value {
     let o = v.as_object_mut().unwrap();
     o.remove("timing");
     o.remove("recording");
+    o.remove("recording_parts");
+    let recorded = "recording_gaps_outside_logger_downtime";
+    if let Some(i) = o.get_mut("invariants").and_then(|i| i.as_object_mut()) {
+        i.remove(recorded);
+    }
+    for m in o.get_mut("by_mode").and_then(|m| m.as_object_mut()).unwrap().values_mut() {
+        m["invariants"].as_object_mut().unwrap().remove(recorded);
+    }
     v
 }
 

@@ -12,7 +12,8 @@
 //! `params/true/{M,K,mu_M}`, `tracking/{e,s}`, `brake`, `mode` and `faults`
 //! (text logs on change), `health/SERVICE` (text log on change).
 //!
-//! After each flush the ticks now safely in the file are written to
+//! After each flush the ticks now safely in the file are written (one
+//! `--recording FILE`, not rotating recordings) to
 //! `FILE.progress.json` (`{"first_tick":..,"flushed_tick":..}`, replaced
 //! atomically), so the supervisor knows what a killed logger's file holds.
 //! In real time the logger runs SCHED_IDLE: it only takes a core the control
@@ -187,7 +188,7 @@ fn run(args: Args) -> Result<()> {
                 .flush_blocking()
                 .context("flushing the recording")?;
             last_flush = Instant::now();
-            if let Some([first, flushed]) = ticks {
+            if let (Some([first, flushed]), None) = (ticks, &target.dir) {
                 write_progress(&target.file, first, flushed);
             }
             if let Some(rec) = target.next_if_full()? {
@@ -218,7 +219,7 @@ fn run(args: Args) -> Result<()> {
         .rec
         .flush_blocking()
         .context("flushing the recording")?;
-    if let Some([first, flushed]) = ticks {
+    if let (Some([first, flushed]), None) = (ticks, &target.dir) {
         write_progress(&target.file, first, flushed);
     }
     tracing::info!(samples, dropped = logger.dropped(), recording = %target.file.display(), "logger stopping");
