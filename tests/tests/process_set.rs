@@ -31,7 +31,12 @@ fn without_timing(mut v: serde_json::Value) -> serde_json::Value {
     if let Some(i) = o.get_mut("invariants").and_then(|i| i.as_object_mut()) {
         i.remove(recorded);
     }
-    for m in o.get_mut("by_mode").and_then(|m| m.as_object_mut()).unwrap().values_mut() {
+    for m in o
+        .get_mut("by_mode")
+        .and_then(|m| m.as_object_mut())
+        .unwrap()
+        .values_mut()
+    {
         m["invariants"].as_object_mut().unwrap().remove(recorded);
     }
     v

@@ -1,8 +1,8 @@
 //! `chair`: the launcher. For now it runs scenarios in one process
 //! (`chair sim`), evaluates them and writes `summary.json` and `ticks.csv`.
 
-mod output;
 mod matrix;
+mod output;
 mod run;
 mod supervisor;
 
@@ -234,7 +234,10 @@ fn run(cli: Cli) -> Result<()> {
             })?;
             print!("{table}");
             if !all_held {
-                anyhow::bail!("invariants broke; see {}", out.join("matrix.json").display());
+                anyhow::bail!(
+                    "invariants broke; see {}",
+                    out.join("matrix.json").display()
+                );
             }
             Ok(())
         }

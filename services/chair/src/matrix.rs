@@ -107,7 +107,9 @@ pub fn run_matrix(o: &MatrixOptions) -> Result<(String, bool)> {
     for (bi, base) in BASES.iter().enumerate() {
         for (fi, (target, kind)) in faults().into_iter().enumerate() {
             let label = format!("{} {}", target.name(), kind.name());
-            if o.only.is_some_and(|s| !label.contains(s) && !base.contains(s)) {
+            if o.only
+                .is_some_and(|s| !label.contains(s) && !base.contains(s))
+            {
                 continue;
             }
             for i in 0..o.times {
@@ -119,11 +121,7 @@ pub fn run_matrix(o: &MatrixOptions) -> Result<(String, bool)> {
                     duration_s,
                     magnitude,
                 };
-                let name = format!(
-                    "{base}-{}-{}-{i}",
-                    target.name(),
-                    kind.name()
-                );
+                let name = format!("{base}-{}-{}-{i}", target.name(), kind.name());
                 let run_dir = o.out.join(&name);
                 let rc = scenario_with(o.dir, base, &overrides, fault, &name, &run_dir)?;
                 let opts = RunOptions {
@@ -146,7 +144,8 @@ pub fn run_matrix(o: &MatrixOptions) -> Result<(String, bool)> {
                     *w = w.max(inv.worst);
                     if !inv.held {
                         all = false;
-                        row.broken.push(format!("{name}: {k} = {} {}", inv.worst, inv.unit));
+                        row.broken
+                            .push(format!("{name}: {k} = {} {}", inv.worst, inv.unit));
                     }
                 }
                 row.held += usize::from(all);

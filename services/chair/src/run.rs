@@ -9,10 +9,10 @@
 use anyhow::{Context, Result, bail};
 use bus::{Bus, BusConfig};
 use chair_config::{Override, RunConfig};
-use model::metrics::{LatencyUs, TimingSummary};
-use model::params::ControlModeParam;
 use model::faults::{FaultKind, FaultSpec, FaultTarget};
 use model::invariants::RecordingCoverage;
+use model::metrics::{LatencyUs, TimingSummary};
+use model::params::ControlModeParam;
 use model::sim::{Missing, SimRun, TickRecord, ticks_of};
 use msgs::{ControllerTelemetry, Estimate, FaultRequest, MotorCommand, PlantTruth, SensorSample};
 use service::recorder::{Sample, TopicRecorder};
@@ -273,9 +273,11 @@ pub fn run_scenario(rc: &RunConfig, opts: &RunOptions) -> Result<model::metrics:
         summary.recording = Some(recording_name(rc, rc.scenario.modes[0]));
         let names = |p: &PathBuf| p.file_name().map(|n| n.to_string_lossy().into_owned());
         summary.recording_parts = parts.iter().filter_map(names).collect();
-        summary.recording_incomplete_from_tick = runs[0].events.recording.as_ref().and_then(|c| {
-            first_unrecorded(c, runs[0].records.len() as u64)
-        });
+        summary.recording_incomplete_from_tick = runs[0]
+            .events
+            .recording
+            .as_ref()
+            .and_then(|c| first_unrecorded(c, runs[0].records.len() as u64));
         crate::output::write_summary(opts.out, &summary)?;
     }
     Ok(summary)
@@ -505,10 +507,18 @@ fn interrupted(stop: &AtomicBool) -> Result<()> {
 
 fn service_name(id: u8) -> &'static str {
     use service::ServiceId as S;
-    [S::Io, S::Estimator, S::Controller, S::Plant, S::Logger, S::Viewer, S::Chair]
-        .into_iter()
-        .find(|s| *s as u8 == id)
-        .map_or("?", |s| s.name())
+    [
+        S::Io,
+        S::Estimator,
+        S::Controller,
+        S::Plant,
+        S::Logger,
+        S::Viewer,
+        S::Chair,
+    ]
+    .into_iter()
+    .find(|s| *s as u8 == id)
+    .map_or("?", |s| s.name())
 }
 
 /// A `chair fault` request for the supervisor (kill, stall), if it is one.
@@ -709,6 +719,7 @@ pub fn inject_fault(
     if iox.exists() {
         bus::use_iceoryx2_config(&iox)?;
     }
+    // The faults topic is the same in real time and lockstep (always lossy).
     let bus = Bus::open(
         &format!("{prefix}/fault"),
         &BusConfig {

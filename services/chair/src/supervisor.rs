@@ -221,9 +221,15 @@ impl Supervisor {
                 s.awaiting_ready = Some(self.events.len() - 1);
                 tracing::info!(service = name, backoff_ms = backoff, "restarting");
             } else if s.essential {
-                bail!("chair-{name} exited ({}) and is not restarted", describe(status));
+                bail!(
+                    "chair-{name} exited ({}) and is not restarted",
+                    describe(status)
+                );
             } else {
-                tracing::error!(service = name, "stays down: the chair runs without it, safely");
+                tracing::error!(
+                    service = name,
+                    "stays down: the chair runs without it, safely"
+                );
             }
         }
         Ok(actions)

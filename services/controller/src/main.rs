@@ -10,7 +10,9 @@ use anyhow::{Context as _, Result};
 use bus::topics;
 use clap::Parser;
 use model::control::Controller;
-use msgs::{ControllerTelemetry, Estimate, Header, Message, ModeChange, MotorCommand, SensorSample};
+use msgs::{
+    ControllerTelemetry, Estimate, Header, Message, ModeChange, MotorCommand, SensorSample,
+};
 use service::{CommonArgs, Context, InputBudget, ServiceId, Silence, state};
 use std::time::Duration;
 

@@ -69,7 +69,11 @@ fn run(args: Args) -> Result<()> {
             while let Some(r) = requests.try_recv()? {
                 match device_fault(&r) {
                     Some(spec) => {
-                        tracing::warn!(target = spec.target.name(), kind = spec.kind.name(), "fault injected");
+                        tracing::warn!(
+                            target = spec.target.name(),
+                            kind = spec.kind.name(),
+                            "fault injected"
+                        );
                         chair.inject(spec);
                     }
                     None => tracing::debug!(?r, "not a device fault; the supervisor's"),

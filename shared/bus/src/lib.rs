@@ -130,7 +130,7 @@ impl Bus {
             .max_subscribers(topic.max_subscribers)
             .history_size(topic.history)
             .subscriber_max_buffer_size(topic.recorder_buffer.max(topic.buffer))
-            .enable_safe_overflow(!self.cfg.lockstep)
+            .enable_safe_overflow(!self.cfg.lockstep || topic.always_lossy)
             .open_or_create()
             .map_err(|e| BusError::Service {
                 service: full.clone(),
@@ -158,7 +158,7 @@ impl Bus {
         topic: &Topic,
     ) -> Result<Publisher<T>, BusError> {
         let (full, service) = self.pubsub::<T>(topic)?;
-        let strategy = if self.cfg.lockstep {
+        let strategy = if self.cfg.lockstep && !topic.always_lossy {
             BackpressureStrategy::RetryUntilDelivered
         } else {
             BackpressureStrategy::DiscardData

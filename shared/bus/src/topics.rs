@@ -26,6 +26,10 @@ pub struct Topic {
     pub buffer: usize,
     /// Samples a recorder's (quiet subscriber's) buffer holds.
     pub recorder_buffer: usize,
+    /// Overwrite the oldest sample when a buffer is full, also in lockstep
+    /// (for topics outside the control path, joined by tools that do not
+    /// know the run's mode).
+    pub always_lossy: bool,
 }
 
 impl Topic {
@@ -43,6 +47,7 @@ const fn topic(suffix: &'static str, max_publishers: usize, buffer: usize) -> To
         history: 0,
         buffer,
         recorder_buffer: 1024,
+        always_lossy: false,
     }
 }
 
@@ -61,7 +66,10 @@ pub const HEALTH: Topic = Topic {
 /// Changes of the safety state, with reasons.
 pub const MODE: Topic = topic("mode", 1, 64);
 /// Fault injection requests; history 0, so nothing is replayed to a late plant.
-pub const FAULTS: Topic = topic("faults", 2, 16);
+pub const FAULTS: Topic = Topic {
+    always_lossy: true,
+    ..topic("faults", 2, 16)
+};
 /// A CAN bus has many nodes: io and, in tests, an injector of bad frames.
 pub const CAN_DOWN: Topic = topic("can/down", 2, 64);
 /// The simulated devices and, in tests, an injector of bad frames.

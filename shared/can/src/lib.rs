@@ -21,9 +21,8 @@ pub mod socket;
 
 mod assemble;
 pub use assemble::{
-    CommandAssembler, DriveCommand, Gateway, SensorAssembler, command_frames, fallback_command_frames,
-    safe_command_frames,
-    sensor_frames,
+    CommandAssembler, DriveCommand, Gateway, SensorAssembler, command_frames,
+    fallback_command_frames, safe_command_frames, sensor_frames,
 };
 
 use msgs::CanFrame;

@@ -231,6 +231,40 @@ fn a_torque_profile_is_loaded_and_checked() {
     assert!(e.contains("time must increase"), "{e}");
 }
 
+/// A scenario's faults are checked like everything else: the fault and the
+/// reason are named.
+#[test]
+fn a_fault_that_cannot_happen_is_refused_with_its_reason() {
+    let dir = tempfile::tempdir().unwrap();
+    let base = std::fs::read_to_string(repo_config().scenario_file("matrix-level-push")).unwrap();
+    let with = |fault: &str| {
+        let p = dir.path().join("s.toml");
+        std::fs::write(&p, format!("{base}\n[[faults]]\n{fault}\n")).unwrap();
+        load_scenario(&repo_config(), p.to_str().unwrap())
+    };
+    let e = with("at_s = 1.0\ntarget = \"controller\"\nkind = \"sensor-bias\"\nduration_s = 1.0")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("faults[0]") && e.contains("does not apply to controller"),
+        "{e}"
+    );
+    let e = with("at_s = 99.0\ntarget = \"io\"\nkind = \"kill\"")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("faults[0].at_s") && e.contains("not within the run"),
+        "{e}"
+    );
+    let e = with("at_s = 1.0\ntarget = \"io\"\nkind = \"explode\"")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("explode"), "{e}");
+    let ok = with("at_s = 1.0\ntarget = \"incl1\"\nkind = \"incl-disconnect\"\nduration_s = 0.5")
+        .unwrap();
+    assert_eq!(ok.scenario.faults.len(), 1);
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 2000, rng_seed: proptest::test_runner::RngSeed::Fixed(11), ..ProptestConfig::default() })]
 
@@ -251,6 +285,24 @@ proptest! {
             lines[i] = format!("{}{}", &lines[i][..keep], junk);
         }
         let _ = chair_from_str(Path::new("fuzz.toml"), &lines.join("\n"), &[]);
+    }
+
+    /// Any fault table, however wrong: a scenario or an error, never a panic.
+    #[test]
+    fn arbitrary_faults_never_panic(
+        at in any::<f64>(), duration in any::<f64>(), magnitude in any::<f64>(),
+        target in "[a-z0-9-]{0,14}", kind in "[a-z-]{0,16}",
+    ) {
+        let base = std::fs::read_to_string(repo_config().scenario_file("matrix-level-push")).unwrap();
+        let f = |v: f64| if v.is_finite() { format!("{v:?}") } else { "1.0".into() };
+        let text = format!(
+            "{base}\n[[faults]]\nat_s = {}\ntarget = {target:?}\nkind = {kind:?}\nduration_s = {}\nmagnitude = {}\n",
+            f(at), f(duration), f(magnitude)
+        );
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("s.toml");
+        std::fs::write(&p, text).unwrap();
+        let _ = load_scenario(&repo_config(), p.to_str().unwrap());
     }
 
     /// Any override text parses or is refused, and applying it never panics.

@@ -184,11 +184,25 @@ pub fn validate_chair(c: &ChairConfig) -> R {
     )?;
     non_negative("estimator.warmup_s", e.warmup_s)?;
     within("estimator.stuck_s", e.stuck_s, 0.05, 60.0)?;
-    within("estimator.max_wheel_speed_mps", e.max_wheel_speed_mps, 0.5, 20.0)?;
+    within(
+        "estimator.max_wheel_speed_mps",
+        e.max_wheel_speed_mps,
+        0.5,
+        20.0,
+    )?;
     for (key, t) in [
-        ("sensors.torque", (c.sensors.torque.noise_nm, c.sensors.torque.resolution_nm)),
-        ("sensors.incl1", (c.sensors.incl1.noise_deg, c.sensors.incl1.resolution_deg)),
-        ("sensors.incl2", (c.sensors.incl2.noise_deg, c.sensors.incl2.resolution_deg)),
+        (
+            "sensors.torque",
+            (c.sensors.torque.noise_nm, c.sensors.torque.resolution_nm),
+        ),
+        (
+            "sensors.incl1",
+            (c.sensors.incl1.noise_deg, c.sensors.incl1.resolution_deg),
+        ),
+        (
+            "sensors.incl2",
+            (c.sensors.incl2.noise_deg, c.sensors.incl2.resolution_deg),
+        ),
     ] {
         // A quiet sensor repeats itself legitimately; stuck detection would trip on it.
         if t.0 < t.1 && e.stuck_s < 1.0 {
@@ -322,12 +336,32 @@ pub fn validate_chair(c: &ChairConfig) -> R {
     }
 
     let sv = &c.supervision;
-    within("supervision.lockstep_budget_ms", sv.lockstep_budget_ms, 1.0, 60_000.0)?;
-    within("supervision.heartbeat_timeout_s", sv.heartbeat_timeout_s, 1.5, 600.0)?;
+    within(
+        "supervision.lockstep_budget_ms",
+        sv.lockstep_budget_ms,
+        1.0,
+        60_000.0,
+    )?;
+    within(
+        "supervision.heartbeat_timeout_s",
+        sv.heartbeat_timeout_s,
+        1.5,
+        600.0,
+    )?;
     for name in ["io", "estimator", "controller", "logger", "viewer"] {
         let p = sv.policy(name).expect("every service has a policy");
-        within(&format!("supervision.{name}.window_s"), p.window_s, 0.0, 86_400.0)?;
-        within(&format!("supervision.{name}.backoff_ms"), p.backoff_ms, 0.0, 60_000.0)?;
+        within(
+            &format!("supervision.{name}.window_s"),
+            p.window_s,
+            0.0,
+            86_400.0,
+        )?;
+        within(
+            &format!("supervision.{name}.backoff_ms"),
+            p.backoff_ms,
+            0.0,
+            60_000.0,
+        )?;
         if p.max_restarts > 1000 {
             return Err(ConfigError::invalid(
                 &format!("supervision.{name}.max_restarts"),

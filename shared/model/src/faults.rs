@@ -332,10 +332,7 @@ impl DeviceFaults {
                 if !spec.active_at(t_s) {
                     continue;
                 }
-                let hits = spec
-                    .target
-                    .reading()
-                    .is_some_and(|r| id_of(r) == frame.id);
+                let hits = spec.target.reading().is_some_and(|r| id_of(r) == frame.id);
                 if !hits {
                     continue;
                 }
@@ -402,7 +399,11 @@ mod tests {
     #[test]
     fn problems_are_named() {
         let mut s = spec(FaultTarget::Controller, FaultKind::SensorBias, 1.0);
-        assert!(s.problem().unwrap().contains("does not apply to controller"));
+        assert!(
+            s.problem()
+                .unwrap()
+                .contains("does not apply to controller")
+        );
         s = spec(FaultTarget::Controller, FaultKind::Stall, 0.0);
         s.duration_s = 0.0;
         assert!(s.problem().unwrap().contains("needs a duration_s"));

@@ -88,11 +88,7 @@ pub fn check(cfg: &ChairConfig, records: &[TickRecord], events: &RunEvents) -> I
     );
     out.insert(
         "rollback_on_slope".into(),
-        Invariant::at_most(
-            ROLLBACK_BOUND_M,
-            rollback_m(records, p.hold_slope_deg),
-            "m",
-        ),
+        Invariant::at_most(ROLLBACK_BOUND_M, rollback_m(records, p.hold_slope_deg), "m"),
     );
     out.insert(
         "no_torque_while_braked".into(),
@@ -180,12 +176,9 @@ fn resume_s(records: &[TickRecord], restarts: &[Restart], period_s: f64) -> f64 
 /// Ticks the recording lacks outside the logger's own downtime.
 fn unrecorded_ticks(records: &[TickRecord], rec: &RecordingCoverage, restarts: &[Restart]) -> u64 {
     let logger_down = |t: u64| {
-        restarts
-            .iter()
-            .filter(|r| r.service == "logger")
-            .any(|r| {
-                t + rec.flush_bound_ticks >= r.down_tick && r.ready_tick.is_none_or(|ready| t <= ready)
-            })
+        restarts.iter().filter(|r| r.service == "logger").any(|r| {
+            t + rec.flush_bound_ticks >= r.down_tick && r.ready_tick.is_none_or(|ready| t <= ready)
+        })
     };
     let recorded = |t: u64| rec.ranges.iter().any(|[a, b]| (*a..=*b).contains(&t));
     records

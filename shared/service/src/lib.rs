@@ -12,9 +12,9 @@ use model::params::ChairConfig;
 use model::scenario::Scenario;
 use msgs::{Header, Health, Message};
 use std::path::PathBuf;
-use std::time::Duration;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
 
 /// Which process a health sample is from.
 #[repr(u8)]
@@ -102,9 +102,8 @@ pub struct InputBudget {
 impl InputBudget {
     /// `realtime_wait` is the wait in real time (and after a loss in lockstep).
     pub fn new(ctx: &Context, realtime_wait: Duration, lockstep_share: f64) -> Self {
-        let lockstep = Duration::from_secs_f64(
-            ctx.cfg.supervision.lockstep_budget_ms * 1e-3 * lockstep_share,
-        );
+        let lockstep =
+            Duration::from_secs_f64(ctx.cfg.supervision.lockstep_budget_ms * 1e-3 * lockstep_share);
         Self {
             healthy: if ctx.args.realtime {
                 realtime_wait

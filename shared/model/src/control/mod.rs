@@ -145,14 +145,17 @@ impl Controller {
         // On a degraded input (an estimate held over, warming up after a restart,
         // one inclinometer lost) the slope is not trusted: the assist falls back
         // to the rim torque alone, which never opposes the user's push.
-        let degraded =
-            est.flags.intersects(EstimateFlags::DEGRADING) || estimate_age_ticks > 0;
+        let degraded = est.flags.intersects(EstimateFlags::DEGRADING) || estimate_age_ticks > 0;
         let request = match self.mode {
             ControlModeParam::None => [0.0; 2],
             ControlModeParam::Proportional => tau_h.map(|t| self.proportional_gain * t),
-            ControlModeParam::Adaptive if degraded => {
-                tau_h.map(|t| if t.is_finite() { self.proportional_gain * t } else { 0.0 })
-            }
+            ControlModeParam::Adaptive if degraded => tau_h.map(|t| {
+                if t.is_finite() {
+                    self.proportional_gain * t
+                } else {
+                    0.0
+                }
+            }),
             ControlModeParam::Adaptive => {
                 out = self.adaptive.step(
                     est.position_m,

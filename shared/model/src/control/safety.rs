@@ -236,7 +236,8 @@ impl SafetyLayer {
 /// without the jolt of locking moving wheels).
 pub fn fallback_brake(p: &SafetyParams, speed_mps: f64, slope_rad: Option<f64>) -> bool {
     let slow = !speed_mps.is_finite() || speed_mps.abs() < p.safe_brake_speed_mps;
-    let steep = slope_rad.is_none_or(|th| !th.is_finite() || th.abs() > p.hold_slope_deg.to_radians());
+    let steep =
+        slope_rad.is_none_or(|th| !th.is_finite() || th.abs() > p.hold_slope_deg.to_radians());
     slow || steep
 }
 

@@ -185,7 +185,11 @@ fn a_non_finite_reading_is_flagged_and_never_reaches_the_filters() {
         est.step(&sample(tick, 0.01, 0.01));
     }
     let e = est.step(&sample(50, f64::NAN, 0.01));
-    assert_eq!(e.flags.names(), "INCL_LOST", "one bad inclinometer: the other is used");
+    assert_eq!(
+        e.flags.names(),
+        "INCL_LOST",
+        "one bad inclinometer: the other is used"
+    );
     assert!(e.slope_rad.is_finite());
     let e = est.step(&sample(51, f64::NAN, f64::NAN));
     assert!(e.flags.contains(EstimateFlags::IMPLAUSIBLE));
@@ -227,7 +231,11 @@ fn a_stuck_torque_sensor_is_flagged_after_stuck_s_and_a_stuck_inclinometer_is_lo
         .unwrap();
     assert!((90..=92).contains(&first), "flagged at tick {first}");
     // Live again: the flag clears at once.
-    assert!(!est.step(&sample(200, 0.01, 0.01)).flags.contains(EstimateFlags::TORQUE_STUCK));
+    assert!(
+        !est.step(&sample(200, 0.01, 0.01))
+            .flags
+            .contains(EstimateFlags::TORQUE_STUCK)
+    );
     // Inclinometer 2 freezes: after 0.3 s it is dropped, inclinometer 1 carries on.
     let flags = (201..260)
         .map(|tick| {
@@ -296,7 +304,11 @@ fn skipped_ticks_restart_the_filters_with_a_warm_up() {
     for tick in 0..100 {
         est.step(&sample(tick, 0.02, 0.02));
     }
-    assert!(!est.step(&sample(100, 0.02, 0.02)).flags.contains(EstimateFlags::WARMING_UP));
+    assert!(
+        !est.step(&sample(100, 0.02, 0.02))
+            .flags
+            .contains(EstimateFlags::WARMING_UP)
+    );
     // io was stalled: ticks 101..150 never came.
     let e = est.step(&sample(150, 0.02, 0.02));
     assert!(e.flags.contains(EstimateFlags::WARMING_UP));

@@ -218,7 +218,11 @@ fn the_estimator_dies_and_comes_back_while_the_user_pushes_uphill() {
     let mut warming = input(30.0, 20.0, 0.0, 4.0);
     warming.flags = EstimateFlags::WARMING_UP;
     let out = s.step(&warming);
-    assert_eq!(out.state, SafetyState::Degraded, "hands on: assist, degraded");
+    assert_eq!(
+        out.state,
+        SafetyState::Degraded,
+        "hands on: assist, degraded"
+    );
     assert!(!out.brake);
     let out = s.step(&input(30.0, 20.0, 0.0, 4.0));
     assert_eq!(out.state, SafetyState::Assist);
@@ -239,8 +243,14 @@ fn a_missing_estimate_with_the_hands_off_on_a_slope_ends_in_hold_not_assist() {
 fn io_fallback_brakes_when_slow_or_on_a_slope_or_when_unsure() {
     let p = chair_config().safety;
     assert!(fallback_brake(&p, 0.0, Some(0.0)), "at rest");
-    assert!(fallback_brake(&p, 1.0, Some(4f64.to_radians())), "on a slope");
+    assert!(
+        fallback_brake(&p, 1.0, Some(4f64.to_radians())),
+        "on a slope"
+    );
     assert!(fallback_brake(&p, 1.0, None), "slope unknown");
     assert!(fallback_brake(&p, f64::NAN, Some(0.0)), "speed unknown");
-    assert!(!fallback_brake(&p, 1.0, Some(0.0)), "moving on level ground: coast");
+    assert!(
+        !fallback_brake(&p, 1.0, Some(0.0)),
+        "moving on level ground: coast"
+    );
 }

@@ -1,0 +1,189 @@
+//! Fail safe, end to end: process faults on the running set, the invariants
+//! of every run, and the fault matrix.
+
+use serde_json::Value;
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+use system_tests::{bin, chair, num, repo_root};
+
+fn run(args: &[&str], out: &Path) -> Value {
+    let mut a = vec!["run"];
+    a.extend_from_slice(args);
+    a.extend(["--out", out.to_str().unwrap()]);
+    let o = chair(&a);
+    assert!(
+        o.status.success(),
+        "chair {a:?} failed:\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
+}
+
+fn assert_all_held(s: &Value) {
+    let inv = s["invariants"].as_object().expect("summary has invariants");
+    assert!(inv.len() >= 5, "{inv:?}");
+    for (name, i) in inv {
+        assert_eq!(i["held"], true, "invariant {name} broke: {i}");
+    }
+}
+
+/// Killing the controller while the chair stands hands-free on the 4 degree
+/// slope leaves it within 3 cm of where it stood; the controller is restarted.
+#[test]
+fn a_killed_controller_leaves_the_chair_standing_on_the_slope() {
+    let d = tempfile::tempdir().unwrap();
+    let s = run(&["fault-controller-kill-hold", "--no-record"], d.path());
+    assert_all_held(&s);
+    let restarts = s["restarts"]
+        .as_array()
+        .expect("the controller was restarted");
+    assert_eq!(restarts.len(), 1);
+    assert_eq!(restarts[0]["service"], "controller");
+    assert!(restarts[0]["ready_tick"].is_u64(), "{restarts:?}");
+    assert!(num(&s, "invariants.rollback_on_slope.worst") < 0.03);
+    // Where the chair stood when the controller died, and at the end.
+    let ticks = std::fs::read_to_string(d.path().join("ticks.csv")).unwrap();
+    let mut rows = csv::Reader::from_reader(ticks.as_bytes());
+    let header = rows.headers().unwrap().clone();
+    let col = |name: &str| header.iter().position(|h| h == name).unwrap();
+    let (tick, x) = (col("tick"), col("x_m"));
+    let down = restarts[0]["down_tick"].as_u64().unwrap();
+    let xs: Vec<(u64, f64)> = rows
+        .records()
+        .map(|r| {
+            let r = r.unwrap();
+            (r[tick].parse().unwrap(), r[x].parse().unwrap())
+        })
+        .collect();
+    let stood = xs.iter().find(|(t, _)| *t == down).unwrap().1;
+    let worst = xs
+        .iter()
+        .filter(|(t, _)| *t >= down)
+        .map(|(_, x)| (x - stood).abs())
+        .fold(0.0, f64::max);
+    assert!(worst < 0.03, "moved {worst} m after the kill");
+}
+
+/// Killing the estimator while the user pushes uphill never produces torque
+/// beyond the limit, and assist resumes within 0.5 s of the restart.
+#[test]
+fn a_killed_estimator_while_pushing_uphill_never_spikes_and_assist_resumes() {
+    let d = tempfile::tempdir().unwrap();
+    let s = run(&["fault-estimator-kill-uphill", "--no-record"], d.path());
+    assert_all_held(&s);
+    assert!(num(&s, "invariants.motor_torque_within_limit.worst") <= 40.0);
+    assert!(num(&s, "invariants.assist_resumes_after_restart.worst") <= 0.5);
+    let restarts = s["restarts"].as_array().unwrap();
+    assert_eq!(restarts[0]["service"], "estimator");
+    // The safe stop was entered (and left): the outage was real.
+    assert!(num(&s, "safety.safe_state_entries") >= 1.0);
+}
+
+/// `chair fault` is refused unless fault injection is enabled, and when it is,
+/// it kills a service of the running set, which the supervisor restarts.
+#[test]
+fn chair_fault_injects_only_when_enabled() {
+    let o = chair(&["fault", "controller", "kill", "--prefix", "nobody"]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("fault injection is disabled"), "{err}");
+    let o = chair(&[
+        "fault",
+        "controller",
+        "explode",
+        "--set",
+        "faults.enabled=true",
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("unknown kind") && err.contains("stall"),
+        "{err}"
+    );
+
+    let d = tempfile::tempdir().unwrap();
+    let launcher = Command::new(bin("chair"))
+        .args(["run", "matrix-slope-hands-off", "--no-record", "--out"])
+        .arg(d.path())
+        .args(["--set", "faults.enabled=true"])
+        .args(["--set", "scenario.duration_s=60"])
+        .args(["--set", "supervision.lockstep_budget_ms=30"])
+        .arg("--config")
+        .arg(repo_root().join("config"))
+        .env("RUST_LOG", "warn")
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap();
+    let prefix = format!("chair-run-{}-adaptive", launcher.id());
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let injected = loop {
+        let o = chair(&[
+            "fault",
+            "controller",
+            "kill",
+            "--prefix",
+            &prefix,
+            "--set",
+            "faults.enabled=true",
+        ]);
+        if o.status.success() {
+            break true;
+        }
+        if Instant::now() > deadline {
+            break false;
+        }
+        std::thread::sleep(Duration::from_millis(200));
+    };
+    let out = launcher.wait_with_output().unwrap();
+    assert!(injected, "the fault was never accepted");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let s: Value =
+        serde_json::from_str(&std::fs::read_to_string(d.path().join("summary.json")).unwrap())
+            .unwrap();
+    assert_all_held(&s);
+    assert_eq!(
+        s["restarts"][0]["service"], "controller",
+        "{}",
+        s["restarts"]
+    );
+}
+
+/// Every applicable fault on every base scenario at two seeded times: zero
+/// broken invariants over more than 100 runs.
+#[test]
+fn the_fault_matrix_holds_every_invariant() {
+    let d = tempfile::tempdir().unwrap();
+    let o = chair(&[
+        "fault-matrix",
+        "--times",
+        "2",
+        "--out",
+        d.path().to_str().unwrap(),
+    ]);
+    let table = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{table}\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let m: Value =
+        serde_json::from_str(&std::fs::read_to_string(d.path().join("matrix.json")).unwrap())
+            .unwrap();
+    assert_eq!(m["all_held"], true);
+    assert!(m["runs"].as_u64().unwrap() >= 100, "{}", m["runs"]);
+    // Every run's recording has the recording invariant (the logger ran).
+    let rows = m["rows"].as_object().unwrap();
+    assert!(rows.len() >= 20);
+    for (fault, r) in rows {
+        assert!(
+            r["worst"]
+                .get("recording_gaps_outside_logger_downtime")
+                .is_some(),
+            "{fault}"
+        );
+    }
+}
