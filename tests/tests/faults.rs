@@ -187,3 +187,59 @@ fn the_fault_matrix_holds_every_invariant() {
         );
     }
 }
+
+/// A service that hangs (stopped from outside, not by a scheduled fault) goes
+/// silent on `health`; in real time the supervisor kills it after
+/// `heartbeat_timeout_s` and restarts it, and the run holds every invariant.
+#[test]
+fn a_hung_controller_is_found_by_its_heartbeat_and_restarted() {
+    let d = tempfile::tempdir().unwrap();
+    let mut launcher = Command::new(bin("chair"))
+        .args([
+            "run",
+            "matrix-slope-hands-off",
+            "--realtime",
+            "--no-record",
+            "--out",
+        ])
+        .arg(d.path())
+        .args(["--set", "scenario.duration_s=7"])
+        .args(["--set", "supervision.heartbeat_timeout_s=1.5"])
+        .arg("--config")
+        .arg(repo_root().join("config"))
+        .env("RUST_LOG", "warn")
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap();
+    let prefix = format!("chair-run-{}-adaptive", launcher.id());
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let pid = loop {
+        if let Some(pid) = pid_of(&["chair-controller", &prefix]) {
+            break pid;
+        }
+        assert!(Instant::now() < deadline, "no controller");
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    std::thread::sleep(Duration::from_millis(1500));
+    // SAFETY: stopping a process of our own test run.
+    unsafe { libc::kill(pid, libc::SIGSTOP) };
+    assert!(launcher.wait().unwrap().success());
+    let s: Value =
+        serde_json::from_str(&std::fs::read_to_string(d.path().join("summary.json")).unwrap())
+            .unwrap();
+    assert_all_held(&s);
+    assert_eq!(
+        s["restarts"][0]["service"], "controller",
+        "{}",
+        s["restarts"]
+    );
+}
+
+fn pid_of(needle: &[&str]) -> Option<i32> {
+    std::fs::read_dir("/proc").ok()?.flatten().find_map(|e| {
+        let pid: i32 = e.file_name().to_str()?.parse().ok()?;
+        let cmd = String::from_utf8_lossy(&std::fs::read(format!("/proc/{pid}/cmdline")).ok()?)
+            .into_owned();
+        needle.iter().all(|n| cmd.contains(n)).then_some(pid)
+    })
+}

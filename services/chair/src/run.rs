@@ -59,6 +59,8 @@ struct Recorder {
     newest: Option<(u64, Instant)>,
     /// The newest tick over the last second, by wall time.
     history: std::collections::VecDeque<(Instant, u64)>,
+    /// When each service (by id) was last heard on `health`.
+    heard: [Option<Instant>; 8],
 }
 
 impl Recorder {
@@ -71,6 +73,7 @@ impl Recorder {
             last_phi: None,
             newest: None,
             history: Default::default(),
+            heard: [None; 8],
         })
     }
 
@@ -103,6 +106,7 @@ impl Recorder {
             }
         }
         let (ticks, ready, started) = (&mut self.ticks, &mut self.ready, &mut self.started);
+        let heard = &mut self.heard;
         let (last_phi, newest) = (&mut self.last_phi, &mut self.newest);
         self.topics.drain(&mut |s| {
             if let Sample::Truth(v) = &s
@@ -121,6 +125,7 @@ impl Recorder {
                 }
                 Sample::Timing(_) => {}
                 Sample::Health(h) => {
+                    heard[usize::from(h.service).min(7)] = Some(Instant::now());
                     if h.state == service::state::READY {
                         ready[usize::from(h.service).min(7)] = true;
                         if h.heartbeat == 1 {
@@ -130,6 +135,21 @@ impl Recorder {
                 }
             }
         })
+    }
+
+    /// Kill whoever has gone silent: io, the logger and the viewer beat by
+    /// themselves; estimator and controller only while io's ticks flow. Real
+    /// time only: in lockstep a stopped consumer holds its publishers back (by
+    /// design nothing is dropped), so one silence spreads to its neighbours.
+    fn watch_heartbeats(&self, sup: &mut Supervisor, timeout: Duration) {
+        use service::ServiceId as S;
+        let fresh = |id: S| self.heard[id as usize].is_some_and(|t| t.elapsed() <= timeout);
+        for id in [S::Io, S::Estimator, S::Controller, S::Logger, S::Viewer] {
+            if matches!(id, S::Estimator | S::Controller) && !fresh(S::Io) {
+                continue;
+            }
+            sup.kill_if_silent(id.name(), self.heard[id as usize], timeout);
+        }
     }
 
     /// Truth for every tick below `n`: nothing more will come for a faulty run.
@@ -299,6 +319,7 @@ pub fn run_mode(rc: &RunConfig, mode: ControlModeParam, opts: &RunOptions) -> Re
     };
     let ticks = ticks_of(&rc.chair, &rc.scenario);
     let period_s = rc.chair.period_s();
+    let heartbeat_timeout = Duration::from_secs_f64(rc.chair.supervision.heartbeat_timeout_s);
 
     let mut args: Vec<String> = vec![
         "--config".into(),
@@ -419,6 +440,9 @@ pub fn run_mode(rc: &RunConfig, mode: ControlModeParam, opts: &RunOptions) -> Re
                     }
                 }
             }
+            if opts.realtime {
+                rec.watch_heartbeats(&mut sup, heartbeat_timeout);
+            }
             // A killed logger's file holds what it flushed: up to two flush
             // periods (wall time) before its death.
             let logger_since = rec.tick_ago(Duration::from_millis(200));
@@ -447,6 +471,7 @@ pub fn run_mode(rc: &RunConfig, mode: ControlModeParam, opts: &RunOptions) -> Re
             }
             rec.wait_and_drain(Duration::from_millis(20))?;
         }
+        let faulty = faulty || !sup.events.is_empty();
         let records = rec.records(ticks, rc.chair.rate_hz, faulty)?;
         let timing = timing_from_report(&report, ticks as f64 / rc.chair.rate_hz)?;
         let mut run = SimRun::from_records(mode, records);
@@ -657,6 +682,10 @@ pub fn run_hardware(config_dir: &Path, overrides: &[Override], stop: &AtomicBool
                 return Ok(());
             }
             rec.started.clear();
+            rec.watch_heartbeats(
+                &mut sup,
+                Duration::from_secs_f64(chair.supervision.heartbeat_timeout_s),
+            );
             for action in sup.poll(rec.newest_tick(), rec.tick_ago(Duration::from_millis(200)))? {
                 let Action::Restart(name) = action;
                 let generation = sup

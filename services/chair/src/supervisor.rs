@@ -68,6 +68,7 @@ pub struct Service {
     awaiting_ready: Option<usize>,
     /// How many times the service has been started.
     pub generation: u32,
+    started_at: Instant,
 }
 
 /// What the caller must do after [`Supervisor::poll`].
@@ -106,6 +107,7 @@ impl Supervisor {
             Some(s) => {
                 s.child = Some(child);
                 s.generation += 1;
+                s.started_at = Instant::now();
             }
             None => self.services.push(Service {
                 name,
@@ -117,6 +119,7 @@ impl Supervisor {
                 stalled_until: None,
                 awaiting_ready: None,
                 generation: 1,
+                started_at: Instant::now(),
             }),
         }
         Ok(())
@@ -131,6 +134,25 @@ impl Supervisor {
         if let Some(i) = self.get(name).and_then(|s| s.awaiting_ready.take()) {
             self.events[i].ready_tick = Some(tick);
             tracing::info!(service = name, tick, "restarted service ready");
+        }
+    }
+
+    /// Kill `name` as hung when neither its start nor its last heartbeat
+    /// (`last_heard`) is within `timeout`; its exit is then handled like any
+    /// other (restart by policy). A service stalled by a fault is left alone.
+    pub fn kill_if_silent(&mut self, name: &str, last_heard: Option<Instant>, timeout: Duration) {
+        let Some(s) = self.get(name) else { return };
+        let (Some(child), None) = (&s.child, s.stalled_until) else {
+            return;
+        };
+        let heard = last_heard.map_or(s.started_at, |h| h.max(s.started_at));
+        if heard.elapsed() > timeout {
+            tracing::error!(
+                service = name,
+                silent_s = heard.elapsed().as_secs_f64(),
+                "no heartbeat: killing it as hung"
+            );
+            signal(child, libc::SIGKILL);
         }
     }
 

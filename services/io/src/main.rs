@@ -138,7 +138,12 @@ fn run(args: Args) -> Result<()> {
     };
     let mut gateway = Gateway::new(Codec::new(&ctx.cfg.can.frames));
     let sensors = ctx.bus.publisher::<SensorSample>(&topics::SENSORS)?;
-    let commands = ctx.bus.subscriber::<MotorCommand>(&topics::COMMAND)?;
+    // Only the controller's node may drive the motors.
+    let controller_node = format!("{}/{}", ctx.args.prefix, ServiceId::Controller.name());
+    let commands = ctx
+        .bus
+        .subscriber::<MotorCommand>(&topics::COMMAND)?
+        .only_from_node(&controller_node);
     // Read by recorders only: published without waking anyone.
     let timing = ctx.bus.publisher::<CycleTiming>(&topics::TIMING)?;
     // Real time: inputs must be in within the period. Lockstep: see InputBudget.
@@ -295,6 +300,7 @@ fn run(args: Args) -> Result<()> {
             "stale_commands": n.stale_commands,
             "incomplete_cycles": n.incomplete_cycles,
             "skipped_ticks": n.skipped_ticks,
+            "rejected_commands": commands.rejected(),
             "latency_us": {
                 "p50": pct(&latency_us, 0.5), "p99": pct(&latency_us, 0.99),
                 "p999": pct(&latency_us, 0.999), "max": latency_us.max(),

@@ -194,6 +194,12 @@ fn run(args: Args) -> Result<()> {
             if let Some(rec) = target.next_if_full()? {
                 logger.restart(rec);
             }
+            let state = if reported_drops > 0 {
+                state::DEGRADED
+            } else {
+                state::READY
+            };
+            ctx.beat(state, ticks.map_or(0, |[_, t]| t));
             if logger.dropped() > reported_drops {
                 reported_drops = logger.dropped();
                 ctx.stale_inputs = reported_drops;

@@ -88,6 +88,7 @@ fn run(args: Args) -> Result<()> {
         if let Some(e) = failure.take() {
             return Err(e.context("sending telemetry"));
         }
+        ctx.beat(state::READY, 0);
     }
     writer.rec.flush_blocking().ok();
     tracing::info!("viewer stopping");

@@ -247,6 +247,8 @@ impl Bus {
             port,
             listener,
             service: full,
+            factory: service,
+            origin: None,
         })
     }
 
@@ -320,22 +322,106 @@ pub struct Subscriber<T: Debug + ZeroCopySend + Copy + 'static> {
     /// None for a quiet subscriber, which is drained when its owner wakes for another reason.
     listener: Option<Listener<Ipc>>,
     service: String,
+    factory: PortFactoryPubSub<T>,
+    /// Accept only samples whose publisher belongs to the node of this name.
+    origin: Option<Origin>,
+}
+
+/// The origin check of a subscriber: verdicts per publisher, and rejections.
+struct Origin {
+    node_name: String,
+    verdicts: std::cell::RefCell<Vec<(iceoryx2::identifiers::UniquePublisherId, bool)>>,
+    rejected: std::cell::Cell<u64>,
 }
 
 impl<T: Debug + ZeroCopySend + Copy + 'static> Subscriber<T> {
+    /// From now on accept only samples published by the node named
+    /// `node_name` (for example `chair/controller`); any other sample is
+    /// dropped, counted in [`Subscriber::rejected`] and logged.
+    pub fn only_from_node(mut self, node_name: &str) -> Self {
+        self.origin = Some(Origin {
+            node_name: node_name.to_string(),
+            verdicts: Default::default(),
+            rejected: Default::default(),
+        });
+        self
+    }
+
+    /// Samples dropped by the origin check.
+    pub fn rejected(&self) -> u64 {
+        self.origin.as_ref().map_or(0, |o| o.rejected.get())
+    }
+
+    /// Whether `publisher` belongs to the expected node (looked up once per publisher).
+    fn trusted(&self, publisher: iceoryx2::identifiers::UniquePublisherId) -> bool {
+        let Some(o) = &self.origin else { return true };
+        if let Some((_, ok)) = o.verdicts.borrow().iter().find(|(p, _)| *p == publisher) {
+            return *ok;
+        }
+        let mut node = None;
+        self.factory.dynamic_config().list_publishers(|p| {
+            if p.publisher_id == publisher {
+                node = Some(p.node_id);
+                return CallbackProgression::Stop;
+            }
+            CallbackProgression::Continue
+        });
+        let mut name = None;
+        if let Some(id) = node {
+            let _ = Node::<Ipc>::list(Config::global_config(), |state| {
+                if let NodeState::Alive(view) = &state
+                    && *view.id() == id
+                {
+                    name = view
+                        .details()
+                        .as_ref()
+                        .map(|d| d.name().as_str().to_string());
+                    return CallbackProgression::Stop;
+                }
+                CallbackProgression::Continue
+            });
+        }
+        let ok = name.as_deref() == Some(o.node_name.as_str());
+        if !ok {
+            tracing::error!(
+                service = %self.service,
+                expected = %o.node_name,
+                publisher_node = ?name,
+                "samples from an unexpected publisher are ignored"
+            );
+        }
+        let mut v = o.verdicts.borrow_mut();
+        if v.len() >= 16 {
+            v.remove(0);
+        }
+        v.push((publisher, ok));
+        ok
+    }
+
     /// The next sample, if one is waiting (never blocks).
     pub fn try_recv(&self) -> Result<Option<T>, BusError> {
         // Consume pending wake-ups first so the next wait sleeps until new data.
         if let Some(l) = &self.listener {
             let _ = l.try_wait(|_| {});
         }
-        match self.port.receive() {
-            Ok(Some(sample)) => Ok(Some(*sample)),
-            Ok(None) => Ok(None),
-            Err(e) => Err(BusError::Receive {
-                service: self.service.clone(),
-                reason: format!("{e:?}"),
-            }),
+        loop {
+            match self.port.receive() {
+                Ok(Some(sample)) => {
+                    if self.trusted(sample.header().publisher_id()) {
+                        return Ok(Some(*sample));
+                    }
+                    if let Some(o) = &self.origin {
+                        o.rejected.set(o.rejected.get() + 1);
+                    }
+                }
+                Ok(None) => return Ok(None),
+                Err(e) => {
+                    return Err(BusError::Receive {
+                        service: self.service.clone(),
+                        reason: format!("{e:?}"),
+                    });
+                }
+            }
         }
     }
 

@@ -84,3 +84,36 @@ fn staleness_by_tick() {
         "a sample from the future is not stale"
     );
 }
+
+/// io hears commands only from the controller's node: a command published by
+/// any other node (while no controller holds the one publisher slot) is
+/// dropped and counted.
+#[test]
+fn commands_from_an_unexpected_node_are_ignored() {
+    let c = cfg("origin");
+    let expected = format!("{}/controller", c.prefix);
+    let io = Bus::open("io", &c).unwrap();
+    let commands = io
+        .subscriber::<MotorCommand>(&topics::COMMAND)
+        .unwrap()
+        .only_from_node(&expected);
+    let cmd = |tick| MotorCommand {
+        header: Header::new(MotorCommand::VERSION, tick, 0),
+        tau_m_left_nm: 30.0,
+        ..Default::default()
+    };
+    {
+        let rogue = Bus::open(&format!("{}/rogue", c.prefix), &c).unwrap();
+        let p = rogue.publisher::<MotorCommand>(&topics::COMMAND).unwrap();
+        p.send(cmd(1)).unwrap();
+        assert_eq!(commands.try_recv().unwrap(), None);
+        assert_eq!(commands.rejected(), 1);
+    }
+    let controller = Bus::open(&expected, &c).unwrap();
+    let p = controller
+        .publisher::<MotorCommand>(&topics::COMMAND)
+        .unwrap();
+    p.send(cmd(2)).unwrap();
+    assert_eq!(commands.try_recv().unwrap(), Some(cmd(2)));
+    assert_eq!(commands.rejected(), 1);
+}

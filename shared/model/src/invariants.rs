@@ -153,22 +153,22 @@ fn resume_s(records: &[TickRecord], restarts: &[Restart], period_s: f64) -> f64 
         .iter()
         // The logger and viewer are not on the control path.
         .filter(|rs| matches!(rs.service.as_str(), "io" | "estimator" | "controller"))
-        .filter_map(|rs| {
+        .map(|rs| {
             let Some(ready) = rs.ready_tick else {
                 // Never ready again: broken unless the run ended within the bound.
                 let down_for = last_tick.saturating_sub(rs.down_tick) as f64 * period_s;
-                return Some(if down_for > RESUME_BOUND_S * 4.0 {
+                return if down_for > RESUME_BOUND_S * 4.0 {
                     f64::INFINITY
                 } else {
                     0.0
-                });
+                };
             };
             let resumed = records.iter().find(|r| r.tick >= ready && normal(r));
-            Some(match resumed {
+            match resumed {
                 Some(r) => (r.tick - ready) as f64 * period_s,
                 None if (last_tick.saturating_sub(ready) as f64 * period_s) < RESUME_BOUND_S => 0.0,
                 None => f64::INFINITY,
-            })
+            }
         })
         .fold(0.0, f64::max)
 }
@@ -267,7 +267,7 @@ mod tests {
         for (i, r) in records[40..50].iter_mut().enumerate() {
             r.hands_on = 0;
             r.slope_deg = 4.0;
-            r.x_m = 1.0 - 0.005 * i as f64 + if i == 0 { 0.0 } else { 0.0 };
+            r.x_m = 1.0 - 0.005 * i as f64;
         }
         // A restart ready at tick 60; safe stop until tick 120: 0.6 s.
         for r in &mut records[60..120] {

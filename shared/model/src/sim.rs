@@ -107,10 +107,11 @@ impl TickRecord {
         c: Option<&MotorCommand>,
         tel: Option<&ControllerTelemetry>,
     ) -> Self {
-        let missing = u8::from(s.is_none()) * Missing::SENSORS
-            | u8::from(e.is_none()) * Missing::ESTIMATE
-            | u8::from(c.is_none()) * Missing::COMMAND
-            | u8::from(tel.is_none()) * Missing::CONTROL;
+        let bit = |absent: bool, b: u8| if absent { b } else { 0 };
+        let missing = bit(s.is_none(), Missing::SENSORS)
+            | bit(e.is_none(), Missing::ESTIMATE)
+            | bit(c.is_none(), Missing::COMMAND)
+            | bit(tel.is_none(), Missing::CONTROL);
         let nan_sample = SensorSample {
             tau_h_left_nm: f64::NAN,
             tau_h_right_nm: f64::NAN,

@@ -187,6 +187,7 @@ pub struct Context {
     health: Publisher<Health>,
     stop: Arc<AtomicBool>,
     heartbeat: u64,
+    last_beat: std::time::Instant,
     pub stale_inputs: u64,
     pub deadline_misses: u64,
 }
@@ -227,6 +228,7 @@ impl Context {
             health,
             stop,
             heartbeat: 0,
+            last_beat: std::time::Instant::now(),
             stale_inputs: 0,
             deadline_misses: 0,
         })
@@ -243,8 +245,17 @@ impl Context {
         self.stop.load(Ordering::Relaxed)
     }
 
+    /// A heartbeat at most once a second, for services not paced by ticks
+    /// (the supervisor kills a service silent for `heartbeat_timeout_s`).
+    pub fn beat(&mut self, state: u8, tick: u64) {
+        if self.last_beat.elapsed() >= Duration::from_secs(1) {
+            self.health(state, tick);
+        }
+    }
+
     /// Publish a heartbeat with `state` and the counters.
     pub fn health(&mut self, state: u8, tick: u64) {
+        self.last_beat = std::time::Instant::now();
         self.heartbeat += 1;
         let h = Health {
             header: Header::new(Health::VERSION, tick, 0),
