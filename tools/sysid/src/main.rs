@@ -1,0 +1,280 @@
+//! `chair-sysid`: identify an inclinometer from a PRBS experiment.
+//!
+//! ```sh
+//! chair-sysid experiment rotary --out rotary.csv         # simulated rig, incl1 of config/chair.toml
+//! chair-sysid fit rotary.csv --toml g_theta.toml --key g_theta
+//! chair-sysid prbs --order 12 --samples 4096 --out u.csv # an input for a real rig
+//! ```
+
+use anyhow::{Context, Result, bail};
+use clap::{Parser, Subcommand, ValueEnum};
+use std::path::PathBuf;
+use sysid::experiment::{Experiment, run_experiment};
+use sysid::{aic_grid, prbs, reduce};
+
+#[derive(Parser)]
+#[command(
+    name = "chair-sysid",
+    version,
+    about = "Inclinometer identification: PRBS, ARX by AIC, dominant poles, continuous time"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Cmd,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum Kind {
+    /// Slope input, zero acceleration (identifies G_theta)
+    Rotary,
+    /// Acceleration input, zero slope (identifies G_A)
+    Translational,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Write a maximum-length PRBS as CSV (time_s,u)
+    Prbs {
+        #[arg(long, default_value_t = 12)]
+        order: u32,
+        #[arg(long, default_value_t = 1.0)]
+        amplitude: f64,
+        #[arg(long, default_value_t = 4096)]
+        samples: usize,
+        /// Samples each bit is held
+        #[arg(long, default_value_t = 1)]
+        hold: usize,
+        /// Sample period
+        #[arg(long, default_value_t = 0.01)]
+        period_s: f64,
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Run a paper experiment on a simulated inclinometer and write time_s,u,y
+    Experiment {
+        kind: Kind,
+        /// Folder with chair.toml
+        #[arg(long, default_value = "config")]
+        config: PathBuf,
+        /// incl1 or incl2
+        #[arg(long, default_value = "incl1")]
+        sensor: String,
+        /// Degrees of slope (rotary) or m/s^2 (translational)
+        #[arg(long)]
+        amplitude: Option<f64>,
+        #[arg(long, default_value_t = 12)]
+        order: u32,
+        #[arg(long, default_value_t = 4096)]
+        samples: usize,
+        #[arg(long, default_value_t = 4)]
+        hold: usize,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Fit ARX models over a grid, choose by AIC, reduce and convert to continuous time
+    Fit {
+        /// CSV with a header and columns time_s,u,y
+        csv: PathBuf,
+        #[arg(long, default_value_t = 4)]
+        max_na: usize,
+        #[arg(long, default_value_t = 4)]
+        max_nb: usize,
+        #[arg(long, default_value_t = 3)]
+        max_nk: usize,
+        /// Keep this many slowest poles (default: every pole the sampling resolves)
+        #[arg(long)]
+        keep: Option<usize>,
+        /// Write the model as a chair.toml line here
+        #[arg(long)]
+        toml: Option<PathBuf>,
+        /// The chair.toml key of the line: g_theta or g_accel
+        #[arg(long, default_value = "g_theta")]
+        key: String,
+    },
+}
+
+fn main() -> std::process::ExitCode {
+    match run(Cli::parse()) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn write_csv(path: &PathBuf, header: &[&str], rows: impl Iterator<Item = Vec<f64>>) -> Result<()> {
+    let mut w =
+        csv::Writer::from_path(path).with_context(|| format!("creating {}", path.display()))?;
+    w.write_record(header)?;
+    for r in rows {
+        w.write_record(r.iter().map(|v| format!("{v:e}")))?;
+    }
+    w.flush()?;
+    Ok(())
+}
+
+fn read_csv(path: &PathBuf) -> Result<(Vec<f64>, Vec<f64>, Vec<f64>)> {
+    let mut r =
+        csv::Reader::from_path(path).with_context(|| format!("reading {}", path.display()))?;
+    let (mut t, mut u, mut y) = (Vec::new(), Vec::new(), Vec::new());
+    for (i, rec) in r.records().enumerate() {
+        let rec = rec.with_context(|| format!("{} row {}", path.display(), i + 2))?;
+        if rec.len() < 3 {
+            bail!("{} row {}: expected time_s,u,y", path.display(), i + 2);
+        }
+        let num = |j: usize| -> Result<f64> {
+            let v: f64 = rec[j].trim().parse().with_context(|| {
+                format!(
+                    "{} row {} column {}: {:?}",
+                    path.display(),
+                    i + 2,
+                    j + 1,
+                    &rec[j]
+                )
+            })?;
+            if !v.is_finite() {
+                bail!(
+                    "{} row {} column {}: not finite",
+                    path.display(),
+                    i + 2,
+                    j + 1
+                );
+            }
+            Ok(v)
+        };
+        t.push(num(0)?);
+        u.push(num(1)?);
+        y.push(num(2)?);
+    }
+    if t.len() < 20 {
+        bail!(
+            "{}: {} rows are too few to identify anything",
+            path.display(),
+            t.len()
+        );
+    }
+    Ok((t, u, y))
+}
+
+fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Cmd::Prbs {
+            order,
+            amplitude,
+            samples,
+            hold,
+            period_s,
+            out,
+        } => {
+            let u = prbs(order, amplitude, samples, hold).map_err(anyhow::Error::msg)?;
+            write_csv(
+                &out,
+                &["time_s", "u"],
+                u.iter()
+                    .enumerate()
+                    .map(|(k, v)| vec![k as f64 * period_s, *v]),
+            )?;
+            println!(
+                "{samples} samples of a maximum-length PRBS (order {order}, period {} bits) in {}",
+                (1u64 << order) - 1,
+                out.display()
+            );
+        }
+        Cmd::Experiment {
+            kind,
+            config,
+            sensor,
+            amplitude,
+            order,
+            samples,
+            hold,
+            seed,
+            out,
+        } => {
+            let (exp, default_amplitude) = match kind {
+                Kind::Rotary => (Experiment::Rotary, 5.0),
+                Kind::Translational => (Experiment::Translational, 1.0),
+            };
+            let d = run_experiment(
+                &chair_config::ConfigDir(config),
+                &sensor,
+                exp,
+                amplitude.unwrap_or(default_amplitude),
+                order,
+                samples,
+                hold,
+                seed,
+            )
+            .map_err(anyhow::Error::msg)?;
+            write_csv(
+                &out,
+                &["time_s", "u", "y"],
+                (0..d.u.len()).map(|k| vec![d.time_s[k], d.u[k], d.y[k]]),
+            )?;
+            println!(
+                "{} samples in {} (u: {}, y: rad)",
+                d.u.len(),
+                out.display(),
+                match exp {
+                    Experiment::Rotary => "slope, rad",
+                    Experiment::Translational => "acceleration, m/s^2",
+                }
+            );
+        }
+        Cmd::Fit {
+            csv,
+            max_na,
+            max_nb,
+            max_nk,
+            keep,
+            toml,
+            key,
+        } => {
+            let (t, u, y) = read_csv(&csv)?;
+            let t_s = (t[t.len() - 1] - t[0]) / (t.len() - 1) as f64;
+            if t_s.is_nan() || t_s <= 0.0 {
+                bail!("time must increase");
+            }
+            let fits = aic_grid(&u, &y, max_na, max_nb, max_nk);
+            let best = fits.first().context("no model could be fitted")?;
+            println!("AIC, best five of {} (na, nb, nk):", fits.len());
+            for f in fits.iter().take(5) {
+                println!(
+                    "  ({}, {}, {})  AIC {:.1}  loss {:.3e}",
+                    f.na, f.nb, f.nk, f.aic, f.loss
+                );
+            }
+            println!(
+                "chosen ARX: a = {:?}, b = {:?}, DC gain {:.6}",
+                best.a,
+                best.b,
+                best.dc_gain()
+            );
+            let c = reduce(best, t_s, keep).map_err(anyhow::Error::msg)?;
+            for p in &c.poles {
+                println!(
+                    "  pole {:.3} {:+.3}j rad/s (|p| {:.3})",
+                    p.re,
+                    p.im,
+                    p.norm()
+                );
+            }
+            let line = format!("{key} = {}", c.toml());
+            println!("continuous: {line}");
+            if let Some(path) = toml {
+                std::fs::write(
+                    &path,
+                    format!(
+                        "# identified by chair-sysid from {}\n{line}\n",
+                        csv.display()
+                    ),
+                )
+                .with_context(|| format!("writing {}", path.display()))?;
+            }
+        }
+    }
+    Ok(())
+}
