@@ -1,0 +1,249 @@
+//! `chair-emg`: effort from surface EMG, as the paper judged its assist.
+//!
+//! ```sh
+//! chair-emg level=level.csv uphill-none=up0.csv uphill-adaptive=up1.csv \
+//!     --grip adductor --effort triceps --png effort.png
+//! ```
+//!
+//! Each CSV has a header: a time column (seconds) first, then one column per
+//! channel, any sample rate. See the library for the method.
+
+use anyhow::{Context, Result, bail};
+use clap::Parser;
+use emg::{Params, kept, mean_sd, strokes};
+use std::path::PathBuf;
+
+#[derive(Parser)]
+#[command(
+    name = "chair-emg",
+    version,
+    about = "Per-stroke triceps EMG RMS over the propulsion phases found from the grip channel"
+)]
+struct Cli {
+    /// NAME=FILE.csv, one per condition (the first is the reference)
+    #[arg(required = true, value_parser = parse_condition)]
+    conditions: Vec<(String, PathBuf)>,
+    /// The grip channel (adductor pollicis): column name or 1-based index
+    #[arg(long)]
+    grip: String,
+    /// The effort channel (triceps): column name or 1-based index
+    #[arg(long)]
+    effort: String,
+    /// iEMG window
+    #[arg(long, default_value_t = 50.0)]
+    window_ms: f64,
+    /// Strokes dropped at the start
+    #[arg(long, default_value_t = 1)]
+    skip: usize,
+    /// Strokes kept after them
+    #[arg(long, default_value_t = 4)]
+    keep: usize,
+    /// Write a bar chart (mean and standard deviation per condition) here
+    #[arg(long)]
+    png: Option<PathBuf>,
+    /// TrueType font for the chart's text
+    #[arg(
+        long,
+        default_value = "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf"
+    )]
+    font: PathBuf,
+}
+
+fn parse_condition(s: &str) -> Result<(String, PathBuf), String> {
+    match s.split_once('=') {
+        Some((n, f)) if !n.is_empty() && !f.is_empty() => Ok((n.to_string(), PathBuf::from(f))),
+        _ => Err(format!("expected NAME=FILE.csv, got {s:?}")),
+    }
+}
+
+fn main() -> std::process::ExitCode {
+    match run(Cli::parse()) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+/// Time column and the two named channels of a CSV.
+fn read(path: &PathBuf, grip: &str, effort: &str) -> Result<(Vec<f64>, Vec<f64>, Vec<f64>)> {
+    let mut r =
+        csv::Reader::from_path(path).with_context(|| format!("reading {}", path.display()))?;
+    let header = r.headers()?.clone();
+    let col = |want: &str| -> Result<usize> {
+        if let Ok(i) = want.parse::<usize>() {
+            if i >= 1 && i <= header.len() {
+                return Ok(i - 1);
+            }
+        }
+        header
+            .iter()
+            .position(|h| h.trim() == want)
+            .with_context(|| {
+                format!(
+                    "{}: no column {want:?} (columns: {})",
+                    path.display(),
+                    header.iter().collect::<Vec<_>>().join(", ")
+                )
+            })
+    };
+    let (g, e) = (col(grip)?, col(effort)?);
+    let (mut t, mut gv, mut ev) = (Vec::new(), Vec::new(), Vec::new());
+    for (i, rec) in r.records().enumerate() {
+        let rec = rec.with_context(|| format!("{} row {}", path.display(), i + 2))?;
+        let num = |j: usize| -> Result<f64> {
+            let s = rec
+                .get(j)
+                .with_context(|| format!("{} row {}: too few columns", path.display(), i + 2))?;
+            let v: f64 = s.trim().parse().with_context(|| {
+                format!("{} row {} column {}: {s:?}", path.display(), i + 2, j + 1)
+            })?;
+            if !v.is_finite() {
+                bail!(
+                    "{} row {} column {}: not finite",
+                    path.display(),
+                    i + 2,
+                    j + 1
+                );
+            }
+            Ok(v)
+        };
+        t.push(num(0)?);
+        gv.push(num(g)?);
+        ev.push(num(e)?);
+    }
+    Ok((t, gv, ev))
+}
+
+struct Condition {
+    name: String,
+    rms: Vec<f64>,
+}
+
+fn run(cli: Cli) -> Result<()> {
+    let p = Params {
+        window_s: cli.window_ms * 1e-3,
+        skip: cli.skip,
+        keep: cli.keep,
+        ..Params::default()
+    };
+    let mut out = Vec::new();
+    for (name, path) in &cli.conditions {
+        let (t, g, e) = read(path, &cli.grip, &cli.effort)?;
+        let all =
+            strokes(&t, &g, &e, &p).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        let k = kept(&all, &p);
+        if k.is_empty() {
+            bail!(
+                "{}: {} strokes found, none left after dropping {}",
+                path.display(),
+                all.len(),
+                p.skip
+            );
+        }
+        println!(
+            "{name}: {} strokes found in {}; kept {}:",
+            all.len(),
+            path.display(),
+            k.len()
+        );
+        for s in &k {
+            println!(
+                "  grip {:8.3} s  release {:8.3} s  sigma_RMS {:.4}",
+                s.grip_s, s.release_s, s.rms
+            );
+        }
+        out.push(Condition {
+            name: name.clone(),
+            rms: k.iter().map(|s| s.rms).collect(),
+        });
+    }
+    let (reference, _) = mean_sd(&out[0].rms);
+    println!(
+        "\n| condition | strokes | sigma_RMS mean | sd | ratio to {} |",
+        out[0].name
+    );
+    println!("|---|---|---|---|---|");
+    for c in &out {
+        let (m, sd) = mean_sd(&c.rms);
+        println!(
+            "| {} | {} | {:.4} | {:.4} | {:.3} |",
+            c.name,
+            c.rms.len(),
+            m,
+            sd,
+            m / reference
+        );
+    }
+    if let Some(png) = &cli.png {
+        chart(png, &cli.font, &out)?;
+        println!("\nbar chart: {}", png.display());
+    }
+    Ok(())
+}
+
+fn chart(path: &PathBuf, font: &PathBuf, conditions: &[Condition]) -> Result<()> {
+    use plotters::prelude::*;
+    let bytes = std::fs::read(font)
+        .with_context(|| format!("reading the font {} (give --font)", font.display()))?;
+    plotters::style::register_font(
+        "sans-serif",
+        FontStyle::Normal,
+        Box::leak(bytes.into_boxed_slice()),
+    )
+    .map_err(|_| anyhow::anyhow!("{} is not a usable TrueType font", font.display()))?;
+    let stats: Vec<(f64, f64)> = conditions.iter().map(|c| mean_sd(&c.rms)).collect();
+    let top = stats.iter().map(|(m, sd)| m + sd).fold(0.0, f64::max) * 1.2;
+    let root = BitMapBackend::new(path, (900, 600)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let n = conditions.len();
+    let mut c = ChartBuilder::on(&root)
+        .caption(
+            "Triceps EMG per push stroke (mean and standard deviation)",
+            ("sans-serif", 24),
+        )
+        .margin(20)
+        .x_label_area_size(50)
+        .y_label_area_size(80)
+        .build_cartesian_2d(
+            (0..n.saturating_sub(1)).into_segmented(),
+            0.0..top.max(1e-12),
+        )?;
+    c.configure_mesh()
+        .disable_x_mesh()
+        .light_line_style(WHITE)
+        .y_desc("sigma_RMS (input units)")
+        .x_desc("condition")
+        .x_label_formatter(&|v| match v {
+            SegmentValue::CenterOf(i) => {
+                conditions.get(*i).map_or(String::new(), |c| c.name.clone())
+            }
+            _ => String::new(),
+        })
+        .label_style(("sans-serif", 18))
+        .draw()?;
+    c.draw_series(stats.iter().enumerate().map(|(i, (m, _))| {
+        let mut bar = Rectangle::new(
+            [
+                (SegmentValue::Exact(i), 0.0),
+                (SegmentValue::Exact(i + 1), *m),
+            ],
+            BLUE.mix(0.6).filled(),
+        );
+        bar.set_margin(0, 0, 30, 30);
+        bar
+    }))?;
+    c.draw_series(stats.iter().enumerate().map(|(i, (m, sd))| {
+        ErrorBar::new_vertical(
+            SegmentValue::CenterOf(i),
+            m - sd,
+            *m,
+            m + sd,
+            BLACK.stroke_width(2),
+            16,
+        )
+    }))?;
+    root.present()?;
+    Ok(())
+}
