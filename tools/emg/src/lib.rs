@@ -89,9 +89,8 @@ fn refine_peak(g: &[f64], top: usize, window: usize) -> usize {
     // Fit g = c0 + c1 x + c2 x^2 with x centred on `top`.
     let (mut s, mut sx, mut sx2, mut sx3, mut sx4) = (0.0, 0.0, 0.0, 0.0, 0.0);
     let (mut sy, mut sxy, mut sx2y) = (0.0, 0.0, 0.0);
-    for k in lo..=hi {
+    for (k, &y) in g.iter().enumerate().take(hi + 1).skip(lo) {
         let x = k as f64 - top as f64;
-        let y = g[k];
         s += 1.0;
         sx += x;
         sx2 += x * x;
