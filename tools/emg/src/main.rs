@@ -72,10 +72,10 @@ fn read(path: &PathBuf, grip: &str, effort: &str) -> Result<(Vec<f64>, Vec<f64>,
         csv::Reader::from_path(path).with_context(|| format!("reading {}", path.display()))?;
     let header = r.headers()?.clone();
     let col = |want: &str| -> Result<usize> {
-        if let Ok(i) = want.parse::<usize>() {
-            if i >= 1 && i <= header.len() {
-                return Ok(i - 1);
-            }
+        if let Ok(i) = want.parse::<usize>()
+            && (1..=header.len()).contains(&i)
+        {
+            return Ok(i - 1);
         }
         header
             .iter()
