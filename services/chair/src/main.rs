@@ -3,6 +3,7 @@
 
 mod matrix;
 mod output;
+mod report;
 mod run;
 mod supervisor;
 
@@ -88,6 +89,17 @@ enum Command {
         only: Option<String>,
         #[arg(long = "set", value_name = "KEY=VALUE", value_parser = parse_override)]
         set: Vec<Override>,
+    },
+    /// The paper's figures (PNG) from a run's ticks.csv and summary.json, into the run's folder.
+    Report {
+        /// A folder written by `chair sim` or `chair run`
+        run_dir: PathBuf,
+        /// TrueType font for the figures' text
+        #[arg(
+            long,
+            default_value = "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf"
+        )]
+        font: PathBuf,
     },
     /// Inject a fault into a running set (refused unless faults.enabled = true).
     Fault {
@@ -238,6 +250,14 @@ fn run(cli: Cli) -> Result<()> {
                     "invariants broke; see {}",
                     out.join("matrix.json").display()
                 );
+            }
+            Ok(())
+        }
+        Command::Report { run_dir, font } => {
+            // True parameter values for Fig. 9 come from the configuration.
+            let cfg = chair_config::load_chair(&dir.chair_file(), &[])?;
+            for f in report::report(&run_dir, &cfg, &font)? {
+                println!("{}", f.display());
             }
             Ok(())
         }
