@@ -133,9 +133,23 @@ pub fn table(s: &Summary) -> String {
     row("safety.safe_state_entries", &|m| {
         m.safety.safe_state_entries.to_string()
     });
+    row("invariants held", &|m| {
+        let held = m.invariants.values().filter(|i| i.held).count();
+        format!("{held}/{}", m.invariants.len())
+    });
+    row("restarts", &|m| m.restarts.len().to_string());
     row("command_stream_sha256", &|m| {
         m.command_stream_sha256[..12].to_string()
     });
+    for m in &modes {
+        for (name, i) in m.invariants.iter().filter(|(_, i)| !i.held) {
+            let _ = writeln!(
+                out,
+                "BROKEN ({}): {name}: worst {} {} beyond {}",
+                m.mode, i.worst, i.unit, i.bound
+            );
+        }
+    }
     if let Some(t) = &s.timing {
         let _ = writeln!(
             out,
