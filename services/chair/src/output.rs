@@ -20,6 +20,13 @@ fn write_ticks(path: &Path, records: &[TickRecord]) -> Result<()> {
 
 /// Run every mode of the scenario in this process (`chair sim`).
 pub fn simulate(rc: &RunConfig, out: &Path) -> Result<Summary> {
+    let process_faults = rc.scenario.faults.iter().filter(|f| f.kind.is_process_fault()).count();
+    if process_faults > 0 {
+        tracing::warn!(
+            process_faults,
+            "chair sim runs in one process: kill and stall faults need the process set (chair run); they are skipped"
+        );
+    }
     let mut runs = Vec::new();
     for mode in &rc.scenario.modes {
         runs.push(sim::run(&rc.chair, &rc.scenario, *mode)?);
