@@ -203,8 +203,9 @@ fn a_hung_controller_is_found_by_its_heartbeat_and_restarted() {
             "--out",
         ])
         .arg(d.path())
-        .args(["--set", "scenario.duration_s=7"])
-        .args(["--set", "supervision.heartbeat_timeout_s=1.5"])
+        .args(["--set", "scenario.duration_s=9"])
+        // Heartbeats come once a second; this leaves 1.5 s for a loaded machine.
+        .args(["--set", "supervision.heartbeat_timeout_s=2.5"])
         .arg("--config")
         .arg(repo_root().join("config"))
         .env("RUST_LOG", "warn")

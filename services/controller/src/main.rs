@@ -63,7 +63,6 @@ fn run(args: Args) -> Result<()> {
     let silence = (period * 5).max(Duration::from_millis(100));
     // Half of io's wait, so the safe command still reaches io in time.
     let mut budget = InputBudget::new(&ctx, period / 2, 0.5);
-    let heartbeat_ticks = ctx.cfg.rate_hz.round().max(1.0) as u64;
     ctx.health(state::READY, 0);
     tracing::info!(mode = controller.mode().name(), "controller ready");
     // Woken by each sensor sample; the deadline wakes us when they stop.
@@ -118,9 +117,8 @@ fn run(args: Args) -> Result<()> {
             );
             last_state = Some(command.safety);
         }
-        if k.is_multiple_of(heartbeat_ticks) {
-            ctx.health(state::READY, k);
-        }
+        // A heartbeat once a second of wall time (ticks may skip after an outage).
+        ctx.beat(state::READY, k);
     }
     let last_tick = silence_of.last_tick;
     tracing::info!(last_tick, "controller stopping");

@@ -32,7 +32,6 @@ fn run(args: Args) -> Result<()> {
     let period = Duration::from_secs_f64(ctx.cfg.period_s());
     // Silence longer than a few periods is reported (once per episode).
     let silence = (period * 5).max(Duration::from_millis(100));
-    let heartbeat_ticks = ctx.cfg.rate_hz.round().max(1.0) as u64;
     ctx.health(state::READY, 0);
     tracing::info!(mode = estimator.mode().name(), "estimator ready");
     // Woken by each sample; the deadline wakes us when the samples stop.
@@ -46,9 +45,8 @@ fn run(args: Args) -> Result<()> {
         while let Some(s) = sensors.try_recv()? {
             silence_of.heard(s.header.tick, "sensor sample");
             estimates.send(estimator.step(&s))?;
-            if s.header.tick.is_multiple_of(heartbeat_ticks) {
-                ctx.health(state::READY, s.header.tick);
-            }
+            // A heartbeat once a second of wall time (ticks may skip after an outage).
+            ctx.beat(state::READY, s.header.tick);
         }
     }
     let last_tick = silence_of.last_tick;

@@ -156,7 +156,6 @@ fn run(args: Args) -> Result<()> {
         last_counts: None,
         speed_mps: f64::NAN,
     };
-    let heartbeat_ticks = ctx.cfg.rate_hz.round().max(1.0) as u64;
     let mut latency_us =
         Histogram::<u64>::new_with_bounds(1, 60_000_000, 3).context("histogram")?;
     let mut jitter_us = Histogram::<u64>::new_with_bounds(1, 60_000_000, 3).context("histogram")?;
@@ -252,9 +251,8 @@ fn run(args: Args) -> Result<()> {
             _reserved: [0; 6],
         })?;
 
-        if tick.is_multiple_of(heartbeat_ticks) {
-            ctx.health(state::READY, tick);
-        }
+        // A heartbeat once a second of wall time (ticks may skip after an outage).
+        ctx.beat(state::READY, tick);
         tick += 1;
         if realtime {
             let next = t0 + tick * period_ns;

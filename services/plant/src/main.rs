@@ -58,7 +58,6 @@ fn run(args: Args) -> Result<()> {
     } else {
         None
     };
-    let heartbeat_ticks = ctx.cfg.rate_hz.round().max(1.0) as u64;
     ctx.health(state::READY, 0);
     tracing::info!(scenario = %scenario.name, "plant ready");
     let mut replies: Vec<CanFrame> = Vec::with_capacity(80);
@@ -95,9 +94,8 @@ fn run(args: Args) -> Result<()> {
         for t in &truths {
             truth.send(*t)?;
             last_tick = t.header.tick;
-            if last_tick.is_multiple_of(heartbeat_ticks) {
-                ctx.health(state::READY, last_tick);
-            }
+            // A heartbeat once a second of wall time (ticks may skip after an outage).
+            ctx.beat(state::READY, last_tick);
         }
     }
     let e = chair.errors();
