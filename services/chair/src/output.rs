@@ -20,7 +20,12 @@ fn write_ticks(path: &Path, records: &[TickRecord]) -> Result<()> {
 
 /// Run every mode of the scenario in this process (`chair sim`).
 pub fn simulate(rc: &RunConfig, out: &Path) -> Result<Summary> {
-    let process_faults = rc.scenario.faults.iter().filter(|f| f.kind.is_process_fault()).count();
+    let process_faults = rc
+        .scenario
+        .faults
+        .iter()
+        .filter(|f| f.kind.is_process_fault())
+        .count();
     if process_faults > 0 {
         tracing::warn!(
             process_faults,
