@@ -20,7 +20,7 @@ pub fn bin(name: &str) -> PathBuf {
     let p = target_dir().join(name);
     assert!(
         p.exists(),
-        "{} not found: build the workspace's binaries first (tools/test runs cargo build --workspace)",
+        "{} not found: build the workspace's binaries first (tools/test runs cargo build --workspace --all-targets)",
         p.display()
     );
     p
