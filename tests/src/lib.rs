@@ -66,3 +66,13 @@ pub fn num(v: &Value, path: &str) -> f64 {
     cur.as_f64()
         .unwrap_or_else(|| panic!("`{path}` is not a number: {cur}"))
 }
+
+/// The pid of a running process whose command line contains every `needle`.
+pub fn pid_of(needle: &[&str]) -> Option<i32> {
+    std::fs::read_dir("/proc").ok()?.flatten().find_map(|e| {
+        let pid: i32 = e.file_name().to_str()?.parse().ok()?;
+        let cmd = String::from_utf8_lossy(&std::fs::read(format!("/proc/{pid}/cmdline")).ok()?)
+            .into_owned();
+        needle.iter().all(|n| cmd.contains(n)).then_some(pid)
+    })
+}

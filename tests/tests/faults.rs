@@ -5,7 +5,7 @@ use serde_json::Value;
 use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
-use system_tests::{bin, chair, num, repo_root};
+use system_tests::{bin, chair, num, pid_of, repo_root};
 
 fn run(args: &[&str], out: &Path) -> Value {
     let mut a = vec!["run"];
@@ -234,13 +234,4 @@ fn a_hung_controller_is_found_by_its_heartbeat_and_restarted() {
         "{}",
         s["restarts"]
     );
-}
-
-fn pid_of(needle: &[&str]) -> Option<i32> {
-    std::fs::read_dir("/proc").ok()?.flatten().find_map(|e| {
-        let pid: i32 = e.file_name().to_str()?.parse().ok()?;
-        let cmd = String::from_utf8_lossy(&std::fs::read(format!("/proc/{pid}/cmdline")).ok()?)
-            .into_owned();
-        needle.iter().all(|n| cmd.contains(n)).then_some(pid)
-    })
 }

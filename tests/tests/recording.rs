@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
-use system_tests::{bin, chair, repo_root, sim};
+use system_tests::{bin, chair, pid_of, repo_root, sim};
 
 /// `chair run ARGS --out OUT` in the background, quiet, with the repository's config.
 fn spawn_run(args: &[&str], out: &Path) -> std::process::Child {
@@ -82,15 +82,6 @@ fn the_recording_read_back_with_rerun_sdk_equals_ticks_csv() {
             false,
         );
     }
-}
-
-fn pid_of(needle: &[&str]) -> Option<i32> {
-    std::fs::read_dir("/proc").ok()?.flatten().find_map(|e| {
-        let pid: i32 = e.file_name().to_str()?.parse().ok()?;
-        let cmd = String::from_utf8_lossy(&std::fs::read(format!("/proc/{pid}/cmdline")).ok()?)
-            .into_owned();
-        needle.iter().all(|n| cmd.contains(n)).then_some(pid)
-    })
 }
 
 #[test]

@@ -81,6 +81,25 @@ impl Recorder {
         self.newest.map_or(0, |(t, _)| t)
     }
 
+    /// What a (re)started service carries on from: io from the tick wall time
+    /// has reached (the ticks that passed while it was down pass for the chair
+    /// too), a restarted controller from the last published phi_hat.
+    fn resume_args(&self, name: &str, generation: u32, period_s: f64) -> Vec<String> {
+        match name {
+            "io" => {
+                let first = self.newest.map_or(0, |(t, at)| {
+                    t + 1 + (at.elapsed().as_secs_f64() / period_s) as u64
+                });
+                vec!["--first-tick".into(), first.to_string()]
+            }
+            "controller" if generation > 1 => self
+                .last_phi
+                .map(|[m, k, mu]| vec!["--resume-phi".into(), format!("{m},{k},{mu}")])
+                .unwrap_or_default(),
+            _ => Vec::new(),
+        }
+    }
+
     /// The newest tick as it was `ago` (wall time) before now.
     fn tick_ago(&self, ago: Duration) -> u64 {
         let then = Instant::now() - ago;
@@ -348,27 +367,15 @@ pub fn run_mode(rc: &RunConfig, mode: ControlModeParam, opts: &RunOptions) -> Re
                 "--recording".into(),
                 recording_part(&recording, generation).display().to_string(),
             ]),
-            "io" => {
-                // The ticks that passed while io was down pass for the chair too.
-                let first = rec.newest.map_or(0, |(t, at)| {
-                    t + 1 + (at.elapsed().as_secs_f64() / period_s) as u64
-                });
-                a.extend([
-                    "--ticks".into(),
-                    ticks.to_string(),
-                    "--report".into(),
-                    report.display().to_string(),
-                    "--first-tick".into(),
-                    first.to_string(),
-                ]);
-            }
-            "controller" => {
-                if let (Some([m, k, mu]), true) = (rec.last_phi, generation > 1) {
-                    a.extend(["--resume-phi".into(), format!("{m},{k},{mu}")]);
-                }
-            }
+            "io" => a.extend([
+                "--ticks".into(),
+                ticks.to_string(),
+                "--report".into(),
+                report.display().to_string(),
+            ]),
             _ => {}
         }
+        a.extend(rec.resume_args(name, generation, period_s));
         a
     };
 
@@ -435,7 +442,9 @@ pub fn run_mode(rc: &RunConfig, mode: ControlModeParam, opts: &RunOptions) -> Re
             });
             if let Some(requests) = &fault_requests {
                 while let Some(r) = requests.try_recv()? {
-                    if let Some(f) = process_fault(&r) {
+                    if let Some(f) =
+                        FaultSpec::from_request(&r).filter(|f| f.kind.is_process_fault())
+                    {
                         sup.inject(&f);
                     }
                 }
@@ -546,18 +555,6 @@ fn service_name(id: u8) -> &'static str {
     .map_or("?", |s| s.name())
 }
 
-/// A `chair fault` request for the supervisor (kill, stall), if it is one.
-fn process_fault(r: &FaultRequest) -> Option<FaultSpec> {
-    let spec = FaultSpec {
-        at_s: 0.0,
-        target: *FaultTarget::ALL.get(usize::from(r.target))?,
-        kind: *FaultKind::ALL.get(usize::from(r.kind))?,
-        duration_s: r.duration_s,
-        magnitude: r.magnitude,
-    };
-    (spec.kind.is_process_fault() && spec.problem().is_none()).then_some(spec)
-}
-
 /// What the recording's files hold for certain, from each logger's progress
 /// file (written after every flush, so a killed logger's is true too).
 fn recording_coverage(parts: &[PathBuf]) -> RecordingCoverage {
@@ -634,22 +631,11 @@ pub fn run_hardware(config_dir: &Path, overrides: &[Override], stop: &AtomicBool
     let mut sup = Supervisor::new(&chair.supervision);
     let start_args = |name: &str, rec: &Recorder, generation: u32| -> Vec<String> {
         let mut a = args.clone();
-        match name {
+        if name == "logger" {
             // Rotating recordings of every drive (chair.toml [recording]).
-            "logger" => a.extend(["--rotate-dir".into(), chair.recording.directory.clone()]),
-            "io" => {
-                let first = rec.newest.map_or(0, |(t, at)| {
-                    t + 1 + (at.elapsed().as_secs_f64() / period_s) as u64
-                });
-                a.extend(["--first-tick".into(), first.to_string()]);
-            }
-            "controller" => {
-                if let (Some([m, k, mu]), true) = (rec.last_phi, generation > 1) {
-                    a.extend(["--resume-phi".into(), format!("{m},{k},{mu}")]);
-                }
-            }
-            _ => {}
+            a.extend(["--rotate-dir".into(), chair.recording.directory.clone()]);
         }
+        a.extend(rec.resume_args(name, generation, period_s));
         a
     };
     let result = (|| -> Result<()> {

@@ -8,7 +8,7 @@ use bus::{CanSide, topics};
 use can::{Transport, TransportKind};
 use clap::Parser;
 use model::devices::SimulatedChair;
-use model::faults::{FaultKind, FaultSpec, FaultTarget};
+use model::faults::FaultSpec;
 use msgs::{CanFrame, FaultRequest, PlantTruth};
 use service::{CommonArgs, Context, ServiceId, state};
 use std::time::Duration;
@@ -26,18 +26,6 @@ struct Args {
 
 fn main() -> std::process::ExitCode {
     service::exit_code("chair-plant", run(Args::parse()))
-}
-
-/// A request for a fault the simulated devices carry out, if it is one.
-fn device_fault(r: &FaultRequest) -> Option<FaultSpec> {
-    let spec = FaultSpec {
-        at_s: 0.0,
-        target: *FaultTarget::ALL.get(usize::from(r.target))?,
-        kind: *FaultKind::ALL.get(usize::from(r.kind))?,
-        duration_s: r.duration_s,
-        magnitude: r.magnitude,
-    };
-    (!spec.kind.is_process_fault() && spec.problem().is_none()).then_some(spec)
 }
 
 fn run(args: Args) -> Result<()> {
@@ -66,7 +54,7 @@ fn run(args: Args) -> Result<()> {
     while !ctx.stop_requested() {
         if let Some(requests) = &faults {
             while let Some(r) = requests.try_recv()? {
-                match device_fault(&r) {
+                match FaultSpec::from_request(&r).filter(|f| !f.kind.is_process_fault()) {
                     Some(spec) => {
                         tracing::warn!(
                             target = spec.target.name(),

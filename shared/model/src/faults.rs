@@ -228,6 +228,19 @@ impl FaultSpec {
         None
     }
 
+    /// The fault a `chair fault` request asks for, starting now (`at_s` 0),
+    /// if the request names a valid one.
+    pub fn from_request(r: &msgs::FaultRequest) -> Option<Self> {
+        let spec = Self {
+            at_s: 0.0,
+            target: *FaultTarget::ALL.get(usize::from(r.target))?,
+            kind: *FaultKind::ALL.get(usize::from(r.kind))?,
+            duration_s: r.duration_s,
+            magnitude: r.magnitude,
+        };
+        spec.problem().is_none().then_some(spec)
+    }
+
     pub fn active_at(&self, t_s: f64) -> bool {
         t_s >= self.at_s && t_s < self.at_s + self.duration_s
     }
