@@ -540,19 +540,7 @@ fn interrupted(stop: &AtomicBool) -> Result<()> {
 }
 
 fn service_name(id: u8) -> &'static str {
-    use service::ServiceId as S;
-    [
-        S::Io,
-        S::Estimator,
-        S::Controller,
-        S::Plant,
-        S::Logger,
-        S::Viewer,
-        S::Chair,
-    ]
-    .into_iter()
-    .find(|s| *s as u8 == id)
-    .map_or("?", |s| s.name())
+    service::ServiceId::from_u8(id).map_or("?", |s| s.name())
 }
 
 /// What the recording's files hold for certain, from each logger's progress

@@ -30,6 +30,21 @@ pub enum ServiceId {
 }
 
 impl ServiceId {
+    pub const ALL: [Self; 7] = [
+        Self::Io,
+        Self::Estimator,
+        Self::Controller,
+        Self::Plant,
+        Self::Logger,
+        Self::Viewer,
+        Self::Chair,
+    ];
+
+    /// The service of a `Health::service` value.
+    pub fn from_u8(id: u8) -> Option<Self> {
+        Self::ALL.into_iter().find(|s| *s as u8 == id)
+    }
+
     pub const fn name(self) -> &'static str {
         match self {
             Self::Io => "io",

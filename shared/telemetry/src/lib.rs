@@ -263,19 +263,7 @@ impl TextLogLevel {
 }
 
 fn service_name(id: u8) -> &'static str {
-    use service::ServiceId as S;
-    [
-        S::Io,
-        S::Estimator,
-        S::Controller,
-        S::Plant,
-        S::Logger,
-        S::Viewer,
-        S::Chair,
-    ]
-    .into_iter()
-    .find(|s| *s as u8 == id)
-    .map_or("unknown", |s| s.name())
+    service::ServiceId::from_u8(id).map_or("unknown", |s| s.name())
 }
 
 /// Rotating recordings on the chair: file names sort by age.
