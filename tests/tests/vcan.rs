@@ -9,7 +9,10 @@ use system_tests::repo_root;
 
 #[test]
 fn socketcan_transport_and_process_set_work_over_vcan_in_a_qemu_guest() {
+    // tools/test has built every binary; a second cargo build here would
+    // re-link them under the tests running beside this one.
     let o = Command::new(repo_root().join("tools/vcan/run"))
+        .env("CHAIR_PREBUILT", "1")
         .output()
         .expect("run tools/vcan/run");
     let stdout = String::from_utf8_lossy(&o.stdout);
