@@ -13,6 +13,7 @@
 
 pub mod control;
 pub mod devices;
+pub mod effort;
 pub mod estimator;
 pub mod faults;
 pub mod invariants;

@@ -2,6 +2,7 @@
 //! errors, tracking, effort per push stroke, hands-free hold, turning, safety.
 //! Every figure of `summary.json` is computed here.
 
+use crate::effort;
 use crate::params::{ChairConfig, ControlModeParam};
 use crate::scenario::{Scenario, UserParams};
 use crate::sim::{SimRun, TickRecord};
@@ -44,14 +45,19 @@ pub struct TrackingMetrics {
     pub max_abs_m: f64,
 }
 
-/// Effort: RMS of the human torque over the contact phase of each stroke.
+/// Effort: sigma_RMS of the human torque over the contact phase of each
+/// stroke, by the paper's per-stroke method ([`crate::effort`]).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct EffortMetrics {
-    /// Mean of the per-stroke RMS over every stroke but the first.
+    /// Mean sigma_RMS over every stroke of the run but the skipped first.
     pub rms_nm: Option<f64>,
     pub strokes: usize,
+    /// Mean and sample SD over the kept strokes of the level window.
     pub level_rms_nm: Option<f64>,
+    pub level_sd_nm: Option<f64>,
+    /// Mean and sample SD over the kept strokes of the uphill window.
     pub uphill_rms_nm: Option<f64>,
+    pub uphill_sd_nm: Option<f64>,
     pub ratio_uphill_level: Option<f64>,
 }
 
@@ -185,63 +191,52 @@ fn pct_err(estimate: f64, truth: f64) -> f64 {
     100.0 * (estimate - truth).abs() / truth.abs()
 }
 
-/// Contact phases: (first, last) record index of each stroke.
-pub fn strokes(records: &[TickRecord]) -> Vec<(usize, usize)> {
-    let mut out = Vec::new();
-    let mut start = None;
-    for (i, r) in records.iter().enumerate() {
-        match (r.hands_on != 0, start) {
-            (true, None) => start = Some(i),
-            (false, Some(s)) => {
-                out.push((s, i - 1));
-                start = None;
-            }
-            _ => {}
-        }
-    }
-    if let Some(s) = start {
-        out.push((s, records.len() - 1));
-    }
-    out
-}
-
-fn stroke_rms(records: &[TickRecord], (a, b): (usize, usize)) -> f64 {
-    rms(records[a..=b]
-        .iter()
-        .map(|r| r.tau_h_left_nm + r.tau_h_right_nm))
-}
-
-fn mean(v: &[f64]) -> Option<f64> {
-    (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
-}
-
+/// The paper's per-stroke method ([`crate::effort`]) on the simulated rim
+/// torque (both wheels), with the phases of the simulated hand contact: in
+/// each window the strokes that lie wholly inside it, the first dropped, the
+/// next four kept (`evaluation.strokes`).
 fn effort(records: &[TickRecord], scenario: &Scenario) -> EffortMetrics {
-    let all = strokes(records);
-    let per_stroke: Vec<(f64, f64, f64)> = all
+    let tau_h: Vec<f64> = records
         .iter()
-        .map(|&(a, b)| (records[a].t_s, records[b].t_s, stroke_rms(records, (a, b))))
+        .map(|r| r.tau_h_left_nm + r.tau_h_right_nm)
         .collect();
-    let in_window = |w: Option<[f64; 2]>| -> Option<f64> {
+    let phases = effort::contact_phases(records.iter().map(|r| r.hands_on != 0));
+    // (start s, end s, sigma_RMS) of every stroke; the torque's zero is its own.
+    let per_stroke: Vec<(f64, f64, f64)> = phases
+        .iter()
+        .map(|&p| {
+            let rms = effort::sigma_rms(&tau_h, p, 0.0);
+            (records[p.first].t_s, records[p.last].t_s, rms)
+        })
+        .collect();
+    let selection = scenario.evaluation.strokes;
+    let in_window = |w: Option<[f64; 2]>| -> Option<effort::Condition> {
         let [lo, hi] = w?;
-        let v: Vec<f64> = per_stroke
+        let all: Vec<f64> = per_stroke
             .iter()
             .filter(|(a, b, _)| *a >= lo && *b <= hi)
             .map(|(_, _, r)| *r)
             .collect();
-        mean(&v)
+        effort::Condition::of(&all, &selection)
     };
     let level = in_window(scenario.evaluation.level_window_s);
     let uphill = in_window(scenario.evaluation.uphill_window_s);
-    let rest: Vec<f64> = per_stroke.iter().skip(1).map(|(_, _, r)| *r).collect();
+    let all: Vec<f64> = per_stroke.iter().map(|(_, _, r)| *r).collect();
+    let every_but_skipped = effort::Selection {
+        skip: selection.skip,
+        keep: usize::MAX,
+    };
     EffortMetrics {
-        rms_nm: mean(&rest),
-        strokes: all.len(),
-        level_rms_nm: level,
-        uphill_rms_nm: uphill,
-        ratio_uphill_level: match (level, uphill) {
-            (Some(l), Some(u)) if l > 0.0 => Some(u / l),
+        rms_nm: effort::Condition::of(&all, &every_but_skipped).map(|c| c.mean),
+        strokes: phases.len(),
+        ratio_uphill_level: match (&level, &uphill) {
+            (Some(l), Some(u)) if l.mean > 0.0 => Some(u.mean / l.mean),
             _ => None,
         },
+        level_rms_nm: level.as_ref().map(|c| c.mean),
+        level_sd_nm: level.as_ref().map(|c| c.sd),
+        uphill_rms_nm: uphill.as_ref().map(|c| c.mean),
+        uphill_sd_nm: uphill.as_ref().map(|c| c.sd),
     }
 }
 

@@ -93,6 +93,9 @@ pub struct EvaluationParams {
     /// Window of uphill strokes for the effort comparison.
     #[serde(default)]
     pub uphill_window_s: Option<[f64; 2]>,
+    /// Strokes that count in each effort window (the paper's: skip 1, keep 4).
+    #[serde(default)]
+    pub strokes: crate::effort::Selection,
 }
 
 impl Default for EvaluationParams {
@@ -102,6 +105,7 @@ impl Default for EvaluationParams {
             settle_band_deg: 0.2,
             level_window_s: None,
             uphill_window_s: None,
+            strokes: crate::effort::Selection::default(),
         }
     }
 }

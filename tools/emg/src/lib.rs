@@ -13,6 +13,12 @@
 //! - **sigma_RMS** of a stroke: the RMS of the effort channel (less its mean)
 //!   from grip to release. The first stroke is dropped (the user starts from
 //!   rest) and the next `keep` (4) are kept.
+//!
+//! sigma_RMS, the selection and the comparison of conditions are
+//! [`model::effort`]'s, the same code that judges a simulated run's
+//! `effort.*` from its rim torque.
+
+pub use model::effort::{Condition, Phase, Selection, mean_sd, sigma_rms};
 
 pub mod synthetic;
 
@@ -21,10 +27,8 @@ pub mod synthetic;
 pub struct Params {
     pub window_s: f64,
     pub release_fraction: f64,
-    /// Strokes dropped at the start.
-    pub skip: usize,
-    /// Strokes kept after those.
-    pub keep: usize,
+    /// Which strokes count (the paper's: the first dropped, four kept).
+    pub selection: Selection,
 }
 
 impl Default for Params {
@@ -32,8 +36,7 @@ impl Default for Params {
         Self {
             window_s: 0.05,
             release_fraction: 0.1,
-            skip: 1,
-            keep: 4,
+            selection: Selection::default(),
         }
     }
 }
@@ -177,9 +180,14 @@ pub fn strokes(
         let peak = refine_peak(&g, top, window);
         let back = baseline + p.release_fraction * (g[peak] - baseline);
         let release = (peak..n).find(|&k| g[k] <= back).unwrap_or(n - 1);
-        let seg = &effort[peak..=release];
-        let rms =
-            (seg.iter().map(|v| (v - effort_mean).powi(2)).sum::<f64>() / seg.len() as f64).sqrt();
+        let rms = sigma_rms(
+            effort,
+            Phase {
+                first: peak,
+                last: release,
+            },
+            effort_mean,
+        );
         out.push(Stroke {
             grip_s: time_s[peak],
             release_s: time_s[release],
@@ -194,19 +202,7 @@ pub fn strokes(
 
 /// The strokes that count: the first `skip` dropped, the next `keep` kept.
 pub fn kept(all: &[Stroke], p: &Params) -> Vec<Stroke> {
-    all.iter().skip(p.skip).take(p.keep).copied().collect()
-}
-
-/// Mean and sample standard deviation.
-pub fn mean_sd(v: &[f64]) -> (f64, f64) {
-    let n = v.len() as f64;
-    let m = v.iter().sum::<f64>() / n;
-    let sd = if v.len() > 1 {
-        (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()
-    } else {
-        0.0
-    };
-    (m, sd)
+    p.selection.apply(all)
 }
 
 #[cfg(test)]

@@ -10,7 +10,7 @@
 
 use anyhow::{Context, Result, bail};
 use clap::Parser;
-use emg::{Params, kept, mean_sd, strokes};
+use emg::{Params, Selection, kept, strokes};
 use std::path::PathBuf;
 
 #[derive(Parser)]
@@ -116,16 +116,19 @@ fn read(path: &PathBuf, grip: &str, effort: &str) -> Result<(Vec<f64>, Vec<f64>,
     Ok((t, gv, ev))
 }
 
+/// A named condition and its verdict (the kept strokes' sigma_RMS, mean, SD).
 struct Condition {
     name: String,
-    rms: Vec<f64>,
+    verdict: emg::Condition,
 }
 
 fn run(cli: Cli) -> Result<()> {
     let p = Params {
         window_s: cli.window_ms * 1e-3,
-        skip: cli.skip,
-        keep: cli.keep,
+        selection: Selection {
+            skip: cli.skip,
+            keep: cli.keep,
+        },
         ..Params::default()
     };
     let mut out = Vec::new();
@@ -139,7 +142,7 @@ fn run(cli: Cli) -> Result<()> {
                 "{}: {} strokes found, none left after dropping {}",
                 path.display(),
                 all.len(),
-                p.skip
+                p.selection.skip
             );
         }
         println!(
@@ -154,23 +157,25 @@ fn run(cli: Cli) -> Result<()> {
                 s.grip_s, s.release_s, s.rms
             );
         }
+        let every: Vec<f64> = all.iter().map(|s| s.rms).collect();
+        let verdict = emg::Condition::of(&every, &p.selection).expect("k is not empty");
         out.push(Condition {
             name: name.clone(),
-            rms: k.iter().map(|s| s.rms).collect(),
+            verdict,
         });
     }
-    let (reference, _) = mean_sd(&out[0].rms);
+    let reference = out[0].verdict.mean;
     println!(
         "\n| condition | strokes | sigma_RMS mean | sd | ratio to {} |",
         out[0].name
     );
     println!("|---|---|---|---|---|");
     for c in &out {
-        let (m, sd) = mean_sd(&c.rms);
+        let (m, sd) = (c.verdict.mean, c.verdict.sd);
         println!(
             "| {} | {} | {:.4} | {:.4} | {:.3} |",
             c.name,
-            c.rms.len(),
+            c.verdict.strokes.len(),
             m,
             sd,
             m / reference
@@ -193,7 +198,10 @@ fn chart(path: &PathBuf, font: &PathBuf, conditions: &[Condition]) -> Result<()>
         Box::leak(bytes.into_boxed_slice()),
     )
     .map_err(|_| anyhow::anyhow!("{} is not a usable TrueType font", font.display()))?;
-    let stats: Vec<(f64, f64)> = conditions.iter().map(|c| mean_sd(&c.rms)).collect();
+    let stats: Vec<(f64, f64)> = conditions
+        .iter()
+        .map(|c| (c.verdict.mean, c.verdict.sd))
+        .collect();
     let top = stats.iter().map(|(m, sd)| m + sd).fold(0.0, f64::max) * 1.2;
     let root = BitMapBackend::new(path, (900, 600)).into_drawing_area();
     root.fill(&WHITE)?;

@@ -76,5 +76,5 @@ fn iemg_of_a_constant_amplitude_square_wave_is_its_amplitude() {
         .collect();
     let e = iemg(&x, 50);
     assert!(e.iter().all(|v| (v - 2.0).abs() < 1e-12));
-    assert_eq!(mean_sd(&[1.0, 3.0]), (2.0, 2f64.sqrt()));
+    assert_eq!(mean_sd(&[1.0, 3.0]), Some((2.0, 2f64.sqrt())));
 }
