@@ -201,6 +201,22 @@ fn scenario_overrides_reach_the_scenario() {
 }
 
 #[test]
+fn a_rig_out_of_range_is_refused_by_name() {
+    for (set, key) in [
+        ("scenario.rig.amplitude=45", "rig.amplitude"),
+        ("scenario.rig.order=20", "rig.order"),
+        ("scenario.rig.hold=0", "rig.hold"),
+        ("scenario.rig.start_s=100", "rig.start_s"),
+    ] {
+        let o: Vec<Override> = vec![set.parse().unwrap()];
+        let e = load_run(&repo_config(), "sysid-rotary", &o)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(key), "{set}: {e}");
+    }
+}
+
+#[test]
 fn a_torque_profile_is_loaded_and_checked() {
     let dir = tempfile::tempdir().unwrap();
     let scen = dir.path().join("s.toml");

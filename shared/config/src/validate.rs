@@ -501,6 +501,16 @@ pub fn validate_scenario(s: &Scenario) -> R {
             }
         }
     }
+    if let Some(rig) = &s.rig {
+        let most = match rig.kind {
+            model::scenario::RigKind::Rotary => 30.0,
+            model::scenario::RigKind::Translational => 10.0,
+        };
+        within("rig.amplitude", rig.amplitude, 1e-6, most)?;
+        within("rig.order", f64::from(rig.order), 2.0, 16.0)?;
+        within("rig.hold", rig.hold as f64, 1.0, 1000.0)?;
+        within("rig.start_s", rig.start_s, 0.0, s.duration_s)?;
+    }
     for (i, f) in s.faults.iter().enumerate() {
         if let Some(problem) = f.problem() {
             return Err(ConfigError::invalid(

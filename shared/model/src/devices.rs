@@ -7,7 +7,7 @@
 
 use crate::faults::{DeviceFaults, FaultSpec};
 use crate::params::{ChairConfig, DriverParams};
-use crate::plant::{DriveInput, Human, Plant, Road};
+use crate::plant::{DriveInput, Human, Plant, Rig, Road};
 use crate::scenario::Scenario;
 use crate::sensors::{SensorReading, Sensors};
 use crate::sim::{SimError, truth_message};
@@ -104,6 +104,9 @@ impl SimulatedChair {
             Road::new(&scenario.road)?,
             t_s,
         )?;
+        if let Some(rig) = &scenario.rig {
+            plant = plant.with_rig(Rig::new(rig).map_err(SimError::Rig)?);
+        }
         let mut human = user::from_params(&scenario.user);
         plant.start(human.as_mut());
         Ok(Self {

@@ -30,7 +30,11 @@ impl Default for Selection {
 impl Selection {
     /// The strokes that count, in order.
     pub fn apply<T: Copy>(&self, all: &[T]) -> Vec<T> {
-        all.iter().skip(self.skip).take(self.keep).copied().collect()
+        all.iter()
+            .skip(self.skip)
+            .take(self.keep)
+            .copied()
+            .collect()
     }
 }
 

@@ -21,6 +21,7 @@ pub mod lti;
 pub mod metrics;
 pub mod params;
 pub mod plant;
+pub mod prbs;
 pub mod scenario;
 pub mod sensors;
 pub mod sim;

@@ -17,9 +17,53 @@ pub struct Scenario {
     pub user: UserParams,
     #[serde(default)]
     pub evaluation: EvaluationParams,
+    /// An identification bench instead of a road (`[rig]`): the paper's
+    /// rotary or translational experiment.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rig: Option<RigParams>,
     /// Faults injected during the run (`[[faults]]`).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub faults: Vec<crate::faults::FaultSpec>,
+}
+
+/// The paper's identification experiments: the chair clamped on a bench that
+/// tilts it (rotary) or moves it (translational) with a PRBS.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RigParams {
+    pub kind: RigKind,
+    /// Degrees of slope (rotary) or m/s^2 (translational).
+    pub amplitude: f64,
+    /// PRBS order (period `2^order - 1` bits).
+    #[serde(default = "RigParams::default_order")]
+    pub order: u32,
+    /// Control periods each bit is held.
+    #[serde(default = "RigParams::default_hold")]
+    pub hold: usize,
+    /// The PRBS starts here (the sensors settle at rest before).
+    #[serde(default = "RigParams::default_start_s")]
+    pub start_s: f64,
+}
+
+impl RigParams {
+    fn default_order() -> u32 {
+        12
+    }
+    fn default_hold() -> usize {
+        4
+    }
+    fn default_start_s() -> f64 {
+        1.0
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RigKind {
+    /// Slope input, zero acceleration (`G_theta`).
+    Rotary,
+    /// Acceleration input, zero slope (`G_A`).
+    Translational,
 }
 
 /// Slope of the road against distance along the road (+X, uphill positive),

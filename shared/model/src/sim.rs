@@ -234,6 +234,7 @@ impl CommandHasher {
 pub enum SimError {
     Lti(LtiError),
     Road(RoadError),
+    Rig(String),
 }
 
 impl std::fmt::Display for SimError {
@@ -241,6 +242,7 @@ impl std::fmt::Display for SimError {
         match self {
             Self::Lti(e) => write!(f, "transfer function: {e}"),
             Self::Road(e) => write!(f, "road: {e}"),
+            Self::Rig(e) => write!(f, "rig: {e}"),
         }
     }
 }

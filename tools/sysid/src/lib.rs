@@ -10,38 +10,7 @@ pub mod experiment;
 pub use nalgebra::Complex;
 use nalgebra::{DMatrix, DVector};
 
-/// A maximum-length pseudo-random binary sequence of `order` (2..=16) from a
-/// Galois LFSR (period `2^order - 1` bits), each bit held for `hold`
-/// samples, values `+-amplitude`.
-pub fn prbs(order: u32, amplitude: f64, samples: usize, hold: usize) -> Result<Vec<f64>, String> {
-    // Feedback masks of primitive polynomials, for orders 2..=16.
-    const MASKS: [u32; 15] = [
-        0x3, 0x6, 0xC, 0x14, 0x30, 0x60, 0xB8, 0x110, 0x240, 0x500, 0xE08, 0x1C80, 0x3802, 0x6000,
-        0xD008,
-    ];
-    if !(2..=16).contains(&order) {
-        return Err(format!("PRBS order {order} is not within 2..=16"));
-    }
-    if hold == 0 || !amplitude.is_finite() {
-        return Err("hold must be at least 1 and the amplitude finite".into());
-    }
-    let mask = MASKS[(order - 2) as usize];
-    let mut state: u32 = 1; // any non-zero seed
-    let mut out = Vec::with_capacity(samples);
-    while out.len() < samples {
-        let bit = state & 1;
-        let v = if bit == 1 { amplitude } else { -amplitude };
-        for _ in 0..hold {
-            out.push(v);
-        }
-        state >>= 1;
-        if bit == 1 {
-            state ^= mask;
-        }
-    }
-    out.truncate(samples);
-    Ok(out)
-}
+pub use model::prbs::prbs;
 
 /// An ARX fit.
 #[derive(Debug, Clone, PartialEq)]

@@ -3,6 +3,8 @@
 //! ```sh
 //! chair-sysid experiment rotary --out rotary.csv         # simulated rig, incl1 of config/chair.toml
 //! chair-sysid fit rotary.csv --toml g_theta.toml --key g_theta
+//! chair sim sysid-rotary --out runs/rotary             # the same experiment on the plant
+//! chair-sysid fit runs/rotary/ticks.csv --u slope_deg --y incl1_deg --from-s 1
 //! chair-sysid prbs --order 12 --samples 4096 --out u.csv # an input for a real rig
 //! ```
 
@@ -75,8 +77,17 @@ enum Cmd {
     },
     /// Fit ARX models over a grid, choose by AIC, reduce and convert to continuous time
     Fit {
-        /// CSV with a header and columns time_s,u,y
+        /// CSV with a header, time (s) first: time_s,u,y, or a run's ticks.csv with --u and --y
         csv: PathBuf,
+        /// Input column (default: the second); `*_deg` columns are read in radians
+        #[arg(long, value_name = "COLUMN")]
+        u: Option<String>,
+        /// Output column (default: the third)
+        #[arg(long, value_name = "COLUMN")]
+        y: Option<String>,
+        /// Use the rows from this time on (a rig's settling before its PRBS)
+        #[arg(long, default_value_t = 0.0)]
+        from_s: f64,
         #[arg(long, default_value_t = 4)]
         max_na: usize,
         #[arg(long, default_value_t = 4)]
@@ -116,23 +127,68 @@ fn write_csv(path: &PathBuf, header: &[&str], rows: impl Iterator<Item = Vec<f64
     Ok(())
 }
 
-fn read_csv(path: &PathBuf) -> Result<(Vec<f64>, Vec<f64>, Vec<f64>)> {
+/// The columns a fit reads: time (`time_s` or `t_s`, else the first column), input and output.
+struct Columns<'a> {
+    u: Option<&'a str>,
+    y: Option<&'a str>,
+    from_s: f64,
+}
+
+/// time, u, y from `path` (rows from `from_s` on). Time is the `time_s` or
+/// `t_s` column, else the first. `u` and `y` name columns
+/// (default: the second and third); a column named `*_deg` is read in
+/// radians, as the models are.
+fn read_csv(path: &PathBuf, cols: &Columns) -> Result<(Vec<f64>, Vec<f64>, Vec<f64>)> {
     let mut r =
         csv::Reader::from_path(path).with_context(|| format!("reading {}", path.display()))?;
+    let header = r
+        .headers()
+        .with_context(|| format!("{}: no header", path.display()))?
+        .clone();
+    let index = |name: Option<&str>, default: usize| -> Result<usize> {
+        match name {
+            None if default < header.len() => Ok(default),
+            None => bail!(
+                "{}: expected at least three columns time_s,u,y",
+                path.display()
+            ),
+            Some(n) => header.iter().position(|h| h.trim() == n).with_context(|| {
+                format!(
+                    "{}: no column {n:?} (columns: {})",
+                    path.display(),
+                    header.iter().collect::<Vec<_>>().join(",")
+                )
+            }),
+        }
+    };
+    let jt = header
+        .iter()
+        .position(|h| matches!(h.trim(), "time_s" | "t_s"))
+        .unwrap_or(0);
+    let (ju, jy) = (index(cols.u, 1)?, index(cols.y, 2)?);
+    let scale = |j: usize| {
+        if header[j].trim().ends_with("_deg") {
+            println!("{}: read in radians", header[j].trim());
+            1f64.to_radians()
+        } else {
+            1.0
+        }
+    };
+    let (su, sy) = (scale(ju), scale(jy));
     let (mut t, mut u, mut y) = (Vec::new(), Vec::new(), Vec::new());
     for (i, rec) in r.records().enumerate() {
         let rec = rec.with_context(|| format!("{} row {}", path.display(), i + 2))?;
-        if rec.len() < 3 {
-            bail!("{} row {}: expected time_s,u,y", path.display(), i + 2);
-        }
         let num = |j: usize| -> Result<f64> {
-            let v: f64 = rec[j].trim().parse().with_context(|| {
+            let cell = rec.get(j).with_context(|| {
+                format!("{} row {}: no column {}", path.display(), i + 2, j + 1)
+            })?;
+            let v: f64 = cell.trim().parse().with_context(|| {
                 format!(
                     "{} row {} column {}: {:?}",
                     path.display(),
                     i + 2,
                     j + 1,
-                    &rec[j]
+                    cell
                 )
             })?;
             if !v.is_finite() {
@@ -145,9 +201,13 @@ fn read_csv(path: &PathBuf) -> Result<(Vec<f64>, Vec<f64>, Vec<f64>)> {
             }
             Ok(v)
         };
-        t.push(num(0)?);
-        u.push(num(1)?);
-        y.push(num(2)?);
+        let time = num(jt)?;
+        if time + 1e-9 < cols.from_s {
+            continue;
+        }
+        t.push(time);
+        u.push(su * num(ju)?);
+        y.push(sy * num(jy)?);
     }
     if t.len() < 20 {
         bail!(
@@ -226,6 +286,9 @@ fn run(cli: Cli) -> Result<()> {
         }
         Cmd::Fit {
             csv,
+            u,
+            y,
+            from_s,
             max_na,
             max_nb,
             max_nk,
@@ -233,7 +296,12 @@ fn run(cli: Cli) -> Result<()> {
             toml,
             key,
         } => {
-            let (t, u, y) = read_csv(&csv)?;
+            let cols = Columns {
+                u: u.as_deref(),
+                y: y.as_deref(),
+                from_s,
+            };
+            let (t, u, y) = read_csv(&csv, &cols)?;
             let t_s = (t[t.len() - 1] - t[0]) / (t.len() - 1) as f64;
             if t_s.is_nan() || t_s <= 0.0 {
                 bail!("time must increase");

@@ -105,6 +105,45 @@ fn the_translational_experiment_identifies_g_a_within_10_percent() {
     }
 }
 
+/// A rig scenario run on the plant, through the CAN codec like every run:
+/// (u, y) in radians / m/s^2 from the PRBS's start on.
+fn rig_run(scenario: &str, u: fn(&model::sim::TickRecord) -> f64) -> (Vec<f64>, Vec<f64>, f64) {
+    let run = chair_config::load_run(&repo_config(), scenario, &[]).unwrap();
+    let mode = run.scenario.modes[0];
+    let sim = model::sim::run(&run.chair, &run.scenario, mode).unwrap();
+    let from = run.scenario.rig.as_ref().unwrap().start_s;
+    let kept: Vec<_> = sim.records.iter().filter(|r| r.t_s >= from).collect();
+    (
+        kept.iter().map(|r| u(r)).collect(),
+        kept.iter().map(|r| r.incl1_deg.to_radians()).collect(),
+        run.chair.period_s(),
+    )
+}
+
+/// The same experiments as scenarios the plant runs (`sysid-rotary`,
+/// `sysid-translational`): the sensor inside the whole simulated chair.
+#[test]
+fn the_rig_scenarios_identify_both_transfer_functions() {
+    let (u, y, t_s) = rig_run("sysid-rotary", |r| r.slope_deg.to_radians());
+    let c = reduce(&aic_grid(&u, &y, 4, 4, 3)[0], t_s, Some(1)).unwrap();
+    let pole = -c.poles[0].re;
+    assert!((pole - 13.2).abs() / 13.2 < 0.05, "pole {pole} rad/s");
+
+    let (u, y, t_s) = rig_run("sysid-translational", |r| r.a_mps2);
+    let c = reduce(&aic_grid(&u, &y, 4, 4, 3)[0], t_s, Some(2)).unwrap();
+    let want_gain = 14.678899 / 144.0;
+    assert!(
+        (c.dc_gain - want_gain).abs() / want_gain < 0.10,
+        "DC gain {}",
+        c.dc_gain
+    );
+    let want = Complex::new(-8.4, (144.0f64 - 8.4 * 8.4).sqrt());
+    for p in &c.poles {
+        let p = if p.im < 0.0 { p.conj() } else { *p };
+        assert!((p - want).norm() / want.norm() < 0.10, "pole {p} vs {want}");
+    }
+}
+
 #[test]
 fn the_continuous_model_writes_as_chair_toml_does() {
     let c = Continuous {

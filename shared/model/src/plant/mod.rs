@@ -4,7 +4,9 @@
 //! distance, and the inclinometers' continuous dynamics. Integrated with a
 //! step finer than the control period; inputs are held over each period.
 
+mod rig;
 mod road;
+pub use rig::{Rig, RigMotion};
 pub use road::{Road, RoadError};
 
 use crate::lti::{LtiError, ZohSystem};
@@ -158,6 +160,8 @@ pub struct Plant {
     h: f64,
     state: PlantState,
     incl: [InclinometerDynamics; 2],
+    /// An identification bench moving the chair instead of its wheels.
+    rig: Option<Rig>,
     /// Periods advanced so far (time is derived from it, never accumulated).
     periods: u64,
 }
@@ -181,6 +185,7 @@ impl Plant {
                 InclinometerDynamics::new(incl[0], h)?,
                 InclinometerDynamics::new(incl[1], h)?,
             ],
+            rig: None,
             periods: 0,
         };
         plant.state.slope_rad = plant.pitch(0.0, 0.0);
@@ -188,6 +193,15 @@ impl Plant {
         let th = plant.state.slope_rad;
         plant.incl.iter_mut().for_each(|s| s.settle(th));
         Ok(plant)
+    }
+
+    /// Clamp the chair on an identification bench: from now on the bench,
+    /// not the wheels, moves it (at rest and level until the bench starts).
+    pub fn with_rig(mut self, rig: Rig) -> Self {
+        self.rig = Some(rig);
+        self.state.slope_rad = 0.0;
+        self.incl.iter_mut().for_each(|s| s.settle(0.0));
+        self
     }
 
     pub fn state(&self) -> &PlantState {
@@ -225,6 +239,9 @@ impl Plant {
         let valid = input.tau_m_nm.iter().all(|t| t.is_finite());
         let brake = input.brake || !valid;
         let tau_m = if brake { [0.0; 2] } else { input.tau_m_nm };
+        if self.rig.is_some() {
+            return self.advance_on_rig(tau_m, brake, human);
+        }
         let substeps = (self.period_s / self.h).round() as u32;
         let mut tau_h = self.state.tau_h_nm;
         for i in 0..substeps {
@@ -268,6 +285,39 @@ impl Plant {
         }
         self.periods += 1;
         let s = &mut self.state;
+        s.tau_h_nm = tau_h;
+        s.tau_m_nm = tau_m;
+        s.brake = brake;
+        s.hands_on = human.hands_on();
+    }
+
+    /// One period on the bench: its motion held over the period, integrated
+    /// exactly; the wheels' torques move nothing.
+    fn advance_on_rig(&mut self, tau_m: [f64; 2], brake: bool, human: &mut dyn Human) {
+        let t0 = self.periods as f64 * self.period_s;
+        let s = self.state;
+        let Some(rig) = self.rig.as_mut() else {
+            return;
+        };
+        let m = rig.motion(t0, s.x_m, s.v_mps);
+        let substeps = (self.period_s / self.h).round() as u32;
+        let h = self.h;
+        let mut tau_h = s.tau_h_nm;
+        for i in 0..substeps {
+            for sensor in &mut self.incl {
+                sensor.advance(m.slope_rad, m.a_mps2);
+            }
+            let s = &mut self.state;
+            s.x_m += s.v_mps * h + 0.5 * m.a_mps2 * h * h;
+            s.v_mps += m.a_mps2 * h;
+            s.t_s = (self.periods as f64 + f64::from(i + 1) / f64::from(substeps)) * self.period_s;
+            tau_h = human.torque(s.t_s, s.v_mps);
+        }
+        self.periods += 1;
+        let s = &mut self.state;
+        s.world_x_m = s.x_m;
+        s.a_mps2 = m.a_mps2;
+        s.slope_rad = m.slope_rad;
         s.tau_h_nm = tau_h;
         s.tau_m_nm = tau_m;
         s.brake = brake;
