@@ -15,7 +15,7 @@
 pub mod topics;
 
 use iceoryx2::node::NodeView;
-use iceoryx2::port::listener::{Listener, ListenerWaitError};
+use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::*;
 use std::fmt::Debug;
@@ -399,11 +399,23 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Subscriber<T> {
     }
 
     /// The next sample, if one is waiting (never blocks).
+    ///
+    /// Pending wake-ups are consumed only when no sample is left (once per
+    /// wake, not once per sample), and the samples checked again after that:
+    /// a sample announced in between is then either received now or its
+    /// wake-up is still pending for the next wait.
     pub fn try_recv(&self) -> Result<Option<T>, BusError> {
-        // Consume pending wake-ups first so the next wait sleeps until new data.
-        if let Some(l) = &self.listener {
-            let _ = l.try_wait(|_| {});
+        if let Some(v) = self.receive()? {
+            return Ok(Some(v));
         }
+        let Some(l) = &self.listener else {
+            return Ok(None);
+        };
+        let _ = l.try_wait(|_| {});
+        self.receive()
+    }
+
+    fn receive(&self) -> Result<Option<T>, BusError> {
         loop {
             match self.port.receive() {
                 Ok(Some(sample)) => {
@@ -426,8 +438,20 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Subscriber<T> {
     }
 
     /// The next sample, sleeping until one is announced or `timeout` passes.
+    ///
+    /// Sleeps in poll(2) on the listener's socket: iceoryx2's own
+    /// `timed_wait` switches the socket between blocking and non-blocking and
+    /// sets a receive timeout on every call (five system calls more per
+    /// sample, measured with strace; docs/PERFORMANCE.md).
     pub fn recv_timeout(&self, timeout: Duration) -> Result<Option<T>, BusError> {
+        use iceoryx2::prelude::FileDescriptorBased;
         let deadline = Instant::now() + timeout;
+        let Some(listener) = &self.listener else {
+            return Err(BusError::Receive {
+                service: self.service.clone(),
+                reason: "a quiet subscriber cannot wait".into(),
+            });
+        };
         loop {
             if let Some(v) = self.try_recv()? {
                 return Ok(Some(v));
@@ -436,22 +460,30 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Subscriber<T> {
             if now >= deadline {
                 return Ok(None);
             }
-            let Some(listener) = &self.listener else {
+            let left = deadline - now;
+            let ts = libc::timespec {
+                tv_sec: left.as_secs() as libc::time_t,
+                tv_nsec: left.subsec_nanos() as libc::c_long,
+            };
+            let mut pfd = libc::pollfd {
+                // SAFETY: used for this one call only, never stored or closed.
+                fd: unsafe { listener.file_descriptor().native_handle() },
+                events: libc::POLLIN,
+                revents: 0,
+            };
+            // SAFETY: one valid pollfd and timespec; the listener (and its fd)
+            // outlives the call; a null signal mask leaves the mask as it is.
+            let r = unsafe { libc::ppoll(&mut pfd, 1, &ts, std::ptr::null()) };
+            if r < 0 {
+                let e = std::io::Error::last_os_error();
+                if e.kind() == std::io::ErrorKind::Interrupted {
+                    // A signal: return to the caller, which checks its stop flag.
+                    return self.try_recv();
+                }
                 return Err(BusError::Receive {
                     service: self.service.clone(),
-                    reason: "a quiet subscriber cannot wait".into(),
+                    reason: format!("poll: {e}"),
                 });
-            };
-            match listener.timed_wait(|_| {}, deadline - now) {
-                Ok(_) => {}
-                // A signal woke us: return to the caller, which checks its stop flag.
-                Err(ListenerWaitError::InterruptSignal) => return self.try_recv(),
-                Err(e) => {
-                    return Err(BusError::Receive {
-                        service: self.service.clone(),
-                        reason: format!("wait: {e:?}"),
-                    });
-                }
             }
         }
     }
