@@ -215,6 +215,7 @@ fn a_malformed_can_frame_is_counted_and_does_not_disturb_the_run() {
         &bus::BusConfig {
             prefix: prefix.clone(),
             lockstep: true,
+            transport: bus::Transport::default(),
         },
     )
     .unwrap();

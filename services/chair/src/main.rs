@@ -62,6 +62,11 @@ enum Command {
         /// Also serve live telemetry (chair-viewer) and open the stock Rerun viewer on it
         #[arg(long)]
         view: bool,
+        /// Each of io, plant, estimator and controller writes its cycles'
+        /// event instants (cycles-SERVICE-MODE.csv) and CPU, memory and
+        /// context switches (.proc.json) into --out (chair-bench chain)
+        #[arg(long)]
+        cycle_logs: bool,
         /// On the chair: io on the socketcan interface of chair.toml, real time,
         /// no plant, no evaluation; runs until SIGTERM (the scenario is ignored)
         #[arg(long)]
@@ -182,6 +187,7 @@ fn run(cli: Cli) -> Result<()> {
             realtime,
             no_record,
             view,
+            cycle_logs,
             hardware,
         } => {
             let stop = run::prepare(&dir)?;
@@ -200,6 +206,7 @@ fn run(cli: Cli) -> Result<()> {
                 view,
                 out: &a.out,
                 stop,
+                cycle_logs,
             };
             let summary = run::run_scenario(&rc, &opts)?;
             print_summary(&summary, a.json)

@@ -132,6 +132,7 @@ pub fn run_matrix(o: &MatrixOptions) -> Result<(String, bool)> {
                     view: false,
                     out: &run_dir,
                     stop: Arc::clone(&o.stop),
+                    cycle_logs: false,
                 };
                 let summary =
                     run_scenario(&rc, &opts).with_context(|| format!("matrix run {name}"))?;

@@ -33,6 +33,9 @@ pub struct RunOptions<'a> {
     pub view: bool,
     pub out: &'a Path,
     pub stop: Arc<AtomicBool>,
+    /// io, plant, estimator and controller write `cycles-SERVICE-MODE.csv`
+    /// (each cycle's event instants) and its `.proc.json` into `out`.
+    pub cycle_logs: bool,
 }
 
 use crate::supervisor::{Action, Supervisor, recording_part};
@@ -328,6 +331,7 @@ pub fn run_mode(rc: &RunConfig, mode: ControlModeParam, opts: &RunOptions) -> Re
     let bus_cfg = BusConfig {
         prefix: prefix.clone(),
         lockstep: !opts.realtime,
+        transport: service::transport(&rc.chair),
     };
     let bus = Bus::open(&format!("{prefix}/chair"), &bus_cfg)?;
     let mut rec = Recorder::new(&bus)?;
@@ -374,6 +378,10 @@ pub fn run_mode(rc: &RunConfig, mode: ControlModeParam, opts: &RunOptions) -> Re
                 report.display().to_string(),
             ]),
             _ => {}
+        }
+        if opts.cycle_logs && matches!(name, "io" | "plant" | "estimator" | "controller") {
+            let file = format!("cycles-{name}-{}.csv", mode.name());
+            a.extend(["--cycle-log".into(), opts.out.join(file).display().to_string()]);
         }
         a.extend(rec.resume_args(name, generation, period_s));
         a
@@ -606,15 +614,16 @@ pub fn run_hardware(config_dir: &Path, overrides: &[Override], stop: &AtomicBool
         args.push("--set".into());
         args.push(format!("{}={}", o.key, o.value));
     }
+    let chair = chair_config::load_chair(&config_dir.join("chair.toml"), overrides)?;
     let bus = Bus::open(
         &format!("{prefix}/chair"),
         &BusConfig {
             prefix: prefix.into(),
             lockstep: false,
+            transport: service::transport(&chair),
         },
     )?;
     let mut rec = Recorder::new(&bus)?;
-    let chair = chair_config::load_chair(&config_dir.join("chair.toml"), overrides)?;
     let period_s = chair.period_s();
     let mut sup = Supervisor::new(&chair.supervision);
     let start_args = |name: &str, rec: &Recorder, generation: u32| -> Vec<String> {
@@ -728,6 +737,7 @@ pub fn inject_fault(
         &BusConfig {
             prefix: prefix.into(),
             lockstep: false,
+            transport: service::transport(cfg),
         },
     )?;
     let publisher = bus.publisher::<FaultRequest>(&bus::topics::FAULTS)?;

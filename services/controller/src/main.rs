@@ -66,11 +66,12 @@ fn run(args: Args) -> Result<()> {
     ctx.health(state::READY, 0);
     tracing::info!(mode = controller.mode().name(), "controller ready");
     // Woken by each sensor sample; the deadline wakes us when they stop.
-    let ws = bus::waitset()?;
+    let ws = ctx.bus.waitset()?;
     let guard = sensors.attach_deadline(&ws, silence)?;
     let mut silence_of = Silence::default();
     let mut last_estimate: Option<Estimate> = None;
     let mut last_state = None;
+    let mut cycle_log = ctx.cycle_log(&["sensors_received", "estimate_received", "command_published"]);
     while !ctx.stop_requested() {
         if bus::wait_or_deadline(&ws, &guard)? {
             silence_of.missed(&mut ctx, "sensor sample");
@@ -85,8 +86,14 @@ fn run(args: Args) -> Result<()> {
         }
         let Some(s) = newest else { continue };
         let k = s.header.tick;
+        if let Some(log) = &mut cycle_log {
+            log.mark(k, 0);
+        }
         silence_of.heard(k, "sensor sample");
         let estimate = wait_for_estimate(&estimates, k, budget.wait(), &mut last_estimate)?;
+        if let (Some(log), Some(_)) = (&mut cycle_log, &estimate) {
+            log.mark(k, 1);
+        }
         budget.arrived(estimate.is_some());
         let (command, tel) = match (estimate, last_estimate) {
             (Some(e), _) => controller.step(&s, &e),
@@ -97,6 +104,9 @@ fn run(args: Args) -> Result<()> {
             (None, None) => controller.step_with_estimate_age(&s, &Estimate::default(), u64::MAX),
         };
         commands.send(command)?;
+        if let Some(log) = &mut cycle_log {
+            log.mark(k, 2);
+        }
         telemetry.send(tel)?;
         if last_state != Some(command.safety) {
             let change = ModeChange {
@@ -121,6 +131,9 @@ fn run(args: Args) -> Result<()> {
         ctx.beat(state::READY, k);
     }
     let last_tick = silence_of.last_tick;
+    if let Some(log) = &cycle_log {
+        log.finish()?;
+    }
     tracing::info!(last_tick, "controller stopping");
     ctx.health(state::STOPPING, last_tick);
     Ok(())

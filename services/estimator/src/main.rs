@@ -35,21 +35,32 @@ fn run(args: Args) -> Result<()> {
     ctx.health(state::READY, 0);
     tracing::info!(mode = estimator.mode().name(), "estimator ready");
     // Woken by each sample; the deadline wakes us when the samples stop.
-    let ws = bus::waitset()?;
+    let ws = ctx.bus.waitset()?;
     let guard = sensors.attach_deadline(&ws, silence)?;
     let mut silence_of = Silence::default();
+    let mut cycle_log = ctx.cycle_log(&["sensors_received", "estimate_published"]);
     while !ctx.stop_requested() {
         if bus::wait_or_deadline(&ws, &guard)? {
             silence_of.missed(&mut ctx, "sensor sample");
         }
         while let Some(s) = sensors.try_recv()? {
-            silence_of.heard(s.header.tick, "sensor sample");
+            let k = s.header.tick;
+            if let Some(log) = &mut cycle_log {
+                log.mark(k, 0);
+            }
+            silence_of.heard(k, "sensor sample");
             estimates.send(estimator.step(&s))?;
+            if let Some(log) = &mut cycle_log {
+                log.mark(k, 1);
+            }
             // A heartbeat once a second of wall time (ticks may skip after an outage).
             ctx.beat(state::READY, s.header.tick);
         }
     }
     let last_tick = silence_of.last_tick;
+    if let Some(log) = &cycle_log {
+        log.finish()?;
+    }
     tracing::info!(last_tick, "estimator stopping");
     ctx.health(state::STOPPING, last_tick);
     Ok(())

@@ -44,15 +44,7 @@ fn main() -> std::process::ExitCode {
     service::exit_code("chair-io", run(Args::parse()))
 }
 
-fn monotonic_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: ts is a valid timespec; CLOCK_MONOTONIC always exists on Linux.
-    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
-}
+use service::cycle_log::monotonic_ns;
 
 /// Sleep until the absolute CLOCK_MONOTONIC time `t_ns` (no drift accumulates).
 fn sleep_until(t_ns: u64) {
@@ -160,6 +152,13 @@ fn run(args: Args) -> Result<()> {
         Histogram::<u64>::new_with_bounds(1, 60_000_000, 3).context("histogram")?;
     let mut jitter_us = Histogram::<u64>::new_with_bounds(1, 60_000_000, 3).context("histogram")?;
     let mut n = Counters::default();
+    let mut cycle_log = ctx.cycle_log(&[
+        "sync",
+        "frames_in",
+        "sensors_published",
+        "command_received",
+        "frames_sent",
+    ]);
     ctx.health(state::READY, 0);
     tracing::info!(
         ?ticks,
@@ -196,6 +195,9 @@ fn run(args: Args) -> Result<()> {
         last_sync_ns = Some(sync_ns);
         let stamp_ns = if realtime { sync_ns } else { tick * period_ns };
         let cycle_start = Instant::now();
+        if let Some(log) = &mut cycle_log {
+            log.mark(tick, 0);
+        }
         can.send(&gateway.sync(tick, stamp_ns))?;
         can.flush()?;
 
@@ -214,9 +216,15 @@ fn run(args: Args) -> Result<()> {
             n.incomplete_cycles += 1;
             tracing::debug!(tick, "sensor frames missing this cycle");
         }
+        if let (Some(log), true) = (&mut cycle_log, complete) {
+            log.mark(tick, 1);
+        }
         let sample = gateway.sample();
         fallback.observe(&sample);
         sensors.send(sample)?;
+        if let Some(log) = &mut cycle_log {
+            log.mark(tick, 2);
+        }
 
         // The controller's command for this tick; an older one is stale.
         let command = loop {
@@ -227,6 +235,9 @@ fn run(args: Args) -> Result<()> {
                 None => break None,
             }
         };
+        if let (Some(log), Some(_)) = (&mut cycle_log, &command) {
+            log.mark(tick, 3);
+        }
         budget.arrived(complete && command.is_some());
         let frames = match &command {
             Some(c) => gateway.command_frames(Some(c), tick),
@@ -240,6 +251,9 @@ fn run(args: Args) -> Result<()> {
             can.send(&f)?;
         }
         can.flush()?;
+        if let Some(log) = &mut cycle_log {
+            log.mark(tick, 4);
+        }
         let cycle_us = (monotonic_ns() - sync_ns) / 1000;
         latency_us.saturating_record(cycle_us);
         let missed = realtime && monotonic_ns() > t0 + (tick + 1) * period_ns;
@@ -271,6 +285,9 @@ fn run(args: Args) -> Result<()> {
         }
     }
     let wall_s = started.elapsed().as_secs_f64();
+    if let Some(log) = &cycle_log {
+        log.finish()?;
+    }
     let e = gateway.errors();
     tracing::info!(
         ticks = tick,

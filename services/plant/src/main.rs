@@ -51,6 +51,7 @@ fn run(args: Args) -> Result<()> {
     let mut replies: Vec<CanFrame> = Vec::with_capacity(80);
     let mut truths: Vec<PlantTruth> = Vec::with_capacity(16);
     let mut last_tick = 0;
+    let mut cycle_log = ctx.cycle_log(&["sync_received", "frames_sent"]);
     while !ctx.stop_requested() {
         if let Some(requests) = &faults {
             while let Some(r) = requests.try_recv()? {
@@ -70,6 +71,7 @@ fn run(args: Args) -> Result<()> {
         let Some(frame) = can.recv_timeout(Duration::from_millis(100))? else {
             continue;
         };
+        let received_ns = service::cycle_log::monotonic_ns();
         replies.clear();
         truths.clear();
         chair.on_frame(&frame, &mut |f| replies.push(f), &mut |t| truths.push(t));
@@ -79,12 +81,20 @@ fn run(args: Args) -> Result<()> {
         if !replies.is_empty() {
             can.flush()?;
         }
+        // A SYNC is the frame that yields the truth of its tick.
+        if let (Some(log), Some(t)) = (&mut cycle_log, truths.last()) {
+            log.mark_at(t.header.tick, 0, received_ns);
+            log.mark(t.header.tick, 1);
+        }
         for t in &truths {
             truth.send(*t)?;
             last_tick = t.header.tick;
             // A heartbeat once a second of wall time (ticks may skip after an outage).
             ctx.beat(state::READY, last_tick);
         }
+    }
+    if let Some(log) = &cycle_log {
+        log.finish()?;
     }
     let e = chair.errors();
     tracing::info!(

@@ -11,8 +11,11 @@
 //!   [`can::Transport`] ([`SimCan`]).
 //! - Dead nodes (processes killed without cleanup) are found and their
 //!   resources removed with [`cleanup_dead_nodes`].
+//! - [`Transport::UnixSocket`] carries the same samples over Unix stream
+//!   sockets instead ([`uds`]): the baseline of `chair-bench chain`.
 
 pub mod topics;
+pub mod uds;
 
 use iceoryx2::node::NodeView;
 use iceoryx2::port::listener::Listener;
@@ -24,6 +27,41 @@ pub use topics::Topic;
 
 /// Services run as separate processes: one iceoryx2 service type for all.
 pub type Ipc = ipc::Service;
+
+/// What the bus carries: fixed-size plain-old-data samples (no padding, no
+/// pointers; checked at compile time by the derives).
+pub trait Sample: Debug + ZeroCopySend + bytemuck::Pod + 'static {}
+impl<T: Debug + ZeroCopySend + bytemuck::Pod + 'static> Sample for T {}
+
+/// How samples travel between processes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Transport {
+    /// iceoryx2 shared memory, woken by its event services (the chair's).
+    #[default]
+    Iceoryx2,
+    /// Unix stream sockets, one per subscriber and publisher (the baseline).
+    UnixSocket,
+}
+
+impl std::str::FromStr for Transport {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "iceoryx2" => Ok(Self::Iceoryx2),
+            "unix" => Ok(Self::UnixSocket),
+            other => Err(format!("unknown transport {other:?}: iceoryx2 or unix")),
+        }
+    }
+}
+
+impl Transport {
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Iceoryx2 => "iceoryx2",
+            Self::UnixSocket => "unix",
+        }
+    }
+}
 
 #[derive(Debug, thiserror::Error)]
 pub enum BusError {
@@ -58,6 +96,7 @@ pub struct BusConfig {
     /// a run is deterministic. Real time: the oldest sample is overwritten
     /// instead, so a slow reader never stalls the control loop.
     pub lockstep: bool,
+    pub transport: Transport,
 }
 
 /// Use the iceoryx2 config file shipped in `config/` (call before any [`Bus::open`]).
@@ -77,6 +116,7 @@ pub fn use_iceoryx2_config(path: &std::path::Path) -> Result<(), BusError> {
 /// One process's connection to the bus.
 pub struct Bus {
     node: Node<Ipc>,
+    name: String,
     cfg: BusConfig,
 }
 
@@ -96,7 +136,18 @@ impl Bus {
             .map_err(|e| err(format!("{e:?}")))?;
         Ok(Self {
             node,
+            name: name.to_string(),
             cfg: cfg.clone(),
+        })
+    }
+
+    /// A wait set for a service's event loop (see [`wait_or_deadline`]).
+    pub fn waitset(&self) -> Result<WaitSet, BusError> {
+        Ok(WaitSet {
+            iox: match self.cfg.transport {
+                Transport::Iceoryx2 => Some(iox_waitset()?),
+                Transport::UnixSocket => None,
+            },
         })
     }
 
@@ -117,7 +168,7 @@ impl Bus {
         Ok((full, service))
     }
 
-    fn pubsub<T: Debug + ZeroCopySend + Copy + 'static>(
+    fn pubsub<T: Sample>(
         &self,
         topic: &Topic,
     ) -> Result<(String, PortFactoryPubSub<T>), BusError> {
@@ -153,10 +204,25 @@ impl Bus {
             })
     }
 
-    pub fn publisher<T: Debug + ZeroCopySend + Copy + 'static>(
-        &self,
-        topic: &Topic,
-    ) -> Result<Publisher<T>, BusError> {
+    pub fn publisher<T: Sample>(&self, topic: &Topic) -> Result<Publisher<T>, BusError> {
+        if self.cfg.transport == Transport::UnixSocket {
+            let full = topic.name(&self.cfg.prefix);
+            let blocking = self.cfg.lockstep && !topic.always_lossy;
+            let port = uds::Publisher::new(&full, &self.name, topic.max_publishers, blocking)
+                .map_err(|reason| BusError::Port {
+                    service: full.clone(),
+                    reason,
+                })?
+                .map_err(|()| BusError::PublisherRefused {
+                    service: full.clone(),
+                    max: topic.max_publishers,
+                    reason: "every publisher lock of the topic is held".into(),
+                })?;
+            return Ok(Publisher {
+                port: PublisherPort::Uds(port),
+                service: full,
+            });
+        }
         let (full, service) = self.pubsub::<T>(topic)?;
         let strategy = if self.cfg.lockstep && !topic.always_lossy {
             BackpressureStrategy::RetryUntilDelivered
@@ -191,14 +257,13 @@ impl Bus {
                 reason: format!("notifier: {e:?}"),
             })?;
         Ok(Publisher {
-            port,
-            notifier,
+            port: PublisherPort::Iox { port, notifier },
             service: full,
         })
     }
 
     /// A subscriber woken by every announced sample.
-    pub fn subscriber<T: Debug + ZeroCopySend + Copy + 'static>(
+    pub fn subscriber<T: Sample>(
         &self,
         topic: &Topic,
     ) -> Result<Subscriber<T>, BusError> {
@@ -208,19 +273,32 @@ impl Bus {
     /// A subscriber that is never woken (no cost to the publishers), with a
     /// buffer of `buffer` samples (at most the topic's `recorder_buffer`), for a
     /// recorder that drains it when something else wakes it.
-    pub fn quiet_subscriber<T: Debug + ZeroCopySend + Copy + 'static>(
+    pub fn quiet_subscriber<T: Sample>(
         &self,
         topic: &Topic,
     ) -> Result<Subscriber<T>, BusError> {
         self.make_subscriber(topic, topic.recorder_buffer, false)
     }
 
-    fn make_subscriber<T: Debug + ZeroCopySend + Copy + 'static>(
+    fn make_subscriber<T: Sample>(
         &self,
         topic: &Topic,
         buffer: usize,
         listen: bool,
     ) -> Result<Subscriber<T>, BusError> {
+        if self.cfg.transport == Transport::UnixSocket {
+            let full = topic.name(&self.cfg.prefix);
+            let port = uds::Subscriber::new(&full, &self.name, std::mem::size_of::<T>())
+                .map_err(|reason| BusError::Port {
+                    service: full.clone(),
+                    reason,
+                })?;
+            return Ok(Subscriber {
+                port: SubscriberPort::Uds(port),
+                listen,
+                service: full,
+            });
+        }
         let (full, service) = self.pubsub::<T>(topic)?;
         let port = service
             .subscriber_builder()
@@ -244,11 +322,14 @@ impl Bus {
             None
         };
         Ok(Subscriber {
-            port,
-            listener,
+            port: SubscriberPort::Iox(Box::new(IoxSubscriber {
+                port,
+                listener,
+                factory: service,
+                origin: None,
+            })),
+            listen,
             service: full,
-            factory: service,
-            origin: None,
         })
     }
 
@@ -269,46 +350,64 @@ type PortFactoryPubSub<T> =
     iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, T, ()>;
 type PortFactoryEvent = iceoryx2::service::port_factory::event::PortFactory<Ipc>;
 
-/// A typed publisher that announces every sample on the topic's event service.
-pub struct Publisher<T: Debug + ZeroCopySend + Copy + 'static> {
-    port: iceoryx2::port::publisher::Publisher<Ipc, T, ()>,
-    notifier: Notifier<Ipc>,
+/// A typed publisher that announces every sample to its subscribers.
+pub struct Publisher<T: Sample> {
+    port: PublisherPort<T>,
     service: String,
 }
 
-impl<T: Debug + ZeroCopySend + Copy + 'static> Publisher<T> {
+enum PublisherPort<T: Sample> {
+    Iox {
+        port: iceoryx2::port::publisher::Publisher<Ipc, T, ()>,
+        notifier: Notifier<Ipc>,
+    },
+    Uds(uds::Publisher),
+}
+
+impl<T: Sample> Publisher<T> {
     /// Publish and wake the subscribers; returns how many subscribers got it.
     pub fn send(&self, value: T) -> Result<usize, BusError> {
-        let err = |reason: String| BusError::Send {
-            service: self.service.clone(),
-            reason,
-        };
-        let n = self
-            .port
-            .send_copy(value)
-            .map_err(|e| err(format!("{e:?}")))?;
-        self.notifier
-            .notify()
-            .map_err(|e| err(format!("notify: {e:?}")))?;
-        Ok(n)
+        match &self.port {
+            PublisherPort::Iox { port, notifier } => {
+                let n = port.send_copy(value).map_err(|e| self.err(format!("{e:?}")))?;
+                notifier
+                    .notify()
+                    .map_err(|e| self.err(format!("notify: {e:?}")))?;
+                Ok(n)
+            }
+            PublisherPort::Uds(p) => Ok(p.send(bytemuck::bytes_of(&value))),
+        }
     }
 
     /// Publish without waking anyone; [`Self::notify`] wakes subscribers once
-    /// for a batch (a cycle's CAN frames).
+    /// for a batch (a cycle's CAN frames). Over Unix sockets a sample is its
+    /// own wake-up.
     pub fn send_quietly(&self, value: T) -> Result<(), BusError> {
-        self.port.send_copy(value).map_err(|e| BusError::Send {
-            service: self.service.clone(),
-            reason: format!("{e:?}"),
-        })?;
+        match &self.port {
+            PublisherPort::Iox { port, .. } => {
+                port.send_copy(value).map_err(|e| self.err(format!("{e:?}")))?;
+            }
+            PublisherPort::Uds(p) => {
+                p.send(bytemuck::bytes_of(&value));
+            }
+        }
         Ok(())
     }
 
     pub fn notify(&self) -> Result<(), BusError> {
-        self.notifier.notify().map_err(|e| BusError::Send {
-            service: self.service.clone(),
-            reason: format!("notify: {e:?}"),
-        })?;
+        if let PublisherPort::Iox { notifier, .. } = &self.port {
+            notifier
+                .notify()
+                .map_err(|e| self.err(format!("notify: {e:?}")))?;
+        }
         Ok(())
+    }
+
+    fn err(&self, reason: String) -> BusError {
+        BusError::Send {
+            service: self.service.clone(),
+            reason,
+        }
     }
 
     pub fn service(&self) -> &str {
@@ -316,12 +415,24 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Publisher<T> {
     }
 }
 
-/// A typed subscriber with the listener that wakes it.
-pub struct Subscriber<T: Debug + ZeroCopySend + Copy + 'static> {
-    port: iceoryx2::port::subscriber::Subscriber<Ipc, T, ()>,
-    /// None for a quiet subscriber, which is drained when its owner wakes for another reason.
-    listener: Option<Listener<Ipc>>,
+/// A typed subscriber with what wakes it.
+pub struct Subscriber<T: Sample> {
+    port: SubscriberPort<T>,
+    /// False for a quiet subscriber, which is drained when its owner wakes
+    /// for another reason and cannot wait.
+    listen: bool,
     service: String,
+}
+
+enum SubscriberPort<T: Sample> {
+    Iox(Box<IoxSubscriber<T>>),
+    Uds(uds::Subscriber),
+}
+
+struct IoxSubscriber<T: Sample> {
+    port: iceoryx2::port::subscriber::Subscriber<Ipc, T, ()>,
+    /// None for a quiet subscriber.
+    listener: Option<Listener<Ipc>>,
     factory: PortFactoryPubSub<T>,
     /// Accept only samples whose publisher belongs to the node of this name.
     origin: Option<Origin>,
@@ -334,26 +445,158 @@ struct Origin {
     rejected: std::cell::Cell<u64>,
 }
 
-impl<T: Debug + ZeroCopySend + Copy + 'static> Subscriber<T> {
+impl<T: Sample> Subscriber<T> {
     /// From now on accept only samples published by the node named
     /// `node_name` (for example `chair/controller`); any other sample is
     /// dropped, counted in [`Subscriber::rejected`] and logged.
     pub fn only_from_node(mut self, node_name: &str) -> Self {
-        self.origin = Some(Origin {
-            node_name: node_name.to_string(),
-            verdicts: Default::default(),
-            rejected: Default::default(),
-        });
+        match &mut self.port {
+            SubscriberPort::Iox(s) => {
+                s.origin = Some(Origin {
+                    node_name: node_name.to_string(),
+                    verdicts: Default::default(),
+                    rejected: Default::default(),
+                });
+            }
+            SubscriberPort::Uds(s) => s.only_from_node(node_name),
+        }
         self
     }
 
     /// Samples dropped by the origin check.
     pub fn rejected(&self) -> u64 {
-        self.origin.as_ref().map_or(0, |o| o.rejected.get())
+        match &self.port {
+            SubscriberPort::Iox(s) => s.origin.as_ref().map_or(0, |o| o.rejected.get()),
+            SubscriberPort::Uds(s) => s.rejected(),
+        }
+    }
+
+    /// The next sample, if one is waiting (never blocks).
+    ///
+    /// iceoryx2: pending wake-ups are consumed only when no sample is left
+    /// (once per wake, not once per sample), and the samples checked again
+    /// after that: a sample announced in between is then either received now
+    /// or its wake-up is still pending for the next wait.
+    pub fn try_recv(&self) -> Result<Option<T>, BusError> {
+        let s = match &self.port {
+            SubscriberPort::Iox(s) => s,
+            SubscriberPort::Uds(s) => {
+                let mut v = T::zeroed();
+                let got = s
+                    .try_recv(bytemuck::bytes_of_mut(&mut v))
+                    .map_err(|reason| self.err(reason))?;
+                return Ok(got.then_some(v));
+            }
+        };
+        if let Some(v) = s.receive(&self.service)? {
+            return Ok(Some(v));
+        }
+        let Some(l) = &s.listener else {
+            return Ok(None);
+        };
+        let _ = l.try_wait(|_| {});
+        s.receive(&self.service)
+    }
+
+    fn err(&self, reason: String) -> BusError {
+        BusError::Receive {
+            service: self.service.clone(),
+            reason,
+        }
+    }
+
+    /// The next sample, sleeping until one is announced or `timeout` passes.
+    ///
+    /// iceoryx2: sleeps in poll(2) on the listener's socket. Its own
+    /// `timed_wait` switches the socket between blocking and non-blocking and
+    /// sets a receive timeout on every call (five system calls more per
+    /// sample, measured with strace; docs/PERFORMANCE.md).
+    pub fn recv_timeout(&self, timeout: Duration) -> Result<Option<T>, BusError> {
+        let deadline = Instant::now() + timeout;
+        if !self.listen {
+            return Err(self.err("a quiet subscriber cannot wait".into()));
+        }
+        loop {
+            if let Some(v) = self.try_recv()? {
+                return Ok(Some(v));
+            }
+            let now = Instant::now();
+            if now >= deadline {
+                return Ok(None);
+            }
+            let woke = match &self.port {
+                SubscriberPort::Iox(s) => s.listener.as_ref().map_or(Ok(false), |l| {
+                    poll_listener(l, deadline - now).map_err(|r| self.err(r))
+                }),
+                SubscriberPort::Uds(s) => s.wait(deadline - now).map_err(|r| self.err(r)),
+            }?;
+            if !woke && Instant::now() >= deadline {
+                return self.try_recv();
+            }
+        }
+    }
+
+    /// Attach this subscriber to `ws`, expecting a sample at least every `deadline`.
+    pub fn attach_deadline<'w>(
+        &'w self,
+        ws: &'w WaitSet,
+        deadline: Duration,
+    ) -> Result<Guard<'w>, BusError> {
+        let port_err = |reason: String| BusError::Port {
+            service: self.service.clone(),
+            reason,
+        };
+        if !self.listen {
+            return Err(port_err("a quiet subscriber cannot be attached".into()));
+        }
+        match (&self.port, &ws.iox) {
+            (SubscriberPort::Iox(s), Some(iox)) => {
+                let listener = s
+                    .listener
+                    .as_ref()
+                    .ok_or_else(|| port_err("no listener".into()))?;
+                let guard = iox
+                    .attach_deadline(listener, deadline)
+                    .map_err(|e| port_err(format!("attach: {e:?}")))?;
+                Ok(Guard(GuardKind::Iox(guard)))
+            }
+            (SubscriberPort::Uds(s), None) => Ok(Guard(GuardKind::Uds { sub: s, deadline })),
+            _ => Err(port_err(
+                "the wait set belongs to another transport".into(),
+            )),
+        }
+    }
+
+    pub fn service(&self) -> &str {
+        &self.service
+    }
+}
+
+impl<T: Sample> IoxSubscriber<T> {
+    fn receive(&self, service: &str) -> Result<Option<T>, BusError> {
+        loop {
+            match self.port.receive() {
+                Ok(Some(sample)) => {
+                    if self.trusted(service, sample.header().publisher_id()) {
+                        return Ok(Some(*sample));
+                    }
+                    if let Some(o) = &self.origin {
+                        o.rejected.set(o.rejected.get() + 1);
+                    }
+                }
+                Ok(None) => return Ok(None),
+                Err(e) => {
+                    return Err(BusError::Receive {
+                        service: service.to_string(),
+                        reason: format!("{e:?}"),
+                    });
+                }
+            }
+        }
     }
 
     /// Whether `publisher` belongs to the expected node (looked up once per publisher).
-    fn trusted(&self, publisher: iceoryx2::identifiers::UniquePublisherId) -> bool {
+    fn trusted(&self, service: &str, publisher: iceoryx2::identifiers::UniquePublisherId) -> bool {
         let Some(o) = &self.origin else { return true };
         if let Some((_, ok)) = o.verdicts.borrow().iter().find(|(p, _)| *p == publisher) {
             return *ok;
@@ -384,7 +627,7 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Subscriber<T> {
         let ok = name.as_deref() == Some(o.node_name.as_str());
         if !ok {
             tracing::error!(
-                service = %self.service,
+                service,
                 expected = %o.node_name,
                 publisher_node = ?name,
                 "samples from an unexpected publisher are ignored"
@@ -397,122 +640,33 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Subscriber<T> {
         v.push((publisher, ok));
         ok
     }
+}
 
-    /// The next sample, if one is waiting (never blocks).
-    ///
-    /// Pending wake-ups are consumed only when no sample is left (once per
-    /// wake, not once per sample), and the samples checked again after that:
-    /// a sample announced in between is then either received now or its
-    /// wake-up is still pending for the next wait.
-    pub fn try_recv(&self) -> Result<Option<T>, BusError> {
-        if let Some(v) = self.receive()? {
-            return Ok(Some(v));
+/// Sleep in ppoll(2) until `l`'s socket is readable or `timeout` passes;
+/// false on timeout. A signal counts as a wake-up (the caller looks).
+fn poll_listener(l: &Listener<Ipc>, timeout: Duration) -> Result<bool, String> {
+    use iceoryx2::prelude::FileDescriptorBased;
+    let ts = libc::timespec {
+        tv_sec: timeout.as_secs() as libc::time_t,
+        tv_nsec: timeout.subsec_nanos() as libc::c_long,
+    };
+    let mut pfd = libc::pollfd {
+        // SAFETY: used for this one call only, never stored or closed.
+        fd: unsafe { l.file_descriptor().native_handle() },
+        events: libc::POLLIN,
+        revents: 0,
+    };
+    // SAFETY: one valid pollfd and timespec; the listener (and its fd)
+    // outlives the call; a null signal mask leaves the mask as it is.
+    let r = unsafe { libc::ppoll(&mut pfd, 1, &ts, std::ptr::null()) };
+    if r < 0 {
+        let e = std::io::Error::last_os_error();
+        if e.kind() == std::io::ErrorKind::Interrupted {
+            return Ok(true);
         }
-        let Some(l) = &self.listener else {
-            return Ok(None);
-        };
-        let _ = l.try_wait(|_| {});
-        self.receive()
+        return Err(format!("poll: {e}"));
     }
-
-    fn receive(&self) -> Result<Option<T>, BusError> {
-        loop {
-            match self.port.receive() {
-                Ok(Some(sample)) => {
-                    if self.trusted(sample.header().publisher_id()) {
-                        return Ok(Some(*sample));
-                    }
-                    if let Some(o) = &self.origin {
-                        o.rejected.set(o.rejected.get() + 1);
-                    }
-                }
-                Ok(None) => return Ok(None),
-                Err(e) => {
-                    return Err(BusError::Receive {
-                        service: self.service.clone(),
-                        reason: format!("{e:?}"),
-                    });
-                }
-            }
-        }
-    }
-
-    /// The next sample, sleeping until one is announced or `timeout` passes.
-    ///
-    /// Sleeps in poll(2) on the listener's socket: iceoryx2's own
-    /// `timed_wait` switches the socket between blocking and non-blocking and
-    /// sets a receive timeout on every call (five system calls more per
-    /// sample, measured with strace; docs/PERFORMANCE.md).
-    pub fn recv_timeout(&self, timeout: Duration) -> Result<Option<T>, BusError> {
-        use iceoryx2::prelude::FileDescriptorBased;
-        let deadline = Instant::now() + timeout;
-        let Some(listener) = &self.listener else {
-            return Err(BusError::Receive {
-                service: self.service.clone(),
-                reason: "a quiet subscriber cannot wait".into(),
-            });
-        };
-        loop {
-            if let Some(v) = self.try_recv()? {
-                return Ok(Some(v));
-            }
-            let now = Instant::now();
-            if now >= deadline {
-                return Ok(None);
-            }
-            let left = deadline - now;
-            let ts = libc::timespec {
-                tv_sec: left.as_secs() as libc::time_t,
-                tv_nsec: left.subsec_nanos() as libc::c_long,
-            };
-            let mut pfd = libc::pollfd {
-                // SAFETY: used for this one call only, never stored or closed.
-                fd: unsafe { listener.file_descriptor().native_handle() },
-                events: libc::POLLIN,
-                revents: 0,
-            };
-            // SAFETY: one valid pollfd and timespec; the listener (and its fd)
-            // outlives the call; a null signal mask leaves the mask as it is.
-            let r = unsafe { libc::ppoll(&mut pfd, 1, &ts, std::ptr::null()) };
-            if r < 0 {
-                let e = std::io::Error::last_os_error();
-                if e.kind() == std::io::ErrorKind::Interrupted {
-                    // A signal: return to the caller, which checks its stop flag.
-                    return self.try_recv();
-                }
-                return Err(BusError::Receive {
-                    service: self.service.clone(),
-                    reason: format!("poll: {e}"),
-                });
-            }
-        }
-    }
-
-    /// The listener to attach to a [`WaitSet`] (notification or deadline).
-    pub fn listener(&self) -> Option<&Listener<Ipc>> {
-        self.listener.as_ref()
-    }
-
-    /// Attach this subscriber to `ws`, expecting a sample at least every `deadline`.
-    pub fn attach_deadline<'w>(
-        &'w self,
-        ws: &'w WaitSet<Ipc>,
-        deadline: Duration,
-    ) -> Result<WaitSetGuard<'w, 'w, Ipc>, BusError> {
-        let listener = self.listener.as_ref().ok_or_else(|| BusError::Port {
-            service: self.service.clone(),
-            reason: "a quiet subscriber cannot be attached".into(),
-        })?;
-        ws.attach_deadline(listener, deadline)
-            .map_err(|e| BusError::Port {
-                service: self.service.clone(),
-                reason: format!("attach: {e:?}"),
-            })
-    }
-
-    pub fn service(&self) -> &str {
-        &self.service
-    }
+    Ok(r > 0)
 }
 
 /// Which end of the simulated CAN bus.
@@ -531,9 +685,6 @@ pub struct SimCan {
 }
 
 impl SimCan {
-    pub fn listener(&self) -> Option<&Listener<Ipc>> {
-        self.rx.listener()
-    }
     pub fn try_recv(&self) -> Result<Option<msgs::CanFrame>, can::TransportError> {
         self.rx
             .try_recv()
@@ -565,11 +716,28 @@ impl can::Transport for SimCan {
     }
 }
 
-pub use iceoryx2::prelude::{CallbackProgression, WaitSet, WaitSetAttachmentId, WaitSetGuard};
+pub use iceoryx2::prelude::CallbackProgression;
 
-/// A WaitSet for a service's event loop. Signals are the service's own to
-/// handle (a signal interrupts the wait; the loop then checks its stop flag).
-pub fn waitset() -> Result<WaitSet<Ipc>, BusError> {
+/// What a service's event loop sleeps on: an iceoryx2 WaitSet, or (over Unix
+/// sockets) the subscriber's own sockets.
+pub struct WaitSet {
+    iox: Option<iceoryx2::prelude::WaitSet<Ipc>>,
+}
+
+/// A subscriber attached to a [`WaitSet`] with its deadline.
+pub struct Guard<'w>(GuardKind<'w>);
+
+enum GuardKind<'w> {
+    Iox(iceoryx2::prelude::WaitSetGuard<'w, 'w, Ipc>),
+    Uds {
+        sub: &'w uds::Subscriber,
+        deadline: Duration,
+    },
+}
+
+/// Signals are the service's own to handle (a signal interrupts the wait;
+/// the loop then checks its stop flag).
+fn iox_waitset() -> Result<iceoryx2::prelude::WaitSet<Ipc>, BusError> {
     WaitSetBuilder::new()
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<Ipc>()
@@ -579,24 +747,28 @@ pub fn waitset() -> Result<WaitSet<Ipc>, BusError> {
         })
 }
 
-/// Sleep until the guarded listener is notified or its deadline passes.
+/// Sleep until the guarded subscriber is woken or its deadline passes.
 /// Returns true when the deadline was missed (silence on the topic).
-pub fn wait_or_deadline(
-    ws: &WaitSet<Ipc>,
-    guard: &WaitSetGuard<'_, '_, Ipc>,
-) -> Result<bool, BusError> {
-    let mut missed = false;
-    ws.wait_and_process_once(|id| {
-        if id.has_missed_deadline(guard) {
-            missed = true;
-        }
-        CallbackProgression::Continue
-    })
-    .map_err(|e| BusError::Receive {
+pub fn wait_or_deadline(ws: &WaitSet, guard: &Guard<'_>) -> Result<bool, BusError> {
+    let err = |reason: String| BusError::Receive {
         service: "waitset".into(),
-        reason: format!("{e:?}"),
-    })?;
-    Ok(missed)
+        reason,
+    };
+    match (&guard.0, &ws.iox) {
+        (GuardKind::Iox(g), Some(iox)) => {
+            let mut missed = false;
+            iox.wait_and_process_once(|id| {
+                if id.has_missed_deadline(g) {
+                    missed = true;
+                }
+                CallbackProgression::Continue
+            })
+            .map_err(|e| err(format!("{e:?}")))?;
+            Ok(missed)
+        }
+        (GuardKind::Uds { sub, deadline }, None) => Ok(!sub.wait(*deadline).map_err(err)?),
+        _ => Err(err("the guard belongs to another wait set".into())),
+    }
 }
 
 /// Nodes of this machine, as iceoryx2 sees them.

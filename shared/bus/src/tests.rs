@@ -2,15 +2,26 @@ use super::*;
 use msgs::{Header, Message, MotorCommand};
 
 fn cfg(tag: &str) -> BusConfig {
+    cfg_over(tag, Transport::Iceoryx2)
+}
+
+fn cfg_over(tag: &str, transport: Transport) -> BusConfig {
     BusConfig {
-        prefix: format!("chair-test-{tag}-{}", std::process::id()),
+        prefix: format!("chair-test-{tag}-{}-{}", transport.name(), std::process::id()),
         lockstep: true,
+        transport,
     }
 }
 
+const BOTH: [Transport; 2] = [Transport::Iceoryx2, Transport::UnixSocket];
+
 #[test]
 fn a_published_sample_wakes_the_subscriber() {
-    let c = cfg("wake");
+    BOTH.into_iter().for_each(a_published_sample_wakes_the_subscriber_over);
+}
+
+fn a_published_sample_wakes_the_subscriber_over(t: Transport) {
+    let c = cfg_over("wake", t);
     let a = Bus::open("pub", &c).unwrap();
     let b = Bus::open("sub", &c).unwrap();
     let sub = b.subscriber::<MotorCommand>(&topics::COMMAND).unwrap();
@@ -23,12 +34,29 @@ fn a_published_sample_wakes_the_subscriber() {
     };
     publ.send(cmd).unwrap();
     let got = sub.recv_timeout(Duration::from_secs(2)).unwrap().unwrap();
-    assert_eq!(got, cmd);
+    assert_eq!(got, cmd, "{t:?}");
+    // A burst arrives whole and in order.
+    for k in 0..50 {
+        publ.send(MotorCommand {
+            header: Header::new(MotorCommand::VERSION, k, 0),
+            ..cmd
+        })
+        .unwrap();
+    }
+    for k in 0..50 {
+        let got = sub.recv_timeout(Duration::from_secs(2)).unwrap().unwrap();
+        assert_eq!(got.header.tick, k, "{t:?}");
+    }
+    assert_eq!(sub.try_recv().unwrap(), None, "{t:?}");
 }
 
 #[test]
 fn silence_is_noticed_by_the_timeout() {
-    let c = cfg("silence");
+    BOTH.into_iter().for_each(silence_is_noticed_by_the_timeout_over);
+}
+
+fn silence_is_noticed_by_the_timeout_over(t: Transport) {
+    let c = cfg_over("silence", t);
     let b = Bus::open("sub", &c).unwrap();
     let sub = b.subscriber::<MotorCommand>(&topics::COMMAND).unwrap();
     let t0 = Instant::now();
@@ -38,7 +66,11 @@ fn silence_is_noticed_by_the_timeout() {
 
 #[test]
 fn a_second_command_publisher_is_refused_by_iceoryx2() {
-    let c = cfg("second");
+    BOTH.into_iter().for_each(a_second_command_publisher_is_refused_over);
+}
+
+fn a_second_command_publisher_is_refused_over(t: Transport) {
+    let c = cfg_over("second", t);
     let a = Bus::open("controller-1", &c).unwrap();
     let b = Bus::open("controller-2", &c).unwrap();
     let _first = a.publisher::<MotorCommand>(&topics::COMMAND).unwrap();
@@ -52,8 +84,12 @@ fn a_second_command_publisher_is_refused_by_iceoryx2() {
 
 #[test]
 fn the_simulated_can_bus_carries_frames_both_ways() {
-    use can::Transport;
-    let c = cfg("can");
+    BOTH.into_iter().for_each(the_simulated_can_bus_carries_frames_both_ways_over);
+}
+
+fn the_simulated_can_bus_carries_frames_both_ways_over(t: Transport) {
+    use can::Transport as _;
+    let c = cfg_over("can", t);
     let io = Bus::open("io", &c).unwrap();
     let plant = Bus::open("plant", &c).unwrap();
     let mut gw = io.sim_can(CanSide::Gateway).unwrap();
@@ -90,7 +126,11 @@ fn staleness_by_tick() {
 /// dropped and counted.
 #[test]
 fn commands_from_an_unexpected_node_are_ignored() {
-    let c = cfg("origin");
+    BOTH.into_iter().for_each(commands_from_an_unexpected_node_are_ignored_over);
+}
+
+fn commands_from_an_unexpected_node_are_ignored_over(t: Transport) {
+    let c = cfg_over("origin", t);
     let expected = format!("{}/controller", c.prefix);
     let io = Bus::open("io", &c).unwrap();
     let commands = io
@@ -116,4 +156,25 @@ fn commands_from_an_unexpected_node_are_ignored() {
     p.send(cmd(2)).unwrap();
     assert_eq!(commands.try_recv().unwrap(), Some(cmd(2)));
     assert_eq!(commands.rejected(), 1);
+}
+
+/// The wait set of a service loop: woken by a sample, or told of silence.
+#[test]
+fn the_wait_set_wakes_on_a_sample_and_reports_silence() {
+    for t in BOTH {
+        let c = cfg_over("waitset", t);
+        let a = Bus::open("pub", &c).unwrap();
+        let b = Bus::open("sub", &c).unwrap();
+        let sub = b.subscriber::<MotorCommand>(&topics::COMMAND).unwrap();
+        let publ = a.publisher::<MotorCommand>(&topics::COMMAND).unwrap();
+        let ws = b.waitset().unwrap();
+        let guard = sub.attach_deadline(&ws, Duration::from_millis(30)).unwrap();
+        publ.send(MotorCommand::default()).unwrap();
+        assert!(!wait_or_deadline(&ws, &guard).unwrap(), "{t:?}");
+        assert!(sub.try_recv().unwrap().is_some(), "{t:?}");
+        assert!(sub.try_recv().unwrap().is_none(), "{t:?}");
+        let t0 = Instant::now();
+        assert!(wait_or_deadline(&ws, &guard).unwrap(), "{t:?}: silence");
+        assert!(t0.elapsed() >= Duration::from_millis(25), "{t:?}");
+    }
 }

@@ -135,6 +135,21 @@ fn inclinometer(key: &str, p: &InclinometerParams) -> R {
 
 pub fn validate_chair(c: &ChairConfig) -> R {
     within("rate_hz", c.rate_hz, 1.0, 10_000.0)?;
+    for name in ["io", "estimator", "controller", "plant"] {
+        let rt = c.realtime.of(name).expect("a service with settings");
+        within(
+            &format!("realtime.{name}.fifo_priority"),
+            f64::from(rt.fifo_priority),
+            0.0,
+            99.0,
+        )?;
+        within(
+            &format!("realtime.{name}.cpu"),
+            f64::from(rt.cpu),
+            -1.0,
+            1023.0,
+        )?;
+    }
     let ch = &c.chair;
     positive("chair.mass_kg", ch.mass_kg)?;
     non_negative("chair.viscous_nspm", ch.viscous_nspm)?;

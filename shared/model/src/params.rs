@@ -23,6 +23,74 @@ pub struct ChairConfig {
     pub recording: RecordingParams,
     pub supervision: SupervisionParams,
     pub faults: FaultParams,
+    pub ipc: IpcParams,
+    pub realtime: RealtimeParams,
+}
+
+/// How samples travel between the processes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct IpcParams {
+    pub transport: IpcTransport,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum IpcTransport {
+    /// iceoryx2 shared memory (the chair's).
+    Iceoryx2,
+    /// Unix stream sockets: the baseline `chair-bench chain` measures against.
+    Unix,
+}
+
+/// Real-time settings per service, applied in real-time mode only.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RealtimeParams {
+    pub io: RealtimeSettings,
+    pub estimator: RealtimeSettings,
+    pub controller: RealtimeSettings,
+    pub plant: RealtimeSettings,
+}
+
+impl RealtimeParams {
+    pub fn of(&self, service: &str) -> Option<&RealtimeSettings> {
+        Some(match service {
+            "io" => &self.io,
+            "estimator" => &self.estimator,
+            "controller" => &self.controller,
+            "plant" => &self.plant,
+            _ => return None,
+        })
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RealtimeSettings {
+    /// SCHED_FIFO at this priority (1-99); 0 keeps the normal scheduler.
+    pub fifo_priority: u8,
+    /// Pin the process to this CPU; -1 lets it run on any.
+    pub cpu: i32,
+    /// Lock all memory (mlockall), so no page fault stalls a cycle.
+    pub lock_memory: bool,
+}
+
+impl Default for RealtimeSettings {
+    /// The normal scheduler, any CPU, memory not locked.
+    fn default() -> Self {
+        Self {
+            fifo_priority: 0,
+            cpu: -1,
+            lock_memory: false,
+        }
+    }
+}
+
+impl RealtimeSettings {
+    pub fn is_default(&self) -> bool {
+        self.fifo_priority == 0 && self.cpu < 0 && !self.lock_memory
+    }
 }
 
 /// How `chair` watches and restarts the services, and how long services wait

@@ -143,6 +143,15 @@ pub fn chair_config() -> ChairConfig {
             viewer: policy(),
         },
         faults: FaultParams { enabled: false },
+        ipc: crate::params::IpcParams {
+            transport: crate::params::IpcTransport::Iceoryx2,
+        },
+        realtime: crate::params::RealtimeParams {
+            io: Default::default(),
+            estimator: Default::default(),
+            controller: Default::default(),
+            plant: Default::default(),
+        },
     }
 }
 

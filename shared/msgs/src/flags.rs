@@ -1,13 +1,16 @@
 //! Bit sets carried in messages. Plain `u32` newtypes so they cross process
 //! boundaries as they are; each bit is a named constant.
 
+use bytemuck::{Pod, Zeroable};
 use iceoryx2::prelude::ZeroCopySend;
 
 macro_rules! bit_set {
     ($(#[$doc:meta])* $name:ident, $type_name:literal, { $($(#[$bdoc:meta])* $bit:ident = $val:expr),* $(,)? }) => {
         $(#[$doc])*
         #[repr(C)]
-        #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash, ZeroCopySend)]
+        #[derive(
+            Debug, Clone, Copy, PartialEq, Eq, Default, Hash, ZeroCopySend, Pod, Zeroable,
+        )]
         #[type_name($type_name)]
         pub struct $name {
             pub bits: u32,

@@ -10,6 +10,7 @@
 //! Units are SI and in the field names (`_nm` newton-metres, `_rad`, `_mps`,
 //! `_mps2`, `_m`, `_counts`).
 
+use bytemuck::{Pod, Zeroable};
 use iceoryx2::prelude::ZeroCopySend;
 
 mod flags;
@@ -17,7 +18,7 @@ pub use flags::{EstimateFlags, SafetyReason, SensorStatus};
 
 /// Common first field of every message.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend, Pod, Zeroable)]
 #[type_name("chair::Header")]
 pub struct Header {
     /// Cycle number, counted by the clock master from 0.
@@ -135,7 +136,7 @@ impl SafetyState {
 
 /// One cycle's raw sensor readings, as decoded from the CAN frames of that cycle.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, Pod, Zeroable)]
 #[type_name("chair::SensorSample")]
 pub struct SensorSample {
     pub header: Header,
@@ -156,7 +157,7 @@ message!(SensorSample, 1, 72);
 
 /// What the estimator knows of the chair's motion and the road.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, Pod, Zeroable)]
 #[type_name("chair::Estimate")]
 pub struct Estimate {
     pub header: Header,
@@ -181,7 +182,7 @@ message!(Estimate, 1, 104);
 
 /// The controller's command to the motor driver.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, Pod, Zeroable)]
 #[type_name("chair::MotorCommand")]
 pub struct MotorCommand {
     pub header: Header,
@@ -205,7 +206,7 @@ impl MotorCommand {
 
 /// The controller's internal signals, for telemetry and evaluation.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, Pod, Zeroable)]
 #[type_name("chair::ControllerTelemetry")]
 pub struct ControllerTelemetry {
     pub header: Header,
@@ -234,7 +235,7 @@ message!(ControllerTelemetry, 1, 128);
 
 /// Ground truth of the simulated chair (simulation only).
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, Pod, Zeroable)]
 #[type_name("chair::PlantTruth")]
 pub struct PlantTruth {
     pub header: Header,
@@ -264,7 +265,7 @@ message!(PlantTruth, 1, 128);
 
 /// Liveness and counters of one service.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend, Pod, Zeroable)]
 #[type_name("chair::Health")]
 pub struct Health {
     pub header: Header,
@@ -284,7 +285,7 @@ message!(Health, 1, 56);
 
 /// How one cycle kept time, published by io after the cycle's motor frames.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, Pod, Zeroable)]
 #[type_name("chair::CycleTiming")]
 pub struct CycleTiming {
     pub header: Header,
@@ -303,7 +304,7 @@ message!(CycleTiming, 1, 40);
 /// A change of the safety state, with its reasons (the `mode` topic):
 /// published by the controller when the state changes.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend, Pod, Zeroable)]
 #[type_name("chair::ModeChange")]
 pub struct ModeChange {
     pub header: Header,
@@ -322,7 +323,7 @@ message!(ModeChange, 1, 40);
 /// fault injection is enabled in the configuration. Target and kind are the
 /// indices of `model::faults::FaultTarget::ALL` and `FaultKind::ALL`.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, Pod, Zeroable)]
 #[type_name("chair::FaultRequest")]
 pub struct FaultRequest {
     pub header: Header,
@@ -335,7 +336,7 @@ pub struct FaultRequest {
 message!(FaultRequest, 1, 48);
 
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend, Pod, Zeroable)]
 #[type_name("chair::CanFrame")]
 pub struct CanFrame {
     pub id: u32,

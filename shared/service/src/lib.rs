@@ -3,6 +3,8 @@
 //! health topic and termination signals. A service's `main` is then a short
 //! event loop around the physics core.
 
+pub mod cycle_log;
+pub mod realtime;
 pub mod recorder;
 
 use anyhow::{Context as _, Result};
@@ -172,11 +174,23 @@ pub struct CommonArgs {
     /// Real time (SYNC on absolute deadlines); without it, lockstep
     #[arg(long)]
     pub realtime: bool,
+    /// Write each cycle's event instants here (CSV) and this process's CPU,
+    /// memory and context switches to FILE.proc.json on exit (chair-bench)
+    #[arg(long, value_name = "FILE")]
+    pub cycle_log: Option<PathBuf>,
 }
 
 fn parse_override(s: &str) -> Result<Override, String> {
     s.parse()
         .map_err(|e: chair_config::ConfigError| e.to_string())
+}
+
+/// The bus transport chair.toml asks for.
+pub fn transport(cfg: &ChairConfig) -> bus::Transport {
+    match cfg.ipc.transport {
+        model::params::IpcTransport::Iceoryx2 => bus::Transport::Iceoryx2,
+        model::params::IpcTransport::Unix => bus::Transport::UnixSocket,
+    }
 }
 
 /// Structured logs on stderr (journald reads them on the chair); level from
@@ -228,9 +242,15 @@ impl Context {
                 None,
             ),
         };
+        if args.realtime
+            && let Some(rt) = cfg.realtime.of(id.name())
+        {
+            realtime::apply(id.name(), rt)?;
+        }
         let bus_cfg = BusConfig {
             prefix: args.prefix.clone(),
             lockstep: !args.realtime,
+            transport: transport(&cfg),
         };
         let bus = Bus::open(&format!("{}/{}", args.prefix, id.name()), &bus_cfg)?;
         let health = bus.publisher::<Health>(&topics::HEALTH)?;
@@ -247,6 +267,17 @@ impl Context {
             stale_inputs: 0,
             deadline_misses: 0,
         })
+    }
+
+    /// The cycle log of `events` when `--cycle-log` asks for one, sized for
+    /// the scenario (or ten minutes without one).
+    pub fn cycle_log(&self, events: &'static [&'static str]) -> Option<cycle_log::CycleLog> {
+        let path = self.args.cycle_log.as_ref()?;
+        let ticks = match &self.scenario {
+            Some(s) => model::sim::ticks_of(&self.cfg, s),
+            None => (600.0 * self.cfg.rate_hz) as u64,
+        };
+        Some(cycle_log::CycleLog::new(path, events, ticks + 16))
     }
 
     /// The scenario, required by simulation-only services.

@@ -312,6 +312,7 @@ fn open_bus(name: &str, side: &str) -> Result<Bus> {
         &BusConfig {
             prefix: name.to_string(),
             lockstep: false,
+            transport: bus::Transport::Iceoryx2,
         },
     )?)
 }

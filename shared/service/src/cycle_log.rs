@@ -1,0 +1,175 @@
+//! What `chair-bench chain` measures inside the services: the instants of a
+//! cycle's events per tick (CLOCK_MONOTONIC, shared by every process), and
+//! the process's own CPU time, memory and context switches from /proc.
+//! Enabled by `--cycle-log FILE`; off, it costs nothing.
+//!
+//! Marks go into a buffer allocated at start (no allocation per cycle); the
+//! file is written when the service stops: `FILE` (CSV, one row per tick:
+//! `tick` and one column per event, ns) and `FILE.proc.json` (/proc figures
+//! between the first mark and the end).
+
+use anyhow::{Context as _, Result};
+use std::path::{Path, PathBuf};
+
+/// CLOCK_MONOTONIC in ns (the SYNC stamps' clock).
+pub fn monotonic_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: ts is a valid timespec; CLOCK_MONOTONIC always exists on Linux.
+    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+/// /proc/self figures at one instant.
+#[derive(Debug, Clone, Copy, Default, serde::Serialize)]
+pub struct ProcStat {
+    pub cpu_s: f64,
+    pub rss_kib: u64,
+    pub hwm_kib: u64,
+    pub voluntary_switches: u64,
+    pub involuntary_switches: u64,
+}
+
+impl ProcStat {
+    /// Read /proc/self/stat (utime + stime) and /proc/self/status.
+    pub fn now() -> Result<Self> {
+        Self::of_pid("self")
+    }
+
+    pub fn of_pid(pid: &str) -> Result<Self> {
+        let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).context("/proc stat")?;
+        // Fields after the command name (which may hold spaces) in parentheses.
+        let rest = stat
+            .rsplit_once(')')
+            .map(|(_, r)| r)
+            .context("/proc stat format")?;
+        let f: Vec<&str> = rest.split_whitespace().collect();
+        // utime and stime are fields 14 and 15 of stat, 12 and 13 after the name.
+        let ticks: u64 = f.get(11).and_then(|v| v.parse().ok()).unwrap_or(0)
+            + f.get(12).and_then(|v| v.parse().ok()).unwrap_or(0);
+        // SAFETY: sysconf takes a constant.
+        let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) }.max(1) as f64;
+        let status =
+            std::fs::read_to_string(format!("/proc/{pid}/status")).context("/proc status")?;
+        let field = |name: &str| -> u64 {
+            status
+                .lines()
+                .find_map(|l| l.strip_prefix(name))
+                .and_then(|v| v.split_whitespace().next())
+                .and_then(|v| v.parse().ok())
+                .unwrap_or(0)
+        };
+        Ok(Self {
+            cpu_s: ticks as f64 / hz,
+            rss_kib: field("VmRSS:"),
+            hwm_kib: field("VmHWM:"),
+            voluntary_switches: field("voluntary_ctxt_switches:"),
+            involuntary_switches: field("nonvoluntary_ctxt_switches:"),
+        })
+    }
+}
+
+/// The figures of a service over a measured interval.
+#[derive(Debug, Clone, Copy, serde::Serialize)]
+pub struct ProcReport {
+    pub wall_s: f64,
+    pub cpu_s: f64,
+    /// CPU time over wall time, in % of one core.
+    pub cpu_pct_of_one_core: f64,
+    pub rss_kib: u64,
+    pub hwm_kib: u64,
+    pub voluntary_switches: u64,
+    pub involuntary_switches: u64,
+}
+
+pub struct CycleLog {
+    path: PathBuf,
+    events: &'static [&'static str],
+    /// One row per tick from `first_tick`: the event instants (0: not seen).
+    rows: Vec<u64>,
+    first_tick: Option<u64>,
+    start: Option<(u64, ProcStat)>,
+}
+
+impl CycleLog {
+    /// A log of `events` for up to `ticks` cycles, written to `path` on finish.
+    pub fn new(path: &Path, events: &'static [&'static str], ticks: u64) -> Self {
+        // Bounded: at most ~10 minutes at 10 kHz are kept.
+        let ticks = ticks.min(6_000_000) as usize;
+        Self {
+            path: path.to_path_buf(),
+            events,
+            rows: vec![0; ticks * events.len()],
+            first_tick: None,
+            start: None,
+        }
+    }
+
+    /// Event `event` (an index into the events) of `tick` happened now.
+    #[inline]
+    pub fn mark(&mut self, tick: u64, event: usize) {
+        self.mark_at(tick, event, monotonic_ns());
+    }
+
+    /// Event `event` of `tick` happened at `t_ns` (CLOCK_MONOTONIC).
+    pub fn mark_at(&mut self, tick: u64, event: usize, t_ns: u64) {
+        let first = *self.first_tick.get_or_insert(tick);
+        if self.start.is_none() {
+            self.start = Some((monotonic_ns(), ProcStat::now().unwrap_or_default()));
+        }
+        let Some(i) = tick.checked_sub(first) else {
+            return;
+        };
+        let at = i as usize * self.events.len() + event;
+        if let Some(slot) = self.rows.get_mut(at) {
+            *slot = t_ns;
+        }
+    }
+
+    /// Write the CSV and the /proc report.
+    pub fn finish(&self) -> Result<()> {
+        let end = ProcStat::now()?;
+        let (t0, s0) = self.start.unwrap_or((monotonic_ns(), end));
+        let wall_s = (monotonic_ns() - t0) as f64 * 1e-9;
+        let cpu_s = end.cpu_s - s0.cpu_s;
+        let report = ProcReport {
+            wall_s,
+            cpu_s,
+            cpu_pct_of_one_core: if wall_s > 0.0 {
+                100.0 * cpu_s / wall_s
+            } else {
+                0.0
+            },
+            rss_kib: end.rss_kib,
+            hwm_kib: end.hwm_kib,
+            voluntary_switches: end.voluntary_switches - s0.voluntary_switches,
+            involuntary_switches: end.involuntary_switches - s0.involuntary_switches,
+        };
+        let mut json = self.path.clone().into_os_string();
+        json.push(".proc.json");
+        std::fs::write(&json, serde_json::to_string_pretty(&report)? + "\n")
+            .with_context(|| format!("writing {json:?}"))?;
+        let mut out = String::with_capacity(self.rows.len() * 12);
+        out.push_str("tick");
+        for e in self.events {
+            out.push(',');
+            out.push_str(e);
+        }
+        out.push('\n');
+        let first = self.first_tick.unwrap_or(0);
+        for (i, row) in self.rows.chunks(self.events.len()).enumerate() {
+            if row.iter().all(|v| *v == 0) {
+                continue;
+            }
+            use std::fmt::Write;
+            let _ = write!(out, "{}", first + i as u64);
+            for v in row {
+                let _ = write!(out, ",{v}");
+            }
+            out.push('\n');
+        }
+        std::fs::write(&self.path, out).with_context(|| format!("writing {}", self.path.display()))
+    }
+}
