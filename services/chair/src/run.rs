@@ -381,7 +381,10 @@ pub fn run_mode(rc: &RunConfig, mode: ControlModeParam, opts: &RunOptions) -> Re
         }
         if opts.cycle_logs && matches!(name, "io" | "plant" | "estimator" | "controller") {
             let file = format!("cycles-{name}-{}.csv", mode.name());
-            a.extend(["--cycle-log".into(), opts.out.join(file).display().to_string()]);
+            a.extend([
+                "--cycle-log".into(),
+                opts.out.join(file).display().to_string(),
+            ]);
         }
         a.extend(rec.resume_args(name, generation, period_s));
         a

@@ -71,7 +71,8 @@ fn run(args: Args) -> Result<()> {
     let mut silence_of = Silence::default();
     let mut last_estimate: Option<Estimate> = None;
     let mut last_state = None;
-    let mut cycle_log = ctx.cycle_log(&["sensors_received", "estimate_received", "command_published"]);
+    let mut cycle_log =
+        ctx.cycle_log(&["sensors_received", "estimate_received", "command_published"]);
     while !ctx.stop_requested() {
         if bus::wait_or_deadline(&ws, &guard)? {
             silence_of.missed(&mut ctx, "sensor sample");

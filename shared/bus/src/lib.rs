@@ -168,10 +168,7 @@ impl Bus {
         Ok((full, service))
     }
 
-    fn pubsub<T: Sample>(
-        &self,
-        topic: &Topic,
-    ) -> Result<(String, PortFactoryPubSub<T>), BusError> {
+    fn pubsub<T: Sample>(&self, topic: &Topic) -> Result<(String, PortFactoryPubSub<T>), BusError> {
         let (full, name) = self.names(topic)?;
         let service = self
             .node
@@ -263,20 +260,14 @@ impl Bus {
     }
 
     /// A subscriber woken by every announced sample.
-    pub fn subscriber<T: Sample>(
-        &self,
-        topic: &Topic,
-    ) -> Result<Subscriber<T>, BusError> {
+    pub fn subscriber<T: Sample>(&self, topic: &Topic) -> Result<Subscriber<T>, BusError> {
         self.make_subscriber(topic, topic.buffer, true)
     }
 
     /// A subscriber that is never woken (no cost to the publishers), with a
     /// buffer of `buffer` samples (at most the topic's `recorder_buffer`), for a
     /// recorder that drains it when something else wakes it.
-    pub fn quiet_subscriber<T: Sample>(
-        &self,
-        topic: &Topic,
-    ) -> Result<Subscriber<T>, BusError> {
+    pub fn quiet_subscriber<T: Sample>(&self, topic: &Topic) -> Result<Subscriber<T>, BusError> {
         self.make_subscriber(topic, topic.recorder_buffer, false)
     }
 
@@ -288,11 +279,12 @@ impl Bus {
     ) -> Result<Subscriber<T>, BusError> {
         if self.cfg.transport == Transport::UnixSocket {
             let full = topic.name(&self.cfg.prefix);
-            let port = uds::Subscriber::new(&full, &self.name, std::mem::size_of::<T>())
-                .map_err(|reason| BusError::Port {
+            let port = uds::Subscriber::new(&full, &self.name, std::mem::size_of::<T>()).map_err(
+                |reason| BusError::Port {
                     service: full.clone(),
                     reason,
-                })?;
+                },
+            )?;
             return Ok(Subscriber {
                 port: SubscriberPort::Uds(port),
                 listen,
@@ -369,7 +361,9 @@ impl<T: Sample> Publisher<T> {
     pub fn send(&self, value: T) -> Result<usize, BusError> {
         match &self.port {
             PublisherPort::Iox { port, notifier } => {
-                let n = port.send_copy(value).map_err(|e| self.err(format!("{e:?}")))?;
+                let n = port
+                    .send_copy(value)
+                    .map_err(|e| self.err(format!("{e:?}")))?;
                 notifier
                     .notify()
                     .map_err(|e| self.err(format!("notify: {e:?}")))?;
@@ -385,7 +379,8 @@ impl<T: Sample> Publisher<T> {
     pub fn send_quietly(&self, value: T) -> Result<(), BusError> {
         match &self.port {
             PublisherPort::Iox { port, .. } => {
-                port.send_copy(value).map_err(|e| self.err(format!("{e:?}")))?;
+                port.send_copy(value)
+                    .map_err(|e| self.err(format!("{e:?}")))?;
             }
             PublisherPort::Uds(p) => {
                 p.send(bytemuck::bytes_of(&value));
@@ -561,9 +556,7 @@ impl<T: Sample> Subscriber<T> {
                 Ok(Guard(GuardKind::Iox(guard)))
             }
             (SubscriberPort::Uds(s), None) => Ok(Guard(GuardKind::Uds { sub: s, deadline })),
-            _ => Err(port_err(
-                "the wait set belongs to another transport".into(),
-            )),
+            _ => Err(port_err("the wait set belongs to another transport".into())),
         }
     }
 

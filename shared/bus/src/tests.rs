@@ -7,7 +7,11 @@ fn cfg(tag: &str) -> BusConfig {
 
 fn cfg_over(tag: &str, transport: Transport) -> BusConfig {
     BusConfig {
-        prefix: format!("chair-test-{tag}-{}-{}", transport.name(), std::process::id()),
+        prefix: format!(
+            "chair-test-{tag}-{}-{}",
+            transport.name(),
+            std::process::id()
+        ),
         lockstep: true,
         transport,
     }
@@ -17,7 +21,8 @@ const BOTH: [Transport; 2] = [Transport::Iceoryx2, Transport::UnixSocket];
 
 #[test]
 fn a_published_sample_wakes_the_subscriber() {
-    BOTH.into_iter().for_each(a_published_sample_wakes_the_subscriber_over);
+    BOTH.into_iter()
+        .for_each(a_published_sample_wakes_the_subscriber_over);
 }
 
 fn a_published_sample_wakes_the_subscriber_over(t: Transport) {
@@ -52,7 +57,8 @@ fn a_published_sample_wakes_the_subscriber_over(t: Transport) {
 
 #[test]
 fn silence_is_noticed_by_the_timeout() {
-    BOTH.into_iter().for_each(silence_is_noticed_by_the_timeout_over);
+    BOTH.into_iter()
+        .for_each(silence_is_noticed_by_the_timeout_over);
 }
 
 fn silence_is_noticed_by_the_timeout_over(t: Transport) {
@@ -66,7 +72,8 @@ fn silence_is_noticed_by_the_timeout_over(t: Transport) {
 
 #[test]
 fn a_second_command_publisher_is_refused_by_iceoryx2() {
-    BOTH.into_iter().for_each(a_second_command_publisher_is_refused_over);
+    BOTH.into_iter()
+        .for_each(a_second_command_publisher_is_refused_over);
 }
 
 fn a_second_command_publisher_is_refused_over(t: Transport) {
@@ -84,7 +91,8 @@ fn a_second_command_publisher_is_refused_over(t: Transport) {
 
 #[test]
 fn the_simulated_can_bus_carries_frames_both_ways() {
-    BOTH.into_iter().for_each(the_simulated_can_bus_carries_frames_both_ways_over);
+    BOTH.into_iter()
+        .for_each(the_simulated_can_bus_carries_frames_both_ways_over);
 }
 
 fn the_simulated_can_bus_carries_frames_both_ways_over(t: Transport) {
@@ -126,7 +134,8 @@ fn staleness_by_tick() {
 /// dropped and counted.
 #[test]
 fn commands_from_an_unexpected_node_are_ignored() {
-    BOTH.into_iter().for_each(commands_from_an_unexpected_node_are_ignored_over);
+    BOTH.into_iter()
+        .for_each(commands_from_an_unexpected_node_are_ignored_over);
 }
 
 fn commands_from_an_unexpected_node_are_ignored_over(t: Transport) {

@@ -405,7 +405,13 @@ impl Subscriber {
             revents: 0,
         };
         let mut n = 1;
-        for c in self.conns.borrow().iter().filter(|c| !c.closed).take(MAX_CONNS) {
+        for c in self
+            .conns
+            .borrow()
+            .iter()
+            .filter(|c| !c.closed)
+            .take(MAX_CONNS)
+        {
             fds[n] = libc::pollfd {
                 fd: c.stream.as_raw_fd(),
                 events: libc::POLLIN,

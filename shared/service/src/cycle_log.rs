@@ -27,6 +27,10 @@ pub fn monotonic_ns() -> u64 {
 pub struct ProcStat {
     pub cpu_s: f64,
     pub rss_kib: u64,
+    /// Of the RSS: private memory, and shared memory (iceoryx2's segments,
+    /// mapped by every process that uses them).
+    pub rss_anon_kib: u64,
+    pub rss_shmem_kib: u64,
     pub hwm_kib: u64,
     pub voluntary_switches: u64,
     pub involuntary_switches: u64,
@@ -64,6 +68,8 @@ impl ProcStat {
         Ok(Self {
             cpu_s: ticks as f64 / hz,
             rss_kib: field("VmRSS:"),
+            rss_anon_kib: field("RssAnon:"),
+            rss_shmem_kib: field("RssShmem:"),
             hwm_kib: field("VmHWM:"),
             voluntary_switches: field("voluntary_ctxt_switches:"),
             involuntary_switches: field("nonvoluntary_ctxt_switches:"),
@@ -79,6 +85,8 @@ pub struct ProcReport {
     /// CPU time over wall time, in % of one core.
     pub cpu_pct_of_one_core: f64,
     pub rss_kib: u64,
+    pub rss_anon_kib: u64,
+    pub rss_shmem_kib: u64,
     pub hwm_kib: u64,
     pub voluntary_switches: u64,
     pub involuntary_switches: u64,
@@ -143,6 +151,8 @@ impl CycleLog {
                 0.0
             },
             rss_kib: end.rss_kib,
+            rss_anon_kib: end.rss_anon_kib,
+            rss_shmem_kib: end.rss_shmem_kib,
             hwm_kib: end.hwm_kib,
             voluntary_switches: end.voluntary_switches - s0.voluntary_switches,
             involuntary_switches: end.involuntary_switches - s0.involuntary_switches,

@@ -1,3 +1,6 @@
+//! `chair-bench chain`: the real process chain against the same chain over
+//! Unix sockets, from 100 Hz up to its knee (see `chain.rs`).
+//!
 //! `chair-bench pingpong`: one hop between two processes, iceoryx2 (through
 //! our bus layer, as the services use it) against a Unix domain socket, for
 //! 64-byte and 4 KiB payloads, each woken by an event (the process sleeps in
@@ -7,7 +10,11 @@
 //!
 //! ```sh
 //! cargo build --release -p bench && target/release/chair-bench pingpong
+//! cargo build --release -p chair -p io -p estimator -p controller -p plant -p bench
+//! target/release/chair-bench chain --rates 100,1000 --knee --out runs/bench
 //! ```
+
+mod chain;
 
 use anyhow::{Context, Result, bail};
 use bus::topics::Topic;
@@ -54,6 +61,51 @@ enum Cmd {
         #[arg(long)]
         json: Option<PathBuf>,
     },
+    /// The real chain (io, estimator, controller, plant) in real time, over
+    /// iceoryx2 and over Unix sockets alternately, per rate up to the knee
+    Chain {
+        /// Control rates to measure (Hz)
+        #[arg(long, value_delimiter = ',', default_value = "100,1000")]
+        rates: Vec<u32>,
+        /// Then raise the rate (2, 4, 8, 10 kHz) until both transports miss deadlines
+        #[arg(long)]
+        knee: bool,
+        /// Seconds per run
+        #[arg(long, default_value_t = 20.0)]
+        duration_s: f64,
+        /// Runs per case, alternating the transports
+        #[arg(long, default_value_t = 2)]
+        repeats: u32,
+        /// Scenario the chain runs (its user pushes the chair up a slope)
+        #[arg(long, default_value = "paper-adaptive")]
+        scenario: String,
+        /// Folder with chair.toml and scenarios/ (default: chair's)
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Transports, in the order each case runs them
+        #[arg(long, value_delimiter = ',', default_value = "iceoryx2,unix")]
+        transports: Vec<String>,
+        /// Also run every case with SCHED_FIFO priorities and locked memory
+        #[arg(long)]
+        with_fifo: bool,
+        /// A rate missing more than this share of its deadlines is past the knee
+        #[arg(long, default_value_t = 0.001)]
+        knee_miss_fraction: f64,
+        /// Seconds at the start of each run left out
+        #[arg(long, default_value_t = 1.0)]
+        warmup_s: f64,
+        /// One-hop ping-pong round trips for the chain-against-hops check (0: skip)
+        #[arg(long, default_value_t = 20_000)]
+        pingpong_iterations: u64,
+        /// Writes chain.json, chain.md, chain-cdf.png and the runs here
+        #[arg(long, default_value = "runs/bench")]
+        out: PathBuf,
+        #[arg(
+            long,
+            default_value = "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf"
+        )]
+        font: PathBuf,
+    },
     /// The echo side (started by pingpong)
     #[command(hide = true)]
     Echo {
@@ -99,6 +151,64 @@ fn main() -> std::process::ExitCode {
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Cmd::Pingpong { iterations, json } => pingpong(iterations, json),
+        Cmd::Chain {
+            rates,
+            knee,
+            duration_s,
+            repeats,
+            scenario,
+            config,
+            transports,
+            with_fifo,
+            knee_miss_fraction,
+            warmup_s,
+            pingpong_iterations,
+            out,
+            font,
+        } => {
+            for t in &transports {
+                t.parse::<bus::Transport>().map_err(anyhow::Error::msg)?;
+            }
+            if rates.is_empty() || repeats == 0 || duration_s <= warmup_s {
+                bail!("need at least one rate, one repeat and --duration-s above --warmup-s");
+            }
+            let mut one_hop_p99_us = std::collections::BTreeMap::new();
+            if pingpong_iterations > 0 {
+                for (name, t) in [("iceoryx2", Transport::Iceoryx2), ("unix", Transport::Uds)] {
+                    let warm = pingpong_iterations.min(10_000);
+                    let h = measure(t, Wake::Event, 64, warm, pingpong_iterations)?;
+                    one_hop_p99_us
+                        .insert(name.to_string(), h.value_at_quantile(0.99) as f64 / 1000.0);
+                }
+            }
+            let o = chain::Options {
+                rates,
+                knee,
+                duration_s,
+                repeats,
+                scenario,
+                config,
+                transports,
+                with_rt: with_fifo,
+                knee_miss_fraction,
+                warmup_s,
+                out,
+                font,
+                one_hop_p99_us,
+            };
+            let cases = chain::run(&o)?;
+            let md = chain::to_markdown(&cases, &o);
+            print!("{md}");
+            std::fs::write(o.out.join("chain.md"), &md)?;
+            std::fs::write(
+                o.out.join("chain.json"),
+                serde_json::to_string_pretty(&chain::to_json(&cases, &o))? + "\n",
+            )?;
+            let png = o.out.join("chain-cdf.png");
+            chain::cdf_png(&cases, &png, &o.font)?;
+            println!("\nwritten: chain.json, chain.md, {}", png.display());
+            Ok(())
+        }
         Cmd::Echo {
             transport,
             wake,

@@ -1,0 +1,745 @@
+//! `chair-bench chain`: the real process chain (io -> estimator -> controller
+//! -> io, with the simulated chair answering io's SYNC over the simulated CAN
+//! bus) in real time, over iceoryx2 and over Unix sockets (the transport
+//! swapped behind the bus API, `ipc.transport`), alternating run by run, at
+//! each rate of `--rates` and then, with `--knee`, rising rates until
+//! deadlines start to be missed.
+//!
+//! Every service writes its cycles' event instants (`chair run
+//! --cycle-logs`); this tool joins them by tick into per-hop and end-to-end
+//! latencies (HDR histograms), deadline misses with their cause, SYNC period
+//! jitter and each service's CPU, RSS and context switches (/proc), and
+//! writes `chain.json`, `chain.md` and `chain-cdf.png` into `--out`.
+
+use anyhow::{Context, Result, bail};
+use hdrhistogram::Histogram;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+/// A hop of the chain: from one service's event to another's.
+pub struct Hop {
+    pub name: &'static str,
+    pub from: (&'static str, &'static str),
+    pub to: (&'static str, &'static str),
+    /// An IPC hop (one message between two processes), else work inside one.
+    pub ipc: bool,
+}
+
+/// The chain's hops in cycle order (their sum is the end-to-end latency).
+pub const HOPS: [Hop; 10] = [
+    hop(
+        "SYNC io->plant (CAN)",
+        ("io", "sync"),
+        ("plant", "sync_received"),
+        true,
+    ),
+    hop(
+        "plant step",
+        ("plant", "sync_received"),
+        ("plant", "frames_sent"),
+        false,
+    ),
+    hop(
+        "sensor frames plant->io (CAN)",
+        ("plant", "frames_sent"),
+        ("io", "frames_in"),
+        true,
+    ),
+    hop(
+        "io decode+publish",
+        ("io", "frames_in"),
+        ("io", "sensors_published"),
+        false,
+    ),
+    hop(
+        "sensors io->estimator",
+        ("io", "sensors_published"),
+        ("estimator", "sensors_received"),
+        true,
+    ),
+    hop(
+        "estimator step",
+        ("estimator", "sensors_received"),
+        ("estimator", "estimate_published"),
+        false,
+    ),
+    hop(
+        "estimate estimator->controller",
+        ("estimator", "estimate_published"),
+        ("controller", "estimate_received"),
+        true,
+    ),
+    hop(
+        "controller step",
+        ("controller", "estimate_received"),
+        ("controller", "command_published"),
+        false,
+    ),
+    hop(
+        "command controller->io",
+        ("controller", "command_published"),
+        ("io", "command_received"),
+        true,
+    ),
+    hop(
+        "io motor frames",
+        ("io", "command_received"),
+        ("io", "frames_sent"),
+        false,
+    ),
+];
+
+const fn hop(
+    name: &'static str,
+    from: (&'static str, &'static str),
+    to: (&'static str, &'static str),
+    ipc: bool,
+) -> Hop {
+    Hop {
+        name,
+        from,
+        to,
+        ipc,
+    }
+}
+
+pub const SERVICES: [&str; 4] = ["io", "plant", "estimator", "controller"];
+
+pub struct Options {
+    pub rates: Vec<u32>,
+    pub knee: bool,
+    pub duration_s: f64,
+    pub repeats: u32,
+    pub scenario: String,
+    pub config: Option<PathBuf>,
+    pub transports: Vec<String>,
+    /// Also run every case with SCHED_FIFO and locked memory.
+    pub with_rt: bool,
+    /// A rate whose share of missed deadlines exceeds this is past the knee.
+    pub knee_miss_fraction: f64,
+    /// Seconds at the start of each run left out (start-up).
+    pub warmup_s: f64,
+    pub out: PathBuf,
+    pub font: PathBuf,
+    pub one_hop_p99_us: BTreeMap<String, f64>,
+}
+
+/// The measured figures of one (rate, transport, settings) case, over its repeats.
+pub struct Case {
+    pub rate_hz: u32,
+    pub transport: String,
+    pub rt: bool,
+    pub runs: u32,
+    pub ticks: u64,
+    pub misses: u64,
+    /// Missed deadlines by the part of the cycle that took longest in them.
+    pub miss_causes: BTreeMap<String, u64>,
+    pub e2e_ns: Histogram<u64>,
+    pub jitter_ns: Histogram<u64>,
+    pub hops_ns: Vec<Histogram<u64>>,
+    /// Per service: the /proc figures of each run.
+    pub proc: BTreeMap<String, Vec<serde_json::Value>>,
+}
+
+fn histogram() -> Histogram<u64> {
+    Histogram::new_with_bounds(1, 100_000_000_000, 3).expect("valid bounds")
+}
+
+impl Case {
+    fn new(rate_hz: u32, transport: &str, rt: bool) -> Self {
+        Self {
+            rate_hz,
+            transport: transport.to_string(),
+            rt,
+            runs: 0,
+            ticks: 0,
+            misses: 0,
+            miss_causes: BTreeMap::new(),
+            e2e_ns: histogram(),
+            jitter_ns: histogram(),
+            hops_ns: HOPS.iter().map(|_| histogram()).collect(),
+            proc: BTreeMap::new(),
+        }
+    }
+
+    pub fn miss_fraction(&self) -> f64 {
+        if self.ticks == 0 {
+            1.0
+        } else {
+            self.misses as f64 / self.ticks as f64
+        }
+    }
+
+    pub fn label(&self) -> String {
+        format!(
+            "{} {} Hz{}",
+            self.transport,
+            self.rate_hz,
+            if self.rt { " FIFO" } else { "" }
+        )
+    }
+
+    /// Mean over runs of a /proc figure of `service`.
+    pub fn proc_mean(&self, service: &str, key: &str) -> f64 {
+        let v: Vec<f64> = self
+            .proc
+            .get(service)
+            .into_iter()
+            .flatten()
+            .filter_map(|p| p[key].as_f64())
+            .collect();
+        if v.is_empty() {
+            f64::NAN
+        } else {
+            v.iter().sum::<f64>() / v.len() as f64
+        }
+    }
+}
+
+/// One service's cycle log: the column of each event, rows by tick.
+struct Log {
+    columns: Vec<String>,
+    rows: BTreeMap<u64, Vec<u64>>,
+}
+
+fn read_log(path: &Path) -> Result<Log> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut lines = text.lines();
+    let header = lines.next().context("empty cycle log")?;
+    let columns: Vec<String> = header.split(',').skip(1).map(str::to_string).collect();
+    let mut rows = BTreeMap::new();
+    for (i, line) in lines.enumerate() {
+        let mut f = line.split(',');
+        let tick: u64 = f
+            .next()
+            .and_then(|v| v.parse().ok())
+            .with_context(|| format!("{} line {}", path.display(), i + 2))?;
+        let v: Vec<u64> = f.map(|x| x.parse().unwrap_or(0)).collect();
+        rows.insert(tick, v);
+    }
+    Ok(Log { columns, rows })
+}
+
+impl Log {
+    fn at(&self, tick: u64, event: &str) -> Option<u64> {
+        let i = self.columns.iter().position(|c| c == event)?;
+        let v = *self.rows.get(&tick)?.get(i)?;
+        (v != 0).then_some(v)
+    }
+}
+
+/// Run the chain once and add what it measured to `case`.
+fn run_once(chair: &Path, o: &Options, case: &mut Case, dir: &Path) -> Result<()> {
+    let _ = std::fs::remove_dir_all(dir);
+    let mut cmd = Command::new(chair);
+    cmd.arg("run").arg(&o.scenario);
+    if let Some(c) = &o.config {
+        cmd.arg("--config").arg(c);
+    }
+    cmd.args([
+        "--realtime",
+        "--no-record",
+        "--cycle-logs",
+        "--json",
+        "--out",
+    ])
+    .arg(dir)
+    .args(["--set", &format!("rate_hz={}", case.rate_hz)])
+    .args(["--set", &format!("ipc.transport=\"{}\"", case.transport)])
+    .args(["--set", &format!("scenario.duration_s={}", o.duration_s)]);
+    if case.rt {
+        // Priorities along the chain; memory locked; no pinning (the
+        // scheduler spreads the chain over the cores).
+        for (service, prio) in [
+            ("io", 80),
+            ("controller", 79),
+            ("estimator", 78),
+            ("plant", 77),
+        ] {
+            cmd.args(["--set", &format!("realtime.{service}.fifo_priority={prio}")])
+                .args(["--set", &format!("realtime.{service}.lock_memory=true")]);
+        }
+    }
+    let out = cmd
+        .env("RUST_LOG", "warn")
+        .output()
+        .with_context(|| format!("starting {}", chair.display()))?;
+    if !out.status.success() {
+        bail!(
+            "chair run failed ({}):\n{}",
+            out.status,
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    let summary: serde_json::Value =
+        serde_json::from_slice(&out.stdout).context("chair run --json printed no summary")?;
+    let mode = summary["mode"]
+        .as_str()
+        .or_else(|| summary["modes"][0].as_str())
+        .unwrap_or("adaptive")
+        .to_string();
+    let mut logs = BTreeMap::new();
+    for s in SERVICES {
+        let base = dir.join(format!("cycles-{s}-{mode}.csv"));
+        logs.insert(s, read_log(&base)?);
+        let mut json = base.clone().into_os_string();
+        json.push(".proc.json");
+        let p: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(&json).with_context(|| format!("reading {json:?}"))?,
+        )?;
+        case.proc.entry(s.to_string()).or_default().push(p);
+    }
+    let io = &logs["io"];
+    let period_ns = (1e9 / f64::from(case.rate_hz)).round() as u64;
+    let first = *io.rows.keys().next().context("io logged no cycle")?;
+    let last = *io.rows.keys().last().expect("not empty");
+    let from = first + (o.warmup_s * f64::from(case.rate_hz)) as u64;
+    // io's deadlines: its first SYNC's nominal time plus a period per tick
+    // (SYNCs are only ever late, so the earliest offset is the nominal one).
+    let t0 = io
+        .rows
+        .keys()
+        .filter_map(|&k| {
+            io.at(k, "sync")
+                .map(|t| t as i128 - (k as i128) * period_ns as i128)
+        })
+        .min()
+        .context("no SYNC logged")?;
+    let mut last_sync = None;
+    for k in from..=last {
+        case.ticks += 1;
+        let (Some(sync), Some(sent)) = (io.at(k, "sync"), io.at(k, "frames_sent")) else {
+            // A tick io never ran (skipped after an overrun) is a miss.
+            case.misses += 1;
+            *case.miss_causes.entry("tick skipped".into()).or_default() += 1;
+            last_sync = None;
+            continue;
+        };
+        case.e2e_ns.saturating_record(sent.saturating_sub(sync));
+        if let Some(prev) = last_sync {
+            let dt = sync.saturating_sub(prev) as i64 - period_ns as i64;
+            case.jitter_ns.saturating_record(dt.unsigned_abs());
+        }
+        last_sync = Some(sync);
+        let mut parts: Vec<(&str, u64)> = Vec::with_capacity(HOPS.len() + 1);
+        let nominal = (t0 + (k as i128) * period_ns as i128) as u64;
+        parts.push(("SYNC late (io woke late)", sync.saturating_sub(nominal)));
+        for (h, hist) in HOPS.iter().zip(case.hops_ns.iter_mut()) {
+            let a = logs[h.from.0].at(k, h.from.1);
+            let b = logs[h.to.0].at(k, h.to.1);
+            if let (Some(a), Some(b)) = (a, b) {
+                let d = b.saturating_sub(a);
+                hist.saturating_record(d);
+                parts.push((h.name, d));
+            }
+        }
+        let deadline = nominal + period_ns;
+        if sent > deadline {
+            case.misses += 1;
+            let cause = parts
+                .iter()
+                .max_by_key(|(_, d)| *d)
+                .map_or("unknown", |(n, _)| n);
+            *case.miss_causes.entry(cause.to_string()).or_default() += 1;
+        }
+    }
+    case.runs += 1;
+    Ok(())
+}
+
+fn us(h: &Histogram<u64>, q: f64) -> f64 {
+    if h.is_empty() {
+        f64::NAN
+    } else {
+        h.value_at_quantile(q) as f64 / 1000.0
+    }
+}
+
+fn max_us(h: &Histogram<u64>) -> f64 {
+    h.max() as f64 / 1000.0
+}
+
+/// Run every case; returns them in the order measured.
+pub fn run(o: &Options) -> Result<Vec<Case>> {
+    let chair = std::env::current_exe()?
+        .parent()
+        .context("chair-bench has no folder")?
+        .join("chair");
+    if !chair.exists() {
+        bail!(
+            "{} not found next to chair-bench: build both in one profile (cargo build --release -p chair -p bench ...)",
+            chair.display()
+        );
+    }
+    std::fs::create_dir_all(&o.out).with_context(|| format!("creating {}", o.out.display()))?;
+    let settings: Vec<bool> = if o.with_rt {
+        vec![false, true]
+    } else {
+        vec![false]
+    };
+    let mut cases: Vec<Case> = Vec::new();
+    let mut rates = o.rates.clone();
+    let mut i = 0;
+    while i < rates.len() {
+        let rate = rates[i];
+        let mut here: Vec<Case> = Vec::new();
+        for &rt in &settings {
+            for t in &o.transports {
+                here.push(Case::new(rate, t, rt));
+            }
+        }
+        // Alternate transports run by run, so drift of the machine hits both.
+        for rep in 0..o.repeats {
+            for case in here.iter_mut() {
+                let dir = o.out.join("runs").join(format!(
+                    "{}-{}{}-{rep}",
+                    rate,
+                    case.transport,
+                    if case.rt { "-fifo" } else { "" }
+                ));
+                eprintln!(
+                    "chain: {} run {}/{} ({} s)",
+                    case.label(),
+                    rep + 1,
+                    o.repeats,
+                    o.duration_s
+                );
+                run_once(&chair, o, case, &dir)
+                    .with_context(|| format!("{} run {}", case.label(), rep + 1))?;
+            }
+        }
+        let past_knee = here
+            .iter()
+            .filter(|c| !c.rt)
+            .all(|c| c.miss_fraction() > o.knee_miss_fraction);
+        cases.extend(here);
+        i += 1;
+        if o.knee && i == rates.len() && !past_knee {
+            let next = next_rate(rate);
+            if next > rate {
+                rates.push(next);
+            }
+        }
+    }
+    Ok(cases)
+}
+
+/// The next rate of the knee search (chair.toml allows up to 10 kHz).
+fn next_rate(rate: u32) -> u32 {
+    match rate {
+        r if r < 1000 => 1000,
+        r if r < 2000 => 2000,
+        r => (r * 2).min(10_000),
+    }
+}
+
+/// The highest rate at which `transport` (without FIFO) kept its deadlines.
+pub fn knee(cases: &[Case], transport: &str, threshold: f64) -> Option<u32> {
+    cases
+        .iter()
+        .filter(|c| c.transport == transport && !c.rt && c.miss_fraction() <= threshold)
+        .map(|c| c.rate_hz)
+        .max()
+}
+
+pub fn to_json(cases: &[Case], o: &Options) -> serde_json::Value {
+    let pct = |h: &Histogram<u64>| {
+        serde_json::json!({
+            "p50": us(h, 0.5), "p90": us(h, 0.9), "p99": us(h, 0.99),
+            "p999": us(h, 0.999), "max": max_us(h), "count": h.len(),
+        })
+    };
+    let v: Vec<_> = cases
+        .iter()
+        .map(|c| {
+            let hops: serde_json::Map<String, serde_json::Value> = HOPS
+                .iter()
+                .zip(&c.hops_ns)
+                .map(|(h, hist)| (h.name.to_string(), pct(hist)))
+                .collect();
+            serde_json::json!({
+                "rate_hz": c.rate_hz, "transport": c.transport, "fifo": c.rt, "runs": c.runs,
+                "ticks": c.ticks, "deadline_misses": c.misses, "miss_fraction": c.miss_fraction(),
+                "miss_causes": c.miss_causes,
+                "end_to_end_us": pct(&c.e2e_ns), "sync_jitter_us": pct(&c.jitter_ns),
+                "hops_us": hops, "proc": c.proc,
+            })
+        })
+        .collect();
+    serde_json::json!({
+        "scenario": o.scenario, "duration_s": o.duration_s, "repeats": o.repeats,
+        "warmup_s": o.warmup_s, "knee_miss_fraction": o.knee_miss_fraction,
+        "one_hop_p99_us": o.one_hop_p99_us, "machine": machine(),
+        "cases": v,
+    })
+}
+
+/// Cores, kernel, CPU model and virtualisation of this machine.
+pub fn machine() -> String {
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| {
+            s.lines().find_map(|l| {
+                l.strip_prefix("model name")
+                    .map(|v| v.trim_start_matches([' ', '\t', ':']).to_string())
+            })
+        })
+        .unwrap_or_else(|| "?".into());
+    let virt = std::fs::read_to_string("/proc/cpuinfo").is_ok_and(|s| s.contains(" hypervisor"));
+    let kernel = std::fs::read_to_string("/proc/sys/kernel/osrelease")
+        .map(|s| s.trim().to_string())
+        .unwrap_or_else(|_| "?".into());
+    let cores = std::thread::available_parallelism().map_or(0, |n| n.get());
+    format!(
+        "{cores} cores, {cpu}, Linux {kernel}, {}",
+        if virt {
+            "virtualised (hypervisor flag)"
+        } else {
+            "bare metal"
+        }
+    )
+}
+
+pub fn to_markdown(cases: &[Case], o: &Options) -> String {
+    use std::fmt::Write;
+    let mut s = String::new();
+    let _ = writeln!(s, "Machine: {}\n", machine());
+    let _ = writeln!(
+        s,
+        "Scenario `{}`, {} s per run, {} runs per case alternating transports, first {} s of each run left out.\n",
+        o.scenario, o.duration_s, o.repeats, o.warmup_s
+    );
+    let _ = writeln!(s, "End to end, SYNC sent to motor frames sent (us):\n");
+    let _ = writeln!(
+        s,
+        "| rate | transport | FIFO | p50 | p90 | p99 | p99.9 | max | missed deadlines | SYNC jitter p99 |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|");
+    for c in cases {
+        let h = &c.e2e_ns;
+        let _ = writeln!(
+            s,
+            "| {} Hz | {} | {} | {:.0} | {:.0} | {:.0} | {:.0} | {:.0} | {} / {} ({:.3} %) | {:.0} |",
+            c.rate_hz,
+            c.transport,
+            if c.rt { "yes" } else { "no" },
+            us(h, 0.5),
+            us(h, 0.9),
+            us(h, 0.99),
+            us(h, 0.999),
+            max_us(h),
+            c.misses,
+            c.ticks,
+            100.0 * c.miss_fraction(),
+            us(&c.jitter_ns, 0.99)
+        );
+    }
+    let _ = writeln!(s, "\nRatio iceoryx2 / Unix socket, end to end:\n");
+    let _ = writeln!(s, "| rate | FIFO | p50 | p99 |");
+    let _ = writeln!(s, "|---|---|---|---|");
+    for c in cases.iter().filter(|c| c.transport == "iceoryx2") {
+        if let Some(u) = cases
+            .iter()
+            .find(|u| u.transport == "unix" && u.rate_hz == c.rate_hz && u.rt == c.rt)
+        {
+            let _ = writeln!(
+                s,
+                "| {} Hz | {} | {:.2} | {:.2} |",
+                c.rate_hz,
+                if c.rt { "yes" } else { "no" },
+                us(&c.e2e_ns, 0.5) / us(&u.e2e_ns, 0.5),
+                us(&c.e2e_ns, 0.99) / us(&u.e2e_ns, 0.99)
+            );
+        }
+    }
+    for t in &o.transports {
+        match knee(cases, t, o.knee_miss_fraction) {
+            Some(r) => {
+                let _ = writeln!(
+                    s,
+                    "\nKnee ({t}): highest rate with at most {:.1} % missed deadlines: {r} Hz.",
+                    100.0 * o.knee_miss_fraction
+                );
+            }
+            None => {
+                let _ = writeln!(
+                    s,
+                    "\nKnee ({t}): every rate missed more than {:.1} % of its deadlines.",
+                    100.0 * o.knee_miss_fraction
+                );
+            }
+        }
+    }
+    let _ = writeln!(s, "\nPer hop, p50 / p99 (us):\n");
+    let _ = write!(s, "| hop |");
+    for c in cases {
+        let _ = write!(s, " {} |", c.label());
+    }
+    let _ = writeln!(s);
+    let _ = writeln!(s, "|---|{}", "---|".repeat(cases.len()));
+    for (i, h) in HOPS.iter().enumerate() {
+        let _ = write!(s, "| {}{} |", h.name, if h.ipc { " (IPC)" } else { "" });
+        for c in cases {
+            let _ = write!(
+                s,
+                " {:.1} / {:.1} |",
+                us(&c.hops_ns[i], 0.5),
+                us(&c.hops_ns[i], 0.99)
+            );
+        }
+        let _ = writeln!(s);
+    }
+    if !o.one_hop_p99_us.is_empty() {
+        let _ = writeln!(
+            s,
+            "\nChain against one hop: the chain has {} IPC hops; one-hop ping-pong p99 (64 B, event-woken, this run):",
+            HOPS.iter().filter(|h| h.ipc).count()
+        );
+        for c in cases.iter().filter(|c| !c.rt) {
+            if let Some(one) = o.one_hop_p99_us.get(&c.transport) {
+                let bound = 2.0 * one * HOPS.iter().filter(|h| h.ipc).count() as f64;
+                let _ = writeln!(
+                    s,
+                    "- {}: chain p99 {:.0} us against twice the sum of one-hop p99 {:.0} us ({:.1} us each): {}",
+                    c.label(),
+                    us(&c.e2e_ns, 0.99),
+                    bound,
+                    one,
+                    if us(&c.e2e_ns, 0.99) <= bound {
+                        "within"
+                    } else {
+                        "beyond"
+                    }
+                );
+            }
+        }
+    }
+    let _ = writeln!(
+        s,
+        "\nCost per service (mean over runs; CPU in % of one core, RSS at the end, context switches per second):\n"
+    );
+    let _ = writeln!(
+        s,
+        "| case | service | CPU % | RSS MiB (private + shared) | voluntary/s | involuntary/s |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|---|");
+    for c in cases {
+        for sv in SERVICES {
+            let wall = c.proc_mean(sv, "wall_s");
+            let _ = writeln!(
+                s,
+                "| {} | {} | {:.2} | {:.1} ({:.1} + {:.1}) | {:.0} | {:.1} |",
+                c.label(),
+                sv,
+                c.proc_mean(sv, "cpu_pct_of_one_core"),
+                c.proc_mean(sv, "rss_kib") / 1024.0,
+                c.proc_mean(sv, "rss_anon_kib") / 1024.0,
+                c.proc_mean(sv, "rss_shmem_kib") / 1024.0,
+                c.proc_mean(sv, "voluntary_switches") / wall,
+                c.proc_mean(sv, "involuntary_switches") / wall
+            );
+        }
+        let chain: f64 = ["io", "estimator", "controller"]
+            .iter()
+            .map(|sv| c.proc_mean(sv, "cpu_pct_of_one_core"))
+            .sum();
+        let _ = writeln!(
+            s,
+            "| {} | io + estimator + controller | {chain:.2} | | | |",
+            c.label()
+        );
+    }
+    let causes: Vec<&Case> = cases.iter().filter(|c| c.misses > 0).collect();
+    if !causes.is_empty() {
+        let _ = writeln!(
+            s,
+            "\nMissed deadlines by the part of the cycle that took longest:\n"
+        );
+        for c in causes {
+            let list: Vec<String> = c
+                .miss_causes
+                .iter()
+                .map(|(k, v)| format!("{k}: {v}"))
+                .collect();
+            let _ = writeln!(s, "- {}: {}", c.label(), list.join(", "));
+        }
+    }
+    s
+}
+
+/// The end-to-end latency CDF of every case, log time axis.
+pub fn cdf_png(cases: &[Case], path: &Path, font: &Path) -> Result<()> {
+    use plotters::prelude::*;
+    let bytes = std::fs::read(font)
+        .with_context(|| format!("reading the font {} (give --font)", font.display()))?;
+    plotters::style::register_font(
+        "sans-serif",
+        FontStyle::Normal,
+        Box::leak(bytes.into_boxed_slice()),
+    )
+    .map_err(|_| anyhow::anyhow!("{} is not a usable TrueType font", font.display()))?;
+    let lo = cases
+        .iter()
+        .filter(|c| !c.e2e_ns.is_empty())
+        .map(|c| c.e2e_ns.min() as f64 / 1000.0)
+        .fold(f64::INFINITY, f64::min)
+        .max(1.0);
+    let hi = cases
+        .iter()
+        .map(|c| max_us(&c.e2e_ns))
+        .fold(0.0, f64::max)
+        .max(lo * 10.0);
+    let root = BitMapBackend::new(path, (1000, 650)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            "End-to-end latency (SYNC to motor frames), CDF",
+            ("sans-serif", 22),
+        )
+        .margin(15)
+        .x_label_area_size(45)
+        .y_label_area_size(60)
+        .build_cartesian_2d((lo * 0.8..hi * 1.2).log_scale(), 0.0..1.0)?;
+    chart
+        .configure_mesh()
+        .x_desc("latency (us, log scale)")
+        .y_desc("fraction of cycles at or below")
+        .label_style(("sans-serif", 14))
+        .draw()?;
+    for (i, c) in cases
+        .iter()
+        .enumerate()
+        .filter(|(_, c)| !c.e2e_ns.is_empty())
+    {
+        let color = Palette99::pick(i).to_rgba();
+        let n = c.e2e_ns.len() as f64;
+        let mut acc = 0u64;
+        let mut pts = Vec::new();
+        for v in c.e2e_ns.iter_recorded() {
+            acc += v.count_at_value();
+            pts.push((v.value_iterated_to() as f64 / 1000.0, acc as f64 / n));
+        }
+        let style = if c.transport == "unix" {
+            color.stroke_width(2)
+        } else {
+            color.stroke_width(3)
+        };
+        chart
+            .draw_series(LineSeries::new(pts, style))?
+            .label(c.label())
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(3))
+            });
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::LowerRight)
+        .background_style(WHITE.mix(0.9))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 14))
+        .draw()?;
+    root.present()?;
+    Ok(())
+}
