@@ -23,3 +23,60 @@ fn pingpong_smoke_measures_every_case() {
         assert!(p50 > 0.0 && p50 <= max, "{c}");
     }
 }
+
+/// The chain benchmark's smoke mode: one short real-time run per transport,
+/// every hop, the end-to-end latency and each service's cost measured, and
+/// the report, JSON and CDF plot written (timing is not judged here: the
+/// machine running the tests is busy).
+#[test]
+fn chain_smoke_measures_both_transports_hop_by_hop() {
+    let d = tempfile::tempdir().unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_chair-bench"))
+        .args([
+            "chain",
+            "--rates",
+            "100",
+            "--duration-s",
+            "2",
+            "--warmup-s",
+            "0.5",
+            "--repeats",
+            "1",
+            "--pingpong-iterations",
+            "200",
+            "--out",
+        ])
+        .arg(d.path())
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.path().join("chain.json")).unwrap())
+            .unwrap();
+    let cases = v["cases"].as_array().unwrap();
+    let transports: Vec<&str> = cases
+        .iter()
+        .map(|c| c["transport"].as_str().unwrap())
+        .collect();
+    assert_eq!(transports, ["iceoryx2", "unix"]);
+    for c in cases {
+        // 1.5 s at 100 Hz after the warm-up.
+        assert!(c["ticks"].as_u64().unwrap() >= 140, "{c}");
+        let e2e = &c["end_to_end_us"];
+        assert!(e2e["count"].as_u64().unwrap() >= 140, "{c}");
+        assert!(e2e["p50"].as_f64().unwrap() > 0.0, "{c}");
+        let hops = c["hops_us"].as_object().unwrap();
+        assert_eq!(hops.len(), 10);
+        let sum_p50: f64 = hops.values().map(|h| h["p50"].as_f64().unwrap()).sum();
+        assert!(sum_p50 > 0.0, "{c}");
+        for s in ["io", "plant", "estimator", "controller"] {
+            let p = &c["proc"][s][0];
+            assert!(p["rss_kib"].as_u64().unwrap() > 0, "{s}: {c}");
+            assert!(p["wall_s"].as_f64().unwrap() > 1.0, "{s}: {c}");
+        }
+    }
+    let md = std::fs::read_to_string(d.path().join("chain.md")).unwrap();
+    assert!(md.contains("Ratio iceoryx2 / Unix socket"), "{md}");
+    let png = std::fs::metadata(d.path().join("chain-cdf.png")).unwrap();
+    assert!(png.len() > 10_000, "a plot, not an empty picture");
+}
