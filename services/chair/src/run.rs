@@ -482,8 +482,11 @@ pub fn run_mode(rc: &RunConfig, mode: ControlModeParam, opts: &RunOptions) -> Re
         sup.begin_stop();
         // io is done: collect what is still in flight.
         let settle_by = Instant::now() + Duration::from_secs(5);
+        // Parts of ticks may be lost to a fault, or in real time to a cycle
+        // that overran its deadline (io skips the ticks it fell behind by).
+        let may_lack_parts = faulty || opts.realtime;
         while !rec.complete_up_to(ticks) && Instant::now() < settle_by {
-            if faulty && rec.truth_up_to(ticks) {
+            if may_lack_parts && rec.truth_up_to(ticks) {
                 // Parts lost to a fault never come; one more drain for the stragglers.
                 std::thread::sleep(Duration::from_millis(50));
                 rec.wait_and_drain(Duration::ZERO)?;
@@ -491,15 +494,19 @@ pub fn run_mode(rc: &RunConfig, mode: ControlModeParam, opts: &RunOptions) -> Re
             }
             rec.wait_and_drain(Duration::from_millis(20))?;
         }
-        let faulty = faulty || !sup.events.is_empty();
-        let records = rec.records(ticks, rc.chair.rate_hz, faulty)?;
+        let may_lack_parts = may_lack_parts || !sup.events.is_empty();
+        let records = rec.records(ticks, rc.chair.rate_hz, may_lack_parts)?;
         let timing = timing_from_report(&report, ticks as f64 / rc.chair.rate_hz)?;
         let mut run = SimRun::from_records(mode, records);
         run.events.restarts = sup.events.clone();
         // The launcher notices readiness on its own poll; the service's first
-        // output after the restart is the earlier, exact evidence of it.
+        // output after the restart is the exact evidence of it. For io it is
+        // the only one: a restarted io starts at the tick wall time has
+        // reached (`--first-tick`), later than the launcher's newest tick
+        // when the restart itself took long.
         for r in &mut run.events.restarts {
             let output = match r.service.as_str() {
+                "io" => Missing::SENSORS,
                 "estimator" => Missing::ESTIMATE,
                 "controller" => Missing::COMMAND,
                 _ => continue,
@@ -510,7 +517,11 @@ pub fn run_mode(rc: &RunConfig, mode: ControlModeParam, opts: &RunOptions) -> Re
                 .find(|t| t.tick > r.down_tick && t.missing & output == 0)
                 .map(|t| t.tick);
             if let (Some(first), Some(seen)) = (first, r.ready_tick) {
-                r.ready_tick = Some(first.min(seen));
+                r.ready_tick = Some(if r.service == "io" {
+                    first
+                } else {
+                    first.min(seen)
+                });
             }
         }
         Ok((run, timing))

@@ -10,7 +10,7 @@
 //!
 //! ```sh
 //! cargo build --release -p bench && target/release/chair-bench pingpong
-//! cargo build --release -p chair -p io -p estimator -p controller -p plant -p bench
+//! cargo build --release -p chair -p chair-io -p chair-estimator -p chair-controller -p chair-plant -p bench
 //! target/release/chair-bench chain --rates 100,1000 --knee --out runs/bench
 //! ```
 

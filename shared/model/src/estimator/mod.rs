@@ -185,6 +185,11 @@ impl Estimator {
         let mut flags = EstimateFlags::EMPTY;
         // Ticks skipped (io was stalled or restarted): the filters' notion of
         // one period per step no longer holds; start over, warming up again.
+        // The wheels may have turned through every skipped period.
+        let periods = match self.last_tick {
+            Some(last) if s.header.tick > last => s.header.tick - last,
+            _ => 1,
+        };
         if self
             .last_tick
             .is_some_and(|last| s.header.tick != last.wrapping_add(1))
@@ -251,7 +256,11 @@ impl Estimator {
         let encoders = SensorStatus::ENCODER_LEFT | SensorStatus::ENCODER_RIGHT;
         let counts = if !st.contains(encoders) {
             self.odometry.total
-        } else if self.odometry.plausible(raw, self.max_counts_per_tick) {
+        } else if self.odometry.plausible(
+            raw,
+            self.max_counts_per_tick
+                .saturating_mul(periods.min(1 << 20) as i64),
+        ) {
             self.odometry.update(raw)
         } else {
             // A jump no wheel can make (a corrupted frame): not used, flagged.

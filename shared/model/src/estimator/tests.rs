@@ -277,6 +277,39 @@ fn the_estimate_carries_the_tick_and_stamp_of_its_sensor_sample() {
     assert!(e.flags.contains(EstimateFlags::WARMING_UP));
 }
 
+/// Regression (fault matrix under load): io restarted after ~0.1 s; the chair
+/// had rolled on meanwhile, and the encoder step over the skipped ticks was
+/// judged against one period's bound: IMPLAUSIBLE from then on, the safe
+/// stop latched for the rest of the run. The bound covers every period the
+/// wheels had.
+#[test]
+fn after_skipped_ticks_the_wheels_may_have_turned_through_every_period() {
+    let cfg = chair_config();
+    let mut est = Estimator::new(&cfg).unwrap();
+    let per_count = std::f64::consts::TAU * cfg.chair.wheel_radius_m
+        / f64::from(cfg.sensors.encoder.counts_per_rev);
+    let at = |tick: u64| {
+        // 1.5 m/s, steady.
+        let counts = (1.5 * tick as f64 * cfg.period_s() / per_count) as i32;
+        let mut s = sample(tick, 0.0, 0.0);
+        s.encoder_left_counts = counts;
+        s.encoder_right_counts = counts;
+        s
+    };
+    for tick in 0..50 {
+        est.step(&at(tick));
+    }
+    // 30 ticks lost: 0.45 m rolled, far beyond one period's bound.
+    for tick in 80..90 {
+        let e = est.step(&at(tick));
+        assert!(
+            !e.flags.contains(EstimateFlags::IMPLAUSIBLE),
+            "tick {tick}: {}",
+            e.flags.names()
+        );
+    }
+}
+
 #[test]
 fn an_encoder_jump_no_wheel_can_make_is_flagged_and_not_used() {
     let cfg = chair_config();
