@@ -104,10 +104,11 @@ fn run(args: Args) -> Result<()> {
             // No estimate yet at all: the safe stop, by the same rules.
             (None, None) => controller.step_with_estimate_age(&s, &Estimate::default(), u64::MAX),
         };
-        commands.send(command)?;
+        // Marked as handed to the bus (io may run before a mark after the send).
         if let Some(log) = &mut cycle_log {
             log.mark(k, 2);
         }
+        commands.send(command)?;
         telemetry.send(tel)?;
         if last_state != Some(command.safety) {
             let change = ModeChange {

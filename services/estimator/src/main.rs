@@ -49,10 +49,13 @@ fn run(args: Args) -> Result<()> {
                 log.mark(k, 0);
             }
             silence_of.heard(k, "sensor sample");
-            estimates.send(estimator.step(&s))?;
+            let estimate = estimator.step(&s);
+            // Marked as handed to the bus: a receiver on the other core may
+            // run before this process gets to a mark after the send.
             if let Some(log) = &mut cycle_log {
                 log.mark(k, 1);
             }
+            estimates.send(estimate)?;
             // A heartbeat once a second of wall time (ticks may skip after an outage).
             ctx.beat(state::READY, s.header.tick);
         }

@@ -221,10 +221,11 @@ fn run(args: Args) -> Result<()> {
         }
         let sample = gateway.sample();
         fallback.observe(&sample);
-        sensors.send(sample)?;
+        // Marked as handed to the bus (a receiver may run before a later mark).
         if let Some(log) = &mut cycle_log {
             log.mark(tick, 2);
         }
+        sensors.send(sample)?;
 
         // The controller's command for this tick; an older one is stale.
         let command = loop {

@@ -75,16 +75,17 @@ fn run(args: Args) -> Result<()> {
         replies.clear();
         truths.clear();
         chair.on_frame(&frame, &mut |f| replies.push(f), &mut |t| truths.push(t));
+        // A SYNC is the frame that yields the truth of its tick. Marked as
+        // handed to the bus (io may run before a mark after the send).
+        if let (Some(log), Some(t)) = (&mut cycle_log, truths.last()) {
+            log.mark_at(t.header.tick, 0, received_ns);
+            log.mark(t.header.tick, 1);
+        }
         for f in &replies {
             can.send(f)?;
         }
         if !replies.is_empty() {
             can.flush()?;
-        }
-        // A SYNC is the frame that yields the truth of its tick.
-        if let (Some(log), Some(t)) = (&mut cycle_log, truths.last()) {
-            log.mark_at(t.header.tick, 0, received_ns);
-            log.mark(t.header.tick, 1);
         }
         for t in &truths {
             truth.send(*t)?;

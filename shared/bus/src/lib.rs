@@ -194,6 +194,10 @@ impl Bus {
             .event()
             .max_notifiers(topic.max_publishers)
             .max_listeners(topic.max_subscribers)
+            // One event id is all we use: a listener drains a bit set this
+            // large on every wake (255 by default, the largest cost of a wake
+            // in a profile of the plant).
+            .event_id_max_value(1)
             .open_or_create()
             .map_err(|e| BusError::Service {
                 service: full,
@@ -254,7 +258,7 @@ impl Bus {
                 reason: format!("notifier: {e:?}"),
             })?;
         Ok(Publisher {
-            port: PublisherPort::Iox { port, notifier },
+            port: PublisherPort::Iox(Box::new(IoxPublisher { port, notifier })),
             service: full,
         })
     }
@@ -349,22 +353,25 @@ pub struct Publisher<T: Sample> {
 }
 
 enum PublisherPort<T: Sample> {
-    Iox {
-        port: iceoryx2::port::publisher::Publisher<Ipc, T, ()>,
-        notifier: Notifier<Ipc>,
-    },
+    Iox(Box<IoxPublisher<T>>),
     Uds(uds::Publisher),
+}
+
+struct IoxPublisher<T: Sample> {
+    port: iceoryx2::port::publisher::Publisher<Ipc, T, ()>,
+    notifier: Notifier<Ipc>,
 }
 
 impl<T: Sample> Publisher<T> {
     /// Publish and wake the subscribers; returns how many subscribers got it.
     pub fn send(&self, value: T) -> Result<usize, BusError> {
         match &self.port {
-            PublisherPort::Iox { port, notifier } => {
-                let n = port
+            PublisherPort::Iox(p) => {
+                let n = p
+                    .port
                     .send_copy(value)
                     .map_err(|e| self.err(format!("{e:?}")))?;
-                notifier
+                p.notifier
                     .notify()
                     .map_err(|e| self.err(format!("notify: {e:?}")))?;
                 Ok(n)
@@ -378,8 +385,9 @@ impl<T: Sample> Publisher<T> {
     /// own wake-up.
     pub fn send_quietly(&self, value: T) -> Result<(), BusError> {
         match &self.port {
-            PublisherPort::Iox { port, .. } => {
-                port.send_copy(value)
+            PublisherPort::Iox(p) => {
+                p.port
+                    .send_copy(value)
                     .map_err(|e| self.err(format!("{e:?}")))?;
             }
             PublisherPort::Uds(p) => {
@@ -390,8 +398,8 @@ impl<T: Sample> Publisher<T> {
     }
 
     pub fn notify(&self) -> Result<(), BusError> {
-        if let PublisherPort::Iox { notifier, .. } = &self.port {
-            notifier
+        if let PublisherPort::Iox(p) = &self.port {
+            p.notifier
                 .notify()
                 .map_err(|e| self.err(format!("notify: {e:?}")))?;
         }

@@ -3,6 +3,8 @@
 //! the process's own CPU time, memory and context switches from /proc.
 //! Enabled by `--cycle-log FILE`; off, it costs nothing.
 //!
+//! A sender marks a sample just before handing it to the bus: the receiver,
+//! on the other core, may have it before the sender gets to run again.
 //! Marks go into a buffer allocated at start (no allocation per cycle); the
 //! file is written when the service stops: `FILE` (CSV, one row per tick:
 //! `tick` and one column per event, ns) and `FILE.proc.json` (/proc figures

@@ -106,6 +106,11 @@ const fn hop(
 
 pub const SERVICES: [&str; 4] = ["io", "plant", "estimator", "controller"];
 
+/// Key of a paced one-hop p99 in [`Options::one_hop_p99_us`].
+pub fn one_hop_key(transport: &str, rate_hz: u32) -> String {
+    format!("{transport}@{rate_hz}Hz")
+}
+
 pub struct Options {
     pub rates: Vec<u32>,
     pub knee: bool,
@@ -122,6 +127,7 @@ pub struct Options {
     pub warmup_s: f64,
     pub out: PathBuf,
     pub font: PathBuf,
+    /// One-hop ping-pong p99 (64 B, event-woken) paced at each measured rate.
     pub one_hop_p99_us: BTreeMap<String, f64>,
 }
 
@@ -594,11 +600,11 @@ pub fn to_markdown(cases: &[Case], o: &Options) -> String {
     if !o.one_hop_p99_us.is_empty() {
         let _ = writeln!(
             s,
-            "\nChain against one hop: the chain has {} IPC hops; one-hop ping-pong p99 (64 B, event-woken, this run):",
+            "\nChain against one hop: the chain has {} IPC hops; one-hop ping-pong p99 (64 B, event-woken, paced at the chain's rate, this run):",
             HOPS.iter().filter(|h| h.ipc).count()
         );
         for c in cases.iter().filter(|c| !c.rt) {
-            if let Some(one) = o.one_hop_p99_us.get(&c.transport) {
+            if let Some(one) = o.one_hop_p99_us.get(&one_hop_key(&c.transport, c.rate_hz)) {
                 let bound = 2.0 * one * HOPS.iter().filter(|h| h.ipc).count() as f64;
                 let _ = writeln!(
                     s,

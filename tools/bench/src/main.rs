@@ -57,6 +57,9 @@ enum Cmd {
         /// Round trips measured per case (after as many again for warm-up, at most 10 000)
         #[arg(long, default_value_t = 100_000)]
         iterations: u64,
+        /// Sleep this long before each round trip (paced, like a control cycle)
+        #[arg(long, default_value_t = 0)]
+        gap_us: u64,
         /// Write the results as JSON here
         #[arg(long)]
         json: Option<PathBuf>,
@@ -150,7 +153,11 @@ fn main() -> std::process::ExitCode {
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
-        Cmd::Pingpong { iterations, json } => pingpong(iterations, json),
+        Cmd::Pingpong {
+            iterations,
+            gap_us,
+            json,
+        } => pingpong(iterations, Duration::from_micros(gap_us), json),
         Cmd::Chain {
             rates,
             knee,
@@ -172,13 +179,22 @@ fn run(cli: Cli) -> Result<()> {
             if rates.is_empty() || repeats == 0 || duration_s <= warmup_s {
                 bail!("need at least one rate, one repeat and --duration-s above --warmup-s");
             }
+            // One hop at each rate's pace (the processes sleep a period
+            // between messages, as in the chain): at most 5 s per case.
             let mut one_hop_p99_us = std::collections::BTreeMap::new();
             if pingpong_iterations > 0 {
-                for (name, t) in [("iceoryx2", Transport::Iceoryx2), ("unix", Transport::Uds)] {
-                    let warm = pingpong_iterations.min(10_000);
-                    let h = measure(t, Wake::Event, 64, warm, pingpong_iterations)?;
-                    one_hop_p99_us
-                        .insert(name.to_string(), h.value_at_quantile(0.99) as f64 / 1000.0);
+                for &rate in &rates {
+                    let gap = Duration::from_secs_f64(1.0 / f64::from(rate.max(1)));
+                    let n = pingpong_iterations
+                        .min((5.0 * f64::from(rate)) as u64)
+                        .max(100);
+                    for (name, t) in [("iceoryx2", Transport::Iceoryx2), ("unix", Transport::Uds)] {
+                        let h = measure(t, Wake::Event, 64, n / 10, n, gap)?;
+                        one_hop_p99_us.insert(
+                            chain::one_hop_key(name, rate),
+                            h.value_at_quantile(0.99) as f64 / 1000.0,
+                        );
+                    }
                 }
             }
             let o = chain::Options {
@@ -232,13 +248,13 @@ struct Case {
     one_way_ns: Histogram<u64>,
 }
 
-fn pingpong(iterations: u64, json: Option<PathBuf>) -> Result<()> {
+fn pingpong(iterations: u64, gap: Duration, json: Option<PathBuf>) -> Result<()> {
     let warmup = iterations.min(10_000);
     let mut cases = Vec::new();
     for size in [64usize, 4096] {
         for wake in [Wake::Event, Wake::Busy] {
             for transport in [Transport::Iceoryx2, Transport::Uds] {
-                let h = measure(transport, wake, size, warmup, iterations)
+                let h = measure(transport, wake, size, warmup, iterations, gap)
                     .with_context(|| format!("{transport:?} {wake:?} {size} B"))?;
                 cases.push(Case {
                     transport,
@@ -332,19 +348,23 @@ fn spawn_echo(
         .context("starting the echo process")
 }
 
+/// One-way latencies of `n` round trips after `warmup`, `gap` apart (a
+/// paced ping-pong: the sides sleep between messages, as the chain's
+/// processes do between cycles).
 fn measure(
     transport: Transport,
     wake: Wake,
     size: usize,
     warmup: u64,
     n: u64,
+    gap: Duration,
 ) -> Result<Histogram<u64>> {
     let name = format!("chair-bench-{}-{size}-{wake:?}", std::process::id()).to_lowercase();
     let total = warmup + n;
     let mut h = Histogram::<u64>::new_with_bounds(1, 10_000_000_000, 3)?;
     match (transport, size) {
-        (Transport::Iceoryx2, 64) => iox_ping::<64>(&name, wake, size, warmup, n, &mut h)?,
-        (Transport::Iceoryx2, 4096) => iox_ping::<4096>(&name, wake, size, warmup, n, &mut h)?,
+        (Transport::Iceoryx2, 64) => iox_ping::<64>(&name, wake, size, warmup, n, gap, &mut h)?,
+        (Transport::Iceoryx2, 4096) => iox_ping::<4096>(&name, wake, size, warmup, n, gap, &mut h)?,
         (Transport::Uds, _) => {
             let path = std::env::temp_dir().join(format!("{name}.sock"));
             let _ = std::fs::remove_file(&path);
@@ -357,6 +377,9 @@ fn measure(
             let mut buf = vec![0u8; size];
             for i in 0..total {
                 buf[0] = i as u8;
+                if !gap.is_zero() {
+                    std::thread::sleep(gap);
+                }
                 let t0 = Instant::now();
                 write_full(&mut s, &buf)?;
                 read_full(&mut s, &mut buf, wake)?;
@@ -433,6 +456,7 @@ fn iox_ping<const N: usize>(
     size: usize,
     warmup: u64,
     n: u64,
+    gap: Duration,
     h: &mut Histogram<u64>,
 ) -> Result<()> {
     let bus = open_bus(name, "ping")?;
@@ -463,6 +487,9 @@ fn iox_ping<const N: usize>(
     msg[1] = 0;
     for i in 0..total {
         msg[0] = i as u8;
+        if !gap.is_zero() {
+            std::thread::sleep(gap);
+        }
         let t0 = Instant::now();
         match wake {
             Wake::Event => {
