@@ -187,3 +187,44 @@ fn the_wait_set_wakes_on_a_sample_and_reports_silence() {
         assert!(t0.elapsed() >= Duration::from_millis(25), "{t:?}");
     }
 }
+
+/// Real time over Unix sockets: a subscriber that does not read fills its
+/// socket; the publisher then drops samples for it (never blocks) and the
+/// stream stays framed: what arrives is whole samples, in order.
+#[test]
+fn a_full_unix_subscriber_loses_samples_but_never_a_frame() {
+    let c = BusConfig {
+        lockstep: false,
+        ..cfg_over("full", Transport::UnixSocket)
+    };
+    let a = Bus::open("pub", &c).unwrap();
+    let b = Bus::open("sub", &c).unwrap();
+    let sub = b.subscriber::<MotorCommand>(&topics::COMMAND).unwrap();
+    let publ = a.publisher::<MotorCommand>(&topics::COMMAND).unwrap();
+    let n = 20_000u64;
+    let t0 = Instant::now();
+    for k in 0..n {
+        publ.send(MotorCommand {
+            header: Header::new(MotorCommand::VERSION, k, 0),
+            tau_m_left_nm: k as f64,
+            ..Default::default()
+        })
+        .unwrap();
+    }
+    assert!(
+        t0.elapsed() < Duration::from_secs(10),
+        "the publisher blocked"
+    );
+    let mut last = None;
+    let mut got = 0u64;
+    while let Some(m) = sub.try_recv().unwrap() {
+        assert_eq!(m.tau_m_left_nm, m.header.tick as f64, "a torn sample");
+        assert!(last.is_none_or(|l| m.header.tick > l), "out of order");
+        last = Some(m.header.tick);
+        got += 1;
+    }
+    assert!(
+        got > 0 && got < n,
+        "{got} of {n}: the socket buffer should have filled"
+    );
+}
