@@ -545,6 +545,26 @@ pub fn run_mode(rc: &RunConfig, mode: ControlModeParam, opts: &RunOptions) -> Re
         .collect();
     if opts.record {
         let coverage = recording_coverage(&parts);
+        // A killed logger loses what it had not flushed: the supervisor dates
+        // its death back by two flush periods of wall time, but a logger
+        // behind the control loop (lockstep on a loaded machine: up to its
+        // 1024-sample buffer) had flushed less. Its own progress file says
+        // how far it got; the n-th logger death is that of generation n.
+        let flushed: Vec<u64> = parts
+            .iter()
+            .map(|p| progress_of(p).map_or(0, |[_, last]| last + 1))
+            .collect();
+        for (death, r) in run
+            .events
+            .restarts
+            .iter_mut()
+            .filter(|r| r.service == "logger")
+            .enumerate()
+        {
+            if let Some(&next) = flushed.get(death) {
+                r.down_tick = r.down_tick.min(next);
+            }
+        }
         run.events.recording = Some(coverage);
     }
     Ok(ModeOutcome {
@@ -565,19 +585,20 @@ fn service_name(id: u8) -> &'static str {
     service::ServiceId::from_u8(id).map_or("?", |s| s.name())
 }
 
+/// `[first_tick, flushed_tick]` of one recording part, from its logger's
+/// progress file (written after every flush).
+fn progress_of(part: &Path) -> Option<[u64; 2]> {
+    let mut name = part.file_name()?.to_os_string();
+    name.push(".progress.json");
+    let text = std::fs::read_to_string(part.with_file_name(name)).ok()?;
+    let v: serde_json::Value = serde_json::from_str(&text).ok()?;
+    Some([v["first_tick"].as_u64()?, v["flushed_tick"].as_u64()?])
+}
+
 /// What the recording's files hold for certain, from each logger's progress
 /// file (written after every flush, so a killed logger's is true too).
 fn recording_coverage(parts: &[PathBuf]) -> RecordingCoverage {
-    let ranges = parts
-        .iter()
-        .filter_map(|p| {
-            let mut name = p.file_name()?.to_os_string();
-            name.push(".progress.json");
-            let text = std::fs::read_to_string(p.with_file_name(name)).ok()?;
-            let v: serde_json::Value = serde_json::from_str(&text).ok()?;
-            Some([v["first_tick"].as_u64()?, v["flushed_tick"].as_u64()?])
-        })
-        .collect();
+    let ranges = parts.iter().filter_map(|p| progress_of(p)).collect();
     RecordingCoverage {
         ranges,
         // The supervisor dates a logger's death back by two flush periods of
