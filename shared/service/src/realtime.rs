@@ -55,3 +55,24 @@ pub fn apply(service: &str, rt: &RealtimeSettings) -> Result<()> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_defaults_change_nothing() {
+        apply("io", &RealtimeSettings::default()).unwrap();
+    }
+
+    /// A CPU this machine does not have is refused, and the error names the key.
+    #[test]
+    fn a_refused_setting_is_an_error_naming_its_key() {
+        let rt = RealtimeSettings {
+            cpu: 1000,
+            ..Default::default()
+        };
+        let e = apply("estimator", &rt).unwrap_err().to_string();
+        assert!(e.contains("realtime.estimator.cpu = 1000"), "{e}");
+    }
+}
