@@ -185,3 +185,30 @@ impl CycleLog {
         std::fs::write(&self.path, out).with_context(|| format!("writing {}", self.path.display()))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn marks_become_rows_by_tick_and_the_proc_report_is_written() {
+        let path = std::env::temp_dir().join(format!("cycle-log-{}.csv", std::process::id()));
+        let mut log = CycleLog::new(&path, &["a", "b"], 10);
+        log.mark_at(5, 0, 100);
+        log.mark_at(5, 1, 250);
+        log.mark_at(7, 1, 900);
+        // Beyond the buffer: ignored, never a panic.
+        log.mark_at(500, 0, 1);
+        log.finish().unwrap();
+        let csv = std::fs::read_to_string(&path).unwrap();
+        assert_eq!(csv, "tick,a,b\n5,100,250\n7,0,900\n");
+        let mut json = path.clone().into_os_string();
+        json.push(".proc.json");
+        let v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        assert!(v["rss_kib"].as_u64().unwrap() > 0);
+        assert!(v["cpu_pct_of_one_core"].as_f64().unwrap() >= 0.0);
+        let _ = std::fs::remove_file(&path);
+        let _ = std::fs::remove_file(&json);
+    }
+}
