@@ -153,20 +153,9 @@ fn figure(path: &Path, rows: usize, draw: impl FnOnce(&[Area]) -> Result<()>) ->
     Ok(())
 }
 
-pub fn register_font(font: &Path) -> Result<()> {
-    let bytes = std::fs::read(font)
-        .with_context(|| format!("reading the font {} (give --font)", font.display()))?;
-    plotters::style::register_font(
-        "sans-serif",
-        FontStyle::Normal,
-        Box::leak(bytes.into_boxed_slice()),
-    )
-    .map_err(|_| anyhow::anyhow!("{} is not a usable TrueType font", font.display()))
-}
-
 /// Write the figures of `run_dir`; returns the files written.
 pub fn report(run_dir: &Path, cfg: &ChairConfig, font: &Path) -> Result<Vec<PathBuf>> {
-    register_font(font)?;
+    plotfont::register(font)?;
     let t = Ticks::read(&run_dir.join("ticks.csv"))?;
     let mut out = Vec::new();
 

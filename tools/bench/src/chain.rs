@@ -111,23 +111,53 @@ pub fn one_hop_key(transport: &str, rate_hz: u32) -> String {
     format!("{transport}@{rate_hz}Hz")
 }
 
+/// `chair-bench chain`'s options (its command line).
+#[derive(clap::Args)]
 pub struct Options {
+    /// Control rates to measure (Hz)
+    #[arg(long, value_delimiter = ',', default_value = "100,1000")]
     pub rates: Vec<u32>,
+    /// Then raise the rate (2, 4, 8, 10 kHz) until both transports miss deadlines
+    #[arg(long)]
     pub knee: bool,
+    /// Seconds per run
+    #[arg(long, default_value_t = 20.0)]
     pub duration_s: f64,
+    /// Runs per case, alternating the transports
+    #[arg(long, default_value_t = 2)]
     pub repeats: u32,
+    /// Scenario the chain runs (its user pushes the chair up a slope)
+    #[arg(long, default_value = "paper-adaptive")]
     pub scenario: String,
+    /// Folder with chair.toml and scenarios/ (default: chair's)
+    #[arg(long)]
     pub config: Option<PathBuf>,
+    /// Transports, in the order each case runs them
+    #[arg(long, value_delimiter = ',', default_value = "iceoryx2,unix")]
     pub transports: Vec<String>,
-    /// Also run every case with SCHED_FIFO and locked memory.
-    pub with_rt: bool,
-    /// A rate whose share of missed deadlines exceeds this is past the knee.
+    /// Also run every case with SCHED_FIFO priorities and locked memory
+    #[arg(long)]
+    pub with_fifo: bool,
+    /// A rate missing more than this share of its deadlines is past the knee
+    #[arg(long, default_value_t = 0.001)]
     pub knee_miss_fraction: f64,
-    /// Seconds at the start of each run left out (start-up).
+    /// Seconds at the start of each run left out (start-up)
+    #[arg(long, default_value_t = 1.0)]
     pub warmup_s: f64,
+    /// One-hop ping-pong round trips for the chain-against-hops check (0: skip)
+    #[arg(long, default_value_t = 20_000)]
+    pub pingpong_iterations: u64,
+    /// Writes chain.json, chain.md, chain-cdf.png and the runs here
+    #[arg(long, default_value = "runs/bench")]
     pub out: PathBuf,
+    #[arg(
+        long,
+        default_value = "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf"
+    )]
     pub font: PathBuf,
-    /// One-hop ping-pong p99 (64 B, event-woken) paced at each measured rate.
+    /// One-hop ping-pong p99 (64 B, event-woken) paced at each measured rate
+    /// (measured, not an option).
+    #[arg(skip)]
     pub one_hop_p99_us: BTreeMap<String, f64>,
 }
 
@@ -380,7 +410,7 @@ pub fn run(o: &Options) -> Result<Vec<Case>> {
         );
     }
     std::fs::create_dir_all(&o.out).with_context(|| format!("creating {}", o.out.display()))?;
-    let settings: Vec<bool> = if o.with_rt {
+    let settings: Vec<bool> = if o.with_fifo {
         vec![false, true]
     } else {
         vec![false]
@@ -678,14 +708,7 @@ pub fn to_markdown(cases: &[Case], o: &Options) -> String {
 /// The end-to-end latency CDF of every case, log time axis.
 pub fn cdf_png(cases: &[Case], path: &Path, font: &Path) -> Result<()> {
     use plotters::prelude::*;
-    let bytes = std::fs::read(font)
-        .with_context(|| format!("reading the font {} (give --font)", font.display()))?;
-    plotters::style::register_font(
-        "sans-serif",
-        FontStyle::Normal,
-        Box::leak(bytes.into_boxed_slice()),
-    )
-    .map_err(|_| anyhow::anyhow!("{} is not a usable TrueType font", font.display()))?;
+    plotfont::register(font)?;
     let lo = cases
         .iter()
         .filter(|c| !c.e2e_ns.is_empty())

@@ -66,49 +66,7 @@ enum Cmd {
     },
     /// The real chain (io, estimator, controller, plant) in real time, over
     /// iceoryx2 and over Unix sockets alternately, per rate up to the knee
-    Chain {
-        /// Control rates to measure (Hz)
-        #[arg(long, value_delimiter = ',', default_value = "100,1000")]
-        rates: Vec<u32>,
-        /// Then raise the rate (2, 4, 8, 10 kHz) until both transports miss deadlines
-        #[arg(long)]
-        knee: bool,
-        /// Seconds per run
-        #[arg(long, default_value_t = 20.0)]
-        duration_s: f64,
-        /// Runs per case, alternating the transports
-        #[arg(long, default_value_t = 2)]
-        repeats: u32,
-        /// Scenario the chain runs (its user pushes the chair up a slope)
-        #[arg(long, default_value = "paper-adaptive")]
-        scenario: String,
-        /// Folder with chair.toml and scenarios/ (default: chair's)
-        #[arg(long)]
-        config: Option<PathBuf>,
-        /// Transports, in the order each case runs them
-        #[arg(long, value_delimiter = ',', default_value = "iceoryx2,unix")]
-        transports: Vec<String>,
-        /// Also run every case with SCHED_FIFO priorities and locked memory
-        #[arg(long)]
-        with_fifo: bool,
-        /// A rate missing more than this share of its deadlines is past the knee
-        #[arg(long, default_value_t = 0.001)]
-        knee_miss_fraction: f64,
-        /// Seconds at the start of each run left out
-        #[arg(long, default_value_t = 1.0)]
-        warmup_s: f64,
-        /// One-hop ping-pong round trips for the chain-against-hops check (0: skip)
-        #[arg(long, default_value_t = 20_000)]
-        pingpong_iterations: u64,
-        /// Writes chain.json, chain.md, chain-cdf.png and the runs here
-        #[arg(long, default_value = "runs/bench")]
-        out: PathBuf,
-        #[arg(
-            long,
-            default_value = "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf"
-        )]
-        font: PathBuf,
-    },
+    Chain(chain::Options),
     /// The echo side (started by pingpong)
     #[command(hide = true)]
     Echo {
@@ -158,60 +116,31 @@ fn run(cli: Cli) -> Result<()> {
             gap_us,
             json,
         } => pingpong(iterations, Duration::from_micros(gap_us), json),
-        Cmd::Chain {
-            rates,
-            knee,
-            duration_s,
-            repeats,
-            scenario,
-            config,
-            transports,
-            with_fifo,
-            knee_miss_fraction,
-            warmup_s,
-            pingpong_iterations,
-            out,
-            font,
-        } => {
-            for t in &transports {
+        Cmd::Chain(mut o) => {
+            for t in &o.transports {
                 t.parse::<bus::Transport>().map_err(anyhow::Error::msg)?;
             }
-            if rates.is_empty() || repeats == 0 || duration_s <= warmup_s {
+            if o.rates.is_empty() || o.repeats == 0 || o.duration_s <= o.warmup_s {
                 bail!("need at least one rate, one repeat and --duration-s above --warmup-s");
             }
             // One hop at each rate's pace (the processes sleep a period
             // between messages, as in the chain): at most 5 s per case.
-            let mut one_hop_p99_us = std::collections::BTreeMap::new();
-            if pingpong_iterations > 0 {
-                for &rate in &rates {
+            if o.pingpong_iterations > 0 {
+                for &rate in &o.rates {
                     let gap = Duration::from_secs_f64(1.0 / f64::from(rate.max(1)));
-                    let n = pingpong_iterations
+                    let n = o
+                        .pingpong_iterations
                         .min((5.0 * f64::from(rate)) as u64)
                         .max(100);
                     for (name, t) in [("iceoryx2", Transport::Iceoryx2), ("unix", Transport::Uds)] {
                         let h = measure(t, Wake::Event, 64, n / 10, n, gap)?;
-                        one_hop_p99_us.insert(
+                        o.one_hop_p99_us.insert(
                             chain::one_hop_key(name, rate),
                             h.value_at_quantile(0.99) as f64 / 1000.0,
                         );
                     }
                 }
             }
-            let o = chain::Options {
-                rates,
-                knee,
-                duration_s,
-                repeats,
-                scenario,
-                config,
-                transports,
-                with_rt: with_fifo,
-                knee_miss_fraction,
-                warmup_s,
-                out,
-                font,
-                one_hop_p99_us,
-            };
             let cases = chain::run(&o)?;
             let md = chain::to_markdown(&cases, &o);
             print!("{md}");

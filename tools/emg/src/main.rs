@@ -190,14 +190,7 @@ fn run(cli: Cli) -> Result<()> {
 
 fn chart(path: &PathBuf, font: &PathBuf, conditions: &[Condition]) -> Result<()> {
     use plotters::prelude::*;
-    let bytes = std::fs::read(font)
-        .with_context(|| format!("reading the font {} (give --font)", font.display()))?;
-    plotters::style::register_font(
-        "sans-serif",
-        FontStyle::Normal,
-        Box::leak(bytes.into_boxed_slice()),
-    )
-    .map_err(|_| anyhow::anyhow!("{} is not a usable TrueType font", font.display()))?;
+    plotfont::register(font)?;
     let stats: Vec<(f64, f64)> = conditions
         .iter()
         .map(|c| (c.verdict.mean, c.verdict.sd))
