@@ -24,28 +24,30 @@ pub fn monotonic_ns() -> u64 {
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
 }
 
-/// /proc/self figures at one instant.
+/// Memory of the process (/proc/self/status), KiB.
 #[derive(Debug, Clone, Copy, Default, serde::Serialize)]
-pub struct ProcStat {
-    pub cpu_s: f64,
+pub struct Memory {
     pub rss_kib: u64,
     /// Of the RSS: private memory, and shared memory (iceoryx2's segments,
     /// mapped by every process that uses them).
     pub rss_anon_kib: u64,
     pub rss_shmem_kib: u64,
     pub hwm_kib: u64,
-    pub voluntary_switches: u64,
-    pub involuntary_switches: u64,
+}
+
+/// /proc/self figures at one instant.
+#[derive(Debug, Clone, Copy, Default)]
+struct ProcStat {
+    cpu_s: f64,
+    memory: Memory,
+    voluntary_switches: u64,
+    involuntary_switches: u64,
 }
 
 impl ProcStat {
     /// Read /proc/self/stat (utime + stime) and /proc/self/status.
-    pub fn now() -> Result<Self> {
-        Self::of_pid("self")
-    }
-
-    pub fn of_pid(pid: &str) -> Result<Self> {
-        let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).context("/proc stat")?;
+    fn now() -> Result<Self> {
+        let stat = std::fs::read_to_string("/proc/self/stat").context("/proc stat")?;
         // Fields after the command name (which may hold spaces) in parentheses.
         let rest = stat
             .rsplit_once(')')
@@ -57,8 +59,7 @@ impl ProcStat {
             + f.get(12).and_then(|v| v.parse().ok()).unwrap_or(0);
         // SAFETY: sysconf takes a constant.
         let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) }.max(1) as f64;
-        let status =
-            std::fs::read_to_string(format!("/proc/{pid}/status")).context("/proc status")?;
+        let status = std::fs::read_to_string("/proc/self/status").context("/proc status")?;
         let field = |name: &str| -> u64 {
             status
                 .lines()
@@ -69,27 +70,28 @@ impl ProcStat {
         };
         Ok(Self {
             cpu_s: ticks as f64 / hz,
-            rss_kib: field("VmRSS:"),
-            rss_anon_kib: field("RssAnon:"),
-            rss_shmem_kib: field("RssShmem:"),
-            hwm_kib: field("VmHWM:"),
+            memory: Memory {
+                rss_kib: field("VmRSS:"),
+                rss_anon_kib: field("RssAnon:"),
+                rss_shmem_kib: field("RssShmem:"),
+                hwm_kib: field("VmHWM:"),
+            },
             voluntary_switches: field("voluntary_ctxt_switches:"),
             involuntary_switches: field("nonvoluntary_ctxt_switches:"),
         })
     }
 }
 
-/// The figures of a service over a measured interval.
+/// The figures of a service over a measured interval: CPU and context
+/// switches since the first mark, memory at the end.
 #[derive(Debug, Clone, Copy, serde::Serialize)]
 pub struct ProcReport {
     pub wall_s: f64,
     pub cpu_s: f64,
     /// CPU time over wall time, in % of one core.
     pub cpu_pct_of_one_core: f64,
-    pub rss_kib: u64,
-    pub rss_anon_kib: u64,
-    pub rss_shmem_kib: u64,
-    pub hwm_kib: u64,
+    #[serde(flatten)]
+    pub memory: Memory,
     pub voluntary_switches: u64,
     pub involuntary_switches: u64,
 }
@@ -97,10 +99,17 @@ pub struct ProcReport {
 pub struct CycleLog {
     path: PathBuf,
     events: &'static [&'static str],
-    /// One row per tick from `first_tick`: the event instants (0: not seen).
+    /// One row per tick from the start's tick: the event instants (0: not seen).
     rows: Vec<u64>,
-    first_tick: Option<u64>,
-    start: Option<(u64, ProcStat)>,
+    start: Option<Start>,
+}
+
+/// The first mark: its tick, when it was made, and /proc then.
+#[derive(Clone, Copy)]
+struct Start {
+    tick: u64,
+    at_ns: u64,
+    proc: ProcStat,
 }
 
 impl CycleLog {
@@ -112,7 +121,6 @@ impl CycleLog {
             path: path.to_path_buf(),
             events,
             rows: vec![0; ticks * events.len()],
-            first_tick: None,
             start: None,
         }
     }
@@ -125,11 +133,12 @@ impl CycleLog {
 
     /// Event `event` of `tick` happened at `t_ns` (CLOCK_MONOTONIC).
     pub fn mark_at(&mut self, tick: u64, event: usize, t_ns: u64) {
-        let first = *self.first_tick.get_or_insert(tick);
-        if self.start.is_none() {
-            self.start = Some((monotonic_ns(), ProcStat::now().unwrap_or_default()));
-        }
-        let Some(i) = tick.checked_sub(first) else {
+        let start = *self.start.get_or_insert_with(|| Start {
+            tick,
+            at_ns: monotonic_ns(),
+            proc: ProcStat::now().unwrap_or_default(),
+        });
+        let Some(i) = tick.checked_sub(start.tick) else {
             return;
         };
         let at = i as usize * self.events.len() + event;
@@ -141,7 +150,9 @@ impl CycleLog {
     /// Write the CSV and the /proc report.
     pub fn finish(&self) -> Result<()> {
         let end = ProcStat::now()?;
-        let (t0, s0) = self.start.unwrap_or((monotonic_ns(), end));
+        let (first, t0, s0) = self
+            .start
+            .map_or((0, monotonic_ns(), end), |s| (s.tick, s.at_ns, s.proc));
         let wall_s = (monotonic_ns() - t0) as f64 * 1e-9;
         let cpu_s = end.cpu_s - s0.cpu_s;
         let report = ProcReport {
@@ -152,10 +163,7 @@ impl CycleLog {
             } else {
                 0.0
             },
-            rss_kib: end.rss_kib,
-            rss_anon_kib: end.rss_anon_kib,
-            rss_shmem_kib: end.rss_shmem_kib,
-            hwm_kib: end.hwm_kib,
+            memory: end.memory,
             voluntary_switches: end.voluntary_switches - s0.voluntary_switches,
             involuntary_switches: end.involuntary_switches - s0.involuntary_switches,
         };
@@ -170,7 +178,6 @@ impl CycleLog {
             out.push_str(e);
         }
         out.push('\n');
-        let first = self.first_tick.unwrap_or(0);
         for (i, row) in self.rows.chunks(self.events.len()).enumerate() {
             if row.iter().all(|v| *v == 0) {
                 continue;
