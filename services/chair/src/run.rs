@@ -499,11 +499,11 @@ pub fn run_mode(rc: &RunConfig, mode: ControlModeParam, opts: &RunOptions) -> Re
         let timing = timing_from_report(&report, ticks as f64 / rc.chair.rate_hz)?;
         let mut run = SimRun::from_records(mode, records);
         run.events.restarts = sup.events.clone();
-        // The launcher notices readiness on its own poll; the service's first
-        // output after the restart is the exact evidence of it. For io it is
-        // the only one: a restarted io starts at the tick wall time has
-        // reached (`--first-tick`), later than the launcher's newest tick
-        // when the restart itself took long.
+        // The launcher notices readiness on its own poll, dated by the
+        // newest tick it has seen; the service's first output after the
+        // restart is the exact evidence of it (a restarted io starts at the
+        // tick wall time has reached, `--first-tick`, later than that when
+        // the restart itself took long).
         for r in &mut run.events.restarts {
             let output = match r.service.as_str() {
                 "io" => Missing::SENSORS,
@@ -516,12 +516,8 @@ pub fn run_mode(rc: &RunConfig, mode: ControlModeParam, opts: &RunOptions) -> Re
                 .iter()
                 .find(|t| t.tick > r.down_tick && t.missing & output == 0)
                 .map(|t| t.tick);
-            if let (Some(first), Some(seen)) = (first, r.ready_tick) {
-                r.ready_tick = Some(if r.service == "io" {
-                    first
-                } else {
-                    first.min(seen)
-                });
+            if first.is_some() {
+                r.ready_tick = first;
             }
         }
         Ok((run, timing))

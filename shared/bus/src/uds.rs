@@ -137,8 +137,6 @@ pub struct Publisher {
     generation: Generation,
     /// The generation the connections were made at.
     seen: Cell<Option<u64>>,
-    /// Samples dropped for a full subscriber (real time).
-    dropped: Cell<u64>,
     _lock: std::fs::File,
 }
 
@@ -170,16 +168,11 @@ impl Publisher {
             conns: RefCell::new(Vec::new()),
             generation: Generation::open(&dir)?,
             seen: Cell::new(None),
-            dropped: Cell::new(0),
             _lock: lock,
             dir,
         };
         p.scan();
         Ok(Ok(p))
-    }
-
-    pub fn dropped(&self) -> u64 {
-        self.dropped.get()
     }
 
     /// Connect to subscribers that appeared since the last look.
@@ -222,22 +215,17 @@ impl Publisher {
         }
     }
 
-    /// Write `bytes` to every subscriber; how many got it.
+    /// Write `bytes` to every subscriber; how many got it (a full one in
+    /// real time does not, like a DiscardData publisher of iceoryx2).
     pub fn send(&self, bytes: &[u8]) -> usize {
         self.scan();
         let mut delivered = 0;
         let mut conns = self.conns.borrow_mut();
-        conns.retain_mut(|c| match self.write(c, bytes) {
-            Ok(true) => {
-                delivered += 1;
-                true
-            }
-            Ok(false) => {
-                self.dropped.set(self.dropped.get() + 1);
-                true
-            }
-            // The subscriber went away.
-            Err(_) => false,
+        // A subscriber that went away is forgotten.
+        conns.retain_mut(|c| {
+            let written = self.write(c, bytes);
+            delivered += usize::from(matches!(written, Ok(true)));
+            written.is_ok()
         });
         delivered
     }
