@@ -188,7 +188,7 @@ fn run(cli: Cli) -> Result<()> {
     Ok(())
 }
 
-fn chart(path: &PathBuf, font: &PathBuf, conditions: &[Condition]) -> Result<()> {
+fn chart(path: &PathBuf, font: &std::path::Path, conditions: &[Condition]) -> Result<()> {
     use plotters::prelude::*;
     plotfont::register(font)?;
     let stats: Vec<(f64, f64)> = conditions
