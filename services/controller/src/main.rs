@@ -87,13 +87,11 @@ fn run(args: Args) -> Result<()> {
         }
         let Some(s) = newest else { continue };
         let k = s.header.tick;
-        if let Some(log) = &mut cycle_log {
-            log.mark(k, 0);
-        }
+        cycle_log.mark(k, 0);
         silence_of.heard(k, "sensor sample");
         let estimate = wait_for_estimate(&estimates, k, budget.wait(), &mut last_estimate)?;
-        if let (Some(log), Some(_)) = (&mut cycle_log, &estimate) {
-            log.mark(k, 1);
+        if estimate.is_some() {
+            cycle_log.mark(k, 1);
         }
         budget.arrived(estimate.is_some());
         let (command, tel) = match (estimate, last_estimate) {
@@ -105,9 +103,7 @@ fn run(args: Args) -> Result<()> {
             (None, None) => controller.step_with_estimate_age(&s, &Estimate::default(), u64::MAX),
         };
         // Marked as handed to the bus (io may run before a mark after the send).
-        if let Some(log) = &mut cycle_log {
-            log.mark(k, 2);
-        }
+        cycle_log.mark(k, 2);
         commands.send(command)?;
         telemetry.send(tel)?;
         if last_state != Some(command.safety) {
@@ -133,9 +129,7 @@ fn run(args: Args) -> Result<()> {
         ctx.beat(state::READY, k);
     }
     let last_tick = silence_of.last_tick;
-    if let Some(log) = &cycle_log {
-        log.finish()?;
-    }
+    cycle_log.finish()?;
     tracing::info!(last_tick, "controller stopping");
     ctx.health(state::STOPPING, last_tick);
     Ok(())

@@ -45,25 +45,19 @@ fn run(args: Args) -> Result<()> {
         }
         while let Some(s) = sensors.try_recv()? {
             let k = s.header.tick;
-            if let Some(log) = &mut cycle_log {
-                log.mark(k, 0);
-            }
+            cycle_log.mark(k, 0);
             silence_of.heard(k, "sensor sample");
             let estimate = estimator.step(&s);
             // Marked as handed to the bus: a receiver on the other core may
             // run before this process gets to a mark after the send.
-            if let Some(log) = &mut cycle_log {
-                log.mark(k, 1);
-            }
+            cycle_log.mark(k, 1);
             estimates.send(estimate)?;
             // A heartbeat once a second of wall time (ticks may skip after an outage).
             ctx.beat(state::READY, s.header.tick);
         }
     }
     let last_tick = silence_of.last_tick;
-    if let Some(log) = &cycle_log {
-        log.finish()?;
-    }
+    cycle_log.finish()?;
     tracing::info!(last_tick, "estimator stopping");
     ctx.health(state::STOPPING, last_tick);
     Ok(())

@@ -195,9 +195,7 @@ fn run(args: Args) -> Result<()> {
         last_sync_ns = Some(sync_ns);
         let stamp_ns = if realtime { sync_ns } else { tick * period_ns };
         let cycle_start = Instant::now();
-        if let Some(log) = &mut cycle_log {
-            log.mark(tick, 0);
-        }
+        cycle_log.mark(tick, 0);
         can.send(&gateway.sync(tick, stamp_ns))?;
         can.flush()?;
 
@@ -216,15 +214,13 @@ fn run(args: Args) -> Result<()> {
             n.incomplete_cycles += 1;
             tracing::debug!(tick, "sensor frames missing this cycle");
         }
-        if let (Some(log), true) = (&mut cycle_log, complete) {
-            log.mark(tick, 1);
+        if complete {
+            cycle_log.mark(tick, 1);
         }
         let sample = gateway.sample();
         fallback.observe(&sample);
         // Marked as handed to the bus (a receiver may run before a later mark).
-        if let Some(log) = &mut cycle_log {
-            log.mark(tick, 2);
-        }
+        cycle_log.mark(tick, 2);
         sensors.send(sample)?;
 
         // The controller's command for this tick; an older one is stale.
@@ -236,8 +232,8 @@ fn run(args: Args) -> Result<()> {
                 None => break None,
             }
         };
-        if let (Some(log), Some(_)) = (&mut cycle_log, &command) {
-            log.mark(tick, 3);
+        if command.is_some() {
+            cycle_log.mark(tick, 3);
         }
         budget.arrived(complete && command.is_some());
         let frames = match &command {
@@ -252,9 +248,7 @@ fn run(args: Args) -> Result<()> {
             can.send(&f)?;
         }
         can.flush()?;
-        if let Some(log) = &mut cycle_log {
-            log.mark(tick, 4);
-        }
+        cycle_log.mark(tick, 4);
         let cycle_us = (monotonic_ns() - sync_ns) / 1000;
         latency_us.saturating_record(cycle_us);
         let missed = realtime && monotonic_ns() > t0 + (tick + 1) * period_ns;
@@ -286,9 +280,7 @@ fn run(args: Args) -> Result<()> {
         }
     }
     let wall_s = started.elapsed().as_secs_f64();
-    if let Some(log) = &cycle_log {
-        log.finish()?;
-    }
+    cycle_log.finish()?;
     let e = gateway.errors();
     tracing::info!(
         ticks = tick,

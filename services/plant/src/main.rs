@@ -77,9 +77,9 @@ fn run(args: Args) -> Result<()> {
         chair.on_frame(&frame, &mut |f| replies.push(f), &mut |t| truths.push(t));
         // A SYNC is the frame that yields the truth of its tick. Marked as
         // handed to the bus (io may run before a mark after the send).
-        if let (Some(log), Some(t)) = (&mut cycle_log, truths.last()) {
-            log.mark_at(t.header.tick, 0, received_ns);
-            log.mark(t.header.tick, 1);
+        if let Some(t) = truths.last() {
+            cycle_log.mark_at(t.header.tick, 0, received_ns);
+            cycle_log.mark(t.header.tick, 1);
         }
         for f in &replies {
             can.send(f)?;
@@ -94,9 +94,7 @@ fn run(args: Args) -> Result<()> {
             ctx.beat(state::READY, last_tick);
         }
     }
-    if let Some(log) = &cycle_log {
-        log.finish()?;
-    }
+    cycle_log.finish()?;
     let e = chair.errors();
     tracing::info!(
         last_tick,

@@ -96,8 +96,10 @@ pub struct ProcReport {
     pub involuntary_switches: u64,
 }
 
+/// A service's cycle log; off (every call a no-op) unless `--cycle-log` asked for one.
 pub struct CycleLog {
-    path: PathBuf,
+    /// None: off.
+    path: Option<PathBuf>,
     events: &'static [&'static str],
     /// One row per tick from the start's tick: the event instants (0: not seen).
     rows: Vec<u64>,
@@ -118,9 +120,19 @@ impl CycleLog {
         // Bounded: at most ~10 minutes at 10 kHz are kept.
         let ticks = ticks.min(6_000_000) as usize;
         Self {
-            path: path.to_path_buf(),
+            path: Some(path.to_path_buf()),
             events,
             rows: vec![0; ticks * events.len()],
+            start: None,
+        }
+    }
+
+    /// A log that records nothing and writes nothing.
+    pub fn off() -> Self {
+        Self {
+            path: None,
+            events: &[],
+            rows: Vec::new(),
             start: None,
         }
     }
@@ -128,11 +140,16 @@ impl CycleLog {
     /// Event `event` (an index into the events) of `tick` happened now.
     #[inline]
     pub fn mark(&mut self, tick: u64, event: usize) {
-        self.mark_at(tick, event, monotonic_ns());
+        if self.path.is_some() {
+            self.mark_at(tick, event, monotonic_ns());
+        }
     }
 
     /// Event `event` of `tick` happened at `t_ns` (CLOCK_MONOTONIC).
     pub fn mark_at(&mut self, tick: u64, event: usize, t_ns: u64) {
+        if self.path.is_none() {
+            return;
+        }
         let start = *self.start.get_or_insert_with(|| Start {
             tick,
             at_ns: monotonic_ns(),
@@ -147,8 +164,11 @@ impl CycleLog {
         }
     }
 
-    /// Write the CSV and the /proc report.
+    /// Write the CSV and the /proc report (nothing when off).
     pub fn finish(&self) -> Result<()> {
+        let Some(path) = &self.path else {
+            return Ok(());
+        };
         let end = ProcStat::now()?;
         let (first, t0, s0) = self
             .start
@@ -167,7 +187,7 @@ impl CycleLog {
             voluntary_switches: end.voluntary_switches - s0.voluntary_switches,
             involuntary_switches: end.involuntary_switches - s0.involuntary_switches,
         };
-        let mut json = self.path.clone().into_os_string();
+        let mut json = path.clone().into_os_string();
         json.push(".proc.json");
         std::fs::write(&json, serde_json::to_string_pretty(&report)? + "\n")
             .with_context(|| format!("writing {json:?}"))?;
@@ -189,13 +209,22 @@ impl CycleLog {
             }
             out.push('\n');
         }
-        std::fs::write(&self.path, out).with_context(|| format!("writing {}", self.path.display()))
+        std::fs::write(path, out).with_context(|| format!("writing {}", path.display()))
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_off_log_records_and_writes_nothing() {
+        let mut log = CycleLog::off();
+        log.mark(3, 0);
+        log.mark_at(3, 7, 1);
+        assert!(log.start.is_none() && log.rows.is_empty());
+        log.finish().unwrap();
+    }
 
     #[test]
     fn marks_become_rows_by_tick_and_the_proc_report_is_written() {

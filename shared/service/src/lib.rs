@@ -271,13 +271,15 @@ impl Context {
 
     /// The cycle log of `events` when `--cycle-log` asks for one, sized for
     /// the scenario (or ten minutes without one).
-    pub fn cycle_log(&self, events: &'static [&'static str]) -> Option<cycle_log::CycleLog> {
-        let path = self.args.cycle_log.as_ref()?;
+    pub fn cycle_log(&self, events: &'static [&'static str]) -> cycle_log::CycleLog {
+        let Some(path) = self.args.cycle_log.as_ref() else {
+            return cycle_log::CycleLog::off();
+        };
         let ticks = match &self.scenario {
             Some(s) => model::sim::ticks_of(&self.cfg, s),
             None => (600.0 * self.cfg.rate_hz) as u64,
         };
-        Some(cycle_log::CycleLog::new(path, events, ticks + 16))
+        cycle_log::CycleLog::new(path, events, ticks + 16)
     }
 
     /// The scenario, required by simulation-only services.
