@@ -214,7 +214,7 @@ impl Bus {
                     service: full.clone(),
                     reason,
                 })?
-                .map_err(|()| BusError::PublisherRefused {
+                .ok_or_else(|| BusError::PublisherRefused {
                     service: full.clone(),
                     max: topic.max_publishers,
                     reason: "every publisher lock of the topic is held".into(),

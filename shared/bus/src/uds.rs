@@ -141,12 +141,14 @@ pub struct Publisher {
 }
 
 impl Publisher {
+    /// A publisher of `full_name`; `None` when `max_publishers` already hold
+    /// the topic's publisher locks.
     pub fn new(
         full_name: &str,
         node_name: &str,
         max_publishers: usize,
         blocking: bool,
-    ) -> Result<Result<Self, ()>, String> {
+    ) -> Result<Option<Self>, String> {
         let dir = topic_dir(full_name);
         std::fs::create_dir_all(&dir).map_err(|e| io_err("creating", &dir, e))?;
         let mut lock = None;
@@ -157,7 +159,7 @@ impl Publisher {
             }
         }
         let Some(lock) = lock else {
-            return Ok(Err(()));
+            return Ok(None);
         };
         let mut hello = [0u8; NAME_LEN];
         let n = node_name.len().min(NAME_LEN);
@@ -172,7 +174,7 @@ impl Publisher {
             dir,
         };
         p.scan();
-        Ok(Ok(p))
+        Ok(Some(p))
     }
 
     /// Connect to subscribers that appeared since the last look.
