@@ -199,15 +199,28 @@ fn run(args: Args) -> Result<()> {
         can.send(&gateway.sync(tick, stamp_ns))?;
         can.flush()?;
 
-        // The cycle's sensor frames, until all are in or the budget is spent.
+        // The cycle's sensor frames: until the devices' burst has ended (the
+        // simulated bus marks it), or all are in (a real bus), or the sensor
+        // window closes. A silent device must not eat the controller's time.
         let wait_budget = budget.wait();
-        last_cycle = Some((cycle_start, wait_budget));
+        let sensor_window = if realtime {
+            wait_budget.mul_f64(ctx.cfg.can.sensor_window_fraction)
+        } else {
+            wait_budget
+        };
+        // Lockstep waits the budget for the frames and again for the command.
+        last_cycle = Some((cycle_start, 2 * wait_budget));
         let mut complete = false;
-        while !complete {
-            let left = wait_budget.saturating_sub(cycle_start.elapsed());
-            match can.recv_timeout(left)? {
-                Some(f) => complete = gateway.on_frame(&f),
-                None => break,
+        let mut heard = false;
+        loop {
+            let left = sensor_window.saturating_sub(cycle_start.elapsed());
+            let Some(f) = can.recv_timeout(left)? else {
+                break;
+            };
+            heard = true;
+            complete = gateway.on_frame(&f);
+            if can.burst_ended() || (complete && !can.marks_bursts()) {
+                break;
             }
         }
         if !complete {
@@ -223,9 +236,15 @@ fn run(args: Args) -> Result<()> {
         cycle_log.mark(tick, 2);
         sensors.send(sample)?;
 
-        // The controller's command for this tick; an older one is stale.
+        // The controller's command for this tick, until the period ends (real
+        // time) or the budget passes again (lockstep); an older one is stale.
+        let (command_start, command_wait) = if realtime {
+            (cycle_start, wait_budget)
+        } else {
+            (Instant::now(), wait_budget)
+        };
         let command = loop {
-            let left = wait_budget.saturating_sub(cycle_start.elapsed());
+            let left = command_wait.saturating_sub(command_start.elapsed());
             match commands.recv_timeout(left)? {
                 Some(c) if c.header.tick == tick => break Some(c),
                 Some(_) => n.stale_commands += 1,
@@ -235,7 +254,9 @@ fn run(args: Args) -> Result<()> {
         if command.is_some() {
             cycle_log.mark(tick, 3);
         }
-        budget.arrived(complete && command.is_some());
+        // Lost is a chain that does not answer; a missing device frame is
+        // the estimator's to flag.
+        budget.arrived(heard && command.is_some());
         let frames = match &command {
             Some(c) => gateway.command_frames(Some(c), tick),
             None => {

@@ -104,10 +104,20 @@ fn the_simulated_can_bus_carries_frames_both_ways_over(t: Transport) {
     let mut dev = plant.sim_can(CanSide::Devices).unwrap();
     let f = msgs::CanFrame::new(0x80, &[1, 0, 0, 0]);
     gw.send(&f).unwrap();
+    gw.flush().unwrap();
     assert_eq!(dev.recv_timeout(Duration::from_secs(2)).unwrap(), Some(f));
-    let g = msgs::CanFrame::new(0x181, &[2, 0]);
-    dev.send(&g).unwrap();
-    assert_eq!(gw.recv_timeout(Duration::from_secs(2)).unwrap(), Some(g));
+    assert!(dev.burst_ended(), "a lone flushed frame is a whole burst");
+    // A burst of three: only its last frame ends it, and the mark never
+    // reaches the frame's bytes.
+    let burst = [0x181, 0x182, 0x191].map(|id| msgs::CanFrame::new(id, &[2, 0]));
+    for g in &burst {
+        dev.send(g).unwrap();
+    }
+    dev.flush().unwrap();
+    for (i, g) in burst.iter().enumerate() {
+        assert_eq!(gw.recv_timeout(Duration::from_secs(2)).unwrap(), Some(*g));
+        assert_eq!(gw.burst_ended(), i == burst.len() - 1, "frame {i}");
+    }
     assert_eq!(gw.recv_timeout(Duration::from_millis(10)).unwrap(), None);
 }
 

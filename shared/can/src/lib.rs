@@ -45,7 +45,16 @@ pub struct CanParams {
     pub transport: TransportKind,
     /// socketcan interface name (for example `can0` or `vcan0`).
     pub interface: String,
+    /// Real time: the share of the period after SYNC io waits for the
+    /// sensor frames; the rest is the estimator's and controller's. A device
+    /// that stays silent must not eat their time.
+    #[serde(default = "half")]
+    pub sensor_window_fraction: f64,
     pub frames: FrameTable,
+}
+
+fn half() -> f64 {
+    0.5
 }
 
 /// One frame of the table.
@@ -394,7 +403,8 @@ impl Codec {
 /// frame arrives or the timeout passes.
 pub trait Transport {
     fn send(&mut self, frame: &CanFrame) -> Result<(), TransportError>;
-    /// Deliver what was sent (a bus that batches wake-ups wakes the other side here).
+    /// Deliver what was sent: the end of a burst (a bus that batches
+    /// wake-ups wakes the other side here).
     fn flush(&mut self) -> Result<(), TransportError> {
         Ok(())
     }
@@ -402,6 +412,16 @@ pub trait Transport {
         &mut self,
         timeout: std::time::Duration,
     ) -> Result<Option<CanFrame>, TransportError>;
+    /// Whether the frame just received was the last of its sender's burst.
+    /// Only a simulated bus can know; a real one never does (false), and the
+    /// receiver waits for its deadline instead.
+    fn burst_ended(&self) -> bool {
+        false
+    }
+    /// Whether this transport marks the ends of bursts ([`Self::burst_ended`]).
+    fn marks_bursts(&self) -> bool {
+        false
+    }
 }
 
 #[derive(Debug)]

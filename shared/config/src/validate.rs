@@ -205,6 +205,12 @@ pub fn validate_chair(c: &ChairConfig) -> R {
         0.5,
         20.0,
     )?;
+    within(
+        "estimator.incl_max_rate_dps",
+        e.incl_max_rate_dps,
+        50.0,
+        1e5,
+    )?;
     for (key, t) in [
         (
             "sensors.torque",
@@ -285,6 +291,12 @@ pub fn validate_chair(c: &ChairConfig) -> R {
         .frames
         .validate()
         .map_err(|(key, reason)| ConfigError::invalid(&key, "(see reason)", reason))?;
+    within(
+        "can.sensor_window_fraction",
+        c.can.sensor_window_fraction,
+        0.05,
+        0.9,
+    )?;
     if c.can.interface.trim().is_empty() {
         return Err(ConfigError::invalid(
             "can.interface",

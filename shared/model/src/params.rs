@@ -319,6 +319,9 @@ pub struct EstimatorParams {
     pub stuck_s: f64,
     /// Fastest a wheel rim can move; an encoder step beyond it is implausible.
     pub max_wheel_speed_mps: f64,
+    /// Fastest an inclinometer's reading can change (its own dynamics with
+    /// any real slope and acceleration); a step beyond it is implausible.
+    pub incl_max_rate_dps: f64,
     pub motion: MotionFilterParams,
     pub kalman: SlopeKalmanParams,
 }

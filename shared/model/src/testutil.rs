@@ -67,6 +67,7 @@ pub fn chair_config() -> ChairConfig {
             warmup_s: 0.5,
             stuck_s: 0.3,
             max_wheel_speed_mps: 4.0,
+            incl_max_rate_dps: 800.0,
             motion: MotionFilterParams { jerk_psd: 50.0 },
             kalman: SlopeKalmanParams {
                 jerk_psd: 1000.0,
@@ -175,6 +176,7 @@ pub fn can_params() -> can::CanParams {
     can::CanParams {
         transport: can::TransportKind::Sim,
         interface: "vcan0".into(),
+        sensor_window_fraction: 0.5,
         frames: can::FrameTable {
             sync: spec(0x080, 4, 1.0, f64::MAX),
             torque_left: spec(0x181, 2, 0.01, 150.0),

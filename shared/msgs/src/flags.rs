@@ -92,13 +92,16 @@ bit_set!(
         TORQUE_STUCK = 1 << 4,
         /// One inclinometer is missing or implausible; the other one is used.
         INCL_LOST = 1 << 5,
+        /// The inclinometers disagree, not yet for `disagree_s`: which one is
+        /// right is unknown, so the slope is held at its last agreed value.
+        INCL_SUSPECT = 1 << 6,
     }
 );
 
 impl EstimateFlags {
     /// Flags under which the chair assists only in the degraded state.
     pub const DEGRADING: Self = Self {
-        bits: Self::INCL_LOST.bits | Self::WARMING_UP.bits,
+        bits: Self::INCL_LOST.bits | Self::WARMING_UP.bits | Self::INCL_SUSPECT.bits,
     };
 
     /// Flags after which the slope estimate must not drive the motors.

@@ -113,7 +113,11 @@ impl Controller {
         let resumed = self
             .last_tick
             .is_none_or(|last| tick.saturating_sub(last) > self.max_gap_ticks);
-        if resumed && est.speed_mps.is_finite() {
+        // Out of a safe stop the chair may be coasting: the reference starts
+        // from this tick's estimate (the one the safety layer now judges),
+        // never from one it rejected.
+        let after_safe_stop = self.safety.state() == SafetyState::SafeStop;
+        if (resumed || after_safe_stop) && est.speed_mps.is_finite() {
             self.reference.resync(
                 est.position_m,
                 est.speed_mps,
@@ -206,7 +210,8 @@ impl Controller {
                 est.yaw_rad,
                 est.yaw_rate_radps,
             ),
-            // Held or stopped: the reference restarts from where the chair is.
+            // Stopped: the reference restarts from where the chair is, and
+            // from its speed when assist resumes (above).
             _ => self.reference.resync(est.position_m, 0.0, est.yaw_rad, 0.0),
         }
         let header = Header::new(MotorCommand::VERSION, s.header.tick, s.header.stamp_ns);

@@ -123,8 +123,11 @@ impl SafetyLayer {
         let rolling_back =
             i.slope_rad > p.hold_slope_deg.to_radians() && i.speed_mps < -p.rollback_speed_mps;
 
+        // Only a trusted estimate may say "level" and release the brake of a
+        // chair held with the hands off; hands on release it always.
+        let level = !on_slope && !degraded;
         match self.state {
-            SafetyState::Hold | SafetyState::SafeStop if self.hands_on || !on_slope => {
+            SafetyState::Hold | SafetyState::SafeStop if self.hands_on || level => {
                 self.state = SafetyState::Assist;
             }
             SafetyState::SafeStop => self.state = SafetyState::Hold,

@@ -53,6 +53,26 @@ impl MotionFilter {
         self.p = Matrix3::identity() * 1e-6;
     }
 
+    /// Start over at `position` after a gap, rolling at about `speed` (the
+    /// gap's mean) with an unknown acceleration: the next positions decide.
+    pub fn restart(&mut self, position: f64, speed: f64) {
+        self.x = Vector3::new(position, speed, 0.0);
+        self.p = Matrix3::from_diagonal(&Vector3::new(1e-6, 0.25, 25.0));
+    }
+
+    /// The position estimate.
+    pub fn position(&self) -> f64 {
+        self.x[0]
+    }
+
+    /// Predict to this sample without a measurement (the encoders' frames
+    /// are missing); returns [x, v, a].
+    pub fn predict(&mut self) -> [f64; 3] {
+        self.x = self.f * self.x;
+        self.p = self.f * self.p * self.f.transpose() + self.q;
+        [self.x[0], self.x[1], self.x[2]]
+    }
+
     /// Predict to this sample and correct with its position; returns [x, v, a].
     pub fn step(&mut self, position: f64) -> [f64; 3] {
         self.x = self.f * self.x;

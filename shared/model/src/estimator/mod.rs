@@ -19,14 +19,19 @@ use msgs::{Estimate, EstimateFlags, Header, Message, SensorSample, SensorStatus}
 struct Odometry {
     last: Option<[i32; 2]>,
     total: [i64; 2],
+    /// Periods since the last accepted reading (the wheels may have turned
+    /// through every one of them).
+    periods_since: u64,
 }
 
 impl Odometry {
     /// Whether the step to `counts` is physically possible: at most
-    /// `max_counts` per wheel and tick (a corrupted frame jumps by far more).
+    /// `max_counts` per wheel and period since the last accepted reading (a
+    /// corrupted frame jumps by far more).
     fn plausible(&self, counts: [i32; 2], max_counts: i64) -> bool {
+        let bound = max_counts.saturating_mul(self.periods_since.clamp(1, 1 << 20) as i64);
         self.last.is_none_or(|last| {
-            (0..2).all(|i| i64::from(counts[i].wrapping_sub(last[i])).abs() <= max_counts)
+            (0..2).all(|i| i64::from(counts[i].wrapping_sub(last[i])).abs() <= bound)
         })
     }
 
@@ -39,6 +44,7 @@ impl Odometry {
             self.total = counts.map(i64::from);
         }
         self.last = Some(counts);
+        self.periods_since = 0;
         self.total
     }
 }
@@ -70,16 +76,35 @@ impl StuckDetector {
 
 /// The last good value of a reading, substituted when the current one is bad.
 #[derive(Debug, Clone, Copy, Default)]
-struct LastGood(f64);
+struct LastGood {
+    value: f64,
+    /// Periods since the last good reading (0: none yet).
+    periods_since: u64,
+    seen: bool,
+}
 
 impl LastGood {
-    /// Returns the value to use and whether the reading was good.
-    fn take(&mut self, v: f64, present: bool, range: f64) -> (f64, bool) {
-        if present && v.is_finite() && v.abs() < range {
-            self.0 = v;
+    /// Returns the value to use and whether the reading was good: present,
+    /// finite, within `range` and at most `max_step` per period away from
+    /// the last good one.
+    fn take(
+        &mut self,
+        v: f64,
+        present: bool,
+        range: f64,
+        max_step: f64,
+        periods: u64,
+    ) -> (f64, bool) {
+        self.periods_since = self.periods_since.saturating_add(periods);
+        let reachable = !self.seen
+            || (v - self.value).abs() <= max_step * self.periods_since.min(1 << 20) as f64;
+        if present && v.is_finite() && v.abs() < range && reachable {
+            self.value = v;
+            self.periods_since = 0;
+            self.seen = true;
             (v, true)
         } else {
-            (self.0, false)
+            (self.value, false)
         }
     }
 }
@@ -100,8 +125,17 @@ pub struct Estimator {
     disagree_rad: f64,
     disagree_ticks: u32,
     disagree_count: u32,
+    /// The slope when the inclinometers last agreed (held while suspect).
+    agreed_slope: f64,
+    incl_max_step_rad: f64,
+    /// Whether each inclinometer was usable last tick (a returning one restarts its filter).
+    incl_was_ok: [bool; 2],
     warmup_ticks: u64,
     ticks: u64,
+    /// Whether any sample was seen (a later restart is not a power-on).
+    started: bool,
+    /// Position and heading at the last accepted encoder reading.
+    last_pose: Option<(f64, f64)>,
     last_incl: [LastGood; 2],
     last_torque: [LastGood; 2],
     stuck_ticks: u32,
@@ -161,8 +195,13 @@ impl Estimator {
             disagree_rad: e.disagree_deg.to_radians(),
             disagree_ticks: (e.disagree_s / t_s).ceil() as u32,
             disagree_count: 0,
+            agreed_slope: 0.0,
+            incl_max_step_rad: e.incl_max_rate_dps.to_radians() * t_s,
+            incl_was_ok: [true; 2],
             warmup_ticks: (e.warmup_s / t_s).ceil() as u64,
             ticks: 0,
+            started: false,
+            last_pose: None,
             last_incl: [LastGood::default(); 2],
             last_torque: [LastGood::default(); 2],
             stuck_ticks: (e.stuck_s / t_s).ceil() as u32,
@@ -198,25 +237,35 @@ impl Estimator {
         }
         self.last_tick = Some(s.header.tick);
         let st = s.status;
+        let step = self.incl_max_step_rad;
         let (y1, ok1) = self.last_incl[0].take(
             s.incl1_rad,
             st.contains(SensorStatus::INCL1),
             self.incl_range_rad,
+            step,
+            periods,
         );
         let (y2, ok2) = self.last_incl[1].take(
             s.incl2_rad,
             st.contains(SensorStatus::INCL2),
             self.incl_range_rad,
+            step,
+            periods,
         );
+        // A push-rim torque may change as fast as a hand grips.
         let (_, okl) = self.last_torque[0].take(
             s.tau_h_left_nm,
             st.contains(SensorStatus::TORQUE_LEFT),
             self.torque_range_nm,
+            f64::INFINITY,
+            periods,
         );
         let (_, okr) = self.last_torque[1].take(
             s.tau_h_right_nm,
             st.contains(SensorStatus::TORQUE_RIGHT),
             self.torque_range_nm,
+            f64::INFINITY,
+            periods,
         );
         let n = self.stuck_ticks;
         let stuck1 = self.incl_stuck[0].update(s.incl1_rad, st.contains(SensorStatus::INCL1), n);
@@ -254,36 +303,82 @@ impl Estimator {
 
         let raw = [s.encoder_left_counts, s.encoder_right_counts];
         let encoders = SensorStatus::ENCODER_LEFT | SensorStatus::ENCODER_RIGHT;
+        self.odometry.periods_since = self.odometry.periods_since.saturating_add(periods);
+        let gap_periods = self.odometry.periods_since;
         let counts = if !st.contains(encoders) {
-            self.odometry.total
-        } else if self.odometry.plausible(
-            raw,
-            self.max_counts_per_tick
-                .saturating_mul(periods.min(1 << 20) as i64),
-        ) {
-            self.odometry.update(raw)
+            None
+        } else if self.odometry.plausible(raw, self.max_counts_per_tick) {
+            Some(self.odometry.update(raw))
         } else {
             // A jump no wheel can make (a corrupted frame): not used, flagged.
             flags.insert(EstimateFlags::IMPLAUSIBLE);
-            self.odometry.total
+            None
         };
-        let wheel = counts.map(|c| c as f64 * self.metres_per_count);
-        let position = 0.5 * (wheel[0] + wheel[1]);
-        let heading = (wheel[1] - wheel[0]) / self.track_width_m;
+        // Encoders back after more than one period without them: where the
+        // chair went meanwhile is a jump no filter should see as motion.
+        if counts.is_some() && gap_periods > 2 && self.ticks > 0 {
+            self.ticks = 0;
+        }
+        // Without a usable reading, the motion filters predict (the chair
+        // rolls on), and the slope filters see the predicted position.
+        let (position, heading) = match counts {
+            Some(c) => {
+                let wheel = c.map(|c| c as f64 * self.metres_per_count);
+                (
+                    0.5 * (wheel[0] + wheel[1]),
+                    (wheel[1] - wheel[0]) / self.track_width_m,
+                )
+            }
+            None => (self.forward.position(), self.yaw.position()),
+        };
 
         if self.ticks == 0 {
-            // Start as if at rest: no start-up transient in any filter.
-            self.forward.reset(position);
-            self.yaw.reset(heading);
-            self.comp[0].settle(y1, position);
-            self.comp[1].settle(y2, position);
+            if self.started {
+                // After a gap the chair may be rolling: at the gap's mean
+                // speed, as far as the encoders tell.
+                let (speed, yaw_rate) = match (counts, self.last_pose) {
+                    (Some(_), Some((x0, h0))) => {
+                        let dt = gap_periods.max(1) as f64 * self.t_s;
+                        ((position - x0) / dt, (heading - h0) / dt)
+                    }
+                    _ => (0.0, 0.0),
+                };
+                // As of one period ago: this tick's step predicts to now.
+                let t = self.t_s;
+                self.forward.restart(position - speed * t, speed);
+                self.yaw.restart(heading - yaw_rate * t, yaw_rate);
+                self.comp[0].settle_rolling(y1, position, speed * t);
+                self.comp[1].settle_rolling(y2, position, speed * t);
+            } else {
+                // Power-on: start as if at rest, no transient in any filter.
+                self.forward.reset(position);
+                self.yaw.reset(heading);
+                self.comp[0].settle(y1, position);
+                self.comp[1].settle(y2, position);
+            }
             self.kalman.reset(position, y1);
             if let Some(ts) = &mut self.two_sensor {
                 ts.settle(y1, y2, y1);
             }
         }
-        let [x, v, a_enc] = self.forward.step(position);
-        let [yaw, yaw_rate, _] = self.yaw.step(heading);
+        let ([x, v, a_enc], [yaw, yaw_rate, _]) = match counts {
+            Some(_) => (self.forward.step(position), self.yaw.step(heading)),
+            None => (self.forward.predict(), self.yaw.predict()),
+        };
+        let position = if counts.is_some() {
+            self.last_pose = Some((position, heading));
+            position
+        } else {
+            x
+        };
+        // An inclinometer back after being lost: its filter was fed the
+        // held value; its slope path starts over from the reading.
+        for (i, (ok, y)) in [(ok1, y1), (ok2, y2)].into_iter().enumerate() {
+            if ok && !self.incl_was_ok[i] && self.ticks > 0 {
+                self.comp[i].restart_reading(y);
+            }
+            self.incl_was_ok[i] = ok;
+        }
         let th1 = self.comp[0].step(y1, position);
         let th2 = self.comp[1].step(y2, position);
         let th_kf = self.kalman.step(position, y1);
@@ -299,18 +394,29 @@ impl Estimator {
             _ => (if ok1 || !ok2 { th1 } else { th2 }, a_enc),
         };
 
-        // The redundancy check needs two live sensors.
-        if ok1 && ok2 && (th1 - th2).abs() > self.disagree_rad {
+        // The redundancy check needs two live sensors. While they disagree
+        // nobody knows which is right: hold the slope they last agreed on
+        // (degraded), and after `disagree_s` give up (a fault).
+        let disagree = ok1 && ok2 && (th1 - th2).abs() > self.disagree_rad;
+        if disagree {
             self.disagree_count = self.disagree_count.saturating_add(1);
         } else if ok1 && ok2 {
             self.disagree_count = 0;
         }
+        let slope = if disagree {
+            flags.insert(EstimateFlags::INCL_SUSPECT);
+            self.agreed_slope
+        } else {
+            self.agreed_slope = slope;
+            slope
+        };
         flags.set(
             EstimateFlags::INCL_DISAGREE,
             self.disagree_count > self.disagree_ticks,
         );
         flags.set(EstimateFlags::WARMING_UP, self.ticks < self.warmup_ticks);
         self.ticks += 1;
+        self.started = true;
 
         Estimate {
             header: Header::new(Estimate::VERSION, s.header.tick, s.header.stamp_ns),

@@ -20,6 +20,8 @@ pub struct EncoderCompensated {
     p: DiscreteTf,
     /// s^2 G_A, applied to position.
     accel_path: DiscreteTf,
+    /// G_A x'' of the last step.
+    last_compensation: f64,
 }
 
 impl EncoderCompensated {
@@ -33,6 +35,7 @@ impl EncoderCompensated {
         Ok(Self {
             p: g_theta.inverse_times(&low_pass(f_theta)?)?.tustin(t_s)?,
             accel_path: g_accel.times_s_pow(2)?.tustin(t_s)?,
+            last_compensation: 0.0,
         })
     }
 
@@ -40,10 +43,31 @@ impl EncoderCompensated {
     pub fn settle(&mut self, y: f64, x: f64) {
         self.p.settle_at(y);
         self.accel_path.settle_at(x);
+        self.last_compensation = 0.0;
+    }
+
+    /// Start rolling on a slope reading `y`, at `x` and `dx` metres per
+    /// period: the acceleration path runs through a ramp that ends one
+    /// period before `x`, so a steady roll shows no acceleration.
+    pub fn settle_rolling(&mut self, y: f64, x: f64, dx: f64) {
+        // Longer than the slowest transient of s^2 G_A (seconds at most).
+        const PERIODS: u32 = 400;
+        self.p.settle_at(y);
+        self.accel_path.settle_at(x - dx * f64::from(PERIODS + 1));
+        for k in (1..=PERIODS).rev() {
+            self.last_compensation = self.accel_path.step(x - dx * f64::from(k));
+        }
+    }
+
+    /// The reading is back after being held: restart the slope path from
+    /// it. The acceleration path saw every position meanwhile and is right.
+    pub fn restart_reading(&mut self, y: f64) {
+        self.p.settle_at(y - self.last_compensation);
     }
 
     pub fn step(&mut self, y: f64, position_m: f64) -> f64 {
         let compensation = self.accel_path.step(position_m);
+        self.last_compensation = compensation;
         self.p.step(y - compensation)
     }
 }

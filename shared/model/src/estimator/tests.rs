@@ -178,6 +178,83 @@ fn disagreeing_inclinometers_raise_a_fault_after_the_debounce_time() {
 }
 
 #[test]
+fn while_the_inclinometers_disagree_the_slope_holds_their_last_agreed_value() {
+    let cfg = chair_config();
+    let mut est = Estimator::new(&cfg).unwrap();
+    let th = 2f64.to_radians();
+    for tick in 0..100 {
+        est.step(&sample(tick, th, th));
+    }
+    // Inclinometer 2 jumps by 5 degrees: nobody knows which one is right.
+    let bad = th + 5f64.to_radians();
+    for tick in 100..125 {
+        let e = est.step(&sample(tick, th, bad));
+        if e.flags.contains(EstimateFlags::INCL_SUSPECT) {
+            assert!(
+                (e.slope_rad - th).abs() < 0.05f64.to_radians(),
+                "tick {tick}: {} deg",
+                e.slope_rad.to_degrees()
+            );
+            assert!(e.flags.intersects(EstimateFlags::DEGRADING));
+            assert!(
+                !e.flags.intersects(EstimateFlags::UNUSABLE),
+                "{}",
+                e.flags.names()
+            );
+        }
+    }
+    assert!(
+        est.step(&sample(125, th, bad))
+            .flags
+            .contains(EstimateFlags::INCL_SUSPECT)
+    );
+    // They agree again: the suspicion ends with the disagreement.
+    let back = (126..200)
+        .find(|&tick| {
+            !est.step(&sample(tick, th, th))
+                .flags
+                .contains(EstimateFlags::INCL_SUSPECT)
+        })
+        .unwrap();
+    assert!(back < 160, "still suspect at tick {back}");
+}
+
+#[test]
+fn an_inclinometer_step_no_sensor_can_make_is_implausible_and_not_used() {
+    let cfg = chair_config();
+    let mut est = Estimator::new(&cfg).unwrap();
+    let th = 2f64.to_radians();
+    for tick in 0..100 {
+        est.step(&sample(tick, th, th));
+    }
+    // A corrupted frame: inclinometer 1 reads -21 degrees for one tick, a
+    // step of 23 degrees in 10 ms (the bound is 800 deg/s, 8 per tick).
+    let e = est.step(&sample(100, (-21f64).to_radians(), th));
+    assert!(
+        e.flags.contains(EstimateFlags::INCL_LOST),
+        "{}",
+        e.flags.names()
+    );
+    assert!((e.slope_rad - th).abs() < 0.05f64.to_radians());
+    let e = est.step(&sample(101, th, th));
+    assert!(e.flags.is_empty(), "{}", e.flags.names());
+    assert!((e.slope_rad - th).abs() < 0.05f64.to_radians());
+    // A sensor back after a long silence may read anything in range.
+    let mut s = sample(102, 0.0, th);
+    s.status.set(SensorStatus::INCL1, false);
+    for tick in 102..200 {
+        s.header.tick = tick;
+        est.step(&s);
+    }
+    let e = est.step(&sample(200, (-20f64).to_radians(), th));
+    assert!(
+        !e.flags.contains(EstimateFlags::IMPLAUSIBLE),
+        "{}",
+        e.flags.names()
+    );
+}
+
+#[test]
 fn a_non_finite_reading_is_flagged_and_never_reaches_the_filters() {
     let cfg = chair_config();
     let mut est = Estimator::new(&cfg).unwrap();
@@ -308,6 +385,77 @@ fn after_skipped_ticks_the_wheels_may_have_turned_through_every_period() {
             e.flags.names()
         );
     }
+}
+
+/// Encoder counts of a chair rolling steadily at 1.5 m/s.
+fn rolling(cfg: &ChairConfig, tick: u64) -> SensorSample {
+    let per_count = std::f64::consts::TAU * cfg.chair.wheel_radius_m
+        / f64::from(cfg.sensors.encoder.counts_per_rev);
+    let counts = (1.5 * tick as f64 * cfg.period_s() / per_count) as i32;
+    let mut s = sample(tick, 0.0, 0.0);
+    s.encoder_left_counts = counts;
+    s.encoder_right_counts = counts;
+    s
+}
+
+fn without_encoders(mut s: SensorSample) -> SensorSample {
+    s.status.set(
+        SensorStatus::ENCODER_LEFT | SensorStatus::ENCODER_RIGHT,
+        false,
+    );
+    s
+}
+
+#[test]
+fn after_missing_encoder_frames_the_wheels_may_have_turned_through_every_period() {
+    let cfg = chair_config();
+    let mut est = Estimator::new(&cfg).unwrap();
+    for tick in 0..100 {
+        est.step(&rolling(&cfg, tick));
+    }
+    // 30 ticks without encoder frames (0.45 m rolled), then they are back.
+    for tick in 100..130 {
+        let e = est.step(&without_encoders(rolling(&cfg, tick)));
+        assert!(e.flags.contains(EstimateFlags::INPUT_MISSING));
+    }
+    let e = est.step(&rolling(&cfg, 130));
+    assert!(
+        !e.flags.contains(EstimateFlags::IMPLAUSIBLE),
+        "{}",
+        e.flags.names()
+    );
+    // Where the chair went meanwhile is no acceleration: the filters start
+    // over (degraded while they warm up) and find the speed again.
+    assert!(e.flags.contains(EstimateFlags::WARMING_UP));
+    let mut worst_slope = 0f64;
+    let mut e = e;
+    for tick in 131..180 {
+        e = est.step(&rolling(&cfg, tick));
+        worst_slope = worst_slope.max(e.slope_rad.abs());
+    }
+    assert!((e.speed_mps - 1.5).abs() < 0.05, "speed {}", e.speed_mps);
+    assert!(
+        worst_slope < 0.3f64.to_radians(),
+        "slope transient {} deg",
+        worst_slope.to_degrees()
+    );
+}
+
+#[test]
+fn one_missing_encoder_frame_is_bridged_by_the_motion_filter() {
+    let cfg = chair_config();
+    let mut est = Estimator::new(&cfg).unwrap();
+    let mut before = est.step(&rolling(&cfg, 0));
+    for tick in 1..100 {
+        before = est.step(&rolling(&cfg, tick));
+    }
+    let gap = est.step(&without_encoders(rolling(&cfg, 100)));
+    // Predicted: the chair rolled on one period.
+    assert!((gap.position_m - before.position_m - 0.015).abs() < 1e-3);
+    let e = est.step(&rolling(&cfg, 101));
+    assert!(e.flags.is_empty(), "{}", e.flags.names());
+    assert!((e.speed_mps - 1.5).abs() < 0.02, "speed {}", e.speed_mps);
+    assert!(e.slope_rad.abs() < 0.2f64.to_radians());
 }
 
 #[test]

@@ -52,10 +52,14 @@ pub fn longitudinal_step(m: f64, k: f64, f: f64, cap: f64, v: f64, h: f64) -> Lo
         (v + f_c / m * h, v * h + 0.5 * f_c / m * h * h)
     };
     if v != 0.0 && v_new.signum() != v.signum() {
-        // Friction changes sign at zero speed: stop there (linear estimate of the crossing).
+        // Friction changes sign at zero speed: stop there (linear estimate of
+        // the crossing), and for the rest of the step start from rest, which
+        // moves on only under a force beyond the stiction. A near-zero speed
+        // of the wrong sign must not cost a whole step of a strong push.
         let t0 = h * v / (v - v_new);
-        dx = 0.5 * v * t0;
-        v_new = 0.0;
+        let rest = longitudinal_step(m, k, f, cap, 0.0, h - t0);
+        dx = 0.5 * v * t0 + rest.dx;
+        v_new = rest.v;
     }
     LongitudinalStep {
         v: v_new,

@@ -158,4 +158,15 @@ fn longitudinal_step_is_exact_for_constant_force_and_stops_at_zero() {
     let s = longitudinal_step(90.0, 120.0, 0.0, 500.0, 0.01, 0.01);
     assert_eq!(s.v, 0.0);
     assert!(s.dx >= 0.0);
+    // A speed of numerical noise the wrong way does not cost a strong push
+    // its step (the reference after a resync lost a whole tick of it).
+    let from_rest = longitudinal_step(90.0, 120.0, 233.0, 8.8, 0.0, 0.01);
+    let s = longitudinal_step(90.0, 120.0, 233.0, 8.8, -2e-14, 0.01);
+    assert!(from_rest.v > 0.02);
+    assert!(
+        (s.v - from_rest.v).abs() < 1e-9,
+        "{} vs {}",
+        s.v,
+        from_rest.v
+    );
 }

@@ -86,6 +86,36 @@ fn hill_hold_scenario() {
 }
 
 #[test]
+fn a_hold_is_released_by_hands_on_or_a_trusted_level_but_never_a_degraded_one() {
+    let mut s = layer();
+    for _ in 0..100 {
+        s.step(&input(9.0, 0.0, 0.0, 4.0));
+    }
+    assert_eq!(s.state(), SafetyState::Hold);
+    // The estimator restarts (warming up) and its slope swings through
+    // level: the brake stays on, tick after tick.
+    for slope_deg in [0.5, -0.7, 0.0, 1.0] {
+        let mut i = input(9.0, 0.0, 0.0, slope_deg);
+        i.flags = EstimateFlags::WARMING_UP;
+        let out = s.step(&i);
+        assert_eq!(out.state, SafetyState::Hold, "{slope_deg} deg");
+        assert!(out.brake);
+    }
+    // Hands on release it even while degraded.
+    let mut i = input(9.0, 10.0, 0.0, 4.0);
+    i.flags = EstimateFlags::WARMING_UP;
+    let out = s.step(&i);
+    assert_eq!(out.state, SafetyState::Degraded);
+    assert!(!out.brake);
+    // A trusted level reading releases a hold with the hands off.
+    let mut s = layer();
+    for _ in 0..100 {
+        s.step(&input(9.0, 0.0, 0.0, 4.0));
+    }
+    assert!(!s.step(&input(9.0, 0.0, 0.0, 0.5)).brake);
+}
+
+#[test]
 fn rolling_back_with_the_hands_off_closes_the_brake_at_once() {
     let mut s = layer();
     let out = s.step(&input(0.0, 0.0, -0.05, 4.0));
