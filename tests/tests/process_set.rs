@@ -72,6 +72,45 @@ fn lockstep_run_equals_sim_bit_for_bit() {
     }
 }
 
+/// A device that falls silent, answers late or babbles is the estimator's
+/// to flag: the command path carries on, and the process set runs exactly
+/// as `chair sim` (io once waited out its budget for a missing frame, and
+/// the driver braked every cycle the redundant inclinometer was lost).
+#[test]
+fn device_faults_run_in_the_process_set_exactly_as_in_sim() {
+    let base =
+        std::fs::read_to_string(repo_root().join("config/scenarios/matrix-level-push.toml"))
+            .unwrap();
+    for (target, kind) in [
+        ("incl1", "can-drop"),
+        ("encoder-left", "can-delay"),
+        ("bus", "can-babble"),
+    ] {
+        let dir = tmp();
+        let scenario = dir.path().join("scenario.toml");
+        std::fs::write(
+            &scenario,
+            format!(
+                "{base}\n[set]\n\"supervision.lockstep_budget_ms\" = 30.0\n\n\
+                 [[faults]]\nat_s = 2.5\ntarget = \"{target}\"\nkind = \"{kind}\"\n\
+                 duration_s = 1.0\nmagnitude = 2.0\n"
+            ),
+        )
+        .unwrap();
+        let scenario = scenario.to_str().unwrap();
+        let (a, b) = (dir.path().join("sim"), dir.path().join("run"));
+        let s = sim(scenario, &a, &[]);
+        let r = run(scenario, &b);
+        assert_eq!(
+            s["command_stream_sha256"], r["command_stream_sha256"],
+            "{target} {kind}"
+        );
+        let ticks = |d: &Path| std::fs::read(d.join("ticks.csv")).unwrap();
+        assert!(ticks(&a) == ticks(&b), "{target} {kind}: ticks.csv differ");
+        assert_eq!(num(&r, "timing.missing_commands"), 0.0, "{target} {kind}");
+    }
+}
+
 fn config_args(prefix: &str) -> Vec<String> {
     vec![
         "--config".into(),
