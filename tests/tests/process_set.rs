@@ -78,9 +78,8 @@ fn lockstep_run_equals_sim_bit_for_bit() {
 /// the driver braked every cycle the redundant inclinometer was lost).
 #[test]
 fn device_faults_run_in_the_process_set_exactly_as_in_sim() {
-    let base =
-        std::fs::read_to_string(repo_root().join("config/scenarios/matrix-level-push.toml"))
-            .unwrap();
+    let base = std::fs::read_to_string(repo_root().join("config/scenarios/matrix-level-push.toml"))
+        .unwrap();
     for (target, kind) in [
         ("incl1", "can-drop"),
         ("encoder-left", "can-delay"),

@@ -170,7 +170,23 @@ fn the_viewer_serves_decimated_live_telemetry_with_its_blueprint() {
     }
     std::thread::sleep(Duration::from_millis(500));
     let live = d.path().join("live.rrd");
-    let mut receiver = Command::new(repo_root().join(".venv/bin/rerun"))
+    let receiver = receive_live(port, &live);
+    assert!(launcher.wait().unwrap().success());
+    let (out, err) = live_ticks(receiver, &live);
+    let mut it = out.split_whitespace();
+    let n: usize = it.next().and_then(|v| v.parse().ok()).unwrap_or(0);
+    assert!(n > 50, "only {n} live samples received: {out} {err}");
+    assert_eq!(
+        it.next(),
+        Some("True"),
+        "not decimated to every 4th tick (100 Hz -> 25 Hz)"
+    );
+    assert_eq!(it.next(), Some("1"), "no blueprint in the live stream");
+}
+
+/// The stock CLI receiving the viewer service's live stream on `port` into `file`.
+fn receive_live(port: u16, file: &Path) -> std::process::Child {
+    Command::new(repo_root().join(".venv/bin/rerun"))
         .args([
             "--bind",
             "127.0.0.1",
@@ -178,13 +194,17 @@ fn the_viewer_serves_decimated_live_telemetry_with_its_blueprint() {
             &(port + 1).to_string(),
             "--save",
         ])
-        .arg(&live)
+        .arg(file)
         .arg(format!("rerun+http://127.0.0.1:{port}/proxy"))
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
-        .expect(".venv/bin/rerun (tools/test installs rerun-sdk 0.36.3)");
-    assert!(launcher.wait().unwrap().success());
+        .expect(".venv/bin/rerun (tools/test installs rerun-sdk 0.36.3)")
+}
+
+/// After the run: waits for the receiver to save, then reads back the ticks
+/// of `/slope/estimate` in `file`. Prints "N DECIMATED BLUEPRINTS MIN MAX".
+fn live_ticks(mut receiver: std::process::Child, file: &Path) -> (String, String) {
     // The stream ends when the viewer service stops; give the CLI a moment to save.
     let deadline = Instant::now() + Duration::from_secs(20);
     while receiver.try_wait().unwrap().is_none() && Instant::now() < deadline {
@@ -198,28 +218,86 @@ r = rx.RrdReader(sys.argv[1])
 st = r.stream().collect()
 df = st.reader(index="tick", contents=["/slope/estimate"]).to_pandas()
 ticks = [int(t) for t, v in zip(df["tick"], df["/slope/estimate:Scalars:scalars"]) if v is not None]
-print(len(ticks), all(t % 4 == 0 for t in ticks), len(r.blueprints()))
+print(len(ticks), all(t % 4 == 0 for t in ticks), len(r.blueprints()), min(ticks, default=-1), max(ticks, default=-1))
 "#;
     let o = Command::new(python())
         .arg("-c")
         .arg(script)
-        .arg(&live)
+        .arg(file)
         .output()
         .unwrap();
-    let out = String::from_utf8_lossy(&o.stdout);
-    let mut it = out.split_whitespace();
-    let n: usize = it.next().and_then(|v| v.parse().ok()).unwrap_or(0);
-    assert!(
-        n > 50,
-        "only {n} live samples received: {out} {}",
-        String::from_utf8_lossy(&o.stderr)
+    (
+        String::from_utf8_lossy(&o.stdout).into_owned(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
+}
+
+/// A viewer killed mid-drive is restarted by its policy, serves again on its
+/// port (a client connecting after the restart receives the drive from
+/// then on) and the control path never notices.
+#[test]
+fn a_killed_viewer_is_restarted_and_serves_again() {
+    let port = 20000 + ((std::process::id() + 7919) % 20000) as u16;
+    let d = tempfile::tempdir().unwrap();
+    let base = std::fs::read_to_string(repo_root().join("config/scenarios/matrix-level-push.toml"))
+        .unwrap()
+        .replace("duration_s = 6.0", "duration_s = 8.0");
+    let scenario = d.path().join("scenario.toml");
+    std::fs::write(
+        &scenario,
+        format!("{base}\n[[faults]]\nat_s = 2.0\ntarget = \"viewer\"\nkind = \"kill\"\n"),
+    )
+    .unwrap();
+    let mut launcher = spawn_run(
+        &[
+            scenario.to_str().unwrap(),
+            "--realtime",
+            "--view",
+            "--no-record",
+            "--set",
+            &format!("viewer.port={port}"),
+        ],
+        d.path(),
     );
-    assert_eq!(
-        it.next(),
-        Some("True"),
-        "not decimated to every 4th tick (100 Hz -> 25 Hz)"
-    );
-    assert_eq!(it.next(), Some("1"), "no blueprint in the live stream");
+    let prefix = format!("chair-run-{}-adaptive", launcher.id());
+    let wait_for = |what: &str, pred: &dyn Fn(Option<i32>) -> bool| {
+        let deadline = Instant::now() + Duration::from_secs(20);
+        loop {
+            let pid = pid_of(&["chair-viewer", &prefix]);
+            if pred(pid) {
+                return pid.unwrap();
+            }
+            assert!(Instant::now() < deadline, "{what}");
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    };
+    let first = wait_for("the viewer never started", &|p| p.is_some());
+    let second = wait_for("the viewer was never restarted", &|p| {
+        p.is_some_and(|p| p != first)
+    });
+    assert_ne!(first, second);
+    std::thread::sleep(Duration::from_millis(500));
+    let live = d.path().join("live.rrd");
+    let receiver = receive_live(port, &live);
+    assert!(launcher.wait().unwrap().success());
+    let (out, err) = live_ticks(receiver, &live);
+    let v: Vec<i64> = out
+        .split_whitespace()
+        .filter_map(|w| w.parse().ok())
+        .collect();
+    // N, blueprints, first and last tick (the boolean is skipped).
+    assert_eq!(v.len(), 4, "{out} {err}");
+    let (n, first_tick, last_tick) = (v[0], v[2], v[3]);
+    assert!(n > 20, "only {n} samples after the restart: {out} {err}");
+    assert!(first_tick >= 200, "samples from before the kill: {out}");
+    assert!(last_tick > 600, "the stream stopped early: {out}");
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.path().join("summary.json")).unwrap())
+            .unwrap();
+    assert_eq!(s["restarts"][0]["service"], "viewer", "{}", s["restarts"]);
+    for (name, i) in s["invariants"].as_object().unwrap() {
+        assert_eq!(i["held"], true, "invariant {name} broke: {i}");
+    }
 }
 
 /// On the chair the logger rotates its recordings by size and keeps a bounded
