@@ -300,6 +300,73 @@ fn a_killed_viewer_is_restarted_and_serves_again() {
     }
 }
 
+/// A logger that falls behind in real time loses samples, never anyone's
+/// time: stopped for 2 s at 1 kHz (twice its 1024-sample buffers), it comes
+/// back, reports what it never saw in the summary, and the control loop
+/// missed no command meanwhile.
+#[test]
+fn a_logger_behind_in_real_time_reports_dropped_samples_and_blocks_nobody() {
+    let d = tempfile::tempdir().unwrap();
+    let base = std::fs::read_to_string(repo_root().join("config/scenarios/matrix-level-push.toml"))
+        .unwrap()
+        .replace("duration_s = 6.0", "duration_s = 4.0");
+    let scenario = d.path().join("scenario.toml");
+    std::fs::write(
+        &scenario,
+        format!(
+            "{base}\n[[faults]]\nat_s = 1.0\ntarget = \"logger\"\nkind = \"stall\"\nduration_s = 2.0\n"
+        ),
+    )
+    .unwrap();
+    let o = chair(&[
+        "run",
+        scenario.to_str().unwrap(),
+        "--realtime",
+        "--set",
+        "rate_hz=1000",
+        "--out",
+        d.path().to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.path().join("summary.json")).unwrap())
+            .unwrap();
+    let dropped = s["recording_dropped_samples"].as_u64().unwrap();
+    // Five topics at 1 kHz for 2 s, less what 1024-sample buffers keep
+    // (about 5000 here; fewer when a loaded machine skips ticks).
+    assert!(dropped > 1000, "dropped {dropped}");
+    // A logger that held its publishers back would cost the whole stall,
+    // 2000 commands; a busy machine costs a few percent (5 here, idle).
+    let missing = s["timing"]["missing_commands"].as_u64().unwrap();
+    assert!(missing < 1000, "{missing} of 4000 commands missing");
+    // The recording still reads back, beginning to end.
+    let o = Command::new(python())
+        .arg("-c")
+        .arg(
+            r#"
+import sys, rerun.experimental as rx
+st = rx.RrdReader(sys.argv[1]).stream().collect()
+df = st.reader(index="tick", contents=["/slope/estimate"]).to_pandas()
+t = [int(x) for x, v in zip(df["tick"], df["/slope/estimate:Scalars:scalars"]) if v is not None]
+print(len(t), min(t), max(t))
+"#,
+        )
+        .arg(d.path().join("recording.rrd"))
+        .output()
+        .unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    let v: Vec<u64> = out
+        .split_whitespace()
+        .filter_map(|w| w.parse().ok())
+        .collect();
+    assert_eq!(v.len(), 3, "{out} {}", String::from_utf8_lossy(&o.stderr));
+    assert!(v[1] < 100 && v[2] > 3900, "{out}");
+    assert!(
+        v[0] < 4000 - 500,
+        "{out}: the stall's samples cannot all be there"
+    );
+}
+
 /// On the chair the logger rotates its recordings by size and keeps a bounded
 /// number: here a second logger joins a run with a 0.1 MiB limit and keeps 2.
 #[test]

@@ -315,6 +315,7 @@ pub fn run_scenario(rc: &RunConfig, opts: &RunOptions) -> Result<model::metrics:
         summary.recording = Some(recording_name(rc, rc.scenario.modes[0]));
         let names = |p: &PathBuf| p.file_name().map(|n| n.to_string_lossy().into_owned());
         summary.recording_parts = parts.iter().filter_map(names).collect();
+        summary.recording_dropped_samples = Some(parts.iter().map(|p| dropped_of(p)).sum());
         summary.recording_incomplete_from_tick = runs[0]
             .events
             .recording
@@ -581,14 +582,25 @@ fn service_name(id: u8) -> &'static str {
     service::ServiceId::from_u8(id).map_or("?", |s| s.name())
 }
 
-/// `[first_tick, flushed_tick]` of one recording part, from its logger's
-/// progress file (written after every flush).
-fn progress_of(part: &Path) -> Option<[u64; 2]> {
+/// One recording part's progress file, written by its logger after every flush.
+fn progress_json(part: &Path) -> Option<serde_json::Value> {
     let mut name = part.file_name()?.to_os_string();
     name.push(".progress.json");
     let text = std::fs::read_to_string(part.with_file_name(name)).ok()?;
-    let v: serde_json::Value = serde_json::from_str(&text).ok()?;
+    serde_json::from_str(&text).ok()
+}
+
+/// `[first_tick, flushed_tick]` of one recording part.
+fn progress_of(part: &Path) -> Option<[u64; 2]> {
+    let v = progress_json(part)?;
     Some([v["first_tick"].as_u64()?, v["flushed_tick"].as_u64()?])
+}
+
+/// Samples the logger of one part never saw.
+fn dropped_of(part: &Path) -> u64 {
+    progress_json(part)
+        .and_then(|v| v["dropped_ticks"].as_u64())
+        .unwrap_or(0)
 }
 
 /// What the recording's files hold for certain, from each logger's progress

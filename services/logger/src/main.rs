@@ -111,10 +111,14 @@ impl Target {
 
 /// `FILE.progress.json`: the ticks the file holds for certain (written to a
 /// temporary file and renamed, so a kill never leaves half of it).
-fn write_progress(file: &std::path::Path, first_tick: u64, flushed_tick: u64) {
+/// `dropped_ticks` counts the samples the logger never saw (real time: it
+/// fell behind and publishers overwrote them rather than wait).
+fn write_progress(file: &std::path::Path, first_tick: u64, flushed_tick: u64, dropped_ticks: u64) {
     let path = progress_path(file);
     let tmp = path.with_extension("tmp");
-    let text = format!("{{\"first_tick\":{first_tick},\"flushed_tick\":{flushed_tick}}}\n");
+    let text = format!(
+        "{{\"first_tick\":{first_tick},\"flushed_tick\":{flushed_tick},\"dropped_ticks\":{dropped_ticks}}}\n"
+    );
     if let Err(e) = std::fs::write(&tmp, text).and_then(|()| std::fs::rename(&tmp, &path)) {
         tracing::warn!(file = %path.display(), error = %e, "progress not written");
     }
@@ -189,7 +193,7 @@ fn run(args: Args) -> Result<()> {
                 .context("flushing the recording")?;
             last_flush = Instant::now();
             if let (Some([first, flushed]), None) = (ticks, &target.dir) {
-                write_progress(&target.file, first, flushed);
+                write_progress(&target.file, first, flushed, logger.dropped());
             }
             if let Some(rec) = target.next_if_full()? {
                 logger.restart(rec);
@@ -226,7 +230,7 @@ fn run(args: Args) -> Result<()> {
         .flush_blocking()
         .context("flushing the recording")?;
     if let (Some([first, flushed]), None) = (ticks, &target.dir) {
-        write_progress(&target.file, first, flushed);
+        write_progress(&target.file, first, flushed, logger.dropped());
     }
     tracing::info!(samples, dropped = logger.dropped(), recording = %target.file.display(), "logger stopping");
     ctx.health(state::STOPPING, 0);

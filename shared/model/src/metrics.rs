@@ -163,6 +163,10 @@ pub struct Summary {
     /// The recording's files, in order: more than one when the logger was restarted.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub recording_parts: Vec<String>,
+    /// Samples the logger never saw because it fell behind (real time only:
+    /// publishers overwrite a slow reader's oldest samples instead of waiting).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub recording_dropped_samples: Option<u64>,
     #[serde(flatten)]
     pub primary: ModeSummary,
     pub by_mode: BTreeMap<String, ModeSummary>,
@@ -412,6 +416,7 @@ pub fn summarise(cfg: &ChairConfig, scenario: &Scenario, runs: &[SimRun]) -> Opt
         recording: None,
         recording_incomplete_from_tick: None,
         recording_parts: Vec::new(),
+        recording_dropped_samples: None,
         primary,
         by_mode,
     })
