@@ -236,6 +236,76 @@ impl Estimator {
             self.ticks = 0;
         }
         self.last_tick = Some(s.header.tick);
+        let Inclinometers { y: [y1, y2], ok } = self.assess_readings(s, periods, &mut flags);
+        let [ok1, ok2] = ok;
+        let wheels = self.odometry_step(s, periods, &mut flags);
+        if self.ticks == 0 {
+            self.restart_filters([y1, y2], &wheels);
+        }
+        let ([x, v, a_enc], [yaw, yaw_rate, _]) = match wheels.counts {
+            Some(_) => (
+                self.forward.step(wheels.position),
+                self.yaw.step(wheels.heading),
+            ),
+            None => (self.forward.predict(), self.yaw.predict()),
+        };
+        let position = if wheels.counts.is_some() {
+            self.last_pose = Some((wheels.position, wheels.heading));
+            wheels.position
+        } else {
+            x
+        };
+        // An inclinometer back after being lost: its filter was fed the
+        // held value; its slope path starts over from the reading.
+        for (i, (ok, y)) in [(ok1, y1), (ok2, y2)].into_iter().enumerate() {
+            if ok && !self.incl_was_ok[i] && self.ticks > 0 {
+                self.comp[i].restart_reading(y);
+            }
+            self.incl_was_ok[i] = ok;
+        }
+        let th1 = self.comp[0].step(y1, position);
+        let th2 = self.comp[1].step(y2, position);
+        let th_kf = self.kalman.step(position, y1);
+        let (slope, accel) = match (self.mode, &mut self.two_sensor) {
+            // The coupled solve needs both sensors; without one, eq. (5) on the other.
+            (EstimatorMode::TwoSensor, Some(ts)) if ok1 && ok2 => ts.step(y1, y2),
+            (EstimatorMode::TwoSensor, Some(ts)) => {
+                let _ = ts.step(y1, y2);
+                (if ok1 { th1 } else { th2 }, a_enc)
+            }
+            (EstimatorMode::Raw, _) => (if ok1 || !ok2 { y1 } else { y2 }, a_enc),
+            (EstimatorMode::Kalman, _) => (th_kf, a_enc),
+            _ => (if ok1 || !ok2 { th1 } else { th2 }, a_enc),
+        };
+        let slope = self.redundancy_check([th1, th2], ok, slope, &mut flags);
+        flags.set(EstimateFlags::WARMING_UP, self.ticks < self.warmup_ticks);
+        self.ticks += 1;
+        self.started = true;
+
+        Estimate {
+            header: Header::new(Estimate::VERSION, s.header.tick, s.header.stamp_ns),
+            slope_rad: slope,
+            slope_raw_rad: y1,
+            accel_mps2: accel,
+            speed_mps: v,
+            position_m: x,
+            yaw_rad: yaw,
+            yaw_rate_radps: yaw_rate,
+            slope_check_rad: th2,
+            slope_kf_rad: th_kf,
+            flags,
+            _reserved: 0,
+        }
+    }
+
+    /// Judges this sample's torque and inclinometer readings (present, in
+    /// range, a step a sensor can make, not stuck) and flags what is wrong.
+    fn assess_readings(
+        &mut self,
+        s: &SensorSample,
+        periods: u64,
+        flags: &mut EstimateFlags,
+    ) -> Inclinometers {
         let st = s.status;
         let step = self.incl_max_step_rad;
         let (y1, ok1) = self.last_incl[0].take(
@@ -300,12 +370,26 @@ impl Estimator {
         );
         // One inclinometer lost: the other carries on alone (degraded).
         flags.set(EstimateFlags::INCL_LOST, ok1 != ok2);
+        Inclinometers {
+            y: [y1, y2],
+            ok: [ok1, ok2],
+        }
+    }
 
+    /// The wheels' counters this sample: used when present and plausible.
+    /// Encoders back after more than one period without them restart the
+    /// filters: where the chair went meanwhile is no motion to filter.
+    fn odometry_step(
+        &mut self,
+        s: &SensorSample,
+        periods: u64,
+        flags: &mut EstimateFlags,
+    ) -> Wheels {
         let raw = [s.encoder_left_counts, s.encoder_right_counts];
         let encoders = SensorStatus::ENCODER_LEFT | SensorStatus::ENCODER_RIGHT;
         self.odometry.periods_since = self.odometry.periods_since.saturating_add(periods);
         let gap_periods = self.odometry.periods_since;
-        let counts = if !st.contains(encoders) {
+        let counts = if !s.status.contains(encoders) {
             None
         } else if self.odometry.plausible(raw, self.max_counts_per_tick) {
             Some(self.odometry.update(raw))
@@ -314,8 +398,6 @@ impl Estimator {
             flags.insert(EstimateFlags::IMPLAUSIBLE);
             None
         };
-        // Encoders back after more than one period without them: where the
-        // chair went meanwhile is a jump no filter should see as motion.
         if counts.is_some() && gap_periods > 2 && self.ticks > 0 {
             self.ticks = 0;
         }
@@ -331,108 +413,90 @@ impl Estimator {
             }
             None => (self.forward.position(), self.yaw.position()),
         };
-
-        if self.ticks == 0 {
-            if self.started {
-                // After a gap the chair may be rolling: at the gap's mean
-                // speed, as far as the encoders tell.
-                let (speed, yaw_rate) = match (counts, self.last_pose) {
-                    (Some(_), Some((x0, h0))) => {
-                        let dt = gap_periods.max(1) as f64 * self.t_s;
-                        ((position - x0) / dt, (heading - h0) / dt)
-                    }
-                    _ => (0.0, 0.0),
-                };
-                // As of one period ago: this tick's step predicts to now.
-                let t = self.t_s;
-                self.forward.restart(position - speed * t, speed);
-                self.yaw.restart(heading - yaw_rate * t, yaw_rate);
-                self.comp[0].settle_rolling(y1, position, speed * t);
-                self.comp[1].settle_rolling(y2, position, speed * t);
-            } else {
-                // Power-on: start as if at rest, no transient in any filter.
-                self.forward.reset(position);
-                self.yaw.reset(heading);
-                self.comp[0].settle(y1, position);
-                self.comp[1].settle(y2, position);
-            }
-            self.kalman.reset(position, y1);
-            if let Some(ts) = &mut self.two_sensor {
-                ts.settle(y1, y2, y1);
-            }
+        Wheels {
+            counts,
+            position,
+            heading,
+            gap_periods,
         }
-        let ([x, v, a_enc], [yaw, yaw_rate, _]) = match counts {
-            Some(_) => (self.forward.step(position), self.yaw.step(heading)),
-            None => (self.forward.predict(), self.yaw.predict()),
-        };
-        let position = if counts.is_some() {
-            self.last_pose = Some((position, heading));
-            position
+    }
+
+    /// Power-on: every filter as if at rest. After a gap the chair may be
+    /// rolling: at the gap's mean speed, as far as the encoders tell.
+    fn restart_filters(&mut self, [y1, y2]: [f64; 2], w: &Wheels) {
+        let (position, heading) = (w.position, w.heading);
+        if self.started {
+            let (speed, yaw_rate) = match (w.counts, self.last_pose) {
+                (Some(_), Some((x0, h0))) => {
+                    let dt = w.gap_periods.max(1) as f64 * self.t_s;
+                    ((position - x0) / dt, (heading - h0) / dt)
+                }
+                _ => (0.0, 0.0),
+            };
+            // As of one period ago: this tick's step predicts to now.
+            let t = self.t_s;
+            self.forward.restart(position - speed * t, speed);
+            self.yaw.restart(heading - yaw_rate * t, yaw_rate);
+            self.comp[0].settle_rolling(y1, position, speed * t);
+            self.comp[1].settle_rolling(y2, position, speed * t);
         } else {
-            x
-        };
-        // An inclinometer back after being lost: its filter was fed the
-        // held value; its slope path starts over from the reading.
-        for (i, (ok, y)) in [(ok1, y1), (ok2, y2)].into_iter().enumerate() {
-            if ok && !self.incl_was_ok[i] && self.ticks > 0 {
-                self.comp[i].restart_reading(y);
-            }
-            self.incl_was_ok[i] = ok;
+            self.forward.reset(position);
+            self.yaw.reset(heading);
+            self.comp[0].settle(y1, position);
+            self.comp[1].settle(y2, position);
         }
-        let th1 = self.comp[0].step(y1, position);
-        let th2 = self.comp[1].step(y2, position);
-        let th_kf = self.kalman.step(position, y1);
-        let (slope, accel) = match (self.mode, &mut self.two_sensor) {
-            // The coupled solve needs both sensors; without one, eq. (5) on the other.
-            (EstimatorMode::TwoSensor, Some(ts)) if ok1 && ok2 => ts.step(y1, y2),
-            (EstimatorMode::TwoSensor, Some(ts)) => {
-                let _ = ts.step(y1, y2);
-                (if ok1 { th1 } else { th2 }, a_enc)
-            }
-            (EstimatorMode::Raw, _) => (if ok1 || !ok2 { y1 } else { y2 }, a_enc),
-            (EstimatorMode::Kalman, _) => (th_kf, a_enc),
-            _ => (if ok1 || !ok2 { th1 } else { th2 }, a_enc),
-        };
+        self.kalman.reset(position, y1);
+        if let Some(ts) = &mut self.two_sensor {
+            ts.settle(y1, y2, y1);
+        }
+    }
 
-        // The redundancy check needs two live sensors. While they disagree
-        // nobody knows which is right: hold the slope they last agreed on
-        // (degraded), and after `disagree_s` give up (a fault).
+    /// The redundancy check, which needs two live sensors. While they
+    /// disagree nobody knows which is right: the slope they last agreed on is
+    /// held (degraded), and after `disagree_s` the estimator gives up (a fault).
+    fn redundancy_check(
+        &mut self,
+        [th1, th2]: [f64; 2],
+        [ok1, ok2]: [bool; 2],
+        slope: f64,
+        flags: &mut EstimateFlags,
+    ) -> f64 {
         let disagree = ok1 && ok2 && (th1 - th2).abs() > self.disagree_rad;
         if disagree {
             self.disagree_count = self.disagree_count.saturating_add(1);
         } else if ok1 && ok2 {
             self.disagree_count = 0;
         }
-        let slope = if disagree {
+        flags.set(
+            EstimateFlags::INCL_DISAGREE,
+            self.disagree_count > self.disagree_ticks,
+        );
+        if disagree {
             flags.insert(EstimateFlags::INCL_SUSPECT);
             self.agreed_slope
         } else {
             self.agreed_slope = slope;
             slope
-        };
-        flags.set(
-            EstimateFlags::INCL_DISAGREE,
-            self.disagree_count > self.disagree_ticks,
-        );
-        flags.set(EstimateFlags::WARMING_UP, self.ticks < self.warmup_ticks);
-        self.ticks += 1;
-        self.started = true;
-
-        Estimate {
-            header: Header::new(Estimate::VERSION, s.header.tick, s.header.stamp_ns),
-            slope_rad: slope,
-            slope_raw_rad: y1,
-            accel_mps2: accel,
-            speed_mps: v,
-            position_m: x,
-            yaw_rad: yaw,
-            yaw_rate_radps: yaw_rate,
-            slope_check_rad: th2,
-            slope_kf_rad: th_kf,
-            flags,
-            _reserved: 0,
         }
     }
+}
+
+/// The inclinometers' readings to use (the last good one where this one is
+/// bad) and whether each was good.
+struct Inclinometers {
+    y: [f64; 2],
+    ok: [bool; 2],
+}
+
+/// This sample's wheel odometry.
+struct Wheels {
+    /// The accepted counters, or none (missing or implausible).
+    counts: Option<[i64; 2]>,
+    /// Measured, or predicted when there is no reading.
+    position: f64,
+    heading: f64,
+    /// Periods since the previous accepted reading.
+    gap_periods: u64,
 }
 
 #[cfg(test)]
