@@ -80,6 +80,38 @@ fn a_killed_estimator_while_pushing_uphill_never_spikes_and_assist_resumes() {
     assert!(num(&s, "safety.safe_state_entries") >= 1.0);
 }
 
+/// A killed io (the clock master) is restarted where wall time has got to;
+/// the run's timing covers the cycles of both instances (the killed one
+/// never wrote its report) and the restarted one's report is its own file.
+#[test]
+fn a_killed_io_is_restarted_and_the_timing_covers_both_instances() {
+    let d = tempfile::tempdir().unwrap();
+    let base = std::fs::read_to_string(repo_root().join("config/scenarios/matrix-level-push.toml"))
+        .unwrap();
+    let scenario = d.path().join("scenario.toml");
+    std::fs::write(
+        &scenario,
+        format!(
+            "{base}\n[set]\n\"supervision.lockstep_budget_ms\" = 30.0\n\n\
+             [[faults]]\nat_s = 3.0\ntarget = \"io\"\nkind = \"kill\"\n"
+        ),
+    )
+    .unwrap();
+    let out = d.path().join("out");
+    let s = run(&[scenario.to_str().unwrap(), "--no-record"], &out);
+    assert_all_held(&s);
+    assert_eq!(s["restarts"][0]["service"], "io", "{}", s["restarts"]);
+    assert!(
+        !out.join("io-adaptive.json").exists(),
+        "a killed io wrote a report"
+    );
+    assert!(out.join("io-adaptive.1.json").exists());
+    // 600 ticks, less the few skipped while no io ran; the restarted io
+    // alone ran fewer than half of them.
+    let cycles = num(&s, "timing.cycles");
+    assert!(cycles > 500.0 && cycles <= 600.0, "{cycles} cycles");
+}
+
 /// `chair fault` is refused unless fault injection is enabled, and when it is,
 /// it kills a service of the running set, which the supervisor restarts.
 #[test]

@@ -27,6 +27,7 @@ fn without_timing(mut v: serde_json::Value) -> serde_json::Value {
     o.remove("timing");
     o.remove("recording");
     o.remove("recording_parts");
+    o.remove("recording_dropped_samples");
     let recorded = "recording_gaps_outside_logger_downtime";
     if let Some(i) = o.get_mut("invariants").and_then(|i| i.as_object_mut()) {
         i.remove(recorded);

@@ -38,7 +38,7 @@ pub struct RunOptions<'a> {
     pub cycle_logs: bool,
 }
 
-use crate::supervisor::{Action, Supervisor, recording_part};
+use crate::supervisor::{Action, Supervisor, part_path, recording_part};
 
 /// Everything recorded of one tick.
 #[derive(Default)]
@@ -64,6 +64,34 @@ struct Recorder {
     history: std::collections::VecDeque<(Instant, u64)>,
     /// When each service (by id) was last heard on `health`.
     heard: [Option<Instant>; 8],
+    /// io's per-cycle timing, over every io that ran (a killed one never
+    /// writes its report).
+    cycles: CycleStats,
+}
+
+/// io's per-cycle timing samples, summed up.
+struct CycleStats {
+    latency_us: hdrhistogram::Histogram<u64>,
+    deadline_misses: u64,
+    missing_commands: u64,
+}
+
+impl CycleStats {
+    fn new() -> Result<Self> {
+        Ok(Self {
+            latency_us: hdrhistogram::Histogram::new_with_bounds(1, 60_000_000, 3)
+                .context("histogram")?,
+            deadline_misses: 0,
+            missing_commands: 0,
+        })
+    }
+
+    fn add(&mut self, t: &msgs::CycleTiming) {
+        self.latency_us
+            .saturating_record(t.latency_us.max(0.0).round() as u64);
+        self.deadline_misses += u64::from(t.deadline_missed != 0);
+        self.missing_commands += u64::from(t.command_missing != 0);
+    }
 }
 
 impl Recorder {
@@ -76,6 +104,7 @@ impl Recorder {
             last_phi: None,
             newest: None,
             history: Default::default(),
+            cycles: CycleStats::new()?,
             heard: [None; 8],
         })
     }
@@ -130,6 +159,7 @@ impl Recorder {
         let (ticks, ready, started) = (&mut self.ticks, &mut self.ready, &mut self.started);
         let heard = &mut self.heard;
         let (last_phi, newest) = (&mut self.last_phi, &mut self.newest);
+        let cycles = &mut self.cycles;
         self.topics.drain(&mut |s| {
             if let Sample::Truth(v) = &s
                 && newest.is_none_or(|(t, _)| v.header.tick > t)
@@ -145,7 +175,7 @@ impl Recorder {
                     *last_phi = Some(v.phi_hat);
                     ticks.entry(v.header.tick).or_default().control = Some(v);
                 }
-                Sample::Timing(_) => {}
+                Sample::Timing(t) => cycles.add(&t),
                 Sample::Health(h) => {
                     heard[usize::from(h.service).min(7)] = Some(Instant::now());
                     if h.state == service::state::READY {
@@ -221,43 +251,83 @@ impl Recorder {
     }
 }
 
-/// Timing of a run, from io's report.
-fn timing_from_report(path: &Path, simulated_s: f64) -> Result<TimingSummary> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    let v: serde_json::Value = serde_json::from_str(&text)?;
-    let f = |p: &str| {
-        v.pointer(p)
-            .and_then(serde_json::Value::as_f64)
-            .unwrap_or(f64::NAN)
-    };
-    let u = |p: &str| {
-        v.pointer(p)
-            .and_then(serde_json::Value::as_u64)
-            .unwrap_or(0)
-    };
-    let wall_s = f("/wall_s");
-    let can = v.pointer("/can_errors").and_then(|c| c.as_object());
-    Ok(TimingSummary {
-        realtime: v
-            .pointer("/realtime")
-            .and_then(serde_json::Value::as_bool)
-            .unwrap_or(false),
-        deadline_misses: u("/deadline_misses"),
+/// Timing of a run: latency from the per-cycle samples of every io that ran;
+/// counters summed over the reports of the io instances that exited (a
+/// killed io writes none), deadline misses and missing commands at least
+/// what the per-cycle samples counted (a recorder behind in real time may
+/// have lost some of those).
+fn timing_of(cycles: &CycleStats, reports: &[PathBuf], simulated_s: f64) -> Result<TimingSummary> {
+    let mut sum = TimingSummary {
+        realtime: false,
+        cycles: 0,
+        deadline_misses: 0,
         latency_us: LatencyUs {
+            p50: f64::NAN,
+            p99: f64::NAN,
+            p999: f64::NAN,
+            max: f64::NAN,
+        },
+        missing_commands: 0,
+        incomplete_cycles: 0,
+        can_errors: 0,
+        speedup: f64::NAN,
+        wall_s: 0.0,
+    };
+    let mut any = false;
+    for path in reports.iter().filter(|p| p.exists()) {
+        let text =
+            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        let v: serde_json::Value = serde_json::from_str(&text)
+            .with_context(|| format!("{} is not JSON", path.display()))?;
+        let u = |p: &str| {
+            v.pointer(p)
+                .and_then(serde_json::Value::as_u64)
+                .unwrap_or(0)
+        };
+        any = true;
+        sum.realtime |= v.pointer("/realtime").and_then(serde_json::Value::as_bool) == Some(true);
+        sum.deadline_misses += u("/deadline_misses");
+        sum.missing_commands += u("/missing_commands");
+        sum.incomplete_cycles += u("/incomplete_cycles");
+        sum.can_errors += v
+            .pointer("/can_errors")
+            .and_then(|c| c.as_object())
+            .map_or(0, |m| {
+                m.values().filter_map(serde_json::Value::as_u64).sum()
+            });
+        sum.wall_s += v
+            .pointer("/wall_s")
+            .and_then(serde_json::Value::as_f64)
+            .unwrap_or(0.0);
+        let f = |p: &str| {
+            v.pointer(p)
+                .and_then(serde_json::Value::as_f64)
+                .unwrap_or(f64::NAN)
+        };
+        sum.latency_us = LatencyUs {
             p50: f("/latency_us/p50"),
             p99: f("/latency_us/p99"),
             p999: f("/latency_us/p999"),
             max: f("/latency_us/max"),
-        },
-        missing_commands: u("/missing_commands"),
-        incomplete_cycles: u("/incomplete_cycles"),
-        can_errors: can.map_or(0, |m| {
-            m.values().filter_map(serde_json::Value::as_u64).sum()
-        }),
-        speedup: simulated_s / wall_s,
-        wall_s,
-    })
+        };
+    }
+    if !any {
+        bail!("io wrote no report ({})", reports[0].display());
+    }
+    let h = &cycles.latency_us;
+    if !h.is_empty() {
+        sum.latency_us = LatencyUs {
+            p50: h.value_at_quantile(0.5) as f64,
+            p99: h.value_at_quantile(0.99) as f64,
+            p999: h.value_at_quantile(0.999) as f64,
+            max: h.max() as f64,
+        };
+        sum.cycles = h.len();
+        sum.deadline_misses = sum.deadline_misses.max(cycles.deadline_misses);
+        sum.missing_commands = sum.missing_commands.max(cycles.missing_commands);
+    }
+    sum.speedup = simulated_s / sum.wall_s;
+    Ok(sum)
 }
 
 /// Before any run: termination signals set the returned flag, iceoryx2 uses
@@ -376,7 +446,7 @@ pub fn run_mode(rc: &RunConfig, mode: ControlModeParam, opts: &RunOptions) -> Re
                 "--ticks".into(),
                 ticks.to_string(),
                 "--report".into(),
-                report.display().to_string(),
+                part_path(&report, generation).display().to_string(),
             ]),
             _ => {}
         }
@@ -497,7 +567,13 @@ pub fn run_mode(rc: &RunConfig, mode: ControlModeParam, opts: &RunOptions) -> Re
         }
         let may_lack_parts = may_lack_parts || !sup.events.is_empty();
         let records = rec.records(ticks, rc.chair.rate_hz, may_lack_parts)?;
-        let timing = timing_from_report(&report, ticks as f64 / rc.chair.rate_hz)?;
+        let io_starts = sup
+            .services
+            .iter()
+            .find(|s| s.name == "io")
+            .map_or(1, |s| s.generation);
+        let reports: Vec<PathBuf> = (1..=io_starts).map(|g| part_path(&report, g)).collect();
+        let timing = timing_of(&rec.cycles, &reports, ticks as f64 / rc.chair.rate_hz)?;
         let mut run = SimRun::from_records(mode, records);
         run.events.restarts = sup.events.clone();
         // The launcher notices readiness on its own poll, dated by the

@@ -314,9 +314,17 @@ fn describe(s: ExitStatus) -> String {
 /// The recording of the `generation`-th logger of a run: `recording.rrd`, then
 /// `recording.1.rrd`, `recording.2.rrd`, ... after restarts.
 pub fn recording_part(first: &Path, generation: u32) -> PathBuf {
+    part_path(first, generation)
+}
+
+/// The file of a service's `generation`-th start: `first` itself for the
+/// first, `STEM.N.EXT` for the N-th restart (nothing of a killed
+/// predecessor is overwritten).
+pub fn part_path(first: &Path, generation: u32) -> PathBuf {
     if generation <= 1 {
         return first.to_path_buf();
     }
     let stem = first.file_stem().unwrap_or_default().to_string_lossy();
-    first.with_file_name(format!("{stem}.{}.rrd", generation - 1))
+    let ext = first.extension().unwrap_or_default().to_string_lossy();
+    first.with_file_name(format!("{stem}.{}.{ext}", generation - 1))
 }

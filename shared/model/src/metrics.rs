@@ -128,6 +128,8 @@ pub struct LatencyUs {
 #[derive(Debug, Clone, PartialEq, Serialize, Default)]
 pub struct TimingSummary {
     pub realtime: bool,
+    /// Cycles measured, over every io that ran (a restarted one included).
+    pub cycles: u64,
     pub deadline_misses: u64,
     /// From SYNC sent to motor frames sent, per cycle.
     pub latency_us: LatencyUs,
