@@ -111,6 +111,78 @@ fn device_faults_run_in_the_process_set_exactly_as_in_sim() {
     }
 }
 
+/// Answers that come late (here the whole simulated chair, stopped for
+/// 100 ms in real time, then answering every SYNC it missed at once) cost
+/// the cycles they missed, never the ones after: io drops what is still
+/// queued when a cycle begins, so every later sample is of its own tick.
+/// Sensor frames carry no tick; taken for a later cycle they made every
+/// sample after the stall several periods old.
+#[test]
+fn after_late_answers_every_sample_is_of_its_own_tick() {
+    let d = tmp();
+    let mut launcher = Command::new(bin("chair"))
+        .args([
+            "run",
+            "matrix-level-push",
+            "--realtime",
+            "--no-record",
+            "--out",
+        ])
+        .arg(d.path())
+        .arg("--config")
+        .arg(repo_root().join("config"))
+        .env("RUST_LOG", "warn")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let prefix = format!("chair-run-{}-adaptive", launcher.id());
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let plant = loop {
+        if let Some(p) = system_tests::pid_of(&["chair-plant", &prefix]) {
+            break p;
+        }
+        assert!(Instant::now() < deadline, "the plant never started");
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    // Mid-drive (the run starts within a second of the plant).
+    std::thread::sleep(Duration::from_millis(3000));
+    unsafe { libc::kill(plant, libc::SIGSTOP) };
+    std::thread::sleep(Duration::from_millis(100));
+    unsafe { libc::kill(plant, libc::SIGCONT) };
+    assert!(launcher.wait().unwrap().success());
+
+    // Encoder distance against the chair's true distance, tick by tick: a
+    // constant offset (counter quantisation) when every sample is of its own
+    // tick, an error of speed times the lag when it is not.
+    let text = std::fs::read_to_string(d.path().join("ticks.csv")).unwrap();
+    let mut rows = csv::Reader::from_reader(text.as_bytes());
+    let h = rows.headers().unwrap().clone();
+    let col = |n: &str| h.iter().position(|c| c == n).unwrap();
+    let (x, l, r, missing) = (
+        col("x_m"),
+        col("encoder_left_counts"),
+        col("encoder_right_counts"),
+        col("missing"),
+    );
+    let per_count = std::f64::consts::TAU * 0.3 / 4096.0;
+    let errors: Vec<f64> = rows
+        .records()
+        .map(|r| r.unwrap())
+        .filter(|rec| rec[missing].parse::<u32>().unwrap() == 0)
+        .filter_map(|rec| {
+            let counts: f64 = rec[l].parse::<f64>().ok()? + rec[r].parse::<f64>().ok()?;
+            Some(0.5 * counts * per_count - rec[x].parse::<f64>().ok()?)
+        })
+        .collect();
+    let last = &errors[errors.len() - 100..];
+    let worst = last.iter().fold(0f64, |w, e| w.max(e.abs()));
+    assert!(
+        worst < 0.002,
+        "the samples of the last second are off the chair by {worst} m (late frames taken as current)"
+    );
+}
+
 fn config_args(prefix: &str) -> Vec<String> {
     vec![
         "--config".into(),

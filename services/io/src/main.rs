@@ -70,6 +70,8 @@ struct Counters {
     missing_commands: u64,
     stale_commands: u64,
     skipped_ticks: u64,
+    /// Sensor frames that came after their cycle's window.
+    late_frames: u64,
 }
 
 /// io's own view of the chair, for its fallback when no command comes:
@@ -194,6 +196,13 @@ fn run(args: Args) -> Result<()> {
         }
         last_sync_ns = Some(sync_ns);
         let stamp_ns = if realtime { sync_ns } else { tick * period_ns };
+        // Whatever is still queued answered an earlier SYNC too late; taken
+        // for this cycle it would date every later sample one period wrong.
+        while let Some(f) = can.recv_timeout(Duration::ZERO)? {
+            if gateway.on_late_frame(&f) {
+                n.late_frames += 1;
+            }
+        }
         let cycle_start = Instant::now();
         cycle_log.mark(tick, 0);
         can.send(&gateway.sync(tick, stamp_ns))?;
@@ -327,6 +336,7 @@ fn run(args: Args) -> Result<()> {
             "deadline_misses": ctx.deadline_misses,
             "missing_commands": n.missing_commands,
             "stale_commands": n.stale_commands,
+            "late_frames": n.late_frames,
             "incomplete_cycles": n.incomplete_cycles,
             "skipped_ticks": n.skipped_ticks,
             "rejected_commands": commands.rejected(),

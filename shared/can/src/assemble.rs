@@ -233,6 +233,28 @@ impl Gateway {
         self.sensors.sample()
     }
 
+    /// A frame still queued when the next cycle begins: too late for the
+    /// cycle it answered (sensor frames carry no tick, so it must not be taken
+    /// for the next one). Decoded for the error counters; true if it was a
+    /// sensor frame.
+    pub fn on_late_frame(&mut self, f: &CanFrame) -> bool {
+        match self.codec.decode(f) {
+            Ok(sig) => matches!(
+                sig,
+                Signal::TorqueLeft { .. }
+                    | Signal::TorqueRight { .. }
+                    | Signal::EncoderLeft { .. }
+                    | Signal::EncoderRight { .. }
+                    | Signal::Incl1 { .. }
+                    | Signal::Incl2 { .. }
+            ),
+            Err(e) => {
+                self.errors.count(&e);
+                false
+            }
+        }
+    }
+
     /// The frames for the controller's command, or the safe command when there is none.
     pub fn command_frames(&mut self, cmd: Option<&MotorCommand>, tick: u64) -> [CanFrame; 3] {
         match cmd {

@@ -175,6 +175,30 @@ fn sensor_frames_assemble_into_the_same_sample() {
 }
 
 #[test]
+fn a_late_sensor_frame_is_recognised_and_never_enters_the_next_cycle() {
+    let c = Codec::new(&table());
+    let s = SensorSample {
+        tau_h_left_nm: 12.35,
+        status: SensorStatus::ALL,
+        ..Default::default()
+    };
+    let mut e = ErrorCounters::default();
+    let frames = sensor_frames(&c, &s, &mut e);
+    let mut g = Gateway::new(c);
+    let _ = g.sync(7, 70);
+    let late = frames.iter().flatten().next().unwrap();
+    assert!(g.on_late_frame(late), "a torque frame is a sensor frame");
+    let sync = c.encode(&Signal::Sync { tick: 8 }).unwrap();
+    assert!(!g.on_late_frame(&sync), "SYNC is not");
+    let junk = CanFrame::new(0x7FF, &[0; 8]);
+    assert!(!g.on_late_frame(&junk));
+    assert_eq!(g.errors().total(), 1, "a bad late frame is still counted");
+    // The cycle that follows starts empty: nothing late was taken for it.
+    let _ = g.sync(9, 90);
+    assert!(g.sample().status.is_empty());
+}
+
+#[test]
 fn command_frames_of_different_ticks_do_not_combine() {
     let mut a = CommandAssembler::default();
     a.accept(&Signal::MotorLeft { nm: 1.0, tick: 1 });
