@@ -241,11 +241,11 @@ fn a_killed_viewer_is_restarted_and_serves_again() {
     let d = tempfile::tempdir().unwrap();
     let base = std::fs::read_to_string(repo_root().join("config/scenarios/matrix-level-push.toml"))
         .unwrap()
-        .replace("duration_s = 6.0", "duration_s = 8.0");
+        .replace("duration_s = 6.0", "duration_s = 12.0");
     let scenario = d.path().join("scenario.toml");
     std::fs::write(
         &scenario,
-        format!("{base}\n[[faults]]\nat_s = 2.0\ntarget = \"viewer\"\nkind = \"kill\"\n"),
+        format!("{base}\n[[faults]]\nat_s = 1.0\ntarget = \"viewer\"\nkind = \"kill\"\n"),
     )
     .unwrap();
     let mut launcher = spawn_run(
@@ -276,6 +276,8 @@ fn a_killed_viewer_is_restarted_and_serves_again() {
         p.is_some_and(|p| p != first)
     });
     assert_ne!(first, second);
+    // The stock CLI takes seconds to start on a busy machine: the drive goes
+    // on for ten more.
     std::thread::sleep(Duration::from_millis(500));
     let live = d.path().join("live.rrd");
     let receiver = receive_live(port, &live);
@@ -289,8 +291,8 @@ fn a_killed_viewer_is_restarted_and_serves_again() {
     assert_eq!(v.len(), 4, "{out} {err}");
     let (n, first_tick, last_tick) = (v[0], v[2], v[3]);
     assert!(n > 20, "only {n} samples after the restart: {out} {err}");
-    assert!(first_tick >= 200, "samples from before the kill: {out}");
-    assert!(last_tick > 600, "the stream stopped early: {out}");
+    assert!(first_tick >= 100, "samples from before the kill: {out}");
+    assert!(last_tick > 1000, "the stream stopped early: {out}");
     let s: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(d.path().join("summary.json")).unwrap())
             .unwrap();
@@ -333,7 +335,9 @@ fn a_logger_behind_in_real_time_reports_dropped_samples_and_blocks_nobody() {
             .unwrap();
     let dropped = s["recording_dropped_samples"].as_u64().unwrap();
     // Five topics at 1 kHz for 2 s, less what 1024-sample buffers keep
-    // (about 5000 here; fewer when a loaded machine skips ticks).
+    // (about 5000 here; fewer when a loaded machine skips ticks). The stall
+    // stays below the heartbeat timeout (3 s), after which the supervisor
+    // would kill the logger as hung.
     assert!(dropped > 1000, "dropped {dropped}");
     // A logger that held its publishers back would cost the whole stall,
     // 2000 commands; a busy machine costs a few percent (5 here, idle).

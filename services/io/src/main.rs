@@ -170,6 +170,7 @@ fn run(args: Args) -> Result<()> {
     );
 
     let mut tick = args.first_tick;
+    let last_tick = ticks.map_or(u64::MAX, |n| n.saturating_sub(1));
     // Deadlines follow the tick numbering, also for a restarted io.
     let t0 = monotonic_ns().saturating_sub(tick * period_ns);
     let started = Instant::now();
@@ -182,7 +183,8 @@ fn run(args: Args) -> Result<()> {
             && !realtime
             && start.elapsed() > waited + lockstep_gap
         {
-            let skip = (start.elapsed() - waited).as_nanos() as u64 / period_ns;
+            let skip = ((start.elapsed() - waited).as_nanos() as u64 / period_ns)
+                .min(last_tick.saturating_sub(tick));
             tracing::warn!(tick, skip, "io was not running; skipping the lost ticks");
             n.skipped_ticks += skip;
             tick += skip;
@@ -298,8 +300,10 @@ fn run(args: Args) -> Result<()> {
             let now = monotonic_ns();
             if now > next {
                 ctx.deadline_misses += 1;
-                // More than a whole period late (io was stalled): skip to now.
-                let behind = (now - next) / period_ns;
+                // More than a whole period late (io was stalled): skip to
+                // now, but never past the run's last tick, which always goes
+                // out (the evaluation needs the chair's state at the end).
+                let behind = ((now - next) / period_ns).min(last_tick.saturating_sub(tick));
                 if behind > 0 {
                     n.skipped_ticks += behind;
                     tick += behind;
