@@ -30,6 +30,28 @@ pub fn repo_root() -> PathBuf {
     PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
 }
 
+/// `config/scenarios/matrix-level-push.toml` (the fault matrix's level
+/// base, 6 s) lasting `duration_s`, with `extra` (TOML: `[set]`,
+/// `[[faults]]`) appended, written into `dir`; returns the file.
+pub fn level_push_scenario(dir: &Path, duration_s: f64, extra: &str) -> PathBuf {
+    let base = std::fs::read_to_string(repo_root().join("config/scenarios/matrix-level-push.toml"))
+        .expect("the matrix's level base scenario");
+    assert!(
+        base.contains("duration_s = 6.0"),
+        "the base scenario changed"
+    );
+    let text = base.replace("duration_s = 6.0", &format!("duration_s = {duration_s:?}"));
+    let path = dir.join("scenario.toml");
+    std::fs::write(&path, format!("{text}\n{extra}")).expect("write the scenario");
+    path
+}
+
+/// A run's `summary.json`.
+pub fn summary(out: &Path) -> Value {
+    let text = std::fs::read_to_string(out.join("summary.json")).expect("summary.json");
+    serde_json::from_str(&text).expect("summary.json is JSON")
+}
+
 /// Run `chair ARGS` with the repository's config; returns the process output.
 pub fn chair(args: &[&str]) -> Output {
     Command::new(bin("chair"))

@@ -5,7 +5,7 @@ use serde_json::Value;
 use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
-use system_tests::{bin, chair, num, pid_of, repo_root};
+use system_tests::{bin, chair, level_push_scenario, num, pid_of, repo_root};
 
 fn run(args: &[&str], out: &Path) -> Value {
     let mut a = vec!["run"];
@@ -86,17 +86,12 @@ fn a_killed_estimator_while_pushing_uphill_never_spikes_and_assist_resumes() {
 #[test]
 fn a_killed_io_is_restarted_and_the_timing_covers_both_instances() {
     let d = tempfile::tempdir().unwrap();
-    let base = std::fs::read_to_string(repo_root().join("config/scenarios/matrix-level-push.toml"))
-        .unwrap();
-    let scenario = d.path().join("scenario.toml");
-    std::fs::write(
-        &scenario,
-        format!(
-            "{base}\n[set]\n\"supervision.lockstep_budget_ms\" = 30.0\n\n\
-             [[faults]]\nat_s = 3.0\ntarget = \"io\"\nkind = \"kill\"\n"
-        ),
-    )
-    .unwrap();
+    let scenario = level_push_scenario(
+        d.path(),
+        6.0,
+        "[set]\n\"supervision.lockstep_budget_ms\" = 30.0\n\n\
+         [[faults]]\nat_s = 3.0\ntarget = \"io\"\nkind = \"kill\"\n",
+    );
     let out = d.path().join("out");
     let s = run(&[scenario.to_str().unwrap(), "--no-record"], &out);
     assert_all_held(&s);

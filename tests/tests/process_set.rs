@@ -4,7 +4,7 @@
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
-use system_tests::{bin, chair, num, repo_root, sim};
+use system_tests::{bin, chair, level_push_scenario, num, repo_root, sim};
 
 fn tmp() -> tempfile::TempDir {
     tempfile::tempdir().unwrap()
@@ -79,24 +79,21 @@ fn lockstep_run_equals_sim_bit_for_bit() {
 /// the driver braked every cycle the redundant inclinometer was lost).
 #[test]
 fn device_faults_run_in_the_process_set_exactly_as_in_sim() {
-    let base = std::fs::read_to_string(repo_root().join("config/scenarios/matrix-level-push.toml"))
-        .unwrap();
     for (target, kind) in [
         ("incl1", "can-drop"),
         ("encoder-left", "can-delay"),
         ("bus", "can-babble"),
     ] {
         let dir = tmp();
-        let scenario = dir.path().join("scenario.toml");
-        std::fs::write(
-            &scenario,
-            format!(
-                "{base}\n[set]\n\"supervision.lockstep_budget_ms\" = 30.0\n\n\
+        let scenario = level_push_scenario(
+            dir.path(),
+            6.0,
+            &format!(
+                "[set]\n\"supervision.lockstep_budget_ms\" = 30.0\n\n\
                  [[faults]]\nat_s = 2.5\ntarget = \"{target}\"\nkind = \"{kind}\"\n\
                  duration_s = 1.0\nmagnitude = 2.0\n"
             ),
-        )
-        .unwrap();
+        );
         let scenario = scenario.to_str().unwrap();
         let (a, b) = (dir.path().join("sim"), dir.path().join("run"));
         let s = sim(scenario, &a, &[]);

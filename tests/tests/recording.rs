@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
-use system_tests::{bin, chair, pid_of, repo_root, sim};
+use system_tests::{bin, chair, level_push_scenario, pid_of, repo_root, sim, summary};
 
 /// `chair run ARGS --out OUT` in the background, quiet, with the repository's config.
 fn spawn_run(args: &[&str], out: &Path) -> std::process::Child {
@@ -202,8 +202,8 @@ fn receive_live(port: u16, file: &Path) -> std::process::Child {
         .expect(".venv/bin/rerun (tools/test installs rerun-sdk 0.36.3)")
 }
 
-/// After the run: waits for the receiver to save, then reads back the ticks
-/// of `/slope/estimate` in `file`. Prints "N DECIMATED BLUEPRINTS MIN MAX".
+/// After the run: waits for the receiver to save, then reads back the
+/// `/slope/estimate` ticks of `file` ([`slope_ticks`]).
 fn live_ticks(mut receiver: std::process::Child, file: &Path) -> (String, String) {
     // The stream ends when the viewer service stops; give the CLI a moment to save.
     let deadline = Instant::now() + Duration::from_secs(20);
@@ -212,6 +212,13 @@ fn live_ticks(mut receiver: std::process::Child, file: &Path) -> (String, String
     }
     let _ = receiver.kill();
     let _ = receiver.wait();
+    slope_ticks(file)
+}
+
+/// The ticks of `/slope/estimate` in a recording, read with the stock
+/// rerun-sdk: prints "COUNT ALL_EVERY_4TH BLUEPRINTS FIRST LAST"; returns
+/// stdout and stderr.
+fn slope_ticks(file: &Path) -> (String, String) {
     let script = r#"
 import sys, rerun.experimental as rx
 r = rx.RrdReader(sys.argv[1])
@@ -239,15 +246,11 @@ print(len(ticks), all(t % 4 == 0 for t in ticks), len(r.blueprints()), min(ticks
 fn a_killed_viewer_is_restarted_and_serves_again() {
     let port = 20000 + ((std::process::id() + 7919) % 20000) as u16;
     let d = tempfile::tempdir().unwrap();
-    let base = std::fs::read_to_string(repo_root().join("config/scenarios/matrix-level-push.toml"))
-        .unwrap()
-        .replace("duration_s = 6.0", "duration_s = 12.0");
-    let scenario = d.path().join("scenario.toml");
-    std::fs::write(
-        &scenario,
-        format!("{base}\n[[faults]]\nat_s = 1.0\ntarget = \"viewer\"\nkind = \"kill\"\n"),
-    )
-    .unwrap();
+    let scenario = level_push_scenario(
+        d.path(),
+        12.0,
+        "[[faults]]\nat_s = 1.0\ntarget = \"viewer\"\nkind = \"kill\"\n",
+    );
     let mut launcher = spawn_run(
         &[
             scenario.to_str().unwrap(),
@@ -293,9 +296,7 @@ fn a_killed_viewer_is_restarted_and_serves_again() {
     assert!(n > 20, "only {n} samples after the restart: {out} {err}");
     assert!(first_tick >= 100, "samples from before the kill: {out}");
     assert!(last_tick > 1000, "the stream stopped early: {out}");
-    let s: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(d.path().join("summary.json")).unwrap())
-            .unwrap();
+    let s = summary(d.path());
     assert_eq!(s["restarts"][0]["service"], "viewer", "{}", s["restarts"]);
     for (name, i) in s["invariants"].as_object().unwrap() {
         assert_eq!(i["held"], true, "invariant {name} broke: {i}");
@@ -309,17 +310,11 @@ fn a_killed_viewer_is_restarted_and_serves_again() {
 #[test]
 fn a_logger_behind_in_real_time_reports_dropped_samples_and_blocks_nobody() {
     let d = tempfile::tempdir().unwrap();
-    let base = std::fs::read_to_string(repo_root().join("config/scenarios/matrix-level-push.toml"))
-        .unwrap()
-        .replace("duration_s = 6.0", "duration_s = 4.0");
-    let scenario = d.path().join("scenario.toml");
-    std::fs::write(
-        &scenario,
-        format!(
-            "{base}\n[[faults]]\nat_s = 1.0\ntarget = \"logger\"\nkind = \"stall\"\nduration_s = 2.0\n"
-        ),
-    )
-    .unwrap();
+    let scenario = level_push_scenario(
+        d.path(),
+        4.0,
+        "[[faults]]\nat_s = 1.0\ntarget = \"logger\"\nkind = \"stall\"\nduration_s = 2.0\n",
+    );
     let o = chair(&[
         "run",
         scenario.to_str().unwrap(),
@@ -330,9 +325,7 @@ fn a_logger_behind_in_real_time_reports_dropped_samples_and_blocks_nobody() {
         d.path().to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let s: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(d.path().join("summary.json")).unwrap())
-            .unwrap();
+    let s = summary(d.path());
     let dropped = s["recording_dropped_samples"].as_u64().unwrap();
     // Five topics at 1 kHz for 2 s, less what 1024-sample buffers keep
     // (about 5000 here; fewer when a loaded machine skips ticks). The stall
@@ -344,29 +337,17 @@ fn a_logger_behind_in_real_time_reports_dropped_samples_and_blocks_nobody() {
     let missing = s["timing"]["missing_commands"].as_u64().unwrap();
     assert!(missing < 1000, "{missing} of 4000 commands missing");
     // The recording still reads back, beginning to end.
-    let o = Command::new(python())
-        .arg("-c")
-        .arg(
-            r#"
-import sys, rerun.experimental as rx
-st = rx.RrdReader(sys.argv[1]).stream().collect()
-df = st.reader(index="tick", contents=["/slope/estimate"]).to_pandas()
-t = [int(x) for x, v in zip(df["tick"], df["/slope/estimate:Scalars:scalars"]) if v is not None]
-print(len(t), min(t), max(t))
-"#,
-        )
-        .arg(d.path().join("recording.rrd"))
-        .output()
-        .unwrap();
-    let out = String::from_utf8_lossy(&o.stdout);
-    let v: Vec<u64> = out
+    let (out, err) = slope_ticks(&d.path().join("recording.rrd"));
+    // COUNT, FIRST, LAST (the boolean is skipped, the blueprint count too).
+    let v: Vec<i64> = out
         .split_whitespace()
         .filter_map(|w| w.parse().ok())
         .collect();
-    assert_eq!(v.len(), 3, "{out} {}", String::from_utf8_lossy(&o.stderr));
-    assert!(v[1] < 100 && v[2] > 3900, "{out}");
+    assert_eq!(v.len(), 4, "{out} {err}");
+    let (count, first, last) = (v[0], v[2], v[3]);
+    assert!(first < 100 && last > 3900, "{out}");
     assert!(
-        v[0] < 4000 - 500,
+        count < 4000 - 500,
         "{out}: the stall's samples cannot all be there"
     );
 }

@@ -38,7 +38,7 @@ pub struct RunOptions<'a> {
     pub cycle_logs: bool,
 }
 
-use crate::supervisor::{Action, Supervisor, part_path, recording_part};
+use crate::supervisor::{Action, Supervisor, part_path};
 
 /// Everything recorded of one tick.
 #[derive(Default)]
@@ -299,17 +299,6 @@ fn timing_of(cycles: &CycleStats, reports: &[PathBuf], simulated_s: f64) -> Resu
             .pointer("/wall_s")
             .and_then(serde_json::Value::as_f64)
             .unwrap_or(0.0);
-        let f = |p: &str| {
-            v.pointer(p)
-                .and_then(serde_json::Value::as_f64)
-                .unwrap_or(f64::NAN)
-        };
-        sum.latency_us = LatencyUs {
-            p50: f("/latency_us/p50"),
-            p99: f("/latency_us/p99"),
-            p999: f("/latency_us/p999"),
-            max: f("/latency_us/max"),
-        };
     }
     if !any {
         bail!("io wrote no report ({})", reports[0].display());
@@ -322,10 +311,10 @@ fn timing_of(cycles: &CycleStats, reports: &[PathBuf], simulated_s: f64) -> Resu
             p999: h.value_at_quantile(0.999) as f64,
             max: h.max() as f64,
         };
-        sum.cycles = h.len();
-        sum.deadline_misses = sum.deadline_misses.max(cycles.deadline_misses);
-        sum.missing_commands = sum.missing_commands.max(cycles.missing_commands);
     }
+    sum.cycles = h.len();
+    sum.deadline_misses = sum.deadline_misses.max(cycles.deadline_misses);
+    sum.missing_commands = sum.missing_commands.max(cycles.missing_commands);
     sum.speedup = simulated_s / sum.wall_s;
     Ok(sum)
 }
@@ -440,7 +429,7 @@ pub fn run_mode(rc: &RunConfig, mode: ControlModeParam, opts: &RunOptions) -> Re
         match name {
             "logger" => a.extend([
                 "--recording".into(),
-                recording_part(&recording, generation).display().to_string(),
+                part_path(&recording, generation).display().to_string(),
             ]),
             "io" => a.extend([
                 "--ticks".into(),
@@ -539,11 +528,7 @@ pub fn run_mode(rc: &RunConfig, mode: ControlModeParam, opts: &RunOptions) -> Re
             let logger_since = rec.tick_ago(Duration::from_millis(200));
             for action in sup.poll(now_tick, logger_since)? {
                 let Action::Restart(name) = action;
-                let generation = sup
-                    .services
-                    .iter()
-                    .find(|s| s.name == name)
-                    .map_or(1, |s| s.generation + 1);
+                let generation = sup.starts(name) + 1;
                 sup.start(name, &start_args(name, &rec, generation))?;
             }
             if sup.exited_cleanly("io") {
@@ -567,12 +552,9 @@ pub fn run_mode(rc: &RunConfig, mode: ControlModeParam, opts: &RunOptions) -> Re
         }
         let may_lack_parts = may_lack_parts || !sup.events.is_empty();
         let records = rec.records(ticks, rc.chair.rate_hz, may_lack_parts)?;
-        let io_starts = sup
-            .services
-            .iter()
-            .find(|s| s.name == "io")
-            .map_or(1, |s| s.generation);
-        let reports: Vec<PathBuf> = (1..=io_starts).map(|g| part_path(&report, g)).collect();
+        let reports: Vec<PathBuf> = (1..=sup.starts("io").max(1))
+            .map(|g| part_path(&report, g))
+            .collect();
         let timing = timing_of(&rec.cycles, &reports, ticks as f64 / rc.chair.rate_hz)?;
         let mut run = SimRun::from_records(mode, records);
         run.events.restarts = sup.events.clone();
@@ -608,13 +590,8 @@ pub fn run_mode(rc: &RunConfig, mode: ControlModeParam, opts: &RunOptions) -> Re
         tracing::debug!(dead, "removed resources of dead nodes");
     }
     let (mut run, timing) = result?;
-    let logger_starts = sup
-        .services
-        .iter()
-        .find(|s| s.name == "logger")
-        .map_or(0, |s| s.generation);
-    let parts: Vec<PathBuf> = (1..=logger_starts)
-        .map(|g| recording_part(&recording, g))
+    let parts: Vec<PathBuf> = (1..=sup.starts("logger"))
+        .map(|g| part_path(&recording, g))
         .collect();
     if opts.record {
         let coverage = recording_coverage(&parts);

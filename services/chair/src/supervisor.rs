@@ -85,6 +85,14 @@ pub struct Supervisor {
 }
 
 impl Supervisor {
+    /// How often `name` has been started so far (0: never).
+    pub fn starts(&self, name: &str) -> u32 {
+        self.services
+            .iter()
+            .find(|s| s.name == name)
+            .map_or(0, |s| s.generation)
+    }
+
     pub fn new(params: &SupervisionParams) -> Self {
         Self {
             services: Vec::new(),
@@ -311,15 +319,10 @@ fn describe(s: ExitStatus) -> String {
     }
 }
 
-/// The recording of the `generation`-th logger of a run: `recording.rrd`, then
-/// `recording.1.rrd`, `recording.2.rrd`, ... after restarts.
-pub fn recording_part(first: &Path, generation: u32) -> PathBuf {
-    part_path(first, generation)
-}
-
 /// The file of a service's `generation`-th start: `first` itself for the
 /// first, `STEM.N.EXT` for the N-th restart (nothing of a killed
-/// predecessor is overwritten).
+/// predecessor is overwritten): `recording.rrd`, then `recording.1.rrd`,
+/// `recording.2.rrd`, ... after restarts of the logger.
 pub fn part_path(first: &Path, generation: u32) -> PathBuf {
     if generation <= 1 {
         return first.to_path_buf();

@@ -35,6 +35,12 @@ impl Odometry {
         })
     }
 
+    /// Another `periods` pass; returns the periods since the last accepted reading.
+    fn elapse(&mut self, periods: u64) -> u64 {
+        self.periods_since = self.periods_since.saturating_add(periods);
+        self.periods_since
+    }
+
     fn update(&mut self, counts: [i32; 2]) -> [i64; 2] {
         if let Some(last) = self.last {
             for i in 0..2 {
@@ -132,8 +138,6 @@ pub struct Estimator {
     incl_was_ok: [bool; 2],
     warmup_ticks: u64,
     ticks: u64,
-    /// Whether any sample was seen (a later restart is not a power-on).
-    started: bool,
     /// Position and heading at the last accepted encoder reading.
     last_pose: Option<(f64, f64)>,
     last_incl: [LastGood; 2],
@@ -200,7 +204,6 @@ impl Estimator {
             incl_was_ok: [true; 2],
             warmup_ticks: (e.warmup_s / t_s).ceil() as u64,
             ticks: 0,
-            started: false,
             last_pose: None,
             last_incl: [LastGood::default(); 2],
             last_torque: [LastGood::default(); 2],
@@ -235,12 +238,14 @@ impl Estimator {
         {
             self.ticks = 0;
         }
+        // A later restart is not a power-on: the chair may be rolling.
+        let power_on = self.last_tick.is_none();
         self.last_tick = Some(s.header.tick);
         let Inclinometers { y: [y1, y2], ok } = self.assess_readings(s, periods, &mut flags);
         let [ok1, ok2] = ok;
         let wheels = self.odometry_step(s, periods, &mut flags);
         if self.ticks == 0 {
-            self.restart_filters([y1, y2], &wheels);
+            self.restart_filters([y1, y2], &wheels, power_on);
         }
         let ([x, v, a_enc], [yaw, yaw_rate, _]) = match wheels.counts {
             Some(_) => (
@@ -280,7 +285,6 @@ impl Estimator {
         let slope = self.redundancy_check([th1, th2], ok, slope, &mut flags);
         flags.set(EstimateFlags::WARMING_UP, self.ticks < self.warmup_ticks);
         self.ticks += 1;
-        self.started = true;
 
         Estimate {
             header: Header::new(Estimate::VERSION, s.header.tick, s.header.stamp_ns),
@@ -387,8 +391,7 @@ impl Estimator {
     ) -> Wheels {
         let raw = [s.encoder_left_counts, s.encoder_right_counts];
         let encoders = SensorStatus::ENCODER_LEFT | SensorStatus::ENCODER_RIGHT;
-        self.odometry.periods_since = self.odometry.periods_since.saturating_add(periods);
-        let gap_periods = self.odometry.periods_since;
+        let gap_periods = self.odometry.elapse(periods);
         let counts = if !s.status.contains(encoders) {
             None
         } else if self.odometry.plausible(raw, self.max_counts_per_tick) {
@@ -423,9 +426,9 @@ impl Estimator {
 
     /// Power-on: every filter as if at rest. After a gap the chair may be
     /// rolling: at the gap's mean speed, as far as the encoders tell.
-    fn restart_filters(&mut self, [y1, y2]: [f64; 2], w: &Wheels) {
+    fn restart_filters(&mut self, [y1, y2]: [f64; 2], w: &Wheels, power_on: bool) {
         let (position, heading) = (w.position, w.heading);
-        if self.started {
+        if !power_on {
             let (speed, yaw_rate) = match (w.counts, self.last_pose) {
                 (Some(_), Some((x0, h0))) => {
                     let dt = w.gap_periods.max(1) as f64 * self.t_s;
