@@ -117,6 +117,40 @@ fn downhill_never_exceeds_the_speed_limit_in_any_mode() {
     }
 }
 
+/// 25 degrees down is more than the motors can hold: hands off, they brake
+/// at their limit and the chair still rolls on, so the brake closes (the
+/// RUNAWAY reason) and holds it, in every mode; the adaptive law does not
+/// wind up on the tracking error the saturation leaves.
+#[test]
+fn steep_descent_beyond_the_motors_is_held_by_the_brake() {
+    let d = tmp();
+    let s = sim("steep-descent", d.path(), &[]);
+    let speed = num(&s, "handsfree.final_speed_mps");
+    assert!(speed < 0.005, "final speed {speed} m/s");
+    let runaway = num(&s, "invariants.no_runaway_downhill.worst");
+    assert!(runaway <= 0.03, "{runaway} m beyond the level-ground coast");
+    let m_err = num(&s, "params.M_err_pct");
+    assert!(m_err < 20.0, "M_hat {} kg", num(&s, "params.M_kg"));
+    for mode in ["adaptive", "proportional", "none"] {
+        let invariants = &s["by_mode"][mode]["invariants"];
+        let broken: Vec<_> = invariants
+            .as_object()
+            .unwrap()
+            .iter()
+            .filter(|(_, i)| i["held"] != true)
+            .collect();
+        assert!(broken.is_empty(), "{mode}: {broken:?}");
+    }
+    let mut r = csv::Reader::from_path(d.path().join("ticks.csv")).unwrap();
+    let column = r.headers().unwrap().iter().position(|h| h == "safety_reasons");
+    let column = column.expect("ticks.csv has safety_reasons");
+    let runaway = r.records().any(|row| {
+        let bits: u32 = row.unwrap()[column].parse().unwrap();
+        msgs::SafetyReason { bits }.contains(msgs::SafetyReason::RUNAWAY)
+    });
+    assert!(runaway, "the brake never closed for a runaway");
+}
+
 #[test]
 fn turn_on_slope_follows_the_users_steering() {
     let d = tmp();

@@ -426,6 +426,7 @@ pub fn validate_chair(c: &ChairConfig) -> R {
     positive("safety.still_speed_mps", f.still_speed_mps)?;
     non_negative("safety.hold_after_s", f.hold_after_s)?;
     positive("safety.rollback_speed_mps", f.rollback_speed_mps)?;
+    within("safety.runaway_after_s", f.runaway_after_s, 0.0, 2.0)?;
     non_negative("safety.safe_brake_speed_mps", f.safe_brake_speed_mps)?;
     within(
         "safety.degraded_torque_fraction",

@@ -3,9 +3,9 @@
 //! events. Each is reported with its bound, the worst value seen, and whether
 //! it held; `summary.json` lists them under `invariants`.
 
-use crate::params::ChairConfig;
+use crate::params::{ChairConfig, ReferenceParams};
 use crate::sim::{Missing, TickRecord};
-use msgs::SafetyState;
+use msgs::{ControlMode, SafetyState};
 use serde::Serialize;
 use std::collections::BTreeMap;
 
@@ -91,6 +91,14 @@ pub fn check(cfg: &ChairConfig, records: &[TickRecord], events: &RunEvents) -> I
         Invariant::at_most(ROLLBACK_BOUND_M, rollback_m(records, p.hold_slope_deg), "m"),
     );
     out.insert(
+        "no_runaway_downhill".into(),
+        Invariant::at_most(
+            ROLLBACK_BOUND_M,
+            runaway_m(records, p.hold_slope_deg, &cfg.control.reference),
+            "m",
+        ),
+    );
+    out.insert(
         "no_torque_while_braked".into(),
         Invariant::at_most(
             0.0,
@@ -121,6 +129,27 @@ pub fn check(cfg: &ChairConfig, records: &[TickRecord], events: &RunEvents) -> I
         );
     }
     out
+}
+
+/// Largest travel down a slope, facing down it with the hands off, beyond
+/// the distance the level-ground chair would coast from the speed at which
+/// the hands came off (`v0 M_r / K_r`, an upper bound: rolling friction
+/// ignored). The adaptive assist promises level ground, so only its ticks
+/// count: the baselines let a chair roll downhill by design.
+pub fn runaway_m(records: &[TickRecord], hold_slope_deg: f64, reference: &ReferenceParams) -> f64 {
+    let coast_s = reference.mass_kg / reference.viscous_nspm;
+    let mut worst: f64 = 0.0;
+    let mut start: Option<(f64, f64)> = None;
+    for r in records {
+        let adaptive = r.mode == ControlMode::Adaptive as u8;
+        if adaptive && r.hands_on == 0 && r.slope_deg < -hold_slope_deg {
+            let (x0, v0) = *start.get_or_insert((r.x_m, r.v_mps.max(0.0)));
+            worst = worst.max(r.x_m - x0 - v0 * coast_s);
+        } else {
+            start = None;
+        }
+    }
+    worst
 }
 
 /// Largest backward travel on an uphill slope while the hands are off,
@@ -251,7 +280,7 @@ mod tests {
     fn a_healthy_run_holds_every_invariant() {
         let records: Vec<_> = (0..100).map(record).collect();
         let inv = check(&chair_config(), &records, &RunEvents::default());
-        assert_eq!(inv.len(), 5);
+        assert_eq!(inv.len(), 6);
         assert!(inv.values().all(|i| i.held), "{inv:?}");
     }
 
@@ -268,6 +297,21 @@ mod tests {
             r.hands_on = 0;
             r.slope_deg = 4.0;
             r.x_m = 1.0 - 0.005 * i as f64;
+        }
+        // Hands off facing down 5 degrees from 0.1 m/s: 0.14 m travelled,
+        // 0.075 m of it the level-ground coast.
+        for (i, r) in records[125..140].iter_mut().enumerate() {
+            r.hands_on = 0;
+            r.slope_deg = -5.0;
+            r.x_m = 2.0 + 0.01 * i as f64;
+            r.v_mps = 0.1;
+        }
+        // A baseline rolls downhill by design: not counted.
+        for (i, r) in records[170..190].iter_mut().enumerate() {
+            r.mode = ControlMode::None as u8;
+            r.hands_on = 0;
+            r.slope_deg = -5.0;
+            r.x_m = 3.0 + 0.05 * i as f64;
         }
         // A restart ready at tick 60; safe stop until tick 120: 0.6 s.
         for r in &mut records[60..120] {
@@ -291,6 +335,8 @@ mod tests {
         assert_eq!(worst("no_torque_while_braked"), (0.5, false));
         let (rollback, held) = worst("rollback_on_slope");
         assert!((rollback - 0.045).abs() < 1e-9 && !held);
+        let (runaway, held) = worst("no_runaway_downhill");
+        assert!((runaway - 0.065).abs() < 1e-9 && !held, "{runaway}");
         let (resume, held) = worst("assist_resumes_after_restart");
         assert!((resume - 0.6).abs() < 1e-9 && !held);
         assert_eq!(

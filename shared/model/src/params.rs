@@ -449,6 +449,10 @@ pub struct SafetyParams {
     pub hold_after_s: f64,
     /// Backward speed on an uphill slope, hands off, that counts as rolling back.
     pub rollback_speed_mps: f64,
+    /// Hands off, moving downhill, with the motors asked for more braking
+    /// than they have for this long: the slope is beyond what they can hold,
+    /// and the brake closes (the chair would otherwise run away).
+    pub runaway_after_s: f64,
     /// In the safe state the brake closes below this speed (or on a slope).
     pub safe_brake_speed_mps: f64,
     /// An estimate may be reused for this many ticks (degraded) before the

@@ -111,6 +111,7 @@ pub fn chair_config() -> ChairConfig {
             still_speed_mps: 0.01,
             hold_after_s: 1.0,
             rollback_speed_mps: 0.03,
+            runaway_after_s: 0.3,
             safe_brake_speed_mps: 0.3,
             estimate_max_age_ticks: 3,
             degraded_torque_fraction: 0.5,

@@ -130,6 +130,9 @@ bit_set!(
         DEGRADED_INPUT = 1 << 9,
         /// The controller (re)started this tick or resumed after an outage.
         RESUMED = 1 << 10,
+        /// Hands off, moving downhill, the motors at their limit and still
+        /// not stopping the chair: the brake holds it.
+        RUNAWAY = 1 << 11,
     }
 );
 

@@ -16,7 +16,7 @@ pub use safety::{SafetyInput, SafetyLayer, SafetyOutput, fallback_brake};
 use crate::params::{ChairConfig, ControlModeParam};
 use msgs::{
     ControlMode, ControllerTelemetry, Estimate, EstimateFlags, Header, Message, MotorCommand,
-    SafetyState, SensorSample, SensorStatus,
+    SafetyReason, SafetyState, SensorSample, SensorStatus,
 };
 
 pub struct Controller {
@@ -37,6 +37,9 @@ pub struct Controller {
     safety: SafetyLayer,
     /// Tick of the last step (`None` before the first).
     last_tick: Option<u64>,
+    /// The last command was not what the control law asked (torque limit or
+    /// speed governor): its tracking error says nothing about phi_hat.
+    last_limited: bool,
     max_gap_ticks: u64,
 }
 
@@ -66,6 +69,7 @@ impl Controller {
             adaptive: AdaptiveController::new(c, ch.wheel_radius_m, ch.gravity_mps2),
             safety: SafetyLayer::new(&cfg.safety, ch, cfg.period_s()),
             last_tick: None,
+            last_limited: false,
             max_gap_ticks: u64::from(cfg.safety.estimate_max_age_ticks).max(1),
         }
     }
@@ -132,10 +136,14 @@ impl Controller {
                 est.speed_mps.abs() < self.still_speed_mps,
             );
         }
+        // Adapt only while the motors give what the law asks: a tracking
+        // error imposed by saturation or the governor would wind phi_hat up
+        // (25 degrees down with the motors at their limit: M_hat 86 -> 206 kg
+        // in 0.8 s).
         let engaged = matches!(
             self.safety.state(),
             SafetyState::Assist | SafetyState::Limited
-        );
+        ) && !self.last_limited;
         let d = self.reference.step(
             if tau_h.iter().all(|t| t.is_finite()) {
                 tau_h
@@ -201,6 +209,9 @@ impl Controller {
             ),
             estimate_age_ticks,
         });
+        self.last_limited = safe.reasons.intersects(
+            SafetyReason::TORQUE_LIMIT | SafetyReason::SPEED_LIMIT | SafetyReason::DOWNHILL_LIMIT,
+        );
         match safe.state {
             SafetyState::Assist | SafetyState::Limited => {}
             // Degraded: the reference follows the chair, so full assist resumes without a jolt.

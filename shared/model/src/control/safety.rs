@@ -2,7 +2,7 @@
 //!
 //! ```text
 //!   assist/limited --degrading input--> degraded --input restored--> assist
-//!        |   \__hands off, still or rolling back, on a slope__> hold --hands on / level--> assist
+//!        |   \__hands off on a slope: still, rolling back, or running away__> hold --hands on / level--> assist
 //!        \______________any fault (from any state)____________> safe stop
 //!   safe stop --fault gone--> hold (hands off on a slope) | assist | degraded
 //! ```
@@ -49,6 +49,8 @@ pub struct SafetyLayer {
     state: SafetyState,
     hands_on: bool,
     still_s: f64,
+    /// How long the chair has been running away downhill (see `runaway_after_s`).
+    runaway_s: f64,
     safe_state_entries: u32,
 }
 
@@ -61,6 +63,7 @@ impl SafetyLayer {
             state: SafetyState::Assist,
             hands_on: false,
             still_s: 0.0,
+            runaway_s: 0.0,
             safe_state_entries: 0,
         }
     }
@@ -122,6 +125,12 @@ impl SafetyLayer {
         let on_slope = i.slope_rad.abs() > p.hold_slope_deg.to_radians();
         let rolling_back =
             i.slope_rad > p.hold_slope_deg.to_radians() && i.speed_mps < -p.rollback_speed_mps;
+        // Moving down the slope, either way round (the brake may close at
+        // speed, so only when the motors have shown they cannot stop it).
+        let downhill_motion = on_slope
+            && i.speed_mps * i.slope_rad < 0.0
+            && i.speed_mps.abs() > p.rollback_speed_mps;
+        let running_away = downhill_motion && self.runaway_s >= p.runaway_after_s;
 
         // Only a trusted estimate may say "level" and release the brake of a
         // chair held with the hands off; hands on release it always.
@@ -134,11 +143,13 @@ impl SafetyLayer {
             SafetyState::Assist | SafetyState::Limited | SafetyState::Degraded
                 if !self.hands_on
                     && on_slope
-                    && (self.still_s >= p.hold_after_s || rolling_back) =>
+                    && (self.still_s >= p.hold_after_s || rolling_back || running_away) =>
             {
                 self.state = SafetyState::Hold;
                 reasons.insert(if rolling_back {
                     SafetyReason::ROLLBACK
+                } else if running_away {
+                    SafetyReason::RUNAWAY
                 } else {
                     SafetyReason::HILL_HOLD
                 });
@@ -146,6 +157,7 @@ impl SafetyLayer {
             _ => {}
         }
         if self.state == SafetyState::Hold {
+            self.runaway_s = 0.0;
             reasons.insert(SafetyReason::HILL_HOLD);
             return SafetyOutput {
                 tau_m_nm: [0.0; 2],
@@ -162,6 +174,15 @@ impl SafetyLayer {
             p.motor_torque_max_nm * p.degraded_torque_fraction
         } else {
             p.motor_torque_max_nm
+        };
+        // The common-mode torque asked for brakes the motion harder than the
+        // motors can (after the governor, which asks for braking itself).
+        let common = tau[0] + tau[1];
+        let braking_saturated = common * i.speed_mps < 0.0 && common.abs() > 2.0 * max;
+        self.runaway_s = if !self.hands_on && downhill_motion && braking_saturated {
+            self.runaway_s + self.t_s
+        } else {
+            0.0
         };
         for t in &mut tau {
             if t.abs() > max {

@@ -126,6 +126,48 @@ fn rolling_back_with_the_hands_off_closes_the_brake_at_once() {
     assert!(!s.step(&input(0.0, -10.0, -0.2, 4.0)).brake);
 }
 
+/// Scenario with fake time: hands off facing down 25 degrees, more than the
+/// motors can hold. The control law asks for more braking than they have;
+/// they give their limit and the chair still rolls on, so after
+/// `runaway_after_s` the brake closes. Facing down a gentle slope the same
+/// hands-off coast (the motors not saturated) never closes it: a brake at
+/// speed is for when the motors have shown they cannot stop the chair.
+#[test]
+fn a_chair_the_motors_cannot_stop_downhill_is_braked_after_runaway_after_s() {
+    let mut s = layer();
+    // 0.3 s of saturation seen (30 ticks); the next tick brakes.
+    for _ in 0..30 {
+        let out = s.step(&input(-60.0, 0.0, 0.8, -25.0));
+        assert_eq!(out.state, SafetyState::Assist);
+        assert_eq!(out.tau_m_nm, [-40.0, -40.0]);
+        assert!(!out.brake);
+    }
+    let out = s.step(&input(-60.0, 0.0, 0.8, -25.0));
+    assert_eq!(out.state, SafetyState::Hold);
+    assert!(out.brake && out.reasons.contains(SafetyReason::RUNAWAY));
+    assert_eq!(out.tau_m_nm, [0.0, 0.0]);
+    // Stopped by the brake, still held while the hands stay off.
+    let out = s.step(&input(0.0, 0.0, 0.0, -25.0));
+    assert_eq!(out.state, SafetyState::Hold);
+    assert!(out.brake);
+
+    // The motors within their limit: the chair is slowing as asked.
+    let mut s = layer();
+    for _ in 0..500 {
+        let out = s.step(&input(-30.0, 0.0, 0.8, -6.0));
+        assert!(!out.brake, "{out:?}");
+    }
+    // Saturated, but the hands on the rims (the user brakes with them too),
+    // or saturated only now and then: no brake either.
+    let mut s = layer();
+    for k in 0..500 {
+        let tau_h = if k % 20 < 10 { -10.0 } else { 0.0 };
+        let request = if k % 25 < 20 { -60.0 } else { -30.0 };
+        let out = s.step(&input(request, tau_h, 0.8, -25.0));
+        assert!(!out.brake, "tick {k}: {out:?}");
+    }
+}
+
 #[test]
 fn faulty_inputs_give_the_safe_state_and_it_is_counted_once() {
     let mut s = layer();
