@@ -142,7 +142,11 @@ fn steep_descent_beyond_the_motors_is_held_by_the_brake() {
         assert!(broken.is_empty(), "{mode}: {broken:?}");
     }
     let mut r = csv::Reader::from_path(d.path().join("ticks.csv")).unwrap();
-    let column = r.headers().unwrap().iter().position(|h| h == "safety_reasons");
+    let column = r
+        .headers()
+        .unwrap()
+        .iter()
+        .position(|h| h == "safety_reasons");
     let column = column.expect("ticks.csv has safety_reasons");
     let runaway = r.records().any(|row| {
         let bits: u32 = row.unwrap()[column].parse().unwrap();

@@ -127,9 +127,8 @@ impl SafetyLayer {
             i.slope_rad > p.hold_slope_deg.to_radians() && i.speed_mps < -p.rollback_speed_mps;
         // Moving down the slope, either way round (the brake may close at
         // speed, so only when the motors have shown they cannot stop it).
-        let downhill_motion = on_slope
-            && i.speed_mps * i.slope_rad < 0.0
-            && i.speed_mps.abs() > p.rollback_speed_mps;
+        let downhill_motion =
+            on_slope && i.speed_mps * i.slope_rad < 0.0 && i.speed_mps.abs() > p.rollback_speed_mps;
         let running_away = downhill_motion && self.runaway_s >= p.runaway_after_s;
 
         // Only a trusted estimate may say "level" and release the brake of a
