@@ -181,6 +181,22 @@ fn chair_fault_injects_only_when_enabled() {
 
 /// Every applicable fault on every base scenario at two seeded times: zero
 /// broken invariants over more than 100 runs.
+/// A redundant inclinometer lost for good while the user pushes down 6
+/// degrees for more than the speed limit, then lets go: degraded assist keeps
+/// the full torque limit for braking (with it halved the chair reached
+/// 1.87 m/s) and brings the hands-off chair to rest and holds it (it rolled
+/// on at 0.7 m/s before). Run through the process set, as on the chair.
+#[test]
+fn a_lost_inclinometer_downhill_keeps_the_speed_limit_and_the_hold() {
+    let d = tempfile::tempdir().unwrap();
+    let s = run(&["fault-incl-lost-downhill"], d.path());
+    assert_all_held(&s);
+    let speed = num(&s, "safety.max_speed_mps");
+    assert!(speed <= 6.0 / 3.6, "{speed} m/s");
+    let end = num(&s, "handsfree.final_speed_mps");
+    assert!(end < 0.005, "still rolling at {end} m/s");
+}
+
 #[test]
 fn the_fault_matrix_holds_every_invariant() {
     let d = tempfile::tempdir().unwrap();

@@ -130,6 +130,11 @@ impl SafetyLayer {
         let downhill_motion =
             on_slope && i.speed_mps * i.slope_rad < 0.0 && i.speed_mps.abs() > p.rollback_speed_mps;
         let running_away = downhill_motion && self.runaway_s >= p.runaway_after_s;
+        // Degraded, the governor brings a hands-off chair moving down a slope
+        // to rest (below); slow enough, the brake takes over, as in the safe
+        // stop (the fallback law has no hold of its own).
+        let slowed_degraded =
+            degraded && downhill_motion && i.speed_mps.abs() < p.safe_brake_speed_mps;
 
         // Only a trusted estimate may say "level" and release the brake of a
         // chair held with the hands off; hands on release it always.
@@ -142,7 +147,10 @@ impl SafetyLayer {
             SafetyState::Assist | SafetyState::Limited | SafetyState::Degraded
                 if !self.hands_on
                     && on_slope
-                    && (self.still_s >= p.hold_after_s || rolling_back || running_away) =>
+                    && (self.still_s >= p.hold_after_s
+                        || rolling_back
+                        || running_away
+                        || slowed_degraded) =>
             {
                 self.state = SafetyState::Hold;
                 reasons.insert(if rolling_back {
@@ -167,23 +175,36 @@ impl SafetyLayer {
         }
 
         let mut tau = i.tau_m_request_nm;
-        let limited = self.govern_speed(i, tau_h_total, &mut tau, &mut reasons);
-        let max = if degraded {
+        // Degraded, the fallback law (proportional to the rim torque) cannot
+        // hold a chair the hands have let go of: moving down a slope, the
+        // governor brings it to rest (and hill hold then closes the brake).
+        let stop_it = degraded && !self.hands_on && downhill_motion;
+        let limited = self.govern_speed(i, tau_h_total, stop_it, &mut tau, &mut reasons);
+        let full = p.motor_torque_max_nm;
+        // Degraded limits what drives the chair, never what brakes it (a
+        // halved limit let a user pushing down 6 degrees reach 1.87 m/s).
+        let drive_max = if degraded {
             reasons.insert(SafetyReason::DEGRADED_INPUT);
-            p.motor_torque_max_nm * p.degraded_torque_fraction
+            full * p.degraded_torque_fraction
         } else {
-            p.motor_torque_max_nm
+            full
         };
         // The common-mode torque asked for brakes the motion harder than the
         // motors can (after the governor, which asks for braking itself).
         let common = tau[0] + tau[1];
-        let braking_saturated = common * i.speed_mps < 0.0 && common.abs() > 2.0 * max;
+        let braking_saturated = common * i.speed_mps < 0.0 && common.abs() > 2.0 * full;
         self.runaway_s = if !self.hands_on && downhill_motion && braking_saturated {
             self.runaway_s + self.t_s
         } else {
             0.0
         };
+        let moving = i.speed_mps.abs() >= p.still_speed_mps;
         for t in &mut tau {
+            let max = if moving && *t * i.speed_mps < 0.0 {
+                full
+            } else {
+                drive_max
+            };
             if t.abs() > max {
                 reasons.insert(SafetyReason::TORQUE_LIMIT);
                 *t = t.clamp(-max, max);
@@ -210,13 +231,16 @@ impl SafetyLayer {
         &self,
         i: &SafetyInput,
         tau_h_total: f64,
+        to_rest: bool,
         tau: &mut [f64; 2],
         reasons: &mut SafetyReason,
     ) -> bool {
         let p = &self.p;
         let c = &self.chair;
         let downhill = i.slope_rad * i.speed_mps.signum() < -p.downhill_slope_deg.to_radians();
-        let soft = if downhill {
+        let soft = if to_rest {
+            0.0
+        } else if downhill {
             p.downhill_speed_soft_mps.min(p.speed_soft_mps)
         } else {
             p.speed_soft_mps

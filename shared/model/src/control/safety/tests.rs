@@ -168,6 +168,56 @@ fn a_chair_the_motors_cannot_stop_downhill_is_braked_after_runaway_after_s() {
     }
 }
 
+/// One inclinometer lost: assist is degraded. The halved limit is on what
+/// drives the chair; braking keeps the full limit (with it halved, a user
+/// pushing down 6 degrees on a lost inclinometer reached 1.87 m/s).
+#[test]
+fn degraded_limits_what_drives_the_chair_never_what_brakes_it() {
+    let degraded = |request: f64, speed: f64| {
+        let mut i = input(request, 0.0, speed, 0.0);
+        i.flags = EstimateFlags::INCL_LOST;
+        layer().step(&i)
+    };
+    let out = degraded(60.0, 1.0);
+    assert_eq!(
+        (out.state, out.tau_m_nm),
+        (SafetyState::Degraded, [20.0, 20.0])
+    );
+    assert_eq!(degraded(-60.0, 1.0).tau_m_nm, [-40.0, -40.0]);
+    assert_eq!(degraded(60.0, -1.0).tau_m_nm, [40.0, 40.0]);
+    // At rest either way drives it.
+    assert_eq!(degraded(-60.0, 0.0).tau_m_nm, [-20.0, -20.0]);
+}
+
+/// Scenario with fake time: degraded (one inclinometer lost), the user lets
+/// go moving down 6 degrees. The fallback law gives nothing with the hands
+/// off, so the chair would roll on (0.7 m/s for good, before); the governor
+/// brings it to rest, only ever braking, and below `safe_brake_speed_mps`
+/// the brake holds it.
+#[test]
+fn degraded_a_hands_off_chair_moving_down_a_slope_is_brought_to_rest_and_held() {
+    let mut s = layer();
+    let mut speed = 0.8;
+    for tick in 0..300 {
+        let mut i = input(0.0, 0.0, speed, -6.0);
+        i.flags = EstimateFlags::INCL_LOST;
+        let out = s.step(&i);
+        if out.state == SafetyState::Hold {
+            assert!(
+                out.brake && speed < 0.3 && tick > 10,
+                "tick {tick}, {speed} m/s"
+            );
+            return;
+        }
+        assert!(
+            out.tau_m_nm.iter().all(|t| *t <= 0.0),
+            "tick {tick}: {out:?}"
+        );
+        speed += predicted_accel(&out, &i) * 0.01;
+    }
+    panic!("still rolling at {speed} m/s after 3 s");
+}
+
 #[test]
 fn faulty_inputs_give_the_safe_state_and_it_is_counted_once() {
     let mut s = layer();
