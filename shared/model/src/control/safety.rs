@@ -181,8 +181,9 @@ impl SafetyLayer {
         let stop_it = degraded && !self.hands_on && downhill_motion;
         let limited = self.govern_speed(i, tau_h_total, stop_it, &mut tau, &mut reasons);
         let full = p.motor_torque_max_nm;
-        // Degraded limits what drives the chair, never what brakes it (a
-        // halved limit let a user pushing down 6 degrees reach 1.87 m/s).
+        // Degraded limits what drives the chair, not what brakes it when the
+        // speed is trusted (a halved limit let a user pushing down 6 degrees
+        // on a lost inclinometer reach 1.87 m/s).
         let drive_max = if degraded {
             reasons.insert(SafetyReason::DEGRADED_INPUT);
             full * p.degraded_torque_fraction
@@ -198,9 +199,15 @@ impl SafetyLayer {
         } else {
             0.0
         };
+        // Which way "braking" is comes from the speed estimate: not to be
+        // trusted while the estimator warms up (after an encoder gap it was
+        // 2.5 m/s off, and full torque "against" it drove the push) or when
+        // the estimate is an old one.
+        let speed_trusted =
+            !i.flags.contains(EstimateFlags::WARMING_UP) && i.estimate_age_ticks == 0;
         let moving = i.speed_mps.abs() >= p.still_speed_mps;
         for t in &mut tau {
-            let max = if moving && *t * i.speed_mps < 0.0 {
+            let max = if speed_trusted && moving && *t * i.speed_mps < 0.0 {
                 full
             } else {
                 drive_max

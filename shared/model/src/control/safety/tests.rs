@@ -187,6 +187,15 @@ fn degraded_limits_what_drives_the_chair_never_what_brakes_it() {
     assert_eq!(degraded(60.0, -1.0).tau_m_nm, [40.0, 40.0]);
     // At rest either way drives it.
     assert_eq!(degraded(-60.0, 0.0).tau_m_nm, [-20.0, -20.0]);
+    // Warming up (after a restart or an encoder gap) the speed itself may be
+    // wrong, so which way brakes is unknown: halved both ways.
+    let mut i = input(-60.0, 0.0, 1.0, 0.0);
+    i.flags = EstimateFlags::WARMING_UP;
+    assert_eq!(layer().step(&i).tau_m_nm, [-20.0, -20.0]);
+    let mut i = input(-60.0, 0.0, 1.0, 0.0);
+    i.flags = EstimateFlags::INCL_LOST;
+    i.estimate_age_ticks = 1;
+    assert_eq!(layer().step(&i).tau_m_nm, [-20.0, -20.0]);
 }
 
 /// Scenario with fake time: degraded (one inclinometer lost), the user lets
