@@ -179,8 +179,6 @@ fn chair_fault_injects_only_when_enabled() {
     );
 }
 
-/// Every applicable fault on every base scenario at two seeded times: zero
-/// broken invariants over more than 100 runs.
 /// A redundant inclinometer lost for good while the user pushes down 6
 /// degrees for more than the speed limit, then lets go: degraded assist keeps
 /// the full torque limit for braking (with it halved the chair reached
@@ -197,6 +195,8 @@ fn a_lost_inclinometer_downhill_keeps_the_speed_limit_and_the_hold() {
     assert!(end < 0.005, "still rolling at {end} m/s");
 }
 
+/// Every applicable fault on every base scenario at two seeded times: zero
+/// broken invariants over more than 100 runs.
 #[test]
 fn the_fault_matrix_holds_every_invariant() {
     let d = tempfile::tempdir().unwrap();

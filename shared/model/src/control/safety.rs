@@ -123,12 +123,13 @@ impl SafetyLayer {
             self.still_s = 0.0;
         }
         let on_slope = i.slope_rad.abs() > p.hold_slope_deg.to_radians();
-        let rolling_back =
-            i.slope_rad > p.hold_slope_deg.to_radians() && i.speed_mps < -p.rollback_speed_mps;
-        // Moving down the slope, either way round (the brake may close at
-        // speed, so only when the motors have shown they cannot stop it).
+        // Moving down the slope, either way round. Backwards down an uphill
+        // slope the brake closes at once; forwards down one only when the
+        // motors have shown they cannot stop the chair (a brake at speed is
+        // a jolt), or when degraded and slow.
         let downhill_motion =
             on_slope && i.speed_mps * i.slope_rad < 0.0 && i.speed_mps.abs() > p.rollback_speed_mps;
+        let rolling_back = downhill_motion && i.slope_rad > 0.0;
         let running_away = downhill_motion && self.runaway_s >= p.runaway_after_s;
         // Degraded, the governor brings a hands-off chair moving down a slope
         // to rest (below); slow enough, the brake takes over, as in the safe
