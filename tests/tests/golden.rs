@@ -58,6 +58,12 @@ fn golden_paper_estimation_ticks_are_unchanged() {
     let now = select(&d.path().join("ticks.csv"));
     let golden_path = repo_root().join("tests/golden/paper-estimation.csv");
     if std::env::var_os("UPDATE_GOLDEN").is_some() {
+        // Regenerating compares nothing: under CI it would pass whatever changed.
+        assert!(
+            std::env::var("CI").as_deref() != Ok("true"),
+            "UPDATE_GOLDEN is set under CI: the golden test would compare nothing; \
+             regenerate the file by hand and commit it"
+        );
         let mut w = csv::Writer::from_path(&golden_path).unwrap();
         w.write_record(COLUMNS).unwrap();
         for row in &now {

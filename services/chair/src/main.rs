@@ -128,7 +128,7 @@ enum Command {
     },
 }
 
-fn print_summary(summary: &model::metrics::Summary, json: bool) -> Result<()> {
+fn print_summary(summary: &sim::metrics::Summary, json: bool) -> Result<()> {
     if json {
         println!("{}", serde_json::to_string_pretty(summary)?);
     } else {
@@ -177,7 +177,7 @@ fn run(cli: Cli) -> Result<()> {
     let dir = config_dir(cli.config);
     match cli.command {
         Command::Sim(a) => {
-            let rc = chair_config::load_run(&dir, &a.scenario, &a.set)?;
+            let rc = sim::load::load_run(&dir, &a.scenario, &a.set)?;
             let summary = output::simulate(&rc, &a.out)
                 .with_context(|| format!("scenario {}", rc.scenario.name))?;
             print_summary(&summary, a.json)
@@ -197,7 +197,7 @@ fn run(cli: Cli) -> Result<()> {
                 chair_config::load_chair(&dir.chair_file(), &a.set)?;
                 return run::run_hardware(&config_dir, &a.set, &stop);
             }
-            let rc = chair_config::load_run(&dir, &a.scenario, &a.set)?;
+            let rc = sim::load::load_run(&dir, &a.scenario, &a.set)?;
             let opts = run::RunOptions {
                 config_dir: &config_dir,
                 overrides: &a.set,
@@ -214,7 +214,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Check { scenario, set } => {
             match scenario {
                 Some(s) => {
-                    let rc = chair_config::load_run(&dir, &s, &set)?;
+                    let rc = sim::load::load_run(&dir, &s, &set)?;
                     println!(
                         "ok: {} with {} ({} control mode(s), estimator {})",
                         rc.scenario_path.display(),
@@ -281,7 +281,7 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::Scenarios => {
             for name in dir.scenario_names() {
-                match chair_config::load_scenario(&dir, &name) {
+                match sim::load::load_scenario(&dir, &name) {
                     Ok(s) => println!("{name:28} {}", s.scenario.description),
                     Err(e) => println!("{name:28} (invalid: {e})"),
                 }

@@ -6,9 +6,10 @@
 
 use crate::run::{RunOptions, run_scenario};
 use anyhow::{Context, Result};
-use chair_config::{ConfigDir, Override, RunConfig};
-use model::faults::{FaultKind, FaultSpec, FaultTarget};
+use chair_config::{ConfigDir, Override};
 use serde::Serialize;
+use sim::faults::{FaultKind, FaultSpec, FaultTarget};
+use sim::load::RunConfig;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::Path;
@@ -173,7 +174,7 @@ fn scenario_with(
     name: &str,
     run_dir: &Path,
 ) -> Result<RunConfig> {
-    let mut rc = chair_config::load_run(dir, base, overrides)?;
+    let mut rc = sim::load::load_run(dir, base, overrides)?;
     rc.scenario.name = name.to_string();
     rc.scenario.faults = vec![fault];
     // The services read the scenario from a file: write this run's.
@@ -181,7 +182,7 @@ fn scenario_with(
     let path = run_dir.join("scenario.toml");
     std::fs::write(&path, toml::to_string(&rc.scenario)?)?;
     // Validated the same way the services will load it.
-    let rc = chair_config::load_run(dir, &path.display().to_string(), overrides)?;
+    let rc = sim::load::load_run(dir, &path.display().to_string(), overrides)?;
     Ok(rc)
 }
 

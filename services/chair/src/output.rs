@@ -1,9 +1,9 @@
 //! Running a scenario's modes and writing `summary.json` and `ticks.csv`.
 
 use anyhow::{Context, Result};
-use chair_config::RunConfig;
-use model::metrics::{ModeSummary, ParamMetrics, Summary, TimingSummary, summarise};
-use model::sim::{self, SimRun, TickRecord};
+use sim::load::RunConfig;
+use sim::metrics::{ModeSummary, ParamMetrics, Summary, TimingSummary, summarise};
+use sim::{SimRun, TickRecord};
 use std::fmt::Write as _;
 use std::path::Path;
 
@@ -34,7 +34,7 @@ pub fn simulate(rc: &RunConfig, out: &Path) -> Result<Summary> {
     }
     let mut runs = Vec::new();
     for mode in &rc.scenario.modes {
-        runs.push(sim::run(&rc.chair, &rc.scenario, *mode)?);
+        runs.push(sim::run::run(&rc.chair, &rc.scenario, *mode)?);
     }
     write_outputs(rc, out, &runs, None)
 }

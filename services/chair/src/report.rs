@@ -9,7 +9,7 @@
 //!   (scenarios that define both windows).
 
 use anyhow::{Context, Result, bail};
-use model::params::ChairConfig;
+use chair_config::ChairConfig;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::collections::HashMap;

@@ -8,14 +8,15 @@
 
 use anyhow::{Context, Result, bail};
 use bus::{Bus, BusConfig};
-use chair_config::{Override, RunConfig};
-use model::faults::{FaultKind, FaultSpec, FaultTarget};
-use model::invariants::RecordingCoverage;
-use model::metrics::{LatencyUs, TimingSummary};
-use model::params::ControlModeParam;
-use model::sim::{Missing, SimRun, TickRecord, ticks_of};
+use chair_config::Override;
 use msgs::{ControllerTelemetry, Estimate, FaultRequest, MotorCommand, PlantTruth, SensorSample};
+use onboard::params::ControlModeParam;
 use service::recorder::{Sample, TopicRecorder};
+use sim::faults::{FaultKind, FaultSpec, FaultTarget};
+use sim::invariants::RecordingCoverage;
+use sim::load::RunConfig;
+use sim::metrics::{LatencyUs, TimingSummary};
+use sim::{Missing, SimRun, TickRecord, ticks_of};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -352,7 +353,7 @@ fn open_stock_viewer(rc: &RunConfig) {
 }
 
 /// Every mode of the scenario through the process set, then the same outputs as `chair sim`.
-pub fn run_scenario(rc: &RunConfig, opts: &RunOptions) -> Result<model::metrics::Summary> {
+pub fn run_scenario(rc: &RunConfig, opts: &RunOptions) -> Result<sim::metrics::Summary> {
     std::fs::create_dir_all(opts.out)?;
     if opts.view {
         open_stock_viewer(rc);
@@ -786,7 +787,7 @@ pub fn run_hardware(config_dir: &Path, overrides: &[Override], stop: &AtomicBool
 /// `chair fault`: one fault request onto a running set's `faults` topic.
 pub fn inject_fault(
     dir: &chair_config::ConfigDir,
-    cfg: &model::params::ChairConfig,
+    cfg: &chair_config::ChairConfig,
     prefix: &str,
     target: &str,
     kind: &str,

@@ -6,9 +6,9 @@
 //! restart races a stop.
 
 use anyhow::{Context, Result, bail};
-use model::faults::{FaultKind, FaultSpec};
-use model::invariants::Restart as RestartEvent;
-use model::params::{Restart, RestartPolicy, SupervisionParams};
+use chair_config::{Restart, RestartPolicy, SupervisionParams};
+use sim::faults::{FaultKind, FaultSpec};
+use sim::invariants::Restart as RestartEvent;
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus};
@@ -105,12 +105,15 @@ impl Supervisor {
     /// Start a service under its policy (`plant` and unknown names: never restarted).
     pub fn start(&mut self, name: &'static str, args: &[String]) -> Result<()> {
         let child = spawn(name, args)?;
-        let policy = self.params.policy(name).copied().unwrap_or(RestartPolicy {
-            restart: Restart::Never,
-            max_restarts: 0,
-            window_s: 0.0,
-            backoff_ms: 0.0,
-        });
+        let policy = msgs::ServiceId::from_name(name)
+            .and_then(|id| self.params.policy(id))
+            .copied()
+            .unwrap_or(RestartPolicy {
+                restart: Restart::Never,
+                max_restarts: 0,
+                window_s: 0.0,
+                backoff_ms: 0.0,
+            });
         match self.services.iter_mut().find(|s| s.name == name) {
             Some(s) => {
                 s.child = Some(child);

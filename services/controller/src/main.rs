@@ -9,10 +9,10 @@
 use anyhow::{Context as _, Result};
 use bus::topics;
 use clap::Parser;
-use model::control::Controller;
 use msgs::{
     ControllerTelemetry, Estimate, Header, Message, ModeChange, MotorCommand, SensorSample,
 };
+use onboard::control::Controller;
 use service::{CommonArgs, Context, InputBudget, ServiceId, Silence, state};
 use std::time::Duration;
 
@@ -48,7 +48,7 @@ fn main() -> std::process::ExitCode {
 
 fn run(args: Args) -> Result<()> {
     let mut ctx = Context::start(ServiceId::Controller, &args.common)?;
-    let mut controller = Controller::new(&ctx.cfg);
+    let mut controller = Controller::new(ctx.cfg.onboard());
     if let Some(phi) = args.resume_phi {
         controller.resume(phi);
         tracing::info!(?phi, "resuming from the last published parameter estimates");

@@ -4,8 +4,8 @@
 use anyhow::Result;
 use bus::topics;
 use clap::Parser;
-use model::estimator::Estimator;
 use msgs::{Estimate, SensorSample};
+use onboard::estimator::Estimator;
 use service::{CommonArgs, Context, ServiceId, Silence, state};
 use std::time::Duration;
 
@@ -26,7 +26,7 @@ fn main() -> std::process::ExitCode {
 
 fn run(args: Args) -> Result<()> {
     let mut ctx = Context::start(ServiceId::Estimator, &args.common)?;
-    let mut estimator = Estimator::new(&ctx.cfg)?;
+    let mut estimator = Estimator::new(ctx.cfg.onboard())?;
     let sensors = ctx.bus.subscriber::<SensorSample>(&topics::SENSORS)?;
     let estimates = ctx.bus.publisher::<Estimate>(&topics::ESTIMATE)?;
     let period = Duration::from_secs_f64(ctx.cfg.period_s());

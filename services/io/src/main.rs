@@ -10,7 +10,7 @@
 //!
 //! Without a command in time io sends zero torque itself, braking when the
 //! chair is slow or on a slope (by its own encoders and raw inclinometer,
-//! `model::control::fallback_brake`). When io itself was not running (a
+//! `onboard::control::fallback_brake`). When io itself was not running (a
 //! stall, a restart) it does not replay the lost cycles: it skips to the tick
 //! wall time has reached, and the simulated chair advances through them.
 
@@ -101,7 +101,7 @@ impl Fallback {
         self.last_counts = Some(counts);
     }
 
-    fn brake(&self, p: &model::params::SafetyParams, s: &SensorSample) -> bool {
+    fn brake(&self, p: &onboard::params::SafetyParams, s: &SensorSample) -> bool {
         use msgs::SensorStatus;
         let slope = if s.status.contains(SensorStatus::INCL1) {
             Some(s.incl1_rad)
@@ -110,7 +110,7 @@ impl Fallback {
         } else {
             None
         };
-        model::control::fallback_brake(p, self.speed_mps, slope)
+        onboard::control::fallback_brake(p, self.speed_mps, slope)
     }
 }
 
@@ -119,10 +119,9 @@ fn run(args: Args) -> Result<()> {
     let realtime = ctx.args.realtime;
     let period_ns = (ctx.cfg.period_s() * 1e9).round() as u64;
     let period = Duration::from_nanos(period_ns);
-    let ticks = match (args.ticks, &ctx.scenario) {
-        (Some(n), _) => Some(n),
-        (None, Some(s)) => Some(model::sim::ticks_of(&ctx.cfg, s)),
-        (None, None) => None,
+    let ticks = match args.ticks {
+        Some(n) => Some(n),
+        None => ctx.run_ticks()?,
     };
     let mut can: Box<dyn Transport> = match ctx.cfg.can.transport {
         TransportKind::Sim => Box::new(ctx.bus.sim_can(CanSide::Gateway)?),

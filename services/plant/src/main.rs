@@ -7,10 +7,10 @@ use anyhow::{Context as _, Result};
 use bus::{CanSide, topics};
 use can::{Transport, TransportKind};
 use clap::Parser;
-use model::devices::SimulatedChair;
-use model::faults::FaultSpec;
 use msgs::{CanFrame, FaultRequest, PlantTruth};
 use service::{CommonArgs, Context, ServiceId, state};
+use sim::devices::SimulatedChair;
+use sim::faults::FaultSpec;
 use std::time::Duration;
 
 #[derive(Parser)]
@@ -30,7 +30,7 @@ fn main() -> std::process::ExitCode {
 
 fn run(args: Args) -> Result<()> {
     let mut ctx = Context::start(ServiceId::Plant, &args.common)?;
-    let scenario = ctx.scenario()?.clone();
+    let scenario = sim::load::scenario_of(ctx.scenario()?, &ctx.scenario_overrides())?;
     let mut chair =
         SimulatedChair::new(&ctx.cfg, &scenario).context("building the simulated chair")?;
     let mut can: Box<dyn Transport> = match ctx.cfg.can.transport {

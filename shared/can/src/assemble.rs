@@ -138,7 +138,7 @@ pub fn safe_command_frames(codec: &Codec, tick: u16) -> [CanFrame; 3] {
 }
 
 /// Zero torque, brake as given: io's fallback when no command came in time
-/// (the brake decided by `model::control::fallback_brake`).
+/// (the brake decided by `onboard::control::fallback_brake`).
 pub fn fallback_command_frames(codec: &Codec, tick: u16, brake: bool) -> [CanFrame; 3] {
     let f = |s| {
         codec

@@ -23,29 +23,12 @@ fn err_text(overrides: &[&str]) -> String {
 }
 
 #[test]
-fn the_shipped_config_and_every_scenario_load() {
+fn the_shipped_config_loads_with_the_papers_values() {
     let dir = repo_config();
     let cfg = load_chair(&dir.chair_file(), &[]).unwrap();
     assert_eq!(cfg.chair.mass_kg, 90.0);
     assert_eq!(cfg.control.k_p, 100.0);
     assert_eq!(cfg.control.k_d, 20.0);
-    let names = dir.scenario_names();
-    for required in [
-        "paper-estimation",
-        "paper-adaptive",
-        "hands-free-hold",
-        "uphill-effort",
-        "downhill",
-        "turn-on-slope",
-    ] {
-        assert!(
-            names.iter().any(|n| n == required),
-            "missing scenario {required}"
-        );
-    }
-    for name in names {
-        load_run(&dir, &name, &[]).unwrap_or_else(|e| panic!("{name}: {e}"));
-    }
 }
 
 #[test]
@@ -57,7 +40,7 @@ fn overrides_change_values_and_are_validated_the_same_way() {
     ])
     .unwrap();
     assert_eq!(cfg.control.k_p, 120.0);
-    assert_eq!(cfg.estimator.mode, model::params::EstimatorMode::Raw);
+    assert_eq!(cfg.estimator.mode, onboard::params::EstimatorMode::Raw);
     assert_eq!(cfg.control.gamma, [1.0, 2.0, 3.0]);
     let e = err_text(&["chair.mass_kg=-3"]);
     assert!(e.contains("chair.mass_kg") && e.contains("-3"), "{e}");
@@ -74,8 +57,14 @@ fn two_sensor_mode_with_two_identical_inclinometers_is_refused_as_singular() {
 #[test]
 fn two_sensor_mode_with_the_sensors_swapped_is_refused_as_unstable() {
     let dir = repo_config();
-    let rc = load_run(&dir, "paper-estimation-two-sensor", &[]).unwrap();
-    assert_eq!(rc.chair.estimator.mode.name(), "two-sensor");
+    // A scenario's `[set]` comes first, the command line's overrides after it.
+    let with_set = |extra: &[Override]| {
+        let file = read_scenario(&dir, "paper-estimation-two-sensor")?;
+        let all: Vec<Override> = file.chair_overrides.iter().chain(extra).cloned().collect();
+        load_chair(&dir.chair_file(), &all)
+    };
+    let chair = with_set(&[]).unwrap();
+    assert_eq!(chair.estimator.mode.name(), "two-sensor");
     let swapped = [
         "sensors.incl2.g_theta.num=[20.0]",
         "sensors.incl2.g_theta.den=[1.0, 20.0]",
@@ -87,9 +76,7 @@ fn two_sensor_mode_with_the_sensors_swapped_is_refused_as_unstable() {
         "sensors.incl1.g_accel.den=[1.0, 16.8, 144.0]",
     ];
     let o: Vec<Override> = swapped.iter().map(|s| s.parse().unwrap()).collect();
-    let e = load_run(&dir, "paper-estimation-two-sensor", &o)
-        .unwrap_err()
-        .to_string();
+    let e = with_set(&o).unwrap_err().to_string();
     assert!(e.contains("swap"), "{e}");
 }
 
@@ -170,117 +157,6 @@ fn a_missing_or_truncated_file_gives_a_clear_error() {
     assert!(e.contains("not valid TOML"), "{e}");
 }
 
-#[test]
-fn an_unknown_scenario_lists_the_available_ones() {
-    let e = load_scenario(&repo_config(), "moon-landing")
-        .unwrap_err()
-        .to_string();
-    assert!(
-        e.contains("moon-landing") && e.contains("paper-estimation"),
-        "{e}"
-    );
-}
-
-#[test]
-fn scenario_overrides_reach_the_scenario() {
-    let o: Vec<Override> = ["scenario.seed=99", "scenario.user.target_speed_mps=0.4"]
-        .iter()
-        .map(|s| s.parse().unwrap())
-        .collect();
-    let rc = load_run(&repo_config(), "paper-estimation", &o).unwrap();
-    assert_eq!(rc.scenario.seed, 99);
-    let model::scenario::UserParams::Strokes(u) = &rc.scenario.user else {
-        panic!("strokes expected")
-    };
-    assert_eq!(u.target_speed_mps, 0.4);
-    let bad: Vec<Override> = vec!["scenario.duration_s=-1".parse().unwrap()];
-    let e = load_run(&repo_config(), "paper-estimation", &bad)
-        .unwrap_err()
-        .to_string();
-    assert!(e.contains("duration_s"), "{e}");
-}
-
-#[test]
-fn a_rig_out_of_range_is_refused_by_name() {
-    for (set, key) in [
-        ("scenario.rig.amplitude=45", "rig.amplitude"),
-        ("scenario.rig.order=20", "rig.order"),
-        ("scenario.rig.hold=0", "rig.hold"),
-        ("scenario.rig.start_s=100", "rig.start_s"),
-    ] {
-        let o: Vec<Override> = vec![set.parse().unwrap()];
-        let e = load_run(&repo_config(), "sysid-rotary", &o)
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains(key), "{set}: {e}");
-    }
-}
-
-#[test]
-fn a_torque_profile_is_loaded_and_checked() {
-    let dir = tempfile::tempdir().unwrap();
-    let scen = dir.path().join("s.toml");
-    std::fs::write(
-        &scen,
-        "name = \"p\"\ndescription = \"d\"\nduration_s = 2.0\nseed = 1\nmodes = [\"adaptive\"]\n\
-         [road]\npoints = [[0.0, 0.0]]\n[user]\nkind = \"csv\"\npath = \"push.csv\"\n",
-    )
-    .unwrap();
-    std::fs::write(
-        dir.path().join("push.csv"),
-        "time_s,left_nm,right_nm\n0,0,0\n1,10,12\n",
-    )
-    .unwrap();
-    let s = load_scenario(&repo_config(), scen.to_str().unwrap()).unwrap();
-    let model::scenario::UserParams::Csv { profile, .. } = &s.scenario.user else {
-        panic!("csv user expected")
-    };
-    assert_eq!(profile.right_nm, vec![0.0, 12.0]);
-    std::fs::write(
-        dir.path().join("push.csv"),
-        "time_s,left_nm,right_nm\n1,0,0\n0,1,1\n",
-    )
-    .unwrap();
-    let e = load_scenario(&repo_config(), scen.to_str().unwrap())
-        .unwrap_err()
-        .to_string();
-    assert!(e.contains("time must increase"), "{e}");
-}
-
-/// A scenario's faults are checked like everything else: the fault and the
-/// reason are named.
-#[test]
-fn a_fault_that_cannot_happen_is_refused_with_its_reason() {
-    let dir = tempfile::tempdir().unwrap();
-    let base = std::fs::read_to_string(repo_config().scenario_file("matrix-level-push")).unwrap();
-    let with = |fault: &str| {
-        let p = dir.path().join("s.toml");
-        std::fs::write(&p, format!("{base}\n[[faults]]\n{fault}\n")).unwrap();
-        load_scenario(&repo_config(), p.to_str().unwrap())
-    };
-    let e = with("at_s = 1.0\ntarget = \"controller\"\nkind = \"sensor-bias\"\nduration_s = 1.0")
-        .unwrap_err()
-        .to_string();
-    assert!(
-        e.contains("faults[0]") && e.contains("does not apply to controller"),
-        "{e}"
-    );
-    let e = with("at_s = 99.0\ntarget = \"io\"\nkind = \"kill\"")
-        .unwrap_err()
-        .to_string();
-    assert!(
-        e.contains("faults[0].at_s") && e.contains("not within the run"),
-        "{e}"
-    );
-    let e = with("at_s = 1.0\ntarget = \"io\"\nkind = \"explode\"")
-        .unwrap_err()
-        .to_string();
-    assert!(e.contains("explode"), "{e}");
-    let ok = with("at_s = 1.0\ntarget = \"incl1\"\nkind = \"incl-disconnect\"\nduration_s = 0.5")
-        .unwrap();
-    assert_eq!(ok.scenario.faults.len(), 1);
-}
-
 proptest! {
     #![proptest_config(ProptestConfig { cases: 2000, rng_seed: proptest::test_runner::RngSeed::Fixed(11), ..ProptestConfig::default() })]
 
@@ -301,24 +177,6 @@ proptest! {
             lines[i] = format!("{}{}", &lines[i][..keep], junk);
         }
         let _ = chair_from_str(Path::new("fuzz.toml"), &lines.join("\n"), &[]);
-    }
-
-    /// Any fault table, however wrong: a scenario or an error, never a panic.
-    #[test]
-    fn arbitrary_faults_never_panic(
-        at in any::<f64>(), duration in any::<f64>(), magnitude in any::<f64>(),
-        target in "[a-z0-9-]{0,14}", kind in "[a-z-]{0,16}",
-    ) {
-        let base = std::fs::read_to_string(repo_config().scenario_file("matrix-level-push")).unwrap();
-        let f = |v: f64| if v.is_finite() { format!("{v:?}") } else { "1.0".into() };
-        let text = format!(
-            "{base}\n[[faults]]\nat_s = {}\ntarget = {target:?}\nkind = {kind:?}\nduration_s = {}\nmagnitude = {}\n",
-            f(at), f(duration), f(magnitude)
-        );
-        let dir = tempfile::tempdir().unwrap();
-        let p = dir.path().join("s.toml");
-        std::fs::write(&p, text).unwrap();
-        let _ = load_scenario(&repo_config(), p.to_str().unwrap());
     }
 
     /// Any override text parses or is refused, and applying it never panics.

@@ -321,7 +321,7 @@ message!(ModeChange, 1, 40);
 
 /// A fault to inject into a running set (`chair fault`), only heard when
 /// fault injection is enabled in the configuration. Target and kind are the
-/// indices of `model::faults::FaultTarget::ALL` and `FaultKind::ALL`.
+/// indices of `sim::faults::FaultTarget::ALL` and `FaultKind::ALL`.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, Pod, Zeroable)]
 #[type_name("chair::FaultRequest")]
@@ -414,5 +414,52 @@ mod tests {
         assert!(s.has_current_version());
         s.header.version = 99;
         assert!(!s.has_current_version());
+    }
+}
+
+/// Which process a health sample is from.
+#[repr(u8)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ServiceId {
+    Io = 0,
+    Estimator = 1,
+    Controller = 2,
+    Plant = 3,
+    Logger = 4,
+    Viewer = 5,
+    Chair = 6,
+}
+
+impl ServiceId {
+    pub const ALL: [Self; 7] = [
+        Self::Io,
+        Self::Estimator,
+        Self::Controller,
+        Self::Plant,
+        Self::Logger,
+        Self::Viewer,
+        Self::Chair,
+    ];
+
+    /// The service of a name (`"io"`, ...).
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|s| s.name() == name)
+    }
+
+    /// The service of a `Health::service` value.
+    pub fn from_u8(id: u8) -> Option<Self> {
+        Self::ALL.into_iter().find(|s| *s as u8 == id)
+    }
+
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::Io => "io",
+            Self::Estimator => "estimator",
+            Self::Controller => "controller",
+            Self::Plant => "plant",
+            Self::Logger => "logger",
+            Self::Viewer => "viewer",
+            Self::Chair => "chair",
+        }
     }
 }

@@ -9,56 +9,13 @@ pub mod recorder;
 
 use anyhow::{Context as _, Result};
 use bus::{Bus, BusConfig, Publisher, topics};
-use chair_config::{ConfigDir, Override};
-use model::params::ChairConfig;
-use model::scenario::Scenario;
+use chair_config::{ChairConfig, ConfigDir, Override, ScenarioFile};
+pub use msgs::ServiceId;
 use msgs::{Header, Health, Message};
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
-
-/// Which process a health sample is from.
-#[repr(u8)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum ServiceId {
-    Io = 0,
-    Estimator = 1,
-    Controller = 2,
-    Plant = 3,
-    Logger = 4,
-    Viewer = 5,
-    Chair = 6,
-}
-
-impl ServiceId {
-    pub const ALL: [Self; 7] = [
-        Self::Io,
-        Self::Estimator,
-        Self::Controller,
-        Self::Plant,
-        Self::Logger,
-        Self::Viewer,
-        Self::Chair,
-    ];
-
-    /// The service of a `Health::service` value.
-    pub fn from_u8(id: u8) -> Option<Self> {
-        Self::ALL.into_iter().find(|s| *s as u8 == id)
-    }
-
-    pub const fn name(self) -> &'static str {
-        match self {
-            Self::Io => "io",
-            Self::Estimator => "estimator",
-            Self::Controller => "controller",
-            Self::Plant => "plant",
-            Self::Logger => "logger",
-            Self::Viewer => "viewer",
-            Self::Chair => "chair",
-        }
-    }
-}
 
 /// A service's `main`: run it, and on failure log the error and exit non-zero.
 pub fn exit_code(name: &str, result: Result<()>) -> std::process::ExitCode {
@@ -188,8 +145,8 @@ fn parse_override(s: &str) -> Result<Override, String> {
 /// The bus transport chair.toml asks for.
 pub fn transport(cfg: &ChairConfig) -> bus::Transport {
     match cfg.ipc.transport {
-        model::params::IpcTransport::Iceoryx2 => bus::Transport::Iceoryx2,
-        model::params::IpcTransport::Unix => bus::Transport::UnixSocket,
+        chair_config::IpcTransport::Iceoryx2 => bus::Transport::Iceoryx2,
+        chair_config::IpcTransport::Unix => bus::Transport::UnixSocket,
     }
 }
 
@@ -210,7 +167,9 @@ pub fn init_tracing(service: &str, level: &str) {
 pub struct Context {
     pub id: ServiceId,
     pub cfg: ChairConfig,
-    pub scenario: Option<Scenario>,
+    /// The scenario file of a simulated run, untyped: the chair's services read
+    /// only its `[set]` and its duration (the plant types it with `sim::load`).
+    pub scenario: Option<ScenarioFile>,
     pub bus: Bus,
     pub args: CommonArgs,
     health: Publisher<Health>,
@@ -234,8 +193,18 @@ impl Context {
         }
         let (cfg, scenario) = match &args.scenario {
             Some(s) => {
-                let rc = chair_config::load_run(&dir, s, &args.set)?;
-                (rc.chair, Some(rc.scenario))
+                let file = chair_config::read_scenario(&dir, s)?;
+                let (_, chair_overrides) = chair_config::split_overrides(&args.set);
+                let all: Vec<Override> = file
+                    .chair_overrides
+                    .iter()
+                    .cloned()
+                    .chain(chair_overrides)
+                    .collect();
+                (
+                    chair_config::load_chair(&dir.chair_file(), &all)?,
+                    Some(file),
+                )
             }
             None => (
                 chair_config::load_chair(&dir.chair_file(), &args.set)?,
@@ -243,7 +212,7 @@ impl Context {
             ),
         };
         if args.realtime
-            && let Some(rt) = cfg.realtime.of(id.name())
+            && let Some(rt) = cfg.realtime.of(id)
         {
             realtime::apply(id.name(), rt)?;
         }
@@ -275,18 +244,35 @@ impl Context {
         let Some(path) = self.args.cycle_log.as_ref() else {
             return cycle_log::CycleLog::off();
         };
-        let ticks = match &self.scenario {
-            Some(s) => model::sim::ticks_of(&self.cfg, s),
-            None => (600.0 * self.cfg.rate_hz) as u64,
+        let ticks = match self.run_ticks() {
+            Ok(Some(ticks)) => ticks,
+            _ => (600.0 * self.cfg.rate_hz) as u64,
         };
         cycle_log::CycleLog::new(path, events, ticks + 16)
     }
 
-    /// The scenario, required by simulation-only services.
-    pub fn scenario(&self) -> Result<&Scenario> {
+    /// The scenario file, required by simulation-only services.
+    pub fn scenario(&self) -> Result<&ScenarioFile> {
         self.scenario
             .as_ref()
             .context("this service needs --scenario (it is part of the simulation)")
+    }
+
+    /// The `scenario.*` overrides of the command line, without the prefix.
+    pub fn scenario_overrides(&self) -> Vec<Override> {
+        chair_config::split_overrides(&self.args.set).0
+    }
+
+    /// Ticks of a simulated run (`None` on the chair, which runs until stopped).
+    pub fn run_ticks(&self) -> Result<Option<u64>> {
+        let Some(file) = &self.scenario else {
+            return Ok(None);
+        };
+        let duration_s = file.duration_s(&self.args.set)?;
+        Ok(Some(chair_config::ticks_of_duration(
+            duration_s,
+            self.cfg.rate_hz,
+        )))
     }
 
     pub fn stop_requested(&self) -> bool {

@@ -4,7 +4,7 @@
 //! for real time must not run silently without it.
 
 use anyhow::{Result, bail};
-use model::params::RealtimeSettings;
+use chair_config::RealtimeSettings;
 
 pub fn apply(service: &str, rt: &RealtimeSettings) -> Result<()> {
     if rt.lock_memory {

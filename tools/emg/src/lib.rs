@@ -15,10 +15,10 @@
 //!   rest) and the next `keep` (4) are kept.
 //!
 //! sigma_RMS, the selection and the comparison of conditions are
-//! [`model::effort`]'s, the same code that judges a simulated run's
+//! [`sim::effort`]'s, the same code that judges a simulated run's
 //! `effort.*` from its rim torque.
 
-pub use model::effort::{Condition, Phase, Selection, mean_sd, sigma_rms};
+pub use sim::effort::{Condition, Phase, Selection, mean_sd, sigma_rms};
 
 pub mod synthetic;
 

@@ -7,10 +7,10 @@
 
 use crate::prbs;
 use chair_config::ConfigDir;
-use model::sensors::quantise;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
+use sim::sensors::quantise;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Experiment {
@@ -49,7 +49,7 @@ pub fn run_experiment(
         other => return Err(format!("unknown sensor {other:?}: incl1 or incl2")),
     };
     let t_s = cfg.period_s();
-    let zoh = |spec: &model::lti::TfSpec| {
+    let zoh = |spec: &onboard::lti::TfSpec| {
         spec.build()
             .and_then(|tf| tf.zoh(t_s))
             .map_err(|e| e.to_string())

@@ -10,7 +10,7 @@ pub mod experiment;
 pub use nalgebra::Complex;
 use nalgebra::{DMatrix, DVector};
 
-pub use model::prbs::prbs;
+pub use sim::prbs::prbs;
 
 /// An ARX fit.
 #[derive(Debug, Clone, PartialEq)]

@@ -107,10 +107,10 @@ fn the_translational_experiment_identifies_g_a_within_10_percent() {
 
 /// A rig scenario run on the plant, through the CAN codec like every run:
 /// (u, y) in radians / m/s^2 from the PRBS's start on.
-fn rig_run(scenario: &str, u: fn(&model::sim::TickRecord) -> f64) -> (Vec<f64>, Vec<f64>, f64) {
-    let run = chair_config::load_run(&repo_config(), scenario, &[]).unwrap();
+fn rig_run(scenario: &str, u: fn(&sim::TickRecord) -> f64) -> (Vec<f64>, Vec<f64>, f64) {
+    let run = sim::load::load_run(&repo_config(), scenario, &[]).unwrap();
     let mode = run.scenario.modes[0];
-    let sim = model::sim::run(&run.chair, &run.scenario, mode).unwrap();
+    let sim = sim::run::run(&run.chair, &run.scenario, mode).unwrap();
     let from = run.scenario.rig.as_ref().unwrap().start_s;
     let kept: Vec<_> = sim.records.iter().filter(|r| r.t_s >= from).collect();
     (

@@ -1,0 +1,262 @@
+//! The controller: a level-ground reference driven by the measured rim
+//! torques; on the common (forward) mode the adaptive law of eqs. (7)-(8), or
+//! a baseline (torque-proportional assist, no assist); on the difference of the
+//! wheels its own level-ground yaw reference, so the assist never fights the
+//! user's steering; and the safety layer around all of it. On a degraded
+//! input the adaptive mode assists in proportion to the rim torque instead.
+
+mod adaptive;
+mod reference;
+mod safety;
+
+pub use adaptive::{AdaptiveController, AdaptiveOutput};
+pub use reference::{Desired, LevelGroundReference};
+pub use safety::{SafetyInput, SafetyLayer, SafetyOutput, fallback_brake};
+
+use crate::params::{ControlModeParam, OnboardParams};
+use msgs::{
+    ControlMode, ControllerTelemetry, Estimate, EstimateFlags, Header, Message, MotorCommand,
+    SafetyReason, SafetyState, SensorSample, SensorStatus,
+};
+
+pub struct Controller {
+    mode: ControlModeParam,
+    t_s: f64,
+    wheel_radius_m: f64,
+    track_width_m: f64,
+    /// Nominal yaw model of the chair (geometry, known).
+    yaw_inertia_kgm2: f64,
+    yaw_damping_nms: f64,
+    yaw_k_p: f64,
+    yaw_k_d: f64,
+    proportional_gain: f64,
+    hands_off_nm: f64,
+    still_speed_mps: f64,
+    reference: LevelGroundReference,
+    adaptive: AdaptiveController,
+    safety: SafetyLayer,
+    /// Tick of the last step (`None` before the first).
+    last_tick: Option<u64>,
+    /// The last command was not what the control law asked (torque limit or
+    /// speed governor): its tracking error says nothing about phi_hat.
+    last_limited: bool,
+    max_gap_ticks: u64,
+}
+
+impl Controller {
+    pub fn new(cfg: OnboardParams<'_>) -> Self {
+        let c = &cfg.control;
+        let ch = &cfg.chair;
+        Self {
+            mode: c.mode,
+            t_s: cfg.period_s(),
+            wheel_radius_m: ch.wheel_radius_m,
+            track_width_m: ch.track_width_m,
+            yaw_inertia_kgm2: ch.yaw_inertia_kgm2,
+            yaw_damping_nms: ch.yaw_damping_nms,
+            yaw_k_p: c.yaw.k_p,
+            yaw_k_d: c.yaw.k_d,
+            proportional_gain: c.proportional_gain,
+            hands_off_nm: cfg.safety.hands_off_nm,
+            still_speed_mps: cfg.safety.still_speed_mps,
+            reference: LevelGroundReference::new(
+                &c.reference,
+                ch.wheel_radius_m,
+                ch.track_width_m,
+                ch.gravity_mps2,
+                cfg.safety.speed_soft_mps,
+            ),
+            adaptive: AdaptiveController::new(c, ch.wheel_radius_m, ch.gravity_mps2),
+            safety: SafetyLayer::new(cfg.safety, ch, cfg.period_s()),
+            last_tick: None,
+            last_limited: false,
+            max_gap_ticks: u64::from(cfg.safety.estimate_max_age_ticks).max(1),
+        }
+    }
+
+    pub fn mode(&self) -> ControlModeParam {
+        self.mode
+    }
+
+    pub fn phi_hat(&self) -> [f64; 3] {
+        self.adaptive.phi_hat()
+    }
+
+    pub fn safe_state_entries(&self) -> u32 {
+        self.safety.safe_state_entries()
+    }
+
+    /// After a restart: carry on from the parameter estimates the previous
+    /// controller last published (projected onto their bounds).
+    pub fn resume(&mut self, phi_hat: [f64; 3]) {
+        self.adaptive.set_phi_hat(phi_hat);
+    }
+
+    /// One cycle: this tick's sensors and estimate in, this tick's command out.
+    pub fn step(
+        &mut self,
+        s: &SensorSample,
+        est: &Estimate,
+    ) -> (MotorCommand, ControllerTelemetry) {
+        self.step_with_estimate_age(s, est, 0)
+    }
+
+    /// One cycle with an estimate `estimate_age_ticks` older than the sensors
+    /// (0: of the same tick); beyond the safety bound it is not used at all.
+    pub fn step_with_estimate_age(
+        &mut self,
+        s: &SensorSample,
+        est: &Estimate,
+        estimate_age_ticks: u64,
+    ) -> (MotorCommand, ControllerTelemetry) {
+        let tau_h = [s.tau_h_left_nm, s.tau_h_right_nm];
+        // At the start, and after an outage of io (ticks skipped), the
+        // reference restarts from the chair instead of chasing where it
+        // would have gone meanwhile.
+        let tick = s.header.tick;
+        let resumed = self
+            .last_tick
+            .is_none_or(|last| tick.saturating_sub(last) > self.max_gap_ticks);
+        // Out of a safe stop the chair may be coasting: the reference starts
+        // from this tick's estimate (the one the safety layer now judges),
+        // never from one it rejected.
+        let after_safe_stop = self.safety.state() == SafetyState::SafeStop;
+        if (resumed || after_safe_stop) && est.speed_mps.is_finite() {
+            self.reference.resync(
+                est.position_m,
+                est.speed_mps,
+                est.yaw_rad,
+                est.yaw_rate_radps,
+            );
+        }
+        self.last_tick = Some(tick);
+        if (tau_h[0] + tau_h[1]).abs() < self.hands_off_nm {
+            self.reference.rest_where_the_chair_stops(
+                est.position_m,
+                est.speed_mps.abs() < self.still_speed_mps,
+            );
+        }
+        // Adapt only while the motors give what the law asks: a tracking
+        // error imposed by saturation or the governor would wind phi_hat up
+        // (25 degrees down with the motors at their limit: M_hat 86 -> 206 kg
+        // in 0.8 s).
+        let engaged = matches!(
+            self.safety.state(),
+            SafetyState::Assist | SafetyState::Limited
+        ) && !self.last_limited;
+        let d = self.reference.step(
+            if tau_h.iter().all(|t| t.is_finite()) {
+                tau_h
+            } else {
+                [0.0; 2]
+            },
+            self.t_s,
+        );
+        let (r, w) = (self.wheel_radius_m, self.track_width_m);
+        let mut out = AdaptiveOutput::default();
+        // On a degraded input (an estimate held over, warming up after a restart,
+        // one inclinometer lost) the slope is not trusted: the assist falls back
+        // to the rim torque alone, which never opposes the user's push.
+        let degraded = est.flags.intersects(EstimateFlags::DEGRADING) || estimate_age_ticks > 0;
+        let request = match self.mode {
+            ControlModeParam::None => [0.0; 2],
+            ControlModeParam::Proportional => tau_h.map(|t| self.proportional_gain * t),
+            ControlModeParam::Adaptive if degraded => tau_h.map(|t| {
+                if t.is_finite() {
+                    self.proportional_gain * t
+                } else {
+                    0.0
+                }
+            }),
+            ControlModeParam::Adaptive => {
+                out = self.adaptive.step(
+                    est.position_m,
+                    est.speed_mps,
+                    d.x_m,
+                    d.v_mps,
+                    d.a_mps2,
+                    est.slope_rad,
+                    self.t_s,
+                    engaged,
+                );
+                let tau_m_common = out.tau_nm - (tau_h[0] + tau_h[1]);
+                // Differential: the yaw the level-ground chair would have, tracked by PD.
+                let e_yaw = est.yaw_rad - d.yaw_rad;
+                let e_yaw_rate = est.yaw_rate_radps - d.yaw_rate_radps;
+                let tau_diff = 2.0 * r / w
+                    * (self.yaw_inertia_kgm2 * d.yaw_accel_radps2
+                        + self.yaw_damping_nms * d.yaw_rate_radps)
+                    - self.yaw_k_p * e_yaw
+                    - self.yaw_k_d * e_yaw_rate;
+                let tau_m_diff = tau_diff - (tau_h[1] - tau_h[0]);
+                [
+                    0.5 * (tau_m_common - tau_m_diff),
+                    0.5 * (tau_m_common + tau_m_diff),
+                ]
+            }
+        };
+        let safe = self.safety.step(&SafetyInput {
+            tau_m_request_nm: request,
+            tau_h_nm: tau_h,
+            speed_mps: est.speed_mps,
+            slope_rad: est.slope_rad,
+            flags: est.flags,
+            sensors_present: s.status.contains(
+                SensorStatus::TORQUE_LEFT
+                    | SensorStatus::TORQUE_RIGHT
+                    | SensorStatus::ENCODER_LEFT
+                    | SensorStatus::ENCODER_RIGHT,
+            ),
+            estimate_age_ticks,
+        });
+        self.last_limited = safe.reasons.intersects(
+            SafetyReason::TORQUE_LIMIT | SafetyReason::SPEED_LIMIT | SafetyReason::DOWNHILL_LIMIT,
+        );
+        match safe.state {
+            SafetyState::Assist | SafetyState::Limited => {}
+            // Degraded: the reference follows the chair, so full assist resumes without a jolt.
+            SafetyState::Degraded if est.speed_mps.is_finite() => self.reference.resync(
+                est.position_m,
+                est.speed_mps,
+                est.yaw_rad,
+                est.yaw_rate_radps,
+            ),
+            // Stopped: the reference restarts from where the chair is, and
+            // from its speed when assist resumes (above).
+            _ => self.reference.resync(est.position_m, 0.0, est.yaw_rad, 0.0),
+        }
+        let header = Header::new(MotorCommand::VERSION, s.header.tick, s.header.stamp_ns);
+        let mode: ControlMode = self.mode.to_msg();
+        let cmd = MotorCommand {
+            header,
+            tau_m_left_nm: safe.tau_m_nm[0],
+            tau_m_right_nm: safe.tau_m_nm[1],
+            brake: u8::from(safe.brake),
+            mode: mode as u8,
+            safety: safe.state as u8,
+            _reserved: [0; 5],
+        };
+        let telemetry = ControllerTelemetry {
+            header: Header::new(
+                ControllerTelemetry::VERSION,
+                s.header.tick,
+                s.header.stamp_ns,
+            ),
+            x_d_m: d.x_m,
+            xd_dot_mps: d.v_mps,
+            xd_ddot_mps2: d.a_mps2,
+            e_m: out.e_m,
+            e_dot_mps: out.e_dot_mps,
+            s_mps: out.s_mps,
+            phi_hat: self.adaptive.phi_hat(),
+            tau_total_nm: out.tau_nm,
+            yaw_d_rad: d.yaw_rad,
+            yaw_rate_d_radps: d.yaw_rate_radps,
+            reasons: safe.reasons,
+            mode: mode as u8,
+            safety: safe.state as u8,
+            _reserved: [0; 2],
+        };
+        (cmd, telemetry)
+    }
+}

@@ -1,0 +1,506 @@
+//! The estimator: encoder odometry, speed and acceleration, the slope by the
+//! configured mode (eq. (5) with encoder acceleration, the coupled eqs. (5)+(6),
+//! raw, or a Kalman baseline) and the redundancy check between the two
+//! inclinometers. Allocation-free per step; never propagates a NaN into its
+//! filters (a bad reading is replaced by the last good one and flagged).
+
+mod kalman;
+mod slope;
+
+pub use kalman::{MotionFilter, SlopeKalman};
+pub use slope::{EncoderCompensated, PairAssessment, TwoSensor, assess_pair};
+
+use crate::lti::LtiError;
+use crate::params::{EstimatorMode, OnboardParams};
+use msgs::{Estimate, EstimateFlags, Header, Message, SensorSample, SensorStatus};
+
+/// Unwraps the 32-bit wheel counters into distance.
+#[derive(Debug, Clone, Copy, Default)]
+struct Odometry {
+    last: Option<[i32; 2]>,
+    total: [i64; 2],
+    /// Periods since the last accepted reading (the wheels may have turned
+    /// through every one of them).
+    periods_since: u64,
+}
+
+impl Odometry {
+    /// Whether the step to `counts` is physically possible: at most
+    /// `max_counts` per wheel and period since the last accepted reading (a
+    /// corrupted frame jumps by far more).
+    fn plausible(&self, counts: [i32; 2], max_counts: i64) -> bool {
+        let bound = max_counts.saturating_mul(self.periods_since.clamp(1, 1 << 20) as i64);
+        self.last.is_none_or(|last| {
+            (0..2).all(|i| i64::from(counts[i].wrapping_sub(last[i])).abs() <= bound)
+        })
+    }
+
+    /// Another `periods` pass; returns the periods since the last accepted reading.
+    fn elapse(&mut self, periods: u64) -> u64 {
+        self.periods_since = self.periods_since.saturating_add(periods);
+        self.periods_since
+    }
+
+    fn update(&mut self, counts: [i32; 2]) -> [i64; 2] {
+        if let Some(last) = self.last {
+            for i in 0..2 {
+                self.total[i] += i64::from(counts[i].wrapping_sub(last[i]));
+            }
+        } else {
+            self.total = counts.map(i64::from);
+        }
+        self.last = Some(counts);
+        self.periods_since = 0;
+        self.total
+    }
+}
+
+/// Counts how long a reading has stayed bit-identical. A live sensor whose
+/// noise exceeds its resolution step never repeats itself for long; a stuck one
+/// (frozen electronics, a dead ADC) repeats forever.
+#[derive(Debug, Clone, Copy, Default)]
+struct StuckDetector {
+    last: Option<f64>,
+    repeats: u32,
+}
+
+impl StuckDetector {
+    /// Returns true once the reading has repeated more than `limit` times.
+    fn update(&mut self, v: f64, present: bool, limit: u32) -> bool {
+        if !present {
+            return false;
+        }
+        if self.last == Some(v) {
+            self.repeats = self.repeats.saturating_add(1);
+        } else {
+            self.repeats = 0;
+        }
+        self.last = Some(v);
+        self.repeats > limit
+    }
+}
+
+/// The last good value of a reading, substituted when the current one is bad.
+#[derive(Debug, Clone, Copy, Default)]
+struct LastGood {
+    value: f64,
+    /// Periods since the last good reading (0: none yet).
+    periods_since: u64,
+    seen: bool,
+}
+
+impl LastGood {
+    /// Returns the value to use and whether the reading was good: present,
+    /// finite, within `range` and at most `max_step` per period away from
+    /// the last good one.
+    fn take(
+        &mut self,
+        v: f64,
+        present: bool,
+        range: f64,
+        max_step: f64,
+        periods: u64,
+    ) -> (f64, bool) {
+        self.periods_since = self.periods_since.saturating_add(periods);
+        let reachable = !self.seen
+            || (v - self.value).abs() <= max_step * self.periods_since.min(1 << 20) as f64;
+        if present && v.is_finite() && v.abs() < range && reachable {
+            self.value = v;
+            self.periods_since = 0;
+            self.seen = true;
+            (v, true)
+        } else {
+            (self.value, false)
+        }
+    }
+}
+
+pub struct Estimator {
+    mode: EstimatorMode,
+    t_s: f64,
+    metres_per_count: f64,
+    track_width_m: f64,
+    incl_range_rad: f64,
+    torque_range_nm: f64,
+    odometry: Odometry,
+    forward: MotionFilter,
+    yaw: MotionFilter,
+    comp: [EncoderCompensated; 2],
+    two_sensor: Option<TwoSensor>,
+    kalman: SlopeKalman,
+    disagree_rad: f64,
+    disagree_ticks: u32,
+    disagree_count: u32,
+    /// The slope when the inclinometers last agreed (held while suspect).
+    agreed_slope: f64,
+    incl_max_step_rad: f64,
+    /// Whether each inclinometer was usable last tick (a returning one restarts its filter).
+    incl_was_ok: [bool; 2],
+    warmup_ticks: u64,
+    ticks: u64,
+    /// Position and heading at the last accepted encoder reading.
+    last_pose: Option<(f64, f64)>,
+    last_incl: [LastGood; 2],
+    last_torque: [LastGood; 2],
+    stuck_ticks: u32,
+    max_counts_per_tick: i64,
+    last_tick: Option<u64>,
+    torque_stuck: [StuckDetector; 2],
+    incl_stuck: [StuckDetector; 2],
+}
+
+impl Estimator {
+    pub fn new(cfg: OnboardParams<'_>) -> Result<Self, LtiError> {
+        let t_s = cfg.period_s();
+        let e = &cfg.estimator;
+        let s = &cfg.sensors;
+        let metres_per_count = std::f64::consts::TAU * cfg.chair.wheel_radius_m
+            / f64::from(s.encoder.counts_per_rev.max(1));
+        // Quantisation noise of one count, as a standard deviation.
+        let position_noise = metres_per_count / 12f64.sqrt();
+        let two_sensor = if e.mode == EstimatorMode::TwoSensor {
+            Some(TwoSensor::new(
+                &s.incl1,
+                &s.incl2,
+                &e.filter_theta,
+                &e.filter_accel,
+                t_s,
+            )?)
+        } else {
+            None
+        };
+        Ok(Self {
+            mode: e.mode,
+            t_s,
+            metres_per_count,
+            track_width_m: cfg.chair.track_width_m,
+            incl_range_rad: s.incl1.range_deg.min(s.incl2.range_deg).to_radians(),
+            torque_range_nm: s.torque.range_nm,
+            odometry: Odometry::default(),
+            forward: MotionFilter::new(t_s, e.motion.jerk_psd, position_noise),
+            yaw: MotionFilter::new(
+                t_s,
+                e.motion.jerk_psd,
+                position_noise * 2f64.sqrt() / cfg.chair.track_width_m,
+            ),
+            comp: [
+                EncoderCompensated::new(&s.incl1, &e.filter_theta, t_s)?,
+                EncoderCompensated::new(&s.incl2, &e.filter_theta, t_s)?,
+            ],
+            two_sensor,
+            kalman: SlopeKalman::new(
+                t_s,
+                e.kalman.jerk_psd,
+                e.kalman.slope_psd,
+                position_noise,
+                e.kalman.incl_noise_deg.to_radians(),
+                cfg.chair.gravity_mps2,
+            ),
+            disagree_rad: e.disagree_deg.to_radians(),
+            disagree_ticks: (e.disagree_s / t_s).ceil() as u32,
+            disagree_count: 0,
+            agreed_slope: 0.0,
+            incl_max_step_rad: e.incl_max_rate_dps.to_radians() * t_s,
+            incl_was_ok: [true; 2],
+            warmup_ticks: (e.warmup_s / t_s).ceil() as u64,
+            ticks: 0,
+            last_pose: None,
+            last_incl: [LastGood::default(); 2],
+            last_torque: [LastGood::default(); 2],
+            stuck_ticks: (e.stuck_s / t_s).ceil() as u32,
+            max_counts_per_tick: (e.max_wheel_speed_mps * t_s / metres_per_count).ceil() as i64 + 1,
+            last_tick: None,
+            torque_stuck: [StuckDetector::default(); 2],
+            incl_stuck: [StuckDetector::default(); 2],
+        })
+    }
+
+    pub fn mode(&self) -> EstimatorMode {
+        self.mode
+    }
+
+    pub fn period_s(&self) -> f64 {
+        self.t_s
+    }
+
+    pub fn step(&mut self, s: &SensorSample) -> Estimate {
+        let mut flags = EstimateFlags::EMPTY;
+        // Ticks skipped (io was stalled or restarted): the filters' notion of
+        // one period per step no longer holds; start over, warming up again.
+        // The wheels may have turned through every skipped period.
+        let periods = match self.last_tick {
+            Some(last) if s.header.tick > last => s.header.tick - last,
+            _ => 1,
+        };
+        if self
+            .last_tick
+            .is_some_and(|last| s.header.tick != last.wrapping_add(1))
+        {
+            self.ticks = 0;
+        }
+        // A later restart is not a power-on: the chair may be rolling.
+        let power_on = self.last_tick.is_none();
+        self.last_tick = Some(s.header.tick);
+        let Inclinometers { y: [y1, y2], ok } = self.assess_readings(s, periods, &mut flags);
+        let [ok1, ok2] = ok;
+        let wheels = self.odometry_step(s, periods, &mut flags);
+        if self.ticks == 0 {
+            self.restart_filters([y1, y2], &wheels, power_on);
+        }
+        let ([x, v, a_enc], [yaw, yaw_rate, _]) = match wheels.counts {
+            Some(_) => (
+                self.forward.step(wheels.position),
+                self.yaw.step(wheels.heading),
+            ),
+            None => (self.forward.predict(), self.yaw.predict()),
+        };
+        let position = if wheels.counts.is_some() {
+            self.last_pose = Some((wheels.position, wheels.heading));
+            wheels.position
+        } else {
+            x
+        };
+        // An inclinometer back after being lost: its filter was fed the
+        // held value; its slope path starts over from the reading.
+        for (i, (ok, y)) in [(ok1, y1), (ok2, y2)].into_iter().enumerate() {
+            if ok && !self.incl_was_ok[i] && self.ticks > 0 {
+                self.comp[i].restart_reading(y);
+            }
+            self.incl_was_ok[i] = ok;
+        }
+        let th1 = self.comp[0].step(y1, position);
+        let th2 = self.comp[1].step(y2, position);
+        let th_kf = self.kalman.step(position, y1);
+        let (slope, accel) = match (self.mode, &mut self.two_sensor) {
+            // The coupled solve needs both sensors; without one, eq. (5) on the other.
+            (EstimatorMode::TwoSensor, Some(ts)) if ok1 && ok2 => ts.step(y1, y2),
+            (EstimatorMode::TwoSensor, Some(ts)) => {
+                let _ = ts.step(y1, y2);
+                (if ok1 { th1 } else { th2 }, a_enc)
+            }
+            (EstimatorMode::Raw, _) => (if ok1 || !ok2 { y1 } else { y2 }, a_enc),
+            (EstimatorMode::Kalman, _) => (th_kf, a_enc),
+            _ => (if ok1 || !ok2 { th1 } else { th2 }, a_enc),
+        };
+        let slope = self.redundancy_check([th1, th2], ok, slope, &mut flags);
+        flags.set(EstimateFlags::WARMING_UP, self.ticks < self.warmup_ticks);
+        self.ticks += 1;
+
+        Estimate {
+            header: Header::new(Estimate::VERSION, s.header.tick, s.header.stamp_ns),
+            slope_rad: slope,
+            slope_raw_rad: y1,
+            accel_mps2: accel,
+            speed_mps: v,
+            position_m: x,
+            yaw_rad: yaw,
+            yaw_rate_radps: yaw_rate,
+            slope_check_rad: th2,
+            slope_kf_rad: th_kf,
+            flags,
+            _reserved: 0,
+        }
+    }
+
+    /// Judges this sample's torque and inclinometer readings (present, in
+    /// range, a step a sensor can make, not stuck) and flags what is wrong.
+    fn assess_readings(
+        &mut self,
+        s: &SensorSample,
+        periods: u64,
+        flags: &mut EstimateFlags,
+    ) -> Inclinometers {
+        let st = s.status;
+        let step = self.incl_max_step_rad;
+        let (y1, ok1) = self.last_incl[0].take(
+            s.incl1_rad,
+            st.contains(SensorStatus::INCL1),
+            self.incl_range_rad,
+            step,
+            periods,
+        );
+        let (y2, ok2) = self.last_incl[1].take(
+            s.incl2_rad,
+            st.contains(SensorStatus::INCL2),
+            self.incl_range_rad,
+            step,
+            periods,
+        );
+        // A push-rim torque may change as fast as a hand grips.
+        let (_, okl) = self.last_torque[0].take(
+            s.tau_h_left_nm,
+            st.contains(SensorStatus::TORQUE_LEFT),
+            self.torque_range_nm,
+            f64::INFINITY,
+            periods,
+        );
+        let (_, okr) = self.last_torque[1].take(
+            s.tau_h_right_nm,
+            st.contains(SensorStatus::TORQUE_RIGHT),
+            self.torque_range_nm,
+            f64::INFINITY,
+            periods,
+        );
+        let n = self.stuck_ticks;
+        let stuck1 = self.incl_stuck[0].update(s.incl1_rad, st.contains(SensorStatus::INCL1), n);
+        let stuck2 = self.incl_stuck[1].update(s.incl2_rad, st.contains(SensorStatus::INCL2), n);
+        let ok1 = ok1 && !stuck1;
+        let ok2 = ok2 && !stuck2;
+        let torque_stuck = [
+            (s.tau_h_left_nm, SensorStatus::TORQUE_LEFT),
+            (s.tau_h_right_nm, SensorStatus::TORQUE_RIGHT),
+        ]
+        .iter()
+        .zip(&mut self.torque_stuck)
+        .fold(false, |any, ((v, bit), d)| {
+            d.update(*v, st.contains(*bit), n) || any
+        });
+        flags.set(EstimateFlags::TORQUE_STUCK, torque_stuck);
+        let required = SensorStatus::TORQUE_LEFT
+            | SensorStatus::TORQUE_RIGHT
+            | SensorStatus::ENCODER_LEFT
+            | SensorStatus::ENCODER_RIGHT;
+        let incl_present = st.intersects(SensorStatus::INCL1 | SensorStatus::INCL2);
+        flags.set(
+            EstimateFlags::INPUT_MISSING,
+            !st.contains(required) || !incl_present,
+        );
+        // Torque readings out of range, or no usable inclinometer at all.
+        flags.set(
+            EstimateFlags::IMPLAUSIBLE,
+            (st.contains(SensorStatus::TORQUE_LEFT) && !okl)
+                || (st.contains(SensorStatus::TORQUE_RIGHT) && !okr)
+                || (incl_present && !ok1 && !ok2),
+        );
+        // One inclinometer lost: the other carries on alone (degraded).
+        flags.set(EstimateFlags::INCL_LOST, ok1 != ok2);
+        Inclinometers {
+            y: [y1, y2],
+            ok: [ok1, ok2],
+        }
+    }
+
+    /// The wheels' counters this sample: used when present and plausible.
+    /// Encoders back after more than one period without them restart the
+    /// filters: where the chair went meanwhile is no motion to filter.
+    fn odometry_step(
+        &mut self,
+        s: &SensorSample,
+        periods: u64,
+        flags: &mut EstimateFlags,
+    ) -> Wheels {
+        let raw = [s.encoder_left_counts, s.encoder_right_counts];
+        let encoders = SensorStatus::ENCODER_LEFT | SensorStatus::ENCODER_RIGHT;
+        let gap_periods = self.odometry.elapse(periods);
+        let counts = if !s.status.contains(encoders) {
+            None
+        } else if self.odometry.plausible(raw, self.max_counts_per_tick) {
+            Some(self.odometry.update(raw))
+        } else {
+            // A jump no wheel can make (a corrupted frame): not used, flagged.
+            flags.insert(EstimateFlags::IMPLAUSIBLE);
+            None
+        };
+        if counts.is_some() && gap_periods > 2 && self.ticks > 0 {
+            self.ticks = 0;
+        }
+        // Without a usable reading, the motion filters predict (the chair
+        // rolls on), and the slope filters see the predicted position.
+        let (position, heading) = match counts {
+            Some(c) => {
+                let wheel = c.map(|c| c as f64 * self.metres_per_count);
+                (
+                    0.5 * (wheel[0] + wheel[1]),
+                    (wheel[1] - wheel[0]) / self.track_width_m,
+                )
+            }
+            None => (self.forward.position(), self.yaw.position()),
+        };
+        Wheels {
+            counts,
+            position,
+            heading,
+            gap_periods,
+        }
+    }
+
+    /// Power-on: every filter as if at rest. After a gap the chair may be
+    /// rolling: at the gap's mean speed, as far as the encoders tell.
+    fn restart_filters(&mut self, [y1, y2]: [f64; 2], w: &Wheels, power_on: bool) {
+        let (position, heading) = (w.position, w.heading);
+        if !power_on {
+            let (speed, yaw_rate) = match (w.counts, self.last_pose) {
+                (Some(_), Some((x0, h0))) => {
+                    let dt = w.gap_periods.max(1) as f64 * self.t_s;
+                    ((position - x0) / dt, (heading - h0) / dt)
+                }
+                _ => (0.0, 0.0),
+            };
+            // As of one period ago: this tick's step predicts to now.
+            let t = self.t_s;
+            self.forward.restart(position - speed * t, speed);
+            self.yaw.restart(heading - yaw_rate * t, yaw_rate);
+            self.comp[0].settle_rolling(y1, position, speed * t);
+            self.comp[1].settle_rolling(y2, position, speed * t);
+        } else {
+            self.forward.reset(position);
+            self.yaw.reset(heading);
+            self.comp[0].settle(y1, position);
+            self.comp[1].settle(y2, position);
+        }
+        self.kalman.reset(position, y1);
+        if let Some(ts) = &mut self.two_sensor {
+            ts.settle(y1, y2, y1);
+        }
+    }
+
+    /// The redundancy check, which needs two live sensors. While they
+    /// disagree nobody knows which is right: the slope they last agreed on is
+    /// held (degraded), and after `disagree_s` the estimator gives up (a fault).
+    fn redundancy_check(
+        &mut self,
+        [th1, th2]: [f64; 2],
+        [ok1, ok2]: [bool; 2],
+        slope: f64,
+        flags: &mut EstimateFlags,
+    ) -> f64 {
+        let disagree = ok1 && ok2 && (th1 - th2).abs() > self.disagree_rad;
+        if disagree {
+            self.disagree_count = self.disagree_count.saturating_add(1);
+        } else if ok1 && ok2 {
+            self.disagree_count = 0;
+        }
+        flags.set(
+            EstimateFlags::INCL_DISAGREE,
+            self.disagree_count > self.disagree_ticks,
+        );
+        if disagree {
+            flags.insert(EstimateFlags::INCL_SUSPECT);
+            self.agreed_slope
+        } else {
+            self.agreed_slope = slope;
+            slope
+        }
+    }
+}
+
+/// The inclinometers' readings to use (the last good one where this one is
+/// bad) and whether each was good.
+struct Inclinometers {
+    y: [f64; 2],
+    ok: [bool; 2],
+}
+
+/// This sample's wheel odometry.
+struct Wheels {
+    /// The accepted counters, or none (missing or implausible).
+    counts: Option<[i64; 2]>,
+    /// Measured, or predicted when there is no reading.
+    position: f64,
+    heading: f64,
+    /// Periods since the previous accepted reading.
+    gap_periods: u64,
+}
+
+#[cfg(test)]
+mod tests;

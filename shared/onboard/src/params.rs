@@ -1,0 +1,294 @@
+//! Parameters of every block, as read from `config/chair.toml`. Units are in
+//! the field names; angles in config are in degrees where a person writes them
+//! (`_deg`) and converted once, here.
+
+use crate::lti::TfSpec;
+use serde::{Deserialize, Serialize};
+
+/// What the chair's own algorithms read of `chair.toml` (the deployment
+/// settings beside them are `chair_config::ChairConfig`'s).
+#[derive(Debug, Clone, Copy)]
+pub struct OnboardParams<'a> {
+    /// Control rate (SYNC rate of the CAN bus).
+    pub rate_hz: f64,
+    pub chair: &'a ChairParams,
+    pub sensors: &'a SensorParams,
+    pub estimator: &'a EstimatorParams,
+    pub control: &'a ControlParams,
+    pub safety: &'a SafetyParams,
+    pub driver: &'a DriverParams,
+}
+
+impl OnboardParams<'_> {
+    pub fn period_s(&self) -> f64 {
+        1.0 / self.rate_hz
+    }
+}
+
+/// Table I plus the geometry the paper leaves implicit.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ChairParams {
+    /// M: total mass of user and chair.
+    pub mass_kg: f64,
+    /// K: viscous coefficient.
+    pub viscous_nspm: f64,
+    /// mu: rolling-friction coefficient.
+    pub rolling_mu: f64,
+    /// R: rear-wheel radius.
+    pub wheel_radius_m: f64,
+    /// Distance between the two rear wheels.
+    pub track_width_m: f64,
+    /// Yaw inertia of chair and user about the vertical axis.
+    pub yaw_inertia_kgm2: f64,
+    /// Viscous yaw friction (tyre scrub).
+    pub yaw_damping_nms: f64,
+    pub gravity_mps2: f64,
+    /// Largest torque (both wheels together) the parking brake holds.
+    pub brake_torque_nm: f64,
+    /// Integration steps of the plant per control period.
+    pub substeps: u32,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SensorParams {
+    pub torque: TorqueSensorParams,
+    pub encoder: EncoderParams,
+    pub incl1: InclinometerParams,
+    pub incl2: InclinometerParams,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TorqueSensorParams {
+    pub noise_nm: f64,
+    pub bias_nm: f64,
+    /// Quantisation step.
+    pub resolution_nm: f64,
+    /// Largest magnitude the sensor reports (it saturates beyond).
+    pub range_nm: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EncoderParams {
+    pub counts_per_rev: u32,
+}
+
+/// One inclinometer: `y = G_th(s) th + G_A(s) x''` plus noise, bias and quantisation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InclinometerParams {
+    /// Model name, for reports.
+    pub model: String,
+    /// Transfer function from slope (rad) to output (rad).
+    pub g_theta: TfSpec,
+    /// Transfer function from acceleration (m/s^2) to output (rad).
+    pub g_accel: TfSpec,
+    /// True when `g_accel` is assumed rather than identified (the paper's copy lacks it).
+    pub g_accel_assumed: bool,
+    pub noise_deg: f64,
+    pub bias_deg: f64,
+    pub resolution_deg: f64,
+    pub range_deg: f64,
+}
+
+/// How the acceleration input `u2` of eq. (5) is obtained.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum EstimatorMode {
+    /// Wheel-encoder acceleration, time-aligned with the inclinometer (default).
+    #[default]
+    Encoder,
+    /// The paper's coupled eqs. (5)+(6) with two inclinometers.
+    TwoSensor,
+    /// No acceleration compensation.
+    Raw,
+    /// Kalman-filter baseline with a static sensor model.
+    Kalman,
+}
+
+impl EstimatorMode {
+    pub const ALL: [Self; 4] = [Self::Encoder, Self::TwoSensor, Self::Raw, Self::Kalman];
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Encoder => "encoder",
+            Self::TwoSensor => "two-sensor",
+            Self::Raw => "raw",
+            Self::Kalman => "kalman",
+        }
+    }
+}
+
+/// A second-order low-pass `w^2 / (s^2 + 2 zeta w s + w^2)`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LowPassParams {
+    pub omega_radps: f64,
+    pub zeta: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EstimatorParams {
+    pub mode: EstimatorMode,
+    /// F_theta of eq. (5).
+    pub filter_theta: LowPassParams,
+    /// F_A of eq. (6) (two-sensor mode).
+    pub filter_accel: LowPassParams,
+    /// Redundancy check: compensated slopes of the two inclinometers may differ by this much...
+    pub disagree_deg: f64,
+    /// ...for at most this long before the fault is raised.
+    pub disagree_s: f64,
+    /// Largest condition number of the two-sensor pair accepted by validation.
+    pub two_sensor_max_condition: f64,
+    /// Time after start during which the estimate is flagged as warming up.
+    pub warmup_s: f64,
+    /// A torque or inclinometer reading that stays bit-identical this long is
+    /// stuck (assumes each sensor's noise exceeds its resolution step).
+    pub stuck_s: f64,
+    /// Fastest a wheel rim can move; an encoder step beyond it is implausible.
+    pub max_wheel_speed_mps: f64,
+    /// Fastest an inclinometer's reading can change (its own dynamics with
+    /// any real slope and acceleration); a step beyond it is implausible.
+    pub incl_max_rate_dps: f64,
+    pub motion: MotionFilterParams,
+    pub kalman: SlopeKalmanParams,
+}
+
+/// Constant-acceleration Kalman filter on the encoder position (speed, acceleration).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MotionFilterParams {
+    /// Spectral density of the jerk driving the model ((m/s^3)^2 s).
+    pub jerk_psd: f64,
+}
+
+/// Kalman-filter slope baseline: states [x, v, a, th], static inclinometer model.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SlopeKalmanParams {
+    pub jerk_psd: f64,
+    /// Spectral density of the slope random walk (rad^2/s).
+    pub slope_psd: f64,
+    /// Measurement noise of the inclinometer as the filter assumes it.
+    pub incl_noise_deg: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum ControlModeParam {
+    None,
+    Proportional,
+    #[default]
+    Adaptive,
+}
+
+impl ControlModeParam {
+    pub fn to_msg(self) -> msgs::ControlMode {
+        match self {
+            Self::None => msgs::ControlMode::None,
+            Self::Proportional => msgs::ControlMode::Proportional,
+            Self::Adaptive => msgs::ControlMode::Adaptive,
+        }
+    }
+    pub fn name(self) -> &'static str {
+        self.to_msg().name()
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControlParams {
+    pub mode: ControlModeParam,
+    /// K_P of eq. (7) (N m per m of tracking error).
+    pub k_p: f64,
+    /// K_D of eq. (7) (N m per m/s).
+    pub k_d: f64,
+    /// lambda of eq. (8) (1/s).
+    pub lambda: f64,
+    /// Diagonal of Gamma, eq. (8), for [M, K, mu M].
+    pub gamma: [f64; 3],
+    /// Initial parameter estimates [M kg, K N s/m, mu M kg].
+    pub phi_hat_0: [f64; 3],
+    /// Projection bounds of the estimates.
+    pub phi_min: [f64; 3],
+    pub phi_max: [f64; 3],
+    /// Speed below which the rolling-friction regressor fades to zero (smooth sign).
+    pub friction_sign_speed_mps: f64,
+    /// Proportional baseline: tau_M = gain * tau_H per wheel.
+    pub proportional_gain: f64,
+    pub reference: ReferenceParams,
+    pub yaw: YawControlParams,
+}
+
+/// The level-ground chair the user should feel.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReferenceParams {
+    pub mass_kg: f64,
+    pub viscous_nspm: f64,
+    pub rolling_mu: f64,
+    pub yaw_inertia_kgm2: f64,
+    pub yaw_damping_nms: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct YawControlParams {
+    /// N m per rad of heading error.
+    pub k_p: f64,
+    /// N m per rad/s of yaw-rate error.
+    pub k_d: f64,
+}
+
+/// The motor driver's own protection, independent of the software.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DriverParams {
+    /// No complete command for this long: zero torque and brake.
+    pub watchdog_s: f64,
+    /// The driver never applies more than this per wheel.
+    pub torque_max_nm: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SafetyParams {
+    /// Largest motor torque per wheel.
+    pub motor_torque_max_nm: f64,
+    /// Speed limit (6 km/h).
+    pub speed_max_mps: f64,
+    /// Speed above which the governor starts to brake.
+    pub speed_soft_mps: f64,
+    /// Lower soft limit when going downhill.
+    pub downhill_speed_soft_mps: f64,
+    /// Slope beyond which "downhill" applies.
+    pub downhill_slope_deg: f64,
+    /// Deceleration the governor asks for per m/s over the soft limit (1/s).
+    pub governor_gain_per_s: f64,
+    /// Total push-rim torque above which the hands are on the rims...
+    pub hands_on_nm: f64,
+    /// ...and below which they are off (hysteresis).
+    pub hands_off_nm: f64,
+    /// Slope beyond which hill hold is armed.
+    pub hold_slope_deg: f64,
+    /// Speed below which the chair counts as still.
+    pub still_speed_mps: f64,
+    /// Hill hold brakes after the chair is still, hands off, this long.
+    pub hold_after_s: f64,
+    /// Backward speed on an uphill slope, hands off, that counts as rolling back.
+    pub rollback_speed_mps: f64,
+    /// Hands off, moving downhill, with the motors asked for more braking
+    /// than they have for this long: the slope is beyond what they can hold,
+    /// and the brake closes (the chair would otherwise run away).
+    pub runaway_after_s: f64,
+    /// In the safe state the brake closes below this speed (or on a slope).
+    pub safe_brake_speed_mps: f64,
+    /// An estimate may be reused for this many ticks (degraded) before the
+    /// missing estimates put the chair in the safe state.
+    pub estimate_max_age_ticks: u32,
+    /// Fraction of `motor_torque_max_nm` allowed in the degraded state.
+    pub degraded_torque_fraction: f64,
+}

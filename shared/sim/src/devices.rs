@@ -1,0 +1,287 @@
+//! The simulated devices on the chair's CAN bus: the chair (plant), its user,
+//! its sensors and the motor driver with its own command watchdog. They speak
+//! only CAN frames: on each SYNC they advance exactly one period with the last
+//! command and answer with the cycle's sensor frames. The plant service is a
+//! thin loop around [`SimulatedChair`]; `chair sim` wires it to a gateway in
+//! one process, so both see the same quantised values.
+
+use crate::faults::{DeviceFaults, FaultSpec};
+use crate::plant::RoadError;
+use crate::plant::{DriveInput, Human, Plant, Rig, Road};
+use crate::scenario::Scenario;
+use crate::sensors::{SensorReading, Sensors};
+use crate::user;
+use can::{Codec, CommandAssembler, DriveCommand, ErrorCounters, Signal, sensor_frames};
+use chair_config::ChairConfig;
+use msgs::{CanFrame, PlantTruth};
+use onboard::lti::LtiError;
+use onboard::params::DriverParams;
+
+/// The motor driver: applies the last complete command, clamped to its own
+/// limit; no command for `watchdog_s` means zero torque and brake, whatever the
+/// software does.
+#[derive(Debug, Clone, Copy)]
+pub struct MotorDriver {
+    torque_max_nm: f64,
+    watchdog_periods: u32,
+    last: DriveCommand,
+    fresh: bool,
+    missed: u32,
+}
+
+impl MotorDriver {
+    pub fn new(p: &DriverParams, period_s: f64) -> Self {
+        Self {
+            torque_max_nm: p.torque_max_nm,
+            watchdog_periods: (p.watchdog_s / period_s).round().max(1.0) as u32,
+            // Until the first command arrives the chair is braked.
+            last: DriveCommand {
+                tau_nm: [0.0; 2],
+                brake: true,
+                tick: 0,
+            },
+            fresh: false,
+            missed: 0,
+        }
+    }
+
+    pub fn command(&mut self, c: DriveCommand) {
+        self.last = c;
+        self.fresh = true;
+    }
+
+    /// True while the watchdog holds the chair.
+    pub fn tripped(&self) -> bool {
+        self.missed >= self.watchdog_periods
+    }
+
+    /// The input for the period that starts at this SYNC.
+    pub fn on_sync(&mut self) -> DriveInput {
+        if self.fresh {
+            self.missed = 0;
+        } else {
+            self.missed = self.missed.saturating_add(1);
+        }
+        self.fresh = false;
+        if self.tripped() {
+            return DriveInput {
+                tau_m_nm: [0.0; 2],
+                brake: true,
+            };
+        }
+        let m = self.torque_max_nm;
+        DriveInput {
+            tau_m_nm: self.last.tau_nm.map(|t| t.clamp(-m, m)),
+            brake: self.last.brake,
+        }
+    }
+}
+
+/// Most periods one SYNC may advance the chair through (an io outage).
+const MAX_CATCH_UP_TICKS: u64 = 100_000;
+
+/// Plant, user, sensors and motor driver behind one CAN interface.
+pub struct SimulatedChair {
+    plant: Plant,
+    sensors: Sensors,
+    driver: MotorDriver,
+    human: Box<dyn Human>,
+    codec: Codec,
+    commands: CommandAssembler,
+    errors: ErrorCounters,
+    faults: DeviceFaults,
+    period_ns: u64,
+    t_s: f64,
+    /// Tick of the last SYNC; `None` before the first.
+    last_tick: Option<u64>,
+    frames: Vec<CanFrame>,
+}
+
+impl SimulatedChair {
+    pub fn new(cfg: &ChairConfig, scenario: &Scenario) -> Result<Self, SimError> {
+        let t_s = cfg.period_s();
+        let mut plant = Plant::new(
+            &cfg.chair,
+            [&cfg.sensors.incl1, &cfg.sensors.incl2],
+            Road::new(&scenario.road)?,
+            t_s,
+        )?;
+        if let Some(rig) = &scenario.rig {
+            plant = plant.with_rig(Rig::new(rig).map_err(SimError::Rig)?);
+        }
+        let mut human = user::from_params(&scenario.user);
+        plant.start(human.as_mut());
+        Ok(Self {
+            plant,
+            sensors: Sensors::new(
+                &cfg.sensors,
+                cfg.chair.wheel_radius_m,
+                cfg.chair.track_width_m,
+                scenario.seed,
+            ),
+            driver: MotorDriver::new(&cfg.driver, t_s),
+            human,
+            codec: Codec::new(&cfg.can.frames),
+            commands: CommandAssembler::default(),
+            errors: ErrorCounters::default(),
+            faults: DeviceFaults::new(&scenario.faults, scenario.seed),
+            period_ns: (t_s * 1e9).round() as u64,
+            t_s,
+            last_tick: None,
+            frames: Vec::with_capacity(80),
+        })
+    }
+
+    /// A device fault from now on (`chair fault`), timed from the current tick.
+    pub fn inject(&mut self, mut spec: FaultSpec) {
+        spec.at_s = self.last_tick.unwrap_or(0) as f64 * self.t_s;
+        self.faults.inject(spec);
+    }
+
+    /// A frame from the bus. A SYNC advances the chair one period (after the
+    /// first), sends the cycle's frames through `reply` and the truth through
+    /// `truth`. A SYNC that skips ticks (io restarted after an outage) first
+    /// advances the chair through the skipped periods, with no command
+    /// arriving, and reports their truth too: physics does not stop when io does.
+    pub fn on_frame(
+        &mut self,
+        f: &CanFrame,
+        reply: &mut dyn FnMut(CanFrame),
+        truth: &mut dyn FnMut(PlantTruth),
+    ) {
+        let sig = match self.codec.decode(f) {
+            Ok(sig) => sig,
+            Err(e) => {
+                self.errors.count(&e);
+                return;
+            }
+        };
+        match sig {
+            Signal::Sync { tick } => {
+                let tick = u64::from(tick);
+                if let Some(last) = self.last_tick {
+                    // Bounded, so a corrupted or wrapped SYNC counter cannot stall the bus.
+                    for skipped in last + 1..tick.min(last + 1 + MAX_CATCH_UP_TICKS) {
+                        self.advance();
+                        truth(self.plant.truth_message(skipped, skipped * self.period_ns));
+                    }
+                    self.advance();
+                }
+                self.last_tick = Some(tick);
+                let stamp_ns = tick * self.period_ns;
+                let t_s = tick as f64 * self.t_s;
+                let mut sample = self.sensors.sample(tick, stamp_ns, &self.plant);
+                self.faults.on_readings(t_s, &mut sample);
+                self.frames.clear();
+                self.frames.extend(
+                    sensor_frames(&self.codec, &sample, &mut self.errors)
+                        .into_iter()
+                        .flatten(),
+                );
+                if !self.faults.is_empty() {
+                    let table = *self.codec.table();
+                    let id_of = |r: SensorReading| match r {
+                        SensorReading::TorqueLeft => table.torque_left.id,
+                        SensorReading::TorqueRight => table.torque_right.id,
+                        SensorReading::EncoderLeft => table.encoder_left.id,
+                        SensorReading::EncoderRight => table.encoder_right.id,
+                        SensorReading::Incl1 => table.incl1.id,
+                        SensorReading::Incl2 => table.incl2.id,
+                    };
+                    self.faults.on_frames(t_s, &mut self.frames, &id_of);
+                }
+                for frame in self.frames.drain(..) {
+                    reply(frame);
+                }
+                let status = Signal::MotorStatus {
+                    flags: u8::from(self.plant.state().brake)
+                        | (u8::from(self.driver.tripped()) << 1),
+                    errors: self.errors.total().min(255) as u8,
+                    tick: tick as u16,
+                };
+                if let Ok(frame) = self.codec.encode(&status) {
+                    reply(frame);
+                }
+                truth(self.plant.truth_message(tick, stamp_ns));
+            }
+            other => {
+                if self.commands.accept(&other)
+                    && let Some(c) = self.commands.take()
+                {
+                    self.driver.command(c);
+                }
+            }
+        }
+    }
+
+    fn advance(&mut self) {
+        let input = self.driver.on_sync();
+        self.plant.advance(input, self.human.as_mut());
+    }
+
+    pub fn errors(&self) -> ErrorCounters {
+        self.errors
+    }
+
+    pub fn plant(&self) -> &Plant {
+        &self.plant
+    }
+}
+
+/// Why a simulation cannot be built.
+#[derive(Debug, Clone, PartialEq)]
+pub enum SimError {
+    Lti(LtiError),
+    Road(RoadError),
+    Rig(String),
+}
+
+impl std::fmt::Display for SimError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Lti(e) => write!(f, "transfer function: {e}"),
+            Self::Road(e) => write!(f, "road: {e}"),
+            Self::Rig(e) => write!(f, "rig: {e}"),
+        }
+    }
+}
+impl std::error::Error for SimError {}
+impl From<LtiError> for SimError {
+    fn from(e: LtiError) -> Self {
+        Self::Lti(e)
+    }
+}
+impl From<RoadError> for SimError {
+    fn from(e: RoadError) -> Self {
+        Self::Road(e)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::testutil::chair_config;
+
+    #[test]
+    fn the_watchdog_brakes_when_commands_stop() {
+        let cfg = chair_config();
+        let mut d = MotorDriver::new(&cfg.driver, 0.01);
+        let cmd = DriveCommand {
+            tau_nm: [80.0, -3.0],
+            brake: false,
+            tick: 1,
+        };
+        d.command(cmd);
+        // Clamped to the driver's own limit.
+        assert_eq!(d.on_sync().tau_m_nm, [50.0, -3.0]);
+        // 0.05 s without commands at 100 Hz: braked on the fifth missed period.
+        for missed in 1..5 {
+            let i = d.on_sync();
+            assert!(!i.brake, "missed {missed}");
+        }
+        let i = d.on_sync();
+        assert!(i.brake && i.tau_m_nm == [0.0, 0.0]);
+        d.command(cmd);
+        assert!(!d.on_sync().brake, "a fresh command releases it");
+    }
+}

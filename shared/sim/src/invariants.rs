@@ -1,0 +1,416 @@
+//! The invariants every run must hold, whatever faults it suffered
+//! (docs/FAULTS.md, "Invariants"), checked from its tick records and the supervisor's
+//! events. Each is reported with its bound, the worst value seen, and whether
+//! it held; `summary.json` lists them under `invariants`.
+
+use crate::record::{Missing, TickRecord};
+use chair_config::ChairConfig;
+use msgs::{ControlMode, SafetyState};
+use onboard::params::ReferenceParams;
+use serde::Serialize;
+use std::collections::BTreeMap;
+
+/// Largest rollback on a slope the chair may allow (with the hands off).
+pub const ROLLBACK_BOUND_M: f64 = 0.03;
+/// Assist must resume within this long of a restarted service becoming ready.
+pub const RESUME_BOUND_S: f64 = 0.5;
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Invariant {
+    pub bound: f64,
+    pub worst: f64,
+    pub unit: &'static str,
+    pub held: bool,
+}
+
+impl Invariant {
+    fn at_most(bound: f64, worst: f64, unit: &'static str) -> Self {
+        Self {
+            bound,
+            worst,
+            unit,
+            // NaN (nothing measurable where something had to be) is broken.
+            held: worst <= bound,
+        }
+    }
+}
+
+/// A service the supervisor restarted: it went down at `down_tick` and the new
+/// one reported ready at `ready_tick` (`None`: never, within the run).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Restart {
+    pub service: String,
+    pub down_tick: u64,
+    pub ready_tick: Option<u64>,
+}
+
+/// What the recording holds, as the logger reported it: the tick ranges it
+/// wrote, inclusive.
+#[derive(Debug, Clone, PartialEq, Serialize, Default)]
+pub struct RecordingCoverage {
+    pub ranges: Vec<[u64; 2]>,
+    /// The logger flushes at least this often (in ticks): a killed logger's
+    /// file lacks at most this many ticks before its death.
+    pub flush_bound_ticks: u64,
+}
+
+/// What happened around the records: restarts, and the recording if any.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct RunEvents {
+    pub restarts: Vec<Restart>,
+    pub recording: Option<RecordingCoverage>,
+}
+
+pub type Invariants = BTreeMap<String, Invariant>;
+
+/// The larger of two values, NaN if either is NaN: `f64::max` drops a NaN, so
+/// a NaN torque or speed would vanish from a fold instead of breaking its
+/// invariant.
+fn nan_max(a: f64, b: f64) -> f64 {
+    if a.is_nan() || b.is_nan() {
+        f64::NAN
+    } else {
+        a.max(b)
+    }
+}
+
+pub fn check(cfg: &ChairConfig, records: &[TickRecord], events: &RunEvents) -> Invariants {
+    let p = &cfg.safety;
+    let mut out = Invariants::new();
+    let applied = |r: &TickRecord| {
+        nan_max(
+            r.applied_tau_m_left_nm.abs(),
+            r.applied_tau_m_right_nm.abs(),
+        )
+    };
+    out.insert(
+        "motor_torque_within_limit".into(),
+        Invariant::at_most(
+            p.motor_torque_max_nm,
+            records.iter().map(applied).fold(0.0, nan_max),
+            "N m",
+        ),
+    );
+    out.insert(
+        "speed_within_limit".into(),
+        Invariant::at_most(
+            p.speed_max_mps,
+            records.iter().map(|r| r.v_mps.abs()).fold(0.0, nan_max),
+            "m/s",
+        ),
+    );
+    out.insert(
+        "rollback_on_slope".into(),
+        Invariant::at_most(ROLLBACK_BOUND_M, rollback_m(records, p.hold_slope_deg), "m"),
+    );
+    out.insert(
+        "no_runaway_downhill".into(),
+        Invariant::at_most(
+            ROLLBACK_BOUND_M,
+            runaway_m(records, p.hold_slope_deg, &cfg.control.reference),
+            "m",
+        ),
+    );
+    out.insert(
+        "no_torque_while_braked".into(),
+        Invariant::at_most(
+            0.0,
+            records
+                .iter()
+                .filter(|r| r.applied_brake != 0)
+                .map(applied)
+                .fold(0.0, nan_max),
+            "N m",
+        ),
+    );
+    out.insert(
+        "assist_resumes_after_restart".into(),
+        Invariant::at_most(
+            RESUME_BOUND_S,
+            resume_s(records, &events.restarts, cfg.period_s()),
+            "s",
+        ),
+    );
+    if let Some(rec) = &events.recording {
+        out.insert(
+            "recording_gaps_outside_logger_downtime".into(),
+            Invariant::at_most(
+                0.0,
+                unrecorded_ticks(records, rec, &events.restarts) as f64,
+                "ticks",
+            ),
+        );
+    }
+    out
+}
+
+/// Largest travel down a slope, facing down it with the hands off, beyond
+/// the distance the level-ground chair would coast from the speed at which
+/// the hands came off (`v0 M_r / K_r`, an upper bound: rolling friction
+/// ignored). The adaptive assist promises level ground, so only its ticks
+/// count: the baselines let a chair roll downhill by design.
+pub fn runaway_m(records: &[TickRecord], hold_slope_deg: f64, reference: &ReferenceParams) -> f64 {
+    let coast_s = reference.mass_kg / reference.viscous_nspm;
+    let mut worst: f64 = 0.0;
+    let mut start: Option<(f64, f64)> = None;
+    for r in records {
+        let adaptive = r.mode == ControlMode::Adaptive as u8;
+        if adaptive && r.hands_on == 0 && r.slope_deg < -hold_slope_deg {
+            let (x0, v0) = *start.get_or_insert((r.x_m, r.v_mps.max(0.0)));
+            worst = nan_max(worst, r.x_m - x0 - v0 * coast_s);
+        } else {
+            start = None;
+        }
+    }
+    worst
+}
+
+/// Largest backward travel on an uphill slope while the hands are off,
+/// measured from the furthest point reached since they came off.
+pub fn rollback_m(records: &[TickRecord], hold_slope_deg: f64) -> f64 {
+    let mut rollback: f64 = 0.0;
+    let mut peak: Option<f64> = None;
+    for r in records {
+        if r.hands_on == 0 && r.slope_deg > hold_slope_deg {
+            let p = peak.get_or_insert(r.x_m);
+            *p = nan_max(*p, r.x_m);
+            rollback = nan_max(rollback, *p - r.x_m);
+        } else {
+            peak = None;
+        }
+    }
+    rollback
+}
+
+/// Worst time from a restarted service being ready to the controller
+/// commanding normally again (anything but the safe stop); infinite when it
+/// never does within the run and the run went on for longer than the bound.
+fn resume_s(records: &[TickRecord], restarts: &[Restart], period_s: f64) -> f64 {
+    let normal = |r: &TickRecord| {
+        r.missing & Missing::COMMAND == 0
+            && SafetyState::from_u8(r.safety_state).is_some_and(|s| s != SafetyState::SafeStop)
+    };
+    let last_tick = records.last().map_or(0, |r| r.tick);
+    restarts
+        .iter()
+        // The logger and viewer are not on the control path.
+        .filter(|rs| matches!(rs.service.as_str(), "io" | "estimator" | "controller"))
+        .map(|rs| {
+            let Some(ready) = rs.ready_tick else {
+                // Never ready again: broken unless the run ended within the bound.
+                let down_for = last_tick.saturating_sub(rs.down_tick) as f64 * period_s;
+                return if down_for > RESUME_BOUND_S * 4.0 {
+                    f64::INFINITY
+                } else {
+                    0.0
+                };
+            };
+            let resumed = records.iter().find(|r| r.tick >= ready && normal(r));
+            match resumed {
+                Some(r) => (r.tick - ready) as f64 * period_s,
+                None if (last_tick.saturating_sub(ready) as f64 * period_s) < RESUME_BOUND_S => 0.0,
+                None => f64::INFINITY,
+            }
+        })
+        .fold(0.0, nan_max)
+}
+
+/// Ticks the recording lacks outside the logger's own downtime.
+fn unrecorded_ticks(records: &[TickRecord], rec: &RecordingCoverage, restarts: &[Restart]) -> u64 {
+    let logger_down = |t: u64| {
+        restarts.iter().filter(|r| r.service == "logger").any(|r| {
+            t + rec.flush_bound_ticks >= r.down_tick && r.ready_tick.is_none_or(|ready| t <= ready)
+        })
+    };
+    let recorded = |t: u64| rec.ranges.iter().any(|[a, b]| (*a..=*b).contains(&t));
+    records
+        .iter()
+        // Ticks with nothing but truth (io down) cannot be recorded by anyone.
+        .filter(|r| r.missing & Missing::SENSORS == 0)
+        .filter(|r| !recorded(r.tick) && !logger_down(r.tick))
+        .count() as u64
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::testutil::chair_config;
+
+    fn record(tick: u64) -> TickRecord {
+        TickRecord {
+            tick,
+            t_s: tick as f64 * 0.01,
+            x_m: 0.0,
+            v_mps: 0.0,
+            a_mps2: 0.0,
+            slope_deg: 0.0,
+            yaw_deg: 0.0,
+            world_x_m: 0.0,
+            world_y_m: 0.0,
+            tau_h_left_nm: 0.0,
+            tau_h_right_nm: 0.0,
+            hands_on: 1,
+            meas_tau_h_left_nm: 0.0,
+            meas_tau_h_right_nm: 0.0,
+            encoder_left_counts: 0,
+            encoder_right_counts: 0,
+            incl1_deg: 0.0,
+            incl2_deg: 0.0,
+            slope_est_deg: 0.0,
+            slope_raw_deg: 0.0,
+            slope_check_deg: 0.0,
+            slope_kf_deg: 0.0,
+            accel_est_mps2: 0.0,
+            speed_est_mps: 0.0,
+            position_est_m: 0.0,
+            yaw_est_deg: 0.0,
+            estimate_flags: 0,
+            x_d_m: 0.0,
+            xd_dot_mps: 0.0,
+            xd_ddot_mps2: 0.0,
+            e_m: 0.0,
+            e_dot_mps: 0.0,
+            s_mps: 0.0,
+            m_hat_kg: 0.0,
+            k_hat_nspm: 0.0,
+            mu_m_hat_kg: 0.0,
+            tau_total_nm: 0.0,
+            yaw_d_deg: 0.0,
+            safety_reasons: 0,
+            cmd_tau_m_left_nm: 0.0,
+            cmd_tau_m_right_nm: 0.0,
+            cmd_brake: 0,
+            safety_state: 0,
+            mode: 2,
+            applied_tau_m_left_nm: 0.0,
+            applied_tau_m_right_nm: 0.0,
+            applied_brake: 0,
+            missing: 0,
+        }
+    }
+
+    #[test]
+    fn a_healthy_run_holds_every_invariant() {
+        let records: Vec<_> = (0..100).map(record).collect();
+        let inv = check(&chair_config(), &records, &RunEvents::default());
+        assert_eq!(inv.len(), 6);
+        assert!(inv.values().all(|i| i.held), "{inv:?}");
+    }
+
+    #[test]
+    fn each_violation_is_caught() {
+        let cfg = chair_config();
+        let mut records: Vec<_> = (0..200).map(record).collect();
+        records[10].applied_tau_m_left_nm = -41.0;
+        records[20].v_mps = 1.7;
+        records[30].applied_brake = 1;
+        records[30].applied_tau_m_right_nm = 0.5;
+        // Hands off on 4 degrees, 5 cm backwards from the furthest point.
+        for (i, r) in records[40..50].iter_mut().enumerate() {
+            r.hands_on = 0;
+            r.slope_deg = 4.0;
+            r.x_m = 1.0 - 0.005 * i as f64;
+        }
+        // Hands off facing down 5 degrees from 0.1 m/s: 0.14 m travelled,
+        // 0.075 m of it the level-ground coast.
+        for (i, r) in records[125..140].iter_mut().enumerate() {
+            r.hands_on = 0;
+            r.slope_deg = -5.0;
+            r.x_m = 2.0 + 0.01 * i as f64;
+            r.v_mps = 0.1;
+        }
+        // A baseline rolls downhill by design: not counted.
+        for (i, r) in records[170..190].iter_mut().enumerate() {
+            r.mode = ControlMode::None as u8;
+            r.hands_on = 0;
+            r.slope_deg = -5.0;
+            r.x_m = 3.0 + 0.05 * i as f64;
+        }
+        // A restart ready at tick 60; safe stop until tick 120: 0.6 s.
+        for r in &mut records[60..120] {
+            r.safety_state = SafetyState::SafeStop as u8;
+        }
+        let events = RunEvents {
+            restarts: vec![Restart {
+                service: "estimator".into(),
+                down_tick: 55,
+                ready_tick: Some(60),
+            }],
+            recording: Some(RecordingCoverage {
+                ranges: vec![[0, 149], [160, 199]],
+                flush_bound_ticks: 10,
+            }),
+        };
+        let inv = check(&cfg, &records, &events);
+        let worst = |k: &str| (inv[k].worst, inv[k].held);
+        assert_eq!(worst("motor_torque_within_limit"), (41.0, false));
+        assert_eq!(worst("speed_within_limit"), (1.7, false));
+        assert_eq!(worst("no_torque_while_braked"), (0.5, false));
+        let (rollback, held) = worst("rollback_on_slope");
+        assert!((rollback - 0.045).abs() < 1e-9 && !held);
+        let (runaway, held) = worst("no_runaway_downhill");
+        assert!((runaway - 0.065).abs() < 1e-9 && !held, "{runaway}");
+        let (resume, held) = worst("assist_resumes_after_restart");
+        assert!((resume - 0.6).abs() < 1e-9 && !held);
+        assert_eq!(
+            worst("recording_gaps_outside_logger_downtime"),
+            (10.0, false)
+        );
+    }
+
+    /// A NaN in any signal an invariant reads breaks that invariant (a fold
+    /// with `f64::max` would have dropped it).
+    #[test]
+    fn a_nan_breaks_every_invariant_it_touches() {
+        let cfg = chair_config();
+        let healthy: Vec<_> = (0..200).map(record).collect();
+        type Spoil = fn(&mut TickRecord);
+        let cases: [(&str, Spoil); 5] = [
+            ("motor_torque_within_limit", |r| {
+                r.applied_tau_m_left_nm = f64::NAN
+            }),
+            ("speed_within_limit", |r| r.v_mps = f64::NAN),
+            ("no_torque_while_braked", |r| {
+                r.applied_brake = 1;
+                r.applied_tau_m_right_nm = f64::NAN;
+            }),
+            ("rollback_on_slope", |r| {
+                r.hands_on = 0;
+                r.slope_deg = 4.0;
+                r.x_m = f64::NAN;
+            }),
+            ("no_runaway_downhill", |r| {
+                r.hands_on = 0;
+                r.slope_deg = -4.0;
+                r.x_m = f64::NAN;
+            }),
+        ];
+        for (name, spoil) in cases {
+            let mut records = healthy.clone();
+            for r in &mut records[100..110] {
+                spoil(r);
+            }
+            let inv = check(&cfg, &records, &RunEvents::default());
+            assert!(!inv[name].held, "{name}: {:?}", inv[name]);
+            assert!(inv[name].worst.is_nan(), "{name}: {:?}", inv[name]);
+        }
+    }
+
+    #[test]
+    fn recording_gaps_during_the_loggers_own_downtime_are_allowed() {
+        let records: Vec<_> = (0..100).map(record).collect();
+        let events = RunEvents {
+            restarts: vec![Restart {
+                service: "logger".into(),
+                down_tick: 40,
+                ready_tick: Some(55),
+            }],
+            recording: Some(RecordingCoverage {
+                ranges: vec![[0, 34], [56, 99]],
+                flush_bound_ticks: 10,
+            }),
+        };
+        let inv = check(&chair_config(), &records, &events);
+        assert!(inv["recording_gaps_outside_logger_downtime"].held);
+    }
+}

@@ -1,0 +1,37 @@
+//! The simulated world and its evaluation, around the chair's own code
+//! (`onboard`): nothing here runs on the chair. Pure code: no I/O but loading
+//! scenario files (`load`), no clocks, no allocation per step.
+//!
+//! - [`plant`]: eq. (2) of the paper with a yaw degree of freedom, the road, stiction, brake.
+//! - [`sensors`]: torque sensors, encoders, inclinometer noise and quantisation.
+//! - [`user`]: simulated push strokes or a recorded torque profile.
+//! - [`devices`]: the CAN nodes of the simulated chair (the plant service's logic).
+//! - [`faults`]: scheduled faults and what faulty sensors and CAN nodes do.
+//! - [`scenario`], [`load`]: what a simulated drive is, read from `config/scenarios/`.
+//! - [`run`], [`record`], [`metrics`], [`effort`]: the in-process simulation, what it
+//!   records of each tick, and its evaluation.
+//! - [`invariants`]: what every run must hold, whatever faults it suffered.
+
+pub mod devices;
+pub mod effort;
+pub mod faults;
+pub mod invariants;
+pub mod load;
+pub mod metrics;
+pub mod plant;
+pub mod prbs;
+pub mod record;
+pub mod run;
+pub mod scenario;
+pub mod sensors;
+pub mod user;
+
+#[cfg(test)]
+mod estimation_tests;
+#[cfg(test)]
+pub(crate) mod testutil;
+
+pub use devices::SimError;
+pub use plant::RoadError;
+pub use record::{CommandHasher, Missing, TickRecord};
+pub use run::{SimRun, ticks_of};

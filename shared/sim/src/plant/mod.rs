@@ -1,0 +1,302 @@
+//! The simulated chair: eq. (2) for the forward motion with Table I, a yaw
+//! degree of freedom driven by the difference of the wheel torques, rolling
+//! friction with stiction, a parking brake, a road whose slope varies with
+//! distance, and the inclinometers' continuous dynamics. Integrated with a
+//! step finer than the control period; inputs are held over each period.
+
+mod rig;
+mod road;
+pub use rig::{Rig, RigKind, RigMotion, RigParams};
+pub use road::{Road, RoadError, RoadParams};
+
+pub use onboard::dynamics::{LongitudinalStep, longitudinal_step};
+use onboard::lti::{LtiError, ZohSystem};
+use onboard::params::{ChairParams, InclinometerParams};
+
+/// Yaw: `I w' = moment - D w`, exact over `h` with the moment held.
+fn yaw_step(inertia: f64, damping: f64, moment: f64, w: f64, h: f64) -> (f64, f64) {
+    if damping > 0.0 {
+        let tau = inertia / damping;
+        let w_inf = moment / damping;
+        let decay = (-h / tau).exp();
+        (
+            w_inf + (w - w_inf) * decay,
+            w_inf * h + (w - w_inf) * tau * (1.0 - decay),
+        )
+    } else {
+        let a = moment / inertia;
+        (w + a * h, w * h + 0.5 * a * h * h)
+    }
+}
+
+/// Push-rim torques of the person in the chair, [left, right] in N m.
+pub trait Human {
+    /// Torque at time `t_s` given the chair's forward speed; called once per
+    /// integration step, in time order.
+    fn torque(&mut self, t_s: f64, speed_mps: f64) -> [f64; 2];
+    /// True while the hands are on the rims (for evaluation).
+    fn hands_on(&self) -> bool;
+}
+
+/// The motor driver's input for one period.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct DriveInput {
+    pub tau_m_nm: [f64; 2],
+    pub brake: bool,
+}
+
+/// The chair's true state.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PlantState {
+    pub t_s: f64,
+    /// Distance along the path.
+    pub x_m: f64,
+    pub v_mps: f64,
+    /// Mean acceleration over the last integration step.
+    pub a_mps2: f64,
+    pub yaw_rad: f64,
+    pub yaw_rate_radps: f64,
+    pub world_x_m: f64,
+    pub world_y_m: f64,
+    /// Pitch of the chair (road slope seen along the heading).
+    pub slope_rad: f64,
+    pub tau_h_nm: [f64; 2],
+    /// Motor torque actually applied over the last period.
+    pub tau_m_nm: [f64; 2],
+    pub brake: bool,
+    pub hands_on: bool,
+}
+
+impl PlantState {
+    /// Distance each wheel has rolled, [left, right].
+    pub fn wheel_travel_m(&self, track_width_m: f64) -> [f64; 2] {
+        let half = 0.5 * track_width_m * self.yaw_rad;
+        [self.x_m - half, self.x_m + half]
+    }
+}
+
+/// The inclinometer's physics: `y = G_th th + G_A x''`, simulated exactly per step.
+#[derive(Debug, Clone, Copy)]
+struct InclinometerDynamics {
+    g_theta: ZohSystem,
+    g_accel: ZohSystem,
+}
+
+impl InclinometerDynamics {
+    fn new(p: &InclinometerParams, h: f64) -> Result<Self, LtiError> {
+        Ok(Self {
+            g_theta: p.g_theta.build()?.zoh(h)?,
+            g_accel: p.g_accel.build()?.zoh(h)?,
+        })
+    }
+    fn output(&self, slope: f64, accel: f64) -> f64 {
+        self.g_theta.output(slope) + self.g_accel.output(accel)
+    }
+    fn advance(&mut self, slope: f64, accel: f64) {
+        self.g_theta.advance(slope);
+        self.g_accel.advance(accel);
+    }
+    fn settle(&mut self, slope: f64) {
+        self.g_theta.settle_at(slope);
+        self.g_accel.settle_at(0.0);
+    }
+}
+
+pub struct Plant {
+    p: ChairParams,
+    road: Road,
+    period_s: f64,
+    h: f64,
+    state: PlantState,
+    incl: [InclinometerDynamics; 2],
+    /// An identification bench moving the chair instead of its wheels.
+    rig: Option<Rig>,
+    /// Periods advanced so far (time is derived from it, never accumulated).
+    periods: u64,
+}
+
+impl Plant {
+    pub fn new(
+        p: &ChairParams,
+        incl: [&InclinometerParams; 2],
+        road: Road,
+        period_s: f64,
+    ) -> Result<Self, LtiError> {
+        let substeps = p.substeps.max(1);
+        let h = period_s / f64::from(substeps);
+        let mut plant = Self {
+            p: p.clone(),
+            road,
+            period_s,
+            h,
+            state: PlantState::default(),
+            incl: [
+                InclinometerDynamics::new(incl[0], h)?,
+                InclinometerDynamics::new(incl[1], h)?,
+            ],
+            rig: None,
+            periods: 0,
+        };
+        plant.state.slope_rad = plant.pitch(0.0, 0.0);
+        plant.state.world_x_m = 0.0;
+        let th = plant.state.slope_rad;
+        plant.incl.iter_mut().for_each(|s| s.settle(th));
+        Ok(plant)
+    }
+
+    /// Clamp the chair on an identification bench: from now on the bench,
+    /// not the wheels, moves it (at rest and level until the bench starts).
+    pub fn with_rig(mut self, rig: Rig) -> Self {
+        self.rig = Some(rig);
+        self.state.slope_rad = 0.0;
+        self.incl.iter_mut().for_each(|s| s.settle(0.0));
+        self
+    }
+
+    /// Ground truth as the message the plant service publishes.
+    pub fn truth_message(&self, tick: u64, stamp_ns: u64) -> msgs::PlantTruth {
+        use msgs::{Header, Message, PlantTruth};
+        let s = self.state();
+        PlantTruth {
+            header: Header::new(PlantTruth::VERSION, tick, stamp_ns),
+            x_m: s.x_m,
+            v_mps: s.v_mps,
+            a_mps2: s.a_mps2,
+            slope_rad: s.slope_rad,
+            yaw_rad: s.yaw_rad,
+            yaw_rate_radps: s.yaw_rate_radps,
+            world_x_m: s.world_x_m,
+            world_y_m: s.world_y_m,
+            tau_h_left_nm: s.tau_h_nm[0],
+            tau_h_right_nm: s.tau_h_nm[1],
+            tau_m_left_nm: s.tau_m_nm[0],
+            tau_m_right_nm: s.tau_m_nm[1],
+            brake: u8::from(s.brake),
+            hands_on: u8::from(s.hands_on),
+            _reserved: [0; 6],
+        }
+    }
+
+    pub fn state(&self) -> &PlantState {
+        &self.state
+    }
+
+    pub fn params(&self) -> &ChairParams {
+        &self.p
+    }
+
+    /// Noise-free inclinometer outputs now.
+    pub fn inclinometer_outputs(&self) -> [f64; 2] {
+        let s = &self.state;
+        [
+            self.incl[0].output(s.slope_rad, s.a_mps2),
+            self.incl[1].output(s.slope_rad, s.a_mps2),
+        ]
+    }
+
+    fn pitch(&self, world_x: f64, yaw: f64) -> f64 {
+        (self.road.slope_at(world_x).tan() * yaw.cos()).atan()
+    }
+
+    /// Sample the human at the current instant (call once after construction).
+    pub fn start(&mut self, human: &mut dyn Human) {
+        self.state.tau_h_nm = human.torque(self.state.t_s, self.state.v_mps);
+        self.state.hands_on = human.hands_on();
+    }
+
+    /// Advance one control period with the motor driver's input held.
+    pub fn advance(&mut self, input: DriveInput, human: &mut dyn Human) {
+        let p = &self.p;
+        let (r, g, m) = (p.wheel_radius_m, p.gravity_mps2, p.mass_kg);
+        // The driver's own protection: no drive torque with the brake closed or on garbage.
+        let valid = input.tau_m_nm.iter().all(|t| t.is_finite());
+        let brake = input.brake || !valid;
+        let tau_m = if brake { [0.0; 2] } else { input.tau_m_nm };
+        if self.rig.is_some() {
+            return self.advance_on_rig(tau_m, brake, human);
+        }
+        let substeps = (self.period_s / self.h).round() as u32;
+        let mut tau_h = self.state.tau_h_nm;
+        for i in 0..substeps {
+            let s = &mut self.state;
+            let th = s.slope_rad;
+            let tau = [tau_h[0] + tau_m[0], tau_h[1] + tau_m[1]];
+            let f_drive = (tau[0] + tau[1]) / r - m * g * th.sin();
+            let mut cap = p.rolling_mu * m * g * th.cos();
+            if brake {
+                cap += p.brake_torque_nm / r;
+            }
+            let step = longitudinal_step(m, p.viscous_nspm, f_drive, cap, s.v_mps, self.h);
+            let moment = 0.5 * p.track_width_m * (tau[1] - tau[0]) / r;
+            let (w, dyaw) = if brake && step.v == 0.0 {
+                (0.0, 0.0)
+            } else {
+                yaw_step(
+                    p.yaw_inertia_kgm2,
+                    p.yaw_damping_nms,
+                    moment,
+                    s.yaw_rate_radps,
+                    self.h,
+                )
+            };
+            let yaw_mid = s.yaw_rad + 0.5 * dyaw;
+            s.world_x_m += step.dx * yaw_mid.cos();
+            s.world_y_m += step.dx * yaw_mid.sin();
+            s.x_m += step.dx;
+            s.v_mps = step.v;
+            s.a_mps2 = step.a;
+            s.yaw_rad += dyaw;
+            s.yaw_rate_radps = w;
+            for sensor in &mut self.incl {
+                sensor.advance(th, step.a);
+            }
+            let s = &mut self.state;
+            s.t_s = (self.periods as f64 + f64::from(i + 1) / f64::from(substeps)) * self.period_s;
+            s.slope_rad = (self.road.slope_at(s.world_x_m).tan() * s.yaw_rad.cos()).atan();
+            // The human is sampled once per instant; the last sample is the next period's first.
+            tau_h = human.torque(s.t_s, s.v_mps);
+        }
+        self.periods += 1;
+        let s = &mut self.state;
+        s.tau_h_nm = tau_h;
+        s.tau_m_nm = tau_m;
+        s.brake = brake;
+        s.hands_on = human.hands_on();
+    }
+
+    /// One period on the bench: its motion held over the period, integrated
+    /// exactly; the wheels' torques move nothing.
+    fn advance_on_rig(&mut self, tau_m: [f64; 2], brake: bool, human: &mut dyn Human) {
+        let t0 = self.periods as f64 * self.period_s;
+        let s = self.state;
+        let Some(rig) = self.rig.as_mut() else {
+            return;
+        };
+        let m = rig.motion(t0, s.x_m, s.v_mps);
+        let substeps = (self.period_s / self.h).round() as u32;
+        let h = self.h;
+        let mut tau_h = s.tau_h_nm;
+        for i in 0..substeps {
+            for sensor in &mut self.incl {
+                sensor.advance(m.slope_rad, m.a_mps2);
+            }
+            let s = &mut self.state;
+            s.x_m += s.v_mps * h + 0.5 * m.a_mps2 * h * h;
+            s.v_mps += m.a_mps2 * h;
+            s.t_s = (self.periods as f64 + f64::from(i + 1) / f64::from(substeps)) * self.period_s;
+            tau_h = human.torque(s.t_s, s.v_mps);
+        }
+        self.periods += 1;
+        let s = &mut self.state;
+        s.world_x_m = s.x_m;
+        s.a_mps2 = m.a_mps2;
+        s.slope_rad = m.slope_rad;
+        s.tau_h_nm = tau_h;
+        s.tau_m_nm = tau_m;
+        s.brake = brake;
+        s.hands_on = human.hands_on();
+    }
+}
+
+#[cfg(test)]
+mod tests;

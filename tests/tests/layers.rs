@@ -1,0 +1,182 @@
+//! The house's layering, checked: what runs on the chair does not link the
+//! simulated world (nor Rerun), and no crate's modules import each other in a
+//! cycle.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use system_tests::repo_root;
+
+/// Packages in the normal (non-dev) dependency tree of `package`.
+fn dependencies(package: &str) -> BTreeSet<String> {
+    let out = Command::new(env!("CARGO"))
+        .args([
+            "tree",
+            "--offline",
+            "--locked",
+            "-e",
+            "normal",
+            "--prefix",
+            "none",
+            "-p",
+            package,
+        ])
+        .current_dir(repo_root())
+        .output()
+        .expect("cargo tree runs");
+    assert!(
+        out.status.success(),
+        "cargo tree -p {package}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .filter_map(|l| l.split_whitespace().next().map(str::to_string))
+        .collect()
+}
+
+#[test]
+fn the_chairs_services_do_not_link_the_simulated_world() {
+    for package in ["chair-estimator", "chair-controller", "chair-io"] {
+        let deps = dependencies(package);
+        assert!(deps.contains("onboard"), "{package}: {deps:?}");
+        for forbidden in ["sim", "rerun", "plotters"] {
+            assert!(
+                !deps.contains(forbidden),
+                "{package} depends on {forbidden}"
+            );
+        }
+    }
+    // The algorithms themselves depend on nothing but messages and maths.
+    let onboard = dependencies("onboard");
+    for forbidden in ["sim", "chair-config", "can", "bus", "service"] {
+        assert!(
+            !onboard.contains(forbidden),
+            "onboard depends on {forbidden}"
+        );
+    }
+}
+
+/// The top-level modules of a crate's `src/` and, for each, the crate modules
+/// it names (`crate::x`, or `super::x` from a file one level down).
+fn module_graph(src: &Path) -> BTreeMap<String, BTreeSet<String>> {
+    let mut files: Vec<(String, PathBuf)> = Vec::new();
+    for entry in std::fs::read_dir(src).unwrap().flatten() {
+        let path = entry.path();
+        let name = path.file_stem().unwrap().to_string_lossy().to_string();
+        if path.is_dir() {
+            for f in walk(&path) {
+                files.push((name.clone(), f));
+            }
+        } else if path.extension().is_some_and(|e| e == "rs") {
+            files.push((name, path));
+        }
+    }
+    let modules: BTreeSet<String> = files.iter().map(|(m, _)| m.clone()).collect();
+    let mut graph: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
+    for (module, file) in &files {
+        if is_test_file(file) {
+            continue;
+        }
+        let text = std::fs::read_to_string(file).unwrap();
+        let edges = graph.entry(module.clone()).or_default();
+        for (i, _) in text.match_indices("crate::") {
+            let rest = &text[i + "crate::".len()..];
+            let name: String = rest
+                .chars()
+                .take_while(|c| c.is_alphanumeric() || *c == '_')
+                .collect();
+            if name != *module && modules.contains(&name) && !in_test_code(&text, i) {
+                edges.insert(name);
+            }
+        }
+    }
+    graph
+}
+
+fn walk(dir: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    for entry in std::fs::read_dir(dir).unwrap().flatten() {
+        let p = entry.path();
+        if p.is_dir() {
+            out.extend(walk(&p));
+        } else if p.extension().is_some_and(|e| e == "rs") {
+            out.push(p);
+        }
+    }
+    out
+}
+
+/// Tests may reach anywhere (a test is not a layer): a use after
+/// `#[cfg(test)]` in a file is not counted, nor any in a test file.
+fn in_test_code(text: &str, at: usize) -> bool {
+    text[..at].contains("#[cfg(test)]")
+}
+
+fn is_test_file(file: &Path) -> bool {
+    let name = file.file_stem().unwrap().to_string_lossy();
+    name == "tests" || name == "testutil" || name.ends_with("_tests")
+}
+
+/// A cycle in `graph`, if any, as the modules along it.
+fn cycle(graph: &BTreeMap<String, BTreeSet<String>>) -> Option<Vec<String>> {
+    fn visit(
+        node: &str,
+        graph: &BTreeMap<String, BTreeSet<String>>,
+        path: &mut Vec<String>,
+        done: &mut BTreeSet<String>,
+    ) -> Option<Vec<String>> {
+        if let Some(i) = path.iter().position(|p| p == node) {
+            let mut c = path[i..].to_vec();
+            c.push(node.to_string());
+            return Some(c);
+        }
+        if done.contains(node) {
+            return None;
+        }
+        path.push(node.to_string());
+        for next in graph.get(node).into_iter().flatten() {
+            if let Some(c) = visit(next, graph, path, done) {
+                return Some(c);
+            }
+        }
+        path.pop();
+        done.insert(node.to_string());
+        None
+    }
+    let mut done = BTreeSet::new();
+    graph
+        .keys()
+        .find_map(|n| visit(n, graph, &mut Vec::new(), &mut done))
+}
+
+#[test]
+fn no_crate_has_an_import_cycle_among_its_modules() {
+    let root = repo_root();
+    let mut checked = 0;
+    for group in ["shared", "services", "tools"] {
+        for entry in std::fs::read_dir(root.join(group)).unwrap().flatten() {
+            let src = entry.path().join("src");
+            if !src.is_dir() {
+                continue;
+            }
+            let graph = module_graph(&src);
+            if let Some(c) = cycle(&graph) {
+                panic!("{}: import cycle {}", src.display(), c.join(" -> "));
+            }
+            checked += 1;
+        }
+    }
+    assert!(checked >= 15, "only {checked} crates found");
+}
+
+#[test]
+fn the_cycle_finder_finds_a_cycle() {
+    let mut g: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
+    g.entry("a".into()).or_default().insert("b".into());
+    g.entry("b".into()).or_default().insert("c".into());
+    g.entry("c".into()).or_default().insert("a".into());
+    assert_eq!(cycle(&g).unwrap().len(), 4);
+    g.get_mut("c").unwrap().clear();
+    assert!(cycle(&g).is_none());
+}
