@@ -1,11 +1,20 @@
-//! `chair`: the launcher. For now it runs scenarios in one process
-//! (`chair sim`), evaluates them and writes `summary.json` and `ticks.csv`.
+//! `chair`: the launcher. Runs a scenario in one process (`chair sim`) or on
+//! the process set (`chair run`), evaluates it and writes the run folder
+//! (`summary.json`, `ticks.csv`, the resolved configuration, the recording);
+//! on the chair, `chair run --hardware` starts and supervises the set. Also:
+//! the fault matrix, fault injection into a running set, the paper's figures.
 
+mod fault_cmd;
+mod launch;
 mod matrix;
 mod output;
+mod recorder;
+mod recording;
 mod report;
+mod resolved;
 mod run;
 mod supervisor;
+mod timing;
 
 use anyhow::{Context, Result};
 use chair_config::{ConfigDir, Override};
@@ -16,7 +25,7 @@ use std::path::PathBuf;
 #[command(
     name = "chair",
     version,
-    about = "Slope-aware power-assisted wheelchair: simulate, evaluate, (later) run the process set",
+    about = "Slope-aware power-assisted wheelchair: simulate, run the process set, evaluate",
     after_help = "Examples:\n  chair sim paper-estimation --out runs/est\n  chair sim uphill-effort --set control.k_p=120 --set scenario.seed=7\n  chair scenarios\n  chair check --set estimator.mode=two-sensor"
 )]
 struct Cli {
@@ -92,6 +101,10 @@ enum Command {
         /// Only faults or bases whose name contains this, e.g. "controller kill"
         #[arg(long)]
         only: Option<String>,
+        /// Also write the table into this markdown file between its marks
+        /// (docs/FAULTS.md), with the date, commit and machine
+        #[arg(long, value_name = "FILE")]
+        doc: Option<PathBuf>,
         #[arg(long = "set", value_name = "KEY=VALUE", value_parser = parse_override)]
         set: Vec<Override>,
     },
@@ -178,7 +191,7 @@ fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Sim(a) => {
             let rc = sim::load::load_run(&dir, &a.scenario, &a.set)?;
-            let summary = output::simulate(&rc, &a.out)
+            let summary = output::simulate(&rc, &dir.0, &a.out)
                 .with_context(|| format!("scenario {}", rc.scenario.name))?;
             print_summary(&summary, a.json)
         }
@@ -200,7 +213,6 @@ fn run(cli: Cli) -> Result<()> {
             let rc = sim::load::load_run(&dir, &a.scenario, &a.set)?;
             let opts = run::RunOptions {
                 config_dir: &config_dir,
-                overrides: &a.set,
                 realtime,
                 record: !no_record,
                 view,
@@ -240,6 +252,7 @@ fn run(cli: Cli) -> Result<()> {
             out,
             times,
             only,
+            doc,
             set,
         } => {
             let stop = run::prepare(&dir)?;
@@ -252,6 +265,9 @@ fn run(cli: Cli) -> Result<()> {
                 stop,
             })?;
             print!("{table}");
+            if let Some(doc) = &doc {
+                matrix::write_doc(doc, &table)?;
+            }
             if !all_held {
                 anyhow::bail!(
                     "invariants broke; see {}",
@@ -277,7 +293,7 @@ fn run(cli: Cli) -> Result<()> {
             set,
         } => {
             let cfg = chair_config::load_chair(&dir.chair_file(), &set)?;
-            run::inject_fault(&dir, &cfg, &prefix, &target, &kind, duration_s, magnitude)
+            fault_cmd::inject_fault(&dir, &cfg, &prefix, &target, &kind, duration_s, magnitude)
         }
         Command::Scenarios => {
             for name in dir.scenario_names() {

@@ -124,10 +124,9 @@ pub fn run_matrix(o: &MatrixOptions) -> Result<(String, bool)> {
                 };
                 let name = format!("{base}-{}-{}-{i}", target.name(), kind.name());
                 let run_dir = o.out.join(&name);
-                let rc = scenario_with(o.dir, base, &overrides, fault, &name, &run_dir)?;
+                let rc = scenario_with(o.dir, base, &overrides, fault, &name)?;
                 let opts = RunOptions {
                     config_dir: &config_dir,
-                    overrides: &overrides,
                     realtime: false,
                     record: true,
                     view: false,
@@ -166,23 +165,18 @@ pub fn run_matrix(o: &MatrixOptions) -> Result<(String, bool)> {
     Ok((table(&rows, total, wall_s), all_held))
 }
 
+/// The base scenario with one fault (the run writes its resolved files).
 fn scenario_with(
     dir: &ConfigDir,
     base: &str,
     overrides: &[Override],
     fault: FaultSpec,
     name: &str,
-    run_dir: &Path,
 ) -> Result<RunConfig> {
     let mut rc = sim::load::load_run(dir, base, overrides)?;
     rc.scenario.name = name.to_string();
     rc.scenario.faults = vec![fault];
-    // The services read the scenario from a file: write this run's.
-    std::fs::create_dir_all(run_dir)?;
-    let path = run_dir.join("scenario.toml");
-    std::fs::write(&path, toml::to_string(&rc.scenario)?)?;
-    // Validated the same way the services will load it.
-    let rc = sim::load::load_run(dir, &path.display().to_string(), overrides)?;
+    sim::load::validate_scenario(&rc.scenario)?;
     Ok(rc)
 }
 
@@ -217,6 +211,59 @@ fn table(rows: &BTreeMap<String, Row>, total: usize, wall_s: f64) -> String {
         }
     }
     t
+}
+
+/// Write the matrix's table into the markdown file `doc` between its marks
+/// (`<!-- begin: chair fault-matrix` ... `<!-- end: chair fault-matrix -->`),
+/// with the date, commit and machine it was measured on.
+pub fn write_doc(doc: &Path, table: &str) -> Result<()> {
+    let text =
+        std::fs::read_to_string(doc).with_context(|| format!("reading {}", doc.display()))?;
+    let begin = "<!-- begin: chair fault-matrix";
+    let end = "<!-- end: chair fault-matrix -->";
+    let (Some(b), Some(e)) = (text.find(begin), text.find(end)) else {
+        anyhow::bail!("{} has no {begin} ... {end} marks", doc.display());
+    };
+    let b = b + text[b..].find('\n').map_or(0, |n| n + 1);
+    let header = format!(
+        "`chair fault-matrix`, {}, commit {}, {} (debug build):\n\n",
+        today(),
+        command_output("git", &["rev-parse", "--short", "HEAD"]),
+        machine()
+    );
+    let out = format!("{}{header}{table}{}", &text[..b], &text[e..]);
+    std::fs::write(doc, out).with_context(|| format!("writing {}", doc.display()))
+}
+
+fn command_output(cmd: &str, args: &[&str]) -> String {
+    std::process::Command::new(cmd)
+        .args(args)
+        .output()
+        .ok()
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+        .filter(|s| !s.is_empty())
+        .unwrap_or_else(|| "unknown".into())
+}
+
+fn today() -> String {
+    command_output("date", &["-u", "+%Y-%m-%d"])
+}
+
+/// CPUs, model and whether under a hypervisor, from /proc/cpuinfo.
+fn machine() -> String {
+    let info = std::fs::read_to_string("/proc/cpuinfo").unwrap_or_default();
+    let model = info
+        .lines()
+        .find_map(|l| l.strip_prefix("model name"))
+        .and_then(|l| l.split_once(':'))
+        .map_or("unknown CPU", |(_, m)| m.trim());
+    let cpus = std::thread::available_parallelism().map_or(0, |n| n.get());
+    let virt = if info.contains(" hypervisor") {
+        " under a hypervisor"
+    } else {
+        ""
+    };
+    format!("{cpus} x {model}{virt}")
 }
 
 #[cfg(test)]

@@ -19,7 +19,7 @@ fn write_ticks(path: &Path, records: &[TickRecord]) -> Result<()> {
 }
 
 /// Run every mode of the scenario in this process (`chair sim`).
-pub fn simulate(rc: &RunConfig, out: &Path) -> Result<Summary> {
+pub fn simulate(rc: &RunConfig, config_dir: &Path, out: &Path) -> Result<Summary> {
     let process_faults = rc
         .scenario
         .faults
@@ -35,6 +35,17 @@ pub fn simulate(rc: &RunConfig, out: &Path) -> Result<Summary> {
     let mut runs = Vec::new();
     for mode in &rc.scenario.modes {
         runs.push(sim::run::run(&rc.chair, &rc.scenario, *mode)?);
+    }
+    // The run folder says what ran: the resolved configuration of each mode.
+    for mode in &rc.scenario.modes {
+        let mut chair = rc.chair.clone();
+        chair.control.mode = *mode;
+        crate::resolved::write(
+            &out.join(crate::resolved::folder(rc, *mode)),
+            config_dir,
+            &chair,
+            Some((&rc.scenario, &rc.scenario_path)),
+        )?;
     }
     write_outputs(rc, out, &runs, None)
 }

@@ -7,6 +7,7 @@
 
 use anyhow::{Context, Result, bail};
 use chair_config::{Restart, RestartPolicy, SupervisionParams};
+use msgs::ServiceId;
 use sim::faults::{FaultKind, FaultSpec};
 use sim::invariants::Restart as RestartEvent;
 use std::os::unix::process::CommandExt;
@@ -23,7 +24,8 @@ fn bin_dir() -> Result<PathBuf> {
 }
 
 /// Start `chair-NAME` with `args`; it dies with the launcher (PR_SET_PDEATHSIG).
-pub fn spawn(name: &str, args: &[String]) -> Result<Child> {
+pub fn spawn(id: ServiceId, args: &[String]) -> Result<Child> {
+    let name = id.name();
     let path = bin_dir()?.join(format!("chair-{name}"));
     if !path.exists() {
         bail!(
@@ -56,7 +58,7 @@ fn signal(child: &Child, sig: i32) {
 
 /// One supervised service.
 pub struct Service {
-    pub name: &'static str,
+    pub id: ServiceId,
     child: Option<Child>,
     policy: RestartPolicy,
     /// Needed for the run to go on (io); others may stay down, the chair safe.
@@ -74,7 +76,7 @@ pub struct Service {
 /// What the caller must do after [`Supervisor::poll`].
 pub enum Action {
     /// Start this service again (the caller adds the per-start arguments).
-    Restart(&'static str),
+    Restart(ServiceId),
 }
 
 pub struct Supervisor {
@@ -85,11 +87,11 @@ pub struct Supervisor {
 }
 
 impl Supervisor {
-    /// How often `name` has been started so far (0: never).
-    pub fn starts(&self, name: &str) -> u32 {
+    /// How often `id` has been started so far (0: never).
+    pub fn starts(&self, id: ServiceId) -> u32 {
         self.services
             .iter()
-            .find(|s| s.name == name)
+            .find(|s| s.id == id)
             .map_or(0, |s| s.generation)
     }
 
@@ -102,29 +104,26 @@ impl Supervisor {
         }
     }
 
-    /// Start a service under its policy (`plant` and unknown names: never restarted).
-    pub fn start(&mut self, name: &'static str, args: &[String]) -> Result<()> {
-        let child = spawn(name, args)?;
-        let policy = msgs::ServiceId::from_name(name)
-            .and_then(|id| self.params.policy(id))
-            .copied()
-            .unwrap_or(RestartPolicy {
-                restart: Restart::Never,
-                max_restarts: 0,
-                window_s: 0.0,
-                backoff_ms: 0.0,
-            });
-        match self.services.iter_mut().find(|s| s.name == name) {
+    /// Start a service under its policy (services without one, the plant: never restarted).
+    pub fn start(&mut self, id: ServiceId, args: &[String]) -> Result<()> {
+        let child = spawn(id, args)?;
+        let policy = self.params.policy(id).copied().unwrap_or(RestartPolicy {
+            restart: Restart::Never,
+            max_restarts: 0,
+            window_s: 0.0,
+            backoff_ms: 0.0,
+        });
+        match self.services.iter_mut().find(|s| s.id == id) {
             Some(s) => {
                 s.child = Some(child);
                 s.generation += 1;
                 s.started_at = Instant::now();
             }
             None => self.services.push(Service {
-                name,
+                id,
                 child: Some(child),
                 policy,
-                essential: matches!(name, "io" | "plant"),
+                essential: matches!(id, ServiceId::Io | ServiceId::Plant),
                 restarts: Vec::new(),
                 restart_at: None,
                 stalled_until: None,
@@ -136,30 +135,35 @@ impl Supervisor {
         Ok(())
     }
 
-    fn get(&mut self, name: &str) -> Option<&mut Service> {
-        self.services.iter_mut().find(|s| s.name == name)
+    fn get(&mut self, id: ServiceId) -> Option<&mut Service> {
+        self.services.iter_mut().find(|s| s.id == id)
     }
 
     /// The service's new instance reported ready at `tick`.
-    pub fn ready(&mut self, name: &str, tick: u64) {
-        if let Some(i) = self.get(name).and_then(|s| s.awaiting_ready.take()) {
+    pub fn ready(&mut self, id: ServiceId, tick: u64) {
+        if let Some(i) = self.get(id).and_then(|s| s.awaiting_ready.take()) {
             self.events[i].ready_tick = Some(tick);
-            tracing::info!(service = name, tick, "restarted service ready");
+            tracing::info!(service = id.name(), tick, "restarted service ready");
         }
     }
 
-    /// Kill `name` as hung when neither its start nor its last heartbeat
+    /// Kill `id` as hung when neither its start nor its last heartbeat
     /// (`last_heard`) is within `timeout`; its exit is then handled like any
     /// other (restart by policy). A service stalled by a fault is left alone.
-    pub fn kill_if_silent(&mut self, name: &str, last_heard: Option<Instant>, timeout: Duration) {
-        let Some(s) = self.get(name) else { return };
+    pub fn kill_if_silent(
+        &mut self,
+        id: ServiceId,
+        last_heard: Option<Instant>,
+        timeout: Duration,
+    ) {
+        let Some(s) = self.get(id) else { return };
         let (Some(child), None) = (&s.child, s.stalled_until) else {
             return;
         };
         let heard = last_heard.map_or(s.started_at, |h| h.max(s.started_at));
         if heard.elapsed() > timeout {
             tracing::error!(
-                service = name,
+                service = id.name(),
                 silent_s = heard.elapsed().as_secs_f64(),
                 "no heartbeat: killing it as hung"
             );
@@ -170,7 +174,7 @@ impl Supervisor {
     /// Carry out a process fault now.
     pub fn inject(&mut self, f: &FaultSpec) {
         let name = f.target.name();
-        let Some(s) = self.get(name) else {
+        let Some(s) = f.target.service().and_then(|id| self.get(id)) else {
             tracing::warn!(service = name, "fault for a service that is not running");
             return;
         };
@@ -204,7 +208,7 @@ impl Supervisor {
             if let (Some(until), Some(child)) = (s.stalled_until, &s.child)
                 && now >= until
             {
-                tracing::info!(service = s.name, "fault over: SIGCONT");
+                tracing::info!(service = s.id.name(), "fault over: SIGCONT");
                 signal(child, libc::SIGCONT);
                 s.stalled_until = None;
             }
@@ -213,7 +217,7 @@ impl Supervisor {
                 && !self.stopping
             {
                 s.restart_at = None;
-                actions.push(Action::Restart(s.name));
+                actions.push(Action::Restart(s.id));
                 continue;
             }
             let Some(child) = &mut s.child else { continue };
@@ -222,8 +226,9 @@ impl Supervisor {
             };
             s.child = None;
             s.stalled_until = None;
-            let name = s.name;
-            if name == "io" && status.success() {
+            let id = s.id;
+            let name = id.name();
+            if id == ServiceId::Io && status.success() {
                 continue; // the scenario's last tick went out
             }
             tracing::warn!(service = name, %status, tick = now_tick, "service exited");
@@ -238,8 +243,8 @@ impl Supervisor {
             s.restarts.retain(|t| now.duration_since(*t) <= window);
             let allowed = (s.restarts.len() as u32) < s.policy.max_restarts;
             self.events.push(RestartEvent {
-                service: name.to_string(),
-                down_tick: if name == "logger" {
+                service: id,
+                down_tick: if id == ServiceId::Logger {
                     logger_since
                 } else {
                     now_tick
@@ -279,9 +284,9 @@ impl Supervisor {
         }
     }
 
-    /// Wait for `name` to exit by itself (io at the end of a scenario).
-    pub fn exited_cleanly(&mut self, name: &str) -> bool {
-        self.get(name).is_some_and(|s| {
+    /// Whether `id` has exited by itself (io at the end of a scenario).
+    pub fn exited_cleanly(&mut self, id: ServiceId) -> bool {
+        self.get(id).is_some_and(|s| {
             s.child.is_none() && s.restart_at.is_none() && s.awaiting_ready.is_none()
         })
     }
@@ -305,7 +310,7 @@ impl Supervisor {
         for s in &mut self.services {
             if let Some(mut c) = s.child.take() {
                 if matches!(c.try_wait(), Ok(None)) {
-                    tracing::warn!(service = s.name, "did not stop on SIGTERM; killing it");
+                    tracing::warn!(service = s.id.name(), "did not stop on SIGTERM; killing it");
                     let _ = c.kill();
                 }
                 let _ = c.wait();

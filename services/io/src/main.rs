@@ -20,6 +20,7 @@ use can::{Codec, Gateway, Transport, TransportKind};
 use clap::Parser;
 use hdrhistogram::Histogram;
 use msgs::{CycleTiming, Header, Message, MotorCommand, SensorSample};
+use service::files::{IoReport, Percentiles};
 use service::{CommonArgs, Context, ServiceId, state};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -332,31 +333,28 @@ fn run(args: Args) -> Result<()> {
                 h.value_at_quantile(q)
             }
         };
-        let report = serde_json::json!({
-            "ticks": tick,
-            "wall_s": wall_s,
-            "realtime": realtime,
-            "deadline_misses": ctx.deadline_misses,
-            "missing_commands": n.missing_commands,
-            "stale_commands": n.stale_commands,
-            "late_frames": n.late_frames,
-            "incomplete_cycles": n.incomplete_cycles,
-            "skipped_ticks": n.skipped_ticks,
-            "rejected_commands": commands.rejected(),
-            "latency_us": {
-                "p50": pct(&latency_us, 0.5), "p99": pct(&latency_us, 0.99),
-                "p999": pct(&latency_us, 0.999), "max": latency_us.max(),
-            },
-            "sync_jitter_us": {
-                "p50": pct(&jitter_us, 0.5), "p99": pct(&jitter_us, 0.99), "max": jitter_us.max(),
-            },
-            "can_errors": {
-                "unknown_id": e.unknown_id, "wrong_dlc": e.wrong_dlc,
-                "out_of_range": e.out_of_range, "unencodable": e.unencodable,
-            },
-        });
-        std::fs::write(path, serde_json::to_string_pretty(&report)? + "\n")
-            .with_context(|| format!("writing {}", path.display()))?;
+        let percentiles = |h: &Histogram<u64>| Percentiles {
+            p50: pct(h, 0.5),
+            p99: pct(h, 0.99),
+            p999: pct(h, 0.999),
+            max: h.max(),
+        };
+        let report = IoReport {
+            ticks: tick,
+            wall_s,
+            realtime,
+            deadline_misses: ctx.deadline_misses,
+            missing_commands: n.missing_commands,
+            stale_commands: n.stale_commands,
+            late_frames: n.late_frames,
+            incomplete_cycles: n.incomplete_cycles,
+            skipped_ticks: n.skipped_ticks,
+            rejected_commands: commands.rejected(),
+            latency_us: percentiles(&latency_us),
+            sync_jitter_us: percentiles(&jitter_us),
+            can_errors: e,
+        };
+        service::files::write_json(path, &report)?;
     }
     ctx.health(state::DONE, tick);
     Ok(())

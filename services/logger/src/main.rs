@@ -22,6 +22,7 @@
 use anyhow::{Context as _, Result};
 use clap::Parser;
 use rerun::RecordingStreamBuilder;
+use service::files::LoggerProgress;
 use service::recorder::TopicRecorder;
 use service::{CommonArgs, Context, ServiceId, state};
 use std::path::PathBuf;
@@ -109,25 +110,17 @@ impl Target {
     }
 }
 
-/// `FILE.progress.json`: the ticks the file holds for certain (written to a
-/// temporary file and renamed, so a kill never leaves half of it).
-/// `dropped_ticks` counts the samples the logger never saw (real time: it
-/// fell behind and publishers overwrote them rather than wait).
+/// `FILE.progress.json`: the ticks the file holds for certain (replaced
+/// whole, so a kill never leaves half of it).
 fn write_progress(file: &std::path::Path, first_tick: u64, flushed_tick: u64, dropped_ticks: u64) {
-    let path = progress_path(file);
-    let tmp = path.with_extension("tmp");
-    let text = format!(
-        "{{\"first_tick\":{first_tick},\"flushed_tick\":{flushed_tick},\"dropped_ticks\":{dropped_ticks}}}\n"
-    );
-    if let Err(e) = std::fs::write(&tmp, text).and_then(|()| std::fs::rename(&tmp, &path)) {
-        tracing::warn!(file = %path.display(), error = %e, "progress not written");
+    let progress = LoggerProgress {
+        first_tick,
+        flushed_tick,
+        dropped_ticks,
+    };
+    if let Err(e) = service::files::write_json(&LoggerProgress::path_of(file), &progress) {
+        tracing::warn!(error = %e, "progress not written");
     }
-}
-
-fn progress_path(file: &std::path::Path) -> PathBuf {
-    let mut name = file.file_name().unwrap_or_default().to_os_string();
-    name.push(".progress.json");
-    file.with_file_name(name)
 }
 
 fn run(args: Args) -> Result<()> {

@@ -14,8 +14,17 @@
 //! - [`Transport::UnixSocket`] carries the same samples over Unix stream
 //!   sockets instead ([`uds`]): the baseline of `chair-bench chain`.
 
+mod census;
+mod sim_can;
 pub mod topics;
 pub mod uds;
+mod waitset;
+
+pub use census::{NodeCensus, census, cleanup_dead_nodes, is_stale};
+pub use iceoryx2::prelude::CallbackProgression;
+pub use sim_can::{BURST_END, CanSide, SimCan};
+pub use waitset::{Guard, WaitSet, wait_or_deadline};
+use waitset::{GuardKind, iox_waitset};
 
 use iceoryx2::node::NodeView;
 use iceoryx2::port::listener::Listener;
@@ -670,193 +679,6 @@ fn poll_listener(l: &Listener<Ipc>, timeout: Duration) -> Result<bool, String> {
         return Err(format!("poll: {e}"));
     }
     Ok(r > 0)
-}
-
-/// Which end of the simulated CAN bus.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum CanSide {
-    /// io: sends SYNC and commands, receives sensor frames.
-    Gateway,
-    /// The simulated devices: the other way round.
-    Devices,
-}
-
-/// The simulated CAN bus carried over iceoryx2.
-///
-/// What a sender flushes at once is a burst (the devices' answer to a SYNC,
-/// io's command frames); its last frame carries [`BURST_END`] in a reserved
-/// byte, so the receiver knows the burst is over without waiting for a
-/// deadline. A real bus cannot tell; its [`can::Transport::burst_ended`] is
-/// always false and io waits for its sensor window instead.
-pub struct SimCan {
-    tx: Publisher<msgs::CanFrame>,
-    rx: Subscriber<msgs::CanFrame>,
-    /// The last frame sent, published by the next send or marked by flush.
-    pending: Option<msgs::CanFrame>,
-    burst_ended: bool,
-}
-
-/// Marks the last frame of a burst on the simulated bus (`_reserved[0]`).
-pub const BURST_END: u8 = 1;
-
-impl SimCan {
-    fn publish(&self, frame: msgs::CanFrame) -> Result<(), can::TransportError> {
-        self.tx
-            .send_quietly(frame)
-            .map_err(|e| can::TransportError(e.to_string()))
-    }
-}
-
-impl can::Transport for SimCan {
-    /// Frames are published one behind, so that [`can::Transport::flush`]
-    /// can mark the last of a burst; flush publishes it and wakes the other side.
-    fn send(&mut self, frame: &msgs::CanFrame) -> Result<(), can::TransportError> {
-        let mut f = *frame;
-        f._reserved[0] = 0;
-        match self.pending.replace(f) {
-            Some(previous) => self.publish(previous),
-            None => Ok(()),
-        }
-    }
-
-    fn flush(&mut self) -> Result<(), can::TransportError> {
-        if let Some(mut last) = self.pending.take() {
-            last._reserved[0] = BURST_END;
-            self.publish(last)?;
-        }
-        self.tx
-            .notify()
-            .map_err(|e| can::TransportError(e.to_string()))
-    }
-
-    fn recv_timeout(
-        &mut self,
-        timeout: Duration,
-    ) -> Result<Option<msgs::CanFrame>, can::TransportError> {
-        let got = self
-            .rx
-            .recv_timeout(timeout)
-            .map_err(|e| can::TransportError(e.to_string()))?;
-        Ok(got.map(|mut f| {
-            self.burst_ended = f._reserved[0] == BURST_END;
-            f._reserved[0] = 0;
-            f
-        }))
-    }
-
-    fn burst_ended(&self) -> bool {
-        self.burst_ended
-    }
-
-    fn marks_bursts(&self) -> bool {
-        true
-    }
-}
-
-pub use iceoryx2::prelude::CallbackProgression;
-
-/// What a service's event loop sleeps on: an iceoryx2 WaitSet, or (over Unix
-/// sockets) the subscriber's own sockets.
-pub struct WaitSet {
-    iox: Option<iceoryx2::prelude::WaitSet<Ipc>>,
-}
-
-/// A subscriber attached to a [`WaitSet`] with its deadline.
-pub struct Guard<'w>(GuardKind<'w>);
-
-enum GuardKind<'w> {
-    Iox(iceoryx2::prelude::WaitSetGuard<'w, 'w, Ipc>),
-    Uds {
-        sub: &'w uds::Subscriber,
-        deadline: Duration,
-    },
-}
-
-/// Signals are the service's own to handle (a signal interrupts the wait;
-/// the loop then checks its stop flag).
-fn iox_waitset() -> Result<iceoryx2::prelude::WaitSet<Ipc>, BusError> {
-    WaitSetBuilder::new()
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<Ipc>()
-        .map_err(|e| BusError::Node {
-            name: "waitset".into(),
-            reason: format!("{e:?}"),
-        })
-}
-
-/// Sleep until the guarded subscriber is woken or its deadline passes.
-/// Returns true when the deadline was missed (silence on the topic).
-pub fn wait_or_deadline(ws: &WaitSet, guard: &Guard<'_>) -> Result<bool, BusError> {
-    let err = |reason: String| BusError::Receive {
-        service: "waitset".into(),
-        reason,
-    };
-    match (&guard.0, &ws.iox) {
-        (GuardKind::Iox(g), Some(iox)) => {
-            let mut missed = false;
-            iox.wait_and_process_once(|id| {
-                if id.has_missed_deadline(g) {
-                    missed = true;
-                }
-                CallbackProgression::Continue
-            })
-            .map_err(|e| err(format!("{e:?}")))?;
-            Ok(missed)
-        }
-        (GuardKind::Uds { sub, deadline }, None) => Ok(!sub.wait(*deadline).map_err(err)?),
-        _ => Err(err("the guard belongs to another wait set".into())),
-    }
-}
-
-/// Nodes of this machine, as iceoryx2 sees them.
-#[derive(Debug, Clone, Default, PartialEq, Eq)]
-pub struct NodeCensus {
-    pub alive: Vec<String>,
-    pub dead: Vec<String>,
-}
-
-/// List every node; with `cleanup`, remove the resources of the dead ones.
-pub fn census(cleanup: bool) -> NodeCensus {
-    let mut out = NodeCensus::default();
-    let _ = Node::<Ipc>::list(Config::global_config(), |state| {
-        match state {
-            NodeState::Alive(view) => out.alive.push(node_label(view.details())),
-            NodeState::Dead(view) => {
-                let label = node_label(view.details());
-                let named = view.details().is_some();
-                out.dead.push(label.clone());
-                if cleanup && let Err(e) = view.try_remove_stale_resources() {
-                    // A node killed while being created has no details and
-                    // cannot be cleaned by iceoryx2; it holds nothing of ours.
-                    if named {
-                        tracing::warn!(node = %label, error = ?e, "could not remove a dead node's resources");
-                    } else {
-                        tracing::debug!(error = ?e, "could not remove a half-created dead node");
-                    }
-                }
-            }
-            _ => {}
-        }
-        CallbackProgression::Continue
-    });
-    out
-}
-
-fn node_label(details: &Option<iceoryx2::node::NodeDetails>) -> String {
-    details
-        .as_ref()
-        .map(|d| d.name().as_str().to_string())
-        .unwrap_or_else(|| "(unnamed)".into())
-}
-
-/// Remove what dead processes left behind; returns how many dead nodes were found.
-pub fn cleanup_dead_nodes() -> usize {
-    census(true).dead.len()
-}
-
-/// True when a sample stamped `sample_tick` is more than `max_age_ticks` behind `now_tick`.
-pub fn is_stale(sample_tick: u64, now_tick: u64, max_age_ticks: u64) -> bool {
-    now_tick.saturating_sub(sample_tick) > max_age_ticks
 }
 
 #[cfg(test)]

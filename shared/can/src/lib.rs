@@ -206,7 +206,7 @@ impl std::fmt::Display for DecodeError {
 }
 
 /// Rejected frames, counted by kind.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 pub struct ErrorCounters {
     pub unknown_id: u64,
     pub wrong_dlc: u64,

@@ -419,7 +419,8 @@ mod tests {
 
 /// Which process a health sample is from.
 #[repr(u8)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum ServiceId {
     Io = 0,
     Estimator = 1,

@@ -4,6 +4,7 @@
 //! event loop around the physics core.
 
 pub mod cycle_log;
+pub mod files;
 pub mod realtime;
 pub mod recorder;
 

@@ -5,7 +5,7 @@
 
 use crate::record::{Missing, TickRecord};
 use chair_config::ChairConfig;
-use msgs::{ControlMode, SafetyState};
+use msgs::{ControlMode, SafetyState, ServiceId};
 use onboard::params::ReferenceParams;
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -39,7 +39,7 @@ impl Invariant {
 /// one reported ready at `ready_tick` (`None`: never, within the run).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Restart {
-    pub service: String,
+    pub service: ServiceId,
     pub down_tick: u64,
     pub ready_tick: Option<u64>,
 }
@@ -194,7 +194,12 @@ fn resume_s(records: &[TickRecord], restarts: &[Restart], period_s: f64) -> f64 
     restarts
         .iter()
         // The logger and viewer are not on the control path.
-        .filter(|rs| matches!(rs.service.as_str(), "io" | "estimator" | "controller"))
+        .filter(|rs| {
+            matches!(
+                rs.service,
+                ServiceId::Io | ServiceId::Estimator | ServiceId::Controller
+            )
+        })
         .map(|rs| {
             let Some(ready) = rs.ready_tick else {
                 // Never ready again: broken unless the run ended within the bound.
@@ -218,9 +223,13 @@ fn resume_s(records: &[TickRecord], restarts: &[Restart], period_s: f64) -> f64 
 /// Ticks the recording lacks outside the logger's own downtime.
 fn unrecorded_ticks(records: &[TickRecord], rec: &RecordingCoverage, restarts: &[Restart]) -> u64 {
     let logger_down = |t: u64| {
-        restarts.iter().filter(|r| r.service == "logger").any(|r| {
-            t + rec.flush_bound_ticks >= r.down_tick && r.ready_tick.is_none_or(|ready| t <= ready)
-        })
+        restarts
+            .iter()
+            .filter(|r| r.service == ServiceId::Logger)
+            .any(|r| {
+                t + rec.flush_bound_ticks >= r.down_tick
+                    && r.ready_tick.is_none_or(|ready| t <= ready)
+            })
     };
     let recorded = |t: u64| rec.ranges.iter().any(|[a, b]| (*a..=*b).contains(&t));
     records
@@ -332,7 +341,7 @@ mod tests {
         }
         let events = RunEvents {
             restarts: vec![Restart {
-                service: "estimator".into(),
+                service: ServiceId::Estimator,
                 down_tick: 55,
                 ready_tick: Some(60),
             }],
@@ -401,7 +410,7 @@ mod tests {
         let records: Vec<_> = (0..100).map(record).collect();
         let events = RunEvents {
             restarts: vec![Restart {
-                service: "logger".into(),
+                service: ServiceId::Logger,
                 down_tick: 40,
                 ready_tick: Some(55),
             }],

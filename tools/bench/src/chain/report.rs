@@ -1,0 +1,297 @@
+//! The chain benchmark's outputs: chain.json, chain.md (with the machine it
+//! ran on) and the latency CDF plot.
+
+use super::*;
+
+pub fn to_json(cases: &[Case], o: &Options) -> serde_json::Value {
+    let pct = |h: &Histogram<u64>| {
+        serde_json::json!({
+            "p50": us(h, 0.5), "p90": us(h, 0.9), "p99": us(h, 0.99),
+            "p999": us(h, 0.999), "max": max_us(h), "count": h.len(),
+        })
+    };
+    let v: Vec<_> = cases
+        .iter()
+        .map(|c| {
+            let hops: serde_json::Map<String, serde_json::Value> = HOPS
+                .iter()
+                .zip(&c.hops_ns)
+                .map(|(h, hist)| (h.name.to_string(), pct(hist)))
+                .collect();
+            serde_json::json!({
+                "rate_hz": c.rate_hz, "transport": c.transport, "fifo": c.rt, "runs": c.runs,
+                "ticks": c.ticks, "deadline_misses": c.misses, "miss_fraction": c.miss_fraction(),
+                "miss_causes": c.miss_causes,
+                "end_to_end_us": pct(&c.e2e_ns), "sync_jitter_us": pct(&c.jitter_ns),
+                "hops_us": hops, "proc": c.proc,
+            })
+        })
+        .collect();
+    serde_json::json!({
+        "scenario": o.scenario, "duration_s": o.duration_s, "repeats": o.repeats,
+        "warmup_s": o.warmup_s, "knee_miss_fraction": o.knee_miss_fraction,
+        "one_hop_p99_us": o.one_hop_p99_us, "machine": machine(),
+        "cases": v,
+    })
+}
+
+/// Cores, kernel, CPU model and virtualisation of this machine.
+pub fn machine() -> String {
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| {
+            s.lines().find_map(|l| {
+                l.strip_prefix("model name")
+                    .map(|v| v.trim_start_matches([' ', '\t', ':']).to_string())
+            })
+        })
+        .unwrap_or_else(|| "?".into());
+    let virt = std::fs::read_to_string("/proc/cpuinfo").is_ok_and(|s| s.contains(" hypervisor"));
+    let kernel = std::fs::read_to_string("/proc/sys/kernel/osrelease")
+        .map(|s| s.trim().to_string())
+        .unwrap_or_else(|_| "?".into());
+    let cores = std::thread::available_parallelism().map_or(0, |n| n.get());
+    format!(
+        "{cores} cores, {cpu}, Linux {kernel}, {}",
+        if virt {
+            "virtualised (hypervisor flag)"
+        } else {
+            "bare metal"
+        }
+    )
+}
+
+pub fn to_markdown(cases: &[Case], o: &Options) -> String {
+    use std::fmt::Write;
+    let mut s = String::new();
+    let _ = writeln!(s, "Machine: {}\n", machine());
+    let _ = writeln!(
+        s,
+        "Scenario `{}`, {} s per run, {} runs per case alternating transports, first {} s of each run left out.\n",
+        o.scenario, o.duration_s, o.repeats, o.warmup_s
+    );
+    let _ = writeln!(s, "End to end, SYNC sent to motor frames sent (us):\n");
+    let _ = writeln!(
+        s,
+        "| rate | transport | FIFO | p50 | p90 | p99 | p99.9 | max | missed deadlines | SYNC jitter p99 |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|");
+    for c in cases {
+        let h = &c.e2e_ns;
+        let _ = writeln!(
+            s,
+            "| {} Hz | {} | {} | {:.0} | {:.0} | {:.0} | {:.0} | {:.0} | {} / {} ({:.3} %) | {:.0} |",
+            c.rate_hz,
+            c.transport,
+            if c.rt { "yes" } else { "no" },
+            us(h, 0.5),
+            us(h, 0.9),
+            us(h, 0.99),
+            us(h, 0.999),
+            max_us(h),
+            c.misses,
+            c.ticks,
+            100.0 * c.miss_fraction(),
+            us(&c.jitter_ns, 0.99)
+        );
+    }
+    let _ = writeln!(s, "\nRatio iceoryx2 / Unix socket, end to end:\n");
+    let _ = writeln!(s, "| rate | FIFO | p50 | p99 |");
+    let _ = writeln!(s, "|---|---|---|---|");
+    for c in cases.iter().filter(|c| c.transport == "iceoryx2") {
+        if let Some(u) = cases
+            .iter()
+            .find(|u| u.transport == "unix" && u.rate_hz == c.rate_hz && u.rt == c.rt)
+        {
+            let _ = writeln!(
+                s,
+                "| {} Hz | {} | {:.2} | {:.2} |",
+                c.rate_hz,
+                if c.rt { "yes" } else { "no" },
+                us(&c.e2e_ns, 0.5) / us(&u.e2e_ns, 0.5),
+                us(&c.e2e_ns, 0.99) / us(&u.e2e_ns, 0.99)
+            );
+        }
+    }
+    for t in &o.transports {
+        match knee(cases, t, o.knee_miss_fraction) {
+            Some(r) => {
+                let _ = writeln!(
+                    s,
+                    "\nKnee ({t}): highest rate with at most {:.1} % missed deadlines: {r} Hz.",
+                    100.0 * o.knee_miss_fraction
+                );
+            }
+            None => {
+                let _ = writeln!(
+                    s,
+                    "\nKnee ({t}): every rate missed more than {:.1} % of its deadlines.",
+                    100.0 * o.knee_miss_fraction
+                );
+            }
+        }
+    }
+    let _ = writeln!(s, "\nPer hop, p50 / p99 (us):\n");
+    let _ = write!(s, "| hop |");
+    for c in cases {
+        let _ = write!(s, " {} |", c.label());
+    }
+    let _ = writeln!(s);
+    let _ = writeln!(s, "|---|{}", "---|".repeat(cases.len()));
+    for (i, h) in HOPS.iter().enumerate() {
+        let _ = write!(s, "| {}{} |", h.name, if h.ipc { " (IPC)" } else { "" });
+        for c in cases {
+            let _ = write!(
+                s,
+                " {:.1} / {:.1} |",
+                us(&c.hops_ns[i], 0.5),
+                us(&c.hops_ns[i], 0.99)
+            );
+        }
+        let _ = writeln!(s);
+    }
+    if !o.one_hop_p99_us.is_empty() {
+        let _ = writeln!(
+            s,
+            "\nChain against one hop: the chain has {} IPC hops; one-hop ping-pong p99 (64 B, event-woken, paced at the chain's rate, this run):",
+            HOPS.iter().filter(|h| h.ipc).count()
+        );
+        for c in cases.iter().filter(|c| !c.rt) {
+            if let Some(one) = o.one_hop_p99_us.get(&one_hop_key(&c.transport, c.rate_hz)) {
+                let bound = 2.0 * one * HOPS.iter().filter(|h| h.ipc).count() as f64;
+                let _ = writeln!(
+                    s,
+                    "- {}: chain p99 {:.0} us against twice the sum of one-hop p99 {:.0} us ({:.1} us each): {}",
+                    c.label(),
+                    us(&c.e2e_ns, 0.99),
+                    bound,
+                    one,
+                    if us(&c.e2e_ns, 0.99) <= bound {
+                        "within"
+                    } else {
+                        "beyond"
+                    }
+                );
+            }
+        }
+    }
+    let _ = writeln!(
+        s,
+        "\nCost per service (mean over runs; CPU in % of one core, RSS at the end, context switches per second):\n"
+    );
+    let _ = writeln!(
+        s,
+        "| case | service | CPU % | RSS MiB (private + shared) | voluntary/s | involuntary/s |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|---|");
+    for c in cases {
+        for sv in SERVICES {
+            let wall = c.proc_mean(sv, "wall_s");
+            let _ = writeln!(
+                s,
+                "| {} | {} | {:.2} | {:.1} ({:.1} + {:.1}) | {:.0} | {:.1} |",
+                c.label(),
+                sv,
+                c.proc_mean(sv, "cpu_pct_of_one_core"),
+                c.proc_mean(sv, "rss_kib") / 1024.0,
+                c.proc_mean(sv, "rss_anon_kib") / 1024.0,
+                c.proc_mean(sv, "rss_shmem_kib") / 1024.0,
+                c.proc_mean(sv, "voluntary_switches") / wall,
+                c.proc_mean(sv, "involuntary_switches") / wall
+            );
+        }
+        let chain: f64 = ["io", "estimator", "controller"]
+            .iter()
+            .map(|sv| c.proc_mean(sv, "cpu_pct_of_one_core"))
+            .sum();
+        let _ = writeln!(
+            s,
+            "| {} | io + estimator + controller | {chain:.2} | | | |",
+            c.label()
+        );
+    }
+    let causes: Vec<&Case> = cases.iter().filter(|c| c.misses > 0).collect();
+    if !causes.is_empty() {
+        let _ = writeln!(
+            s,
+            "\nMissed deadlines by the part of the cycle that took longest:\n"
+        );
+        for c in causes {
+            let list: Vec<String> = c
+                .miss_causes
+                .iter()
+                .map(|(k, v)| format!("{k}: {v}"))
+                .collect();
+            let _ = writeln!(s, "- {}: {}", c.label(), list.join(", "));
+        }
+    }
+    s
+}
+
+/// The end-to-end latency CDF of every case, log time axis.
+pub fn cdf_png(cases: &[Case], path: &Path, font: &Path) -> Result<()> {
+    use plotters::prelude::*;
+    plotfont::register(font)?;
+    let lo = cases
+        .iter()
+        .filter(|c| !c.e2e_ns.is_empty())
+        .map(|c| c.e2e_ns.min() as f64 / 1000.0)
+        .fold(f64::INFINITY, f64::min)
+        .max(1.0);
+    let hi = cases
+        .iter()
+        .map(|c| max_us(&c.e2e_ns))
+        .fold(0.0, f64::max)
+        .max(lo * 10.0);
+    let root = BitMapBackend::new(path, (1000, 650)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            "End-to-end latency (SYNC to motor frames), CDF",
+            ("sans-serif", 22),
+        )
+        .margin(15)
+        .x_label_area_size(45)
+        .y_label_area_size(60)
+        .build_cartesian_2d((lo * 0.8..hi * 1.2).log_scale(), 0.0..1.0)?;
+    chart
+        .configure_mesh()
+        .x_desc("latency (us, log scale)")
+        .y_desc("fraction of cycles at or below")
+        .label_style(("sans-serif", 14))
+        .draw()?;
+    for (i, c) in cases
+        .iter()
+        .enumerate()
+        .filter(|(_, c)| !c.e2e_ns.is_empty())
+    {
+        let color = Palette99::pick(i).to_rgba();
+        let n = c.e2e_ns.len() as f64;
+        let mut acc = 0u64;
+        let mut pts = Vec::new();
+        for v in c.e2e_ns.iter_recorded() {
+            acc += v.count_at_value();
+            pts.push((v.value_iterated_to() as f64 / 1000.0, acc as f64 / n));
+        }
+        let style = if c.transport == "unix" {
+            color.stroke_width(2)
+        } else {
+            color.stroke_width(3)
+        };
+        chart
+            .draw_series(LineSeries::new(pts, style))?
+            .label(c.label())
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(3))
+            });
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::LowerRight)
+        .background_style(WHITE.mix(0.9))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 14))
+        .draw()?;
+    root.present()?;
+    Ok(())
+}
