@@ -113,7 +113,12 @@ fn downhill_never_exceeds_the_speed_limit_in_any_mode() {
         let v = num(&s, &format!("by_mode.{mode}.safety.max_speed_mps"));
         assert!(v <= 6.0 / 3.6, "{mode}: {v} m/s");
         let tau = num(&s, &format!("by_mode.{mode}.safety.max_abs_tau_m_nm"));
-        assert!(tau <= 40.0, "{mode}: {tau} N m");
+        // The limit of the configuration that ran, not a copy of it.
+        let limit = num(
+            &s,
+            &format!("by_mode.{mode}.invariants.motor_torque_within_limit.bound"),
+        );
+        assert!(tau <= limit, "{mode}: {tau} N m, limit {limit}");
     }
 }
 

@@ -72,7 +72,10 @@ fn a_killed_estimator_while_pushing_uphill_never_spikes_and_assist_resumes() {
     let d = tempfile::tempdir().unwrap();
     let s = run(&["fault-estimator-kill-uphill", "--no-record"], d.path());
     assert_all_held(&s);
-    assert!(num(&s, "invariants.motor_torque_within_limit.worst") <= 40.0);
+    assert!(
+        num(&s, "invariants.motor_torque_within_limit.worst")
+            <= num(&s, "invariants.motor_torque_within_limit.bound")
+    );
     assert!(num(&s, "invariants.assist_resumes_after_restart.worst") <= 0.5);
     let restarts = s["restarts"].as_array().unwrap();
     assert_eq!(restarts[0]["service"], "estimator");

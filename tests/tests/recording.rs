@@ -135,13 +135,18 @@ fn a_sigkill_of_the_logger_leaves_a_readable_recording_up_to_the_kill() {
         .min()
         .unwrap();
     assert!(last > 100, "only {last} ticks survived the kill:\n{out}");
+    // The summary claims only what the logger's progress file says was
+    // flushed: every tick before `lost` is in the file. The file may hold
+    // more (Rerun's sink writes between the logger's flushes, and a kill can
+    // fall between a flush and its progress file), never less but for the
+    // one tick of samples straddling a flush (`flush_bound_ticks`).
     assert!(
-        last <= lost,
-        "the recording holds tick {last}, after the loss at {lost}"
+        last + 2 >= lost,
+        "the summary says the recording holds every tick before {lost}, but it ends at {last}"
     );
     // Within the flush bound (100 ms of wall time; lockstep runs up to ~50x real time at 100 Hz).
     assert!(
-        lost - last < 1000,
+        (lost - last).abs() < 1000,
         "lost at {lost}, recorded up to {last}: more than the bound"
     );
 }

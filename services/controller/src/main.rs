@@ -4,7 +4,8 @@
 //! `chair/command` admits), its telemetry, and each change of the safety state
 //! on `mode`. Without this tick's estimate it reuses the last one for up to
 //! `safety.estimate_max_age_ticks` (degraded), then commands the safe stop:
-//! io always gets a command while the controller lives.
+//! io always gets a command while the controller lives (the pairing's rules
+//! are `onboard::control::Pairing`, tested on fake time, run by `chair sim`).
 
 use anyhow::{Context as _, Result};
 use bus::topics;
@@ -12,7 +13,8 @@ use clap::Parser;
 use msgs::{
     ControllerTelemetry, Estimate, Header, Message, ModeChange, MotorCommand, SensorSample,
 };
-use onboard::control::Controller;
+use onboard::control::{Controller, EstimateSource, Paired, Pairing, step_paired};
+use onboard::time::Clock;
 use service::{CommonArgs, Context, InputBudget, ServiceId, Silence, state};
 use std::time::Duration;
 
@@ -69,7 +71,8 @@ fn run(args: Args) -> Result<()> {
     let ws = ctx.bus.waitset()?;
     let guard = sensors.attach_deadline(&ws, silence)?;
     let mut silence_of = Silence::default();
-    let mut last_estimate: Option<Estimate> = None;
+    let mut pairing = Pairing::default();
+    let mut source = BusEstimates(estimates);
     let mut last_state = None;
     let mut cycle_log =
         ctx.cycle_log(&["sensors_received", "estimate_received", "command_published"]);
@@ -89,19 +92,13 @@ fn run(args: Args) -> Result<()> {
         let k = s.header.tick;
         cycle_log.mark(k, 0);
         silence_of.heard(k, "sensor sample");
-        let estimate = wait_for_estimate(&estimates, k, budget.wait(), &mut last_estimate)?;
-        if estimate.is_some() {
+        let paired = pairing.pair(k, budget.wait(), &mut source, &Monotonic)?;
+        let current = matches!(paired, Paired::Current(_));
+        if current {
             cycle_log.mark(k, 1);
         }
-        budget.arrived(estimate.is_some());
-        let (command, tel) = match (estimate, last_estimate) {
-            (Some(e), _) => controller.step(&s, &e),
-            (None, Some(e)) => {
-                controller.step_with_estimate_age(&s, &e, k.saturating_sub(e.header.tick))
-            }
-            // No estimate yet at all: the safe stop, by the same rules.
-            (None, None) => controller.step_with_estimate_age(&s, &Estimate::default(), u64::MAX),
-        };
+        budget.arrived(current);
+        let (command, tel) = step_paired(&mut controller, &s, paired);
         // Marked as handed to the bus (io may run before a mark after the send).
         cycle_log.mark(k, 2);
         commands.send(command)?;
@@ -110,7 +107,9 @@ fn run(args: Args) -> Result<()> {
             let change = ModeChange {
                 header: Header::new(ModeChange::VERSION, k, s.header.stamp_ns),
                 reasons: tel.reasons,
-                estimate_flags: last_estimate.map_or(msgs::EstimateFlags::EMPTY, |e| e.flags),
+                estimate_flags: pairing
+                    .last()
+                    .map_or(msgs::EstimateFlags::EMPTY, |e| e.flags),
                 from: last_state.unwrap_or(command.safety),
                 to: command.safety,
                 mode: command.mode,
@@ -135,31 +134,25 @@ fn run(args: Args) -> Result<()> {
     Ok(())
 }
 
-/// The estimate of tick `k`, waiting up to `wait` for it; every estimate seen
-/// on the way updates `last`.
-fn wait_for_estimate(
-    estimates: &bus::Subscriber<Estimate>,
-    k: u64,
-    wait: Duration,
-    last: &mut Option<Estimate>,
-) -> Result<Option<Estimate>> {
-    let deadline = std::time::Instant::now() + wait;
-    loop {
-        while let Some(e) = estimates.try_recv()? {
-            *last = Some(e);
-        }
-        if let Some(e) = last.filter(|e| e.header.tick == k) {
-            return Ok(Some(e));
-        }
-        if last.is_some_and(|e| e.header.tick > k) {
-            return Ok(None);
-        }
-        let left = deadline.saturating_duration_since(std::time::Instant::now());
-        if left.is_zero() {
-            return Ok(None);
-        }
-        if let Some(e) = estimates.recv_timeout(left)? {
-            *last = Some(e);
-        }
+/// The estimate topic as the pairing's source.
+struct BusEstimates(bus::Subscriber<Estimate>);
+
+impl EstimateSource for BusEstimates {
+    type Error = bus::BusError;
+    fn try_recv(&mut self) -> Result<Option<Estimate>, bus::BusError> {
+        self.0.try_recv()
     }
+    fn recv_timeout(&mut self, timeout: Duration) -> Result<Option<Estimate>, bus::BusError> {
+        self.0.recv_timeout(timeout)
+    }
+}
+
+/// CLOCK_MONOTONIC.
+struct Monotonic;
+
+impl Clock for Monotonic {
+    fn now_ns(&self) -> u64 {
+        service::cycle_log::monotonic_ns()
+    }
+    fn sleep_until_ns(&self, _t_ns: u64) {}
 }

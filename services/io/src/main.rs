@@ -8,17 +8,21 @@
 //! absolute deadlines of CLOCK_MONOTONIC; a cycle that overruns its deadline
 //! is counted.
 //!
-//! Without a command in time io sends zero torque itself, braking when the
-//! chair is slow or on a slope (by its own encoders and raw inclinometer,
-//! `onboard::control::fallback_brake`). When io itself was not running (a
-//! stall, a restart) it does not replay the lost cycles: it skips to the tick
-//! wall time has reached, and the simulated chair advances through them.
+//! The cycle's rules are `io_cycle::IoCycle` (pure, tested on fake time, run
+//! by `chair sim` too): this service is its loop on the monotonic clock, the
+//! CAN transport and the bus. Without a command in time io sends zero torque
+//! itself, braking when the chair is slow or on a slope (by its own encoders
+//! and raw inclinometer, `onboard::control::fallback_brake`). When io itself
+//! was not running (a stall, a restart) it does not replay the lost cycles: it
+//! skips to the tick wall time has reached, and the simulated chair advances
+//! through them.
 
 use anyhow::{Context as _, Result};
 use bus::{CanSide, topics};
 use can::{Codec, Gateway, Transport, TransportKind};
 use clap::Parser;
 use hdrhistogram::Histogram;
+use io_cycle::{Chain, Clock, CycleError, IoCycle, IoParams};
 use msgs::{CycleTiming, Header, Message, MotorCommand, SensorSample};
 use service::files::{IoReport, Percentiles};
 use service::{CommonArgs, Context, ServiceId, state};
@@ -47,71 +51,51 @@ fn main() -> std::process::ExitCode {
 
 use service::cycle_log::monotonic_ns;
 
-/// Sleep until the absolute CLOCK_MONOTONIC time `t_ns` (no drift accumulates).
-fn sleep_until(t_ns: u64) {
-    let ts = libc::timespec {
-        tv_sec: (t_ns / 1_000_000_000) as libc::time_t,
-        tv_nsec: (t_ns % 1_000_000_000) as libc::c_long,
-    };
-    // SAFETY: valid timespec, null remainder is allowed with TIMER_ABSTIME.
-    while unsafe {
-        libc::clock_nanosleep(
-            libc::CLOCK_MONOTONIC,
-            libc::TIMER_ABSTIME,
-            &ts,
-            std::ptr::null_mut(),
-        )
-    } == libc::EINTR
-    {}
-}
+/// CLOCK_MONOTONIC, shared by every process (the cycle logs compare instants).
+struct Monotonic;
 
-#[derive(Default)]
-struct Counters {
-    incomplete_cycles: u64,
-    missing_commands: u64,
-    stale_commands: u64,
-    skipped_ticks: u64,
-    /// Sensor frames that came after their cycle's window.
-    late_frames: u64,
-}
-
-/// io's own view of the chair, for its fallback when no command comes:
-/// speed from the encoders, slope from the raw inclinometers.
-struct Fallback {
-    metres_per_count: f64,
-    period_s: f64,
-    last_counts: Option<[i32; 2]>,
-    speed_mps: f64,
-}
-
-impl Fallback {
-    fn observe(&mut self, s: &SensorSample) {
-        use msgs::SensorStatus;
-        let counts = [s.encoder_left_counts, s.encoder_right_counts];
-        let encoders = SensorStatus::ENCODER_LEFT | SensorStatus::ENCODER_RIGHT;
-        if !s.status.contains(encoders) {
-            self.speed_mps = f64::NAN;
-            self.last_counts = None;
-            return;
-        }
-        if let Some(last) = self.last_counts {
-            let d = f64::from(counts[0].wrapping_sub(last[0]))
-                + f64::from(counts[1].wrapping_sub(last[1]));
-            self.speed_mps = 0.5 * d * self.metres_per_count / self.period_s;
-        }
-        self.last_counts = Some(counts);
+impl Clock for Monotonic {
+    fn now_ns(&self) -> u64 {
+        monotonic_ns()
     }
 
-    fn brake(&self, p: &onboard::params::SafetyParams, s: &SensorSample) -> bool {
-        use msgs::SensorStatus;
-        let slope = if s.status.contains(SensorStatus::INCL1) {
-            Some(s.incl1_rad)
-        } else if s.status.contains(SensorStatus::INCL2) {
-            Some(s.incl2_rad)
-        } else {
-            None
+    /// Sleep until the absolute time `t_ns` (no drift accumulates).
+    fn sleep_until_ns(&self, t_ns: u64) {
+        let ts = libc::timespec {
+            tv_sec: (t_ns / 1_000_000_000) as libc::time_t,
+            tv_nsec: (t_ns % 1_000_000_000) as libc::c_long,
         };
-        onboard::control::fallback_brake(p, self.speed_mps, slope)
+        // SAFETY: valid timespec, null remainder is allowed with TIMER_ABSTIME.
+        while unsafe {
+            libc::clock_nanosleep(
+                libc::CLOCK_MONOTONIC,
+                libc::TIMER_ABSTIME,
+                &ts,
+                std::ptr::null_mut(),
+            )
+        } == libc::EINTR
+        {}
+    }
+}
+
+/// The chain over the bus: sensor samples out, the controller's commands in.
+struct BusChain {
+    sensors: bus::Publisher<SensorSample>,
+    commands: bus::Subscriber<MotorCommand>,
+}
+
+impl Chain for BusChain {
+    fn publish(&mut self, sample: SensorSample) -> Result<(), CycleError> {
+        self.sensors
+            .send(sample)
+            .map(|_| ())
+            .map_err(|e| CycleError::Chain(e.to_string()))
+    }
+
+    fn recv_command(&mut self, timeout: Duration) -> Result<Option<MotorCommand>, CycleError> {
+        self.commands
+            .recv_timeout(timeout)
+            .map_err(|e| CycleError::Chain(e.to_string()))
     }
 }
 
@@ -130,37 +114,38 @@ fn run(args: Args) -> Result<()> {
             Box::new(can::socket::SocketTransport::open(&ctx.cfg.can.interface)?)
         }
     };
-    let mut gateway = Gateway::new(Codec::new(&ctx.cfg.can.frames));
-    let sensors = ctx.bus.publisher::<SensorSample>(&topics::SENSORS)?;
     // Only the controller's node may drive the motors.
     let controller_node = format!("{}/{}", ctx.args.prefix, ServiceId::Controller.name());
-    let commands = ctx
-        .bus
-        .subscriber::<MotorCommand>(&topics::COMMAND)?
-        .only_from_node(&controller_node);
+    let mut chain = BusChain {
+        sensors: ctx.bus.publisher::<SensorSample>(&topics::SENSORS)?,
+        commands: ctx
+            .bus
+            .subscriber::<MotorCommand>(&topics::COMMAND)?
+            .only_from_node(&controller_node),
+    };
     // Read by recorders only: published without waking anyone.
     let timing = ctx.bus.publisher::<CycleTiming>(&topics::TIMING)?;
-    // Real time: inputs must be in within the period. Lockstep: see InputBudget.
-    let mut budget = service::InputBudget::new(&ctx, period, 1.0);
-    let lockstep_gap = Duration::from_secs_f64(ctx.cfg.supervision.lockstep_budget_ms * 1e-3);
-    let mut fallback = Fallback {
-        metres_per_count: std::f64::consts::TAU * ctx.cfg.chair.wheel_radius_m
-            / f64::from(ctx.cfg.sensors.encoder.counts_per_rev.max(1)),
-        period_s: ctx.cfg.period_s(),
-        last_counts: None,
-        speed_mps: f64::NAN,
+    let cfg = &ctx.cfg;
+    let lockstep_budget = Duration::from_secs_f64(cfg.supervision.lockstep_budget_ms * 1e-3);
+    let params = IoParams {
+        period_ns,
+        realtime,
+        sensor_window_fraction: cfg.can.sensor_window_fraction,
+        healthy_wait: if realtime { period } else { lockstep_budget },
+        lost_wait: period,
+        lockstep_gap: lockstep_budget,
+        safety: cfg.safety.clone(),
+        metres_per_count: std::f64::consts::TAU * cfg.chair.wheel_radius_m
+            / f64::from(cfg.sensors.encoder.counts_per_rev.max(1)),
+        first_tick: args.first_tick,
+        ticks,
     };
+    let clock = Monotonic;
+    let mut io = IoCycle::new(params, Gateway::new(Codec::new(&cfg.can.frames)), &clock);
     let mut latency_us =
         Histogram::<u64>::new_with_bounds(1, 60_000_000, 3).context("histogram")?;
     let mut jitter_us = Histogram::<u64>::new_with_bounds(1, 60_000_000, 3).context("histogram")?;
-    let mut n = Counters::default();
-    let mut cycle_log = ctx.cycle_log(&[
-        "sync",
-        "frames_in",
-        "sensors_published",
-        "command_received",
-        "frames_sent",
-    ]);
+    let mut cycle_log = ctx.cycle_log(&io_cycle::MARKS);
     ctx.health(state::READY, 0);
     tracing::info!(
         ?ticks,
@@ -168,158 +153,51 @@ fn run(args: Args) -> Result<()> {
         rate_hz = ctx.cfg.rate_hz,
         "io ready, starting SYNC"
     );
-
-    let mut tick = args.first_tick;
-    let last_tick = ticks.map_or(u64::MAX, |n| n.saturating_sub(1));
-    // Deadlines follow the tick numbering, also for a restarted io.
-    let t0 = monotonic_ns().saturating_sub(tick * period_ns);
     let started = Instant::now();
-    let mut last_sync_ns = None;
-    // Start and allowed wait of the last cycle.
-    let mut last_cycle: Option<(Instant, Duration)> = None;
-    while ticks.is_none_or(|n| tick < n) && !ctx.stop_requested() {
-        // Lockstep: time io did not run (it was stopped) passes for the chair too.
-        if let Some((start, waited)) = last_cycle
-            && !realtime
-            && start.elapsed() > waited + lockstep_gap
-        {
-            let skip = ((start.elapsed() - waited).as_nanos() as u64 / period_ns)
-                .min(last_tick.saturating_sub(tick));
-            tracing::warn!(tick, skip, "io was not running; skipping the lost ticks");
-            n.skipped_ticks += skip;
-            tick += skip;
+    while !io.finished() && !ctx.stop_requested() {
+        let c = io.cycle(&clock, can.as_mut(), &mut chain)?;
+        if c.skipped_before > 0 {
+            tracing::warn!(
+                tick = c.tick,
+                skip = c.skipped_before,
+                "io was not running; skipped the lost ticks"
+            );
         }
-        let sync_ns = monotonic_ns();
-        if let Some(prev) = last_sync_ns
-            && realtime
-        {
-            let dt = sync_ns.saturating_sub(prev) as i64 - period_ns as i64;
-            jitter_us.saturating_record(dt.unsigned_abs() / 1000);
+        if !c.complete {
+            tracing::debug!(tick = c.tick, "sensor frames missing this cycle");
         }
-        last_sync_ns = Some(sync_ns);
-        let stamp_ns = if realtime { sync_ns } else { tick * period_ns };
-        // Whatever is still queued answered an earlier SYNC too late; taken
-        // for this cycle it would date every later sample one period wrong.
-        while let Some(f) = can.recv_timeout(Duration::ZERO)? {
-            if gateway.on_late_frame(&f) {
-                n.late_frames += 1;
-            }
+        if c.command_missing {
+            tracing::debug!(tick = c.tick, "no command in time: fallback motor frames");
         }
-        let cycle_start = Instant::now();
-        cycle_log.mark(tick, 0);
-        can.send(&gateway.sync(tick, stamp_ns))?;
-        can.flush()?;
-
-        // The cycle's sensor frames: until the devices' burst has ended (the
-        // simulated bus marks it), or all are in (a real bus), or the sensor
-        // window closes. A silent device must not eat the controller's time.
-        let wait_budget = budget.wait();
-        let sensor_window = if realtime {
-            wait_budget.mul_f64(ctx.cfg.can.sensor_window_fraction)
-        } else {
-            wait_budget
-        };
-        // Lockstep waits the budget for the frames and again for the command.
-        last_cycle = Some((cycle_start, 2 * wait_budget));
-        let mut complete = false;
-        let mut heard = false;
-        loop {
-            let left = sensor_window.saturating_sub(cycle_start.elapsed());
-            let Some(f) = can.recv_timeout(left)? else {
-                break;
-            };
-            heard = true;
-            complete = gateway.on_frame(&f);
-            if can.burst_ended() || (complete && !can.marks_bursts()) {
-                break;
-            }
+        for (event, at) in c.marks.iter().enumerate().filter(|(_, at)| **at > 0) {
+            cycle_log.mark_at(c.tick, event, *at);
         }
-        if !complete {
-            n.incomplete_cycles += 1;
-            tracing::debug!(tick, "sensor frames missing this cycle");
-        }
-        if complete {
-            cycle_log.mark(tick, 1);
-        }
-        let sample = gateway.sample();
-        fallback.observe(&sample);
-        // Marked as handed to the bus (a receiver may run before a later mark).
-        cycle_log.mark(tick, 2);
-        sensors.send(sample)?;
-
-        // The controller's command for this tick, until the period ends (real
-        // time) or the budget passes again (lockstep); an older one is stale.
-        let (command_start, command_wait) = if realtime {
-            (cycle_start, wait_budget)
-        } else {
-            (Instant::now(), wait_budget)
-        };
-        let command = loop {
-            let left = command_wait.saturating_sub(command_start.elapsed());
-            match commands.recv_timeout(left)? {
-                Some(c) if c.header.tick == tick => break Some(c),
-                Some(_) => n.stale_commands += 1,
-                None => break None,
-            }
-        };
-        if command.is_some() {
-            cycle_log.mark(tick, 3);
-        }
-        // Lost is a chain that does not answer; a missing device frame is
-        // the estimator's to flag.
-        budget.arrived(heard && command.is_some());
-        let frames = match &command {
-            Some(c) => gateway.command_frames(Some(c), tick),
-            None => {
-                n.missing_commands += 1;
-                tracing::debug!(tick, "no command in time: fallback motor frames");
-                gateway.fallback_frames(tick, fallback.brake(&ctx.cfg.safety, &sample))
-            }
-        };
-        for f in frames {
-            can.send(&f)?;
-        }
-        can.flush()?;
-        cycle_log.mark(tick, 4);
-        let cycle_us = (monotonic_ns() - sync_ns) / 1000;
+        let cycle_us = c.latency_ns / 1000;
         latency_us.saturating_record(cycle_us);
-        let missed = realtime && monotonic_ns() > t0 + (tick + 1) * period_ns;
+        if let Some(j) = c.jitter_ns {
+            jitter_us.saturating_record(j / 1000);
+        }
         timing.send_quietly(CycleTiming {
-            header: Header::new(CycleTiming::VERSION, tick, stamp_ns),
+            header: Header::new(CycleTiming::VERSION, c.tick, c.stamp_ns),
             latency_us: cycle_us as f64,
-            deadline_missed: u8::from(missed),
-            command_missing: u8::from(command.is_none()),
+            deadline_missed: u8::from(c.deadline_missed),
+            command_missing: u8::from(c.command_missing),
             _reserved: [0; 6],
         })?;
-
         // A heartbeat once a second of wall time (ticks may skip after an outage).
-        ctx.beat(state::READY, tick);
-        tick += 1;
-        if realtime {
-            let next = t0 + tick * period_ns;
-            let now = monotonic_ns();
-            if now > next {
-                ctx.deadline_misses += 1;
-                // More than a whole period late (io was stalled): skip to
-                // now, but never past the run's last tick, which always goes
-                // out (the evaluation needs the chair's state at the end).
-                let behind = ((now - next) / period_ns).min(last_tick.saturating_sub(tick));
-                if behind > 0 {
-                    n.skipped_ticks += behind;
-                    tick += behind;
-                }
-            } else {
-                sleep_until(next);
-            }
-        }
+        ctx.beat(state::READY, c.tick);
+        io.pace(&clock);
+        ctx.deadline_misses = io.counters().deadline_misses;
     }
+    let tick = io.tick();
+    let n = io.counters();
     let wall_s = started.elapsed().as_secs_f64();
     cycle_log.finish()?;
-    let e = gateway.errors();
+    let e = io.can_errors();
     tracing::info!(
         ticks = tick,
         wall_s,
-        deadline_misses = ctx.deadline_misses,
+        deadline_misses = n.deadline_misses,
         missing_commands = n.missing_commands,
         incomplete_cycles = n.incomplete_cycles,
         can_errors = e.total(),
@@ -343,13 +221,13 @@ fn run(args: Args) -> Result<()> {
             ticks: tick,
             wall_s,
             realtime,
-            deadline_misses: ctx.deadline_misses,
+            deadline_misses: n.deadline_misses,
             missing_commands: n.missing_commands,
             stale_commands: n.stale_commands,
             late_frames: n.late_frames,
             incomplete_cycles: n.incomplete_cycles,
             skipped_ticks: n.skipped_ticks,
-            rejected_commands: commands.rejected(),
+            rejected_commands: chain.commands.rejected(),
             latency_us: percentiles(&latency_us),
             sync_jitter_us: percentiles(&jitter_us),
             can_errors: e,

@@ -238,3 +238,27 @@ fn a_full_unix_subscriber_loses_samples_but_never_a_frame() {
         "{got} of {n}: the socket buffer should have filled"
     );
 }
+
+/// Only `iox2_` files left write-only beyond the age go; a live service's
+/// segments (read-write) and young ones stay.
+#[test]
+fn abandoned_write_only_segments_are_removed_and_nothing_else() {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = tempfile::tempdir().unwrap();
+    let make = |name: &str, mode: u32| {
+        let p = dir.path().join(name);
+        std::fs::write(&p, b"").unwrap();
+        std::fs::set_permissions(&p, std::fs::Permissions::from_mode(mode)).unwrap();
+        p
+    };
+    let abandoned = make("iox2_abc.connection", 0o200);
+    let live = make("iox2_def.connection", 0o600);
+    let other = make("not_ours", 0o200);
+    assert_eq!(
+        remove_abandoned_segments(dir.path(), Duration::from_secs(3600)),
+        0
+    );
+    assert!(abandoned.exists(), "a young one may still be in the making");
+    assert_eq!(remove_abandoned_segments(dir.path(), Duration::ZERO), 1);
+    assert!(!abandoned.exists() && live.exists() && other.exists());
+}

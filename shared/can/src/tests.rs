@@ -2,30 +2,15 @@ use super::*;
 use msgs::{MotorCommand, SensorSample, SensorStatus};
 use proptest::prelude::*;
 
-fn spec(id: u32, dlc: u8, scale: f64, range: f64) -> FrameSpec {
-    FrameSpec {
-        id,
-        dlc,
-        scale,
-        range,
-        rate_hz: 100.0,
-    }
-}
-
+/// The shipped CAN table of `config/chair.toml` (never a copy).
 pub(crate) fn table() -> FrameTable {
-    FrameTable {
-        sync: spec(0x080, 4, 1.0, f64::MAX),
-        torque_left: spec(0x181, 2, 0.01, 150.0),
-        torque_right: spec(0x182, 2, 0.01, 150.0),
-        encoder_left: spec(0x191, 4, 1.0, f64::MAX),
-        encoder_right: spec(0x192, 4, 1.0, f64::MAX),
-        incl1: spec(0x1A1, 2, 0.01, 45.0),
-        incl2: spec(0x1A2, 2, 0.01, 45.0),
-        motor_left: spec(0x201, 4, 0.01, 100.0),
-        motor_right: spec(0x202, 4, 0.01, 100.0),
-        brake: spec(0x210, 3, 1.0, f64::MAX),
-        motor_status: spec(0x281, 4, 1.0, f64::MAX),
+    #[derive(serde::Deserialize)]
+    struct Shipped {
+        can: CanParams,
     }
+    let shipped: Shipped = toml::from_str(include_str!("../../../config/chair.toml"))
+        .expect("config/chair.toml has a [can] table");
+    shipped.can.frames
 }
 
 #[test]

@@ -7,12 +7,14 @@
 //! - [`control`]: level-ground reference, eqs. (7)-(8), baselines, safety layer.
 //! - [`dynamics`]: eq. (2)'s forward step with stiction (reference and plant share it).
 //! - [`params`]: the parameters of every block, as read from `chair.toml`.
+//! - [`time`]: the clock the cycle rules read (faked in tests).
 
 pub mod control;
 pub mod dynamics;
 pub mod estimator;
 pub mod lti;
 pub mod params;
+pub mod time;
 
 #[cfg(test)]
 pub(crate) mod testutil;

@@ -234,6 +234,8 @@ pub enum SimError {
     Lti(LtiError),
     Road(RoadError),
     Rig(String),
+    /// io's cycle reported a transport or chain error.
+    Cycle(String),
 }
 
 impl std::fmt::Display for SimError {
@@ -242,6 +244,7 @@ impl std::fmt::Display for SimError {
             Self::Lti(e) => write!(f, "transfer function: {e}"),
             Self::Road(e) => write!(f, "road: {e}"),
             Self::Rig(e) => write!(f, "rig: {e}"),
+            Self::Cycle(e) => write!(f, "io cycle: {e}"),
         }
     }
 }

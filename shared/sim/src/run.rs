@@ -7,10 +7,15 @@ use crate::record::{CommandHasher, Missing, TickRecord};
 use crate::scenario::Scenario;
 use can::{Codec, Gateway};
 use chair_config::ChairConfig;
-use msgs::{CanFrame, SafetyState};
-use onboard::control::Controller;
+use io_cycle::{Chain, Clock, CycleError, IoCycle, IoParams};
+use msgs::{
+    CanFrame, ControllerTelemetry, Estimate, MotorCommand, PlantTruth, SafetyState, SensorSample,
+};
+use onboard::control::{Controller, EstimateSource, Pairing, step_paired};
 use onboard::estimator::Estimator;
 use onboard::params::ControlModeParam;
+use std::collections::VecDeque;
+use std::time::Duration;
 
 /// A finished run of one control mode: its records, and what follows from them.
 pub struct SimRun {
@@ -60,8 +65,98 @@ impl SimRun {
     }
 }
 
-/// Run `scenario` with `cfg` and the control `mode`, in lockstep, every value
-/// passing through the same CAN encode and decode as in the process set.
+/// The simulated chair on an in-process bus: what io sends reaches the
+/// devices at once, and their answer waits in a queue, as on the simulated
+/// bus of the process set (which marks the end of each burst).
+struct InProcessBus<'a> {
+    chair: &'a mut SimulatedChair,
+    inbox: VecDeque<CanFrame>,
+    truth: Option<PlantTruth>,
+}
+
+impl can::Transport for InProcessBus<'_> {
+    fn send(&mut self, frame: &CanFrame) -> Result<(), can::TransportError> {
+        let Self {
+            chair,
+            inbox,
+            truth,
+        } = self;
+        chair.on_frame(frame, &mut |f| inbox.push_back(f), &mut |t| {
+            *truth = Some(t)
+        });
+        Ok(())
+    }
+
+    fn recv_timeout(
+        &mut self,
+        _timeout: Duration,
+    ) -> Result<Option<CanFrame>, can::TransportError> {
+        Ok(self.inbox.pop_front())
+    }
+
+    fn burst_ended(&self) -> bool {
+        self.inbox.is_empty()
+    }
+
+    fn marks_bursts(&self) -> bool {
+        true
+    }
+}
+
+/// Estimator and controller in process, paired by the controller's own
+/// rules: the command is ready as soon as the sample is published.
+struct InProcessChain {
+    estimator: Estimator,
+    controller: Controller,
+    pairing: Pairing,
+    tick: Option<(SensorSample, Estimate, MotorCommand, ControllerTelemetry)>,
+    command: Option<MotorCommand>,
+}
+
+/// The estimate of this tick, handed over in process.
+struct Handover(Option<Estimate>);
+
+impl EstimateSource for Handover {
+    type Error = std::convert::Infallible;
+    fn try_recv(&mut self) -> Result<Option<Estimate>, Self::Error> {
+        Ok(self.0.take())
+    }
+    fn recv_timeout(&mut self, _timeout: Duration) -> Result<Option<Estimate>, Self::Error> {
+        Ok(self.0.take())
+    }
+}
+
+impl Chain for InProcessChain {
+    fn publish(&mut self, sample: SensorSample) -> Result<(), CycleError> {
+        let estimate = self.estimator.step(&sample);
+        let mut handover = Handover(Some(estimate));
+        let Ok(paired) =
+            self.pairing
+                .pair(sample.header.tick, Duration::ZERO, &mut handover, &Frozen);
+        let (command, telemetry) = step_paired(&mut self.controller, &sample, paired);
+        self.tick = Some((sample, estimate, command, telemetry));
+        self.command = Some(command);
+        Ok(())
+    }
+
+    fn recv_command(&mut self, _timeout: Duration) -> Result<Option<MotorCommand>, CycleError> {
+        Ok(self.command.take())
+    }
+}
+
+/// Lockstep time that never moves: nothing in process ever waits.
+struct Frozen;
+
+impl Clock for Frozen {
+    fn now_ns(&self) -> u64 {
+        0
+    }
+    fn sleep_until_ns(&self, _t_ns: u64) {}
+}
+
+/// Run `scenario` with `cfg` and the control `mode`, in lockstep, through
+/// io's own cycle (`io_cycle`) and the same CAN encode and decode as the
+/// process set.
 pub fn run(
     cfg: &ChairConfig,
     scenario: &Scenario,
@@ -69,33 +164,51 @@ pub fn run(
 ) -> Result<SimRun, SimError> {
     let mut cfg = cfg.clone();
     cfg.control.mode = mode;
-    let t_s = cfg.period_s();
-    let period_ns = (t_s * 1e9).round() as u64;
-    let mut chair = SimulatedChair::new(&cfg, scenario)?;
-    let mut gateway = Gateway::new(Codec::new(&cfg.can.frames));
-    let mut estimator = Estimator::new(cfg.onboard())?;
-    let mut controller = Controller::new(cfg.onboard());
-
+    let period_ns = (cfg.period_s() * 1e9).round() as u64;
     let ticks = ticks_of(&cfg, scenario);
+    let mut chair = SimulatedChair::new(&cfg, scenario)?;
+    let mut bus = InProcessBus {
+        chair: &mut chair,
+        inbox: VecDeque::with_capacity(16),
+        truth: None,
+    };
+    let mut chain = InProcessChain {
+        estimator: Estimator::new(cfg.onboard())?,
+        controller: Controller::new(cfg.onboard()),
+        pairing: Pairing::default(),
+        tick: None,
+        command: None,
+    };
+    let budget = Duration::from_secs_f64(cfg.supervision.lockstep_budget_ms * 1e-3);
+    let params = IoParams {
+        period_ns,
+        realtime: false,
+        sensor_window_fraction: cfg.can.sensor_window_fraction,
+        healthy_wait: budget,
+        lost_wait: Duration::from_nanos(period_ns),
+        lockstep_gap: budget,
+        safety: cfg.safety.clone(),
+        metres_per_count: std::f64::consts::TAU * cfg.chair.wheel_radius_m
+            / f64::from(cfg.sensors.encoder.counts_per_rev.max(1)),
+        first_tick: 0,
+        ticks: Some(ticks),
+    };
+    let mut io = IoCycle::new(params, Gateway::new(Codec::new(&cfg.can.frames)), &Frozen);
     let mut records = Vec::with_capacity(ticks as usize);
-    let mut bus: Vec<CanFrame> = Vec::with_capacity(16);
-    for tick in 0..ticks {
-        let sync = gateway.sync(tick, tick * period_ns);
-        bus.clear();
-        let mut truth = None;
-        chair.on_frame(&sync, &mut |f| bus.push(f), &mut |t| truth = Some(t));
-        let truth = truth.expect("a SYNC frame always yields the plant's truth");
-        for f in &bus {
-            gateway.on_frame(f);
-        }
-        let sample = gateway.sample();
-        let estimate = estimator.step(&sample);
-        let (command, telemetry) = controller.step(&sample, &estimate);
-        for f in gateway.command_frames(Some(&command), tick) {
-            chair.on_frame(&f, &mut |_| {}, &mut |_| {});
-        }
+    while !io.finished() {
+        let c = io
+            .cycle(&Frozen, &mut bus, &mut chain)
+            .map_err(|e| SimError::Cycle(e.to_string()))?;
+        let truth = bus
+            .truth
+            .take()
+            .expect("a SYNC frame always yields the plant's truth");
+        let (sample, estimate, command, telemetry) = chain
+            .tick
+            .take()
+            .expect("io publishes a sample every cycle");
         records.push(TickRecord::new(
-            tick as f64 / cfg.rate_hz,
+            c.tick as f64 / cfg.rate_hz,
             &truth,
             &sample,
             &estimate,

@@ -6,10 +6,12 @@
 //! input the adaptive mode assists in proportion to the rim torque instead.
 
 mod adaptive;
+mod pairing;
 mod reference;
 mod safety;
 
 pub use adaptive::{AdaptiveController, AdaptiveOutput};
+pub use pairing::{EstimateSource, Paired, Pairing, step_paired};
 pub use reference::{Desired, LevelGroundReference};
 pub use safety::{SafetyInput, SafetyLayer, SafetyOutput, fallback_brake};
 

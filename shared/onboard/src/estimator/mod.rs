@@ -5,55 +5,16 @@
 //! filters (a bad reading is replaced by the last good one and flagged).
 
 mod kalman;
+mod odometry;
 mod slope;
 
 pub use kalman::{MotionFilter, SlopeKalman};
+pub use odometry::{EncoderSpeed, Odometry};
 pub use slope::{EncoderCompensated, PairAssessment, TwoSensor, assess_pair};
 
 use crate::lti::LtiError;
 use crate::params::{EstimatorMode, OnboardParams};
 use msgs::{Estimate, EstimateFlags, Header, Message, SensorSample, SensorStatus};
-
-/// Unwraps the 32-bit wheel counters into distance.
-#[derive(Debug, Clone, Copy, Default)]
-struct Odometry {
-    last: Option<[i32; 2]>,
-    total: [i64; 2],
-    /// Periods since the last accepted reading (the wheels may have turned
-    /// through every one of them).
-    periods_since: u64,
-}
-
-impl Odometry {
-    /// Whether the step to `counts` is physically possible: at most
-    /// `max_counts` per wheel and period since the last accepted reading (a
-    /// corrupted frame jumps by far more).
-    fn plausible(&self, counts: [i32; 2], max_counts: i64) -> bool {
-        let bound = max_counts.saturating_mul(self.periods_since.clamp(1, 1 << 20) as i64);
-        self.last.is_none_or(|last| {
-            (0..2).all(|i| i64::from(counts[i].wrapping_sub(last[i])).abs() <= bound)
-        })
-    }
-
-    /// Another `periods` pass; returns the periods since the last accepted reading.
-    fn elapse(&mut self, periods: u64) -> u64 {
-        self.periods_since = self.periods_since.saturating_add(periods);
-        self.periods_since
-    }
-
-    fn update(&mut self, counts: [i32; 2]) -> [i64; 2] {
-        if let Some(last) = self.last {
-            for i in 0..2 {
-                self.total[i] += i64::from(counts[i].wrapping_sub(last[i]));
-            }
-        } else {
-            self.total = counts.map(i64::from);
-        }
-        self.last = Some(counts);
-        self.periods_since = 0;
-        self.total
-    }
-}
 
 /// Counts how long a reading has stayed bit-identical. A live sensor whose
 /// noise exceeds its resolution step never repeats itself for long; a stuck one
