@@ -157,7 +157,7 @@ fn run(args: Args) -> Result<()> {
     ctx.health(state::READY, 0);
     tracing::info!(recording = %target.file.display(), "logger ready");
     let mut last_flush = Instant::now();
-    let mut ticks: Option<[u64; 2]> = None;
+    let mut written = telemetry::Written::new(ctx.cfg.rate_hz);
     let mut samples = 0u64;
     let mut failure = None;
     let mut reported_drops = 0;
@@ -165,11 +165,7 @@ fn run(args: Args) -> Result<()> {
         topics.wait(flush_every);
         topics.drain(&mut |s| {
             samples += 1;
-            if !matches!(s, service::recorder::Sample::Health(_)) {
-                let t = s.tick();
-                let r = ticks.get_or_insert([t, t]);
-                *r = [r[0].min(t), r[1].max(t)];
-            }
+            written.see(&s);
             if let Err(e) = logger.log(&s)
                 && failure.is_none()
             {
@@ -185,7 +181,7 @@ fn run(args: Args) -> Result<()> {
                 .flush_blocking()
                 .context("flushing the recording")?;
             last_flush = Instant::now();
-            if let (Some([first, flushed]), None) = (ticks, &target.dir) {
+            if let (Some([first, flushed]), None) = (written.span(), &target.dir) {
                 write_progress(&target.file, first, flushed, logger.dropped());
             }
             if let Some(rec) = target.next_if_full()? {
@@ -196,7 +192,7 @@ fn run(args: Args) -> Result<()> {
             } else {
                 state::READY
             };
-            ctx.beat(state, ticks.map_or(0, |[_, t]| t));
+            ctx.beat(state, written.span().map_or(0, |[_, t]| t));
             if logger.dropped() > reported_drops {
                 reported_drops = logger.dropped();
                 ctx.stale_inputs = reported_drops;
@@ -211,18 +207,14 @@ fn run(args: Args) -> Result<()> {
     // Whatever arrived before the stop request.
     topics.drain(&mut |s| {
         samples += 1;
-        if !matches!(s, service::recorder::Sample::Health(_)) {
-            let t = s.tick();
-            let r = ticks.get_or_insert([t, t]);
-            *r = [r[0].min(t), r[1].max(t)];
-        }
+        written.see(&s);
         let _ = logger.log(&s);
     })?;
     logger
         .rec
         .flush_blocking()
         .context("flushing the recording")?;
-    if let (Some([first, flushed]), None) = (ticks, &target.dir) {
+    if let (Some([first, flushed]), None) = (written.span(), &target.dir) {
         write_progress(&target.file, first, flushed, logger.dropped());
     }
     tracing::info!(samples, dropped = logger.dropped(), recording = %target.file.display(), "logger stopping");

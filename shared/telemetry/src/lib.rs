@@ -4,6 +4,9 @@
 //! stock viewer opens on. Used by the logger (every sample, to a file) and the
 //! viewer (decimated, served over gRPC); only they depend on rerun.
 
+mod written;
+pub use written::Written;
+
 use anyhow::Result;
 use rerun::blueprint::{Blueprint, BlueprintActivation, Grid, TextLogView, TimeSeriesView};
 use rerun::{RecordingStream, Scalars, TextLog};
