@@ -2,7 +2,9 @@
 //! `[set]` table, its duration, and the rest as an untyped table for the
 //! simulated world to type (`sim::load`).
 
-use crate::{ConfigDir, ConfigError, Override, parse_table, read, validate};
+use crate::{
+    ChairConfig, ConfigDir, ConfigError, Override, load_chair, parse_table, read, validate,
+};
 use std::path::PathBuf;
 
 #[derive(Debug, Clone)]
@@ -71,6 +73,23 @@ pub fn ticks_of_duration(duration_s: f64, rate_hz: f64) -> u64 {
 }
 
 impl ScenarioFile {
+    /// chair.toml of `dir` with this scenario's `[set]`, then the chair
+    /// overrides among `overrides` (the `scenario.*` ones are the scenario's).
+    pub fn chair(
+        &self,
+        dir: &ConfigDir,
+        overrides: &[Override],
+    ) -> Result<ChairConfig, ConfigError> {
+        let (_, chair_overrides) = split_overrides(overrides);
+        let all: Vec<Override> = self
+            .chair_overrides
+            .iter()
+            .cloned()
+            .chain(chair_overrides)
+            .collect();
+        load_chair(&dir.chair_file(), &all)
+    }
+
     /// The scenario's `duration_s`, with `scenario.duration_s` of `overrides` applied.
     pub fn duration_s(&self, overrides: &[Override]) -> Result<f64, ConfigError> {
         let (scenario, _) = split_overrides(overrides);

@@ -59,6 +59,30 @@ pub struct SensorParams {
     pub incl2: InclinometerParams,
 }
 
+impl SensorParams {
+    /// The same sensors without noise, bias or quantisation: what a test of
+    /// one block wants, so that it sees the block's own behaviour.
+    pub fn ideal(&self) -> Self {
+        let ideal_incl = |p: &InclinometerParams| InclinometerParams {
+            noise_deg: 0.0,
+            bias_deg: 0.0,
+            resolution_deg: 0.0,
+            ..p.clone()
+        };
+        Self {
+            torque: TorqueSensorParams {
+                noise_nm: 0.0,
+                bias_nm: 0.0,
+                resolution_nm: 0.0,
+                ..self.torque
+            },
+            encoder: self.encoder.clone(),
+            incl1: ideal_incl(&self.incl1),
+            incl2: ideal_incl(&self.incl2),
+        }
+    }
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TorqueSensorParams {

@@ -40,21 +40,8 @@ impl ShippedChair {
 pub fn chair_config() -> ShippedChair {
     let mut c: ShippedChair = toml::from_str(include_str!("../../../config/chair.toml"))
         .expect("config/chair.toml holds the onboard sections");
-    c.sensors.torque.noise_nm = 0.0;
-    c.sensors.torque.bias_nm = 0.0;
-    c.sensors.torque.resolution_nm = 0.0;
-    c.sensors.incl1 = ideal(&c.sensors.incl1);
-    c.sensors.incl2 = ideal(&c.sensors.incl2);
+    c.sensors = c.sensors.ideal();
     c
-}
-
-fn ideal(p: &InclinometerParams) -> InclinometerParams {
-    InclinometerParams {
-        noise_deg: 0.0,
-        bias_deg: 0.0,
-        resolution_deg: 0.0,
-        ..p.clone()
-    }
 }
 
 /// The shipped first inclinometer (UV-1W), ideal.

@@ -195,17 +195,7 @@ impl Context {
         let (cfg, scenario) = match &args.scenario {
             Some(s) => {
                 let file = chair_config::read_scenario(&dir, s)?;
-                let (_, chair_overrides) = chair_config::split_overrides(&args.set);
-                let all: Vec<Override> = file
-                    .chair_overrides
-                    .iter()
-                    .cloned()
-                    .chain(chair_overrides)
-                    .collect();
-                (
-                    chair_config::load_chair(&dir.chair_file(), &all)?,
-                    Some(file),
-                )
+                (file.chair(&dir, &args.set)?, Some(file))
             }
             None => (
                 chair_config::load_chair(&dir.chair_file(), &args.set)?,

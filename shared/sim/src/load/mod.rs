@@ -9,8 +9,8 @@ pub use validate::validate_scenario;
 
 use crate::scenario::{Scenario, TorqueProfile, UserParams};
 use chair_config::{
-    ChairConfig, ConfigDir, ConfigError, Override, ScenarioFile, load_chair, read_scenario,
-    split_overrides, typed,
+    ChairConfig, ConfigDir, ConfigError, Override, ScenarioFile, read_scenario, split_overrides,
+    typed,
 };
 use std::path::{Path, PathBuf};
 
@@ -108,15 +108,9 @@ pub fn load_run(
     overrides: &[Override],
 ) -> Result<RunConfig, ConfigError> {
     let file = read_scenario(dir, scenario)?;
-    let (scenario_overrides, chair_overrides) = split_overrides(overrides);
+    let (scenario_overrides, _) = split_overrides(overrides);
     let scenario = scenario_of(&file, &scenario_overrides)?;
-    let all: Vec<Override> = file
-        .chair_overrides
-        .iter()
-        .cloned()
-        .chain(chair_overrides)
-        .collect();
-    let chair = load_chair(&dir.chair_file(), &all)?;
+    let chair = file.chair(dir, overrides)?;
     Ok(RunConfig {
         chair,
         scenario,
