@@ -5,7 +5,7 @@
 use crate::effort;
 use crate::record::TickRecord;
 use crate::run::SimRun;
-use crate::scenario::{Scenario, UserParams};
+use crate::scenario::Scenario;
 use chair_config::ChairConfig;
 use onboard::params::ControlModeParam;
 use serde::Serialize;
@@ -253,11 +253,9 @@ fn hands_free(
     scenario: &Scenario,
     still_mps: f64,
 ) -> Option<HandsFreeMetrics> {
-    let UserParams::Strokes(u) = &scenario.user else {
-        return None;
-    };
-    let [from, to] = u
-        .hands_free
+    let [from, to] = scenario
+        .user
+        .hands_free()
         .iter()
         .copied()
         .max_by(|a, b| (a[1] - a[0]).total_cmp(&(b[1] - b[0])))?;
@@ -282,10 +280,7 @@ fn hands_free(
 }
 
 fn turn(records: &[TickRecord], scenario: &Scenario) -> Option<TurnMetrics> {
-    let UserParams::Strokes(u) = &scenario.user else {
-        return None;
-    };
-    if u.steer_bias == 0.0 {
+    if scenario.user.steer_bias() == 0.0 {
         return None;
     }
     let (first, last) = (records.first()?, records.last()?);

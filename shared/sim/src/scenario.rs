@@ -31,8 +31,11 @@ pub struct Scenario {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum UserParams {
-    /// Periodic push strokes with a contact phase, amplitude regulated towards a target speed.
+    /// Periodic push strokes with a contact phase, amplitude regulated towards
+    /// a target speed (the paper's scenarios).
     Strokes(StrokeUserParams),
+    /// A person propelling the chair with published push-rim parameters.
+    Propulsion(PropulsionUserParams),
     /// A recorded push-rim torque profile, `time_s,left_nm,right_nm` per row.
     Csv {
         path: String,
@@ -65,6 +68,97 @@ pub struct StrokeUserParams {
     /// `[from_s, to_s]` intervals with the hands off the rims.
     #[serde(default)]
     pub hands_free: Vec<[f64; 2]>,
+}
+
+impl UserParams {
+    /// The intervals the user has the hands off the rims on purpose.
+    pub fn hands_free(&self) -> &[[f64; 2]] {
+        match self {
+            Self::Strokes(u) => &u.hands_free,
+            Self::Propulsion(u) => &u.hands_free,
+            Self::Csv { .. } | Self::None => &[],
+        }
+    }
+
+    /// How much harder the left hand pushes than the right (0: evenly).
+    pub fn steer_bias(&self) -> f64 {
+        match self {
+            Self::Strokes(u) => u.steer_bias,
+            Self::Propulsion(u) => u.asymmetry,
+            Self::Csv { .. } | Self::None => 0.0,
+        }
+    }
+}
+
+/// A person propelling the chair by the push rims (`sim::user::propulsion`):
+/// sources and assumptions in docs/USERS.md.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PropulsionUserParams {
+    /// Push frequency (pushes per second, both hands together).
+    pub cadence_hz: f64,
+    /// Fraction of each push cycle with the hands on the rims.
+    pub contact_fraction: f64,
+    /// The speed the person settles at on level ground.
+    pub target_speed_mps: f64,
+    /// The largest torque one hand can put on its rim at rest (maximal effort).
+    pub strength_nm: f64,
+    /// The largest share of `strength_nm` the person gives to keep the speed
+    /// (they do not push at their limit to cruise).
+    #[serde(default = "defaults::comfort_effort")]
+    pub comfort_effort: f64,
+    /// Share of `strength_nm` in the first push.
+    #[serde(default = "defaults::initial_effort")]
+    pub initial_effort: f64,
+    /// Change of effort per push per unit of relative speed shortfall.
+    #[serde(default = "defaults::regulation_gain")]
+    pub regulation_gain: f64,
+    /// Time constant of the person's perception of speed.
+    #[serde(default = "defaults::reaction_s")]
+    pub reaction_s: f64,
+    /// Rim speed at which a hand can no longer add torque.
+    #[serde(default = "defaults::max_hand_speed_mps")]
+    pub max_hand_speed_mps: f64,
+    /// Left hand pushes (1 + asymmetry), right (1 - asymmetry) of the effort.
+    #[serde(default)]
+    pub asymmetry: f64,
+    /// Above the target speed by more than this, the hands brake on the rims.
+    #[serde(default = "defaults::brake_margin_mps")]
+    pub brake_margin_mps: f64,
+    /// Braking torque per hand per m/s beyond the margin (bounded by strength).
+    #[serde(default = "defaults::brake_gain_nm_per_mps")]
+    pub brake_gain_nm_per_mps: f64,
+    /// Time of the first push.
+    #[serde(default)]
+    pub start_s: f64,
+    /// `[from_s, to_s]` intervals with the hands off the rims.
+    #[serde(default)]
+    pub hands_free: Vec<[f64; 2]>,
+}
+
+/// Values marked as assumptions in docs/USERS.md.
+mod defaults {
+    pub fn comfort_effort() -> f64 {
+        0.5
+    }
+    pub fn initial_effort() -> f64 {
+        0.3
+    }
+    pub fn regulation_gain() -> f64 {
+        0.3
+    }
+    pub fn reaction_s() -> f64 {
+        0.25
+    }
+    pub fn max_hand_speed_mps() -> f64 {
+        3.5
+    }
+    pub fn brake_margin_mps() -> f64 {
+        0.3
+    }
+    pub fn brake_gain_nm_per_mps() -> f64 {
+        30.0
+    }
 }
 
 /// Push-rim torque samples, linearly interpolated.

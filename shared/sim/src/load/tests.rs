@@ -142,6 +142,32 @@ fn a_fault_that_cannot_happen_is_refused_with_its_reason() {
     assert_eq!(ok.scenario.faults.len(), 1);
 }
 
+/// A person's parameters are checked by key like everything else.
+#[test]
+fn a_person_beyond_a_persons_strength_is_refused_by_key() {
+    let dir = tempfile::tempdir().unwrap();
+    let scen = dir.path().join("person.toml");
+    let with = |strength: f64| {
+        std::fs::write(
+            &scen,
+            format!(
+                "name = \"p\"\ndescription = \"d\"\nduration_s = 5.0\nseed = 1\nmodes = [\"none\"]\n\
+                 [road]\npoints = [[0.0, 0.0]]\n[user]\nkind = \"propulsion\"\ncadence_hz = 1.0\n\
+                 contact_fraction = 0.4\ntarget_speed_mps = 1.0\nstrength_nm = {strength:?}\n"
+            ),
+        )
+        .unwrap();
+        load_scenario(&repo_config(), scen.to_str().unwrap())
+    };
+    let ok = with(40.0).unwrap();
+    let crate::scenario::UserParams::Propulsion(u) = &ok.scenario.user else {
+        panic!("a propulsion user expected")
+    };
+    assert_eq!(u.comfort_effort, 0.5, "the documented default");
+    let e = with(150.0).unwrap_err().to_string();
+    assert!(e.contains("user.strength_nm") && e.contains("150"), "{e}");
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 2000, rng_seed: proptest::test_runner::RngSeed::Fixed(11), ..ProptestConfig::default() })]
 

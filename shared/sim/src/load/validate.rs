@@ -42,14 +42,35 @@ pub fn validate_scenario(s: &Scenario) -> R {
         non_negative("user.regulation_nm_per_mps", u.regulation_nm_per_mps)?;
         within("user.steer_bias", u.steer_bias, -1.0, 1.0)?;
         non_negative("user.start_s", u.start_s)?;
-        for (i, [a, b]) in u.hands_free.iter().enumerate() {
-            if a >= b || *a < 0.0 {
-                return Err(ConfigError::invalid(
-                    &format!("user.hands_free[{i}]"),
-                    format!("[{a}, {b}]"),
-                    "must be [from_s, to_s] with 0 <= from_s < to_s",
-                ));
-            }
+    }
+    if let UserParams::Propulsion(u) = &s.user {
+        within("user.cadence_hz", u.cadence_hz, 0.3, 2.0)?;
+        within("user.contact_fraction", u.contact_fraction, 0.15, 0.7)?;
+        within("user.target_speed_mps", u.target_speed_mps, 0.0, 2.5)?;
+        // A person's maximal push, well under 100 N m per hand.
+        within("user.strength_nm", u.strength_nm, 5.0, 100.0)?;
+        within("user.comfort_effort", u.comfort_effort, 0.05, 1.0)?;
+        within(
+            "user.initial_effort",
+            u.initial_effort,
+            0.0,
+            u.comfort_effort,
+        )?;
+        within("user.regulation_gain", u.regulation_gain, 0.0, 2.0)?;
+        within("user.reaction_s", u.reaction_s, 0.0, 2.0)?;
+        within("user.max_hand_speed_mps", u.max_hand_speed_mps, 0.5, 8.0)?;
+        within("user.asymmetry", u.asymmetry, -0.5, 0.5)?;
+        non_negative("user.brake_margin_mps", u.brake_margin_mps)?;
+        non_negative("user.brake_gain_nm_per_mps", u.brake_gain_nm_per_mps)?;
+        non_negative("user.start_s", u.start_s)?;
+    }
+    for (i, [a, b]) in s.user.hands_free().iter().enumerate() {
+        if a >= b || *a < 0.0 {
+            return Err(ConfigError::invalid(
+                &format!("user.hands_free[{i}]"),
+                format!("[{a}, {b}]"),
+                "must be [from_s, to_s] with 0 <= from_s < to_s",
+            ));
         }
     }
     if let Some(rig) = &s.rig {

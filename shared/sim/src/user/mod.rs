@@ -1,5 +1,10 @@
-//! Simulated users: periodic push strokes regulated towards a target speed,
-//! a recorded torque profile, or nobody.
+//! Simulated users: a person propelling the chair by the push rims
+//! ([`propulsion`]), the paper's periodic push strokes regulated towards a
+//! target speed, a recorded torque profile, or nobody.
+
+pub mod propulsion;
+
+pub use propulsion::PropulsionUser;
 
 use crate::plant::Human;
 use crate::scenario::{StrokeUserParams, TorqueProfile, UserParams};
@@ -134,6 +139,7 @@ impl Human for NoUser {
 pub fn from_params(p: &UserParams) -> Box<dyn Human> {
     match p {
         UserParams::Strokes(s) => Box::new(StrokeUser::new(s)),
+        UserParams::Propulsion(p) => Box::new(PropulsionUser::new(p)),
         UserParams::Csv { profile, .. } => Box::new(ProfileUser::new(profile)),
         UserParams::None => Box::new(NoUser),
     }
