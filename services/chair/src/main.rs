@@ -15,6 +15,7 @@ mod resolved;
 mod run;
 mod supervisor;
 mod timing;
+mod trial;
 
 use anyhow::{Context, Result};
 use chair_config::{ConfigDir, Override};
@@ -89,6 +90,22 @@ enum Command {
     },
     /// List the scenarios with their descriptions.
     Scenarios,
+    /// A virtual trial: runs sampled from a population of users, chairs and
+    /// roads (config/trials/), each in one process, on every core; writes
+    /// trial.csv, trial.json and the worst runs' commands.
+    Trial {
+        /// The trial file, e.g. config/trials/population.toml
+        file: PathBuf,
+        /// Where trial.csv and trial.json go (or, with --run, the run's folder)
+        #[arg(long, value_name = "DIR", default_value = "runs/trial")]
+        out: PathBuf,
+        /// Only this many runs (the first N of the trial's)
+        #[arg(long)]
+        runs: Option<usize>,
+        /// Re-run run N of the trial alone and write its run folder
+        #[arg(long, value_name = "N")]
+        run: Option<usize>,
+    },
     /// Run every applicable fault on each base scenario at seeded times
     /// (lockstep process set) and report the invariants; fails if any broke.
     FaultMatrix {
@@ -295,6 +312,15 @@ fn run(cli: Cli) -> Result<()> {
             let cfg = chair_config::load_chair(&dir.chair_file(), &set)?;
             fault_cmd::inject_fault(&dir, &cfg, &prefix, &target, &kind, duration_s, magnitude)
         }
+        Command::Trial {
+            file,
+            out,
+            runs,
+            run,
+        } => match run {
+            Some(index) => trial::run_alone(&dir, &file, index, &out),
+            None => trial::run(&dir, &file, &out, runs),
+        },
         Command::Scenarios => {
             for name in dir.scenario_names() {
                 match sim::load::load_scenario(&dir, &name) {

@@ -24,6 +24,7 @@ pub mod record;
 pub mod run;
 pub mod scenario;
 pub mod sensors;
+pub mod trial;
 pub mod user;
 
 #[cfg(test)]

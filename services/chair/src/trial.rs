@@ -1,0 +1,297 @@
+//! `chair trial TRIAL.toml`: the population's runs (`sim::trial`), each
+//! `chair sim` in process, on every core, with a progress bar; writes
+//! `trial.csv` (one row per run: every sampled input, every figure of every
+//! mode), `trial.json` (p5, p50, p95, max of every figure per mode) and the
+//! worst runs with the command that re-runs each alone.
+
+use anyhow::{Context, Result, bail};
+use chair_config::{ChairConfig, ConfigDir};
+use indicatif::{ProgressBar, ProgressStyle};
+use rayon::prelude::*;
+use serde::Serialize;
+use sim::trial::{RunFigures, Sampled, Spread, TrialSpec, evaluate_run, sample, spread};
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// Read and check a trial file.
+pub fn load(path: &Path) -> Result<TrialSpec> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let spec: TrialSpec = toml::from_str(&text)
+        .map_err(|e| anyhow::anyhow!("{}: {}", path.display(), e.message()))?;
+    spec.validate()
+        .with_context(|| format!("{}", path.display()))?;
+    Ok(spec)
+}
+
+/// One run: every mode, evaluated with the windows of its own records.
+fn run_one(
+    spec: &TrialSpec,
+    base: &ChairConfig,
+    index: usize,
+) -> Result<(Sampled, Vec<RunFigures>)> {
+    let s = sample(spec, index);
+    let scenario = s.scenario(spec);
+    let mut figures = Vec::new();
+    for mode in &spec.modes {
+        let chair = s.chair(base, *mode);
+        let run = sim::run::run(&chair, &scenario, *mode)
+            .with_context(|| format!("run {index}, mode {}", mode.name()))?;
+        let summary = evaluate_run(&chair, &scenario, &s, &run);
+        figures.push(RunFigures::of(&summary, &run.records, &s));
+    }
+    Ok((s, figures))
+}
+
+#[derive(Serialize)]
+struct Worst {
+    run: usize,
+    mode: String,
+    figure: &'static str,
+    value: f64,
+    command: String,
+}
+
+#[derive(Serialize)]
+struct TrialReport<'a> {
+    trial: &'a str,
+    runs: usize,
+    seed: u64,
+    /// mode -> figure -> spread over the population.
+    spread: BTreeMap<String, BTreeMap<&'static str, Spread>>,
+    worst: Vec<Worst>,
+}
+
+/// Run the whole trial into `out`.
+pub fn run(dir: &ConfigDir, trial_file: &Path, out: &Path, runs: Option<usize>) -> Result<()> {
+    let mut spec = load(trial_file)?;
+    if let Some(n) = runs {
+        spec.runs = n;
+        spec.validate()?;
+    }
+    let base = chair_config::load_chair(&dir.chair_file(), &[])?;
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let bar = ProgressBar::new(spec.runs as u64).with_style(
+        ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} runs, {elapsed} (eta {eta})")
+            .expect("a valid template")
+            .progress_chars("=> "),
+    );
+    bar.set_message(spec.name.clone());
+    let started = std::time::Instant::now();
+    let results: Vec<Result<(Sampled, Vec<RunFigures>)>> = (0..spec.runs)
+        .into_par_iter()
+        .map(|i| {
+            let r = run_one(&spec, &base, i);
+            bar.inc(1);
+            r
+        })
+        .collect();
+    bar.finish_and_clear();
+    let results: Vec<(Sampled, Vec<RunFigures>)> = results.into_iter().collect::<Result<_>>()?;
+    write_csv(&out.join("trial.csv"), &spec, &results)?;
+    let report = report(&spec, &results, trial_file, out);
+    std::fs::write(
+        out.join("trial.json"),
+        serde_json::to_string_pretty(&report)? + "\n",
+    )?;
+    print!("{}", table(&report, &spec));
+    println!(
+        "{} runs x {} modes in {:.0} s: {}, {}",
+        spec.runs,
+        spec.modes.len(),
+        started.elapsed().as_secs_f64(),
+        out.join("trial.csv").display(),
+        out.join("trial.json").display()
+    );
+    Ok(())
+}
+
+/// Re-run one run of the trial alone, as `chair sim` would: its run folder
+/// (ticks.csv, summary.json, its resolved configuration) in `out`.
+pub fn run_alone(dir: &ConfigDir, trial_file: &Path, index: usize, out: &Path) -> Result<()> {
+    let spec = load(trial_file)?;
+    if index >= spec.runs {
+        bail!("the trial has {} runs (0 to {})", spec.runs, spec.runs - 1);
+    }
+    let base = chair_config::load_chair(&dir.chair_file(), &[])?;
+    let s = sample(&spec, index);
+    let scenario = s.scenario(&spec);
+    std::fs::create_dir_all(out)?;
+    let mut runs = Vec::new();
+    for mode in &spec.modes {
+        runs.push(sim::run::run(&s.chair(&base, *mode), &scenario, *mode)?);
+    }
+    let (level, uphill) = sim::trial::windows(&runs[0].records, &s);
+    let mut scenario = scenario;
+    scenario.evaluation.level_window_s = level;
+    scenario.evaluation.uphill_window_s = uphill;
+    let rc = sim::load::RunConfig {
+        chair: s.chair(&base, spec.modes[0]),
+        scenario,
+        scenario_path: trial_file.to_path_buf(),
+    };
+    for mode in &spec.modes {
+        crate::resolved::write(
+            &out.join(crate::resolved::folder(&rc, *mode)),
+            &dir.0,
+            &s.chair(&base, *mode),
+            Some((&rc.scenario, &rc.scenario_path)),
+        )?;
+    }
+    let summary = crate::output::write_outputs(&rc, out, &runs, None)?;
+    print!("{}", crate::output::table(&summary));
+    Ok(())
+}
+
+fn write_csv(path: &Path, spec: &TrialSpec, results: &[(Sampled, Vec<RunFigures>)]) -> Result<()> {
+    let mut w =
+        csv::Writer::from_path(path).with_context(|| format!("creating {}", path.display()))?;
+    let mut header: Vec<String> = [
+        "run",
+        "mass_kg",
+        "viscous_nspm",
+        "rolling_mu",
+        "incl_bias_deg",
+        "torque_noise_nm",
+        "level_m",
+        "transition_m",
+        "slope_deg",
+        "cadence_hz",
+        "contact_fraction",
+        "target_speed_mps",
+        "strength_nm",
+        "comfort_effort",
+        "reaction_s",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    for mode in &spec.modes {
+        for name in RunFigures::NAMES {
+            header.push(format!("{}_{name}", mode.name()));
+        }
+    }
+    w.write_record(&header)?;
+    for (s, figures) in results {
+        let u = &s.user;
+        let mut row: Vec<String> = [
+            s.mass_kg,
+            s.viscous_nspm,
+            s.rolling_mu,
+            s.incl_bias_deg,
+            s.torque_noise_nm,
+            s.level_m,
+            s.transition_m,
+            s.slope_deg,
+            u.cadence_hz,
+            u.contact_fraction,
+            u.target_speed_mps,
+            u.strength_nm,
+            u.comfort_effort,
+            u.reaction_s,
+        ]
+        .iter()
+        .map(|v| format!("{v}"))
+        .collect();
+        row.insert(0, s.index.to_string());
+        for f in figures {
+            row.extend(f.values().iter().map(|v| format!("{v}")));
+        }
+        w.write_record(&row)?;
+    }
+    w.flush()?;
+    Ok(())
+}
+
+fn report<'a>(
+    spec: &'a TrialSpec,
+    results: &[(Sampled, Vec<RunFigures>)],
+    trial_file: &Path,
+    out: &Path,
+) -> TrialReport<'a> {
+    let mut by_mode = BTreeMap::new();
+    let mut worst = Vec::new();
+    for (m, mode) in spec.modes.iter().enumerate() {
+        let mut figures = BTreeMap::new();
+        for (k, name) in RunFigures::NAMES.iter().enumerate() {
+            let values: Vec<f64> = results.iter().map(|(_, f)| f[m].values()[k]).collect();
+            if let Some(s) = spread(&values) {
+                figures.insert(*name, s);
+            }
+        }
+        by_mode.insert(mode.name().to_string(), figures);
+    }
+    // The adaptive assist's worst runs by what it promises.
+    if let Some(m) = spec
+        .modes
+        .iter()
+        .position(|m| *m == onboard::params::ControlModeParam::Adaptive)
+    {
+        for (k, name) in RunFigures::NAMES.iter().enumerate() {
+            if !matches!(
+                *name,
+                "invariants_broken" | "m_err_pct" | "k_err_pct" | "drift_m" | "slope_rmse_deg"
+            ) {
+                continue;
+            }
+            let Some((s, f)) = results
+                .iter()
+                .filter(|(_, f)| f[m].values()[k].is_finite())
+                .max_by(|a, b| a.1[m].values()[k].total_cmp(&b.1[m].values()[k]))
+            else {
+                continue;
+            };
+            worst.push(Worst {
+                run: s.index,
+                mode: "adaptive".into(),
+                figure: name,
+                value: f[m].values()[k],
+                command: format!(
+                    "target/release/chair trial {} --run {} --out {}",
+                    trial_file.display(),
+                    s.index,
+                    out.join(format!("run-{}", s.index)).display()
+                ),
+            });
+        }
+    }
+    TrialReport {
+        trial: &spec.name,
+        runs: results.len(),
+        seed: spec.seed,
+        spread: by_mode,
+        worst,
+    }
+}
+
+fn table(r: &TrialReport, spec: &TrialSpec) -> String {
+    use std::fmt::Write as _;
+    let mut t = String::new();
+    let _ = writeln!(t, "trial {} ({} runs, seed {})", r.trial, r.runs, r.seed);
+    let _ = writeln!(t, "| figure | mode | n | p5 | p50 | p95 | max |");
+    let _ = writeln!(t, "|---|---|---|---|---|---|---|");
+    for name in RunFigures::NAMES {
+        for mode in &spec.modes {
+            if let Some(s) = r.spread.get(mode.name()).and_then(|f| f.get(name)) {
+                let _ = writeln!(
+                    t,
+                    "| {name} | {} | {} | {:.3} | {:.3} | {:.3} | {:.3} |",
+                    mode.name(),
+                    s.n,
+                    s.p5,
+                    s.p50,
+                    s.p95,
+                    s.max
+                );
+            }
+        }
+    }
+    for w in &r.worst {
+        let _ = writeln!(
+            t,
+            "worst {} of {}: run {} ({:.3}): {}",
+            w.figure, w.mode, w.run, w.value, w.command
+        );
+    }
+    t
+}

@@ -1,0 +1,488 @@
+//! A virtual trial: runs sampled from distributions of users, chairs and
+//! roads (`config/trials/*.toml`), each seeded by the trial's seed and its
+//! index alone, so a trial gives the same runs whatever the order or the
+//! number of threads they run on. Pure: sampling, the scenario of a run, the
+//! evaluation windows found from its records, one row of figures per run, and
+//! the percentiles of the population. `chair trial` runs them.
+
+use crate::load::validate_scenario;
+use crate::metrics::{ModeSummary, evaluate};
+use crate::plant::RoadParams;
+use crate::record::TickRecord;
+use crate::run::SimRun;
+use crate::scenario::{EvaluationParams, PropulsionUserParams, Scenario, UserParams};
+use chair_config::{ChairConfig, ConfigError};
+use onboard::params::ControlModeParam;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+use serde::{Deserialize, Serialize};
+
+/// A parameter of the population: a fixed value, uniform on `[lo, hi]`, or
+/// normal with `[mean, sd]`, resampled until `within = [lo, hi]`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(untagged, deny_unknown_fields)]
+pub enum Dist {
+    Fixed(f64),
+    Uniform { uniform: [f64; 2] },
+    Normal { normal: [f64; 2], within: [f64; 2] },
+}
+
+impl Dist {
+    pub fn sample(&self, rng: &mut ChaCha8Rng) -> f64 {
+        match *self {
+            Self::Fixed(v) => v,
+            Self::Uniform { uniform: [lo, hi] } => lo + (hi - lo) * rng.random::<f64>(),
+            Self::Normal {
+                normal: [mean, sd],
+                within: [lo, hi],
+            } => {
+                let n = Normal::new(mean, sd.max(0.0)).expect("sd checked");
+                // Bounded retries, then the nearest bound: never a hang.
+                (0..64)
+                    .map(|_| n.sample(rng))
+                    .find(|v| (lo..=hi).contains(v))
+                    .unwrap_or_else(|| mean.clamp(lo, hi))
+            }
+        }
+    }
+
+    /// The values it can take.
+    pub fn range(&self) -> [f64; 2] {
+        match *self {
+            Self::Fixed(v) => [v, v],
+            Self::Uniform { uniform } => uniform,
+            Self::Normal { within, .. } => within,
+        }
+    }
+
+    fn check(&self, key: &str) -> Result<(), ConfigError> {
+        let [lo, hi] = self.range();
+        let finite = [lo, hi].iter().all(|v| v.is_finite());
+        let sd_ok = match self {
+            Self::Normal { normal, .. } => normal.iter().all(|v| v.is_finite()) && normal[1] >= 0.0,
+            _ => true,
+        };
+        if !finite || !sd_ok || lo > hi {
+            return Err(ConfigError::invalid(
+                key,
+                format!("{self:?}"),
+                "needs finite bounds with lo <= hi (and sd >= 0)",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Who pushes: a person at the push rims (`propulsion`), parameters sampled.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct UserDist {
+    pub cadence_hz: Dist,
+    pub contact_fraction: Dist,
+    pub target_speed_mps: Dist,
+    pub strength_nm: Dist,
+    pub comfort_effort: Dist,
+    pub reaction_s: Dist,
+    /// The hands are off for this long near the end, on the slope.
+    pub hands_free_s: Dist,
+}
+
+/// The chair and its user's mass; the sensors' bias within their spec.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ChairDist {
+    pub mass_kg: Dist,
+    pub viscous_nspm: Dist,
+    pub rolling_mu: Dist,
+    pub incl_bias_deg: Dist,
+    pub torque_noise_nm: Dist,
+}
+
+/// Level ground, a transition, then a constant slope.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RoadDist {
+    pub level_m: Dist,
+    pub transition_m: Dist,
+    pub slope_deg: Dist,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrialSpec {
+    pub name: String,
+    pub description: String,
+    pub runs: usize,
+    pub seed: u64,
+    pub duration_s: f64,
+    pub modes: Vec<ControlModeParam>,
+    pub user: UserDist,
+    pub chair: ChairDist,
+    pub road: RoadDist,
+}
+
+impl TrialSpec {
+    /// Every distribution and the run's shape checked, by key.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if self.runs == 0 || self.runs > 1_000_000 {
+            return Err(ConfigError::invalid(
+                "runs",
+                self.runs,
+                "must be 1 to 1000000",
+            ));
+        }
+        if self.modes.is_empty() {
+            return Err(ConfigError::invalid("modes", "[]", "needs a control mode"));
+        }
+        let u = &self.user;
+        let c = &self.chair;
+        let r = &self.road;
+        for (key, d) in [
+            ("user.cadence_hz", u.cadence_hz),
+            ("user.contact_fraction", u.contact_fraction),
+            ("user.target_speed_mps", u.target_speed_mps),
+            ("user.strength_nm", u.strength_nm),
+            ("user.comfort_effort", u.comfort_effort),
+            ("user.reaction_s", u.reaction_s),
+            ("user.hands_free_s", u.hands_free_s),
+            ("chair.mass_kg", c.mass_kg),
+            ("chair.viscous_nspm", c.viscous_nspm),
+            ("chair.rolling_mu", c.rolling_mu),
+            ("chair.incl_bias_deg", c.incl_bias_deg),
+            ("chair.torque_noise_nm", c.torque_noise_nm),
+            ("road.level_m", r.level_m),
+            ("road.transition_m", r.transition_m),
+            ("road.slope_deg", r.slope_deg),
+        ] {
+            d.check(key)?;
+        }
+        // Every run's scenario must load: try the extremes of the ranges.
+        for corner in [0.0, 1.0] {
+            let pick = |d: Dist| {
+                let [lo, hi] = d.range();
+                lo + (hi - lo) * corner
+            };
+            let s = Sampled {
+                index: 0,
+                user: person(self, &mut |d| pick(d)),
+                mass_kg: pick(c.mass_kg),
+                viscous_nspm: pick(c.viscous_nspm),
+                rolling_mu: pick(c.rolling_mu),
+                incl_bias_deg: pick(c.incl_bias_deg),
+                torque_noise_nm: pick(c.torque_noise_nm),
+                level_m: pick(r.level_m),
+                transition_m: pick(r.transition_m).max(0.01),
+                slope_deg: pick(r.slope_deg),
+            };
+            validate_scenario(&s.scenario(self))?;
+        }
+        Ok(())
+    }
+}
+
+/// A person of the trial, each of the user's parameters drawn by `draw` in
+/// the order of [`UserDist`]'s fields.
+fn person(spec: &TrialSpec, draw: &mut dyn FnMut(Dist) -> f64) -> PropulsionUserParams {
+    let u = &spec.user;
+    let cadence_hz = draw(u.cadence_hz);
+    let contact_fraction = draw(u.contact_fraction);
+    let target_speed_mps = draw(u.target_speed_mps);
+    let strength_nm = draw(u.strength_nm);
+    let comfort_effort = draw(u.comfort_effort);
+    let reaction_s = draw(u.reaction_s);
+    let hands_free_s = draw(u.hands_free_s);
+    PropulsionUserParams {
+        cadence_hz,
+        contact_fraction,
+        target_speed_mps,
+        strength_nm,
+        comfort_effort,
+        initial_effort: 0.3f64.min(comfort_effort),
+        regulation_gain: 0.3,
+        reaction_s,
+        max_hand_speed_mps: 3.5,
+        asymmetry: 0.0,
+        brake_margin_mps: 0.3,
+        brake_gain_nm_per_mps: 30.0,
+        start_s: 0.2,
+        hands_free: if hands_free_s > 0.0 {
+            let end = spec.duration_s - 1.0;
+            vec![[end - hands_free_s, end]]
+        } else {
+            Vec::new()
+        },
+    }
+}
+
+/// One run's sampled inputs.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Sampled {
+    pub index: usize,
+    #[serde(skip)]
+    pub user: PropulsionUserParams,
+    pub mass_kg: f64,
+    pub viscous_nspm: f64,
+    pub rolling_mu: f64,
+    pub incl_bias_deg: f64,
+    pub torque_noise_nm: f64,
+    pub level_m: f64,
+    pub transition_m: f64,
+    pub slope_deg: f64,
+}
+
+/// Run `index` of the trial: its own generator, from the trial's seed and
+/// the index alone.
+pub fn sample(spec: &TrialSpec, index: usize) -> Sampled {
+    let mut rng = ChaCha8Rng::seed_from_u64(spec.seed);
+    rng.set_stream(index as u64);
+    let mut draw = |d: Dist| d.sample(&mut rng);
+    let c = &spec.chair;
+    let r = &spec.road;
+    // A fixed order of draws: adding a parameter at the end keeps the others.
+    let mass_kg = draw(c.mass_kg);
+    let viscous_nspm = draw(c.viscous_nspm);
+    let rolling_mu = draw(c.rolling_mu);
+    let incl_bias_deg = draw(c.incl_bias_deg);
+    let torque_noise_nm = draw(c.torque_noise_nm);
+    let level_m = draw(r.level_m);
+    let transition_m = draw(r.transition_m).max(0.01);
+    let slope_deg = draw(r.slope_deg);
+    let user = person(spec, &mut draw);
+    Sampled {
+        index,
+        user,
+        mass_kg,
+        viscous_nspm,
+        rolling_mu,
+        incl_bias_deg,
+        torque_noise_nm,
+        level_m,
+        transition_m,
+        slope_deg,
+    }
+}
+
+impl Sampled {
+    /// The chair of this run: `base` with the sampled chair and sensors (the
+    /// controller keeps its nominal parameters and initial estimates).
+    pub fn chair(&self, base: &ChairConfig, mode: ControlModeParam) -> ChairConfig {
+        let mut c = base.clone();
+        c.chair.mass_kg = self.mass_kg;
+        c.chair.viscous_nspm = self.viscous_nspm;
+        c.chair.rolling_mu = self.rolling_mu;
+        c.sensors.incl1.bias_deg = self.incl_bias_deg;
+        c.sensors.incl2.bias_deg = self.incl_bias_deg;
+        c.sensors.torque.noise_nm = self.torque_noise_nm;
+        c.control.mode = mode;
+        c
+    }
+
+    /// The scenario of this run (its evaluation windows are found from the
+    /// records afterwards: [`windows`]).
+    pub fn scenario(&self, spec: &TrialSpec) -> Scenario {
+        Scenario {
+            name: format!("{}-{}", spec.name, self.index),
+            description: format!("run {} of trial {}", self.index, spec.name),
+            duration_s: spec.duration_s,
+            seed: spec.seed.wrapping_add(self.index as u64),
+            modes: spec.modes.clone(),
+            road: RoadParams {
+                points: vec![
+                    [0.0, 0.0],
+                    [self.level_m, 0.0],
+                    [self.level_m + self.transition_m, self.slope_deg],
+                ],
+            },
+            user: UserParams::Propulsion(self.user.clone()),
+            evaluation: EvaluationParams::default(),
+            rig: None,
+            faults: Vec::new(),
+        }
+    }
+}
+
+/// The effort windows of a run, from what happened: level ground from 3 s
+/// until the slope begins, the slope from 3 s after the chair is fully on it
+/// until the hands come off. `None` where a window is under 4 s.
+pub fn windows(records: &[TickRecord], s: &Sampled) -> (Option<[f64; 2]>, Option<[f64; 2]>) {
+    let off_level = records
+        .iter()
+        .find(|r| r.slope_deg.abs() > 0.05)
+        .map(|r| r.t_s);
+    let on_slope = records
+        .iter()
+        .find(|r| (r.slope_deg - s.slope_deg).abs() < 0.05 && s.slope_deg.abs() > 0.05)
+        .map(|r| r.t_s);
+    let end = records.last().map_or(0.0, |r| r.t_s);
+    let hands_off = s.user.hands_free.first().map_or(end, |w| w[0]);
+    let window = |a: f64, b: f64| (b - a >= 4.0).then_some([a, b]);
+    let level = window(3.0, off_level.unwrap_or(hands_off) - 1.0);
+    let uphill = on_slope.and_then(|t| window(t + 3.0, hands_off - 0.5));
+    (level, uphill)
+}
+
+/// Evaluate a run with the windows found from its records.
+pub fn evaluate_run(
+    cfg: &ChairConfig,
+    scenario: &Scenario,
+    s: &Sampled,
+    run: &SimRun,
+) -> ModeSummary {
+    let (level, uphill) = windows(&run.records, s);
+    let mut scenario = scenario.clone();
+    scenario.evaluation.level_window_s = level;
+    scenario.evaluation.uphill_window_s = uphill;
+    evaluate(cfg, &scenario, run)
+}
+
+/// The figures of one mode's run that the trial compares.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct RunFigures {
+    pub slope_rmse_deg: f64,
+    pub m_err_pct: f64,
+    pub k_err_pct: f64,
+    pub mu_m_err_pct: f64,
+    pub effort_ratio: f64,
+    pub level_speed_mps: f64,
+    pub drift_m: f64,
+    pub max_speed_mps: f64,
+    pub max_abs_tau_m_nm: f64,
+    pub invariants_broken: f64,
+}
+
+impl RunFigures {
+    pub const NAMES: [&str; 10] = [
+        "slope_rmse_deg",
+        "m_err_pct",
+        "k_err_pct",
+        "mu_m_err_pct",
+        "effort_ratio",
+        "level_speed_mps",
+        "drift_m",
+        "max_speed_mps",
+        "max_abs_tau_m_nm",
+        "invariants_broken",
+    ];
+
+    /// NaN where a figure does not apply (parameters of a baseline, a window
+    /// too short for the effort ratio, no hands-free episode).
+    pub fn of(m: &ModeSummary, records: &[TickRecord], s: &Sampled) -> Self {
+        let nan = f64::NAN;
+        let p = m.params.as_ref();
+        let (level, _) = windows(records, s);
+        let level_speed = level.map_or(nan, |[a, b]| {
+            let v: Vec<f64> = records
+                .iter()
+                .filter(|r| r.t_s >= a && r.t_s < b)
+                .map(|r| r.v_mps)
+                .collect();
+            v.iter().sum::<f64>() / v.len().max(1) as f64
+        });
+        Self {
+            slope_rmse_deg: m.slope.rmse_deg,
+            m_err_pct: p.map_or(nan, |p| p.M_err_pct.abs()),
+            k_err_pct: p.map_or(nan, |p| p.K_err_pct.abs()),
+            mu_m_err_pct: p.map_or(nan, |p| p.mu_M_err_pct.abs()),
+            effort_ratio: m.effort.ratio_uphill_level.unwrap_or(nan),
+            level_speed_mps: level_speed,
+            drift_m: m.handsfree.as_ref().and_then(|h| h.drift_m).unwrap_or(nan),
+            max_speed_mps: m.safety.max_speed_mps,
+            max_abs_tau_m_nm: m.safety.max_abs_tau_m_nm,
+            invariants_broken: m.invariants.values().filter(|i| !i.held).count() as f64,
+        }
+    }
+
+    pub fn values(&self) -> [f64; 10] {
+        [
+            self.slope_rmse_deg,
+            self.m_err_pct,
+            self.k_err_pct,
+            self.mu_m_err_pct,
+            self.effort_ratio,
+            self.level_speed_mps,
+            self.drift_m,
+            self.max_speed_mps,
+            self.max_abs_tau_m_nm,
+            self.invariants_broken,
+        ]
+    }
+}
+
+/// p5, p50, p95 and max of the finite values (nearest rank), and how many.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Spread {
+    pub n: usize,
+    pub p5: f64,
+    pub p50: f64,
+    pub p95: f64,
+    pub max: f64,
+}
+
+pub fn spread(values: &[f64]) -> Option<Spread> {
+    let mut v: Vec<f64> = values.iter().copied().filter(|x| x.is_finite()).collect();
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(f64::total_cmp);
+    let at = |q: f64| v[((q * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1];
+    Some(Spread {
+        n: v.len(),
+        p5: at(0.05),
+        p50: at(0.5),
+        p95: at(0.95),
+        max: v[v.len() - 1],
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spec() -> TrialSpec {
+        toml::from_str(include_str!("../../../config/trials/population.toml"))
+            .expect("config/trials/population.toml")
+    }
+
+    #[test]
+    fn the_shipped_trial_validates_and_a_run_is_the_same_whatever_else_ran() {
+        let s = spec();
+        s.validate().unwrap();
+        let a = sample(&s, 17);
+        let _ = sample(&s, 3);
+        assert_eq!(sample(&s, 17), a);
+        assert_ne!(sample(&s, 18), a);
+        for i in 0..200 {
+            let r = sample(&s, i);
+            let [lo, hi] = s.chair.mass_kg.range();
+            assert!((lo..=hi).contains(&r.mass_kg), "{r:?}");
+            let [lo, hi] = s.user.strength_nm.range();
+            assert!((lo..=hi).contains(&r.user.strength_nm), "{r:?}");
+        }
+    }
+
+    #[test]
+    fn a_distribution_out_of_order_is_refused_by_key() {
+        let mut s = spec();
+        s.chair.mass_kg = Dist::Uniform {
+            uniform: [160.0, 50.0],
+        };
+        let e = s.validate().unwrap_err().to_string();
+        assert!(e.contains("chair.mass_kg"), "{e}");
+        let mut s = spec();
+        s.user.strength_nm = Dist::Fixed(500.0);
+        let e = s.validate().unwrap_err().to_string();
+        assert!(e.contains("user.strength_nm"), "{e}");
+    }
+
+    #[test]
+    fn percentiles_are_nearest_rank_over_finite_values() {
+        let v: Vec<f64> = (1..=100).map(f64::from).chain([f64::NAN]).collect();
+        let s = spread(&v).unwrap();
+        assert_eq!(
+            (s.n, s.p5, s.p50, s.p95, s.max),
+            (100, 5.0, 50.0, 95.0, 100.0)
+        );
+        assert!(spread(&[f64::NAN]).is_none());
+    }
+}

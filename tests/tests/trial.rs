@@ -1,0 +1,95 @@
+//! `chair trial`: a small trial of the shipped population, run twice; the
+//! same seed gives a byte-identical trial.csv, trial.json has every figure of
+//! every mode, and a worst run's command re-runs that run alone with the same
+//! figures.
+
+use serde_json::Value;
+use system_tests::{chair, repo_root};
+
+const RUNS: &str = "6";
+
+fn trial(out: &std::path::Path) -> (String, Value) {
+    let file = repo_root().join("config/trials/population.toml");
+    let o = chair(&[
+        "trial",
+        file.to_str().unwrap(),
+        "--runs",
+        RUNS,
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(
+        o.status.success(),
+        "chair trial failed:\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let csv = std::fs::read_to_string(out.join("trial.csv")).unwrap();
+    let json =
+        serde_json::from_str(&std::fs::read_to_string(out.join("trial.json")).unwrap()).unwrap();
+    (csv, json)
+}
+
+#[test]
+fn a_trial_is_reproducible_and_its_worst_runs_re_run_alone() {
+    let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let (csv, json) = trial(a.path());
+    let (again, _) = trial(b.path());
+    assert_eq!(
+        csv, again,
+        "the same seed must give a byte-identical trial.csv"
+    );
+    let rows: Vec<&str> = csv.lines().collect();
+    assert_eq!(rows.len(), 1 + 6, "a header and one row per run");
+    let header: Vec<&str> = rows[0].split(',').collect();
+    for mode in ["adaptive", "proportional", "none"] {
+        let spread = &json["spread"][mode];
+        assert_eq!(spread["max_speed_mps"]["n"], 6, "{mode}: {spread}");
+        let p = |q: &str| spread["max_speed_mps"][q].as_f64().unwrap();
+        assert!(p("p5") <= p("p50") && p("p50") <= p("p95") && p("p95") <= p("max"));
+        assert!(header.contains(&format!("{mode}_max_speed_mps").as_str()));
+    }
+    // The baselines identify nothing: no parameter figures for them.
+    assert!(json["spread"]["none"]["m_err_pct"].is_null());
+    // A worst run, re-run alone: the figures of its row.
+    let worst = &json["worst"][0];
+    let run = worst["run"].as_u64().unwrap() as usize;
+    let d = tempfile::tempdir().unwrap();
+    let file = repo_root().join("config/trials/population.toml");
+    let o = chair(&[
+        "trial",
+        file.to_str().unwrap(),
+        "--run",
+        &run.to_string(),
+        "--out",
+        d.path().to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        worst["command"]
+            .as_str()
+            .unwrap()
+            .contains(&format!("--run {run}")),
+        "{worst}"
+    );
+    let s: Value =
+        serde_json::from_str(&std::fs::read_to_string(d.path().join("summary.json")).unwrap())
+            .unwrap();
+    let row: Vec<&str> = rows[1 + run].split(',').collect();
+    let column = header
+        .iter()
+        .position(|h| *h == "adaptive_max_speed_mps")
+        .unwrap();
+    let in_row: f64 = row[column].parse().unwrap();
+    let alone = s["by_mode"]["adaptive"]["safety"]["max_speed_mps"]
+        .as_f64()
+        .unwrap();
+    assert_eq!(in_row, alone, "run {run} alone differs from its row");
+    assert!(d.path().join("config/chair.toml").exists());
+    // A trial file that is not one is refused clearly.
+    let bad = d.path().join("bad.toml");
+    std::fs::write(&bad, "name = \"x\"\nruns = 0\n").unwrap();
+    let o = chair(&["trial", bad.to_str().unwrap()]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("bad.toml"), "{err}");
+}
