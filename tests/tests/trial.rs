@@ -1,7 +1,7 @@
 //! `chair trial`: a small trial of the shipped population, run twice; the
 //! same seed gives a byte-identical trial.csv, trial.json has every figure of
-//! every mode, and a worst run's command re-runs that run alone with the same
-//! figures.
+//! every mode, trial.png is drawn, and a worst run's command re-runs that run
+//! alone with the same figures.
 
 use serde_json::Value;
 use system_tests::{chair, repo_root};

@@ -105,6 +105,12 @@ enum Command {
         /// Re-run run N of the trial alone and write its run folder
         #[arg(long, value_name = "N")]
         run: Option<usize>,
+        /// TrueType font for trial.png's text
+        #[arg(
+            long,
+            default_value = "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf"
+        )]
+        font: PathBuf,
     },
     /// Run every applicable fault on each base scenario at seeded times
     /// (lockstep process set) and report the invariants; fails if any broke.
@@ -317,9 +323,10 @@ fn run(cli: Cli) -> Result<()> {
             out,
             runs,
             run,
+            font,
         } => match run {
             Some(index) => trial::run_alone(&dir, &file, index, &out),
-            None => trial::run(&dir, &file, &out, runs),
+            None => trial::run(&dir, &file, &out, runs, &font),
         },
         Command::Scenarios => {
             for name in dir.scenario_names() {

@@ -1,8 +1,11 @@
 //! `chair trial TRIAL.toml`: the population's runs (`sim::trial`), each
 //! `chair sim` in process, on every core, with a progress bar; writes
 //! `trial.csv` (one row per run: every sampled input, every figure of every
-//! mode), `trial.json` (p5, p50, p95, max of every figure per mode) and the
-//! worst runs with the command that re-runs each alone.
+//! mode), `trial.json` (p5, p50, p95, max of every figure per mode),
+//! `trial.png` (the distributions, modes side by side) and the worst runs
+//! with the command that re-runs each alone.
+
+mod figure;
 
 use anyhow::{Context, Result, bail};
 use chair_config::{ChairConfig, ConfigDir};
@@ -63,7 +66,14 @@ struct TrialReport<'a> {
 }
 
 /// Run the whole trial into `out`.
-pub fn run(dir: &ConfigDir, trial_file: &Path, out: &Path, runs: Option<usize>) -> Result<()> {
+pub fn run(
+    dir: &ConfigDir,
+    trial_file: &Path,
+    out: &Path,
+    runs: Option<usize>,
+    font: &Path,
+) -> Result<()> {
+    plotfont::register(font)?;
     let mut spec = load(trial_file)?;
     if let Some(n) = runs {
         spec.runs = n;
@@ -89,6 +99,7 @@ pub fn run(dir: &ConfigDir, trial_file: &Path, out: &Path, runs: Option<usize>) 
     bar.finish_and_clear();
     let results: Vec<(Sampled, Vec<RunFigures>)> = results.into_iter().collect::<Result<_>>()?;
     write_csv(&out.join("trial.csv"), &spec, &results)?;
+    figure::draw(&out.join("trial.png"), &spec.modes, &results)?;
     let report = report(&spec, &results, trial_file, out);
     std::fs::write(
         out.join("trial.json"),
@@ -103,6 +114,7 @@ pub fn run(dir: &ConfigDir, trial_file: &Path, out: &Path, runs: Option<usize>) 
         out.join("trial.csv").display(),
         out.join("trial.json").display()
     );
+    println!("figures: {}", out.join("trial.png").display());
     Ok(())
 }
 
