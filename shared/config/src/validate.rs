@@ -290,6 +290,33 @@ pub fn validate_chair(c: &ChairConfig) -> R {
     )?;
     non_negative("control.yaw.k_p", k.yaw.k_p)?;
     non_negative("control.yaw.k_d", k.yaw.k_d)?;
+    let id = &k.identifier;
+    let period = 1.0 / c.rate_hz;
+    within("control.identifier.window_s", id.window_s, period, 10.0)?;
+    within(
+        "control.identifier.average_s",
+        id.average_s,
+        period,
+        id.window_s,
+    )?;
+    within(
+        "control.identifier.memory_s",
+        id.memory_s,
+        10.0 * period,
+        1e6,
+    )?;
+    non_negative("control.identifier.min_speed_mps", id.min_speed_mps)?;
+    positive("control.identifier.force_noise_n", id.force_noise_n)?;
+    for (i, sd) in id.prior_sd.iter().enumerate() {
+        positive(&format!("control.identifier.prior_sd[{i}]"), *sd)?;
+    }
+    within(
+        "control.identifier.identified_rel_sd",
+        id.identified_rel_sd,
+        0.0,
+        1.0,
+    )?;
+    positive("control.identifier.max_condition", id.max_condition)?;
 
     positive("driver.watchdog_s", c.driver.watchdog_s)?;
     positive("driver.torque_max_nm", c.driver.torque_max_nm)?;

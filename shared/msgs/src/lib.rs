@@ -229,9 +229,12 @@ pub struct ControllerTelemetry {
     pub reasons: SafetyReason,
     pub mode: u8,
     pub safety: u8,
-    pub _reserved: [u8; 2],
+    /// The parameters identified so far: bit 0 M, bit 1 K, bit 2 mu M
+    /// (`onboard::control::IDENTIFIED_*`); 0 under the gradient law.
+    pub identified: u8,
+    pub _reserved: [u8; 1],
 }
-message!(ControllerTelemetry, 1, 128);
+message!(ControllerTelemetry, 2, 128);
 
 /// Ground truth of the simulated chair (simulation only).
 #[repr(C)]

@@ -226,6 +226,8 @@ impl ControlModeParam {
 #[serde(deny_unknown_fields)]
 pub struct ControlParams {
     pub mode: ControlModeParam,
+    /// How phi_hat adapts (adaptive mode).
+    pub law: AdaptationLaw,
     /// K_P of eq. (7) (N m per m of tracking error).
     pub k_p: f64,
     /// K_D of eq. (7) (N m per m/s).
@@ -245,6 +247,55 @@ pub struct ControlParams {
     pub proportional_gain: f64,
     pub reference: ReferenceParams,
     pub yaw: YawControlParams,
+    pub identifier: IdentifierParams,
+}
+
+/// The adaptation law of phi_hat.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum AdaptationLaw {
+    /// The paper's eq. (8): gradient on the tracking error S.
+    Gradient,
+    /// Eq. (8) plus the least-squares identifier's correction on the same
+    /// estimates (composite adaptation).
+    Composite,
+    /// The least-squares identifier alone (certainty equivalence).
+    #[default]
+    LeastSquares,
+}
+
+impl AdaptationLaw {
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Gradient => "gradient",
+            Self::Composite => "composite",
+            Self::LeastSquares => "least-squares",
+        }
+    }
+}
+
+/// The least-squares identifier of eq. (2) (`control::Identifier`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct IdentifierParams {
+    /// Eq. (2) is integrated over windows this long (s)...
+    pub window_s: f64,
+    /// ...and averaged over this long (the speeds are mean speeds over it).
+    pub average_s: f64,
+    /// Memory of the exponential forgetting (s).
+    pub memory_s: f64,
+    /// Learn only while the chair rolls faster than this (no stiction).
+    pub min_speed_mps: f64,
+    /// Assumed standard deviation of the force balance's residual (N).
+    pub force_noise_n: f64,
+    /// Standard deviation of the initial estimates [M kg, K N s/m, mu M kg].
+    pub prior_sd: [f64; 3],
+    /// A parameter is identified once its standard deviation is within this
+    /// fraction of its value.
+    pub identified_rel_sd: f64,
+    /// mu M is told from an inclinometer offset once the augmented
+    /// information matrix's condition number is below this.
+    pub max_condition: f64,
 }
 
 /// The level-ground chair the user should feel.

@@ -6,16 +6,18 @@
 //! input the adaptive mode assists in proportion to the rim torque instead.
 
 mod adaptive;
+mod identifier;
 mod pairing;
 mod reference;
 mod safety;
 
 pub use adaptive::{AdaptiveController, AdaptiveOutput};
+pub use identifier::{IDENTIFIED_K, IDENTIFIED_M, IDENTIFIED_MU_M, Identifier, PeriodInput};
 pub use pairing::{EstimateSource, Paired, Pairing, step_paired};
 pub use reference::{Desired, LevelGroundReference};
 pub use safety::{SafetyInput, SafetyLayer, SafetyOutput, fallback_brake};
 
-use crate::params::{ControlModeParam, OnboardParams};
+use crate::params::{AdaptationLaw, ControlModeParam, OnboardParams};
 use msgs::{
     ControlMode, ControllerTelemetry, Estimate, EstimateFlags, Header, Message, MotorCommand,
     SafetyReason, SafetyState, SensorSample, SensorStatus,
@@ -35,7 +37,12 @@ pub struct Controller {
     hands_off_nm: f64,
     still_speed_mps: f64,
     reference: LevelGroundReference,
+    law: AdaptationLaw,
     adaptive: AdaptiveController,
+    identifier: Identifier,
+    /// The motor torque (both wheels) commanded last tick, and whether it
+    /// drove the chair as eq. (2) says (brake open, the law's own command).
+    last_drive: Option<(f64, bool)>,
     safety: SafetyLayer,
     /// Tick of the last step (`None` before the first).
     last_tick: Option<u64>,
@@ -68,7 +75,18 @@ impl Controller {
                 ch.gravity_mps2,
                 cfg.safety.speed_soft_mps,
             ),
+            law: c.law,
             adaptive: AdaptiveController::new(c, ch.wheel_radius_m, ch.gravity_mps2),
+            identifier: Identifier::new(
+                &c.identifier,
+                c.phi_hat_0,
+                c.phi_min,
+                c.phi_max,
+                ch.wheel_radius_m,
+                ch.gravity_mps2,
+                cfg.period_s(),
+            ),
+            last_drive: None,
             safety: SafetyLayer::new(cfg.safety, ch, cfg.period_s()),
             last_tick: None,
             last_limited: false,
@@ -92,6 +110,12 @@ impl Controller {
     /// controller last published (projected onto their bounds).
     pub fn resume(&mut self, phi_hat: [f64; 3]) {
         self.adaptive.set_phi_hat(phi_hat);
+        self.identifier.set_phi_hat(phi_hat);
+    }
+
+    /// The identifier's view of the excitation so far (its covariance).
+    pub fn identifier(&self) -> &Identifier {
+        &self.identifier
     }
 
     /// One cycle: this tick's sensors and estimate in, this tick's command out.
@@ -131,7 +155,7 @@ impl Controller {
                 est.yaw_rate_radps,
             );
         }
-        self.last_tick = Some(tick);
+        let previous_tick = self.last_tick.replace(tick);
         if (tau_h[0] + tau_h[1]).abs() < self.hands_off_nm {
             self.reference.rest_where_the_chair_stops(
                 est.position_m,
@@ -171,6 +195,7 @@ impl Controller {
                 }
             }),
             ControlModeParam::Adaptive => {
+                self.identify(s, est, tau_h, previous_tick);
                 out = self.adaptive.step(
                     est.position_m,
                     est.speed_mps,
@@ -179,7 +204,7 @@ impl Controller {
                     d.a_mps2,
                     est.slope_rad,
                     self.t_s,
-                    engaged,
+                    engaged && self.law != AdaptationLaw::LeastSquares,
                 );
                 let tau_m_common = out.tau_nm - (tau_h[0] + tau_h[1]);
                 // Differential: the yaw the level-ground chair would have, tracked by PD.
@@ -211,6 +236,13 @@ impl Controller {
             ),
             estimate_age_ticks,
         });
+        // What drives the chair over the coming period, for the identifier:
+        // eq. (2) holds with the brake open, and the command is known exactly
+        // whatever limited it (torque limit, governor) unless it stopped the law.
+        let law_drives = matches!(safe.state, SafetyState::Assist | SafetyState::Limited)
+            && !safe.brake
+            && !degraded;
+        self.last_drive = Some((safe.tau_m_nm[0] + safe.tau_m_nm[1], law_drives));
         self.last_limited = safe.reasons.intersects(
             SafetyReason::TORQUE_LIMIT | SafetyReason::SPEED_LIMIT | SafetyReason::DOWNHILL_LIMIT,
         );
@@ -257,8 +289,44 @@ impl Controller {
             reasons: safe.reasons,
             mode: mode as u8,
             safety: safe.state as u8,
-            _reserved: [0; 2],
+            identified: if self.law == AdaptationLaw::Gradient {
+                0
+            } else {
+                self.identifier.identified()
+            },
+            _reserved: [0; 1],
         };
         (cmd, telemetry)
+    }
+
+    /// The identifier learns from the period that ends now; under the
+    /// least-squares and composite laws its estimates become phi_hat.
+    fn identify(
+        &mut self,
+        s: &SensorSample,
+        est: &Estimate,
+        tau_h: [f64; 2],
+        previous_tick: Option<u64>,
+    ) {
+        if self.law == AdaptationLaw::Gradient {
+            return;
+        }
+        // The tick before this one drove the period that ends now (none after a gap).
+        let previous = previous_tick
+            .filter(|&t| s.header.tick == t + 1)
+            .and(self.last_drive);
+        let (tau_m_total_nm, usable) = previous.unwrap_or((f64::NAN, false));
+        if self.law == AdaptationLaw::Composite {
+            self.identifier.set_phi_hat(self.adaptive.phi_hat());
+        }
+        self.identifier.step(&PeriodInput {
+            position_m: est.position_m,
+            speed_mps: est.speed_mps,
+            slope_rad: est.slope_rad,
+            tau_h_total_nm: tau_h[0] + tau_h[1],
+            tau_m_total_nm,
+            usable: usable && !est.flags.intersects(EstimateFlags::DEGRADING),
+        });
+        self.adaptive.set_phi_hat(self.identifier.phi_hat());
     }
 }
