@@ -105,6 +105,9 @@ enum Command {
         /// Re-run run N of the trial alone and write its run folder
         #[arg(long, value_name = "N")]
         run: Option<usize>,
+        /// Override a key of chair.toml for every run, e.g. control.law=gradient (repeatable)
+        #[arg(long = "set", value_name = "KEY=VALUE", value_parser = parse_override)]
+        set: Vec<Override>,
         /// TrueType font for trial.png's text
         #[arg(
             long,
@@ -323,10 +326,11 @@ fn run(cli: Cli) -> Result<()> {
             out,
             runs,
             run,
+            set,
             font,
         } => match run {
-            Some(index) => trial::run_alone(&dir, &file, index, &out),
-            None => trial::run(&dir, &file, &out, runs, &font),
+            Some(index) => trial::run_alone(&dir, &file, index, &set, &out),
+            None => trial::run(&dir, &file, &out, runs, &set, &font),
         },
         Command::Scenarios => {
             for name in dir.scenario_names() {

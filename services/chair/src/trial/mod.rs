@@ -8,7 +8,7 @@
 mod figure;
 
 use anyhow::{Context, Result, bail};
-use chair_config::{ChairConfig, ConfigDir};
+use chair_config::{ChairConfig, ConfigDir, Override};
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 use serde::Serialize;
@@ -60,17 +60,54 @@ struct TrialReport<'a> {
     trial: &'a str,
     runs: usize,
     seed: u64,
+    /// The overrides of chair.toml every run had.
+    set: Vec<String>,
     /// mode -> figure -> spread over the population.
     spread: BTreeMap<String, BTreeMap<&'static str, Spread>>,
     worst: Vec<Worst>,
 }
 
 /// Run the whole trial into `out`.
+/// Keys of chair.toml the trial samples per run: an override would be lost.
+const SAMPLED_KEYS: [&str; 7] = [
+    "chair.mass_kg",
+    "chair.viscous_nspm",
+    "chair.rolling_mu",
+    "sensors.incl1.bias_deg",
+    "sensors.incl2.bias_deg",
+    "sensors.torque.noise_nm",
+    "control.mode",
+];
+
+/// chair.toml with the trial's overrides: only keys the trial does not
+/// sample (the scenario of each run is the trial's own).
+pub fn base_chair(dir: &ConfigDir, set: &[Override]) -> Result<ChairConfig> {
+    if let Some(o) = set
+        .iter()
+        .find(|o| o.key.starts_with("scenario.") || SAMPLED_KEYS.contains(&o.key.as_str()))
+    {
+        bail!(
+            "--set {}: a trial samples its scenarios and {}; change the trial file instead",
+            o.key,
+            SAMPLED_KEYS.join(", ")
+        );
+    }
+    Ok(chair_config::load_chair(&dir.chair_file(), set)?)
+}
+
+/// The overrides as they are written on a command line.
+fn set_args(set: &[Override]) -> String {
+    set.iter()
+        .map(|o| format!(" --set '{}={}'", o.key, o.value))
+        .collect()
+}
+
 pub fn run(
     dir: &ConfigDir,
     trial_file: &Path,
     out: &Path,
     runs: Option<usize>,
+    set: &[Override],
     font: &Path,
 ) -> Result<()> {
     plotfont::register(font)?;
@@ -79,7 +116,7 @@ pub fn run(
         spec.runs = n;
         spec.validate()?;
     }
-    let base = chair_config::load_chair(&dir.chair_file(), &[])?;
+    let base = base_chair(dir, set)?;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let bar = ProgressBar::new(spec.runs as u64).with_style(
         ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} runs, {elapsed} (eta {eta})")
@@ -100,7 +137,7 @@ pub fn run(
     let results: Vec<(Sampled, Vec<RunFigures>)> = results.into_iter().collect::<Result<_>>()?;
     write_csv(&out.join("trial.csv"), &spec, &results)?;
     figure::draw(&out.join("trial.png"), &spec.modes, &results)?;
-    let report = report(&spec, &results, trial_file, out);
+    let report = report(&spec, &results, trial_file, set, out);
     std::fs::write(
         out.join("trial.json"),
         serde_json::to_string_pretty(&report)? + "\n",
@@ -120,12 +157,18 @@ pub fn run(
 
 /// Re-run one run of the trial alone, as `chair sim` would: its run folder
 /// (ticks.csv, summary.json, its resolved configuration) in `out`.
-pub fn run_alone(dir: &ConfigDir, trial_file: &Path, index: usize, out: &Path) -> Result<()> {
+pub fn run_alone(
+    dir: &ConfigDir,
+    trial_file: &Path,
+    index: usize,
+    set: &[Override],
+    out: &Path,
+) -> Result<()> {
     let spec = load(trial_file)?;
     if index >= spec.runs {
         bail!("the trial has {} runs (0 to {})", spec.runs, spec.runs - 1);
     }
-    let base = chair_config::load_chair(&dir.chair_file(), &[])?;
+    let base = base_chair(dir, set)?;
     let s = sample(&spec, index);
     let scenario = s.scenario(&spec);
     std::fs::create_dir_all(out)?;
@@ -219,6 +262,7 @@ fn report<'a>(
     spec: &'a TrialSpec,
     results: &[(Sampled, Vec<RunFigures>)],
     trial_file: &Path,
+    set: &[Override],
     out: &Path,
 ) -> TrialReport<'a> {
     let mut by_mode = BTreeMap::new();
@@ -259,8 +303,9 @@ fn report<'a>(
                 figure: name,
                 value: f[m].values()[k],
                 command: format!(
-                    "target/release/chair trial {} --run {} --out {}",
+                    "target/release/chair trial {}{} --run {} --out {}",
                     trial_file.display(),
+                    set_args(set),
                     s.index,
                     out.join(format!("run-{}", s.index)).display()
                 ),
@@ -271,6 +316,7 @@ fn report<'a>(
         trial: &spec.name,
         runs: results.len(),
         seed: spec.seed,
+        set: set.iter().map(|o| format!("{}={}", o.key, o.value)).collect(),
         spread: by_mode,
         worst,
     }
