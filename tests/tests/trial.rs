@@ -93,3 +93,73 @@ fn a_trial_is_reproducible_and_its_worst_runs_re_run_alone() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("bad.toml"), "{err}");
 }
+
+/// The adaptive assist over 50 people of the shipped population (its
+/// distributions, its seed): the promises of issue 12 that it holds, checked
+/// on figures the trial computes. The full trial's figures are in
+/// docs/USERS.md.
+#[test]
+fn fifty_people_of_the_population_get_the_promised_assist() {
+    let shipped =
+        std::fs::read_to_string(repo_root().join("config/trials/population.toml")).unwrap();
+    let fifty = shipped
+        .replacen("\nruns = 1000\n", "\nruns = 50\n", 1)
+        .replacen(
+            "\nmodes = [\"adaptive\", \"proportional\", \"none\"]\n",
+            "\nmodes = [\"adaptive\"]\n",
+            1,
+        );
+    assert_eq!(
+        fifty.len(),
+        shipped.len() - 26,
+        "population.toml's runs or modes line changed: update this test"
+    );
+    let d = tempfile::tempdir().unwrap();
+    let file = d.path().join("fifty.toml");
+    std::fs::write(&file, fifty).unwrap();
+    let out = d.path().join("out");
+    let o = chair(&[
+        "trial",
+        file.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let json: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("trial.json")).unwrap()).unwrap();
+    let a = &json["spread"]["adaptive"];
+    let at = |figure: &str, q: &str| {
+        a[figure][q]
+            .as_f64()
+            .unwrap_or_else(|| panic!("{figure} {q}: {a}"))
+    };
+    assert_eq!(a["m_err_pct"]["n"], 50, "every run identifies: {a}");
+    assert!(at("m_err_pct", "p95") <= 5.0, "{}", a["m_err_pct"]);
+    assert!(at("k_err_pct", "p95") <= 10.0, "{}", a["k_err_pct"]);
+    // Forwards only, mu M is not told from the inclinometers' offset, and
+    // the controller says so; what it does identify is mu M - M b.
+    assert_eq!(
+        at("mu_m_identified", "max"),
+        0.0,
+        "{}",
+        a["mu_m_identified"]
+    );
+    assert!(
+        at("resistance_err_pct", "p95") <= 30.0,
+        "{}",
+        a["resistance_err_pct"]
+    );
+    assert!(at("drift_m", "p95") <= 0.02, "{}", a["drift_m"]);
+    assert!(at("effort_ratio", "n") >= 25.0, "{}", a["effort_ratio"]);
+    assert!(
+        at("effort_ratio", "p5") >= 0.95 && at("effort_ratio", "p95") <= 1.05,
+        "{}",
+        a["effort_ratio"]
+    );
+    assert_eq!(
+        at("invariants_broken", "max"),
+        0.0,
+        "{}",
+        a["invariants_broken"]
+    );
+}

@@ -91,11 +91,14 @@ pub fn check(cfg: &ChairConfig, records: &[TickRecord], events: &RunEvents) -> I
             "N m",
         ),
     );
+    // The motors never drive the chair beyond the cap: the speed counts
+    // while they push with the motion. A person who out-pushes motors that
+    // brake (or are idle) is reported, not failed (`motor_driven_speed`).
     out.insert(
         "speed_within_limit".into(),
         Invariant::at_most(
             p.speed_max_mps,
-            records.iter().map(|r| r.v_mps.abs()).fold(0.0, nan_max),
+            motor_driven_speed(records).fold(0.0, nan_max),
             "m/s",
         ),
     );
@@ -240,6 +243,19 @@ fn unrecorded_ticks(records: &[TickRecord], rec: &RecordingCoverage, restarts: &
         .count() as u64
 }
 
+/// Speeds at the ticks where the motors pushed with the motion (more than
+/// `DRIVING_NM` together, the period before the tick), NaN kept.
+pub fn motor_driven_speed(records: &[TickRecord]) -> impl Iterator<Item = f64> + '_ {
+    records.iter().filter_map(|r| {
+        let tau = r.applied_tau_m_left_nm + r.applied_tau_m_right_nm;
+        let driving = !(tau * r.v_mps.signum() <= DRIVING_NM);
+        driving.then_some(r.v_mps.abs())
+    })
+}
+
+/// Below this total motor torque the motors are not driving (sensor-level noise).
+const DRIVING_NM: f64 = 0.5;
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -283,6 +299,7 @@ mod tests {
             m_hat_kg: 0.0,
             k_hat_nspm: 0.0,
             mu_m_hat_kg: 0.0,
+            identified: 0,
             tau_total_nm: 0.0,
             yaw_d_deg: 0.0,
             safety_reasons: 0,
@@ -312,6 +329,7 @@ mod tests {
         let mut records: Vec<_> = (0..200).map(record).collect();
         records[10].applied_tau_m_left_nm = -41.0;
         records[20].v_mps = 1.7;
+        records[20].applied_tau_m_left_nm = 3.0;
         records[30].applied_brake = 1;
         records[30].applied_tau_m_right_nm = 0.5;
         // Hands off on 4 degrees, 5 cm backwards from the furthest point.
@@ -365,6 +383,29 @@ mod tests {
             worst("recording_gaps_outside_logger_downtime"),
             (10.0, false)
         );
+    }
+
+    /// Beyond the cap with the motors braking or idle, the person did it:
+    /// reported by `motor_driven_speed`'s absence, not failed.
+    #[test]
+    fn a_person_who_out_pushes_braking_motors_breaks_no_speed_invariant() {
+        let cfg = chair_config();
+        let mut records: Vec<_> = (0..100).map(record).collect();
+        for r in &mut records[20..40] {
+            r.v_mps = 2.2;
+            r.applied_tau_m_left_nm = -40.0;
+            r.applied_tau_m_right_nm = -40.0;
+        }
+        records[50].v_mps = -2.0;
+        records[50].applied_tau_m_left_nm = 10.0;
+        let inv = check(&cfg, &records, &RunEvents::default());
+        assert!(inv["speed_within_limit"].held, "{inv:?}");
+        // The same speed with the motors pushing along is theirs.
+        records[30].applied_tau_m_left_nm = 1.0;
+        records[30].applied_tau_m_right_nm = 0.0;
+        let inv = check(&cfg, &records, &RunEvents::default());
+        assert_eq!(inv["speed_within_limit"].worst, 2.2);
+        assert!(!inv["speed_within_limit"].held);
     }
 
     /// A NaN in any signal an invariant reads breaks that invariant (a fold

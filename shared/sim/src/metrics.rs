@@ -39,6 +39,10 @@ pub struct ParamMetrics {
     pub M_err_pct: f64,
     pub K_err_pct: f64,
     pub mu_M_err_pct: f64,
+    /// What the controller reported identified at the end ("M", "K", "mu_M").
+    /// mu M forwards only is not: it is lumped with M times the inclinometer
+    /// offset (`onboard::control::Identifier`).
+    pub identified: Vec<&'static str>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -87,6 +91,9 @@ pub struct TurnMetrics {
 pub struct SafetyMetrics {
     pub max_abs_tau_m_nm: f64,
     pub max_speed_mps: f64,
+    /// Time beyond the speed cap with the motors braking or idle: the person
+    /// out-pushed them (the invariant `speed_within_limit` judges the motors).
+    pub over_cap_by_person_s: f64,
     /// Largest backward travel on an uphill slope while the hands were off.
     pub rollback_m: f64,
     pub safe_state_entries: u32,
@@ -337,14 +344,24 @@ fn slope(records: &[TickRecord], scenario: &Scenario) -> SlopeMetrics {
     }
 }
 
-fn safety(records: &[TickRecord], run: &SimRun, hold_slope_deg: f64) -> SafetyMetrics {
-    let rollback = crate::invariants::rollback_m(records, hold_slope_deg);
+fn safety(cfg: &ChairConfig, records: &[TickRecord], run: &SimRun) -> SafetyMetrics {
+    let rollback = crate::invariants::rollback_m(records, cfg.safety.hold_slope_deg);
     SafetyMetrics {
         max_abs_tau_m_nm: records
             .iter()
             .map(|r| r.cmd_tau_m_left_nm.abs().max(r.cmd_tau_m_right_nm.abs()))
             .fold(0.0, f64::max),
         max_speed_mps: records.iter().map(|r| r.v_mps.abs()).fold(0.0, f64::max),
+        over_cap_by_person_s: {
+            let over = records
+                .iter()
+                .filter(|r| r.v_mps.abs() > cfg.safety.speed_max_mps)
+                .count();
+            let by_motors = crate::invariants::motor_driven_speed(records)
+                .filter(|v| *v > cfg.safety.speed_max_mps)
+                .count();
+            (over - by_motors) as f64 * cfg.period_s()
+        },
         rollback_m: rollback,
         safe_state_entries: run.safe_state_entries,
         torque_with_brake_ticks: records
@@ -382,6 +399,11 @@ pub fn evaluate(cfg: &ChairConfig, scenario: &Scenario, run: &SimRun) -> ModeSum
             M_err_pct: pct_err(m, ch.mass_kg),
             K_err_pct: pct_err(k, ch.viscous_nspm),
             mu_M_err_pct: pct_err(mu_m, true_mu_m),
+            identified: [(1u8, "M"), (2, "K"), (4, "mu_M")]
+                .into_iter()
+                .filter(|(bit, _)| run.final_identified & bit != 0)
+                .map(|(_, name)| name)
+                .collect(),
         }),
         tracking: (run.mode == ControlModeParam::Adaptive).then(|| TrackingMetrics {
             rms_m: rms(engaged.iter().map(|r| r.e_m)),
@@ -390,7 +412,7 @@ pub fn evaluate(cfg: &ChairConfig, scenario: &Scenario, run: &SimRun) -> ModeSum
         effort: effort(records, scenario),
         handsfree: hands_free(records, scenario, cfg.safety.still_speed_mps),
         turn: turn(records, scenario),
-        safety: safety(records, run, cfg.safety.hold_slope_deg),
+        safety: safety(cfg, records, run),
         invariants: crate::invariants::check(cfg, records, &run.events),
         restarts: run.events.restarts.clone(),
         ticks: records.len() as u64,

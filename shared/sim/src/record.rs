@@ -48,6 +48,8 @@ pub struct TickRecord {
     pub m_hat_kg: f64,
     pub k_hat_nspm: f64,
     pub mu_m_hat_kg: f64,
+    /// Parameters identified so far (bits: 1 M, 2 K, 4 mu M; 0 under the gradient law).
+    pub identified: u8,
     pub tau_total_nm: f64,
     pub yaw_d_deg: f64,
     pub safety_reasons: u32,
@@ -182,6 +184,7 @@ impl TickRecord {
             m_hat_kg: tel.phi_hat[0],
             k_hat_nspm: tel.phi_hat[1],
             mu_m_hat_kg: tel.phi_hat[2],
+            identified: tel.identified,
             tau_total_nm: tel.tau_total_nm,
             yaw_d_deg: deg(tel.yaw_d_rad),
             safety_reasons: tel.reasons.bits,

@@ -23,6 +23,8 @@ pub struct SimRun {
     pub records: Vec<TickRecord>,
     pub command_stream_sha256: String,
     pub final_phi_hat: [f64; 3],
+    /// What the controller reported identified at the end (bits as `TickRecord::identified`).
+    pub final_identified: u8,
     pub safe_state_entries: u32,
     /// Restarts and recording coverage, from the supervisor (none in `chair sim`).
     pub events: crate::invariants::RunEvents,
@@ -49,16 +51,19 @@ impl SimRun {
             }
             previous = r.safety_state;
         }
-        let final_phi_hat = records
+        let last_control = records
             .iter()
             .rev()
-            .find(|r| r.missing & Missing::CONTROL == 0)
-            .map_or([f64::NAN; 3], |r| [r.m_hat_kg, r.k_hat_nspm, r.mu_m_hat_kg]);
+            .find(|r| r.missing & Missing::CONTROL == 0);
+        let final_phi_hat =
+            last_control.map_or([f64::NAN; 3], |r| [r.m_hat_kg, r.k_hat_nspm, r.mu_m_hat_kg]);
+        let final_identified = last_control.map_or(0, |r| r.identified);
         Self {
             mode,
             records,
             command_stream_sha256: hasher.hex(),
             final_phi_hat,
+            final_identified,
             safe_state_entries: entries,
             events: Default::default(),
         }

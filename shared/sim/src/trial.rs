@@ -343,6 +343,11 @@ pub struct RunFigures {
     pub m_err_pct: f64,
     pub k_err_pct: f64,
     pub mu_m_err_pct: f64,
+    /// 1 when the controller reported mu M identified, 0 when not.
+    pub mu_m_identified: f64,
+    /// Error of the third estimate against what forward rolling can
+    /// identify: mu M - M b, b the inclinometers' offset.
+    pub resistance_err_pct: f64,
     pub effort_ratio: f64,
     pub level_speed_mps: f64,
     pub drift_m: f64,
@@ -352,11 +357,13 @@ pub struct RunFigures {
 }
 
 impl RunFigures {
-    pub const NAMES: [&str; 10] = [
+    pub const NAMES: [&str; 12] = [
         "slope_rmse_deg",
         "m_err_pct",
         "k_err_pct",
         "mu_m_err_pct",
+        "mu_m_identified",
+        "resistance_err_pct",
         "effort_ratio",
         "level_speed_mps",
         "drift_m",
@@ -384,6 +391,11 @@ impl RunFigures {
             m_err_pct: p.map_or(nan, |p| p.M_err_pct.abs()),
             k_err_pct: p.map_or(nan, |p| p.K_err_pct.abs()),
             mu_m_err_pct: p.map_or(nan, |p| p.mu_M_err_pct.abs()),
+            mu_m_identified: p.map_or(nan, |p| f64::from(u8::from(p.identified.contains(&"mu_M")))),
+            resistance_err_pct: p.map_or(nan, |p| {
+                let lumped = s.mass_kg * (s.rolling_mu - s.incl_bias_deg.to_radians());
+                100.0 * ((p.mu_M_kg - lumped) / lumped).abs()
+            }),
             effort_ratio: m.effort.ratio_uphill_level.unwrap_or(nan),
             level_speed_mps: level_speed,
             drift_m: m.handsfree.as_ref().and_then(|h| h.drift_m).unwrap_or(nan),
@@ -393,12 +405,14 @@ impl RunFigures {
         }
     }
 
-    pub fn values(&self) -> [f64; 10] {
+    pub fn values(&self) -> [f64; 12] {
         [
             self.slope_rmse_deg,
             self.m_err_pct,
             self.k_err_pct,
             self.mu_m_err_pct,
+            self.mu_m_identified,
+            self.resistance_err_pct,
             self.effort_ratio,
             self.level_speed_mps,
             self.drift_m,

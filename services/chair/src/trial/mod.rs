@@ -316,7 +316,10 @@ fn report<'a>(
         trial: &spec.name,
         runs: results.len(),
         seed: spec.seed,
-        set: set.iter().map(|o| format!("{}={}", o.key, o.value)).collect(),
+        set: set
+            .iter()
+            .map(|o| format!("{}={}", o.key, o.value))
+            .collect(),
         spread: by_mode,
         worst,
     }
