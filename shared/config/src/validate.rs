@@ -217,6 +217,10 @@ pub fn validate_chair(c: &ChairConfig) -> R {
         50.0,
         1e5,
     )?;
+    for (i, off) in e.incl_offset_deg.iter().enumerate() {
+        // Beyond a few degrees it is not an offset but a sensor mounted wrong.
+        within(&format!("estimator.incl_offset_deg[{i}]"), *off, -5.0, 5.0)?;
+    }
     for (key, t) in [
         (
             "sensors.torque",

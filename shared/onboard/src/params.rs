@@ -177,6 +177,9 @@ pub struct EstimatorParams {
     /// Fastest an inclinometer's reading can change (its own dynamics with
     /// any real slope and acceleration); a step beyond it is implausible.
     pub incl_max_rate_dps: f64,
+    /// Each inclinometer's offset, subtracted from its readings: found by
+    /// zeroing on the chair (`estimator::calibration`, reversal on any floor).
+    pub incl_offset_deg: [f64; 2],
     pub motion: MotionFilterParams,
     pub kalman: SlopeKalmanParams,
 }

@@ -236,6 +236,8 @@ pub enum SimError {
     Rig(String),
     /// io's cycle reported a transport or chain error.
     Cycle(String),
+    /// Zeroing the inclinometers failed (`calibration`).
+    Calibration(String),
 }
 
 impl std::fmt::Display for SimError {
@@ -245,6 +247,7 @@ impl std::fmt::Display for SimError {
             Self::Road(e) => write!(f, "road: {e}"),
             Self::Rig(e) => write!(f, "rig: {e}"),
             Self::Cycle(e) => write!(f, "io cycle: {e}"),
+            Self::Calibration(e) => write!(f, "zeroing the inclinometers: {e}"),
         }
     }
 }

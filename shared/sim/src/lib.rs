@@ -12,6 +12,7 @@
 //!   records of each tick, and its evaluation.
 //! - [`invariants`]: what every run must hold, whatever faults it suffered.
 
+pub mod calibration;
 pub mod devices;
 pub mod effort;
 pub mod faults;

@@ -5,6 +5,7 @@
 //! evaluation windows found from its records, one row of figures per run, and
 //! the percentiles of the population. `chair trial` runs them.
 
+use crate::devices::SimError;
 use crate::load::validate_scenario;
 use crate::metrics::{ModeSummary, evaluate};
 use crate::plant::RoadParams;
@@ -108,6 +109,15 @@ pub struct RoadDist {
     pub slope_deg: Dist,
 }
 
+/// The inclinometers zeroed at installation (`crate::calibration`): still
+/// for `still_s` facing each way on a floor of `floor_slope_deg`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CalibrationDist {
+    pub floor_slope_deg: Dist,
+    pub still_s: f64,
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TrialSpec {
@@ -120,6 +130,9 @@ pub struct TrialSpec {
     pub user: UserDist,
     pub chair: ChairDist,
     pub road: RoadDist,
+    /// None: the chairs ride with their inclinometers' raw offsets.
+    #[serde(default)]
+    pub calibration: Option<CalibrationDist>,
 }
 
 impl TrialSpec {
@@ -157,6 +170,16 @@ impl TrialSpec {
         ] {
             d.check(key)?;
         }
+        if let Some(c) = &self.calibration {
+            c.floor_slope_deg.check("calibration.floor_slope_deg")?;
+            if !(1.0..=60.0).contains(&c.still_s) {
+                return Err(ConfigError::invalid(
+                    "calibration.still_s",
+                    c.still_s,
+                    "must be 1 to 60 s (a reversal needs at least 1 s still per position)",
+                ));
+            }
+        }
         // Every run's scenario must load: try the extremes of the ranges.
         for corner in [0.0, 1.0] {
             let pick = |d: Dist| {
@@ -174,6 +197,12 @@ impl TrialSpec {
                 level_m: pick(r.level_m),
                 transition_m: pick(r.transition_m).max(0.01),
                 slope_deg: pick(r.slope_deg),
+                calibration_floor_deg: self
+                    .calibration
+                    .as_ref()
+                    .map_or(f64::NAN, |c| pick(c.floor_slope_deg)),
+                calibration_still_s: self.calibration.as_ref().map_or(0.0, |c| c.still_s),
+                calibration_seed: 0,
             };
             validate_scenario(&s.scenario(self))?;
         }
@@ -229,6 +258,12 @@ pub struct Sampled {
     pub level_m: f64,
     pub transition_m: f64,
     pub slope_deg: f64,
+    /// The floor the inclinometers were zeroed on (NaN: not zeroed).
+    pub calibration_floor_deg: f64,
+    #[serde(skip)]
+    pub calibration_still_s: f64,
+    #[serde(skip)]
+    pub calibration_seed: u64,
 }
 
 /// Run `index` of the trial: its own generator, from the trial's seed and
@@ -249,6 +284,10 @@ pub fn sample(spec: &TrialSpec, index: usize) -> Sampled {
     let transition_m = draw(r.transition_m).max(0.01);
     let slope_deg = draw(r.slope_deg);
     let user = person(spec, &mut draw);
+    let calibration_floor_deg = spec
+        .calibration
+        .as_ref()
+        .map_or(f64::NAN, |c| draw(c.floor_slope_deg));
     Sampled {
         index,
         user,
@@ -260,13 +299,22 @@ pub fn sample(spec: &TrialSpec, index: usize) -> Sampled {
         level_m,
         transition_m,
         slope_deg,
+        calibration_floor_deg,
+        calibration_still_s: spec.calibration.as_ref().map_or(0.0, |c| c.still_s),
+        // Its own noise, apart from the run's.
+        calibration_seed: spec.seed ^ (index as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15),
     }
 }
 
 impl Sampled {
     /// The chair of this run: `base` with the sampled chair and sensors (the
-    /// controller keeps its nominal parameters and initial estimates).
-    pub fn chair(&self, base: &ChairConfig, mode: ControlModeParam) -> ChairConfig {
+    /// controller keeps its nominal parameters and initial estimates), its
+    /// inclinometers zeroed if the trial says so.
+    pub fn chair(
+        &self,
+        base: &ChairConfig,
+        mode: ControlModeParam,
+    ) -> Result<ChairConfig, SimError> {
         let mut c = base.clone();
         c.chair.mass_kg = self.mass_kg;
         c.chair.viscous_nspm = self.viscous_nspm;
@@ -275,7 +323,16 @@ impl Sampled {
         c.sensors.incl2.bias_deg = self.incl_bias_deg;
         c.sensors.torque.noise_nm = self.torque_noise_nm;
         c.control.mode = mode;
-        c
+        if self.calibration_floor_deg.is_finite() {
+            let z = crate::calibration::zero_inclinometers(
+                &c,
+                self.calibration_floor_deg,
+                self.calibration_still_s,
+                self.calibration_seed,
+            )?;
+            c.estimator.incl_offset_deg = z.offset_deg;
+        }
+        Ok(c)
     }
 
     /// The scenario of this run (its evaluation windows are found from the
@@ -346,7 +403,7 @@ pub struct RunFigures {
     /// 1 when the controller reported mu M identified, 0 when not.
     pub mu_m_identified: f64,
     /// Error of the third estimate against what forward rolling can
-    /// identify: mu M - M b, b the inclinometers' offset.
+    /// identify: mu M - M b, b the inclinometers' offset left after zeroing.
     pub resistance_err_pct: f64,
     pub effort_ratio: f64,
     pub level_speed_mps: f64,
@@ -374,7 +431,8 @@ impl RunFigures {
 
     /// NaN where a figure does not apply (parameters of a baseline, a window
     /// too short for the effort ratio, no hands-free episode).
-    pub fn of(m: &ModeSummary, records: &[TickRecord], s: &Sampled) -> Self {
+    /// `chair` is the run's own (its sensors' offsets and their zeroing).
+    pub fn of(m: &ModeSummary, records: &[TickRecord], s: &Sampled, chair: &ChairConfig) -> Self {
         let nan = f64::NAN;
         let p = m.params.as_ref();
         let (level, _) = windows(records, s);
@@ -393,7 +451,12 @@ impl RunFigures {
             mu_m_err_pct: p.map_or(nan, |p| p.mu_M_err_pct.abs()),
             mu_m_identified: p.map_or(nan, |p| f64::from(u8::from(p.identified.contains(&"mu_M")))),
             resistance_err_pct: p.map_or(nan, |p| {
-                let lumped = s.mass_kg * (s.rolling_mu - s.incl_bias_deg.to_radians());
+                // The offset the estimator is left with after zeroing, both sensors' mean.
+                let sensors = &chair.sensors;
+                let zero = chair.estimator.incl_offset_deg;
+                let residual_deg =
+                    0.5 * (sensors.incl1.bias_deg - zero[0] + sensors.incl2.bias_deg - zero[1]);
+                let lumped = s.mass_kg * (s.rolling_mu - residual_deg.to_radians());
                 100.0 * ((p.mu_M_kg - lumped) / lumped).abs()
             }),
             effort_ratio: m.effort.ratio_uphill_level.unwrap_or(nan),

@@ -37,11 +37,13 @@ fn run_one(
     let scenario = s.scenario(spec);
     let mut figures = Vec::new();
     for mode in &spec.modes {
-        let chair = s.chair(base, *mode);
+        let chair = s
+            .chair(base, *mode)
+            .with_context(|| format!("run {index}"))?;
         let run = sim::run::run(&chair, &scenario, *mode)
             .with_context(|| format!("run {index}, mode {}", mode.name()))?;
         let summary = evaluate_run(&chair, &scenario, &s, &run);
-        figures.push(RunFigures::of(&summary, &run.records, &s));
+        figures.push(RunFigures::of(&summary, &run.records, &s, &chair));
     }
     Ok((s, figures))
 }
@@ -172,24 +174,29 @@ pub fn run_alone(
     let s = sample(&spec, index);
     let scenario = s.scenario(&spec);
     std::fs::create_dir_all(out)?;
+    let chairs = spec
+        .modes
+        .iter()
+        .map(|mode| s.chair(&base, *mode))
+        .collect::<Result<Vec<_>, _>>()?;
     let mut runs = Vec::new();
-    for mode in &spec.modes {
-        runs.push(sim::run::run(&s.chair(&base, *mode), &scenario, *mode)?);
+    for (mode, chair) in spec.modes.iter().zip(&chairs) {
+        runs.push(sim::run::run(chair, &scenario, *mode)?);
     }
     let (level, uphill) = sim::trial::windows(&runs[0].records, &s);
     let mut scenario = scenario;
     scenario.evaluation.level_window_s = level;
     scenario.evaluation.uphill_window_s = uphill;
     let rc = sim::load::RunConfig {
-        chair: s.chair(&base, spec.modes[0]),
+        chair: chairs[0].clone(),
         scenario,
         scenario_path: trial_file.to_path_buf(),
     };
-    for mode in &spec.modes {
+    for (mode, chair) in spec.modes.iter().zip(&chairs) {
         crate::resolved::write(
             &out.join(crate::resolved::folder(&rc, *mode)),
             &dir.0,
-            &s.chair(&base, *mode),
+            chair,
             Some((&rc.scenario, &rc.scenario_path)),
         )?;
     }

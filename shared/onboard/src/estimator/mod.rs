@@ -4,6 +4,7 @@
 //! inclinometers. Allocation-free per step; never propagates a NaN into its
 //! filters (a bad reading is replaced by the last good one and flagged).
 
+pub mod calibration;
 mod kalman;
 mod odometry;
 mod slope;
@@ -82,6 +83,8 @@ pub struct Estimator {
     metres_per_count: f64,
     track_width_m: f64,
     incl_range_rad: f64,
+    /// Each inclinometer's offset, subtracted from its readings (radians).
+    incl_offset_rad: [f64; 2],
     torque_range_nm: f64,
     odometry: Odometry,
     forward: MotionFilter,
@@ -136,6 +139,7 @@ impl Estimator {
             metres_per_count,
             track_width_m: cfg.chair.track_width_m,
             incl_range_rad: s.incl1.range_deg.min(s.incl2.range_deg).to_radians(),
+            incl_offset_rad: cfg.estimator.incl_offset_deg.map(f64::to_radians),
             torque_range_nm: s.torque.range_nm,
             odometry: Odometry::default(),
             forward: MotionFilter::new(t_s, e.motion.jerk_psd, position_noise),
@@ -336,7 +340,7 @@ impl Estimator {
         // One inclinometer lost: the other carries on alone (degraded).
         flags.set(EstimateFlags::INCL_LOST, ok1 != ok2);
         Inclinometers {
-            y: [y1, y2],
+            y: [y1 - self.incl_offset_rad[0], y2 - self.incl_offset_rad[1]],
             ok: [ok1, ok2],
         }
     }
