@@ -406,6 +406,11 @@ pub struct RunFigures {
     /// identify: mu M - M b, b the inclinometers' offset left after zeroing.
     pub resistance_err_pct: f64,
     pub effort_ratio: f64,
+    /// Mean speed on the slope over mean speed on level ground: a person at
+    /// their comfort effort pushes the same either way, so for them the
+    /// effort ratio is 1 by construction and this ratio tells the assist's
+    /// promise instead (1: the slope felt like level ground).
+    pub speed_ratio: f64,
     pub level_speed_mps: f64,
     pub drift_m: f64,
     pub max_speed_mps: f64,
@@ -414,7 +419,7 @@ pub struct RunFigures {
 }
 
 impl RunFigures {
-    pub const NAMES: [&str; 12] = [
+    pub const NAMES: [&str; 13] = [
         "slope_rmse_deg",
         "m_err_pct",
         "k_err_pct",
@@ -422,6 +427,7 @@ impl RunFigures {
         "mu_m_identified",
         "resistance_err_pct",
         "effort_ratio",
+        "speed_ratio",
         "level_speed_mps",
         "drift_m",
         "max_speed_mps",
@@ -435,15 +441,18 @@ impl RunFigures {
     pub fn of(m: &ModeSummary, records: &[TickRecord], s: &Sampled, chair: &ChairConfig) -> Self {
         let nan = f64::NAN;
         let p = m.params.as_ref();
-        let (level, _) = windows(records, s);
-        let level_speed = level.map_or(nan, |[a, b]| {
-            let v: Vec<f64> = records
-                .iter()
-                .filter(|r| r.t_s >= a && r.t_s < b)
-                .map(|r| r.v_mps)
-                .collect();
-            v.iter().sum::<f64>() / v.len().max(1) as f64
-        });
+        let (level, uphill) = windows(records, s);
+        let mean_speed = |w: Option<[f64; 2]>| {
+            w.map_or(nan, |[a, b]| {
+                let v: Vec<f64> = records
+                    .iter()
+                    .filter(|r| r.t_s >= a && r.t_s < b)
+                    .map(|r| r.v_mps)
+                    .collect();
+                v.iter().sum::<f64>() / v.len().max(1) as f64
+            })
+        };
+        let level_speed = mean_speed(level);
         Self {
             slope_rmse_deg: m.slope.rmse_deg,
             m_err_pct: p.map_or(nan, |p| p.M_err_pct.abs()),
@@ -460,6 +469,7 @@ impl RunFigures {
                 100.0 * ((p.mu_M_kg - lumped) / lumped).abs()
             }),
             effort_ratio: m.effort.ratio_uphill_level.unwrap_or(nan),
+            speed_ratio: mean_speed(uphill) / level_speed,
             level_speed_mps: level_speed,
             drift_m: m.handsfree.as_ref().and_then(|h| h.drift_m).unwrap_or(nan),
             max_speed_mps: m.safety.max_speed_mps,
@@ -468,7 +478,7 @@ impl RunFigures {
         }
     }
 
-    pub fn values(&self) -> [f64; 12] {
+    pub fn values(&self) -> [f64; 13] {
         [
             self.slope_rmse_deg,
             self.m_err_pct,
@@ -477,6 +487,7 @@ impl RunFigures {
             self.mu_m_identified,
             self.resistance_err_pct,
             self.effort_ratio,
+            self.speed_ratio,
             self.level_speed_mps,
             self.drift_m,
             self.max_speed_mps,

@@ -297,9 +297,11 @@ fn report<'a>(
             ) {
                 continue;
             }
+            // The worst run of a count is only worth listing when it is not 0.
+            let listed = |v: f64| v.is_finite() && (*name != "invariants_broken" || v > 0.0);
             let Some((s, f)) = results
                 .iter()
-                .filter(|(_, f)| f[m].values()[k].is_finite())
+                .filter(|(_, f)| listed(f[m].values()[k]))
                 .max_by(|a, b| a.1[m].values()[k].total_cmp(&b.1[m].values()[k]))
             else {
                 continue;
