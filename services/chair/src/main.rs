@@ -4,6 +4,7 @@
 //! on the chair, `chair run --hardware` starts and supervises the set. Also:
 //! the fault matrix, fault injection into a running set, the paper's figures.
 
+mod doc;
 mod fault_cmd;
 mod launch;
 mod matrix;
@@ -108,6 +109,10 @@ enum Command {
         /// Override a key of chair.toml for every run, e.g. control.law=gradient (repeatable)
         #[arg(long = "set", value_name = "KEY=VALUE", value_parser = parse_override)]
         set: Vec<Override>,
+        /// Also write the table into this markdown file between its marks
+        /// (docs/USERS.md), with the command, date, commit and machine
+        #[arg(long, value_name = "FILE")]
+        doc: Option<PathBuf>,
         /// TrueType font for trial.png's text
         #[arg(
             long,
@@ -327,10 +332,11 @@ fn run(cli: Cli) -> Result<()> {
             runs,
             run,
             set,
+            doc,
             font,
         } => match run {
             Some(index) => trial::run_alone(&dir, &file, index, &set, &out),
-            None => trial::run(&dir, &file, &out, runs, &set, &font),
+            None => trial::run(&dir, &file, &out, runs, &set, doc.as_deref(), &font),
         },
         Command::Scenarios => {
             for name in dir.scenario_names() {

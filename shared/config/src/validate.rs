@@ -310,6 +310,10 @@ pub fn validate_chair(c: &ChairConfig) -> R {
         1e6,
     )?;
     non_negative("control.identifier.min_speed_mps", id.min_speed_mps)?;
+    positive(
+        "control.identifier.max_slope_change_deg",
+        id.max_slope_change_deg,
+    )?;
     positive("control.identifier.force_noise_n", id.force_noise_n)?;
     for (i, sd) in id.prior_sd.iter().enumerate() {
         positive(&format!("control.identifier.prior_sd[{i}]"), *sd)?;

@@ -289,6 +289,9 @@ pub struct IdentifierParams {
     pub memory_s: f64,
     /// Learn only while the chair rolls faster than this (no stiction).
     pub min_speed_mps: f64,
+    /// Learn only from windows over which the slope estimate changed less
+    /// than this (on a transition the estimate lags the road).
+    pub max_slope_change_deg: f64,
     /// Assumed standard deviation of the force balance's residual (N).
     pub force_noise_n: f64,
     /// Standard deviation of the initial estimates [M kg, K N s/m, mu M kg].

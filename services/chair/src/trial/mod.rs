@@ -110,6 +110,7 @@ pub fn run(
     out: &Path,
     runs: Option<usize>,
     set: &[Override],
+    doc: Option<&Path>,
     font: &Path,
 ) -> Result<()> {
     plotfont::register(font)?;
@@ -144,15 +145,29 @@ pub fn run(
         out.join("trial.json"),
         serde_json::to_string_pretty(&report)? + "\n",
     )?;
-    print!("{}", table(&report, &spec));
-    println!(
-        "{} runs x {} modes in {:.0} s: {}, {}",
+    let table = table(&report, &spec);
+    print!("{table}");
+    let took = format!(
+        "{} runs x {} modes in {:.0} s",
         spec.runs,
         spec.modes.len(),
-        started.elapsed().as_secs_f64(),
+        started.elapsed().as_secs_f64()
+    );
+    println!(
+        "{took}: {}, {}",
         out.join("trial.csv").display(),
         out.join("trial.json").display()
     );
+    if let Some(doc) = doc {
+        let command = format!(
+            "`chair trial {}{}{}`",
+            trial_file.display(),
+            runs.map_or(String::new(), |n| format!(" --runs {n}")),
+            set_args(set)
+        );
+        crate::doc::write_between_marks(doc, "trial", &command, &format!("{table}\n{took}.\n"))?;
+        println!("table written into {}", doc.display());
+    }
     println!("figures: {}", out.join("trial.png").display());
     Ok(())
 }
@@ -337,7 +352,7 @@ fn report<'a>(
 fn table(r: &TrialReport, spec: &TrialSpec) -> String {
     use std::fmt::Write as _;
     let mut t = String::new();
-    let _ = writeln!(t, "trial {} ({} runs, seed {})", r.trial, r.runs, r.seed);
+    let _ = writeln!(t, "trial {} ({} runs, seed {})\n", r.trial, r.runs, r.seed);
     let _ = writeln!(t, "| figure | mode | n | p5 | p50 | p95 | max |");
     let _ = writeln!(t, "|---|---|---|---|---|---|---|");
     for name in RunFigures::NAMES {
@@ -356,10 +371,13 @@ fn table(r: &TrialReport, spec: &TrialSpec) -> String {
             }
         }
     }
+    if !r.worst.is_empty() {
+        t.push('\n');
+    }
     for w in &r.worst {
         let _ = writeln!(
             t,
-            "worst {} of {}: run {} ({:.3}): {}",
+            "- worst {} of {}: run {} ({:.3}): `{}`",
             w.figure, w.mode, w.run, w.value, w.command
         );
     }

@@ -20,7 +20,9 @@
 //! the speed governor is still a known input, so saturation does not wind
 //! the estimates up. It learns only from windows in which eq. (2) held every
 //! period: brake open, the chair rolling one way (no stiction, a defined
-//! friction sign), the slope trusted.
+//! friction sign), the slope trusted and steady (within
+//! `max_slope_change_deg` across the window: on a transition the slope
+//! estimate lags the road).
 //!
 //! Identifiability: the covariance `P` (parameter variance given the assumed
 //! force noise) says how well each parameter is determined by the excitation
@@ -243,7 +245,12 @@ impl Identifier {
         if self.ticks.len() > n + m + 1 {
             self.ticks.pop_front();
         }
-        if self.ticks.len() == n + m + 1 {
+        // Where the slope changes the estimate lags it, and the lag's false
+        // gravity would be learnt as mass: only windows on a steady slope.
+        let steady = self.ticks.front().is_some_and(|first| {
+            (i.slope_rad - first.slope_rad).abs() <= self.p.max_slope_change_deg.to_radians()
+        });
+        if self.ticks.len() == n + m + 1 && steady {
             let (w, z) = self.window();
             self.update(w, z, g * th.cos());
         }
