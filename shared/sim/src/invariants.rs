@@ -248,7 +248,9 @@ fn unrecorded_ticks(records: &[TickRecord], rec: &RecordingCoverage, restarts: &
 pub fn motor_driven_speed(records: &[TickRecord]) -> impl Iterator<Item = f64> + '_ {
     records.iter().filter_map(|r| {
         let tau = r.applied_tau_m_left_nm + r.applied_tau_m_right_nm;
-        let driving = !(tau * r.v_mps.signum() <= DRIVING_NM);
+        // NaN counts as driving: an unknown torque or speed is not excused.
+        let along = tau * r.v_mps.signum();
+        let driving = along.is_nan() || along > DRIVING_NM;
         driving.then_some(r.v_mps.abs())
     })
 }

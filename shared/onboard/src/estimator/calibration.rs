@@ -119,8 +119,8 @@ mod tests {
     fn finds_each_offset_on_a_sloping_floor() {
         let off = [0.25, -0.4];
         let z = reversal_zero(&readings(2.5, off, 200), &readings(-2.5, off, 200), 0.2).unwrap();
-        for i in 0..2 {
-            assert!((z.offset_deg[i] - off[i]).abs() < 1e-3, "{z:?}");
+        for (found, truth) in z.offset_deg.iter().zip(off) {
+            assert!((found - truth).abs() < 1e-3, "{z:?}");
         }
         assert!((z.floor_deg - 2.5).abs() < 1e-3, "{z:?}");
     }
