@@ -11,6 +11,8 @@ mod matrix;
 mod output;
 mod recorder;
 mod recording;
+mod replay;
+mod replay_set;
 mod report;
 mod resolved;
 mod run;
@@ -139,6 +141,31 @@ enum Command {
         #[arg(long = "set", value_name = "KEY=VALUE", value_parser = parse_override)]
         set: Vec<Override>,
     },
+    /// Re-run a recorded drive's sensor samples through this build's estimator
+    /// and controller (open loop) and compare with what was recorded.
+    Replay {
+        /// A drive log (.drive), the .rrd it sits beside, or a run folder
+        recording: PathBuf,
+        /// Where the replay's run folder and replay.json go
+        #[arg(long, value_name = "DIR", default_value = "runs/replay")]
+        out: PathBuf,
+        /// Override a key of the recorded configuration, e.g. estimator.mode=kalman (repeatable)
+        #[arg(long = "set", value_name = "KEY=VALUE", value_parser = parse_override)]
+        set: Vec<Override>,
+        /// Through the real services over iceoryx2 (lockstep) instead of in one process
+        #[arg(long)]
+        process_set: bool,
+        /// A new command further than this from the recorded one (N m, either
+        /// wheel) is where the recorded future stops being what it would have seen
+        #[arg(long, default_value_t = 0.5)]
+        tolerance_nm: f64,
+        /// TrueType font for the overlay figures' text
+        #[arg(
+            long,
+            default_value = "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf"
+        )]
+        font: PathBuf,
+    },
     /// The paper's figures (PNG) from a run's ticks.csv and summary.json, into the run's folder.
     Report {
         /// A folder written by `chair sim` or `chair run`
@@ -250,6 +277,7 @@ fn run(cli: Cli) -> Result<()> {
                 out: &a.out,
                 stop,
                 cycle_logs,
+                replay: None,
             };
             let summary = run::run_scenario(&rc, &opts)?;
             print_summary(&summary, a.json)
@@ -306,6 +334,29 @@ fn run(cli: Cli) -> Result<()> {
                 );
             }
             Ok(())
+        }
+        Command::Replay {
+            recording,
+            out,
+            set,
+            process_set,
+            tolerance_nm,
+            font,
+        } => {
+            if !(tolerance_nm >= 0.0 && tolerance_nm.is_finite()) {
+                anyhow::bail!("--tolerance-nm must be a finite number >= 0, not {tolerance_nm}");
+            }
+            replay::run(
+                &dir,
+                &replay::ReplayOptions {
+                    recording: &recording,
+                    out: &out,
+                    set: &set,
+                    process_set,
+                    tolerance_nm,
+                    font: &font,
+                },
+            )
         }
         Command::Report { run_dir, font } => {
             // True parameter values for Fig. 9 come from the configuration.

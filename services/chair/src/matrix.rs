@@ -137,6 +137,7 @@ pub fn run_matrix(o: &MatrixOptions) -> Result<(String, bool)> {
                     out: &run_dir,
                     stop: Arc::clone(&o.stop),
                     cycle_logs: false,
+                    replay: None,
                 };
                 let summary =
                     run_scenario(&rc, &opts).with_context(|| format!("matrix run {name}"))?;

@@ -7,7 +7,7 @@ use sim::{SimRun, TickRecord};
 use std::fmt::Write as _;
 use std::path::Path;
 
-fn write_ticks(path: &Path, records: &[TickRecord]) -> Result<()> {
+pub fn write_ticks(path: &Path, records: &[TickRecord]) -> Result<()> {
     let mut w =
         csv::Writer::from_path(path).with_context(|| format!("creating {}", path.display()))?;
     for r in records {

@@ -153,6 +153,39 @@ fn figure(path: &Path, rows: usize, draw: impl FnOnce(&[Area]) -> Result<()>) ->
     Ok(())
 }
 
+/// One signal as recorded and as replayed (`chair replay`), with their
+/// difference below.
+pub fn overlay(
+    path: &Path,
+    signal: &str,
+    unit: &str,
+    recorded: Vec<(f64, f64)>,
+    replayed: Vec<(f64, f64)>,
+) -> Result<()> {
+    let diff: Vec<(f64, f64)> = recorded
+        .iter()
+        .zip(&replayed)
+        .map(|(a, b)| (b.0, b.1 - a.1))
+        .collect();
+    figure(path, 2, |a| {
+        panel(
+            &a[0],
+            &format!("{signal}: recorded and replayed"),
+            unit,
+            &[
+                line("recorded", recorded, TRUTH),
+                line("replayed", replayed, ESTIMATE),
+            ],
+        )?;
+        panel(
+            &a[1],
+            &format!("{signal}: replayed - recorded"),
+            unit,
+            &[line("difference", diff, OTHER)],
+        )
+    })
+}
+
 /// Write the figures of `run_dir`; returns the files written.
 pub fn report(run_dir: &Path, cfg: &ChairConfig, font: &Path) -> Result<Vec<PathBuf>> {
     plotfont::register(font)?;

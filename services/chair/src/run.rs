@@ -39,6 +39,9 @@ pub struct RunOptions<'a> {
     /// io, plant, estimator and controller write `cycles-SERVICE-MODE.csv`
     /// (each cycle's event instants) and its `.proc.json` into `out`.
     pub cycle_logs: bool,
+    /// A replay (`chair replay --process-set`): io publishes this drive log's
+    /// sensor samples (and truth) instead of running the CAN cycle; no plant.
+    pub replay: Option<&'a Path>,
 }
 
 /// Before any run: termination signals set the returned flag, iceoryx2 uses
@@ -165,12 +168,17 @@ pub fn run_mode(rc: &RunConfig, mode: ControlModeParam, opts: &RunOptions) -> Re
                     "--recording".into(),
                     part_path(&recording, generation).display().to_string(),
                 ]),
-                ServiceId::Io => a.extend([
-                    "--ticks".into(),
-                    ticks.to_string(),
-                    "--report".into(),
-                    part_path(&report, generation).display().to_string(),
-                ]),
+                ServiceId::Io => {
+                    a.extend([
+                        "--ticks".into(),
+                        ticks.to_string(),
+                        "--report".into(),
+                        part_path(&report, generation).display().to_string(),
+                    ]);
+                    if let Some(log) = opts.replay {
+                        a.extend(["--replay".into(), log.display().to_string()]);
+                    }
+                }
                 _ => {}
             }
             let logged = [
@@ -209,11 +217,16 @@ pub fn run_mode(rc: &RunConfig, mode: ControlModeParam, opts: &RunOptions) -> Re
         .collect();
     let faulty = !rc.scenario.faults.is_empty() || rc.chair.faults.enabled;
     let result = (|| -> Result<(SimRun, TimingSummary)> {
-        let mut first = vec![
-            ServiceId::Plant,
-            ServiceId::Estimator,
-            ServiceId::Controller,
-        ];
+        // A replay has no simulated world: io publishes the recorded one.
+        let mut first = if opts.replay.is_some() {
+            vec![ServiceId::Estimator, ServiceId::Controller]
+        } else {
+            vec![
+                ServiceId::Plant,
+                ServiceId::Estimator,
+                ServiceId::Controller,
+            ]
+        };
         if opts.view {
             first.push(ServiceId::Viewer);
         }

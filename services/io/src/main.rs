@@ -43,6 +43,10 @@ struct Args {
     /// First tick to send (a restarted io carries on where the last one stopped)
     #[arg(long, default_value_t = 0)]
     first_tick: u64,
+    /// Replay (`chair replay --process-set`): publish this drive log's sensor
+    /// samples and truth, one tick at a time in lockstep, instead of the CAN cycle
+    #[arg(long, value_name = "DRIVE_LOG")]
+    replay: Option<PathBuf>,
 }
 
 fn main() -> std::process::ExitCode {
@@ -101,6 +105,9 @@ impl Chain for BusChain {
 
 fn run(args: Args) -> Result<()> {
     let mut ctx = Context::start(ServiceId::Io, &args.common)?;
+    if let Some(log) = &args.replay {
+        return replay(&mut ctx, &args, log);
+    }
     let realtime = ctx.args.realtime;
     let period_ns = (ctx.cfg.period_s() * 1e9).round() as u64;
     let period = Duration::from_nanos(period_ns);
@@ -235,5 +242,82 @@ fn run(args: Args) -> Result<()> {
         service::files::write_json(path, &report)?;
     }
     ctx.health(state::DONE, tick);
+    Ok(())
+}
+
+/// A recorded drive through the chain: per tick, the recorded truth (a
+/// truth of NaN for a drive on the chair) and sensor sample published, then
+/// the controller's command awaited, as in lockstep. The drive log's own
+/// checks apply: a damaged log replays up to the damage.
+fn replay(ctx: &mut Context, args: &Args, log: &std::path::Path) -> Result<()> {
+    use drive_log::{DriveLog, Entry};
+    use msgs::PlantTruth;
+    use std::collections::BTreeMap;
+    let bytes = std::fs::read(log).with_context(|| format!("reading {}", log.display()))?;
+    let drive = DriveLog::read(&bytes).with_context(|| format!("{}", log.display()))?;
+    let mut ticks: BTreeMap<u64, (Option<PlantTruth>, Option<SensorSample>)> = BTreeMap::new();
+    for e in &drive.entries {
+        match *e {
+            Entry::Truth(t) if t.has_current_version() => {
+                ticks.entry(t.header.tick).or_default().0 = Some(t)
+            }
+            Entry::Sensors(s) if s.has_current_version() => {
+                ticks.entry(s.header.tick).or_default().1 = Some(s)
+            }
+            _ => {}
+        }
+    }
+    let mut chain = BusChain {
+        sensors: ctx.bus.publisher::<SensorSample>(&topics::SENSORS)?,
+        commands: ctx
+            .bus
+            .subscriber::<MotorCommand>(&topics::COMMAND)?
+            .only_from_node(&format!(
+                "{}/{}",
+                ctx.args.prefix,
+                ServiceId::Controller.name()
+            )),
+    };
+    let truth = ctx.bus.publisher::<PlantTruth>(&topics::TRUTH)?;
+    let budget = Duration::from_secs_f64(ctx.cfg.supervision.lockstep_budget_ms * 1e-3);
+    let limit = args.ticks.unwrap_or(u64::MAX);
+    ctx.health(state::READY, 0);
+    tracing::info!(log = %log.display(), ticks = ticks.len(), "io replaying a drive");
+    let started = Instant::now();
+    let (mut sent, mut missing_commands) = (0u64, 0u64);
+    for (&tick, (t, s)) in ticks.iter().take(limit as usize) {
+        if ctx.stop_requested() {
+            break;
+        }
+        let Some(s) = s else { continue };
+        let t = t.unwrap_or(PlantTruth {
+            header: Header::new(PlantTruth::VERSION, tick, s.header.stamp_ns),
+            x_m: f64::NAN,
+            v_mps: f64::NAN,
+            a_mps2: f64::NAN,
+            slope_rad: f64::NAN,
+            ..PlantTruth::default()
+        });
+        truth.send_quietly(t)?;
+        chain.publish(*s)?;
+        if chain.recv_command(budget)?.is_none() {
+            missing_commands += 1;
+        }
+        sent += 1;
+        ctx.beat(state::READY, tick);
+    }
+    tracing::info!(ticks = sent, missing_commands, "io done replaying");
+    if let Some(path) = &args.report {
+        let report = IoReport {
+            ticks: sent,
+            wall_s: started.elapsed().as_secs_f64(),
+            realtime: false,
+            missing_commands,
+            rejected_commands: chain.commands.rejected(),
+            ..IoReport::default()
+        };
+        service::files::write_json(path, &report)?;
+    }
+    ctx.health(state::DONE, sent);
     Ok(())
 }

@@ -18,6 +18,12 @@
 //! atomically), so the supervisor knows what a killed logger's file holds.
 //! In real time the logger runs SCHED_IDLE: it only takes a core the control
 //! chain leaves idle.
+//!
+//! Beside each `.rrd` it writes the drive log (`.drive`, crate `drive-log`):
+//! the sensor samples, estimates, commands and controller telemetry byte for
+//! byte as published, after a header with the resolved configuration, the
+//! scenario and the build, so `chair replay` can re-run the drive. It is
+//! flushed with the recording and rotated and deleted with it.
 
 use anyhow::{Context as _, Result};
 use clap::Parser;
@@ -59,6 +65,9 @@ fn main() -> std::process::ExitCode {
     service::exit_code("chair-logger", run(Args::parse()))
 }
 
+/// The drive log beside a recording.
+type DriveLog = drive_log::LogWriter<std::io::BufWriter<std::fs::File>>;
+
 /// Where the recording goes: one file, or a rotating series.
 struct Target {
     dir: Option<PathBuf>,
@@ -67,9 +76,18 @@ struct Target {
     sequence: u32,
     max_bytes: u64,
     keep: usize,
+    drive_header: drive_log::LogHeader,
 }
 
 impl Target {
+    fn open_drive_log(&self) -> Result<DriveLog> {
+        let path = self.file.with_extension(drive_log::EXTENSION);
+        let f =
+            std::fs::File::create(&path).with_context(|| format!("creating {}", path.display()))?;
+        drive_log::LogWriter::create(std::io::BufWriter::new(f), &self.drive_header)
+            .with_context(|| format!("writing {}", path.display()))
+    }
+
     fn open(&self) -> Result<rerun::RecordingStream> {
         if let Some(dir) = self.file.parent() {
             std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
@@ -103,6 +121,12 @@ impl Target {
         for old in telemetry::rotation::to_delete(&names, self.keep) {
             if let Err(e) = std::fs::remove_file(dir.join(&old)) {
                 tracing::warn!(file = %old, error = %e, "could not delete an old recording");
+            }
+            let drive = dir.join(&old).with_extension(drive_log::EXTENSION);
+            if drive.exists()
+                && let Err(e) = std::fs::remove_file(&drive)
+            {
+                tracing::warn!(file = %drive.display(), error = %e, "could not delete an old drive log");
             }
         }
         tracing::info!(file = %self.file.display(), "recording rotated");
@@ -144,8 +168,29 @@ fn run(args: Args) -> Result<()> {
         sequence: 0,
         max_bytes: (r.max_file_mib * 1024.0 * 1024.0) as u64,
         keep: r.keep_files as usize,
+        drive_header: drive_log::LogHeader {
+            build: drive_log::BUILD.to_string(),
+            chair_toml: toml::to_string(&ctx.cfg).context("the configuration as TOML")?,
+            scenario_toml: match &ctx.scenario {
+                Some(f) => Some(
+                    std::fs::read_to_string(&f.path)
+                        .with_context(|| format!("reading {}", f.path.display()))?,
+                ),
+                None => None,
+            },
+            how: if args.rotate_dir.is_some() {
+                "hardware"
+            } else if ctx.args.realtime {
+                "real time"
+            } else {
+                "lockstep"
+            }
+            .to_string(),
+            started_unix_s: start_unix_s,
+        },
     };
     let rec = target.open()?;
+    let mut drive = target.open_drive_log()?;
     let ch = &ctx.cfg.chair;
     let mut logger = Writer::new(
         rec,
@@ -166,7 +211,11 @@ fn run(args: Args) -> Result<()> {
         topics.drain(&mut |s| {
             samples += 1;
             written.see(&s);
-            if let Err(e) = logger.log(&s)
+            let logged = drive_entry(&s)
+                .map_or(Ok(()), |e| drive.write(&e))
+                .context("writing the drive log")
+                .and_then(|()| logger.log(&s));
+            if let Err(e) = logged
                 && failure.is_none()
             {
                 failure = Some(e);
@@ -180,12 +229,14 @@ fn run(args: Args) -> Result<()> {
                 .rec
                 .flush_blocking()
                 .context("flushing the recording")?;
+            drive.flush().context("flushing the drive log")?;
             last_flush = Instant::now();
             if let (Some([first, flushed]), None) = (written.span(), &target.dir) {
                 write_progress(&target.file, first, flushed, logger.dropped());
             }
             if let Some(rec) = target.next_if_full()? {
                 logger.restart(rec);
+                drive = target.open_drive_log()?;
             }
             let state = if reported_drops > 0 {
                 state::DEGRADED
@@ -208,16 +259,34 @@ fn run(args: Args) -> Result<()> {
     topics.drain(&mut |s| {
         samples += 1;
         written.see(&s);
+        if let Some(e) = drive_entry(&s) {
+            let _ = drive.write(&e);
+        }
         let _ = logger.log(&s);
     })?;
     logger
         .rec
         .flush_blocking()
         .context("flushing the recording")?;
+    drive.flush().context("flushing the drive log")?;
     if let (Some([first, flushed]), None) = (written.span(), &target.dir) {
         write_progress(&target.file, first, flushed, logger.dropped());
     }
     tracing::info!(samples, dropped = logger.dropped(), recording = %target.file.display(), "logger stopping");
     ctx.health(state::STOPPING, 0);
     Ok(())
+}
+
+/// What of a sample goes into the drive log (all but timing and health).
+fn drive_entry(s: &service::recorder::Sample) -> Option<drive_log::Entry> {
+    use drive_log::Entry;
+    use service::recorder::Sample;
+    Some(match *s {
+        Sample::Truth(m) => Entry::Truth(m),
+        Sample::Sensors(m) => Entry::Sensors(m),
+        Sample::Estimate(m) => Entry::Estimate(m),
+        Sample::Command(m) => Entry::Command(m),
+        Sample::Control(m) => Entry::Control(m),
+        Sample::Timing(_) | Sample::Health(_) => return None,
+    })
 }

@@ -232,7 +232,9 @@ pub struct ControllerTelemetry {
     /// The parameters identified so far: bit 0 M, bit 1 K, bit 2 mu M
     /// (`onboard::control::IDENTIFIED_*`); 0 under the gradient law.
     pub identified: u8,
-    pub _reserved: [u8; 1],
+    /// Age of the estimate this command used, in ticks: 0 its own tick's,
+    /// 1-254 an older one reused, 255 none (a replay pairs the same way).
+    pub estimate_age_ticks: u8,
 }
 message!(ControllerTelemetry, 2, 128);
 

@@ -22,6 +22,7 @@ pub mod metrics;
 pub mod plant;
 pub mod prbs;
 pub mod record;
+pub mod replay;
 pub mod run;
 pub mod scenario;
 pub mod sensors;

@@ -294,7 +294,12 @@ impl Controller {
             } else {
                 self.identifier.identified()
             },
-            _reserved: [0; 1],
+            estimate_age_ticks: u8::try_from(estimate_age_ticks.min(254)).unwrap_or(254)
+                | if estimate_age_ticks == u64::MAX {
+                    255
+                } else {
+                    0
+                },
         };
         (cmd, telemetry)
     }
