@@ -68,6 +68,9 @@ struct ReplayReport {
     config_changes: Vec<ConfigChange>,
     ticks_recorded: usize,
     ticks_replayed: usize,
+    /// Wall time of the replay itself, and how much faster than the drive.
+    replay_wall_s: f64,
+    faster_than_real_time: f64,
     first_tick: Option<u64>,
     last_tick: Option<u64>,
     recorded_command_sha256: String,
@@ -134,6 +137,7 @@ pub fn run(dir: &ConfigDir, o: &ReplayOptions) -> Result<()> {
     std::fs::create_dir_all(o.out.join("config"))
         .with_context(|| format!("creating {}", o.out.display()))?;
     let scenario = scenario_of(o.out, &log.header, &cfg, &recorded)?;
+    let started = std::time::Instant::now();
     let (now, replayed) = if o.process_set {
         let now = crate::replay_set::replay(dir, &cfg, &recorded, scenario.clone(), &path, o.out)?;
         (now, None)
@@ -144,6 +148,7 @@ pub fn run(dir: &ConfigDir, o: &ReplayOptions) -> Result<()> {
             Some(replayed),
         )
     };
+    let replay_s = started.elapsed().as_secs_f64();
     let ticks: Vec<u64> = now.iter().map(|r| r.tick).collect();
     let was = sim::replay::recorded_records(&cfg, &recorded, &ticks);
     let inputs = Inputs {
@@ -154,6 +159,7 @@ pub fn run(dir: &ConfigDir, o: &ReplayOptions) -> Result<()> {
         recorded: &recorded,
         scenario,
         notes,
+        replay_s,
     };
     write(o, &inputs, was, now, replayed.as_deref())
 }
@@ -167,6 +173,8 @@ struct Inputs<'a> {
     recorded: &'a [RecordedTick],
     scenario: sim::scenario::Scenario,
     notes: Vec<String>,
+    /// Wall time of the replay itself (reading and writing files apart).
+    replay_s: f64,
 }
 
 fn write(
@@ -228,6 +236,8 @@ fn write(
         config_changes: config_changes(i.recorded_cfg, cfg)?,
         ticks_recorded: i.recorded.len(),
         ticks_replayed: now.len(),
+        replay_wall_s: i.replay_s,
+        faster_than_real_time: now.len() as f64 / cfg.rate_hz / i.replay_s.max(1e-9),
         first_tick: now.first().map(|r| r.tick),
         last_tick: now.last().map(|r| r.tick),
         commands_identical: recorded_hash == replayed_hash,
@@ -359,13 +369,15 @@ fn table(r: &ReplayReport) -> String {
     let mut t = String::new();
     let _ = writeln!(
         t,
-        "replay of {} ({}, build {}), {} ticks (ticks {}-{})",
+        "replay of {} ({}, build {}), {} ticks (ticks {}-{}) in {:.3} s: {:.0}x real time",
         r.recording,
         r.how_recorded,
         r.recorded_build,
         r.ticks_replayed,
         r.first_tick.unwrap_or(0),
-        r.last_tick.unwrap_or(0)
+        r.last_tick.unwrap_or(0),
+        r.replay_wall_s,
+        r.faster_than_real_time
     );
     if let Some(d) = &r.damage {
         let _ = writeln!(t, "DAMAGED: replayed up to the damage: {d}");

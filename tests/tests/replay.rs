@@ -1,0 +1,178 @@
+//! `chair replay`: a drive recorded by `chair run` re-runs through the
+//! estimator and controller bit for bit, in one process and through the
+//! process set; a changed estimator reports its differences, which match a
+//! `chair sim` of the same change until the open-loop caveat applies; a
+//! recording cut mid-file replays up to the cut; what is not a recording is
+//! refused clearly.
+
+use serde_json::Value;
+use std::path::Path;
+use system_tests::{chair, sim};
+
+fn run_recorded(out: &Path) {
+    let o = chair(&["run", "paper-estimation", "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        out.join("recording.drive").exists(),
+        "no drive log beside the recording"
+    );
+}
+
+fn replay(recording: &Path, out: &Path, extra: &[&str]) -> Value {
+    let mut args = vec![
+        "replay",
+        recording.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    let o = chair(&args);
+    assert!(
+        o.status.success(),
+        "chair replay {extra:?} failed:\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    serde_json::from_str(&std::fs::read_to_string(out.join("replay.json")).unwrap()).unwrap()
+}
+
+fn column(csv: &str, name: &str) -> Vec<f64> {
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let i = header.iter().position(|h| *h == name).unwrap();
+    lines
+        .map(|l| l.split(',').nth(i).unwrap().parse().unwrap_or(f64::NAN))
+        .collect()
+}
+
+#[test]
+fn a_recorded_drive_replays_bit_for_bit_in_one_process_and_through_the_process_set() {
+    let d = tempfile::tempdir().unwrap();
+    let drive = d.path().join("drive");
+    run_recorded(&drive);
+    let recorded = std::fs::read_to_string(drive.join("ticks.csv")).unwrap();
+    for (name, extra) in [("one", &[][..]), ("set", &["--process-set"][..])] {
+        let out = d.path().join(name);
+        // The run folder, the .rrd beside the drive log, or the log itself.
+        let r = replay(&drive.join("recording.rrd"), &out, extra);
+        assert_eq!(r["commands_identical"], true, "{name}: {r}");
+        assert_eq!(r["recorded_command_sha256"], r["replayed_command_sha256"]);
+        assert_eq!(r["ticks_replayed"], 1500, "{name}: {r}");
+        assert!(r["damage"].is_null());
+        assert_eq!(r["config_changes"].as_array().unwrap().len(), 0, "{r}");
+        for s in r["signals"].as_array().unwrap() {
+            assert!(s["first_diverging_tick"].is_null(), "{name}: {s}");
+        }
+        let replayed = std::fs::read_to_string(out.join("ticks.csv")).unwrap();
+        assert!(
+            replayed == recorded,
+            "{name}: ticks.csv differs from the recorded drive's"
+        );
+        // The replay is a recording itself.
+        assert!(out.join("recording.drive").exists(), "{name}");
+        assert!(out.join("summary.json").exists() && out.join("config/chair.toml").exists());
+    }
+    assert!(
+        d.path().join("set/recording.rrd").exists(),
+        "the process set's logger records"
+    );
+}
+
+#[test]
+fn a_changed_estimator_reports_what_changed_as_a_simulation_of_the_change_would() {
+    let d = tempfile::tempdir().unwrap();
+    let drive = d.path().join("drive");
+    run_recorded(&drive);
+    let out = d.path().join("kalman");
+    let r = replay(&drive, &out, &["--set", "estimator.mode=kalman"]);
+    assert_eq!(r["commands_identical"], false, "{r}");
+    let changes = r["config_changes"].as_array().unwrap();
+    assert_eq!(changes.len(), 1, "{r}");
+    assert_eq!(changes[0]["key"], "estimator.mode");
+    let slope = r["signals"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["signal"] == "slope_est_deg")
+        .unwrap();
+    assert!(slope["rms_diff"].as_f64().unwrap() > 0.05, "{slope}");
+    assert!(out.join("replay-slope_est_deg.png").exists());
+    // Closed loop, the same change: until the new commands have moved the
+    // chair (the open-loop caveat), the replay saw what the simulation saw.
+    let breaks = r["open_loop"]["first_tick_beyond_tolerance"]
+        .as_u64()
+        .expect("a changed estimator changes the commands") as usize;
+    assert!(breaks > 10, "{r}");
+    let sim_dir = d.path().join("sim");
+    sim(
+        "paper-estimation",
+        &sim_dir,
+        &["--set", "estimator.mode=kalman"],
+    );
+    let simulated = std::fs::read_to_string(sim_dir.join("ticks.csv")).unwrap();
+    let replayed = std::fs::read_to_string(out.join("ticks.csv")).unwrap();
+    let (a, b) = (
+        column(&simulated, "slope_est_deg"),
+        column(&replayed, "slope_est_deg"),
+    );
+    let early = a[..breaks]
+        .iter()
+        .zip(&b[..breaks])
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max);
+    assert!(
+        early < 0.05,
+        "before tick {breaks}: replay and simulation differ by {early} deg"
+    );
+    let (ca, cb) = (
+        column(&simulated, "cmd_tau_m_left_nm"),
+        column(&replayed, "cmd_tau_m_left_nm"),
+    );
+    let early_cmd = ca[..breaks]
+        .iter()
+        .zip(&cb[..breaks])
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max);
+    assert!(
+        early_cmd < 0.5,
+        "before tick {breaks}: commands differ by {early_cmd} N m"
+    );
+}
+
+#[test]
+fn a_recording_cut_mid_file_replays_up_to_the_cut_and_garbage_is_refused() {
+    let d = tempfile::tempdir().unwrap();
+    let drive = d.path().join("drive");
+    run_recorded(&drive);
+    let bytes = std::fs::read(drive.join("recording.drive")).unwrap();
+    let cut = d.path().join("cut.drive");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2 - 7]).unwrap();
+    let out = d.path().join("cut");
+    let r = replay(&cut, &out, &[]);
+    let damage = r["damage"].as_str().expect("the cut is reported");
+    assert!(damage.contains("cut short"), "{damage}");
+    let n = r["ticks_replayed"].as_u64().unwrap() as usize;
+    assert!(n > 500 && n < 1000, "{r}");
+    // What was replayed is what was driven, tick for tick.
+    let full = std::fs::read_to_string(drive.join("ticks.csv")).unwrap();
+    let part = std::fs::read_to_string(out.join("ticks.csv")).unwrap();
+    let full: Vec<&str> = full.lines().collect();
+    let part: Vec<&str> = part.lines().collect();
+    assert_eq!(part.len(), n + 1);
+    assert_eq!(part[..], full[..n + 1]);
+    // Not a recording, and no drive log at all: clear errors.
+    let junk = d.path().join("junk.drive");
+    std::fs::write(&junk, "these are not the bytes you are looking for").unwrap();
+    let o = chair(&[
+        "replay",
+        junk.to_str().unwrap(),
+        "--out",
+        d.path().join("j").to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("not a drive log"), "{err}");
+    let o = chair(&["replay", d.path().join("none.rrd").to_str().unwrap()]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("no drive log"), "{err}");
+}
