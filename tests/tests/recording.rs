@@ -388,16 +388,31 @@ fn recordings_rotate_by_size_and_the_oldest_are_deleted() {
         .map(|e| e.file_name().into_string().unwrap())
         .collect();
     files.sort();
-    assert_eq!(files.len(), 2, "keep_files = 2: {files:?}");
+    let rrd: Vec<&String> = files.iter().filter(|f| f.ends_with(".rrd")).collect();
+    assert_eq!(rrd.len(), 2, "keep_files = 2: {files:?}");
+    assert!(rrd.iter().all(|f| f.starts_with("drive-")));
     assert!(
-        files
-            .iter()
-            .all(|f| f.starts_with("drive-") && f.ends_with(".rrd"))
-    );
-    assert!(
-        !files[0].ends_with("-00000.rrd"),
+        !rrd[0].ends_with("-00000.rrd"),
         "the first file should have been rotated away: {files:?}"
     );
+    // Each recording has its drive log beside it, deleted with it, and a
+    // rotated one replays on its own (its ticks do not start at 0).
+    let drives: Vec<String> = rrd.iter().map(|f| f.replace(".rrd", ".drive")).collect();
+    assert_eq!(files.len(), 4, "{files:?}");
+    assert!(drives.iter().all(|d| files.contains(d)), "{files:?}");
+    let out = d.path().join("replay");
+    let o = chair(&[
+        "replay",
+        rot.path().join(&drives[1]).to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("replay.json")).unwrap()).unwrap();
+    assert_eq!(r["how_recorded"], "hardware", "{r}");
+    assert!(r["ticks_replayed"].as_u64().unwrap() > 0, "{r}");
+    assert!(r["first_tick"].as_u64().unwrap() > 0, "{r}");
 }
 
 /// The stock viewer renders a recording headless on our blueprint, and the
