@@ -289,6 +289,7 @@ fn scenario_of(
         evaluation: Default::default(),
         rig: None,
         faults: Vec::new(),
+        wheel_radius_error_pct: 0.0,
     })
 }
 

@@ -217,6 +217,24 @@ pub fn validate_chair(c: &ChairConfig) -> R {
         50.0,
         1e5,
     )?;
+    let w = &e.wheel_scale;
+    within(
+        "estimator.wheel_scale.highpass_hz",
+        w.highpass_hz,
+        0.01,
+        10.0,
+    )?;
+    within("estimator.wheel_scale.memory_s", w.memory_s, 1.0, 1e6)?;
+    within(
+        "estimator.wheel_scale.max_error_pct",
+        w.max_error_pct,
+        0.0,
+        20.0,
+    )?;
+    positive(
+        "estimator.wheel_scale.min_excitation_deg",
+        w.min_excitation_deg,
+    )?;
     for (i, off) in e.incl_offset_deg.iter().enumerate() {
         // Beyond a few degrees it is not an offset but a sensor mounted wrong.
         within(&format!("estimator.incl_offset_deg[{i}]"), *off, -5.0, 5.0)?;

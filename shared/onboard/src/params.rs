@@ -180,8 +180,23 @@ pub struct EstimatorParams {
     /// Each inclinometer's offset, subtracted from its readings: found by
     /// zeroing on the chair (`estimator::calibration`, reversal on any floor).
     pub incl_offset_deg: [f64; 2],
+    pub wheel_scale: WheelScaleParams,
     pub motion: MotionFilterParams,
     pub kalman: SlopeKalmanParams,
+}
+
+/// The wheels' real radius learnt from the inclinometers (`estimator::WheelScale`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WheelScaleParams {
+    /// Below this the road's slope changes; above it, the pushes.
+    pub highpass_hz: f64,
+    /// Memory of the least squares (s).
+    pub memory_s: f64,
+    /// The radius may be off the nominal by at most this much (0: never learnt).
+    pub max_error_pct: f64,
+    /// RMS of the high-passed compensation needed before it is learnt.
+    pub min_excitation_deg: f64,
 }
 
 /// Constant-acceleration Kalman filter on the encoder position (speed, acceleration).

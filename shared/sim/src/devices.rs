@@ -100,8 +100,12 @@ pub struct SimulatedChair {
 impl SimulatedChair {
     pub fn new(cfg: &ChairConfig, scenario: &Scenario) -> Result<Self, SimError> {
         let t_s = cfg.period_s();
+        // The chair as built: its wheels may roll on another radius than the
+        // nominal one the software computes with.
+        let mut chair = cfg.chair.clone();
+        chair.wheel_radius_m *= 1.0 + scenario.wheel_radius_error_pct / 100.0;
         let mut plant = Plant::new(
-            &cfg.chair,
+            &chair,
             [&cfg.sensors.incl1, &cfg.sensors.incl2],
             Road::new(&scenario.road)?,
             t_s,
@@ -115,8 +119,8 @@ impl SimulatedChair {
             plant,
             sensors: Sensors::new(
                 &cfg.sensors,
-                cfg.chair.wheel_radius_m,
-                cfg.chair.track_width_m,
+                chair.wheel_radius_m,
+                chair.track_width_m,
                 scenario.seed,
             ),
             driver: MotorDriver::new(&cfg.driver, t_s),

@@ -25,6 +25,11 @@ pub struct Scenario {
     /// Faults injected during the run (`[[faults]]`).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub faults: Vec<crate::faults::FaultSpec>,
+    /// How far the wheels' real rolling radius (tyre pressure, wear) is from
+    /// chair.toml's nominal `chair.wheel_radius_m`, in percent; the chair's
+    /// software keeps computing with the nominal one.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub wheel_radius_error_pct: f64,
 }
 
 /// Who pushes the rims.
@@ -122,6 +127,13 @@ pub struct PropulsionUserParams {
     /// Left hand pushes (1 + asymmetry), right (1 - asymmetry) of the effort.
     #[serde(default)]
     pub asymmetry: f64,
+    /// The person keeps the heading they started with: each push shifts the
+    /// balance of the hands by this much per radian of heading error (plus
+    /// `heading_lead_s` of its rate), against the asymmetry. 0: never steers.
+    #[serde(default = "defaults::heading_gain_per_rad")]
+    pub heading_gain_per_rad: f64,
+    #[serde(default = "defaults::heading_lead_s")]
+    pub heading_lead_s: f64,
     /// Above the target speed by more than this, the hands brake on the rims.
     #[serde(default = "defaults::brake_margin_mps")]
     pub brake_margin_mps: f64,
@@ -158,6 +170,12 @@ mod defaults {
     }
     pub fn brake_gain_nm_per_mps() -> f64 {
         30.0
+    }
+    pub fn heading_gain_per_rad() -> f64 {
+        2.0
+    }
+    pub fn heading_lead_s() -> f64 {
+        0.5
     }
 }
 
@@ -198,4 +216,8 @@ impl Default for EvaluationParams {
             strokes: crate::effort::Selection::default(),
         }
     }
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }

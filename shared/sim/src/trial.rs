@@ -87,6 +87,10 @@ pub struct UserDist {
     pub reaction_s: Dist,
     /// The hands are off for this long near the end, on the slope.
     pub hands_free_s: Dist,
+    /// Left arm stronger (positive) or weaker than the right; the person
+    /// steers against it to keep their heading.
+    #[serde(default = "no_error")]
+    pub asymmetry: Dist,
 }
 
 /// The chair and its user's mass; the sensors' bias within their spec.
@@ -98,6 +102,14 @@ pub struct ChairDist {
     pub rolling_mu: Dist,
     pub incl_bias_deg: Dist,
     pub torque_noise_nm: Dist,
+    /// The wheels' real rolling radius against the nominal one (tyre
+    /// pressure, wear), in percent; the software keeps the nominal radius.
+    #[serde(default = "no_error")]
+    pub wheel_radius_err_pct: Dist,
+}
+
+fn no_error() -> Dist {
+    Dist::Fixed(0.0)
 }
 
 /// Level ground, a transition, then a constant slope.
@@ -159,11 +171,13 @@ impl TrialSpec {
             ("user.comfort_effort", u.comfort_effort),
             ("user.reaction_s", u.reaction_s),
             ("user.hands_free_s", u.hands_free_s),
+            ("user.asymmetry", u.asymmetry),
             ("chair.mass_kg", c.mass_kg),
             ("chair.viscous_nspm", c.viscous_nspm),
             ("chair.rolling_mu", c.rolling_mu),
             ("chair.incl_bias_deg", c.incl_bias_deg),
             ("chair.torque_noise_nm", c.torque_noise_nm),
+            ("chair.wheel_radius_err_pct", c.wheel_radius_err_pct),
             ("road.level_m", r.level_m),
             ("road.transition_m", r.transition_m),
             ("road.slope_deg", r.slope_deg),
@@ -186,9 +200,11 @@ impl TrialSpec {
                 let [lo, hi] = d.range();
                 lo + (hi - lo) * corner
             };
+            let mut user = person(self, &mut |d| pick(d));
+            user.asymmetry = pick(u.asymmetry);
             let s = Sampled {
                 index: 0,
-                user: person(self, &mut |d| pick(d)),
+                user,
                 mass_kg: pick(c.mass_kg),
                 viscous_nspm: pick(c.viscous_nspm),
                 rolling_mu: pick(c.rolling_mu),
@@ -203,6 +219,7 @@ impl TrialSpec {
                     .map_or(f64::NAN, |c| pick(c.floor_slope_deg)),
                 calibration_still_s: self.calibration.as_ref().map_or(0.0, |c| c.still_s),
                 calibration_seed: 0,
+                wheel_radius_err_pct: pick(c.wheel_radius_err_pct),
             };
             validate_scenario(&s.scenario(self))?;
         }
@@ -231,7 +248,10 @@ fn person(spec: &TrialSpec, draw: &mut dyn FnMut(Dist) -> f64) -> PropulsionUser
         regulation_gain: 0.3,
         reaction_s,
         max_hand_speed_mps: 3.5,
+        // Drawn last of all (`sample`): set there.
         asymmetry: 0.0,
+        heading_gain_per_rad: 2.0,
+        heading_lead_s: 0.5,
         brake_margin_mps: 0.3,
         brake_gain_nm_per_mps: 30.0,
         start_s: 0.2,
@@ -260,6 +280,7 @@ pub struct Sampled {
     pub slope_deg: f64,
     /// The floor the inclinometers were zeroed on (NaN: not zeroed).
     pub calibration_floor_deg: f64,
+    pub wheel_radius_err_pct: f64,
     #[serde(skip)]
     pub calibration_still_s: f64,
     #[serde(skip)]
@@ -283,11 +304,13 @@ pub fn sample(spec: &TrialSpec, index: usize) -> Sampled {
     let level_m = draw(r.level_m);
     let transition_m = draw(r.transition_m).max(0.01);
     let slope_deg = draw(r.slope_deg);
-    let user = person(spec, &mut draw);
+    let mut user = person(spec, &mut draw);
     let calibration_floor_deg = spec
         .calibration
         .as_ref()
         .map_or(f64::NAN, |c| draw(c.floor_slope_deg));
+    let wheel_radius_err_pct = draw(c.wheel_radius_err_pct);
+    user.asymmetry = draw(spec.user.asymmetry);
     Sampled {
         index,
         user,
@@ -300,6 +323,7 @@ pub fn sample(spec: &TrialSpec, index: usize) -> Sampled {
         transition_m,
         slope_deg,
         calibration_floor_deg,
+        wheel_radius_err_pct,
         calibration_still_s: spec.calibration.as_ref().map_or(0.0, |c| c.still_s),
         // Its own noise, apart from the run's.
         calibration_seed: spec.seed ^ (index as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15),
@@ -355,6 +379,7 @@ impl Sampled {
             evaluation: EvaluationParams::default(),
             rig: None,
             faults: Vec::new(),
+            wheel_radius_error_pct: self.wheel_radius_err_pct,
         }
     }
 }

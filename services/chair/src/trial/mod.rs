@@ -239,6 +239,9 @@ fn write_csv(path: &Path, spec: &TrialSpec, results: &[(Sampled, Vec<RunFigures>
         "strength_nm",
         "comfort_effort",
         "reaction_s",
+        "asymmetry",
+        "wheel_radius_err_pct",
+        "calibration_floor_deg",
     ]
     .iter()
     .map(|s| s.to_string())
@@ -266,6 +269,9 @@ fn write_csv(path: &Path, spec: &TrialSpec, results: &[(Sampled, Vec<RunFigures>
             u.strength_nm,
             u.comfort_effort,
             u.reaction_s,
+            u.asymmetry,
+            s.wheel_radius_err_pct,
+            s.calibration_floor_deg,
         ]
         .iter()
         .map(|v| format!("{v}"))

@@ -8,10 +8,12 @@ pub mod calibration;
 mod kalman;
 mod odometry;
 mod slope;
+mod wheel_scale;
 
 pub use kalman::{MotionFilter, SlopeKalman};
 pub use odometry::{EncoderSpeed, Odometry};
 pub use slope::{EncoderCompensated, PairAssessment, TwoSensor, assess_pair};
+pub use wheel_scale::WheelScale;
 
 use crate::lti::LtiError;
 use crate::params::{EstimatorMode, OnboardParams};
@@ -90,6 +92,10 @@ pub struct Estimator {
     forward: MotionFilter,
     yaw: MotionFilter,
     comp: [EncoderCompensated; 2],
+    /// The wheels' real radius over the nominal one, learnt from the pushes.
+    wheel_scale: WheelScale,
+    /// Odometry with the learnt radius: the last raw position and the scaled one.
+    scaled_position: Option<(f64, f64)>,
     two_sensor: Option<TwoSensor>,
     kalman: SlopeKalman,
     disagree_rad: f64,
@@ -101,6 +107,7 @@ pub struct Estimator {
     /// Whether each inclinometer was usable last tick (a returning one restarts its filter).
     incl_was_ok: [bool; 2],
     warmup_ticks: u64,
+    wheel_scale_after_ticks: u64,
     ticks: u64,
     /// Position and heading at the last accepted encoder reading.
     last_pose: Option<(f64, f64)>,
@@ -152,6 +159,8 @@ impl Estimator {
                 EncoderCompensated::new(&s.incl1, &e.filter_theta, t_s)?,
                 EncoderCompensated::new(&s.incl2, &e.filter_theta, t_s)?,
             ],
+            wheel_scale: WheelScale::new(&e.wheel_scale, t_s),
+            scaled_position: None,
             two_sensor,
             kalman: SlopeKalman::new(
                 t_s,
@@ -168,6 +177,10 @@ impl Estimator {
             incl_max_step_rad: e.incl_max_rate_dps.to_radians() * t_s,
             incl_was_ok: [true; 2],
             warmup_ticks: (e.warmup_s / t_s).ceil() as u64,
+            // Three time constants of the high-pass after the warm-up.
+            wheel_scale_after_ticks: ((e.warmup_s + 3.0 / e.wheel_scale.highpass_hz.max(1e-3))
+                / t_s)
+                .ceil() as u64,
             ticks: 0,
             last_pose: None,
             last_incl: [LastGood::default(); 2],
@@ -212,7 +225,7 @@ impl Estimator {
         if self.ticks == 0 {
             self.restart_filters([y1, y2], &wheels, power_on);
         }
-        let ([x, v, a_enc], [yaw, yaw_rate, _]) = match wheels.counts {
+        let ([raw_x, v, a_enc], [yaw, yaw_rate, _]) = match wheels.counts {
             Some(_) => (
                 self.forward.step(wheels.position),
                 self.yaw.step(wheels.heading),
@@ -223,8 +236,9 @@ impl Estimator {
             self.last_pose = Some((wheels.position, wheels.heading));
             wheels.position
         } else {
-            x
+            raw_x
         };
+        let x = raw_x;
         // An inclinometer back after being lost: its filter was fed the
         // held value; its slope path starts over from the reading.
         for (i, (ok, y)) in [(ok1, y1), (ok2, y2)].into_iter().enumerate() {
@@ -233,8 +247,27 @@ impl Estimator {
             }
             self.incl_was_ok[i] = ok;
         }
-        let th1 = self.comp[0].step(y1, position);
-        let th2 = self.comp[1].step(y2, position);
+        let k = self.wheel_scale.scale();
+        let (th1, share1) = self.comp[0].step_parts(y1, position, k);
+        let (th2, share2) = self.comp[1].step_parts(y2, position, k);
+        // The radius is learnt from a live inclinometer once every filter has
+        // forgotten the last (re)start: a restart's step into a rolling
+        // chair is an acceleration the inclinometers never felt.
+        if self.ticks >= self.wheel_scale_after_ticks {
+            if ok1 {
+                self.wheel_scale.step(th1, share1);
+            } else if ok2 {
+                self.wheel_scale.step(th2, share2);
+            }
+        }
+        // Odometry on the learnt radius: increments scaled, so a change of
+        // the scale never makes the position jump.
+        let x = match self.scaled_position {
+            Some((raw, scaled)) => scaled + k * (x - raw),
+            None => x,
+        };
+        self.scaled_position = Some((raw_x, x));
+        let (v, a_enc) = (k * v, k * a_enc);
         let th_kf = self.kalman.step(position, y1);
         let (slope, accel) = match (self.mode, &mut self.two_sensor) {
             // The coupled solve needs both sensors; without one, eq. (5) on the other.
@@ -414,6 +447,7 @@ impl Estimator {
             self.comp[1].settle(y2, position);
         }
         self.kalman.reset(position, y1);
+        self.wheel_scale.restart();
         if let Some(ts) = &mut self.two_sensor {
             ts.settle(y1, y2, y1);
         }

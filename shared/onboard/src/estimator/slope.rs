@@ -20,6 +20,8 @@ pub struct EncoderCompensated {
     p: DiscreteTf,
     /// s^2 G_A, applied to position.
     accel_path: DiscreteTf,
+    /// P applied to the compensation alone (`step_parts`).
+    p_c: DiscreteTf,
     /// G_A x'' of the last step.
     last_compensation: f64,
 }
@@ -32,8 +34,10 @@ impl EncoderCompensated {
     ) -> Result<Self, LtiError> {
         let g_theta = sensor.g_theta.build()?;
         let g_accel = sensor.g_accel.build()?;
+        let p = g_theta.inverse_times(&low_pass(f_theta)?)?.tustin(t_s)?;
         Ok(Self {
-            p: g_theta.inverse_times(&low_pass(f_theta)?)?.tustin(t_s)?,
+            p_c: p,
+            p,
             accel_path: g_accel.times_s_pow(2)?.tustin(t_s)?,
             last_compensation: 0.0,
         })
@@ -42,6 +46,7 @@ impl EncoderCompensated {
     /// Start at rest on a slope reading `y` at position `x`.
     pub fn settle(&mut self, y: f64, x: f64) {
         self.p.settle_at(y);
+        self.p_c.settle_at(0.0);
         self.accel_path.settle_at(x);
         self.last_compensation = 0.0;
     }
@@ -57,6 +62,7 @@ impl EncoderCompensated {
         for k in (1..=PERIODS).rev() {
             self.last_compensation = self.accel_path.step(x - dx * f64::from(k));
         }
+        self.p_c.settle_at(self.last_compensation);
     }
 
     /// The reading is back after being held: restart the slope path from
@@ -66,9 +72,18 @@ impl EncoderCompensated {
     }
 
     pub fn step(&mut self, y: f64, position_m: f64) -> f64 {
+        let (slope, _) = self.step_parts(y, position_m, 1.0);
+        slope
+    }
+
+    /// One step with the acceleration path scaled by `wheel_scale` (the
+    /// wheels' real radius over the nominal one): the slope, and `P c`, the
+    /// compensation's share of it before scaling (what the scale multiplies).
+    pub fn step_parts(&mut self, y: f64, position_m: f64, wheel_scale: f64) -> (f64, f64) {
         let compensation = self.accel_path.step(position_m);
-        self.last_compensation = compensation;
-        self.p.step(y - compensation)
+        self.last_compensation = compensation * wheel_scale;
+        let share = self.p_c.step(compensation);
+        (self.p.step(y - self.last_compensation), share)
     }
 }
 

@@ -13,6 +13,12 @@ pub fn validate_scenario(s: &Scenario) -> R {
         return Err(ConfigError::invalid("name", "\"\"", "must not be empty"));
     }
     within("duration_s", s.duration_s, 0.01, 24.0 * 3600.0)?;
+    within(
+        "wheel_radius_error_pct",
+        s.wheel_radius_error_pct,
+        -10.0,
+        10.0,
+    )?;
     if s.modes.is_empty() {
         return Err(ConfigError::invalid(
             "modes",
@@ -60,6 +66,13 @@ pub fn validate_scenario(s: &Scenario) -> R {
         within("user.reaction_s", u.reaction_s, 0.0, 2.0)?;
         within("user.max_hand_speed_mps", u.max_hand_speed_mps, 0.5, 8.0)?;
         within("user.asymmetry", u.asymmetry, -0.5, 0.5)?;
+        within(
+            "user.heading_gain_per_rad",
+            u.heading_gain_per_rad,
+            0.0,
+            20.0,
+        )?;
+        within("user.heading_lead_s", u.heading_lead_s, 0.0, 5.0)?;
         non_negative("user.brake_margin_mps", u.brake_margin_mps)?;
         non_negative("user.brake_gain_nm_per_mps", u.brake_gain_nm_per_mps)?;
         non_negative("user.start_s", u.start_s)?;

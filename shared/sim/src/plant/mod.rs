@@ -36,6 +36,9 @@ pub trait Human {
     fn torque(&mut self, t_s: f64, speed_mps: f64) -> [f64; 2];
     /// True while the hands are on the rims (for evaluation).
     fn hands_on(&self) -> bool;
+    /// The chair's heading and its rate as the person feels them, before
+    /// each `torque` (a person who steers uses them; the default ignores them).
+    fn see_heading(&mut self, _yaw_rad: f64, _yaw_rate_radps: f64) {}
 }
 
 /// The motor driver's input for one period.
@@ -200,6 +203,7 @@ impl Plant {
 
     /// Sample the human at the current instant (call once after construction).
     pub fn start(&mut self, human: &mut dyn Human) {
+        human.see_heading(self.state.yaw_rad, self.state.yaw_rate_radps);
         self.state.tau_h_nm = human.torque(self.state.t_s, self.state.v_mps);
         self.state.hands_on = human.hands_on();
     }
@@ -254,6 +258,7 @@ impl Plant {
             s.t_s = (self.periods as f64 + f64::from(i + 1) / f64::from(substeps)) * self.period_s;
             s.slope_rad = (self.road.slope_at(s.world_x_m).tan() * s.yaw_rad.cos()).atan();
             // The human is sampled once per instant; the last sample is the next period's first.
+            human.see_heading(s.yaw_rad, s.yaw_rate_radps);
             tau_h = human.torque(s.t_s, s.v_mps);
         }
         self.periods += 1;
@@ -284,6 +289,7 @@ impl Plant {
             s.x_m += s.v_mps * h + 0.5 * m.a_mps2 * h * h;
             s.v_mps += m.a_mps2 * h;
             s.t_s = (self.periods as f64 + f64::from(i + 1) / f64::from(substeps)) * self.period_s;
+            human.see_heading(s.yaw_rad, s.yaw_rate_radps);
             tau_h = human.torque(s.t_s, s.v_mps);
         }
         self.periods += 1;

@@ -19,6 +19,11 @@ pub struct PropulsionUser {
     perceived_mps: f64,
     last_t: Option<f64>,
     hands_on: bool,
+    /// Heading at the first push (what the person keeps), the latest seen,
+    /// and the steering balance of the current push.
+    heading_goal_rad: Option<f64>,
+    heading: (f64, f64),
+    steer: f64,
 }
 
 impl PropulsionUser {
@@ -30,6 +35,9 @@ impl PropulsionUser {
             perceived_mps: 0.0,
             last_t: None,
             hands_on: false,
+            heading_goal_rad: None,
+            heading: (0.0, 0.0),
+            steer: 0.0,
         }
     }
 
@@ -65,7 +73,8 @@ impl Human for PropulsionUser {
         if t < p.start_s || self.hands_free_at(t) {
             return [0.0; 2];
         }
-        let sides = [1.0 + p.asymmetry, 1.0 - p.asymmetry];
+        let bias = (p.asymmetry + self.steer).clamp(-0.9, 0.9);
+        let sides = [1.0 + bias, 1.0 - bias];
         let over = self.perceived_mps - p.target_speed_mps - p.brake_margin_mps;
         if over > 0.0 {
             // Too fast: the hands grip the rims and brake.
@@ -84,6 +93,12 @@ impl Human for PropulsionUser {
                     (self.effort + p.regulation_gain * shortfall).clamp(0.0, p.comfort_effort);
             }
             self.push = push;
+            // And the hands' balance, to bring the heading back: more on the
+            // left turns right (a turn to the left is a positive yaw).
+            let (yaw, rate) = self.heading;
+            let goal = *self.heading_goal_rad.get_or_insert(yaw);
+            self.steer =
+                (p.heading_gain_per_rad * (yaw - goal + p.heading_lead_s * rate)).clamp(-0.5, 0.5);
         }
         let phase = cycles - cycles.floor();
         if phase >= p.contact_fraction {
@@ -97,6 +112,10 @@ impl Human for PropulsionUser {
 
     fn hands_on(&self) -> bool {
         self.hands_on
+    }
+
+    fn see_heading(&mut self, yaw_rad: f64, yaw_rate_radps: f64) {
+        self.heading = (yaw_rad, yaw_rate_radps);
     }
 }
 
@@ -116,6 +135,8 @@ mod tests {
             reaction_s: 0.25,
             max_hand_speed_mps: 3.5,
             asymmetry: 0.1,
+            heading_gain_per_rad: 0.0,
+            heading_lead_s: 0.5,
             brake_margin_mps: 0.3,
             brake_gain_nm_per_mps: 30.0,
             start_s: 0.0,
