@@ -73,14 +73,16 @@ impl Human for PropulsionUser {
         if t < p.start_s || self.hands_free_at(t) {
             return [0.0; 2];
         }
-        let bias = (p.asymmetry + self.steer).clamp(-0.9, 0.9);
-        let sides = [1.0 + bias, 1.0 - bias];
+        let sides = |steer: f64| {
+            let bias = (p.asymmetry + steer).clamp(-0.9, 0.9);
+            [1.0 + bias, 1.0 - bias]
+        };
         let over = self.perceived_mps - p.target_speed_mps - p.brake_margin_mps;
         if over > 0.0 {
             // Too fast: the hands grip the rims and brake.
             self.hands_on = true;
             let per_hand = (p.brake_gain_nm_per_mps * over).min(p.strength_nm);
-            return sides.map(|s| -(s * per_hand).min(p.strength_nm));
+            return sides(self.steer).map(|s| -(s * per_hand).min(p.strength_nm));
         }
         let cycles = (t - p.start_s) * p.cadence_hz;
         let push = cycles.floor() as i64;
@@ -107,7 +109,7 @@ impl Human for PropulsionUser {
         self.hands_on = true;
         let shape = (std::f64::consts::PI * phase / p.contact_fraction).sin();
         let per_hand = self.effort * p.strength_nm * shape * self.velocity_factor(speed);
-        sides.map(|s| (s * per_hand).min(p.strength_nm))
+        sides(self.steer).map(|s| (s * per_hand).min(p.strength_nm))
     }
 
     fn hands_on(&self) -> bool {
@@ -149,6 +151,22 @@ mod tests {
         (0..(seconds * 1000.0) as usize)
             .map(|i| u.torque(from + i as f64 * 1e-3, speed))
             .collect()
+    }
+
+    #[test]
+    fn a_person_who_turned_left_pushes_the_left_hand_harder_to_come_back() {
+        let mut p = person();
+        p.asymmetry = 0.0;
+        p.heading_gain_per_rad = 2.0;
+        p.heading_lead_s = 0.0;
+        let mut u = PropulsionUser::new(&p);
+        u.see_heading(0.3, 0.0);
+        let [l, r] = u.torque(0.2, 0.0);
+        assert!((l - r).abs() < 1e-12, "the first push keeps the heading it starts with");
+        // Turned 0.1 rad to the left by the next push: 20 % more on the left.
+        u.see_heading(0.4, 0.0);
+        let [l, r] = u.torque(1.2, 0.0);
+        assert!((l / r - 1.2 / 0.8).abs() < 1e-9, "{l} {r}");
     }
 
     #[test]
