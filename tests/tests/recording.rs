@@ -403,7 +403,8 @@ fn recordings_rotate_by_size_and_the_oldest_are_deleted() {
     let out = d.path().join("replay");
     let o = chair(&[
         "replay",
-        rot.path().join(&drives[1]).to_str().unwrap(),
+        // The older of the two: whole (the newest may have just begun).
+        rot.path().join(&drives[0]).to_str().unwrap(),
         "--out",
         out.to_str().unwrap(),
     ]);

@@ -152,13 +152,33 @@ fn a_recording_cut_mid_file_replays_up_to_the_cut_and_garbage_is_refused() {
     assert!(damage.contains("cut short"), "{damage}");
     let n = r["ticks_replayed"].as_u64().unwrap() as usize;
     assert!(n > 500 && n < 1000, "{r}");
-    // What was replayed is what was driven, tick for tick.
+    // What was replayed is what was driven, tick for tick: the estimates and
+    // commands (the truth of the last ticks may lie beyond the cut: the
+    // logger writes each topic's waiting samples in turn).
     let full = std::fs::read_to_string(drive.join("ticks.csv")).unwrap();
     let part = std::fs::read_to_string(out.join("ticks.csv")).unwrap();
-    let full: Vec<&str> = full.lines().collect();
-    let part: Vec<&str> = part.lines().collect();
-    assert_eq!(part.len(), n + 1);
-    assert_eq!(part[..], full[..n + 1]);
+    assert_eq!(part.lines().count(), n + 1);
+    for name in [
+        "tick",
+        "slope_est_deg",
+        "speed_est_mps",
+        "position_est_m",
+        "m_hat_kg",
+        "cmd_tau_m_left_nm",
+        "cmd_tau_m_right_nm",
+        "cmd_brake",
+        "safety_state",
+    ] {
+        let (a, b) = (column(&full, name), column(&part, name));
+        let same = a[..n]
+            .iter()
+            .zip(&b)
+            .all(|(x, y)| x.to_bits() == y.to_bits());
+        assert!(
+            same,
+            "{name} differs from the drive's within the replayed ticks"
+        );
+    }
     // Not a recording, and no drive log at all: clear errors.
     let junk = d.path().join("junk.drive");
     std::fs::write(&junk, "these are not the bytes you are looking for").unwrap();

@@ -51,6 +51,8 @@ fn run(args: Args) -> Result<()> {
     let mut replies: Vec<CanFrame> = Vec::with_capacity(80);
     let mut truths: Vec<PlantTruth> = Vec::with_capacity(16);
     let mut last_tick = 0;
+    let mut pending: Vec<CanFrame> = Vec::with_capacity(32);
+    let sync_id = ctx.cfg.can.frames.sync.id;
     let mut cycle_log = ctx.cycle_log(&["sync_received", "frames_sent"]);
     while !ctx.stop_requested() {
         if let Some(requests) = &faults {
@@ -72,26 +74,44 @@ fn run(args: Args) -> Result<()> {
             continue;
         };
         let received_ns = service::cycle_log::monotonic_ns();
-        replies.clear();
-        truths.clear();
-        chair.on_frame(&frame, &mut |f| replies.push(f), &mut |t| truths.push(t));
-        // A SYNC is the frame that yields the truth of its tick. Marked as
-        // handed to the bus (io may run before a mark after the send).
-        if let Some(t) = truths.last() {
-            cycle_log.mark_at(t.header.tick, 0, received_ns);
-            cycle_log.mark(t.header.tick, 1);
+        // Everything already waiting. After an outage of the simulation (the
+        // plant stopped) several SYNCs wait: the world advances through every
+        // one of them, but the sensors answer only the newest, as sensors on
+        // a bus do (they never answer a SYNC they missed, later): an answer
+        // to an old SYNC would reach io in a later cycle's window and be
+        // taken for that cycle's.
+        pending.clear();
+        pending.push(frame);
+        while let Some(f) = can.recv_timeout(Duration::ZERO)? {
+            pending.push(f);
         }
-        for f in &replies {
-            can.send(f)?;
-        }
-        if !replies.is_empty() {
-            can.flush()?;
-        }
-        for t in &truths {
-            truth.send(*t)?;
-            last_tick = t.header.tick;
-            // A heartbeat once a second of wall time (ticks may skip after an outage).
-            ctx.beat(state::READY, last_tick);
+        let newest_sync = pending.iter().rposition(|f| f.id == sync_id);
+        for (i, frame) in pending.iter().enumerate() {
+            let stale_sync = frame.id == sync_id && Some(i) != newest_sync;
+            replies.clear();
+            truths.clear();
+            chair.on_frame(frame, &mut |f| replies.push(f), &mut |t| truths.push(t));
+            if stale_sync {
+                replies.clear();
+            }
+            // A SYNC is the frame that yields the truth of its tick. Marked as
+            // handed to the bus (io may run before a mark after the send).
+            if let Some(t) = truths.last() {
+                cycle_log.mark_at(t.header.tick, 0, received_ns);
+                cycle_log.mark(t.header.tick, 1);
+            }
+            for f in &replies {
+                can.send(f)?;
+            }
+            if !replies.is_empty() {
+                can.flush()?;
+            }
+            for t in &truths {
+                truth.send(*t)?;
+                last_tick = t.header.tick;
+                // A heartbeat once a second of wall time (ticks may skip after an outage).
+                ctx.beat(state::READY, last_tick);
+            }
         }
     }
     cycle_log.finish()?;

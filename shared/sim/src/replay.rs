@@ -222,8 +222,11 @@ pub struct SignalChange {
     pub first_diverging_tick: Option<u64>,
 }
 
+/// A compared signal: its name (a ticks.csv column), unit, and how to read it.
+pub type Compared = (&'static str, &'static str, fn(&TickRecord) -> f64);
+
 /// The estimate and command signals compared, with their units.
-pub const SIGNALS: [(&str, &str, fn(&TickRecord) -> f64); 12] = [
+pub const SIGNALS: [Compared; 12] = [
     ("slope_est_deg", "deg", |r| r.slope_est_deg),
     ("accel_est_mps2", "m/s^2", |r| r.accel_est_mps2),
     ("speed_est_mps", "m/s", |r| r.speed_est_mps),

@@ -162,7 +162,10 @@ mod tests {
         let mut u = PropulsionUser::new(&p);
         u.see_heading(0.3, 0.0);
         let [l, r] = u.torque(0.2, 0.0);
-        assert!((l - r).abs() < 1e-12, "the first push keeps the heading it starts with");
+        assert!(
+            (l - r).abs() < 1e-12,
+            "the first push keeps the heading it starts with"
+        );
         // Turned 0.1 rad to the left by the next push: 20 % more on the left.
         u.see_heading(0.4, 0.0);
         let [l, r] = u.torque(1.2, 0.0);
