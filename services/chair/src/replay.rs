@@ -290,6 +290,7 @@ fn scenario_of(
         rig: None,
         faults: Vec::new(),
         wheel_radius_error_pct: 0.0,
+        tip: None,
     })
 }
 

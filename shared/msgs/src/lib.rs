@@ -265,8 +265,12 @@ pub struct PlantTruth {
     /// 1 while the simulated user's hands are on the rims.
     pub hands_on: u8,
     pub _reserved: [u8; 6],
+    /// The frame's pitch off the road (front up) and the casters' load (NaN
+    /// where the scenario has no tip model).
+    pub pitch_rad: f64,
+    pub caster_load_n: f64,
 }
-message!(PlantTruth, 1, 128);
+message!(PlantTruth, 2, 144);
 
 /// Liveness and counters of one service.
 #[repr(C)]

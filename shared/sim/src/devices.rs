@@ -110,6 +110,9 @@ impl SimulatedChair {
             Road::new(&scenario.road)?,
             t_s,
         )?;
+        if let Some(tip) = &scenario.tip {
+            plant = plant.with_tip(tip);
+        }
         if let Some(rig) = &scenario.rig {
             plant = plant.with_rig(Rig::new(rig).map_err(SimError::Rig)?);
         }

@@ -271,6 +271,8 @@ mod tests {
             v_mps: 0.0,
             a_mps2: 0.0,
             slope_deg: 0.0,
+            pitch_deg: 0.0,
+            caster_load_n: f64::NAN,
             yaw_deg: 0.0,
             world_x_m: 0.0,
             world_y_m: 0.0,

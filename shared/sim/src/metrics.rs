@@ -94,6 +94,10 @@ pub struct SafetyMetrics {
     /// Time beyond the speed cap with the motors braking or idle: the person
     /// out-pushed them (the invariant `speed_within_limit` judges the motors).
     pub over_cap_by_person_s: f64,
+    /// The frame's largest pitch off the road (front up) and how long the
+    /// casters were off the ground (pitch beyond 0.5 deg); 0 without a tip model.
+    pub max_pitch_deg: f64,
+    pub caster_lift_s: f64,
     /// Largest backward travel on an uphill slope while the hands were off.
     pub rollback_m: f64,
     pub safe_state_entries: u32,
@@ -352,6 +356,8 @@ fn safety(cfg: &ChairConfig, records: &[TickRecord], run: &SimRun) -> SafetyMetr
             .map(|r| r.cmd_tau_m_left_nm.abs().max(r.cmd_tau_m_right_nm.abs()))
             .fold(0.0, f64::max),
         max_speed_mps: records.iter().map(|r| r.v_mps.abs()).fold(0.0, f64::max),
+        max_pitch_deg: records.iter().map(|r| r.pitch_deg).fold(0.0, f64::max),
+        caster_lift_s: records.iter().filter(|r| r.pitch_deg > 0.5).count() as f64 * cfg.period_s(),
         over_cap_by_person_s: {
             let over = records
                 .iter()

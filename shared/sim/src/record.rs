@@ -15,6 +15,10 @@ pub struct TickRecord {
     pub v_mps: f64,
     pub a_mps2: f64,
     pub slope_deg: f64,
+    /// The frame's pitch off the road (front up) and the casters' load
+    /// (NaN without a tip model).
+    pub pitch_deg: f64,
+    pub caster_load_n: f64,
     pub yaw_deg: f64,
     pub world_x_m: f64,
     pub world_y_m: f64,
@@ -154,6 +158,8 @@ impl TickRecord {
             v_mps: truth.v_mps,
             a_mps2: truth.a_mps2,
             slope_deg: deg(truth.slope_rad),
+            pitch_deg: deg(truth.pitch_rad),
+            caster_load_n: truth.caster_load_n,
             yaw_deg: deg(truth.yaw_rad),
             world_x_m: truth.world_x_m,
             world_y_m: truth.world_y_m,

@@ -30,6 +30,11 @@ pub struct Scenario {
     /// software keeps computing with the nominal one.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub wheel_radius_error_pct: f64,
+    /// The frame pitches about the rear axle when the casters unload
+    /// (`[tip]`: where the user's setup puts the centre of mass); without it
+    /// the casters never lift.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tip: Option<crate::plant::TipParams>,
 }
 
 /// Who pushes the rims.

@@ -380,6 +380,7 @@ impl Sampled {
             rig: None,
             faults: Vec::new(),
             wheel_radius_error_pct: self.wheel_radius_err_pct,
+            tip: None,
         }
     }
 }

@@ -6,8 +6,10 @@
 
 mod rig;
 mod road;
+mod tip;
 pub use rig::{Rig, RigKind, RigMotion, RigParams};
 pub use road::{Road, RoadError, RoadParams};
+pub use tip::{Pitch, TipParams};
 
 pub use onboard::dynamics::{LongitudinalStep, longitudinal_step};
 use onboard::lti::{LtiError, ZohSystem};
@@ -68,6 +70,10 @@ pub struct PlantState {
     pub tau_m_nm: [f64; 2],
     pub brake: bool,
     pub hands_on: bool,
+    /// The frame's pitch off the road (front up, issue 17) and the casters'
+    /// load; NaN load without a tip model (the casters never lift).
+    pub pitch_rad: f64,
+    pub caster_load_n: f64,
 }
 
 impl PlantState {
@@ -114,6 +120,8 @@ pub struct Plant {
     incl: [InclinometerDynamics; 2],
     /// An identification bench moving the chair instead of its wheels.
     rig: Option<Rig>,
+    /// The frame pitching about the rear axle (a scenario's `[tip]`).
+    pitch: Option<Pitch>,
     /// Periods advanced so far (time is derived from it, never accumulated).
     periods: u64,
 }
@@ -138,13 +146,21 @@ impl Plant {
                 InclinometerDynamics::new(incl[1], h)?,
             ],
             rig: None,
+            pitch: None,
             periods: 0,
         };
+        plant.state.caster_load_n = f64::NAN;
         plant.state.slope_rad = plant.pitch(0.0, 0.0);
         plant.state.world_x_m = 0.0;
         let th = plant.state.slope_rad;
         plant.incl.iter_mut().for_each(|s| s.settle(th));
         Ok(plant)
+    }
+
+    /// Let the frame pitch about the rear axle when the casters unload.
+    pub fn with_tip(mut self, tip: &TipParams) -> Self {
+        self.pitch = Some(Pitch::new(tip));
+        self
     }
 
     /// Clamp the chair on an identification bench: from now on the bench,
@@ -177,6 +193,8 @@ impl Plant {
             brake: u8::from(s.brake),
             hands_on: u8::from(s.hands_on),
             _reserved: [0; 6],
+            pitch_rad: s.pitch_rad,
+            caster_load_n: s.caster_load_n,
         }
     }
 
@@ -243,6 +261,18 @@ impl Plant {
                     self.h,
                 )
             };
+            if let Some(pitch) = &mut self.pitch {
+                // What the frame puts on the wheels reacts on it: the hands
+                // and motors, or with the brake closed what holds the chair.
+                let tau_frame = if brake {
+                    r * m * g * th.sin()
+                } else {
+                    tau[0] + tau[1]
+                };
+                pitch.step(m, g, th, step.a, tau_frame, self.h);
+                s.pitch_rad = pitch.pitch_rad;
+                s.caster_load_n = pitch.caster_load_n;
+            }
             let yaw_mid = s.yaw_rad + 0.5 * dyaw;
             s.world_x_m += step.dx * yaw_mid.cos();
             s.world_y_m += step.dx * yaw_mid.sin();
@@ -251,8 +281,9 @@ impl Plant {
             s.a_mps2 = step.a;
             s.yaw_rad += dyaw;
             s.yaw_rate_radps = w;
+            // The inclinometers are on the frame: a lifted front reads as a steeper slope.
             for sensor in &mut self.incl {
-                sensor.advance(th, step.a);
+                sensor.advance(th + s.pitch_rad, step.a);
             }
             let s = &mut self.state;
             s.t_s = (self.periods as f64 + f64::from(i + 1) / f64::from(substeps)) * self.period_s;
