@@ -196,3 +196,44 @@ fn a_recording_cut_mid_file_replays_up_to_the_cut_and_garbage_is_refused() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("no drive log"), "{err}");
 }
+
+/// A drive recorded by another build with another configuration: replayed
+/// with a clear statement of both (the header rewritten as another build
+/// and another chair would have written it).
+#[test]
+fn a_recording_from_another_build_and_configuration_says_what_differs() {
+    let d = tempfile::tempdir().unwrap();
+    let drive = d.path().join("drive");
+    run_recorded(&drive);
+    let bytes = std::fs::read(drive.join("recording.drive")).unwrap();
+    let log = drive_log::DriveLog::read(&bytes).unwrap();
+    let mut header = log.header.clone();
+    header.build = "v0.0.1-older".into();
+    header.chair_toml = header.chair_toml.replace("k_p = 100.0", "k_p = 80.0");
+    assert_ne!(
+        header.chair_toml, log.header.chair_toml,
+        "the recorded config names k_p"
+    );
+    let other = d.path().join("other.drive");
+    let mut w =
+        drive_log::LogWriter::create(std::fs::File::create(&other).unwrap(), &header).unwrap();
+    for e in &log.entries {
+        w.write(e).unwrap();
+    }
+    w.flush().unwrap();
+    let r = replay(&other, &d.path().join("out"), &[]);
+    assert_eq!(r["recorded_build"], "v0.0.1-older");
+    let notes = r["notes"].to_string();
+    assert!(
+        notes.contains("v0.0.1-older") && notes.contains("the code differs"),
+        "{notes}"
+    );
+    // Replayed with the recording's own configuration (k_p 80), and told how
+    // it differs from this checkout's chair.toml (k_p 100).
+    assert_eq!(r["config_changes"].as_array().unwrap().len(), 0, "{r}");
+    let against = r["recorded_config_against_current"].as_array().unwrap();
+    assert_eq!(against.len(), 1, "{against:?}");
+    assert_eq!(against[0]["key"], "control.k_p");
+    assert_eq!(against[0]["in_checkout"], "100.0");
+    assert_eq!(against[0]["in_recording"], "80.0");
+}

@@ -57,6 +57,13 @@ struct ConfigChange {
 }
 
 #[derive(Serialize)]
+struct CheckoutDiff {
+    key: String,
+    in_recording: String,
+    in_checkout: String,
+}
+
+#[derive(Serialize)]
 struct ReplayReport {
     recording: String,
     recorded_build: String,
@@ -65,7 +72,10 @@ struct ReplayReport {
     /// Where the recording stopped being readable, if it did.
     damage: Option<String>,
     notes: Vec<String>,
+    /// What the replay changed of the recorded configuration (`--set`).
     config_changes: Vec<ConfigChange>,
+    /// How the recorded configuration differs from this checkout's chair.toml.
+    recorded_config_against_current: Vec<CheckoutDiff>,
     ticks_recorded: usize,
     ticks_replayed: usize,
     /// Wall time of the replay itself, and how much faster than the drive.
@@ -120,6 +130,13 @@ pub fn run(dir: &ConfigDir, o: &ReplayOptions) -> Result<()> {
     let cfg =
         chair_config::chair_from_str(&path.join("chair.toml"), &log.header.chair_toml, o.set)?;
     let (recorded, mut notes) = sim::replay::by_tick(&log.entries);
+    let current_cfg = match chair_config::load_chair(&dir.chair_file(), &[]) {
+        Ok(c) => Some(c),
+        Err(e) => {
+            notes.push(format!("this checkout's chair.toml not compared: {e}"));
+            None
+        }
+    };
     let sensor_ticks = recorded.iter().filter(|r| r.sensors.is_some()).count();
     if sensor_ticks == 0 {
         bail!(
@@ -159,6 +176,7 @@ pub fn run(dir: &ConfigDir, o: &ReplayOptions) -> Result<()> {
         recorded: &recorded,
         scenario,
         notes,
+        current_cfg,
         replay_s,
     };
     write(o, &inputs, was, now, replayed.as_deref())
@@ -173,6 +191,8 @@ struct Inputs<'a> {
     recorded: &'a [RecordedTick],
     scenario: sim::scenario::Scenario,
     notes: Vec<String>,
+    /// This checkout's chair.toml, to say how the recording's differs.
+    current_cfg: Option<ChairConfig>,
     /// Wall time of the replay itself (reading and writing files apart).
     replay_s: f64,
 }
@@ -234,6 +254,17 @@ fn write(
         damage: log.damage.as_ref().map(ToString::to_string),
         notes: i.notes.clone(),
         config_changes: config_changes(i.recorded_cfg, cfg)?,
+        recorded_config_against_current: match &i.current_cfg {
+            Some(current) => config_changes(current, i.recorded_cfg)?
+                .into_iter()
+                .map(|c| CheckoutDiff {
+                    key: c.key,
+                    in_checkout: c.recorded,
+                    in_recording: c.replayed,
+                })
+                .collect(),
+            None => Vec::new(),
+        },
         ticks_recorded: i.recorded.len(),
         ticks_replayed: now.len(),
         replay_wall_s: i.replay_s,
@@ -395,6 +426,13 @@ fn table(r: &ReplayReport) -> String {
             t,
             "configuration: {} = {} (recorded {})",
             c.key, c.replayed, c.recorded
+        );
+    }
+    for c in &r.recorded_config_against_current {
+        let _ = writeln!(
+            t,
+            "recorded with {} = {} (this checkout's chair.toml: {})",
+            c.key, c.in_recording, c.in_checkout
         );
     }
     let _ = writeln!(
