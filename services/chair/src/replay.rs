@@ -224,6 +224,13 @@ fn write(
         write_drive_log(o.out, log, cfg, i.recorded, replayed)?;
     }
 
+    // Overlays of an earlier replay into the same folder would be taken for this one's.
+    for e in std::fs::read_dir(o.out)?.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        if name.starts_with("replay-") && name.ends_with(".png") {
+            std::fs::remove_file(e.path())?;
+        }
+    }
     let signals = sim::replay::compare(&was, &now);
     let breaks = sim::replay::open_loop_breaks(&was, &now, o.tolerance_nm);
     plotfont::register(o.font)?;
