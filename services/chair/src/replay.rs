@@ -130,6 +130,16 @@ pub fn run(dir: &ConfigDir, o: &ReplayOptions) -> Result<()> {
     let cfg =
         chair_config::chair_from_str(&path.join("chair.toml"), &log.header.chair_toml, o.set)?;
     let (recorded, mut notes) = sim::replay::by_tick(&log.entries);
+    for f in &log.foreign {
+        notes.push(format!(
+            "{} {} entries of {} bytes left out: another build's layout (this one reads {})",
+            f.count,
+            drive_log::kind_name(f.kind),
+            f.length,
+            drive_log::this_builds_size(f.kind)
+                .map_or("none".to_string(), |n| format!("{n} bytes"))
+        ));
+    }
     let current_cfg = match chair_config::load_chair(&dir.chair_file(), &[]) {
         Ok(c) => Some(c),
         Err(e) => {

@@ -175,12 +175,46 @@ impl std::fmt::Display for Damage {
     }
 }
 
+/// Whole, intact entries this build cannot read as one of its messages
+/// (another build's layout, or a kind it does not know): left out, counted.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Foreign {
+    pub kind: u8,
+    pub length: usize,
+    pub count: u64,
+}
+
 /// A drive log as read: everything up to the damage, if any.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DriveLog {
     pub header: LogHeader,
     pub entries: Vec<Entry>,
+    pub foreign: Vec<Foreign>,
     pub damage: Option<Damage>,
+}
+
+/// The size this build's message of `kind` has.
+pub fn this_builds_size(kind: u8) -> Option<usize> {
+    Some(match kind {
+        1 => size_of::<PlantTruth>(),
+        2 => size_of::<SensorSample>(),
+        3 => size_of::<Estimate>(),
+        4 => size_of::<MotorCommand>(),
+        5 => size_of::<ControllerTelemetry>(),
+        _ => return None,
+    })
+}
+
+/// The name of an entry kind, for messages.
+pub fn kind_name(kind: u8) -> &'static str {
+    match kind {
+        1 => "PlantTruth",
+        2 => "SensorSample",
+        3 => "Estimate",
+        4 => "MotorCommand",
+        5 => "ControllerTelemetry",
+        _ => "unknown",
+    }
 }
 
 impl DriveLog {
@@ -209,6 +243,7 @@ impl DriveLog {
             serde_json::from_slice(json).map_err(|e| LogError::Header(e.to_string()))?;
         let mut offset = 14 + len + 4;
         let mut entries = Vec::new();
+        let mut foreign: Vec<Foreign> = Vec::new();
         let mut damage = None;
         while offset < bytes.len() {
             let last_tick = entries.last().map(Entry::tick);
@@ -230,16 +265,26 @@ impl DriveLog {
                 damage = Some(hurt("a corrupted entry (checksum mismatch)"));
                 break;
             }
-            let Some(e) = Entry::from_bytes(head[0], &frame[3..]) else {
-                damage = Some(hurt("an entry of unknown kind or size"));
-                break;
-            };
-            entries.push(e);
+            match Entry::from_bytes(head[0], &frame[3..]) {
+                Some(e) => entries.push(e),
+                None => match foreign
+                    .iter_mut()
+                    .find(|f: &&mut Foreign| f.kind == head[0] && f.length == n)
+                {
+                    Some(f) => f.count += 1,
+                    None => foreign.push(Foreign {
+                        kind: head[0],
+                        length: n,
+                        count: 1,
+                    }),
+                },
+            }
             offset += 3 + n + 4;
         }
         Ok(Self {
             header,
             entries,
+            foreign,
             damage,
         })
     }
@@ -320,6 +365,36 @@ mod tests {
         let damage = d.damage.unwrap();
         assert_eq!(damage.offset, eleventh);
         assert!(damage.what.contains("checksum"), "{damage}");
+    }
+
+    #[test]
+    fn entries_of_another_layout_are_left_out_and_counted_not_taken_for_damage() {
+        let mut w = LogWriter::create(Vec::new(), &header()).unwrap();
+        w.write(&Entry::Command(MotorCommand::default())).unwrap();
+        let mut bytes = w.into_inner();
+        // An older build's 128-byte truth, whole and checksummed.
+        let mut frame = vec![1u8];
+        frame.extend_from_slice(&128u16.to_le_bytes());
+        frame.extend_from_slice(&[0u8; 128]);
+        let crc = crc32fast::hash(&frame);
+        frame.extend_from_slice(&crc.to_le_bytes());
+        bytes.extend_from_slice(&frame);
+        bytes.extend_from_slice(&frame);
+        let mut w = LogWriter { w: Vec::new() };
+        w.write(&Entry::Command(MotorCommand::default())).unwrap();
+        bytes.extend_from_slice(&w.into_inner());
+        let d = DriveLog::read(&bytes).unwrap();
+        assert_eq!(d.damage, None);
+        assert_eq!(d.entries.len(), 2);
+        assert_eq!(
+            d.foreign,
+            vec![Foreign {
+                kind: 1,
+                length: 128,
+                count: 2
+            }]
+        );
+        assert_eq!(kind_name(1), "PlantTruth");
     }
 
     #[test]
