@@ -343,6 +343,21 @@ pub fn validate_chair(c: &ChairConfig) -> R {
         1.0,
     )?;
     positive("control.identifier.max_condition", id.max_condition)?;
+    let t = &c.safety.anti_tip;
+    within(
+        "safety.anti_tip.com_ahead_of_axle_m",
+        t.com_ahead_of_axle_m,
+        -0.3,
+        0.6,
+    )?;
+    within(
+        "safety.anti_tip.com_above_axle_m",
+        t.com_above_axle_m,
+        0.0,
+        1.0,
+    )?;
+    within("safety.anti_tip.caster_base_m", t.caster_base_m, 0.1, 1.0)?;
+    non_negative("safety.anti_tip.caster_margin_n", t.caster_margin_n)?;
 
     positive("driver.watchdog_s", c.driver.watchdog_s)?;
     positive("driver.torque_max_nm", c.driver.torque_max_nm)?;

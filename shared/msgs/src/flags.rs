@@ -133,6 +133,8 @@ bit_set!(
         /// Hands off, moving downhill, the motors at their limit and still
         /// not stopping the chair: the brake holds it.
         RUNAWAY = 1 << 11,
+        /// The assist was cut so the front casters keep their load (anti-tip).
+        TIP_LIMIT = 1 << 12,
     }
 );
 

@@ -387,4 +387,20 @@ pub struct SafetyParams {
     pub estimate_max_age_ticks: u32,
     /// Fraction of `motor_torque_max_nm` allowed in the degraded state.
     pub degraded_torque_fraction: f64,
+    pub anti_tip: AntiTipParams,
+}
+
+/// The anti-tip rule (issue 17): the assist never makes the front casters'
+/// predicted load fall below a margin. Needs the chair's setup as measured.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AntiTipParams {
+    pub enabled: bool,
+    /// Where the setup puts the centre of mass of chair and user.
+    pub com_ahead_of_axle_m: f64,
+    pub com_above_axle_m: f64,
+    /// From the rear axle to the casters' contact.
+    pub caster_base_m: f64,
+    /// Load the casters keep at least (N).
+    pub caster_margin_n: f64,
 }

@@ -244,7 +244,10 @@ impl Controller {
             && !degraded;
         self.last_drive = Some((safe.tau_m_nm[0] + safe.tau_m_nm[1], law_drives));
         self.last_limited = safe.reasons.intersects(
-            SafetyReason::TORQUE_LIMIT | SafetyReason::SPEED_LIMIT | SafetyReason::DOWNHILL_LIMIT,
+            SafetyReason::TORQUE_LIMIT
+                | SafetyReason::SPEED_LIMIT
+                | SafetyReason::DOWNHILL_LIMIT
+                | SafetyReason::TIP_LIMIT,
         );
         match safe.state {
             SafetyState::Assist | SafetyState::Limited => {}

@@ -181,6 +181,7 @@ impl SafetyLayer {
         // governor brings it to rest (and hill hold then closes the brake).
         let stop_it = degraded && !self.hands_on && downhill_motion;
         let limited = self.govern_speed(i, tau_h_total, stop_it, &mut tau, &mut reasons);
+        let limited = self.keep_the_casters_down(i, tau_h_total, &mut tau, &mut reasons) || limited;
         let full = p.motor_torque_max_nm;
         // Degraded limits what drives the chair, not what brakes it when the
         // speed is trusted (a halved limit let a user pushing down 6 degrees
@@ -281,6 +282,46 @@ impl SafetyLayer {
                 SafetyReason::SPEED_LIMIT
             });
         }
+        true
+    }
+}
+
+impl SafetyLayer {
+    /// The anti-tip rule: the total torque on the wheels both reacts on the
+    /// frame and accelerates the chair (the centre of mass lags), so by
+    /// eq. (2) and the pitch balance about the rear axle (`sim::plant::tip`)
+    /// the casters' load with the frame down is
+    /// `N = [M g cos th d + h (K v + mu M g cos th) - tau (1 + h / R)] / L`.
+    /// The motors' share is cut so that `N` keeps the margin; they never
+    /// push beyond it on their own (a person can still lift the front by
+    /// hand: the motors then give nothing forward). Returns whether it cut.
+    fn keep_the_casters_down(
+        &self,
+        i: &SafetyInput,
+        tau_h_total: f64,
+        tau: &mut [f64; 2],
+        reasons: &mut SafetyReason,
+    ) -> bool {
+        let a = &self.p.anti_tip;
+        if !a.enabled {
+            return false;
+        }
+        let c = &self.chair;
+        let (m, g, r) = (c.mass_kg, c.gravity_mps2, c.wheel_radius_m);
+        let cos = i.slope_rad.cos();
+        let resist = c.viscous_nspm * i.speed_mps.max(0.0) + c.rolling_mu * m * g * cos;
+        let tau_total_max = (m * g * cos * a.com_ahead_of_axle_m + a.com_above_axle_m * resist
+            - a.caster_base_m * a.caster_margin_n)
+            / (1.0 + a.com_above_axle_m / r);
+        let tau_m_max = (tau_total_max - tau_h_total).max(0.0);
+        let common = tau[0] + tau[1];
+        if common <= tau_m_max {
+            return false;
+        }
+        let shift = 0.5 * (tau_m_max - common);
+        tau[0] += shift;
+        tau[1] += shift;
+        reasons.insert(SafetyReason::TIP_LIMIT);
         true
     }
 }

@@ -385,3 +385,42 @@ fn io_fallback_brakes_when_slow_or_on_a_slope_or_when_unsure() {
         "moving on level ground: coast"
     );
 }
+
+/// The anti-tip rule: with the chair's setup, the motors' forward torque
+/// is cut so the casters keep their margin; a person's own push beyond it is
+/// left alone (the motors then add nothing), braking is never cut.
+#[test]
+fn the_anti_tip_rule_cuts_the_motors_not_the_person_and_never_the_brakes() {
+    let mut cfg = crate::testutil::chair_config();
+    cfg.safety.anti_tip.enabled = true;
+    let p = cfg.safety.clone();
+    let mut s = SafetyLayer::new(&p, &cfg.chair, 0.01);
+    let a = p.anti_tip;
+    let c = &cfg.chair;
+    let th = 8f64.to_radians();
+    let v = 0.5;
+    let resist = c.viscous_nspm * v + c.rolling_mu * c.mass_kg * c.gravity_mps2 * th.cos();
+    let max_total = (c.mass_kg * c.gravity_mps2 * th.cos() * a.com_ahead_of_axle_m
+        + a.com_above_axle_m * resist
+        - a.caster_base_m * a.caster_margin_n)
+        / (1.0 + a.com_above_axle_m / c.wheel_radius_m);
+    let input = |tau_m: f64, tau_h: f64| SafetyInput {
+        tau_m_request_nm: [tau_m; 2],
+        tau_h_nm: [tau_h; 2],
+        speed_mps: v,
+        slope_rad: th,
+        sensors_present: true,
+        ..SafetyInput::default()
+    };
+    let out = s.step(&input(30.0, 10.0));
+    assert!(out.reasons.contains(SafetyReason::TIP_LIMIT), "{out:?}");
+    let total = out.tau_m_nm[0] + out.tau_m_nm[1] + 20.0;
+    assert!((total - max_total).abs() < 1e-9, "{total} vs {max_total}");
+    // The person alone beyond the limit: the motors give nothing forward.
+    let out = s.step(&input(30.0, 40.0));
+    assert_eq!(out.tau_m_nm, [0.0; 2]);
+    // Braking is never cut.
+    let out = s.step(&input(-30.0, 10.0));
+    assert!(!out.reasons.contains(SafetyReason::TIP_LIMIT));
+    assert_eq!(out.tau_m_nm, [-30.0; 2]);
+}
