@@ -200,27 +200,7 @@ impl TrialSpec {
                 let [lo, hi] = d.range();
                 lo + (hi - lo) * corner
             };
-            let mut user = person(self, &mut |d| pick(d));
-            user.asymmetry = pick(u.asymmetry);
-            let s = Sampled {
-                index: 0,
-                user,
-                mass_kg: pick(c.mass_kg),
-                viscous_nspm: pick(c.viscous_nspm),
-                rolling_mu: pick(c.rolling_mu),
-                incl_bias_deg: pick(c.incl_bias_deg),
-                torque_noise_nm: pick(c.torque_noise_nm),
-                level_m: pick(r.level_m),
-                transition_m: pick(r.transition_m).max(0.01),
-                slope_deg: pick(r.slope_deg),
-                calibration_floor_deg: self
-                    .calibration
-                    .as_ref()
-                    .map_or(f64::NAN, |c| pick(c.floor_slope_deg)),
-                calibration_still_s: self.calibration.as_ref().map_or(0.0, |c| c.still_s),
-                calibration_seed: 0,
-                wheel_radius_err_pct: pick(c.wheel_radius_err_pct),
-            };
+            let s = drawn(self, 0, &mut |d| pick(d));
             validate_scenario(&s.scenario(self))?;
         }
         Ok(())
@@ -292,10 +272,15 @@ pub struct Sampled {
 pub fn sample(spec: &TrialSpec, index: usize) -> Sampled {
     let mut rng = ChaCha8Rng::seed_from_u64(spec.seed);
     rng.set_stream(index as u64);
-    let mut draw = |d: Dist| d.sample(&mut rng);
+    drawn(spec, index, &mut |d: Dist| d.sample(&mut rng))
+}
+
+/// Run `index` with every parameter drawn by `draw` (a generator, or the
+/// corners of the ranges when validating), in a fixed order: adding a
+/// parameter at the end keeps the others.
+fn drawn(spec: &TrialSpec, index: usize, draw: &mut dyn FnMut(Dist) -> f64) -> Sampled {
     let c = &spec.chair;
     let r = &spec.road;
-    // A fixed order of draws: adding a parameter at the end keeps the others.
     let mass_kg = draw(c.mass_kg);
     let viscous_nspm = draw(c.viscous_nspm);
     let rolling_mu = draw(c.rolling_mu);
@@ -304,7 +289,7 @@ pub fn sample(spec: &TrialSpec, index: usize) -> Sampled {
     let level_m = draw(r.level_m);
     let transition_m = draw(r.transition_m).max(0.01);
     let slope_deg = draw(r.slope_deg);
-    let mut user = person(spec, &mut draw);
+    let mut user = person(spec, draw);
     let calibration_floor_deg = spec
         .calibration
         .as_ref()
