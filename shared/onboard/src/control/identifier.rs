@@ -56,6 +56,9 @@ pub struct PeriodInput {
     pub usable: bool,
 }
 
+/// Updates between two assessments of what is identified.
+const ASSESS_EVERY_UPDATES: u64 = 100;
+
 /// Identifiability of each parameter: bit 0 M, bit 1 K, bit 2 mu M.
 pub const IDENTIFIED_M: u8 = 1;
 pub const IDENTIFIED_K: u8 = 2;
@@ -95,6 +98,7 @@ pub struct Identifier {
     /// column), forgotten at the same rate: how well `mu M` is told apart.
     info_aug: Matrix4<f64>,
     updates: u64,
+    identified: u8,
 }
 
 impl Identifier {
@@ -125,6 +129,7 @@ impl Identifier {
             phi_max: Vector3::from(phi_max),
             info_aug: Matrix4::zeros(),
             updates: 0,
+            identified: 0,
         }
     }
 
@@ -178,8 +183,14 @@ impl Identifier {
         }
     }
 
-    /// Bits of the parameters identified so far ([`IDENTIFIED_M`], ...).
+    /// Bits of the parameters identified so far ([`IDENTIFIED_M`], ...), as
+    /// of the last assessment (the controller publishes them every tick; the
+    /// eigenvalues behind them are worked out once a second of updates).
     pub fn identified(&self) -> u8 {
+        self.identified
+    }
+
+    fn assess(&self) -> u8 {
         let sd = self.sd();
         let rel = self.p.identified_rel_sd;
         let mut bits = 0;
@@ -298,6 +309,10 @@ impl Identifier {
         let w4 = Vector4::new(w[0], w[1], w[2], offset_column);
         self.info_aug = self.info_aug * self.forgetting + w4 * w4.transpose() / noise_var;
         self.updates += 1;
+        // Identifiability changes slowly: assessed once a second of updates.
+        if self.updates % ASSESS_EVERY_UPDATES == 1 {
+            self.identified = self.assess();
+        }
     }
 }
 
