@@ -110,28 +110,21 @@ fn a_changed_estimator_reports_what_changed_as_a_simulation_of_the_change_would(
     );
     let simulated = std::fs::read_to_string(sim_dir.join("ticks.csv")).unwrap();
     let replayed = std::fs::read_to_string(out.join("ticks.csv")).unwrap();
-    let (a, b) = (
-        column(&simulated, "slope_est_deg"),
-        column(&replayed, "slope_est_deg"),
-    );
-    let early = a[..breaks]
-        .iter()
-        .zip(&b[..breaks])
-        .map(|(x, y)| (x - y).abs())
-        .fold(0.0, f64::max);
+    // Largest difference of a column over the ticks before the first break.
+    let early_diff = |name: &str| {
+        let (a, b) = (column(&simulated, name), column(&replayed, name));
+        a[..breaks]
+            .iter()
+            .zip(&b[..breaks])
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max)
+    };
+    let early = early_diff("slope_est_deg");
     assert!(
         early < 0.05,
         "before tick {breaks}: replay and simulation differ by {early} deg"
     );
-    let (ca, cb) = (
-        column(&simulated, "cmd_tau_m_left_nm"),
-        column(&replayed, "cmd_tau_m_left_nm"),
-    );
-    let early_cmd = ca[..breaks]
-        .iter()
-        .zip(&cb[..breaks])
-        .map(|(x, y)| (x - y).abs())
-        .fold(0.0, f64::max);
+    let early_cmd = early_diff("cmd_tau_m_left_nm");
     assert!(
         early_cmd < 0.5,
         "before tick {breaks}: commands differ by {early_cmd} N m"
@@ -145,7 +138,13 @@ fn a_recording_cut_mid_file_replays_up_to_the_cut_and_garbage_is_refused() {
     run_recorded(&drive);
     let bytes = std::fs::read(drive.join("recording.drive")).unwrap();
     let cut = d.path().join("cut.drive");
-    std::fs::write(&cut, &bytes[..bytes.len() / 2 - 7]).unwrap();
+    // Within the first entry past the middle (a cut on a boundary is no damage).
+    let json_len = u32::from_le_bytes(bytes[10..14].try_into().unwrap()) as usize;
+    let mut at = 14 + json_len + 4;
+    while at < bytes.len() / 2 {
+        at += 3 + usize::from(u16::from_le_bytes([bytes[at + 1], bytes[at + 2]])) + 4;
+    }
+    std::fs::write(&cut, &bytes[..at + 5]).unwrap();
     let out = d.path().join("cut");
     let r = replay(&cut, &out, &[]);
     let damage = r["damage"].as_str().expect("the cut is reported");

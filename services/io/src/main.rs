@@ -250,23 +250,11 @@ fn run(args: Args) -> Result<()> {
 /// the controller's command awaited, as in lockstep. The drive log's own
 /// checks apply: a damaged log replays up to the damage.
 fn replay(ctx: &mut Context, args: &Args, log: &std::path::Path) -> Result<()> {
-    use drive_log::{DriveLog, Entry};
+    use drive_log::DriveLog;
     use msgs::PlantTruth;
-    use std::collections::BTreeMap;
     let bytes = std::fs::read(log).with_context(|| format!("reading {}", log.display()))?;
     let drive = DriveLog::read(&bytes).with_context(|| format!("{}", log.display()))?;
-    let mut ticks: BTreeMap<u64, (Option<PlantTruth>, Option<SensorSample>)> = BTreeMap::new();
-    for e in &drive.entries {
-        match *e {
-            Entry::Truth(t) if t.has_current_version() => {
-                ticks.entry(t.header.tick).or_default().0 = Some(t)
-            }
-            Entry::Sensors(s) if s.has_current_version() => {
-                ticks.entry(s.header.tick).or_default().1 = Some(s)
-            }
-            _ => {}
-        }
-    }
+    let (ticks, _) = drive_log::by_tick(&drive.entries);
     let mut chain = BusChain {
         sensors: ctx.bus.publisher::<SensorSample>(&topics::SENSORS)?,
         commands: ctx
@@ -285,12 +273,13 @@ fn replay(ctx: &mut Context, args: &Args, log: &std::path::Path) -> Result<()> {
     tracing::info!(log = %log.display(), ticks = ticks.len(), "io replaying a drive");
     let started = Instant::now();
     let (mut sent, mut missing_commands) = (0u64, 0u64);
-    for (&tick, (t, s)) in ticks.iter().take(limit as usize) {
+    for r in ticks.iter().take(limit as usize) {
         if ctx.stop_requested() {
             break;
         }
-        let Some(s) = s else { continue };
-        let t = t.unwrap_or(PlantTruth {
+        let Some(s) = r.sensors else { continue };
+        let tick = r.tick;
+        let t = r.truth.unwrap_or(PlantTruth {
             header: Header::new(PlantTruth::VERSION, tick, s.header.stamp_ns),
             x_m: f64::NAN,
             v_mps: f64::NAN,
@@ -300,7 +289,7 @@ fn replay(ctx: &mut Context, args: &Args, log: &std::path::Path) -> Result<()> {
             ..PlantTruth::default()
         });
         truth.send_quietly(t)?;
-        chain.publish(*s)?;
+        chain.publish(s)?;
         if chain.recv_command(budget)?.is_none() {
             missing_commands += 1;
         }

@@ -15,6 +15,7 @@
 
 use msgs::{ControllerTelemetry, Estimate, Message, MotorCommand, PlantTruth, SensorSample};
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 use std::io::Write;
 
 pub const MAGIC: &[u8; 8] = b"CHAIRLOG";
@@ -50,7 +51,7 @@ pub enum Entry {
 }
 
 impl Entry {
-    fn kind(&self) -> u8 {
+    pub fn kind(&self) -> u8 {
         match self {
             Self::Truth(_) => 1,
             Self::Sensors(_) => 2,
@@ -288,6 +289,54 @@ impl DriveLog {
             damage,
         })
     }
+}
+
+/// Everything recorded of one tick.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct RecordedTick {
+    pub tick: u64,
+    pub truth: Option<PlantTruth>,
+    pub sensors: Option<SensorSample>,
+    pub estimate: Option<Estimate>,
+    pub command: Option<MotorCommand>,
+    pub control: Option<ControllerTelemetry>,
+}
+
+/// A drive log's entries by tick (replay, in one process or fed by io); a message of another layout version than
+/// this build's cannot be read as this build's and is counted, not used.
+pub fn by_tick(entries: &[Entry]) -> (Vec<RecordedTick>, Vec<String>) {
+    let mut ticks: BTreeMap<u64, RecordedTick> = BTreeMap::new();
+    let mut other_versions: BTreeMap<&'static str, (u16, u16, u64)> = BTreeMap::new();
+    for e in entries {
+        let (recorded, ours) = e.versions();
+        let t = ticks.entry(e.tick()).or_insert_with(|| RecordedTick {
+            tick: e.tick(),
+            ..RecordedTick::default()
+        });
+        if recorded != ours {
+            other_versions
+                .entry(kind_name(e.kind()))
+                .or_insert((recorded, ours, 0))
+                .2 += 1;
+            continue;
+        }
+        match *e {
+            Entry::Truth(m) => t.truth = Some(m),
+            Entry::Sensors(m) => t.sensors = Some(m),
+            Entry::Estimate(m) => t.estimate = Some(m),
+            Entry::Command(m) => t.command = Some(m),
+            Entry::Control(m) => t.control = Some(m),
+        }
+    }
+    let notes = other_versions
+        .into_iter()
+        .map(|(name, (rec, ours, n))| {
+            format!(
+                "{n} {name} messages of layout version {rec} (this build reads {ours}) left out"
+            )
+        })
+        .collect();
+    (ticks.into_values().collect(), notes)
 }
 
 #[cfg(test)]

@@ -10,64 +10,13 @@
 
 use crate::record::{CommandHasher, TickRecord};
 use chair_config::ChairConfig;
-use drive_log::Entry;
-use msgs::{ControllerTelemetry, Estimate, Message, MotorCommand, PlantTruth, SensorSample};
+use msgs::{ControllerTelemetry, Estimate, Message, MotorCommand, PlantTruth};
 use onboard::control::Controller;
 use onboard::estimator::Estimator;
 use onboard::lti::LtiError;
 use std::collections::BTreeMap;
 
-/// Everything recorded of one tick.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct RecordedTick {
-    pub tick: u64,
-    pub truth: Option<PlantTruth>,
-    pub sensors: Option<SensorSample>,
-    pub estimate: Option<Estimate>,
-    pub command: Option<MotorCommand>,
-    pub control: Option<ControllerTelemetry>,
-}
-
-/// A drive log's entries by tick; a message of another layout version than
-/// this build's cannot be read as this build's and is counted, not used.
-pub fn by_tick(entries: &[Entry]) -> (Vec<RecordedTick>, Vec<String>) {
-    let mut ticks: BTreeMap<u64, RecordedTick> = BTreeMap::new();
-    let mut other_versions: BTreeMap<&'static str, (u16, u16, u64)> = BTreeMap::new();
-    for e in entries {
-        let (recorded, ours) = e.versions();
-        let t = ticks.entry(e.tick()).or_insert_with(|| RecordedTick {
-            tick: e.tick(),
-            ..RecordedTick::default()
-        });
-        if recorded != ours {
-            let name = match e {
-                Entry::Truth(_) => "PlantTruth",
-                Entry::Sensors(_) => "SensorSample",
-                Entry::Estimate(_) => "Estimate",
-                Entry::Command(_) => "MotorCommand",
-                Entry::Control(_) => "ControllerTelemetry",
-            };
-            other_versions.entry(name).or_insert((recorded, ours, 0)).2 += 1;
-            continue;
-        }
-        match *e {
-            Entry::Truth(m) => t.truth = Some(m),
-            Entry::Sensors(m) => t.sensors = Some(m),
-            Entry::Estimate(m) => t.estimate = Some(m),
-            Entry::Command(m) => t.command = Some(m),
-            Entry::Control(m) => t.control = Some(m),
-        }
-    }
-    let notes = other_versions
-        .into_iter()
-        .map(|(name, (rec, ours, n))| {
-            format!(
-                "{n} {name} messages of layout version {rec} (this build reads {ours}) left out"
-            )
-        })
-        .collect();
-    (ticks.into_values().collect(), notes)
-}
+pub use drive_log::{RecordedTick, by_tick};
 
 /// What this build's estimator and controller made of one recorded tick.
 #[derive(Debug, Clone, Copy, PartialEq)]
