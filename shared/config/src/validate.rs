@@ -133,6 +133,14 @@ fn inclinometer(key: &str, p: &InclinometerParams) -> R {
     within(&format!("{key}.bias_deg"), p.bias_deg, -10.0, 10.0)
 }
 
+/// Where a setup puts the centre of mass against the rear axle and how far
+/// the casters are: the chair's configured setup and a scenario's true one.
+pub fn tip_setup(prefix: &str, ahead_m: f64, above_m: f64, caster_base_m: f64) -> R {
+    within(&format!("{prefix}.com_ahead_of_axle_m"), ahead_m, -0.3, 0.6)?;
+    within(&format!("{prefix}.com_above_axle_m"), above_m, 0.0, 1.0)?;
+    within(&format!("{prefix}.caster_base_m"), caster_base_m, 0.1, 1.0)
+}
+
 pub fn validate_chair(c: &ChairConfig) -> R {
     within("rate_hz", c.rate_hz, 1.0, 10_000.0)?;
     for id in [
@@ -344,19 +352,12 @@ pub fn validate_chair(c: &ChairConfig) -> R {
     )?;
     positive("control.identifier.max_condition", id.max_condition)?;
     let t = &c.safety.anti_tip;
-    within(
-        "safety.anti_tip.com_ahead_of_axle_m",
+    tip_setup(
+        "safety.anti_tip",
         t.com_ahead_of_axle_m,
-        -0.3,
-        0.6,
-    )?;
-    within(
-        "safety.anti_tip.com_above_axle_m",
         t.com_above_axle_m,
-        0.0,
-        1.0,
+        t.caster_base_m,
     )?;
-    within("safety.anti_tip.caster_base_m", t.caster_base_m, 0.1, 1.0)?;
     non_negative("safety.anti_tip.caster_margin_n", t.caster_margin_n)?;
 
     positive("driver.watchdog_s", c.driver.watchdog_s)?;
