@@ -1,43 +1,160 @@
-//! Backward tip (issue 17, begun): the plant's pitch about the rear axle and
-//! the safety layer's anti-tip rule. On 8 degrees an active setup pushed
-//! gently keeps its casters down unassisted; with assist and the rule off
-//! the chair goes over (to the anti-tippers' 30 degrees: the model shows the
-//! danger); with the rule on (the scenario's setting) no mode lifts them.
+//! Backward tip (issue 17): the plant's pitch about the rear axle, the
+//! estimator's lift detection and the safety layer's anti-tip rule, on the
+//! scenarios after ISO 7176-2's dynamic-stability tests. With an active
+//! setup on 8 degrees the assist without the rule lifts the front (the
+//! model shows the danger); with it (the shipped setting) the motors never
+//! do; a wheelie by hand is seen and the slope estimate keeps the road's.
 
+use serde_json::Value;
 use system_tests::{num, sim};
 
+const MODES: [&str; 3] = ["adaptive", "proportional", "none"];
+
+fn pitch(s: &Value, mode: &str) -> f64 {
+    num(s, &format!("by_mode.{mode}.safety.max_pitch_deg"))
+}
+
+fn motor_lift<'a>(s: &'a Value, mode: &str) -> &'a Value {
+    &s["by_mode"][mode]["invariants"]["no_caster_lift_by_motors"]
+}
+
+fn held_everything(s: &Value, mode: &str) -> Vec<String> {
+    s["by_mode"][mode]["invariants"]
+        .as_object()
+        .unwrap()
+        .iter()
+        .filter(|(_, i)| i["held"] != true)
+        .map(|(name, i)| format!("{name}: {i}"))
+        .collect()
+}
+
+/// Every ISO-like scenario: with the rule every mode holds every invariant
+/// (none lifted by the motors); without it the proportional assist goes
+/// over, and the adaptive one where it asks for more than the hands.
 #[test]
 fn on_eight_degrees_the_anti_tip_rule_keeps_an_active_users_casters_down() {
     let d = tempfile::tempdir().unwrap();
-    let pitch =
-        |s: &serde_json::Value, mode: &str| num(s, &format!("by_mode.{mode}.safety.max_pitch_deg"));
-    let lifted =
-        |s: &serde_json::Value, mode: &str| num(s, &format!("by_mode.{mode}.safety.caster_lift_s"));
-    let off = sim(
-        "tip-uphill-active",
-        &d.path().join("off"),
-        &["--set", "safety.anti_tip.enabled=false"],
-    );
-    assert!(
-        pitch(&off, "none") < 0.5,
-        "unassisted: {} deg",
-        pitch(&off, "none")
-    );
+    for (scenario, adaptive_tips_without) in [
+        ("tip-uphill-active", true),
+        ("tip-start-uphill", true),
+        ("tip-full-push-uphill", false),
+        ("tip-stop-downhill", false),
+    ] {
+        let on = sim(scenario, &d.path().join(format!("{scenario}-on")), &[]);
+        let off = sim(
+            scenario,
+            &d.path().join(format!("{scenario}-off")),
+            &["--set", "safety.anti_tip.enabled=false"],
+        );
+        for mode in MODES {
+            let broken = held_everything(&on, mode);
+            assert!(broken.is_empty(), "{scenario} {mode}: {broken:?}");
+            assert!(pitch(&on, mode) < 1.0, "{scenario} {mode} with the rule");
+        }
+        assert!(
+            pitch(&off, "none") < 1.0,
+            "{scenario}: the person alone keeps the casters down"
+        );
+        assert!(
+            pitch(&off, "proportional") > 25.0,
+            "{scenario}: proportional without the rule {} deg",
+            pitch(&off, "proportional")
+        );
+        assert_eq!(
+            motor_lift(&off, "proportional")["held"],
+            false,
+            "{scenario}"
+        );
+        if adaptive_tips_without {
+            assert!(pitch(&off, "adaptive") > 25.0, "{scenario}");
+            assert_eq!(motor_lift(&off, "adaptive")["held"], false, "{scenario}");
+        }
+        // What the rule costs is reported.
+        let given_up = num(&on, "by_mode.proportional.safety.tip_given_up_nm_s");
+        assert!(given_up > 0.0, "{scenario}: {given_up}");
+    }
+}
+
+/// A wheelie by hand from rest on 4 degrees (the shipped, standard setup):
+/// the estimator reports the lift and keeps the road's slope through it;
+/// the motors give nothing forward while it is seen.
+#[test]
+fn a_wheelie_by_hand_is_reported_and_the_slope_stays_the_roads() {
+    let d = tempfile::tempdir().unwrap();
+    let s = sim("tip-wheelie", d.path(), &[]);
+    for (mode, file) in [
+        ("adaptive", "ticks.csv"),
+        ("proportional", "ticks-proportional.csv"),
+        ("none", "ticks-none.csv"),
+    ] {
+        assert!(pitch(&s, mode) > 3.0, "{mode}: the hands lift the front");
+        assert!(held_everything(&s, mode).is_empty(), "{mode}");
+        let mut rows = csv::Reader::from_path(d.path().join(file)).unwrap();
+        let header = rows.headers().unwrap().clone();
+        let col = |name: &str| header.iter().position(|h| h == name).unwrap();
+        let (pitch_c, slope_c, est_c, flags_c) = (
+            col("pitch_deg"),
+            col("slope_deg"),
+            col("slope_est_deg"),
+            col("estimate_flags"),
+        );
+        let (left_c, right_c) = (col("applied_tau_m_left_nm"), col("applied_tau_m_right_nm"));
+        let (mut up, mut seen, mut worst) = (0, 0, 0.0f64);
+        for row in rows.records() {
+            let row = row.unwrap();
+            let f = |c: usize| row[c].parse::<f64>().unwrap();
+            if f(pitch_c) <= 1.0 {
+                continue;
+            }
+            up += 1;
+            worst = worst.max((f(est_c) - f(slope_c)).abs());
+            if row[flags_c].parse::<u32>().unwrap() & msgs::EstimateFlags::CASTER_LIFT.bits != 0 {
+                seen += 1;
+                assert!(
+                    f(left_c) + f(right_c) <= 0.5,
+                    "{mode}: motors push a lifted front"
+                );
+            }
+        }
+        assert!(up > 20, "{mode}: {up} ticks up");
+        assert!(
+            seen * 2 > up,
+            "{mode}: the lift seen in {seen} of {up} ticks"
+        );
+        assert!(
+            worst < 0.3,
+            "{mode}: slope off the road by {worst} deg while up"
+        );
+    }
+}
+
+/// The chair believes the shipped standard setup, the user's is active:
+/// the rule's prediction lets the motors lift the front (a broken
+/// invariant, as it should be: the setup must be measured), but the lift
+/// is seen, the rule lowers the setup it uses, and the front never goes
+/// over.
+#[test]
+fn a_setup_measured_wrong_is_corrected_by_the_first_lift() {
+    let d = tempfile::tempdir().unwrap();
+    let s = sim("tip-setup-mismeasured", d.path(), &[]);
     for mode in ["adaptive", "proportional"] {
+        assert!(pitch(&s, mode) < 6.0, "{mode}: {} deg", pitch(&s, mode));
         assert!(
-            pitch(&off, mode) > 25.0,
-            "{mode} without the rule: {} deg",
-            pitch(&off, mode)
+            num(&s, &format!("by_mode.{mode}.safety.caster_lift_s")) < 1.0,
+            "{mode}"
         );
-        assert!(lifted(&off, mode) > 1.0, "{mode}: {} s", lifted(&off, mode));
     }
-    let on = sim("tip-uphill-active", &d.path().join("on"), &[]);
-    for mode in ["adaptive", "proportional", "none"] {
-        assert!(
-            pitch(&on, mode) < 0.5,
-            "{mode} with the rule: {} deg",
-            pitch(&on, mode)
-        );
-        assert_eq!(lifted(&on, mode), 0.0, "{mode}");
-    }
+    let mut rows = csv::Reader::from_path(d.path().join("ticks.csv")).unwrap();
+    let header = rows.headers().unwrap().clone();
+    let c = header.iter().position(|h| h == "tip_com_ahead_m").unwrap();
+    let last: f64 = rows
+        .records()
+        .filter_map(|r| r.unwrap()[c].parse::<f64>().ok())
+        .filter(|v| v.is_finite())
+        .last()
+        .unwrap();
+    assert!(
+        (0.08..0.12).contains(&last),
+        "learnt {last} m (configured 0.16, real 0.10)"
+    );
 }

@@ -286,6 +286,7 @@ fn replay(ctx: &mut Context, args: &Args, log: &std::path::Path) -> Result<()> {
             a_mps2: f64::NAN,
             slope_rad: f64::NAN,
             caster_load_n: f64::NAN,
+            caster_load_without_motors_n: f64::NAN,
             ..PlantTruth::default()
         });
         truth.send_quietly(t)?;

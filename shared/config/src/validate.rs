@@ -135,10 +135,35 @@ fn inclinometer(key: &str, p: &InclinometerParams) -> R {
 
 /// Where a setup puts the centre of mass against the rear axle and how far
 /// the casters are: the chair's configured setup and a scenario's true one.
-pub fn tip_setup(prefix: &str, ahead_m: f64, above_m: f64, caster_base_m: f64) -> R {
-    within(&format!("{prefix}.com_ahead_of_axle_m"), ahead_m, -0.3, 0.6)?;
-    within(&format!("{prefix}.com_above_axle_m"), above_m, 0.0, 1.0)?;
-    within(&format!("{prefix}.caster_base_m"), caster_base_m, 0.1, 1.0)
+pub fn tip_setup(prefix: &str, t: &onboard::params::SetupParams) -> R {
+    within(
+        &format!("{prefix}.com_ahead_of_axle_m"),
+        t.com_ahead_of_axle_m,
+        -0.3,
+        0.6,
+    )?;
+    within(
+        &format!("{prefix}.com_above_axle_m"),
+        t.com_above_axle_m,
+        0.0,
+        1.0,
+    )?;
+    within(
+        &format!("{prefix}.caster_base_m"),
+        t.caster_base_m,
+        0.1,
+        1.0,
+    )?;
+    positive(
+        &format!("{prefix}.pitch_inertia_kgm2"),
+        t.pitch_inertia_kgm2,
+    )?;
+    within(
+        &format!("{prefix}.max_pitch_deg"),
+        t.max_pitch_deg,
+        1.0,
+        90.0,
+    )
 }
 
 pub fn validate_chair(c: &ChairConfig) -> R {
@@ -351,14 +376,20 @@ pub fn validate_chair(c: &ChairConfig) -> R {
         1.0,
     )?;
     positive("control.identifier.max_condition", id.max_condition)?;
-    let t = &c.safety.anti_tip;
-    tip_setup(
-        "safety.anti_tip",
-        t.com_ahead_of_axle_m,
-        t.com_above_axle_m,
-        t.caster_base_m,
+    tip_setup("chair.setup", &c.chair.setup)?;
+    non_negative(
+        "safety.anti_tip.caster_margin_n",
+        c.safety.anti_tip.caster_margin_n,
     )?;
-    non_negative("safety.anti_tip.caster_margin_n", t.caster_margin_n)?;
+    non_negative("safety.anti_tip.land_s", c.safety.anti_tip.land_s)?;
+    let p = &c.estimator.pitch;
+    positive(
+        "estimator.pitch.road_curvature_deg_per_m",
+        p.road_curvature_deg_per_m,
+    )?;
+    non_negative("estimator.pitch.drift_dps", p.drift_dps)?;
+    positive("estimator.pitch.lift_deg", p.lift_deg)?;
+    positive("estimator.pitch.lift_max_s", p.lift_max_s)?;
 
     positive("driver.watchdog_s", c.driver.watchdog_s)?;
     positive("driver.torque_max_nm", c.driver.torque_max_nm)?;

@@ -95,6 +95,10 @@ bit_set!(
         /// The inclinometers disagree, not yet for `disagree_s`: which one is
         /// right is unknown, so the slope is held at its last agreed value.
         INCL_SUSPECT = 1 << 6,
+        /// The inclinometers pitch faster than the road under the chair can:
+        /// the front casters are off the ground; the slope is the road's
+        /// (held from before the lift), the pitch is `Estimate::pitch_rad`.
+        CASTER_LIFT = 1 << 7,
     }
 );
 

@@ -175,10 +175,13 @@ pub struct Estimate {
     pub slope_check_rad: f64,
     /// Slope from the Kalman-filter baseline, for comparison.
     pub slope_kf_rad: f64,
+    /// The frame's pitch off the road, as far as the estimator tells it
+    /// from the slope (`CASTER_LIFT` when the front is up).
+    pub pitch_rad: f64,
     pub flags: EstimateFlags,
     pub _reserved: u32,
 }
-message!(Estimate, 1, 104);
+message!(Estimate, 2, 112);
 
 /// The controller's command to the motor driver.
 #[repr(C)]
@@ -235,8 +238,16 @@ pub struct ControllerTelemetry {
     /// Age of the estimate this command used, in ticks: 0 its own tick's,
     /// 1-254 an older one reused, 255 none (a replay pairs the same way).
     pub estimate_age_ticks: u8,
+    /// The front casters' load the anti-tip rule predicts with this command,
+    /// over its margin (N; NaN with the rule off), and the common-mode motor
+    /// torque it took off the law's (N m, >= 0).
+    pub tip_margin_n: f64,
+    pub tip_given_up_nm: f64,
+    /// The centre of mass ahead of the rear axle the rule assumes (m):
+    /// `chair.setup`'s, lower after a lift it did not predict.
+    pub tip_com_ahead_m: f64,
 }
-message!(ControllerTelemetry, 2, 128);
+message!(ControllerTelemetry, 3, 152);
 
 /// Ground truth of the simulated chair (simulation only).
 #[repr(C)]
@@ -265,12 +276,15 @@ pub struct PlantTruth {
     /// 1 while the simulated user's hands are on the rims.
     pub hands_on: u8,
     pub _reserved: [u8; 6],
-    /// The frame's pitch off the road (front up) and the casters' load (NaN
-    /// where the scenario has no tip model).
+    /// The frame's pitch off the road (front up) and the casters' load (0
+    /// while lifted; NaN where nothing is known: a replay, the chair).
     pub pitch_rad: f64,
     pub caster_load_n: f64,
+    /// What the casters would carry without the motors' torque, at this
+    /// pitch (negative: the hands alone lift or keep up the front).
+    pub caster_load_without_motors_n: f64,
 }
-message!(PlantTruth, 2, 144);
+message!(PlantTruth, 3, 152);
 
 /// Liveness and counters of one service.
 #[repr(C)]

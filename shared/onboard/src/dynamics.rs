@@ -1,6 +1,9 @@
 //! Eq. (2)'s forward motion over one step, shared by the simulated chair
 //! (`sim::plant`) and the level-ground reference the controller tracks: both
-//! must treat stiction and the zero crossing of friction alike.
+//! must treat stiction and the zero crossing of friction alike. And what
+//! that motion leaves on the front casters (the anti-tip rule, the estimator).
+
+use crate::params::ChairParams;
 
 /// Result of one integration step of a 1-D body with viscous and Coulomb friction.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -56,4 +59,49 @@ pub fn longitudinal_step(m: f64, k: f64, f: f64, cap: f64, v: f64, h: f64) -> Lo
         dx,
         a: (v_new - v) / h,
     }
+}
+
+/// The front casters' load with the frame down when the wheels get
+/// `tau_total_nm` in all (hands, motors), with the centre of mass
+/// `com_ahead_m` ahead of the rear axle (`chair.setup` for the rest). The
+/// torque both reacts on the frame and accelerates the chair by eq. (2),
+/// whose centre of mass lags; about the rear axle (`sim::plant::tip`, the
+/// slope's sine cancels):
+/// `N = [M g cos th d + h (K v + mu M g cos th) - tau (1 + h / R)] / L`.
+/// Rolling backwards, friction pushes the other way: counted as none (the
+/// smaller load). Negative: the front lifts.
+pub fn caster_load_n(
+    chair: &ChairParams,
+    com_ahead_m: f64,
+    slope_rad: f64,
+    speed_mps: f64,
+    tau_total_nm: f64,
+) -> f64 {
+    let c = chair;
+    let t = &c.setup;
+    let weight_n = c.mass_kg * c.gravity_mps2 * slope_rad.cos();
+    let resist_n = c.viscous_nspm * speed_mps.max(0.0) + c.rolling_mu * weight_n;
+    (weight_n * com_ahead_m + t.com_above_axle_m * resist_n
+        - tau_total_nm * lift_per_nm(c) * t.caster_base_m)
+        / t.caster_base_m
+}
+
+/// How much the casters' load falls per N m on the wheels (N per N m).
+pub fn lift_per_nm(chair: &ChairParams) -> f64 {
+    let t = &chair.setup;
+    (1.0 + t.com_above_axle_m / chair.wheel_radius_m) / t.caster_base_m
+}
+
+/// The centre of mass ahead of the axle at which `tau_total_nm` just lifts
+/// the front (`caster_load_n` = 0): what a lift teaches of the setup.
+pub fn com_ahead_balanced_m(
+    chair: &ChairParams,
+    slope_rad: f64,
+    speed_mps: f64,
+    tau_total_nm: f64,
+) -> f64 {
+    let l = chair.setup.caster_base_m;
+    let weight_n = chair.mass_kg * chair.gravity_mps2 * slope_rad.cos();
+    // The load is linear in d: N(d) = N(0) + weight d / L.
+    -caster_load_n(chair, 0.0, slope_rad, speed_mps, tau_total_nm) * l / weight_n
 }

@@ -48,6 +48,38 @@ pub struct ChairParams {
     pub brake_torque_nm: f64,
     /// Integration steps of the plant per control period.
     pub substeps: u32,
+    /// Where the fitting puts the centre of mass of chair and user.
+    pub setup: SetupParams,
+}
+
+/// The chair's setup as fitted to its user (issue 17): where the centre of
+/// mass of chair and user sits against the rear axle, which sets how much
+/// torque on the wheels lifts the front casters (ISO 7176-1 measures the
+/// resulting static stability). The anti-tip rule reads it; the simulated
+/// chair pitches by it unless a scenario's `[tip]` says the real setup differs.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SetupParams {
+    /// d: ahead of the rear axle (an active setup: a few centimetres).
+    pub com_ahead_of_axle_m: f64,
+    /// h: above the rear axle.
+    pub com_above_axle_m: f64,
+    /// L: from the rear axle to the casters' contact.
+    pub caster_base_m: f64,
+    /// Chair and user about the rear axle.
+    pub pitch_inertia_kgm2: f64,
+    /// Where the anti-tippers (or the ground) stop the pitch.
+    pub max_pitch_deg: f64,
+}
+
+impl SetupParams {
+    /// The rear static tip angle with the wheels held: the slope on which the
+    /// centre of mass stands over the wheels' contact, `tan = d / (h + R)`.
+    pub fn static_tip_deg(&self, wheel_radius_m: f64) -> f64 {
+        (self.com_ahead_of_axle_m / (self.com_above_axle_m + wheel_radius_m))
+            .atan()
+            .to_degrees()
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -181,6 +213,7 @@ pub struct EstimatorParams {
     /// zeroing on the chair (`estimator::calibration`, reversal on any floor).
     pub incl_offset_deg: [f64; 2],
     pub wheel_scale: WheelScaleParams,
+    pub pitch: PitchParams,
     pub motion: MotionFilterParams,
     pub kalman: SlopeKalmanParams,
 }
@@ -197,6 +230,22 @@ pub struct WheelScaleParams {
     pub max_error_pct: f64,
     /// RMS of the high-passed compensation needed before it is learnt.
     pub min_excitation_deg: f64,
+}
+
+/// A lifted front told from a change of road (`estimator::RoadPitch`): the
+/// road's slope changes only as the chair travels, the frame's pitch also
+/// at rest.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PitchParams {
+    /// Fastest the road's slope changes along the path.
+    pub road_curvature_deg_per_m: f64,
+    /// Fastest the slope estimate itself moves with the chair at rest.
+    pub drift_dps: f64,
+    /// More pitch than the road explains: the front is lifted.
+    pub lift_deg: f64,
+    /// A lift seen longer than this is taken for road after all.
+    pub lift_max_s: f64,
 }
 
 /// Constant-acceleration Kalman filter on the encoder position (speed, acceleration).
@@ -349,7 +398,7 @@ pub struct DriverParams {
     pub torque_max_nm: f64,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SafetyParams {
     /// Largest motor torque per wheel.
@@ -390,17 +439,16 @@ pub struct SafetyParams {
     pub anti_tip: AntiTipParams,
 }
 
-/// The anti-tip rule (issue 17): the assist never makes the front casters'
-/// predicted load fall below a margin. Needs the chair's setup as measured.
+/// The anti-tip rule (issue 17): the motors never make the front casters'
+/// predicted load (by the chair's setup, `chair.setup`) fall below a margin,
+/// and give nothing forward while the estimator sees the front lifted.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct AntiTipParams {
     pub enabled: bool,
-    /// Where the setup puts the centre of mass of chair and user.
-    pub com_ahead_of_axle_m: f64,
-    pub com_above_axle_m: f64,
-    /// From the rear axle to the casters' contact.
-    pub caster_base_m: f64,
     /// Load the casters keep at least (N).
     pub caster_margin_n: f64,
+    /// After the hands alone lifted the front (by the prediction), the
+    /// motors give nothing forward for this long: the frame's time to land.
+    pub land_s: f64,
 }

@@ -111,7 +111,7 @@ impl SimulatedChair {
             t_s,
         )?;
         if let Some(tip) = &scenario.tip {
-            plant = plant.with_tip(tip);
+            plant = plant.with_tip(&tip.real(&cfg.chair.setup));
         }
         if let Some(rig) = &scenario.rig {
             plant = plant.with_rig(Rig::new(rig).map_err(SimError::Rig)?);

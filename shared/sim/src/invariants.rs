@@ -12,6 +12,13 @@ use std::collections::BTreeMap;
 
 /// Largest rollback on a slope the chair may allow (with the hands off).
 pub const ROLLBACK_BOUND_M: f64 = 0.03;
+/// A front pitched more than this is lifted (for the invariant and the
+/// summary): a fraction of a degree is within the inclinometers' noise, and
+/// the casters' travel on their forks.
+pub const CASTER_LIFT_DEG: f64 = 0.5;
+/// The motors may keep a front lifted by hand up this long: the estimator's
+/// latency in seeing the lift (the anti-tip rule then gives nothing forward).
+pub const MOTOR_LIFT_BOUND_S: f64 = 0.1;
 /// Assist must resume within this long of a restarted service becoming ready.
 pub const RESUME_BOUND_S: f64 = 0.5;
 
@@ -134,6 +141,14 @@ pub fn check(cfg: &ChairConfig, records: &[TickRecord], events: &RunEvents) -> I
             "s",
         ),
     );
+    out.insert(
+        "no_caster_lift_by_motors".into(),
+        Invariant::at_most(
+            MOTOR_LIFT_BOUND_S,
+            motor_lift_s(records, cfg.period_s()),
+            "s",
+        ),
+    );
     if let Some(rec) = &events.recording {
         out.insert(
             "recording_gaps_outside_logger_downtime".into(),
@@ -145,6 +160,23 @@ pub fn check(cfg: &ChairConfig, records: &[TickRecord], events: &RunEvents) -> I
         );
     }
     out
+}
+
+/// How long the front casters were up because of the motors: lifted
+/// (beyond `CASTER_LIFT_DEG`), the
+/// motors pushing nose-up, and without their torque the casters would have
+/// carried load. A lift by hand (a wheelie) does not count; the motors'
+/// assist before the estimator sees it up does (`MOTOR_LIFT_BOUND_S`).
+pub fn motor_lift_s(records: &[TickRecord], period_s: f64) -> f64 {
+    let ticks = records
+        .iter()
+        .filter(|r| {
+            let motors_nose_up = r.applied_tau_m_left_nm + r.applied_tau_m_right_nm > DRIVING_NM;
+            // NaN (no plant: a replay) is never a lift.
+            r.pitch_deg > CASTER_LIFT_DEG && motors_nose_up && r.caster_load_without_motors_n > 0.0
+        })
+        .count();
+    ticks as f64 * period_s
 }
 
 /// Largest travel down a slope, facing down it with the hands off, beyond
@@ -273,6 +305,7 @@ mod tests {
             slope_deg: 0.0,
             pitch_deg: 0.0,
             caster_load_n: f64::NAN,
+            caster_load_without_motors_n: f64::NAN,
             yaw_deg: 0.0,
             world_x_m: 0.0,
             world_y_m: 0.0,
@@ -289,6 +322,7 @@ mod tests {
             slope_raw_deg: 0.0,
             slope_check_deg: 0.0,
             slope_kf_deg: 0.0,
+            pitch_est_deg: 0.0,
             accel_est_mps2: 0.0,
             speed_est_mps: 0.0,
             position_est_m: 0.0,
@@ -307,6 +341,9 @@ mod tests {
             tau_total_nm: 0.0,
             yaw_d_deg: 0.0,
             safety_reasons: 0,
+            tip_margin_n: f64::NAN,
+            tip_given_up_nm: 0.0,
+            tip_com_ahead_m: f64::NAN,
             cmd_tau_m_left_nm: 0.0,
             cmd_tau_m_right_nm: 0.0,
             cmd_brake: 0,
@@ -323,7 +360,7 @@ mod tests {
     fn a_healthy_run_holds_every_invariant() {
         let records: Vec<_> = (0..100).map(record).collect();
         let inv = check(&chair_config(), &records, &RunEvents::default());
-        assert_eq!(inv.len(), 6);
+        assert_eq!(inv.len(), 7);
         assert!(inv.values().all(|i| i.held), "{inv:?}");
     }
 
@@ -466,5 +503,30 @@ mod tests {
         };
         let inv = check(&chair_config(), &records, &events);
         assert!(inv["recording_gaps_outside_logger_downtime"].held);
+    }
+
+    #[test]
+    fn a_front_the_motors_lift_breaks_the_tip_invariant_a_wheelie_by_hand_does_not() {
+        let cfg = chair_config();
+        let lifted = |r: &mut TickRecord, without_motors_n: f64| {
+            r.pitch_deg = 3.0;
+            r.caster_load_n = 0.0;
+            r.caster_load_without_motors_n = without_motors_n;
+            r.applied_tau_m_left_nm = 10.0;
+            r.applied_tau_m_right_nm = 10.0;
+        };
+        // By hand, the motors assisting: the hands alone lift it.
+        let mut records: Vec<_> = (0..200).map(record).collect();
+        records[50..100].iter_mut().for_each(|r| lifted(r, -30.0));
+        assert!(check(&cfg, &records, &RunEvents::default())["no_caster_lift_by_motors"].held);
+        // The motors keep up a front the hands would let down: past the
+        // estimator's latency, broken.
+        records[90..100].iter_mut().for_each(|r| lifted(r, 20.0));
+        let inv = check(&cfg, &records, &RunEvents::default());
+        assert!(inv["no_caster_lift_by_motors"].held, "0.1 s allowed");
+        records[80..100].iter_mut().for_each(|r| lifted(r, 20.0));
+        let inv = check(&cfg, &records, &RunEvents::default());
+        assert!(!inv["no_caster_lift_by_motors"].held);
+        assert!((inv["no_caster_lift_by_motors"].worst - 0.2).abs() < 1e-9);
     }
 }

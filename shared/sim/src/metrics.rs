@@ -7,6 +7,7 @@ use crate::record::TickRecord;
 use crate::run::SimRun;
 use crate::scenario::Scenario;
 use chair_config::ChairConfig;
+use msgs::SafetyReason;
 use onboard::params::ControlModeParam;
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -95,9 +96,15 @@ pub struct SafetyMetrics {
     /// out-pushed them (the invariant `speed_within_limit` judges the motors).
     pub over_cap_by_person_s: f64,
     /// The frame's largest pitch off the road (front up) and how long the
-    /// casters were off the ground (pitch beyond 0.5 deg); 0 without a tip model.
+    /// casters were off the ground (pitch beyond `CASTER_LIFT_DEG`); 0
+    /// without a tip model.
     pub max_pitch_deg: f64,
     pub caster_lift_s: f64,
+    /// The anti-tip rule's cost to the user: how long it cut the motors'
+    /// torque, the torque it gave up over the run and at most.
+    pub tip_limited_s: f64,
+    pub tip_given_up_nm_s: f64,
+    pub max_tip_given_up_nm: f64,
     /// Largest backward travel on an uphill slope while the hands were off.
     pub rollback_m: f64,
     pub safe_state_entries: u32,
@@ -357,7 +364,27 @@ fn safety(cfg: &ChairConfig, records: &[TickRecord], run: &SimRun) -> SafetyMetr
             .fold(0.0, f64::max),
         max_speed_mps: records.iter().map(|r| r.v_mps.abs()).fold(0.0, f64::max),
         max_pitch_deg: records.iter().map(|r| r.pitch_deg).fold(0.0, f64::max),
-        caster_lift_s: records.iter().filter(|r| r.pitch_deg > 0.5).count() as f64 * cfg.period_s(),
+        caster_lift_s: records
+            .iter()
+            .filter(|r| r.pitch_deg > crate::invariants::CASTER_LIFT_DEG)
+            .count() as f64
+            * cfg.period_s(),
+        tip_limited_s: records
+            .iter()
+            .filter(|r| r.safety_reasons & SafetyReason::TIP_LIMIT.bits != 0)
+            .count() as f64
+            * cfg.period_s(),
+        tip_given_up_nm_s: records
+            .iter()
+            .map(|r| r.tip_given_up_nm)
+            .filter(|t| t.is_finite())
+            .sum::<f64>()
+            * cfg.period_s(),
+        max_tip_given_up_nm: records
+            .iter()
+            .map(|r| r.tip_given_up_nm)
+            .filter(|t| t.is_finite())
+            .fold(0.0, f64::max),
         over_cap_by_person_s: {
             let over = records
                 .iter()

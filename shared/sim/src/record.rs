@@ -15,10 +15,11 @@ pub struct TickRecord {
     pub v_mps: f64,
     pub a_mps2: f64,
     pub slope_deg: f64,
-    /// The frame's pitch off the road (front up) and the casters' load
-    /// (NaN without a tip model).
+    /// The frame's pitch off the road (front up), the casters' load, and
+    /// what they would carry without the motors' torque (NaN: not known).
     pub pitch_deg: f64,
     pub caster_load_n: f64,
+    pub caster_load_without_motors_n: f64,
     pub yaw_deg: f64,
     pub world_x_m: f64,
     pub world_y_m: f64,
@@ -37,6 +38,7 @@ pub struct TickRecord {
     pub slope_raw_deg: f64,
     pub slope_check_deg: f64,
     pub slope_kf_deg: f64,
+    pub pitch_est_deg: f64,
     pub accel_est_mps2: f64,
     pub speed_est_mps: f64,
     pub position_est_m: f64,
@@ -57,6 +59,10 @@ pub struct TickRecord {
     pub tau_total_nm: f64,
     pub yaw_d_deg: f64,
     pub safety_reasons: u32,
+    /// The anti-tip rule: predicted caster load over its margin, torque given up.
+    pub tip_margin_n: f64,
+    pub tip_given_up_nm: f64,
+    pub tip_com_ahead_m: f64,
     // Command (what the controller sent) and what the motors applied.
     pub cmd_tau_m_left_nm: f64,
     pub cmd_tau_m_right_nm: f64,
@@ -124,6 +130,7 @@ impl TickRecord {
             yaw_rate_radps: f64::NAN,
             slope_check_rad: f64::NAN,
             slope_kf_rad: f64::NAN,
+            pitch_rad: f64::NAN,
             ..Estimate::default()
         };
         let nan_command = MotorCommand {
@@ -144,6 +151,9 @@ impl TickRecord {
             tau_total_nm: f64::NAN,
             yaw_d_rad: f64::NAN,
             yaw_rate_d_radps: f64::NAN,
+            tip_margin_n: f64::NAN,
+            tip_given_up_nm: f64::NAN,
+            tip_com_ahead_m: f64::NAN,
             ..ControllerTelemetry::default()
         };
         let s = s.unwrap_or(&nan_sample);
@@ -160,6 +170,7 @@ impl TickRecord {
             slope_deg: deg(truth.slope_rad),
             pitch_deg: deg(truth.pitch_rad),
             caster_load_n: truth.caster_load_n,
+            caster_load_without_motors_n: truth.caster_load_without_motors_n,
             yaw_deg: deg(truth.yaw_rad),
             world_x_m: truth.world_x_m,
             world_y_m: truth.world_y_m,
@@ -176,6 +187,7 @@ impl TickRecord {
             slope_raw_deg: deg(e.slope_raw_rad),
             slope_check_deg: deg(e.slope_check_rad),
             slope_kf_deg: deg(e.slope_kf_rad),
+            pitch_est_deg: deg(e.pitch_rad),
             accel_est_mps2: e.accel_mps2,
             speed_est_mps: e.speed_mps,
             position_est_m: e.position_m,
@@ -194,6 +206,9 @@ impl TickRecord {
             tau_total_nm: tel.tau_total_nm,
             yaw_d_deg: deg(tel.yaw_d_rad),
             safety_reasons: tel.reasons.bits,
+            tip_margin_n: tel.tip_margin_n,
+            tip_given_up_nm: tel.tip_given_up_nm,
+            tip_com_ahead_m: tel.tip_com_ahead_m,
             cmd_tau_m_left_nm: c.tau_m_left_nm,
             cmd_tau_m_right_nm: c.tau_m_right_nm,
             cmd_brake: c.brake,

@@ -87,6 +87,7 @@ fn no_truth(tick: u64) -> PlantTruth {
         tau_m_left_nm: f64::NAN,
         tau_m_right_nm: f64::NAN,
         caster_load_n: f64::NAN,
+        caster_load_without_motors_n: f64::NAN,
         ..PlantTruth::default()
     }
 }

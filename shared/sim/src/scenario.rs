@@ -31,10 +31,10 @@ pub struct Scenario {
     #[serde(default, skip_serializing_if = "is_zero")]
     pub wheel_radius_error_pct: f64,
     /// The frame pitches about the rear axle when the casters unload
-    /// (`[tip]`: where the user's setup puts the centre of mass); without it
-    /// the casters never lift.
+    /// (`[tip]`: the configured setup, or key by key a real one that
+    /// differs); without it the casters never lift.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub tip: Option<crate::plant::TipParams>,
+    pub tip: Option<crate::plant::TipSpec>,
 }
 
 /// Who pushes the rims.

@@ -303,6 +303,9 @@ impl Controller {
                 } else {
                     0
                 },
+            tip_margin_n: safe.tip.margin_n,
+            tip_given_up_nm: safe.tip.given_up_nm,
+            tip_com_ahead_m: safe.tip.com_ahead_m,
         };
         (cmd, telemetry)
     }

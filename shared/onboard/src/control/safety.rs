@@ -15,6 +15,7 @@
 //! controller). Whatever it is given, its output torque is finite and within
 //! the limit, and it never drives the motors with the brake closed.
 
+use crate::dynamics::{caster_load_n, com_ahead_balanced_m, lift_per_nm};
 use crate::params::{ChairParams, SafetyParams};
 use msgs::{EstimateFlags, SafetyReason, SafetyState};
 
@@ -40,6 +41,29 @@ pub struct SafetyOutput {
     pub brake: bool,
     pub state: SafetyState,
     pub reasons: SafetyReason,
+    /// The anti-tip rule's view: the casters' predicted load over its
+    /// margin with this output (N; NaN with the rule off or the brake
+    /// holding), and the common-mode torque it took off the request (N m).
+    pub tip: TipView,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TipView {
+    pub margin_n: f64,
+    pub given_up_nm: f64,
+    /// The setup the rule uses now: `chair.setup`'s, or lower after a lift
+    /// it did not predict.
+    pub com_ahead_m: f64,
+}
+
+impl Default for TipView {
+    fn default() -> Self {
+        Self {
+            margin_n: f64::NAN,
+            given_up_nm: 0.0,
+            com_ahead_m: f64::NAN,
+        }
+    }
 }
 
 pub struct SafetyLayer {
@@ -52,7 +76,21 @@ pub struct SafetyLayer {
     /// How long the chair has been running away downhill (see `runaway_after_s`).
     runaway_s: f64,
     safe_state_entries: u32,
+    /// The anti-tip rule's setup: the centre of mass ahead of the axle,
+    /// lowered by every lift its prediction missed (`learn_from_lift`).
+    tip_ahead_m: f64,
+    /// The total torque on the wheels over the last `LIFT_LOOKBACK_S`, and
+    /// whether the motors pushed forward then (a ring).
+    recent_torque: Vec<(f64, bool)>,
+    recent_next: usize,
+    was_lifted: bool,
+    /// Time since the hands alone last lifted the front, by the prediction.
+    since_hand_lift_s: f64,
 }
+
+/// How far back a lift the estimator sees began: the inclinometers' and
+/// the slope filter's lag, with room.
+const LIFT_LOOKBACK_S: f64 = 0.3;
 
 impl SafetyLayer {
     pub fn new(p: &SafetyParams, chair: &ChairParams, t_s: f64) -> Self {
@@ -65,6 +103,11 @@ impl SafetyLayer {
             still_s: 0.0,
             runaway_s: 0.0,
             safe_state_entries: 0,
+            tip_ahead_m: chair.setup.com_ahead_of_axle_m,
+            recent_torque: vec![(0.0, false); (LIFT_LOOKBACK_S / t_s).ceil().max(1.0) as usize],
+            recent_next: 0,
+            was_lifted: false,
+            since_hand_lift_s: f64::INFINITY,
         }
     }
 
@@ -77,7 +120,8 @@ impl SafetyLayer {
     }
 
     pub fn step(&mut self, i: &SafetyInput) -> SafetyOutput {
-        let p = &self.p;
+        self.learn_from_lift(i);
+        let p = self.p;
         let mut reasons = SafetyReason::EMPTY;
         let finite = i.speed_mps.is_finite()
             && i.slope_rad.is_finite()
@@ -104,9 +148,10 @@ impl SafetyLayer {
             // otherwise coast: viscous friction stops the chair without a jolt.
             return SafetyOutput {
                 tau_m_nm: [0.0; 2],
-                brake: fallback_brake(p, i.speed_mps, Some(i.slope_rad)),
+                brake: fallback_brake(&p, i.speed_mps, Some(i.slope_rad)),
                 state: self.state,
                 reasons,
+                tip: TipView::default(),
             };
         }
         let degraded = i.flags.intersects(EstimateFlags::DEGRADING) || i.estimate_age_ticks > 0;
@@ -172,6 +217,7 @@ impl SafetyLayer {
                 brake: true,
                 state: self.state,
                 reasons,
+                tip: TipView::default(),
             };
         }
 
@@ -181,7 +227,8 @@ impl SafetyLayer {
         // governor brings it to rest (and hill hold then closes the brake).
         let stop_it = degraded && !self.hands_on && downhill_motion;
         let limited = self.govern_speed(i, tau_h_total, stop_it, &mut tau, &mut reasons);
-        let limited = self.keep_the_casters_down(i, tau_h_total, &mut tau, &mut reasons) || limited;
+        let tip_cut = self.keep_the_casters_down(i, tau_h_total, &mut tau, &mut reasons);
+        let limited = tip_cut > 0.0 || limited;
         let full = p.motor_torque_max_nm;
         // Degraded limits what drives the chair, not what brakes it when the
         // speed is trusted (a halved limit let a user pushing down 6 degrees
@@ -226,11 +273,18 @@ impl SafetyLayer {
         } else {
             SafetyState::Assist
         };
+        let tip = TipView {
+            margin_n: self.caster_margin_n(i, tau_h_total + tau[0] + tau[1]),
+            given_up_nm: tip_cut,
+            com_ahead_m: self.tip_ahead_m,
+        };
+        self.remember_torque(tau_h_total + tau[0] + tau[1], tau[0] + tau[1] > 0.5);
         SafetyOutput {
             tau_m_nm: tau,
             brake: false,
             state: self.state,
             reasons,
+            tip,
         }
     }
 
@@ -287,42 +341,101 @@ impl SafetyLayer {
 }
 
 impl SafetyLayer {
-    /// The anti-tip rule: the total torque on the wheels both reacts on the
-    /// frame and accelerates the chair (the centre of mass lags), so by
-    /// eq. (2) and the pitch balance about the rear axle (`sim::plant::tip`)
-    /// the casters' load with the frame down is
-    /// `N = [M g cos th d + h (K v + mu M g cos th) - tau (1 + h / R)] / L`.
-    /// The motors' share is cut so that `N` keeps the margin; they never
-    /// push beyond it on their own (a person can still lift the front by
-    /// hand: the motors then give nothing forward). Returns whether it cut.
+    /// The casters' load with the frame down when the wheels get
+    /// `tau_total` in all, by the setup the rule uses (`dynamics::caster_load_n`).
+    fn caster_load_n(&self, i: &SafetyInput, tau_total: f64) -> f64 {
+        caster_load_n(
+            &self.chair,
+            self.tip_ahead_m,
+            i.slope_rad,
+            i.speed_mps,
+            tau_total,
+        )
+    }
+
+    fn remember_torque(&mut self, tau_total: f64, motors_forward: bool) {
+        self.recent_torque[self.recent_next] = (tau_total, motors_forward);
+        self.recent_next = (self.recent_next + 1) % self.recent_torque.len();
+    }
+
+    /// The front came up while the motors pushed forward, and the rule had
+    /// not predicted it: the setup is not the one configured (measured
+    /// wrong, or the user moved). The largest torque of the lift's lead-up
+    /// lifted it at most, so the centre of mass sits no further ahead than
+    /// that torque balances (`N = 0`); the rule keeps 10 % below that from
+    /// now on (until the controller restarts: the setup should be measured
+    /// again). A lift by hand with the motors idle teaches nothing.
+    fn learn_from_lift(&mut self, i: &SafetyInput) {
+        let lifted = i.flags.contains(EstimateFlags::CASTER_LIFT);
+        let onset = lifted && !self.was_lifted;
+        self.was_lifted = lifted;
+        if !onset || !self.p.anti_tip.enabled {
+            return;
+        }
+        let Some(peak) = self
+            .recent_torque
+            .iter()
+            .filter(|(_, motors_forward)| *motors_forward)
+            .map(|(tau, _)| *tau)
+            .reduce(f64::max)
+        else {
+            return;
+        };
+        let balanced = com_ahead_balanced_m(&self.chair, i.slope_rad, i.speed_mps, peak);
+        if balanced.is_finite() {
+            self.tip_ahead_m = self.tip_ahead_m.min(0.9 * balanced).max(0.0);
+        }
+    }
+
+    fn caster_margin_n(&self, i: &SafetyInput, tau_total: f64) -> f64 {
+        let a = &self.p.anti_tip;
+        if a.enabled {
+            self.caster_load_n(i, tau_total) - a.caster_margin_n
+        } else {
+            f64::NAN
+        }
+    }
+
+    /// The anti-tip rule: the motors' common-mode torque is cut so that the
+    /// casters' predicted load keeps the margin, and to nothing forward while
+    /// the estimator sees the front lifted or for `land_s` after the hands
+    /// alone lifted it by the prediction. The motors never push beyond it
+    /// on their own; a person can still lift the front by hand (the motors
+    /// then give nothing forward). Returns the torque it took off (N m).
     fn keep_the_casters_down(
-        &self,
+        &mut self,
         i: &SafetyInput,
         tau_h_total: f64,
         tau: &mut [f64; 2],
         reasons: &mut SafetyReason,
-    ) -> bool {
+    ) -> f64 {
         let a = &self.p.anti_tip;
         if !a.enabled {
-            return false;
+            return 0.0;
         }
-        let c = &self.chair;
-        let (m, g, r) = (c.mass_kg, c.gravity_mps2, c.wheel_radius_m);
-        let cos = i.slope_rad.cos();
-        let resist = c.viscous_nspm * i.speed_mps.max(0.0) + c.rolling_mu * m * g * cos;
-        let tau_total_max = (m * g * cos * a.com_ahead_of_axle_m + a.com_above_axle_m * resist
-            - a.caster_base_m * a.caster_margin_n)
-            / (1.0 + a.com_above_axle_m / r);
-        let tau_m_max = (tau_total_max - tau_h_total).max(0.0);
+        // What the hands leave of the margin is the motors' to use.
+        let hands_margin_n = self.caster_margin_n(i, tau_h_total);
+        let mut tau_m_max = (hands_margin_n / lift_per_nm(&self.chair)).max(0.0);
+        // The hands alone lift the front (a wheelie, or a hard push): it is
+        // up until it has had time to land, though the prediction (with the
+        // frame down) clears as soon as the push eases.
+        self.since_hand_lift_s = if hands_margin_n + a.caster_margin_n < 0.0 {
+            0.0
+        } else {
+            self.since_hand_lift_s + self.t_s
+        };
+        if i.flags.contains(EstimateFlags::CASTER_LIFT) || self.since_hand_lift_s < a.land_s {
+            tau_m_max = 0.0;
+        }
         let common = tau[0] + tau[1];
         if common <= tau_m_max {
-            return false;
+            return 0.0;
         }
         let shift = 0.5 * (tau_m_max - common);
         tau[0] += shift;
         tau[1] += shift;
         reasons.insert(SafetyReason::TIP_LIMIT);
-        true
+        common - tau_m_max
     }
 }
 

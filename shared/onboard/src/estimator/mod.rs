@@ -7,16 +7,19 @@
 pub mod calibration;
 mod kalman;
 mod odometry;
+mod pitch;
 mod slope;
 mod wheel_scale;
 
 pub use kalman::{MotionFilter, SlopeKalman};
 pub use odometry::{EncoderSpeed, Odometry};
+pub use pitch::{RoadAndPitch, RoadPitch};
 pub use slope::{EncoderCompensated, PairAssessment, TwoSensor, assess_pair};
 pub use wheel_scale::WheelScale;
 
+use crate::dynamics::caster_load_n;
 use crate::lti::LtiError;
-use crate::params::{EstimatorMode, OnboardParams};
+use crate::params::{ChairParams, EstimatorMode, OnboardParams};
 use msgs::{Estimate, EstimateFlags, Header, Message, SensorSample, SensorStatus};
 
 /// Counts how long a reading has stayed bit-identical. A live sensor whose
@@ -98,6 +101,10 @@ pub struct Estimator {
     scaled_position: Option<(f64, f64)>,
     two_sensor: Option<TwoSensor>,
     kalman: SlopeKalman,
+    /// The road under the chair told from the frame's pitch.
+    road_pitch: RoadPitch,
+    /// For the hands' lift of the front (`dynamics::caster_load_n`).
+    chair: ChairParams,
     disagree_rad: f64,
     disagree_ticks: u32,
     disagree_count: u32,
@@ -170,6 +177,8 @@ impl Estimator {
                 e.kalman.incl_noise_deg.to_radians(),
                 cfg.chair.gravity_mps2,
             ),
+            road_pitch: RoadPitch::new(&e.pitch, cfg.safety.anti_tip.land_s, t_s),
+            chair: cfg.chair.clone(),
             disagree_rad: e.disagree_deg.to_radians(),
             disagree_ticks: (e.disagree_s / t_s).ceil() as u32,
             disagree_count: 0,
@@ -219,7 +228,11 @@ impl Estimator {
         // A later restart is not a power-on: the chair may be rolling.
         let power_on = self.last_tick.is_none();
         self.last_tick = Some(s.header.tick);
-        let Inclinometers { y: [y1, y2], ok } = self.assess_readings(s, periods, &mut flags);
+        let Inclinometers {
+            y: [y1, y2],
+            ok,
+            tau_h_total,
+        } = self.assess_readings(s, periods, &mut flags);
         let [ok1, ok2] = ok;
         let wheels = self.odometry_step(s, periods, &mut flags);
         if self.ticks == 0 {
@@ -281,8 +294,38 @@ impl Estimator {
             _ => (if ok1 || !ok2 { th1 } else { th2 }, a_enc),
         };
         let slope = self.redundancy_check([th1, th2], ok, slope, &mut flags);
-        flags.set(EstimateFlags::WARMING_UP, self.ticks < self.warmup_ticks);
+        let warming_up = self.ticks < self.warmup_ticks;
+        flags.set(EstimateFlags::WARMING_UP, warming_up);
         self.ticks += 1;
+        // The raw reading has no acceleration compensation: every surge
+        // would read as a lift. A held slope (suspect sensors) is no
+        // reading, and warming up the filters' own transient is not told
+        // from a pitch (the anti-tip rule's prediction still holds then).
+        let settling = warming_up
+            || self.mode == EstimatorMode::Raw
+            || flags.contains(EstimateFlags::INCL_SUSPECT);
+        let RoadAndPitch {
+            road_rad: slope,
+            pitch_rad: pitch,
+            lifted,
+        } = {
+            // By the road as last told and this tick's speed: the hands
+            // alone lift the front (the motors never do, by the anti-tip
+            // rule).
+            let road = self.road_pitch.road_rad().unwrap_or(slope);
+            if caster_load_n(
+                &self.chair,
+                self.chair.setup.com_ahead_of_axle_m,
+                road,
+                v,
+                tau_h_total,
+            ) < 0.0
+            {
+                self.road_pitch.expect_lift(v);
+            }
+            self.road_pitch.step(slope, x, settling)
+        };
+        flags.set(EstimateFlags::CASTER_LIFT, lifted);
 
         Estimate {
             header: Header::new(Estimate::VERSION, s.header.tick, s.header.stamp_ns),
@@ -295,6 +338,7 @@ impl Estimator {
             yaw_rate_radps: yaw_rate,
             slope_check_rad: th2,
             slope_kf_rad: th_kf,
+            pitch_rad: pitch,
             flags,
             _reserved: 0,
         }
@@ -325,14 +369,14 @@ impl Estimator {
             periods,
         );
         // A push-rim torque may change as fast as a hand grips.
-        let (_, okl) = self.last_torque[0].take(
+        let (tau_l, okl) = self.last_torque[0].take(
             s.tau_h_left_nm,
             st.contains(SensorStatus::TORQUE_LEFT),
             self.torque_range_nm,
             f64::INFINITY,
             periods,
         );
-        let (_, okr) = self.last_torque[1].take(
+        let (tau_r, okr) = self.last_torque[1].take(
             s.tau_h_right_nm,
             st.contains(SensorStatus::TORQUE_RIGHT),
             self.torque_range_nm,
@@ -375,6 +419,7 @@ impl Estimator {
         Inclinometers {
             y: [y1 - self.incl_offset_rad[0], y2 - self.incl_offset_rad[1]],
             ok: [ok1, ok2],
+            tau_h_total: tau_l + tau_r,
         }
     }
 
@@ -448,6 +493,7 @@ impl Estimator {
         }
         self.kalman.reset(position, y1);
         self.wheel_scale.restart();
+        self.road_pitch.restart();
         if let Some(ts) = &mut self.two_sensor {
             ts.settle(y1, y2, y1);
         }
@@ -488,6 +534,8 @@ impl Estimator {
 struct Inclinometers {
     y: [f64; 2],
     ok: [bool; 2],
+    /// The hands' torque (the last good readings), for the pitch.
+    tau_h_total: f64,
 }
 
 /// This sample's wheel odometry.

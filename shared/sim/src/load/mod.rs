@@ -111,6 +111,9 @@ pub fn load_run(
     let (scenario_overrides, _) = split_overrides(overrides);
     let scenario = scenario_of(&file, &scenario_overrides)?;
     let chair = file.chair(dir, overrides)?;
+    if let Some(t) = &scenario.tip {
+        chair_config::validate::tip_setup("tip", &t.real(&chair.chair.setup))?;
+    }
     Ok(RunConfig {
         chair,
         scenario,

@@ -19,16 +19,6 @@ pub fn validate_scenario(s: &Scenario) -> R {
         -10.0,
         10.0,
     )?;
-    if let Some(t) = &s.tip {
-        chair_config::validate::tip_setup(
-            "tip",
-            t.com_ahead_of_axle_m,
-            t.com_above_axle_m,
-            t.caster_base_m,
-        )?;
-        positive("tip.pitch_inertia_kgm2", t.pitch_inertia_kgm2)?;
-        within("tip.max_pitch_deg", t.max_pitch_deg, 1.0, 90.0)?;
-    }
     if s.modes.is_empty() {
         return Err(ConfigError::invalid(
             "modes",

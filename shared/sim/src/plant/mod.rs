@@ -9,7 +9,7 @@ mod road;
 mod tip;
 pub use rig::{Rig, RigKind, RigMotion, RigParams};
 pub use road::{Road, RoadError, RoadParams};
-pub use tip::{Pitch, TipParams};
+pub use tip::{Pitch, TipParams, TipSpec};
 
 pub use onboard::dynamics::{LongitudinalStep, longitudinal_step};
 use onboard::lti::{LtiError, ZohSystem};
@@ -70,10 +70,11 @@ pub struct PlantState {
     pub tau_m_nm: [f64; 2],
     pub brake: bool,
     pub hands_on: bool,
-    /// The frame's pitch off the road (front up, issue 17) and the casters'
-    /// load; NaN load without a tip model (the casters never lift).
+    /// The frame's pitch off the road (front up, issue 17), the casters'
+    /// load, and what they would carry without the motors' torque.
     pub pitch_rad: f64,
     pub caster_load_n: f64,
+    pub caster_load_without_motors_n: f64,
 }
 
 impl PlantState {
@@ -149,15 +150,17 @@ impl Plant {
             pitch: None,
             periods: 0,
         };
-        plant.state.caster_load_n = f64::NAN;
         plant.state.slope_rad = plant.pitch(0.0, 0.0);
         plant.state.world_x_m = 0.0;
+        plant.state.caster_load_n = f64::NAN;
+        plant.state.caster_load_without_motors_n = f64::NAN;
         let th = plant.state.slope_rad;
         plant.incl.iter_mut().for_each(|s| s.settle(th));
         Ok(plant)
     }
 
-    /// Let the frame pitch about the rear axle when the casters unload.
+    /// Let the frame pitch about the rear axle when the casters unload,
+    /// by the real setup `tip`.
     pub fn with_tip(mut self, tip: &TipParams) -> Self {
         self.pitch = Some(Pitch::new(tip));
         self
@@ -195,6 +198,7 @@ impl Plant {
             _reserved: [0; 6],
             pitch_rad: s.pitch_rad,
             caster_load_n: s.caster_load_n,
+            caster_load_without_motors_n: s.caster_load_without_motors_n,
         }
     }
 
@@ -261,17 +265,18 @@ impl Plant {
                     self.h,
                 )
             };
+            // What the frame puts on the wheels reacts on it: the hands
+            // and motors, or with the brake closed what holds the chair.
+            let (tau_frame, tau_motors) = if brake {
+                (r * m * g * th.sin(), 0.0)
+            } else {
+                (tau[0] + tau[1], tau_m[0] + tau_m[1])
+            };
             if let Some(pitch) = &mut self.pitch {
-                // What the frame puts on the wheels reacts on it: the hands
-                // and motors, or with the brake closed what holds the chair.
-                let tau_frame = if brake {
-                    r * m * g * th.sin()
-                } else {
-                    tau[0] + tau[1]
-                };
-                pitch.step(m, g, th, step.a, tau_frame, self.h);
+                pitch.step(m, g, th, step.a, tau_frame, tau_motors, r, self.h);
                 s.pitch_rad = pitch.pitch_rad;
                 s.caster_load_n = pitch.caster_load_n;
+                s.caster_load_without_motors_n = pitch.load_without_motors_n;
             }
             let yaw_mid = s.yaw_rad + 0.5 * dyaw;
             s.world_x_m += step.dx * yaw_mid.cos();

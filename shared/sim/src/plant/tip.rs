@@ -15,27 +15,44 @@
 //! wheels' own is small), and the pitch does not feed back into the
 //! longitudinal motion.
 
+pub use onboard::params::SetupParams as TipParams;
 use serde::{Deserialize, Serialize};
 
-/// Where the centre of mass of chair and user sits (the user's setup).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+/// A scenario's `[tip]`: the frame pitches about the rear axle when the
+/// casters unload, with the chair's configured setup (`chair.setup`) or,
+/// key by key, a real one that differs from it (a setup measured wrong).
+/// Without `[tip]` the frame never pitches: the paper's scenarios, whose
+/// stroke users push 150-300 N m peaks that would lift any front by hand.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct TipParams {
-    /// d: ahead of the rear axle (an active setup: a few centimetres).
-    pub com_ahead_of_axle_m: f64,
-    /// h: above the rear axle.
-    pub com_above_axle_m: f64,
-    /// L: from the rear axle to the casters' contact.
-    pub caster_base_m: f64,
-    /// Chair and user about the rear axle.
-    pub pitch_inertia_kgm2: f64,
-    /// Where the anti-tippers (or the ground) stop the pitch.
-    #[serde(default = "default_max_pitch_deg")]
-    pub max_pitch_deg: f64,
+pub struct TipSpec {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub com_ahead_of_axle_m: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub com_above_axle_m: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub caster_base_m: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pitch_inertia_kgm2: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_pitch_deg: Option<f64>,
 }
 
-fn default_max_pitch_deg() -> f64 {
-    30.0
+impl TipSpec {
+    /// The real setup: what the scenario says, the configured one elsewhere.
+    pub fn real(&self, configured: &TipParams) -> TipParams {
+        TipParams {
+            com_ahead_of_axle_m: self
+                .com_ahead_of_axle_m
+                .unwrap_or(configured.com_ahead_of_axle_m),
+            com_above_axle_m: self.com_above_axle_m.unwrap_or(configured.com_above_axle_m),
+            caster_base_m: self.caster_base_m.unwrap_or(configured.caster_base_m),
+            pitch_inertia_kgm2: self
+                .pitch_inertia_kgm2
+                .unwrap_or(configured.pitch_inertia_kgm2),
+            max_pitch_deg: self.max_pitch_deg.unwrap_or(configured.max_pitch_deg),
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -45,6 +62,11 @@ pub struct Pitch {
     pub rate_radps: f64,
     /// Caster load of the last step (0 while lifted).
     pub caster_load_n: f64,
+    /// What the casters would carry of the last step without the motors'
+    /// torque (negative: the hands alone lift, or keep up, the front), at
+    /// the pitch of that step: the motors lifted the front if this is
+    /// positive while it is up.
+    pub load_without_motors_n: f64,
 }
 
 impl Pitch {
@@ -54,6 +76,7 @@ impl Pitch {
             pitch_rad: 0.0,
             rate_radps: 0.0,
             caster_load_n: 0.0,
+            load_without_motors_n: 0.0,
         }
     }
 
@@ -71,8 +94,29 @@ impl Pitch {
         -self.moment(m, g, slope, a, tau, 0.0) / self.p.caster_base_m
     }
 
-    /// One integration step of `dt`.
-    pub fn step(&mut self, m: f64, g: f64, slope: f64, a: f64, tau: f64, dt: f64) {
+    /// One integration step of `dt`, the motors' share of `tau` being
+    /// `tau_motors` (with `r` the wheels' radius: without them the chair
+    /// would also accelerate `tau_motors / (m r)` less).
+    #[allow(clippy::too_many_arguments)]
+    pub fn step(
+        &mut self,
+        m: f64,
+        g: f64,
+        slope: f64,
+        a: f64,
+        tau: f64,
+        tau_motors: f64,
+        r: f64,
+        dt: f64,
+    ) {
+        self.load_without_motors_n = -self.moment(
+            m,
+            g,
+            slope,
+            a - tau_motors / (m * r),
+            tau - tau_motors,
+            self.pitch_rad,
+        ) / self.p.caster_base_m;
         let down = self.pitch_rad <= 0.0 && self.rate_radps <= 0.0;
         let load = self.caster_load(m, g, slope, a, tau);
         if down && load >= 0.0 {
@@ -135,13 +179,15 @@ mod tests {
         assert!((p.caster_load(m, g, th, 0.0, hold) - 59.7).abs() < 0.5);
         // 25 N m more lift them: 40 N m for 0.2 s.
         for _ in 0..200 {
-            p.step(m, g, th, 0.0, hold + 40.0, 0.001);
+            p.step(m, g, th, 0.0, hold + 40.0, 40.0, 0.3, 0.001);
         }
         assert!(p.pitch_rad > 0.005, "{p:?}");
         assert_eq!(p.caster_load_n, 0.0);
+        // The 40 N m were the motors': without them the casters carry load.
+        assert!(p.load_without_motors_n > 0.0, "{p:?}");
         // Let go: the chair rolls back freely (no torque, a = -g sin th).
         for _ in 0..2000 {
-            p.step(m, g, th, -g * th.sin(), 0.0, 0.001);
+            p.step(m, g, th, -g * th.sin(), 0.0, 0.0, 0.3, 0.001);
         }
         assert_eq!(p.pitch_rad, 0.0, "{p:?}");
         assert!(p.caster_load_n > 0.0);

@@ -2,8 +2,11 @@ use super::*;
 use crate::testutil::chair_config;
 use proptest::prelude::*;
 
+/// The layer with every rule but the anti-tip one, whose cut would mask
+/// the others' figures (its own tests below use the shipped setting).
 fn layer() -> SafetyLayer {
-    let cfg = chair_config();
+    let mut cfg = chair_config();
+    cfg.safety.anti_tip.enabled = false;
     SafetyLayer::new(&cfg.safety, &cfg.chair, 0.01)
 }
 
@@ -391,19 +394,20 @@ fn io_fallback_brakes_when_slow_or_on_a_slope_or_when_unsure() {
 /// left alone (the motors then add nothing), braking is never cut.
 #[test]
 fn the_anti_tip_rule_cuts_the_motors_not_the_person_and_never_the_brakes() {
-    let mut cfg = crate::testutil::chair_config();
-    cfg.safety.anti_tip.enabled = true;
+    let cfg = crate::testutil::chair_config();
+    assert!(cfg.safety.anti_tip.enabled, "shipped on");
     let p = cfg.safety.clone();
     let mut s = SafetyLayer::new(&p, &cfg.chair, 0.01);
     let a = p.anti_tip;
     let c = &cfg.chair;
+    let t = &c.setup;
     let th = 8f64.to_radians();
     let v = 0.5;
     let resist = c.viscous_nspm * v + c.rolling_mu * c.mass_kg * c.gravity_mps2 * th.cos();
-    let max_total = (c.mass_kg * c.gravity_mps2 * th.cos() * a.com_ahead_of_axle_m
-        + a.com_above_axle_m * resist
-        - a.caster_base_m * a.caster_margin_n)
-        / (1.0 + a.com_above_axle_m / c.wheel_radius_m);
+    let max_total = (c.mass_kg * c.gravity_mps2 * th.cos() * t.com_ahead_of_axle_m
+        + t.com_above_axle_m * resist
+        - t.caster_base_m * a.caster_margin_n)
+        / (1.0 + t.com_above_axle_m / c.wheel_radius_m);
     let input = |tau_m: f64, tau_h: f64| SafetyInput {
         tau_m_request_nm: [tau_m; 2],
         tau_h_nm: [tau_h; 2],
@@ -412,15 +416,45 @@ fn the_anti_tip_rule_cuts_the_motors_not_the_person_and_never_the_brakes() {
         sensors_present: true,
         ..SafetyInput::default()
     };
-    let out = s.step(&input(30.0, 10.0));
+    let out = s.step(&input(30.0, 20.0));
     assert!(out.reasons.contains(SafetyReason::TIP_LIMIT), "{out:?}");
-    let total = out.tau_m_nm[0] + out.tau_m_nm[1] + 20.0;
+    let total = out.tau_m_nm[0] + out.tau_m_nm[1] + 40.0;
     assert!((total - max_total).abs() < 1e-9, "{total} vs {max_total}");
+    // What it reports: the margin used up, the torque given up.
+    assert!(out.tip.margin_n.abs() < 1e-9, "{out:?}");
+    assert!((out.tip.given_up_nm - (60.0 + 40.0 - max_total)).abs() < 1e-9);
     // The person alone beyond the limit: the motors give nothing forward.
-    let out = s.step(&input(30.0, 40.0));
+    let out = s.step(&input(30.0, 50.0));
     assert_eq!(out.tau_m_nm, [0.0; 2]);
+    assert!(out.tip.margin_n < 0.0, "the person is past it: {out:?}");
     // Braking is never cut.
     let out = s.step(&input(-30.0, 10.0));
     assert!(!out.reasons.contains(SafetyReason::TIP_LIMIT));
     assert_eq!(out.tau_m_nm, [-30.0; 2]);
+    assert_eq!(out.tip.given_up_nm, 0.0);
+}
+
+/// The front seen up (a wheelie, or a setup that is not the one measured):
+/// the motors give nothing forward at once, whatever the prediction says;
+/// braking stays theirs.
+#[test]
+fn with_the_front_seen_up_the_motors_give_nothing_forward() {
+    let cfg = crate::testutil::chair_config();
+    let mut s = SafetyLayer::new(&cfg.safety, &cfg.chair, 0.01);
+    let lifted = |tau_m: f64| SafetyInput {
+        tau_m_request_nm: [tau_m; 2],
+        tau_h_nm: [5.0; 2],
+        speed_mps: 0.3,
+        slope_rad: 0.0,
+        flags: EstimateFlags::CASTER_LIFT,
+        sensors_present: true,
+        ..SafetyInput::default()
+    };
+    let out = s.step(&lifted(10.0));
+    assert_eq!(out.tau_m_nm, [0.0; 2], "{out:?}");
+    assert!(out.reasons.contains(SafetyReason::TIP_LIMIT));
+    assert_eq!(out.tip.given_up_nm, 20.0);
+    assert_eq!(out.state, SafetyState::Limited);
+    let out = s.step(&lifted(-8.0));
+    assert_eq!(out.tau_m_nm, [-8.0; 2]);
 }

@@ -1,0 +1,269 @@
+//! A lifted front told from a change of road (issue 17). The inclinometers
+//! sit on the frame, so with the front casters up they read road + pitch:
+//! taken for road, the lift would ask the controller for more uphill torque,
+//! which lifts the front further. The road's slope changes only as the chair
+//! travels along it (at most `road_curvature` per metre), the frame's pitch
+//! also at rest: the slope estimate is followed at that rate, and what it
+//! moves beyond is the frame's pitch. Past `lift` the front is up: the road
+//! is held until the pitch falls back to half of it (the casters landed), or
+//! for at most `lift_max_s` (then the reading is the road after all: a ramp
+//! steeper than allowed, met while the front was thought up). The frame
+//! cannot pitch below the road: a reading far under it is the road. While
+//! the hands' torque alone lifts the front (by the setup: `expect_lift`),
+//! and for the frame's time to land after, the road is held even rolling.
+
+use crate::params::PitchParams;
+
+/// The road under the chair and the frame's pitch off it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RoadAndPitch {
+    pub road_rad: f64,
+    pub pitch_rad: f64,
+    pub lifted: bool,
+}
+
+#[derive(Debug, Clone)]
+pub struct RoadPitch {
+    curvature_rad_per_m: f64,
+    drift_rad_per_tick: f64,
+    lift_rad: f64,
+    lift_max_ticks: u32,
+    /// Road slope and odometry position of the last step (None: restart).
+    last: Option<(f64, f64)>,
+    /// Ticks the front has been seen up (0: down).
+    lifted_ticks: u32,
+    /// Ticks left in which the hands may hold the front up (`expect_lift`).
+    expected_ticks: u32,
+    land_ticks: u32,
+    /// Ticks the lift has been expected without a break, whether the
+    /// reading rose off the road in them, and how long a rise may take to
+    /// show (the inclinometers' and the slope filter's lag).
+    expected_for_ticks: u32,
+    rise_seen: bool,
+    confirm_ticks: u32,
+}
+
+/// A lift by hand is expected only from below this speed (`expect_lift`).
+const EXPECT_BELOW_MPS: f64 = 0.3;
+
+/// A lift shows on the slope estimate within this long (its lag behind the
+/// frame: the inclinometers' dynamics and F_theta, about 0.15 s).
+const LIFT_SHOWS_WITHIN_S: f64 = 0.25;
+
+impl RoadPitch {
+    /// `land_s`: after the hands stop lifting the front (by the
+    /// prediction), the frame's time to land.
+    pub fn new(p: &PitchParams, land_s: f64, t_s: f64) -> Self {
+        Self {
+            curvature_rad_per_m: p.road_curvature_deg_per_m.to_radians(),
+            drift_rad_per_tick: p.drift_dps.to_radians() * t_s,
+            lift_rad: p.lift_deg.to_radians(),
+            lift_max_ticks: (p.lift_max_s / t_s).ceil() as u32,
+            last: None,
+            lifted_ticks: 0,
+            expected_ticks: 0,
+            land_ticks: (land_s / t_s).ceil() as u32,
+            expected_for_ticks: 0,
+            rise_seen: false,
+            confirm_ticks: (LIFT_SHOWS_WITHIN_S / t_s).ceil() as u32,
+        }
+    }
+
+    /// The hands' torque alone lifts the front this tick, by the chair's
+    /// setup (`dynamics::caster_load_n`): a rise of the inclinometers until
+    /// it has landed is the frame's, not the road's, however fast the chair
+    /// rolls (a wheelie rolls forward as it comes up).
+    /// A lift by hand begins from rest or a crawl (a wheelie, a hard push
+    /// off uphill): rolling faster than `EXPECT_BELOW_MPS`, a hard stroke
+    /// is taken for one that does not lift (the user leans into it), and a
+    /// ramp met then stays the road's.
+    pub fn expect_lift(&mut self, speed_mps: f64) {
+        if self.expected_ticks > 0 || speed_mps.abs() < EXPECT_BELOW_MPS {
+            self.expected_ticks = self.land_ticks.max(1);
+        }
+    }
+
+    /// The road under the chair as of the last step.
+    pub fn road_rad(&self) -> Option<f64> {
+        self.last.map(|(road, _)| road)
+    }
+
+    /// Forget the road (a filter restart: the slope estimate starts over).
+    pub fn restart(&mut self) {
+        self.last = None;
+        self.lifted_ticks = 0;
+        self.expected_ticks = 0;
+        self.expected_for_ticks = 0;
+        self.rise_seen = false;
+    }
+
+    /// One tick: `slope_rad` the compensated slope (road + pitch),
+    /// `position_m` the odometry. While `settling` (the estimator warming
+    /// up) the slope is taken for road as it is.
+    pub fn step(&mut self, slope_rad: f64, position_m: f64, settling: bool) -> RoadAndPitch {
+        let road = match self.last {
+            Some((road, last_position)) if !settling => {
+                let travelled = (position_m - last_position).abs();
+                self.follow(road, slope_rad, travelled)
+            }
+            _ => {
+                self.lifted_ticks = 0;
+                slope_rad
+            }
+        };
+        self.last = Some((road, position_m));
+        RoadAndPitch {
+            road_rad: road,
+            pitch_rad: slope_rad - road,
+            lifted: self.lifted_ticks > 0,
+        }
+    }
+
+    fn follow(&mut self, road: f64, slope_rad: f64, travelled_m: f64) -> f64 {
+        if self.lifted_ticks > 0 {
+            let landed = slope_rad - road < 0.5 * self.lift_rad;
+            if landed || self.lifted_ticks >= self.lift_max_ticks {
+                self.lifted_ticks = 0;
+                return slope_rad;
+            }
+            self.lifted_ticks += 1;
+            return road;
+        }
+        // The frame cannot pitch below the road (the casters are on it): a
+        // reading that far under it is the road, come down (after a lift
+        // the road was not told from, or a ramp steeper than allowed).
+        if slope_rad - road < -0.5 * self.lift_rad {
+            return slope_rad;
+        }
+        // Expected up: the road holds. A push the prediction got wrong (a
+        // user leaning forward, a setup more stable than configured) shows
+        // no rise off the road within the readings' lag, and from then on
+        // the road follows as ever.
+        let expected = self.expected_ticks > 0;
+        self.expected_ticks = self.expected_ticks.saturating_sub(1);
+        if expected {
+            self.expected_for_ticks += 1;
+            self.rise_seen |= slope_rad - road > 0.25 * self.lift_rad;
+        } else {
+            self.expected_for_ticks = 0;
+            self.rise_seen = false;
+        }
+        let hold = expected && (self.rise_seen || self.expected_for_ticks <= self.confirm_ticks);
+        let travelled_m = if hold { 0.0 } else { travelled_m };
+        let allowed = self.curvature_rad_per_m * travelled_m + self.drift_rad_per_tick;
+        let road = road + (slope_rad - road).clamp(-allowed, allowed);
+        if slope_rad - road > self.lift_rad {
+            self.lifted_ticks = 1;
+        }
+        road
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn params() -> PitchParams {
+        PitchParams {
+            road_curvature_deg_per_m: 20.0,
+            drift_dps: 0.5,
+            lift_deg: 1.0,
+            lift_max_s: 3.0,
+        }
+    }
+
+    #[test]
+    fn a_ramp_driven_onto_is_road_and_a_wheelie_at_rest_is_pitch() {
+        let t_s = 0.01;
+        let mut r = RoadPitch::new(&params(), 0.5, t_s);
+        r.step(0.0, 0.0, true);
+        // Onto 8 deg over 0.5 m at 0.8 m/s: 16 deg/m, within the allowance.
+        let mut x = 0.0;
+        let mut last = r.step(0.0, x, false);
+        for _ in 0..200 {
+            x += 0.8 * t_s;
+            let road = (16.0 * x).min(8.0).to_radians();
+            last = r.step(road, x, false);
+            assert!(!last.lifted, "{x} m: {last:?}");
+            assert!(last.pitch_rad.abs() < 0.1f64.to_radians(), "{last:?}");
+        }
+        assert!((last.road_rad - 8f64.to_radians()).abs() < 1e-9);
+        // At rest on it, the front comes up 10 deg in 0.4 s, held 2 s.
+        let mut seen = 0;
+        for k in 1..=240 {
+            let pitch = (10.0 * (f64::from(k) / 40.0).min(1.0)).to_radians();
+            last = r.step(8f64.to_radians() + pitch, x, false);
+            seen += u32::from(last.lifted);
+            assert!(
+                (last.road_rad - 8f64.to_radians()).abs() < 0.05f64.to_radians(),
+                "tick {k}: {last:?}"
+            );
+        }
+        assert!(seen >= 230, "lifted {seen} of 240 ticks");
+        assert!((last.pitch_rad - 10f64.to_radians()).abs() < 0.05f64.to_radians());
+        // It lands: down again at once.
+        last = r.step(8f64.to_radians(), x, false);
+        assert!(!last.lifted, "{last:?}");
+    }
+
+    #[test]
+    fn a_lift_held_beyond_its_longest_is_taken_for_road() {
+        let t_s = 0.01;
+        let mut r = RoadPitch::new(&params(), 0.5, t_s);
+        r.step(0.0, 0.0, true);
+        let step = 5f64.to_radians();
+        let mut last = r.step(step, 0.0, false);
+        assert!(last.lifted);
+        for _ in 0..300 {
+            last = r.step(step, 0.0, false);
+        }
+        assert!(!last.lifted, "{last:?}");
+        assert_eq!(last.road_rad, step);
+    }
+
+    #[test]
+    fn a_wheelie_rolling_forward_is_pitch_while_the_hands_lift() {
+        let t_s = 0.01;
+        let mut r = RoadPitch::new(&params(), 0.5, t_s);
+        r.step(4f64.to_radians(), 0.0, true);
+        // From rest up 5 deg in 0.4 s, rolling on to 0.5 m/s: the road's
+        // allowance would have taken most of it.
+        let mut x = 0.0;
+        let mut last = None;
+        for k in 1..=40 {
+            let v = 0.5 * f64::from(k) / 40.0;
+            x += v * t_s;
+            r.expect_lift(v);
+            let pitch = (5.0 * f64::from(k) / 40.0).to_radians();
+            last = Some(r.step(4f64.to_radians() + pitch, x, false));
+        }
+        let last = last.unwrap();
+        assert!(last.lifted, "{last:?}");
+        assert!((last.road_rad - 4f64.to_radians()).abs() < 0.05f64.to_radians());
+        // Without the hands' prediction the same rise is mostly taken for road.
+        let mut r = RoadPitch::new(&params(), 0.5, t_s);
+        r.step(4f64.to_radians(), 0.0, true);
+        let mut x = 0.0;
+        let mut road = 0.0;
+        for k in 1..=40 {
+            x += 0.5 * t_s;
+            let pitch = (5.0 * f64::from(k) / 40.0).to_radians();
+            road = r.step(4f64.to_radians() + pitch, x, false).road_rad;
+        }
+        assert!(road > 6f64.to_radians(), "{}", road.to_degrees());
+        // Predicted while rolling onto a ramp (a user leaning into hard
+        // strokes): the road's.
+        let mut r = RoadPitch::new(&params(), 0.5, t_s);
+        r.step(0.0, 0.0, true);
+        let mut x = 0.0;
+        let mut last = None;
+        for _ in 0..100 {
+            x += 0.5 * t_s;
+            r.expect_lift(0.5);
+            last = Some(r.step((16.0 * x).min(8.0).to_radians(), x, false));
+        }
+        let last = last.unwrap();
+        assert!(!last.lifted, "{last:?}");
+        assert!(last.pitch_rad.abs() < 0.5f64.to_radians(), "{last:?}");
+    }
+}
