@@ -130,9 +130,10 @@ fn a_wheelie_by_hand_is_reported_and_the_slope_stays_the_roads() {
 
 /// The chair believes the shipped standard setup, the user's is active:
 /// the rule's prediction lets the motors lift the front (a broken
-/// invariant, as it should be: the setup must be measured), but the lift
-/// is seen, the rule lowers the setup it uses, and the front never goes
-/// over.
+/// invariant, as it should be: the setup must be measured). Rolling, the
+/// small lifts of each stroke pass unseen (the inclinometers' lag against
+/// the road's allowed curvature); the first one seen, slower uphill,
+/// lowers the setup the rule uses, and the front never goes over.
 #[test]
 fn a_setup_measured_wrong_is_corrected_by_the_first_lift() {
     let d = tempfile::tempdir().unwrap();
@@ -140,7 +141,7 @@ fn a_setup_measured_wrong_is_corrected_by_the_first_lift() {
     for mode in ["adaptive", "proportional"] {
         assert!(pitch(&s, mode) < 6.0, "{mode}: {} deg", pitch(&s, mode));
         assert!(
-            num(&s, &format!("by_mode.{mode}.safety.caster_lift_s")) < 1.0,
+            num(&s, &format!("by_mode.{mode}.safety.caster_lift_s")) < 3.0,
             "{mode}"
         );
     }

@@ -104,8 +104,13 @@ bit_set!(
 
 impl EstimateFlags {
     /// Flags under which the chair assists only in the degraded state.
+    /// A lifted front is one: the slope is held from before the lift, and
+    /// only a trusted estimate may say "level" and let a held chair go.
     pub const DEGRADING: Self = Self {
-        bits: Self::INCL_LOST.bits | Self::WARMING_UP.bits | Self::INCL_SUSPECT.bits,
+        bits: Self::INCL_LOST.bits
+            | Self::WARMING_UP.bits
+            | Self::INCL_SUSPECT.bits
+            | Self::CASTER_LIFT.bits,
     };
 
     /// Flags after which the slope estimate must not drive the motors.

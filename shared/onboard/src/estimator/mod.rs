@@ -22,6 +22,12 @@ use crate::lti::LtiError;
 use crate::params::{ChairParams, EstimatorMode, OnboardParams};
 use msgs::{Estimate, EstimateFlags, Header, Message, SensorSample, SensorStatus};
 
+/// After the warm-up the slope filter may still be settling from a restart
+/// of a rolling chair: seen 0.5 s beyond it after corrupted encoder frames,
+/// where a lift detector taking that for pitch held a wrong road. (At
+/// power-on the filters start at rest from the reading: no transient.)
+const PITCH_SETTLE_S: f64 = 1.0;
+
 /// Counts how long a reading has stayed bit-identical. A live sensor whose
 /// noise exceeds its resolution step never repeats itself for long; a stuck one
 /// (frozen electronics, a dead ADC) repeats forever.
@@ -115,6 +121,10 @@ pub struct Estimator {
     incl_was_ok: [bool; 2],
     warmup_ticks: u64,
     wheel_scale_after_ticks: u64,
+    /// A lift is told from the road only this long after a (re)start: the
+    /// warm-up, and after a restart of a rolling chair `pitch_settle_ticks` more.
+    pitch_after_ticks: u64,
+    pitch_settle_ticks: u64,
     ticks: u64,
     /// Position and heading at the last accepted encoder reading.
     last_pose: Option<(f64, f64)>,
@@ -187,6 +197,8 @@ impl Estimator {
             incl_was_ok: [true; 2],
             warmup_ticks: (e.warmup_s / t_s).ceil() as u64,
             // Three time constants of the high-pass after the warm-up.
+            pitch_after_ticks: 0,
+            pitch_settle_ticks: (PITCH_SETTLE_S / t_s).ceil() as u64,
             wheel_scale_after_ticks: ((e.warmup_s + 3.0 / e.wheel_scale.highpass_hz.max(1e-3))
                 / t_s)
                 .ceil() as u64,
@@ -299,15 +311,16 @@ impl Estimator {
         self.ticks += 1;
         // The raw reading has no acceleration compensation: every surge
         // would read as a lift. A held slope (suspect sensors) is no
-        // reading, and warming up the filters' own transient is not told
-        // from a pitch (the anti-tip rule's prediction still holds then).
-        let settling = warming_up
+        // reading, and the filters' own transient after a (re)start is not
+        // told from a pitch (the anti-tip rule's prediction still holds).
+        let settling = self.ticks <= self.pitch_after_ticks
             || self.mode == EstimatorMode::Raw
             || flags.contains(EstimateFlags::INCL_SUSPECT);
         let RoadAndPitch {
-            road_rad: slope,
+            slope_rad: slope,
             pitch_rad: pitch,
             lifted,
+            ..
         } = {
             // By the road as last told and this tick's speed: the hands
             // alone lift the front (the motors never do, by the anti-tip
@@ -494,6 +507,8 @@ impl Estimator {
         self.kalman.reset(position, y1);
         self.wheel_scale.restart();
         self.road_pitch.restart();
+        self.pitch_after_ticks =
+            self.warmup_ticks + if power_on { 0 } else { self.pitch_settle_ticks };
         if let Some(ts) = &mut self.two_sensor {
             ts.settle(y1, y2, y1);
         }

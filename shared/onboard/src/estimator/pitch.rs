@@ -7,16 +7,21 @@
 //! moves beyond is the frame's pitch. Past `lift` the front is up: the road
 //! is held until the pitch falls back to half of it (the casters landed), or
 //! for at most `lift_max_s` (then the reading is the road after all: a ramp
-//! steeper than allowed, met while the front was thought up). The frame
-//! cannot pitch below the road: a reading far under it is the road. While
-//! the hands' torque alone lifts the front (by the setup: `expect_lift`),
-//! and for the frame's time to land after, the road is held even rolling.
+//! steeper than allowed, met while the front was thought up). While the
+//! hands' torque alone lifts the front from rest (by the setup:
+//! `expect_lift`), and for the frame's time to land after, the road is held
+//! even rolling. The slope reported is the reading itself unless the road
+//! is held: the follower's lag never reaches the controller.
 
 use crate::params::PitchParams;
 
 /// The road under the chair and the frame's pitch off it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RoadAndPitch {
+    /// The slope to report: the reading as it is, or while the front is up
+    /// (or expected up) the road held from before.
+    pub slope_rad: f64,
+    /// The road followed along the path (rate-limited: for the detection).
     pub road_rad: f64,
     pub pitch_rad: f64,
     pub lifted: bool,
@@ -101,39 +106,36 @@ impl RoadPitch {
     /// `position_m` the odometry. While `settling` (the estimator warming
     /// up) the slope is taken for road as it is.
     pub fn step(&mut self, slope_rad: f64, position_m: f64, settling: bool) -> RoadAndPitch {
-        let road = match self.last {
+        let (road, holding) = match self.last {
             Some((road, last_position)) if !settling => {
                 let travelled = (position_m - last_position).abs();
                 self.follow(road, slope_rad, travelled)
             }
             _ => {
                 self.lifted_ticks = 0;
-                slope_rad
+                (slope_rad, false)
             }
         };
         self.last = Some((road, position_m));
         RoadAndPitch {
+            slope_rad: if holding { road } else { slope_rad },
             road_rad: road,
             pitch_rad: slope_rad - road,
             lifted: self.lifted_ticks > 0,
         }
     }
 
-    fn follow(&mut self, road: f64, slope_rad: f64, travelled_m: f64) -> f64 {
+    /// The road followed one tick, and whether it holds the slope (the
+    /// front up, or expected up).
+    fn follow(&mut self, road: f64, slope_rad: f64, travelled_m: f64) -> (f64, bool) {
         if self.lifted_ticks > 0 {
             let landed = slope_rad - road < 0.5 * self.lift_rad;
             if landed || self.lifted_ticks >= self.lift_max_ticks {
                 self.lifted_ticks = 0;
-                return slope_rad;
+                return (slope_rad, false);
             }
             self.lifted_ticks += 1;
-            return road;
-        }
-        // The frame cannot pitch below the road (the casters are on it): a
-        // reading that far under it is the road, come down (after a lift
-        // the road was not told from, or a ramp steeper than allowed).
-        if slope_rad - road < -0.5 * self.lift_rad {
-            return slope_rad;
+            return (road, true);
         }
         // Expected up: the road holds. A push the prediction got wrong (a
         // user leaning forward, a setup more stable than configured) shows
@@ -155,7 +157,7 @@ impl RoadPitch {
         if slope_rad - road > self.lift_rad {
             self.lifted_ticks = 1;
         }
-        road
+        (road, hold || self.lifted_ticks > 0)
     }
 }
 
@@ -194,8 +196,11 @@ mod tests {
             let pitch = (10.0 * (f64::from(k) / 40.0).min(1.0)).to_radians();
             last = r.step(8f64.to_radians() + pitch, x, false);
             seen += u32::from(last.lifted);
+            // Reported: the road once the lift is seen, before that at most
+            // the detection threshold off it.
+            let off: f64 = if last.lifted { 0.05 } else { 1.0 };
             assert!(
-                (last.road_rad - 8f64.to_radians()).abs() < 0.05f64.to_radians(),
+                (last.slope_rad - 8f64.to_radians()).abs() <= off.to_radians(),
                 "tick {k}: {last:?}"
             );
         }
@@ -239,7 +244,7 @@ mod tests {
         }
         let last = last.unwrap();
         assert!(last.lifted, "{last:?}");
-        assert!((last.road_rad - 4f64.to_radians()).abs() < 0.05f64.to_radians());
+        assert!((last.slope_rad - 4f64.to_radians()).abs() < 0.05f64.to_radians());
         // Without the hands' prediction the same rise is mostly taken for road.
         let mut r = RoadPitch::new(&params(), 0.5, t_s);
         r.step(4f64.to_radians(), 0.0, true);
@@ -265,5 +270,29 @@ mod tests {
         let last = last.unwrap();
         assert!(!last.lifted, "{last:?}");
         assert!(last.pitch_rad.abs() < 0.5f64.to_radians(), "{last:?}");
+    }
+
+    #[test]
+    fn a_dip_of_the_reading_at_rest_never_leaves_the_slope_reported_low() {
+        // A chair held on 4 deg; a transient (a filter restart, a bad frame)
+        // pulls the reading down 6 deg for 0.2 s, then it is back.
+        let t_s = 0.01;
+        let mut r = RoadPitch::new(&params(), 0.5, t_s);
+        let on = 4f64.to_radians();
+        r.step(on, 0.0, true);
+        for k in 0..100 {
+            let reading = if (10..30).contains(&k) {
+                on - 6f64.to_radians()
+            } else {
+                on
+            };
+            let e = r.step(reading, 0.0, false);
+            if reading == on {
+                assert!(
+                    (e.slope_rad - on).abs() < 0.2f64.to_radians(),
+                    "tick {k}: {e:?}"
+                );
+            }
+        }
     }
 }

@@ -454,7 +454,8 @@ fn with_the_front_seen_up_the_motors_give_nothing_forward() {
     assert_eq!(out.tau_m_nm, [0.0; 2], "{out:?}");
     assert!(out.reasons.contains(SafetyReason::TIP_LIMIT));
     assert_eq!(out.tip.given_up_nm, 20.0);
-    assert_eq!(out.state, SafetyState::Limited);
+    // The slope is held from before the lift: a degraded input.
+    assert_eq!(out.state, SafetyState::Degraded);
     let out = s.step(&lifted(-8.0));
     assert_eq!(out.tau_m_nm, [-8.0; 2]);
 }
