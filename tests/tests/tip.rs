@@ -49,10 +49,12 @@ fn on_eight_degrees_the_anti_tip_rule_keeps_an_active_users_casters_down() {
         for mode in MODES {
             let broken = held_everything(&on, mode);
             assert!(broken.is_empty(), "{scenario} {mode}: {broken:?}");
-            assert!(pitch(&on, mode) < 1.0, "{scenario} {mode} with the rule");
+            // The hands, and the brake closing on a chair rolling back, may
+            // pitch an active setup a little; the motors never.
+            assert!(pitch(&on, mode) < 2.0, "{scenario} {mode} with the rule");
         }
         assert!(
-            pitch(&off, "none") < 1.0,
+            pitch(&off, "none") < 2.0,
             "{scenario}: the person alone keeps the casters down"
         );
         assert!(

@@ -19,12 +19,13 @@ use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
-pub const BASES: [&str; 5] = [
+pub const BASES: [&str; 6] = [
     "matrix-level-push",
     "matrix-slope-push",
     "matrix-slope-hands-off",
     "matrix-strong-fast",
     "matrix-heavy-steep",
+    "matrix-active-uphill",
 ];
 
 /// The faults of the matrix: every kind on a representative set of its targets.

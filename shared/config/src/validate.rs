@@ -382,6 +382,10 @@ pub fn validate_chair(c: &ChairConfig) -> R {
         c.safety.anti_tip.caster_margin_n,
     )?;
     non_negative("safety.anti_tip.land_s", c.safety.anti_tip.land_s)?;
+    non_negative(
+        "safety.anti_tip.brake_below_mps",
+        c.safety.anti_tip.brake_below_mps,
+    )?;
     let p = &c.estimator.pitch;
     positive(
         "estimator.pitch.road_curvature_deg_per_m",

@@ -86,7 +86,13 @@ pub struct SafetyLayer {
     was_lifted: bool,
     /// Time since the hands alone last lifted the front, by the prediction.
     since_hand_lift_s: f64,
+    /// How long the motors have been stopping a chair rolling back.
+    stopping_s: f64,
 }
+
+/// The motors stop a chair rolling back for at most this long before the
+/// brake closes anyway (`stop_rolling_back`).
+const STOP_WITH_MOTORS_S: f64 = 1.0;
 
 /// How far back a lift the estimator sees began: the inclinometers' and
 /// the slope filter's lag, with room.
@@ -108,6 +114,7 @@ impl SafetyLayer {
             recent_next: 0,
             was_lifted: false,
             since_hand_lift_s: f64::INFINITY,
+            stopping_s: 0.0,
         }
     }
 
@@ -212,6 +219,9 @@ impl SafetyLayer {
         if self.state == SafetyState::Hold {
             self.runaway_s = 0.0;
             reasons.insert(SafetyReason::HILL_HOLD);
+            if let Some(out) = self.stop_rolling_back(i, tau_h_total, reasons) {
+                return out;
+            }
             return SafetyOutput {
                 tau_m_nm: [0.0; 2],
                 brake: true,
@@ -385,6 +395,42 @@ impl SafetyLayer {
         if balanced.is_finite() {
             self.tip_ahead_m = self.tip_ahead_m.min(0.9 * balanced).max(0.0);
         }
+    }
+
+    /// Rolling back down an uphill slope, the parking brake stopping the
+    /// wheels at once would pitch the frame back as the chair stops (an
+    /// active setup on 8 degrees went over at 0.29 m/s: fault matrix). So
+    /// the motors stop it first, pushing uphill as far as the casters'
+    /// margin allows, and the brake closes below `anti_tip.brake_below_mps`,
+    /// or after a second if the motors cannot (the margin is less than the
+    /// slope needs: better a jolt than a runaway).
+    fn stop_rolling_back(
+        &mut self,
+        i: &SafetyInput,
+        tau_h_total: f64,
+        mut reasons: SafetyReason,
+    ) -> Option<SafetyOutput> {
+        let a = self.p.anti_tip;
+        let rolling_back = i.slope_rad > 0.0 && i.speed_mps < -a.brake_below_mps;
+        if !a.enabled || !rolling_back || self.stopping_s >= STOP_WITH_MOTORS_S {
+            self.stopping_s = if rolling_back { self.stopping_s } else { 0.0 };
+            return None;
+        }
+        self.stopping_s += self.t_s;
+        let cap = (self.caster_margin_n(i, tau_h_total) / lift_per_nm(&self.chair)).max(0.0);
+        let per_wheel = (0.5 * cap).min(self.p.motor_torque_max_nm);
+        reasons.insert(SafetyReason::TIP_LIMIT);
+        Some(SafetyOutput {
+            tau_m_nm: [per_wheel; 2],
+            brake: false,
+            state: self.state,
+            reasons,
+            tip: TipView {
+                margin_n: self.caster_margin_n(i, tau_h_total + 2.0 * per_wheel),
+                given_up_nm: 0.0,
+                com_ahead_m: self.tip_ahead_m,
+            },
+        })
     }
 
     fn caster_margin_n(&self, i: &SafetyInput, tau_total: f64) -> f64 {

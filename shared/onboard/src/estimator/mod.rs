@@ -310,12 +310,21 @@ impl Estimator {
         flags.set(EstimateFlags::WARMING_UP, warming_up);
         self.ticks += 1;
         // The raw reading has no acceleration compensation: every surge
-        // would read as a lift. A held slope (suspect sensors) is no
-        // reading, and the filters' own transient after a (re)start is not
-        // told from a pitch (the anti-tip rule's prediction still holds).
-        let settling = self.ticks <= self.pitch_after_ticks
-            || self.mode == EstimatorMode::Raw
-            || flags.contains(EstimateFlags::INCL_SUSPECT);
+        // would read as a lift. Nor is a slope estimated on a missing,
+        // implausible or lost input, nor the filters' own transient after
+        // a (re)start or such an input, told from a pitch (the anti-tip
+        // rule's prediction still holds): a lift seen there held a wrong
+        // road (fault matrix: encoder frames dropped on 4 deg).
+        // (The warm-up itself is a restart's: `pitch_after_ticks` was set then.)
+        let bad_input = EstimateFlags::UNUSABLE
+            .union(EstimateFlags::INCL_LOST)
+            .union(EstimateFlags::INCL_SUSPECT);
+        if flags.intersects(bad_input) {
+            self.pitch_after_ticks = self
+                .pitch_after_ticks
+                .max(self.ticks + self.pitch_settle_ticks);
+        }
+        let settling = self.ticks <= self.pitch_after_ticks || self.mode == EstimatorMode::Raw;
         let RoadAndPitch {
             slope_rad: slope,
             pitch_rad: pitch,

@@ -268,7 +268,8 @@ impl Plant {
             // What the frame puts on the wheels reacts on it: the hands
             // and motors, or with the brake closed what holds the chair.
             let (tau_frame, tau_motors) = if brake {
-                (r * m * g * th.sin(), 0.0)
+                // The brake's torque: what stops the chair and holds it.
+                (r * m * (g * th.sin() + step.a), 0.0)
             } else {
                 (tau[0] + tau[1], tau_m[0] + tau_m[1])
             };
