@@ -141,7 +141,7 @@ fn run(args: Args) -> Result<()> {
         healthy_wait: if realtime { period } else { lockstep_budget },
         lost_wait: period,
         lockstep_gap: lockstep_budget,
-        safety: cfg.safety.clone(),
+        safety: cfg.safety,
         metres_per_count: std::f64::consts::TAU * cfg.chair.wheel_radius_m
             / f64::from(cfg.sensors.encoder.counts_per_rev.max(1)),
         first_tick: args.first_tick,

@@ -192,7 +192,7 @@ pub fn run(
         healthy_wait: budget,
         lost_wait: Duration::from_nanos(period_ns),
         lockstep_gap: budget,
-        safety: cfg.safety.clone(),
+        safety: cfg.safety,
         metres_per_count: std::f64::consts::TAU * cfg.chair.wheel_radius_m
             / f64::from(cfg.sensors.encoder.counts_per_rev.max(1)),
         first_tick: 0,

@@ -101,7 +101,7 @@ const LIFT_LOOKBACK_S: f64 = 0.3;
 impl SafetyLayer {
     pub fn new(p: &SafetyParams, chair: &ChairParams, t_s: f64) -> Self {
         Self {
-            p: p.clone(),
+            p: *p,
             chair: chair.clone(),
             t_s,
             state: SafetyState::Assist,

@@ -396,7 +396,7 @@ fn io_fallback_brakes_when_slow_or_on_a_slope_or_when_unsure() {
 fn the_anti_tip_rule_cuts_the_motors_not_the_person_and_never_the_brakes() {
     let cfg = crate::testutil::chair_config();
     assert!(cfg.safety.anti_tip.enabled, "shipped on");
-    let p = cfg.safety.clone();
+    let p = cfg.safety;
     let mut s = SafetyLayer::new(&p, &cfg.chair, 0.01);
     let a = p.anti_tip;
     let c = &cfg.chair;
