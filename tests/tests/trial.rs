@@ -162,4 +162,15 @@ fn fifty_people_of_the_population_get_the_promised_assist() {
         "{}",
         a["invariants_broken"]
     );
+    // Backward tip (issue 17): every chair pitches by its user's setup, the
+    // anti-tip rule knows it; the motors never lift the front, and what
+    // the rule took off the assist is reported per run.
+    assert_eq!(at("motor_lift_s", "max"), 0.0, "{}", a["motor_lift_s"]);
+    assert!(at("max_pitch_deg", "max") < 1.0, "{}", a["max_pitch_deg"]);
+    assert_eq!(
+        at("tip_given_up_nm_s", "n"),
+        50.0,
+        "{}",
+        a["tip_given_up_nm_s"]
+    );
 }

@@ -106,6 +106,19 @@ pub struct ChairDist {
     /// pressure, wear), in percent; the software keeps the nominal radius.
     #[serde(default = "no_error")]
     pub wheel_radius_err_pct: Dist,
+    /// Where each user's setup puts the centre of mass (`[chair.setup]`),
+    /// fitted and measured: the chair knows it, and the frame pitches by it.
+    /// None: the frame never pitches.
+    #[serde(default)]
+    pub setup: Option<SetupDist>,
+}
+
+/// The setup of each chair as fitted to its user (issue 17).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SetupDist {
+    pub com_ahead_of_axle_m: Dist,
+    pub com_above_axle_m: Dist,
 }
 
 fn no_error() -> Dist {
@@ -184,6 +197,11 @@ impl TrialSpec {
         ] {
             d.check(key)?;
         }
+        if let Some(t) = &c.setup {
+            t.com_ahead_of_axle_m
+                .check("chair.setup.com_ahead_of_axle_m")?;
+            t.com_above_axle_m.check("chair.setup.com_above_axle_m")?;
+        }
         if let Some(c) = &self.calibration {
             c.floor_slope_deg.check("calibration.floor_slope_deg")?;
             if !(1.0..=60.0).contains(&c.still_s) {
@@ -261,6 +279,9 @@ pub struct Sampled {
     /// The floor the inclinometers were zeroed on (NaN: not zeroed).
     pub calibration_floor_deg: f64,
     pub wheel_radius_err_pct: f64,
+    /// The user's setup (NaN: the trial has none; the frame never pitches).
+    pub com_ahead_of_axle_m: f64,
+    pub com_above_axle_m: f64,
     #[serde(skip)]
     pub calibration_still_s: f64,
     #[serde(skip)]
@@ -296,6 +317,10 @@ fn drawn(spec: &TrialSpec, index: usize, draw: &mut dyn FnMut(Dist) -> f64) -> S
         .map_or(f64::NAN, |c| draw(c.floor_slope_deg));
     let wheel_radius_err_pct = draw(c.wheel_radius_err_pct);
     user.asymmetry = draw(spec.user.asymmetry);
+    let (com_ahead_of_axle_m, com_above_axle_m) =
+        c.setup.as_ref().map_or((f64::NAN, f64::NAN), |t| {
+            (draw(t.com_ahead_of_axle_m), draw(t.com_above_axle_m))
+        });
     Sampled {
         index,
         user,
@@ -309,6 +334,8 @@ fn drawn(spec: &TrialSpec, index: usize, draw: &mut dyn FnMut(Dist) -> f64) -> S
         slope_deg,
         calibration_floor_deg,
         wheel_radius_err_pct,
+        com_ahead_of_axle_m,
+        com_above_axle_m,
         calibration_still_s: spec.calibration.as_ref().map_or(0.0, |c| c.still_s),
         // Its own noise, apart from the run's.
         calibration_seed: spec.seed ^ (index as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15),
@@ -332,6 +359,11 @@ impl Sampled {
         c.sensors.incl2.bias_deg = self.incl_bias_deg;
         c.sensors.torque.noise_nm = self.torque_noise_nm;
         c.control.mode = mode;
+        if self.com_ahead_of_axle_m.is_finite() {
+            // Fitted and measured: the anti-tip rule knows the setup.
+            c.chair.setup.com_ahead_of_axle_m = self.com_ahead_of_axle_m;
+            c.chair.setup.com_above_axle_m = self.com_above_axle_m;
+        }
         if self.calibration_floor_deg.is_finite() {
             let z = crate::calibration::zero_inclinometers(
                 &c,
@@ -365,7 +397,11 @@ impl Sampled {
             rig: None,
             faults: Vec::new(),
             wheel_radius_error_pct: self.wheel_radius_err_pct,
-            tip: None,
+            // The frame pitches by the setup (the chair's, as measured).
+            tip: self
+                .com_ahead_of_axle_m
+                .is_finite()
+                .then(crate::plant::TipSpec::default),
         }
     }
 }
@@ -426,11 +462,17 @@ pub struct RunFigures {
     pub drift_m: f64,
     pub max_speed_mps: f64,
     pub max_abs_tau_m_nm: f64,
+    /// The frame's largest pitch, how long the motors held the front up
+    /// (the invariant's figure), and the torque the anti-tip rule took off
+    /// the law's over the run (N m s).
+    pub max_pitch_deg: f64,
+    pub motor_lift_s: f64,
+    pub tip_given_up_nm_s: f64,
     pub invariants_broken: f64,
 }
 
 impl RunFigures {
-    pub const NAMES: [&str; 13] = [
+    pub const NAMES: [&str; 16] = [
         "slope_rmse_deg",
         "m_err_pct",
         "k_err_pct",
@@ -443,6 +485,9 @@ impl RunFigures {
         "drift_m",
         "max_speed_mps",
         "max_abs_tau_m_nm",
+        "max_pitch_deg",
+        "motor_lift_s",
+        "tip_given_up_nm_s",
         "invariants_broken",
     ];
 
@@ -485,11 +530,17 @@ impl RunFigures {
             drift_m: m.handsfree.as_ref().and_then(|h| h.drift_m).unwrap_or(nan),
             max_speed_mps: m.safety.max_speed_mps,
             max_abs_tau_m_nm: m.safety.max_abs_tau_m_nm,
+            max_pitch_deg: m.safety.max_pitch_deg,
+            motor_lift_s: m
+                .invariants
+                .get("no_caster_lift_by_motors")
+                .map_or(nan, |i| i.worst),
+            tip_given_up_nm_s: m.safety.tip_given_up_nm_s,
             invariants_broken: m.invariants.values().filter(|i| !i.held).count() as f64,
         }
     }
 
-    pub fn values(&self) -> [f64; 13] {
+    pub fn values(&self) -> [f64; 16] {
         [
             self.slope_rmse_deg,
             self.m_err_pct,
@@ -503,6 +554,9 @@ impl RunFigures {
             self.drift_m,
             self.max_speed_mps,
             self.max_abs_tau_m_nm,
+            self.max_pitch_deg,
+            self.motor_lift_s,
+            self.tip_given_up_nm_s,
             self.invariants_broken,
         ]
     }

@@ -242,6 +242,8 @@ fn write_csv(path: &Path, spec: &TrialSpec, results: &[(Sampled, Vec<RunFigures>
         "asymmetry",
         "wheel_radius_err_pct",
         "calibration_floor_deg",
+        "com_ahead_of_axle_m",
+        "com_above_axle_m",
     ]
     .iter()
     .map(|s| s.to_string())
@@ -272,6 +274,8 @@ fn write_csv(path: &Path, spec: &TrialSpec, results: &[(Sampled, Vec<RunFigures>
             u.asymmetry,
             s.wheel_radius_err_pct,
             s.calibration_floor_deg,
+            s.com_ahead_of_axle_m,
+            s.com_above_axle_m,
         ]
         .iter()
         .map(|v| format!("{v}"))

@@ -41,6 +41,10 @@ pub trait Human {
     /// The chair's heading and its rate as the person feels them, before
     /// each `torque` (a person who steers uses them; the default ignores them).
     fn see_heading(&mut self, _yaw_rad: f64, _yaw_rate_radps: f64) {}
+    /// The torque on both rims together at which the front would come up
+    /// now (a person feels the front go light), before each `torque`;
+    /// infinite where the frame does not pitch.
+    fn feel_front(&mut self, _lift_nm: f64) {}
 }
 
 /// The motor driver's input for one period.
@@ -219,6 +223,25 @@ impl Plant {
         ]
     }
 
+    /// The rims' torque that lifts the front now, by the real setup and
+    /// eq. (2) (infinite without a tip model, and once the front is up the
+    /// person holds what they have).
+    fn lift_torque_nm(&self) -> f64 {
+        let Some(pitch) = &self.pitch else {
+            return f64::INFINITY;
+        };
+        let p = &self.p;
+        let s = &self.state;
+        pitch.lift_torque_nm(
+            p.mass_kg,
+            p.gravity_mps2,
+            s.slope_rad,
+            p.viscous_nspm * s.v_mps.max(0.0)
+                + p.rolling_mu * p.mass_kg * p.gravity_mps2 * s.slope_rad.cos(),
+            p.wheel_radius_m,
+        )
+    }
+
     fn pitch(&self, world_x: f64, yaw: f64) -> f64 {
         (self.road.slope_at(world_x).tan() * yaw.cos()).atan()
     }
@@ -226,6 +249,7 @@ impl Plant {
     /// Sample the human at the current instant (call once after construction).
     pub fn start(&mut self, human: &mut dyn Human) {
         human.see_heading(self.state.yaw_rad, self.state.yaw_rate_radps);
+        human.feel_front(self.lift_torque_nm());
         self.state.tau_h_nm = human.torque(self.state.t_s, self.state.v_mps);
         self.state.hands_on = human.hands_on();
     }
@@ -295,7 +319,10 @@ impl Plant {
             s.t_s = (self.periods as f64 + f64::from(i + 1) / f64::from(substeps)) * self.period_s;
             s.slope_rad = (self.road.slope_at(s.world_x_m).tan() * s.yaw_rad.cos()).atan();
             // The human is sampled once per instant; the last sample is the next period's first.
+            let lift_nm = self.lift_torque_nm();
+            let s = &mut self.state;
             human.see_heading(s.yaw_rad, s.yaw_rate_radps);
+            human.feel_front(lift_nm);
             tau_h = human.torque(s.t_s, s.v_mps);
         }
         self.periods += 1;

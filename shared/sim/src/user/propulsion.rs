@@ -24,7 +24,13 @@ pub struct PropulsionUser {
     heading_goal_rad: Option<f64>,
     heading: (f64, f64),
     steer: f64,
+    /// What both hands may put on the rims before the front comes up.
+    lift_nm: f64,
 }
+
+/// The share of the front-lifting torque a person pushes up to at most
+/// (assumption: they feel the front go light and keep a fifth in hand).
+const LIGHT_FRONT_SHARE: f64 = 0.8;
 
 impl PropulsionUser {
     pub fn new(p: &PropulsionUserParams) -> Self {
@@ -37,6 +43,7 @@ impl PropulsionUser {
             hands_on: false,
             heading_goal_rad: None,
             heading: (0.0, 0.0),
+            lift_nm: f64::INFINITY,
             steer: 0.0,
         }
     }
@@ -109,6 +116,10 @@ impl Human for PropulsionUser {
         self.hands_on = true;
         let shape = (std::f64::consts::PI * phase / p.contact_fraction).sin();
         let per_hand = self.effort * p.strength_nm * shape * self.velocity_factor(speed);
+        // A person who rides their chair keeps the front down: they push no
+        // harder than a share of what lifts it (an active user leans into
+        // a climb instead; not modelled).
+        let per_hand = per_hand.min(0.5 * LIGHT_FRONT_SHARE * self.lift_nm);
         sides(self.steer).map(|s| (s * per_hand).min(p.strength_nm))
     }
 
@@ -118,6 +129,10 @@ impl Human for PropulsionUser {
 
     fn see_heading(&mut self, yaw_rad: f64, yaw_rate_radps: f64) {
         self.heading = (yaw_rad, yaw_rate_radps);
+    }
+
+    fn feel_front(&mut self, lift_nm: f64) {
+        self.lift_nm = lift_nm;
     }
 }
 
