@@ -179,6 +179,11 @@ impl Writer {
                 self.scalar("position/true", t.x_m)?;
                 self.scalar("torque/human_true/left", t.tau_h_left_nm)?;
                 self.scalar("torque/human_true/right", t.tau_h_right_nm)?;
+                if t.caster_load_n.is_finite() {
+                    // The frame pitches (a scenario's [tip]).
+                    self.scalar("pitch/true", deg(t.pitch_rad))?;
+                    self.scalar("tip/caster_load_true", t.caster_load_n)?;
+                }
                 let [m, k, mu_m] = self.truth_params;
                 self.scalar("params/true/M", m)?;
                 self.scalar("params/true/K", k)?;
@@ -197,6 +202,7 @@ impl Writer {
                 self.scalar("slope/raw", deg(e.slope_raw_rad))?;
                 self.scalar("slope/kalman", deg(e.slope_kf_rad))?;
                 self.scalar("slope/check", deg(e.slope_check_rad))?;
+                self.scalar("pitch/estimate", deg(e.pitch_rad))?;
                 self.scalar("accel/estimate", e.accel_mps2)?;
                 self.scalar("speed/estimate", e.speed_mps)?;
                 self.scalar("position/estimate", e.position_m)?;
@@ -221,6 +227,10 @@ impl Writer {
                 self.scalar("position/reference", t.x_d_m)?;
                 self.scalar("tracking/e", t.e_m)?;
                 self.scalar("tracking/s", t.s_mps)?;
+                if t.tip_margin_n.is_finite() {
+                    self.scalar("tip/margin", t.tip_margin_n)?;
+                }
+                self.scalar("tip/given_up", t.tip_given_up_nm)?;
                 let faults = t.reasons.bits;
                 if self.last.faults != Some(faults) {
                     self.last.faults = Some(faults);
