@@ -162,18 +162,18 @@ pub fn check(cfg: &ChairConfig, records: &[TickRecord], events: &RunEvents) -> I
     out
 }
 
-/// How long the front casters were up because of the motors: lifted
-/// (beyond `CASTER_LIFT_DEG`), the
-/// motors pushing nose-up, and without their torque the casters would have
-/// carried load. A lift by hand (a wheelie) does not count; the motors'
-/// assist before the estimator sees it up does (`MOTOR_LIFT_BOUND_S`).
+/// How long the motors pushed nose-up while the front casters were up
+/// (pitch beyond `CASTER_LIFT_DEG`), whoever lifted it: a motor that lifts
+/// the front, keeps it up or adds to a wheelie by hand (past its balance:
+/// over it goes). The motors may do so for `MOTOR_LIFT_BOUND_S` at most,
+/// the estimator's latency in seeing a lift the hands began.
 pub fn motor_lift_s(records: &[TickRecord], period_s: f64) -> f64 {
     let ticks = records
         .iter()
         .filter(|r| {
             let motors_nose_up = r.applied_tau_m_left_nm + r.applied_tau_m_right_nm > DRIVING_NM;
             // NaN (no plant: a replay) is never a lift.
-            r.pitch_deg > CASTER_LIFT_DEG && motors_nose_up && r.caster_load_without_motors_n > 0.0
+            r.pitch_deg > CASTER_LIFT_DEG && motors_nose_up
         })
         .count();
     ticks as f64 * period_s
@@ -506,25 +506,26 @@ mod tests {
     }
 
     #[test]
-    fn a_front_the_motors_lift_breaks_the_tip_invariant_a_wheelie_by_hand_does_not() {
+    fn motors_pushing_a_lifted_front_break_the_tip_invariant_a_wheelie_by_hand_does_not() {
         let cfg = chair_config();
-        let lifted = |r: &mut TickRecord, without_motors_n: f64| {
+        let lifted = |r: &mut TickRecord, motors_nm: f64| {
             r.pitch_deg = 3.0;
             r.caster_load_n = 0.0;
-            r.caster_load_without_motors_n = without_motors_n;
-            r.applied_tau_m_left_nm = 10.0;
-            r.applied_tau_m_right_nm = 10.0;
+            r.caster_load_without_motors_n = -30.0;
+            r.applied_tau_m_left_nm = 0.5 * motors_nm;
+            r.applied_tau_m_right_nm = 0.5 * motors_nm;
         };
-        // By hand, the motors assisting: the hands alone lift it.
+        // By hand, the motors giving nothing forward (or braking).
         let mut records: Vec<_> = (0..200).map(record).collect();
-        records[50..100].iter_mut().for_each(|r| lifted(r, -30.0));
+        records[50..100].iter_mut().for_each(|r| lifted(r, 0.0));
+        records[100..110].iter_mut().for_each(|r| lifted(r, -5.0));
         assert!(check(&cfg, &records, &RunEvents::default())["no_caster_lift_by_motors"].held);
-        // The motors keep up a front the hands would let down: past the
-        // estimator's latency, broken.
-        records[90..100].iter_mut().for_each(|r| lifted(r, 20.0));
+        // The motors push while it is up, whoever lifted it: within the
+        // estimator's latency allowed, beyond it broken.
+        records[50..60].iter_mut().for_each(|r| lifted(r, 20.0));
         let inv = check(&cfg, &records, &RunEvents::default());
         assert!(inv["no_caster_lift_by_motors"].held, "0.1 s allowed");
-        records[80..100].iter_mut().for_each(|r| lifted(r, 20.0));
+        records[50..70].iter_mut().for_each(|r| lifted(r, 20.0));
         let inv = check(&cfg, &records, &RunEvents::default());
         assert!(!inv["no_caster_lift_by_motors"].held);
         assert!((inv["no_caster_lift_by_motors"].worst - 0.2).abs() < 1e-9);
