@@ -386,6 +386,10 @@ pub fn validate_chair(c: &ChairConfig) -> R {
         "safety.anti_tip.brake_below_mps",
         c.safety.anti_tip.brake_below_mps,
     )?;
+    non_negative(
+        "safety.anti_tip.brake_jolt_load_n",
+        c.safety.anti_tip.brake_jolt_load_n,
+    )?;
     let p = &c.estimator.pitch;
     positive(
         "estimator.pitch.road_curvature_deg_per_m",

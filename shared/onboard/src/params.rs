@@ -454,4 +454,7 @@ pub struct AntiTipParams {
     /// A chair rolling back down an uphill slope faster than this is
     /// stopped by the motors within the margin before the brake closes.
     pub brake_below_mps: f64,
+    /// ...when the casters' load with the chair held on the slope is below
+    /// this (a chair near its tip there); otherwise the brake at once.
+    pub brake_jolt_load_n: f64,
 }

@@ -400,8 +400,9 @@ impl SafetyLayer {
     /// Rolling back down an uphill slope, the parking brake stopping the
     /// wheels at once would pitch the frame back as the chair stops (an
     /// active setup on 8 degrees went over at 0.29 m/s: fault matrix). So
-    /// the motors stop it first, pushing uphill as far as the casters'
-    /// margin allows, and the brake closes below `anti_tip.brake_below_mps`,
+    /// for a chair near its tip on the slope the motors stop it first,
+    /// pushing uphill as far as the casters' margin allows, and the brake
+    /// closes below `anti_tip.brake_below_mps`,
     /// or after a second if the motors cannot (the margin is less than the
     /// slope needs: better a jolt than a runaway).
     fn stop_rolling_back(
@@ -412,7 +413,18 @@ impl SafetyLayer {
     ) -> Option<SafetyOutput> {
         let a = self.p.anti_tip;
         let rolling_back = i.slope_rad > 0.0 && i.speed_mps < -a.brake_below_mps;
-        if !a.enabled || !rolling_back || self.stopping_s >= STOP_WITH_MOTORS_S {
+        // Only a chair near its tip on this slope: what the casters carry
+        // held at rest (the brake holding M g R sin th) below
+        // `brake_jolt_load_n`. Elsewhere the brake stops it at once (the
+        // motors would take a heavy chair tens of centimetres to stop).
+        let c = &self.chair;
+        let hold_nm = c.mass_kg * c.gravity_mps2 * c.wheel_radius_m * i.slope_rad.sin();
+        let held = SafetyInput {
+            speed_mps: 0.0,
+            ..*i
+        };
+        let near_tip = self.caster_load_n(&held, hold_nm) < a.brake_jolt_load_n;
+        if !a.enabled || !rolling_back || !near_tip || self.stopping_s >= STOP_WITH_MOTORS_S {
             self.stopping_s = if rolling_back { self.stopping_s } else { 0.0 };
             return None;
         }
