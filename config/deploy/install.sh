@@ -1,11 +1,12 @@
 #!/usr/bin/env bash
 # Install the built binaries and config on the chair's computer (run there as root).
-# Usage: install.sh TARGET_DIR_WITH_BINARIES   (for example target/aarch64-unknown-linux-gnu/release)
+# The board's .deb (tools/board/build) does the same; this is the path by hand.
+# Usage: install.sh TARGET_DIR_WITH_BINARIES   (for example target/board/bin)
 set -euo pipefail
-src=${1:?folder with chair, chair-io, chair-estimator, chair-controller}
+src=${1:?folder with chair, chair-io, chair-estimator, chair-controller, chair-logger, chair-viewer}
 here=$(cd "$(dirname "$0")/../.." && pwd)
 install -d /opt/chair/bin /opt/chair/config
-for b in chair chair-io chair-estimator chair-controller; do
+for b in chair chair-io chair-estimator chair-controller chair-logger chair-viewer; do
     install -m 0755 "$src/$b" /opt/chair/bin/
 done
 cp -r "$here/config/chair.toml" "$here/config/iceoryx2.toml" /opt/chair/config/
