@@ -81,9 +81,8 @@ pub fn caster_load_n(
     let t = &c.setup;
     let weight_n = c.mass_kg * c.gravity_mps2 * slope_rad.cos();
     let resist_n = c.viscous_nspm * speed_mps.max(0.0) + c.rolling_mu * weight_n;
-    (weight_n * com_ahead_m + t.com_above_axle_m * resist_n
-        - tau_total_nm * lift_per_nm(c) * t.caster_base_m)
-        / t.caster_base_m
+    (weight_n * com_ahead_m + t.com_above_axle_m * resist_n) / t.caster_base_m
+        - tau_total_nm * lift_per_nm(c)
 }
 
 /// How much the casters' load falls per N m on the wheels (N per N m).

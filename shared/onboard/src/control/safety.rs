@@ -94,6 +94,9 @@ pub struct SafetyLayer {
 /// brake closes anyway (`stop_rolling_back`).
 const STOP_WITH_MOTORS_S: f64 = 1.0;
 
+/// Below this common-mode torque the motors are not pushing (sensor noise).
+const MOTORS_PUSHING_NM: f64 = 0.5;
+
 /// How far back a lift the estimator sees began: the inclinometers' and
 /// the slope filter's lag, with room.
 const LIFT_LOOKBACK_S: f64 = 0.3;
@@ -288,7 +291,10 @@ impl SafetyLayer {
             given_up_nm: tip_cut,
             com_ahead_m: self.tip_ahead_m,
         };
-        self.remember_torque(tau_h_total + tau[0] + tau[1], tau[0] + tau[1] > 0.5);
+        self.remember_torque(
+            tau_h_total + tau[0] + tau[1],
+            tau[0] + tau[1] > MOTORS_PUSHING_NM,
+        );
         SafetyOutput {
             tau_m_nm: tau,
             brake: false,

@@ -306,8 +306,7 @@ impl Estimator {
             _ => (if ok1 || !ok2 { th1 } else { th2 }, a_enc),
         };
         let slope = self.redundancy_check([th1, th2], ok, slope, &mut flags);
-        let warming_up = self.ticks < self.warmup_ticks;
-        flags.set(EstimateFlags::WARMING_UP, warming_up);
+        flags.set(EstimateFlags::WARMING_UP, self.ticks < self.warmup_ticks);
         self.ticks += 1;
         // The raw reading has no acceleration compensation: every surge
         // would read as a lift. Nor is a slope estimated on a missing,

@@ -12,6 +12,7 @@ pub use road::{Road, RoadError, RoadParams};
 pub use tip::{Pitch, TipParams, TipSpec};
 
 pub use onboard::dynamics::{LongitudinalStep, longitudinal_step};
+use onboard::dynamics::{caster_load_n, lift_per_nm};
 use onboard::lti::{LtiError, ZohSystem};
 use onboard::params::{ChairParams, InclinometerParams};
 
@@ -167,6 +168,8 @@ impl Plant {
     /// by the real setup `tip`.
     pub fn with_tip(mut self, tip: &TipParams) -> Self {
         self.pitch = Some(Pitch::new(tip));
+        // The chair as built has this setup (what the person feels by).
+        self.p.setup = *tip;
         self
     }
 
@@ -227,19 +230,12 @@ impl Plant {
     /// eq. (2) (infinite without a tip model, and once the front is up the
     /// person holds what they have).
     fn lift_torque_nm(&self) -> f64 {
-        let Some(pitch) = &self.pitch else {
+        if self.pitch.is_none() {
             return f64::INFINITY;
-        };
-        let p = &self.p;
-        let s = &self.state;
-        pitch.lift_torque_nm(
-            p.mass_kg,
-            p.gravity_mps2,
-            s.slope_rad,
-            p.viscous_nspm * s.v_mps.max(0.0)
-                + p.rolling_mu * p.mass_kg * p.gravity_mps2 * s.slope_rad.cos(),
-            p.wheel_radius_m,
-        )
+        }
+        let (p, s) = (&self.p, &self.state);
+        let d = p.setup.com_ahead_of_axle_m;
+        caster_load_n(p, d, s.slope_rad, s.v_mps, 0.0) / lift_per_nm(p)
     }
 
     fn pitch(&self, world_x: f64, yaw: f64) -> f64 {

@@ -94,14 +94,6 @@ impl Pitch {
         -self.moment(m, g, slope, a, tau, 0.0) / self.p.caster_base_m
     }
 
-    /// The torque on the wheels at which the casters unload with the frame
-    /// down, the chair accelerating by eq. (2) against `resist_n` (the
-    /// slope's sine cancels: `sim::plant::tip`'s balance at phi = 0).
-    pub fn lift_torque_nm(&self, m: f64, g: f64, slope: f64, resist_n: f64, r: f64) -> f64 {
-        let (d, h) = (self.p.com_ahead_of_axle_m, self.p.com_above_axle_m);
-        (m * g * slope.cos() * d + h * resist_n) / (1.0 + h / r)
-    }
-
     /// One integration step of `dt`, the motors' share of `tau` being
     /// `tau_motors` (with `r` the wheels' radius: without them the chair
     /// would also accelerate `tau_motors / (m r)` less).
