@@ -281,3 +281,69 @@ fn a_hung_controller_is_found_by_its_heartbeat_and_restarted() {
         s["restarts"]
     );
 }
+
+/// The controller is woken by the estimate alone: a stalled estimator wakes
+/// nobody, and the controller must still answer io every cycle, by its
+/// deadline on the SYNC schedule (real time: half a period after the SYNC),
+/// with the last estimate and then the safe stop. Stalled for 1 s (100
+/// cycles, shorter than the heartbeat timeout, so nobody restarts it): io
+/// must get a command in most cycles (a controller woken only by the
+/// estimate gives it none in the whole stall); the misses allowed are a
+/// loaded machine's, in real time.
+#[test]
+fn a_stalled_estimator_in_real_time_still_gets_io_a_command_every_cycle() {
+    let d = tempfile::tempdir().unwrap();
+    let mut launcher = Command::new(bin("chair"))
+        .args([
+            "run",
+            "matrix-slope-hands-off",
+            "--realtime",
+            "--no-record",
+            "--out",
+        ])
+        .arg(d.path())
+        .args(["--set", "scenario.duration_s=5"])
+        .arg("--config")
+        .arg(repo_root().join("config"))
+        .env("RUST_LOG", "warn")
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap();
+    let prefix = format!("chair-run-{}-adaptive", launcher.id());
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let pid = loop {
+        if let Some(pid) = pid_of(&["chair-estimator", &prefix]) {
+            break pid;
+        }
+        assert!(Instant::now() < deadline, "no estimator");
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    std::thread::sleep(Duration::from_millis(2000));
+    // SAFETY: stopping and continuing a process of our own test run.
+    unsafe { libc::kill(pid, libc::SIGSTOP) };
+    std::thread::sleep(Duration::from_millis(1000));
+    unsafe { libc::kill(pid, libc::SIGCONT) };
+    assert!(launcher.wait().unwrap().success());
+    let s: Value =
+        serde_json::from_str(&std::fs::read_to_string(d.path().join("summary.json")).unwrap())
+            .unwrap();
+    assert_all_held(&s);
+    assert_eq!(
+        s["restarts"].as_array().map_or(0, Vec::len),
+        0,
+        "{}",
+        s["restarts"]
+    );
+    // The stall was seen: the estimate aged into the safe stop.
+    assert!(
+        num(&s, "safety.safe_state_entries") >= 1.0,
+        "{}",
+        s["safety"]
+    );
+    let missing = num(&s, "timing.missing_commands");
+    assert!(
+        missing < 50.0,
+        "io missed {missing} commands, the stall was 100 cycles: {}",
+        s["timing"]
+    );
+}

@@ -73,6 +73,49 @@ fn lockstep_run_equals_sim_bit_for_bit() {
     }
 }
 
+/// Every way of waiting (`ipc.wait`) and the Unix-socket transport give the
+/// same run as `chair sim`: how a process sleeps changes when it runs, never
+/// what it computes.
+#[test]
+fn every_wait_strategy_and_transport_run_bit_for_bit() {
+    let a = tmp();
+    let s = sim("paper-estimation", a.path(), &[]);
+    for set in [
+        "ipc.wait=\"event\"",
+        "ipc.wait=\"time-triggered\"",
+        "ipc.transport=\"unix\"",
+    ] {
+        let b = tmp();
+        let o = chair(&[
+            "run",
+            "paper-estimation",
+            "--no-record",
+            "--set",
+            set,
+            "--out",
+            b.path().to_str().unwrap(),
+        ]);
+        assert!(
+            o.status.success(),
+            "{set}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let r: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(b.path().join("summary.json")).unwrap())
+                .unwrap();
+        assert_eq!(
+            s["command_stream_sha256"], r["command_stream_sha256"],
+            "{set}"
+        );
+        assert_eq!(num(&r, "timing.missing_commands"), 0.0, "{set}");
+        let ticks = |d: &Path| std::fs::read(d.join("ticks.csv")).unwrap();
+        assert!(
+            ticks(a.path()) == ticks(b.path()),
+            "{set}: ticks.csv differ"
+        );
+    }
+}
+
 /// A device that falls silent, answers late or babbles is the estimator's
 /// to flag: the command path carries on, and the process set runs exactly
 /// as `chair sim` (io once waited out its budget for a missing frame, and

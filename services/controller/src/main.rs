@@ -1,11 +1,16 @@
-//! `chair-controller`: wakes on each sensor sample from io, waits (briefly)
-//! for the estimate of the same tick, runs the controller and safety layer of
-//! the physics core, publishes the motor command (the only publisher
-//! `chair/command` admits), its telemetry, and each change of the safety state
-//! on `mode`. Without this tick's estimate it reuses the last one for up to
-//! `safety.estimate_max_age_ticks` (degraded), then commands the safe stop:
-//! io always gets a command while the controller lives (the pairing's rules
-//! are `onboard::control::Pairing`, tested on fake time, run by `chair sim`).
+//! `chair-controller`: wakes on each estimate (its one wake-up a cycle;
+//! time-triggered, `[ipc] wait`, it polls from shortly before the estimate
+//! is due), takes the sensor sample of the same tick (already there: io
+//! published it before the estimator could answer), runs the controller and
+//! safety layer of the physics core, publishes the motor command (the only
+//! publisher `chair/command` admits), its telemetry, and each change of the
+//! safety state on `mode`. A dead estimator wakes nobody: by a deadline on
+//! the SYNC schedule (half a period after the SYNC, in real time) the
+//! controller looks at the sensors anyway. Without this tick's estimate it
+//! reuses the last one for up to `safety.estimate_max_age_ticks` (degraded),
+//! then commands the safe stop: io always gets a command while the
+//! controller lives (the pairing's rules are `onboard::control::Pairing`,
+//! tested on fake time, run by `chair sim`).
 
 use anyhow::{Context as _, Result};
 use bus::topics;
@@ -59,17 +64,24 @@ fn run(args: Args) -> Result<()> {
     let commands = ctx.bus.publisher::<MotorCommand>(&topics::COMMAND)?;
     let telemetry = ctx.bus.publisher::<ControllerTelemetry>(&topics::CONTROL)?;
     let modes = ctx.bus.publisher::<ModeChange>(&topics::MODE)?;
-    let sensors = ctx.bus.subscriber::<SensorSample>(&topics::SENSORS)?;
+    // Never woken by the sensors (io publishes them before the estimator can
+    // answer, so this tick's are there when its estimate is): the estimate
+    // is the controller's one wake-up a cycle.
+    let sensors = ctx.bus.quiet_subscriber::<SensorSample>(&topics::SENSORS)?;
     let estimates = ctx.bus.subscriber::<Estimate>(&topics::ESTIMATE)?;
+    let realtime = ctx.args.realtime;
     let period = Duration::from_secs_f64(ctx.cfg.period_s());
-    let silence = (period * 5).max(Duration::from_millis(100));
+    let period_ns = period.as_nanos() as u64;
+    let silence_ns = (period * 5).max(Duration::from_millis(100)).as_nanos() as u64;
     // Half of io's wait, so the safe command still reaches io in time.
     let mut budget = InputBudget::new(&ctx, period / 2, 0.5);
     ctx.health(state::READY, 0);
     tracing::info!(mode = controller.mode().name(), "controller ready");
-    // Woken by each sensor sample; the deadline wakes us when they stop.
-    let ws = ctx.bus.waitset()?;
-    let guard = sensors.attach_deadline(&ws, silence)?;
+    let mut waiter = ctx.waiter();
+    // Real time: when each tick's SYNC went out (the sensor samples' stamps).
+    let mut sync_due = bus::Due::new(period_ns);
+    let mut next_tick: Option<u64> = None;
+    let mut last_sensors_ns = bus::monotonic_ns();
     let mut silence_of = Silence::default();
     let mut pairing = Pairing::default();
     let mut source = BusEstimates(estimates);
@@ -77,9 +89,19 @@ fn run(args: Args) -> Result<()> {
     let mut cycle_log =
         ctx.cycle_log(&["sensors_received", "estimate_received", "command_published"]);
     while !ctx.stop_requested() {
-        if bus::wait_or_deadline(&ws, &guard)? {
-            silence_of.missed(&mut ctx, "sensor sample");
-        }
+        // A dead estimator must not cost io its command: by this deadline the
+        // controller looks at the sensors anyway. Real time: the budget after
+        // the next SYNC is due; lockstep: half the budget, then (sensors
+        // there) the whole budget again, so an estimator alive is never
+        // passed over.
+        let now = bus::monotonic_ns();
+        let wait_ns = budget.wait().as_nanos() as u64;
+        let deadline = match next_tick.and_then(|k| sync_due.of(k)) {
+            Some(sync) if realtime => (sync + wait_ns).max(now),
+            _ => now + wait_ns / 2,
+        };
+        let estimate_ready = source.0.wait_until(&waiter, next_tick, deadline)?;
+        let woke = bus::monotonic_ns();
         // Only the newest sample matters: io has moved on from older ones.
         let mut newest = None;
         while let Some(s) = sensors.try_recv()? {
@@ -88,14 +110,43 @@ fn run(args: Args) -> Result<()> {
             }
             newest = Some(s);
         }
-        let Some(s) = newest else { continue };
+        let Some(s) = newest else {
+            // An estimate of a tick already answered (or the sensors not
+            // seen yet): kept as the last one, so the wait is not woken again.
+            if estimate_ready {
+                pairing.absorb(&mut source)?;
+            }
+            if woke >= deadline {
+                next_tick = next_tick.map(|k| k + 1);
+                if woke.saturating_sub(last_sensors_ns) >= silence_ns {
+                    silence_of.missed(&mut ctx, "sensor sample");
+                }
+            }
+            continue;
+        };
         let k = s.header.tick;
-        cycle_log.mark(k, 0);
+        last_sensors_ns = woke;
+        next_tick = Some(k + 1);
+        if realtime {
+            sync_due.arrived(k, s.header.stamp_ns);
+        }
+        cycle_log.mark_at(k, 0, woke);
         silence_of.heard(k, "sensor sample");
-        let paired = pairing.pair(k, budget.wait(), &mut source, &Monotonic)?;
+        let wait = if realtime {
+            Duration::from_nanos((s.header.stamp_ns + wait_ns).saturating_sub(woke))
+        } else {
+            budget.wait()
+        };
+        let paired = pairing.pair(k, wait, &mut source, &Monotonic)?;
         let current = matches!(paired, Paired::Current(_));
         if current {
-            cycle_log.mark(k, 1);
+            let at = if estimate_ready {
+                woke
+            } else {
+                bus::monotonic_ns()
+            };
+            waiter.arrived(k, at);
+            cycle_log.mark_at(k, 1, at);
         }
         budget.arrived(current);
         let (command, tel) = step_paired(&mut controller, &s, paired);

@@ -1,5 +1,7 @@
-//! `chair-estimator`: wakes on each sensor sample, runs the estimator of the
-//! physics core, publishes the estimate. Reports silence on its input.
+//! `chair-estimator`: wakes on each sensor sample (its one wake-up a cycle;
+//! time-triggered, `[ipc] wait`, it polls from shortly before the sample is
+//! due), runs the estimator of the physics core, publishes the estimate.
+//! Reports silence on its input.
 
 use anyhow::Result;
 use bus::topics;
@@ -34,18 +36,23 @@ fn run(args: Args) -> Result<()> {
     let silence = (period * 5).max(Duration::from_millis(100));
     ctx.health(state::READY, 0);
     tracing::info!(mode = estimator.mode().name(), "estimator ready");
-    // Woken by each sample; the deadline wakes us when the samples stop.
-    let ws = ctx.bus.waitset()?;
-    let guard = sensors.attach_deadline(&ws, silence)?;
+    // Woken by each sample (time-triggered: polled from shortly before it is
+    // due); the deadline tells when the samples stop.
+    let mut waiter = ctx.waiter();
+    let mut next_tick = None;
     let mut silence_of = Silence::default();
     let mut cycle_log = ctx.cycle_log(&["sensors_received", "estimate_published"]);
     while !ctx.stop_requested() {
-        if bus::wait_or_deadline(&ws, &guard)? {
+        let deadline = bus::monotonic_ns() + silence.as_nanos() as u64;
+        if !sensors.wait_until(&waiter, next_tick, deadline)? && bus::monotonic_ns() >= deadline {
             silence_of.missed(&mut ctx, "sensor sample");
         }
         while let Some(s) = sensors.try_recv()? {
             let k = s.header.tick;
-            cycle_log.mark(k, 0);
+            let at = bus::monotonic_ns();
+            waiter.arrived(k, at);
+            next_tick = Some(k + 1);
+            cycle_log.mark_at(k, 0, at);
             silence_of.heard(k, "sensor sample");
             let estimate = estimator.step(&s);
             // Marked as handed to the bus: a receiver on the other core may

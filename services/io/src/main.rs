@@ -56,7 +56,11 @@ fn main() -> std::process::ExitCode {
 use service::cycle_log::monotonic_ns;
 
 /// CLOCK_MONOTONIC, shared by every process (the cycle logs compare instants).
-struct Monotonic;
+struct Monotonic {
+    /// Time-triggered: wake this long before the SYNC is due and poll the
+    /// clock until it is (the timer's lateness never delays the SYNC).
+    lead_ns: u64,
+}
 
 impl Clock for Monotonic {
     fn now_ns(&self) -> u64 {
@@ -65,20 +69,11 @@ impl Clock for Monotonic {
 
     /// Sleep until the absolute time `t_ns` (no drift accumulates).
     fn sleep_until_ns(&self, t_ns: u64) {
-        let ts = libc::timespec {
-            tv_sec: (t_ns / 1_000_000_000) as libc::time_t,
-            tv_nsec: (t_ns % 1_000_000_000) as libc::c_long,
-        };
-        // SAFETY: valid timespec, null remainder is allowed with TIMER_ABSTIME.
-        while unsafe {
-            libc::clock_nanosleep(
-                libc::CLOCK_MONOTONIC,
-                libc::TIMER_ABSTIME,
-                &ts,
-                std::ptr::null_mut(),
-            )
-        } == libc::EINTR
-        {}
+        let wake = t_ns.saturating_sub(self.lead_ns);
+        while !bus::sleep_until_ns(wake) {}
+        if self.lead_ns > 0 {
+            bus::spin(t_ns, || false);
+        }
     }
 }
 
@@ -86,6 +81,52 @@ impl Clock for Monotonic {
 struct BusChain {
     sensors: bus::Publisher<SensorSample>,
     commands: bus::Subscriber<MotorCommand>,
+    /// The command is due right after the sensors go out: time-triggered,
+    /// io polls for it (no wake-up), then waits for the event.
+    waiter: bus::Waiter,
+}
+
+/// The CAN transport with the time-triggered wait in front: the devices'
+/// frames are due right after SYNC, so a transport that can look without a
+/// system call (the simulated bus's shared memory) is polled first.
+struct PolledCan {
+    inner: Box<dyn Transport>,
+    waiter: bus::Waiter,
+}
+
+impl Transport for PolledCan {
+    fn send(&mut self, frame: &msgs::CanFrame) -> Result<(), can::TransportError> {
+        self.inner.send(frame)
+    }
+    fn flush(&mut self) -> Result<(), can::TransportError> {
+        self.inner.flush()
+    }
+    fn flush_unannounced(&mut self) -> Result<(), can::TransportError> {
+        self.inner.flush_unannounced()
+    }
+    fn recv_timeout(
+        &mut self,
+        timeout: Duration,
+    ) -> Result<Option<msgs::CanFrame>, can::TransportError> {
+        if !timeout.is_zero() && self.inner.ready() == Some(false) {
+            let deadline = monotonic_ns().saturating_add(timeout.as_nanos() as u64);
+            let inner = &mut self.inner;
+            self.waiter
+                .poll(None, deadline, || inner.ready() != Some(false));
+            let left = deadline.saturating_sub(monotonic_ns());
+            return self.inner.recv_timeout(Duration::from_nanos(left));
+        }
+        self.inner.recv_timeout(timeout)
+    }
+    fn ready(&mut self) -> Option<bool> {
+        self.inner.ready()
+    }
+    fn burst_ended(&self) -> bool {
+        self.inner.burst_ended()
+    }
+    fn marks_bursts(&self) -> bool {
+        self.inner.marks_bursts()
+    }
 }
 
 impl Chain for BusChain {
@@ -98,7 +139,7 @@ impl Chain for BusChain {
 
     fn recv_command(&mut self, timeout: Duration) -> Result<Option<MotorCommand>, CycleError> {
         self.commands
-            .recv_timeout(timeout)
+            .recv_within(&self.waiter, timeout)
             .map_err(|e| CycleError::Chain(e.to_string()))
     }
 }
@@ -115,11 +156,14 @@ fn run(args: Args) -> Result<()> {
         Some(n) => Some(n),
         None => ctx.run_ticks()?,
     };
-    let mut can: Box<dyn Transport> = match ctx.cfg.can.transport {
-        TransportKind::Sim => Box::new(ctx.bus.sim_can(CanSide::Gateway)?),
-        TransportKind::Socketcan => {
-            Box::new(can::socket::SocketTransport::open(&ctx.cfg.can.interface)?)
-        }
+    let mut can = PolledCan {
+        inner: match ctx.cfg.can.transport {
+            TransportKind::Sim => Box::new(ctx.bus.sim_can(CanSide::Gateway)?),
+            TransportKind::Socketcan => {
+                Box::new(can::socket::SocketTransport::open(&ctx.cfg.can.interface)?)
+            }
+        },
+        waiter: ctx.waiter(),
     };
     // Only the controller's node may drive the motors.
     let controller_node = format!("{}/{}", ctx.args.prefix, ServiceId::Controller.name());
@@ -129,6 +173,7 @@ fn run(args: Args) -> Result<()> {
             .bus
             .subscriber::<MotorCommand>(&topics::COMMAND)?
             .only_from_node(&controller_node),
+        waiter: ctx.waiter(),
     };
     // Read by recorders only: published without waking anyone.
     let timing = ctx.bus.publisher::<CycleTiming>(&topics::TIMING)?;
@@ -147,7 +192,12 @@ fn run(args: Args) -> Result<()> {
         first_tick: args.first_tick,
         ticks,
     };
-    let clock = Monotonic;
+    let clock = Monotonic {
+        lead_ns: match service::wait_strategy(&ctx.cfg) {
+            bus::WaitStrategy::TimeTriggered { lead, .. } => lead.as_nanos() as u64,
+            bus::WaitStrategy::Event => 0,
+        },
+    };
     let mut io = IoCycle::new(params, Gateway::new(Codec::new(&cfg.can.frames)), &clock);
     let mut latency_us =
         Histogram::<u64>::new_with_bounds(1, 60_000_000, 3).context("histogram")?;
@@ -162,7 +212,7 @@ fn run(args: Args) -> Result<()> {
     );
     let started = Instant::now();
     while !io.finished() && !ctx.stop_requested() {
-        let c = io.cycle(&clock, can.as_mut(), &mut chain)?;
+        let c = io.cycle(&clock, &mut can, &mut chain)?;
         if c.skipped_before > 0 {
             tracing::warn!(
                 tick = c.tick,
@@ -265,6 +315,7 @@ fn replay(ctx: &mut Context, args: &Args, log: &std::path::Path) -> Result<()> {
                 ctx.args.prefix,
                 ServiceId::Controller.name()
             )),
+        waiter: ctx.waiter(),
     };
     let truth = ctx.bus.publisher::<PlantTruth>(&topics::TRUTH)?;
     let budget = Duration::from_secs_f64(ctx.cfg.supervision.lockstep_budget_ms * 1e-3);

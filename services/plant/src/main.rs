@@ -1,6 +1,8 @@
 //! `chair-plant`: the simulated chair, its user, sensors and motor driver,
 //! speaking only CAN. On each SYNC it advances exactly one period with the
-//! last motor command and answers with the cycle's sensor frames; ground truth
+//! last motor command and answers with the cycle's sensor frames (its one
+//! wake-up a cycle, time-triggered: polled from shortly before the SYNC is
+//! due, `[ipc] wait`; io's motor frames wait until then); ground truth
 //! goes to its own topic for evaluation.
 
 use anyhow::{Context as _, Result};
@@ -23,6 +25,9 @@ struct Args {
     #[command(flatten)]
     common: CommonArgs,
 }
+
+/// The longest the plant sleeps before looking at its stop flag again.
+const WAIT_NS: u64 = 100_000_000;
 
 fn main() -> std::process::ExitCode {
     service::exit_code("chair-plant", run(Args::parse()))
@@ -54,6 +59,8 @@ fn run(args: Args) -> Result<()> {
     let mut pending: Vec<CanFrame> = Vec::with_capacity(32);
     let sync_id = ctx.cfg.can.frames.sync.id;
     let mut cycle_log = ctx.cycle_log(&["sync_received", "frames_sent"]);
+    let mut waiter = ctx.waiter();
+    let mut next_tick = None;
     while !ctx.stop_requested() {
         if let Some(requests) = &faults {
             while let Some(r) = requests.try_recv()? {
@@ -70,10 +77,29 @@ fn run(args: Args) -> Result<()> {
                 }
             }
         }
-        let Some(frame) = can.recv_timeout(Duration::from_millis(100))? else {
-            continue;
+        // Time-triggered: asleep (on the event too) until shortly before the
+        // next SYNC is due, then polling. io's motor frames of the last tick
+        // wake nobody: they wait for the SYNC's wake-up.
+        let deadline = bus::monotonic_ns() + WAIT_NS;
+        let mut early = None;
+        if let Some(w) = waiter.plan(next_tick, deadline) {
+            let now = bus::monotonic_ns();
+            if w.from_ns > now + bus::MIN_SLEEP_NS {
+                early = can.recv_timeout(Duration::from_nanos(w.from_ns - now))?;
+            }
+            if early.is_none() {
+                bus::spin(w.until_ns, || can.ready() != Some(false));
+            }
+        }
+        let left = deadline.saturating_sub(bus::monotonic_ns());
+        let frame = match early {
+            Some(f) => f,
+            None => match can.recv_timeout(Duration::from_nanos(left))? {
+                Some(f) => f,
+                None => continue,
+            },
         };
-        let received_ns = service::cycle_log::monotonic_ns();
+        let received_ns = bus::monotonic_ns();
         // Everything already waiting. After an outage of the simulation (the
         // plant stopped) several SYNCs wait: the world advances through every
         // one of them, but the sensors answer only the newest, as sensors on
@@ -82,8 +108,12 @@ fn run(args: Args) -> Result<()> {
         // taken for that cycle's.
         pending.clear();
         pending.push(frame);
-        while let Some(f) = can.recv_timeout(Duration::ZERO)? {
-            pending.push(f);
+        // (Looked at first where the bus can tell without a system call.)
+        while can.ready() != Some(false) {
+            match can.recv_timeout(Duration::ZERO)? {
+                Some(f) => pending.push(f),
+                None => break,
+            }
         }
         let newest_sync = pending.iter().rposition(|f| f.id == sync_id);
         for (i, frame) in pending.iter().enumerate() {
@@ -97,6 +127,8 @@ fn run(args: Args) -> Result<()> {
             // A SYNC is the frame that yields the truth of its tick. Marked as
             // handed to the bus (io may run before a mark after the send).
             if let Some(t) = truths.last() {
+                waiter.arrived(t.header.tick, received_ns);
+                next_tick = Some(t.header.tick + 1);
                 cycle_log.mark_at(t.header.tick, 0, received_ns);
                 cycle_log.mark(t.header.tick, 1);
             }

@@ -19,6 +19,7 @@ mod ports;
 mod sim_can;
 pub mod topics;
 pub mod uds;
+mod wait;
 mod waitset;
 
 pub use census::{NodeCensus, census, cleanup_dead_nodes, is_stale, remove_abandoned_segments};
@@ -26,6 +27,10 @@ pub use iceoryx2::prelude::CallbackProgression;
 use ports::{IoxPublisher, IoxSubscriber, PublisherPort, SubscriberPort};
 pub use ports::{Publisher, Subscriber};
 pub use sim_can::{BURST_END, CanSide, SimCan};
+pub use wait::{
+    Due, MIN_SLEEP_NS, PollWindow, WaitStrategy, Waiter, monotonic_ns, sleep_until_ns, spin,
+    tight_timers,
+};
 pub use waitset::{Guard, WaitSet, wait_or_deadline};
 use waitset::{GuardKind, iox_waitset};
 

@@ -196,6 +196,94 @@ impl<T: Sample> Subscriber<T> {
         }
     }
 
+    /// Whether a sample is waiting, without taking it. iceoryx2: a look at
+    /// the shared memory, no system call (a time-triggered wait polls this).
+    pub fn has_sample(&self) -> Result<bool, BusError> {
+        match &self.port {
+            SubscriberPort::Iox(s) => s.port.has_samples().map_err(|e| self.err(format!("{e:?}"))),
+            SubscriberPort::Uds(s) => s.ready().map_err(|r| self.err(r)),
+        }
+    }
+
+    /// Sleep until a sample is waiting or the CLOCK_MONOTONIC instant
+    /// `deadline_ns` passes. Time-triggered (`waiter`), for the input of
+    /// `tick` (`None`: due now): the event wait until its poll window opens,
+    /// polling through the window, then the event wait again. True when a
+    /// sample waits (take it with [`Self::try_recv`]).
+    pub fn wait_until(
+        &self,
+        waiter: &Waiter,
+        tick: Option<u64>,
+        deadline_ns: u64,
+    ) -> Result<bool, BusError> {
+        if !self.listen {
+            return Err(self.err("a quiet subscriber cannot wait".into()));
+        }
+        if let Some(w) = waiter.plan(tick, deadline_ns) {
+            if w.from_ns > monotonic_ns() + crate::wait::MIN_SLEEP_NS
+                && self.event_wait_until(w.from_ns)?
+            {
+                return Ok(true);
+            }
+            if crate::wait::spin(w.until_ns, || self.has_sample().unwrap_or(true)) {
+                return Ok(true);
+            }
+        }
+        self.event_wait_until(deadline_ns)
+    }
+
+    /// The event wait: sleep until a sample is announced or `deadline_ns`.
+    fn event_wait_until(&self, deadline_ns: u64) -> Result<bool, BusError> {
+        loop {
+            if self.has_sample()? {
+                return Ok(true);
+            }
+            let left = deadline_ns.saturating_sub(monotonic_ns());
+            if left == 0 {
+                return Ok(false);
+            }
+            let left = Duration::from_nanos(left);
+            let woke = match &self.port {
+                SubscriberPort::Iox(s) => {
+                    let Some(l) = &s.listener else {
+                        return Ok(false);
+                    };
+                    // Wake-ups of samples already taken (a poll outran their
+                    // notification) are consumed first, so the sleep is real.
+                    let _ = l.try_wait(|_| {});
+                    if s.port
+                        .has_samples()
+                        .map_err(|e| self.err(format!("{e:?}")))?
+                    {
+                        return Ok(true);
+                    }
+                    poll_listener(l, left).map_err(|r| self.err(r))?
+                }
+                SubscriberPort::Uds(s) => s.wait(left).map_err(|r| self.err(r))?,
+            };
+            if !woke {
+                return self.has_sample();
+            }
+            // Woken: a sample, a stale wake-up (drained above next time
+            // round) or a signal (the deadline bounds the wait).
+        }
+    }
+
+    /// Take the next sample within `timeout`: `waiter`'s poll (the input is
+    /// due now: the caller has just sent what it answers), then the event.
+    pub fn recv_within(&self, waiter: &Waiter, timeout: Duration) -> Result<Option<T>, BusError> {
+        if let Some(v) = self.try_recv()? {
+            return Ok(Some(v));
+        }
+        let deadline = monotonic_ns().saturating_add(timeout.as_nanos() as u64);
+        if let Some(w) = waiter.plan(None, deadline) {
+            crate::wait::spin(w.until_ns, || self.has_sample().unwrap_or(true));
+        }
+        self.recv_timeout(Duration::from_nanos(
+            deadline.saturating_sub(monotonic_ns()),
+        ))
+    }
+
     /// Attach this subscriber to `ws`, expecting a sample at least every `deadline`.
     pub fn attach_deadline<'w>(
         &'w self,

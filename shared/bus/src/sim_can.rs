@@ -50,13 +50,18 @@ impl can::Transport for SimCan {
     }
 
     fn flush(&mut self) -> Result<(), can::TransportError> {
+        self.flush_unannounced()?;
+        self.tx
+            .notify()
+            .map_err(|e| can::TransportError(e.to_string()))
+    }
+
+    fn flush_unannounced(&mut self) -> Result<(), can::TransportError> {
         if let Some(mut last) = self.pending.take() {
             last._reserved[0] = BURST_END;
             self.publish(last)?;
         }
-        self.tx
-            .notify()
-            .map_err(|e| can::TransportError(e.to_string()))
+        Ok(())
     }
 
     fn recv_timeout(
@@ -72,6 +77,10 @@ impl can::Transport for SimCan {
             f._reserved[0] = 0;
             f
         }))
+    }
+
+    fn ready(&mut self) -> Option<bool> {
+        Some(self.rx.has_sample().unwrap_or(true))
     }
 
     fn burst_ended(&self) -> bool {

@@ -379,6 +379,15 @@ impl Subscriber {
         }
     }
 
+    /// Whether a sample (or a publisher) may be waiting: buffered bytes, or a
+    /// socket readable now (one ppoll; a Unix socket has no cheaper look).
+    pub fn ready(&self) -> Result<bool, String> {
+        if self.conns.borrow().iter().any(|c| c.buf.len() >= self.size) {
+            return Ok(true);
+        }
+        self.wait(Duration::ZERO)
+    }
+
     /// Sleep until a sample or a publisher arrives or `timeout` passes;
     /// false on timeout. Interrupted by a signal: true (the caller looks).
     pub fn wait(&self, timeout: Duration) -> Result<bool, String> {

@@ -408,10 +408,21 @@ pub trait Transport {
     fn flush(&mut self) -> Result<(), TransportError> {
         Ok(())
     }
+    /// Deliver what was sent without waking the other side, which takes it
+    /// when the next burst wakes it (io's motor frames: the devices apply
+    /// them at the next SYNC). A real bus cannot tell: a plain flush.
+    fn flush_unannounced(&mut self) -> Result<(), TransportError> {
+        self.flush()
+    }
     fn recv_timeout(
         &mut self,
         timeout: std::time::Duration,
     ) -> Result<Option<CanFrame>, TransportError>;
+    /// Whether a frame is waiting, if the transport can tell without a
+    /// system call (shared memory); None: only `recv_timeout` can tell.
+    fn ready(&mut self) -> Option<bool> {
+        None
+    }
     /// Whether the frame just received was the last of its sender's burst.
     /// Only a simulated bus can know; a real one never does (false), and the
     /// receiver waits for its deadline instead.

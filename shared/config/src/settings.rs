@@ -34,6 +34,24 @@ pub struct ChairConfig {
 #[serde(deny_unknown_fields)]
 pub struct IpcParams {
     pub transport: IpcTransport,
+    /// How each service waits for its input.
+    pub wait: IpcWait,
+    /// Time-triggered: wake this long before the input is due (the timer's
+    /// own lateness must fit in it).
+    pub poll_lead_us: f64,
+    /// Time-triggered: poll until this long after the input is due, then
+    /// wait for its notification.
+    pub poll_window_us: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum IpcWait {
+    /// Sleep until the publisher's notification wakes the process.
+    Event,
+    /// Sleep until shortly before the input is due, poll the shared memory
+    /// for a bounded window, then fall back to the notification.
+    TimeTriggered,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]

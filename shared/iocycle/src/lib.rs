@@ -13,7 +13,8 @@
 //!    the sample a flag, never the command its time.
 //! 4. The sensor sample goes to the chain; its command of tick k is awaited
 //!    for the rest of the wait (an older one is stale and ignored).
-//! 5. The command goes out as motor frames, or, with none in time, zero
+//! 5. The command goes out as motor frames (unannounced: the next SYNC
+//!    wakes the devices), or, with none in time, zero
 //!    torque with io's own brake decision (`fallback_brake` on the encoders'
 //!    speed and the raw inclinometer).
 //!
@@ -296,7 +297,9 @@ impl IoCycle {
         for f in frames {
             can.send(&f)?;
         }
-        can.flush()?;
+        // The devices apply the command at the next SYNC, which wakes them:
+        // the motor frames need not (one wake-up a cycle for the devices).
+        can.flush_unannounced()?;
         let end = clock.now_ns();
         marks[4] = end;
         let deadline_missed = self.p.realtime && end > self.t0_ns + (tick + 1) * period_ns;

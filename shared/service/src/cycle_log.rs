@@ -14,15 +14,7 @@ use anyhow::{Context as _, Result};
 use std::path::{Path, PathBuf};
 
 /// CLOCK_MONOTONIC in ns (the SYNC stamps' clock).
-pub fn monotonic_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: ts is a valid timespec; CLOCK_MONOTONIC always exists on Linux.
-    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
-}
+pub use bus::monotonic_ns;
 
 /// Memory of the process (/proc/self/status), KiB.
 #[derive(Debug, Clone, Copy, Default, serde::Serialize)]

@@ -151,6 +151,21 @@ pub fn transport(cfg: &ChairConfig) -> bus::Transport {
     }
 }
 
+/// How the services wait for their inputs, as chair.toml asks. Lead and
+/// window are used up to half a period each: a longer lead would poll
+/// through the cycle before, a longer window into the next input's.
+pub fn wait_strategy(cfg: &ChairConfig) -> bus::WaitStrategy {
+    let half_period_us = 0.5e6 / cfg.rate_hz;
+    let us = |v: f64| Duration::from_secs_f64(v.clamp(0.0, half_period_us) * 1e-6);
+    match cfg.ipc.wait {
+        chair_config::IpcWait::Event => bus::WaitStrategy::Event,
+        chair_config::IpcWait::TimeTriggered => bus::WaitStrategy::TimeTriggered {
+            lead: us(cfg.ipc.poll_lead_us),
+            window: us(cfg.ipc.poll_window_us),
+        },
+    }
+}
+
 /// Structured logs on stderr (journald reads them on the chair); level from
 /// `RUST_LOG`, else `logging.level` of chair.toml. Nothing is logged per tick at info.
 pub fn init_tracing(service: &str, level: &str) {
@@ -212,6 +227,9 @@ impl Context {
             lockstep: !args.realtime,
             transport: transport(&cfg),
         };
+        if wait_strategy(&cfg) != bus::WaitStrategy::Event {
+            bus::tight_timers();
+        }
         let bus = Bus::open(&format!("{}/{}", args.prefix, id.name()), &bus_cfg)?;
         let health = bus.publisher::<Health>(&topics::HEALTH)?;
         Ok(Self {
@@ -240,6 +258,16 @@ impl Context {
             _ => (600.0 * self.cfg.rate_hz) as u64,
         };
         cycle_log::CycleLog::new(path, events, ticks + 16)
+    }
+
+    /// The time-triggered part of waiting for one input (`[ipc] wait`): on
+    /// the chain's period in real time; in lockstep every input is due at once.
+    pub fn waiter(&self) -> bus::Waiter {
+        let period_ns = (self.cfg.period_s() * 1e9).round() as u64;
+        bus::Waiter::new(
+            wait_strategy(&self.cfg),
+            self.args.realtime.then_some(period_ns),
+        )
     }
 
     /// The scenario file, required by simulation-only services.

@@ -15,6 +15,7 @@
 //! ```
 
 mod chain;
+mod semaphore;
 
 use anyhow::{Context, Result, bail};
 use bus::topics::Topic;
@@ -41,6 +42,8 @@ struct Cli {
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum, Debug)]
 enum Transport {
     Iceoryx2,
+    /// iceoryx2 woken by a semaphore in shared memory (raw ports, 64 B, event only).
+    Iceoryx2Semaphore,
     Uds,
 }
 
@@ -117,9 +120,6 @@ fn run(cli: Cli) -> Result<()> {
             json,
         } => pingpong(iterations, Duration::from_micros(gap_us), json),
         Cmd::Chain(mut o) => {
-            for t in &o.transports {
-                t.parse::<bus::Transport>().map_err(anyhow::Error::msg)?;
-            }
             if o.rates.is_empty() || o.repeats == 0 || o.duration_s <= o.warmup_s {
                 bail!("need at least one rate, one repeat and --duration-s above --warmup-s");
             }
@@ -132,7 +132,11 @@ fn run(cli: Cli) -> Result<()> {
                         .pingpong_iterations
                         .min((5.0 * f64::from(rate)) as u64)
                         .max(100);
-                    for (name, t) in [("iceoryx2", Transport::Iceoryx2), ("unix", Transport::Uds)] {
+                    for (name, t) in [
+                        ("iceoryx2", Transport::Iceoryx2),
+                        ("iceoryx2-semaphore", Transport::Iceoryx2Semaphore),
+                        ("unix", Transport::Uds),
+                    ] {
                         let h = measure(t, Wake::Event, 64, n / 10, n, gap)?;
                         o.one_hop_p99_us.insert(
                             chain::one_hop_key(name, rate),
@@ -141,13 +145,18 @@ fn run(cli: Cli) -> Result<()> {
                     }
                 }
             }
+            let lockstep = if o.lockstep_repeats > 0 {
+                chain::lockstep(&o, &o.lockstep_scenario)?
+            } else {
+                Vec::new()
+            };
             let cases = chain::run(&o)?;
-            let md = chain::to_markdown(&cases, &o);
+            let md = chain::to_markdown(&cases, &lockstep, &o);
             print!("{md}");
             std::fs::write(o.out.join("chain.md"), &md)?;
             std::fs::write(
                 o.out.join("chain.json"),
-                serde_json::to_string_pretty(&chain::to_json(&cases, &o))? + "\n",
+                serde_json::to_string_pretty(&chain::to_json(&cases, &lockstep, &o))? + "\n",
             )?;
             let png = o.out.join("chain-cdf.png");
             chain::cdf_png(&cases, &png, &o.font)?;
@@ -163,6 +172,9 @@ fn run(cli: Cli) -> Result<()> {
         } => match (transport, size) {
             (Transport::Iceoryx2, 64) => iox_echo::<64>(&name, wake, count),
             (Transport::Iceoryx2, 4096) => iox_echo::<4096>(&name, wake, count),
+            (Transport::Iceoryx2Semaphore, 64) if wake == Wake::Event => {
+                semaphore::echo(&name, count)
+            }
             (Transport::Uds, _) => uds_echo(&name, wake, size, count),
             _ => bail!("payload sizes are 64 and 4096 bytes"),
         },
@@ -182,7 +194,14 @@ fn pingpong(iterations: u64, gap: Duration, json: Option<PathBuf>) -> Result<()>
     let mut cases = Vec::new();
     for size in [64usize, 4096] {
         for wake in [Wake::Event, Wake::Busy] {
-            for transport in [Transport::Iceoryx2, Transport::Uds] {
+            for transport in [
+                Transport::Iceoryx2,
+                Transport::Iceoryx2Semaphore,
+                Transport::Uds,
+            ] {
+                if transport == Transport::Iceoryx2Semaphore && (size, wake) != (64, Wake::Event) {
+                    continue;
+                }
                 let h = measure(transport, wake, size, warmup, iterations, gap)
                     .with_context(|| format!("{transport:?} {wake:?} {size} B"))?;
                 cases.push(Case {
@@ -256,10 +275,10 @@ fn spawn_echo(
     count: u64,
 ) -> Result<Child> {
     let exe = std::env::current_exe()?;
-    let t = if transport == Transport::Iceoryx2 {
-        "iceoryx2"
-    } else {
-        "uds"
+    let t = match transport {
+        Transport::Iceoryx2 => "iceoryx2",
+        Transport::Iceoryx2Semaphore => "iceoryx2-semaphore",
+        Transport::Uds => "uds",
     };
     let w = if wake == Wake::Event { "event" } else { "busy" };
     Command::new(exe)
@@ -294,6 +313,11 @@ fn measure(
     match (transport, size) {
         (Transport::Iceoryx2, 64) => iox_ping::<64>(&name, wake, size, warmup, n, gap, &mut h)?,
         (Transport::Iceoryx2, 4096) => iox_ping::<4096>(&name, wake, size, warmup, n, gap, &mut h)?,
+        (Transport::Iceoryx2Semaphore, 64) if wake == Wake::Event => {
+            semaphore::ping(&name, warmup, n, gap, &mut h, |total| {
+                spawn_echo(transport, wake, size, &name, total)
+            })?
+        }
         (Transport::Uds, _) => {
             let path = std::env::temp_dir().join(format!("{name}.sock"));
             let _ = std::fs::remove_file(&path);

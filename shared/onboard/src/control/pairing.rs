@@ -40,6 +40,14 @@ impl Pairing {
         self.last.as_ref()
     }
 
+    /// Take every estimate already waiting (the newest becomes the last one).
+    pub fn absorb<S: EstimateSource>(&mut self, source: &mut S) -> Result<(), S::Error> {
+        while let Some(e) = source.try_recv()? {
+            self.last = Some(e);
+        }
+        Ok(())
+    }
+
     /// Wait up to `wait` for the estimate of tick `k`; every estimate seen on
     /// the way becomes the last one. An estimate of a later tick means this
     /// tick's will never come: no more waiting.
@@ -52,8 +60,13 @@ impl Pairing {
     ) -> Result<Paired, S::Error> {
         let deadline = clock.now_ns() + wait.as_nanos() as u64;
         loop {
-            while let Some(e) = source.try_recv()? {
-                self.last = Some(e);
+            // Up to this tick's estimate: looking past it would cost the
+            // bus a drain of its wake-ups (a system call) before the step.
+            while self.last.is_none_or(|e| e.header.tick < k) {
+                match source.try_recv()? {
+                    Some(e) => self.last = Some(e),
+                    None => break,
+                }
             }
             match self.last {
                 Some(e) if e.header.tick == k => return Ok(Paired::Current(e)),

@@ -1,9 +1,10 @@
 //! `chair-bench chain`: the real process chain (io -> estimator -> controller
 //! -> io, with the simulated chair answering io's SYNC over the simulated CAN
-//! bus) in real time, over iceoryx2 and over Unix sockets (the transport
-//! swapped behind the bus API, `ipc.transport`), alternating run by run, at
-//! each rate of `--rates` and then, with `--knee`, rising rates until
-//! deadlines start to be missed.
+//! bus) in real time, in each of its variants (`--chains`: the transport,
+//! iceoryx2 or Unix sockets swapped behind the bus API, `ipc.transport`, and
+//! how the services wait, `ipc.wait`), alternating run by run, at each rate
+//! of `--rates` and then, with `--knee`, rising rates until deadlines start
+//! to be missed; and the lockstep process set's speed in each variant.
 //!
 //! Every service writes its cycles' event instants (`chair run
 //! --cycle-logs`); this tool joins them by tick into per-hop and end-to-end
@@ -110,6 +111,85 @@ const fn hop(
 
 pub const SERVICES: [&str; 4] = ["io", "plant", "estimator", "controller"];
 
+/// One variant of the chain: how samples travel and how services wait.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Variant {
+    pub transport: String,
+    pub wait: String,
+    /// Time-triggered: `ipc.poll_lead_us` (None: chair.toml's).
+    pub lead_us: Option<u32>,
+}
+
+impl std::str::FromStr for Variant {
+    type Err = String;
+    /// `TRANSPORT[/WAIT[@LEAD_US]]`, e.g. `unix`, `iceoryx2/time-triggered@300`.
+    fn from_str(s: &str) -> Result<Self, String> {
+        let (transport, rest) = s.split_once('/').unwrap_or((s, "event"));
+        let (wait, lead) = match rest.split_once('@') {
+            Some((w, l)) => (
+                w,
+                Some(
+                    l.parse::<u32>()
+                        .map_err(|e| format!("lead {l:?} in {s:?}: {e}"))?,
+                ),
+            ),
+            None => (rest, None),
+        };
+        transport.parse::<bus::Transport>()?;
+        if !matches!(wait, "event" | "time-triggered") {
+            return Err(format!(
+                "unknown wait {wait:?} in {s:?}: event or time-triggered"
+            ));
+        }
+        if lead.is_some() && wait != "time-triggered" {
+            return Err(format!("{s:?}: only a time-triggered wait has a lead"));
+        }
+        Ok(Self {
+            transport: transport.into(),
+            wait: wait.into(),
+            lead_us: lead,
+        })
+    }
+}
+
+impl std::fmt::Display for Variant {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{} {}", self.transport, self.wait)?;
+        if let Some(l) = self.lead_us {
+            write!(f, " (lead {l} us)")?;
+        }
+        Ok(())
+    }
+}
+
+impl Variant {
+    /// The Unix-socket chain woken by events: what the others are compared with.
+    pub fn is_baseline(&self) -> bool {
+        self.transport == "unix" && self.wait == "event"
+    }
+
+    fn overrides(&self) -> Vec<String> {
+        let mut v = vec![
+            format!("ipc.transport=\"{}\"", self.transport),
+            format!("ipc.wait=\"{}\"", self.wait),
+        ];
+        if let Some(l) = self.lead_us {
+            v.push(format!("ipc.poll_lead_us={l}"));
+        }
+        v
+    }
+
+    /// A file-name-safe tag.
+    fn tag(&self) -> String {
+        format!(
+            "{}-{}{}",
+            self.transport,
+            self.wait,
+            self.lead_us.map_or(String::new(), |l| format!("-{l}"))
+        )
+    }
+}
+
 /// Key of a paced one-hop p99 in [`Options::one_hop_p99_us`].
 pub fn one_hop_key(transport: &str, rate_hz: u32) -> String {
     format!("{transport}@{rate_hz}Hz")
@@ -121,13 +201,13 @@ pub struct Options {
     /// Control rates to measure (Hz)
     #[arg(long, value_delimiter = ',', default_value = "100,1000")]
     pub rates: Vec<u32>,
-    /// Then raise the rate (2, 4, 8, 10 kHz) until both transports miss deadlines
+    /// Then raise the rate (2, 4, 8, 10 kHz) until every variant misses deadlines
     #[arg(long)]
     pub knee: bool,
     /// Seconds per run
     #[arg(long, default_value_t = 20.0)]
     pub duration_s: f64,
-    /// Runs per case, alternating the transports
+    /// Runs per case, alternating the variants
     #[arg(long, default_value_t = 2)]
     pub repeats: u32,
     /// Scenario the chain runs (its user pushes the chair up a slope)
@@ -136,9 +216,24 @@ pub struct Options {
     /// Folder with chair.toml and scenarios/ (default: chair's)
     #[arg(long)]
     pub config: Option<PathBuf>,
-    /// Transports, in the order each case runs them
-    #[arg(long, value_delimiter = ',', default_value = "iceoryx2,unix")]
-    pub transports: Vec<String>,
+    /// Variants TRANSPORT/WAIT (iceoryx2 or unix; event or time-triggered),
+    /// in the order each case runs them
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "iceoryx2/time-triggered,iceoryx2/event,unix/event"
+    )]
+    pub chains: Vec<Variant>,
+    /// Also set this chair.toml key in every run (repeatable), e.g.
+    /// `realtime.io.cpu=0` to pin the chain
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Scenario of the lockstep speed runs
+    #[arg(long, default_value = "uphill-effort")]
+    pub lockstep_scenario: String,
+    /// Lockstep speed runs per variant (0: none)
+    #[arg(long, default_value_t = 3)]
+    pub lockstep_repeats: u32,
     /// Also run every case with SCHED_FIFO priorities and locked memory
     #[arg(long)]
     pub with_fifo: bool,
@@ -165,10 +260,10 @@ pub struct Options {
     pub one_hop_p99_us: BTreeMap<String, f64>,
 }
 
-/// The measured figures of one (rate, transport, settings) case, over its repeats.
+/// The measured figures of one (rate, variant, settings) case, over its repeats.
 pub struct Case {
     pub rate_hz: u32,
-    pub transport: String,
+    pub chain: Variant,
     pub rt: bool,
     pub runs: u32,
     pub ticks: u64,
@@ -187,10 +282,10 @@ fn histogram() -> Histogram<u64> {
 }
 
 impl Case {
-    fn new(rate_hz: u32, transport: &str, rt: bool) -> Self {
+    fn new(rate_hz: u32, chain: &Variant, rt: bool) -> Self {
         Self {
             rate_hz,
-            transport: transport.to_string(),
+            chain: chain.clone(),
             rt,
             runs: 0,
             ticks: 0,
@@ -214,7 +309,7 @@ impl Case {
     pub fn label(&self) -> String {
         format!(
             "{} {} Hz{}",
-            self.transport,
+            self.chain,
             self.rate_hz,
             if self.rt { " FIFO" } else { "" }
         )
@@ -287,16 +382,25 @@ fn run_once(chair: &Path, o: &Options, case: &mut Case, dir: &Path) -> Result<()
     ])
     .arg(dir)
     .args(["--set", &format!("rate_hz={}", case.rate_hz)])
-    .args(["--set", &format!("ipc.transport=\"{}\"", case.transport)])
+    .args(
+        case.chain
+            .overrides()
+            .iter()
+            .flat_map(|o| ["--set", o.as_str()]),
+    )
+    .args(o.set.iter().flat_map(|o| ["--set", o.as_str()]))
     .args(["--set", &format!("scenario.duration_s={}", o.duration_s)]);
     if case.rt {
-        // Priorities along the chain; memory locked; no pinning (the
-        // scheduler spreads the chain over the cores).
+        // Woken by events: priorities along the chain. Polling: one priority
+        // for all, so a poll's yield lets the producer it waits for run (a
+        // higher-priority poller would starve it). Memory locked; no pinning
+        // (the scheduler spreads the chain over the cores).
+        let polls = case.chain.wait == "time-triggered";
         for (service, prio) in [
             ("io", 80),
-            ("controller", 79),
-            ("estimator", 78),
-            ("plant", 77),
+            ("controller", if polls { 80 } else { 79 }),
+            ("estimator", if polls { 80 } else { 78 }),
+            ("plant", if polls { 80 } else { 77 }),
         ] {
             cmd.args(["--set", &format!("realtime.{service}.fifo_priority={prio}")])
                 .args(["--set", &format!("realtime.{service}.lock_memory=true")]);
@@ -401,8 +505,8 @@ fn max_us(h: &Histogram<u64>) -> f64 {
     h.max() as f64 / 1000.0
 }
 
-/// Run every case; returns them in the order measured.
-pub fn run(o: &Options) -> Result<Vec<Case>> {
+/// `chair`, next to this binary.
+fn chair_binary() -> Result<PathBuf> {
     let chair = std::env::current_exe()?
         .parent()
         .context("chair-bench has no folder")?
@@ -413,6 +517,12 @@ pub fn run(o: &Options) -> Result<Vec<Case>> {
             chair.display()
         );
     }
+    Ok(chair)
+}
+
+/// Run every case; returns them in the order measured.
+pub fn run(o: &Options) -> Result<Vec<Case>> {
+    let chair = chair_binary()?;
     std::fs::create_dir_all(&o.out).with_context(|| format!("creating {}", o.out.display()))?;
     let settings: Vec<bool> = if o.with_fifo {
         vec![false, true]
@@ -426,17 +536,17 @@ pub fn run(o: &Options) -> Result<Vec<Case>> {
         let rate = rates[i];
         let mut here: Vec<Case> = Vec::new();
         for &rt in &settings {
-            for t in &o.transports {
-                here.push(Case::new(rate, t, rt));
+            for v in &o.chains {
+                here.push(Case::new(rate, v, rt));
             }
         }
-        // Alternate transports run by run, so drift of the machine hits both.
+        // Alternate variants run by run, so drift of the machine hits all.
         for rep in 0..o.repeats {
             for case in here.iter_mut() {
                 let dir = o.out.join("runs").join(format!(
                     "{}-{}{}-{rep}",
                     rate,
-                    case.transport,
+                    case.chain.tag(),
                     if case.rt { "-fifo" } else { "" }
                 ));
                 eprintln!(
@@ -475,11 +585,89 @@ fn next_rate(rate: u32) -> u32 {
     }
 }
 
-/// The highest rate at which `transport` (without FIFO) kept its deadlines.
-pub fn knee(cases: &[Case], transport: &str, threshold: f64) -> Option<u32> {
+/// The highest rate at which `chain` (without FIFO) kept its deadlines.
+pub fn knee(cases: &[Case], chain: &Variant, threshold: f64) -> Option<u32> {
     cases
         .iter()
-        .filter(|c| c.transport == transport && !c.rt && c.miss_fraction() <= threshold)
+        .filter(|c| c.chain == *chain && !c.rt && c.miss_fraction() <= threshold)
         .map(|c| c.rate_hz)
         .max()
+}
+
+/// The lockstep process set's speed in one variant: simulated seconds per
+/// wall second over its runs.
+pub struct Lockstep {
+    pub chain: Variant,
+    pub ticks: u64,
+    /// Per run: times faster than real time.
+    pub speed: Vec<f64>,
+}
+
+impl Lockstep {
+    pub fn median(&self) -> f64 {
+        let mut v = self.speed.clone();
+        v.sort_by(f64::total_cmp);
+        v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+    }
+}
+
+/// Run the lockstep process set on `scenario` in every variant, alternating.
+pub fn lockstep(o: &Options, scenario: &str) -> Result<Vec<Lockstep>> {
+    let chair = chair_binary()?;
+    let mut out: Vec<Lockstep> = o
+        .chains
+        .iter()
+        .map(|v| Lockstep {
+            chain: v.clone(),
+            ticks: 0,
+            speed: Vec::new(),
+        })
+        .collect();
+    for rep in 0..o.lockstep_repeats {
+        for l in out.iter_mut() {
+            eprintln!(
+                "lockstep: {} {scenario} run {}/{}",
+                l.chain,
+                rep + 1,
+                o.lockstep_repeats
+            );
+            let dir = o
+                .out
+                .join("runs")
+                .join(format!("lockstep-{}-{rep}", l.chain.tag()));
+            let _ = std::fs::remove_dir_all(&dir);
+            let mut cmd = Command::new(&chair);
+            cmd.arg("run").arg(scenario);
+            if let Some(c) = &o.config {
+                cmd.arg("--config").arg(c);
+            }
+            cmd.args(["--no-record", "--json", "--out"]).arg(&dir).args(
+                l.chain
+                    .overrides()
+                    .iter()
+                    .flat_map(|o| ["--set", o.as_str()]),
+            );
+            let out = cmd
+                .env("RUST_LOG", "warn")
+                .output()
+                .with_context(|| format!("starting {}", chair.display()))?;
+            if !out.status.success() {
+                bail!(
+                    "chair run (lockstep, {}) failed ({}):\n{}",
+                    l.chain,
+                    out.status,
+                    String::from_utf8_lossy(&out.stderr)
+                );
+            }
+            let summary: serde_json::Value = serde_json::from_slice(&out.stdout)
+                .context("chair run --json printed no summary")?;
+            // Simulated time over io's wall time (the primary mode's run).
+            let speed = summary["timing"]["speedup"]
+                .as_f64()
+                .context("the summary has no timing.speedup")?;
+            l.ticks = summary["timing"]["cycles"].as_u64().unwrap_or(0);
+            l.speed.push(speed);
+        }
+    }
+    Ok(out)
 }

@@ -3,7 +3,7 @@
 
 use super::*;
 
-pub fn to_json(cases: &[Case], o: &Options) -> serde_json::Value {
+pub fn to_json(cases: &[Case], lockstep: &[Lockstep], o: &Options) -> serde_json::Value {
     let pct = |h: &Histogram<u64>| {
         serde_json::json!({
             "p50": us(h, 0.5), "p90": us(h, 0.9), "p99": us(h, 0.99),
@@ -19,7 +19,8 @@ pub fn to_json(cases: &[Case], o: &Options) -> serde_json::Value {
                 .map(|(h, hist)| (h.name.to_string(), pct(hist)))
                 .collect();
             serde_json::json!({
-                "rate_hz": c.rate_hz, "transport": c.transport, "fifo": c.rt, "runs": c.runs,
+                "rate_hz": c.rate_hz, "transport": c.chain.transport, "wait": c.chain.wait,
+                "fifo": c.rt, "runs": c.runs,
                 "ticks": c.ticks, "deadline_misses": c.misses, "miss_fraction": c.miss_fraction(),
                 "miss_causes": c.miss_causes,
                 "end_to_end_us": pct(&c.e2e_ns), "sync_jitter_us": pct(&c.jitter_ns),
@@ -28,10 +29,15 @@ pub fn to_json(cases: &[Case], o: &Options) -> serde_json::Value {
         })
         .collect();
     serde_json::json!({
-        "scenario": o.scenario, "duration_s": o.duration_s, "repeats": o.repeats,
+        "scenario": o.scenario, "duration_s": o.duration_s, "repeats": o.repeats, "set": o.set,
         "warmup_s": o.warmup_s, "knee_miss_fraction": o.knee_miss_fraction,
         "one_hop_p99_us": o.one_hop_p99_us, "machine": machine(),
         "cases": v,
+        "lockstep": lockstep.iter().map(|l| serde_json::json!({
+            "transport": l.chain.transport, "wait": l.chain.wait,
+            "scenario": o.lockstep_scenario, "ticks": l.ticks,
+            "speed_x_realtime": l.speed, "median": l.median(),
+        })).collect::<Vec<_>>(),
     })
 }
 
@@ -61,28 +67,32 @@ pub fn machine() -> String {
     )
 }
 
-pub fn to_markdown(cases: &[Case], o: &Options) -> String {
+pub fn to_markdown(cases: &[Case], lockstep: &[Lockstep], o: &Options) -> String {
     use std::fmt::Write;
     let mut s = String::new();
     let _ = writeln!(s, "Machine: {}\n", machine());
     let _ = writeln!(
         s,
-        "Scenario `{}`, {} s per run, {} runs per case alternating transports, first {} s of each run left out.\n",
+        "Scenario `{}`, {} s per run, {} runs per case alternating the variants, first {} s of each run left out.\n",
         o.scenario, o.duration_s, o.repeats, o.warmup_s
     );
+    if !o.set.is_empty() {
+        let _ = writeln!(s, "Set in every run: `{}`.\n", o.set.join("`, `"));
+    }
     let _ = writeln!(s, "End to end, SYNC sent to motor frames sent (us):\n");
     let _ = writeln!(
         s,
-        "| rate | transport | FIFO | p50 | p90 | p99 | p99.9 | max | missed deadlines | SYNC jitter p99 |"
+        "| rate | transport | wait | FIFO | p50 | p90 | p99 | p99.9 | max | missed deadlines | SYNC jitter p99 |"
     );
-    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|---|");
     for c in cases {
         let h = &c.e2e_ns;
         let _ = writeln!(
             s,
-            "| {} Hz | {} | {} | {:.0} | {:.0} | {:.0} | {:.0} | {:.0} | {} / {} ({:.3} %) | {:.0} |",
+            "| {} Hz | {} | {} | {} | {:.0} | {:.0} | {:.0} | {:.0} | {:.0} | {} / {} ({:.3} %) | {:.0} |",
             c.rate_hz,
-            c.transport,
+            c.chain.transport,
+            c.chain.wait,
             if c.rt { "yes" } else { "no" },
             us(h, 0.5),
             us(h, 0.9),
@@ -95,25 +105,29 @@ pub fn to_markdown(cases: &[Case], o: &Options) -> String {
             us(&c.jitter_ns, 0.99)
         );
     }
-    let _ = writeln!(s, "\nRatio iceoryx2 / Unix socket, end to end:\n");
-    let _ = writeln!(s, "| rate | FIFO | p50 | p99 |");
-    let _ = writeln!(s, "|---|---|---|---|");
-    for c in cases.iter().filter(|c| c.transport == "iceoryx2") {
+    let _ = writeln!(
+        s,
+        "\nRatio to the Unix-socket chain woken by events (same rate and settings), end to end:\n"
+    );
+    let _ = writeln!(s, "| rate | variant | FIFO | p50 | p99 |");
+    let _ = writeln!(s, "|---|---|---|---|---|");
+    for c in cases.iter().filter(|c| !c.chain.is_baseline()) {
         if let Some(u) = cases
             .iter()
-            .find(|u| u.transport == "unix" && u.rate_hz == c.rate_hz && u.rt == c.rt)
+            .find(|u| u.chain.is_baseline() && u.rate_hz == c.rate_hz && u.rt == c.rt)
         {
             let _ = writeln!(
                 s,
-                "| {} Hz | {} | {:.2} | {:.2} |",
+                "| {} Hz | {} | {} | {:.2} | {:.2} |",
                 c.rate_hz,
+                c.chain,
                 if c.rt { "yes" } else { "no" },
                 us(&c.e2e_ns, 0.5) / us(&u.e2e_ns, 0.5),
                 us(&c.e2e_ns, 0.99) / us(&u.e2e_ns, 0.99)
             );
         }
     }
-    for t in &o.transports {
+    for t in &o.chains {
         match knee(cases, t, o.knee_miss_fraction) {
             Some(r) => {
                 let _ = writeln!(
@@ -156,8 +170,11 @@ pub fn to_markdown(cases: &[Case], o: &Options) -> String {
             "\nChain against one hop: the chain has {} IPC hops; one-hop ping-pong p99 (64 B, event-woken, paced at the chain's rate, this run):",
             HOPS.iter().filter(|h| h.ipc).count()
         );
-        for c in cases.iter().filter(|c| !c.rt) {
-            if let Some(one) = o.one_hop_p99_us.get(&one_hop_key(&c.transport, c.rate_hz)) {
+        for c in cases.iter().filter(|c| !c.rt && c.chain.wait == "event") {
+            if let Some(one) = o
+                .one_hop_p99_us
+                .get(&one_hop_key(&c.chain.transport, c.rate_hz))
+            {
                 let bound = 2.0 * one * HOPS.iter().filter(|h| h.ipc).count() as f64;
                 let _ = writeln!(
                     s,
@@ -209,6 +226,26 @@ pub fn to_markdown(cases: &[Case], o: &Options) -> String {
             "| {} | io + estimator + controller | {chain:.2} | | | |",
             c.label()
         );
+    }
+    if !lockstep.is_empty() {
+        let _ = writeln!(
+            s,
+            "\nLockstep process set (`chair run {}`, {} runs per variant): times faster than real time\n",
+            o.lockstep_scenario, o.lockstep_repeats
+        );
+        let _ = writeln!(s, "| variant | ticks | median | runs |");
+        let _ = writeln!(s, "|---|---|---|---|");
+        for l in lockstep {
+            let runs: Vec<String> = l.speed.iter().map(|v| format!("{v:.0}")).collect();
+            let _ = writeln!(
+                s,
+                "| {} | {} | {:.0} | {} |",
+                l.chain,
+                l.ticks,
+                l.median(),
+                runs.join(", ")
+            );
+        }
     }
     let causes: Vec<&Case> = cases.iter().filter(|c| c.misses > 0).collect();
     if !causes.is_empty() {
@@ -273,7 +310,7 @@ pub fn cdf_png(cases: &[Case], path: &Path, font: &Path) -> Result<()> {
             acc += v.count_at_value();
             pts.push((v.value_iterated_to() as f64 / 1000.0, acc as f64 / n));
         }
-        let style = if c.transport == "unix" {
+        let style = if c.chain.transport == "unix" {
             color.stroke_width(2)
         } else {
             color.stroke_width(3)
