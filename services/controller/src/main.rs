@@ -102,13 +102,19 @@ fn run(args: Args) -> Result<()> {
         };
         let estimate_ready = source.0.wait_until(&waiter, next_tick, deadline)?;
         let woke = bus::monotonic_ns();
-        // Only the newest sample matters: io has moved on from older ones.
-        let mut newest = None;
-        while let Some(s) = sensors.try_recv()? {
-            if newest.is_some() {
-                ctx.stale_inputs += 1;
+        let mut newest = newest_of(&sensors, &mut ctx.stale_inputs)?;
+        if newest.is_none() && estimate_ready {
+            pairing.absorb(&mut source)?;
+            // An estimate of a tick not answered yet: its sensor sample is on
+            // its way (io hands it to the estimator and to us one after the
+            // other, and we are not woken by it).
+            if pairing
+                .last()
+                .is_some_and(|e| next_tick.is_none_or(|k| e.header.tick >= k))
+            {
+                waiter.spin(deadline, || sensors.has_sample().unwrap_or(true));
+                newest = newest_of(&sensors, &mut ctx.stale_inputs)?;
             }
-            newest = Some(s);
         }
         let Some(s) = newest else {
             // An estimate of a tick already answered (or the sensors not
@@ -183,6 +189,22 @@ fn run(args: Args) -> Result<()> {
     tracing::info!(last_tick, "controller stopping");
     ctx.health(state::STOPPING, last_tick);
     Ok(())
+}
+
+/// The newest sensor sample waiting (io has moved on from older ones:
+/// each one skipped counts as a stale input).
+fn newest_of(
+    sensors: &bus::Subscriber<SensorSample>,
+    stale_inputs: &mut u64,
+) -> Result<Option<SensorSample>> {
+    let mut newest = None;
+    while let Some(s) = sensors.try_recv()? {
+        if newest.is_some() {
+            *stale_inputs += 1;
+        }
+        newest = Some(s);
+    }
+    Ok(newest)
 }
 
 /// The estimate topic as the pairing's source.

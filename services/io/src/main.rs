@@ -71,9 +71,7 @@ impl Clock for Monotonic {
     fn sleep_until_ns(&self, t_ns: u64) {
         let wake = t_ns.saturating_sub(self.lead_ns);
         while !bus::sleep_until_ns(wake) {}
-        if self.lead_ns > 0 {
-            bus::spin(t_ns, || false);
-        }
+        bus::spin_until(t_ns);
     }
 }
 

@@ -88,7 +88,7 @@ fn run(args: Args) -> Result<()> {
                 early = can.recv_timeout(Duration::from_nanos(w.from_ns - now))?;
             }
             if early.is_none() {
-                bus::spin(w.until_ns, || can.ready() != Some(false));
+                waiter.spin(w.until_ns, || can.ready() != Some(false));
             }
         }
         let left = deadline.saturating_sub(bus::monotonic_ns());

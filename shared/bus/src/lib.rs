@@ -20,7 +20,6 @@ mod sim_can;
 pub mod topics;
 pub mod uds;
 mod wait;
-mod waitset;
 
 pub use census::{NodeCensus, census, cleanup_dead_nodes, is_stale, remove_abandoned_segments};
 pub use iceoryx2::prelude::CallbackProgression;
@@ -29,10 +28,8 @@ pub use ports::{Publisher, Subscriber};
 pub use sim_can::{BURST_END, CanSide, SimCan};
 pub use wait::{
     Due, MIN_SLEEP_NS, PollWindow, WaitStrategy, Waiter, monotonic_ns, sleep_until_ns, spin,
-    tight_timers,
+    spin_until, tight_timers,
 };
-pub use waitset::{Guard, WaitSet, wait_or_deadline};
-use waitset::{GuardKind, iox_waitset};
 
 use iceoryx2::node::NodeView;
 use iceoryx2::port::listener::Listener;
@@ -155,16 +152,6 @@ impl Bus {
             node,
             name: name.to_string(),
             cfg: cfg.clone(),
-        })
-    }
-
-    /// A wait set for a service's event loop (see [`wait_or_deadline`]).
-    pub fn waitset(&self) -> Result<WaitSet, BusError> {
-        Ok(WaitSet {
-            iox: match self.cfg.transport {
-                Transport::Iceoryx2 => Some(iox_waitset()?),
-                Transport::UnixSocket => None,
-            },
         })
     }
 

@@ -225,7 +225,7 @@ impl<T: Sample> Subscriber<T> {
             {
                 return Ok(true);
             }
-            if crate::wait::spin(w.until_ns, || self.has_sample().unwrap_or(true)) {
+            if waiter.spin(w.until_ns, || self.has_sample().unwrap_or(true)) {
                 return Ok(true);
             }
         }
@@ -277,40 +277,11 @@ impl<T: Sample> Subscriber<T> {
         }
         let deadline = monotonic_ns().saturating_add(timeout.as_nanos() as u64);
         if let Some(w) = waiter.plan(None, deadline) {
-            crate::wait::spin(w.until_ns, || self.has_sample().unwrap_or(true));
+            waiter.spin(w.until_ns, || self.has_sample().unwrap_or(true));
         }
         self.recv_timeout(Duration::from_nanos(
             deadline.saturating_sub(monotonic_ns()),
         ))
-    }
-
-    /// Attach this subscriber to `ws`, expecting a sample at least every `deadline`.
-    pub fn attach_deadline<'w>(
-        &'w self,
-        ws: &'w WaitSet,
-        deadline: Duration,
-    ) -> Result<Guard<'w>, BusError> {
-        let port_err = |reason: String| BusError::Port {
-            service: self.service.clone(),
-            reason,
-        };
-        if !self.listen {
-            return Err(port_err("a quiet subscriber cannot be attached".into()));
-        }
-        match (&self.port, &ws.iox) {
-            (SubscriberPort::Iox(s), Some(iox)) => {
-                let listener = s
-                    .listener
-                    .as_ref()
-                    .ok_or_else(|| port_err("no listener".into()))?;
-                let guard = iox
-                    .attach_deadline(listener, deadline)
-                    .map_err(|e| port_err(format!("attach: {e:?}")))?;
-                Ok(Guard(GuardKind::Iox(guard)))
-            }
-            (SubscriberPort::Uds(s), None) => Ok(Guard(GuardKind::Uds { sub: s, deadline })),
-            _ => Err(port_err("the wait set belongs to another transport".into())),
-        }
     }
 
     pub fn service(&self) -> &str {

@@ -177,24 +177,49 @@ fn commands_from_an_unexpected_node_are_ignored_over(t: Transport) {
     assert_eq!(commands.rejected(), 1);
 }
 
-/// The wait set of a service loop: woken by a sample, or told of silence.
+/// A service's wait, both ways (`ipc.wait`), over both transports: woken by
+/// a sample (announced or polled), or back at its deadline without one.
 #[test]
-fn the_wait_set_wakes_on_a_sample_and_reports_silence() {
+fn a_wait_wakes_on_a_sample_and_returns_at_its_deadline_without_one() {
+    let time_triggered = WaitStrategy::TimeTriggered {
+        lead: Duration::from_micros(50),
+        window: Duration::from_micros(500),
+    };
     for t in BOTH {
-        let c = cfg_over("waitset", t);
-        let a = Bus::open("pub", &c).unwrap();
-        let b = Bus::open("sub", &c).unwrap();
-        let sub = b.subscriber::<MotorCommand>(&topics::COMMAND).unwrap();
-        let publ = a.publisher::<MotorCommand>(&topics::COMMAND).unwrap();
-        let ws = b.waitset().unwrap();
-        let guard = sub.attach_deadline(&ws, Duration::from_millis(30)).unwrap();
-        publ.send(MotorCommand::default()).unwrap();
-        assert!(!wait_or_deadline(&ws, &guard).unwrap(), "{t:?}");
-        assert!(sub.try_recv().unwrap().is_some(), "{t:?}");
-        assert!(sub.try_recv().unwrap().is_none(), "{t:?}");
-        let t0 = Instant::now();
-        assert!(wait_or_deadline(&ws, &guard).unwrap(), "{t:?}: silence");
-        assert!(t0.elapsed() >= Duration::from_millis(25), "{t:?}");
+        for strategy in [WaitStrategy::Event, time_triggered] {
+            let c = cfg_over("wait", t);
+            let b = Bus::open("sub", &c).unwrap();
+            let sub = b.subscriber::<MotorCommand>(&topics::COMMAND).unwrap();
+            let waiter = Waiter::new(strategy, Some(1_000_000));
+            let label = format!("{t:?} {}", strategy.name());
+            // Sent by another thread (its own node) while the subscriber waits.
+            let (done, finished) = std::sync::mpsc::channel::<()>();
+            let sender = {
+                let c = c.clone();
+                std::thread::spawn(move || {
+                    let a = Bus::open("pub", &c).unwrap();
+                    let publ = a.publisher::<MotorCommand>(&topics::COMMAND).unwrap();
+                    std::thread::sleep(Duration::from_millis(20));
+                    publ.send(MotorCommand::default()).unwrap();
+                    let _ = finished.recv_timeout(Duration::from_secs(5));
+                })
+            };
+            let deadline = monotonic_ns() + 2_000_000_000;
+            assert!(sub.wait_until(&waiter, None, deadline).unwrap(), "{label}");
+            assert!(monotonic_ns() < deadline, "{label}: woke by the sample");
+            assert!(sub.try_recv().unwrap().is_some(), "{label}");
+            done.send(()).unwrap();
+            sender.join().unwrap();
+            assert!(sub.try_recv().unwrap().is_none(), "{label}");
+            // Nothing comes: back at the deadline, not before.
+            let t0 = Instant::now();
+            let deadline = monotonic_ns() + 30_000_000;
+            assert!(
+                !sub.wait_until(&waiter, None, deadline).unwrap(),
+                "{label}: silence"
+            );
+            assert!(t0.elapsed() >= Duration::from_millis(29), "{label}");
+        }
     }
 }
 

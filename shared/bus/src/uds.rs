@@ -379,13 +379,20 @@ impl Subscriber {
         }
     }
 
-    /// Whether a sample (or a publisher) may be waiting: buffered bytes, or a
-    /// socket readable now (one ppoll; a Unix socket has no cheaper look).
+    /// Whether a whole sample is waiting: what the publishers' sockets hold
+    /// is read into their buffers (a read per publisher: a Unix socket has
+    /// no cheaper look). A publisher connecting, or its name, is not a
+    /// sample.
     pub fn ready(&self) -> Result<bool, String> {
-        if self.conns.borrow().iter().any(|c| c.buf.len() >= self.size) {
-            return Ok(true);
+        self.accept(false);
+        let mut conns = self.conns.borrow_mut();
+        for c in conns.iter_mut().filter(|c| !c.closed) {
+            fill(c).map_err(|e| format!("reading {}: {e}", self.path.display()))?;
         }
-        self.wait(Duration::ZERO)
+        Ok(conns.iter().any(|c| {
+            let header = if c.origin.is_none() { NAME_LEN } else { 0 };
+            c.buf.len() >= header + self.size
+        }))
     }
 
     /// Sleep until a sample or a publisher arrives or `timeout` passes;

@@ -210,6 +210,17 @@ impl Waiter {
         (w.until_ns > now).then_some(w)
     }
 
+    /// Poll `ready` until it holds or `until_ns` ([`spin`]; in lockstep
+    /// yielding on every look).
+    pub fn spin(&self, until_ns: u64, ready: impl FnMut() -> bool) -> bool {
+        let every = if self.due.is_some() {
+            YIELD_EVERY_NS
+        } else {
+            0
+        };
+        spin_yielding_every(until_ns, every, ready)
+    }
+
     /// Time-triggered with nothing to wake on but the clock: sleep until the
     /// window opens, then [`spin`]. False (the caller's event wait follows)
     /// for the event strategy, or when the window passes, or on a signal.
@@ -231,7 +242,7 @@ impl Waiter {
         if w.from_ns > monotonic_ns() + MIN_SLEEP_NS && !sleep_until_ns(w.from_ns) {
             return false;
         }
-        spin(w.until_ns, ready)
+        self.spin(w.until_ns, ready)
     }
 }
 
@@ -239,17 +250,49 @@ impl Waiter {
 pub const MIN_SLEEP_NS: u64 = 5_000;
 
 /// Poll `ready` until it holds (true) or `until_ns` passes (false),
-/// yielding the core between looks: a producer runnable on this core (or a
-/// process of equal SCHED_FIFO priority) runs at once.
-pub fn spin(until_ns: u64, mut ready: impl FnMut() -> bool) -> bool {
+/// yielding the core every [`YIELD_EVERY_NS`]: a producer runnable on this
+/// core (or a process of equal SCHED_FIFO priority) gets it soon, while the
+/// poller is not pushed behind every other task (each yield moves it back
+/// in the fair scheduler's queue).
+pub fn spin(until_ns: u64, ready: impl FnMut() -> bool) -> bool {
+    spin_yielding_every(until_ns, YIELD_EVERY_NS, ready)
+}
+
+/// [`spin`], yielding every `yield_every_ns` (0: on every look).
+pub fn spin_yielding_every(
+    until_ns: u64,
+    yield_every_ns: u64,
+    mut ready: impl FnMut() -> bool,
+) -> bool {
+    let mut next_yield = monotonic_ns() + yield_every_ns;
     loop {
         if ready() {
             return true;
         }
-        if monotonic_ns() >= until_ns {
+        let now = monotonic_ns();
+        if now >= until_ns {
             return false;
         }
-        std::thread::yield_now();
+        if now >= next_yield {
+            std::thread::yield_now();
+            next_yield = now + yield_every_ns;
+        } else {
+            std::hint::spin_loop();
+        }
+    }
+}
+
+/// How long a poller looks before it yields the core in real time (1 us,
+/// 5 us and 20 us measured at 1 kHz: 5 us missed the fewest deadlines,
+/// docs/PERFORMANCE.md). In lockstep, where every input is another
+/// process's output a moment ago, a poller yields on every look.
+pub const YIELD_EVERY_NS: u64 = 5_000;
+
+/// Wait for the clock alone (io before its SYNC): no producer to let run,
+/// so no yielding.
+pub fn spin_until(t_ns: u64) {
+    while monotonic_ns() < t_ns {
+        std::hint::spin_loop();
     }
 }
 

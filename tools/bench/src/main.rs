@@ -69,7 +69,17 @@ enum Cmd {
     },
     /// The real chain (io, estimator, controller, plant) in real time, over
     /// iceoryx2 and over Unix sockets alternately, per rate up to the knee
-    Chain(chain::Options),
+    Chain(Box<chain::Options>),
+    /// How late a timer wakes a sleeping process (clock_nanosleep to an
+    /// absolute instant, timer slack 1 ns): the floor of any wait that sleeps
+    Timers {
+        /// Periods to sleep, microseconds
+        #[arg(long, value_delimiter = ',', default_value = "1000,10000")]
+        periods_us: Vec<u64>,
+        /// Sleeps per period
+        #[arg(long, default_value_t = 2000)]
+        count: u64,
+    },
     /// The echo side (started by pingpong)
     #[command(hide = true)]
     Echo {
@@ -163,6 +173,7 @@ fn run(cli: Cli) -> Result<()> {
             println!("\nwritten: chain.json, chain.md, {}", png.display());
             Ok(())
         }
+        Cmd::Timers { periods_us, count } => timers(&periods_us, count),
         Cmd::Echo {
             transport,
             wake,
@@ -179,6 +190,33 @@ fn run(cli: Cli) -> Result<()> {
             _ => bail!("payload sizes are 64 and 4096 bytes"),
         },
     }
+}
+
+/// Lateness of `count` absolute sleeps per period, as the services sleep.
+fn timers(periods_us: &[u64], count: u64) -> Result<()> {
+    bus::tight_timers();
+    println!("Timer lateness (woke minus asked), microseconds, {count} sleeps per period:\n");
+    println!("| period | p50 | p90 | p99 | p99.9 | max |");
+    println!("|---|---|---|---|---|---|");
+    for &p in periods_us {
+        let mut h = Histogram::<u64>::new_with_bounds(1, 10_000_000_000, 3)?;
+        let mut t = bus::monotonic_ns() + p * 1000;
+        for _ in 0..count {
+            while !bus::sleep_until_ns(t) {}
+            h.saturating_record(bus::monotonic_ns().saturating_sub(t));
+            t += p * 1000;
+        }
+        let q = |x: f64| h.value_at_quantile(x) as f64 / 1000.0;
+        println!(
+            "| {p} us | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} |",
+            q(0.5),
+            q(0.9),
+            q(0.99),
+            q(0.999),
+            h.max() as f64 / 1000.0
+        );
+    }
+    Ok(())
 }
 
 /// One measured case.

@@ -237,6 +237,9 @@ pub struct Options {
     /// Also run every case with SCHED_FIFO priorities and locked memory
     #[arg(long)]
     pub with_fifo: bool,
+    /// Run every case with SCHED_FIFO only (not also with the normal scheduler)
+    #[arg(long, conflicts_with = "with_fifo")]
+    pub fifo_only: bool,
     /// A rate missing more than this share of its deadlines is past the knee
     #[arg(long, default_value_t = 0.001)]
     pub knee_miss_fraction: f64,
@@ -524,10 +527,10 @@ fn chair_binary() -> Result<PathBuf> {
 pub fn run(o: &Options) -> Result<Vec<Case>> {
     let chair = chair_binary()?;
     std::fs::create_dir_all(&o.out).with_context(|| format!("creating {}", o.out.display()))?;
-    let settings: Vec<bool> = if o.with_fifo {
-        vec![false, true]
-    } else {
-        vec![false]
+    let settings: Vec<bool> = match (o.with_fifo, o.fifo_only) {
+        (_, true) => vec![true],
+        (true, _) => vec![false, true],
+        _ => vec![false],
     };
     let mut cases: Vec<Case> = Vec::new();
     let mut rates = o.rates.clone();
