@@ -292,6 +292,12 @@ fn a_hung_controller_is_found_by_its_heartbeat_and_restarted() {
 /// loaded machine's, in real time.
 #[test]
 fn a_stalled_estimator_in_real_time_still_gets_io_a_command_every_cycle() {
+    for wait in ["event", "time-triggered"] {
+        stalled_estimator_in_real_time(wait);
+    }
+}
+
+fn stalled_estimator_in_real_time(wait: &str) {
     let d = tempfile::tempdir().unwrap();
     let mut launcher = Command::new(bin("chair"))
         .args([
@@ -303,6 +309,7 @@ fn a_stalled_estimator_in_real_time_still_gets_io_a_command_every_cycle() {
         ])
         .arg(d.path())
         .args(["--set", "scenario.duration_s=5"])
+        .args(["--set", &format!("ipc.wait=\"{wait}\"")])
         .arg("--config")
         .arg(repo_root().join("config"))
         .env("RUST_LOG", "warn")
@@ -331,19 +338,19 @@ fn a_stalled_estimator_in_real_time_still_gets_io_a_command_every_cycle() {
     assert_eq!(
         s["restarts"].as_array().map_or(0, Vec::len),
         0,
-        "{}",
+        "{wait}: {}",
         s["restarts"]
     );
     // The stall was seen: the estimate aged into the safe stop.
     assert!(
         num(&s, "safety.safe_state_entries") >= 1.0,
-        "{}",
+        "{wait}: {}",
         s["safety"]
     );
     let missing = num(&s, "timing.missing_commands");
     assert!(
         missing < 50.0,
-        "io missed {missing} commands, the stall was 100 cycles: {}",
+        "{wait}: io missed {missing} commands, the stall was 100 cycles: {}",
         s["timing"]
     );
 }

@@ -73,16 +73,17 @@ fn lockstep_run_equals_sim_bit_for_bit() {
     }
 }
 
-/// Every way of waiting (`ipc.wait`) and the Unix-socket transport give the
-/// same run as `chair sim`: how a process sleeps changes when it runs, never
-/// what it computes.
+/// Every way of waiting in lockstep (polling first, `ipc.lockstep_poll_us`,
+/// or the event alone) and the Unix-socket transport give the same run as
+/// `chair sim`: how a process sleeps changes when it runs, never what it
+/// computes.
 #[test]
 fn every_wait_strategy_and_transport_run_bit_for_bit() {
     let a = tmp();
     let s = sim("paper-estimation", a.path(), &[]);
     for set in [
-        "ipc.wait=\"event\"",
-        "ipc.wait=\"time-triggered\"",
+        "ipc.lockstep_poll_us=0",
+        "ipc.lockstep_poll_us=100",
         "ipc.transport=\"unix\"",
     ] {
         let b = tmp();

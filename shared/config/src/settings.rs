@@ -34,8 +34,11 @@ pub struct ChairConfig {
 #[serde(deny_unknown_fields)]
 pub struct IpcParams {
     pub transport: IpcTransport,
-    /// How each service waits for its input.
+    /// How each service waits for its input in real time.
     pub wait: IpcWait,
+    /// Lockstep: poll this long for the next input before the event wait
+    /// (0: the event wait alone).
+    pub lockstep_poll_us: f64,
     /// Time-triggered: wake this long before the input is due (the timer's
     /// own lateness must fit in it).
     pub poll_lead_us: f64,

@@ -479,6 +479,12 @@ pub fn validate_chair(c: &ChairConfig) -> R {
     // Used up to half a period each (service::wait_strategy).
     within("ipc.poll_lead_us", c.ipc.poll_lead_us, 0.0, 100_000.0)?;
     within("ipc.poll_window_us", c.ipc.poll_window_us, 0.0, 100_000.0)?;
+    within(
+        "ipc.lockstep_poll_us",
+        c.ipc.lockstep_poll_us,
+        0.0,
+        100_000.0,
+    )?;
 
     let sv = &c.supervision;
     within(

@@ -151,7 +151,7 @@ pub fn transport(cfg: &ChairConfig) -> bus::Transport {
     }
 }
 
-/// How the services wait for their inputs, as chair.toml asks. Lead and
+/// How the services wait for their inputs in real time, as chair.toml asks. Lead and
 /// window are used up to half a period each: a longer lead would poll
 /// through the cycle before, a longer window into the next input's.
 pub fn wait_strategy(cfg: &ChairConfig) -> bus::WaitStrategy {
@@ -227,7 +227,7 @@ impl Context {
             lockstep: !args.realtime,
             transport: transport(&cfg),
         };
-        if wait_strategy(&cfg) != bus::WaitStrategy::Event {
+        if args.realtime && wait_strategy(&cfg) != bus::WaitStrategy::Event {
             bus::tight_timers();
         }
         let bus = Bus::open(&format!("{}/{}", args.prefix, id.name()), &bus_cfg)?;
@@ -260,14 +260,25 @@ impl Context {
         cycle_log::CycleLog::new(path, events, ticks + 16)
     }
 
-    /// The time-triggered part of waiting for one input (`[ipc] wait`): on
-    /// the chain's period in real time; in lockstep every input is due at once.
+    /// The time-triggered part of waiting for one input: in real time
+    /// `[ipc] wait` on the chain's period; in lockstep, where every input is
+    /// due as soon as the chain has moved on, a poll of `lockstep_poll_us`
+    /// at once (0: the event wait alone).
     pub fn waiter(&self) -> bus::Waiter {
         let period_ns = (self.cfg.period_s() * 1e9).round() as u64;
-        bus::Waiter::new(
-            wait_strategy(&self.cfg),
-            self.args.realtime.then_some(period_ns),
-        )
+        if self.args.realtime {
+            return bus::Waiter::new(wait_strategy(&self.cfg), Some(period_ns));
+        }
+        let poll = Duration::from_secs_f64(self.cfg.ipc.lockstep_poll_us.max(0.0) * 1e-6);
+        let strategy = if poll.is_zero() {
+            bus::WaitStrategy::Event
+        } else {
+            bus::WaitStrategy::TimeTriggered {
+                lead: Duration::ZERO,
+                window: poll,
+            }
+        };
+        bus::Waiter::new(strategy, None)
     }
 
     /// The scenario file, required by simulation-only services.

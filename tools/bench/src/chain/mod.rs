@@ -176,6 +176,10 @@ impl Variant {
         if let Some(l) = self.lead_us {
             v.push(format!("ipc.poll_lead_us={l}"));
         }
+        // Lockstep polls unless the variant is woken by events alone.
+        if self.wait == "event" {
+            v.push("ipc.lockstep_poll_us=0".into());
+        }
         v
     }
 
