@@ -239,19 +239,47 @@ fn the_fault_matrix_holds_every_invariant() {
 /// `heartbeat_timeout_s` and restarts it, and the run holds every invariant.
 #[test]
 fn a_hung_controller_is_found_by_its_heartbeat_and_restarted() {
+    // Heartbeats come once a second; 2.5 s leaves 1.5 s for a loaded machine.
+    let s = realtime_hands_off_with_a_stop(
+        &[
+            "scenario.duration_s=9",
+            "supervision.heartbeat_timeout_s=2.5",
+        ],
+        "chair-controller",
+        Duration::from_millis(1500),
+        None,
+    );
+    assert_all_held(&s);
+    assert_eq!(
+        s["restarts"][0]["service"], "controller",
+        "{}",
+        s["restarts"]
+    );
+}
+
+/// `chair run matrix-slope-hands-off --realtime` with `sets`; the process
+/// named `service` is stopped (SIGSTOP) `after` its start, and continued
+/// `stopped_for` later (never, with None). Returns the run's summary.
+fn realtime_hands_off_with_a_stop(
+    sets: &[&str],
+    service: &str,
+    after: Duration,
+    stopped_for: Option<Duration>,
+) -> Value {
     let d = tempfile::tempdir().unwrap();
-    let mut launcher = Command::new(bin("chair"))
-        .args([
-            "run",
-            "matrix-slope-hands-off",
-            "--realtime",
-            "--no-record",
-            "--out",
-        ])
-        .arg(d.path())
-        .args(["--set", "scenario.duration_s=9"])
-        // Heartbeats come once a second; this leaves 1.5 s for a loaded machine.
-        .args(["--set", "supervision.heartbeat_timeout_s=2.5"])
+    let mut cmd = Command::new(bin("chair"));
+    cmd.args([
+        "run",
+        "matrix-slope-hands-off",
+        "--realtime",
+        "--no-record",
+        "--out",
+    ])
+    .arg(d.path());
+    for set in sets {
+        cmd.args(["--set", set]);
+    }
+    let mut launcher = cmd
         .arg("--config")
         .arg(repo_root().join("config"))
         .env("RUST_LOG", "warn")
@@ -261,25 +289,21 @@ fn a_hung_controller_is_found_by_its_heartbeat_and_restarted() {
     let prefix = format!("chair-run-{}-adaptive", launcher.id());
     let deadline = Instant::now() + Duration::from_secs(20);
     let pid = loop {
-        if let Some(pid) = pid_of(&["chair-controller", &prefix]) {
+        if let Some(pid) = pid_of(&[service, &prefix]) {
             break pid;
         }
-        assert!(Instant::now() < deadline, "no controller");
+        assert!(Instant::now() < deadline, "no {service}");
         std::thread::sleep(Duration::from_millis(20));
     };
-    std::thread::sleep(Duration::from_millis(1500));
-    // SAFETY: stopping a process of our own test run.
+    std::thread::sleep(after);
+    // SAFETY: stopping (and continuing) a process of our own test run.
     unsafe { libc::kill(pid, libc::SIGSTOP) };
+    if let Some(stopped) = stopped_for {
+        std::thread::sleep(stopped);
+        unsafe { libc::kill(pid, libc::SIGCONT) };
+    }
     assert!(launcher.wait().unwrap().success());
-    let s: Value =
-        serde_json::from_str(&std::fs::read_to_string(d.path().join("summary.json")).unwrap())
-            .unwrap();
-    assert_all_held(&s);
-    assert_eq!(
-        s["restarts"][0]["service"], "controller",
-        "{}",
-        s["restarts"]
-    );
+    serde_json::from_str(&std::fs::read_to_string(d.path().join("summary.json")).unwrap()).unwrap()
 }
 
 /// The controller is woken by the estimate alone: a stalled estimator wakes
@@ -298,42 +322,12 @@ fn a_stalled_estimator_in_real_time_still_gets_io_a_command_every_cycle() {
 }
 
 fn stalled_estimator_in_real_time(wait: &str) {
-    let d = tempfile::tempdir().unwrap();
-    let mut launcher = Command::new(bin("chair"))
-        .args([
-            "run",
-            "matrix-slope-hands-off",
-            "--realtime",
-            "--no-record",
-            "--out",
-        ])
-        .arg(d.path())
-        .args(["--set", "scenario.duration_s=5"])
-        .args(["--set", &format!("ipc.wait=\"{wait}\"")])
-        .arg("--config")
-        .arg(repo_root().join("config"))
-        .env("RUST_LOG", "warn")
-        .stdout(Stdio::null())
-        .spawn()
-        .unwrap();
-    let prefix = format!("chair-run-{}-adaptive", launcher.id());
-    let deadline = Instant::now() + Duration::from_secs(20);
-    let pid = loop {
-        if let Some(pid) = pid_of(&["chair-estimator", &prefix]) {
-            break pid;
-        }
-        assert!(Instant::now() < deadline, "no estimator");
-        std::thread::sleep(Duration::from_millis(20));
-    };
-    std::thread::sleep(Duration::from_millis(2000));
-    // SAFETY: stopping and continuing a process of our own test run.
-    unsafe { libc::kill(pid, libc::SIGSTOP) };
-    std::thread::sleep(Duration::from_millis(1000));
-    unsafe { libc::kill(pid, libc::SIGCONT) };
-    assert!(launcher.wait().unwrap().success());
-    let s: Value =
-        serde_json::from_str(&std::fs::read_to_string(d.path().join("summary.json")).unwrap())
-            .unwrap();
+    let s = realtime_hands_off_with_a_stop(
+        &["scenario.duration_s=5", &format!("ipc.wait=\"{wait}\"")],
+        "chair-estimator",
+        Duration::from_millis(2000),
+        Some(Duration::from_millis(1000)),
+    );
     assert_all_held(&s);
     assert_eq!(
         s["restarts"].as_array().map_or(0, Vec::len),

@@ -104,6 +104,7 @@ fn run(args: Args) -> Result<()> {
         let woke = bus::monotonic_ns();
         let mut newest = newest_of(&sensors, &mut ctx.stale_inputs)?;
         if newest.is_none() && estimate_ready {
+            // Kept as the last estimate, so the wait is not woken again by it.
             pairing.absorb(&mut source)?;
             // An estimate of a tick not answered yet: its sensor sample is on
             // its way (io hands it to the estimator and to us one after the
@@ -117,11 +118,8 @@ fn run(args: Args) -> Result<()> {
             }
         }
         let Some(s) = newest else {
-            // An estimate of a tick already answered (or the sensors not
-            // seen yet): kept as the last one, so the wait is not woken again.
-            if estimate_ready {
-                pairing.absorb(&mut source)?;
-            }
+            // No sensor sample (the estimate, if one came, was of a tick
+            // already answered): at the deadline, io is late or silent.
             if woke >= deadline {
                 next_tick = next_tick.map(|k| k + 1);
                 if woke.saturating_sub(last_sensors_ns) >= silence_ns {

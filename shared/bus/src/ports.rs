@@ -184,12 +184,7 @@ impl<T: Sample> Subscriber<T> {
             if now >= deadline {
                 return Ok(None);
             }
-            let woke = match &self.port {
-                SubscriberPort::Iox(s) => s.listener.as_ref().map_or(Ok(false), |l| {
-                    poll_listener(l, deadline - now).map_err(|r| self.err(r))
-                }),
-                SubscriberPort::Uds(s) => s.wait(deadline - now).map_err(|r| self.err(r)),
-            }?;
+            let woke = self.sleep_until_woken(deadline - now)?;
             if !woke && Instant::now() >= deadline {
                 return self.try_recv();
             }
@@ -242,30 +237,32 @@ impl<T: Sample> Subscriber<T> {
             if left == 0 {
                 return Ok(false);
             }
-            let left = Duration::from_nanos(left);
-            let woke = match &self.port {
-                SubscriberPort::Iox(s) => {
-                    let Some(l) = &s.listener else {
-                        return Ok(false);
-                    };
-                    // Wake-ups of samples already taken (a poll outran their
-                    // notification) are consumed first, so the sleep is real.
-                    let _ = l.try_wait(|_| {});
-                    if s.port
-                        .has_samples()
-                        .map_err(|e| self.err(format!("{e:?}")))?
-                    {
-                        return Ok(true);
-                    }
-                    poll_listener(l, left).map_err(|r| self.err(r))?
+            // Wake-ups of samples already taken (a poll outran their
+            // notification) are consumed first, so the sleep is real.
+            if let SubscriberPort::Iox(s) = &self.port
+                && let Some(l) = &s.listener
+            {
+                let _ = l.try_wait(|_| {});
+                if self.has_sample()? {
+                    return Ok(true);
                 }
-                SubscriberPort::Uds(s) => s.wait(left).map_err(|r| self.err(r))?,
-            };
-            if !woke {
+            }
+            if !self.sleep_until_woken(Duration::from_nanos(left))? {
                 return self.has_sample();
             }
             // Woken: a sample, a stale wake-up (drained above next time
             // round) or a signal (the deadline bounds the wait).
+        }
+    }
+
+    /// Sleep until this subscriber's wake-up (iceoryx2: its listener's
+    /// socket; Unix: its sockets) or `timeout`; false on timeout.
+    fn sleep_until_woken(&self, timeout: Duration) -> Result<bool, BusError> {
+        match &self.port {
+            SubscriberPort::Iox(s) => s.listener.as_ref().map_or(Ok(false), |l| {
+                poll_listener(l, timeout).map_err(|r| self.err(r))
+            }),
+            SubscriberPort::Uds(s) => s.wait(timeout).map_err(|r| self.err(r)),
         }
     }
 

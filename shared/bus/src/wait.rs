@@ -161,30 +161,11 @@ impl Waiter {
         }
     }
 
-    pub fn strategy(&self) -> WaitStrategy {
-        self.strategy
-    }
-
-    /// Time-triggered, just after publishing what the chain waits for: give
-    /// the core to a poller queued on it (the next hop, if it shares this
-    /// core, runs now instead of after the rest of this cycle's work).
-    pub fn handed_over(&self) {
-        if self.strategy != WaitStrategy::Event {
-            std::thread::yield_now();
-        }
-    }
-
     /// The input of `tick` arrived at `at_ns` (CLOCK_MONOTONIC).
     pub fn arrived(&mut self, tick: u64, at_ns: u64) {
         if let Some(d) = &mut self.due {
             d.arrived(tick, at_ns);
         }
-    }
-
-    /// When the input of `tick` is due; None: at once (lockstep, an input
-    /// due right after the caller's own output) or not learnt yet.
-    pub fn due(&self, tick: Option<u64>) -> Option<u64> {
-        self.due.as_ref().zip(tick).and_then(|(d, k)| d.of(k))
     }
 
     /// Time-triggered: when to poll for the input of `tick` (`None`: due
@@ -381,7 +362,9 @@ mod tests {
         let now = monotonic_ns();
         // Tick 0 arrived now: tick 3 is due three periods on.
         w.arrived(0, now);
-        assert_eq!(w.due(Some(3)), Some(now + 3 * P));
+        let window = w.plan(Some(3), u64::MAX).expect("a window");
+        assert_eq!(window.from_ns, now + 3 * P - 100_000);
+        assert_eq!(window.until_ns, now + 3 * P + 100_000);
         let mut first_look = None;
         let mut first = true;
         assert!(!w.poll(Some(3), u64::MAX, || {

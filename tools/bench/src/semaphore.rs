@@ -65,18 +65,25 @@ fn err(e: impl Debug) -> anyhow::Error {
     anyhow::anyhow!("{e:?}")
 }
 
-fn open(name: &str, side: &str) -> Result<(Node<SemaphoreIpc>, String)> {
+fn open(name: &str, side: &str) -> Result<Node<SemaphoreIpc>> {
     let node = NodeBuilder::new()
         .name(&NodeName::new(&format!("{name}/{side}")).map_err(err)?)
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<SemaphoreIpc>()
         .map_err(err)?;
-    Ok((node, name.to_string()))
+    Ok(node)
 }
 
-fn out(node: &Node<SemaphoreIpc>, topic: &str) -> Result<Out> {
-    let name = ServiceName::new(topic).map_err(err)?;
-    let service = node
+type Topic = (
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<SemaphoreIpc, Payload, ()>,
+    iceoryx2::service::port_factory::event::PortFactory<SemaphoreIpc>,
+);
+
+/// A topic as the bus makes one: a publish-subscribe service and an event
+/// service of the same name (one event id).
+fn topic(node: &Node<SemaphoreIpc>, name: &str) -> Result<Topic> {
+    let name = ServiceName::new(name).map_err(err)?;
+    let samples = node
         .service_builder(&name)
         .publish_subscribe::<Payload>()
         .subscriber_max_buffer_size(4)
@@ -88,28 +95,21 @@ fn out(node: &Node<SemaphoreIpc>, topic: &str) -> Result<Out> {
         .event_id_max_value(1)
         .open_or_create()
         .map_err(err)?;
+    Ok((samples, event))
+}
+
+fn out(node: &Node<SemaphoreIpc>, name: &str) -> Result<Out> {
+    let (samples, event) = topic(node, name)?;
     Ok(Out {
-        port: service.publisher_builder().create().map_err(err)?,
+        port: samples.publisher_builder().create().map_err(err)?,
         notifier: event.notifier_builder().create().map_err(err)?,
     })
 }
 
-fn input(node: &Node<SemaphoreIpc>, topic: &str) -> Result<In> {
-    let name = ServiceName::new(topic).map_err(err)?;
-    let service = node
-        .service_builder(&name)
-        .publish_subscribe::<Payload>()
-        .subscriber_max_buffer_size(4)
-        .open_or_create()
-        .map_err(err)?;
-    let event = node
-        .service_builder(&name)
-        .event()
-        .event_id_max_value(1)
-        .open_or_create()
-        .map_err(err)?;
+fn input(node: &Node<SemaphoreIpc>, name: &str) -> Result<In> {
+    let (samples, event) = topic(node, name)?;
     Ok(In {
-        port: service
+        port: samples
             .subscriber_builder()
             .buffer_size(4)
             .create()
@@ -154,7 +154,7 @@ pub fn ping(
     h: &mut Histogram<u64>,
     spawn_echo: impl FnOnce(u64) -> Result<std::process::Child>,
 ) -> Result<()> {
-    let (node, name) = open(name, "ping")?;
+    let node = open(name, "ping")?;
     let ping = out(&node, &format!("{name}/ping"))?;
     let pong = input(&node, &format!("{name}/pong"))?;
     let total = warmup + n;
@@ -193,7 +193,7 @@ pub fn ping(
 
 /// The echo side: answer probes and `count` pings.
 pub fn echo(name: &str, count: u64) -> Result<()> {
-    let (node, name) = open(name, "echo")?;
+    let node = open(name, "echo")?;
     let pong = out(&node, &format!("{name}/pong"))?;
     let ping = input(&node, &format!("{name}/ping"))?;
     let mut seen = 0;

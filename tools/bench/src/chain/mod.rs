@@ -374,29 +374,10 @@ impl Log {
 
 /// Run the chain once and add what it measured to `case`.
 fn run_once(chair: &Path, o: &Options, case: &mut Case, dir: &Path) -> Result<()> {
-    let _ = std::fs::remove_dir_all(dir);
-    let mut cmd = Command::new(chair);
-    cmd.arg("run").arg(&o.scenario);
-    if let Some(c) = &o.config {
-        cmd.arg("--config").arg(c);
-    }
-    cmd.args([
-        "--realtime",
-        "--no-record",
-        "--cycle-logs",
-        "--json",
-        "--out",
-    ])
-    .arg(dir)
-    .args(["--set", &format!("rate_hz={}", case.rate_hz)])
-    .args(
-        case.chain
-            .overrides()
-            .iter()
-            .flat_map(|o| ["--set", o.as_str()]),
-    )
-    .args(o.set.iter().flat_map(|o| ["--set", o.as_str()]))
-    .args(["--set", &format!("scenario.duration_s={}", o.duration_s)]);
+    let mut cmd = chair_run(chair, o, &o.scenario, &case.chain, dir);
+    cmd.args(["--realtime", "--cycle-logs"])
+        .args(["--set", &format!("rate_hz={}", case.rate_hz)])
+        .args(["--set", &format!("scenario.duration_s={}", o.duration_s)]);
     if case.rt {
         // Woken by events: priorities along the chain. Polling: one priority
         // for all, so a poll's yield lets the producer it waits for run (a
@@ -413,19 +394,7 @@ fn run_once(chair: &Path, o: &Options, case: &mut Case, dir: &Path) -> Result<()
                 .args(["--set", &format!("realtime.{service}.lock_memory=true")]);
         }
     }
-    let out = cmd
-        .env("RUST_LOG", "warn")
-        .output()
-        .with_context(|| format!("starting {}", chair.display()))?;
-    if !out.status.success() {
-        bail!(
-            "chair run failed ({}):\n{}",
-            out.status,
-            String::from_utf8_lossy(&out.stderr)
-        );
-    }
-    let summary: serde_json::Value =
-        serde_json::from_slice(&out.stdout).context("chair run --json printed no summary")?;
+    let summary = summary_of(cmd, "chair run")?;
     let mode = summary["mode"]
         .as_str()
         .or_else(|| summary["modes"][0].as_str())
@@ -510,6 +479,38 @@ fn us(h: &Histogram<u64>, q: f64) -> f64 {
 
 fn max_us(h: &Histogram<u64>) -> f64 {
     h.max() as f64 / 1000.0
+}
+
+/// `chair run SCENARIO --no-record --json --out DIR` (DIR emptied first)
+/// with the variant's settings and `--set`'s.
+fn chair_run(chair: &Path, o: &Options, scenario: &str, chain: &Variant, dir: &Path) -> Command {
+    let _ = std::fs::remove_dir_all(dir);
+    let mut cmd = Command::new(chair);
+    cmd.arg("run").arg(scenario);
+    if let Some(c) = &o.config {
+        cmd.arg("--config").arg(c);
+    }
+    cmd.args(["--no-record", "--json", "--out"]).arg(dir);
+    for set in chain.overrides().iter().chain(&o.set) {
+        cmd.args(["--set", set]);
+    }
+    cmd
+}
+
+/// Run `cmd` (a `chair run --json`) and return its summary.
+fn summary_of(mut cmd: Command, what: &str) -> Result<serde_json::Value> {
+    let out = cmd
+        .env("RUST_LOG", "warn")
+        .output()
+        .with_context(|| format!("starting {what}"))?;
+    if !out.status.success() {
+        bail!(
+            "{what} failed ({}):\n{}",
+            out.status,
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    serde_json::from_slice(&out.stdout).context("chair run --json printed no summary")
 }
 
 /// `chair`, next to this binary.
@@ -642,32 +643,8 @@ pub fn lockstep(o: &Options, scenario: &str) -> Result<Vec<Lockstep>> {
                 .out
                 .join("runs")
                 .join(format!("lockstep-{}-{rep}", l.chain.tag()));
-            let _ = std::fs::remove_dir_all(&dir);
-            let mut cmd = Command::new(&chair);
-            cmd.arg("run").arg(scenario);
-            if let Some(c) = &o.config {
-                cmd.arg("--config").arg(c);
-            }
-            cmd.args(["--no-record", "--json", "--out"]).arg(&dir).args(
-                l.chain
-                    .overrides()
-                    .iter()
-                    .flat_map(|o| ["--set", o.as_str()]),
-            );
-            let out = cmd
-                .env("RUST_LOG", "warn")
-                .output()
-                .with_context(|| format!("starting {}", chair.display()))?;
-            if !out.status.success() {
-                bail!(
-                    "chair run (lockstep, {}) failed ({}):\n{}",
-                    l.chain,
-                    out.status,
-                    String::from_utf8_lossy(&out.stderr)
-                );
-            }
-            let summary: serde_json::Value = serde_json::from_slice(&out.stdout)
-                .context("chair run --json printed no summary")?;
+            let cmd = chair_run(&chair, o, scenario, &l.chain, &dir);
+            let summary = summary_of(cmd, &format!("chair run (lockstep, {})", l.chain))?;
             // Simulated time over io's wall time (the primary mode's run).
             let speed = summary["timing"]["speedup"]
                 .as_f64()
