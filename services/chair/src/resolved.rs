@@ -28,17 +28,7 @@ pub fn write(
     chair: &ChairConfig,
     scenario: Option<(&Scenario, &Path)>,
 ) -> Result<Option<PathBuf>> {
-    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    let header =
-        "# Resolved by `chair`: every override applied. Services of the run read this file.\n";
-    let text = toml::to_string(chair).context("chair.toml as TOML")?;
-    std::fs::write(dir.join("chair.toml"), format!("{header}{text}"))
-        .with_context(|| format!("writing {}", dir.join("chair.toml").display()))?;
-    let iox = config_dir.join("iceoryx2.toml");
-    if iox.exists() {
-        std::fs::copy(&iox, dir.join("iceoryx2.toml"))
-            .with_context(|| format!("copying {}", iox.display()))?;
-    }
+    supervision::write_resolved(dir, config_dir, chair)?;
     let Some((scenario, origin)) = scenario else {
         return Ok(None);
     };
@@ -52,7 +42,7 @@ pub fn write(
     }
     let file = dir.join("scenario.toml");
     let text = toml::to_string(&scenario).context("scenario as TOML")?;
-    std::fs::write(&file, format!("{header}{text}"))
+    std::fs::write(&file, format!("{}{text}", supervision::RESOLVED_HEADER))
         .with_context(|| format!("writing {}", file.display()))?;
     Ok(Some(file))
 }

@@ -19,8 +19,11 @@ use msgs::{
     ControllerTelemetry, Estimate, Header, Message, ModeChange, MotorCommand, SensorSample,
 };
 use onboard::control::{Controller, EstimateSource, Paired, Pairing, step_paired};
-use onboard::time::Clock;
-use service::{CommonArgs, Context, InputBudget, ServiceId, Silence, state};
+use service::cycle_log::CycleLog;
+use service::deadline::NoSensors;
+use service::{
+    CommonArgs, Context, ControllerDeadlines, Flow, Monotonic, ServiceId, Silence, Task, state,
+};
 use std::time::Duration;
 
 #[derive(Parser)]
@@ -50,98 +53,118 @@ fn parse_phi(s: &str) -> Result<[f64; 3], String> {
 }
 
 fn main() -> std::process::ExitCode {
-    service::exit_code("chair-controller", run(Args::parse()))
+    service::task::main::<ControllerTask>()
 }
 
-fn run(args: Args) -> Result<()> {
-    let mut ctx = Context::start(ServiceId::Controller, &args.common)?;
-    let mut controller = Controller::new(ctx.cfg.onboard());
-    if let Some(phi) = args.resume_phi {
-        controller.resume(phi);
-        tracing::info!(?phi, "resuming from the last published parameter estimates");
+struct ControllerTask {
+    controller: Controller,
+    commands: bus::Publisher<MotorCommand>,
+    telemetry: bus::Publisher<ControllerTelemetry>,
+    modes: bus::Publisher<ModeChange>,
+    sensors: bus::Subscriber<SensorSample>,
+    source: BusEstimates,
+    deadlines: ControllerDeadlines,
+    waiter: bus::Waiter,
+    silence_of: Silence,
+    pairing: Pairing,
+    last_state: Option<u8>,
+    cycle_log: CycleLog,
+    clock: Monotonic,
+}
+
+impl Task for ControllerTask {
+    const ID: ServiceId = ServiceId::Controller;
+    type Args = Args;
+
+    fn common(args: &Args) -> &CommonArgs {
+        &args.common
     }
-    // The command publisher first: a second controller fails here, before anything else.
-    let commands = ctx.bus.publisher::<MotorCommand>(&topics::COMMAND)?;
-    let telemetry = ctx.bus.publisher::<ControllerTelemetry>(&topics::CONTROL)?;
-    let modes = ctx.bus.publisher::<ModeChange>(&topics::MODE)?;
-    // Never woken by the sensors (io publishes them before the estimator can
-    // answer, so this tick's are there when its estimate is): the estimate
-    // is the controller's one wake-up a cycle.
-    let sensors = ctx.bus.quiet_subscriber::<SensorSample>(&topics::SENSORS)?;
-    let estimates = ctx.bus.subscriber::<Estimate>(&topics::ESTIMATE)?;
-    let realtime = ctx.args.realtime;
-    let period = Duration::from_secs_f64(ctx.cfg.period_s());
-    let period_ns = period.as_nanos() as u64;
-    let silence_ns = (period * 5).max(Duration::from_millis(100)).as_nanos() as u64;
-    // Half of io's wait, so the safe command still reaches io in time.
-    let mut budget = InputBudget::new(&ctx, period / 2, 0.5);
-    ctx.health(state::READY, 0);
-    tracing::info!(mode = controller.mode().name(), "controller ready");
-    let mut waiter = ctx.waiter();
-    // Real time: when each tick's SYNC went out (the sensor samples' stamps).
-    let mut sync_due = bus::Due::new(period_ns);
-    let mut next_tick: Option<u64> = None;
-    let mut last_sensors_ns = bus::monotonic_ns();
-    let mut silence_of = Silence::default();
-    let mut pairing = Pairing::default();
-    let mut source = BusEstimates(estimates);
-    let mut last_state = None;
-    let mut cycle_log =
-        ctx.cycle_log(&["sensors_received", "estimate_received", "command_published"]);
-    while !ctx.stop_requested() {
-        // A dead estimator must not cost io its command: by this deadline the
-        // controller looks at the sensors anyway. Real time: the budget after
-        // the next SYNC is due; lockstep: half the budget, then (sensors
-        // there) the whole budget again, so an estimator alive is never
-        // passed over.
-        let now = bus::monotonic_ns();
-        let wait_ns = budget.wait().as_nanos() as u64;
-        let deadline = match next_tick.and_then(|k| sync_due.of(k)) {
-            Some(sync) if realtime => (sync + wait_ns).max(now),
-            _ => now + wait_ns / 2,
-        };
-        let estimate_ready = source.0.wait_until(&waiter, next_tick, deadline)?;
+
+    fn start(ctx: &mut Context, args: Args) -> Result<Self> {
+        let mut controller = Controller::new(ctx.cfg.onboard());
+        if let Some(phi) = args.resume_phi {
+            controller.resume(phi);
+            tracing::info!(?phi, "resuming from the last published parameter estimates");
+        }
+        // The command publisher first: a second controller fails here, before anything else.
+        let commands = ctx.bus.publisher::<MotorCommand>(&topics::COMMAND)?;
+        let telemetry = ctx.bus.publisher::<ControllerTelemetry>(&topics::CONTROL)?;
+        let modes = ctx.bus.publisher::<ModeChange>(&topics::MODE)?;
+        // Never woken by the sensors (io publishes them before the estimator can
+        // answer, so this tick's are there when its estimate is): the estimate
+        // is the controller's one wake-up a cycle.
+        let sensors = ctx.bus.quiet_subscriber::<SensorSample>(&topics::SENSORS)?;
+        let estimates = ctx.bus.subscriber::<Estimate>(&topics::ESTIMATE)?;
+        let period = Duration::from_secs_f64(ctx.cfg.period_s());
+        // Half of io's wait, so the safe command still reaches io in time.
+        let budget = ctx.input_budget(period / 2, 0.5);
+        let clock = ctx.clock();
+        Ok(Self {
+            controller,
+            commands,
+            telemetry,
+            modes,
+            sensors,
+            source: BusEstimates(estimates),
+            deadlines: ControllerDeadlines::new(
+                ctx.args.realtime,
+                period,
+                budget,
+                bus::monotonic_ns(),
+            ),
+            waiter: ctx.waiter(),
+            silence_of: Silence::default(),
+            pairing: Pairing::default(),
+            last_state: None,
+            cycle_log: ctx.cycle_log(&[
+                "sensors_received",
+                "estimate_received",
+                "command_published",
+            ]),
+            clock,
+        })
+    }
+
+    fn describe(&self) -> String {
+        format!("control {}", self.controller.mode().name())
+    }
+
+    fn cycle(&mut self, ctx: &mut Context) -> Result<Flow> {
+        let deadline = self.deadlines.deadline_ns(bus::monotonic_ns());
+        let next_tick = self.deadlines.next_tick();
+        let estimate_ready = self
+            .source
+            .0
+            .wait_until(&self.waiter, next_tick, deadline)?;
         let woke = bus::monotonic_ns();
-        let mut newest = newest_of(&sensors, &mut ctx.stale_inputs)?;
+        let mut newest = newest_of(&self.sensors, &mut ctx.stale_inputs)?;
         if newest.is_none() && estimate_ready {
             // Kept as the last estimate, so the wait is not woken again by it.
-            pairing.absorb(&mut source)?;
-            // An estimate of a tick not answered yet: its sensor sample is on
-            // its way (io hands it to the estimator and to us one after the
-            // other, and we are not woken by it).
-            if pairing
+            self.pairing.absorb(&mut self.source)?;
+            if self
+                .pairing
                 .last()
-                .is_some_and(|e| next_tick.is_none_or(|k| e.header.tick >= k))
+                .is_some_and(|e| self.deadlines.sample_on_its_way(e.header.tick))
             {
-                waiter.spin(deadline, || sensors.has_sample().unwrap_or(true));
-                newest = newest_of(&sensors, &mut ctx.stale_inputs)?;
+                let sensors = &self.sensors;
+                self.waiter
+                    .spin(deadline, || sensors.has_sample().unwrap_or(true));
+                newest = newest_of(&self.sensors, &mut ctx.stale_inputs)?;
             }
         }
         let Some(s) = newest else {
             // No sensor sample (the estimate, if one came, was of a tick
             // already answered): at the deadline, io is late or silent.
-            if woke >= deadline {
-                next_tick = next_tick.map(|k| k + 1);
-                if woke.saturating_sub(last_sensors_ns) >= silence_ns {
-                    silence_of.missed(&mut ctx, "sensor sample");
-                }
+            if self.deadlines.no_sensors(woke, deadline) == NoSensors::Silent {
+                self.silence_of.missed(ctx, "sensor sample");
             }
-            continue;
+            return Ok(Flow::Continue);
         };
         let k = s.header.tick;
-        last_sensors_ns = woke;
-        next_tick = Some(k + 1);
-        if realtime {
-            sync_due.arrived(k, s.header.stamp_ns);
-        }
-        cycle_log.mark_at(k, 0, woke);
-        silence_of.heard(k, "sensor sample");
-        let wait = if realtime {
-            Duration::from_nanos((s.header.stamp_ns + wait_ns).saturating_sub(woke))
-        } else {
-            budget.wait()
-        };
-        let paired = pairing.pair(k, wait, &mut source, &Monotonic)?;
+        let wait = self.deadlines.sensors(k, s.header.stamp_ns, woke);
+        self.cycle_log.mark_at(k, 0, woke);
+        self.silence_of.heard(k, "sensor sample");
+        let paired = self.pairing.pair(k, wait, &mut self.source, &self.clock)?;
         let current = matches!(paired, Paired::Current(_));
         if current {
             let at = if estimate_ready {
@@ -149,44 +172,48 @@ fn run(args: Args) -> Result<()> {
             } else {
                 bus::monotonic_ns()
             };
-            waiter.arrived(k, at);
-            cycle_log.mark_at(k, 1, at);
+            self.waiter.arrived(k, at);
+            self.cycle_log.mark_at(k, 1, at);
         }
-        budget.arrived(current);
-        let (command, tel) = step_paired(&mut controller, &s, paired);
+        self.deadlines.paired(current);
+        let (command, tel) = step_paired(&mut self.controller, &s, paired);
         // Marked as handed to the bus (io may run before a mark after the send).
-        cycle_log.mark(k, 2);
-        commands.send(command)?;
-        telemetry.send(tel)?;
-        if last_state != Some(command.safety) {
+        self.cycle_log.mark(k, 2);
+        self.commands.send(command)?;
+        self.telemetry.send(tel)?;
+        if self.last_state != Some(command.safety) {
             let change = ModeChange {
                 header: Header::new(ModeChange::VERSION, k, s.header.stamp_ns),
                 reasons: tel.reasons,
-                estimate_flags: pairing
+                estimate_flags: self
+                    .pairing
                     .last()
                     .map_or(msgs::EstimateFlags::EMPTY, |e| e.flags),
-                from: last_state.unwrap_or(command.safety),
+                from: self.last_state.unwrap_or(command.safety),
                 to: command.safety,
                 mode: command.mode,
                 _reserved: [0; 5],
             };
-            modes.send(change).context("publishing the mode change")?;
+            self.modes
+                .send(change)
+                .context("publishing the mode change")?;
             tracing::info!(
                 tick = k,
                 state = msgs::SafetyState::from_u8(command.safety).map_or("?", |s| s.name()),
                 reasons = %tel.reasons.names(),
                 "safety state changed"
             );
-            last_state = Some(command.safety);
+            self.last_state = Some(command.safety);
         }
         // A heartbeat once a second of wall time (ticks may skip after an outage).
         ctx.beat(state::READY, k);
+        Ok(Flow::Continue)
     }
-    let last_tick = silence_of.last_tick;
-    cycle_log.finish()?;
-    tracing::info!(last_tick, "controller stopping");
-    ctx.health(state::STOPPING, last_tick);
-    Ok(())
+
+    fn stop(self, _ctx: &mut Context) -> Result<u64> {
+        self.cycle_log.finish()?;
+        Ok(self.silence_of.last_tick)
+    }
 }
 
 /// The newest sensor sample waiting (io has moved on from older ones:
@@ -216,14 +243,4 @@ impl EstimateSource for BusEstimates {
     fn recv_timeout(&mut self, timeout: Duration) -> Result<Option<Estimate>, bus::BusError> {
         self.0.recv_timeout(timeout)
     }
-}
-
-/// CLOCK_MONOTONIC.
-struct Monotonic;
-
-impl Clock for Monotonic {
-    fn now_ns(&self) -> u64 {
-        service::cycle_log::monotonic_ns()
-    }
-    fn sleep_until_ns(&self, _t_ns: u64) {}
 }

@@ -8,7 +8,8 @@ use bus::topics;
 use clap::Parser;
 use msgs::{Estimate, SensorSample};
 use onboard::estimator::Estimator;
-use service::{CommonArgs, Context, ServiceId, Silence, state};
+use service::cycle_log::CycleLog;
+use service::{CommonArgs, Context, Flow, ServiceId, Silence, Task, state};
 use std::time::Duration;
 
 #[derive(Parser)]
@@ -23,49 +24,78 @@ struct Args {
 }
 
 fn main() -> std::process::ExitCode {
-    service::exit_code("chair-estimator", run(Args::parse()))
+    service::task::main::<EstimatorTask>()
 }
 
-fn run(args: Args) -> Result<()> {
-    let mut ctx = Context::start(ServiceId::Estimator, &args.common)?;
-    let mut estimator = Estimator::new(ctx.cfg.onboard())?;
-    let sensors = ctx.bus.subscriber::<SensorSample>(&topics::SENSORS)?;
-    let estimates = ctx.bus.publisher::<Estimate>(&topics::ESTIMATE)?;
-    let period = Duration::from_secs_f64(ctx.cfg.period_s());
-    // Silence longer than a few periods is reported (once per episode).
-    let silence = (period * 5).max(Duration::from_millis(100));
-    ctx.health(state::READY, 0);
-    tracing::info!(mode = estimator.mode().name(), "estimator ready");
-    // Woken by each sample (time-triggered: polled from shortly before it is
-    // due); the deadline tells when the samples stop.
-    let mut waiter = ctx.waiter();
-    let mut next_tick = None;
-    let mut silence_of = Silence::default();
-    let mut cycle_log = ctx.cycle_log(&["sensors_received", "estimate_published"]);
-    while !ctx.stop_requested() {
-        let deadline = bus::monotonic_ns() + silence.as_nanos() as u64;
-        if !sensors.wait_until(&waiter, next_tick, deadline)? && bus::monotonic_ns() >= deadline {
-            silence_of.missed(&mut ctx, "sensor sample");
+struct EstimatorTask {
+    estimator: Estimator,
+    sensors: bus::Subscriber<SensorSample>,
+    estimates: bus::Publisher<Estimate>,
+    /// Silence longer than a few periods is reported (once per episode).
+    silence: Duration,
+    waiter: bus::Waiter,
+    next_tick: Option<u64>,
+    silence_of: Silence,
+    cycle_log: CycleLog,
+}
+
+impl Task for EstimatorTask {
+    const ID: ServiceId = ServiceId::Estimator;
+    type Args = Args;
+
+    fn common(args: &Args) -> &CommonArgs {
+        &args.common
+    }
+
+    fn start(ctx: &mut Context, _args: Args) -> Result<Self> {
+        let period = Duration::from_secs_f64(ctx.cfg.period_s());
+        Ok(Self {
+            estimator: Estimator::new(ctx.cfg.onboard())?,
+            sensors: ctx.bus.subscriber::<SensorSample>(&topics::SENSORS)?,
+            estimates: ctx.bus.publisher::<Estimate>(&topics::ESTIMATE)?,
+            silence: (period * 5).max(Duration::from_millis(100)),
+            // Woken by each sample (time-triggered: polled from shortly
+            // before it is due); the deadline tells when the samples stop.
+            waiter: ctx.waiter(),
+            next_tick: None,
+            silence_of: Silence::default(),
+            cycle_log: ctx.cycle_log(&["sensors_received", "estimate_published"]),
+        })
+    }
+
+    fn describe(&self) -> String {
+        format!("estimator {}", self.estimator.mode().name())
+    }
+
+    fn cycle(&mut self, ctx: &mut Context) -> Result<Flow> {
+        let deadline = bus::monotonic_ns() + self.silence.as_nanos() as u64;
+        if !self
+            .sensors
+            .wait_until(&self.waiter, self.next_tick, deadline)?
+            && bus::monotonic_ns() >= deadline
+        {
+            self.silence_of.missed(ctx, "sensor sample");
         }
-        while let Some(s) = sensors.try_recv()? {
+        while let Some(s) = self.sensors.try_recv()? {
             let k = s.header.tick;
             let at = bus::monotonic_ns();
-            waiter.arrived(k, at);
-            next_tick = Some(k + 1);
-            cycle_log.mark_at(k, 0, at);
-            silence_of.heard(k, "sensor sample");
-            let estimate = estimator.step(&s);
+            self.waiter.arrived(k, at);
+            self.next_tick = Some(k + 1);
+            self.cycle_log.mark_at(k, 0, at);
+            self.silence_of.heard(k, "sensor sample");
+            let estimate = self.estimator.step(&s);
             // Marked as handed to the bus: a receiver on the other core may
             // run before this process gets to a mark after the send.
-            cycle_log.mark(k, 1);
-            estimates.send(estimate)?;
+            self.cycle_log.mark(k, 1);
+            self.estimates.send(estimate)?;
             // A heartbeat once a second of wall time (ticks may skip after an outage).
-            ctx.beat(state::READY, s.header.tick);
+            ctx.beat(state::READY, k);
         }
+        Ok(Flow::Continue)
     }
-    let last_tick = silence_of.last_tick;
-    cycle_log.finish()?;
-    tracing::info!(last_tick, "estimator stopping");
-    ctx.health(state::STOPPING, last_tick);
-    Ok(())
+
+    fn stop(self, _ctx: &mut Context) -> Result<u64> {
+        self.cycle_log.finish()?;
+        Ok(self.silence_of.last_tick)
+    }
 }

@@ -21,11 +21,13 @@ use anyhow::{Context as _, Result};
 use bus::{CanSide, topics};
 use can::{Codec, Gateway, Transport, TransportKind};
 use clap::Parser;
+use drive_log::RecordedTick;
 use hdrhistogram::Histogram;
-use io_cycle::{Chain, Clock, CycleError, IoCycle, IoParams};
-use msgs::{CycleTiming, Header, Message, MotorCommand, SensorSample};
+use io_cycle::{Chain, CycleError, IoCycle, IoParams};
+use msgs::{CycleTiming, Header, Message, MotorCommand, PlantTruth, SensorSample};
+use service::cycle_log::{CycleLog, monotonic_ns};
 use service::files::{IoReport, Percentiles};
-use service::{CommonArgs, Context, ServiceId, state};
+use service::{CommonArgs, Context, Flow, Monotonic, ServiceId, Task, state};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
@@ -50,28 +52,327 @@ struct Args {
 }
 
 fn main() -> std::process::ExitCode {
-    service::exit_code("chair-io", run(Args::parse()))
+    service::task::main::<IoTask>()
 }
 
-use service::cycle_log::monotonic_ns;
-
-/// CLOCK_MONOTONIC, shared by every process (the cycle logs compare instants).
-struct Monotonic {
-    /// Time-triggered: wake this long before the SYNC is due and poll the
-    /// clock until it is (the timer's lateness never delays the SYNC).
-    lead_ns: u64,
+/// io is either the CAN cycle or a recorded drive replayed.
+enum IoTask {
+    Cycle(Box<CanCycle>),
+    Replay(Box<Replay>),
 }
 
-impl Clock for Monotonic {
-    fn now_ns(&self) -> u64 {
-        monotonic_ns()
+/// The CAN cycle: SYNC, the devices' frames, the sensor sample, the command.
+struct CanCycle {
+    io: IoCycle,
+    clock: Monotonic,
+    can: PolledCan,
+    chain: BusChain,
+    timing: bus::Publisher<CycleTiming>,
+    latency_us: Histogram<u64>,
+    jitter_us: Histogram<u64>,
+    cycle_log: CycleLog,
+    report: Option<PathBuf>,
+    started: Instant,
+}
+
+/// A recorded drive through the chain: per tick, the recorded truth (a
+/// truth of NaN for a drive on the chair) and sensor sample published, then
+/// the controller's command awaited, as in lockstep. The drive log's own
+/// checks apply: a damaged log replays up to the damage.
+struct Replay {
+    ticks: std::vec::IntoIter<RecordedTick>,
+    chain: BusChain,
+    truth: bus::Publisher<PlantTruth>,
+    budget: Duration,
+    report: Option<PathBuf>,
+    started: Instant,
+    sent: u64,
+    missing_commands: u64,
+}
+
+/// The chain of sensor samples out and commands in; only the controller's
+/// node may drive the motors.
+fn bus_chain(ctx: &Context) -> Result<BusChain> {
+    let controller_node = format!("{}/{}", ctx.args.prefix, ServiceId::Controller.name());
+    Ok(BusChain {
+        sensors: ctx.bus.publisher::<SensorSample>(&topics::SENSORS)?,
+        commands: ctx
+            .bus
+            .subscriber::<MotorCommand>(&topics::COMMAND)?
+            .only_from_node(&controller_node),
+        waiter: ctx.waiter(),
+    })
+}
+
+impl Task for IoTask {
+    const ID: ServiceId = ServiceId::Io;
+    type Args = Args;
+
+    fn common(args: &Args) -> &CommonArgs {
+        &args.common
     }
 
-    /// Sleep until the absolute time `t_ns` (no drift accumulates).
-    fn sleep_until_ns(&self, t_ns: u64) {
-        let wake = t_ns.saturating_sub(self.lead_ns);
-        while !bus::sleep_until_ns(wake) {}
-        bus::spin_until(t_ns);
+    fn start(ctx: &mut Context, args: Args) -> Result<Self> {
+        Ok(match &args.replay {
+            Some(log) => Self::Replay(Box::new(Replay::start(ctx, &args, log)?)),
+            None => Self::Cycle(Box::new(CanCycle::start(ctx, &args)?)),
+        })
+    }
+
+    fn describe(&self) -> String {
+        match self {
+            Self::Cycle(c) => format!(
+                "SYNC at {} Hz, {}, {}",
+                1e9 / c.io.params().period_ns as f64,
+                if c.io.params().realtime {
+                    "real time"
+                } else {
+                    "lockstep"
+                },
+                match c.io.params().ticks {
+                    Some(n) => format!("{n} ticks"),
+                    None => "until stopped".into(),
+                }
+            ),
+            Self::Replay(r) => format!("replaying {} ticks of a drive log", r.ticks.len()),
+        }
+    }
+
+    fn cycle(&mut self, ctx: &mut Context) -> Result<Flow> {
+        match self {
+            Self::Cycle(c) => c.cycle(ctx),
+            Self::Replay(r) => r.cycle(ctx),
+        }
+    }
+
+    fn stop(self, _ctx: &mut Context) -> Result<u64> {
+        match self {
+            Self::Cycle(c) => c.stop(),
+            Self::Replay(r) => r.stop(),
+        }
+    }
+}
+
+impl CanCycle {
+    fn start(ctx: &mut Context, args: &Args) -> Result<Self> {
+        let realtime = ctx.args.realtime;
+        let period_ns = (ctx.cfg.period_s() * 1e9).round() as u64;
+        let period = Duration::from_nanos(period_ns);
+        let ticks = match args.ticks {
+            Some(n) => Some(n),
+            None => ctx.run_ticks()?,
+        };
+        let can = PolledCan {
+            inner: match ctx.cfg.can.transport {
+                TransportKind::Sim => Box::new(ctx.bus.sim_can(CanSide::Gateway)?),
+                TransportKind::Socketcan => {
+                    Box::new(can::socket::SocketTransport::open(&ctx.cfg.can.interface)?)
+                }
+            },
+            waiter: ctx.waiter(),
+        };
+        let chain = bus_chain(ctx)?;
+        // Read by recorders only: published without waking anyone.
+        let timing = ctx.bus.publisher::<CycleTiming>(&topics::TIMING)?;
+        let cfg = &ctx.cfg;
+        let lockstep_budget = Duration::from_secs_f64(cfg.supervision.lockstep_budget_ms * 1e-3);
+        let params = IoParams {
+            period_ns,
+            realtime,
+            sensor_window_fraction: cfg.can.sensor_window_fraction,
+            healthy_wait: if realtime { period } else { lockstep_budget },
+            lost_wait: period,
+            lockstep_gap: lockstep_budget,
+            safety: cfg.safety,
+            metres_per_count: std::f64::consts::TAU * cfg.chair.wheel_radius_m
+                / f64::from(cfg.sensors.encoder.counts_per_rev.max(1)),
+            first_tick: args.first_tick,
+            ticks,
+        };
+        // Time-triggered: io wakes this long before its SYNC is due and polls
+        // the clock until it is (the timer's lateness never delays the SYNC).
+        let clock = Monotonic {
+            lead_ns: match service::wait_strategy(&ctx.cfg) {
+                bus::WaitStrategy::TimeTriggered { lead, .. } => lead.as_nanos() as u64,
+                bus::WaitStrategy::Event => 0,
+            },
+        };
+        let io = IoCycle::new(params, Gateway::new(Codec::new(&cfg.can.frames)), &clock);
+        let histogram = || Histogram::<u64>::new_with_bounds(1, 60_000_000, 3).context("histogram");
+        Ok(Self {
+            io,
+            clock,
+            can,
+            chain,
+            timing,
+            latency_us: histogram()?,
+            jitter_us: histogram()?,
+            cycle_log: ctx.cycle_log(&io_cycle::MARKS),
+            report: args.report.clone(),
+            started: Instant::now(),
+        })
+    }
+
+    fn cycle(&mut self, ctx: &mut Context) -> Result<Flow> {
+        if self.io.finished() {
+            return Ok(Flow::Done);
+        }
+        let c = self.io.cycle(&self.clock, &mut self.can, &mut self.chain)?;
+        if c.skipped_before > 0 {
+            tracing::warn!(
+                tick = c.tick,
+                skip = c.skipped_before,
+                "io was not running; skipped the lost ticks"
+            );
+        }
+        if !c.complete {
+            tracing::debug!(tick = c.tick, "sensor frames missing this cycle");
+        }
+        if c.command_missing {
+            tracing::debug!(tick = c.tick, "no command in time: fallback motor frames");
+        }
+        for (event, at) in c.marks.iter().enumerate().filter(|(_, at)| **at > 0) {
+            self.cycle_log.mark_at(c.tick, event, *at);
+        }
+        let cycle_us = c.latency_ns / 1000;
+        self.latency_us.saturating_record(cycle_us);
+        if let Some(j) = c.jitter_ns {
+            self.jitter_us.saturating_record(j / 1000);
+        }
+        self.timing.send_quietly(CycleTiming {
+            header: Header::new(CycleTiming::VERSION, c.tick, c.stamp_ns),
+            latency_us: cycle_us as f64,
+            deadline_missed: u8::from(c.deadline_missed),
+            command_missing: u8::from(c.command_missing),
+            _reserved: [0; 6],
+        })?;
+        // A heartbeat once a second of wall time (ticks may skip after an outage).
+        ctx.beat(state::READY, c.tick);
+        self.io.pace(&self.clock);
+        ctx.deadline_misses = self.io.counters().deadline_misses;
+        Ok(if self.io.finished() {
+            Flow::Done
+        } else {
+            Flow::Continue
+        })
+    }
+
+    fn stop(self) -> Result<u64> {
+        let tick = self.io.tick();
+        let n = self.io.counters();
+        let wall_s = self.started.elapsed().as_secs_f64();
+        self.cycle_log.finish()?;
+        let e = self.io.can_errors();
+        tracing::info!(
+            ticks = tick,
+            wall_s,
+            deadline_misses = n.deadline_misses,
+            missing_commands = n.missing_commands,
+            incomplete_cycles = n.incomplete_cycles,
+            can_errors = e.total(),
+            "io cycles ended"
+        );
+        if let Some(path) = &self.report {
+            let pct = |h: &Histogram<u64>, q: f64| {
+                if h.is_empty() {
+                    0
+                } else {
+                    h.value_at_quantile(q)
+                }
+            };
+            let percentiles = |h: &Histogram<u64>| Percentiles {
+                p50: pct(h, 0.5),
+                p99: pct(h, 0.99),
+                p999: pct(h, 0.999),
+                max: h.max(),
+            };
+            let report = IoReport {
+                ticks: tick,
+                wall_s,
+                realtime: self.io.params().realtime,
+                deadline_misses: n.deadline_misses,
+                missing_commands: n.missing_commands,
+                stale_commands: n.stale_commands,
+                late_frames: n.late_frames,
+                incomplete_cycles: n.incomplete_cycles,
+                skipped_ticks: n.skipped_ticks,
+                rejected_commands: self.chain.commands.rejected(),
+                latency_us: percentiles(&self.latency_us),
+                sync_jitter_us: percentiles(&self.jitter_us),
+                can_errors: e,
+            };
+            service::files::write_json(path, &report)?;
+        }
+        Ok(tick)
+    }
+}
+
+impl Replay {
+    fn start(ctx: &mut Context, args: &Args, log: &std::path::Path) -> Result<Self> {
+        let bytes = std::fs::read(log).with_context(|| format!("reading {}", log.display()))?;
+        let drive =
+            drive_log::DriveLog::read(&bytes).with_context(|| format!("{}", log.display()))?;
+        let (mut ticks, _) = drive_log::by_tick(&drive.entries);
+        ticks.truncate(args.ticks.unwrap_or(u64::MAX).min(usize::MAX as u64) as usize);
+        tracing::info!(log = %log.display(), ticks = ticks.len(), "replaying a drive");
+        Ok(Self {
+            ticks: ticks.into_iter(),
+            chain: bus_chain(ctx)?,
+            truth: ctx.bus.publisher::<PlantTruth>(&topics::TRUTH)?,
+            budget: Duration::from_secs_f64(ctx.cfg.supervision.lockstep_budget_ms * 1e-3),
+            report: args.report.clone(),
+            started: Instant::now(),
+            sent: 0,
+            missing_commands: 0,
+        })
+    }
+
+    fn cycle(&mut self, ctx: &mut Context) -> Result<Flow> {
+        let Some(r) = self.ticks.next() else {
+            return Ok(Flow::Done);
+        };
+        let Some(s) = r.sensors else {
+            return Ok(Flow::Continue);
+        };
+        let tick = r.tick;
+        let t = r.truth.unwrap_or(PlantTruth {
+            header: Header::new(PlantTruth::VERSION, tick, s.header.stamp_ns),
+            x_m: f64::NAN,
+            v_mps: f64::NAN,
+            a_mps2: f64::NAN,
+            slope_rad: f64::NAN,
+            caster_load_n: f64::NAN,
+            caster_load_without_motors_n: f64::NAN,
+            ..PlantTruth::default()
+        });
+        self.truth.send_quietly(t)?;
+        self.chain.publish(s)?;
+        if self.chain.recv_command(self.budget)?.is_none() {
+            self.missing_commands += 1;
+        }
+        self.sent += 1;
+        ctx.beat(state::READY, tick);
+        Ok(Flow::Continue)
+    }
+
+    fn stop(self) -> Result<u64> {
+        tracing::info!(
+            ticks = self.sent,
+            missing_commands = self.missing_commands,
+            "replay ended"
+        );
+        if let Some(path) = &self.report {
+            let report = IoReport {
+                ticks: self.sent,
+                wall_s: self.started.elapsed().as_secs_f64(),
+                realtime: false,
+                missing_commands: self.missing_commands,
+                rejected_commands: self.chain.commands.rejected(),
+                ..IoReport::default()
+            };
+            service::files::write_json(path, &report)?;
+        }
+        Ok(self.sent)
     }
 }
 
@@ -140,224 +441,4 @@ impl Chain for BusChain {
             .recv_within(&self.waiter, timeout)
             .map_err(|e| CycleError::Chain(e.to_string()))
     }
-}
-
-fn run(args: Args) -> Result<()> {
-    let mut ctx = Context::start(ServiceId::Io, &args.common)?;
-    if let Some(log) = &args.replay {
-        return replay(&mut ctx, &args, log);
-    }
-    let realtime = ctx.args.realtime;
-    let period_ns = (ctx.cfg.period_s() * 1e9).round() as u64;
-    let period = Duration::from_nanos(period_ns);
-    let ticks = match args.ticks {
-        Some(n) => Some(n),
-        None => ctx.run_ticks()?,
-    };
-    let mut can = PolledCan {
-        inner: match ctx.cfg.can.transport {
-            TransportKind::Sim => Box::new(ctx.bus.sim_can(CanSide::Gateway)?),
-            TransportKind::Socketcan => {
-                Box::new(can::socket::SocketTransport::open(&ctx.cfg.can.interface)?)
-            }
-        },
-        waiter: ctx.waiter(),
-    };
-    // Only the controller's node may drive the motors.
-    let controller_node = format!("{}/{}", ctx.args.prefix, ServiceId::Controller.name());
-    let mut chain = BusChain {
-        sensors: ctx.bus.publisher::<SensorSample>(&topics::SENSORS)?,
-        commands: ctx
-            .bus
-            .subscriber::<MotorCommand>(&topics::COMMAND)?
-            .only_from_node(&controller_node),
-        waiter: ctx.waiter(),
-    };
-    // Read by recorders only: published without waking anyone.
-    let timing = ctx.bus.publisher::<CycleTiming>(&topics::TIMING)?;
-    let cfg = &ctx.cfg;
-    let lockstep_budget = Duration::from_secs_f64(cfg.supervision.lockstep_budget_ms * 1e-3);
-    let params = IoParams {
-        period_ns,
-        realtime,
-        sensor_window_fraction: cfg.can.sensor_window_fraction,
-        healthy_wait: if realtime { period } else { lockstep_budget },
-        lost_wait: period,
-        lockstep_gap: lockstep_budget,
-        safety: cfg.safety,
-        metres_per_count: std::f64::consts::TAU * cfg.chair.wheel_radius_m
-            / f64::from(cfg.sensors.encoder.counts_per_rev.max(1)),
-        first_tick: args.first_tick,
-        ticks,
-    };
-    let clock = Monotonic {
-        lead_ns: match service::wait_strategy(&ctx.cfg) {
-            bus::WaitStrategy::TimeTriggered { lead, .. } => lead.as_nanos() as u64,
-            bus::WaitStrategy::Event => 0,
-        },
-    };
-    let mut io = IoCycle::new(params, Gateway::new(Codec::new(&cfg.can.frames)), &clock);
-    let mut latency_us =
-        Histogram::<u64>::new_with_bounds(1, 60_000_000, 3).context("histogram")?;
-    let mut jitter_us = Histogram::<u64>::new_with_bounds(1, 60_000_000, 3).context("histogram")?;
-    let mut cycle_log = ctx.cycle_log(&io_cycle::MARKS);
-    ctx.health(state::READY, 0);
-    tracing::info!(
-        ?ticks,
-        realtime,
-        rate_hz = ctx.cfg.rate_hz,
-        "io ready, starting SYNC"
-    );
-    let started = Instant::now();
-    while !io.finished() && !ctx.stop_requested() {
-        let c = io.cycle(&clock, &mut can, &mut chain)?;
-        if c.skipped_before > 0 {
-            tracing::warn!(
-                tick = c.tick,
-                skip = c.skipped_before,
-                "io was not running; skipped the lost ticks"
-            );
-        }
-        if !c.complete {
-            tracing::debug!(tick = c.tick, "sensor frames missing this cycle");
-        }
-        if c.command_missing {
-            tracing::debug!(tick = c.tick, "no command in time: fallback motor frames");
-        }
-        for (event, at) in c.marks.iter().enumerate().filter(|(_, at)| **at > 0) {
-            cycle_log.mark_at(c.tick, event, *at);
-        }
-        let cycle_us = c.latency_ns / 1000;
-        latency_us.saturating_record(cycle_us);
-        if let Some(j) = c.jitter_ns {
-            jitter_us.saturating_record(j / 1000);
-        }
-        timing.send_quietly(CycleTiming {
-            header: Header::new(CycleTiming::VERSION, c.tick, c.stamp_ns),
-            latency_us: cycle_us as f64,
-            deadline_missed: u8::from(c.deadline_missed),
-            command_missing: u8::from(c.command_missing),
-            _reserved: [0; 6],
-        })?;
-        // A heartbeat once a second of wall time (ticks may skip after an outage).
-        ctx.beat(state::READY, c.tick);
-        io.pace(&clock);
-        ctx.deadline_misses = io.counters().deadline_misses;
-    }
-    let tick = io.tick();
-    let n = io.counters();
-    let wall_s = started.elapsed().as_secs_f64();
-    cycle_log.finish()?;
-    let e = io.can_errors();
-    tracing::info!(
-        ticks = tick,
-        wall_s,
-        deadline_misses = n.deadline_misses,
-        missing_commands = n.missing_commands,
-        incomplete_cycles = n.incomplete_cycles,
-        can_errors = e.total(),
-        "io done"
-    );
-    if let Some(path) = &args.report {
-        let pct = |h: &Histogram<u64>, q: f64| {
-            if h.is_empty() {
-                0
-            } else {
-                h.value_at_quantile(q)
-            }
-        };
-        let percentiles = |h: &Histogram<u64>| Percentiles {
-            p50: pct(h, 0.5),
-            p99: pct(h, 0.99),
-            p999: pct(h, 0.999),
-            max: h.max(),
-        };
-        let report = IoReport {
-            ticks: tick,
-            wall_s,
-            realtime,
-            deadline_misses: n.deadline_misses,
-            missing_commands: n.missing_commands,
-            stale_commands: n.stale_commands,
-            late_frames: n.late_frames,
-            incomplete_cycles: n.incomplete_cycles,
-            skipped_ticks: n.skipped_ticks,
-            rejected_commands: chain.commands.rejected(),
-            latency_us: percentiles(&latency_us),
-            sync_jitter_us: percentiles(&jitter_us),
-            can_errors: e,
-        };
-        service::files::write_json(path, &report)?;
-    }
-    ctx.health(state::DONE, tick);
-    Ok(())
-}
-
-/// A recorded drive through the chain: per tick, the recorded truth (a
-/// truth of NaN for a drive on the chair) and sensor sample published, then
-/// the controller's command awaited, as in lockstep. The drive log's own
-/// checks apply: a damaged log replays up to the damage.
-fn replay(ctx: &mut Context, args: &Args, log: &std::path::Path) -> Result<()> {
-    use drive_log::DriveLog;
-    use msgs::PlantTruth;
-    let bytes = std::fs::read(log).with_context(|| format!("reading {}", log.display()))?;
-    let drive = DriveLog::read(&bytes).with_context(|| format!("{}", log.display()))?;
-    let (ticks, _) = drive_log::by_tick(&drive.entries);
-    let mut chain = BusChain {
-        sensors: ctx.bus.publisher::<SensorSample>(&topics::SENSORS)?,
-        commands: ctx
-            .bus
-            .subscriber::<MotorCommand>(&topics::COMMAND)?
-            .only_from_node(&format!(
-                "{}/{}",
-                ctx.args.prefix,
-                ServiceId::Controller.name()
-            )),
-        waiter: ctx.waiter(),
-    };
-    let truth = ctx.bus.publisher::<PlantTruth>(&topics::TRUTH)?;
-    let budget = Duration::from_secs_f64(ctx.cfg.supervision.lockstep_budget_ms * 1e-3);
-    let limit = args.ticks.unwrap_or(u64::MAX);
-    ctx.health(state::READY, 0);
-    tracing::info!(log = %log.display(), ticks = ticks.len(), "io replaying a drive");
-    let started = Instant::now();
-    let (mut sent, mut missing_commands) = (0u64, 0u64);
-    for r in ticks.iter().take(limit as usize) {
-        if ctx.stop_requested() {
-            break;
-        }
-        let Some(s) = r.sensors else { continue };
-        let tick = r.tick;
-        let t = r.truth.unwrap_or(PlantTruth {
-            header: Header::new(PlantTruth::VERSION, tick, s.header.stamp_ns),
-            x_m: f64::NAN,
-            v_mps: f64::NAN,
-            a_mps2: f64::NAN,
-            slope_rad: f64::NAN,
-            caster_load_n: f64::NAN,
-            caster_load_without_motors_n: f64::NAN,
-            ..PlantTruth::default()
-        });
-        truth.send_quietly(t)?;
-        chain.publish(s)?;
-        if chain.recv_command(budget)?.is_none() {
-            missing_commands += 1;
-        }
-        sent += 1;
-        ctx.beat(state::READY, tick);
-    }
-    tracing::info!(ticks = sent, missing_commands, "io done replaying");
-    if let Some(path) = &args.report {
-        let report = IoReport {
-            ticks: sent,
-            wall_s: started.elapsed().as_secs_f64(),
-            realtime: false,
-            missing_commands,
-            rejected_commands: chain.commands.rejected(),
-            ..IoReport::default()
-        };
-        service::files::write_json(path, &report)?;
-    }
-    ctx.health(state::DONE, sent);
-    Ok(())
 }

@@ -30,7 +30,7 @@ use clap::Parser;
 use rerun::RecordingStreamBuilder;
 use service::files::LoggerProgress;
 use service::recorder::TopicRecorder;
-use service::{CommonArgs, Context, ServiceId, state};
+use service::{CommonArgs, Context, Flow, ServiceId, Task, state};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use telemetry::Writer;
@@ -59,10 +59,6 @@ struct Args {
     /// Longest time between flushes to the file (the loss bound after a crash)
     #[arg(long, default_value_t = 100)]
     flush_ms: u64,
-}
-
-fn main() -> std::process::ExitCode {
-    service::exit_code("chair-logger", run(Args::parse()))
 }
 
 /// The drive log beside a recording.
@@ -147,69 +143,107 @@ fn write_progress(file: &std::path::Path, first_tick: u64, flushed_tick: u64, dr
     }
 }
 
-fn run(args: Args) -> Result<()> {
-    let mut ctx = Context::start(ServiceId::Logger, &args.common)?;
-    if ctx.args.realtime {
-        // Before rerun starts its threads: they inherit the policy.
-        service::recorder::yield_to_the_control_path();
+fn main() -> std::process::ExitCode {
+    service::task::main::<LoggerTask>()
+}
+
+struct LoggerTask {
+    target: Target,
+    drive: DriveLog,
+    logger: Writer,
+    topics: TopicRecorder,
+    flush_every: Duration,
+    last_flush: Instant,
+    written: telemetry::Written,
+    samples: u64,
+    reported_drops: u64,
+}
+
+impl Task for LoggerTask {
+    const ID: ServiceId = ServiceId::Logger;
+    type Args = Args;
+
+    fn common(args: &Args) -> &CommonArgs {
+        &args.common
     }
-    let r = &ctx.cfg.recording;
-    let start_unix_s = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_secs());
-    let mut target = Target {
-        file: match (&args.recording, &args.rotate_dir) {
-            (Some(f), _) => f.clone(),
-            (None, Some(d)) => d.join(telemetry::rotation::file_name(start_unix_s, 0)),
-            (None, None) => anyhow::bail!("give --recording FILE or --rotate-dir DIR"),
-        },
-        dir: args.rotate_dir.clone(),
-        start_unix_s,
-        sequence: 0,
-        max_bytes: (r.max_file_mib * 1024.0 * 1024.0) as u64,
-        keep: r.keep_files as usize,
-        drive_header: drive_log::LogHeader {
-            build: drive_log::BUILD.to_string(),
-            chair_toml: toml::to_string(&ctx.cfg).context("the configuration as TOML")?,
-            scenario_toml: match &ctx.scenario {
-                Some(f) => Some(
-                    std::fs::read_to_string(&f.path)
-                        .with_context(|| format!("reading {}", f.path.display()))?,
-                ),
-                None => None,
+
+    fn start(ctx: &mut Context, args: Args) -> Result<Self> {
+        if ctx.args.realtime {
+            // Before rerun starts its threads: they inherit the policy.
+            service::recorder::yield_to_the_control_path();
+        }
+        let r = &ctx.cfg.recording;
+        let start_unix_s = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_secs());
+        let target = Target {
+            file: match (&args.recording, &args.rotate_dir) {
+                (Some(f), _) => f.clone(),
+                (None, Some(d)) => d.join(telemetry::rotation::file_name(start_unix_s, 0)),
+                (None, None) => anyhow::bail!("give --recording FILE or --rotate-dir DIR"),
             },
-            how: if args.rotate_dir.is_some() {
-                "hardware"
-            } else if ctx.args.realtime {
-                "real time"
-            } else {
-                "lockstep"
-            }
-            .to_string(),
-            started_unix_s: start_unix_s,
-        },
-    };
-    let rec = target.open()?;
-    let mut drive = target.open_drive_log()?;
-    let ch = &ctx.cfg.chair;
-    let mut logger = Writer::new(
-        rec,
-        ctx.cfg.rate_hz,
-        [ch.mass_kg, ch.viscous_nspm, ch.rolling_mu * ch.mass_kg],
-    );
-    let topics = TopicRecorder::new(&ctx.bus)?;
-    let flush_every = Duration::from_millis(args.flush_ms.max(1));
-    ctx.health(state::READY, 0);
-    tracing::info!(recording = %target.file.display(), "logger ready");
-    let mut last_flush = Instant::now();
-    let mut written = telemetry::Written::new(ctx.cfg.rate_hz);
-    let mut samples = 0u64;
-    let mut failure = None;
-    let mut reported_drops = 0;
-    while !ctx.stop_requested() {
-        topics.wait(flush_every);
-        topics.drain(&mut |s| {
-            samples += 1;
+            dir: args.rotate_dir.clone(),
+            start_unix_s,
+            sequence: 0,
+            max_bytes: (r.max_file_mib * 1024.0 * 1024.0) as u64,
+            keep: r.keep_files as usize,
+            drive_header: drive_log::LogHeader {
+                build: drive_log::BUILD.to_string(),
+                chair_toml: toml::to_string(&ctx.cfg).context("the configuration as TOML")?,
+                scenario_toml: match &ctx.scenario {
+                    Some(f) => Some(
+                        std::fs::read_to_string(&f.path)
+                            .with_context(|| format!("reading {}", f.path.display()))?,
+                    ),
+                    None => None,
+                },
+                how: if args.rotate_dir.is_some() {
+                    "hardware"
+                } else if ctx.args.realtime {
+                    "real time"
+                } else {
+                    "lockstep"
+                }
+                .to_string(),
+                started_unix_s: start_unix_s,
+            },
+        };
+        let rec = target.open()?;
+        let drive = target.open_drive_log()?;
+        let ch = &ctx.cfg.chair;
+        let logger = Writer::new(
+            rec,
+            ctx.cfg.rate_hz,
+            [ch.mass_kg, ch.viscous_nspm, ch.rolling_mu * ch.mass_kg],
+        );
+        Ok(Self {
+            target,
+            drive,
+            logger,
+            topics: TopicRecorder::new(&ctx.bus)?,
+            flush_every: Duration::from_millis(args.flush_ms.max(1)),
+            last_flush: Instant::now(),
+            written: telemetry::Written::new(ctx.cfg.rate_hz),
+            samples: 0,
+            reported_drops: 0,
+        })
+    }
+
+    fn describe(&self) -> String {
+        format!("recording {}", self.target.file.display())
+    }
+
+    fn cycle(&mut self, ctx: &mut Context) -> Result<Flow> {
+        self.topics.wait(self.flush_every);
+        let mut failure = None;
+        let (drive, logger, written, samples) = (
+            &mut self.drive,
+            &mut self.logger,
+            &mut self.written,
+            &mut self.samples,
+        );
+        self.topics.drain(&mut |s| {
+            *samples += 1;
             written.see(&s);
             let logged = drive_entry(&s)
                 .map_or(Ok(()), |e| drive.write(&e))
@@ -221,60 +255,75 @@ fn run(args: Args) -> Result<()> {
                 failure = Some(e);
             }
         })?;
-        if let Some(e) = failure.take() {
+        if let Some(e) = failure {
             return Err(e.context("logging a sample"));
         }
-        if last_flush.elapsed() >= flush_every {
-            logger
-                .rec
-                .flush_blocking()
-                .context("flushing the recording")?;
-            drive.flush().context("flushing the drive log")?;
-            last_flush = Instant::now();
-            if let (Some([first, flushed]), None) = (written.span(), &target.dir) {
-                write_progress(&target.file, first, flushed, logger.dropped());
+        if self.last_flush.elapsed() >= self.flush_every {
+            self.flush()?;
+            if let Some(rec) = self.target.next_if_full()? {
+                self.logger.restart(rec);
+                self.drive = self.target.open_drive_log()?;
             }
-            if let Some(rec) = target.next_if_full()? {
-                logger.restart(rec);
-                drive = target.open_drive_log()?;
-            }
-            let state = if reported_drops > 0 {
+            let state = if self.reported_drops > 0 {
                 state::DEGRADED
             } else {
                 state::READY
             };
-            ctx.beat(state, written.span().map_or(0, |[_, t]| t));
-            if logger.dropped() > reported_drops {
-                reported_drops = logger.dropped();
-                ctx.stale_inputs = reported_drops;
+            ctx.beat(state, self.written.span().map_or(0, |[_, t]| t));
+            if self.logger.dropped() > self.reported_drops {
+                self.reported_drops = self.logger.dropped();
+                ctx.stale_inputs = self.reported_drops;
                 tracing::warn!(
-                    dropped = reported_drops,
+                    dropped = self.reported_drops,
                     "the logger fell behind: samples were dropped, nobody was blocked"
                 );
                 ctx.health(state::DEGRADED, 0);
             }
         }
+        Ok(Flow::Continue)
     }
-    // Whatever arrived before the stop request.
-    topics.drain(&mut |s| {
-        samples += 1;
-        written.see(&s);
-        if let Some(e) = drive_entry(&s) {
-            let _ = drive.write(&e);
+
+    fn stop(mut self, _ctx: &mut Context) -> Result<u64> {
+        // Whatever arrived before the stop request.
+        let (drive, logger, written, samples) = (
+            &mut self.drive,
+            &mut self.logger,
+            &mut self.written,
+            &mut self.samples,
+        );
+        self.topics.drain(&mut |s| {
+            *samples += 1;
+            written.see(&s);
+            if let Some(e) = drive_entry(&s) {
+                let _ = drive.write(&e);
+            }
+            let _ = logger.log(&s);
+        })?;
+        self.flush()?;
+        tracing::info!(
+            samples = self.samples,
+            dropped = self.logger.dropped(),
+            recording = %self.target.file.display(),
+            "recording closed"
+        );
+        Ok(self.written.span().map_or(0, |[_, t]| t))
+    }
+}
+
+impl LoggerTask {
+    /// Recording and drive log to the OS, then the progress file.
+    fn flush(&mut self) -> Result<()> {
+        self.logger
+            .rec
+            .flush_blocking()
+            .context("flushing the recording")?;
+        self.drive.flush().context("flushing the drive log")?;
+        self.last_flush = Instant::now();
+        if let (Some([first, flushed]), None) = (self.written.span(), &self.target.dir) {
+            write_progress(&self.target.file, first, flushed, self.logger.dropped());
         }
-        let _ = logger.log(&s);
-    })?;
-    logger
-        .rec
-        .flush_blocking()
-        .context("flushing the recording")?;
-    drive.flush().context("flushing the drive log")?;
-    if let (Some([first, flushed]), None) = (written.span(), &target.dir) {
-        write_progress(&target.file, first, flushed, logger.dropped());
+        Ok(())
     }
-    tracing::info!(samples, dropped = logger.dropped(), recording = %target.file.display(), "logger stopping");
-    ctx.health(state::STOPPING, 0);
-    Ok(())
 }
 
 /// What of a sample goes into the drive log (all but timing and health).

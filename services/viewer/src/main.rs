@@ -9,7 +9,7 @@ use anyhow::{Context as _, Result};
 use clap::Parser;
 use rerun::{MemoryLimit, RecordingStreamBuilder, ServerOptions};
 use service::recorder::{Sample, TopicRecorder};
-use service::{CommonArgs, Context, ServiceId, state};
+use service::{CommonArgs, Context, Flow, ServiceId, Task, state};
 use std::time::Duration;
 use telemetry::Writer;
 
@@ -25,59 +25,67 @@ struct Args {
 }
 
 fn main() -> std::process::ExitCode {
-    service::exit_code("chair-viewer", run(Args::parse()))
+    service::task::main::<ViewerTask>()
 }
 
-fn tick_of(s: &Sample) -> Option<u64> {
-    match s {
-        Sample::Truth(v) => Some(v.header.tick),
-        Sample::Sensors(v) => Some(v.header.tick),
-        Sample::Estimate(v) => Some(v.header.tick),
-        Sample::Command(v) => Some(v.header.tick),
-        Sample::Control(v) => Some(v.header.tick),
-        Sample::Timing(v) => Some(v.header.tick),
-        Sample::Health(_) => None,
-    }
+struct ViewerTask {
+    writer: Writer,
+    topics: TopicRecorder,
+    url: String,
+    every: u64,
 }
 
-fn run(args: Args) -> Result<()> {
-    let mut ctx = Context::start(ServiceId::Viewer, &args.common)?;
-    if ctx.args.realtime {
-        service::recorder::yield_to_the_control_path();
+impl Task for ViewerTask {
+    const ID: ServiceId = ServiceId::Viewer;
+    type Args = Args;
+
+    fn common(args: &Args) -> &CommonArgs {
+        &args.common
     }
-    let v = ctx.cfg.viewer.clone();
-    let memory_limit = MemoryLimit::parse(&v.memory_limit)
-        .map_err(|e| anyhow::anyhow!("viewer.memory_limit = {:?}: {e}", v.memory_limit))?;
-    let rec = RecordingStreamBuilder::new("chair")
-        .serve_grpc_opts(
-            &v.address,
-            v.port,
-            ServerOptions {
-                memory_limit,
-                ..ServerOptions::default()
-            },
+
+    fn start(ctx: &mut Context, _args: Args) -> Result<Self> {
+        if ctx.args.realtime {
+            service::recorder::yield_to_the_control_path();
+        }
+        let v = ctx.cfg.viewer.clone();
+        let memory_limit = MemoryLimit::parse(&v.memory_limit)
+            .map_err(|e| anyhow::anyhow!("viewer.memory_limit = {:?}: {e}", v.memory_limit))?;
+        let rec = RecordingStreamBuilder::new("chair")
+            .serve_grpc_opts(
+                &v.address,
+                v.port,
+                ServerOptions {
+                    memory_limit,
+                    ..ServerOptions::default()
+                },
+            )
+            .with_context(|| format!("serving gRPC on {}:{}", v.address, v.port))?;
+        telemetry::send_blueprint(&rec)?;
+        let every = (ctx.cfg.rate_hz / v.rate_hz).round().max(1.0) as u64;
+        let ch = &ctx.cfg.chair;
+        let writer = Writer::new(
+            rec,
+            ctx.cfg.rate_hz,
+            [ch.mass_kg, ch.viscous_nspm, ch.rolling_mu * ch.mass_kg],
         )
-        .with_context(|| format!("serving gRPC on {}:{}", v.address, v.port))?;
-    telemetry::send_blueprint(&rec)?;
-    let every = (ctx.cfg.rate_hz / v.rate_hz).round().max(1.0) as u64;
-    let ch = &ctx.cfg.chair;
-    let mut writer = Writer::new(
-        rec,
-        ctx.cfg.rate_hz,
-        [ch.mass_kg, ch.viscous_nspm, ch.rolling_mu * ch.mass_kg],
-    )
-    .with_stride(every);
-    let topics = TopicRecorder::new(&ctx.bus)?;
-    ctx.health(state::READY, 0);
-    tracing::info!(
-        url = %format!("rerun+http://{}:{}/proxy", v.address, v.port),
-        every_nth_tick = every,
-        "viewer serving"
-    );
-    let mut failure = None;
-    while !ctx.stop_requested() {
-        topics.wait(Duration::from_millis(100));
-        topics.drain(&mut |s| {
+        .with_stride(every);
+        Ok(Self {
+            writer,
+            topics: TopicRecorder::new(&ctx.bus)?,
+            url: format!("rerun+http://{}:{}/proxy", v.address, v.port),
+            every,
+        })
+    }
+
+    fn describe(&self) -> String {
+        format!("serving {}, every {} tick(s)", self.url, self.every)
+    }
+
+    fn cycle(&mut self, ctx: &mut Context) -> Result<Flow> {
+        self.topics.wait(Duration::from_millis(100));
+        let mut failure = None;
+        let (writer, every) = (&mut self.writer, self.every);
+        self.topics.drain(&mut |s| {
             if tick_of(&s).is_none_or(|t| t.is_multiple_of(every))
                 && let Err(e) = writer.log(&s)
                 && failure.is_none()
@@ -85,13 +93,23 @@ fn run(args: Args) -> Result<()> {
                 failure = Some(e);
             }
         })?;
-        if let Some(e) = failure.take() {
+        if let Some(e) = failure {
             return Err(e.context("sending telemetry"));
         }
         ctx.beat(state::READY, 0);
+        Ok(Flow::Continue)
     }
-    writer.rec.flush_blocking().ok();
-    tracing::info!("viewer stopping");
-    ctx.health(state::STOPPING, 0);
-    Ok(())
+
+    fn stop(self, _ctx: &mut Context) -> Result<u64> {
+        self.writer.rec.flush_blocking().ok();
+        Ok(0)
+    }
+}
+
+/// The tick a sample is decimated by (health is always sent).
+fn tick_of(s: &Sample) -> Option<u64> {
+    match s {
+        Sample::Health(_) => None,
+        _ => Some(s.tick()),
+    }
 }

@@ -154,6 +154,11 @@ impl IoCycle {
         }
     }
 
+    /// What the cycle was built with.
+    pub fn params(&self) -> &IoParams {
+        &self.p
+    }
+
     /// The tick the next cycle sends.
     pub fn tick(&self) -> u64 {
         self.tick

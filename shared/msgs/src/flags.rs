@@ -2,16 +2,15 @@
 //! boundaries as they are; each bit is a named constant.
 
 use bytemuck::{Pod, Zeroable};
+#[cfg(feature = "iceoryx2")]
 use iceoryx2::prelude::ZeroCopySend;
 
 macro_rules! bit_set {
     ($(#[$doc:meta])* $name:ident, $type_name:literal, { $($(#[$bdoc:meta])* $bit:ident = $val:expr),* $(,)? }) => {
         $(#[$doc])*
         #[repr(C)]
-        #[derive(
-            Debug, Clone, Copy, PartialEq, Eq, Default, Hash, ZeroCopySend, Pod, Zeroable,
-        )]
-        #[type_name($type_name)]
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash, Pod, Zeroable)]
+        #[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend), type_name($type_name))]
         pub struct $name {
             pub bits: u32,
         }

@@ -3,7 +3,9 @@
 //! Each message is `#[repr(C)]`, `Copy`, carries a [`Header`] (message version,
 //! cycle `tick`, monotonic `stamp_ns` of the acquisition of that cycle) and
 //! derives iceoryx2's `ZeroCopySend` with an explicit, crate-path-free type name
-//! so that publisher and subscriber agree whatever crate they were built in.
+//! so that publisher and subscriber agree whatever crate they were built in
+//! (feature `iceoryx2`, which the transport layer `bus` turns on: the pure
+//! algorithms that read these messages do not link iceoryx2).
 //! Sizes are asserted at compile time: a change of layout is a change of the
 //! message version.
 //!
@@ -11,6 +13,7 @@
 //! `_mps2`, `_m`, `_counts`).
 
 use bytemuck::{Pod, Zeroable};
+#[cfg(feature = "iceoryx2")]
 use iceoryx2::prelude::ZeroCopySend;
 
 mod flags;
@@ -18,8 +21,8 @@ pub use flags::{EstimateFlags, SafetyReason, SensorStatus};
 
 /// Common first field of every message.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend, Pod, Zeroable)]
-#[type_name("chair::Header")]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Pod, Zeroable)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend), type_name("chair::Header"))]
 pub struct Header {
     /// Cycle number, counted by the clock master from 0.
     pub tick: u64,
@@ -136,8 +139,12 @@ impl SafetyState {
 
 /// One cycle's raw sensor readings, as decoded from the CAN frames of that cycle.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, Pod, Zeroable)]
-#[type_name("chair::SensorSample")]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Pod, Zeroable)]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(ZeroCopySend),
+    type_name("chair::SensorSample")
+)]
 pub struct SensorSample {
     pub header: Header,
     /// Push-rim (human) torque, left wheel, forward positive.
@@ -157,8 +164,12 @@ message!(SensorSample, 1, 72);
 
 /// What the estimator knows of the chair's motion and the road.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, Pod, Zeroable)]
-#[type_name("chair::Estimate")]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Pod, Zeroable)]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(ZeroCopySend),
+    type_name("chair::Estimate")
+)]
 pub struct Estimate {
     pub header: Header,
     /// Slope estimate theta_E of the configured mode (eq. (5)).
@@ -185,8 +196,12 @@ message!(Estimate, 2, 112);
 
 /// The controller's command to the motor driver.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, Pod, Zeroable)]
-#[type_name("chair::MotorCommand")]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Pod, Zeroable)]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(ZeroCopySend),
+    type_name("chair::MotorCommand")
+)]
 pub struct MotorCommand {
     pub header: Header,
     pub tau_m_left_nm: f64,
@@ -209,8 +224,12 @@ impl MotorCommand {
 
 /// The controller's internal signals, for telemetry and evaluation.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, Pod, Zeroable)]
-#[type_name("chair::ControllerTelemetry")]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Pod, Zeroable)]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(ZeroCopySend),
+    type_name("chair::ControllerTelemetry")
+)]
 pub struct ControllerTelemetry {
     pub header: Header,
     /// Level-ground reference: position, speed, acceleration.
@@ -251,8 +270,12 @@ message!(ControllerTelemetry, 3, 152);
 
 /// Ground truth of the simulated chair (simulation only).
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, Pod, Zeroable)]
-#[type_name("chair::PlantTruth")]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Pod, Zeroable)]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(ZeroCopySend),
+    type_name("chair::PlantTruth")
+)]
 pub struct PlantTruth {
     pub header: Header,
     /// Distance travelled along the path, forward speed and acceleration.
@@ -288,8 +311,8 @@ message!(PlantTruth, 3, 152);
 
 /// Liveness and counters of one service.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend, Pod, Zeroable)]
-#[type_name("chair::Health")]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Pod, Zeroable)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend), type_name("chair::Health"))]
 pub struct Health {
     pub header: Header,
     /// Monotonically increasing heartbeat counter.
@@ -308,8 +331,12 @@ message!(Health, 1, 56);
 
 /// How one cycle kept time, published by io after the cycle's motor frames.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, Pod, Zeroable)]
-#[type_name("chair::CycleTiming")]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Pod, Zeroable)]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(ZeroCopySend),
+    type_name("chair::CycleTiming")
+)]
 pub struct CycleTiming {
     pub header: Header,
     /// From SYNC sent to the motor frames sent.
@@ -327,8 +354,12 @@ message!(CycleTiming, 1, 40);
 /// A change of the safety state, with its reasons (the `mode` topic):
 /// published by the controller when the state changes.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend, Pod, Zeroable)]
-#[type_name("chair::ModeChange")]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Pod, Zeroable)]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(ZeroCopySend),
+    type_name("chair::ModeChange")
+)]
 pub struct ModeChange {
     pub header: Header,
     pub reasons: SafetyReason,
@@ -344,10 +375,17 @@ message!(ModeChange, 1, 40);
 
 /// A fault to inject into a running set (`chair fault`), only heard when
 /// fault injection is enabled in the configuration. Target and kind are the
-/// indices of `sim::faults::FaultTarget::ALL` and `FaultKind::ALL`.
+/// indices of `sim::faults::FaultTarget::ALL` and `FaultKind::ALL`; the
+/// process faults' codes, which a supervisor reads without the simulated
+/// world, are [`FaultRequest::KILL`], [`FaultRequest::STALL`] and
+/// [`FaultRequest::SERVICES`].
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, Pod, Zeroable)]
-#[type_name("chair::FaultRequest")]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Pod, Zeroable)]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(ZeroCopySend),
+    type_name("chair::FaultRequest")
+)]
 pub struct FaultRequest {
     pub header: Header,
     pub duration_s: f64,
@@ -358,9 +396,28 @@ pub struct FaultRequest {
 }
 message!(FaultRequest, 1, 48);
 
+impl FaultRequest {
+    /// `kind`: SIGKILL of the target service.
+    pub const KILL: u8 = 0;
+    /// `kind`: SIGSTOP of the target service for `duration_s`, then SIGCONT.
+    pub const STALL: u8 = 1;
+    /// `target`: the services, by their code (the first targets).
+    pub const SERVICES: [ServiceId; 5] = [
+        ServiceId::Io,
+        ServiceId::Estimator,
+        ServiceId::Controller,
+        ServiceId::Logger,
+        ServiceId::Viewer,
+    ];
+}
+
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend, Pod, Zeroable)]
-#[type_name("chair::CanFrame")]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Pod, Zeroable)]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(ZeroCopySend),
+    type_name("chair::CanFrame")
+)]
 pub struct CanFrame {
     pub id: u32,
     /// Data length code: number of valid bytes in `data` (0..=8).
@@ -391,10 +448,11 @@ impl CanFrame {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use iceoryx2::prelude::ZeroCopySend;
 
+    #[cfg(feature = "iceoryx2")]
     #[test]
     fn type_names_do_not_depend_on_the_crate_path() {
+        use iceoryx2::prelude::ZeroCopySend;
         assert_eq!(unsafe { SensorSample::type_name() }, "chair::SensorSample");
         assert_eq!(unsafe { Estimate::type_name() }, "chair::Estimate");
         assert_eq!(unsafe { MotorCommand::type_name() }, "chair::MotorCommand");

@@ -1,12 +1,21 @@
 //! What every chair process shares: the common command line, loading the
-//! configuration exactly as `chair sim` does, structured logging, the bus, the
-//! health topic and termination signals. A service's `main` is then a short
-//! event loop around the physics core.
+//! configuration exactly as `chair sim` does, the log, the bus, the health
+//! topic, termination signals, the clock, and the lifecycle every service
+//! runs ([`Task`], [`task::main`]): a service is then its ports and a short
+//! cycle around the physics core.
 
+pub mod clock;
 pub mod cycle_log;
+pub mod deadline;
 pub mod files;
+pub mod log;
 pub mod realtime;
 pub mod recorder;
+pub mod task;
+
+pub use clock::Monotonic;
+pub use deadline::{ControllerDeadlines, InputBudget};
+pub use task::{Flow, Task};
 
 use anyhow::{Context as _, Result};
 use bus::{Bus, BusConfig, Publisher, topics};
@@ -18,14 +27,18 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
-/// A service's `main`: run it, and on failure log the error and exit non-zero.
+/// The end of a process: on failure the error is logged (on plain stderr
+/// when the log had not started) and the exit code is non-zero.
 pub fn exit_code(name: &str, result: Result<()>) -> std::process::ExitCode {
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
-            tracing::error!("{e:#}");
-            // Also on plain stderr: the error may come before logging is set up.
-            eprintln!("{name}: {e:#}");
+            if tracing::dispatcher::has_been_set() {
+                tracing::error!("failed: {e:#}");
+            } else {
+                // Before the log was started (the configuration was refused).
+                eprintln!("{name}: {e:#}");
+            }
             std::process::ExitCode::FAILURE
         }
     }
@@ -43,6 +56,11 @@ pub struct Silence {
 impl Silence {
     /// The input's deadline passed without a sample.
     pub fn missed(&mut self, ctx: &mut Context, what: &str) {
+        // A stop is under way: the input has stopped because the set is
+        // stopping (a wait is not cut short by the signal), not a fault.
+        if ctx.stop_requested() {
+            return;
+        }
         if self.started && !self.silent {
             self.silent = true;
             ctx.stale_inputs += 1;
@@ -59,48 +77,6 @@ impl Silence {
         self.silent = false;
         self.started = true;
         self.last_tick = tick;
-    }
-}
-
-/// How long a service waits for an input. Real time: a fixed share of the
-/// period. Lockstep: the configured budget (long, so a healthy run on a busy
-/// machine never loses an input) until an input is lost; then the real-time
-/// wait until it is back, so an outage lasts as long in simulated time as in
-/// wall time.
-#[derive(Debug, Clone, Copy)]
-pub struct InputBudget {
-    healthy: Duration,
-    lost_wait: Duration,
-    lost: bool,
-}
-
-impl InputBudget {
-    /// `realtime_wait` is the wait in real time (and after a loss in lockstep).
-    pub fn new(ctx: &Context, realtime_wait: Duration, lockstep_share: f64) -> Self {
-        let lockstep =
-            Duration::from_secs_f64(ctx.cfg.supervision.lockstep_budget_ms * 1e-3 * lockstep_share);
-        Self {
-            healthy: if ctx.args.realtime {
-                realtime_wait
-            } else {
-                lockstep
-            },
-            lost_wait: realtime_wait,
-            lost: false,
-        }
-    }
-
-    pub fn wait(&self) -> Duration {
-        if self.lost {
-            self.lost_wait
-        } else {
-            self.healthy
-        }
-    }
-
-    /// Whether this cycle's input arrived.
-    pub fn arrived(&mut self, arrived: bool) {
-        self.lost = !arrived;
     }
 }
 
@@ -166,19 +142,6 @@ pub fn wait_strategy(cfg: &ChairConfig) -> bus::WaitStrategy {
     }
 }
 
-/// Structured logs on stderr (journald reads them on the chair); level from
-/// `RUST_LOG`, else `logging.level` of chair.toml. Nothing is logged per tick at info.
-pub fn init_tracing(service: &str, level: &str) {
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(format!("{level},iceoryx2=warn")));
-    tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_writer(std::io::stderr)
-        .with_target(false)
-        .init();
-    tracing::debug!(service, "logging started");
-}
-
 /// A running service: configuration, bus, health publisher, stop flag.
 pub struct Context {
     pub id: ServiceId,
@@ -196,27 +159,39 @@ pub struct Context {
     pub deadline_misses: u64,
 }
 
+/// The configuration a service starts from: chair.toml (and the scenario,
+/// in simulation) with the command line's overrides, validated.
+pub fn load(args: &CommonArgs) -> Result<(ChairConfig, Option<ScenarioFile>)> {
+    let dir = ConfigDir(args.config.clone());
+    Ok(match &args.scenario {
+        Some(s) => {
+            let file = chair_config::read_scenario(&dir, s)?;
+            (file.chair(&dir, &args.set)?, Some(file))
+        }
+        None => (
+            chair_config::load_chair(&dir.chair_file(), &args.set)?,
+            None,
+        ),
+    })
+}
+
 impl Context {
-    pub fn start(id: ServiceId, args: &CommonArgs) -> Result<Self> {
+    /// Termination signals, iceoryx2's configuration, real-time settings,
+    /// the bus and the health publisher of service `id`.
+    pub fn open(
+        id: ServiceId,
+        args: &CommonArgs,
+        cfg: ChairConfig,
+        scenario: Option<ScenarioFile>,
+    ) -> Result<Self> {
         let stop = Arc::new(AtomicBool::new(false));
         for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
             signal_hook::flag::register(signal, Arc::clone(&stop)).context("signal handler")?;
         }
-        let dir = ConfigDir(args.config.clone());
         let iox = args.config.join("iceoryx2.toml");
         if iox.exists() {
             bus::use_iceoryx2_config(&iox)?;
         }
-        let (cfg, scenario) = match &args.scenario {
-            Some(s) => {
-                let file = chair_config::read_scenario(&dir, s)?;
-                (file.chair(&dir, &args.set)?, Some(file))
-            }
-            None => (
-                chair_config::load_chair(&dir.chair_file(), &args.set)?,
-                None,
-            ),
-        };
         if args.realtime
             && let Some(rt) = cfg.realtime.of(id)
         {
@@ -245,6 +220,20 @@ impl Context {
             stale_inputs: 0,
             deadline_misses: 0,
         })
+    }
+
+    /// The input budget of a service: `realtime_wait` in real time (and in
+    /// lockstep after a loss), `lockstep_share` of the lockstep budget otherwise.
+    pub fn input_budget(&self, realtime_wait: Duration, lockstep_share: f64) -> InputBudget {
+        let lockstep = Duration::from_secs_f64(
+            self.cfg.supervision.lockstep_budget_ms * 1e-3 * lockstep_share,
+        );
+        InputBudget::new(self.args.realtime, realtime_wait, lockstep)
+    }
+
+    /// The clock of this service's cycle rules.
+    pub fn clock(&self) -> Monotonic {
+        Monotonic::default()
     }
 
     /// The cycle log of `events` when `--cycle-log` asks for one, sized for

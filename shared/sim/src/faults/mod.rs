@@ -286,6 +286,22 @@ mod tests {
         assert_eq!(FaultKind::parse("explode"), None);
     }
 
+    /// A supervisor decodes process faults by msgs' codes, without this module.
+    #[test]
+    fn process_fault_codes_agree_with_what_a_supervisor_reads() {
+        assert_eq!(
+            FaultKind::ALL[usize::from(msgs::FaultRequest::KILL)],
+            FaultKind::Kill
+        );
+        assert_eq!(
+            FaultKind::ALL[usize::from(msgs::FaultRequest::STALL)],
+            FaultKind::Stall
+        );
+        for (code, service) in msgs::FaultRequest::SERVICES.iter().enumerate() {
+            assert_eq!(FaultTarget::ALL[code].service(), Some(*service));
+        }
+    }
+
     #[test]
     fn problems_are_named() {
         let mut s = spec(FaultTarget::Controller, FaultKind::SensorBias, 1.0);

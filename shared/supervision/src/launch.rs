@@ -1,0 +1,205 @@
+//! One launch and supervision loop for a set of services, shared by the
+//! chair's own set (`chair-supervisor`) and the lab's (`chair run`): start
+//! the services io depends on, wait until each reports ready, start io (the
+//! clock master), then every 10 ms drain what the set published, note when a
+//! restarted service is ready, kill a silent one (real time), and restart by
+//! policy with the arguments of its next start.
+
+use crate::process::Processes;
+use crate::supervisor::{Action, Supervisor};
+use crate::watch::Watch;
+use anyhow::{Result, bail};
+use bus::Bus;
+use msgs::ServiceId;
+use onboard::time::Clock;
+use service::recorder::{Sample, TopicRecorder};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+/// The arguments of a service's `generation`-th start beyond the common ones.
+pub type StartArgs<'a> = Box<dyn Fn(ServiceId, u32) -> Vec<String> + 'a>;
+
+/// Whoever else wants the samples drained (the lab's evaluation).
+pub type Sink<'s> = &'s mut dyn FnMut(&Sample);
+
+pub struct Launch<'a, P: Processes, C: Clock> {
+    pub sup: Supervisor<P, C>,
+    pub watch: Watch,
+    topics: TopicRecorder,
+    /// Every service's command line (config, scenario, prefix, real time).
+    common: Vec<String>,
+    start_args: StartArgs<'a>,
+    period_s: f64,
+    /// Real time only: in lockstep a stopped consumer holds its publishers
+    /// back (by design nothing is dropped), so one silence spreads.
+    heartbeat_timeout: Option<Duration>,
+}
+
+/// How long services have to report ready after their start.
+pub const READY_WITHIN: Duration = Duration::from_secs(30);
+/// A killed logger's file holds what it flushed: up to two flush periods
+/// (wall time) before its death.
+const LOGGER_FLUSH_BOUND: Duration = Duration::from_millis(200);
+
+impl<'a, P: Processes, C: Clock> Launch<'a, P, C> {
+    /// `bus`: the supervisor's own node on the set's bus.
+    pub fn new(
+        sup: Supervisor<P, C>,
+        bus: &Bus,
+        common: Vec<String>,
+        start_args: StartArgs<'a>,
+        period_s: f64,
+        heartbeat_timeout: Option<Duration>,
+    ) -> Result<Self> {
+        Ok(Self {
+            sup,
+            watch: Watch::default(),
+            topics: TopicRecorder::new(bus)?,
+            common,
+            start_args,
+            period_s,
+            heartbeat_timeout,
+        })
+    }
+
+    fn now_ns(&self) -> u64 {
+        self.sup.clock().now_ns()
+    }
+
+    /// Start (or restart) `id`, carrying on from what the set last published.
+    pub fn start(&mut self, id: ServiceId) -> Result<()> {
+        let generation = self.sup.starts(id) + 1;
+        let mut args = self.common.clone();
+        args.extend((self.start_args)(id, generation));
+        args.extend(
+            self.watch
+                .resume_args(id, generation, self.period_s, self.now_ns()),
+        );
+        self.sup.start(id, &args)
+    }
+
+    /// Wait up to `timeout` for the recorders' period, then take every
+    /// sample the set published (also into `sink`).
+    pub fn drain(&mut self, timeout: Duration, sink: Sink) -> Result<()> {
+        self.topics.wait(timeout);
+        let now = self.now_ns();
+        let watch = &mut self.watch;
+        self.topics.drain(&mut |s| {
+            watch.see(&s, now);
+            sink(&s);
+        })?;
+        watch.drained(now);
+        Ok(())
+    }
+
+    /// Start `first`, wait until each has reported ready, then start io.
+    pub fn bring_up(&mut self, first: &[ServiceId], stop: &AtomicBool, sink: Sink) -> Result<()> {
+        for id in first {
+            self.start(*id)?;
+        }
+        let ready_by = self.now_ns() + READY_WITHIN.as_nanos() as u64;
+        loop {
+            let waiting: Vec<&str> = first
+                .iter()
+                .filter(|s| !self.watch.ready(**s))
+                .map(|s| s.name())
+                .collect();
+            if waiting.is_empty() {
+                break;
+            }
+            interrupted(stop)?;
+            self.sup.poll(0, 0)?;
+            if self.now_ns() > ready_by {
+                bail!(
+                    "not ready within {} s: {}",
+                    READY_WITHIN.as_secs(),
+                    waiting.join(", ")
+                );
+            }
+            self.drain(Duration::from_millis(50), sink)?;
+        }
+        self.watch.take_started();
+        self.start(ServiceId::Io)
+    }
+
+    /// One supervision step; `inject` carries out the faults due at the
+    /// newest tick (which it is given) before the supervisor polls. Returns
+    /// that tick. A stop request is the caller's to look at.
+    pub fn step(
+        &mut self,
+        sink: Sink,
+        mut inject: impl FnMut(&mut Supervisor<P, C>, u64) -> Result<()>,
+    ) -> Result<u64> {
+        self.drain(Duration::from_millis(10), sink)?;
+        let now_tick = self.watch.newest_tick();
+        for id in self.watch.take_started() {
+            // A restarted io starts where the chair is: its first tick.
+            let tick = if id == ServiceId::Io {
+                now_tick + 1
+            } else {
+                now_tick
+            };
+            self.sup.ready(id, tick);
+        }
+        inject(&mut self.sup, now_tick)?;
+        if let Some(timeout) = self.heartbeat_timeout {
+            self.kill_the_silent(timeout);
+        }
+        let logger_since = self.watch.tick_ago(LOGGER_FLUSH_BOUND, self.now_ns());
+        for action in self.sup.poll(now_tick, logger_since)? {
+            let Action::Restart(id) = action;
+            self.start(id)?;
+        }
+        Ok(now_tick)
+    }
+
+    /// Kill whoever has gone silent: io, the logger and the viewer beat by
+    /// themselves; estimator and controller only while io's ticks flow.
+    fn kill_the_silent(&mut self, timeout: Duration) {
+        use ServiceId as S;
+        let now = self.now_ns();
+        let io_fresh = self.watch.fresh(S::Io, now, timeout);
+        for id in [S::Io, S::Estimator, S::Controller, S::Logger, S::Viewer] {
+            if matches!(id, S::Estimator | S::Controller) && !io_fresh {
+                continue;
+            }
+            self.sup
+                .kill_if_silent(id, self.watch.last_heard_ns(id), timeout);
+        }
+    }
+
+    /// Whether the set is healthy: every service started is running and
+    /// heard within `timeout`, none is down for good. `Ok` says what runs,
+    /// `Err` what does not.
+    pub fn verdict(&self, timeout: Duration) -> Result<String, String> {
+        let now = self.now_ns();
+        let mut up = Vec::new();
+        let mut problems = Vec::new();
+        let gone = self.sup.down_for_good();
+        for (id, running) in self.sup.running() {
+            let name = id.name();
+            if gone.contains(&id) {
+                problems.push(format!("{name} down for good"));
+            } else if !running {
+                problems.push(format!("{name} restarting"));
+            } else if !self.watch.fresh(id, now, timeout) {
+                problems.push(format!("{name} silent"));
+            } else {
+                up.push(name);
+            }
+        }
+        if problems.is_empty() {
+            Ok(format!("running: {}", up.join(", ")))
+        } else {
+            Err(problems.join(", "))
+        }
+    }
+}
+
+/// The error of a run stopped by SIGINT or SIGTERM.
+pub fn interrupted(stop: &AtomicBool) -> Result<()> {
+    if stop.load(Ordering::Relaxed) {
+        bail!("interrupted");
+    }
+    Ok(())
+}

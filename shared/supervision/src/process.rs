@@ -1,0 +1,121 @@
+//! The processes of a set, behind [`Processes`]: started from the binaries
+//! beside the supervisor's own, each dying with it (`PR_SET_PDEATHSIG`), or
+//! faked in tests.
+
+use anyhow::{Context, Result, bail};
+use msgs::ServiceId;
+use std::os::unix::process::{CommandExt, ExitStatusExt};
+use std::path::PathBuf;
+use std::process::Command;
+
+/// How a process ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Exit {
+    Code(i32),
+    Signal(i32),
+}
+
+impl Exit {
+    pub fn success(self) -> bool {
+        self == Self::Code(0)
+    }
+}
+
+impl std::fmt::Display for Exit {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Code(c) => write!(f, "exit code {c}"),
+            Self::Signal(s) => write!(f, "signal {s}"),
+        }
+    }
+}
+
+impl From<std::process::ExitStatus> for Exit {
+    fn from(s: std::process::ExitStatus) -> Self {
+        match (s.code(), s.signal()) {
+            (Some(c), _) => Self::Code(c),
+            (None, Some(sig)) => Self::Signal(sig),
+            (None, None) => Self::Code(-1),
+        }
+    }
+}
+
+/// Starting, signalling and reaping the set's processes.
+pub trait Processes {
+    type Child;
+    /// Start service `id` with `args`.
+    fn spawn(&mut self, id: ServiceId, args: &[String]) -> Result<Self::Child>;
+    /// Send `signal` (SIGKILL, SIGSTOP, SIGCONT, SIGTERM).
+    fn signal(&mut self, child: &Self::Child, signal: i32);
+    /// Its exit, if it has exited (reaped).
+    fn try_exit(&mut self, child: &mut Self::Child) -> Result<Option<Exit>>;
+    /// Kill it and wait for it.
+    fn kill(&mut self, child: &mut Self::Child);
+}
+
+/// Real processes: `chair-NAME` beside this executable.
+#[derive(Debug)]
+pub struct Binaries {
+    dir: PathBuf,
+}
+
+impl Binaries {
+    /// The binaries beside the running executable.
+    pub fn beside_this_one() -> Result<Self> {
+        let exe = std::env::current_exe().context("locating the running executable")?;
+        Ok(Self {
+            dir: exe
+                .parent()
+                .context("executable has no folder")?
+                .to_path_buf(),
+        })
+    }
+}
+
+impl Processes for Binaries {
+    type Child = std::process::Child;
+
+    fn spawn(&mut self, id: ServiceId, args: &[String]) -> Result<Self::Child> {
+        let path = self.dir.join(service::task::process_name(id));
+        if !path.exists() {
+            bail!(
+                "{} not found beside the supervisor: build (cargo build --workspace) or install every binary",
+                path.display()
+            );
+        }
+        let mut cmd = Command::new(&path);
+        cmd.args(args);
+        // systemd's notification socket is the supervisor's alone.
+        for var in ["NOTIFY_SOCKET", "WATCHDOG_USEC", "WATCHDOG_PID"] {
+            cmd.env_remove(var);
+        }
+        // SAFETY: prctl is async-signal-safe; it only sets this child's death signal.
+        unsafe {
+            cmd.pre_exec(|| {
+                if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL) != 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
+                Ok(())
+            });
+        }
+        let child = cmd
+            .spawn()
+            .with_context(|| format!("starting {}", path.display()))?;
+        tracing::debug!(service = id.name(), pid = child.id(), "started");
+        Ok(child)
+    }
+
+    fn signal(&mut self, child: &Self::Child, signal: i32) {
+        // SAFETY: kill(2) on our own child's pid (not reaped yet, so not reused).
+        unsafe { libc::kill(child.id() as libc::pid_t, signal) };
+    }
+
+    fn try_exit(&mut self, child: &mut Self::Child) -> Result<Option<Exit>> {
+        Ok(child.try_wait()?.map(Exit::from))
+    }
+
+    fn kill(&mut self, child: &mut Self::Child) {
+        let _ = child.kill();
+        let _ = child.wait();
+    }
+}
