@@ -1,6 +1,7 @@
 //! The house's layering, checked: what runs on the chair does not link the
-//! simulated world (nor Rerun), and no crate's modules import each other in a
-//! cycle.
+//! simulated world or the lab's tools (Rerun only in the logger and viewer),
+//! the algorithms link no transport, and no crate's modules import each
+//! other in a cycle.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -35,26 +36,72 @@ fn dependencies(package: &str) -> BTreeSet<String> {
         .collect()
 }
 
+/// What systemd starts on the chair: the supervisor and the services it runs.
+const ON_CHAIR: [&str; 6] = [
+    "chair-supervisor",
+    "chair-io",
+    "chair-estimator",
+    "chair-controller",
+    "chair-logger",
+    "chair-viewer",
+];
+
 #[test]
-fn the_chairs_services_do_not_link_the_simulated_world() {
-    for package in ["chair-estimator", "chair-controller", "chair-io"] {
+fn what_runs_on_the_chair_links_no_simulated_world_and_no_lab_tools() {
+    for package in ON_CHAIR {
         let deps = dependencies(package);
-        assert!(deps.contains("onboard"), "{package}: {deps:?}");
-        for forbidden in ["sim", "rerun", "plotters"] {
+        assert!(deps.contains("service"), "{package}: {deps:?}");
+        for forbidden in ["sim", "plotters", "chair"] {
             assert!(
                 !deps.contains(forbidden),
                 "{package} depends on {forbidden}"
             );
         }
+        // Rerun only where telemetry is written; rayon and indicatif (the
+        // lab trial's) only as Rerun's own: its SDK links them.
+        let records = matches!(package, "chair-logger" | "chair-viewer");
+        for only_with_rerun in ["rerun", "rayon", "indicatif"] {
+            assert_eq!(
+                deps.contains(only_with_rerun),
+                records,
+                "{package} and {only_with_rerun}"
+            );
+        }
     }
-    // The algorithms themselves depend on nothing but messages and maths.
-    let onboard = dependencies("onboard");
-    for forbidden in ["sim", "chair-config", "can", "bus", "service"] {
+    for package in ["chair-estimator", "chair-controller", "chair-io"] {
+        assert!(dependencies(package).contains("onboard"), "{package}");
+    }
+    // The supervision links no telemetry either.
+    let supervision = dependencies("supervision");
+    for forbidden in ["sim", "rerun", "plotters", "rayon"] {
         assert!(
-            !onboard.contains(forbidden),
-            "onboard depends on {forbidden}"
+            !supervision.contains(forbidden),
+            "supervision depends on {forbidden}"
         );
     }
+}
+
+#[test]
+fn the_algorithms_depend_on_nothing_but_messages_and_maths() {
+    let onboard = dependencies("onboard");
+    for forbidden in [
+        "sim",
+        "chair-config",
+        "can",
+        "bus",
+        "service",
+        "iceoryx2",
+        "libc",
+        "tracing",
+    ] {
+        assert!(
+            !onboard.contains(forbidden),
+            "onboard depends on {forbidden}: {onboard:?}"
+        );
+    }
+    assert!(onboard.contains("msgs") && onboard.contains("nalgebra"));
+    // The messages alone: plain structs, iceoryx2 only where the transport asks.
+    assert!(!dependencies("msgs").contains("iceoryx2"));
 }
 
 /// The top-level modules of a crate's `src/` and, for each, the crate modules

@@ -424,26 +424,6 @@ fn a_short_real_time_run_reports_its_timing() {
     assert!((0.3..1.5).contains(&speedup), "speed-up {speedup}");
 }
 
-/// This kernel has no AF_CAN: the hardware profile must fail loudly, at once,
-/// naming the interface, and leave no process behind.
-#[test]
-fn the_hardware_profile_fails_clearly_without_a_can_interface() {
-    let d = tmp();
-    let dir = format!("recording.directory=\"{}\"", d.path().display());
-    let o = chair(&[
-        "run",
-        "--hardware",
-        "--set",
-        "can.interface=\"can-missing0\"",
-        "--set",
-        &dir,
-    ]);
-    assert!(!o.status.success());
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("can-missing0"), "{err}");
-    assert!(processes_mentioning("--prefix chair --realtime").is_empty());
-}
-
 /// The stock iceoryx2 CLI (installed by tools/test) sees our services and
 /// nodes as an outside tool would.
 #[test]

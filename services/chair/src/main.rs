@@ -1,12 +1,12 @@
-//! `chair`: the launcher. Runs a scenario in one process (`chair sim`) or on
-//! the process set (`chair run`), evaluates it and writes the run folder
-//! (`summary.json`, `ticks.csv`, the resolved configuration, the recording);
-//! on the chair, `chair run --hardware` starts and supervises the set. Also:
-//! the fault matrix, fault injection into a running set, the paper's figures.
+//! `chair`: the lab's launcher. Runs a scenario in one process (`chair sim`)
+//! or on the process set (`chair run`), evaluates it and writes the run folder
+//! (`summary.json`, `ticks.csv`, the resolved configuration, the recording).
+//! Also: the fault matrix, the virtual trial, replay, fault injection into a
+//! running set, the paper's figures. On the chair, `chair-supervisor` (not
+//! this) starts and supervises the set.
 
 mod doc;
 mod fault_cmd;
-mod launch;
 mod matrix;
 mod output;
 mod recorder;
@@ -16,7 +16,6 @@ mod replay_set;
 mod report;
 mod resolved;
 mod run;
-mod supervisor;
 mod timing;
 mod trial;
 
@@ -80,10 +79,6 @@ enum Command {
         /// context switches (.proc.json) into --out (chair-bench chain)
         #[arg(long)]
         cycle_logs: bool,
-        /// On the chair: io on the socketcan interface of chair.toml, real time,
-        /// no plant, no evaluation; runs until SIGTERM (the scenario is ignored)
-        #[arg(long)]
-        hardware: bool,
     },
     /// Validate chair.toml (and a scenario, if given) with overrides, and report.
     Check {
@@ -253,15 +248,9 @@ fn run(cli: Cli) -> Result<()> {
             no_record,
             view,
             cycle_logs,
-            hardware,
         } => {
             let stop = run::prepare(&dir)?;
             let config_dir = std::fs::canonicalize(&dir.0)?;
-            if hardware {
-                // Validate before starting anything.
-                chair_config::load_chair(&dir.chair_file(), &a.set)?;
-                return run::run_hardware(&config_dir, &a.set, &stop);
-            }
             let rc = sim::load::load_run(&dir, &a.scenario, &a.set)?;
             let opts = run::RunOptions {
                 config_dir: &config_dir,
@@ -272,6 +261,7 @@ fn run(cli: Cli) -> Result<()> {
                 stop,
                 cycle_logs,
                 replay: None,
+                services_log: false,
             };
             let summary = run::run_scenario(&rc, &opts)?;
             print_summary(&summary, a.json)

@@ -139,6 +139,7 @@ pub fn run_matrix(o: &MatrixOptions) -> Result<(String, bool)> {
                     stop: Arc::clone(&o.stop),
                     cycle_logs: false,
                     replay: None,
+                    services_log: true,
                 };
                 let summary =
                     run_scenario(&rc, &opts).with_context(|| format!("matrix run {name}"))?;

@@ -55,6 +55,7 @@ pub fn replay(
         stop,
         cycle_logs: false,
         replay: Some(drive_log),
+        services_log: true,
     };
     let o = run_mode(&rc, cfg.control.mode, &opts)?;
     Ok(o.run.records)

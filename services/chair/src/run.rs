@@ -3,29 +3,34 @@
 //! if asked), started from the run's resolved configuration, recorded,
 //! supervised (restarts by policy, process faults of the scenario or of
 //! `chair fault`), stopped, and evaluated exactly as `chair sim` does, with
-//! the invariants. `chair run --hardware` is the same launch on the chair's
-//! CAN bus, without plant or evaluation. No child outlives the launcher (each
-//! dies with it by `PR_SET_PDEATHSIG`), and what dead processes leave in
-//! iceoryx2 is cleaned before a run starts and when one dies.
+//! the invariants. The launch and supervision are the chair's own
+//! (`supervision`, what `chair-supervisor` runs on the chair), with the lab's
+//! roles: io and the plant essential, io finishing at the scenario's end.
+//! No child outlives the launcher (each dies with it by `PR_SET_PDEATHSIG`),
+//! and what dead processes leave in iceoryx2 is cleaned before a run starts
+//! and when one dies.
 
-use crate::launch::{Launch, interrupted};
 use crate::recorder::Recorder;
-use crate::supervisor::{Supervisor, part_path};
 use crate::{recording, resolved, timing};
 use anyhow::{Context, Result};
 use bus::{Bus, BusConfig};
-use chair_config::{ConfigDir, Override};
+use chair_config::ConfigDir;
 use msgs::{FaultRequest, ServiceId};
 use onboard::params::ControlModeParam;
-use sim::faults::FaultSpec;
+use service::Monotonic;
+use sim::faults::{FaultKind, FaultSpec};
 use sim::load::RunConfig;
 use sim::metrics::{Summary, TimingSummary};
 use sim::{Missing, SimRun, ticks_of};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
+use supervision::launch::interrupted;
+use supervision::{
+    Binaries, Launch, ProcessFault, ProcessFaultKind, RestartRecord, Roles, Supervisor, part_path,
+};
 
 pub struct RunOptions<'a> {
     pub config_dir: &'a Path,
@@ -42,6 +47,9 @@ pub struct RunOptions<'a> {
     /// A replay (`chair replay --process-set`): io publishes this drive log's
     /// sensor samples (and truth) instead of running the CAN cycle; no plant.
     pub replay: Option<&'a Path>,
+    /// The services' log into `services.log` in `out` (many runs: the fault
+    /// matrix) instead of the launcher's stderr.
+    pub services_log: bool,
 }
 
 /// Before any run: termination signals set the returned flag, iceoryx2 uses
@@ -200,14 +208,24 @@ pub fn run_mode(rc: &RunConfig, mode: ControlModeParam, opts: &RunOptions) -> Re
     let heartbeat_timeout = opts
         .realtime
         .then(|| Duration::from_secs_f64(rc.chair.supervision.heartbeat_timeout_s));
+    let roles = Roles {
+        essential: vec![ServiceId::Io, ServiceId::Plant],
+        finishes: Some(ServiceId::Io),
+    };
+    let mut binaries = Binaries::beside_this_one()?;
+    if opts.services_log {
+        binaries = binaries.logging_to(opts.out.join("services.log"));
+    }
+    let sup = Supervisor::new(&rc.chair.supervision, roles, binaries, Monotonic::default());
     let mut launch = Launch::new(
-        Supervisor::new(&rc.chair.supervision),
-        Recorder::new(&bus)?,
+        sup,
+        &bus,
         common,
         Box::new(start_args),
         period_s,
         heartbeat_timeout,
-    );
+    )?;
+    let mut rec = Recorder::new()?;
     let mut scheduled: Vec<FaultSpec> = rc
         .scenario
         .faults
@@ -233,24 +251,22 @@ pub fn run_mode(rc: &RunConfig, mode: ControlModeParam, opts: &RunOptions) -> Re
         if opts.record {
             first.push(ServiceId::Logger);
         }
-        launch.bring_up(&first, &opts.stop)?;
+        launch.bring_up(&first, &opts.stop, &mut |s| rec.see(s))?;
         tracing::info!(mode = mode.name(), ticks, "services ready; io started");
         loop {
             interrupted(&opts.stop)?;
-            launch.step(|sup, now_tick| {
+            launch.step(&mut |s| rec.see(s), |sup, now_tick| {
                 // Faults due by simulated time, and any requested by `chair fault`.
                 scheduled.retain(|f| {
                     let due = now_tick as f64 * period_s >= f.at_s;
-                    if due {
-                        sup.inject(f);
+                    if due && let Some(f) = process_fault(f) {
+                        sup.inject(&f);
                     }
                     !due
                 });
                 if let Some(requests) = &fault_requests {
                     while let Some(r) = requests.try_recv()? {
-                        if let Some(f) =
-                            FaultSpec::from_request(&r).filter(|f| f.kind.is_process_fault())
-                        {
+                        if let Some(f) = ProcessFault::from_request(&r) {
                             sup.inject(&f);
                         }
                     }
@@ -262,7 +278,6 @@ pub fn run_mode(rc: &RunConfig, mode: ControlModeParam, opts: &RunOptions) -> Re
             }
         }
         launch.sup.begin_stop();
-        let rec = &mut launch.rec;
         // io is done: collect what is still in flight.
         let settle_by = Instant::now() + Duration::from_secs(5);
         // Parts of ticks may be lost to a fault, or in real time to a cycle
@@ -272,19 +287,19 @@ pub fn run_mode(rc: &RunConfig, mode: ControlModeParam, opts: &RunOptions) -> Re
             if may_lack_parts && rec.truth_up_to(ticks) {
                 // Parts lost to a fault never come; one more drain for the stragglers.
                 std::thread::sleep(Duration::from_millis(50));
-                rec.wait_and_drain(Duration::ZERO)?;
+                launch.drain(Duration::ZERO, &mut |s| rec.see(s))?;
                 break;
             }
-            rec.wait_and_drain(Duration::from_millis(20))?;
+            launch.drain(Duration::from_millis(20), &mut |s| rec.see(s))?;
         }
-        let may_lack_parts = may_lack_parts || !launch.sup.events.is_empty();
+        let may_lack_parts = may_lack_parts || !launch.sup.records.is_empty();
         let records = rec.records(ticks, rc.chair.rate_hz, may_lack_parts)?;
         let reports: Vec<PathBuf> = (1..=launch.sup.starts(ServiceId::Io).max(1))
             .map(|g| part_path(&report, g))
             .collect();
         let timing = timing::timing_of(&rec.cycles, &reports, ticks as f64 / rc.chair.rate_hz)?;
         let mut run = SimRun::from_records(mode, records);
-        run.events.restarts = launch.sup.events.clone();
+        run.events.restarts = launch.sup.records.iter().map(restart_event).collect();
         date_readiness_by_first_output(&mut run);
         Ok((run, timing))
     })();
@@ -335,74 +350,26 @@ fn date_readiness_by_first_output(run: &mut SimRun) {
     }
 }
 
-/// On the chair: estimator, controller, logger and io on the real CAN bus, in
-/// real time, until SIGTERM; no plant, no evaluation. Services are restarted
-/// by their policies; one that may not be restarted again ends the run with
-/// an error, so systemd restarts the whole set.
-pub fn run_hardware(config_dir: &Path, overrides: &[Override], stop: &AtomicBool) -> Result<()> {
-    let prefix = "chair";
-    let mut chair = chair_config::load_chair(&config_dir.join("chair.toml"), overrides)?;
-    chair.can.transport = can::TransportKind::Socketcan;
-    // The resolved configuration of this start, read by every service.
-    let config = std::env::temp_dir().join(format!("chair-hardware-{}", std::process::id()));
-    resolved::write(&config, config_dir, &chair, None)?;
-    tracing::info!(config = %config.display(), "resolved configuration written");
-    let bus = Bus::open(
-        &format!("{prefix}/chair"),
-        &BusConfig {
-            prefix: prefix.into(),
-            lockstep: false,
-            transport: service::transport(&chair),
+/// The supervisor's part of a scenario's fault (kill, stall).
+fn process_fault(f: &FaultSpec) -> Option<ProcessFault> {
+    let kind = match f.kind {
+        FaultKind::Kill => ProcessFaultKind::Kill,
+        FaultKind::Stall => ProcessFaultKind::Stall {
+            duration_s: f.duration_s,
         },
-    )?;
-    let common: Vec<String> = vec![
-        "--config".into(),
-        config.display().to_string(),
-        "--prefix".into(),
-        prefix.into(),
-        "--realtime".into(),
-    ];
-    let rotate_dir = chair.recording.directory.clone();
-    let start_args = move |id: ServiceId, _generation: u32| -> Vec<String> {
-        if id == ServiceId::Logger {
-            // Rotating recordings of every drive (chair.toml [recording]).
-            vec!["--rotate-dir".into(), rotate_dir.clone()]
-        } else {
-            Vec::new()
-        }
+        _ => return None,
     };
-    let mut launch = Launch::new(
-        Supervisor::new(&chair.supervision),
-        Recorder::new(&bus)?,
-        common,
-        Box::new(start_args),
-        chair.period_s(),
-        Some(Duration::from_secs_f64(
-            chair.supervision.heartbeat_timeout_s,
-        )),
-    );
-    let result = (|| -> Result<()> {
-        let first = [
-            ServiceId::Estimator,
-            ServiceId::Controller,
-            ServiceId::Logger,
-        ];
-        launch.bring_up(&first, stop)?;
-        tracing::info!("chair running on the CAN bus");
-        loop {
-            launch.step(|_, _| Ok(()))?;
-            // Keep only what a restart needs: the newest tick and phi_hat.
-            launch.rec.ticks.clear();
-            if stop.load(Ordering::Relaxed) {
-                tracing::info!("stop requested");
-                return Ok(());
-            }
-        }
-    })();
-    launch.sup.stop_all();
-    drop(launch);
-    drop(bus);
-    bus::cleanup_dead_nodes();
-    let _ = std::fs::remove_dir_all(&config);
-    result
+    Some(ProcessFault {
+        service: f.target.service()?,
+        kind,
+    })
+}
+
+/// A restart as the invariants read it.
+fn restart_event(r: &RestartRecord) -> sim::invariants::Restart {
+    sim::invariants::Restart {
+        service: r.service,
+        down_tick: r.down_tick,
+        ready_tick: r.ready_tick,
+    }
 }

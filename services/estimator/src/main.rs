@@ -6,9 +6,10 @@
 use anyhow::Result;
 use bus::topics;
 use clap::Parser;
-use msgs::{Estimate, SensorSample};
+use msgs::{Estimate, EstimateFlags, SensorSample};
 use onboard::estimator::Estimator;
 use service::cycle_log::CycleLog;
+use service::episode::{Edge, Episode};
 use service::{CommonArgs, Context, Flow, ServiceId, Silence, Task, state};
 use std::time::Duration;
 
@@ -37,6 +38,8 @@ struct EstimatorTask {
     next_tick: Option<u64>,
     silence_of: Silence,
     cycle_log: CycleLog,
+    /// Per estimate flag: its episodes, told in the log.
+    flags: Vec<(&'static str, EstimateFlags, Episode)>,
 }
 
 impl Task for EstimatorTask {
@@ -60,6 +63,12 @@ impl Task for EstimatorTask {
             next_tick: None,
             silence_of: Silence::default(),
             cycle_log: ctx.cycle_log(&["sensors_received", "estimate_published"]),
+            // Warming up is every start's, not news.
+            flags: EstimateFlags::NAMED
+                .iter()
+                .filter(|(_, f)| *f != EstimateFlags::WARMING_UP)
+                .map(|(name, f)| (*name, *f, Episode::new(ctx.cfg.rate_hz.round() as u64)))
+                .collect(),
         })
     }
 
@@ -84,6 +93,15 @@ impl Task for EstimatorTask {
             self.cycle_log.mark_at(k, 0, at);
             self.silence_of.heard(k, "sensor sample");
             let estimate = self.estimator.step(&s);
+            for (name, flag, episode) in &mut self.flags {
+                match episode.observe(estimate.flags.contains(*flag), k) {
+                    Some(Edge::Began) => tracing::warn!(tick = k, flag = *name, "estimate flagged"),
+                    Some(Edge::Ended { ticks }) => {
+                        tracing::info!(tick = k, flag = *name, ticks, "estimate flag cleared")
+                    }
+                    None => {}
+                }
+            }
             // Marked as handed to the bus: a receiver on the other core may
             // run before this process gets to a mark after the send.
             self.cycle_log.mark(k, 1);

@@ -26,6 +26,7 @@ use hdrhistogram::Histogram;
 use io_cycle::{Chain, CycleError, IoCycle, IoParams};
 use msgs::{CycleTiming, Header, Message, MotorCommand, PlantTruth, SensorSample};
 use service::cycle_log::{CycleLog, monotonic_ns};
+use service::episode::{Edge, Episode};
 use service::files::{IoReport, Percentiles};
 use service::{CommonArgs, Context, Flow, Monotonic, ServiceId, Task, state};
 use std::path::PathBuf;
@@ -73,6 +74,10 @@ struct CanCycle {
     cycle_log: CycleLog,
     report: Option<PathBuf>,
     started: Instant,
+    /// Cycles without the controller's command in time (io's fallback).
+    no_command: Episode,
+    /// Cycles with a sensor frame missing.
+    frames_missing: Episode,
 }
 
 /// A recorded drive through the chain: per tick, the recorded truth (a
@@ -210,6 +215,9 @@ impl CanCycle {
             cycle_log: ctx.cycle_log(&io_cycle::MARKS),
             report: args.report.clone(),
             started: Instant::now(),
+            // An episode ends after a second without it.
+            no_command: Episode::new(ctx.cfg.rate_hz.round() as u64),
+            frames_missing: Episode::new(ctx.cfg.rate_hz.round() as u64),
         })
     }
 
@@ -228,8 +236,33 @@ impl CanCycle {
         if !c.complete {
             tracing::debug!(tick = c.tick, "sensor frames missing this cycle");
         }
+        match self.frames_missing.observe(!c.complete, c.tick) {
+            Some(Edge::Began) => tracing::warn!(tick = c.tick, "sensor frames missing"),
+            Some(Edge::Ended { ticks }) => {
+                tracing::info!(
+                    tick = c.tick,
+                    cycles = ticks,
+                    "sensor frames complete again"
+                )
+            }
+            None => {}
+        }
         if c.command_missing {
             tracing::debug!(tick = c.tick, "no command in time: fallback motor frames");
+        }
+        match self.no_command.observe(c.command_missing, c.tick) {
+            Some(Edge::Began) => tracing::warn!(
+                tick = c.tick,
+                "no command from the controller in time: io sends its safe fallback"
+            ),
+            Some(Edge::Ended { ticks }) => {
+                tracing::info!(
+                    tick = c.tick,
+                    cycles = ticks,
+                    "the controller's commands are back"
+                )
+            }
+            None => {}
         }
         for (event, at) in c.marks.iter().enumerate().filter(|(_, at)| **at > 0) {
             self.cycle_log.mark_at(c.tick, event, *at);

@@ -7,6 +7,7 @@
 pub mod clock;
 pub mod cycle_log;
 pub mod deadline;
+pub mod episode;
 pub mod files;
 pub mod log;
 pub mod realtime;

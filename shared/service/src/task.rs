@@ -66,6 +66,12 @@ fn run<T: Task>(name: &str, args: T::Args) -> Result<()> {
         scenario = common.scenario.as_deref().unwrap_or("-"),
         "starting"
     );
+    tracing::debug!(
+        config = %common.config.display(),
+        rate_hz = cfg.rate_hz,
+        level = %cfg.logging.level,
+        "configuration loaded"
+    );
     let mut ctx = Context::open(T::ID, &common, cfg, scenario)?;
     let mut task = T::start(&mut ctx, args)?;
     ctx.health(state::READY, 0);

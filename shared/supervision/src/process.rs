@@ -53,10 +53,12 @@ pub trait Processes {
     fn kill(&mut self, child: &mut Self::Child);
 }
 
-/// Real processes: `chair-NAME` beside this executable.
+/// Real processes: `chair-NAME` beside this executable, their stderr the
+/// supervisor's (journald on the chair) or appended to a file.
 #[derive(Debug)]
 pub struct Binaries {
     dir: PathBuf,
+    stderr_to: Option<PathBuf>,
 }
 
 impl Binaries {
@@ -68,7 +70,14 @@ impl Binaries {
                 .parent()
                 .context("executable has no folder")?
                 .to_path_buf(),
+            stderr_to: None,
         })
+    }
+
+    /// Every service's log appended to `file` instead of the supervisor's stderr.
+    pub fn logging_to(mut self, file: PathBuf) -> Self {
+        self.stderr_to = Some(file);
+        self
     }
 }
 
@@ -85,6 +94,14 @@ impl Processes for Binaries {
         }
         let mut cmd = Command::new(&path);
         cmd.args(args);
+        if let Some(file) = &self.stderr_to {
+            let log = std::fs::OpenOptions::new()
+                .create(true)
+                .append(true)
+                .open(file)
+                .with_context(|| format!("opening {}", file.display()))?;
+            cmd.stderr(log);
+        }
         // systemd's notification socket is the supervisor's alone.
         for var in ["NOTIFY_SOCKET", "WATCHDOG_USEC", "WATCHDOG_PID"] {
             cmd.env_remove(var);

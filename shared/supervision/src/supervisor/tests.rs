@@ -43,7 +43,8 @@ struct FakeProcs {
     next_pid: Rc<Cell<u32>>,
     signals: Rc<RefCell<Vec<(ServiceId, i32)>>>,
     stubborn: Rc<RefCell<Vec<ServiceId>>>,
-    spawned: Rc<RefCell<Vec<(ServiceId, Vec<String>)>>>,
+    /// Each start: the service (its arguments are the launch's business).
+    spawned: Rc<RefCell<Vec<ServiceId>>>,
 }
 
 impl FakeProcs {
@@ -65,11 +66,7 @@ impl FakeProcs {
     }
 
     fn starts_of(&self, id: ServiceId) -> usize {
-        self.spawned
-            .borrow()
-            .iter()
-            .filter(|(s, _)| *s == id)
-            .count()
+        self.spawned.borrow().iter().filter(|s| **s == id).count()
     }
 
     fn signals_to(&self, id: ServiceId) -> Vec<i32> {
@@ -85,11 +82,11 @@ impl FakeProcs {
 impl Processes for FakeProcs {
     type Child = u32;
 
-    fn spawn(&mut self, id: ServiceId, args: &[String]) -> Result<u32> {
+    fn spawn(&mut self, id: ServiceId, _args: &[String]) -> Result<u32> {
         let pid = self.next_pid.get() + 1;
         self.next_pid.set(pid);
         self.table.borrow_mut().insert(pid, (id, State::Running));
-        self.spawned.borrow_mut().push((id, args.to_vec()));
+        self.spawned.borrow_mut().push(id);
         Ok(pid)
     }
 
