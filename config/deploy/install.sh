@@ -1,16 +1,18 @@
 #!/usr/bin/env bash
-# Install the built binaries and config on the chair's computer (run there as root).
-# The board's .deb (tools/board/build) does the same; this is the path by hand.
-# Usage: install.sh TARGET_DIR_WITH_BINARIES   (for example target/board/bin)
+# Install the on-chair set and its config on the chair's computer (run there
+# as root). The board's .deb (tools/board/build) does the same; this is the
+# path by hand. Usage: install.sh DIR_WITH_BINARIES   (for example target/board/bin)
 set -euo pipefail
-src=${1:?folder with chair, chair-io, chair-estimator, chair-controller, chair-logger, chair-viewer}
+src=${1:?folder with chair-supervisor, chair-io, chair-estimator, chair-controller, chair-logger, chair-viewer}
 here=$(cd "$(dirname "$0")/../.." && pwd)
 install -d /opt/chair/bin /opt/chair/config
-for b in chair chair-io chair-estimator chair-controller chair-logger chair-viewer; do
+for b in chair-supervisor chair-io chair-estimator chair-controller chair-logger chair-viewer; do
     install -m 0755 "$src/$b" /opt/chair/bin/
 done
-cp -r "$here/config/chair.toml" "$here/config/iceoryx2.toml" /opt/chair/config/
+cp "$here/config/chair.toml" "$here/config/iceoryx2.toml" /opt/chair/config/
 sed -i 's/^transport = "sim"/transport = "socketcan"/' /opt/chair/config/chair.toml
+install -m 0644 "$here/config/deploy/chair.sysusers" /usr/lib/sysusers.d/chair.conf
+systemd-sysusers /usr/lib/sysusers.d/chair.conf
 install -m 0644 "$here/config/deploy/chair.service" /etc/systemd/system/chair.service
 install -m 0644 "$here/config/deploy/80-can0.network" /etc/systemd/network/80-can0.network
 systemctl daemon-reload
