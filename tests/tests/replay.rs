@@ -55,7 +55,7 @@ fn a_recorded_drive_replays_bit_for_bit_in_one_process_and_through_the_process_s
         // The run folder, the .rrd beside the drive log, or the log itself.
         let r = replay(&drive.join("recording.rrd"), &out, extra);
         assert_eq!(r["commands_identical"], true, "{name}: {r}");
-        assert_eq!(r["recorded_command_sha256"], r["replayed_command_sha256"]);
+        assert_eq!(r["commands"]["recorded_sha256"], r["commands"]["replayed_sha256"]);
         assert_eq!(r["ticks_replayed"], 1500, "{name}: {r}");
         assert!(r["damage"].is_null());
         assert_eq!(r["config_changes"].as_array().unwrap().len(), 0, "{r}");
@@ -151,6 +151,15 @@ fn a_recording_cut_mid_file_replays_up_to_the_cut_and_garbage_is_refused() {
     assert!(damage.contains("cut short"), "{damage}");
     let n = r["ticks_replayed"].as_u64().unwrap() as usize;
     assert!(n > 500 && n < 1000, "{r}");
+    // The report says what it compared: every tick with a recorded command
+    // (the last ones' commands lie beyond the cut), all identical.
+    let c = &r["commands"];
+    let compared = c["compared_ticks"].as_u64().unwrap() as usize;
+    let not_recorded = c["not_recorded_ticks"].as_u64().unwrap() as usize;
+    assert_eq!(compared + not_recorded, n, "{c}");
+    assert!(compared > 500 && not_recorded < 10, "{c}");
+    assert_eq!(c["identical"], true, "{c}");
+    assert_eq!(r["commands_identical"], true, "{r}");
     // What was replayed is what was driven, tick for tick: the estimates and
     // commands (the truth of the last ticks may lie beyond the cut: the
     // logger writes each topic's waiting samples in turn).

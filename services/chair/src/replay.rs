@@ -83,8 +83,9 @@ struct ReplayReport {
     faster_than_real_time: f64,
     first_tick: Option<u64>,
     last_tick: Option<u64>,
-    recorded_command_sha256: String,
-    replayed_command_sha256: String,
+    /// The command streams over the ticks where both have a command.
+    commands: sim::replay::CommandComparison,
+    /// `commands.identical`, kept for readers of earlier reports.
     commands_identical: bool,
     open_loop: OpenLoop,
     signals: Vec<SignalChange>,
@@ -261,8 +262,7 @@ fn write(
         )?;
         figures.push(file.display().to_string());
     }
-    let recorded_hash = sim::replay::command_hash(&was);
-    let replayed_hash = sim::replay::command_hash(&now);
+    let commands = sim::replay::compare_commands(&was, &now);
     let report = ReplayReport {
         recording: path.display().to_string(),
         recorded_build: log.header.build.clone(),
@@ -288,9 +288,8 @@ fn write(
         faster_than_real_time: now.len() as f64 / cfg.rate_hz / i.replay_s.max(1e-9),
         first_tick: now.first().map(|r| r.tick),
         last_tick: now.last().map(|r| r.tick),
-        commands_identical: recorded_hash == replayed_hash,
-        recorded_command_sha256: recorded_hash,
-        replayed_command_sha256: replayed_hash,
+        commands_identical: commands.identical,
+        commands,
         open_loop: OpenLoop {
             statement: OPEN_LOOP,
             tolerance_nm: o.tolerance_nm,
@@ -452,16 +451,26 @@ fn table(r: &ReplayReport) -> String {
             c.key, c.in_recording, c.in_checkout
         );
     }
+    let c = &r.commands;
     let _ = writeln!(
         t,
-        "commands: {} (recorded {}, replayed {})",
-        if r.commands_identical {
+        "commands: {} over {} ticks (recorded {}, replayed {}){}",
+        if c.identical {
             "identical, bit for bit"
         } else {
             "DIFFERENT"
         },
-        &r.recorded_command_sha256[..12],
-        &r.replayed_command_sha256[..12]
+        c.compared_ticks,
+        &c.recorded_sha256[..12],
+        &c.replayed_sha256[..12],
+        if c.not_recorded_ticks > 0 {
+            format!(
+                "; {} replayed ticks have no recorded command, not compared",
+                c.not_recorded_ticks
+            )
+        } else {
+            String::new()
+        }
     );
     let _ = writeln!(
         t,

@@ -160,6 +160,40 @@ pub fn command_hash(records: &[TickRecord]) -> String {
     h.hex()
 }
 
+/// The recorded and replayed command streams over the ticks where both have
+/// a command: a drive log cut short (power lost, the logger killed) or a
+/// logger behind has sensor samples whose command was not recorded; those
+/// ticks are counted, not compared.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct CommandComparison {
+    pub compared_ticks: usize,
+    /// Replayed ticks whose command the recording lacks.
+    pub not_recorded_ticks: usize,
+    /// Over the compared ticks.
+    pub recorded_sha256: String,
+    pub replayed_sha256: String,
+    /// Every compared command equal, bit for bit.
+    pub identical: bool,
+}
+
+pub fn compare_commands(was: &[TickRecord], now: &[TickRecord]) -> CommandComparison {
+    let recorded = |r: &&TickRecord| r.missing & crate::record::Missing::COMMAND == 0;
+    let (a, b): (Vec<TickRecord>, Vec<TickRecord>) = was
+        .iter()
+        .zip(now)
+        .filter(|(a, _)| recorded(a))
+        .map(|(a, b)| (*a, *b))
+        .unzip();
+    let (recorded_sha256, replayed_sha256) = (command_hash(&a), command_hash(&b));
+    CommandComparison {
+        compared_ticks: a.len(),
+        not_recorded_ticks: now.len() - a.len(),
+        identical: recorded_sha256 == replayed_sha256,
+        recorded_sha256,
+        replayed_sha256,
+    }
+}
+
 /// How one signal changed between the recording and the replay.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct SignalChange {
