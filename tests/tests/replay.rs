@@ -55,7 +55,10 @@ fn a_recorded_drive_replays_bit_for_bit_in_one_process_and_through_the_process_s
         // The run folder, the .rrd beside the drive log, or the log itself.
         let r = replay(&drive.join("recording.rrd"), &out, extra);
         assert_eq!(r["commands_identical"], true, "{name}: {r}");
-        assert_eq!(r["commands"]["recorded_sha256"], r["commands"]["replayed_sha256"]);
+        assert_eq!(
+            r["commands"]["recorded_sha256"],
+            r["commands"]["replayed_sha256"]
+        );
         assert_eq!(r["ticks_replayed"], 1500, "{name}: {r}");
         assert!(r["damage"].is_null());
         assert_eq!(r["config_changes"].as_array().unwrap().len(), 0, "{r}");

@@ -264,14 +264,10 @@ pub fn run_mode(rc: &RunConfig, mode: ControlModeParam, opts: &RunOptions) -> Re
                     }
                     !due
                 });
-                if let Some(requests) = &fault_requests {
-                    while let Some(r) = requests.try_recv()? {
-                        if let Some(f) = ProcessFault::from_request(&r) {
-                            sup.inject(&f);
-                        }
-                    }
+                match &fault_requests {
+                    Some(requests) => sup.inject_requested(requests),
+                    None => Ok(()),
                 }
-                Ok(())
             })?;
             if launch.sup.exited_cleanly(ServiceId::Io) {
                 break;

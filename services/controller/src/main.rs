@@ -14,27 +14,17 @@
 
 use anyhow::{Context as _, Result};
 use bus::topics;
-use clap::Parser;
 use msgs::{
     ControllerTelemetry, Estimate, Header, Message, ModeChange, MotorCommand, SensorSample,
 };
 use onboard::control::{Controller, EstimateSource, Paired, Pairing, step_paired};
 use service::cycle_log::CycleLog;
 use service::deadline::NoSensors;
-use service::{
-    CommonArgs, Context, ControllerDeadlines, Flow, Monotonic, ServiceId, Silence, Task, state,
-};
+use service::{Context, ControllerDeadlines, Flow, Monotonic, ServiceId, Silence, Task, state};
 use std::time::Duration;
 
-#[derive(Parser)]
-#[command(
-    name = "chair-controller",
-    version,
-    about = "Adaptive assist, baselines and safety layer"
-)]
+#[derive(clap::Args)]
 struct Args {
-    #[command(flatten)]
-    common: CommonArgs,
     /// Parameter estimates M,K,muM to start from (a restarted controller
     /// carries on from what the previous one last published)
     #[arg(long, value_name = "M,K,MU_M", value_parser = parse_phi)]
@@ -74,11 +64,8 @@ struct ControllerTask {
 
 impl Task for ControllerTask {
     const ID: ServiceId = ServiceId::Controller;
+    const ABOUT: &'static str = "Adaptive assist, baselines and safety layer";
     type Args = Args;
-
-    fn common(args: &Args) -> &CommonArgs {
-        &args.common
-    }
 
     fn start(ctx: &mut Context, args: Args) -> Result<Self> {
         let mut controller = Controller::new(ctx.cfg.onboard());

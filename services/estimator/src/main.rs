@@ -5,24 +5,12 @@
 
 use anyhow::Result;
 use bus::topics;
-use clap::Parser;
 use msgs::{Estimate, EstimateFlags, SensorSample};
 use onboard::estimator::Estimator;
 use service::cycle_log::CycleLog;
 use service::episode::{Edge, Episode};
-use service::{CommonArgs, Context, Flow, ServiceId, Silence, Task, state};
+use service::{Context, Flow, ServiceId, Silence, Task, state};
 use std::time::Duration;
-
-#[derive(Parser)]
-#[command(
-    name = "chair-estimator",
-    version,
-    about = "Slope, speed and acceleration estimation"
-)]
-struct Args {
-    #[command(flatten)]
-    common: CommonArgs,
-}
 
 fn main() -> std::process::ExitCode {
     service::task::main::<EstimatorTask>()
@@ -44,13 +32,10 @@ struct EstimatorTask {
 
 impl Task for EstimatorTask {
     const ID: ServiceId = ServiceId::Estimator;
-    type Args = Args;
+    const ABOUT: &'static str = "Slope, speed and acceleration estimation";
+    type Args = service::task::NoArgs;
 
-    fn common(args: &Args) -> &CommonArgs {
-        &args.common
-    }
-
-    fn start(ctx: &mut Context, _args: Args) -> Result<Self> {
+    fn start(ctx: &mut Context, _args: service::task::NoArgs) -> Result<Self> {
         let period = Duration::from_secs_f64(ctx.cfg.period_s());
         Ok(Self {
             estimator: Estimator::new(ctx.cfg.onboard())?,

@@ -20,7 +20,6 @@
 use anyhow::{Context as _, Result};
 use bus::{CanSide, topics};
 use can::{Codec, Gateway, Transport, TransportKind};
-use clap::Parser;
 use drive_log::RecordedTick;
 use hdrhistogram::Histogram;
 use io_cycle::{Chain, CycleError, IoCycle, IoParams};
@@ -28,15 +27,12 @@ use msgs::{CycleTiming, Header, Message, MotorCommand, PlantTruth, SensorSample}
 use service::cycle_log::{CycleLog, monotonic_ns};
 use service::episode::{Edge, Episode};
 use service::files::{IoReport, Percentiles};
-use service::{CommonArgs, Context, Flow, Monotonic, ServiceId, Task, state};
+use service::{Context, Flow, Monotonic, ServiceId, Task, state};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-#[derive(Parser)]
-#[command(name = "chair-io", version, about = "Clock master and CAN gateway")]
+#[derive(clap::Args)]
 struct Args {
-    #[command(flatten)]
-    common: CommonArgs,
     /// Stop after this many cycles [default: the scenario's duration; forever without a scenario]
     #[arg(long)]
     ticks: Option<u64>,
@@ -111,11 +107,8 @@ fn bus_chain(ctx: &Context) -> Result<BusChain> {
 
 impl Task for IoTask {
     const ID: ServiceId = ServiceId::Io;
+    const ABOUT: &'static str = "Clock master and CAN gateway";
     type Args = Args;
-
-    fn common(args: &Args) -> &CommonArgs {
-        &args.common
-    }
 
     fn start(ctx: &mut Context, args: Args) -> Result<Self> {
         Ok(match &args.replay {

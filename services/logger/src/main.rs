@@ -26,24 +26,16 @@
 //! flushed with the recording and rotated and deleted with it.
 
 use anyhow::{Context as _, Result};
-use clap::Parser;
 use rerun::RecordingStreamBuilder;
 use service::files::LoggerProgress;
 use service::recorder::TopicRecorder;
-use service::{CommonArgs, Context, Flow, ServiceId, Task, state};
+use service::{Context, Flow, ServiceId, Task, state};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use telemetry::Writer;
 
-#[derive(Parser)]
-#[command(
-    name = "chair-logger",
-    version,
-    about = "Records every topic into a Rerun .rrd file"
-)]
+#[derive(clap::Args)]
 struct Args {
-    #[command(flatten)]
-    common: CommonArgs,
     /// The recording to write (one file, for a simulated run)
     #[arg(
         long,
@@ -161,11 +153,8 @@ struct LoggerTask {
 
 impl Task for LoggerTask {
     const ID: ServiceId = ServiceId::Logger;
+    const ABOUT: &'static str = "Records every topic into a Rerun .rrd file";
     type Args = Args;
-
-    fn common(args: &Args) -> &CommonArgs {
-        &args.common
-    }
 
     fn start(ctx: &mut Context, args: Args) -> Result<Self> {
         if ctx.args.realtime {
@@ -235,29 +224,7 @@ impl Task for LoggerTask {
 
     fn cycle(&mut self, ctx: &mut Context) -> Result<Flow> {
         self.topics.wait(self.flush_every);
-        let mut failure = None;
-        let (drive, logger, written, samples) = (
-            &mut self.drive,
-            &mut self.logger,
-            &mut self.written,
-            &mut self.samples,
-        );
-        self.topics.drain(&mut |s| {
-            *samples += 1;
-            written.see(&s);
-            let logged = drive_entry(&s)
-                .map_or(Ok(()), |e| drive.write(&e))
-                .context("writing the drive log")
-                .and_then(|()| logger.log(&s));
-            if let Err(e) = logged
-                && failure.is_none()
-            {
-                failure = Some(e);
-            }
-        })?;
-        if let Some(e) = failure {
-            return Err(e.context("logging a sample"));
-        }
+        self.take()?;
         if self.last_flush.elapsed() >= self.flush_every {
             self.flush()?;
             if let Some(rec) = self.target.next_if_full()? {
@@ -285,20 +252,9 @@ impl Task for LoggerTask {
 
     fn stop(mut self, _ctx: &mut Context) -> Result<u64> {
         // Whatever arrived before the stop request.
-        let (drive, logger, written, samples) = (
-            &mut self.drive,
-            &mut self.logger,
-            &mut self.written,
-            &mut self.samples,
-        );
-        self.topics.drain(&mut |s| {
-            *samples += 1;
-            written.see(&s);
-            if let Some(e) = drive_entry(&s) {
-                let _ = drive.write(&e);
-            }
-            let _ = logger.log(&s);
-        })?;
+        if let Err(e) = self.take() {
+            tracing::error!("{e:#}: the last samples are not all in the recording");
+        }
         self.flush()?;
         tracing::info!(
             samples = self.samples,
@@ -311,6 +267,32 @@ impl Task for LoggerTask {
 }
 
 impl LoggerTask {
+    /// Every sample waiting into the drive log and the recording; the first
+    /// failure is returned once all were taken.
+    fn take(&mut self) -> Result<()> {
+        let mut failure = None;
+        let (drive, logger, written, samples) = (
+            &mut self.drive,
+            &mut self.logger,
+            &mut self.written,
+            &mut self.samples,
+        );
+        self.topics.drain(&mut |s| {
+            *samples += 1;
+            written.see(&s);
+            let logged = drive_entry(&s)
+                .map_or(Ok(()), |e| drive.write(&e))
+                .context("writing the drive log")
+                .and_then(|()| logger.log(&s));
+            if let Err(e) = logged
+                && failure.is_none()
+            {
+                failure = Some(e);
+            }
+        })?;
+        failure.map_or(Ok(()), |e| Err(e.context("logging a sample")))
+    }
+
     /// Recording and drive log to the OS, then the progress file.
     fn flush(&mut self) -> Result<()> {
         self.logger

@@ -8,24 +8,12 @@
 use anyhow::{Context as _, Result};
 use bus::{CanSide, topics};
 use can::{Transport, TransportKind};
-use clap::Parser;
 use msgs::{CanFrame, FaultRequest, PlantTruth};
 use service::cycle_log::CycleLog;
-use service::{CommonArgs, Context, Flow, ServiceId, Task, state};
+use service::{Context, Flow, ServiceId, Task, state};
 use sim::devices::SimulatedChair;
 use sim::faults::FaultSpec;
 use std::time::Duration;
-
-#[derive(Parser)]
-#[command(
-    name = "chair-plant",
-    version,
-    about = "Simulated chair, user, sensors and motor driver on the CAN bus"
-)]
-struct Args {
-    #[command(flatten)]
-    common: CommonArgs,
-}
 
 /// The longest the plant sleeps before looking at its stop flag again.
 const WAIT_NS: u64 = 100_000_000;
@@ -53,13 +41,10 @@ struct PlantTask {
 
 impl Task for PlantTask {
     const ID: ServiceId = ServiceId::Plant;
-    type Args = Args;
+    const ABOUT: &'static str = "Simulated chair, user, sensors and motor driver on the CAN bus";
+    type Args = service::task::NoArgs;
 
-    fn common(args: &Args) -> &CommonArgs {
-        &args.common
-    }
-
-    fn start(ctx: &mut Context, _args: Args) -> Result<Self> {
+    fn start(ctx: &mut Context, _args: service::task::NoArgs) -> Result<Self> {
         let scenario = sim::load::scenario_of(ctx.scenario()?, &ctx.scenario_overrides())?;
         let chair =
             SimulatedChair::new(&ctx.cfg, &scenario).context("building the simulated chair")?;

@@ -23,7 +23,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 use supervision::launch::{READY_WITHIN, interrupted};
 use supervision::watchdog::Watchdog;
-use supervision::{Binaries, Launch, ProcessFault, Roles, Supervisor};
+use supervision::{Binaries, Launch, Roles, Supervisor};
 
 #[derive(Parser)]
 #[command(
@@ -179,15 +179,9 @@ fn supervise(
         watchdog.ready(&status);
         tracing::info!(%status, "the set is up");
         while !stop.load(Ordering::Relaxed) {
-            launch.step(none, |sup, _| {
-                if let Some(requests) = &fault_requests {
-                    while let Some(r) = requests.try_recv()? {
-                        if let Some(f) = ProcessFault::from_request(&r) {
-                            sup.inject(&f);
-                        }
-                    }
-                }
-                Ok(())
+            launch.step(none, |sup, _| match &fault_requests {
+                Some(requests) => sup.inject_requested(requests),
+                None => Ok(()),
             })?;
             watchdog.step(launch.sup.clock().now_ns(), launch.verdict(timeout));
         }

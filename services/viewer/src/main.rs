@@ -6,23 +6,11 @@
 //! connects with `rerun --connect rerun+http://HOST:PORT/proxy`.
 
 use anyhow::{Context as _, Result};
-use clap::Parser;
 use rerun::{MemoryLimit, RecordingStreamBuilder, ServerOptions};
 use service::recorder::{Sample, TopicRecorder};
-use service::{CommonArgs, Context, Flow, ServiceId, Task, state};
+use service::{Context, Flow, ServiceId, Task, state};
 use std::time::Duration;
 use telemetry::Writer;
-
-#[derive(Parser)]
-#[command(
-    name = "chair-viewer",
-    version,
-    about = "Serves live telemetry to Rerun viewers over gRPC"
-)]
-struct Args {
-    #[command(flatten)]
-    common: CommonArgs,
-}
 
 fn main() -> std::process::ExitCode {
     service::task::main::<ViewerTask>()
@@ -37,13 +25,10 @@ struct ViewerTask {
 
 impl Task for ViewerTask {
     const ID: ServiceId = ServiceId::Viewer;
-    type Args = Args;
+    const ABOUT: &'static str = "Serves live telemetry to Rerun viewers over gRPC";
+    type Args = service::task::NoArgs;
 
-    fn common(args: &Args) -> &CommonArgs {
-        &args.common
-    }
-
-    fn start(ctx: &mut Context, _args: Args) -> Result<Self> {
+    fn start(ctx: &mut Context, _args: service::task::NoArgs) -> Result<Self> {
         if ctx.args.realtime {
             service::recorder::yield_to_the_control_path();
         }

@@ -8,6 +8,7 @@
 
 use crate::{CommonArgs, Context, exit_code, state};
 use anyhow::Result;
+use clap::{CommandFactory, FromArgMatches};
 use msgs::ServiceId;
 
 /// What a cycle tells the runner.
@@ -23,11 +24,10 @@ pub enum Flow {
 pub trait Task: Sized {
     /// Which service this is.
     const ID: ServiceId;
-    /// Its command line (the common arguments flattened into it).
-    type Args: clap::Parser;
-
-    /// The common part of the command line.
-    fn common(args: &Self::Args) -> &CommonArgs;
+    /// What it does, for `--help`.
+    const ABOUT: &'static str;
+    /// Its own command-line arguments, beside the common ones ([`NoArgs`]: none).
+    type Args: clap::Args;
 
     /// Open the task's ports and build its core.
     fn start(ctx: &mut Context, args: Self::Args) -> Result<Self>;
@@ -42,6 +42,19 @@ pub trait Task: Sized {
     fn stop(self, ctx: &mut Context) -> Result<u64>;
 }
 
+/// A service without arguments of its own.
+#[derive(clap::Args, Debug, Clone, Copy)]
+pub struct NoArgs;
+
+/// Every service's command line: the common arguments and its own.
+#[derive(clap::Parser)]
+struct Cli<A: clap::Args> {
+    #[command(flatten)]
+    common: CommonArgs,
+    #[command(flatten)]
+    own: A,
+}
+
 /// The process name of a service's binary (`chair-io`).
 pub fn process_name(id: ServiceId) -> String {
     format!("chair-{}", id.name())
@@ -49,13 +62,17 @@ pub fn process_name(id: ServiceId) -> String {
 
 /// A service's `main`: run `T` to its end; on failure log the error and exit non-zero.
 pub fn main<T: Task>() -> std::process::ExitCode {
-    let args = <T::Args as clap::Parser>::parse();
     let name = process_name(T::ID);
-    exit_code(&name, run::<T>(&name, args))
+    let matches = Cli::<T::Args>::command()
+        .name(name.clone())
+        .about(T::ABOUT)
+        .version(env!("CARGO_PKG_VERSION"))
+        .get_matches();
+    let cli = Cli::<T::Args>::from_arg_matches(&matches).unwrap_or_else(|e| e.exit());
+    exit_code(&name, run::<T>(&name, cli.common, cli.own))
 }
 
-fn run<T: Task>(name: &str, args: T::Args) -> Result<()> {
-    let common = T::common(&args).clone();
+fn run<T: Task>(name: &str, common: CommonArgs, args: T::Args) -> Result<()> {
     let (cfg, scenario) = crate::load(&common)?;
     crate::log::init(name, &cfg.logging.level);
     tracing::info!(

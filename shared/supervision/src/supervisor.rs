@@ -194,6 +194,20 @@ impl<P: Processes, C: Clock> Supervisor<P, C> {
         }
     }
 
+    /// Carry out every process fault asked for on the `faults` topic
+    /// (`chair fault`; a device's faults are the devices' business).
+    pub fn inject_requested(
+        &mut self,
+        requests: &bus::Subscriber<msgs::FaultRequest>,
+    ) -> Result<()> {
+        while let Some(r) = requests.try_recv()? {
+            if let Some(f) = ProcessFault::from_request(&r) {
+                self.inject(&f);
+            }
+        }
+        Ok(())
+    }
+
     /// Reap, resume stalled services, and decide restarts. `now_tick` is the
     /// newest tick seen; a dead logger's downtime begins at `logger_since`
     /// (its last flush). A service of [`Roles::essential`] down for good is
