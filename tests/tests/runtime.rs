@@ -370,3 +370,47 @@ fn the_supervisor_fails_clearly_without_a_can_interface() {
     assert!(started.elapsed() < Duration::from_secs(20));
     assert!(pid_of(&["--prefix", &prefix]).is_none());
 }
+
+/// A service with no input (the estimator before io starts, or after io
+/// stopped) still beats once a second: alive, not hung. (Found on the
+/// emulated board: its bring-up took longer than the heartbeat timeout, and
+/// the supervisor killed estimator and controller as hung before io began.)
+#[test]
+fn a_service_waiting_for_input_keeps_beating() {
+    let prefix = format!("beat-test-{}", std::process::id());
+    let listener = bus::Bus::open(
+        "beat-test",
+        &bus::BusConfig {
+            prefix: prefix.clone(),
+            lockstep: false,
+            transport: bus::Transport::default(),
+        },
+    )
+    .unwrap();
+    let health = listener
+        .quiet_subscriber::<msgs::Health>(&bus::topics::HEALTH)
+        .unwrap();
+    let estimator = Killed(
+        Command::new(bin("chair-estimator"))
+            .arg("--config")
+            .arg(repo_root().join("config"))
+            .args(["--prefix", &prefix, "--realtime"])
+            .env("RUST_LOG", "warn")
+            .spawn()
+            .unwrap(),
+    );
+    let mut beats = Vec::new();
+    let until = Instant::now() + Duration::from_millis(3500);
+    while Instant::now() < until {
+        while let Some(h) = health.try_recv().unwrap() {
+            if h.service == msgs::ServiceId::Estimator as u8 {
+                beats.push(h.heartbeat);
+            }
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    drop(estimator);
+    // READY at 0 s, then one a second: 1, 2, 3 (4 on a quick start).
+    assert!(beats.len() >= 3, "heartbeats {beats:?}");
+    assert!(beats.windows(2).all(|w| w[1] == w[0] + 1), "{beats:?}");
+}

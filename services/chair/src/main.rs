@@ -9,6 +9,7 @@ mod doc;
 mod fault_cmd;
 mod matrix;
 mod output;
+mod pushrim;
 mod recorder;
 mod recording;
 mod replay;
@@ -172,6 +173,10 @@ enum Command {
         )]
         font: PathBuf,
     },
+    /// Real people's push-rim recordings (SmartWheel CSV) beside simulated
+    /// runs: pushes, the person's own chair identified, a recording as a profile.
+    #[command(subcommand)]
+    Pushrim(pushrim::PushrimCommand),
     /// Inject a fault into a running set (refused unless faults.enabled = true).
     Fault {
         /// io, estimator, controller, logger, viewer (kill, stall); torque-left,
@@ -373,6 +378,10 @@ fn run(cli: Cli) -> Result<()> {
             Some(index) => trial::run_alone(&dir, &file, index, &set, &out),
             None => trial::run(&dir, &file, &out, runs, &set, doc.as_deref(), &font),
         },
+        Command::Pushrim(cmd) => {
+            let cfg = chair_config::load_chair(&dir.chair_file(), &[])?;
+            pushrim::run(cmd, &cfg)
+        }
         Command::Scenarios => {
             for name in dir.scenario_names() {
                 match sim::load::load_scenario(&dir, &name) {

@@ -156,6 +156,9 @@ pub struct Context {
     stop: Arc<AtomicBool>,
     heartbeat: u64,
     last_beat: std::time::Instant,
+    /// The state and tick of the last heartbeat (repeated by `keep_alive`).
+    last_state: u8,
+    last_tick: u64,
     pub stale_inputs: u64,
     pub deadline_misses: u64,
 }
@@ -218,6 +221,8 @@ impl Context {
             stop,
             heartbeat: 0,
             last_beat: std::time::Instant::now(),
+            last_state: state::STARTING,
+            last_tick: 0,
             stale_inputs: 0,
             deadline_misses: 0,
         })
@@ -307,9 +312,19 @@ impl Context {
         }
     }
 
+    /// A heartbeat once a second with the last state and tick, whatever the
+    /// inputs do: a service waiting for input that does not come (io not
+    /// started yet, or stopped) is alive, and the supervisor must not take
+    /// it for hung. The runner calls it after every cycle.
+    pub fn keep_alive(&mut self) {
+        self.beat(self.last_state, self.last_tick);
+    }
+
     /// Publish a heartbeat with `state` and the counters.
     pub fn health(&mut self, state: u8, tick: u64) {
         self.last_beat = std::time::Instant::now();
+        self.last_state = state;
+        self.last_tick = tick;
         self.heartbeat += 1;
         let h = Health {
             header: Header::new(Health::VERSION, tick, 0),

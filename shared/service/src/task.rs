@@ -96,6 +96,7 @@ fn run<T: Task>(name: &str, common: CommonArgs, args: T::Args) -> Result<()> {
     let mut flow = Flow::Continue;
     while flow == Flow::Continue && !ctx.stop_requested() {
         flow = task.cycle(&mut ctx)?;
+        ctx.keep_alive();
     }
     let why = match flow {
         Flow::Done => "done",

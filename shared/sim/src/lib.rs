@@ -21,6 +21,7 @@ pub mod load;
 pub mod metrics;
 pub mod plant;
 pub mod prbs;
+pub mod pushrim;
 pub mod record;
 pub mod replay;
 pub mod run;

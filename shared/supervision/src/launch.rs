@@ -153,16 +153,12 @@ impl<'a, P: Processes, C: Clock> Launch<'a, P, C> {
         Ok(now_tick)
     }
 
-    /// Kill whoever has gone silent: io, the logger and the viewer beat by
-    /// themselves; estimator and controller only while io's ticks flow.
+    /// Kill whoever has gone silent: every service beats once a second
+    /// whatever its inputs do (`service::Context::keep_alive`), so silence
+    /// means hung.
     fn kill_the_silent(&mut self, timeout: Duration) {
         use ServiceId as S;
-        let now = self.now_ns();
-        let io_fresh = self.watch.fresh(S::Io, now, timeout);
         for id in [S::Io, S::Estimator, S::Controller, S::Logger, S::Viewer] {
-            if matches!(id, S::Estimator | S::Controller) && !io_fresh {
-                continue;
-            }
             self.sup
                 .kill_if_silent(id, self.watch.last_heard_ns(id), timeout);
         }
