@@ -7,7 +7,7 @@ use anyhow::{Context, Result};
 use chair_config::ChairConfig;
 use onboard::params::ControlModeParam;
 use sim::load::RunConfig;
-use sim::scenario::{Scenario, UserParams};
+use sim::scenario::Scenario;
 use std::path::{Path, PathBuf};
 
 /// The folder of a mode's resolved configuration: `config/` for the primary
@@ -34,7 +34,7 @@ pub fn write(
     };
     let mut scenario = scenario.clone();
     // A recorded torque profile stays where it is: its path made absolute.
-    if let UserParams::Csv { path, .. } = &mut scenario.user {
+    if let Some(path) = scenario.user.recorded_path_mut() {
         let base = origin.parent().unwrap_or(Path::new("."));
         let full = std::fs::canonicalize(base.join(&*path))
             .with_context(|| format!("torque profile {path}"))?;

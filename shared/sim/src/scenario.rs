@@ -53,6 +53,17 @@ pub enum UserParams {
         #[serde(skip)]
         profile: TorqueProfile,
     },
+    /// A real person's SmartWheel recording (`sim::pushrim`): the
+    /// instrumented wheel's propulsive moment Mz on both rims.
+    Smartwheel {
+        path: String,
+        /// Begin this far into the recording.
+        #[serde(default, skip_serializing_if = "is_zero")]
+        from_s: f64,
+        /// Filled in by the loader; not written in the scenario file.
+        #[serde(skip)]
+        profile: TorqueProfile,
+    },
     /// Nobody pushes.
     None,
 }
@@ -86,7 +97,38 @@ impl UserParams {
         match self {
             Self::Strokes(u) => &u.hands_free,
             Self::Propulsion(u) => &u.hands_free,
-            Self::Csv { .. } | Self::None => &[],
+            Self::Csv { .. } | Self::Smartwheel { .. } | Self::None => &[],
+        }
+    }
+
+    /// A recorded profile's file (relative to the scenario) and the profile.
+    pub fn recorded(&self) -> Option<(&str, &TorqueProfile)> {
+        match self {
+            Self::Csv { path, profile } | Self::Smartwheel { path, profile, .. } => {
+                Some((path, profile))
+            }
+            _ => None,
+        }
+    }
+
+    fn recorded_mut(&mut self) -> Option<(&mut String, &mut TorqueProfile)> {
+        match self {
+            Self::Csv { path, profile } | Self::Smartwheel { path, profile, .. } => {
+                Some((path, profile))
+            }
+            _ => None,
+        }
+    }
+
+    /// The recorded file's path, to be made absolute by the caller.
+    pub fn recorded_path_mut(&mut self) -> Option<&mut String> {
+        self.recorded_mut().map(|(p, _)| p)
+    }
+
+    /// Set the loaded profile (the loader's).
+    pub fn set_profile(&mut self, loaded: TorqueProfile) {
+        if let Some((_, p)) = self.recorded_mut() {
+            *p = loaded;
         }
     }
 
@@ -95,7 +137,7 @@ impl UserParams {
         match self {
             Self::Strokes(u) => u.steer_bias,
             Self::Propulsion(u) => u.asymmetry,
-            Self::Csv { .. } | Self::None => 0.0,
+            Self::Csv { .. } | Self::Smartwheel { .. } | Self::None => 0.0,
         }
     }
 }

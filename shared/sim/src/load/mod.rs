@@ -39,9 +39,9 @@ pub fn load_scenario(dir: &ConfigDir, name_or_path: &str) -> Result<LoadedScenar
 pub fn scenario_of(file: &ScenarioFile, overrides: &[Override]) -> Result<Scenario, ConfigError> {
     let origin = file.path.display().to_string();
     let mut scenario: Scenario = typed(&origin, file.table.clone())?;
-    if let UserParams::Csv { path: csv, profile } = &mut scenario.user {
-        let csv_path = file.path.parent().unwrap_or(Path::new(".")).join(&*csv);
-        *profile = load_profile(&csv_path)?;
+    let base = file.path.parent().unwrap_or(Path::new("."));
+    if let Some(loaded) = load_recorded(base, &scenario.user)? {
+        scenario.user.set_profile(loaded);
     }
     if !overrides.is_empty() {
         let mut table = toml::Table::try_from(&scenario).map_err(|e| ConfigError::Schema {
@@ -53,17 +53,49 @@ pub fn scenario_of(file: &ScenarioFile, overrides: &[Override]) -> Result<Scenar
             o.apply(&mut table, &origin)?;
         }
         chair_config::validate::finite_numbers(&table, "scenario")?;
-        let profile = match &scenario.user {
-            UserParams::Csv { profile, .. } => Some(profile.clone()),
-            _ => None,
-        };
+        let before = scenario.user.clone();
         scenario = typed(&origin, table)?;
-        if let (UserParams::Csv { profile: p, .. }, Some(loaded)) = (&mut scenario.user, profile) {
-            *p = loaded;
+        // Loaded once; loaded again only if an override chose another file or start.
+        match (before.recorded(), scenario.user.recorded()) {
+            (Some(a), Some(b)) if a.0 == b.0 && before == scenario.user => {
+                let kept = a.1.clone();
+                scenario.user.set_profile(kept);
+            }
+            _ => {
+                if let Some(loaded) = load_recorded(base, &scenario.user)? {
+                    scenario.user.set_profile(loaded);
+                }
+            }
         }
     }
     validate_scenario(&scenario)?;
     Ok(scenario)
+}
+
+/// The torque profile a recorded user pushes with, read from its file
+/// (relative to `base`, the scenario's folder): a `csv` profile, or a
+/// SmartWheel recording's Mz on both hands from `from_s` on.
+fn load_recorded(base: &Path, user: &UserParams) -> Result<Option<TorqueProfile>, ConfigError> {
+    Ok(match user {
+        UserParams::Csv { path, .. } => Some(load_profile(&base.join(path))?),
+        UserParams::Smartwheel { path, from_s, .. } => {
+            let file = base.join(path);
+            let bad = |reason: String| ConfigError::Profile {
+                path: file.clone(),
+                reason,
+            };
+            let text = std::fs::read_to_string(&file).map_err(|e| bad(e.to_string()))?;
+            let rec = crate::pushrim::Recording::parse_smartwheel(&text).map_err(bad)?;
+            if !(from_s.is_finite() && *from_s >= 0.0 && *from_s < rec.duration_s()) {
+                return Err(bad(format!(
+                    "from_s = {from_s} is not within the recording's {:.1} s",
+                    rec.duration_s()
+                )));
+            }
+            Some(rec.both_hands(*from_s))
+        }
+        _ => None,
+    })
 }
 
 /// Read a push-rim torque profile: header row, then `time_s,left_nm,right_nm`.

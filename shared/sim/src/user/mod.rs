@@ -140,7 +140,9 @@ pub fn from_params(p: &UserParams) -> Box<dyn Human> {
     match p {
         UserParams::Strokes(s) => Box::new(StrokeUser::new(s)),
         UserParams::Propulsion(p) => Box::new(PropulsionUser::new(p)),
-        UserParams::Csv { profile, .. } => Box::new(ProfileUser::new(profile)),
+        UserParams::Csv { profile, .. } | UserParams::Smartwheel { profile, .. } => {
+            Box::new(ProfileUser::new(profile))
+        }
         UserParams::None => Box::new(NoUser),
     }
 }
