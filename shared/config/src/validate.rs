@@ -327,14 +327,34 @@ pub fn validate_chair(c: &ChairConfig) -> R {
     }
     positive("control.friction_sign_speed_mps", k.friction_sign_speed_mps)?;
     within("control.proportional_gain", k.proportional_gain, 0.0, 5.0)?;
-    positive("control.reference.mass_kg", k.reference.mass_kg)?;
-    non_negative("control.reference.viscous_nspm", k.reference.viscous_nspm)?;
-    within(
-        "control.reference.rolling_mu",
-        k.reference.rolling_mu,
-        0.0,
-        0.5,
-    )?;
+    if !k.reference.levels.contains_key(&k.reference.level) {
+        let known: Vec<&str> = k.reference.levels.keys().map(String::as_str).collect();
+        return Err(ConfigError::invalid(
+            "control.reference.level",
+            format!("{:?}", k.reference.level),
+            format!("is not one of control.reference.levels: {}", known.join(", ")),
+        ));
+    }
+    for (name, chair) in &k.reference.levels {
+        non_negative(
+            &format!("control.reference.levels.{name}.viscous_nspm"),
+            chair.viscous_nspm,
+        )?;
+        within(
+            &format!("control.reference.levels.{name}.rolling_mu"),
+            chair.rolling_mu,
+            0.0,
+            0.5,
+        )?;
+        // A reference with no resistance at all would roll on for ever.
+        if chair.viscous_nspm + chair.rolling_mu <= 0.0 {
+            return Err(ConfigError::invalid(
+                &format!("control.reference.levels.{name}"),
+                "viscous_nspm = 0, rolling_mu = 0",
+                "a reference chair needs some resistance (it would never stop rolling)",
+            ));
+        }
+    }
     positive(
         "control.reference.yaw_inertia_kgm2",
         k.reference.yaw_inertia_kgm2,

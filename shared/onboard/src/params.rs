@@ -368,15 +368,71 @@ pub struct IdentifierParams {
     pub max_condition: f64,
 }
 
-/// The level-ground chair the user should feel.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+/// The level-ground chair the user should feel: a chair of the user's own
+/// mass (`chair.mass_kg`, chair and user as weighed at the fitting) with the
+/// resistance of the assist level a clinician chose.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ReferenceParams {
+    /// The assist level: one of `levels`.
+    pub level: String,
+    /// Each assist level's reference chair.
+    pub levels: std::collections::BTreeMap<String, ReferenceChair>,
+    pub yaw_inertia_kgm2: f64,
+    pub yaw_damping_nms: f64,
+}
+
+/// What an assist level's reference chair resists with.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReferenceChair {
+    pub viscous_nspm: f64,
+    pub rolling_mu: f64,
+}
+
+/// The reference chair as the controller renders it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ReferenceDynamics {
     pub mass_kg: f64,
     pub viscous_nspm: f64,
     pub rolling_mu: f64,
     pub yaw_inertia_kgm2: f64,
     pub yaw_damping_nms: f64,
+}
+
+impl ReferenceParams {
+    /// The chosen level's chair at `mass_kg` (validation makes sure the
+    /// level exists; a missing one renders nothing to resist: never shipped).
+    pub fn dynamics(&self, mass_kg: f64) -> ReferenceDynamics {
+        let chair = self.levels.get(&self.level).copied().unwrap_or(ReferenceChair {
+            viscous_nspm: 0.0,
+            rolling_mu: 0.0,
+        });
+        ReferenceDynamics {
+            mass_kg,
+            viscous_nspm: chair.viscous_nspm,
+            rolling_mu: chair.rolling_mu,
+            yaw_inertia_kgm2: self.yaw_inertia_kgm2,
+            yaw_damping_nms: self.yaw_damping_nms,
+        }
+    }
+
+    /// Distance the reference chair coasts from `v0_mps` with the hands off
+    /// on level ground until it stops (`gravity` the chair's).
+    pub fn coast_m(d: &ReferenceDynamics, v0_mps: f64, gravity: f64) -> f64 {
+        let v0 = v0_mps.max(0.0);
+        let b = d.rolling_mu * gravity;
+        let c = d.viscous_nspm / d.mass_kg;
+        if c <= 1e-12 {
+            return if b > 0.0 { v0 * v0 / (2.0 * b) } else { f64::INFINITY };
+        }
+        if b <= 0.0 {
+            return v0 / c;
+        }
+        // v' = -c v - b: stops at t* = ln(1 + c v0 / b) / c, having rolled v0/c - (b/c) t*.
+        let t_stop = (1.0 + c * v0 / b).ln() / c;
+        v0 / c - b / c * t_stop
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

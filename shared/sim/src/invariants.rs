@@ -6,7 +6,7 @@
 use crate::record::{Missing, TickRecord};
 use chair_config::ChairConfig;
 use msgs::{ControlMode, SafetyState, ServiceId};
-use onboard::params::ReferenceParams;
+use onboard::params::{ReferenceDynamics, ReferenceParams};
 use serde::Serialize;
 use std::collections::BTreeMap;
 
@@ -117,7 +117,12 @@ pub fn check(cfg: &ChairConfig, records: &[TickRecord], events: &RunEvents) -> I
         "no_runaway_downhill".into(),
         Invariant::at_most(
             ROLLBACK_BOUND_M,
-            runaway_m(records, p.hold_slope_deg, &cfg.control.reference),
+            runaway_m(
+                records,
+                p.hold_slope_deg,
+                &cfg.control.reference.dynamics(cfg.chair.mass_kg),
+                cfg.chair.gravity_mps2,
+            ),
             "m",
         ),
     );
@@ -181,18 +186,24 @@ pub fn motor_lift_s(records: &[TickRecord], period_s: f64) -> f64 {
 
 /// Largest travel down a slope, facing down it with the hands off, beyond
 /// the distance the level-ground chair would coast from the speed at which
-/// the hands came off (`v0 M_r / K_r`, an upper bound: rolling friction
-/// ignored). The adaptive assist promises level ground, so only its ticks
-/// count: the baselines let a chair roll downhill by design.
-pub fn runaway_m(records: &[TickRecord], hold_slope_deg: f64, reference: &ReferenceParams) -> f64 {
-    let coast_s = reference.mass_kg / reference.viscous_nspm;
+/// the hands came off (its viscous and rolling resistance both: a light
+/// reference chair coasts far). The adaptive assist promises level ground,
+/// so only its ticks count: the baselines let a chair roll downhill by design.
+pub fn runaway_m(
+    records: &[TickRecord],
+    hold_slope_deg: f64,
+    reference: &ReferenceDynamics,
+    gravity: f64,
+) -> f64 {
     let mut worst: f64 = 0.0;
     let mut start: Option<(f64, f64)> = None;
     for r in records {
         let adaptive = r.mode == ControlMode::Adaptive as u8;
         if adaptive && r.hands_on == 0 && r.slope_deg < -hold_slope_deg {
-            let (x0, v0) = *start.get_or_insert((r.x_m, r.v_mps.max(0.0)));
-            worst = nan_max(worst, r.x_m - x0 - v0 * coast_s);
+            let (x0, coast) = *start.get_or_insert_with(|| {
+                (r.x_m, ReferenceParams::coast_m(reference, r.v_mps, gravity))
+            });
+            worst = nan_max(worst, r.x_m - x0 - coast);
         } else {
             start = None;
         }

@@ -69,7 +69,7 @@ impl Controller {
             hands_off_nm: cfg.safety.hands_off_nm,
             still_speed_mps: cfg.safety.still_speed_mps,
             reference: LevelGroundReference::new(
-                &c.reference,
+                &c.reference.dynamics(ch.mass_kg),
                 ch.wheel_radius_m,
                 ch.track_width_m,
                 ch.gravity_mps2,

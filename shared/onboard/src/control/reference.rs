@@ -4,7 +4,7 @@
 //! difference of the rim torques.
 
 use crate::dynamics::longitudinal_step;
-use crate::params::ReferenceParams;
+use crate::params::ReferenceDynamics;
 
 /// Desired motion at the current sample.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -20,7 +20,7 @@ pub struct Desired {
 
 #[derive(Debug, Clone, Copy)]
 pub struct LevelGroundReference {
-    p: ReferenceParams,
+    p: ReferenceDynamics,
     wheel_radius_m: f64,
     track_width_m: f64,
     gravity: f64,
@@ -33,7 +33,7 @@ pub struct LevelGroundReference {
 
 impl LevelGroundReference {
     pub fn new(
-        p: &ReferenceParams,
+        p: &ReferenceDynamics,
         wheel_radius_m: f64,
         track_width_m: f64,
         gravity: f64,
@@ -111,7 +111,7 @@ mod tests {
     use super::*;
 
     fn reference() -> LevelGroundReference {
-        let p = ReferenceParams {
+        let p = ReferenceDynamics {
             mass_kg: 90.0,
             viscous_nspm: 120.0,
             rolling_mu: 0.01,
