@@ -14,8 +14,8 @@ pub enum PushrimCommand {
     /// Per record: cadence, push time and angle, peak and mean Mz, rate of
     /// rise, speed, work per metre (and each push with --pushes).
     Analyse {
-        /// [NAME=]PATH: a SmartWheel CSV file, or a run folder (its ticks.csv:
-        /// the simulated person's left-hand torque and the chair's path)
+        /// [NAME=]PATH: a SmartWheel CSV file, a run's ticks*.csv or a run
+        /// folder (its ticks.csv: the person's left-hand torque and the chair's path)
         #[arg(required = true, value_parser = parse_named)]
         records: Vec<(String, PathBuf)>,
         /// Also list every push of every record
@@ -74,12 +74,19 @@ pub fn read_smartwheel(path: &Path) -> Result<Recording> {
         .map_err(|e| anyhow::anyhow!("{}: not a SmartWheel CSV file: {e}", path.display()))
 }
 
-/// A record: a SmartWheel file, or a run folder's ticks.csv.
+/// A record: a SmartWheel file, a run's ticks file (`ticks*.csv`, with its
+/// header), or a run folder (its ticks.csv).
 fn read_record(path: &Path, wheel_radius_m: f64) -> Result<Recording> {
-    if !path.is_dir() {
-        return read_smartwheel(path);
-    }
-    let ticks = path.join("ticks.csv");
+    let ticks = if path.is_dir() {
+        path.join("ticks.csv")
+    } else {
+        let head = std::fs::read_to_string(path)
+            .with_context(|| format!("reading {}", path.display()))?;
+        if !head.starts_with("tick,") {
+            return read_smartwheel(path);
+        }
+        path.to_path_buf()
+    };
     let mut rows = csv::Reader::from_path(&ticks)
         .with_context(|| format!("{}: a run folder has ticks.csv", path.display()))?;
     let header = rows.headers()?.clone();

@@ -1,0 +1,144 @@
+//! A real person at the rims: a SmartWheel recording nobody here made
+//! (Kinetics Toolkit's overground propulsion sample, data/pushrim/) on both
+//! rims of the shipped chair, against the person's own distance on their own
+//! chair; the simulated person fitted to it; the other recordings' people on
+//! the chair too.
+
+use serde_json::Value;
+use std::path::Path;
+use system_tests::{chair, repo_root, sim};
+
+const RECORD: &str = "data/pushrim/kineticstoolkit/sample_swl_overground_propulsion_withrubber.csv";
+
+/// A run's `ticks*.csv` as (t_s, x_m, v_mps, slope_deg) rows.
+fn path_of(file: &Path) -> Vec<[f64; 4]> {
+    let mut rows = csv::Reader::from_path(file).unwrap();
+    let h = rows.headers().unwrap().clone();
+    let col = |n: &str| h.iter().position(|c| c == n).unwrap();
+    let (t, x, v, s) = (col("t_s"), col("x_m"), col("v_mps"), col("slope_deg"));
+    rows.records()
+        .map(|r| {
+            let r = r.unwrap();
+            [t, x, v, s].map(|i| r[i].parse::<f64>().unwrap())
+        })
+        .collect()
+}
+
+/// `chair pushrim analyse` of one record, as JSON-like numbers from its table row.
+fn analysed(path: &Path) -> Vec<String> {
+    let o = chair(&["pushrim", "analyse", &format!("r={}", path.display())]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out = String::from_utf8_lossy(&o.stdout).into_owned();
+    let row = out
+        .lines()
+        .find(|l| l.starts_with("| r |"))
+        .unwrap_or_else(|| panic!("{out}"))
+        .to_string();
+    row.split('|').map(|c| c.trim().to_string()).collect()
+}
+
+/// The median of a `p50 (p5-p95)` cell, or the number of a plain one.
+fn median(cell: &str) -> f64 {
+    cell.split_whitespace().next().unwrap().parse().unwrap()
+}
+
+fn all_held(s: &Value, mode: &str) {
+    let inv = s["by_mode"][mode]["invariants"].as_object().unwrap();
+    for (name, i) in inv {
+        assert_eq!(i["held"], true, "{mode}: invariant {name} broke: {i}");
+    }
+}
+
+/// The person rolled 27.6 m on their own chair (the wheel angle of the same
+/// file); their push on the shipped chair, assisted, within 15 % of that;
+/// without assist the heavy chair it would be.
+#[test]
+fn the_recorded_push_takes_the_assisted_chair_as_far_as_the_person_went() {
+    let d = tempfile::tempdir().unwrap();
+    let record = repo_root().join(RECORD);
+    let own = analysed(&record);
+    let own_distance_m = median(&own[10]);
+    assert!((27.0..28.0).contains(&own_distance_m), "{own:?}");
+    let s = sim("real-push-level", d.path(), &[]);
+    for mode in ["adaptive", "proportional", "none"] {
+        all_held(&s, mode);
+    }
+    let distance = |file: &str| path_of(&d.path().join(file)).last().unwrap()[1];
+    let adaptive = distance("ticks.csv");
+    let none = distance("ticks-none.csv");
+    assert!(
+        (adaptive / own_distance_m - 1.0).abs() <= 0.15,
+        "assisted {adaptive:.1} m against the person's own {own_distance_m:.1} m"
+    );
+    assert!(
+        none < 0.4 * own_distance_m,
+        "without assist the chair is heavy: {none:.1} m"
+    );
+    // The analysis of the run sees the record's pushes and the chair's distance.
+    let run = analysed(&d.path().join("ticks.csv"));
+    assert_eq!(run[2], own[2], "the same pushes: {run:?} {own:?}");
+    assert!((median(&run[10]) - adaptive).abs() < 0.1);
+}
+
+/// Level ground, then up 4 degrees from 10 m: assisted, the push keeps its
+/// level-ground speed on the slope (within 10 %); without assist it never
+/// gets there.
+#[test]
+fn up_a_slope_the_recorded_push_keeps_its_level_speed() {
+    let d = tempfile::tempdir().unwrap();
+    let s = sim("real-push-slope", d.path(), &[]);
+    for mode in ["adaptive", "proportional", "none"] {
+        all_held(&s, mode);
+    }
+    let rows = path_of(&d.path().join("ticks.csv"));
+    let mean = |f: &dyn Fn(&[f64; 4]) -> bool| {
+        let v: Vec<f64> = rows.iter().filter(|r| f(r)).map(|r| r[2]).collect();
+        assert!(v.len() > 300, "{} ticks", v.len());
+        v.iter().sum::<f64>() / v.len() as f64
+    };
+    let on_slope_from = rows
+        .iter()
+        .find(|r| r[3] > 3.99)
+        .expect("the chair reaches the slope")[0];
+    let level = mean(&|r| r[0] >= 5.0 && r[3] < 0.01);
+    let slope = mean(&|r| r[0] >= on_slope_from + 3.0);
+    assert!(
+        (slope / level - 1.0).abs() <= 0.10,
+        "level {level:.3} m/s, slope {slope:.3} m/s"
+    );
+    let none = path_of(&d.path().join("ticks-none.csv"));
+    assert!(none.iter().all(|r| r[3] < 0.5), "the unassisted push reached the slope");
+}
+
+/// The other recordings' people (a start, cruise and braked stop; four of
+/// them), each with their own mass as identified, on the chair: their
+/// distance within 20 % of their own.
+#[test]
+fn other_recorded_people_go_about_as_far_on_the_chair_as_on_their_own() {
+    let d = tempfile::tempdir().unwrap();
+    for (file, mass_kg) in [("sample_sw_csvtxt.csv", 91.0), ("smartwheel.csv", 61.0)] {
+        let record = repo_root().join("data/pushrim/kineticstoolkit").join(file);
+        let own_distance_m = median(&analysed(&record)[10]);
+        let out = d.path().join(file);
+        let path = format!("scenario.user.path={:?}", record.display().to_string());
+        let mass = format!("chair.mass_kg={mass_kg}");
+        let s = sim(
+            "real-push-level",
+            &out,
+            &[
+                "--set",
+                &path,
+                "--set",
+                "scenario.duration_s=66.0",
+                "--set",
+                &mass,
+            ],
+        );
+        all_held(&s, "adaptive");
+        let assisted = path_of(&out.join("ticks.csv")).last().unwrap()[1];
+        assert!(
+            (assisted / own_distance_m - 1.0).abs() <= 0.20,
+            "{file}: assisted {assisted:.1} m against their own {own_distance_m:.1} m"
+        );
+    }
+}
