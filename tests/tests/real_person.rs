@@ -80,34 +80,46 @@ fn the_recorded_push_takes_the_assisted_chair_as_far_as_the_person_went() {
     assert!((median(&run[10]) - adaptive).abs() < 0.1);
 }
 
-/// Level ground, then up 4 degrees from 10 m: assisted, the push keeps its
-/// level-ground speed on the slope (within 10 %); without assist it never
-/// gets there.
+/// Level ground, then up 4 degrees from 10 m: assisted, the push rolls on
+/// the slope as the same push rolls on level ground at the same moments
+/// (within 10 %; the recorded person slows over the record either way);
+/// without assist it never gets there.
 #[test]
-fn up_a_slope_the_recorded_push_keeps_its_level_speed() {
+fn up_a_slope_the_recorded_push_rolls_as_on_level_ground() {
     let d = tempfile::tempdir().unwrap();
-    let s = sim("real-push-slope", d.path(), &[]);
+    let (up, flat) = (d.path().join("up"), d.path().join("flat"));
+    let s = sim("real-push-slope", &up, &[]);
     for mode in ["adaptive", "proportional", "none"] {
         all_held(&s, mode);
     }
-    let rows = path_of(&d.path().join("ticks.csv"));
-    let mean = |f: &dyn Fn(&[f64; 4]) -> bool| {
-        let v: Vec<f64> = rows.iter().filter(|r| f(r)).map(|r| r[2]).collect();
-        assert!(v.len() > 300, "{} ticks", v.len());
-        v.iter().sum::<f64>() / v.len() as f64
-    };
-    let on_slope_from = rows
+    sim("real-push-level", &flat, &[]);
+    let (slope_run, level_run) = (
+        path_of(&up.join("ticks.csv")),
+        path_of(&flat.join("ticks.csv")),
+    );
+    let on_slope_from = slope_run
         .iter()
         .find(|r| r[3] > 3.99)
         .expect("the chair reaches the slope")[0];
-    let level = mean(&|r| r[0] >= 5.0 && r[3] < 0.01);
-    let slope = mean(&|r| r[0] >= on_slope_from + 3.0);
+    let mean_from = |rows: &[[f64; 4]]| {
+        let v: Vec<f64> = rows
+            .iter()
+            .filter(|r| r[0] >= on_slope_from + 3.0)
+            .map(|r| r[2])
+            .collect();
+        assert!(v.len() > 500, "{} ticks on the slope", v.len());
+        v.iter().sum::<f64>() / v.len() as f64
+    };
+    let (up_mps, level_mps) = (mean_from(&slope_run), mean_from(&level_run));
     assert!(
-        (slope / level - 1.0).abs() <= 0.10,
-        "level {level:.3} m/s, slope {slope:.3} m/s"
+        (up_mps / level_mps - 1.0).abs() <= 0.10,
+        "on the slope {up_mps:.3} m/s, the same push on level ground {level_mps:.3} m/s"
     );
-    let none = path_of(&d.path().join("ticks-none.csv"));
-    assert!(none.iter().all(|r| r[3] < 0.5), "the unassisted push reached the slope");
+    let none = path_of(&up.join("ticks-none.csv"));
+    assert!(
+        none.iter().all(|r| r[3] < 0.5),
+        "the unassisted push reached the slope"
+    );
 }
 
 /// The other recordings' people (a start, cruise and braked stop; four of
@@ -141,4 +153,36 @@ fn other_recorded_people_go_about_as_far_on_the_chair_as_on_their_own() {
             "{file}: assisted {assisted:.1} m against their own {own_distance_m:.1} m"
         );
     }
+}
+
+/// The simulated person (`propulsion`) fitted to the record, on the
+/// record's own chair at its speed: cadence, push time, peak and mean Mz each
+/// within 20 % of the real record's, analysed the same way.
+#[test]
+fn the_simulated_person_pushes_like_the_recorded_one() {
+    let d = tempfile::tempdir().unwrap();
+    sim("recorded-person-model", d.path(), &[]);
+    let real = analysed(&repo_root().join(RECORD));
+    let model = analysed(&d.path().join("ticks.csv"));
+    // Columns: | name | pushes | cadence | push time | angle | peak | mean | rise | speed | distance | work |
+    for (col, what) in [
+        (3, "cadence"),
+        (4, "push time"),
+        (6, "peak Mz"),
+        (7, "mean Mz"),
+    ] {
+        let (r, m) = (median(&real[col]), median(&model[col]));
+        assert!(
+            (m / r - 1.0).abs() <= 0.20,
+            "{what}: model {m} against the record's {r}\nreal {real:?}\nmodel {model:?}"
+        );
+    }
+    // Its cruise after the first pushes is at the record's speed.
+    let rows = path_of(&d.path().join("ticks.csv"));
+    let cruise: Vec<f64> = rows.iter().filter(|r| r[0] >= 20.0).map(|r| r[2]).collect();
+    let v = cruise.iter().sum::<f64>() / cruise.len() as f64;
+    assert!(
+        (v / median(&real[9]) - 1.0).abs() <= 0.10,
+        "cruise {v:.2} m/s"
+    );
 }

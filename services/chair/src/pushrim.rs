@@ -80,8 +80,8 @@ fn read_record(path: &Path, wheel_radius_m: f64) -> Result<Recording> {
     let ticks = if path.is_dir() {
         path.join("ticks.csv")
     } else {
-        let head = std::fs::read_to_string(path)
-            .with_context(|| format!("reading {}", path.display()))?;
+        let head =
+            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
         if !head.starts_with("tick,") {
             return read_smartwheel(path);
         }

@@ -332,7 +332,10 @@ pub fn validate_chair(c: &ChairConfig) -> R {
         return Err(ConfigError::invalid(
             "control.reference.level",
             format!("{:?}", k.reference.level),
-            format!("is not one of control.reference.levels: {}", known.join(", ")),
+            format!(
+                "is not one of control.reference.levels: {}",
+                known.join(", ")
+            ),
         ));
     }
     for (name, chair) in &k.reference.levels {

@@ -404,10 +404,14 @@ impl ReferenceParams {
     /// The chosen level's chair at `mass_kg` (validation makes sure the
     /// level exists; a missing one renders nothing to resist: never shipped).
     pub fn dynamics(&self, mass_kg: f64) -> ReferenceDynamics {
-        let chair = self.levels.get(&self.level).copied().unwrap_or(ReferenceChair {
-            viscous_nspm: 0.0,
-            rolling_mu: 0.0,
-        });
+        let chair = self
+            .levels
+            .get(&self.level)
+            .copied()
+            .unwrap_or(ReferenceChair {
+                viscous_nspm: 0.0,
+                rolling_mu: 0.0,
+            });
         ReferenceDynamics {
             mass_kg,
             viscous_nspm: chair.viscous_nspm,
@@ -424,7 +428,11 @@ impl ReferenceParams {
         let b = d.rolling_mu * gravity;
         let c = d.viscous_nspm / d.mass_kg;
         if c <= 1e-12 {
-            return if b > 0.0 { v0 * v0 / (2.0 * b) } else { f64::INFINITY };
+            return if b > 0.0 {
+                v0 * v0 / (2.0 * b)
+            } else {
+                f64::INFINITY
+            };
         }
         if b <= 0.0 {
             return v0 / c;
