@@ -122,6 +122,7 @@ pub fn check(cfg: &ChairConfig, records: &[TickRecord], events: &RunEvents) -> I
                 p.hold_slope_deg,
                 &cfg.control.reference.dynamics(cfg.chair.mass_kg),
                 cfg.chair.gravity_mps2,
+                1.0 + cfg.estimator.wheel_scale.max_error_pct.max(0.0) * 1e-2,
             ),
             "m",
         ),
@@ -189,11 +190,16 @@ pub fn motor_lift_s(records: &[TickRecord], period_s: f64) -> f64 {
 /// the hands came off (its viscous and rolling resistance both: a light
 /// reference chair coasts far). The adaptive assist promises level ground,
 /// so only its ticks count: the baselines let a chair roll downhill by design.
+/// The reference coasts in the estimator's metres, whose scale (the wheels'
+/// real radius, learnt) is trusted to `speed_scale`: from a speed that much
+/// above the true one a light reference coasts that much further (10 m at
+/// 1.4 m/s: 2 % of radius is 20 cm).
 pub fn runaway_m(
     records: &[TickRecord],
     hold_slope_deg: f64,
     reference: &ReferenceDynamics,
     gravity: f64,
+    speed_scale: f64,
 ) -> f64 {
     let mut worst: f64 = 0.0;
     let mut start: Option<(f64, f64)> = None;
@@ -201,7 +207,11 @@ pub fn runaway_m(
         let adaptive = r.mode == ControlMode::Adaptive as u8;
         if adaptive && r.hands_on == 0 && r.slope_deg < -hold_slope_deg {
             let (x0, coast) = *start.get_or_insert_with(|| {
-                (r.x_m, ReferenceParams::coast_m(reference, r.v_mps, gravity))
+                (
+                    r.x_m,
+                    speed_scale
+                        * ReferenceParams::coast_m(reference, speed_scale * r.v_mps, gravity),
+                )
             });
             worst = nan_max(worst, r.x_m - x0 - coast);
         } else {

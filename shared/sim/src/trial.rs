@@ -406,9 +406,10 @@ impl Sampled {
     }
 }
 
-/// The effort windows of a run, from what happened: level ground from 3 s
-/// until the slope begins, the slope from 3 s after the chair is fully on it
-/// until the hands come off. `None` where a window is under 4 s.
+/// The effort windows of a run, from what happened: level ground from
+/// [`CRUISE_FROM_S`] (the start from rest behind) until the slope begins, the
+/// slope from 3 s after the chair is fully on it until the hands come off.
+/// `None` where a window is under 4 s.
 pub fn windows(records: &[TickRecord], s: &Sampled) -> (Option<[f64; 2]>, Option<[f64; 2]>) {
     let off_level = records
         .iter()
@@ -421,10 +422,23 @@ pub fn windows(records: &[TickRecord], s: &Sampled) -> (Option<[f64; 2]>, Option
     let end = records.last().map_or(0.0, |r| r.t_s);
     let hands_off = s.user.hands_free.first().map_or(end, |w| w[0]);
     let window = |a: f64, b: f64| (b - a >= 4.0).then_some([a, b]);
-    let level = window(3.0, off_level.unwrap_or(hands_off) - 1.0);
+    let level = window(CRUISE_FROM_S, off_level.unwrap_or(hands_off) - 1.0);
     let uphill = on_slope.and_then(|t| window(t + 3.0, hands_off - 0.5));
     (level, uphill)
 }
+
+/// Where a person has got over their start from rest and cruises (the
+/// recorded person's model reaches its cruise in 8-12 s; the trial's people
+/// start harder).
+pub const CRUISE_FROM_S: f64 = 20.0;
+
+/// Every stroke of a window but its first: a person regulating towards
+/// their speed varies push by push (the paper's four strokes measure that
+/// variation more than the slope's).
+pub const TRIAL_STROKES: crate::effort::Selection = crate::effort::Selection {
+    skip: 1,
+    keep: usize::MAX,
+};
 
 /// Evaluate a run with the windows found from its records.
 pub fn evaluate_run(
@@ -437,6 +451,7 @@ pub fn evaluate_run(
     let mut scenario = scenario.clone();
     scenario.evaluation.level_window_s = level;
     scenario.evaluation.uphill_window_s = uphill;
+    scenario.evaluation.strokes = TRIAL_STROKES;
     evaluate(cfg, &scenario, run)
 }
 
@@ -446,6 +461,8 @@ pub struct RunFigures {
     pub slope_rmse_deg: f64,
     pub m_err_pct: f64,
     pub k_err_pct: f64,
+    /// K's error in N s/m (a light chair's K is small: its per cent is not the measure).
+    pub k_err_nspm: f64,
     pub mu_m_err_pct: f64,
     /// 1 when the controller reported mu M identified, 0 when not.
     pub mu_m_identified: f64,
@@ -458,6 +475,14 @@ pub struct RunFigures {
     /// effort ratio is 1 by construction and this ratio tells the assist's
     /// promise instead (1: the slope felt like level ground).
     pub speed_ratio: f64,
+    /// Share of the two windows' ticks where a safety limit held the assist
+    /// back (torque limit, speed governor, downhill governor, anti-tip
+    /// rule): there the chair keeps its limit, not the level-ground feel.
+    pub limited_share: f64,
+    /// The effort and speed ratios of runs the limits left alone (under 2 %
+    /// of the windows limited): the level-ground promise itself.
+    pub effort_ratio_free: f64,
+    pub speed_ratio_free: f64,
     pub level_speed_mps: f64,
     pub drift_m: f64,
     pub max_speed_mps: f64,
@@ -472,15 +497,19 @@ pub struct RunFigures {
 }
 
 impl RunFigures {
-    pub const NAMES: [&str; 16] = [
+    pub const NAMES: [&str; 20] = [
         "slope_rmse_deg",
         "m_err_pct",
         "k_err_pct",
+        "k_err_nspm",
         "mu_m_err_pct",
         "mu_m_identified",
         "resistance_err_pct",
         "effort_ratio",
         "speed_ratio",
+        "limited_share",
+        "effort_ratio_free",
+        "speed_ratio_free",
         "level_speed_mps",
         "drift_m",
         "max_speed_mps",
@@ -509,10 +538,41 @@ impl RunFigures {
             })
         };
         let level_speed = mean_speed(level);
+        let held_back = msgs::SafetyReason::TORQUE_LIMIT
+            | msgs::SafetyReason::SPEED_LIMIT
+            | msgs::SafetyReason::DOWNHILL_LIMIT
+            | msgs::SafetyReason::TIP_LIMIT;
+        let in_windows: Vec<&TickRecord> = records
+            .iter()
+            .filter(|r| {
+                [level, uphill]
+                    .iter()
+                    .flatten()
+                    .any(|[a, b]| r.t_s >= *a && r.t_s < *b)
+            })
+            .collect();
+        let limited_share = if in_windows.is_empty() {
+            nan
+        } else {
+            in_windows
+                .iter()
+                .filter(|r| {
+                    msgs::SafetyReason {
+                        bits: r.safety_reasons,
+                    }
+                    .intersects(held_back)
+                })
+                .count() as f64
+                / in_windows.len() as f64
+        };
+        let effort_ratio = m.effort.ratio_uphill_level.unwrap_or(nan);
+        let speed_ratio = mean_speed(uphill) / level_speed;
+        let free = |v: f64| if limited_share < 0.02 { v } else { nan };
         Self {
             slope_rmse_deg: m.slope.rmse_deg,
             m_err_pct: p.map_or(nan, |p| p.M_err_pct.abs()),
             k_err_pct: p.map_or(nan, |p| p.K_err_pct.abs()),
+            k_err_nspm: p.map_or(nan, |p| (p.K_err_pct * s.viscous_nspm / 100.0).abs()),
             mu_m_err_pct: p.map_or(nan, |p| p.mu_M_err_pct.abs()),
             mu_m_identified: p.map_or(nan, |p| f64::from(u8::from(p.identified.contains(&"mu_M")))),
             resistance_err_pct: p.map_or(nan, |p| {
@@ -524,8 +584,11 @@ impl RunFigures {
                 let lumped = s.mass_kg * (s.rolling_mu - residual_deg.to_radians());
                 100.0 * ((p.mu_M_kg - lumped) / lumped).abs()
             }),
-            effort_ratio: m.effort.ratio_uphill_level.unwrap_or(nan),
-            speed_ratio: mean_speed(uphill) / level_speed,
+            effort_ratio,
+            speed_ratio,
+            limited_share,
+            effort_ratio_free: free(effort_ratio),
+            speed_ratio_free: free(speed_ratio),
             level_speed_mps: level_speed,
             drift_m: m.handsfree.as_ref().and_then(|h| h.drift_m).unwrap_or(nan),
             max_speed_mps: m.safety.max_speed_mps,
@@ -540,16 +603,20 @@ impl RunFigures {
         }
     }
 
-    pub fn values(&self) -> [f64; 16] {
+    pub fn values(&self) -> [f64; 20] {
         [
             self.slope_rmse_deg,
             self.m_err_pct,
             self.k_err_pct,
+            self.k_err_nspm,
             self.mu_m_err_pct,
             self.mu_m_identified,
             self.resistance_err_pct,
             self.effort_ratio,
             self.speed_ratio,
+            self.limited_share,
+            self.effort_ratio_free,
+            self.speed_ratio_free,
             self.level_speed_mps,
             self.drift_m,
             self.max_speed_mps,

@@ -250,6 +250,26 @@ impl Controller {
                 | SafetyReason::TIP_LIMIT,
         );
         match safe.state {
+            // Held below the reference by the speed governor: the reference
+            // follows the chair. Left to run ahead (a light reference
+            // chair downhill at its cruise), it wound the tracking error up
+            // and the chair kept the governed speed after the hands came off
+            // instead of coasting to rest: a trial run ran 1.5 m past the
+            // reference's coast on 4.4 degrees.
+            SafetyState::Limited
+                if safe
+                    .reasons
+                    .intersects(SafetyReason::SPEED_LIMIT | SafetyReason::DOWNHILL_LIMIT)
+                    && d.v_mps > est.speed_mps
+                    && est.speed_mps.is_finite() =>
+            {
+                self.reference.resync(
+                    est.position_m,
+                    est.speed_mps,
+                    est.yaw_rad,
+                    est.yaw_rate_radps,
+                )
+            }
             SafetyState::Assist | SafetyState::Limited => {}
             // Degraded: the reference follows the chair, so full assist resumes without a jolt.
             SafetyState::Degraded if est.speed_mps.is_finite() => self.reference.resync(
