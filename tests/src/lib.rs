@@ -41,8 +41,24 @@ pub fn level_push_scenario(dir: &Path, duration_s: f64, extra: &str) -> PathBuf 
         "the base scenario changed"
     );
     let text = base.replace("duration_s = 6.0", &format!("duration_s = {duration_s:?}"));
+    // The base has a [set] (the paper's chair): the extra's keys join it.
+    let (mut set_lines, mut rest) = (String::new(), String::new());
+    let mut in_set = false;
+    for line in extra.lines() {
+        if line.trim_start().starts_with('[') {
+            in_set = line.trim() == "[set]";
+            if in_set {
+                continue;
+            }
+        }
+        let to = if in_set { &mut set_lines } else { &mut rest };
+        to.push_str(line);
+        to.push('\n');
+    }
+    assert!(text.contains("\n[set]\n"), "the base scenario has a [set]");
+    let text = text.replacen("\n[set]\n", &format!("\n[set]\n{set_lines}"), 1);
     let path = dir.join("scenario.toml");
-    std::fs::write(&path, format!("{text}\n{extra}")).expect("write the scenario");
+    std::fs::write(&path, format!("{text}\n{rest}")).expect("write the scenario");
     path
 }
 

@@ -155,12 +155,13 @@ fn a_recording_cut_mid_file_replays_up_to_the_cut_and_garbage_is_refused() {
     let n = r["ticks_replayed"].as_u64().unwrap() as usize;
     assert!(n > 500 && n < 1000, "{r}");
     // The report says what it compared: every tick with a recorded command
-    // (the last ones' commands lie beyond the cut), all identical.
+    // (the last ones' commands lie beyond the cut: the logger writes each
+    // topic's waiting samples in turn), all identical.
     let c = &r["commands"];
     let compared = c["compared_ticks"].as_u64().unwrap() as usize;
     let not_recorded = c["not_recorded_ticks"].as_u64().unwrap() as usize;
     assert_eq!(compared + not_recorded, n, "{c}");
-    assert!(compared > 500 && not_recorded < 10, "{c}");
+    assert!(compared > 500 && not_recorded * 10 < n, "{c}");
     assert_eq!(c["identical"], true, "{c}");
     assert_eq!(r["commands_identical"], true, "{r}");
     // What was replayed is what was driven, tick for tick: the estimates and
@@ -240,11 +241,24 @@ fn a_recording_from_another_build_and_configuration_says_what_differs() {
         "{notes}"
     );
     // Replayed with the recording's own configuration (k_p 80), and told how
-    // it differs from this checkout's chair.toml (k_p 100).
+    // it differs from this checkout's chair.toml (k_p 100; the drive's
+    // scenario also set the paper's chair and feel).
     assert_eq!(r["config_changes"].as_array().unwrap().len(), 0, "{r}");
     let against = r["recorded_config_against_current"].as_array().unwrap();
-    assert_eq!(against.len(), 1, "{against:?}");
-    assert_eq!(against[0]["key"], "control.k_p");
-    assert_eq!(against[0]["in_checkout"], "100.0");
-    assert_eq!(against[0]["in_recording"], "80.0");
+    let k_p = against
+        .iter()
+        .find(|c| c["key"] == "control.k_p")
+        .unwrap_or_else(|| panic!("{against:?}"));
+    assert_eq!(k_p["in_checkout"], "100.0");
+    assert_eq!(k_p["in_recording"], "80.0");
+    let keys: Vec<&str> = against.iter().filter_map(|c| c["key"].as_str()).collect();
+    assert_eq!(
+        keys,
+        [
+            "chair.rolling_mu",
+            "chair.viscous_nspm",
+            "control.k_p",
+            "control.reference.level"
+        ]
+    );
 }

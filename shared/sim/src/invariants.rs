@@ -401,7 +401,8 @@ mod tests {
             r.x_m = 1.0 - 0.005 * i as f64;
         }
         // Hands off facing down 5 degrees from 0.1 m/s: 0.14 m travelled,
-        // 0.075 m of it the level-ground coast.
+        // beyond the level-ground coast (rolling friction and the trusted
+        // speed scale counted).
         for (i, r) in records[125..140].iter_mut().enumerate() {
             r.hands_on = 0;
             r.slope_deg = -5.0;
@@ -438,7 +439,15 @@ mod tests {
         let (rollback, held) = worst("rollback_on_slope");
         assert!((rollback - 0.045).abs() < 1e-9 && !held);
         let (runaway, held) = worst("no_runaway_downhill");
-        assert!((runaway - 0.065).abs() < 1e-9 && !held, "{runaway}");
+        let scale = 1.0 + cfg.estimator.wheel_scale.max_error_pct * 1e-2;
+        let reference = cfg.control.reference.dynamics(cfg.chair.mass_kg);
+        let coast =
+            scale * ReferenceParams::coast_m(&reference, scale * 0.1, cfg.chair.gravity_mps2);
+        assert!(coast > 0.03 && coast < 0.1, "{coast}");
+        assert!(
+            (runaway - (0.14 - coast)).abs() < 1e-9 && !held,
+            "{runaway}"
+        );
         let (resume, held) = worst("assist_resumes_after_restart");
         assert!((resume - 0.6).abs() < 1e-9 && !held);
         assert_eq!(

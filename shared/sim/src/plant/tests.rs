@@ -37,8 +37,16 @@ fn steady_speed_on_level_ground_follows_eq_2() {
     let mut p = plant(vec![[0.0, 0.0]]);
     // tau = K R v + M R g mu at steady state.
     let tau = 40.0;
-    run(&mut p, &mut Push(tau), DriveInput::default(), 20.0);
-    let expected = (tau / 0.3 - 90.0 * 9.81 * 0.01) / 120.0;
+    // Twenty time constants M/K of the shipped chair.
+    let c = chair_config().chair;
+    run(
+        &mut p,
+        &mut Push(tau),
+        DriveInput::default(),
+        20.0 * c.mass_kg / c.viscous_nspm,
+    );
+    let expected =
+        (tau / c.wheel_radius_m - c.mass_kg * c.gravity_mps2 * c.rolling_mu) / c.viscous_nspm;
     assert!(
         (p.state().v_mps - expected).abs() < 1e-6,
         "{}",

@@ -32,7 +32,14 @@ fn clamps_motor_torque_to_the_limit() {
 
 /// Acceleration eq. (2) predicts for the chair of `chair_config()`.
 fn predicted_accel(out: &SafetyOutput, i: &SafetyInput) -> f64 {
-    let (m, k, mu, r, g) = (90.0, 120.0, 0.01, 0.3, 9.81);
+    let c = chair_config().chair;
+    let (m, k, mu, r, g) = (
+        c.mass_kg,
+        c.viscous_nspm,
+        c.rolling_mu,
+        c.wheel_radius_m,
+        c.gravity_mps2,
+    );
     let tau = out.tau_m_nm[0] + out.tau_m_nm[1] + i.tau_h_nm[0] + i.tau_h_nm[1];
     let th = i.slope_rad;
     (tau / r - k * i.speed_mps - m * g * (mu * th.cos() * i.speed_mps.signum() + th.sin())) / m
