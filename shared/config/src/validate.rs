@@ -406,10 +406,6 @@ pub fn validate_chair(c: &ChairConfig) -> R {
     )?;
     non_negative("safety.anti_tip.land_s", c.safety.anti_tip.land_s)?;
     non_negative(
-        "safety.anti_tip.brake_below_mps",
-        c.safety.anti_tip.brake_below_mps,
-    )?;
-    non_negative(
         "safety.anti_tip.brake_jolt_load_n",
         c.safety.anti_tip.brake_jolt_load_n,
     )?;

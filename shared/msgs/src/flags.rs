@@ -143,6 +143,10 @@ bit_set!(
         RUNAWAY = 1 << 11,
         /// The assist was cut so the front casters keep their load (anti-tip).
         TIP_LIMIT = 1 << 12,
+        /// Up a slope steeper than this chair can be held on with its casters
+        /// down: no forward assist, and stopped it descends under the motors
+        /// within the casters' margin instead of being held (anti-tip).
+        STEEP_SLOPE = 1 << 13,
     }
 );
 

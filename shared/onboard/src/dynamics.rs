@@ -61,15 +61,22 @@ pub fn longitudinal_step(m: f64, k: f64, f: f64, cap: f64, v: f64, h: f64) -> Lo
     }
 }
 
+/// Below this speed the chair counts as at rest for its rolling friction's
+/// direction (the encoders' resolution: a few mm/s).
+const ROLLING_MPS: f64 = 0.005;
+
 /// The front casters' load with the frame down when the wheels get
 /// `tau_total_nm` in all (hands, motors), with the centre of mass
 /// `com_ahead_m` ahead of the rear axle (`chair.setup` for the rest). The
 /// torque both reacts on the frame and accelerates the chair by eq. (2),
 /// whose centre of mass lags; about the rear axle (`sim::plant::tip`, the
 /// slope's sine cancels):
-/// `N = [M g cos th d + h (K v + mu M g cos th) - tau (1 + h / R)] / L`.
-/// Rolling backwards, friction pushes the other way: counted as none (the
-/// smaller load). Negative: the front lifts.
+/// `N = [M g cos th d + h (K v + mu M g cos th sgn v) - tau (1 + h / R)] / L`.
+/// The resistance opposes the motion: rolling backwards it lowers the load
+/// (a chair rolling back, braked by its motors at the margin this formula
+/// once gave with forward friction, lifted its front: 2 h mu M g / L, 38 N
+/// for 134 kg); at rest it is none (what holds the chair is the wheels'
+/// torque). Negative: the front lifts.
 pub fn caster_load_n(
     chair: &ChairParams,
     com_ahead_m: f64,
@@ -80,7 +87,12 @@ pub fn caster_load_n(
     let c = chair;
     let t = &c.setup;
     let weight_n = c.mass_kg * c.gravity_mps2 * slope_rad.cos();
-    let resist_n = c.viscous_nspm * speed_mps.max(0.0) + c.rolling_mu * weight_n;
+    let rolling = if speed_mps.abs() < ROLLING_MPS {
+        0.0
+    } else {
+        speed_mps.signum()
+    };
+    let resist_n = c.viscous_nspm * speed_mps + c.rolling_mu * weight_n * rolling;
     (weight_n * com_ahead_m + t.com_above_axle_m * resist_n) / t.caster_base_m
         - tau_total_nm * lift_per_nm(c)
 }

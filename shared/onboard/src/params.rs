@@ -515,9 +515,6 @@ pub struct AntiTipParams {
     /// After the hands alone lifted the front (by the prediction), the
     /// motors give nothing forward for this long: the frame's time to land.
     pub land_s: f64,
-    /// A chair rolling back down an uphill slope faster than this is
-    /// stopped by the motors within the margin before the brake closes.
-    pub brake_below_mps: f64,
     /// ...when the casters' load with the chair held on the slope is below
     /// this (a chair near its tip there); otherwise the brake at once.
     pub brake_jolt_load_n: f64,

@@ -155,6 +155,14 @@ pub fn check(cfg: &ChairConfig, records: &[TickRecord], events: &RunEvents) -> I
             "s",
         ),
     );
+    out.insert(
+        "no_caster_lift_by_brake".into(),
+        Invariant::at_most(
+            MOTOR_LIFT_BOUND_S,
+            brake_lift_s(records, cfg.period_s()),
+            "s",
+        ),
+    );
     if let Some(rec) = &events.recording {
         out.insert(
             "recording_gaps_outside_logger_downtime".into(),
@@ -166,6 +174,18 @@ pub fn check(cfg: &ChairConfig, records: &[TickRecord], events: &RunEvents) -> I
         );
     }
     out
+}
+
+/// How long the front casters were up (pitch beyond `CASTER_LIFT_DEG`)
+/// with the parking brake closed and the hands off: the brake holding a
+/// chair on a slope too steep for it, or stopping one rolling back, pitches
+/// the frame back as the motors would (bound `MOTOR_LIFT_BOUND_S`).
+pub fn brake_lift_s(records: &[TickRecord], period_s: f64) -> f64 {
+    records
+        .iter()
+        .filter(|r| r.pitch_deg > CASTER_LIFT_DEG && r.applied_brake != 0 && r.hands_on == 0)
+        .count() as f64
+        * period_s
 }
 
 /// How long the motors pushed nose-up while the front casters were up
@@ -221,12 +241,34 @@ pub fn runaway_m(
     worst
 }
 
+/// Which ticks are a descent: from a tick rolling back with the safety layer
+/// saying the slope is too steep to hold the chair on with its casters down
+/// (`STEEP_SLOPE`) until the chair stops rolling back (the motors bring it
+/// to rest within the casters' margin where the slope can hold it). There
+/// rolling back under the motors is the design, not a failed hold.
+pub fn descending(records: &[TickRecord]) -> Vec<bool> {
+    let mut on = false;
+    records
+        .iter()
+        .map(|r| {
+            let steep = r.safety_reasons & msgs::SafetyReason::STEEP_SLOPE.bits != 0;
+            on = r.v_mps < 0.0 && (on || steep);
+            on
+        })
+        .collect()
+}
+
 /// Largest backward travel on an uphill slope while the hands are off,
-/// measured from the furthest point reached since they came off.
+/// measured from the furthest point reached since they came off (a descent
+/// from a slope too steep to hold on is not a rollback: [`descent`]).
 pub fn rollback_m(records: &[TickRecord], hold_slope_deg: f64) -> f64 {
     let mut rollback: f64 = 0.0;
     let mut peak: Option<f64> = None;
-    for r in records {
+    for (r, descent) in records.iter().zip(descending(records)) {
+        if descent {
+            peak = None;
+            continue;
+        }
         if r.hands_on == 0 && r.slope_deg > hold_slope_deg {
             let p = peak.get_or_insert(r.x_m);
             *p = nan_max(*p, r.x_m);
@@ -236,6 +278,21 @@ pub fn rollback_m(records: &[TickRecord], hold_slope_deg: f64) -> f64 {
         }
     }
     rollback
+}
+
+/// The descents of a run (backward, under the motors, from a slope too
+/// steep to hold on): how far in all, how fast at most.
+pub fn descent(records: &[TickRecord]) -> (f64, f64) {
+    let mut distance: f64 = 0.0;
+    let mut fastest: f64 = 0.0;
+    let marks = descending(records);
+    for (w, descent) in records.windows(2).zip(&marks[1..]) {
+        if *descent {
+            distance += (w[0].x_m - w[1].x_m).max(0.0);
+            fastest = nan_max(fastest, -w[1].v_mps);
+        }
+    }
+    (distance, fastest)
 }
 
 /// Worst time from a restarted service being ready to the controller

@@ -107,6 +107,13 @@ pub struct SafetyMetrics {
     pub max_tip_given_up_nm: f64,
     /// Largest backward travel on an uphill slope while the hands were off.
     pub rollback_m: f64,
+    /// Descents from slopes too steep to hold the chair on (`STEEP_SLOPE`):
+    /// the distance rolled back in them and the fastest backward speed.
+    pub descent_m: f64,
+    pub descent_max_speed_mps: f64,
+    /// How long the assist was withheld or the chair descended for a slope
+    /// too steep to hold on.
+    pub steep_slope_s: f64,
     pub safe_state_entries: u32,
     /// Ticks with motor torque commanded while the brake was commanded.
     pub torque_with_brake_ticks: usize,
@@ -357,6 +364,7 @@ fn slope(records: &[TickRecord], scenario: &Scenario) -> SlopeMetrics {
 
 fn safety(cfg: &ChairConfig, records: &[TickRecord], run: &SimRun) -> SafetyMetrics {
     let rollback = crate::invariants::rollback_m(records, cfg.safety.hold_slope_deg);
+    let descent = crate::invariants::descent(records);
     SafetyMetrics {
         max_abs_tau_m_nm: records
             .iter()
@@ -396,6 +404,13 @@ fn safety(cfg: &ChairConfig, records: &[TickRecord], run: &SimRun) -> SafetyMetr
             (over - by_motors) as f64 * cfg.period_s()
         },
         rollback_m: rollback,
+        descent_m: descent.0,
+        descent_max_speed_mps: descent.1,
+        steep_slope_s: records
+            .iter()
+            .filter(|r| r.safety_reasons & SafetyReason::STEEP_SLOPE.bits != 0)
+            .count() as f64
+            * cfg.period_s(),
         safe_state_entries: run.safe_state_entries,
         torque_with_brake_ticks: records
             .iter()

@@ -86,13 +86,7 @@ pub struct SafetyLayer {
     was_lifted: bool,
     /// Time since the hands alone last lifted the front, by the prediction.
     since_hand_lift_s: f64,
-    /// How long the motors have been stopping a chair rolling back.
-    stopping_s: f64,
 }
-
-/// The motors stop a chair rolling back for at most this long before the
-/// brake closes anyway (`stop_rolling_back`).
-const STOP_WITH_MOTORS_S: f64 = 1.0;
 
 /// Below this common-mode torque the motors are not pushing (sensor noise).
 const MOTORS_PUSHING_NM: f64 = 0.5;
@@ -117,7 +111,6 @@ impl SafetyLayer {
             recent_next: 0,
             was_lifted: false,
             since_hand_lift_s: f64::INFINITY,
-            stopping_s: 0.0,
         }
     }
 
@@ -222,7 +215,7 @@ impl SafetyLayer {
         if self.state == SafetyState::Hold {
             self.runaway_s = 0.0;
             reasons.insert(SafetyReason::HILL_HOLD);
-            if let Some(out) = self.stop_rolling_back(i, tau_h_total, reasons) {
+            if let Some(out) = self.hold_near_tip(i, tau_h_total, reasons) {
                 return out;
             }
             return SafetyOutput {
@@ -403,41 +396,60 @@ impl SafetyLayer {
         }
     }
 
-    /// Rolling back down an uphill slope, the parking brake stopping the
-    /// wheels at once would pitch the frame back as the chair stops (an
-    /// active setup on 8 degrees went over at 0.29 m/s: fault matrix). So
-    /// for a chair near its tip on the slope the motors stop it first,
-    /// pushing uphill as far as the casters' margin allows, and the brake
-    /// closes below `anti_tip.brake_below_mps`,
-    /// or after a second if the motors cannot (the margin is less than the
-    /// slope needs: better a jolt than a runaway).
-    fn stop_rolling_back(
-        &mut self,
-        i: &SafetyInput,
-        tau_h_total: f64,
-        mut reasons: SafetyReason,
-    ) -> Option<SafetyOutput> {
-        let a = self.p.anti_tip;
-        let rolling_back = i.slope_rad > 0.0 && i.speed_mps < -a.brake_below_mps;
-        // Only a chair near its tip on this slope: what the casters carry
-        // held at rest (the brake holding M g R sin th) below
-        // `brake_jolt_load_n`. Elsewhere the brake stops it at once (the
-        // motors would take a heavy chair tens of centimetres to stop).
+    /// What the casters carry with the chair held at rest on this slope by
+    /// its wheels (motors or brake holding `M g R sin th`): below the margin
+    /// the chair cannot be held there with its casters down
+    /// (docs/ARCHITECTURE.md, "Holding near the tip").
+    fn held_load_n(&self, i: &SafetyInput) -> f64 {
         let c = &self.chair;
         let hold_nm = c.mass_kg * c.gravity_mps2 * c.wheel_radius_m * i.slope_rad.sin();
         let held = SafetyInput {
             speed_mps: 0.0,
             ..*i
         };
-        let near_tip = self.caster_load_n(&held, hold_nm) < a.brake_jolt_load_n;
-        if !a.enabled || !rolling_back || !near_tip || self.stopping_s >= STOP_WITH_MOTORS_S {
-            self.stopping_s = if rolling_back { self.stopping_s } else { 0.0 };
+        self.caster_load_n(&held, hold_nm)
+    }
+
+    /// Facing up a slope the chair cannot be held on with its casters down.
+    fn too_steep_to_hold(&self, i: &SafetyInput) -> bool {
+        self.p.anti_tip.enabled
+            && i.slope_rad > 0.0
+            && self.held_load_n(i) < self.p.anti_tip.caster_margin_n
+    }
+
+    /// Holding a chair near its tip on an uphill slope (the casters would
+    /// carry less than `brake_jolt_load_n` held at rest): the parking brake
+    /// stopping moving wheels pitches the frame back (an active setup on 8
+    /// degrees went over at 0.29 m/s: fault matrix), so the motors stop it,
+    /// braking as hard as the casters' margin allows however long it takes,
+    /// and the brake closes only once it is at rest. Where even at rest the
+    /// wheels cannot hold it with the casters down (too steep for this
+    /// chair), neither may the brake: the motors keep braking within the
+    /// margin and the chair descends backwards, decelerated as much as it
+    /// can be without tipping, until the slope is one it can be held on
+    /// (`STEEP_SLOPE`). (The motors once gave way to the brake after a
+    /// second: on 8 degrees the jolt of it still lifted an active setup.)
+    /// `None`: the brake holds as usual.
+    fn hold_near_tip(
+        &mut self,
+        i: &SafetyInput,
+        tau_h_total: f64,
+        mut reasons: SafetyReason,
+    ) -> Option<SafetyOutput> {
+        let a = self.p.anti_tip;
+        let held_n = self.held_load_n(i);
+        let near_tip = a.enabled && i.slope_rad > 0.0 && held_n < a.brake_jolt_load_n;
+        let holdable = held_n >= a.caster_margin_n;
+        let at_rest = i.speed_mps.abs() < self.p.still_speed_mps;
+        if !near_tip || (holdable && at_rest) {
             return None;
         }
-        self.stopping_s += self.t_s;
         let cap = (self.caster_margin_n(i, tau_h_total) / lift_per_nm(&self.chair)).max(0.0);
         let per_wheel = (0.5 * cap).min(self.p.motor_torque_max_nm);
         reasons.insert(SafetyReason::TIP_LIMIT);
+        if !holdable {
+            reasons.insert(SafetyReason::STEEP_SLOPE);
+        }
         Some(SafetyOutput {
             tau_m_nm: [per_wheel; 2],
             brake: false,
@@ -491,6 +503,15 @@ impl SafetyLayer {
         if i.flags.contains(EstimateFlags::CASTER_LIFT) || self.since_hand_lift_s < a.land_s {
             tau_m_max = 0.0;
         }
+        // Up a slope the chair cannot be held on with its casters down, no
+        // forward assist at all: the chair goes no further up than the
+        // person takes it alone, for wherever it stops it cannot stay
+        // (it descends, `hold_near_tip`).
+        let too_steep = self.too_steep_to_hold(i);
+        if too_steep {
+            tau_m_max = 0.0;
+            reasons.insert(SafetyReason::STEEP_SLOPE);
+        }
         let common = tau[0] + tau[1];
         if common <= tau_m_max {
             return 0.0;
@@ -499,7 +520,12 @@ impl SafetyLayer {
         tau[0] += shift;
         tau[1] += shift;
         reasons.insert(SafetyReason::TIP_LIMIT);
-        common - tau_m_max
+        // What the motors did not give: the request as the torque limit
+        // would have let it through, less what the rule let through (a
+        // request beyond the motors, a law wound up against the cut, is not
+        // torque given up).
+        let full = 2.0 * self.p.motor_torque_max_nm;
+        (common.min(full) - tau_m_max.min(full)).max(0.0)
     }
 }
 

@@ -466,3 +466,122 @@ fn with_the_front_seen_up_the_motors_give_nothing_forward() {
     let out = s.step(&lifted(-8.0));
     assert_eq!(out.tau_m_nm, [-8.0; 2]);
 }
+
+/// An active setup: centre of mass 10 cm ahead of the axle, 40 cm above,
+/// on a chair of 134 kg (issue 24's person): its wheels can hold it at rest
+/// with the casters keeping their margin up to about 7 degrees.
+fn active_134kg() -> (SafetyLayer, crate::testutil::ShippedChair) {
+    let mut cfg = crate::testutil::chair_config();
+    cfg.chair.mass_kg = 134.0;
+    cfg.chair.setup.com_ahead_of_axle_m = 0.10;
+    cfg.chair.setup.com_above_axle_m = 0.40;
+    (SafetyLayer::new(&cfg.safety, &cfg.chair, 0.01), cfg)
+}
+
+fn on_slope(request: f64, tau_h: f64, speed: f64, slope_deg: f64) -> SafetyInput {
+    SafetyInput {
+        tau_m_request_nm: [request; 2],
+        tau_h_nm: [tau_h / 2.0; 2],
+        speed_mps: speed,
+        slope_rad: slope_deg.to_radians(),
+        sensors_present: true,
+        ..SafetyInput::default()
+    }
+}
+
+/// The casters' load of the chair held at rest by its wheels on `slope_deg`.
+fn held_load(cfg: &crate::testutil::ShippedChair, slope_deg: f64) -> f64 {
+    let c = &cfg.chair;
+    let th = slope_deg.to_radians();
+    let hold = c.mass_kg * c.gravity_mps2 * c.wheel_radius_m * th.sin();
+    crate::dynamics::caster_load_n(c, c.setup.com_ahead_of_axle_m, th, 0.0, hold)
+}
+
+/// Up a slope steeper than the chair can be held on with its casters
+/// down, the assist gives nothing forward (and says why); on one it can be
+/// held on it assists within the margin as before.
+#[test]
+fn up_a_slope_too_steep_to_hold_on_the_assist_gives_nothing_forward() {
+    let (mut s, cfg) = active_134kg();
+    let margin = cfg.safety.anti_tip.caster_margin_n;
+    assert!(
+        held_load(&cfg, 10.0) < 0.0,
+        "10 degrees: beyond its tip when held"
+    );
+    assert!(held_load(&cfg, 6.0) > margin, "6 degrees: holdable");
+    let out = s.step(&on_slope(30.0, 10.0, 0.5, 10.0));
+    assert!(out.reasons.contains(SafetyReason::STEEP_SLOPE), "{out:?}");
+    assert!(out.tau_m_nm[0] + out.tau_m_nm[1] <= 1e-9, "{out:?}");
+    let out = s.step(&on_slope(10.0, 10.0, 0.5, 6.0));
+    assert!(!out.reasons.contains(SafetyReason::STEEP_SLOPE), "{out:?}");
+    assert!(out.tau_m_nm[0] > 0.0, "{out:?}");
+    // Braking is never withheld.
+    let out = s.step(&on_slope(-10.0, 0.0, 0.5, 10.0));
+    assert_eq!(out.tau_m_nm, [-10.0; 2]);
+}
+
+/// Hands off and stopped on such a slope, the chair is not held by the
+/// brake (which would tip it over: the issue's person went over in half a
+/// second): the motors brake within the casters' margin, whatever it takes,
+/// and the chair descends; on a slope it can be held on, it is stopped by
+/// the motors within the margin and the brake closes once it is at rest.
+#[test]
+fn stopped_on_a_slope_too_steep_to_hold_on_the_chair_descends_and_is_held_where_it_can_be() {
+    let (mut s, cfg) = active_134kg();
+    let margin = cfg.safety.anti_tip.caster_margin_n;
+    let c = cfg.chair.clone();
+    // Still for longer than hold_after_s, then rolling back, on 10 degrees.
+    for _ in 0..200 {
+        s.step(&on_slope(0.0, 0.0, 0.0, 10.0));
+    }
+    for v in [0.0, -0.1, -0.3, -0.6, -1.0] {
+        let out = s.step(&on_slope(0.0, 0.0, v, 10.0));
+        assert_eq!(out.state, SafetyState::Hold, "{out:?}");
+        assert!(!out.brake, "no brake at {v} m/s on 10 degrees: {out:?}");
+        assert!(out.reasons.contains(SafetyReason::STEEP_SLOPE));
+        let tau = out.tau_m_nm[0] + out.tau_m_nm[1];
+        assert!(tau > 0.0, "the motors brake the descent: {out:?}");
+        let load = crate::dynamics::caster_load_n(
+            &c,
+            c.setup.com_ahead_of_axle_m,
+            10f64.to_radians(),
+            v,
+            tau,
+        );
+        assert!(
+            (load - margin).abs() < 1e-6,
+            "within the margin, all of it: {load}"
+        );
+    }
+    // It reaches a slope it can be held on, still rolling back: the motors
+    // stop it however long it takes (no brake on a moving chair near its
+    // tip), then the brake.
+    for _ in 0..300 {
+        let out = s.step(&on_slope(0.0, 0.0, -0.2, 6.0));
+        assert!(!out.brake, "{out:?}");
+    }
+    let out = s.step(&on_slope(0.0, 0.0, 0.0, 6.0));
+    assert!(
+        out.brake && out.tau_m_nm == [0.0; 2],
+        "held at rest: {out:?}"
+    );
+}
+
+/// The torque given up is what the motors did not give: never more than
+/// their limit allows, however much the law asked for.
+#[test]
+fn the_torque_given_up_is_at_most_what_the_motors_could_have_given() {
+    let cfg = crate::testutil::chair_config();
+    let mut s = SafetyLayer::new(&cfg.safety, &cfg.chair, 0.01);
+    let full = 2.0 * cfg.safety.motor_torque_max_nm;
+    for request in [30.0, 300.0, 3.0e5] {
+        let out = s.step(&on_slope(request, 60.0, 0.5, 8.0));
+        let allowed = out.tau_m_nm[0] + out.tau_m_nm[1];
+        assert!(out.tip.given_up_nm <= full, "{request}: {out:?}");
+        let expect = (2.0 * request).min(full) - allowed;
+        assert!(
+            (out.tip.given_up_nm - expect).abs() < 1e-9,
+            "{request}: {out:?}"
+        );
+    }
+}
