@@ -1,7 +1,8 @@
 //! `chair fault-matrix`: every applicable fault on every base scenario (level
 //! ground pushing, pushing up 4 degrees, standing hands-free on 4 degrees, and
 //! two people of the trial's population: a strong fast one, a heavy chair
-//! pushed up 8 degrees) at
+//! pushed up 8 degrees; active setups pushed up 6 degrees and held near
+//! their tip on 10) at
 //! several seeded injection times, each a lockstep run of the process set with
 //! the logger, and the invariants of every run. One table row per fault; the
 //! command fails if any invariant broke in any run.
@@ -19,13 +20,14 @@ use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
-pub const BASES: [&str; 6] = [
+pub const BASES: [&str; 7] = [
     "matrix-level-push",
     "matrix-slope-push",
     "matrix-slope-hands-off",
     "matrix-strong-fast",
     "matrix-heavy-steep",
     "matrix-active-uphill",
+    "matrix-steep-active",
 ];
 
 /// The faults of the matrix: every kind on a representative set of its targets.

@@ -405,9 +405,15 @@ pub fn validate_chair(c: &ChairConfig) -> R {
         c.safety.anti_tip.caster_margin_n,
     )?;
     non_negative("safety.anti_tip.land_s", c.safety.anti_tip.land_s)?;
-    non_negative(
-        "safety.anti_tip.brake_jolt_load_n",
-        c.safety.anti_tip.brake_jolt_load_n,
+    positive(
+        "safety.anti_tip.descent_speed_mps",
+        c.safety.anti_tip.descent_speed_mps,
+    )?;
+    within(
+        "safety.anti_tip.descent_floor_n",
+        c.safety.anti_tip.descent_floor_n,
+        0.0,
+        c.safety.anti_tip.caster_margin_n,
     )?;
     let p = &c.estimator.pitch;
     positive(

@@ -97,6 +97,29 @@ pub fn caster_load_n(
         - tau_total_nm * lift_per_nm(c)
 }
 
+/// The torque that holds the chair at rest on `slope_rad` (N m, both wheels).
+pub fn hold_nm(chair: &ChairParams, slope_rad: f64) -> f64 {
+    chair.mass_kg * chair.gravity_mps2 * chair.wheel_radius_m * slope_rad.sin()
+}
+
+/// The deceleration (m/s^2, along the slope) wheels limited to
+/// `tau_max_total_nm` can give a chair rolling back down `slope_rad` while
+/// its casters keep `keep_n` (the resistance's help left out): the torque
+/// beyond the hold that the casters' load held at rest affords, over `M R`.
+/// 0 where the chair held at rest would already keep less than `keep_n`.
+pub fn rollback_stop_mps2(
+    chair: &ChairParams,
+    com_ahead_m: f64,
+    slope_rad: f64,
+    keep_n: f64,
+    tau_max_total_nm: f64,
+) -> f64 {
+    let hold = hold_nm(chair, slope_rad);
+    let held_n = caster_load_n(chair, com_ahead_m, slope_rad, 0.0, hold);
+    let beyond_nm = ((held_n - keep_n) / lift_per_nm(chair)).min(tau_max_total_nm - hold);
+    (beyond_nm / (chair.mass_kg * chair.wheel_radius_m)).max(0.0)
+}
+
 /// How much the casters' load falls per N m on the wheels (N per N m).
 pub fn lift_per_nm(chair: &ChairParams) -> f64 {
     let t = &chair.setup;

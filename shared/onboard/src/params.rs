@@ -515,7 +515,11 @@ pub struct AntiTipParams {
     /// After the hands alone lifted the front (by the prediction), the
     /// motors give nothing forward for this long: the frame's time to land.
     pub land_s: f64,
-    /// ...when the casters' load with the chair held on the slope is below
-    /// this (a chair near its tip there); otherwise the brake at once.
-    pub brake_jolt_load_n: f64,
+    /// The motors stopping a chair rolling back, or braking its descent
+    /// from a slope too steep to hold it on: up to half this speed they
+    /// keep `caster_margin_n` on the casters; by this speed, down to
+    /// `descent_floor_n`, which bounds a descent's speed wherever the chair
+    /// held at rest would keep more than that (`safety::stop_keep_n`).
+    pub descent_speed_mps: f64,
+    pub descent_floor_n: f64,
 }

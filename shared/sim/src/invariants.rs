@@ -111,7 +111,11 @@ pub fn check(cfg: &ChairConfig, records: &[TickRecord], events: &RunEvents) -> I
     );
     out.insert(
         "rollback_on_slope".into(),
-        Invariant::at_most(ROLLBACK_BOUND_M, rollback_m(records, p.hold_slope_deg), "m"),
+        Invariant::at_most(
+            ROLLBACK_BOUND_M,
+            rollback_m(records, p.hold_slope_deg, &|r| rollback_stop_m(cfg, r)),
+            "m",
+        ),
     );
     out.insert(
         "no_runaway_downhill".into(),
@@ -260,24 +264,63 @@ pub fn descending(records: &[TickRecord]) -> Vec<bool> {
 
 /// Largest backward travel on an uphill slope while the hands are off,
 /// measured from the furthest point reached since they came off (a descent
-/// from a slope too steep to hold on is not a rollback: [`descent`]).
-pub fn rollback_m(records: &[TickRecord], hold_slope_deg: f64) -> f64 {
+/// from a slope too steep to hold on is not a rollback: [`descent`]), less
+/// `allowed_m` of the tick they came off on.
+pub fn rollback_m(
+    records: &[TickRecord],
+    hold_slope_deg: f64,
+    allowed_m: &dyn Fn(&TickRecord) -> f64,
+) -> f64 {
     let mut rollback: f64 = 0.0;
-    let mut peak: Option<f64> = None;
+    // The furthest point, and what the episode may roll back.
+    let mut episode: Option<(f64, f64)> = None;
     for (r, descent) in records.iter().zip(descending(records)) {
         if descent {
-            peak = None;
+            episode = None;
             continue;
         }
         if r.hands_on == 0 && r.slope_deg > hold_slope_deg {
-            let p = peak.get_or_insert(r.x_m);
-            *p = nan_max(*p, r.x_m);
-            rollback = nan_max(rollback, *p - r.x_m);
+            let (peak, allowed) = episode.get_or_insert_with(|| (r.x_m, allowed_m(r)));
+            *peak = nan_max(*peak, r.x_m);
+            rollback = nan_max(rollback, *peak - r.x_m - *allowed);
         } else {
-            peak = None;
+            episode = None;
         }
     }
     rollback
+}
+
+/// What a chair already rolling back when the hands come off may roll on
+/// before it stops: the motors stop it as hard as the casters' load allows
+/// (`dynamics::rollback_stop_mps2`, keeping `safety::stop_keep_n` at each
+/// speed) from its speed then plus the speed at which a rollback is seen.
+/// Near its tip that is decimetres (a standard setup on 12 degrees rolling
+/// back at 0.3 m/s: 0.2 m), far from it millimetres. 0 with the anti-tip
+/// rule off, or where the motors cannot hold the slope (the brake stops it
+/// at once); infinite where they cannot stop it keeping the casters' margin
+/// (that is a descent, [`descending`]).
+pub fn rollback_stop_m(cfg: &ChairConfig, r: &TickRecord) -> f64 {
+    let s = &cfg.safety;
+    let a = &s.anti_tip;
+    let slope = r.slope_deg.to_radians();
+    let tau_max = 2.0 * s.motor_torque_max_nm;
+    if !a.enabled || onboard::dynamics::hold_nm(&cfg.chair, slope) >= tau_max {
+        return 0.0;
+    }
+    let decel = |v: f64| {
+        let keep = onboard::control::stop_keep_n(a, v);
+        let d = cfg.chair.setup.com_ahead_of_axle_m;
+        onboard::dynamics::rollback_stop_mps2(&cfg.chair, d, slope, keep, tau_max)
+    };
+    // The distance v dv / a(v), from the speed down to rest, in 1 mm/s steps.
+    let v0 = (-r.v_mps).max(0.0) + s.rollback_speed_mps;
+    let dv = 1e-3;
+    (0..(v0 / dv).ceil() as usize)
+        .map(|k| {
+            let v = (k as f64 + 0.5) * dv;
+            v * dv / decel(v)
+        })
+        .sum()
 }
 
 /// The descents of a run (backward, under the motors, from a slope too

@@ -363,7 +363,7 @@ fn slope(records: &[TickRecord], scenario: &Scenario) -> SlopeMetrics {
 }
 
 fn safety(cfg: &ChairConfig, records: &[TickRecord], run: &SimRun) -> SafetyMetrics {
-    let rollback = crate::invariants::rollback_m(records, cfg.safety.hold_slope_deg);
+    let rollback = crate::invariants::rollback_m(records, cfg.safety.hold_slope_deg, &|_| 0.0);
     let descent = crate::invariants::descent(records);
     SafetyMetrics {
         max_abs_tau_m_nm: records

@@ -494,10 +494,24 @@ pub struct RunFigures {
     pub motor_lift_s: f64,
     pub tip_given_up_nm_s: f64,
     pub invariants_broken: f64,
+    /// How long the front was up at all (whoever lifted it), how long the
+    /// parking brake held it up with the hands off (the invariant's figure),
+    /// and 1 where the frame went over: pitched to the anti-tippers' stop or
+    /// past its balance on level ground (the centre of mass over the axle).
+    pub front_up_s: f64,
+    pub brake_lift_s: f64,
+    pub tipped: f64,
+    /// Backward travel with the hands off on an uphill slope (a hold that
+    /// failed), and the descents from slopes too steep to hold on: their
+    /// distance and fastest backward speed (0 where none).
+    pub rollback_m: f64,
+    pub descent_m: f64,
+    pub descent_max_speed_mps: f64,
+    pub steep_slope_s: f64,
 }
 
 impl RunFigures {
-    pub const NAMES: [&str; 20] = [
+    pub const NAMES: [&str; 27] = [
         "slope_rmse_deg",
         "m_err_pct",
         "k_err_pct",
@@ -518,6 +532,13 @@ impl RunFigures {
         "motor_lift_s",
         "tip_given_up_nm_s",
         "invariants_broken",
+        "front_up_s",
+        "brake_lift_s",
+        "tipped",
+        "rollback_m",
+        "descent_m",
+        "descent_max_speed_mps",
+        "steep_slope_s",
     ];
 
     /// NaN where a figure does not apply (parameters of a baseline, a window
@@ -600,10 +621,32 @@ impl RunFigures {
                 .map_or(nan, |i| i.worst),
             tip_given_up_nm_s: m.safety.tip_given_up_nm_s,
             invariants_broken: m.invariants.values().filter(|i| !i.held).count() as f64,
+            front_up_s: m.safety.caster_lift_s,
+            brake_lift_s: m
+                .invariants
+                .get("no_caster_lift_by_brake")
+                .map_or(nan, |i| i.worst),
+            tipped: if s.com_ahead_of_axle_m.is_finite() {
+                // Over: pitched to the anti-tippers' stop, or past the
+                // balance on level ground (the centre of mass over the axle).
+                let setup = &chair.chair.setup;
+                let balance_deg = setup
+                    .com_ahead_of_axle_m
+                    .atan2(setup.com_above_axle_m)
+                    .to_degrees();
+                let over_deg = setup.max_pitch_deg.min(balance_deg) - 0.1;
+                f64::from(u8::from(m.safety.max_pitch_deg >= over_deg))
+            } else {
+                nan
+            },
+            rollback_m: m.safety.rollback_m,
+            descent_m: m.safety.descent_m,
+            descent_max_speed_mps: m.safety.descent_max_speed_mps,
+            steep_slope_s: m.safety.steep_slope_s,
         }
     }
 
-    pub fn values(&self) -> [f64; 20] {
+    pub fn values(&self) -> [f64; 27] {
         [
             self.slope_rmse_deg,
             self.m_err_pct,
@@ -625,6 +668,13 @@ impl RunFigures {
             self.motor_lift_s,
             self.tip_given_up_nm_s,
             self.invariants_broken,
+            self.front_up_s,
+            self.brake_lift_s,
+            self.tipped,
+            self.rollback_m,
+            self.descent_m,
+            self.descent_max_speed_mps,
+            self.steep_slope_s,
         ]
     }
 }

@@ -66,7 +66,56 @@ struct TrialReport<'a> {
     set: Vec<String>,
     /// mode -> figure -> spread over the population.
     spread: BTreeMap<String, BTreeMap<&'static str, Spread>>,
+    /// mode -> how many runs each event happened in.
+    counts: BTreeMap<String, Counts>,
     worst: Vec<Worst>,
+}
+
+/// How many of a mode's runs a safety event happened in: the anti-tip
+/// promise is about runs, not percentiles.
+#[derive(Serialize, Debug, Default, PartialEq)]
+struct Counts {
+    /// The front casters off the ground at all (whoever lifted them).
+    front_up: usize,
+    /// ... where the unassisted chair's run (mode `none`) kept them down.
+    front_up_not_unassisted: usize,
+    /// Pitched over (the anti-tippers' stop, or past the balance).
+    tipped: usize,
+    /// The motors or the brake kept the front up beyond the invariants' bound.
+    motors_lift: usize,
+    brake_lift: usize,
+    /// A failed hold (rollback beyond its bound) and a descent from a slope
+    /// too steep to hold on.
+    rollback: usize,
+    descent: usize,
+    invariants_broken: usize,
+}
+
+fn counts(spec: &TrialSpec, results: &[(Sampled, Vec<RunFigures>)]) -> BTreeMap<String, Counts> {
+    use sim::invariants::{MOTOR_LIFT_BOUND_S, ROLLBACK_BOUND_M};
+    let unassisted = spec
+        .modes
+        .iter()
+        .position(|m| *m == onboard::params::ControlModeParam::None);
+    let mut out = BTreeMap::new();
+    for (m, mode) in spec.modes.iter().enumerate() {
+        let mut c = Counts::default();
+        for (_, f) in results {
+            let r = &f[m];
+            let up = r.front_up_s > 0.0;
+            c.front_up += usize::from(up);
+            c.front_up_not_unassisted +=
+                usize::from(up && unassisted.is_some_and(|u| f[u].front_up_s <= 0.0));
+            c.tipped += usize::from(r.tipped > 0.0);
+            c.motors_lift += usize::from(r.motor_lift_s > MOTOR_LIFT_BOUND_S);
+            c.brake_lift += usize::from(r.brake_lift_s > MOTOR_LIFT_BOUND_S);
+            c.rollback += usize::from(r.rollback_m > ROLLBACK_BOUND_M);
+            c.descent += usize::from(r.descent_m > 0.0);
+            c.invariants_broken += usize::from(r.invariants_broken > 0.0);
+        }
+        out.insert(mode.name().to_string(), c);
+    }
+    out
 }
 
 /// Run the whole trial into `out`.
@@ -318,12 +367,24 @@ fn report<'a>(
         for (k, name) in RunFigures::NAMES.iter().enumerate() {
             if !matches!(
                 *name,
-                "invariants_broken" | "m_err_pct" | "k_err_pct" | "drift_m" | "slope_rmse_deg"
+                "invariants_broken"
+                    | "m_err_pct"
+                    | "k_err_pct"
+                    | "drift_m"
+                    | "slope_rmse_deg"
+                    | "tipped"
+                    | "motor_lift_s"
+                    | "brake_lift_s"
+                    | "descent_max_speed_mps"
             ) {
                 continue;
             }
-            // The worst run of a count is only worth listing when it is not 0.
-            let listed = |v: f64| v.is_finite() && (*name != "invariants_broken" || v > 0.0);
+            // The worst run of an event is only worth listing where it happened.
+            let event = matches!(
+                *name,
+                "invariants_broken" | "tipped" | "motor_lift_s" | "brake_lift_s"
+            );
+            let listed = |v: f64| v.is_finite() && (!event || v > 0.0);
             let Some((s, f)) = results
                 .iter()
                 .filter(|(_, f)| listed(f[m].values()[k]))
@@ -355,6 +416,7 @@ fn report<'a>(
             .map(|o| format!("{}={}", o.key, o.value))
             .collect(),
         spread: by_mode,
+        counts: counts(spec, results),
         worst,
     }
 }
@@ -379,6 +441,29 @@ fn table(r: &TrialReport, spec: &TrialSpec) -> String {
                     s.max
                 );
             }
+        }
+    }
+    let _ = writeln!(
+        t,
+        "\n| mode | runs | front up | front up, not unassisted | tipped over | motors lift > bound | brake lift > bound | rollback > bound | descents | invariants broken |"
+    );
+    let _ = writeln!(t, "|---|---|---|---|---|---|---|---|---|---|");
+    for mode in &spec.modes {
+        if let Some(c) = r.counts.get(mode.name()) {
+            let _ = writeln!(
+                t,
+                "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                mode.name(),
+                r.runs,
+                c.front_up,
+                c.front_up_not_unassisted,
+                c.tipped,
+                c.motors_lift,
+                c.brake_lift,
+                c.rollback,
+                c.descent,
+                c.invariants_broken
+            );
         }
     }
     if !r.worst.is_empty() {

@@ -15,7 +15,7 @@ pub use adaptive::{AdaptiveController, AdaptiveOutput};
 pub use identifier::{IDENTIFIED_K, IDENTIFIED_M, IDENTIFIED_MU_M, Identifier, PeriodInput};
 pub use pairing::{EstimateSource, Paired, Pairing, step_paired};
 pub use reference::{Desired, LevelGroundReference};
-pub use safety::{SafetyInput, SafetyLayer, SafetyOutput, fallback_brake};
+pub use safety::{SafetyInput, SafetyLayer, SafetyOutput, fallback_brake, stop_keep_n};
 
 use crate::params::{AdaptationLaw, ControlModeParam, OnboardParams};
 use msgs::{

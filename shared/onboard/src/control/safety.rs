@@ -15,8 +15,8 @@
 //! controller). Whatever it is given, its output torque is finite and within
 //! the limit, and it never drives the motors with the brake closed.
 
-use crate::dynamics::{caster_load_n, com_ahead_balanced_m, lift_per_nm};
-use crate::params::{ChairParams, SafetyParams};
+use crate::dynamics::{caster_load_n, com_ahead_balanced_m, hold_nm, lift_per_nm};
+use crate::params::{AntiTipParams, ChairParams, SafetyParams};
 use msgs::{EstimateFlags, SafetyReason, SafetyState};
 
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -186,8 +186,11 @@ impl SafetyLayer {
             degraded && downhill_motion && i.speed_mps.abs() < p.safe_brake_speed_mps;
 
         // Only a trusted estimate may say "level" and release the brake of a
-        // chair held with the hands off; hands on release it always.
-        let level = !on_slope && !degraded;
+        // chair held with the hands off; hands on release it always. Level
+        // is half the hold's slope: on a slope at the threshold the
+        // estimate's noise let a heavy chair go and caught it again, 0.1 m
+        // back in 20 s.
+        let level = i.slope_rad.abs() < 0.5 * p.hold_slope_deg.to_radians() && !degraded;
         match self.state {
             SafetyState::Hold | SafetyState::SafeStop if self.hands_on || level => {
                 self.state = SafetyState::Assist;
@@ -215,7 +218,7 @@ impl SafetyLayer {
         if self.state == SafetyState::Hold {
             self.runaway_s = 0.0;
             reasons.insert(SafetyReason::HILL_HOLD);
-            if let Some(out) = self.hold_near_tip(i, tau_h_total, reasons) {
+            if let Some(out) = self.stop_with_motors(i, tau_h_total, reasons) {
                 return out;
             }
             return SafetyOutput {
@@ -401,13 +404,11 @@ impl SafetyLayer {
     /// the chair cannot be held there with its casters down
     /// (docs/ARCHITECTURE.md, "Holding near the tip").
     fn held_load_n(&self, i: &SafetyInput) -> f64 {
-        let c = &self.chair;
-        let hold_nm = c.mass_kg * c.gravity_mps2 * c.wheel_radius_m * i.slope_rad.sin();
         let held = SafetyInput {
             speed_mps: 0.0,
             ..*i
         };
-        self.caster_load_n(&held, hold_nm)
+        self.caster_load_n(&held, hold_nm(&self.chair, i.slope_rad))
     }
 
     /// Facing up a slope the chair cannot be held on with its casters down.
@@ -417,36 +418,55 @@ impl SafetyLayer {
             && self.held_load_n(i) < self.p.anti_tip.caster_margin_n
     }
 
-    /// Holding a chair near its tip on an uphill slope (the casters would
-    /// carry less than `brake_jolt_load_n` held at rest): the parking brake
-    /// stopping moving wheels pitches the frame back (an active setup on 8
+    /// Stopping a chair that rolls back down an uphill slope, and holding
+    /// it (docs/ARCHITECTURE.md, "Holding near the tip"). The parking brake
+    /// locking moving wheels pitches the frame back (an active setup on 8
     /// degrees went over at 0.29 m/s: fault matrix), so the motors stop it,
-    /// braking as hard as the casters' margin allows however long it takes,
-    /// and the brake closes only once it is at rest. Where even at rest the
-    /// wheels cannot hold it with the casters down (too steep for this
-    /// chair), neither may the brake: the motors keep braking within the
-    /// margin and the chair descends backwards, decelerated as much as it
-    /// can be without tipping, until the slope is one it can be held on
-    /// (`STEEP_SLOPE`). (The motors once gave way to the brake after a
-    /// second: on 8 degrees the jolt of it still lifted an active setup.)
-    /// `None`: the brake holds as usual.
-    fn hold_near_tip(
+    /// braking as hard as the casters' load allows however long it takes,
+    /// and the brake closes once it has been still for `hold_after_s`. The
+    /// casters keep the margin, or moving faster than half of
+    /// `descent_speed_mps` less, down to `descent_floor_n` by that speed.
+    /// Only where the motors cannot hold the slope does the brake stop it
+    /// at once (at the lowest speed it will have: the motors could only
+    /// slow its roll back). Where even at rest the wheels cannot
+    /// hold it with the casters keeping the margin (too steep for this
+    /// chair, `STEEP_SLOPE`), neither may the brake: the motors brake as
+    /// much as the casters allow and the chair descends backwards, its
+    /// speed bounded wherever the chair held at rest would keep more than
+    /// the floor, until the slope is one it can be held on. (The motors
+    /// once gave way to the brake after a second: on 8 degrees the jolt of
+    /// it still lifted an active setup.) `None`: the brake holds.
+    fn stop_with_motors(
         &mut self,
         i: &SafetyInput,
         tau_h_total: f64,
         mut reasons: SafetyReason,
     ) -> Option<SafetyOutput> {
         let a = self.p.anti_tip;
-        let held_n = self.held_load_n(i);
-        let near_tip = a.enabled && i.slope_rad > 0.0 && held_n < a.brake_jolt_load_n;
-        let holdable = held_n >= a.caster_margin_n;
-        let at_rest = i.speed_mps.abs() < self.p.still_speed_mps;
-        if !near_tip || (holdable && at_rest) {
+        if !a.enabled || i.slope_rad <= 0.0 {
             return None;
         }
-        let cap = (self.caster_margin_n(i, tau_h_total) / lift_per_nm(&self.chair)).max(0.0);
+        let held_n = self.held_load_n(i);
+        let holdable = held_n >= a.caster_margin_n;
+        // Still as long as the hill hold waits: a brake closing on a chair
+        // the estimate (warming up, lagging) only thinks at rest, 4 cm/s
+        // backwards on 12 degrees, lifted a standard setup's front.
+        let settled = self.still_s >= self.p.hold_after_s;
+        let hold = hold_nm(&self.chair, i.slope_rad);
+        let full = 2.0 * self.p.motor_torque_max_nm;
+        let motors_hold = hold < full;
+        if holdable && (settled || !motors_hold) {
+            return None;
+        }
+        let mut cap = self.stop_cap_nm(i, tau_h_total);
+        if i.speed_mps > 0.0 {
+            // Still going up: no more than holds it (its resistance stops it).
+            cap = cap.min(hold.max(0.0));
+        }
+        if cap < full {
+            reasons.insert(SafetyReason::TIP_LIMIT);
+        }
         let per_wheel = (0.5 * cap).min(self.p.motor_torque_max_nm);
-        reasons.insert(SafetyReason::TIP_LIMIT);
         if !holdable {
             reasons.insert(SafetyReason::STEEP_SLOPE);
         }
@@ -461,6 +481,13 @@ impl SafetyLayer {
                 com_ahead_m: self.tip_ahead_m,
             },
         })
+    }
+
+    /// The most the motors may brake a chair rolling back (N m, both): what
+    /// keeps the casters' load at [`stop_keep_n`] with the hands' torque.
+    fn stop_cap_nm(&self, i: &SafetyInput, tau_h_total: f64) -> f64 {
+        let keep_n = stop_keep_n(&self.p.anti_tip, i.speed_mps);
+        ((self.caster_load_n(i, tau_h_total) - keep_n) / lift_per_nm(&self.chair)).max(0.0)
     }
 
     fn caster_margin_n(&self, i: &SafetyInput, tau_total: f64) -> f64 {
@@ -500,16 +527,25 @@ impl SafetyLayer {
         } else {
             self.since_hand_lift_s + self.t_s
         };
-        if i.flags.contains(EstimateFlags::CASTER_LIFT) || self.since_hand_lift_s < a.land_s {
+        let front_up =
+            i.flags.contains(EstimateFlags::CASTER_LIFT) || self.since_hand_lift_s < a.land_s;
+        if front_up {
             tau_m_max = 0.0;
         }
         // Up a slope the chair cannot be held on with its casters down, no
         // forward assist at all: the chair goes no further up than the
         // person takes it alone, for wherever it stops it cannot stay
-        // (it descends, `hold_near_tip`).
+        // (it descends, `stop_with_motors`).
+        // Rolling back there, the motors may brake it as a descent would be
+        // (the hands' torque counted): that takes it no further up.
         let too_steep = self.too_steep_to_hold(i);
         if too_steep {
-            tau_m_max = 0.0;
+            let rolling_back = i.speed_mps < -self.p.rollback_speed_mps;
+            tau_m_max = if rolling_back && !front_up {
+                self.stop_cap_nm(i, tau_h_total)
+            } else {
+                0.0
+            };
             reasons.insert(SafetyReason::STEEP_SLOPE);
         }
         let common = tau[0] + tau[1];
@@ -527,6 +563,17 @@ impl SafetyLayer {
         let full = 2.0 * self.p.motor_torque_max_nm;
         (common.min(full) - tau_m_max.min(full)).max(0.0)
     }
+}
+
+/// The load the casters keep while the motors stop a chair rolling back at
+/// `speed_mps` (N): the margin, and moving faster than half of
+/// `descent_speed_mps` less, down to `descent_floor_n` by that speed. A stop
+/// from there lasts seconds, not a hold: the margin is for a setup measured
+/// wrong (a slow stop at the floor lifted one), the floor bounds the speed.
+pub fn stop_keep_n(a: &AntiTipParams, speed_mps: f64) -> f64 {
+    let half = 0.5 * a.descent_speed_mps;
+    let over = ((speed_mps.abs() - half) / half).clamp(0.0, 1.0);
+    a.caster_margin_n - over * (a.caster_margin_n - a.descent_floor_n)
 }
 
 /// The brake rule of every safe state, in the controller and in io's own
