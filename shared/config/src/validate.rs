@@ -420,6 +420,12 @@ pub fn validate_chair(c: &ChairConfig) -> R {
         "estimator.pitch.road_curvature_deg_per_m",
         p.road_curvature_deg_per_m,
     )?;
+    within(
+        "estimator.pitch.turn_slope_deg",
+        p.turn_slope_deg,
+        0.0,
+        45.0,
+    )?;
     non_negative("estimator.pitch.drift_dps", p.drift_dps)?;
     positive("estimator.pitch.lift_deg", p.lift_deg)?;
     positive("estimator.pitch.lift_max_s", p.lift_max_s)?;

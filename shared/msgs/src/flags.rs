@@ -145,7 +145,10 @@ bit_set!(
         TIP_LIMIT = 1 << 12,
         /// Up a slope steeper than this chair can be held on with its casters
         /// down: no forward assist, and stopped it descends under the motors
-        /// within the casters' margin instead of being held (anti-tip).
+        /// within the casters' margin instead of being held; or rolling back
+        /// on one its motors cannot hold, too fast for the brake to stop it
+        /// without lifting the front: it descends with them at their limit
+        /// (anti-tip).
         STEEP_SLOPE = 1 << 13,
     }
 );

@@ -240,6 +240,9 @@ pub struct WheelScaleParams {
 pub struct PitchParams {
     /// Fastest the road's slope changes along the path.
     pub road_curvature_deg_per_m: f64,
+    /// Steepest slope the chair turns on: turning, the slope ahead changes
+    /// by up to its tangent per radian of heading, without travelling.
+    pub turn_slope_deg: f64,
     /// Fastest the slope estimate itself moves with the chair at rest.
     pub drift_dps: f64,
     /// More pitch than the road explains: the front is lifted.

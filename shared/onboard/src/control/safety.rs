@@ -86,7 +86,21 @@ pub struct SafetyLayer {
     was_lifted: bool,
     /// Time since the hands alone last lifted the front, by the prediction.
     since_hand_lift_s: f64,
+    /// Up a slope too steep to hold the chair on (`update_too_steep`).
+    too_steep: bool,
+    /// The last output closed the brake, and the motors' common-mode torque.
+    braked: bool,
+    last_common_nm: f64,
 }
+
+/// Once too steep to hold on, a slope is one the chair can be held on again
+/// when it could be held with the margin on one this much steeper (the
+/// slope estimate's noise at rest is about 0.1 deg).
+const STEEP_HYSTERESIS_DEG: f64 = 0.5;
+
+/// The pitch a brake's jolt may give the frame (`brake_may_stop`); the
+/// estimate is rough and high (0.05 m/s gave 0.76 deg where it says 2).
+const JOLT_PITCH_DEG: f64 = 0.25;
 
 /// Below this common-mode torque the motors are not pushing (sensor noise).
 const MOTORS_PUSHING_NM: f64 = 0.5;
@@ -111,6 +125,9 @@ impl SafetyLayer {
             recent_next: 0,
             was_lifted: false,
             since_hand_lift_s: f64::INFINITY,
+            too_steep: false,
+            braked: false,
+            last_common_nm: 0.0,
         }
     }
 
@@ -124,6 +141,14 @@ impl SafetyLayer {
 
     pub fn step(&mut self, i: &SafetyInput) -> SafetyOutput {
         self.learn_from_lift(i);
+        self.update_too_steep(i);
+        let out = self.decide(i);
+        self.braked = out.brake;
+        self.last_common_nm = out.tau_m_nm[0] + out.tau_m_nm[1];
+        out
+    }
+
+    fn decide(&mut self, i: &SafetyInput) -> SafetyOutput {
         let p = self.p;
         let mut reasons = SafetyReason::EMPTY;
         let finite = i.speed_mps.is_finite()
@@ -184,6 +209,13 @@ impl SafetyLayer {
         // stop (the fallback law has no hold of its own).
         let slowed_degraded =
             degraded && downhill_motion && i.speed_mps.abs() < p.safe_brake_speed_mps;
+        // Up a slope the motors cannot hold, the brake closes as the chair
+        // comes to rest: caught rolling back at 3.5 cm/s, its jolt lifted a
+        // heavy chair's front 0.8 degrees.
+        let beyond_motors = on_slope
+            && i.slope_rad > 0.0
+            && hold_nm(&self.chair, i.slope_rad) >= 2.0 * p.motor_torque_max_nm
+            && self.brake_may_stop(i);
 
         // Only a trusted estimate may say "level" and release the brake of a
         // chair held with the hands off; hands on release it always. Level
@@ -202,7 +234,8 @@ impl SafetyLayer {
                     && (self.still_s >= p.hold_after_s
                         || rolling_back
                         || running_away
-                        || slowed_degraded) =>
+                        || slowed_degraded
+                        || beyond_motors) =>
             {
                 self.state = SafetyState::Hold;
                 reasons.insert(if rolling_back {
@@ -411,11 +444,29 @@ impl SafetyLayer {
         self.caster_load_n(&held, hold_nm(&self.chair, i.slope_rad))
     }
 
-    /// Facing up a slope the chair cannot be held on with its casters down.
-    fn too_steep_to_hold(&self, i: &SafetyInput) -> bool {
-        self.p.anti_tip.enabled
-            && i.slope_rad > 0.0
-            && self.held_load_n(i) < self.p.anti_tip.caster_margin_n
+    /// Facing up a slope the chair cannot be held on with its casters
+    /// down: the casters held at rest would keep less than the margin (and,
+    /// once too steep, until they would on a slope `STEEP_HYSTERESIS_DEG`
+    /// steeper: at the boundary the estimate's noise flipped a heavy chair
+    /// between the brake and a descent, and the brake's jolt lifted its
+    /// front).
+    fn update_too_steep(&mut self, i: &SafetyInput) {
+        let a = &self.p.anti_tip;
+        let judged = SafetyInput {
+            slope_rad: i.slope_rad
+                + if self.too_steep {
+                    STEEP_HYSTERESIS_DEG.to_radians()
+                } else {
+                    0.0
+                },
+            ..*i
+        };
+        self.too_steep =
+            a.enabled && i.slope_rad > 0.0 && self.held_load_n(&judged) < a.caster_margin_n;
+    }
+
+    fn too_steep_to_hold(&self) -> bool {
+        self.too_steep
     }
 
     /// Stopping a chair that rolls back down an uphill slope, and holding
@@ -428,7 +479,9 @@ impl SafetyLayer {
     /// `descent_speed_mps` less, down to `descent_floor_n` by that speed.
     /// Only where the motors cannot hold the slope does the brake stop it
     /// at once (at the lowest speed it will have: the motors could only
-    /// slow its roll back). Where even at rest the wheels cannot
+    /// slow its roll back), and only while it is slow: let go already
+    /// rolling back faster, it descends with the motors at their limit
+    /// (`STEEP_SLOPE`; the brake's jolt would tip it). Where even at rest the wheels cannot
     /// hold it with the casters keeping the margin (too steep for this
     /// chair, `STEEP_SLOPE`), neither may the brake: the motors brake as
     /// much as the casters allow and the chair descends backwards, its
@@ -446,8 +499,7 @@ impl SafetyLayer {
         if !a.enabled || i.slope_rad <= 0.0 {
             return None;
         }
-        let held_n = self.held_load_n(i);
-        let holdable = held_n >= a.caster_margin_n;
+        let holdable = !self.too_steep_to_hold();
         // Still as long as the hill hold waits: a brake closing on a chair
         // the estimate (warming up, lagging) only thinks at rest, 4 cm/s
         // backwards on 12 degrees, lifted a standard setup's front.
@@ -455,19 +507,37 @@ impl SafetyLayer {
         let hold = hold_nm(&self.chair, i.slope_rad);
         let full = 2.0 * self.p.motor_torque_max_nm;
         let motors_hold = hold < full;
-        if holdable && (settled || !motors_hold) {
-            return None;
-        }
+        let brake_may_stop = self.brake_may_stop(i);
+        let lifted = i.flags.contains(EstimateFlags::CASTER_LIFT);
+        // A brake that closed stays closed at rest or slow (a jolt's pitch
+        // reads as a steeper slope, its speed as a creep: letting go then
+        // was a second jolt).
+        let at_rest = i.speed_mps.abs() < self.p.still_speed_mps;
         let mut cap = self.stop_cap_nm(i, tau_h_total);
+        if lifted {
+            // The front is up (a jolt, a setup wrong): braking keeps it up,
+            // and holding it there tipped a heavy chair over. Let the
+            // wheels roll until it lands; then the stop goes on.
+            cap = 0.0;
+        }
         if i.speed_mps > 0.0 {
             // Still going up: no more than holds it (its resistance stops it).
             cap = cap.min(hold.max(0.0));
+        }
+        // Where the motors cannot hold, they brace before the brake closes:
+        // its torque then steps from theirs, not from nothing (from nothing,
+        // at 2 cm/s, the jolt lifted a heavy chair's front a degree).
+        let braced = self.last_common_nm >= 0.9 * cap.min(full);
+        if (self.braked && (at_rest || brake_may_stop) && !lifted)
+            || (holdable && (settled || (!motors_hold && brake_may_stop && braced && !lifted)))
+        {
+            return None;
         }
         if cap < full {
             reasons.insert(SafetyReason::TIP_LIMIT);
         }
         let per_wheel = (0.5 * cap).min(self.p.motor_torque_max_nm);
-        if !holdable {
+        if !holdable || !motors_hold {
             reasons.insert(SafetyReason::STEEP_SLOPE);
         }
         Some(SafetyOutput {
@@ -481,6 +551,24 @@ impl SafetyLayer {
                 com_ahead_m: self.tip_ahead_m,
             },
         })
+    }
+
+    /// Whether the parking brake may stop the chair at its speed: the jolt
+    /// of locking its wheels gives the frame the angular impulse
+    /// `M v (h + R)`, which the casters' load held at rest (`N L` against
+    /// the pitch) must absorb within `JOLT_PITCH_DEG`. Near the tip that is
+    /// 2 cm/s, far from it a decimetre a second; a heavy chair let go at
+    /// 0.47 m/s on 11 degrees, braked, went over.
+    fn brake_may_stop(&self, i: &SafetyInput) -> bool {
+        let c = &self.chair;
+        let t = &c.setup;
+        let absorbed = 2.0
+            * self.held_load_n(i).max(0.0)
+            * t.caster_base_m
+            * JOLT_PITCH_DEG.to_radians()
+            * t.pitch_inertia_kgm2;
+        let v_max = absorbed.sqrt() / (c.mass_kg * (t.com_above_axle_m + c.wheel_radius_m));
+        !self.p.anti_tip.enabled || i.speed_mps.abs() <= v_max.max(self.p.still_speed_mps)
     }
 
     /// The most the motors may brake a chair rolling back (N m, both): what
@@ -538,7 +626,7 @@ impl SafetyLayer {
         // (it descends, `stop_with_motors`).
         // Rolling back there, the motors may brake it as a descent would be
         // (the hands' torque counted): that takes it no further up.
-        let too_steep = self.too_steep_to_hold(i);
+        let too_steep = self.too_steep_to_hold();
         if too_steep {
             let rolling_back = i.speed_mps < -self.p.rollback_speed_mps;
             tau_m_max = if rolling_back && !front_up {

@@ -344,7 +344,7 @@ impl Estimator {
             {
                 self.road_pitch.expect_lift(v);
             }
-            self.road_pitch.step(slope, x, settling)
+            self.road_pitch.step(slope, x, yaw, settling)
         };
         flags.set(EstimateFlags::CASTER_LIFT, lifted);
 

@@ -2,8 +2,8 @@
 //! sit on the frame, so with the front casters up they read road + pitch:
 //! taken for road, the lift would ask the controller for more uphill torque,
 //! which lifts the front further. The road's slope changes only as the chair
-//! travels along it (at most `road_curvature` per metre), the frame's pitch
-//! also at rest: the slope estimate is followed at that rate, and what it
+//! travels along it (at most `road_curvature` per metre) or turns on it
+//! (at most `tan(turn_slope)` per radian), the frame's pitch also at rest: the slope estimate is followed at that rate, and what it
 //! moves beyond is the frame's pitch. Past `lift` the front is up: the road
 //! is held until the pitch falls back to half of it (the casters landed), or
 //! for at most `lift_max_s` (then the reading is the road after all: a ramp
@@ -30,11 +30,13 @@ pub struct RoadAndPitch {
 #[derive(Debug, Clone)]
 pub struct RoadPitch {
     curvature_rad_per_m: f64,
+    turn_rad_per_rad: f64,
     drift_rad_per_tick: f64,
     lift_rad: f64,
     lift_max_ticks: u32,
-    /// Road slope and odometry position of the last step (None: restart).
-    last: Option<(f64, f64)>,
+    /// Road slope, odometry position and heading of the last step (None:
+    /// restart).
+    last: Option<(f64, f64, f64)>,
     /// Ticks the front has been seen up (0: down).
     lifted_ticks: u32,
     /// Ticks left in which the hands may hold the front up (`expect_lift`).
@@ -61,6 +63,7 @@ impl RoadPitch {
     pub fn new(p: &PitchParams, land_s: f64, t_s: f64) -> Self {
         Self {
             curvature_rad_per_m: p.road_curvature_deg_per_m.to_radians(),
+            turn_rad_per_rad: p.turn_slope_deg.to_radians().tan(),
             drift_rad_per_tick: p.drift_dps.to_radians() * t_s,
             lift_rad: p.lift_deg.to_radians(),
             lift_max_ticks: (p.lift_max_s / t_s).ceil() as u32,
@@ -90,7 +93,7 @@ impl RoadPitch {
 
     /// The road under the chair as of the last step.
     pub fn road_rad(&self) -> Option<f64> {
-        self.last.map(|(road, _)| road)
+        self.last.map(|(road, _, _)| road)
     }
 
     /// Forget the road (a filter restart: the slope estimate starts over).
@@ -103,20 +106,30 @@ impl RoadPitch {
     }
 
     /// One tick: `slope_rad` the compensated slope (road + pitch),
-    /// `position_m` the odometry. While `settling` (the estimator warming
-    /// up) the slope is taken for road as it is.
-    pub fn step(&mut self, slope_rad: f64, position_m: f64, settling: bool) -> RoadAndPitch {
+    /// `position_m` and `heading_rad` the odometry. While `settling` (the
+    /// estimator warming up) the slope is taken for road as it is.
+    pub fn step(
+        &mut self,
+        slope_rad: f64,
+        position_m: f64,
+        heading_rad: f64,
+        settling: bool,
+    ) -> RoadAndPitch {
         let (road, holding) = match self.last {
-            Some((road, last_position)) if !settling => {
+            Some((road, last_position, last_heading)) if !settling => {
                 let travelled = (position_m - last_position).abs();
-                self.follow(road, slope_rad, travelled)
+                let turned = (heading_rad - last_heading).abs();
+                let allowed = self.curvature_rad_per_m * travelled
+                    + self.turn_rad_per_rad * turned
+                    + self.drift_rad_per_tick;
+                self.follow(road, slope_rad, allowed)
             }
             _ => {
                 self.lifted_ticks = 0;
                 (slope_rad, false)
             }
         };
-        self.last = Some((road, position_m));
+        self.last = Some((road, position_m, heading_rad));
         RoadAndPitch {
             slope_rad: if holding { road } else { slope_rad },
             road_rad: road,
@@ -127,7 +140,7 @@ impl RoadPitch {
 
     /// The road followed one tick, and whether it holds the slope (the
     /// front up, or expected up).
-    fn follow(&mut self, road: f64, slope_rad: f64, travelled_m: f64) -> (f64, bool) {
+    fn follow(&mut self, road: f64, slope_rad: f64, allowed_rad: f64) -> (f64, bool) {
         if self.lifted_ticks > 0 {
             let landed = slope_rad - road < 0.5 * self.lift_rad;
             if landed || self.lifted_ticks >= self.lift_max_ticks {
@@ -151,8 +164,11 @@ impl RoadPitch {
             self.rise_seen = false;
         }
         let hold = expected && (self.rise_seen || self.expected_for_ticks <= self.confirm_ticks);
-        let travelled_m = if hold { 0.0 } else { travelled_m };
-        let allowed = self.curvature_rad_per_m * travelled_m + self.drift_rad_per_tick;
+        let allowed = if hold {
+            self.drift_rad_per_tick
+        } else {
+            allowed_rad
+        };
         let road = road + (slope_rad - road).clamp(-allowed, allowed);
         if slope_rad - road > self.lift_rad {
             self.lifted_ticks = 1;
@@ -168,6 +184,7 @@ mod tests {
     fn params() -> PitchParams {
         PitchParams {
             road_curvature_deg_per_m: 20.0,
+            turn_slope_deg: 12.0,
             drift_dps: 0.5,
             lift_deg: 1.0,
             lift_max_s: 3.0,
@@ -178,14 +195,14 @@ mod tests {
     fn a_ramp_driven_onto_is_road_and_a_wheelie_at_rest_is_pitch() {
         let t_s = 0.01;
         let mut r = RoadPitch::new(&params(), 0.5, t_s);
-        r.step(0.0, 0.0, true);
+        r.step(0.0, 0.0, 0.0, true);
         // Onto 8 deg over 0.5 m at 0.8 m/s: 16 deg/m, within the allowance.
         let mut x = 0.0;
-        let mut last = r.step(0.0, x, false);
+        let mut last = r.step(0.0, x, 0.0, false);
         for _ in 0..200 {
             x += 0.8 * t_s;
             let road = (16.0 * x).min(8.0).to_radians();
-            last = r.step(road, x, false);
+            last = r.step(road, x, 0.0, false);
             assert!(!last.lifted, "{x} m: {last:?}");
             assert!(last.pitch_rad.abs() < 0.1f64.to_radians(), "{last:?}");
         }
@@ -194,7 +211,7 @@ mod tests {
         let mut seen = 0;
         for k in 1..=240 {
             let pitch = (10.0 * (f64::from(k) / 40.0).min(1.0)).to_radians();
-            last = r.step(8f64.to_radians() + pitch, x, false);
+            last = r.step(8f64.to_radians() + pitch, x, 0.0, false);
             seen += u32::from(last.lifted);
             // Reported: the road once the lift is seen, before that at most
             // the detection threshold off it.
@@ -207,7 +224,7 @@ mod tests {
         assert!(seen >= 230, "lifted {seen} of 240 ticks");
         assert!((last.pitch_rad - 10f64.to_radians()).abs() < 0.05f64.to_radians());
         // It lands: down again at once.
-        last = r.step(8f64.to_radians(), x, false);
+        last = r.step(8f64.to_radians(), x, 0.0, false);
         assert!(!last.lifted, "{last:?}");
     }
 
@@ -215,12 +232,12 @@ mod tests {
     fn a_lift_held_beyond_its_longest_is_taken_for_road() {
         let t_s = 0.01;
         let mut r = RoadPitch::new(&params(), 0.5, t_s);
-        r.step(0.0, 0.0, true);
+        r.step(0.0, 0.0, 0.0, true);
         let step = 5f64.to_radians();
-        let mut last = r.step(step, 0.0, false);
+        let mut last = r.step(step, 0.0, 0.0, false);
         assert!(last.lifted);
         for _ in 0..300 {
-            last = r.step(step, 0.0, false);
+            last = r.step(step, 0.0, 0.0, false);
         }
         assert!(!last.lifted, "{last:?}");
         assert_eq!(last.road_rad, step);
@@ -230,7 +247,7 @@ mod tests {
     fn a_wheelie_rolling_forward_is_pitch_while_the_hands_lift() {
         let t_s = 0.01;
         let mut r = RoadPitch::new(&params(), 0.5, t_s);
-        r.step(4f64.to_radians(), 0.0, true);
+        r.step(4f64.to_radians(), 0.0, 0.0, true);
         // From rest up 5 deg in 0.4 s, rolling on to 0.5 m/s: the road's
         // allowance would have taken most of it.
         let mut x = 0.0;
@@ -240,32 +257,32 @@ mod tests {
             x += v * t_s;
             r.expect_lift(v);
             let pitch = (5.0 * f64::from(k) / 40.0).to_radians();
-            last = Some(r.step(4f64.to_radians() + pitch, x, false));
+            last = Some(r.step(4f64.to_radians() + pitch, x, 0.0, false));
         }
         let last = last.unwrap();
         assert!(last.lifted, "{last:?}");
         assert!((last.slope_rad - 4f64.to_radians()).abs() < 0.05f64.to_radians());
         // Without the hands' prediction the same rise is mostly taken for road.
         let mut r = RoadPitch::new(&params(), 0.5, t_s);
-        r.step(4f64.to_radians(), 0.0, true);
+        r.step(4f64.to_radians(), 0.0, 0.0, true);
         let mut x = 0.0;
         let mut road = 0.0;
         for k in 1..=40 {
             x += 0.5 * t_s;
             let pitch = (5.0 * f64::from(k) / 40.0).to_radians();
-            road = r.step(4f64.to_radians() + pitch, x, false).road_rad;
+            road = r.step(4f64.to_radians() + pitch, x, 0.0, false).road_rad;
         }
         assert!(road > 6f64.to_radians(), "{}", road.to_degrees());
         // Predicted while rolling onto a ramp (a user leaning into hard
         // strokes): the road's.
         let mut r = RoadPitch::new(&params(), 0.5, t_s);
-        r.step(0.0, 0.0, true);
+        r.step(0.0, 0.0, 0.0, true);
         let mut x = 0.0;
         let mut last = None;
         for _ in 0..100 {
             x += 0.5 * t_s;
             r.expect_lift(0.5);
-            last = Some(r.step((16.0 * x).min(8.0).to_radians(), x, false));
+            last = Some(r.step((16.0 * x).min(8.0).to_radians(), x, 0.0, false));
         }
         let last = last.unwrap();
         assert!(!last.lifted, "{last:?}");
@@ -279,14 +296,14 @@ mod tests {
         let t_s = 0.01;
         let mut r = RoadPitch::new(&params(), 0.5, t_s);
         let on = 4f64.to_radians();
-        r.step(on, 0.0, true);
+        r.step(on, 0.0, 0.0, true);
         for k in 0..100 {
             let reading = if (10..30).contains(&k) {
                 on - 6f64.to_radians()
             } else {
                 on
             };
-            let e = r.step(reading, 0.0, false);
+            let e = r.step(reading, 0.0, 0.0, false);
             if reading == on {
                 assert!(
                     (e.slope_rad - on).abs() < 0.2f64.to_radians(),
@@ -294,5 +311,32 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn turning_on_the_spot_on_a_slope_is_road_and_a_lift_while_turning_is_pitch() {
+        // On a 7 deg plane, facing 37 deg off its fall line, the chair turns
+        // on the spot towards it at 27 deg/s: the slope ahead rises 0.5 deg
+        // in 0.5 s without a metre travelled (trial steep, run 226).
+        let t_s = 0.01;
+        let mut r = RoadPitch::new(&params(), 0.5, t_s);
+        let plane = 7f64.to_radians();
+        let ahead = |heading: f64| (plane.tan() * heading.cos()).atan();
+        let mut heading = 37f64.to_radians();
+        r.step(ahead(heading), 0.0, heading, true);
+        for _ in 0..100 {
+            heading -= 27f64.to_radians() * t_s;
+            let e = r.step(ahead(heading), 0.0, heading, false);
+            assert!(!e.lifted, "{e:?}");
+            assert!((e.slope_rad - ahead(heading)).abs() < 1e-9, "{e:?}");
+        }
+        // Still turning, the front comes up 10 deg in 0.4 s: seen.
+        let mut seen = false;
+        for k in 1..=40 {
+            heading -= 27f64.to_radians() * t_s;
+            let pitch = (10.0 * f64::from(k) / 40.0).to_radians();
+            seen |= r.step(ahead(heading) + pitch, 0.0, heading, false).lifted;
+        }
+        assert!(seen);
     }
 }
