@@ -481,7 +481,7 @@ mod tests {
     fn a_healthy_run_holds_every_invariant() {
         let records: Vec<_> = (0..100).map(record).collect();
         let inv = check(&chair_config(), &records, &RunEvents::default());
-        assert_eq!(inv.len(), 7);
+        assert_eq!(inv.len(), 8);
         assert!(inv.values().all(|i| i.held), "{inv:?}");
     }
 
@@ -536,8 +536,14 @@ mod tests {
         assert_eq!(worst("motor_torque_within_limit"), (41.0, false));
         assert_eq!(worst("speed_within_limit"), (1.7, false));
         assert_eq!(worst("no_torque_while_braked"), (0.5, false));
+        // Less the stop the casters' load affords from the speed a rollback is seen at.
         let (rollback, held) = worst("rollback_on_slope");
-        assert!((rollback - 0.045).abs() < 1e-9 && !held);
+        let allowed = rollback_stop_m(&cfg, &records[40]);
+        assert!(allowed > 0.0 && allowed < 0.01, "{allowed}");
+        assert!(
+            (rollback - (0.045 - allowed)).abs() < 1e-9 && !held,
+            "{rollback}"
+        );
         let (runaway, held) = worst("no_runaway_downhill");
         let scale = 1.0 + cfg.estimator.wheel_scale.max_error_pct * 1e-2;
         let reference = cfg.control.reference.dynamics(cfg.chair.mass_kg);

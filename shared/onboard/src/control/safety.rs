@@ -91,6 +91,10 @@ pub struct SafetyLayer {
     /// The last output closed the brake, and the motors' common-mode torque.
     braked: bool,
     last_common_nm: f64,
+    /// The speed estimates of the last `CREEP_TIME_S` (a ring, m/s): a
+    /// rollback the estimate's noise and lag hide from one tick.
+    recent_speed: Vec<f64>,
+    recent_speed_next: usize,
 }
 
 /// Once too steep to hold on, a slope is one the chair can be held on again
@@ -98,9 +102,20 @@ pub struct SafetyLayer {
 /// slope estimate's noise at rest is about 0.1 deg).
 const STEEP_HYSTERESIS_DEG: f64 = 0.5;
 
-/// The pitch a brake's jolt may give the frame (`brake_may_stop`); the
-/// estimate is rough and high (0.05 m/s gave 0.76 deg where it says 2).
+/// The pitch a brake's jolt may give the frame (`brake_may_stop`): half
+/// of what counts as the front up (0.5 deg), for the setup's error.
 const JOLT_PITCH_DEG: f64 = 0.25;
+
+/// How long the chair must have been slow before the brake may stop it
+/// (`recent_speed`): one tick's speed estimate said 1.5 cm/s of a heavy
+/// chair's 3.4 cm/s rollback, the brake closed, and its jolt lifted the
+/// front 0.9 deg.
+const CREEP_TIME_S: f64 = 0.25;
+
+/// The fastest a chair still going up may be braked (`brake_may_stop`):
+/// a stop from 5 cm/s is gentle, and a 180 kg chair its motors could not
+/// hold, caught only rolling back, ran down 4.7 m to 0.97 m/s.
+const UPHILL_STOP_MPS: f64 = 0.05;
 
 /// Below this common-mode torque the motors are not pushing (sensor noise).
 const MOTORS_PUSHING_NM: f64 = 0.5;
@@ -128,6 +143,8 @@ impl SafetyLayer {
             too_steep: false,
             braked: false,
             last_common_nm: 0.0,
+            recent_speed: vec![0.0; (CREEP_TIME_S / t_s).ceil().max(1.0) as usize],
+            recent_speed_next: 0,
         }
     }
 
@@ -142,6 +159,13 @@ impl SafetyLayer {
     pub fn step(&mut self, i: &SafetyInput) -> SafetyOutput {
         self.learn_from_lift(i);
         self.update_too_steep(i);
+        // A non-finite speed counts as rolling back fast (the safe stop has it anyway).
+        self.recent_speed[self.recent_speed_next] = if i.speed_mps.is_finite() {
+            i.speed_mps
+        } else {
+            f64::NEG_INFINITY
+        };
+        self.recent_speed_next = (self.recent_speed_next + 1) % self.recent_speed.len();
         let out = self.decide(i);
         self.braked = out.brake;
         self.last_common_nm = out.tau_m_nm[0] + out.tau_m_nm[1];
@@ -203,7 +227,14 @@ impl SafetyLayer {
         let downhill_motion =
             on_slope && i.speed_mps * i.slope_rad < 0.0 && i.speed_mps.abs() > p.rollback_speed_mps;
         let rolling_back = downhill_motion && i.slope_rad > 0.0;
-        let running_away = downhill_motion && self.runaway_s >= p.runaway_after_s;
+        // Forwards down a slope the motors cannot hold the chair on, they
+        // have nothing to show: a heavy chair let go on 10 degrees ran 10 cm
+        // past its coast while they tried (braking forwards presses the
+        // casters down, it lifts nothing).
+        let motors_cannot_hold =
+            hold_nm(&self.chair, i.slope_rad.abs()) >= 2.0 * p.motor_torque_max_nm;
+        let running_away = downhill_motion
+            && (self.runaway_s >= p.runaway_after_s || (i.slope_rad < 0.0 && motors_cannot_hold));
         // Degraded, the governor brings a hands-off chair moving down a slope
         // to rest (below); slow enough, the brake takes over, as in the safe
         // stop (the fallback law has no hold of its own).
@@ -212,10 +243,8 @@ impl SafetyLayer {
         // Up a slope the motors cannot hold, the brake closes as the chair
         // comes to rest: caught rolling back at 3.5 cm/s, its jolt lifted a
         // heavy chair's front 0.8 degrees.
-        let beyond_motors = on_slope
-            && i.slope_rad > 0.0
-            && hold_nm(&self.chair, i.slope_rad) >= 2.0 * p.motor_torque_max_nm
-            && self.brake_may_stop(i);
+        let beyond_motors =
+            on_slope && i.slope_rad > 0.0 && motors_cannot_hold && self.brake_may_stop(i);
 
         // Only a trusted estimate may say "level" and release the brake of a
         // chair held with the hands off; hands on release it always. Level
@@ -529,7 +558,7 @@ impl SafetyLayer {
         // at 2 cm/s, the jolt lifted a heavy chair's front a degree).
         let braced = self.last_common_nm >= 0.9 * cap.min(full);
         if (self.braked && (at_rest || brake_may_stop) && !lifted)
-            || (holdable && (settled || (!motors_hold && brake_may_stop && braced && !lifted)))
+            || (holdable && brake_may_stop && (settled || (!motors_hold && braced && !lifted)))
         {
             return None;
         }
@@ -553,12 +582,16 @@ impl SafetyLayer {
         })
     }
 
-    /// Whether the parking brake may stop the chair at its speed: the jolt
-    /// of locking its wheels gives the frame the angular impulse
-    /// `M v (h + R)`, which the casters' load held at rest (`N L` against
-    /// the pitch) must absorb within `JOLT_PITCH_DEG`. Near the tip that is
-    /// 2 cm/s, far from it a decimetre a second; a heavy chair let go at
-    /// 0.47 m/s on 11 degrees, braked, went over.
+    /// Whether the parking brake may stop the chair at its speed. Locking
+    /// the wheels of a chair rolling back gives the frame the nose-up
+    /// angular impulse `M v (h + R)`, which the casters' load held at rest
+    /// (`N L` against the pitch) must absorb within `JOLT_PITCH_DEG`: near
+    /// the tip that is 2 cm/s, far from it a few; a heavy chair let go at
+    /// 0.47 m/s on 11 degrees, braked, went over. The rollback speed is the
+    /// fastest of the last `CREEP_TIME_S`, so the estimate's noise does not
+    /// open the way. Stopping a chair still going up is a nose-down jolt
+    /// (it presses the casters): allowed up to `UPHILL_STOP_MPS`, so a chair
+    /// the motors cannot hold is caught before it rolls back at all.
     fn brake_may_stop(&self, i: &SafetyInput) -> bool {
         let c = &self.chair;
         let t = &c.setup;
@@ -568,7 +601,12 @@ impl SafetyLayer {
             * JOLT_PITCH_DEG.to_radians()
             * t.pitch_inertia_kgm2;
         let v_max = absorbed.sqrt() / (c.mass_kg * (t.com_above_axle_m + c.wheel_radius_m));
-        !self.p.anti_tip.enabled || i.speed_mps.abs() <= v_max.max(self.p.still_speed_mps)
+        let rolling_back = self
+            .recent_speed
+            .iter()
+            .fold(-i.speed_mps, |a, &v| a.max(-v))
+            .max(0.0);
+        !self.p.anti_tip.enabled || (rolling_back <= v_max && i.speed_mps <= UPHILL_STOP_MPS)
     }
 
     /// The most the motors may brake a chair rolling back (N m, both): what

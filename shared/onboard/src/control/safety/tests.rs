@@ -136,30 +136,43 @@ fn rolling_back_with_the_hands_off_closes_the_brake_at_once() {
     assert!(!s.step(&input(0.0, -10.0, -0.2, 4.0)).brake);
 }
 
-/// Scenario with fake time: hands off facing down 25 degrees, more than the
-/// motors can hold. The control law asks for more braking than they have;
-/// they give their limit and the chair still rolls on, so after
-/// `runaway_after_s` the brake closes. Facing down a gentle slope the same
-/// hands-off coast (the motors not saturated) never closes it: a brake at
-/// speed is for when the motors have shown they cannot stop the chair.
+/// Scenario with fake time: hands off facing down 8 degrees, where the
+/// motors could hold the chair but the control law asks for more braking
+/// than they have; they give their limit and the chair still rolls on, so
+/// after `runaway_after_s` the brake closes. Facing down 25 degrees, more
+/// than the motors can hold at all, there is nothing to wait for: the brake
+/// closes at once (braking forwards presses the casters down). Facing down
+/// a gentle slope the same hands-off coast (the motors not saturated) never
+/// closes it: a brake at speed is for when the motors cannot stop the chair.
 #[test]
 fn a_chair_the_motors_cannot_stop_downhill_is_braked_after_runaway_after_s() {
+    let cfg = crate::testutil::chair_config();
+    let full = 2.0 * cfg.safety.motor_torque_max_nm;
+    assert!(crate::dynamics::hold_nm(&cfg.chair, 8f64.to_radians()) < full);
+    assert!(crate::dynamics::hold_nm(&cfg.chair, 25f64.to_radians()) > full);
     let mut s = layer();
     // 0.3 s of saturation seen (30 ticks); the next tick brakes.
     for _ in 0..30 {
-        let out = s.step(&input(-60.0, 0.0, 0.8, -25.0));
+        let out = s.step(&input(-60.0, 0.0, 0.8, -8.0));
         assert_eq!(out.state, SafetyState::Assist);
         assert_eq!(out.tau_m_nm, [-40.0, -40.0]);
         assert!(!out.brake);
     }
-    let out = s.step(&input(-60.0, 0.0, 0.8, -25.0));
+    let out = s.step(&input(-60.0, 0.0, 0.8, -8.0));
     assert_eq!(out.state, SafetyState::Hold);
     assert!(out.brake && out.reasons.contains(SafetyReason::RUNAWAY));
     assert_eq!(out.tau_m_nm, [0.0, 0.0]);
     // Stopped by the brake, still held while the hands stay off.
-    let out = s.step(&input(0.0, 0.0, 0.0, -25.0));
+    let out = s.step(&input(0.0, 0.0, 0.0, -8.0));
     assert_eq!(out.state, SafetyState::Hold);
     assert!(out.brake);
+
+    let mut s = layer();
+    let out = s.step(&input(-60.0, 0.0, 0.8, -25.0));
+    assert!(
+        out.brake && out.reasons.contains(SafetyReason::RUNAWAY),
+        "{out:?}"
+    );
 
     // The motors within their limit: the chair is slowing as asked.
     let mut s = layer();
@@ -173,7 +186,7 @@ fn a_chair_the_motors_cannot_stop_downhill_is_braked_after_runaway_after_s() {
     for k in 0..500 {
         let tau_h = if k % 20 < 10 { -10.0 } else { 0.0 };
         let request = if k % 25 < 20 { -60.0 } else { -30.0 };
-        let out = s.step(&input(request, tau_h, 0.8, -25.0));
+        let out = s.step(&input(request, tau_h, 0.8, -8.0));
         assert!(!out.brake, "tick {k}: {out:?}");
     }
 }
@@ -523,12 +536,14 @@ fn up_a_slope_too_steep_to_hold_on_the_assist_gives_nothing_forward() {
 /// Hands off and stopped on such a slope, the chair is not held by the
 /// brake (which would tip it over: the person went over in half a
 /// second): the motors brake within the casters' margin, whatever it takes,
-/// and the chair descends; on a slope it can be held on, it is stopped by
-/// the motors within the margin and the brake closes once it is at rest.
+/// and the chair descends, the margin given up for speed down to
+/// `descent_floor_n` (`stop_keep_n`); on a slope it can be held on, it is
+/// stopped by the motors within the margin and the brake closes once it
+/// has been at rest for `hold_after_s`.
 #[test]
 fn stopped_on_a_slope_too_steep_to_hold_on_the_chair_descends_and_is_held_where_it_can_be() {
     let (mut s, cfg) = active_134kg();
-    let margin = cfg.safety.anti_tip.caster_margin_n;
+    let a = cfg.safety.anti_tip;
     let c = cfg.chair.clone();
     // Still for longer than hold_after_s, then rolling back, on 10 degrees.
     for _ in 0..200 {
@@ -548,23 +563,95 @@ fn stopped_on_a_slope_too_steep_to_hold_on_the_chair_descends_and_is_held_where_
             v,
             tau,
         );
+        let keep = stop_keep_n(&a, v);
         assert!(
-            (load - margin).abs() < 1e-6,
-            "within the margin, all of it: {load}"
+            (load - keep).abs() < 1e-6,
+            "all the casters' load but {keep} N at {v} m/s: {load}"
         );
     }
+    assert_eq!(stop_keep_n(&a, 0.0), a.caster_margin_n);
+    assert_eq!(stop_keep_n(&a, -a.descent_speed_mps), a.descent_floor_n);
     // It reaches a slope it can be held on, still rolling back: the motors
     // stop it however long it takes (no brake on a moving chair near its
-    // tip), then the brake.
+    // tip), then the brake once it has been still for hold_after_s.
     for _ in 0..300 {
         let out = s.step(&on_slope(0.0, 0.0, -0.2, 6.0));
         assert!(!out.brake, "{out:?}");
     }
-    let out = s.step(&on_slope(0.0, 0.0, 0.0, 6.0));
-    assert!(
-        out.brake && out.tau_m_nm == [0.0; 2],
-        "held at rest: {out:?}"
-    );
+    let still_ticks = (cfg.safety.hold_after_s / 0.01).round() as usize;
+    for k in 0..still_ticks + 2 {
+        let out = s.step(&on_slope(0.0, 0.0, 0.0, 6.0));
+        if k + 1 < still_ticks {
+            assert!(!out.brake && out.tau_m_nm[0] > 0.0, "{k}: {out:?}");
+        }
+        if k > still_ticks {
+            assert!(
+                out.brake && out.tau_m_nm == [0.0; 2],
+                "held at rest: {out:?}"
+            );
+        }
+    }
+}
+
+/// The brake's jolt near the tip: a chair its motors cannot hold is caught
+/// by the brake while still going up slowly (a nose-down jolt), never while
+/// rolling back faster than the casters absorb, even when one tick's
+/// estimate says it is slow.
+#[test]
+fn a_chair_the_motors_cannot_hold_is_braked_going_up_not_rolling_back() {
+    let (_, mut cfg) = active_134kg();
+    cfg.chair.mass_kg = 170.0;
+    cfg.chair.setup.com_ahead_of_axle_m = 0.14;
+    let full = 2.0 * cfg.safety.motor_torque_max_nm;
+    assert!(crate::dynamics::hold_nm(&cfg.chair, 10f64.to_radians()) > full);
+    // Slowing down going up with the hands off: braked at 4 cm/s.
+    let mut s = SafetyLayer::new(&cfg.safety, &cfg.chair, 0.01);
+    let mut braked_at = None;
+    for k in 0..40 {
+        let v = 0.2 - 0.005 * k as f64;
+        if s.step(&on_slope(40.0, 0.0, v, 10.0)).brake {
+            braked_at = Some(v);
+            break;
+        }
+    }
+    let v = braked_at.expect("braked before it rolled back");
+    assert!(v > 0.0 && v <= 0.05, "{v}");
+    // Rolling back at 4 cm/s: no brake, though one tick in five reads 1 cm/s.
+    let mut s = SafetyLayer::new(&cfg.safety, &cfg.chair, 0.01);
+    for k in 0..200 {
+        let v = if k % 5 == 0 { -0.01 } else { -0.04 };
+        let out = s.step(&on_slope(40.0, 0.0, v, 10.0));
+        assert!(!out.brake, "{k}: {out:?}");
+        assert!(out.reasons.contains(SafetyReason::STEEP_SLOPE), "{out:?}");
+        assert!(out.tau_m_nm[0] > 0.0, "the motors brake it: {out:?}");
+    }
+    // Stopped: after the jolt window the brake closes.
+    let mut braked = false;
+    for _ in 0..30 {
+        braked |= s.step(&on_slope(40.0, 0.0, 0.0, 10.0)).brake;
+    }
+    assert!(braked);
+}
+
+/// The too-steep flag has hysteresis: a slope near where the chair stops
+/// being holdable does not flip it back and forth with the estimate's noise.
+#[test]
+fn too_steep_to_hold_is_left_only_well_below_the_limit() {
+    let (mut s, cfg) = active_134kg();
+    let margin = cfg.safety.anti_tip.caster_margin_n;
+    // The steepest slope it holds with the margin (0.01 deg steps).
+    let limit = (0..1500)
+        .map(|k| k as f64 * 0.01)
+        .take_while(|&deg| held_load(&cfg, deg) >= margin)
+        .last()
+        .unwrap();
+    assert!(limit > 4.0 && limit < 9.0, "{limit}");
+    s.step(&on_slope(0.0, 10.0, 0.0, limit + 0.1));
+    assert!(s.too_steep_to_hold());
+    s.step(&on_slope(0.0, 10.0, 0.0, limit - 0.1));
+    assert!(s.too_steep_to_hold(), "within the hysteresis");
+    s.step(&on_slope(0.0, 10.0, 0.0, limit - 1.0));
+    assert!(!s.too_steep_to_hold(), "well below");
 }
 
 /// The torque given up is what the motors did not give: never more than
