@@ -52,11 +52,25 @@ fn on_eight_degrees_the_anti_tip_rule_keeps_an_active_users_casters_down() {
             // The hands, and the brake closing on a chair rolling back, may
             // pitch an active setup a little; the motors never.
             assert!(pitch(&on, mode) < 2.0, "{scenario} {mode} with the rule");
+            // The torque given up is what the motors did not give while the
+            // rule limited them: never more than their limit, at any tick
+            // or over the run (issue 24 saw 1.6e5 N m s in 90 s).
+            let safety = |k: &str| num(&on, &format!("by_mode.{mode}.safety.{k}"));
+            let full = 2.0 * 40.0;
+            assert!(
+                safety("max_tip_given_up_nm") <= full + 1e-9,
+                "{scenario} {mode}"
+            );
+            assert!(
+                safety("tip_given_up_nm_s") <= full * safety("tip_limited_s") + 1e-6,
+                "{scenario} {mode}: {} N m s over {} s limited",
+                safety("tip_given_up_nm_s"),
+                safety("tip_limited_s")
+            );
         }
-        assert!(
-            pitch(&off, "none") < 2.0,
-            "{scenario}: the person alone keeps the casters down"
-        );
+        // The person alone keeps the casters down (`none` with the rule, in
+        // the loop above); without the rule the hold's brake also closes at
+        // once on a rollback, and its jolt may pitch the front a little.
         assert!(
             pitch(&off, "proportional") > 25.0,
             "{scenario}: proportional without the rule {} deg",
@@ -161,4 +175,37 @@ fn a_setup_measured_wrong_is_corrected_by_the_first_lift() {
         (0.08..0.12).contains(&last),
         "learnt {last} m (configured 0.16, real 0.10)"
     );
+}
+
+/// Steep ramps (issue 24), after ISO 7176-2's tests at 10 and 12 degrees,
+/// and the issue's person let go on 10 degrees (134 kg, d 0.10 m, h 0.40 m,
+/// where any hold tips the chair): in every mode the motors and the brake
+/// never lift the front, every invariant holds; where the chair cannot be
+/// held with its casters down it descends under the motors, told as
+/// `STEEP_SLOPE`, and the descent is reported.
+#[test]
+fn on_ten_and_twelve_degrees_the_hold_and_the_rollback_stop_never_lift_the_front() {
+    let d = tempfile::tempdir().unwrap();
+    for (scenario, descends) in [
+        ("tip-iso-10-active", true),
+        ("tip-iso-12-standard", false),
+        ("tip-iso-12-active", true),
+        ("tip-let-go-10deg", true),
+    ] {
+        let s = sim(scenario, &d.path().join(scenario), &[]);
+        for mode in MODES {
+            let broken = held_everything(&s, mode);
+            assert!(broken.is_empty(), "{scenario} {mode}: {broken:?}");
+            assert!(pitch(&s, mode) < 0.5, "{scenario} {mode}: front up");
+        }
+        let safety = |k: &str| num(&s, &format!("by_mode.adaptive.safety.{k}"));
+        if descends {
+            assert!(safety("steep_slope_s") > 1.0, "{scenario}: told");
+            assert!(safety("descent_m") > 0.1, "{scenario}: descended");
+            assert!(safety("descent_max_speed_mps") > 0.0, "{scenario}");
+        } else {
+            assert_eq!(safety("descent_m"), 0.0, "{scenario}: held");
+            assert!(safety("rollback_m") < 0.03, "{scenario}");
+        }
+    }
 }

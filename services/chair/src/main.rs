@@ -130,6 +130,10 @@ enum Command {
         /// Only faults or bases whose name contains this, e.g. "controller kill"
         #[arg(long)]
         only: Option<String>,
+        /// Run the pending bases instead (matrix-steep-active: not yet held,
+        /// see docs/FAULTS.md); never written into the docs' table
+        #[arg(long, conflicts_with = "doc")]
+        pending: bool,
         /// Also write the table into this markdown file between its marks
         /// (docs/FAULTS.md), with the date, commit and machine
         #[arg(long, value_name = "FILE")]
@@ -300,6 +304,7 @@ fn run(cli: Cli) -> Result<()> {
             out,
             times,
             only,
+            pending,
             doc,
             set,
         } => {
@@ -310,6 +315,7 @@ fn run(cli: Cli) -> Result<()> {
                 out: &out,
                 times: times as usize,
                 only: only.as_deref(),
+                pending,
                 stop,
             })?;
             print!("{table}");

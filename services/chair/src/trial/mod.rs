@@ -214,7 +214,9 @@ pub fn run(
             runs.map_or(String::new(), |n| format!(" --runs {n}")),
             set_args(set)
         );
-        crate::doc::write_between_marks(doc, "trial", &command, &format!("{table}\n{took}.\n"))?;
+        // Each trial its own block (`<!-- begin: chair trial NAME`).
+        let tool = format!("trial {}", spec.name);
+        crate::doc::write_between_marks(doc, &tool, &command, &format!("{table}\n{took}.\n"))?;
         println!("table written into {}", doc.display());
     }
     println!("figures: {}", out.join("trial.png").display());
