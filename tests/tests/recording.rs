@@ -304,16 +304,16 @@ fn a_killed_viewer_is_restarted_and_serves_again() {
 }
 
 /// A logger that falls behind in real time loses samples, never anyone's
-/// time: stopped for 2 s at 1 kHz (twice its 1024-sample buffers), it comes
-/// back, reports what it never saw in the summary, and the control loop
-/// missed no command meanwhile.
+/// time: stopped for 1.5 s at 1 kHz (half again its 1024-sample buffers),
+/// it comes back, reports what it never saw in the summary, and the control
+/// loop missed no command meanwhile.
 #[test]
 fn a_logger_behind_in_real_time_reports_dropped_samples_and_blocks_nobody() {
     let d = tempfile::tempdir().unwrap();
     let scenario = level_push_scenario(
         d.path(),
         4.0,
-        "[[faults]]\nat_s = 1.0\ntarget = \"logger\"\nkind = \"stall\"\nduration_s = 2.0\n",
+        "[[faults]]\nat_s = 1.0\ntarget = \"logger\"\nkind = \"stall\"\nduration_s = 1.5\n",
     );
     let o = chair(&[
         "run",
@@ -327,15 +327,16 @@ fn a_logger_behind_in_real_time_reports_dropped_samples_and_blocks_nobody() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let s = summary(d.path());
     let dropped = s["recording_dropped_samples"].as_u64().unwrap();
-    // Five topics at 1 kHz for 2 s, less what 1024-sample buffers keep
-    // (about 5000 here; fewer when a loaded machine skips ticks). The stall
-    // stays below the heartbeat timeout (3 s), after which the supervisor
-    // would kill the logger as hung.
+    // Five topics at 1 kHz for 1.5 s, less what 1024-sample buffers keep
+    // (about 2400 here; fewer when a loaded machine skips ticks). The stall
+    // and the second between a service's beats stay below the heartbeat
+    // timeout (3 s), after which the supervisor kills the logger as hung:
+    // a 2 s stall was killed in one run of three.
     assert!(dropped > 1000, "dropped {dropped}");
     // A logger that held its publishers back would cost the whole stall,
-    // 2000 commands; a busy machine costs a few percent (5 here, idle).
+    // 1500 commands; a busy machine costs a few percent (5 here, idle).
     let missing = s["timing"]["missing_commands"].as_u64().unwrap();
-    assert!(missing < 1000, "{missing} of 4000 commands missing");
+    assert!(missing < 750, "{missing} of 4000 commands missing");
     // The recording still reads back, beginning to end.
     let (out, err) = slope_ticks(&d.path().join("recording.rrd"));
     // COUNT, FIRST, LAST (the boolean is skipped, the blueprint count too).

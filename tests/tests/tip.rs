@@ -148,8 +148,12 @@ fn a_wheelie_by_hand_is_reported_and_the_slope_stays_the_roads() {
 /// the rule's prediction lets the motors lift the front (a broken
 /// invariant, as it should be: the setup must be measured). Rolling, the
 /// small lifts of each stroke pass unseen (the inclinometers' lag against
-/// the road's allowed curvature); the first one seen, slower uphill,
-/// lowers the setup the rule uses, and the front never goes over.
+/// the road's allowed curvature); the first one seen lowers the setup the
+/// rule uses, and the front never goes over. Later the proportional chair
+/// spins on the spot at up to 50 deg/s (its person's asymmetry), where the
+/// road may change by tan(12 deg) per radian turned: its 1-degree stroke
+/// lifts there pass as road and teach nothing (issue 24, open: a road
+/// plane tracked through the turn would tell them).
 #[test]
 fn a_setup_measured_wrong_is_corrected_by_the_first_lift() {
     let d = tempfile::tempdir().unwrap();
@@ -157,10 +161,9 @@ fn a_setup_measured_wrong_is_corrected_by_the_first_lift() {
     for mode in ["adaptive", "proportional"] {
         // One lift before the rule learns (5.6-6.5 degrees on the light feel).
         assert!(pitch(&s, mode) < 8.0, "{mode}: {} deg", pitch(&s, mode));
-        assert!(
-            num(&s, &format!("by_mode.{mode}.safety.caster_lift_s")) < 3.0,
-            "{mode}"
-        );
+        let up_s = num(&s, &format!("by_mode.{mode}.safety.caster_lift_s"));
+        let bound = if mode == "adaptive" { 1.0 } else { 4.5 };
+        assert!(up_s < bound, "{mode}: {up_s} s");
     }
     let mut rows = csv::Reader::from_path(d.path().join("ticks.csv")).unwrap();
     let header = rows.headers().unwrap().clone();

@@ -147,12 +147,7 @@ pub fn run(cmd: PushrimCommand, cfg: &ChairConfig) -> Result<()> {
             }
             print!("{table}");
             if let Some(doc) = doc {
-                let names: Vec<String> = records
-                    .iter()
-                    .map(|(n, p)| format!("{n}={}", p.display()))
-                    .collect();
-                let command = format!("`chair pushrim analyse {}`", names.join(" "));
-                crate::doc::write_between_marks(&doc, "pushrim analyse", &command, &table)?;
+                write_doc(&doc, "analyse", &records, &table)?;
             }
             Ok(())
         }
@@ -192,12 +187,7 @@ pub fn run(cmd: PushrimCommand, cfg: &ChairConfig) -> Result<()> {
             }
             print!("{table}");
             if let Some(doc) = doc {
-                let names: Vec<String> = records
-                    .iter()
-                    .map(|(n, p)| format!("{n}={}", p.display()))
-                    .collect();
-                let command = format!("`chair pushrim identify {}`", names.join(" "));
-                crate::doc::write_between_marks(&doc, "pushrim identify", &command, &table)?;
+                write_doc(&doc, "identify", &records, &table)?;
             }
             Ok(())
         }
@@ -270,4 +260,20 @@ fn push_table(name: &str, a: &PushAnalysis) -> String {
         );
     }
     t
+}
+
+/// The table into `doc` between the subcommand's marks, with the command
+/// that made it (`chair pushrim SUB NAME=FILE ...`).
+fn write_doc(
+    doc: &std::path::Path,
+    sub: &str,
+    records: &[(String, std::path::PathBuf)],
+    table: &str,
+) -> anyhow::Result<()> {
+    let names: Vec<String> = records
+        .iter()
+        .map(|(n, p)| format!("{n}={}", p.display()))
+        .collect();
+    let command = format!("`chair pushrim {sub} {}`", names.join(" "));
+    crate::doc::write_between_marks(doc, &format!("pushrim {sub}"), &command, table)
 }

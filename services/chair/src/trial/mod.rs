@@ -384,7 +384,11 @@ fn report<'a>(
             // The worst run of an event is only worth listing where it happened.
             let event = matches!(
                 *name,
-                "invariants_broken" | "tipped" | "motor_lift_s" | "brake_lift_s"
+                "invariants_broken"
+                    | "tipped"
+                    | "motor_lift_s"
+                    | "brake_lift_s"
+                    | "descent_max_speed_mps"
             );
             let listed = |v: f64| v.is_finite() && (!event || v > 0.0);
             let Some((s, f)) = results

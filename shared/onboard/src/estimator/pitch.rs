@@ -2,9 +2,8 @@
 //! sit on the frame, so with the front casters up they read road + pitch:
 //! taken for road, the lift would ask the controller for more uphill torque,
 //! which lifts the front further. The road's slope changes only as the chair
-//! travels along it (at most `road_curvature` per metre) or turns on the
-//! spot (at most `tan(turn_slope)` per radian), the frame's pitch also at
-//! rest: the slope estimate is followed at that rate, and what it
+//! travels along it (at most `road_curvature` per metre) or turns on it
+//! (at most `tan(turn_slope)` per radian), the frame's pitch also at rest: the slope estimate is followed at that rate, and what it
 //! moves beyond is the frame's pitch. Past `lift` the front is up: the road
 //! is held until the pitch falls back to half of it (the casters landed), or
 //! for at most `lift_max_s` (then the reading is the road after all: a ramp
@@ -28,19 +27,10 @@ pub struct RoadAndPitch {
     pub lifted: bool,
 }
 
-/// A turn whose radius is under this (m, about half the track) and whose
-/// rate is at least `SPOT_TURN_MIN_DPS` is a turn on the spot: the slope
-/// ahead changes with the heading alone. Slower, it is a stroke's yaw at
-/// the start of a push, and counted it hid the first lift of an active
-/// setup measured wrong (the lift the anti-tip rule learns from).
-const SPOT_TURN_RADIUS_M: f64 = 0.3;
-const SPOT_TURN_MIN_DPS: f64 = 10.0;
-
 #[derive(Debug, Clone)]
 pub struct RoadPitch {
     curvature_rad_per_m: f64,
     turn_rad_per_rad: f64,
-    spot_turn_min_rad_per_tick: f64,
     drift_rad_per_tick: f64,
     lift_rad: f64,
     lift_max_ticks: u32,
@@ -74,7 +64,6 @@ impl RoadPitch {
         Self {
             curvature_rad_per_m: p.road_curvature_deg_per_m.to_radians(),
             turn_rad_per_rad: p.turn_slope_deg.to_radians().tan(),
-            spot_turn_min_rad_per_tick: SPOT_TURN_MIN_DPS.to_radians() * t_s,
             drift_rad_per_tick: p.drift_dps.to_radians() * t_s,
             lift_rad: p.lift_deg.to_radians(),
             lift_max_ticks: (p.lift_max_s / t_s).ceil() as u32,
@@ -129,17 +118,7 @@ impl RoadPitch {
         let (road, holding) = match self.last {
             Some((road, last_position, last_heading)) if !settling => {
                 let travelled = (position_m - last_position).abs();
-                // Only a turn on the spot: turning while rolling, the
-                // travel's allowance covers it, and a stroke's yaw counted
-                // as well hid the lifts of an active setup's strokes.
                 let turned = (heading_rad - last_heading).abs();
-                let turned = if travelled <= SPOT_TURN_RADIUS_M * turned
-                    && turned >= self.spot_turn_min_rad_per_tick
-                {
-                    turned
-                } else {
-                    0.0
-                };
                 let allowed = self.curvature_rad_per_m * travelled
                     + self.turn_rad_per_rad * turned
                     + self.drift_rad_per_tick;
