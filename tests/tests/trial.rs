@@ -191,3 +191,73 @@ fn fifty_people_of_the_population_get_the_promised_assist() {
         a["tip_given_up_nm_s"]
     );
 }
+
+/// Issue 27: the same trial as 4 shards in separate processes (the index
+/// from the command line and from a batch engine's variable), merged: the
+/// same trial.csv byte for byte and the same figures in trial.json; a shard
+/// run again rewrites the same files; a merge with a shard missing names it.
+#[test]
+fn a_trial_in_four_shards_merges_into_the_unsharded_trial() {
+    let (whole, sharded) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let (csv, json) = trial(whole.path());
+    let file = repo_root().join("config/trials/population.toml");
+    let shard = |k: usize, env: Option<(&str, String)>| {
+        let spec = if env.is_some() {
+            "4".to_string()
+        } else {
+            format!("{k}/4")
+        };
+        let mut cmd = std::process::Command::new(system_tests::bin("chair"));
+        cmd.args([
+            "trial",
+            file.to_str().unwrap(),
+            "--runs",
+            RUNS,
+            "--shard",
+            &spec,
+        ])
+        .args(["--out", sharded.path().to_str().unwrap()])
+        .env_remove("JOB_COMPLETION_INDEX")
+        .env_remove("SLURM_ARRAY_TASK_ID");
+        if let Some((var, value)) = env {
+            cmd.env(var, value);
+        }
+        let o = cmd.output().unwrap();
+        assert!(
+            o.status.success(),
+            "shard {k}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+    };
+    shard(0, None);
+    shard(1, Some(("JOB_COMPLETION_INDEX", "1".into())));
+    shard(2, Some(("SLURM_ARRAY_TASK_ID", "2".into())));
+    let read = |name: &str| std::fs::read(sharded.path().join(name)).unwrap();
+    let before = read("shard-2-of-4.csv");
+    shard(2, None);
+    assert_eq!(
+        read("shard-2-of-4.csv"),
+        before,
+        "a retried shard rewrites the same file"
+    );
+    // Shard 3 missing: the merge says so and writes nothing.
+    let o = chair(&["trial", "merge", sharded.path().to_str().unwrap()]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("shards missing: 3/4"), "{err}");
+    assert!(!sharded.path().join("trial.csv").exists());
+    shard(3, None);
+    let o = chair(&["trial", "merge", sharded.path().to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let merged = std::fs::read_to_string(sharded.path().join("trial.csv")).unwrap();
+    assert_eq!(
+        merged, csv,
+        "merged shards are the unsharded trial.csv, byte for byte"
+    );
+    let merged_json: Value =
+        serde_json::from_str(&std::fs::read_to_string(sharded.path().join("trial.json")).unwrap())
+            .unwrap();
+    assert_eq!(merged_json["spread"], json["spread"]);
+    assert_eq!(merged_json["counts"], json["counts"]);
+    assert!(sharded.path().join("trial.png").exists());
+}

@@ -57,6 +57,26 @@ struct ScenarioArgs {
     json: bool,
 }
 
+/// What `chair trial` does besides running a trial.
+#[derive(Subcommand)]
+enum TrialAction {
+    /// Gather the shards in DIR (every shard-K-of-N of one trial) into the
+    /// trial.csv, trial.json and trial.png an unsharded run writes
+    Merge {
+        /// The folder the shards wrote into (their --out)
+        dir: PathBuf,
+        /// Also write the table into this markdown file between its marks
+        #[arg(long, value_name = "FILE")]
+        doc: Option<PathBuf>,
+        /// TrueType font for trial.png's text
+        #[arg(
+            long,
+            default_value = "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf"
+        )]
+        font: PathBuf,
+    },
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// Run a scenario in one process (plant, sensors, estimator, controller) and evaluate it.
@@ -91,10 +111,20 @@ enum Command {
     Scenarios,
     /// A virtual trial: runs sampled from a population of users, chairs and
     /// roads (config/trials/), each in one process, on every core; writes
-    /// trial.csv, trial.json and the worst runs' commands.
+    /// trial.csv, trial.json and the worst runs' commands. `chair trial
+    /// merge DIR` gathers the shards of `--shard` runs.
+    #[command(args_conflicts_with_subcommands = true)]
     Trial {
+        #[command(subcommand)]
+        action: Option<TrialAction>,
         /// The trial file, e.g. config/trials/population.toml
-        file: PathBuf,
+        #[arg(required = true)]
+        file: Option<PathBuf>,
+        /// Run only shard K of N (0-based) of the runs, into
+        /// shard-K-of-N.csv/.json; with N alone, K from JOB_COMPLETION_INDEX
+        /// (Kubernetes) or SLURM_ARRAY_TASK_ID (Slurm)
+        #[arg(long, value_name = "K/N", conflicts_with_all = ["run", "doc"])]
+        shard: Option<String>,
         /// Where trial.csv and trial.json go (or, with --run, the run's folder)
         #[arg(long, value_name = "DIR", default_value = "runs/trial")]
         out: PathBuf,
@@ -380,9 +410,32 @@ fn run(cli: Cli) -> Result<()> {
             set,
             doc,
             font,
-        } => match run {
-            Some(index) => trial::run_alone(&dir, &file, index, &set, &out),
-            None => trial::run(&dir, &file, &out, runs, &set, doc.as_deref(), &font),
+            action,
+            shard,
+        } => match (action, file) {
+            (
+                Some(TrialAction::Merge {
+                    dir: shards,
+                    doc,
+                    font,
+                }),
+                _,
+            ) => trial::merge(&shards, doc.as_deref(), &font),
+            (None, Some(file)) => match (run, shard) {
+                (Some(index), _) => trial::run_alone(&dir, &file, index, &set, &out),
+                (None, shard) => {
+                    let share = match shard {
+                        Some(text) => {
+                            trial::Share::Shard(trial::shard::Shard::parse(&text, &|v| {
+                                std::env::var(v).ok()
+                            })?)
+                        }
+                        None => trial::Share::All,
+                    };
+                    trial::run(&dir, &file, &out, runs, &set, doc.as_deref(), &font, share)
+                }
+            },
+            (None, None) => anyhow::bail!("chair trial: give a trial file, or `merge DIR`"),
         },
         Command::Pushrim(cmd) => {
             let cfg = chair_config::load_chair(&dir.chair_file(), &[])?;

@@ -646,6 +646,39 @@ impl RunFigures {
         }
     }
 
+    /// The figures from `values()`' order (a shard's row read back).
+    pub fn from_values(v: &[f64; 27]) -> Self {
+        Self {
+            slope_rmse_deg: v[0],
+            m_err_pct: v[1],
+            k_err_pct: v[2],
+            k_err_nspm: v[3],
+            mu_m_err_pct: v[4],
+            mu_m_identified: v[5],
+            resistance_err_pct: v[6],
+            effort_ratio: v[7],
+            speed_ratio: v[8],
+            limited_share: v[9],
+            effort_ratio_free: v[10],
+            speed_ratio_free: v[11],
+            level_speed_mps: v[12],
+            drift_m: v[13],
+            max_speed_mps: v[14],
+            max_abs_tau_m_nm: v[15],
+            max_pitch_deg: v[16],
+            motor_lift_s: v[17],
+            tip_given_up_nm_s: v[18],
+            invariants_broken: v[19],
+            front_up_s: v[20],
+            brake_lift_s: v[21],
+            tipped: v[22],
+            rollback_m: v[23],
+            descent_m: v[24],
+            descent_max_speed_mps: v[25],
+            steep_slope_s: v[26],
+        }
+    }
+
     pub fn values(&self) -> [f64; 27] {
         [
             self.slope_rmse_deg,

@@ -6,6 +6,7 @@
 //! with the command that re-runs each alone.
 
 mod figure;
+pub mod shard;
 
 use anyhow::{Context, Result, bail};
 use chair_config::{ChairConfig, ConfigDir, Override};
@@ -20,8 +21,13 @@ use std::path::Path;
 pub fn load(path: &Path) -> Result<TrialSpec> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    let spec: TrialSpec = toml::from_str(&text)
-        .map_err(|e| anyhow::anyhow!("{}: {}", path.display(), e.message()))?;
+    parse(&text, path)
+}
+
+/// Check a trial file's text (`path` names it in errors).
+pub fn parse(text: &str, path: &Path) -> Result<TrialSpec> {
+    let spec: TrialSpec =
+        toml::from_str(text).map_err(|e| anyhow::anyhow!("{}: {}", path.display(), e.message()))?;
     spec.validate()
         .with_context(|| format!("{}", path.display()))?;
     Ok(spec)
@@ -153,6 +159,14 @@ fn set_args(set: &[Override]) -> String {
         .collect()
 }
 
+/// Which runs to do: all of them, or one shard's (`--shard K/N`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Share {
+    All,
+    Shard(shard::Shard),
+}
+
+#[allow(clippy::too_many_arguments)]
 pub fn run(
     dir: &ConfigDir,
     trial_file: &Path,
@@ -161,23 +175,33 @@ pub fn run(
     set: &[Override],
     doc: Option<&Path>,
     font: &Path,
+    share: Share,
 ) -> Result<()> {
     plotfont::register(font)?;
-    let mut spec = load(trial_file)?;
+    let text = std::fs::read_to_string(trial_file)
+        .with_context(|| format!("reading {}", trial_file.display()))?;
+    let mut spec = parse(&text, trial_file)?;
     if let Some(n) = runs {
         spec.runs = n;
         spec.validate()?;
     }
     let base = base_chair(dir, set)?;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    let bar = ProgressBar::new(spec.runs as u64).with_style(
+    let indices: Vec<usize> = match share {
+        Share::All => (0..spec.runs).collect(),
+        Share::Shard(sh) => sh.runs(spec.runs).collect(),
+    };
+    let bar = ProgressBar::new(indices.len() as u64).with_style(
         ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} runs, {elapsed} (eta {eta})")
             .expect("a valid template")
             .progress_chars("=> "),
     );
-    bar.set_message(spec.name.clone());
+    bar.set_message(match share {
+        Share::All => spec.name.clone(),
+        Share::Shard(sh) => format!("{} shard {sh}", spec.name),
+    });
     let started = std::time::Instant::now();
-    let results: Vec<Result<(Sampled, Vec<RunFigures>)>> = (0..spec.runs)
+    let results: Vec<Result<(Sampled, Vec<RunFigures>)>> = indices
         .into_par_iter()
         .map(|i| {
             let r = run_one(&spec, &base, i);
@@ -187,21 +211,96 @@ pub fn run(
         .collect();
     bar.finish_and_clear();
     let results: Vec<(Sampled, Vec<RunFigures>)> = results.into_iter().collect::<Result<_>>()?;
-    write_csv(&out.join("trial.csv"), &spec, &results)?;
-    figure::draw(&out.join("trial.png"), &spec.modes, &results)?;
-    let report = report(&spec, &results, trial_file, set, out);
-    std::fs::write(
-        out.join("trial.json"),
-        serde_json::to_string_pretty(&report)? + "\n",
-    )?;
-    let table = table(&report, &spec);
-    print!("{table}");
+    if let Share::Shard(sh) = share {
+        let meta = shard::Meta {
+            trial_file: trial_file.display().to_string(),
+            trial_text: text,
+            runs: spec.runs,
+            set: set
+                .iter()
+                .map(|o| format!("{}={}", o.key, o.value))
+                .collect(),
+            shard: sh,
+        };
+        let written = shard::write(out, &meta, &csv_header(&spec), &results)?;
+        println!(
+            "shard {sh}: {} runs x {} modes in {:.0} s: {}",
+            results.len(),
+            spec.modes.len(),
+            started.elapsed().as_secs_f64(),
+            written.display()
+        );
+        return Ok(());
+    }
     let took = format!(
         "{} runs x {} modes in {:.0} s",
         spec.runs,
         spec.modes.len(),
         started.elapsed().as_secs_f64()
     );
+    finish(&spec, &results, trial_file, runs, set, out, doc, &took)
+}
+
+/// Gather a sharded trial's shards in `dir` into its trial.csv, trial.json
+/// and trial.png, as the unsharded run writes them.
+pub fn merge(dir: &Path, doc: Option<&Path>, font: &Path) -> Result<()> {
+    plotfont::register(font)?;
+    let started = std::time::Instant::now();
+    let merged = shard::gather(dir)?;
+    let trial_file = std::path::PathBuf::from(&merged.meta.trial_file);
+    let spec = {
+        let mut spec = parse(&merged.meta.trial_text, &trial_file)?;
+        spec.runs = merged.meta.runs;
+        spec
+    };
+    let set: Vec<Override> = merged
+        .meta
+        .set
+        .iter()
+        .map(|s| s.parse())
+        .collect::<Result<_, _>>()
+        .map_err(|e| anyhow::anyhow!("a shard's --set: {e}"))?;
+    if csv_header(&spec) != merged.header {
+        bail!("the shards' columns are not this build's trial.csv columns");
+    }
+    let results: Vec<(Sampled, Vec<RunFigures>)> = merged
+        .rows
+        .iter()
+        .map(|(index, figures)| (sample(&spec, *index), figures.clone()))
+        .collect();
+    let runs =
+        (spec.runs != parse(&merged.meta.trial_text, &trial_file)?.runs).then_some(spec.runs);
+    let took = format!(
+        "{} runs x {} modes merged from {} shards in {:.0} s",
+        spec.runs,
+        spec.modes.len(),
+        merged.shards,
+        started.elapsed().as_secs_f64()
+    );
+    finish(&spec, &results, &trial_file, runs, &set, dir, doc, &took)
+}
+
+/// The trial's files from its results (every run, in order).
+#[allow(clippy::too_many_arguments)]
+fn finish(
+    spec: &TrialSpec,
+    results: &[(Sampled, Vec<RunFigures>)],
+    trial_file: &Path,
+    runs: Option<usize>,
+    set: &[Override],
+    out: &Path,
+    doc: Option<&Path>,
+    took: &str,
+) -> Result<()> {
+    write_csv(&out.join("trial.csv"), spec, results)?;
+    figure::draw(&out.join("trial.png"), &spec.modes, results)?;
+    let report = report(spec, results, trial_file, set, out);
+    std::fs::write(
+        out.join("trial.json"),
+        serde_json::to_string_pretty(&report)? + "\n",
+    )?;
+    let table = table(&report, spec);
+    print!("{table}");
     println!(
         "{took}: {}, {}",
         out.join("trial.csv").display(),
@@ -274,6 +373,16 @@ pub fn run_alone(
 fn write_csv(path: &Path, spec: &TrialSpec, results: &[(Sampled, Vec<RunFigures>)]) -> Result<()> {
     let mut w =
         csv::Writer::from_path(path).with_context(|| format!("creating {}", path.display()))?;
+    w.write_record(csv_header(spec))?;
+    for (s, figures) in results {
+        w.write_record(csv_row(s, figures))?;
+    }
+    w.flush()?;
+    Ok(())
+}
+
+/// trial.csv's columns: the run, what was sampled, each mode's figures.
+fn csv_header(spec: &TrialSpec) -> Vec<String> {
     let mut header: Vec<String> = [
         "run",
         "mass_kg",
@@ -304,41 +413,42 @@ fn write_csv(path: &Path, spec: &TrialSpec, results: &[(Sampled, Vec<RunFigures>
             header.push(format!("{}_{name}", mode.name()));
         }
     }
-    w.write_record(&header)?;
-    for (s, figures) in results {
-        let u = &s.user;
-        let mut row: Vec<String> = [
-            s.mass_kg,
-            s.viscous_nspm,
-            s.rolling_mu,
-            s.incl_bias_deg,
-            s.torque_noise_nm,
-            s.level_m,
-            s.transition_m,
-            s.slope_deg,
-            u.cadence_hz,
-            u.contact_fraction,
-            u.target_speed_mps,
-            u.strength_nm,
-            u.comfort_effort,
-            u.reaction_s,
-            u.asymmetry,
-            s.wheel_radius_err_pct,
-            s.calibration_floor_deg,
-            s.com_ahead_of_axle_m,
-            s.com_above_axle_m,
-        ]
-        .iter()
-        .map(|v| format!("{v}"))
-        .collect();
-        row.insert(0, s.index.to_string());
-        for f in figures {
-            row.extend(f.values().iter().map(|v| format!("{v}")));
-        }
-        w.write_record(&row)?;
+    header
+}
+
+/// One run's row of trial.csv. Floats in Rust's shortest form that reads
+/// back to the same bits (a shard's rows are merged from their text).
+fn csv_row(s: &Sampled, figures: &[RunFigures]) -> Vec<String> {
+    let u = &s.user;
+    let mut row: Vec<String> = [
+        s.mass_kg,
+        s.viscous_nspm,
+        s.rolling_mu,
+        s.incl_bias_deg,
+        s.torque_noise_nm,
+        s.level_m,
+        s.transition_m,
+        s.slope_deg,
+        u.cadence_hz,
+        u.contact_fraction,
+        u.target_speed_mps,
+        u.strength_nm,
+        u.comfort_effort,
+        u.reaction_s,
+        u.asymmetry,
+        s.wheel_radius_err_pct,
+        s.calibration_floor_deg,
+        s.com_ahead_of_axle_m,
+        s.com_above_axle_m,
+    ]
+    .iter()
+    .map(|v| format!("{v}"))
+    .collect();
+    row.insert(0, s.index.to_string());
+    for f in figures {
+        row.extend(f.values().iter().map(|v| format!("{v}")));
     }
-    w.flush()?;
-    Ok(())
+    row
 }
 
 fn report<'a>(
