@@ -65,16 +65,24 @@ enum TrialAction {
     Merge {
         /// The folder the shards wrote into (their --out)
         dir: PathBuf,
-        /// Also write the table into this markdown file between its marks
-        #[arg(long, value_name = "FILE")]
-        doc: Option<PathBuf>,
-        /// TrueType font for trial.png's text
-        #[arg(
-            long,
-            default_value = "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf"
-        )]
-        font: PathBuf,
+        #[command(flatten)]
+        files: TrialFiles,
     },
+}
+
+/// Where a trial's table and figure go besides its folder.
+#[derive(clap::Args)]
+struct TrialFiles {
+    /// Also write the table into this markdown file between its marks
+    /// (docs/USERS.md), with the command, date, commit and machine
+    #[arg(long, value_name = "FILE")]
+    doc: Option<PathBuf>,
+    /// TrueType font for trial.png's text
+    #[arg(
+        long,
+        default_value = "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf"
+    )]
+    font: PathBuf,
 }
 
 #[derive(Subcommand)]
@@ -137,16 +145,8 @@ enum Command {
         /// Override a key of chair.toml for every run, e.g. control.law=gradient (repeatable)
         #[arg(long = "set", value_name = "KEY=VALUE", value_parser = parse_override)]
         set: Vec<Override>,
-        /// Also write the table into this markdown file between its marks
-        /// (docs/USERS.md), with the command, date, commit and machine
-        #[arg(long, value_name = "FILE")]
-        doc: Option<PathBuf>,
-        /// TrueType font for trial.png's text
-        #[arg(
-            long,
-            default_value = "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf"
-        )]
-        font: PathBuf,
+        #[command(flatten)]
+        files: TrialFiles,
     },
     /// Run every applicable fault on each base scenario at seeded times
     /// (lockstep process set) and report the invariants; fails if any broke.
@@ -408,16 +408,14 @@ fn run(cli: Cli) -> Result<()> {
             runs,
             run,
             set,
-            doc,
-            font,
+            files: TrialFiles { doc, font },
             action,
             shard,
         } => match (action, file) {
             (
                 Some(TrialAction::Merge {
                     dir: shards,
-                    doc,
-                    font,
+                    files: TrialFiles { doc, font },
                 }),
                 _,
             ) => trial::merge(&shards, doc.as_deref(), &font),
