@@ -81,8 +81,7 @@ pub struct SafetyLayer {
     tip_ahead_m: f64,
     /// The total torque on the wheels over the last `LIFT_LOOKBACK_S`, and
     /// whether the motors pushed forward then (a ring).
-    recent_torque: Vec<(f64, bool)>,
-    recent_next: usize,
+    recent_torque: Recent<(f64, bool)>,
     was_lifted: bool,
     /// Time since the hands alone last lifted the front, by the prediction.
     since_hand_lift_s: f64,
@@ -93,8 +92,7 @@ pub struct SafetyLayer {
     last_common_nm: f64,
     /// The speed estimates of the last `CREEP_TIME_S` (a ring, m/s): a
     /// rollback the estimate's noise and lag hide from one tick.
-    recent_speed: Vec<f64>,
-    recent_speed_next: usize,
+    recent_speed: Recent<f64>,
 }
 
 /// Once too steep to hold on, a slope is one the chair can be held on again
@@ -124,6 +122,31 @@ const MOTORS_PUSHING_NM: f64 = 0.5;
 /// the slope filter's lag, with room.
 const LIFT_LOOKBACK_S: f64 = 0.3;
 
+/// The last values of a fixed span of ticks (a ring, allocated once).
+#[derive(Debug, Clone)]
+struct Recent<T> {
+    values: Vec<T>,
+    next: usize,
+}
+
+impl<T: Copy> Recent<T> {
+    fn new(span_s: f64, t_s: f64, fill: T) -> Self {
+        Self {
+            values: vec![fill; (span_s / t_s).ceil().max(1.0) as usize],
+            next: 0,
+        }
+    }
+
+    fn push(&mut self, v: T) {
+        self.values[self.next] = v;
+        self.next = (self.next + 1) % self.values.len();
+    }
+
+    fn iter(&self) -> impl Iterator<Item = &T> {
+        self.values.iter()
+    }
+}
+
 impl SafetyLayer {
     pub fn new(p: &SafetyParams, chair: &ChairParams, t_s: f64) -> Self {
         Self {
@@ -136,15 +159,13 @@ impl SafetyLayer {
             runaway_s: 0.0,
             safe_state_entries: 0,
             tip_ahead_m: chair.setup.com_ahead_of_axle_m,
-            recent_torque: vec![(0.0, false); (LIFT_LOOKBACK_S / t_s).ceil().max(1.0) as usize],
-            recent_next: 0,
+            recent_torque: Recent::new(LIFT_LOOKBACK_S, t_s, (0.0, false)),
             was_lifted: false,
             since_hand_lift_s: f64::INFINITY,
             too_steep: false,
             braked: false,
             last_common_nm: 0.0,
-            recent_speed: vec![0.0; (CREEP_TIME_S / t_s).ceil().max(1.0) as usize],
-            recent_speed_next: 0,
+            recent_speed: Recent::new(CREEP_TIME_S, t_s, 0.0),
         }
     }
 
@@ -160,12 +181,11 @@ impl SafetyLayer {
         self.learn_from_lift(i);
         self.update_too_steep(i);
         // A non-finite speed counts as rolling back fast (the safe stop has it anyway).
-        self.recent_speed[self.recent_speed_next] = if i.speed_mps.is_finite() {
+        self.recent_speed.push(if i.speed_mps.is_finite() {
             i.speed_mps
         } else {
             f64::NEG_INFINITY
-        };
-        self.recent_speed_next = (self.recent_speed_next + 1) % self.recent_speed.len();
+        });
         let out = self.decide(i);
         self.braked = out.brake;
         self.last_common_nm = out.tau_m_nm[0] + out.tau_m_nm[1];
@@ -428,8 +448,7 @@ impl SafetyLayer {
     }
 
     fn remember_torque(&mut self, tau_total: f64, motors_forward: bool) {
-        self.recent_torque[self.recent_next] = (tau_total, motors_forward);
-        self.recent_next = (self.recent_next + 1) % self.recent_torque.len();
+        self.recent_torque.push((tau_total, motors_forward));
     }
 
     /// The front came up while the motors pushed forward, and the rule had
