@@ -194,7 +194,8 @@ fn fifty_people_of_the_population_get_the_promised_assist() {
 
 /// Issue 27: the same trial as 4 shards in separate processes (the index
 /// from the command line and from a batch engine's variable), merged: the
-/// same trial.csv byte for byte and the same figures in trial.json; a shard
+/// same trial.csv and trial.parquet byte for byte and the same figures in
+/// trial.json; a shard
 /// run again rewrites the same files; a merge with a shard missing names it.
 #[test]
 fn a_trial_in_four_shards_merges_into_the_unsharded_trial() {
@@ -260,4 +261,9 @@ fn a_trial_in_four_shards_merges_into_the_unsharded_trial() {
     assert_eq!(merged_json["spread"], json["spread"]);
     assert_eq!(merged_json["counts"], json["counts"]);
     assert!(sharded.path().join("trial.png").exists());
+    assert_eq!(
+        std::fs::read(sharded.path().join("trial.parquet")).unwrap(),
+        std::fs::read(whole.path().join("trial.parquet")).unwrap(),
+        "merged shards are the unsharded trial.parquet, byte for byte"
+    );
 }

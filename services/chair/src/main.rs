@@ -5,6 +5,7 @@
 //! running set, the paper's figures. On the chair, `chair-supervisor` (not
 //! this) starts and supervises the set.
 
+mod columnar;
 mod doc;
 mod fault_cmd;
 mod matrix;
@@ -211,6 +212,12 @@ enum Command {
     /// runs: pushes, the person's own chair identified, a recording as a profile.
     #[command(subcommand)]
     Pushrim(pushrim::PushrimCommand),
+    /// The columns of ticks.parquet and trial.parquet (name, Arrow type, unit)
+    Schema {
+        /// Also write them into this markdown file between its marks (docs/DATA.md)
+        #[arg(long, value_name = "FILE")]
+        doc: Option<PathBuf>,
+    },
     /// Inject a fault into a running set (refused unless faults.enabled = true).
     Fault {
         /// io, estimator, controller, logger, viewer (kill, stall); torque-left,
@@ -438,6 +445,14 @@ fn run(cli: Cli) -> Result<()> {
         Command::Pushrim(cmd) => {
             let cfg = chair_config::load_chair(&dir.chair_file(), &[])?;
             pushrim::run(cmd, &cfg)
+        }
+        Command::Schema { doc } => {
+            let tables = columnar::schema_doc()?;
+            print!("{tables}");
+            if let Some(doc) = doc {
+                doc::write_between_marks(&doc, "schema", "`chair schema`", &tables)?;
+            }
+            Ok(())
         }
         Command::Scenarios => {
             for name in dir.scenario_names() {

@@ -7,7 +7,12 @@ use sim::{SimRun, TickRecord};
 use std::fmt::Write as _;
 use std::path::Path;
 
+/// A run's ticks as `path` (CSV) and the same columns as Parquet beside it.
 pub fn write_ticks(path: &Path, records: &[TickRecord]) -> Result<()> {
+    crate::columnar::write(
+        &path.with_extension("parquet"),
+        &crate::columnar::ticks_batch(records)?,
+    )?;
     let mut w =
         csv::Writer::from_path(path).with_context(|| format!("creating {}", path.display()))?;
     for r in records {

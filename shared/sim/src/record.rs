@@ -2,11 +2,11 @@
 //! one format `chair sim`, the process set and the evaluation share.
 
 use msgs::{ControllerTelemetry, Estimate, MotorCommand, PlantTruth, SensorSample};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
 /// Every signal of one tick, flat, for `ticks.csv` (angles in degrees for reading).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct TickRecord {
     pub tick: u64,
     pub t_s: f64,

@@ -370,10 +370,20 @@ pub fn run_alone(
     Ok(())
 }
 
+/// trial.csv at `path` and the same rows as trial.parquet beside it.
 fn write_csv(path: &Path, spec: &TrialSpec, results: &[(Sampled, Vec<RunFigures>)]) -> Result<()> {
+    let header = csv_header(spec);
+    let rows: Vec<(u64, Vec<f64>)> = results
+        .iter()
+        .map(|(s, figures)| (s.index as u64, row_values(s, figures)))
+        .collect();
+    crate::columnar::write(
+        &path.with_extension("parquet"),
+        &crate::columnar::trial_batch(&header, &rows)?,
+    )?;
     let mut w =
         csv::Writer::from_path(path).with_context(|| format!("creating {}", path.display()))?;
-    w.write_record(csv_header(spec))?;
+    w.write_record(&header)?;
     for (s, figures) in results {
         w.write_record(csv_row(s, figures))?;
     }
@@ -381,33 +391,34 @@ fn write_csv(path: &Path, spec: &TrialSpec, results: &[(Sampled, Vec<RunFigures>
     Ok(())
 }
 
+/// trial.csv's first columns: the run, then what was sampled (in
+/// [`row_values`]'s order).
+pub const SAMPLED_COLUMNS: [&str; 20] = [
+    "run",
+    "mass_kg",
+    "viscous_nspm",
+    "rolling_mu",
+    "incl_bias_deg",
+    "torque_noise_nm",
+    "level_m",
+    "transition_m",
+    "slope_deg",
+    "cadence_hz",
+    "contact_fraction",
+    "target_speed_mps",
+    "strength_nm",
+    "comfort_effort",
+    "reaction_s",
+    "asymmetry",
+    "wheel_radius_err_pct",
+    "calibration_floor_deg",
+    "com_ahead_of_axle_m",
+    "com_above_axle_m",
+];
+
 /// trial.csv's columns: the run, what was sampled, each mode's figures.
 fn csv_header(spec: &TrialSpec) -> Vec<String> {
-    let mut header: Vec<String> = [
-        "run",
-        "mass_kg",
-        "viscous_nspm",
-        "rolling_mu",
-        "incl_bias_deg",
-        "torque_noise_nm",
-        "level_m",
-        "transition_m",
-        "slope_deg",
-        "cadence_hz",
-        "contact_fraction",
-        "target_speed_mps",
-        "strength_nm",
-        "comfort_effort",
-        "reaction_s",
-        "asymmetry",
-        "wheel_radius_err_pct",
-        "calibration_floor_deg",
-        "com_ahead_of_axle_m",
-        "com_above_axle_m",
-    ]
-    .iter()
-    .map(|s| s.to_string())
-    .collect();
+    let mut header: Vec<String> = SAMPLED_COLUMNS.iter().map(|s| s.to_string()).collect();
     for mode in &spec.modes {
         for name in RunFigures::NAMES {
             header.push(format!("{}_{name}", mode.name()));
@@ -419,8 +430,16 @@ fn csv_header(spec: &TrialSpec) -> Vec<String> {
 /// One run's row of trial.csv. Floats in Rust's shortest form that reads
 /// back to the same bits (a shard's rows are merged from their text).
 fn csv_row(s: &Sampled, figures: &[RunFigures]) -> Vec<String> {
+    let mut row = vec![s.index.to_string()];
+    row.extend(row_values(s, figures).iter().map(|v| format!("{v}")));
+    row
+}
+
+/// One run's values after its index, in trial.csv's columns: what was
+/// sampled, then each mode's figures.
+fn row_values(s: &Sampled, figures: &[RunFigures]) -> Vec<f64> {
     let u = &s.user;
-    let mut row: Vec<String> = [
+    let mut values = vec![
         s.mass_kg,
         s.viscous_nspm,
         s.rolling_mu,
@@ -440,15 +459,11 @@ fn csv_row(s: &Sampled, figures: &[RunFigures]) -> Vec<String> {
         s.calibration_floor_deg,
         s.com_ahead_of_axle_m,
         s.com_above_axle_m,
-    ]
-    .iter()
-    .map(|v| format!("{v}"))
-    .collect();
-    row.insert(0, s.index.to_string());
+    ];
     for f in figures {
-        row.extend(f.values().iter().map(|v| format!("{v}")));
+        values.extend(f.values());
     }
-    row
+    values
 }
 
 fn report<'a>(
