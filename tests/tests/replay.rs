@@ -35,6 +35,17 @@ fn replay(recording: &Path, out: &Path, extra: &[&str]) -> Value {
     serde_json::from_str(&std::fs::read_to_string(out.join("replay.json")).unwrap()).unwrap()
 }
 
+/// A drive log cut within the first entry past its middle (a cut on an
+/// entry's boundary is no damage).
+fn cut_mid_entry(bytes: &[u8]) -> &[u8] {
+    let json_len = u32::from_le_bytes(bytes[10..14].try_into().unwrap()) as usize;
+    let mut at = 14 + json_len + 4;
+    while at < bytes.len() / 2 {
+        at += 3 + usize::from(u16::from_le_bytes([bytes[at + 1], bytes[at + 2]])) + 4;
+    }
+    &bytes[..at + 5]
+}
+
 fn column(csv: &str, name: &str) -> Vec<f64> {
     let mut lines = csv.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
@@ -141,13 +152,7 @@ fn a_recording_cut_mid_file_replays_up_to_the_cut_and_garbage_is_refused() {
     run_recorded(&drive);
     let bytes = std::fs::read(drive.join("recording.drive")).unwrap();
     let cut = d.path().join("cut.drive");
-    // Within the first entry past the middle (a cut on a boundary is no damage).
-    let json_len = u32::from_le_bytes(bytes[10..14].try_into().unwrap()) as usize;
-    let mut at = 14 + json_len + 4;
-    while at < bytes.len() / 2 {
-        at += 3 + usize::from(u16::from_le_bytes([bytes[at + 1], bytes[at + 2]])) + 4;
-    }
-    std::fs::write(&cut, &bytes[..at + 5]).unwrap();
+    std::fs::write(&cut, cut_mid_entry(&bytes)).unwrap();
     let out = d.path().join("cut");
     let r = replay(&cut, &out, &[]);
     let damage = r["damage"].as_str().expect("the cut is reported");
@@ -262,4 +267,118 @@ fn a_recording_from_another_build_and_configuration_says_what_differs() {
             "control.reference.level"
         ]
     );
+}
+
+/// Issue 27: a fleet's folder of drive logs (two chairs' drives, one cut
+/// short, one not a drive log at all) replays into one summary; a changed
+/// estimator shows where each drive's commands leave the recording; the
+/// fleet in two shards (the index from the command line and from a batch
+/// engine's variable) merges into the unsharded summary byte for byte.
+#[test]
+fn a_fleets_drive_logs_replay_into_one_summary_and_its_shards_merge_into_it() {
+    let d = tempfile::tempdir().unwrap();
+    let drive = d.path().join("drive");
+    run_recorded(&drive);
+    let bytes = std::fs::read(drive.join("recording.drive")).unwrap();
+    let fleet = d.path().join("fleet");
+    for (name, content) in [
+        ("chair-a/monday.drive", &bytes[..]),
+        ("chair-b/tuesday.drive", &bytes[..]),
+        ("chair-b/cut.drive", cut_mid_entry(&bytes)),
+        ("chair-c/junk.drive", &b"not the bytes of a drive"[..]),
+        ("chair-c/notes.txt", &b"not a drive log, not looked at"[..]),
+    ] {
+        let path = fleet.join(name);
+        std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+        std::fs::write(path, content).unwrap();
+    }
+    let fleet_arg = fleet.to_str().unwrap();
+    let replay_fleet = |out: &str, extra: &[&str], env: Option<(&str, &str)>| {
+        let out = d.path().join(out);
+        let mut cmd = std::process::Command::new(system_tests::bin("chair"));
+        cmd.args(["replay", fleet_arg, "--out", out.to_str().unwrap()])
+            .args(extra)
+            .env_remove("JOB_COMPLETION_INDEX")
+            .env_remove("SLURM_ARRAY_TASK_ID");
+        if let Some((var, value)) = env {
+            cmd.env(var, value);
+        }
+        let o = cmd.output().unwrap();
+        assert!(
+            o.status.success(),
+            "{extra:?}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        out
+    };
+    let summary = |out: &Path| -> Value {
+        serde_json::from_str(&std::fs::read_to_string(out.join("fleet.json")).unwrap()).unwrap()
+    };
+
+    let whole = replay_fleet("whole", &[], None);
+    let s = summary(&whole);
+    assert_eq!(s["drives"], 4, "{s}");
+    assert_eq!(s["replayed"], 3, "{s}");
+    assert_eq!(s["identical"], 3, "{s}");
+    assert_eq!(s["damaged"], 1, "{s}");
+    assert_eq!(s["failed"], 1, "{s}");
+    let failed = &s["failed_drives"][0];
+    assert_eq!(failed["drive"], "chair-c/junk.drive");
+    assert!(
+        failed["error"]
+            .as_str()
+            .unwrap()
+            .contains("not a drive log"),
+        "{failed}"
+    );
+    // Each drive's own replay is where `chair replay` alone would put it.
+    let one: Value = serde_json::from_str(
+        &std::fs::read_to_string(whole.join("drives/chair-a/monday/replay.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(one["commands_identical"], true);
+    let rows = std::fs::read_to_string(whole.join("fleet.csv")).unwrap();
+    assert_eq!(
+        rows.lines().count(),
+        5,
+        "a header and a row per drive log:\n{rows}"
+    );
+
+    let changed = replay_fleet("kalman", &["--set", "estimator.mode=kalman"], None);
+    let s = summary(&changed);
+    assert_eq!(s["differing"], 3, "{s}");
+    for r in s["differing_drives"].as_array().unwrap() {
+        assert!(r["first_command_diff_tick"].is_u64(), "{r}");
+        assert!(r["max_command_diff_nm"].as_f64().unwrap() > 0.0, "{r}");
+    }
+
+    replay_fleet("shards", &["--shard", "0/2"], None);
+    let o = chair(&["replay", "merge", d.path().join("shards").to_str().unwrap()]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("shards missing: 1/2"), "{err}");
+    replay_fleet(
+        "shards",
+        &["--shard", "2"],
+        Some(("JOB_COMPLETION_INDEX", "1")),
+    );
+    let o = chair(&["replay", "merge", d.path().join("shards").to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for file in ["fleet.csv", "fleet.json"] {
+        assert_eq!(
+            std::fs::read(d.path().join("shards").join(file)).unwrap(),
+            std::fs::read(whole.join(file)).unwrap(),
+            "{file}: the merged shards differ from the unsharded replay"
+        );
+    }
+
+    // Replays written into the fleet's folder would join the fleet.
+    let o = chair(&[
+        "replay",
+        fleet_arg,
+        "--out",
+        fleet.join("out").to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("inside the fleet's folder"));
 }

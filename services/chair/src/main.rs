@@ -8,6 +8,7 @@
 mod columnar;
 mod doc;
 mod fault_cmd;
+mod fleet;
 mod matrix;
 mod output;
 mod pushrim;
@@ -18,6 +19,7 @@ mod replay_set;
 mod report;
 mod resolved;
 mod run;
+mod shard;
 mod timing;
 mod trial;
 
@@ -68,6 +70,16 @@ enum TrialAction {
         dir: PathBuf,
         #[command(flatten)]
         files: TrialFiles,
+    },
+}
+
+#[derive(Subcommand)]
+enum ReplayAction {
+    /// Gather a fleet replay's shards in DIR (every fleet-shard-K-of-N) into
+    /// the fleet.csv and fleet.json an unsharded replay writes
+    Merge {
+        /// The folder the shards wrote into (their --out)
+        dir: PathBuf,
     },
 }
 
@@ -173,13 +185,27 @@ enum Command {
         set: Vec<Override>,
     },
     /// Re-run a recorded drive's sensor samples through this build's estimator
-    /// and controller (open loop) and compare with what was recorded.
+    /// and controller (open loop) and compare with what was recorded. Given a
+    /// folder of drive logs (a fleet's), replays every one and writes one
+    /// summary (fleet.csv, fleet.json); `chair replay merge DIR` gathers the
+    /// shards of `--shard` runs.
+    #[command(args_conflicts_with_subcommands = true)]
     Replay {
-        /// A drive log (.drive), the .rrd it sits beside, or a run folder
-        recording: PathBuf,
-        /// Where the replay's run folder and replay.json go
+        #[command(subcommand)]
+        action: Option<ReplayAction>,
+        /// A drive log (.drive), the .rrd it sits beside, a run folder, or a
+        /// folder of drive logs (searched below it)
+        #[arg(required = true)]
+        recording: Option<PathBuf>,
+        /// Where the replay's run folder and replay.json go (a fleet's:
+        /// fleet.csv, fleet.json, and each drive's folder under drives/)
         #[arg(long, value_name = "DIR", default_value = "runs/replay")]
         out: PathBuf,
+        /// A fleet only: replay shard K of N (0-based) of its sorted drive
+        /// logs, into fleet-shard-K-of-N.csv/.json; with N alone, K from
+        /// JOB_COMPLETION_INDEX (Kubernetes) or SLURM_ARRAY_TASK_ID (Slurm)
+        #[arg(long, value_name = "K/N", conflicts_with = "process_set")]
+        shard: Option<String>,
         /// Override a key of the recorded configuration, e.g. estimator.mode=kalman (repeatable)
         #[arg(long = "set", value_name = "KEY=VALUE", value_parser = parse_override)]
         set: Vec<Override>,
@@ -368,8 +394,14 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Command::Replay {
+            action: Some(ReplayAction::Merge { dir: shards }),
+            ..
+        } => fleet::merge(&shards),
+        Command::Replay {
+            action: None,
             recording,
             out,
+            shard,
             set,
             process_set,
             tolerance_nm,
@@ -377,6 +409,35 @@ fn run(cli: Cli) -> Result<()> {
         } => {
             if !(tolerance_nm >= 0.0 && tolerance_nm.is_finite()) {
                 anyhow::bail!("--tolerance-nm must be a finite number >= 0, not {tolerance_nm}");
+            }
+            let recording = recording.context("chair replay: give a drive log, or `merge DIR`")?;
+            let shard = shard
+                .map(|text| shard::Shard::parse(&text, &|v| std::env::var(v).ok()))
+                .transpose()?;
+            if fleet::is_fleet(&recording) {
+                if process_set {
+                    anyhow::bail!(
+                        "--process-set replays one drive; {} is a folder of drive logs",
+                        recording.display()
+                    );
+                }
+                return fleet::run(
+                    &dir,
+                    &fleet::FleetOptions {
+                        fleet: &recording,
+                        out: &out,
+                        set: &set,
+                        tolerance_nm,
+                        font: &font,
+                        shard,
+                    },
+                );
+            }
+            if shard.is_some() {
+                anyhow::bail!(
+                    "--shard shares a fleet's drive logs out; {} is one drive",
+                    recording.display()
+                );
             }
             replay::run(
                 &dir,
@@ -387,6 +448,7 @@ fn run(cli: Cli) -> Result<()> {
                     process_set,
                     tolerance_nm,
                     font: &font,
+                    figures: true,
                 },
             )
         }
@@ -430,11 +492,9 @@ fn run(cli: Cli) -> Result<()> {
                 (Some(index), _) => trial::run_alone(&dir, &file, index, &set, &out),
                 (None, shard) => {
                     let share = match shard {
-                        Some(text) => {
-                            trial::Share::Shard(trial::shard::Shard::parse(&text, &|v| {
-                                std::env::var(v).ok()
-                            })?)
-                        }
+                        Some(text) => trial::Share::Shard(shard::Shard::parse(&text, &|v| {
+                            std::env::var(v).ok()
+                        })?),
                         None => trial::Share::All,
                     };
                     trial::run(&dir, &file, &out, runs, &set, doc.as_deref(), &font, share)

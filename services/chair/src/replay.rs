@@ -25,6 +25,8 @@ pub struct ReplayOptions<'a> {
     /// means the recorded future is no longer what the new controller saw.
     pub tolerance_nm: f64,
     pub font: &'a Path,
+    /// Draw an overlay of every signal that changed (a fleet's replay does not).
+    pub figures: bool,
 }
 
 /// The drive log of a recording: the file itself, the `.drive` beside an
@@ -64,58 +66,60 @@ struct CheckoutDiff {
 }
 
 #[derive(Serialize)]
-struct ReplayReport {
-    recording: String,
-    recorded_build: String,
+pub struct ReplayReport {
+    pub recording: String,
+    pub recorded_build: String,
     replay_build: String,
     how_recorded: String,
     /// Where the recording stopped being readable, if it did.
-    damage: Option<String>,
+    pub damage: Option<String>,
     notes: Vec<String>,
     /// What the replay changed of the recorded configuration (`--set`).
     config_changes: Vec<ConfigChange>,
     /// How the recorded configuration differs from this checkout's chair.toml.
     recorded_config_against_current: Vec<CheckoutDiff>,
     ticks_recorded: usize,
-    ticks_replayed: usize,
+    pub ticks_replayed: usize,
     /// Wall time of the replay itself, and how much faster than the drive.
     replay_wall_s: f64,
     faster_than_real_time: f64,
     first_tick: Option<u64>,
     last_tick: Option<u64>,
     /// The command streams over the ticks where both have a command.
-    commands: sim::replay::CommandComparison,
+    pub commands: sim::replay::CommandComparison,
     /// `commands.identical`, kept for readers of earlier reports.
     commands_identical: bool,
-    open_loop: OpenLoop,
-    signals: Vec<SignalChange>,
+    pub open_loop: OpenLoop,
+    pub signals: Vec<SignalChange>,
     figures: Vec<String>,
 }
 
 #[derive(Serialize)]
-struct OpenLoop {
+pub struct OpenLoop {
     statement: &'static str,
     tolerance_nm: f64,
     /// Ticks whose new command is further than the tolerance from the recorded one.
-    ticks_beyond_tolerance: usize,
+    pub ticks_beyond_tolerance: usize,
     /// From this tick on, the recorded drive is not what the new controller would have driven.
-    first_tick_beyond_tolerance: Option<u64>,
+    pub first_tick_beyond_tolerance: Option<u64>,
 }
 
 const OPEN_LOOP: &str = "open loop: the recorded chair does not react to the replayed commands; \
      after the first tick where they differ beyond the tolerance, the recorded sensors are no \
      longer what the new controller would have seen";
 
+/// Replay one drive log and print what changed.
 pub fn run(dir: &ConfigDir, o: &ReplayOptions) -> Result<()> {
+    let report = replay(dir, o)?;
+    print!("{}", table(&report));
+    Ok(())
+}
+
+/// Replay one drive log into `o.out` (its run folder and replay.json).
+pub fn replay(dir: &ConfigDir, o: &ReplayOptions) -> Result<ReplayReport> {
     let path = drive_log_path(o.recording)?;
     let bytes = std::fs::read(&path).with_context(|| format!("reading {}", path.display()))?;
     let log = DriveLog::read(&bytes).with_context(|| format!("{}", path.display()))?;
-    if let Some(d) = &log.damage {
-        eprintln!(
-            "{}: damaged, replayed up to the damage: {d}",
-            path.display()
-        );
-    }
     let recorded_cfg = chair_config::chair_from_str(
         &path.join("chair.toml"),
         &log.header.chair_toml,
@@ -214,7 +218,7 @@ fn write(
     was: Vec<TickRecord>,
     now: Vec<TickRecord>,
     replayed: Option<&[ReplayedTick]>,
-) -> Result<()> {
+) -> Result<ReplayReport> {
     let (path, log, cfg) = (i.path, i.log, i.cfg);
     // The run folder: the configuration replayed, its ticks and summary.
     std::fs::write(o.out.join("config/chair.toml"), toml::to_string(cfg)?)?;
@@ -244,9 +248,14 @@ fn write(
     }
     let signals = sim::replay::compare(&was, &now);
     let breaks = sim::replay::open_loop_breaks(&was, &now, o.tolerance_nm);
-    plotfont::register(o.font)?;
     let mut figures = Vec::new();
-    for s in signals.iter().filter(|s| s.first_diverging_tick.is_some()) {
+    if o.figures {
+        plotfont::register(o.font)?;
+    }
+    for s in signals
+        .iter()
+        .filter(|s| o.figures && s.first_diverging_tick.is_some())
+    {
         let get = sim::replay::SIGNALS
             .iter()
             .find(|(name, ..)| *name == s.signal)
@@ -303,8 +312,7 @@ fn write(
         o.out.join("replay.json"),
         serde_json::to_string_pretty(&report)? + "\n",
     )?;
-    print!("{}", table(&report));
-    Ok(())
+    Ok(report)
 }
 
 /// The scenario the drive ran (a simulated one), or a stand-in for a drive

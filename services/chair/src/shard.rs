@@ -1,0 +1,118 @@
+//! A share of a batch job's work (issue 27): shard K of N takes items K,
+//! K + N, K + 2N, ... of a list every shard builds alike (a trial's runs, a
+//! fleet's drive logs), so an item's result does not depend on the sharding.
+//! K comes from `--shard K/N`, or with `--shard N` from the batch engine:
+//! Kubernetes Indexed Jobs' `JOB_COMPLETION_INDEX`, Slurm job arrays'
+//! `SLURM_ARRAY_TASK_ID` (both 0 to N - 1 here). A shard's files are
+//! replaced whole, so a retried shard overwrites itself.
+
+use anyhow::{Context, Result, bail};
+use serde::{Deserialize, Serialize};
+use std::fmt;
+use std::path::Path;
+
+/// Shard `index` of `count` (0-based).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Shard {
+    pub index: usize,
+    pub count: usize,
+}
+
+/// The batch engines' index variables, in the order they are read.
+pub const INDEX_VARS: [&str; 2] = ["JOB_COMPLETION_INDEX", "SLURM_ARRAY_TASK_ID"];
+
+impl fmt::Display for Shard {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}/{}", self.index, self.count)
+    }
+}
+
+impl Shard {
+    /// `K/N`, or `N` with K from the environment (`env` looks a variable up).
+    pub fn parse(text: &str, env: &dyn Fn(&str) -> Option<String>) -> Result<Self> {
+        let number = |s: &str, what: &str| -> Result<usize> {
+            s.trim()
+                .parse()
+                .with_context(|| format!("--shard {text}: {what} {s:?} is not a whole number"))
+        };
+        let (index, count) = match text.split_once('/') {
+            Some((k, n)) => (number(k, "K")?, number(n, "N")?),
+            None => {
+                let count = number(text, "N")?;
+                let Some((var, k)) = INDEX_VARS.iter().find_map(|v| env(v).map(|k| (*v, k))) else {
+                    bail!(
+                        "--shard {text}: no shard index: give K/N, or set {}",
+                        INDEX_VARS.join(" or ")
+                    );
+                };
+                (number(&k, var)?, count)
+            }
+        };
+        if count == 0 {
+            bail!("--shard {text}: N must be at least 1");
+        }
+        if index >= count {
+            bail!("--shard {text}: K must be below N (0 to {})", count - 1);
+        }
+        Ok(Self { index, count })
+    }
+
+    /// This shard's items of a list of `items` (a trial's runs, a fleet's drives).
+    pub fn runs(self, runs: usize) -> impl Iterator<Item = usize> {
+        (self.index..runs).step_by(self.count)
+    }
+
+    /// `shard-K-of-N`: the stem of a shard's files.
+    pub fn stem(self) -> String {
+        format!("shard-{}-of-{}", self.index, self.count)
+    }
+}
+
+/// Replace `path` whole: a shard killed while writing leaves the old file or
+/// none, never half of one.
+pub fn write_whole(path: &Path, bytes: &[u8]) -> Result<()> {
+    let tmp = path.with_extension("partial");
+    std::fs::write(&tmp, bytes).with_context(|| format!("writing {}", tmp.display()))?;
+    std::fs::rename(&tmp, path).with_context(|| format!("renaming to {}", path.display()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn no_env(_: &str) -> Option<String> {
+        None
+    }
+
+    #[test]
+    fn a_shard_is_k_of_n_or_n_with_k_from_the_batch_engine() {
+        assert_eq!(
+            Shard::parse("2/4", &no_env).unwrap(),
+            Shard { index: 2, count: 4 }
+        );
+        let k8s = |v: &str| (v == "JOB_COMPLETION_INDEX").then(|| "3".to_string());
+        assert_eq!(
+            Shard::parse("4", &k8s).unwrap(),
+            Shard { index: 3, count: 4 }
+        );
+        let slurm = |v: &str| (v == "SLURM_ARRAY_TASK_ID").then(|| "1".to_string());
+        assert_eq!(
+            Shard::parse("4", &slurm).unwrap(),
+            Shard { index: 1, count: 4 }
+        );
+        for bad in ["4/4", "1/0", "x/4", "4"] {
+            let e = Shard::parse(bad, &no_env).unwrap_err().to_string();
+            assert!(e.starts_with(&format!("--shard {bad}")), "{bad}: {e}");
+        }
+    }
+
+    #[test]
+    fn the_shards_take_every_run_once() {
+        let mut all: Vec<usize> = (0..4)
+            .flat_map(|k| Shard { index: k, count: 4 }.runs(10))
+            .collect();
+        all.sort_unstable();
+        assert_eq!(all, (0..10).collect::<Vec<_>>());
+        assert_eq!(Shard { index: 3, count: 4 }.runs(3).count(), 0);
+    }
+}
