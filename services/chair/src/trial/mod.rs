@@ -177,6 +177,10 @@ pub fn run(
     font: &Path,
     share: Share,
 ) -> Result<()> {
+    // Only the whole trial draws trial.png (a shard needs no font).
+    if share == Share::All {
+        plotfont::register(font)?;
+    }
     let text = std::fs::read_to_string(trial_file)
         .with_context(|| format!("reading {}", trial_file.display()))?;
     let mut spec = parse(&text, trial_file)?;
@@ -231,8 +235,6 @@ pub fn run(
         );
         return Ok(());
     }
-    // Only the whole trial draws trial.png (a shard needs no font).
-    plotfont::register(font)?;
     let took = format!(
         "{} runs x {} modes in {:.0} s",
         spec.runs,
