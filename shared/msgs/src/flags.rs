@@ -81,9 +81,11 @@ bit_set!(
     EstimateFlags, "chair::EstimateFlags", {
         /// The two inclinometers disagree beyond the configured bound.
         INCL_DISAGREE = 1 << 0,
-        /// A torque or encoder reading, or both inclinometers, missing this cycle.
+        /// An encoder reading, or both inclinometers, missing this cycle (a
+        /// torque reading missing is a `TORQUE_FAULT`).
         INPUT_MISSING = 1 << 1,
-        /// A reading was outside its physical range or not finite.
+        /// An encoder or inclinometer reading was outside its physical range
+        /// or not finite (a torque reading so is a `TORQUE_FAULT`).
         IMPLAUSIBLE = 1 << 2,
         /// The estimator has not yet converged after a (re)start.
         WARMING_UP = 1 << 3,
@@ -98,6 +100,10 @@ bit_set!(
         /// the front casters are off the ground; the slope is the road's
         /// (held from before the lift), the pitch is `Estimate::pitch_rad`.
         CASTER_LIFT = 1 << 7,
+        /// A push-rim torque reading is missing, out of range or stuck, or
+        /// was within the last half second: what the hands do is unknown
+        /// (the speed and the slope are not: their inputs are others).
+        TORQUE_FAULT = 1 << 8,
     }
 );
 
@@ -117,7 +123,13 @@ impl EstimateFlags {
         bits: Self::INCL_DISAGREE.bits
             | Self::IMPLAUSIBLE.bits
             | Self::TORQUE_STUCK.bits
-            | Self::INPUT_MISSING.bits,
+            | Self::INPUT_MISSING.bits
+            | Self::TORQUE_FAULT.bits,
+    };
+
+    /// Flags of the rim torque alone (the hands unknown, the motion known).
+    pub const RIM_TORQUE: Self = Self {
+        bits: Self::TORQUE_STUCK.bits | Self::TORQUE_FAULT.bits,
     };
 }
 

@@ -50,6 +50,9 @@ pub struct Controller {
     /// speed governor): its tracking error says nothing about phi_hat.
     last_limited: bool,
     max_gap_ticks: u64,
+    /// What went to the motors last tick (zero with the brake closed): held
+    /// through an estimate held over (`step_with_estimate_age`).
+    last_command_nm: [f64; 2],
 }
 
 impl Controller {
@@ -91,6 +94,7 @@ impl Controller {
             last_tick: None,
             last_limited: false,
             max_gap_ticks: u64::from(cfg.safety.estimate_max_age_ticks).max(1),
+            last_command_nm: [0.0; 2],
         }
     }
 
@@ -184,9 +188,17 @@ impl Controller {
         // one inclinometer lost) the slope is not trusted: the assist falls back
         // to the rim torque alone, which never opposes the user's push.
         let degraded = est.flags.intersects(EstimateFlags::DEGRADING) || estimate_age_ticks > 0;
+        // An estimate held over (a tick or three late, trusted otherwise):
+        // the law's last command holds, as over any missed sample. The rim
+        // torque alone gives nothing to a chair the motors hold on a slope
+        // with the hands off: three ticks of it on 10 degrees let the chair
+        // roll back at 4.7 cm/s, and the safe stop's brake jolted its front
+        // up 0.8 degrees.
+        let held_over = estimate_age_ticks > 0 && !est.flags.intersects(EstimateFlags::DEGRADING);
         let request = match self.mode {
             ControlModeParam::None => [0.0; 2],
             ControlModeParam::Proportional => tau_h.map(|t| self.proportional_gain * t),
+            ControlModeParam::Adaptive if held_over => self.last_command_nm,
             ControlModeParam::Adaptive if degraded => tau_h.map(|t| {
                 if t.is_finite() {
                     self.proportional_gain * t
@@ -228,12 +240,12 @@ impl Controller {
             speed_mps: est.speed_mps,
             slope_rad: est.slope_rad,
             flags: est.flags,
-            sensors_present: s.status.contains(
-                SensorStatus::TORQUE_LEFT
-                    | SensorStatus::TORQUE_RIGHT
-                    | SensorStatus::ENCODER_LEFT
-                    | SensorStatus::ENCODER_RIGHT,
-            ),
+            rim_torque_present: s
+                .status
+                .contains(SensorStatus::TORQUE_LEFT | SensorStatus::TORQUE_RIGHT),
+            encoders_present: s
+                .status
+                .contains(SensorStatus::ENCODER_LEFT | SensorStatus::ENCODER_RIGHT),
             estimate_age_ticks,
         });
         // What drives the chair over the coming period, for the identifier:
@@ -243,6 +255,11 @@ impl Controller {
             && !safe.brake
             && !degraded;
         self.last_drive = Some((safe.tau_m_nm[0] + safe.tau_m_nm[1], law_drives));
+        self.last_command_nm = if safe.brake {
+            [0.0; 2]
+        } else {
+            safe.tau_m_nm
+        };
         self.last_limited = safe.reasons.intersects(
             SafetyReason::TORQUE_LIMIT
                 | SafetyReason::SPEED_LIMIT
@@ -359,5 +376,61 @@ impl Controller {
             usable: usable && !est.flags.intersects(EstimateFlags::DEGRADING),
         });
         self.adaptive.set_phi_hat(self.identifier.phi_hat());
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::testutil::chair_config;
+
+    /// Scenario with fake time: the adaptive law holds a hands-off chair at
+    /// rest on 10 degrees (before the hill hold's wait is over); the
+    /// estimator stalls. Through the estimates held over the motors keep the
+    /// torque that held it (the rim torque alone gave nothing: it rolled
+    /// back and the safe stop's brake jolted an active setup's front up),
+    /// and when the estimate goes stale the brake closes on a chair at rest.
+    #[test]
+    fn a_chair_held_by_the_law_keeps_its_torque_through_a_held_over_estimate() {
+        let cfg = chair_config();
+        let max_age = u64::from(cfg.safety.estimate_max_age_ticks);
+        let mut ctl = Controller::new(cfg.onboard());
+        let sample = |tick: u64| SensorSample {
+            header: Header::new(SensorSample::VERSION, tick, 0),
+            status: SensorStatus::ALL,
+            ..Default::default()
+        };
+        let estimate = Estimate {
+            header: Header::new(Estimate::VERSION, 0, 0),
+            slope_rad: 10f64.to_radians(),
+            ..Default::default()
+        };
+        let mut last = MotorCommand::default();
+        for tick in 0..50 {
+            let e = Estimate {
+                header: Header::new(Estimate::VERSION, tick, 0),
+                ..estimate
+            };
+            last = ctl.step(&sample(tick), &e).0;
+        }
+        assert_eq!(last.brake, 0);
+        assert!(
+            last.tau_m_left_nm > 10.0 && last.tau_m_right_nm > 10.0,
+            "the law holds the chair: {last:?}"
+        );
+        for age in 1..=max_age {
+            let (c, _) = ctl.step_with_estimate_age(&sample(49 + age), &estimate, age);
+            assert_eq!(c.safety, SafetyState::Degraded as u8, "age {age}");
+            assert_eq!(c.brake, 0, "age {age}");
+            assert_eq!(
+                (c.tau_m_left_nm, c.tau_m_right_nm),
+                (last.tau_m_left_nm, last.tau_m_right_nm),
+                "age {age}: the held command"
+            );
+        }
+        let (c, _) = ctl.step_with_estimate_age(&sample(50 + max_age), &estimate, max_age + 1);
+        assert_eq!(c.safety, SafetyState::SafeStop as u8);
+        assert_eq!(c.brake, 1);
+        assert_eq!((c.tau_m_left_nm, c.tau_m_right_nm), (0.0, 0.0));
     }
 }

@@ -12,7 +12,8 @@
 //! inputs: one inclinometer lost, the estimator warming up, an estimate held
 //! over from an earlier tick. Degraded assists with at most
 //! `degraded_torque_fraction` of the torque limit (adaptation frozen by the
-//! controller). Whatever it is given, its output torque is finite and within
+//! controller), except on an estimate only held over: the controller then
+//! holds its last command, at the full limit. Whatever it is given, its output torque is finite and within
 //! the limit, and it never drives the motors with the brake closed.
 
 use crate::dynamics::{caster_load_n, com_ahead_balanced_m, hold_nm, lift_per_nm};
@@ -28,9 +29,10 @@ pub struct SafetyInput {
     pub speed_mps: f64,
     pub slope_rad: f64,
     pub flags: EstimateFlags,
-    /// False when a torque or encoder reading of this cycle was missing
-    /// (inclinometers are the estimator's business: see `INCL_LOST`).
-    pub sensors_present: bool,
+    /// This cycle's push-rim torque readings and wheel encoder readings
+    /// arrived (inclinometers are the estimator's business: see `INCL_LOST`).
+    pub rim_torque_present: bool,
+    pub encoders_present: bool,
     /// Ticks between this cycle and the estimate used (0: this tick's own).
     pub estimate_age_ticks: u64,
 }
@@ -205,7 +207,7 @@ impl SafetyLayer {
         if i.flags.intersects(EstimateFlags::UNUSABLE) {
             reasons.insert(SafetyReason::ESTIMATE_FAULT);
         }
-        if !i.sensors_present {
+        if !(i.rim_torque_present && i.encoders_present) {
             reasons.insert(SafetyReason::SENSOR_MISSING);
         }
         if i.estimate_age_ticks > u64::from(p.estimate_max_age_ticks) {
@@ -216,6 +218,26 @@ impl SafetyLayer {
                 self.safe_state_entries += 1;
             }
             self.state = SafetyState::SafeStop;
+            // A rim torque's fault (stuck, corrupted, missing) leaves the
+            // speed and the slope trusted: a chair rolling back near its tip
+            // is stopped by the motors within the casters' margin, the hands
+            // taken as off, and braked once slow, as in the hold. The brake
+            // at once, at 9 cm/s back on 10 degrees, jolted an active
+            // setup's front past its tip. Going up, the motors give nothing
+            // (the hands are unknown: with a person pushing, the hold's
+            // torque lifted the front) and the brake's jolt presses the
+            // casters down.
+            let other_faults = SafetyReason::NON_FINITE_INPUT.union(SafetyReason::ESTIMATE_STALE);
+            let only_the_rim_torque = !reasons.intersects(other_faults)
+                && i.encoders_present
+                && i.flags.bits & EstimateFlags::UNUSABLE.bits & !EstimateFlags::RIM_TORQUE.bits
+                    == 0;
+            if only_the_rim_torque
+                && i.speed_mps < 0.0
+                && let Some(out) = self.stop_with_motors(i, 0.0, reasons)
+            {
+                return out;
+            }
             // Brake when slow or on a slope (or when the slope is unknown);
             // otherwise coast: viscous friction stops the chair without a jolt.
             return SafetyOutput {
@@ -324,9 +346,16 @@ impl SafetyLayer {
         // Degraded limits what drives the chair, not what brakes it when the
         // speed is trusted (a halved limit let a user pushing down 6 degrees
         // on a lost inclinometer reach 1.87 m/s).
+        // An estimate merely held over (a tick or three late) degrades what
+        // the speed says, not the slope: the law's held command keeps its
+        // limit (halved, a chair held on 10 degrees rolled back).
         let drive_max = if degraded {
             reasons.insert(SafetyReason::DEGRADED_INPUT);
-            full * p.degraded_torque_fraction
+            if i.flags.intersects(EstimateFlags::DEGRADING) {
+                full * p.degraded_torque_fraction
+            } else {
+                full
+            }
         } else {
             full
         };

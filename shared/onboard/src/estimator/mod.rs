@@ -28,6 +28,9 @@ use msgs::{Estimate, EstimateFlags, Header, Message, SensorSample, SensorStatus}
 /// power-on the filters start at rest from the reading: no transient.)
 const PITCH_SETTLE_S: f64 = 1.0;
 
+/// A rim torque read well again is trusted after this long (`TORQUE_FAULT`).
+const TORQUE_FAULT_HOLD_S: f64 = 0.5;
+
 /// Counts how long a reading has stayed bit-identical. A live sensor whose
 /// noise exceeds its resolution step never repeats itself for long; a stuck one
 /// (frozen electronics, a dead ADC) repeats forever.
@@ -134,6 +137,9 @@ pub struct Estimator {
     max_counts_per_tick: i64,
     last_tick: Option<u64>,
     torque_stuck: [StuckDetector; 2],
+    /// Ticks the rim torque stays suspect after its last bad reading.
+    torque_fault_hold_ticks: u32,
+    torque_fault_ticks: u32,
     incl_stuck: [StuckDetector; 2],
 }
 
@@ -210,6 +216,8 @@ impl Estimator {
             max_counts_per_tick: (e.max_wheel_speed_mps * t_s / metres_per_count).ceil() as i64 + 1,
             last_tick: None,
             torque_stuck: [StuckDetector::default(); 2],
+            torque_fault_hold_ticks: (TORQUE_FAULT_HOLD_S / t_s).ceil() as u32,
+            torque_fault_ticks: 0,
             incl_stuck: [StuckDetector::default(); 2],
         })
     }
@@ -315,10 +323,18 @@ impl Estimator {
         // rule's prediction still holds): a lift seen there held a wrong
         // road (fault matrix: encoder frames dropped on 4 deg).
         // (The warm-up itself is a restart's: `pitch_after_ticks` was set then.)
-        let bad_input = EstimateFlags::UNUSABLE
-            .union(EstimateFlags::INCL_LOST)
-            .union(EstimateFlags::INCL_SUSPECT);
-        if flags.intersects(bad_input) {
+        // A rim torque's fault (missing, out of range, stuck) is none of the
+        // slope's inputs: the lift is still told. Taken for one, a corrupted
+        // torque frame every few ticks kept the pitch unseen while a brake
+        // toggling on it jolted an active setup's front up to its tip.
+        let slope_inputs_bad = wheels.counts.is_none()
+            || !(ok1 || ok2)
+            || flags.intersects(
+                EstimateFlags::INCL_DISAGREE
+                    .union(EstimateFlags::INCL_LOST)
+                    .union(EstimateFlags::INCL_SUSPECT),
+            );
+        if slope_inputs_bad {
             self.pitch_after_ticks = self
                 .pitch_after_ticks
                 .max(self.ticks + self.pitch_settle_ticks);
@@ -419,22 +435,29 @@ impl Estimator {
             d.update(*v, st.contains(*bit), n) || any
         });
         flags.set(EstimateFlags::TORQUE_STUCK, torque_stuck);
-        let required = SensorStatus::TORQUE_LEFT
-            | SensorStatus::TORQUE_RIGHT
-            | SensorStatus::ENCODER_LEFT
-            | SensorStatus::ENCODER_RIGHT;
+        // A rim torque missing, out of range or stuck: the hands are unknown
+        // until it has read well for `TORQUE_FAULT_HOLD_S` (a corrupted frame
+        // every few ticks is one fault: the safe stop came and went with
+        // each, and its brake jolted an active setup's front up).
+        let torques = SensorStatus::TORQUE_LEFT | SensorStatus::TORQUE_RIGHT;
+        let torque_bad = !st.contains(torques) || !okl || !okr || torque_stuck;
+        self.torque_fault_ticks = if torque_bad {
+            self.torque_fault_hold_ticks
+        } else {
+            self.torque_fault_ticks.saturating_sub(1)
+        };
+        flags.set(
+            EstimateFlags::TORQUE_FAULT,
+            torque_bad || self.torque_fault_ticks > 0,
+        );
+        let encoders = SensorStatus::ENCODER_LEFT | SensorStatus::ENCODER_RIGHT;
         let incl_present = st.intersects(SensorStatus::INCL1 | SensorStatus::INCL2);
         flags.set(
             EstimateFlags::INPUT_MISSING,
-            !st.contains(required) || !incl_present,
+            !st.contains(encoders) || !incl_present,
         );
-        // Torque readings out of range, or no usable inclinometer at all.
-        flags.set(
-            EstimateFlags::IMPLAUSIBLE,
-            (st.contains(SensorStatus::TORQUE_LEFT) && !okl)
-                || (st.contains(SensorStatus::TORQUE_RIGHT) && !okr)
-                || (incl_present && !ok1 && !ok2),
-        );
+        // No usable inclinometer at all (an encoder's jump: `odometry_step`).
+        flags.set(EstimateFlags::IMPLAUSIBLE, incl_present && !ok1 && !ok2);
         // One inclinometer lost: the other carries on alone (degraded).
         flags.set(EstimateFlags::INCL_LOST, ok1 != ok2);
         Inclinometers {

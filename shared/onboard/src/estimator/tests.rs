@@ -138,24 +138,38 @@ fn a_non_finite_reading_is_flagged_and_never_reaches_the_filters() {
     let e = est.step(&sample(51, f64::NAN, f64::NAN));
     assert!(e.flags.contains(EstimateFlags::IMPLAUSIBLE));
     assert!(e.slope_rad.is_finite());
+    // A rim torque not finite: the hands are unknown (TORQUE_FAULT), the
+    // slope is not (no IMPLAUSIBLE), for half a second of good readings.
     let mut s = sample(52, 0.01, 0.01);
     s.tau_h_right_nm = f64::INFINITY;
-    assert!(est.step(&s).flags.contains(EstimateFlags::IMPLAUSIBLE));
-    let e = est.step(&sample(53, 0.01, 0.01));
-    assert!(!e.flags.contains(EstimateFlags::IMPLAUSIBLE));
-    assert!((e.slope_rad - 0.01).abs() < 1e-3);
+    let e = est.step(&s);
+    assert_eq!(e.flags.names(), "TORQUE_FAULT");
+    let held: Vec<bool> = (53..120)
+        .map(|tick| {
+            let e = est.step(&sample(tick, 0.01, 0.01));
+            assert!(!e.flags.contains(EstimateFlags::IMPLAUSIBLE));
+            assert!((e.slope_rad - 0.01).abs() < 1e-3);
+            e.flags.contains(EstimateFlags::TORQUE_FAULT)
+        })
+        .collect();
+    let cleared = held.iter().position(|h| !h).expect("the fault clears");
+    assert_eq!(cleared, 49, "after 50 good ticks (0.5 s)");
+    assert!(held[cleared..].iter().all(|h| !h));
     // One missing inclinometer: the other carries on (degraded), nothing is implausible.
-    let mut s = sample(54, 0.01, 0.01);
+    let mut s = sample(120, 0.01, 0.01);
     s.status.set(SensorStatus::INCL1, false);
     let e = est.step(&s);
     assert_eq!(e.flags.names(), "INCL_LOST");
     assert!((e.slope_rad - 0.01).abs() < 1e-3);
-    // Both missing, or a torque reading missing: the estimate is unusable.
+    // Both missing: the estimate is unusable; a torque reading missing: the
+    // hands are unknown.
     s.status.set(SensorStatus::INCL2, false);
     assert!(est.step(&s).flags.contains(EstimateFlags::INPUT_MISSING));
-    let mut s = sample(55, 0.01, 0.01);
+    let mut s = sample(121, 0.01, 0.01);
     s.status.set(SensorStatus::TORQUE_LEFT, false);
-    assert!(est.step(&s).flags.intersects(EstimateFlags::UNUSABLE));
+    let flags = est.step(&s).flags;
+    assert!(flags.contains(EstimateFlags::TORQUE_FAULT));
+    assert!(flags.intersects(EstimateFlags::UNUSABLE));
 }
 
 #[test]

@@ -17,7 +17,8 @@ fn input(request: f64, tau_h: f64, speed: f64, slope_deg: f64) -> SafetyInput {
         speed_mps: speed,
         slope_rad: slope_deg.to_radians(),
         flags: EstimateFlags::EMPTY,
-        sensors_present: true,
+        rim_torque_present: true,
+        encoders_present: true,
         estimate_age_ticks: 0,
     }
 }
@@ -264,7 +265,7 @@ fn faulty_inputs_give_the_safe_state_and_it_is_counted_once() {
     assert_eq!(s.safe_state_entries(), 1);
     // Moving fast on level ground the safe state coasts instead of locking the wheels.
     let mut fast = input(10.0, 0.0, 1.2, 0.0);
-    fast.sensors_present = false;
+    fast.encoders_present = false;
     let out = s.step(&fast);
     assert_eq!(out.state, SafetyState::SafeStop);
     assert!(!out.brake);
@@ -306,7 +307,8 @@ proptest! {
                 speed_mps: v,
                 slope_rad: th,
                 flags: EstimateFlags { bits: flags & 0x3f },
-                sensors_present: present,
+                rim_torque_present: present,
+                encoders_present: present,
                 estimate_age_ticks: age,
             });
             for t in out.tau_m_nm {
@@ -344,8 +346,9 @@ fn a_lost_inclinometer_degrades_the_assist_and_its_return_restores_it() {
 
 /// Scenario with fake time: the estimator dies while the user pushes uphill.
 /// The controller reuses the last estimate for up to `estimate_max_age_ticks`
-/// (degraded), then stops safely (zero torque; brake, being on a slope); the
-/// restarted estimator warms up (degraded) and assist resumes.
+/// (degraded, the held command at the full limit: the slope is trusted),
+/// then stops safely (zero torque; brake, being on a slope); the restarted
+/// estimator warms up (degraded, half the limit) and assist resumes.
 #[test]
 fn the_estimator_dies_and_comes_back_while_the_user_pushes_uphill() {
     let mut s = layer();
@@ -356,7 +359,7 @@ fn the_estimator_dies_and_comes_back_while_the_user_pushes_uphill() {
         held.estimate_age_ticks = age;
         let out = s.step(&held);
         assert_eq!(out.state, SafetyState::Degraded, "age {age}");
-        assert_eq!(out.tau_m_nm, [20.0, 20.0]);
+        assert_eq!(out.tau_m_nm, [30.0, 30.0]);
     }
     for age in 4..30 {
         let mut stale = pushing;
@@ -433,7 +436,8 @@ fn the_anti_tip_rule_cuts_the_motors_not_the_person_and_never_the_brakes() {
         tau_h_nm: [tau_h; 2],
         speed_mps: v,
         slope_rad: th,
-        sensors_present: true,
+        rim_torque_present: true,
+        encoders_present: true,
         ..SafetyInput::default()
     };
     let out = s.step(&input(30.0, 20.0));
@@ -467,7 +471,8 @@ fn with_the_front_seen_up_the_motors_give_nothing_forward() {
         speed_mps: 0.3,
         slope_rad: 0.0,
         flags: EstimateFlags::CASTER_LIFT,
-        sensors_present: true,
+        rim_torque_present: true,
+        encoders_present: true,
         ..SafetyInput::default()
     };
     let out = s.step(&lifted(10.0));
@@ -497,7 +502,8 @@ fn on_slope(request: f64, tau_h: f64, speed: f64, slope_deg: f64) -> SafetyInput
         tau_h_nm: [tau_h / 2.0; 2],
         speed_mps: speed,
         slope_rad: slope_deg.to_radians(),
-        sensors_present: true,
+        rim_torque_present: true,
+        encoders_present: true,
         ..SafetyInput::default()
     }
 }
@@ -631,6 +637,58 @@ fn a_chair_the_motors_cannot_hold_is_braked_going_up_not_rolling_back() {
         braked |= s.step(&on_slope(40.0, 0.0, 0.0, 10.0)).brake;
     }
     assert!(braked);
+}
+
+/// Scenario with fake time: a rim torque sticks (TORQUE_STUCK, the safe
+/// stop) while the chair rolls back at 9 cm/s on 10 degrees with an active
+/// setup. The brake at once jolted its front past the tip (the fault
+/// matrix's steep base): the motors stop the rollback within the casters'
+/// margin instead, and the brake closes once the chair has been slow for
+/// the jolt window. Going up, the motors give nothing (the hands are
+/// unknown) and the brake closes at once: its jolt is nose-down.
+#[test]
+fn a_stuck_rim_torque_stops_a_rollback_near_the_tip_with_the_motors_then_the_brake() {
+    let (_, mut cfg) = active_134kg();
+    cfg.chair.setup.com_ahead_of_axle_m = 0.14;
+    cfg.chair.setup.com_above_axle_m = 0.35;
+    let c = cfg.chair.clone();
+    let a = cfg.safety.anti_tip;
+    let stuck = |speed: f64| SafetyInput {
+        flags: EstimateFlags::TORQUE_STUCK,
+        ..on_slope(0.0, 15.0, speed, 10.0)
+    };
+    let mut s = SafetyLayer::new(&cfg.safety, &cfg.chair, 0.01);
+    let mut v: f64 = -0.09;
+    let mut braked_at = None;
+    for k in 0..300 {
+        let out = s.step(&stuck(v));
+        assert_eq!(out.state, SafetyState::SafeStop, "{k}: {out:?}");
+        assert!(out.reasons.contains(SafetyReason::ESTIMATE_FAULT));
+        if out.brake {
+            braked_at = Some(v);
+            break;
+        }
+        let tau = out.tau_m_nm[0] + out.tau_m_nm[1];
+        assert!(tau > 0.0, "{k}: the motors stop the rollback: {out:?}");
+        let load = crate::dynamics::caster_load_n(
+            &c,
+            c.setup.com_ahead_of_axle_m,
+            10f64.to_radians(),
+            v,
+            tau,
+        );
+        assert!(
+            load >= stop_keep_n(&a, v) - 1e-6,
+            "{k}: the casters keep their margin at {v} m/s: {load} N"
+        );
+        v = (v + 0.002).min(0.0);
+    }
+    let v = braked_at.expect("braked once slow");
+    assert!(v > -0.01, "the brake closed on a chair at rest, not at {v} m/s");
+    // Going up with the reading stuck: no motor torque, the brake at once.
+    let mut s = SafetyLayer::new(&cfg.safety, &cfg.chair, 0.01);
+    let out = s.step(&stuck(0.19));
+    assert!(out.brake && out.tau_m_nm == [0.0; 2], "{out:?}");
 }
 
 /// The too-steep flag has hysteresis: a slope near where the chair stops
