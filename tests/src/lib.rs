@@ -114,3 +114,35 @@ pub fn pid_of(needle: &[&str]) -> Option<i32> {
         needle.iter().all(|n| cmd.contains(n)).then_some(pid)
     })
 }
+
+/// The variables batch engines give a shard (its index, the count, its cores).
+pub const BATCH_ENGINE_VARS: [&str; 6] = [
+    "JOB_COMPLETION_INDEX",
+    "CHAIR_SHARDS",
+    "SLURM_ARRAY_TASK_ID",
+    "SLURM_ARRAY_TASK_COUNT",
+    "SLURM_CPUS_PER_TASK",
+    "SLURM_SUBMIT_DIR",
+];
+
+/// `program ARGS` as a batch engine would start it: none of the engines'
+/// variables but `env`; asserts success and returns the output.
+pub fn as_batch_engine(program: &Path, args: &[&str], env: &[(&str, &str)]) -> Output {
+    let mut cmd = Command::new(program);
+    cmd.args(args).env("CHAIR", bin("chair"));
+    for var in BATCH_ENGINE_VARS {
+        cmd.env_remove(var);
+    }
+    cmd.envs(env.iter().copied());
+    cmd.output().expect("run under a batch engine's variables")
+}
+
+/// Assert that `o` succeeded, showing what it printed otherwise.
+pub fn succeeded(o: &Output, what: &str) {
+    assert!(
+        o.status.success(),
+        "{what}:\n{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+}

@@ -7,7 +7,7 @@
 
 use std::path::Path;
 use std::process::{Command, Output};
-use system_tests::{bin, chair, repo_root};
+use system_tests::{as_batch_engine, chair, repo_root, succeeded};
 
 const RUNS: &str = "4";
 
@@ -23,31 +23,9 @@ fn trial_args(out: &Path) -> Vec<String> {
 
 /// `script ARGS` with only `env` of the batch engines' variables set.
 fn engine(script: &str, args: &[String], env: &[(&str, String)]) -> Output {
-    let mut cmd = Command::new(repo_root().join(script));
-    cmd.args(args).env("CHAIR", bin("chair"));
-    for var in [
-        "JOB_COMPLETION_INDEX",
-        "CHAIR_SHARDS",
-        "SLURM_ARRAY_TASK_ID",
-        "SLURM_ARRAY_TASK_COUNT",
-        "SLURM_CPUS_PER_TASK",
-        "SLURM_SUBMIT_DIR",
-    ] {
-        cmd.env_remove(var);
-    }
-    for (var, value) in env {
-        cmd.env(var, value);
-    }
-    cmd.output().unwrap()
-}
-
-fn succeeded(o: &Output, what: &str) {
-    assert!(
-        o.status.success(),
-        "{what}:\n{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    let env: Vec<(&str, &str)> = env.iter().map(|(k, v)| (*k, v.as_str())).collect();
+    as_batch_engine(&repo_root().join(script), &args, &env)
 }
 
 fn merged(dir: &Path) -> Vec<u8> {

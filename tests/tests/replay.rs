@@ -293,29 +293,19 @@ fn a_fleets_drive_logs_replay_into_one_summary_and_its_shards_merge_into_it() {
         std::fs::write(path, content).unwrap();
     }
     let fleet_arg = fleet.to_str().unwrap();
-    let replay_fleet = |out: &str, extra: &[&str], env: Option<(&str, &str)>| {
+    let replay_fleet = |out: &str, extra: &[&str], env: &[(&str, &str)]| {
         let out = d.path().join(out);
-        let mut cmd = std::process::Command::new(system_tests::bin("chair"));
-        cmd.args(["replay", fleet_arg, "--out", out.to_str().unwrap()])
-            .args(extra)
-            .env_remove("JOB_COMPLETION_INDEX")
-            .env_remove("SLURM_ARRAY_TASK_ID");
-        if let Some((var, value)) = env {
-            cmd.env(var, value);
-        }
-        let o = cmd.output().unwrap();
-        assert!(
-            o.status.success(),
-            "{extra:?}: {}",
-            String::from_utf8_lossy(&o.stderr)
-        );
+        let mut args = vec!["replay", fleet_arg, "--out", out.to_str().unwrap()];
+        args.extend_from_slice(extra);
+        let o = system_tests::as_batch_engine(&system_tests::bin("chair"), &args, env);
+        system_tests::succeeded(&o, &format!("chair replay {extra:?}"));
         out
     };
     let summary = |out: &Path| -> Value {
         serde_json::from_str(&std::fs::read_to_string(out.join("fleet.json")).unwrap()).unwrap()
     };
 
-    let whole = replay_fleet("whole", &[], None);
+    let whole = replay_fleet("whole", &[], &[]);
     let s = summary(&whole);
     assert_eq!(s["drives"], 4, "{s}");
     assert_eq!(s["replayed"], 3, "{s}");
@@ -344,7 +334,7 @@ fn a_fleets_drive_logs_replay_into_one_summary_and_its_shards_merge_into_it() {
         "a header and a row per drive log:\n{rows}"
     );
 
-    let changed = replay_fleet("kalman", &["--set", "estimator.mode=kalman"], None);
+    let changed = replay_fleet("kalman", &["--set", "estimator.mode=kalman"], &[]);
     let s = summary(&changed);
     assert_eq!(s["differing"], 3, "{s}");
     for r in s["differing_drives"].as_array().unwrap() {
@@ -352,7 +342,7 @@ fn a_fleets_drive_logs_replay_into_one_summary_and_its_shards_merge_into_it() {
         assert!(r["max_command_diff_nm"].as_f64().unwrap() > 0.0, "{r}");
     }
 
-    replay_fleet("shards", &["--shard", "0/2"], None);
+    replay_fleet("shards", &["--shard", "0/2"], &[]);
     let o = chair(&["replay", "merge", d.path().join("shards").to_str().unwrap()]);
     assert!(!o.status.success());
     let err = String::from_utf8_lossy(&o.stderr);
@@ -360,7 +350,7 @@ fn a_fleets_drive_logs_replay_into_one_summary_and_its_shards_merge_into_it() {
     replay_fleet(
         "shards",
         &["--shard", "2"],
-        Some(("JOB_COMPLETION_INDEX", "1")),
+        &[("JOB_COMPLETION_INDEX", "1")],
     );
     let o = chair(&["replay", "merge", d.path().join("shards").to_str().unwrap()]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));

@@ -202,40 +202,32 @@ fn a_trial_in_four_shards_merges_into_the_unsharded_trial() {
     let (whole, sharded) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
     let (csv, json) = trial(whole.path());
     let file = repo_root().join("config/trials/population.toml");
-    let shard = |k: usize, env: Option<(&str, String)>| {
-        let spec = if env.is_some() {
-            "4".to_string()
-        } else {
+    let shard = |k: usize, env: &[(&str, &str)]| {
+        let spec = if env.is_empty() {
             format!("{k}/4")
+        } else {
+            "4".to_string()
         };
-        let mut cmd = std::process::Command::new(system_tests::bin("chair"));
-        cmd.args([
+        let out = sharded.path().to_str().unwrap();
+        let args = [
             "trial",
             file.to_str().unwrap(),
             "--runs",
             RUNS,
             "--shard",
             &spec,
-        ])
-        .args(["--out", sharded.path().to_str().unwrap()])
-        .env_remove("JOB_COMPLETION_INDEX")
-        .env_remove("SLURM_ARRAY_TASK_ID");
-        if let Some((var, value)) = env {
-            cmd.env(var, value);
-        }
-        let o = cmd.output().unwrap();
-        assert!(
-            o.status.success(),
-            "shard {k}: {}",
-            String::from_utf8_lossy(&o.stderr)
-        );
+            "--out",
+            out,
+        ];
+        let o = system_tests::as_batch_engine(&system_tests::bin("chair"), &args, env);
+        system_tests::succeeded(&o, &format!("shard {k}"));
     };
-    shard(0, None);
-    shard(1, Some(("JOB_COMPLETION_INDEX", "1".into())));
-    shard(2, Some(("SLURM_ARRAY_TASK_ID", "2".into())));
+    shard(0, &[]);
+    shard(1, &[("JOB_COMPLETION_INDEX", "1")]);
+    shard(2, &[("SLURM_ARRAY_TASK_ID", "2")]);
     let read = |name: &str| std::fs::read(sharded.path().join(name)).unwrap();
     let before = read("shard-2-of-4.csv");
-    shard(2, None);
+    shard(2, &[]);
     assert_eq!(
         read("shard-2-of-4.csv"),
         before,
@@ -247,7 +239,7 @@ fn a_trial_in_four_shards_merges_into_the_unsharded_trial() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("shards missing: 3/4"), "{err}");
     assert!(!sharded.path().join("trial.csv").exists());
-    shard(3, None);
+    shard(3, &[]);
     let o = chair(&["trial", "merge", sharded.path().to_str().unwrap()]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let merged = std::fs::read_to_string(sharded.path().join("trial.csv")).unwrap();

@@ -253,47 +253,20 @@ pub fn run(dir: &ConfigDir, o: &FleetOptions) -> Result<()> {
 
 /// Gather a sharded fleet replay's shards in `out` into fleet.csv and fleet.json.
 pub fn merge(out: &Path) -> Result<()> {
-    let mut metas: Vec<Meta> = Vec::new();
-    for entry in std::fs::read_dir(out).with_context(|| format!("reading {}", out.display()))? {
-        let path = entry?.path();
-        let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("");
-        if name.starts_with("fleet-shard-") && name.ends_with(".json") {
-            let text = std::fs::read_to_string(&path)
-                .with_context(|| format!("reading {}", path.display()))?;
-            metas.push(
-                serde_json::from_str(&text).with_context(|| {
-                    format!("{}: not a fleet shard's description", path.display())
-                })?,
-            );
-        }
-    }
-    let Some(first) = metas.first().cloned() else {
-        bail!(
-            "{}: no fleet-shard-K-of-N.json (run chair replay FOLDER --shard K/N first)",
-            out.display()
-        );
-    };
+    let first: Meta = crate::shard::one_complete_job(
+        out,
+        "fleet-",
+        "fleet replay",
+        "run chair replay FOLDER --shard K/N first",
+        |m: &Meta| m.shard,
+        |a: &Meta, b: &Meta| {
+            Meta {
+                shard: a.shard,
+                ..b.clone()
+            } == *a
+        },
+    )?;
     let count = first.shard.count;
-    if let Some(m) = metas.iter().find(|m| {
-        Meta {
-            shard: first.shard,
-            ..(*m).clone()
-        } != first
-    }) {
-        bail!(
-            "{}: shards of different fleet replays (shard {} and shard {} differ in the fleet, --set, --tolerance-nm or N)",
-            out.display(),
-            first.shard,
-            m.shard
-        );
-    }
-    let missing: Vec<String> = (0..count)
-        .filter(|k| !metas.iter().any(|m| m.shard.index == *k))
-        .map(|k| format!("{k}/{count}"))
-        .collect();
-    if !missing.is_empty() {
-        bail!("{}: shards missing: {}", out.display(), missing.join(", "));
-    }
     let mut rows = Vec::new();
     for k in 0..count {
         let shard = Shard { index: k, count };

@@ -7,6 +7,7 @@
 //! replaced whole, so a retried shard overwrites itself.
 
 use anyhow::{Context, Result, bail};
+use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::path::Path;
@@ -76,6 +77,56 @@ pub fn write_whole(path: &Path, bytes: &[u8]) -> Result<()> {
     std::fs::rename(&tmp, path).with_context(|| format!("renaming to {}", path.display()))
 }
 
+/// The descriptions `{prefix}shard-K-of-N.json` in `dir` of one sharded
+/// job: all N there and alike but for their shard (`shard_of` reads a
+/// description's shard, `alike` compares two but for it). Returns one of
+/// them; `job` names the job in errors and `hint` says how shards are made.
+pub fn one_complete_job<M: DeserializeOwned>(
+    dir: &Path,
+    prefix: &str,
+    job: &str,
+    hint: &str,
+    shard_of: impl Fn(&M) -> Shard,
+    alike: impl Fn(&M, &M) -> bool,
+) -> Result<M> {
+    let mut found: Vec<M> = Vec::new();
+    for entry in std::fs::read_dir(dir).with_context(|| format!("reading {}", dir.display()))? {
+        let path = entry?.path();
+        let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("");
+        if name.starts_with(&format!("{prefix}shard-")) && name.ends_with(".json") {
+            let text = std::fs::read_to_string(&path)
+                .with_context(|| format!("reading {}", path.display()))?;
+            found.push(
+                serde_json::from_str(&text).with_context(|| {
+                    format!("{}: not a {job} shard's description", path.display())
+                })?,
+            );
+        }
+    }
+    if found.is_empty() {
+        bail!("{}: no {prefix}shard-K-of-N.json ({hint})", dir.display());
+    }
+    let first = shard_of(&found[0]);
+    if let Some(other) = found
+        .iter()
+        .find(|m| shard_of(m).count != first.count || !alike(m, &found[0]))
+    {
+        bail!(
+            "{}: shards of different {job}s (shard {first} and shard {} differ in more than their shard)",
+            dir.display(),
+            shard_of(other)
+        );
+    }
+    let missing: Vec<String> = (0..first.count)
+        .filter(|k| !found.iter().any(|m| shard_of(m).index == *k))
+        .map(|k| format!("{k}/{}", first.count))
+        .collect();
+    if !missing.is_empty() {
+        bail!("{}: shards missing: {}", dir.display(), missing.join(", "));
+    }
+    Ok(found.swap_remove(0))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -114,5 +165,51 @@ mod tests {
         all.sort_unstable();
         assert_eq!(all, (0..10).collect::<Vec<_>>());
         assert_eq!(Shard { index: 3, count: 4 }.runs(3).count(), 0);
+    }
+
+    #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+    struct Job {
+        what: String,
+        shard: Shard,
+    }
+
+    fn write_job(dir: &Path, what: &str, index: usize, count: usize) {
+        let shard = Shard { index, count };
+        let job = Job {
+            what: what.into(),
+            shard,
+        };
+        let path = dir.join(format!("x-{}.json", shard.stem()));
+        std::fs::write(path, serde_json::to_string(&job).unwrap()).unwrap();
+    }
+
+    fn complete(dir: &Path) -> Result<Job> {
+        one_complete_job(
+            dir,
+            "x-",
+            "test job",
+            "make some",
+            |j: &Job| j.shard,
+            |a: &Job, b: &Job| a.what == b.what,
+        )
+    }
+
+    #[test]
+    fn a_job_is_merged_only_whole_and_of_one_kind() {
+        let d = tempfile::tempdir().unwrap();
+        let e = complete(d.path()).unwrap_err().to_string();
+        assert!(e.contains("no x-shard-K-of-N.json (make some)"), "{e}");
+        write_job(d.path(), "a", 0, 3);
+        write_job(d.path(), "a", 2, 3);
+        let e = complete(d.path()).unwrap_err().to_string();
+        assert!(e.ends_with("shards missing: 1/3"), "{e}");
+        write_job(d.path(), "b", 1, 3);
+        let e = complete(d.path()).unwrap_err().to_string();
+        assert!(e.contains("shards of different test jobs"), "{e}");
+        write_job(d.path(), "a", 1, 3);
+        assert_eq!(complete(d.path()).unwrap().what, "a");
+        std::fs::write(d.path().join("x-shard-9-of-9.json"), "{").unwrap();
+        let e = format!("{:#}", complete(d.path()).unwrap_err());
+        assert!(e.contains("not a test job shard's description"), "{e}");
     }
 }

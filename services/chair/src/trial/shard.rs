@@ -56,50 +56,20 @@ pub struct Merged {
 
 /// Read every `shard-K-of-N` in `dir`: all N of one trial, each run once.
 pub fn gather(dir: &Path) -> Result<Merged> {
-    let mut metas: Vec<Meta> = Vec::new();
-    for entry in std::fs::read_dir(dir).with_context(|| format!("reading {}", dir.display()))? {
-        let path = entry?.path();
-        let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("");
-        if name.starts_with("shard-") && name.ends_with(".json") {
-            let text = std::fs::read_to_string(&path)
-                .with_context(|| format!("reading {}", path.display()))?;
-            metas.push(
-                serde_json::from_str(&text)
-                    .with_context(|| format!("{}: not a shard's description", path.display()))?,
-            );
-        }
-    }
-    let Some(first) = metas.first().cloned() else {
-        bail!(
-            "{}: no shard-K-of-N.json (run chair trial --shard first)",
-            dir.display()
-        );
-    };
+    let first: Meta = crate::shard::one_complete_job(
+        dir,
+        "",
+        "trial",
+        "run chair trial --shard first",
+        |m: &Meta| m.shard,
+        |a: &Meta, b: &Meta| {
+            Meta {
+                shard: a.shard,
+                ..b.clone()
+            } == *a
+        },
+    )?;
     let count = first.shard.count;
-    for m in &metas {
-        let same = Meta {
-            shard: first.shard,
-            ..m.clone()
-        };
-        if same != first || m.shard.count != count {
-            bail!(
-                "{}: shards of different trials (shard {} and shard {} differ in the trial, its runs, --set or N)",
-                dir.display(),
-                first.shard,
-                m.shard
-            );
-        }
-    }
-    let mut have: Vec<usize> = metas.iter().map(|m| m.shard.index).collect();
-    have.sort_unstable();
-    have.dedup();
-    let missing: Vec<String> = (0..count)
-        .filter(|k| have.binary_search(k).is_err())
-        .map(|k| format!("{k}/{count}"))
-        .collect();
-    if !missing.is_empty() {
-        bail!("{}: shards missing: {}", dir.display(), missing.join(", "));
-    }
     let mut header: Option<Vec<String>> = None;
     let mut rows: Vec<Option<Vec<RunFigures>>> = vec![None; first.runs];
     for k in 0..count {

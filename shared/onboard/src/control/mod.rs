@@ -255,11 +255,7 @@ impl Controller {
             && !safe.brake
             && !degraded;
         self.last_drive = Some((safe.tau_m_nm[0] + safe.tau_m_nm[1], law_drives));
-        self.last_command_nm = if safe.brake {
-            [0.0; 2]
-        } else {
-            safe.tau_m_nm
-        };
+        self.last_command_nm = if safe.brake { [0.0; 2] } else { safe.tau_m_nm };
         self.last_limited = safe.reasons.intersects(
             SafetyReason::TORQUE_LIMIT
                 | SafetyReason::SPEED_LIMIT

@@ -684,7 +684,10 @@ fn a_stuck_rim_torque_stops_a_rollback_near_the_tip_with_the_motors_then_the_bra
         v = (v + 0.002).min(0.0);
     }
     let v = braked_at.expect("braked once slow");
-    assert!(v > -0.01, "the brake closed on a chair at rest, not at {v} m/s");
+    assert!(
+        v > -0.01,
+        "the brake closed on a chair at rest, not at {v} m/s"
+    );
     // Going up with the reading stuck: no motor torque, the brake at once.
     let mut s = SafetyLayer::new(&cfg.safety, &cfg.chair, 0.01);
     let out = s.step(&stuck(0.19));
