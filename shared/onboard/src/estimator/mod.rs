@@ -8,7 +8,6 @@ pub mod calibration;
 mod kalman;
 mod odometry;
 mod pitch;
-mod roughness;
 mod slope;
 mod wheel_scale;
 
@@ -31,11 +30,6 @@ const PITCH_SETTLE_S: f64 = 1.0;
 
 /// A rim torque read well again is trusted after this long (`TORQUE_FAULT`).
 const TORQUE_FAULT_HOLD_S: f64 = 0.5;
-
-/// A rim torque whose steps are rougher than this (RMS over
-/// `TORQUE_ROUGH_WINDOW_S`) is no hand's (`roughness`): `TORQUE_FAULT`.
-const TORQUE_ROUGH_NM: f64 = 4.0;
-const TORQUE_ROUGH_WINDOW_S: f64 = 0.1;
 
 /// Counts how long a reading has stayed bit-identical. A live sensor whose
 /// noise exceeds its resolution step never repeats itself for long; a stuck one
@@ -146,7 +140,6 @@ pub struct Estimator {
     /// Ticks the rim torque stays suspect after its last bad reading.
     torque_fault_hold_ticks: u32,
     torque_fault_ticks: u32,
-    torque_roughness: [roughness::Roughness; 2],
     incl_stuck: [StuckDetector; 2],
 }
 
@@ -225,9 +218,6 @@ impl Estimator {
             torque_stuck: [StuckDetector::default(); 2],
             torque_fault_hold_ticks: (TORQUE_FAULT_HOLD_S / t_s).ceil() as u32,
             torque_fault_ticks: 0,
-            torque_roughness: std::array::from_fn(|_| {
-                roughness::Roughness::new((TORQUE_ROUGH_WINDOW_S / t_s).round() as usize)
-            }),
             incl_stuck: [StuckDetector::default(); 2],
         })
     }
@@ -450,13 +440,7 @@ impl Estimator {
         // every few ticks is one fault: the safe stop came and went with
         // each, and its brake jolted an active setup's front up).
         let torques = SensorStatus::TORQUE_LEFT | SensorStatus::TORQUE_RIGHT;
-        let [rough_l, rough_r] = &mut self.torque_roughness;
-        let rms = [
-            rough_l.update(okl.then_some(tau_l)),
-            rough_r.update(okr.then_some(tau_r)),
-        ];
-        let rough = rms.iter().any(|r| *r > TORQUE_ROUGH_NM);
-        let torque_bad = !st.contains(torques) || !okl || !okr || torque_stuck || rough;
+        let torque_bad = !st.contains(torques) || !okl || !okr || torque_stuck;
         self.torque_fault_ticks = if torque_bad {
             self.torque_fault_hold_ticks
         } else {
