@@ -152,7 +152,8 @@ enum Command {
         /// Only this many runs (the first N of the trial's)
         #[arg(long)]
         runs: Option<usize>,
-        /// Re-run run N of the trial alone and write its run folder
+        /// Re-run run N of the trial alone and write its run folder (with
+        /// the --runs the trial ran with, when past the file's own)
         #[arg(long, value_name = "N")]
         run: Option<usize>,
         /// Override a key of chair.toml for every run, e.g. control.law=gradient (repeatable)
@@ -489,7 +490,7 @@ fn run(cli: Cli) -> Result<()> {
                 _,
             ) => trial::merge(&shards, doc.as_deref(), &font),
             (None, Some(file)) => match (run, shard) {
-                (Some(index), _) => trial::run_alone(&dir, &file, index, &set, &out),
+                (Some(index), _) => trial::run_alone(&dir, &file, index, runs, &set, &out),
                 (None, shard) => {
                     let share = match shard {
                         Some(text) => trial::Share::Shard(shard::Shard::parse(&text, &|v| {

@@ -297,7 +297,7 @@ fn finish(
 ) -> Result<()> {
     write_csv(&out.join("trial.csv"), spec, results)?;
     figure::draw(&out.join("trial.png"), &spec.modes, results)?;
-    let report = report(spec, results, trial_file, set, out);
+    let report = report(spec, results, trial_file, runs, set, out);
     std::fs::write(
         out.join("trial.json"),
         serde_json::to_string_pretty(&report)? + "\n",
@@ -331,12 +331,26 @@ pub fn run_alone(
     dir: &ConfigDir,
     trial_file: &Path,
     index: usize,
+    runs: Option<usize>,
     set: &[Override],
     out: &Path,
 ) -> Result<()> {
-    let spec = load(trial_file)?;
+    let mut spec = load(trial_file)?;
+    if let Some(n) = runs {
+        spec.runs = n;
+        spec.validate()?;
+    }
     if index >= spec.runs {
-        bail!("the trial has {} runs (0 to {})", spec.runs, spec.runs - 1);
+        bail!(
+            "the trial has {} runs (0 to {}){}",
+            spec.runs,
+            spec.runs - 1,
+            if runs.is_none() {
+                "; a run of a longer trial needs its --runs"
+            } else {
+                ""
+            }
+        );
     }
     let base = base_chair(dir, set)?;
     let s = sample(&spec, index);
@@ -473,6 +487,7 @@ fn report<'a>(
     spec: &'a TrialSpec,
     results: &[(Sampled, Vec<RunFigures>)],
     trial_file: &Path,
+    runs: Option<usize>,
     set: &[Override],
     out: &Path,
 ) -> TrialReport<'a> {
@@ -532,8 +547,10 @@ fn report<'a>(
                 figure: name,
                 value: f[m].values()[k],
                 command: format!(
-                    "target/release/chair trial {}{} --run {} --out {}",
+                    "target/release/chair trial {}{}{} --run {} --out {}",
                     trial_file.display(),
+                    // A run past the file's own runs exists only with them.
+                    runs.map_or(String::new(), |n| format!(" --runs {n}")),
                     set_args(set),
                     s.index,
                     out.join(format!("run-{}", s.index)).display()
