@@ -3,7 +3,8 @@
 //! tools/batch/chair.sbatch as a Slurm array starts it (SLURM_ARRAY_TASK_ID,
 //! SLURM_ARRAY_TASK_COUNT, SLURM_CPUS_PER_TASK) each run their shard of a
 //! trial; merged, both are the unsharded trial. The manifests of
-//! config/batch/ agree with themselves and with the image (read with PyYAML).
+//! config/batch/ agree with themselves and with the image (read with PyYAML)
+//! and pass Kubernetes' schemas strictly (kubernetes-validate, offline).
 
 use std::path::Path;
 use std::process::{Command, Output};
@@ -135,4 +136,14 @@ fn the_kubernetes_manifests_agree_with_each_other_and_the_image() {
         .unwrap();
     succeeded(&o, "config/batch/*.yaml");
     assert_eq!(String::from_utf8_lossy(&o.stdout).lines().count(), 4);
+    // And Kubernetes' own schema takes them, strictly (no field it does not know).
+    let o = Command::new(repo_root().join(".venv/bin/kubernetes-validate"))
+        .arg("--strict")
+        .arg(repo_root().join("config/batch/trial-job.yaml"))
+        .arg(repo_root().join("config/batch/trial-merge-job.yaml"))
+        .output()
+        .unwrap();
+    succeeded(&o, "kubernetes-validate --strict");
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(out.matches(" passed ").count(), 2, "{out}");
 }
