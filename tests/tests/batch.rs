@@ -147,3 +147,68 @@ fn the_kubernetes_manifests_agree_with_each_other_and_the_image() {
     let out = String::from_utf8_lossy(&o.stdout);
     assert_eq!(out.matches(" passed ").count(), 2, "{out}");
 }
+
+/// tools/batch/submit-slurm against a stand-in `sbatch` (it records what it
+/// is asked and answers a job id): the array of N tasks on chair.sbatch with
+/// the job's arguments, then the merge of the same folder, after all of them.
+#[test]
+fn submit_slurm_asks_for_the_array_and_the_merge_after_it() {
+    let d = tempfile::tempdir().unwrap();
+    let log = d.path().join("sbatch.log");
+    let fake = d.path().join("sbatch");
+    std::fs::write(
+        &fake,
+        format!(
+            "#!/bin/sh\necho \"$*\" >> {}\nwc -l < {} | tr -d ' '\n",
+            log.display(),
+            log.display()
+        ),
+    )
+    .unwrap();
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(&fake, std::fs::Permissions::from_mode(0o755)).unwrap();
+    let out = d.path().join("out");
+    let path = format!("{}:{}", d.path().display(), std::env::var("PATH").unwrap());
+    let o = Command::new(repo_root().join("tools/batch/submit-slurm"))
+        .args([
+            "3",
+            "trial",
+            "config/trials/population.toml",
+            "--runs",
+            "4",
+            "--out",
+        ])
+        .arg(&out)
+        .env("PATH", path)
+        .env("CHAIR", "/opt/chair")
+        .output()
+        .unwrap();
+    succeeded(&o, "submit-slurm");
+    let asked = std::fs::read_to_string(&log).unwrap();
+    let lines: Vec<&str> = asked.lines().collect();
+    assert_eq!(lines.len(), 2, "{asked}");
+    assert!(
+        lines[0].starts_with("--parsable --array=0-2 tools/batch/chair.sbatch trial config/trials/population.toml --runs 4 --out"),
+        "{}",
+        lines[0]
+    );
+    assert!(lines[1].contains("--dependency=afterok:1"), "{}", lines[1]);
+    assert!(
+        lines[1].ends_with(&format!("--wrap=/opt/chair trial merge {}", out.display())),
+        "{}",
+        lines[1]
+    );
+    let said = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        said.contains("shards: job 1 (3 array tasks); merge: job 2"),
+        "{said}"
+    );
+    // Without --out there is no folder to merge: refused before submitting.
+    let o = Command::new(repo_root().join("tools/batch/submit-slurm"))
+        .args(["3", "trial", "config/trials/population.toml"])
+        .env("PATH", format!("{}:/usr/bin:/bin", d.path().display()))
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert_eq!(std::fs::read_to_string(&log).unwrap().lines().count(), 2);
+}
