@@ -4,7 +4,7 @@
 //! any analysis tool (pyarrow, DuckDB, pandas, Spark) reads a run or a
 //! trial without parsing text. Snappy-compressed, one row group per file
 //! (a run is a few thousand ticks, a trial of 10^5 people a few tens of
-//! MB). The schema is `chair schema` (docs/DATA.md).
+//! MB). Their schema in the docs: `schema` (`chair schema`, docs/DATA.md).
 
 use anyhow::{Context, Result};
 use arrow_array::{ArrayRef, Float64Array, RecordBatch, UInt64Array};
@@ -76,65 +76,6 @@ pub fn write(path: &Path, batch: &RecordBatch) -> Result<()> {
         .and_then(|_| w.close().map(|_| ()))
         .with_context(|| format!("writing {}", tmp.display()))?;
     std::fs::rename(&tmp, path).with_context(|| format!("renaming to {}", path.display()))
-}
-
-/// The columns of both files as markdown tables (docs/DATA.md).
-pub fn schema_doc() -> Result<String> {
-    let mut out = String::from(
-        "`ticks.parquet` (beside every `ticks.csv`, `ticks-MODE.csv` and \
-         `ticks-recorded.csv`; one row per control tick):\n\n\
-         | column | Arrow type | unit |\n|---|---|---|\n",
-    );
-    for f in ticks_fields()? {
-        out += &format!(
-            "| `{}` | {} | {} |\n",
-            f.name(),
-            f.data_type(),
-            unit(f.name())
-        );
-    }
-    let bits = |named: &[(&str, u32)]| {
-        named
-            .iter()
-            .map(|(name, bit)| format!("{bit} `{name}`"))
-            .collect::<Vec<_>>()
-            .join(", ")
-    };
-    let estimate: Vec<(&str, u32)> = msgs::EstimateFlags::NAMED
-        .iter()
-        .map(|(n, b)| (*n, b.bits))
-        .collect();
-    let safety: Vec<(&str, u32)> = msgs::SafetyReason::NAMED
-        .iter()
-        .map(|(n, b)| (*n, b.bits))
-        .collect();
-    out += &format!(
-        "\nBits of `estimate_flags`: {}.\n\nBits of `safety_reasons`: {}.\n",
-        bits(&estimate),
-        bits(&safety)
-    );
-    out += "\n`trial.parquet` (beside `trial.csv`; one row per person): the run's \
-            index and what was sampled, then every figure once per mode of the trial, \
-            `MODE` its name (`adaptive`, `proportional`, `none`):\n\n\
-            | column | Arrow type | unit |\n|---|---|---|\n";
-    let mut header: Vec<String> = crate::trial::SAMPLED_COLUMNS
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
-    header.extend(
-        sim::trial::RunFigures::NAMES
-            .iter()
-            .map(|n| format!("MODE_{n}")),
-    );
-    for f in trial_schema(&header).fields() {
-        out += &format!(
-            "| `{}` | {} | {} |\n",
-            f.name(),
-            f.data_type(),
-            unit(f.name())
-        );
-    }
-    Ok(out)
 }
 
 /// A column's unit, read off its name's suffix (the project's naming rule).

@@ -19,6 +19,7 @@ mod replay_set;
 mod report;
 mod resolved;
 mod run;
+mod schema;
 mod shard;
 mod timing;
 mod trial;
@@ -508,7 +509,7 @@ fn run(cli: Cli) -> Result<()> {
             pushrim::run(cmd, &cfg)
         }
         Command::Schema { doc } => {
-            let tables = columnar::schema_doc()?;
+            let tables = schema::schema_doc()?;
             print!("{tables}");
             if let Some(doc) = doc {
                 doc::write_between_marks(&doc, "schema", "`chair schema`", &tables)?;
