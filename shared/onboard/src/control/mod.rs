@@ -50,8 +50,8 @@ pub struct Controller {
     /// speed governor): its tracking error says nothing about phi_hat.
     last_limited: bool,
     max_gap_ticks: u64,
-    /// What went to the motors last tick (zero with the brake closed): held
-    /// through an estimate held over (`step_with_estimate_age`).
+    /// What went to the motors last tick: held through an estimate held
+    /// over (`step_with_estimate_age`).
     last_command_nm: [f64; 2],
 }
 
@@ -255,7 +255,8 @@ impl Controller {
             && !safe.brake
             && !degraded;
         self.last_drive = Some((safe.tau_m_nm[0] + safe.tau_m_nm[1], law_drives));
-        self.last_command_nm = if safe.brake { [0.0; 2] } else { safe.tau_m_nm };
+        // Zero with the brake closed (the safety layer never drives against it).
+        self.last_command_nm = safe.tau_m_nm;
         self.last_limited = safe.reasons.intersects(
             SafetyReason::TORQUE_LIMIT
                 | SafetyReason::SPEED_LIMIT

@@ -13,8 +13,9 @@
 //! over from an earlier tick. Degraded assists with at most
 //! `degraded_torque_fraction` of the torque limit (adaptation frozen by the
 //! controller), except on an estimate only held over: the controller then
-//! holds its last command, at the full limit. Whatever it is given, its output torque is finite and within
-//! the limit, and it never drives the motors with the brake closed.
+//! holds its last command, at the full limit. Whatever it is given, its
+//! output torque is finite and within the limit, and it never drives the
+//! motors with the brake closed.
 
 use crate::dynamics::{caster_load_n, com_ahead_balanced_m, hold_nm, lift_per_nm};
 use crate::params::{AntiTipParams, ChairParams, SafetyParams};
@@ -349,13 +350,11 @@ impl SafetyLayer {
         // An estimate merely held over (a tick or three late) degrades what
         // the speed says, not the slope: the law's held command keeps its
         // limit (halved, a chair held on 10 degrees rolled back).
-        let drive_max = if degraded {
+        if degraded {
             reasons.insert(SafetyReason::DEGRADED_INPUT);
-            if i.flags.intersects(EstimateFlags::DEGRADING) {
-                full * p.degraded_torque_fraction
-            } else {
-                full
-            }
+        }
+        let drive_max = if i.flags.intersects(EstimateFlags::DEGRADING) {
+            full * p.degraded_torque_fraction
         } else {
             full
         };

@@ -439,17 +439,14 @@ impl Estimator {
         // until it has read well for `TORQUE_FAULT_HOLD_S` (a corrupted frame
         // every few ticks is one fault: the safe stop came and went with
         // each, and its brake jolted an active setup's front up).
-        let torques = SensorStatus::TORQUE_LEFT | SensorStatus::TORQUE_RIGHT;
-        let torque_bad = !st.contains(torques) || !okl || !okr || torque_stuck;
+        // (A reading missing is not ok.)
+        let torque_bad = !okl || !okr || torque_stuck;
         self.torque_fault_ticks = if torque_bad {
             self.torque_fault_hold_ticks
         } else {
             self.torque_fault_ticks.saturating_sub(1)
         };
-        flags.set(
-            EstimateFlags::TORQUE_FAULT,
-            torque_bad || self.torque_fault_ticks > 0,
-        );
+        flags.set(EstimateFlags::TORQUE_FAULT, self.torque_fault_ticks > 0);
         let encoders = SensorStatus::ENCODER_LEFT | SensorStatus::ENCODER_RIGHT;
         let incl_present = st.intersects(SensorStatus::INCL1 | SensorStatus::INCL2);
         flags.set(
