@@ -258,13 +258,6 @@ pub fn merge(out: &Path) -> Result<()> {
         "fleet-",
         "fleet replay",
         "run chair replay FOLDER --shard K/N first",
-        |m: &Meta| m.shard,
-        |a: &Meta, b: &Meta| {
-            Meta {
-                shard: a.shard,
-                ..b.clone()
-            } == *a
-        },
     )?;
     let count = first.shard.count;
     let mut rows = Vec::new();
@@ -287,7 +280,6 @@ pub fn merge(out: &Path) -> Result<()> {
             );
         }
     }
-    rows.sort_by(|a, b| a.drive.cmp(&b.drive));
     finish(out, &first.fleet, &first.set, first.tolerance_nm, &rows)?;
     println!("{} drive logs merged from {count} shards", rows.len());
     Ok(())
@@ -385,4 +377,16 @@ fn table(s: &Summary) -> String {
         let _ = writeln!(t, "  {}: NOT REPLAYED: {}", r.drive, r.error);
     }
     t
+}
+
+impl crate::shard::Description for Meta {
+    fn shard(&self) -> crate::shard::Shard {
+        self.shard
+    }
+    fn with_shard(&self, shard: crate::shard::Shard) -> Self {
+        Self {
+            shard,
+            ..self.clone()
+        }
+    }
 }

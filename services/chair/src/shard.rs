@@ -77,17 +77,21 @@ pub fn write_whole(path: &Path, bytes: &[u8]) -> Result<()> {
     std::fs::rename(&tmp, path).with_context(|| format!("renaming to {}", path.display()))
 }
 
+/// A shard's description: which shard it is of which job (two shards of
+/// one job are described alike but for their shard).
+pub trait Description: DeserializeOwned + Clone + PartialEq {
+    fn shard(&self) -> Shard;
+    fn with_shard(&self, shard: Shard) -> Self;
+}
+
 /// The descriptions `{prefix}shard-K-of-N.json` in `dir` of one sharded
-/// job: all N there and alike but for their shard (`shard_of` reads a
-/// description's shard, `alike` compares two but for it). Returns one of
-/// them; `job` names the job in errors and `hint` says how shards are made.
-pub fn one_complete_job<M: DeserializeOwned>(
+/// job: all N there and alike but for their shard. Returns one of them;
+/// `job` names the job in errors and `hint` says how shards are made.
+pub fn one_complete_job<M: Description>(
     dir: &Path,
     prefix: &str,
     job: &str,
     hint: &str,
-    shard_of: impl Fn(&M) -> Shard,
-    alike: impl Fn(&M, &M) -> bool,
 ) -> Result<M> {
     let mut found: Vec<M> = Vec::new();
     for entry in std::fs::read_dir(dir).with_context(|| format!("reading {}", dir.display()))? {
@@ -106,19 +110,19 @@ pub fn one_complete_job<M: DeserializeOwned>(
     if found.is_empty() {
         bail!("{}: no {prefix}shard-K-of-N.json ({hint})", dir.display());
     }
-    let first = shard_of(&found[0]);
+    let first = found[0].shard();
     if let Some(other) = found
         .iter()
-        .find(|m| shard_of(m).count != first.count || !alike(m, &found[0]))
+        .find(|m| m.shard().count != first.count || m.with_shard(first) != found[0])
     {
         bail!(
             "{}: shards of different {job}s (shard {first} and shard {} differ in more than their shard)",
             dir.display(),
-            shard_of(other)
+            other.shard()
         );
     }
     let missing: Vec<String> = (0..first.count)
-        .filter(|k| !found.iter().any(|m| shard_of(m).index == *k))
+        .filter(|k| !found.iter().any(|m| m.shard().index == *k))
         .map(|k| format!("{k}/{}", first.count))
         .collect();
     if !missing.is_empty() {
@@ -173,6 +177,18 @@ mod tests {
         shard: Shard,
     }
 
+    impl Description for Job {
+        fn shard(&self) -> Shard {
+            self.shard
+        }
+        fn with_shard(&self, shard: Shard) -> Self {
+            Self {
+                shard,
+                ..self.clone()
+            }
+        }
+    }
+
     fn write_job(dir: &Path, what: &str, index: usize, count: usize) {
         let shard = Shard { index, count };
         let job = Job {
@@ -184,14 +200,7 @@ mod tests {
     }
 
     fn complete(dir: &Path) -> Result<Job> {
-        one_complete_job(
-            dir,
-            "x-",
-            "test job",
-            "make some",
-            |j: &Job| j.shard,
-            |a: &Job, b: &Job| a.what == b.what,
-        )
+        one_complete_job(dir, "x-", "test job", "make some")
     }
 
     #[test]

@@ -295,7 +295,7 @@ fn finish(
     doc: Option<&Path>,
     took: &str,
 ) -> Result<()> {
-    write_csv(&out.join("trial.csv"), spec, results)?;
+    write_rows(&out.join("trial.csv"), spec, results)?;
     figure::draw(&out.join("trial.png"), &spec.modes, results)?;
     let report = report(spec, results, trial_file, runs, set, out);
     std::fs::write(
@@ -388,7 +388,7 @@ pub fn run_alone(
 }
 
 /// trial.csv at `path` and the same rows as trial.parquet beside it.
-fn write_csv(path: &Path, spec: &TrialSpec, results: &[(Sampled, Vec<RunFigures>)]) -> Result<()> {
+fn write_rows(path: &Path, spec: &TrialSpec, results: &[(Sampled, Vec<RunFigures>)]) -> Result<()> {
     let header = csv_header(spec);
     let rows: Vec<(u64, Vec<f64>)> = results
         .iter()

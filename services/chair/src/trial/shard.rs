@@ -56,19 +56,8 @@ pub struct Merged {
 
 /// Read every `shard-K-of-N` in `dir`: all N of one trial, each run once.
 pub fn gather(dir: &Path) -> Result<Merged> {
-    let first: Meta = crate::shard::one_complete_job(
-        dir,
-        "",
-        "trial",
-        "run chair trial --shard first",
-        |m: &Meta| m.shard,
-        |a: &Meta, b: &Meta| {
-            Meta {
-                shard: a.shard,
-                ..b.clone()
-            } == *a
-        },
-    )?;
+    let first: Meta =
+        crate::shard::one_complete_job(dir, "", "trial", "run chair trial --shard first")?;
     let count = first.shard.count;
     let mut header: Option<Vec<String>> = None;
     let mut rows: Vec<Option<Vec<RunFigures>>> = vec![None; first.runs];
@@ -142,4 +131,16 @@ fn parse_row(record: &csv::StringRecord, runs: usize) -> Result<(usize, Vec<RunF
         })
         .collect::<Result<Vec<_>>>()?;
     Ok((index, figures))
+}
+
+impl crate::shard::Description for Meta {
+    fn shard(&self) -> crate::shard::Shard {
+        self.shard
+    }
+    fn with_shard(&self, shard: crate::shard::Shard) -> Self {
+        Self {
+            shard,
+            ..self.clone()
+        }
+    }
 }
