@@ -61,21 +61,19 @@ pub fn trial_schema(header: &[String]) -> Schema {
     )
 }
 
-/// Write `batch` to `path` as Parquet, whole: through a `.partial` file
-/// renamed into place, so a killed writer leaves the old file or none.
+/// Write `batch` to `path` as Parquet, whole (`output::write_whole`).
 pub fn write(path: &Path, batch: &RecordBatch) -> Result<()> {
-    let tmp = path.with_extension("parquet.partial");
-    let file =
-        std::fs::File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
     let props = WriterProperties::builder()
         .set_compression(Compression::SNAPPY)
         .build();
-    let mut w = ArrowWriter::try_new(file, batch.schema(), Some(props))
-        .with_context(|| format!("starting {}", tmp.display()))?;
+    let mut w = ArrowWriter::try_new(Vec::new(), batch.schema(), Some(props))
+        .context("starting the Parquet writer")?;
     w.write(batch)
-        .and_then(|_| w.close().map(|_| ()))
-        .with_context(|| format!("writing {}", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| format!("renaming to {}", path.display()))
+        .with_context(|| format!("encoding {}", path.display()))?;
+    let bytes = w
+        .into_inner()
+        .with_context(|| format!("finishing {}", path.display()))?;
+    crate::output::write_whole(path, &bytes)
 }
 
 /// A column's unit, read off its name's suffix (the project's naming rule).

@@ -69,14 +69,6 @@ impl Shard {
     }
 }
 
-/// Replace `path` whole: a shard killed while writing leaves the old file or
-/// none, never half of one.
-pub fn write_whole(path: &Path, bytes: &[u8]) -> Result<()> {
-    let tmp = path.with_extension("partial");
-    std::fs::write(&tmp, bytes).with_context(|| format!("writing {}", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| format!("renaming to {}", path.display()))
-}
-
 /// A shard's description: which shard it is of which job (two shards of
 /// one job are described alike but for their shard).
 pub trait Description: DeserializeOwned + Clone + PartialEq {
