@@ -61,7 +61,7 @@ pub fn trial_schema(header: &[String]) -> Schema {
     )
 }
 
-/// Write `batch` to `path` as Parquet, whole (`output::write_whole`).
+/// Write `batch` to `path` as Parquet, whole (`whole::write_whole`).
 pub fn write(path: &Path, batch: &RecordBatch) -> Result<()> {
     let props = WriterProperties::builder()
         .set_compression(Compression::SNAPPY)
@@ -73,7 +73,7 @@ pub fn write(path: &Path, batch: &RecordBatch) -> Result<()> {
     let bytes = w
         .into_inner()
         .with_context(|| format!("finishing {}", path.display()))?;
-    crate::output::write_whole(path, &bytes)
+    crate::whole::write_whole(path, &bytes)
 }
 
 /// A column's unit, read off its name's suffix (the project's naming rule).

@@ -9,9 +9,9 @@
 //! gathers the shards into the same fleet.csv and fleet.json. A log that
 //! cannot be replayed is a row with its error, not the fleet's end.
 
-use crate::output::write_whole;
 use crate::replay::{ReplayOptions, ReplayReport};
 use crate::shard::Shard;
+use crate::whole::write_whole;
 use anyhow::{Context, Result, bail};
 use chair_config::{ConfigDir, Override};
 use indicatif::{ProgressBar, ProgressStyle};

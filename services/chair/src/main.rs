@@ -23,6 +23,7 @@ mod schema;
 mod shard;
 mod timing;
 mod trial;
+mod whole;
 
 use anyhow::{Context, Result};
 use chair_config::{ConfigDir, Override};

@@ -7,17 +7,6 @@ use sim::{SimRun, TickRecord};
 use std::fmt::Write as _;
 use std::path::Path;
 
-/// Replace `path` whole, through `path.EXT.partial` renamed into place: a
-/// writer killed meanwhile (a shard, a batch job's pod) leaves the old file
-/// or none, never half of one.
-pub fn write_whole(path: &Path, bytes: &[u8]) -> Result<()> {
-    let mut tmp = path.as_os_str().to_owned();
-    tmp.push(".partial");
-    let tmp = std::path::PathBuf::from(tmp);
-    std::fs::write(&tmp, bytes).with_context(|| format!("writing {}", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| format!("renaming to {}", path.display()))
-}
-
 /// A run's ticks as `path` (CSV) and the same columns as Parquet beside it.
 pub fn write_ticks(path: &Path, records: &[TickRecord]) -> Result<()> {
     crate::columnar::write(

@@ -7,8 +7,8 @@
 //! K comes from `--shard K/N` or the batch engine ([`crate::shard`]).
 
 use super::csv_row;
-use crate::output::write_whole;
 pub use crate::shard::Shard;
+use crate::whole::write_whole;
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 use sim::trial::{RunFigures, Sampled};
