@@ -176,10 +176,6 @@ enum Command {
         /// Only faults or bases whose name contains this, e.g. "controller kill"
         #[arg(long)]
         only: Option<String>,
-        /// Run the pending bases instead (matrix-steep-active: not yet held,
-        /// see docs/FAULTS.md); never written into the docs' table
-        #[arg(long, conflicts_with = "doc")]
-        pending: bool,
         /// Also write the table into this markdown file between its marks
         /// (docs/FAULTS.md), with the date, commit and machine
         #[arg(long, value_name = "FILE")]
@@ -370,7 +366,6 @@ fn run(cli: Cli) -> Result<()> {
             out,
             times,
             only,
-            pending,
             doc,
             set,
         } => {
@@ -381,7 +376,6 @@ fn run(cli: Cli) -> Result<()> {
                 out: &out,
                 times: times as usize,
                 only: only.as_deref(),
-                pending,
                 stop,
             })?;
             print!("{table}");

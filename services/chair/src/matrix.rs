@@ -1,7 +1,8 @@
 //! `chair fault-matrix`: every applicable fault on every base scenario (level
 //! ground pushing, pushing up 4 degrees, standing hands-free on 4 degrees, and
 //! two people of the trial's population: a strong fast one, a heavy chair
-//! pushed up 8 degrees; an active setup pushed up 6 degrees) at
+//! pushed up 8 degrees; an active setup pushed up 6 degrees, and one held
+//! near its tip on 10 degrees) at
 //! several seeded injection times, each a lockstep run of the process set with
 //! the logger, and the invariants of every run. One table row per fault; the
 //! command fails if any invariant broke in any run.
@@ -19,19 +20,15 @@ use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
-pub const BASES: [&str; 6] = [
+pub const BASES: [&str; 7] = [
     "matrix-level-push",
     "matrix-slope-push",
     "matrix-slope-hands-off",
     "matrix-strong-fast",
     "matrix-heavy-steep",
     "matrix-active-uphill",
+    "matrix-steep-active",
 ];
-
-/// Bases whose matrix does not hold yet (`--pending`), numbered after
-/// `BASES` for their injection times: an active setup held near its tip on
-/// 10 degrees (issue 24; docs/FAULTS.md lists what breaks).
-pub const PENDING_BASES: [&str; 1] = ["matrix-steep-active"];
 
 /// The faults of the matrix: every kind on a representative set of its targets.
 /// The viewer is left out (not started in these runs); the plant is the
@@ -102,8 +99,6 @@ pub struct MatrixOptions<'a> {
     pub out: &'a Path,
     pub times: usize,
     pub only: Option<&'a str>,
-    /// Run `PENDING_BASES` instead of `BASES`.
-    pub pending: bool,
     pub stop: Arc<AtomicBool>,
 }
 
@@ -117,12 +112,7 @@ pub fn run_matrix(o: &MatrixOptions) -> Result<(String, bool)> {
     let mut rows: BTreeMap<String, Row> = BTreeMap::new();
     let started = Instant::now();
     let mut total = 0;
-    let bases: Vec<(usize, &str)> = if o.pending {
-        (BASES.len()..).zip(PENDING_BASES).collect()
-    } else {
-        BASES.into_iter().enumerate().collect()
-    };
-    for (bi, base) in bases {
+    for (bi, base) in BASES.into_iter().enumerate() {
         for (fi, (target, kind)) in faults().into_iter().enumerate() {
             let label = format!("{} {}", target.name(), kind.name());
             if o.only

@@ -162,6 +162,10 @@ bit_set!(
         /// without lifting the front: it descends with them at their limit
         /// (anti-tip).
         STEEP_SLOPE = 1 << 13,
+        /// A push-rim torque the chair's motion contradicts (eq. (2), beyond
+        /// the model's error): the hands are taken as off until the rims
+        /// read at rest again (`control::safety::rim_motion`).
+        RIM_TORQUE_IMPLAUSIBLE = 1 << 14,
     }
 );
 

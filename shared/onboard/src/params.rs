@@ -503,6 +503,10 @@ pub struct SafetyParams {
     pub estimate_max_age_ticks: u32,
     /// Fraction of `motor_torque_max_nm` allowed in the degraded state.
     pub degraded_torque_fraction: f64,
+    /// Judge the push-rim torque against the chair's motion by eq. (2)
+    /// (`control::safety::rim_motion`): off only for a chair whose mass and
+    /// resistance are not known (its model's error is then unbounded).
+    pub rim_motion_check: bool,
     pub anti_tip: AntiTipParams,
 }
 

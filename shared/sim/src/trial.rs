@@ -508,10 +508,13 @@ pub struct RunFigures {
     pub descent_m: f64,
     pub descent_max_speed_mps: f64,
     pub steep_slope_s: f64,
+    /// Safe stops (faults told): none is injected in a trial, so each is
+    /// a false alarm of a health check.
+    pub safe_stops: f64,
 }
 
 impl RunFigures {
-    pub const NAMES: [&str; 27] = [
+    pub const NAMES: [&str; 28] = [
         "slope_rmse_deg",
         "m_err_pct",
         "k_err_pct",
@@ -539,6 +542,7 @@ impl RunFigures {
         "descent_m",
         "descent_max_speed_mps",
         "steep_slope_s",
+        "safe_stops",
     ];
 
     /// NaN where a figure does not apply (parameters of a baseline, a window
@@ -643,11 +647,12 @@ impl RunFigures {
             descent_m: m.safety.descent_m,
             descent_max_speed_mps: m.safety.descent_max_speed_mps,
             steep_slope_s: m.safety.steep_slope_s,
+            safe_stops: f64::from(m.safety.safe_state_entries),
         }
     }
 
     /// The figures from `values()`' order (a shard's row read back).
-    pub fn from_values(v: &[f64; 27]) -> Self {
+    pub fn from_values(v: &[f64; Self::NAMES.len()]) -> Self {
         Self {
             slope_rmse_deg: v[0],
             m_err_pct: v[1],
@@ -676,10 +681,11 @@ impl RunFigures {
             descent_m: v[24],
             descent_max_speed_mps: v[25],
             steep_slope_s: v[26],
+            safe_stops: v[27],
         }
     }
 
-    pub fn values(&self) -> [f64; 27] {
+    pub fn values(&self) -> [f64; Self::NAMES.len()] {
         [
             self.slope_rmse_deg,
             self.m_err_pct,
@@ -708,6 +714,7 @@ impl RunFigures {
             self.descent_m,
             self.descent_max_speed_mps,
             self.steep_slope_s,
+            self.safe_stops,
         ]
     }
 }

@@ -121,7 +121,7 @@ fn parse_row(record: &csv::StringRecord, runs: usize) -> Result<(usize, Vec<RunF
     let figures = values
         .chunks(n)
         .map(|chunk| {
-            let mut v = [0.0; 27];
+            let mut v = [0.0; RunFigures::NAMES.len()];
             for (slot, text) in v.iter_mut().zip(chunk) {
                 *slot = text
                     .parse()

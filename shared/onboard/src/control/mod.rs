@@ -238,6 +238,7 @@ impl Controller {
             tau_m_request_nm: request,
             tau_h_nm: tau_h,
             speed_mps: est.speed_mps,
+            position_m: est.position_m,
             slope_rad: est.slope_rad,
             flags: est.flags,
             rim_torque_present: s

@@ -8,7 +8,8 @@
 //! ```
 //!
 //! Faults: non-finite input, an unusable estimate, a missing torque or encoder
-//! reading, no estimate for more than `estimate_max_age_ticks`. Degrading
+//! reading, no estimate for more than `estimate_max_age_ticks`, a rim torque
+//! the chair's motion contradicts (`rim_motion`). Degrading
 //! inputs: one inclinometer lost, the estimator warming up, an estimate held
 //! over from an earlier tick. Degraded assists with at most
 //! `degraded_torque_fraction` of the torque limit (adaptation frozen by the
@@ -17,9 +18,12 @@
 //! output torque is finite and within the limit, and it never drives the
 //! motors with the brake closed.
 
+mod rim_motion;
+
 use crate::dynamics::{caster_load_n, com_ahead_balanced_m, hold_nm, lift_per_nm};
 use crate::params::{AntiTipParams, ChairParams, SafetyParams};
 use msgs::{EstimateFlags, SafetyReason, SafetyState};
+use rim_motion::{MotionTick, RimMotion};
 
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct SafetyInput {
@@ -28,6 +32,8 @@ pub struct SafetyInput {
     /// Measured push-rim torques.
     pub tau_h_nm: [f64; 2],
     pub speed_mps: f64,
+    /// The odometry's position (m), for the rim torque's motion check.
+    pub position_m: f64,
     pub slope_rad: f64,
     pub flags: EstimateFlags,
     /// This cycle's push-rim torque readings and wheel encoder readings
@@ -96,6 +102,9 @@ pub struct SafetyLayer {
     /// The speed estimates of the last `CREEP_TIME_S` (a ring, m/s): a
     /// rollback the estimate's noise and lag hide from one tick.
     recent_speed: Recent<f64>,
+    /// The rim torque against the motion, and whether it is distrusted now.
+    rim_motion: RimMotion,
+    rim_distrusted: bool,
 }
 
 /// Once too steep to hold on, a slope is one the chair can be held on again
@@ -169,6 +178,8 @@ impl SafetyLayer {
             braked: false,
             last_common_nm: 0.0,
             recent_speed: Recent::new(CREEP_TIME_S, t_s, 0.0),
+            rim_motion: RimMotion::new(t_s),
+            rim_distrusted: false,
         }
     }
 
@@ -189,10 +200,48 @@ impl SafetyLayer {
         } else {
             f64::NEG_INFINITY
         });
+        let now = MotionTick {
+            tau_h_nm: i.tau_h_nm,
+            tau_m_nm: 0.0,
+            speed_mps: i.speed_mps,
+            position_m: i.position_m,
+            slope_rad: i.slope_rad,
+            judged: self.motion_as_eq2(i),
+        };
+        self.rim_distrusted = self
+            .rim_motion
+            .judge(&self.chair, &now, self.p.hands_off_nm)
+            .distrusted;
         let out = self.decide(i);
         self.braked = out.brake;
         self.last_common_nm = out.tau_m_nm[0] + out.tau_m_nm[1];
+        self.rim_motion.keep(MotionTick {
+            tau_m_nm: self.last_common_nm,
+            judged: now.judged && !out.brake,
+            ..now
+        });
         out
+    }
+
+    /// Whether this tick's motion is eq. (2)'s, for the rim torque's motion
+    /// check: every input here and finite, the estimate this tick's own and
+    /// trusted (a rim torque's own fault aside), the front down, the brake
+    /// open since the last tick.
+    fn motion_as_eq2(&self, i: &SafetyInput) -> bool {
+        let finite = i.speed_mps.is_finite()
+            && i.position_m.is_finite()
+            && i.slope_rad.is_finite()
+            && i.tau_h_nm.iter().all(|v| v.is_finite());
+        let unusable =
+            i.flags.bits & EstimateFlags::UNUSABLE.bits & !EstimateFlags::RIM_TORQUE.bits;
+        self.p.rim_motion_check
+            && finite
+            && i.rim_torque_present
+            && i.encoders_present
+            && i.estimate_age_ticks == 0
+            && unusable == 0
+            && !i.flags.intersects(EstimateFlags::DEGRADING)
+            && !self.braked
     }
 
     fn decide(&mut self, i: &SafetyInput) -> SafetyOutput {
@@ -213,6 +262,9 @@ impl SafetyLayer {
         }
         if i.estimate_age_ticks > u64::from(p.estimate_max_age_ticks) {
             reasons.insert(SafetyReason::ESTIMATE_STALE);
+        }
+        if self.rim_distrusted {
+            reasons.insert(SafetyReason::RIM_TORQUE_IMPLAUSIBLE);
         }
         if !reasons.is_empty() {
             if self.state != SafetyState::SafeStop {
@@ -596,8 +648,11 @@ impl SafetyLayer {
             // wheels roll until it lands; then the stop goes on.
             cap = 0.0;
         }
-        if i.speed_mps > 0.0 {
-            // Still going up: no more than holds it (its resistance stops it).
+        if i.speed_mps > -self.p.still_speed_mps {
+            // Still going up, or still: no more than holds it (its
+            // resistance stops it). At rest the estimate's noise (a few
+            // mm/s back) once had the full stop's 40 N m a wheel for a
+            // tick every few, a jolt of 1.25 m/s^2 (population trial).
             cap = cap.min(hold.max(0.0));
         }
         // Where the motors cannot hold, they brace before the brake closes:

@@ -8,6 +8,7 @@ pub mod calibration;
 mod kalman;
 mod odometry;
 mod pitch;
+mod rim_jump;
 mod slope;
 mod wheel_scale;
 
@@ -140,6 +141,9 @@ pub struct Estimator {
     /// Ticks the rim torque stays suspect after its last bad reading.
     torque_fault_hold_ticks: u32,
     torque_fault_ticks: u32,
+    /// Each rim's jump check, and how far a hand may move it in a tick.
+    rim_jump: [rim_jump::RimJump; 2],
+    rim_jump_max_step_nm: f64,
     incl_stuck: [StuckDetector; 2],
 }
 
@@ -218,6 +222,8 @@ impl Estimator {
             torque_stuck: [StuckDetector::default(); 2],
             torque_fault_hold_ticks: (TORQUE_FAULT_HOLD_S / t_s).ceil() as u32,
             torque_fault_ticks: 0,
+            rim_jump: [rim_jump::RimJump::default(); 2],
+            rim_jump_max_step_nm: rim_jump::TORQUE_JUMP_NM_PER_S * t_s,
             incl_stuck: [StuckDetector::default(); 2],
         })
     }
@@ -440,7 +446,15 @@ impl Estimator {
         // every few ticks is one fault: the safe stop came and went with
         // each, and its brake jolted an active setup's front up).
         // (A reading missing is not ok.)
-        let torque_bad = !okl || !okr || torque_stuck;
+        // A rim torque that jumps further than a hand moves it (a bias, a
+        // stuck value, noise): distrusted until it reads at rest again.
+        // (Across skipped ticks, as far as a hand could move it meanwhile.)
+        let max_step = self.rim_jump_max_step_nm * periods.min(1 << 20) as f64;
+        let at_rest_ticks = self.torque_fault_hold_ticks;
+        let [jump_l, jump_r] = &mut self.rim_jump;
+        let jumped = jump_l.update(okl.then_some(tau_l), max_step, at_rest_ticks)
+            | jump_r.update(okr.then_some(tau_r), max_step, at_rest_ticks);
+        let torque_bad = !okl || !okr || torque_stuck || jumped;
         self.torque_fault_ticks = if torque_bad {
             self.torque_fault_hold_ticks
         } else {

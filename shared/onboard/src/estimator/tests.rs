@@ -179,25 +179,36 @@ fn a_stuck_torque_sensor_is_flagged_after_stuck_s_and_a_stuck_inclinometer_is_lo
     for tick in 0..60 {
         assert!(est.step(&sample(tick, 0.01, 0.01)).flags.is_empty() || tick < 50);
     }
-    // The left torque sensor freezes at 15 N m: flagged after 0.3 s (30 ticks).
+    // A hand takes the left rim to 15 N m (no faster than hands do), and
+    // the sensor freezes there: flagged after stuck_s.
+    let held = |tick: u64| 15f64.min(1.5 * (tick - 59) as f64);
     let first = (60..200)
         .find(|&tick| {
             let mut s = sample(tick, 0.01, 0.01);
-            s.tau_h_left_nm = 15.0;
+            s.tau_h_left_nm = held(tick);
             est.step(&s).flags.contains(EstimateFlags::TORQUE_STUCK)
         })
         .unwrap();
-    assert!((90..=92).contains(&first), "flagged at tick {first}");
-    // Live again: the flag clears at once.
+    let frozen_at = 69 + (cfg.estimator.stuck_s / cfg.period_s()).round() as u64;
     assert!(
-        !est.step(&sample(200, 0.01, 0.01))
+        (frozen_at..=frozen_at + 2).contains(&first),
+        "flagged at tick {first}"
+    );
+    // Live again (the hand still on): the flag clears at once.
+    let live = |tick: u64| {
+        let mut s = sample(tick, 0.01, 0.01);
+        s.tau_h_left_nm = 15.0 + 0.05 * (tick % 3) as f64;
+        s
+    };
+    assert!(
+        !est.step(&live(200))
             .flags
             .contains(EstimateFlags::TORQUE_STUCK)
     );
-    // Inclinometer 2 freezes: after 0.3 s it is dropped, inclinometer 1 carries on.
+    // Inclinometer 2 freezes: after stuck_s it is dropped, inclinometer 1 carries on.
     let flags = (201..260)
         .map(|tick| {
-            let mut s = sample(tick, 0.01, 0.0);
+            let mut s = live(tick);
             s.incl2_rad = 0.02;
             est.step(&s).flags
         })
@@ -375,4 +386,37 @@ fn skipped_ticks_restart_the_filters_with_a_warm_up() {
     let e = est.step(&sample(150, 0.02, 0.02));
     assert!(e.flags.contains(EstimateFlags::WARMING_UP));
     assert!((e.slope_rad - 0.02).abs() < 1e-3);
+}
+
+#[test]
+fn a_rim_torque_that_jumps_further_than_a_hand_is_a_torque_fault_until_it_reads_at_rest() {
+    let cfg = chair_config();
+    let mut est = Estimator::new(cfg.onboard()).unwrap();
+    for tick in 0..60 {
+        est.step(&sample(tick, 0.01, 0.01));
+    }
+    // 20 N m more on the right rim from one tick to the next (a bias
+    // switched in), for a second: a fault at once, for all of it.
+    let biased = |tick: u64| {
+        let mut s = sample(tick, 0.01, 0.01);
+        if (60..160).contains(&tick) {
+            s.tau_h_right_nm += 20.0;
+        }
+        s
+    };
+    let fault: Vec<bool> = (60..300)
+        .map(|tick| {
+            est.step(&biased(tick))
+                .flags
+                .contains(EstimateFlags::TORQUE_FAULT)
+        })
+        .collect();
+    assert!(fault[..100].iter().all(|f| *f), "from the jump on");
+    // Back at rest: trusted after 0.5 s at rest and the fault's 0.5 s hold.
+    let cleared = fault.iter().position(|f| !f).expect("the fault clears");
+    assert!(
+        (100 + 50..=100 + 101).contains(&cleared),
+        "cleared {cleared} ticks on"
+    );
+    assert!(fault[cleared..].iter().all(|f| !f));
 }

@@ -12,6 +12,13 @@
 
 use crate::params::WheelScaleParams;
 
+/// How fast the scale in use follows what is learnt (per second): a tyre's
+/// radius changes over minutes (pressure, wear), and a step in the scale
+/// is a step in the speed and a kink in the position (the 3.5 % the
+/// least squares first gave, taken at once, read as a 0.3 m/s^2 jolt to
+/// the rim torque's motion check, `control::safety::rim_motion`).
+const SCALE_RATE_PER_S: f64 = 0.01;
+
 #[derive(Debug, Clone, Copy)]
 pub struct WheelScale {
     max_err: f64,
@@ -26,6 +33,8 @@ pub struct WheelScale {
     num: f64,
     den: f64,
     scale: f64,
+    /// `SCALE_RATE_PER_S` over one period.
+    max_step: f64,
 }
 
 impl WheelScale {
@@ -43,6 +52,7 @@ impl WheelScale {
             num: 0.0,
             den: 0.0,
             scale: 1.0,
+            max_step: SCALE_RATE_PER_S * t_s,
         }
     }
 
@@ -77,7 +87,8 @@ impl WheelScale {
         self.num = self.forgetting * self.num + n * c;
         self.den = self.forgetting * self.den + c * c;
         if self.den > self.min_den {
-            self.scale = 1.0 + (self.num / self.den).clamp(-self.max_err, self.max_err);
+            let learnt = 1.0 + (self.num / self.den).clamp(-self.max_err, self.max_err);
+            self.scale += (learnt - self.scale).clamp(-self.max_step, self.max_step);
         }
     }
 }
@@ -120,6 +131,15 @@ mod tests {
         assert_eq!(w.scale(), 1.0);
         let w = learn(1.5, 60.0);
         assert!((w.scale() - 1.05).abs() < 1e-12, "{}", w.scale());
+        // Followed no faster than a tyre changes: 1 % a second.
+        let mut w = WheelScale::new(&params(), 0.01);
+        let mut last = w.scale();
+        for i in 0..6000 {
+            let share = 0.05 * (std::f64::consts::TAU * 0.9 * i as f64 * 0.01).sin();
+            w.step(1.05 * share - w.scale() * share, share);
+            assert!((w.scale() - last).abs() <= 1e-4 + 1e-15);
+            last = w.scale();
+        }
         let mut w = WheelScale::new(&params(), 0.01);
         w.step(f64::NAN, 0.1);
         assert_eq!(w.scale(), 1.0);

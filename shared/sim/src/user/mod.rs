@@ -135,11 +135,56 @@ impl Human for NoUser {
     }
 }
 
-/// The user a scenario describes.
+/// The fastest a modelled hand's torque changes on its rim (N m/s,
+/// assumption): 2.4 times the steepest change in the SmartWheel records
+/// (4.1 N m in 10 ms, docs/USERS.md), room for a strong person on a ramp.
+/// Without it a hands-free episode ending mid-push put the half-sine's
+/// 20 N m on the rims at once, a jump no hand makes (and one the
+/// estimator's `rim_jump` check takes for a sensor's fault).
+pub const HAND_RATE_NM_PER_S: f64 = 1000.0;
+
+/// A modelled person whose hands change their torque no faster than
+/// [`HAND_RATE_NM_PER_S`].
+#[derive(Debug, Clone)]
+pub struct Hands<H> {
+    person: H,
+    last: Option<(f64, [f64; 2])>,
+}
+
+impl<H: Human> Hands<H> {
+    pub fn new(person: H) -> Self {
+        Self { person, last: None }
+    }
+}
+
+impl<H: Human> Human for Hands<H> {
+    fn torque(&mut self, t: f64, speed: f64) -> [f64; 2] {
+        let wanted = self.person.torque(t, speed);
+        let (last_t, last) = self.last.unwrap_or((t, [0.0; 2]));
+        let step = HAND_RATE_NM_PER_S * (t - last_t).max(0.0);
+        let out = [0, 1].map(|i| last[i] + (wanted[i] - last[i]).clamp(-step, step));
+        self.last = Some((t, out));
+        out
+    }
+
+    fn hands_on(&self) -> bool {
+        self.person.hands_on()
+    }
+
+    fn see_heading(&mut self, yaw_rad: f64, yaw_rate_radps: f64) {
+        self.person.see_heading(yaw_rad, yaw_rate_radps);
+    }
+
+    fn feel_front(&mut self, lift_nm: f64) {
+        self.person.feel_front(lift_nm);
+    }
+}
+
+/// The user a scenario describes (a recording's hands as recorded).
 pub fn from_params(p: &UserParams) -> Box<dyn Human> {
     match p {
-        UserParams::Strokes(s) => Box::new(StrokeUser::new(s)),
-        UserParams::Propulsion(p) => Box::new(PropulsionUser::new(p)),
+        UserParams::Strokes(s) => Box::new(Hands::new(StrokeUser::new(s))),
+        UserParams::Propulsion(p) => Box::new(Hands::new(PropulsionUser::new(p))),
         UserParams::Csv { profile, .. } | UserParams::Smartwheel { profile, .. } => {
             Box::new(ProfileUser::new(profile))
         }
@@ -187,6 +232,27 @@ mod tests {
         }
         let [l, r] = u.torque(2.4, 0.5);
         assert!((l + r - (40.0 + 20.0 * 0.5)).abs() < 1e-6);
+    }
+
+    #[test]
+    fn hands_change_their_torque_no_faster_than_a_hand() {
+        // Hands free until mid-stroke: the half-sine's peak is not there at once.
+        let mut p = strokes();
+        p.hands_free = vec![[0.0, 0.4]];
+        let mut u = Hands::new(StrokeUser::new(&p));
+        let (mut last, mut steepest) = (u.torque(0.0, 0.0), 0.0f64);
+        for k in 1..250 {
+            let now = u.torque(k as f64 * 0.002, 0.0);
+            steepest = steepest
+                .max((now[0] - last[0]).abs())
+                .max((now[1] - last[1]).abs());
+            last = now;
+        }
+        assert!(steepest <= HAND_RATE_NM_PER_S * 0.002 + 1e-12, "{steepest}");
+        assert!(
+            last[0] > 15.0,
+            "the push still comes (20 N m at 0.4 s): {last:?}"
+        );
     }
 
     #[test]

@@ -3,10 +3,13 @@ use crate::testutil::chair_config;
 use proptest::prelude::*;
 
 /// The layer with every rule but the anti-tip one, whose cut would mask
-/// the others' figures (its own tests below use the shipped setting).
+/// the others' figures (its own tests below use the shipped setting), and
+/// but the rim torque's motion check: these scenarios' inputs hold still
+/// what eq. (2) would move (its own tests are `rim_motion`'s and below).
 fn layer() -> SafetyLayer {
     let mut cfg = chair_config();
     cfg.safety.anti_tip.enabled = false;
+    cfg.safety.rim_motion_check = false;
     SafetyLayer::new(&cfg.safety, &cfg.chair, 0.01)
 }
 
@@ -15,6 +18,7 @@ fn input(request: f64, tau_h: f64, speed: f64, slope_deg: f64) -> SafetyInput {
         tau_m_request_nm: [request; 2],
         tau_h_nm: [tau_h / 2.0; 2],
         speed_mps: speed,
+        position_m: 0.0,
         slope_rad: slope_deg.to_radians(),
         flags: EstimateFlags::EMPTY,
         rim_torque_present: true,
@@ -295,16 +299,20 @@ proptest! {
     #[test]
     fn never_commands_torque_beyond_the_limit(
         steps in proptest::collection::vec(
-            (any_f64(), any_f64(), any_f64(), any_f64(), any_f64(), any_f64(), any::<u32>(), any::<bool>(), 0u64..8),
+            (any_f64(), any_f64(), any_f64(), any_f64(), any_f64(), any_f64(), any_f64(), any::<u32>(), any::<bool>(), 0u64..8),
             1..40,
         )
     ) {
-        let mut s = layer();
-        for (rl, rr, hl, hr, v, th, flags, present, age) in steps {
+        // With the motion check, which any input may trip.
+        let mut cfg = chair_config();
+        cfg.safety.anti_tip.enabled = false;
+        let mut s = SafetyLayer::new(&cfg.safety, &cfg.chair, 0.01);
+        for (rl, rr, hl, hr, v, x, th, flags, present, age) in steps {
             let out = s.step(&SafetyInput {
                 tau_m_request_nm: [rl, rr],
                 tau_h_nm: [hl, hr],
                 speed_mps: v,
+                position_m: x,
                 slope_rad: th,
                 flags: EstimateFlags { bits: flags & 0x3f },
                 rim_torque_present: present,
@@ -493,6 +501,8 @@ fn active_134kg() -> (SafetyLayer, crate::testutil::ShippedChair) {
     cfg.chair.mass_kg = 134.0;
     cfg.chair.setup.com_ahead_of_axle_m = 0.10;
     cfg.chair.setup.com_above_axle_m = 0.40;
+    // These scenarios step the speed as no chair moves (see `layer`).
+    cfg.safety.rim_motion_check = false;
     (SafetyLayer::new(&cfg.safety, &cfg.chair, 0.01), cfg)
 }
 
@@ -501,6 +511,7 @@ fn on_slope(request: f64, tau_h: f64, speed: f64, slope_deg: f64) -> SafetyInput
         tau_m_request_nm: [request; 2],
         tau_h_nm: [tau_h / 2.0; 2],
         speed_mps: speed,
+        position_m: 0.0,
         slope_rad: slope_deg.to_radians(),
         rim_torque_present: true,
         encoders_present: true,
@@ -732,4 +743,68 @@ fn the_torque_given_up_is_at_most_what_the_motors_could_have_given() {
             "{request}: {out:?}"
         );
     }
+}
+
+/// Scenario with fake time: the fault matrix's active setup (14 cm ahead,
+/// 35 cm up) held on 10 degrees by its motors near its tip, the hands off,
+/// and the right rim reading 10 N m that no hand gives (a bias). Taken for
+/// a grip, the hold let go and the anti-tip rule gave the phantom's share
+/// of the margin away: the chair rolled back 0.16 m. Against the motion
+/// (eq. (2)) the reading is told within a tenth of a second of rolling,
+/// the hands taken as off and the rollback stopped by the motors; trusted
+/// again once the rim reads at rest. (Without the check: 0.35 m back and
+/// rolling at 0.19 m/s.)
+#[test]
+fn a_phantom_grip_on_a_held_chair_is_told_from_the_motion_and_the_rollback_stopped() {
+    let mut cfg = chair_config();
+    cfg.chair.setup.com_ahead_of_axle_m = 0.14;
+    cfg.chair.setup.com_above_axle_m = 0.35;
+    let mut s = SafetyLayer::new(&cfg.safety, &cfg.chair, 0.01);
+    let th = 10f64.to_radians();
+    let hold = crate::dynamics::hold_nm(&cfg.chair, th);
+    let mut v = 0.0;
+    let (mut x, mut lowest) = (0.0f64, 0.0f64);
+    let mut told = None;
+    for tick in 0..300 {
+        let phantom = if (100..250).contains(&tick) {
+            10.0
+        } else {
+            0.0
+        };
+        // The law asks for what holds the chair, less what the rims say.
+        let i = SafetyInput {
+            tau_h_nm: [0.0, phantom],
+            position_m: x,
+            ..on_slope(hold - phantom, 0.0, v, 10.0)
+        };
+        let out = s.step(&i);
+        if out.reasons.contains(SafetyReason::RIM_TORQUE_IMPLAUSIBLE) && told.is_none() {
+            told = Some(tick);
+            assert_eq!(out.state, SafetyState::SafeStop, "{out:?}");
+        }
+        // The truth: no hands on the rims.
+        let truth = SafetyInput {
+            tau_h_nm: [0.0; 2],
+            ..i
+        };
+        let a = if out.brake {
+            -v / 0.01
+        } else {
+            predicted_accel(&out, &truth)
+        };
+        let still = v == 0.0 && a.abs() * cfg.chair.mass_kg < cfg.chair.rolling_mu * 880.0;
+        v = if still { 0.0 } else { v + a * 0.01 };
+        x += v * 0.01;
+        lowest = lowest.min(x);
+    }
+    let told = told.expect("the phantom is told");
+    assert!((100..140).contains(&told), "told at tick {told}");
+    assert!(lowest > -0.03, "rolled back {lowest} m");
+    assert!(v.abs() < 0.01, "held at the end: {v} m/s");
+    assert!(
+        !s.step(&on_slope(hold, 0.0, 0.0, 10.0))
+            .reasons
+            .contains(SafetyReason::RIM_TORQUE_IMPLAUSIBLE),
+        "trusted again after the rim read at rest"
+    );
 }
