@@ -127,6 +127,11 @@ const CREEP_TIME_S: f64 = 0.25;
 /// hold, caught only rolling back, ran down 4.7 m to 0.97 m/s.
 const UPHILL_STOP_MPS: f64 = 0.05;
 
+/// Forwards downhill, the motors are not waited for where the hold takes
+/// more than this share of their torque: what is left slows the chair by
+/// a fraction of a m/s^2 (0.2 for 135 kg), seconds of travel.
+const MOTORS_STOP_SHARE: f64 = 0.9;
+
 /// Below this common-mode torque the motors are not pushing (sensor noise).
 const MOTORS_PUSHING_NM: f64 = 0.5;
 
@@ -326,10 +331,14 @@ impl SafetyLayer {
         // have nothing to show: a heavy chair let go on 10 degrees ran 10 cm
         // past its coast while they tried (braking forwards presses the
         // casters down, it lifts nothing).
-        let motors_cannot_hold =
-            hold_nm(&self.chair, i.slope_rad.abs()) >= 2.0 * p.motor_torque_max_nm;
+        // Nor where they would hold it with little to spare: with a tenth
+        // of their torque left to slow a 135 kg chair let go at 1.5 m/s on
+        // 11.3 degrees, it ran 31 mm past its coast in the wait (steep trial).
+        let hold = hold_nm(&self.chair, i.slope_rad.abs());
+        let motors_cannot_hold = hold >= 2.0 * p.motor_torque_max_nm;
+        let motors_cannot_stop = hold >= MOTORS_STOP_SHARE * 2.0 * p.motor_torque_max_nm;
         let running_away = downhill_motion
-            && (self.runaway_s >= p.runaway_after_s || (i.slope_rad < 0.0 && motors_cannot_hold));
+            && (self.runaway_s >= p.runaway_after_s || (i.slope_rad < 0.0 && motors_cannot_stop));
         // Degraded, the governor brings a hands-off chair moving down a slope
         // to rest (below); slow enough, the brake takes over, as in the safe
         // stop (the fallback law has no hold of its own).
