@@ -105,6 +105,8 @@ pub struct SafetyLayer {
     /// The rim torque against the motion, and whether it is distrusted now.
     rim_motion: RimMotion,
     rim_distrusted: bool,
+    /// The last output was for a slope too steep (`STEEP_SLOPE`).
+    steep_output: bool,
 }
 
 /// Once too steep to hold on, a slope is one the chair can be held on again
@@ -185,6 +187,7 @@ impl SafetyLayer {
             recent_speed: Recent::new(CREEP_TIME_S, t_s, 0.0),
             rim_motion: RimMotion::new(t_s),
             rim_distrusted: false,
+            steep_output: false,
         }
     }
 
@@ -220,6 +223,7 @@ impl SafetyLayer {
         let out = self.decide(i);
         self.braked = out.brake;
         self.last_common_nm = out.tau_m_nm[0] + out.tau_m_nm[1];
+        self.steep_output = out.reasons.contains(SafetyReason::STEEP_SLOPE);
         self.rim_motion.keep(MotionTick {
             tau_m_nm: self.last_common_nm,
             judged: now.judged && !out.brake,
@@ -231,7 +235,12 @@ impl SafetyLayer {
     /// Whether this tick's motion is eq. (2)'s, for the rim torque's motion
     /// check: every input here and finite, the estimate this tick's own and
     /// trusted (a rim torque's own fault aside), the front down, the brake
-    /// open since the last tick.
+    /// open since the last tick, and no slope too steep to hold on: a
+    /// descent keeps the casters' load down to `descent_floor_n`, where the
+    /// front lifts by the setup's error and the frame's pitching is no part
+    /// of eq. (2) (braking a heavy chair's descent through a ramp's foot,
+    /// the check took the pitching for a phantom and the safe stop's
+    /// brake tipped the chair: the 100 000-person steep trial's run 77727).
     fn motion_as_eq2(&self, i: &SafetyInput) -> bool {
         let finite = i.speed_mps.is_finite()
             && i.position_m.is_finite()
@@ -247,6 +256,8 @@ impl SafetyLayer {
             && unusable == 0
             && !i.flags.intersects(EstimateFlags::DEGRADING)
             && !self.braked
+            && !self.steep_output
+            && !self.too_steep
     }
 
     fn decide(&mut self, i: &SafetyInput) -> SafetyOutput {
