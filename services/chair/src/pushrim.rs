@@ -217,14 +217,14 @@ pub fn run(cmd: PushrimCommand, cfg: &ChairConfig) -> Result<()> {
 /// One row per record: real people beside simulated ones.
 fn analysis_table(records: &[(String, PushAnalysis)]) -> String {
     let mut t = String::from(
-        "| record | pushes | cadence Hz | push time s | push angle deg | peak Mz N m | mean Mz N m | rate of rise N m/s | speed m/s | distance m | work J/m |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
+        "| record | pushes | cadence Hz | push time s | push angle deg | peak Mz N m | mean Mz N m | rate of rise N m/s | steepest 10 ms N m | speed m/s | distance m | work J/m |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     let s =
         |x: &sim::pushrim::Stat, d: usize| format!("{:.d$} ({:.d$}-{:.d$})", x.p50, x.p5, x.p95);
     for (name, a) in records {
         let _ = writeln!(
             t,
-            "| {name} | {} | {:.2} | {} | {} | {} | {} | {} | {:.2} | {:.1} | {:.1} |",
+            "| {name} | {} | {:.2} | {} | {} | {} | {} | {} | {:.1} | {:.2} | {:.1} | {:.1} |",
             a.pushes.len(),
             a.cadence_hz,
             s(&a.push_time_s, 2),
@@ -232,12 +232,13 @@ fn analysis_table(records: &[(String, PushAnalysis)]) -> String {
             s(&a.peak_mz_nm, 1),
             s(&a.mean_mz_nm, 1),
             s(&a.rate_of_rise_nm_per_s, 0),
+            a.steepest_10ms_nm,
             a.speed_mps,
             a.distance_m,
             a.work_per_m_j,
         );
     }
-    t.push_str("\nMedians per push (5th-95th percentiles); speed from the first push on; work of both hands per metre rolled.\n");
+    t.push_str("\nMedians per push (5th-95th percentiles); the steepest change of Mz within 10 ms (a control tick) over the whole record; speed from the first push on; work of both hands per metre rolled.\n");
     t
 }
 

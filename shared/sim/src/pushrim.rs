@@ -196,6 +196,10 @@ pub struct PushAnalysis {
     pub peak_mz_nm: Stat,
     pub mean_mz_nm: Stat,
     pub rate_of_rise_nm_per_s: Stat,
+    /// The largest change of Mz within 10 ms (a control tick) anywhere in
+    /// the record, grips, releases and impacts included: how fast a hand
+    /// moves the reading (`estimator::rim_jump` is set beyond it).
+    pub steepest_10ms_nm: f64,
     /// The whole record's distance, and the mean speed from the first push on.
     pub distance_m: f64,
     pub speed_mps: f64,
@@ -300,6 +304,13 @@ impl Recording {
             peak_mz_nm: stat(|p| p.peak_mz_nm),
             mean_mz_nm: stat(|p| p.mean_mz_nm),
             rate_of_rise_nm_per_s: stat(|p| p.rate_of_rise_nm_per_s),
+            steepest_10ms_nm: {
+                let k = ((0.01 * self.rate_hz + 1e-9).floor() as usize).max(1);
+                self.mz_nm
+                    .windows(k + 1)
+                    .map(|w| (w[k] - w[0]).abs())
+                    .fold(0.0, f64::max)
+            },
             distance_m: self.distance_m(wheel_radius_m),
             speed_mps: if span_s > 0.0 {
                 rolled_m / span_s

@@ -232,10 +232,11 @@ impl SafetyLayer {
         out
     }
 
-    /// Whether this tick's motion is eq. (2)'s, for the rim torque's motion
-    /// check: every input here and finite, the estimate this tick's own and
-    /// trusted (a rim torque's own fault aside), the front down, the brake
-    /// open since the last tick, and no slope too steep to hold on: a
+    /// Whether this tick is one for the rim torque's motion check: up a
+    /// slope (where a phantom grip lets a chair roll back), every input
+    /// here and finite, the estimate this tick's own and trusted (a rim
+    /// torque's own fault aside), the front down, the brake open since the
+    /// last tick, and no slope too steep to hold on: a
     /// descent keeps the casters' load down to `descent_floor_n`, where the
     /// front lifts by the setup's error and the frame's pitching is no part
     /// of eq. (2) (braking a heavy chair's descent through a ramp's foot,
@@ -249,6 +250,7 @@ impl SafetyLayer {
         let unusable =
             i.flags.bits & EstimateFlags::UNUSABLE.bits & !EstimateFlags::RIM_TORQUE.bits;
         self.p.rim_motion_check
+            && i.slope_rad > self.p.hold_slope_deg.to_radians()
             && finite
             && i.rim_torque_present
             && i.encoders_present

@@ -3,7 +3,7 @@
 //! burst of noise, a corrupted frame within range), not a person.
 //!
 //! Hands are smooth at the control rate: the steepest change of Mz within
-//! 10 ms in the SmartWheel records is 4.1 N m, grips, releases and impacts
+//! 10 ms in the SmartWheel records is 2.9 N m, grips, releases and impacts
 //! included (docs/USERS.md, `chair pushrim analyse`); a torque sensor's own
 //! noise (0.1-0.4 N m) adds a step of a couple of N m at most. A reading
 //! that jumps by more than `TORQUE_JUMP_NM_PER_S` allows is distrusted, and
@@ -12,11 +12,11 @@
 //! truth never returns there, and one that is only noisy rarely stays there.
 
 /// The fastest a push-rim torque may change (N m/s). The steepest change
-/// in the SmartWheel records is 4.1 N m in 10 ms (their own sensor's noise
-/// in it), but the simulated population's strongest people (95 N m per
-/// hand, a 0.23 s push: `config/trials/`) rise at up to 1240 N m/s, and a
-/// check that stopped them would stop a real strong person on a ramp (the
-/// records are of level cruising). So: what no hand does, with room. At
+/// in the SmartWheel records is 2.9 N m within 10 ms (their own sensor's
+/// noise in it), but those are of level pushing: a strong person on a ramp
+/// (95 N m per hand over a 0.23 s push, the trials' strongest) would rise at
+/// 1240 N m/s, and the modelled hands change at up to 1000
+/// (`sim::user::HAND_RATE_NM_PER_S`). So: what no hand does, with room. At
 /// 100 Hz: 15 N m per tick; a reading noisy by 10 N m steps beyond it on
 /// three ticks in ten. A bias or a stuck value smaller than a push's own
 /// steps is the motion check's (`control::safety::rim_motion`).

@@ -136,8 +136,9 @@ impl Human for NoUser {
 }
 
 /// The fastest a modelled hand's torque changes on its rim (N m/s,
-/// assumption): 2.4 times the steepest change in the SmartWheel records
-/// (4.1 N m in 10 ms, docs/USERS.md), room for a strong person on a ramp.
+/// assumption): 3.4 times the steepest change in the SmartWheel records
+/// (2.9 N m within 10 ms, docs/USERS.md), room for a strong person on a
+/// ramp (the records are of level pushing).
 /// Without it a hands-free episode ending mid-push put the half-sine's
 /// 20 N m on the rims at once, a jump no hand makes (and one the
 /// estimator's `rim_jump` check takes for a sensor's fault).

@@ -10,14 +10,17 @@
 //! back 0.16 m (fault matrix). Its jump may be smaller than a push's own
 //! (`estimator::rim_jump`); against the motion it is 10 N m.
 //!
-//! Judged only where eq. (2) describes the chair: over `WINDOW_S` with the
-//! brake open, the front down, a trusted estimate, and the rims' and the
-//! motors' torque steady (a grip, or hands off; no step the position's
-//! parabola would misread). During a push a person's trunk swings
-//! and moves the chair by more than a phantom would (assumption: a 30 kg
-//! trunk moving 0.1 m at the cadence is tens of N m); with the hands off or
-//! gripping, person and chair move as one body. At rest (or through zero
-//! speed) the rolling friction is anything within `mu M g cos th`.
+//! Judged only where a lie is dangerous and eq. (2) describes the chair: a
+//! chair rolling back down an uphill slope (the caller's; here: moving
+//! backwards throughout `WINDOW_S`, so the rolling friction's sign is
+//! known), with the brake open, the front down, a trusted estimate, and
+//! the rims' and the motors' torque steady (a grip, or hands off; no step
+//! the position's parabola would misread). During a push a person's trunk
+//! swings and moves the chair by more than a phantom would (assumption: a
+//! 30 kg trunk moving 0.1 m at the cadence is tens of N m); with the hands
+//! off or gripping, person and chair move as one body. Judged everywhere,
+//! it stopped a person pushing up 4 degrees at 0.7 m/s, their push's top
+//! steady for 0.15 s, on a burst of late encoder frames (fault matrix).
 //!
 //! A reading the motion contradicts beyond the model's error is distrusted
 //! until both rims read as no hand holds them (within `hands_off_nm`) for
@@ -46,8 +49,9 @@ pub const MOTORS_STEADY_NM: f64 = 10.0;
 /// A distrusted reading is trusted again after the rims read at rest this long.
 pub const TRUST_AGAIN_S: f64 = 0.5;
 
-/// Moving: faster than this throughout the window, one way (the rolling
-/// friction's direction is then known; the encoders resolve a few mm/s).
+/// Rolling back: faster than this backwards throughout the window (the
+/// rolling friction's direction is then known; the encoders resolve a few
+/// mm/s).
 const MOVING_MPS: f64 = 0.01;
 
 /// The model's error, each an assumption: the mass weighed at the fitting
@@ -88,8 +92,7 @@ pub struct MotionTick {
 /// What the check says this tick.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Verdict {
-    /// The measured hands' torque less the motion's, beyond the friction's
-    /// band where the chair was not moving one way (N m, both rims; NaN
+    /// The measured hands' torque less the motion's (N m, both rims; NaN
     /// where not judged), and the model's error allowed for it.
     pub residual_nm: f64,
     pub tolerance_nm: f64,
@@ -202,31 +205,15 @@ impl RimMotion {
             .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), t| {
                 (lo.min(t.tau_m_nm), hi.max(t.tau_m_nm))
             });
-        if hi_m - lo_m > MOTORS_STEADY_NM {
+        if hi_m - lo_m > MOTORS_STEADY_NM || !window().all(|t| t.speed_mps < -MOVING_MPS) {
             return not_judged;
         }
         let c = chair;
         let (m, g, r) = (c.mass_kg, c.gravity_mps2, c.wheel_radius_m);
         let rolling_nm = r * c.rolling_mu * m * g * th.cos();
-        let forward = window().all(|t| t.speed_mps > MOVING_MPS);
-        let backward = window().all(|t| t.speed_mps < -MOVING_MPS);
-        // Eq. (2)'s wheel torque, less the rolling friction where its sign is known.
-        let base_nm = r * (m * accel + m * g * th.sin() + c.viscous_nspm * v);
-        let (wheels_lo, wheels_hi) = if forward {
-            (base_nm + rolling_nm, base_nm + rolling_nm)
-        } else if backward {
-            (base_nm - rolling_nm, base_nm - rolling_nm)
-        } else {
-            (base_nm - rolling_nm, base_nm + rolling_nm)
-        };
-        let (hands_lo, hands_hi) = (wheels_lo - tau_m, wheels_hi - tau_m);
-        let residual = if tau_h > hands_hi {
-            tau_h - hands_hi
-        } else if tau_h < hands_lo {
-            tau_h - hands_lo
-        } else {
-            0.0
-        };
+        // Eq. (2)'s wheel torque, rolling backwards (the friction forwards).
+        let wheels_nm = r * (m * accel + m * g * th.sin() + c.viscous_nspm * v) - rolling_nm;
+        let residual = tau_h - (wheels_nm - tau_m);
         let weight_nm = r * m * g;
         let oldest = &self.ticks[self.next];
         let slope_rate = (now.slope_rad - oldest.slope_rad) / (n as f64 * self.t_s);
@@ -319,10 +306,20 @@ mod tests {
                 .all(|v| v.residual_nm.abs() < 0.5 && !v.distrusted),
             "{v:?}"
         );
-        // Held by the motors on 10 degrees, hands off.
+    }
+
+    #[test]
+    fn only_a_chair_rolling_back_is_judged() {
+        // Held by the motors on 10 degrees, hands off, a 10 N m phantom:
+        // at rest nothing is judged (the hold is not let go by it: the
+        // reading must also move the chair, which then rolls back).
         let hold = hold_nm(&chair_config().chair, 10f64.to_radians());
-        let v = drive(10.0, 0.0, 0.0, hold, 0.0, 100);
-        assert!(v.iter().all(|v| !v.distrusted));
+        let v = drive(10.0, 0.0, 0.0, hold, 10.0, 100);
+        assert!(v.iter().all(|v| v.residual_nm.is_nan() && !v.distrusted));
+        // Pushed up it, the hands' steady 40 N m the motion does not show
+        // (a burst of late encoder frames): not judged either.
+        let v = drive(4.0, 0.7, 40.0, 10.0, 0.0, 100);
+        assert!(v.iter().all(|v| v.residual_nm.is_nan()));
     }
 
     #[test]
@@ -341,25 +338,14 @@ mod tests {
     }
 
     #[test]
-    fn at_rest_the_rolling_friction_may_hold_what_the_reading_says() {
-        // Still on level ground, a reading of 3 N m: the rolling friction
-        // (4 N m) could be holding it; no verdict against it.
-        let v = drive(0.0, 0.0, 0.0, 0.0, 3.0, 50);
-        assert!(
-            v.iter()
-                .all(|v| !v.distrusted && (v.residual_nm.is_nan() || v.residual_nm == 0.0))
-        );
-    }
-
-    #[test]
     fn a_push_or_an_untrusted_tick_is_not_judged() {
         let c = chair_config().chair;
         let mut check = RimMotion::new(0.01);
         for k in 0..30 {
-            // A push: 3 N m more each tick.
+            // A push against a roll back: 3 N m more each tick.
             let tick = MotionTick {
                 tau_h_nm: [1.5 * k as f64; 2],
-                speed_mps: 0.5,
+                speed_mps: -0.3,
                 judged: true,
                 ..Default::default()
             };
