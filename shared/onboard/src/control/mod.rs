@@ -23,6 +23,12 @@ use msgs::{
     SafetyReason, SafetyState, SensorSample, SensorStatus,
 };
 
+/// How far the reference may run ahead of (or behind) the chair before it
+/// follows it: a push's withheld assist is under 0.1 m (`uphill-effort`,
+/// an active setup the anti-tip rule cuts at every push's peak, leads by
+/// 8 cm at most); a lead of metres is a wound-up law.
+const REFERENCE_LEAD_MAX_M: f64 = 0.5;
+
 pub struct Controller {
     mode: ControlModeParam,
     t_s: f64,
@@ -264,22 +270,39 @@ impl Controller {
                 | SafetyReason::DOWNHILL_LIMIT
                 | SafetyReason::TIP_LIMIT,
         );
-        // How the limits moved the law's request (forward positive): a
-        // reference running away from the chair that way is wound up.
-        let cut_nm = (request[0] + request[1]) - (safe.tau_m_nm[0] + safe.tau_m_nm[1]);
-        let runs_away = (d.v_mps - est.speed_mps) * cut_nm > 0.0;
         match safe.state {
-            // Held back from the reference by a limit (the speed governor,
-            // the anti-tip rule, the torque limit): the reference follows
-            // the chair. Left to run ahead (a light reference chair downhill
-            // at its cruise), it wound the tracking error up and the chair
-            // kept the governed speed after the hands came off instead of
-            // coasting to rest: a trial run ran 1.5 m past the reference's
-            // coast on 4.4 degrees; held at the casters' margin up an 8
-            // degree ramp for 20 s, the reference ran 25 m ahead, and where
-            // the ramp eased the motors drove the chair, hands off, at
-            // their limit to 1.6 m/s to catch it up (steep trial run 5892).
-            SafetyState::Limited if self.last_limited && runs_away && est.speed_mps.is_finite() => {
+            // Held below the reference by the speed governor: the reference
+            // follows the chair. Left to run ahead (a light reference
+            // chair downhill at its cruise), it wound the tracking error up
+            // and the chair kept the governed speed after the hands came off
+            // instead of coasting to rest: a trial run ran 1.5 m past the
+            // reference's coast on 4.4 degrees.
+            SafetyState::Limited
+                if safe
+                    .reasons
+                    .intersects(SafetyReason::SPEED_LIMIT | SafetyReason::DOWNHILL_LIMIT)
+                    && d.v_mps > est.speed_mps
+                    && est.speed_mps.is_finite() =>
+            {
+                self.reference.resync(
+                    est.position_m,
+                    est.speed_mps,
+                    est.yaw_rad,
+                    est.yaw_rate_radps,
+                )
+            }
+            // Held back long (the anti-tip rule at the casters' margin up an
+            // 8 degree ramp for 20 s), the reference ran 25 m ahead, and
+            // where the ramp eased the motors drove the chair, hands off,
+            // at their limit to 1.6 m/s to catch it up (steep trial run
+            // 5892): beyond `REFERENCE_LEAD_MAX_M` it follows the chair.
+            // (Not at every cut: the assist a push's peak was denied is
+            // the reference's to deliver after it, or pushing uphill with
+            // an active setup costs a quarter more effort.)
+            SafetyState::Assist | SafetyState::Limited
+                if (d.x_m - est.position_m).abs() > REFERENCE_LEAD_MAX_M
+                    && est.speed_mps.is_finite() =>
+            {
                 self.reference.resync(
                     est.position_m,
                     est.speed_mps,

@@ -186,10 +186,7 @@ impl RimMotion {
         }
         let window = || self.ticks.iter().chain(std::iter::once(now));
         for side in 0..2 {
-            let (lo, hi) = window().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), t| {
-                (lo.min(t.tau_h_nm[side]), hi.max(t.tau_h_nm[side]))
-            });
-            if hi - lo > STEADY_NM {
+            if spread(window().map(|t| t.tau_h_nm[side])) > STEADY_NM {
                 return not_judged;
             }
         }
@@ -199,13 +196,8 @@ impl RimMotion {
         let tau_h = mean(|t| t.tau_h_nm[0] + t.tau_h_nm[1]);
         let v = mean(|t| t.speed_mps);
         let th = mean(|t| t.slope_rad);
-        let (lo_m, hi_m) = self
-            .ticks
-            .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), t| {
-                (lo.min(t.tau_m_nm), hi.max(t.tau_m_nm))
-            });
-        if hi_m - lo_m > MOTORS_STEADY_NM || !window().all(|t| t.speed_mps < -MOVING_MPS) {
+        let motors_spread = spread(self.ticks.iter().map(|t| t.tau_m_nm));
+        if motors_spread > MOTORS_STEADY_NM || !window().all(|t| t.speed_mps < -MOVING_MPS) {
             return not_judged;
         }
         let c = chair;
@@ -223,11 +215,19 @@ impl RimMotion {
             weight_nm * MU_TOL * th.cos(),
             r * VISCOUS_TOL_NSPM * v.abs(),
             r * m * ACCEL_TOL_MPS2,
-            MOTOR_TOL * tau_m.abs() + (hi_m - lo_m) / n as f64,
+            MOTOR_TOL * tau_m.abs() + motors_spread / n as f64,
         ];
         let tolerance = FLOOR_NM + errors.iter().map(|e| e * e).sum::<f64>().sqrt();
         (residual, tolerance)
     }
+}
+
+/// The largest less the smallest of `values`.
+fn spread(values: impl Iterator<Item = f64>) -> f64 {
+    let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+        (lo.min(v), hi.max(v))
+    });
+    hi - lo
 }
 
 #[cfg(test)]
