@@ -487,6 +487,64 @@ mod tests {
         );
     }
 
+    /// The EDS files the chair ships (config/canopen/) describe what it uses.
+    #[test]
+    fn the_shipped_device_descriptions_describe_what_the_chair_uses() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/canopen");
+        let read = |name: &str| {
+            let text = std::fs::read_to_string(dir.join(name)).unwrap();
+            Device::parse(name, &text, NodeId::new(0x11).unwrap()).unwrap()
+        };
+        let o = |index| Object { index, sub: 0 };
+        let drive = read("hub-drive.eds");
+        drive
+            .require(&[
+                (o(0x6040), "controlword"),
+                (o(0x6041), "statusword"),
+                (o(0x6060), "modes of operation"),
+                (o(0x6061), "modes of operation display"),
+                (o(0x6064), "position actual, the wheel encoder"),
+                (o(0x606C), "velocity actual"),
+                (o(0x6071), "target torque"),
+                (o(0x6076), "motor rated torque"),
+                (o(0x6077), "torque actual"),
+                (o(0x1017), "producer heartbeat time"),
+                (
+                    Object {
+                        index: 0x1018,
+                        sub: 1,
+                    },
+                    "vendor id",
+                ),
+            ])
+            .unwrap();
+        let bits = |d: &Device, transmit, n| d.mapping(transmit, n).unwrap().unwrap().bits();
+        assert_eq!(bits(&drive, true, 1), 64, "statusword, torque, position");
+        assert_eq!(bits(&drive, true, 2), 32, "velocity");
+        assert_eq!(bits(&drive, false, 1), 32, "controlword, target torque");
+        assert_eq!(
+            drive.entry(o(0x6076)).unwrap().default,
+            Some(40_000),
+            "40 N m in mN m"
+        );
+        let incl = read("inclinometer.eds");
+        incl.require(&[(o(0x6000), "resolution"), (o(0x6010), "slope long16")])
+            .unwrap();
+        assert_eq!(
+            incl.mapping(true, 1).unwrap().unwrap().entries,
+            vec![(o(0x6010), 16)]
+        );
+        assert_eq!(incl.mapping(false, 1).unwrap(), None);
+        let cob = incl
+            .entry(Object {
+                index: 0x1800,
+                sub: 1,
+            })
+            .unwrap()
+            .default;
+        assert_eq!(cob, Some(0x191), "TPDO 1 on $NODEID+0x180");
+    }
+
     #[test]
     fn integers_are_read_as_cia_306_writes_them() {
         let n = NodeId::new(5).unwrap();
