@@ -9,6 +9,8 @@
 //! - [`sdo`]: an expedited SDO client: upload and download of up to 4 bytes,
 //!   the server's aborts and a timeout of its own.
 //! - [`emcy`]: emergency messages: error code, error register, vendor bytes.
+//! - [`cia402`]: a drive's state machine: the statusword read, the
+//!   controlword that enables it, quick-stops it or resets its fault.
 //! - [`eds`]: the device description (EDS/DCF, CiA 306) a vendor ships: the
 //!   identity, the objects, their types, and the PDO mappings.
 //!
@@ -17,6 +19,7 @@
 //! and leaves SDO and heartbeat timeouts to the caller; the subset here is
 //! small, and every frame of it is tested (docs/CANOPEN.md).
 
+pub mod cia402;
 pub mod eds;
 pub mod emcy;
 pub mod heartbeat;

@@ -1,0 +1,193 @@
+//! The CiA 402 drive state machine (IEC 61800-7-201, 4.2.2 "Power drive
+//! system state machine"), master side: a statusword read as the drive's
+//! state, and the controlword that takes it one step towards where the
+//! master wants it. The boot enables a drive with Shutdown, Switch on and
+//! Enable operation; the safe stop is Quick stop (with the parking brake);
+//! a drive in Fault comes back through Fault reset, a rising edge of bit 7.
+
+/// The drive's state, from the statusword's bits 0-3, 5 and 6.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum State {
+    NotReadyToSwitchOn,
+    SwitchOnDisabled,
+    ReadyToSwitchOn,
+    SwitchedOn,
+    OperationEnabled,
+    QuickStopActive,
+    FaultReactionActive,
+    Fault,
+}
+
+impl State {
+    /// The state a statusword says (`None`: a pattern the profile does not define).
+    pub fn from_statusword(sw: u16) -> Option<Self> {
+        // Bits: 0 ready to switch on, 1 switched on, 2 operation enabled,
+        // 3 fault, 5 quick stop (active low), 6 switch on disabled.
+        let masked_6f = sw & 0x6F;
+        let masked_4f = sw & 0x4F;
+        Some(match (masked_4f, masked_6f) {
+            (0x00, _) => Self::NotReadyToSwitchOn,
+            (0x40, _) => Self::SwitchOnDisabled,
+            (_, 0x21) => Self::ReadyToSwitchOn,
+            (_, 0x23) => Self::SwitchedOn,
+            (_, 0x27) => Self::OperationEnabled,
+            (_, 0x07) => Self::QuickStopActive,
+            (0x0F, _) => Self::FaultReactionActive,
+            (0x08, _) => Self::Fault,
+            _ => return None,
+        })
+    }
+
+    /// The statusword a drive in this state reports (the simulated drives' side).
+    pub fn statusword(self) -> u16 {
+        match self {
+            Self::NotReadyToSwitchOn => 0x0000,
+            Self::SwitchOnDisabled => 0x0040,
+            Self::ReadyToSwitchOn => 0x0021,
+            Self::SwitchedOn => 0x0023,
+            Self::OperationEnabled => 0x0027,
+            Self::QuickStopActive => 0x0007,
+            Self::FaultReactionActive => 0x000F,
+            Self::Fault => 0x0008,
+        }
+    }
+}
+
+/// Controlword commands (bits 0-3 and 7).
+pub mod controlword {
+    pub const SHUTDOWN: u16 = 0x0006;
+    pub const SWITCH_ON: u16 = 0x0007;
+    pub const ENABLE_OPERATION: u16 = 0x000F;
+    pub const DISABLE_VOLTAGE: u16 = 0x0000;
+    pub const QUICK_STOP: u16 = 0x0002;
+    /// Its rising edge resets a fault: sent after a word without it.
+    pub const FAULT_RESET: u16 = 0x0080;
+}
+
+/// The controlword that takes a drive in `state` one step towards
+/// Operation enabled; `None` where there is nothing to send but to wait
+/// (not ready yet, a fault reaction under way) or it is there. From Fault,
+/// Fault reset (the caller sends a word without bit 7 first: the edge).
+pub fn towards_operation(state: State) -> Option<u16> {
+    use controlword::*;
+    match state {
+        State::NotReadyToSwitchOn | State::FaultReactionActive | State::OperationEnabled => None,
+        State::Fault => Some(FAULT_RESET),
+        State::SwitchOnDisabled | State::QuickStopActive => Some(SHUTDOWN),
+        State::ReadyToSwitchOn => Some(SWITCH_ON),
+        State::SwitchedOn => Some(ENABLE_OPERATION),
+    }
+}
+
+/// A simulated drive's state machine (the slave side): the state a
+/// controlword takes it to from `state`, as the profile's transitions go
+/// (a Fault is left on bit 7 set: the slave tracking the edge is the caller's).
+pub fn transition(state: State, cw: u16) -> State {
+    use State::*;
+    let cmd = cw & 0x8F;
+    if state == Fault {
+        return if cmd & 0x80 != 0 {
+            SwitchOnDisabled
+        } else {
+            Fault
+        };
+    }
+    let disable_voltage = cmd & 0x02 == 0;
+    let quick_stop = cmd & 0x06 == 0x02;
+    match state {
+        NotReadyToSwitchOn | FaultReactionActive | Fault => state,
+        _ if disable_voltage && state != QuickStopActive => SwitchOnDisabled,
+        OperationEnabled | QuickStopActive if quick_stop => QuickStopActive,
+        ReadyToSwitchOn | SwitchedOn if quick_stop => SwitchOnDisabled,
+        QuickStopActive if disable_voltage => SwitchOnDisabled,
+        SwitchOnDisabled if cmd & 0x07 == 0x06 => ReadyToSwitchOn,
+        ReadyToSwitchOn | SwitchedOn | OperationEnabled if cmd & 0x07 == 0x06 => ReadyToSwitchOn,
+        ReadyToSwitchOn if cmd & 0x0F == 0x07 => SwitchedOn,
+        ReadyToSwitchOn | SwitchedOn if cmd & 0x0F == 0x0F => OperationEnabled,
+        OperationEnabled if cmd & 0x0F == 0x07 => SwitchedOn,
+        SwitchedOn if cmd & 0x0F == 0x07 => SwitchedOn,
+        OperationEnabled if cmd & 0x0F == 0x0F => OperationEnabled,
+        s => s,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn statuswords_read_as_the_profiles_states_and_back() {
+        for s in [
+            State::NotReadyToSwitchOn,
+            State::SwitchOnDisabled,
+            State::ReadyToSwitchOn,
+            State::SwitchedOn,
+            State::OperationEnabled,
+            State::QuickStopActive,
+            State::FaultReactionActive,
+            State::Fault,
+        ] {
+            assert_eq!(State::from_statusword(s.statusword()), Some(s));
+            // Bits the state does not use (voltage enabled, remote, target
+            // reached, warning) change nothing.
+            assert_eq!(
+                State::from_statusword(s.statusword() | 0x0610),
+                Some(s),
+                "{s:?}"
+            );
+        }
+        assert_eq!(
+            State::from_statusword(0x0027),
+            Some(State::OperationEnabled)
+        );
+        assert_eq!(State::from_statusword(0x0003), None);
+    }
+
+    #[test]
+    fn a_drive_is_enabled_in_three_words_and_a_fault_is_reset_on_its_edge() {
+        let mut s = State::SwitchOnDisabled;
+        let mut words = Vec::new();
+        while let Some(cw) = towards_operation(s) {
+            words.push(cw);
+            s = transition(s, cw);
+            assert!(words.len() < 10, "stuck at {s:?}");
+        }
+        assert_eq!(s, State::OperationEnabled);
+        assert_eq!(
+            words,
+            [
+                controlword::SHUTDOWN,
+                controlword::SWITCH_ON,
+                controlword::ENABLE_OPERATION
+            ]
+        );
+        // Quick stop before the drive is enabled: voltage off.
+        assert_eq!(
+            transition(State::SwitchedOn, controlword::QUICK_STOP),
+            State::SwitchOnDisabled
+        );
+        // The safe stop: Quick stop, then Disable voltage.
+        let s = transition(State::OperationEnabled, controlword::QUICK_STOP);
+        assert_eq!(s, State::QuickStopActive);
+        assert_eq!(
+            transition(s, controlword::DISABLE_VOLTAGE),
+            State::SwitchOnDisabled
+        );
+        // A fault: reset, then enabled again.
+        assert_eq!(
+            towards_operation(State::Fault),
+            Some(controlword::FAULT_RESET)
+        );
+        assert_eq!(
+            transition(State::Fault, controlword::ENABLE_OPERATION),
+            State::Fault
+        );
+        let s = transition(State::Fault, controlword::FAULT_RESET);
+        assert_eq!(s, State::SwitchOnDisabled);
+        assert_eq!(
+            towards_operation(State::FaultReactionActive),
+            None,
+            "wait for it"
+        );
+    }
+}
