@@ -24,6 +24,11 @@ fn path_of(file: &Path) -> Vec<[f64; 4]> {
         .collect()
 }
 
+/// The cells of `analysed`'s row: `["", record, pushes, cadence, push time,
+/// angle, peak, mean, rate of rise, steepest 10 ms, speed, distance, work, ""]`.
+const SPEED: usize = 10;
+const DISTANCE: usize = 11;
+
 /// `chair pushrim analyse` of one record, as JSON-like numbers from its table row.
 fn analysed(path: &Path) -> Vec<String> {
     let o = chair(&["pushrim", "analyse", &format!("r={}", path.display())]);
@@ -57,7 +62,7 @@ fn the_recorded_push_takes_the_assisted_chair_as_far_as_the_person_went() {
     let d = tempfile::tempdir().unwrap();
     let record = repo_root().join(RECORD);
     let own = analysed(&record);
-    let own_distance_m = median(&own[10]);
+    let own_distance_m = median(&own[DISTANCE]);
     assert!((27.0..28.0).contains(&own_distance_m), "{own:?}");
     let s = sim("real-push-level", d.path(), &[]);
     for mode in ["adaptive", "proportional", "none"] {
@@ -77,7 +82,7 @@ fn the_recorded_push_takes_the_assisted_chair_as_far_as_the_person_went() {
     // The analysis of the run sees the record's pushes and the chair's distance.
     let run = analysed(&d.path().join("ticks.csv"));
     assert_eq!(run[2], own[2], "the same pushes: {run:?} {own:?}");
-    assert!((median(&run[10]) - adaptive).abs() < 0.1);
+    assert!((median(&run[DISTANCE]) - adaptive).abs() < 0.1);
 }
 
 /// Level ground, then up 4 degrees from 10 m: assisted, the push rolls on
@@ -130,7 +135,7 @@ fn other_recorded_people_go_about_as_far_on_the_chair_as_on_their_own() {
     let d = tempfile::tempdir().unwrap();
     for (file, mass_kg) in [("sample_sw_csvtxt.csv", 91.0), ("smartwheel.csv", 61.0)] {
         let record = repo_root().join("data/pushrim/kineticstoolkit").join(file);
-        let own_distance_m = median(&analysed(&record)[10]);
+        let own_distance_m = median(&analysed(&record)[DISTANCE]);
         let out = d.path().join(file);
         let path = format!("scenario.user.path={:?}", record.display().to_string());
         let mass = format!("chair.mass_kg={mass_kg}");
@@ -182,7 +187,7 @@ fn the_simulated_person_pushes_like_the_recorded_one() {
     let cruise: Vec<f64> = rows.iter().filter(|r| r[0] >= 20.0).map(|r| r[2]).collect();
     let v = cruise.iter().sum::<f64>() / cruise.len() as f64;
     assert!(
-        (v / median(&real[9]) - 1.0).abs() <= 0.10,
+        (v / median(&real[SPEED]) - 1.0).abs() <= 0.10,
         "cruise {v:.2} m/s"
     );
 }
