@@ -270,38 +270,28 @@ impl Controller {
                 | SafetyReason::DOWNHILL_LIMIT
                 | SafetyReason::TIP_LIMIT,
         );
+        // Held below the reference by the speed governor: the reference
+        // follows the chair. Left to run ahead (a light reference chair
+        // downhill at its cruise), it wound the tracking error up and the
+        // chair kept the governed speed after the hands came off instead of
+        // coasting to rest: a trial run ran 1.5 m past the reference's coast
+        // on 4.4 degrees. Held back long (the anti-tip rule at the casters'
+        // margin up an 8 degree ramp for 20 s), the reference ran 25 m
+        // ahead, and where the ramp eased the motors drove the chair, hands
+        // off, at their limit to 1.6 m/s to catch it up (steep trial run
+        // 5892): beyond `REFERENCE_LEAD_MAX_M` it follows the chair. (Not at
+        // every cut: the assist a push's peak was denied is the reference's
+        // to deliver after it, or pushing uphill with an active setup costs
+        // a quarter more effort.)
+        let governed = safe.state == SafetyState::Limited
+            && safe
+                .reasons
+                .intersects(SafetyReason::SPEED_LIMIT | SafetyReason::DOWNHILL_LIMIT)
+            && d.v_mps > est.speed_mps;
+        let wound_up = (d.x_m - est.position_m).abs() > REFERENCE_LEAD_MAX_M;
         match safe.state {
-            // Held below the reference by the speed governor: the reference
-            // follows the chair. Left to run ahead (a light reference
-            // chair downhill at its cruise), it wound the tracking error up
-            // and the chair kept the governed speed after the hands came off
-            // instead of coasting to rest: a trial run ran 1.5 m past the
-            // reference's coast on 4.4 degrees.
-            SafetyState::Limited
-                if safe
-                    .reasons
-                    .intersects(SafetyReason::SPEED_LIMIT | SafetyReason::DOWNHILL_LIMIT)
-                    && d.v_mps > est.speed_mps
-                    && est.speed_mps.is_finite() =>
-            {
-                self.reference.resync(
-                    est.position_m,
-                    est.speed_mps,
-                    est.yaw_rad,
-                    est.yaw_rate_radps,
-                )
-            }
-            // Held back long (the anti-tip rule at the casters' margin up an
-            // 8 degree ramp for 20 s), the reference ran 25 m ahead, and
-            // where the ramp eased the motors drove the chair, hands off,
-            // at their limit to 1.6 m/s to catch it up (steep trial run
-            // 5892): beyond `REFERENCE_LEAD_MAX_M` it follows the chair.
-            // (Not at every cut: the assist a push's peak was denied is
-            // the reference's to deliver after it, or pushing uphill with
-            // an active setup costs a quarter more effort.)
             SafetyState::Assist | SafetyState::Limited
-                if (d.x_m - est.position_m).abs() > REFERENCE_LEAD_MAX_M
-                    && est.speed_mps.is_finite() =>
+                if (governed || wound_up) && est.speed_mps.is_finite() =>
             {
                 self.reference.resync(
                     est.position_m,
