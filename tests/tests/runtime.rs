@@ -97,6 +97,19 @@ duration_s = 0.5
             .any(|l| l.starts_with("<6> INFO chair-io: ready: SYNC at 100 Hz")),
         "{log}"
     );
+    // io booted its CANopen devices before its first cycle, each by name.
+    assert_has(&log, "chair-io", "CANopen bus booted devices=7");
+    for device in [
+        "drive_left",
+        "drive_right",
+        "incl1",
+        "incl2",
+        "torque_left",
+        "torque_right",
+        "brake",
+    ] {
+        assert_has(&log, "chair-io", &format!("device booted device={device}"));
+    }
     // The kill: the supervisor sees it and restarts the controller, which
     // starts again from the last estimates; io covers the gap and says so.
     assert_has(&log, "chair", "service exited service=\"controller\"");

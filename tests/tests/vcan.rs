@@ -1,7 +1,9 @@
 //! The socketcan transport against a real Linux CAN stack: `tools/vcan/run`
 //! boots Debian 12's kernel in qemu with vcan0 and runs `tools/vcan/guest-test`
 //! there (our transport with can-utils' candump and cansend; io and the plant
-//! over vcan0, bit-identical to `chair sim`). Where qemu or the kernel cannot
+//! over vcan0, bit-identical to `chair sim`; the chair's CANopen master
+//! booting python-canopen's devices and reading back every value they send).
+//! Where qemu or the kernel cannot
 //! be fetched, the harness exits non-zero and this test fails, saying why.
 
 use std::process::Command;
@@ -26,6 +28,9 @@ fn socketcan_transport_and_process_set_work_over_vcan_in_a_qemu_guest() {
         "PASS cansend is received by canprobe",
         "PASS chair run over vcan0",
         "PASS run over vcan0 is bit-identical to chair sim",
+        "PASS canopen: the master boots python-canopen's devices and runs 20 cycles",
+        "PASS canopen: seven devices booted",
+        "PASS canopen: every value python-canopen's devices send is read back",
     ] {
         assert!(stdout.contains(check), "missing `{check}` in:\n{stdout}");
     }

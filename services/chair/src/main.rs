@@ -5,6 +5,7 @@
 //! running set, the paper's figures. On the chair, `chair-supervisor` (not
 //! this) starts and supervises the set.
 
+mod bus_load;
 mod columnar;
 mod doc;
 mod fault_cmd;
@@ -237,6 +238,14 @@ enum Command {
     /// runs: pushes, the person's own chair identified, a recording as a profile.
     #[command(subcommand)]
     Pushrim(pushrim::PushrimCommand),
+    /// The CANopen bus's cyclic load (config/canopen/bus.toml and its EDS
+    /// files): each frame's worst-case bits and rate, the share of 250 and
+    /// 500 kbit/s at the control rate
+    BusLoad {
+        /// Also write the table into this markdown file between its marks (docs/CANOPEN.md)
+        #[arg(long, value_name = "FILE")]
+        doc: Option<PathBuf>,
+    },
     /// The columns of ticks.parquet and trial.parquet (name, Arrow type, unit)
     Schema {
         /// Also write them into this markdown file between its marks (docs/DATA.md)
@@ -502,6 +511,15 @@ fn run(cli: Cli) -> Result<()> {
         Command::Pushrim(cmd) => {
             let cfg = chair_config::load_chair(&dir.chair_file(), &[])?;
             pushrim::run(cmd, &cfg)
+        }
+        Command::BusLoad { doc } => {
+            let cfg = chair_config::load_chair(&dir.chair_file(), &[])?;
+            let table = bus_load::table(&dir.0.join("canopen/bus.toml"), 1.0 / cfg.period_s())?;
+            print!("{table}");
+            if let Some(doc) = doc {
+                doc::write_between_marks(&doc, "bus-load", "`chair bus-load`", &table)?;
+            }
+            Ok(())
         }
         Command::Schema { doc } => {
             let tables = schema::schema_doc()?;

@@ -195,7 +195,26 @@ impl CanCycle {
                 bus::WaitStrategy::Event => 0,
             },
         };
-        let io = IoCycle::new(params, Gateway::new(Codec::new(&cfg.can.frames)), &clock);
+        // The bus io is the master of, as its configuration folder describes it.
+        let bus_path = ctx.args.config.join(&cfg.can.bus);
+        let bus = canopen::bus::Bus::load(&bus_path).map_err(|e| anyhow::anyhow!(e))?;
+        let codec = Codec::new(&bus, &cfg.can, cfg.rate_hz, cfg.safety.motor_torque_max_nm)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", bus_path.display()))?;
+        // The devices booted before the first cycle's deadline is set.
+        let mut can = can;
+        let started = Instant::now();
+        let mut gateway = Gateway::new(codec);
+        for r in io_cycle::boot(&clock, &mut can, &bus, &mut gateway)? {
+            if let Ok(s) = r.outcome {
+                tracing::debug!(device = %r.name, node = r.node.get(), boot_s = s, "device booted");
+            }
+        }
+        tracing::info!(
+            devices = bus.nodes.len(),
+            boot_s = started.elapsed().as_secs_f64(),
+            "CANopen bus booted"
+        );
+        let io = IoCycle::new(params, gateway, &clock);
         let histogram = || Histogram::<u64>::new_with_bounds(1, 60_000_000, 3).context("histogram");
         Ok(Self {
             io,

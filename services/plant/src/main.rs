@@ -69,7 +69,7 @@ impl Task for PlantTask {
             truths: Vec::with_capacity(16),
             pending: Vec::with_capacity(32),
             last_tick: 0,
-            sync_id: ctx.cfg.can.frames.sync.id,
+            sync_id: can::SYNC_COB_ID,
             cycle_log: ctx.cycle_log(&["sync_received", "frames_sent"]),
             waiter: ctx.waiter(),
             next_tick: None,

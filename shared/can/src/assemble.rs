@@ -1,13 +1,23 @@
 //! From messages to a cycle's frames and back.
 
-use crate::{Codec, ErrorCounters, Signal};
+use crate::{Codec, ErrorCounters, Signal, sync_counter};
 use msgs::{CanFrame, Header, Message, MotorCommand, SensorSample, SensorStatus};
 
-/// The six sensor frames of one cycle, as the devices send them. A value the
-/// table cannot carry is not sent (and counted), as a device would drop it.
+/// What a drive reports beside its position: its CiA 402 statusword and
+/// the torque it applies (N m).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct DriveStatus {
+    pub statusword: u16,
+    pub torque_nm: f64,
+}
+
+/// The six sensor PDOs of one cycle, as the devices send them (rim torques,
+/// drives with their encoders, inclinometers). A value the bus cannot carry
+/// is not sent (and counted), as a device would drop it.
 pub fn sensor_frames(
     codec: &Codec,
     s: &SensorSample,
+    drives: [DriveStatus; 2],
     errors: &mut ErrorCounters,
 ) -> [Option<CanFrame>; 6] {
     let signals = [
@@ -17,10 +27,14 @@ pub fn sensor_frames(
         Signal::TorqueRight {
             nm: s.tau_h_right_nm,
         },
-        Signal::EncoderLeft {
+        Signal::DriveLeft {
+            statusword: drives[0].statusword,
+            torque_nm: drives[0].torque_nm,
             counts: s.encoder_left_counts,
         },
-        Signal::EncoderRight {
+        Signal::DriveRight {
+            statusword: drives[1].statusword,
+            torque_nm: drives[1].torque_nm,
             counts: s.encoder_right_counts,
         },
         Signal::Incl1 { rad: s.incl1_rad },
@@ -61,11 +75,11 @@ impl SensorAssembler {
                 s.tau_h_right_nm = nm;
                 SensorStatus::TORQUE_RIGHT
             }
-            Signal::EncoderLeft { counts } => {
+            Signal::DriveLeft { counts, .. } => {
                 s.encoder_left_counts = counts;
                 SensorStatus::ENCODER_LEFT
             }
-            Signal::EncoderRight { counts } => {
+            Signal::DriveRight { counts, .. } => {
                 s.encoder_right_counts = counts;
                 SensorStatus::ENCODER_RIGHT
             }
@@ -97,93 +111,103 @@ impl SensorAssembler {
 pub struct DriveCommand {
     pub tau_nm: [f64; 2],
     pub brake: bool,
-    /// Low 16 bits of the tick the command was computed for.
-    pub tick: u16,
 }
 
-/// The three command frames of a tick. A torque the table cannot carry (not
-/// finite, out of range) becomes the safe command: zero torque, brake on.
+/// The drives' controlword in operation: Enable operation (the boot has
+/// taken them there).
+const ENABLE_OPERATION: u16 = canopen::cia402::controlword::ENABLE_OPERATION;
+
+/// The three command PDOs of a tick (each drive's, the brake's). A torque
+/// the bus cannot carry (not finite, beyond the drive's max torque) becomes
+/// the safe command: zero torque, brake on.
 pub fn command_frames(
     codec: &Codec,
     c: &MotorCommand,
     errors: &mut ErrorCounters,
 ) -> [CanFrame; 3] {
-    let tick = c.header.tick as u16;
     let frames = (
-        codec.encode(&Signal::MotorLeft {
+        codec.encode(&Signal::CommandLeft {
+            controlword: ENABLE_OPERATION,
             nm: c.tau_m_left_nm,
-            tick,
         }),
-        codec.encode(&Signal::MotorRight {
+        codec.encode(&Signal::CommandRight {
+            controlword: ENABLE_OPERATION,
             nm: c.tau_m_right_nm,
-            tick,
         }),
         codec.encode(&Signal::Brake {
             engaged: c.brake_engaged(),
-            tick,
         }),
     );
     match frames {
         (Ok(l), Ok(r), Ok(b)) => [l, r, b],
         _ => {
             errors.unencodable += 1;
-            safe_command_frames(codec, tick)
+            safe_command_frames(codec)
         }
     }
 }
 
 /// Zero torque, brake on: what io sends when it has no valid command.
-pub fn safe_command_frames(codec: &Codec, tick: u16) -> [CanFrame; 3] {
-    fallback_command_frames(codec, tick, true)
+pub fn safe_command_frames(codec: &Codec) -> [CanFrame; 3] {
+    fallback_command_frames(codec, true)
 }
 
 /// Zero torque, brake as given: io's fallback when no command came in time
 /// (the brake decided by `onboard::control::fallback_brake`).
-pub fn fallback_command_frames(codec: &Codec, tick: u16, brake: bool) -> [CanFrame; 3] {
+pub fn fallback_command_frames(codec: &Codec, brake: bool) -> [CanFrame; 3] {
     let f = |s| {
         codec
             .encode(&s)
             .expect("zero torque and a brake flag always encode")
     };
     [
-        f(Signal::MotorLeft { nm: 0.0, tick }),
-        f(Signal::MotorRight { nm: 0.0, tick }),
-        f(Signal::Brake {
-            engaged: brake,
-            tick,
+        f(Signal::CommandLeft {
+            controlword: ENABLE_OPERATION,
+            nm: 0.0,
         }),
+        f(Signal::CommandRight {
+            controlword: ENABLE_OPERATION,
+            nm: 0.0,
+        }),
+        f(Signal::Brake { engaged: brake }),
     ]
 }
 
-/// Collects the command frames of one tick on the motor-driver side.
+/// Collects the command PDOs of one period on the devices' side: a command
+/// is whole when both drives' and the brake's have come since the last SYNC.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct CommandAssembler {
-    left: Option<(f64, u16)>,
-    right: Option<(f64, u16)>,
-    brake: Option<(bool, u16)>,
+    left: Option<f64>,
+    right: Option<f64>,
+    brake: Option<bool>,
 }
 
 impl CommandAssembler {
     /// Take a decoded frame; false if it is not a command frame.
     pub fn accept(&mut self, sig: &Signal) -> bool {
         match *sig {
-            Signal::MotorLeft { nm, tick } => self.left = Some((nm, tick)),
-            Signal::MotorRight { nm, tick } => self.right = Some((nm, tick)),
-            Signal::Brake { engaged, tick } => self.brake = Some((engaged, tick)),
+            Signal::CommandLeft { nm, .. } => self.left = Some(nm),
+            Signal::CommandRight { nm, .. } => self.right = Some(nm),
+            Signal::Brake { engaged } => self.brake = Some(engaged),
             _ => return false,
         }
         true
     }
 
-    /// A whole command (all three frames of one tick), if one is complete.
+    /// A SYNC: what came of the last period's command and did not make a
+    /// whole one is dropped.
+    pub fn on_sync(&mut self) {
+        *self = Self::default();
+    }
+
+    /// A whole command, if one is complete.
     pub fn take(&mut self) -> Option<DriveCommand> {
         match (self.left, self.right, self.brake) {
-            (Some((l, a)), Some((r, b)), Some((brake, c))) if a == b && b == c => {
+            (Some(l), Some(r), Some(brake)) => {
                 *self = Self::default();
                 Some(DriveCommand {
                     tau_nm: [l, r],
                     brake,
-                    tick: a,
                 })
             }
             _ => None,
@@ -191,14 +215,15 @@ impl CommandAssembler {
     }
 }
 
-/// The gateway's CAN logic (io side): SYNC out, a cycle's frames in, one
-/// sensor sample out, the controller's command out as frames. Counts every
-/// rejected frame by kind.
-#[derive(Debug, Clone, Copy)]
+/// The gateway's CAN logic (io side): SYNC out (with TIME after a gap), a
+/// cycle's frames in, one sensor sample out, the controller's command out as
+/// PDOs. Counts every rejected frame by kind.
+#[derive(Debug, Clone)]
 pub struct Gateway {
     codec: Codec,
     sensors: SensorAssembler,
     errors: ErrorCounters,
+    last_tick: Option<u64>,
 }
 
 impl Gateway {
@@ -207,15 +232,29 @@ impl Gateway {
             codec,
             sensors: SensorAssembler::default(),
             errors: ErrorCounters::default(),
+            last_tick: None,
         }
     }
 
-    /// Begin cycle `tick` (acquired at `stamp_ns`): the SYNC frame to send.
-    pub fn sync(&mut self, tick: u64, stamp_ns: u64) -> CanFrame {
+    /// Begin cycle `tick` (acquired at `stamp_ns`): the frames to send, a
+    /// TIME before the SYNC where the ticks do not follow on (io's first
+    /// cycle, a restart, skipped ticks), so the devices know the gap.
+    pub fn sync(&mut self, tick: u64, stamp_ns: u64) -> [Option<CanFrame>; 2] {
         self.sensors.begin(tick, stamp_ns);
-        self.codec
-            .encode(&Signal::Sync { tick: tick as u32 })
-            .expect("a tick always encodes")
+        let gap = self.last_tick.is_none_or(|t| t + 1 != tick);
+        self.last_tick = Some(tick);
+        let time = gap.then(|| {
+            self.codec
+                .encode(&Signal::Time { tick })
+                .expect("a tick always encodes")
+        });
+        let sync = self
+            .codec
+            .encode(&Signal::Sync {
+                counter: sync_counter(tick),
+            })
+            .expect("a counter always encodes");
+        [time, Some(sync)]
     }
 
     /// A frame from the devices; true once every sensor frame of the cycle is in.
@@ -234,8 +273,8 @@ impl Gateway {
     }
 
     /// A frame still queued when the next cycle begins: too late for the
-    /// cycle it answered (sensor frames carry no tick, so it must not be taken
-    /// for the next one). Decoded for the error counters; true if it was a
+    /// cycle it answered (PDOs carry no tick, so it must not be taken for
+    /// the next one). Decoded for the error counters; true if it was a
     /// sensor frame.
     pub fn on_late_frame(&mut self, f: &CanFrame) -> bool {
         match self.codec.decode(f) {
@@ -243,8 +282,8 @@ impl Gateway {
                 sig,
                 Signal::TorqueLeft { .. }
                     | Signal::TorqueRight { .. }
-                    | Signal::EncoderLeft { .. }
-                    | Signal::EncoderRight { .. }
+                    | Signal::DriveLeft { .. }
+                    | Signal::DriveRight { .. }
                     | Signal::Incl1 { .. }
                     | Signal::Incl2 { .. }
             ),
@@ -256,16 +295,16 @@ impl Gateway {
     }
 
     /// The frames for the controller's command, or the safe command when there is none.
-    pub fn command_frames(&mut self, cmd: Option<&MotorCommand>, tick: u64) -> [CanFrame; 3] {
+    pub fn command_frames(&mut self, cmd: Option<&MotorCommand>) -> [CanFrame; 3] {
         match cmd {
             Some(c) => command_frames(&self.codec, c, &mut self.errors),
-            None => safe_command_frames(&self.codec, tick as u16),
+            None => safe_command_frames(&self.codec),
         }
     }
 
     /// Zero torque with the brake as given, for a tick without a command.
-    pub fn fallback_frames(&self, tick: u64, brake: bool) -> [CanFrame; 3] {
-        fallback_command_frames(&self.codec, tick as u16, brake)
+    pub fn fallback_frames(&self, brake: bool) -> [CanFrame; 3] {
+        fallback_command_frames(&self.codec, brake)
     }
 
     pub fn errors(&self) -> ErrorCounters {

@@ -2,53 +2,68 @@ use super::*;
 use msgs::{MotorCommand, SensorSample, SensorStatus};
 use proptest::prelude::*;
 
-/// The shipped CAN table of `config/chair.toml` (never a copy).
-pub(crate) fn table() -> FrameTable {
+/// The shipped `[can]` of `config/chair.toml` (never a copy).
+fn params() -> CanParams {
     #[derive(serde::Deserialize)]
     struct Shipped {
         can: CanParams,
     }
     let shipped: Shipped = toml::from_str(include_str!("../../../config/chair.toml"))
         .expect("config/chair.toml has a [can] table");
-    shipped.can.frames
+    shipped.can
+}
+
+/// The shipped bus's codec at 100 Hz for a controller sending up to 40 N m.
+fn codec() -> Codec {
+    Codec::new(shipped_bus(), &params(), 100.0, 40.0).expect("the shipped bus fits")
 }
 
 #[test]
-fn every_signal_round_trips_at_the_table_resolution() {
-    let c = Codec::new(&table());
+fn every_signal_round_trips_at_the_buses_resolution() {
+    let c = codec();
     let signals = [
-        Signal::Sync { tick: 123_456 },
+        Signal::Sync { counter: 240 },
+        Signal::Time { tick: 123_456_789 },
         Signal::TorqueLeft { nm: -12.34 },
         Signal::TorqueRight { nm: 149.99 },
-        Signal::EncoderLeft { counts: -7 },
-        Signal::EncoderRight { counts: i32::MAX },
+        Signal::DriveLeft {
+            statusword: 0x0027,
+            torque_nm: -39.99,
+            counts: -7,
+        },
+        Signal::DriveRight {
+            statusword: 0x0008,
+            torque_nm: 50.0,
+            counts: i32::MAX,
+        },
+        Signal::VelocityLeft {
+            counts_per_s: -3000,
+        },
         Signal::Incl1 {
             rad: 4.0f64.to_radians(),
         },
         Signal::Incl2 {
             rad: -0.5f64.to_radians(),
         },
-        Signal::MotorLeft {
+        Signal::CommandLeft {
+            controlword: 0x000F,
             nm: 39.99,
-            tick: 65535,
         },
-        Signal::MotorRight { nm: -40.0, tick: 1 },
-        Signal::Brake {
-            engaged: true,
-            tick: 9,
+        Signal::CommandRight {
+            controlword: 0x0002,
+            nm: -40.0,
         },
-        Signal::MotorStatus {
-            flags: 3,
-            errors: 200,
-            tick: 4,
-        },
+        Signal::Brake { engaged: true },
+        Signal::Brake { engaged: false },
     ];
     for s in signals {
         let f = c.encode(&s).unwrap();
         let back = c.decode(&f).unwrap();
         match (s, back) {
-            (Signal::Incl1 { rad: a }, Signal::Incl1 { rad: b }) => assert!((a - b).abs() < 1e-9),
-            (Signal::Incl2 { rad: a }, Signal::Incl2 { rad: b }) => assert!((a - b).abs() < 1e-9),
+            (Signal::Incl1 { rad: a }, Signal::Incl1 { rad: b })
+            | (Signal::Incl2 { rad: a }, Signal::Incl2 { rad: b }) => {
+                assert!((a - b).abs() < 1e-9)
+            }
             (Signal::TorqueLeft { nm: a }, Signal::TorqueLeft { nm: b })
             | (Signal::TorqueRight { nm: a }, Signal::TorqueRight { nm: b }) => {
                 assert!((a - b).abs() <= 0.005 + 1e-12)
@@ -58,56 +73,146 @@ fn every_signal_round_trips_at_the_table_resolution() {
     }
 }
 
+/// The bytes on the wire, as the descriptions map them.
+#[test]
+fn frames_are_the_pdos_the_descriptions_map() {
+    let c = codec();
+    let f = c
+        .encode(&Signal::CommandLeft {
+            controlword: 0x000F,
+            nm: 12.34,
+        })
+        .unwrap();
+    assert_eq!(
+        (f.id, f.payload()),
+        (0x201, &[0x0F, 0x00, 0xD2, 0x04][..]),
+        "RPDO 1 of node 1: controlword, 1234 per mille of 10 N m"
+    );
+    let f = c.encode(&Signal::Brake { engaged: true }).unwrap();
+    assert_eq!(
+        (f.id, f.payload()),
+        (0x231, &[0x00][..]),
+        "output off: engaged"
+    );
+    let f = c
+        .encode(&Signal::DriveRight {
+            statusword: 0x0027,
+            torque_nm: -1.0,
+            counts: 256,
+        })
+        .unwrap();
+    assert_eq!(
+        (f.id, f.payload()),
+        (0x182, &[0x27, 0x00, 0x9C, 0xFF, 0x00, 0x01, 0x00, 0x00][..])
+    );
+    let f = c
+        .encode(&Signal::Incl2 {
+            rad: 2.5f64.to_radians(),
+        })
+        .unwrap();
+    assert_eq!(
+        (f.id, f.payload()),
+        (0x192, &[0xFA, 0x00][..]),
+        "250 x 0.01 deg"
+    );
+    let f = c.encode(&Signal::TorqueLeft { nm: -5.67 }).unwrap();
+    assert_eq!((f.id, f.payload()), (0x1A1, &(-567i16).to_le_bytes()[..]));
+    // SYNC with its counter, TIME as ms after midnight and days.
+    assert_eq!(
+        c.encode(&Signal::Sync { counter: 7 }).unwrap().payload(),
+        [7]
+    );
+    // A day and 10 ms in: 10 ms after midnight of day 1.
+    let f = c.encode(&Signal::Time { tick: 8_640_001 }).unwrap();
+    assert_eq!((f.id, f.payload()), (0x100, &[10, 0, 0, 0, 1, 0][..]));
+    assert_eq!(sync_counter(0), 1);
+    assert_eq!(sync_counter(239), 240);
+    assert_eq!(sync_counter(240), 1);
+}
+
 #[test]
 fn decoding_is_strict() {
-    let c = Codec::new(&table());
-    assert_eq!(
-        c.decode(&CanFrame::new(0x7FF, &[0; 2])),
-        Err(DecodeError::UnknownId { id: 0x7FF })
-    );
-    assert_eq!(
-        c.decode(&CanFrame::new(0x181, &[0; 3])),
+    let c = codec();
+    let wrong = CanFrame::new(0x1A1, &[0, 0, 0]);
+    assert!(matches!(
+        c.decode(&wrong),
         Err(DecodeError::WrongDlc {
-            id: 0x181,
             expected: 2,
-            got: 3
+            got: 3,
+            ..
         })
-    );
-    // 200 N m on a 150 N m sensor.
-    let raw = 20_000i16.to_le_bytes();
-    assert!(matches!(
-        c.decode(&CanFrame::new(0x181, &raw)),
-        Err(DecodeError::OutOfRange { id: 0x181, .. })
     ));
+    let beyond = CanFrame::new(0x1A1, &20_000i16.to_le_bytes());
+    assert!(
+        matches!(c.decode(&beyond), Err(DecodeError::OutOfRange { .. })),
+        "200 N m"
+    );
+    let steep = CanFrame::new(0x191, &5_000i16.to_le_bytes());
+    assert!(
+        matches!(c.decode(&steep), Err(DecodeError::OutOfRange { .. })),
+        "50 deg"
+    );
     assert!(matches!(
-        c.decode(&CanFrame::new(0x210, &[7, 0, 0])),
+        c.decode(&CanFrame::new(0x080, &[0])),
         Err(DecodeError::OutOfRange { .. })
     ));
-    let mut bad = CanFrame::new(0x181, &[0; 2]);
-    bad.dlc = 15;
-    assert!(matches!(c.decode(&bad), Err(DecodeError::WrongDlc { .. })));
-    let mut n = ErrorCounters::default();
-    n.count(&c.decode(&bad).unwrap_err());
-    n.count(&c.decode(&CanFrame::new(0x7FF, &[])).unwrap_err());
-    assert_eq!((n.wrong_dlc, n.unknown_id, n.total()), (1, 1, 2));
+    assert!(matches!(
+        c.decode(&CanFrame::new(0x080, &[241])),
+        Err(DecodeError::OutOfRange { .. })
+    ));
+    assert!(matches!(
+        c.decode(&CanFrame::new(0x080, &[])),
+        Err(DecodeError::WrongDlc { .. })
+    ));
+    assert!(matches!(
+        c.decode(&CanFrame::new(0x231, &[2])),
+        Err(DecodeError::OutOfRange { .. })
+    ));
+    assert!(matches!(
+        c.decode(&CanFrame::new(0x7FF, &[])),
+        Err(DecodeError::UnknownId { id: 0x7FF })
+    ));
+    // A device's heartbeat, an EMCY, an SDO answer: the stack's, not errors.
+    for id in [0x711, 0x081, 0x5A1] {
+        assert_eq!(
+            c.decode(&CanFrame::new(id, &[5])),
+            Ok(Signal::Service { id })
+        );
+    }
+    assert!(
+        matches!(
+            c.decode(&CanFrame::new(0x001, &[0; 8])),
+            Err(DecodeError::UnknownId { .. })
+        ),
+        "a babbling node's frames are no service"
+    );
+    // The drives accept at most their max torque (0x6072: 50 N m).
+    let over = CanFrame::new(0x201, &[0x0F, 0, 0x89, 0x13]);
+    assert!(
+        matches!(c.decode(&over), Err(DecodeError::OutOfRange { .. })),
+        "50.01 N m"
+    );
 }
 
 #[test]
 fn unencodable_values_are_refused() {
-    let c = Codec::new(&table());
+    let c = codec();
     assert_eq!(
         c.encode(&Signal::TorqueLeft { nm: f64::NAN }),
         Err(EncodeError::NonFinite)
     );
     assert!(matches!(
-        c.encode(&Signal::MotorLeft { nm: 1e6, tick: 0 }),
+        c.encode(&Signal::CommandLeft {
+            controlword: 0x0F,
+            nm: 50.5
+        }),
         Err(EncodeError::OutOfRange { .. })
     ));
 }
 
 #[test]
 fn a_bad_command_becomes_the_safe_command() {
-    let c = Codec::new(&table());
+    let c = codec();
     let mut e = ErrorCounters::default();
     let cmd = MotorCommand {
         tau_m_left_nm: f64::INFINITY,
@@ -125,7 +230,7 @@ fn a_bad_command_becomes_the_safe_command() {
 
 #[test]
 fn sensor_frames_assemble_into_the_same_sample() {
-    let c = Codec::new(&table());
+    let c = codec();
     let s = SensorSample {
         tau_h_left_nm: 12.35,
         tau_h_right_nm: -3.2,
@@ -139,9 +244,12 @@ fn sensor_frames_assemble_into_the_same_sample() {
     let mut e = ErrorCounters::default();
     let mut a = SensorAssembler::default();
     a.begin(5, 50);
-    for f in sensor_frames(&c, &s, &mut e).into_iter().flatten() {
+    for f in sensor_frames(&c, &s, Default::default(), &mut e)
+        .into_iter()
+        .flatten()
+    {
         assert!(a.accept(&c.decode(&f).unwrap()));
-        assert!(!a.accept(&Signal::Sync { tick: 0 }));
+        assert!(!a.accept(&Signal::Sync { counter: 1 }));
     }
     assert!(a.is_complete());
     let out = a.sample();
@@ -150,7 +258,7 @@ fn sensor_frames_assemble_into_the_same_sample() {
     assert!((out.incl1_rad - s.incl1_rad).abs() < 1e-9);
     // Next cycle with the right inclinometer lost: it keeps its value, its bit is clear.
     a.begin(6, 60);
-    let frames = sensor_frames(&c, &s, &mut e);
+    let frames = sensor_frames(&c, &s, Default::default(), &mut e);
     for f in frames.iter().take(5).flatten() {
         a.accept(&c.decode(f).unwrap());
     }
@@ -161,67 +269,116 @@ fn sensor_frames_assemble_into_the_same_sample() {
 
 #[test]
 fn a_late_sensor_frame_is_recognised_and_never_enters_the_next_cycle() {
-    let c = Codec::new(&table());
+    let c = codec();
     let s = SensorSample {
         tau_h_left_nm: 12.35,
         status: SensorStatus::ALL,
         ..Default::default()
     };
     let mut e = ErrorCounters::default();
-    let frames = sensor_frames(&c, &s, &mut e);
-    let mut g = Gateway::new(c);
+    let frames = sensor_frames(&c, &s, Default::default(), &mut e);
+    let mut g = Gateway::new(c.clone());
     let _ = g.sync(7, 70);
     let late = frames.iter().flatten().next().unwrap();
-    assert!(g.on_late_frame(late), "a torque frame is a sensor frame");
-    let sync = c.encode(&Signal::Sync { tick: 8 }).unwrap();
+    assert!(g.on_late_frame(late), "a torque PDO is a sensor frame");
+    let sync = c.encode(&Signal::Sync { counter: 9 }).unwrap();
     assert!(!g.on_late_frame(&sync), "SYNC is not");
     let junk = CanFrame::new(0x7FF, &[0; 8]);
     assert!(!g.on_late_frame(&junk));
     assert_eq!(g.errors().total(), 1, "a bad late frame is still counted");
     // The cycle that follows starts empty: nothing late was taken for it.
-    let _ = g.sync(9, 90);
+    let _ = g.sync(8, 80);
     assert!(g.sample().status.is_empty());
 }
 
 #[test]
-fn command_frames_of_different_ticks_do_not_combine() {
-    let mut a = CommandAssembler::default();
-    a.accept(&Signal::MotorLeft { nm: 1.0, tick: 1 });
-    a.accept(&Signal::MotorRight { nm: 1.0, tick: 2 });
-    a.accept(&Signal::Brake {
-        engaged: false,
-        tick: 2,
-    });
-    assert_eq!(a.take(), None);
-    a.accept(&Signal::MotorLeft { nm: 1.0, tick: 2 });
-    assert_eq!(a.take().map(|d| d.tick), Some(2));
+fn the_gateway_sends_time_before_a_sync_only_where_the_ticks_do_not_follow_on() {
+    let c = codec();
+    let mut g = Gateway::new(c.clone());
+    let kinds = |frames: [Option<CanFrame>; 2]| -> Vec<Signal> {
+        frames
+            .iter()
+            .flatten()
+            .map(|f| c.decode(f).unwrap())
+            .collect()
+    };
+    assert_eq!(
+        kinds(g.sync(500, 0)),
+        [Signal::Time { tick: 500 }, Signal::Sync { counter: 21 }],
+        "io's first cycle"
+    );
+    assert_eq!(kinds(g.sync(501, 0)), [Signal::Sync { counter: 22 }]);
+    assert_eq!(
+        kinds(g.sync(900, 0)),
+        [Signal::Time { tick: 900 }, Signal::Sync { counter: 181 }],
+        "skipped ticks"
+    );
 }
 
 #[test]
-fn table_validation_names_the_frame_at_fault() {
-    let mut t = table();
-    t.incl2.id = t.incl1.id;
-    assert_eq!(t.validate().unwrap_err().0, "can.frames.incl2.id");
-    let mut t = table();
-    t.brake.dlc = 8;
-    assert_eq!(t.validate().unwrap_err().0, "can.frames.brake.dlc");
-    let mut t = table();
-    t.torque_left.range = 400.0;
-    assert_eq!(t.validate().unwrap_err().0, "can.frames.torque_left.range");
-    assert!(table().validate().is_ok());
+fn command_pdos_combine_within_a_period_only() {
+    let mut a = CommandAssembler::default();
+    a.accept(&Signal::CommandLeft {
+        controlword: 0x0F,
+        nm: 1.0,
+    });
+    a.accept(&Signal::Brake { engaged: false });
+    a.on_sync();
+    a.accept(&Signal::CommandRight {
+        controlword: 0x0F,
+        nm: 2.0,
+    });
+    assert_eq!(a.take(), None, "the left one was the last period's");
+    a.accept(&Signal::CommandLeft {
+        controlword: 0x0F,
+        nm: 3.0,
+    });
+    a.accept(&Signal::Brake { engaged: true });
+    assert_eq!(
+        a.take(),
+        Some(DriveCommand {
+            tau_nm: [3.0, 2.0],
+            brake: true
+        })
+    );
+}
+
+#[test]
+fn a_bus_that_does_not_fit_the_chair_is_told_why() {
+    let p = params();
+    let mut bus = shipped_bus().clone();
+    bus.nodes.retain(|n| n.name != "incl2");
+    assert_eq!(
+        Codec::new(&bus, &p, 100.0, 40.0).unwrap_err(),
+        "the bus has no device incl2 (the chair needs it)"
+    );
+    let wide = CanParams {
+        torque_range_nm: 400.0,
+        ..p.clone()
+    };
+    assert_eq!(
+        Codec::new(shipped_bus(), &wide, 100.0, 40.0).unwrap_err(),
+        "can.torque_range_nm = 400 exceeds what torque_left carries (327.67)"
+    );
+    assert_eq!(
+        Codec::new(shipped_bus(), &p, 100.0, 60.0).unwrap_err(),
+        "safety.motor_torque_max_nm = 60 exceeds what drive_left accepts (max torque 0x6072: 50 N m)"
+    );
 }
 
 proptest! {
     #![proptest_config(ProptestConfig { cases: 20_000, rng_seed: proptest::test_runner::RngSeed::Fixed(3), ..ProptestConfig::default() })]
 
     /// Any frame whatever: decoded or rejected, never a panic; and a decoded
-    /// frame re-encodes to the same bytes.
+    /// frame (but TIME, whose ms are rounded to the tick) re-encodes to the same bytes.
     #[test]
-    fn any_frame_decodes_or_is_rejected(id in prop_oneof![0u32..0x800, Just(0x181u32), Just(0x210u32), any::<u32>()],
+    fn any_frame_decodes_or_is_rejected(id in prop_oneof![0u32..0x800, Just(0x181u32), Just(0x201u32), Just(0x231u32), any::<u32>()],
                                         dlc in 0u8..=255, data in any::<[u8; 8]>()) {
-        let c = Codec::new(&table());
+        let c = codec();
         let f = CanFrame { id, dlc, _reserved: [0; 3], data };
-        if let Ok(sig) = c.decode(&f) {
+        if let Ok(sig) = c.decode(&f)
+            && !matches!(sig, Signal::Time { .. } | Signal::Service { .. })
+        {
             let again = c.encode(&sig).unwrap();
             prop_assert_eq!(again.payload(), f.payload());
         }

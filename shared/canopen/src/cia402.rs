@@ -111,6 +111,56 @@ pub fn transition(state: State, cw: u16) -> State {
     }
 }
 
+/// A simulated drive's state machine (the slave side) with the fault
+/// reset's edge: a Fault is left on bit 7 rising, not on bit 7 held.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Drive {
+    state: State,
+    last_controlword: u16,
+}
+
+impl Default for Drive {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Drive {
+    /// Powered up: switch on disabled (after its own initialisation).
+    pub const fn new() -> Self {
+        Self {
+            state: State::SwitchOnDisabled,
+            last_controlword: 0,
+        }
+    }
+
+    pub fn state(&self) -> State {
+        self.state
+    }
+
+    /// A controlword from the master: the state it leads to.
+    pub fn controlword(&mut self, cw: u16) -> State {
+        let rising_reset = cw & 0x80 != 0 && self.last_controlword & 0x80 == 0;
+        self.state = match self.state {
+            State::Fault if rising_reset => State::SwitchOnDisabled,
+            State::Fault => State::Fault,
+            s => transition(s, cw & !0x80),
+        };
+        self.last_controlword = cw;
+        self.state
+    }
+
+    /// A fault of the drive's own (over-current, over-temperature).
+    pub fn fault(&mut self) {
+        self.state = State::Fault;
+    }
+
+    /// Whether it applies torque.
+    pub fn enabled(&self) -> bool {
+        self.state == State::OperationEnabled
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -188,6 +238,36 @@ mod tests {
             towards_operation(State::FaultReactionActive),
             None,
             "wait for it"
+        );
+    }
+
+    #[test]
+    fn a_simulated_drive_leaves_fault_on_the_reset_edge_only() {
+        let mut d = Drive::new();
+        for cw in [
+            controlword::SHUTDOWN,
+            controlword::SWITCH_ON,
+            controlword::ENABLE_OPERATION,
+        ] {
+            d.controlword(cw);
+        }
+        assert!(d.enabled());
+        d.fault();
+        assert_eq!(d.controlword(controlword::ENABLE_OPERATION), State::Fault);
+        assert_eq!(
+            d.controlword(controlword::FAULT_RESET),
+            State::SwitchOnDisabled
+        );
+        d.fault();
+        assert_eq!(
+            d.controlword(controlword::FAULT_RESET),
+            State::Fault,
+            "bit 7 held is no edge"
+        );
+        d.controlword(0);
+        assert_eq!(
+            d.controlword(controlword::FAULT_RESET),
+            State::SwitchOnDisabled
         );
     }
 }

@@ -257,6 +257,11 @@ impl Device {
         }
     }
 
+    /// Every object it describes (ARRAY and RECORD sections by their subs).
+    pub fn objects(&self) -> impl Iterator<Item = (&Object, &Entry)> {
+        self.objects.iter()
+    }
+
     pub fn entry(&self, object: Object) -> Option<&Entry> {
         self.objects.get(&object)
     }
@@ -524,8 +529,32 @@ mod tests {
         assert_eq!(bits(&drive, false, 1), 32, "controlword, target torque");
         assert_eq!(
             drive.entry(o(0x6076)).unwrap().default,
-            Some(40_000),
-            "40 N m in mN m"
+            Some(10_000),
+            "10 N m in mN m: 0.01 N m per mille"
+        );
+        let torque = read("rim-torque.eds");
+        let sub1 = |index| Object { index, sub: 1 };
+        torque
+            .require(&[
+                (sub1(0x6132), "decimal digits"),
+                (sub1(0x7130), "AI input PV"),
+            ])
+            .unwrap();
+        assert_eq!(
+            torque.mapping(true, 1).unwrap().unwrap().entries,
+            vec![(sub1(0x7130), 16)]
+        );
+        assert_eq!(torque.entry(sub1(0x6132)).unwrap().default, Some(2));
+        let brake = read("brake.eds");
+        brake
+            .require(&[
+                (sub1(0x6200), "write output"),
+                (sub1(0x6207), "error value"),
+            ])
+            .unwrap();
+        assert_eq!(
+            brake.mapping(false, 1).unwrap().unwrap().entries,
+            vec![(sub1(0x6200), 8)]
         );
         let incl = read("inclinometer.eds");
         incl.require(&[(o(0x6000), "resolution"), (o(0x6010), "slope long16")])

@@ -19,12 +19,16 @@
 //! and leaves SDO and heartbeat timeouts to the caller; the subset here is
 //! small, and every frame of it is tested (docs/CANOPEN.md).
 
+pub mod bus;
 pub mod cia402;
 pub mod eds;
 pub mod emcy;
 pub mod heartbeat;
+pub mod master;
 pub mod nmt;
+pub mod pdo;
 pub mod sdo;
+pub mod slave;
 
 pub use msgs::CanFrame;
 

@@ -154,6 +154,10 @@ impl Client {
         self.node
     }
 
+    pub fn timeout_s(&self) -> f64 {
+        self.timeout_s
+    }
+
     pub fn busy(&self) -> bool {
         self.pending.is_some()
     }

@@ -432,10 +432,15 @@ pub fn validate_chair(c: &ChairConfig) -> R {
 
     positive("driver.watchdog_s", c.driver.watchdog_s)?;
     positive("driver.torque_max_nm", c.driver.torque_max_nm)?;
-    c.can
-        .frames
-        .validate()
-        .map_err(|(key, reason)| ConfigError::invalid(&key, "(see reason)", reason))?;
+    positive("can.torque_range_nm", c.can.torque_range_nm)?;
+    positive("can.incl_range_deg", c.can.incl_range_deg)?;
+    if c.can.bus.trim().is_empty() {
+        return Err(ConfigError::invalid(
+            "can.bus",
+            "\"\"",
+            "must name the bus description (canopen/bus.toml)",
+        ));
+    }
     within(
         "can.sensor_window_fraction",
         c.can.sensor_window_fraction,
@@ -449,21 +454,8 @@ pub fn validate_chair(c: &ChairConfig) -> R {
             "must name a socketcan interface",
         ));
     }
-    let motor_range = c
-        .can
-        .frames
-        .motor_left
-        .range
-        .min(c.can.frames.motor_right.range);
-    if c.safety.motor_torque_max_nm > motor_range {
-        return Err(ConfigError::invalid(
-            "safety.motor_torque_max_nm",
-            c.safety.motor_torque_max_nm,
-            format!(
-                "exceeds what the motor command frames carry (can.frames.motor_*.range = {motor_range})"
-            ),
-        ));
-    }
+    // What the drives accept (their max torque 0x6072) is their
+    // description's: checked where the bus is read (`can::Codec::new`).
 
     if !["error", "warn", "info", "debug", "trace"].contains(&c.logging.level.as_str()) {
         return Err(ConfigError::invalid(

@@ -6,7 +6,8 @@
 //! One cycle:
 //! 1. Frames still queued answered an earlier SYNC too late (sensor frames
 //!    carry no tick): dropped and counted (`late_frames`).
-//! 2. SYNC(k) goes out.
+//! 2. SYNC(k) goes out (with its counter; a TIME object before it where the
+//!    ticks do not follow on: io's first cycle, a restart, skipped ticks).
 //! 3. Sensor frames are taken until the devices' burst has ended (a simulated
 //!    bus marks it), or all are in (a real bus), or the sensor window closes
 //!    (real time: `sensor_window_fraction` of the wait). A silent device costs
@@ -51,6 +52,9 @@ pub enum CycleError {
     Can(#[from] TransportError),
     #[error("{0}")]
     Chain(String),
+    /// A device did not boot (the first failure; every node's in the reports).
+    #[error("CANopen boot: {0}")]
+    Boot(canopen::master::BootError),
 }
 
 /// How io runs its cycle.
@@ -229,7 +233,9 @@ impl IoCycle {
         // Step 2.
         let cycle_start = clock.now_ns();
         marks[0] = cycle_start;
-        can.send(&self.gateway.sync(tick, stamp_ns))?;
+        for f in self.gateway.sync(tick, stamp_ns).into_iter().flatten() {
+            can.send(&f)?;
+        }
         can.flush()?;
         // Step 3.
         let wait = self.wait();
@@ -291,12 +297,12 @@ impl IoCycle {
         self.lost = !(heard && command.is_some());
         // Step 5.
         let frames = match &command {
-            Some(c) => self.gateway.command_frames(Some(c), tick),
+            Some(c) => self.gateway.command_frames(Some(c)),
             None => {
                 self.counters.missing_commands += 1;
                 let brake =
                     fallback_brake(&self.p.safety, self.speed.speed_mps(), slope_of(&sample));
-                self.gateway.fallback_frames(tick, brake)
+                self.gateway.fallback_frames(brake)
             }
         };
         for f in frames {
@@ -341,6 +347,53 @@ impl IoCycle {
         self.counters.skipped_ticks += behind;
         self.tick += behind;
         behind
+    }
+}
+
+/// Before io's first cycle (and before its [`IoCycle`] is made, whose
+/// deadlines start then): boot every device of `bus` (`canopen::master`:
+/// reset, identity, heartbeat, PDO mapping, profile, start); any other
+/// frame goes through `gateway`'s checks and error counters. Each node's
+/// outcome, or the first failure. Where the clock does not move while io
+/// waits (in process), the waits count as the boot's time, so a silent
+/// device times out there too.
+pub fn boot(
+    clock: &dyn Clock,
+    can: &mut dyn Transport,
+    bus: &canopen::bus::Bus,
+    gateway: &mut Gateway,
+) -> Result<Vec<canopen::master::NodeReport>, CycleError> {
+    const STEP: Duration = Duration::from_millis(1);
+    let t0 = clock.now_ns();
+    let mut waited_ns = 0u64;
+    let now_s = |waited: u64| clock.now_ns().saturating_sub(t0).max(waited) as f64 * 1e-9;
+    let mut out = Vec::new();
+    let mut boot =
+        canopen::master::Boot::new(bus.nodes.clone(), bus.times, 0.0, &mut |f| out.push(f));
+    loop {
+        for f in out.drain(..) {
+            can.send(&f)?;
+        }
+        can.flush()?;
+        if boot.finished() {
+            break;
+        }
+        let before = clock.now_ns();
+        match can.recv_timeout(STEP)? {
+            Some(f) => {
+                // What is not the boot's is still checked and counted.
+                gateway.on_late_frame(&f);
+                boot.on_frame(&f, now_s(waited_ns), &mut |f| out.push(f))
+            }
+            None if clock.now_ns() == before => waited_ns += STEP.as_nanos() as u64,
+            None => {}
+        }
+        waited_ns = waited_ns.max(clock.now_ns().saturating_sub(t0));
+        boot.poll(now_s(waited_ns), &mut |f| out.push(f));
+    }
+    match boot.first_error() {
+        Some(e) => Err(CycleError::Boot(e)),
+        None => Ok(boot.reports()),
     }
 }
 

@@ -12,7 +12,7 @@ use std::rc::Rc;
 
 const PERIOD_NS: u64 = 10_000_000;
 
-/// The shipped chair's CAN table and safety limits (never a copy).
+/// The shipped chair's CAN parameters and safety limits (never a copy).
 #[derive(Deserialize)]
 struct Shipped {
     can: can::CanParams,
@@ -21,6 +21,18 @@ struct Shipped {
 
 fn shipped() -> Shipped {
     toml::from_str(include_str!("../../../config/chair.toml")).expect("config/chair.toml")
+}
+
+/// The shipped bus's codec at 100 Hz.
+fn codec() -> Codec {
+    let s = shipped();
+    Codec::new(
+        can::shipped_bus(),
+        &s.can,
+        1e9 / PERIOD_NS as f64,
+        s.safety.motor_torque_max_nm,
+    )
+    .expect("the shipped bus fits the shipped chair")
 }
 
 #[derive(Clone, Default)]
@@ -59,7 +71,7 @@ impl FakeBus {
     fn new(clock: &FakeClock, marks_bursts: bool) -> Self {
         Self {
             clock: clock.clone(),
-            codec: Codec::new(&shipped().can.frames),
+            codec: codec(),
             queue: VecDeque::new(),
             answer_ns: 200_000,
             silent: Vec::new(),
@@ -75,7 +87,7 @@ impl FakeBus {
             incl2_rad: incl_rad,
             ..Default::default()
         };
-        can::sensor_frames(&self.codec, &s, &mut Default::default())
+        can::sensor_frames(&self.codec, &s, Default::default(), &mut Default::default())
             .into_iter()
             .flatten()
             .filter(|f| !self.silent.contains(&f.id))
@@ -212,7 +224,7 @@ fn rig(realtime: bool, ticks: u64, script: &[Answer]) -> Rig {
         first_tick: 0,
         ticks: Some(ticks),
     };
-    let io = IoCycle::new(p, Gateway::new(Codec::new(&s.can.frames)), &clock);
+    let io = IoCycle::new(p, Gateway::new(codec()), &clock);
     Rig {
         bus: FakeBus::new(&clock, !realtime),
         chain: FakeChain {
@@ -290,7 +302,7 @@ fn a_command_of_an_older_tick_is_stale_and_not_sent() {
 #[test]
 fn a_silent_device_costs_the_sensor_window_never_the_command() {
     let mut r = rig(true, 10, &[FAST]);
-    r.bus.silent = vec![shipped().can.frames.incl2.id];
+    r.bus.silent = vec![codec().incl_cob_ids()[1]];
     let c = r.cycle();
     assert!(!c.complete);
     assert_eq!(r.io.counters().incomplete_cycles, 1);

@@ -1,17 +1,21 @@
 //! The simulated devices on the chair's CAN bus: the chair (plant), its user,
 //! its sensors and the motor driver with its own command watchdog. They speak
-//! only CAN frames: on each SYNC they advance exactly one period with the last
-//! command and answer with the cycle's sensor frames. The plant service is a
+//! only CANopen frames, as the shipped descriptions (`can::shipped_bus`) map
+//! them: on each SYNC they advance exactly one period with the last command
+//! and answer with the cycle's sensor PDOs. The plant service is a
 //! thin loop around [`SimulatedChair`]; `chair sim` wires it to a gateway in
 //! one process, so both see the same quantised values.
 
 use crate::faults::{DeviceFaults, FaultSpec};
+use crate::nodes::SimNodes;
 use crate::plant::RoadError;
 use crate::plant::{DriveInput, Human, Plant, Rig, Road};
 use crate::scenario::Scenario;
 use crate::sensors::{SensorReading, Sensors};
 use crate::user;
-use can::{Codec, CommandAssembler, DriveCommand, ErrorCounters, Signal, sensor_frames};
+use can::{
+    Codec, CommandAssembler, DriveCommand, DriveStatus, ErrorCounters, Signal, sensor_frames,
+};
 use chair_config::ChairConfig;
 use msgs::{CanFrame, PlantTruth};
 use onboard::lti::LtiError;
@@ -38,7 +42,6 @@ impl MotorDriver {
             last: DriveCommand {
                 tau_nm: [0.0; 2],
                 brake: true,
-                tick: 0,
             },
             fresh: false,
             missed: 0,
@@ -92,10 +95,20 @@ pub struct SimulatedChair {
     faults: DeviceFaults,
     period_ns: u64,
     t_s: f64,
-    /// Tick of the last SYNC; `None` before the first.
-    last_tick: Option<u64>,
+    /// Tick and counter of the last SYNC; `None` before the first.
+    last_tick: Option<(u64, u8)>,
+    /// The tick a TIME object gave for the next SYNC.
+    time_tick: Option<u64>,
+    /// The torque each drive applies this period (its torque actual).
+    applied_nm: [f64; 2],
+    last_counts: Option<[i32; 2]>,
+    /// The devices' CANopen side: io boots them; only operational ones
+    /// send, only enabled drives apply torque.
+    nodes: SimNodes,
     frames: Vec<CanFrame>,
 }
+/// A SYNC counter's overflow (CiA 301 0x1019): counters run 1..=240.
+const SYNC_OVERFLOW: u64 = 240;
 
 impl SimulatedChair {
     pub fn new(cfg: &ChairConfig, scenario: &Scenario) -> Result<Self, SimError> {
@@ -128,20 +141,30 @@ impl SimulatedChair {
             ),
             driver: MotorDriver::new(&cfg.driver, t_s),
             human,
-            codec: Codec::new(&cfg.can.frames),
+            codec: Codec::new(
+                can::shipped_bus(),
+                &cfg.can,
+                cfg.rate_hz,
+                cfg.safety.motor_torque_max_nm,
+            )
+            .map_err(SimError::Bus)?,
             commands: CommandAssembler::default(),
             errors: ErrorCounters::default(),
             faults: DeviceFaults::new(&scenario.faults, scenario.seed),
             period_ns: (t_s * 1e9).round() as u64,
             t_s,
             last_tick: None,
+            time_tick: None,
+            applied_nm: [0.0; 2],
+            last_counts: None,
+            nodes: SimNodes::new(can::shipped_bus()).map_err(SimError::Bus)?,
             frames: Vec::with_capacity(80),
         })
     }
 
     /// A device fault from now on (`chair fault`), timed from the current tick.
     pub fn inject(&mut self, mut spec: FaultSpec) {
-        spec.at_s = self.last_tick.unwrap_or(0) as f64 * self.t_s;
+        spec.at_s = self.last_tick.map_or(0, |(t, _)| t) as f64 * self.t_s;
         self.faults.inject(spec);
     }
 
@@ -156,6 +179,12 @@ impl SimulatedChair {
         reply: &mut dyn FnMut(CanFrame),
         truth: &mut dyn FnMut(PlantTruth),
     ) {
+        if can::is_service(f.id) {
+            // NMT and SDO: the devices' CANopen side, at the plant's time.
+            let now_s = self.last_tick.map_or(0, |(t, _)| t) as f64 * self.t_s;
+            self.nodes.on_service(f, now_s, reply);
+            return;
+        }
         let sig = match self.codec.decode(f) {
             Ok(sig) => sig,
             Err(e) => {
@@ -164,55 +193,118 @@ impl SimulatedChair {
             }
         };
         match sig {
-            Signal::Sync { tick } => {
-                let tick = u64::from(tick);
-                if let Some(last) = self.last_tick {
-                    // Bounded, so a corrupted or wrapped SYNC counter cannot stall the bus.
+            Signal::Time { tick } => self.time_tick = Some(tick),
+            Signal::Sync { counter } => {
+                // The tick: the TIME object's where io sent one (after a
+                // gap), else the counter's step from the last SYNC.
+                let tick = match (self.time_tick.take(), self.last_tick) {
+                    (Some(t), _) => t,
+                    (None, Some((last, c))) => {
+                        last + (u64::from(counter) + SYNC_OVERFLOW - u64::from(c) - 1)
+                            % SYNC_OVERFLOW
+                            + 1
+                    }
+                    (None, None) => u64::from(counter) - 1,
+                };
+                self.commands.on_sync();
+                if let Some((last, _)) = self.last_tick {
+                    // Bounded, so a corrupted TIME cannot stall the bus.
                     for skipped in last + 1..tick.min(last + 1 + MAX_CATCH_UP_TICKS) {
                         self.advance();
                         truth(self.plant.truth_message(skipped, skipped * self.period_ns));
                     }
                     self.advance();
                 }
-                self.last_tick = Some(tick);
+                self.last_tick = Some((tick, counter));
                 let stamp_ns = tick * self.period_ns;
                 let t_s = tick as f64 * self.t_s;
                 let mut sample = self.sensors.sample(tick, stamp_ns, &self.plant);
                 self.faults.on_readings(t_s, &mut sample);
+                let drives = [0, 1].map(|i| DriveStatus {
+                    statusword: self.nodes.statusword(i),
+                    torque_nm: self.applied_nm[i],
+                });
                 self.frames.clear();
+                // Only operational devices send their process data.
+                let sending = {
+                    let [t, d, n] = [
+                        self.nodes.torque_operational(),
+                        self.nodes.drive_operational(),
+                        self.nodes.incl_operational(),
+                    ];
+                    [t[0], t[1], d[0], d[1], n[0], n[1]]
+                };
                 self.frames.extend(
-                    sensor_frames(&self.codec, &sample, &mut self.errors)
+                    sensor_frames(&self.codec, &sample, drives, &mut self.errors)
                         .into_iter()
-                        .flatten(),
+                        .zip(sending)
+                        .filter_map(|(f, on)| f.filter(|_| on)),
                 );
                 if !self.faults.is_empty() {
-                    let table = *self.codec.table();
+                    let torque = self.codec.torque_cob_ids();
+                    let drive = self.codec.drive_status_cob_ids();
+                    let incl = self.codec.incl_cob_ids();
                     let id_of = |r: SensorReading| match r {
-                        SensorReading::TorqueLeft => table.torque_left.id,
-                        SensorReading::TorqueRight => table.torque_right.id,
-                        SensorReading::EncoderLeft => table.encoder_left.id,
-                        SensorReading::EncoderRight => table.encoder_right.id,
-                        SensorReading::Incl1 => table.incl1.id,
-                        SensorReading::Incl2 => table.incl2.id,
+                        SensorReading::TorqueLeft => torque[0],
+                        SensorReading::TorqueRight => torque[1],
+                        SensorReading::EncoderLeft => drive[0],
+                        SensorReading::EncoderRight => drive[1],
+                        SensorReading::Incl1 => incl[0],
+                        SensorReading::Incl2 => incl[1],
                     };
                     self.faults.on_frames(t_s, &mut self.frames, &id_of);
                 }
                 for frame in self.frames.drain(..) {
                     reply(frame);
                 }
-                let status = Signal::MotorStatus {
-                    flags: u8::from(self.plant.state().brake)
-                        | (u8::from(self.driver.tripped()) << 1),
-                    errors: self.errors.total().min(255) as u8,
-                    tick: tick as u16,
+                // The drives' velocity, every n-th SYNC (counts/s over the
+                // last period, as their encoders saw it).
+                let counts = [sample.encoder_left_counts, sample.encoder_right_counts];
+                let per_s = |i: usize| {
+                    let last = self.last_counts.unwrap_or(counts)[i];
+                    (f64::from(counts[i].wrapping_sub(last)) / self.t_s).round() as i32
                 };
-                if let Ok(frame) = self.codec.encode(&status) {
-                    reply(frame);
+                let velocity = [per_s(0), per_s(1)];
+                self.last_counts = Some(counts);
+                if self.codec.velocity_due(counter) {
+                    let on = self.nodes.drive_operational();
+                    for (s, on) in [
+                        Signal::VelocityLeft {
+                            counts_per_s: velocity[0],
+                        },
+                        Signal::VelocityRight {
+                            counts_per_s: velocity[1],
+                        },
+                    ]
+                    .into_iter()
+                    .zip(on)
+                    {
+                        if let (true, Ok(frame)) = (on, self.codec.encode(&s)) {
+                            reply(frame);
+                        }
+                    }
                 }
+                self.nodes.poll(t_s, reply);
                 truth(self.plant.truth_message(tick, stamp_ns));
             }
             other => {
-                if self.commands.accept(&other)
+                // A device takes its command PDO only while operational; a
+                // drive's controlword moves its state machine.
+                let taken = match other {
+                    Signal::CommandLeft { controlword, .. }
+                    | Signal::CommandRight { controlword, .. } => {
+                        let side = usize::from(matches!(other, Signal::CommandRight { .. }));
+                        let on = self.nodes.drive_operational()[side];
+                        if on {
+                            self.nodes.controlword(side, controlword);
+                        }
+                        on
+                    }
+                    Signal::Brake { .. } => self.nodes.brake_operational(),
+                    _ => false,
+                };
+                if taken
+                    && self.commands.accept(&other)
                     && let Some(c) = self.commands.take()
                 {
                     self.driver.command(c);
@@ -222,7 +314,18 @@ impl SimulatedChair {
     }
 
     fn advance(&mut self) {
-        let input = self.driver.on_sync();
+        let mut input = self.driver.on_sync();
+        // A drive not enabled gives no torque; a brake not operational
+        // holds (its output's error value: off, engaged).
+        for (tau, on) in input.tau_m_nm.iter_mut().zip(self.nodes.drive_enabled()) {
+            if !on {
+                *tau = 0.0;
+            }
+        }
+        if !self.nodes.brake_operational() {
+            input.brake = true;
+        }
+        self.applied_nm = input.tau_m_nm;
         self.plant.advance(input, self.human.as_mut());
     }
 
@@ -245,6 +348,8 @@ pub enum SimError {
     Cycle(String),
     /// Zeroing the inclinometers failed (`calibration`).
     Calibration(String),
+    /// The bus's descriptions do not fit the chair.
+    Bus(String),
 }
 
 impl std::fmt::Display for SimError {
@@ -255,6 +360,7 @@ impl std::fmt::Display for SimError {
             Self::Rig(e) => write!(f, "rig: {e}"),
             Self::Cycle(e) => write!(f, "io cycle: {e}"),
             Self::Calibration(e) => write!(f, "zeroing the inclinometers: {e}"),
+            Self::Bus(e) => write!(f, "CAN bus: {e}"),
         }
     }
 }
@@ -282,7 +388,6 @@ mod tests {
         let cmd = DriveCommand {
             tau_nm: [80.0, -3.0],
             brake: false,
-            tick: 1,
         };
         d.command(cmd);
         // Clamped to the driver's own limit.

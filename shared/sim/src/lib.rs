@@ -19,6 +19,7 @@ pub mod faults;
 pub mod invariants;
 pub mod load;
 pub mod metrics;
+pub mod nodes;
 pub mod plant;
 pub mod prbs;
 pub mod pushrim;

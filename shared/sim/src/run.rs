@@ -198,7 +198,17 @@ pub fn run(
         first_tick: 0,
         ticks: Some(ticks),
     };
-    let mut io = IoCycle::new(params, Gateway::new(Codec::new(&cfg.can.frames)), &Frozen);
+    let codec = Codec::new(
+        can::shipped_bus(),
+        &cfg.can,
+        cfg.rate_hz,
+        cfg.safety.motor_torque_max_nm,
+    )
+    .map_err(SimError::Bus)?;
+    let mut gateway = Gateway::new(codec);
+    io_cycle::boot(&Frozen, &mut bus, can::shipped_bus(), &mut gateway)
+        .map_err(|e| SimError::Cycle(e.to_string()))?;
+    let mut io = IoCycle::new(params, gateway, &Frozen);
     let mut records = Vec::with_capacity(ticks as usize);
     while !io.finished() {
         let c = io

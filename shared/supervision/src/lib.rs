@@ -25,7 +25,8 @@ use std::path::Path;
 
 /// The configuration a set starts from, written into `dir`: chair.toml with
 /// every override applied (the services read it, no `--set` re-serialised
-/// into their command lines) and iceoryx2.toml copied from `config_dir`.
+/// into their command lines), iceoryx2.toml and the CANopen bus description's
+/// folder (`can.bus` and the EDS files beside it) copied from `config_dir`.
 pub fn write_resolved(
     dir: &Path,
     config_dir: &Path,
@@ -40,6 +41,28 @@ pub fn write_resolved(
     if iox.exists() {
         std::fs::copy(&iox, dir.join("iceoryx2.toml"))
             .with_context(|| format!("copying {}", iox.display()))?;
+    }
+    let bus = Path::new(&chair.can.bus);
+    let from = config_dir.join(bus);
+    let (Some(from_dir), Some(rel_dir)) = (from.parent(), bus.parent()) else {
+        anyhow::bail!("can.bus = {:?} names no file", chair.can.bus);
+    };
+    if !from.is_file() {
+        anyhow::bail!(
+            "the bus description {} (can.bus) is missing",
+            from.display()
+        );
+    }
+    let to_dir = dir.join(rel_dir);
+    std::fs::create_dir_all(&to_dir).with_context(|| format!("creating {}", to_dir.display()))?;
+    for entry in
+        std::fs::read_dir(from_dir).with_context(|| format!("reading {}", from_dir.display()))?
+    {
+        let path = entry?.path();
+        if path.is_file() {
+            let to = to_dir.join(path.file_name().unwrap_or_default());
+            std::fs::copy(&path, &to).with_context(|| format!("copying {}", path.display()))?;
+        }
     }
     Ok(())
 }

@@ -1,12 +1,17 @@
 //! `canprobe`: exercise the chair's socketcan transport against a kernel CAN
 //! interface, in the notation of can-utils (`123#DEADBEEF`), so its frames can
-//! be checked with `candump` and `cansend`.
+//! be checked with `candump` and `cansend`; and boot the chair's CANopen
+//! devices (`canopen::master`) on it, then run SYNC cycles against them, so
+//! the master meets another stack's devices (python-canopen's, in the vcan
+//! guest).
 
 use can::Transport;
 use can::socket::SocketTransport;
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 use std::time::Duration;
+
+mod boot;
 
 #[derive(Parser)]
 #[command(
@@ -34,6 +39,25 @@ enum Cmd {
         #[arg(long, default_value_t = 10.0)]
         timeout_s: f64,
     },
+    /// Boot the devices of a bus description (reset, identity, heartbeat,
+    /// PDO mapping, profile, start), print each one's outcome and boot time,
+    /// then run SYNC cycles: each drive commanded `--torque-per-mille`, and
+    /// the transmit PDOs of the last cycle printed as NAME 0xINDEXsubS=VALUE.
+    /// Fails if any device did not boot or any cycle missed a PDO.
+    Boot {
+        /// The bus description (its EDS files beside it)
+        #[arg(long, default_value = "config/canopen/bus.toml")]
+        bus: std::path::PathBuf,
+        /// SYNC cycles after the boot
+        #[arg(long, default_value_t = 10)]
+        cycles: u32,
+        /// Their period (ms); the transmit PDOs are awaited for 80 % of it
+        #[arg(long, default_value_t = 10)]
+        period_ms: u64,
+        /// Target torque sent to each drive (per mille of its rated torque)
+        #[arg(long, default_value_t = 0)]
+        torque_per_mille: i16,
+    },
 }
 
 fn parse(frame: &str) -> Result<msgs::CanFrame, String> {
@@ -58,6 +82,18 @@ fn main() -> ExitCode {
         let mut t = SocketTransport::open(&cli.interface).map_err(|e| e.to_string())?;
         match cli.command {
             Cmd::Send { frame } => t.send(&parse(&frame)?).map_err(|e| e.to_string()),
+            Cmd::Boot {
+                bus,
+                cycles,
+                period_ms,
+                torque_per_mille,
+            } => boot::run(
+                &mut t,
+                &bus,
+                cycles,
+                Duration::from_millis(period_ms.max(1)),
+                torque_per_mille,
+            ),
             Cmd::Recv { count, timeout_s } => {
                 for _ in 0..count {
                     let f = t

@@ -1,0 +1,310 @@
+//! The chair's bus as `config/canopen/bus.toml` describes it: its devices
+//! (name, node id, description, profile), the heartbeat they produce, the
+//! boot's timeouts and the bit rate; and the load the cyclic traffic puts
+//! on it.
+
+use crate::eds::Device;
+use crate::master::{BootTimes, NodeConfig, cst_drive_profile};
+use crate::pdo::Pdo;
+use crate::{NodeId, cob};
+use serde::Deserialize;
+use std::path::Path;
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct BusFile {
+    bitrate_kbit_s: u32,
+    heartbeat_ms: u16,
+    boot_up_timeout_s: f64,
+    sdo_timeout_s: f64,
+    start_timeout_s: f64,
+    device: Vec<DeviceEntry>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct DeviceEntry {
+    name: String,
+    node: u8,
+    eds: String,
+    #[serde(default)]
+    profile: Option<Profile>,
+}
+
+/// What the master sets up beyond CiA 301.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Profile {
+    /// CiA 402 in cyclic synchronous torque, enabled at boot.
+    CstDrive,
+}
+
+/// The bus: its devices as the master boots them.
+#[derive(Debug, Clone)]
+pub struct Bus {
+    pub bitrate_kbit_s: u32,
+    pub times: BootTimes,
+    pub nodes: Vec<NodeConfig>,
+}
+
+/// CiA 301's bit rates (kbit/s).
+pub const BIT_RATES_KBIT_S: [u32; 8] = [10, 20, 50, 125, 250, 500, 800, 1000];
+
+impl Bus {
+    /// Read the bus description at `path`; the EDS files it names are beside it.
+    pub fn load(path: &Path) -> Result<Self, String> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
+        let dir = path.parent().unwrap_or(Path::new(".")).to_path_buf();
+        Self::parse(path, &text, &|name| {
+            std::fs::read_to_string(dir.join(name)).map_err(|e| e.to_string())
+        })
+    }
+
+    /// A bus description's `text` (`origin` names it in errors); `eds`
+    /// gives the text of a description it names.
+    pub fn parse(
+        origin: &Path,
+        text: &str,
+        eds: &dyn Fn(&str) -> Result<String, String>,
+    ) -> Result<Self, String> {
+        let path = origin;
+        let at = |what: String| format!("{}: {what}", path.display());
+        let file: BusFile = toml::from_str(text).map_err(|e| at(e.to_string()))?;
+        if !BIT_RATES_KBIT_S.contains(&file.bitrate_kbit_s) {
+            return Err(at(format!(
+                "bitrate_kbit_s = {} is none of CiA 301's {BIT_RATES_KBIT_S:?}",
+                file.bitrate_kbit_s
+            )));
+        }
+        if file.heartbeat_ms == 0 {
+            return Err(at(
+                "heartbeat_ms = 0: the master watches every device's heartbeat".into(),
+            ));
+        }
+        for (key, v) in [
+            ("boot_up_timeout_s", file.boot_up_timeout_s),
+            ("sdo_timeout_s", file.sdo_timeout_s),
+            ("start_timeout_s", file.start_timeout_s),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(at(format!("{key} = {v} must be positive")));
+            }
+        }
+        let mut nodes: Vec<NodeConfig> = Vec::new();
+        for d in &file.device {
+            let node = NodeId::new(d.node)
+                .ok_or_else(|| at(format!("device {}: node {} is not 1..=127", d.name, d.node)))?;
+            if let Some(other) = nodes.iter().find(|n| n.node == node || n.name == d.name) {
+                return Err(at(format!(
+                    "device {} (node {}) clashes with device {} (node {})",
+                    d.name,
+                    d.node,
+                    other.name,
+                    other.node.get()
+                )));
+            }
+            let eds = eds(&d.eds)
+                .map_err(|e| at(format!("device {}: cannot read {}: {e}", d.name, d.eds)))?;
+            let device = Device::parse(&d.eds, &eds, node)
+                .map_err(|e| at(format!("device {}: {e}", d.name)))?;
+            // Every PDO it has must be one a frame carries.
+            for transmit in [false, true] {
+                for n in 1..=4 {
+                    Pdo::of(&device, node, transmit, n)
+                        .map_err(|e| at(format!("device {}: {e}", d.name)))?;
+                }
+            }
+            nodes.push(NodeConfig {
+                name: d.name.clone(),
+                node,
+                device,
+                heartbeat_ms: file.heartbeat_ms,
+                profile: match d.profile {
+                    Some(Profile::CstDrive) => cst_drive_profile(),
+                    None => Vec::new(),
+                },
+            });
+        }
+        Ok(Self {
+            bitrate_kbit_s: file.bitrate_kbit_s,
+            times: BootTimes {
+                boot_up_s: file.boot_up_timeout_s,
+                sdo_s: file.sdo_timeout_s,
+                start_s: file.start_timeout_s,
+            },
+            nodes,
+        })
+    }
+
+    /// The node called `name`.
+    pub fn node(&self, name: &str) -> Option<&NodeConfig> {
+        self.nodes.iter().find(|n| n.name == name)
+    }
+
+    /// The cyclic traffic at `sync_hz` (a SYNC with its counter, the
+    /// synchronous PDOs each way, every device's heartbeat).
+    pub fn cyclic_load(&self, sync_hz: f64) -> Load {
+        let mut frames = vec![LoadLine {
+            what: "SYNC (counter)".into(),
+            cob_id: cob::SYNC,
+            dlc: 1,
+            per_s: sync_hz,
+        }];
+        for n in &self.nodes {
+            for transmit in [false, true] {
+                for k in 1..=4 {
+                    let Ok(Some(p)) = Pdo::of(&n.device, n.node, transmit, k) else {
+                        continue;
+                    };
+                    let every = f64::from(p.transmission_type.clamp(1, 240));
+                    frames.push(LoadLine {
+                        what: format!(
+                            "{} {}PDO {k}{}",
+                            n.name,
+                            if transmit { "T" } else { "R" },
+                            if every > 1.0 {
+                                format!(" (every {every} SYNC)")
+                            } else {
+                                String::new()
+                            }
+                        ),
+                        cob_id: p.cob_id,
+                        dlc: p.dlc(),
+                        per_s: sync_hz / every,
+                    });
+                }
+            }
+            frames.push(LoadLine {
+                what: format!("{} heartbeat", n.name),
+                cob_id: cob::heartbeat(n.node),
+                dlc: 1,
+                per_s: 1000.0 / f64::from(n.heartbeat_ms.max(1)),
+            });
+        }
+        Load { frames }
+    }
+}
+
+/// One kind of frame of the cyclic traffic.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LoadLine {
+    pub what: String,
+    pub cob_id: u32,
+    pub dlc: u8,
+    pub per_s: f64,
+}
+
+/// The worst-case length of a standard (11-bit) data frame of `dlc` bytes
+/// on the wire, with the most stuff bits and the 3-bit interframe space
+/// (Davis, Burns, Bril, Lukkien 2007, "Controller Area Network (CAN)
+/// schedulability analysis: refuted, revisited and revised", eq. 3).
+pub fn worst_case_bits(dlc: u8) -> u32 {
+    let n = u32::from(dlc);
+    47 + 8 * n + (34 + 8 * n - 1) / 4
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Load {
+    pub frames: Vec<LoadLine>,
+}
+
+impl Load {
+    /// Bits on the bus per second, worst case.
+    pub fn bits_per_s(&self) -> f64 {
+        self.frames
+            .iter()
+            .map(|l| f64::from(worst_case_bits(l.dlc)) * l.per_s)
+            .sum()
+    }
+
+    /// The share of a bus of `kbit_s` it takes.
+    pub fn share(&self, kbit_s: u32) -> f64 {
+        self.bits_per_s() / (f64::from(kbit_s) * 1000.0)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn shipped() -> Bus {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/canopen/bus.toml");
+        Bus::load(&path).unwrap()
+    }
+
+    #[test]
+    fn the_shipped_bus_has_the_chairs_seven_devices_and_fits_at_250_kbit_s() {
+        let bus = shipped();
+        assert_eq!(bus.nodes.len(), 7);
+        assert_eq!(bus.node("drive_right").unwrap().node.get(), 2);
+        assert!(!bus.node("drive_left").unwrap().profile.is_empty());
+        assert!(bus.node("brake").unwrap().profile.is_empty());
+        let load = bus.cyclic_load(100.0);
+        // SYNC, 2 x (RPDO 1, TPDO 1, TPDO 2), 2 + 2 TPDO 1, brake RPDO 1, 7 heartbeats.
+        assert_eq!(load.frames.len(), 1 + 6 + 4 + 1 + 7);
+        assert!(load.share(250) <= 0.5, "{:.3}", load.share(250));
+        assert!((load.share(500) - load.share(250) / 2.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn frame_lengths_are_the_worst_case_with_stuff_bits() {
+        // 0 bytes: 47 bits + 8 stuff bits; 8 bytes: 111 + 24.
+        assert_eq!(worst_case_bits(0), 55);
+        assert_eq!(worst_case_bits(8), 135);
+        assert_eq!(worst_case_bits(2), 75);
+    }
+
+    #[test]
+    fn a_bad_bus_description_is_told_by_file_device_and_key() {
+        let dir = std::env::temp_dir().join(format!("canopen-bus-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let shipped_dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/canopen");
+        let text = std::fs::read_to_string(shipped_dir.join("bus.toml")).unwrap();
+        for f in [
+            "hub-drive.eds",
+            "inclinometer.eds",
+            "rim-torque.eds",
+            "brake.eds",
+        ] {
+            std::fs::copy(shipped_dir.join(f), dir.join(f)).unwrap();
+        }
+        let attempt = |text: &str| {
+            let p = dir.join("bus.toml");
+            std::fs::write(&p, text).unwrap();
+            Bus::load(&p).unwrap_err()
+        };
+        let e = attempt(&text.replace("node = 0x12", "node = 0x11"));
+        assert!(
+            e.ends_with("device incl2 (node 17) clashes with device incl1 (node 17)"),
+            "{e}"
+        );
+        let e = attempt(&text.replace("node = 0x31", "node = 200"));
+        assert!(e.ends_with("device brake: node 200 is not 1..=127"), "{e}");
+        let e = attempt(&text.replace("bitrate_kbit_s = 250", "bitrate_kbit_s = 300"));
+        assert!(
+            e.contains("bitrate_kbit_s = 300 is none of CiA 301's"),
+            "{e}"
+        );
+        let e = attempt(&text.replace("\"brake.eds\"", "\"nowhere.eds\""));
+        assert!(e.contains("device brake: cannot read nowhere.eds"), "{e}");
+        let e = attempt(&text.replace("profile = \"cst-drive\"", "profile = \"servo\""));
+        assert!(e.contains("unknown variant `servo`"), "{e}");
+        // A description with a PDO over 8 bytes.
+        let drive = std::fs::read_to_string(dir.join("hub-drive.eds")).unwrap();
+        std::fs::write(
+            dir.join("long.eds"),
+            drive.replace("DefaultValue=0x60640020", "DefaultValue=0x60640020\n\n[1A00sub4]\nParameterName=Mapping entry 4\nObjectType=0x7\nDataType=0x0007\nAccessType=rw\nDefaultValue=0x606C0020")
+                .replacen("DefaultValue=3\nPDOMapping=0\n\n[1A00sub1]", "DefaultValue=4\nPDOMapping=0\n\n[1A00sub1]", 1),
+        )
+        .unwrap();
+        let e = attempt(&text.replacen("\"hub-drive.eds\"", "\"long.eds\"", 1));
+        assert!(
+            e.contains(
+                "device drive_left: long.eds: TPDO 1 (1A00) maps 96 bits: over a frame's 8 bytes"
+            ),
+            "{e}"
+        );
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}

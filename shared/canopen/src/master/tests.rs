@@ -1,0 +1,344 @@
+//! The master boots the chair's devices, played by [`Slave`]s from the
+//! shipped descriptions, frame by frame on fake time; and fails each way a
+//! boot fails, naming the node and the object.
+
+use super::*;
+use crate::slave::{Event, Slave};
+use std::collections::VecDeque;
+
+const TIMES: BootTimes = BootTimes {
+    boot_up_s: 2.0,
+    sdo_s: 0.1,
+    start_s: 0.5,
+};
+
+fn text(file: &str) -> String {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../config/canopen")
+        .join(file);
+    std::fs::read_to_string(path).unwrap()
+}
+
+fn description(file: &str, node: NodeId) -> Device {
+    Device::parse(file, &text(file), node).unwrap()
+}
+
+fn id(n: u8) -> NodeId {
+    NodeId::new(n).unwrap()
+}
+
+/// The chair's seven devices: (name, node, file, a drive).
+const DEVICES: [(&str, u8, &str, bool); 7] = [
+    ("drive_left", 0x01, "hub-drive.eds", true),
+    ("drive_right", 0x02, "hub-drive.eds", true),
+    ("incl1", 0x11, "inclinometer.eds", false),
+    ("incl2", 0x12, "inclinometer.eds", false),
+    ("torque_left", 0x21, "rim-torque.eds", false),
+    ("torque_right", 0x22, "rim-torque.eds", false),
+    ("brake", 0x31, "brake.eds", false),
+];
+
+fn configs() -> Vec<NodeConfig> {
+    DEVICES
+        .iter()
+        .map(|&(name, n, file, drive)| NodeConfig {
+            name: name.into(),
+            node: id(n),
+            device: description(file, id(n)),
+            heartbeat_ms: 100,
+            profile: if drive { cst_drive_profile() } else { vec![] },
+        })
+        .collect()
+}
+
+/// A device on the bench: its node, when it powers up, and a drive's
+/// state machine where it is one.
+struct Device_ {
+    slave: Slave,
+    power_on_s: Option<f64>,
+    drive: Option<cia402::Drive>,
+}
+
+struct Bench {
+    boot: Boot,
+    devices: Vec<Device_>,
+    now_s: f64,
+    /// Frames on the bus, (from the master, frame).
+    bus: VecDeque<(bool, CanFrame)>,
+    log: Vec<(f64, CanFrame)>,
+    /// Frames on this COB-ID from the devices are lost.
+    mute: Option<u32>,
+}
+
+impl Bench {
+    fn new(configs: Vec<NodeConfig>, devices: Vec<Device_>) -> Self {
+        let mut bus = VecDeque::new();
+        let boot = Boot::new(configs, TIMES, 0.0, &mut |f| bus.push_back((true, f)));
+        Self {
+            boot,
+            devices,
+            now_s: 0.0,
+            bus,
+            log: Vec::new(),
+            mute: None,
+        }
+    }
+
+    /// Every device as the shipped descriptions have it, powered at 0.
+    fn chair() -> Self {
+        let devices = DEVICES
+            .iter()
+            .map(|&(_, n, file, drive)| Device_ {
+                slave: Slave::new(&description(file, id(n)), id(n)),
+                power_on_s: Some(0.0),
+                drive: drive.then(cia402::Drive::new),
+            })
+            .collect();
+        Self::new(configs(), devices)
+    }
+
+    fn device(&mut self, node: u8) -> &mut Device_ {
+        self.devices
+            .iter_mut()
+            .find(|d| d.slave.node() == id(node))
+            .unwrap()
+    }
+
+    /// Run until the boot has ended (or 10 s), in 1 ms steps.
+    fn run(&mut self) {
+        while !self.boot.finished() && self.now_s < 10.0 {
+            let now = self.now_s;
+            let mut from_devices = Vec::new();
+            for d in &mut self.devices {
+                if d.power_on_s.is_some_and(|t| t <= now) {
+                    d.power_on_s = None;
+                    d.slave.boot(true, now, &mut |f| from_devices.push(f));
+                }
+            }
+            while let Some((from_master, f)) = self.bus.pop_front() {
+                self.log.push((now, f));
+                if from_master {
+                    for d in &mut self.devices {
+                        let event = d.slave.on_frame(&f, now, &mut |r| from_devices.push(r));
+                        if let (Some(Event::Written(o)), Some(drive)) = (event, d.drive.as_mut()) {
+                            if o.index == 0x6060 {
+                                let mode = d.slave.get(o).unwrap();
+                                d.slave.set(
+                                    Object {
+                                        index: 0x6061,
+                                        sub: 0,
+                                    },
+                                    mode,
+                                );
+                            }
+                            if o.index == 0x6040 {
+                                let cw = d.slave.get(o).unwrap() as u16;
+                                let s = drive.controlword(cw);
+                                d.slave.set(
+                                    Object {
+                                        index: 0x6041,
+                                        sub: 0,
+                                    },
+                                    i64::from(s.statusword()),
+                                );
+                            }
+                        }
+                    }
+                } else {
+                    let bus = &mut self.bus;
+                    self.boot
+                        .on_frame(&f, now, &mut |r| bus.push_back((true, r)));
+                }
+                self.carry(&mut from_devices);
+            }
+            for d in &mut self.devices {
+                d.slave.poll(now, &mut |f| from_devices.push(f));
+            }
+            self.carry(&mut from_devices);
+            let bus = &mut self.bus;
+            self.boot.poll(now, &mut |r| bus.push_back((true, r)));
+            self.now_s += 0.001;
+        }
+    }
+
+    fn carry(&mut self, from_devices: &mut Vec<CanFrame>) {
+        for r in from_devices.drain(..) {
+            if Some(r.id) != self.mute {
+                self.bus.push_back((false, r));
+            }
+        }
+    }
+
+    fn error(&self) -> String {
+        self.boot.first_error().expect("a failed boot").to_string()
+    }
+}
+
+#[test]
+fn every_device_of_the_chair_boots_mapped_enabled_and_operational() {
+    let mut b = Bench::chair();
+    b.run();
+    for r in b.boot.reports() {
+        let t = r.outcome.unwrap_or_else(|e| panic!("{e}"));
+        // The bench answers within its step: the time says only that
+        // nothing waited for a timeout.
+        assert!((0.0..0.5).contains(&t), "{}: {t} s", r.name);
+    }
+    for d in &b.devices {
+        assert_eq!(d.slave.state(), Some(State::Operational));
+        assert_eq!(
+            d.slave.get(Object {
+                index: 0x1017,
+                sub: 0
+            }),
+            Some(100),
+            "heartbeat set"
+        );
+    }
+    let drive = b.device(0x01);
+    assert!(drive.drive.unwrap().enabled());
+    assert_eq!(
+        drive.slave.get(Object {
+            index: 0x6061,
+            sub: 0
+        }),
+        Some(10)
+    );
+    let rpdo = &drive.slave.rpdos()[0];
+    assert_eq!(rpdo.cob_id, 0x201);
+    assert_eq!(
+        rpdo.mapping.entries,
+        vec![
+            (
+                Object {
+                    index: 0x6040,
+                    sub: 0
+                },
+                16
+            ),
+            (
+                Object {
+                    index: 0x6071,
+                    sub: 0
+                },
+                16
+            )
+        ],
+        "mapped as the description has it"
+    );
+    // The boot's traffic: one reset for all; each device's boot-up at power
+    // on and again on the reset (configured from the start on the second);
+    // seven starts.
+    let count = |pred: &dyn Fn(&CanFrame) -> bool| b.log.iter().filter(|(_, f)| pred(f)).count();
+    assert_eq!(count(&|f| f.id == 0 && f.payload() == [0x82, 0]), 1);
+    assert_eq!(count(&|f| f.id > 0x700 && f.payload() == [0x00]), 14);
+    assert_eq!(count(&|f| f.id == 0 && f.payload()[0] == 0x01), 7);
+}
+
+#[test]
+fn a_wrong_device_is_refused_naming_node_and_object() {
+    let mut b = Bench::chair();
+    // An inclinometer of another vendor where the left torque sensor belongs.
+    let other = description("inclinometer.eds", id(0x21));
+    b.device(0x21).slave = Slave::new(&other, id(0x21));
+    b.run();
+    assert_eq!(
+        b.error(),
+        "torque_left (node 33), object 0x1000sub0: device type (rim-torque.eds) is 0x19A, expected 0x40194"
+    );
+    // The right device, another vendor's.
+    let mut b = Bench::chair();
+    let theirs = text("inclinometer.eds").replace(
+        "ParameterName=Vendor-ID\nObjectType=0x7\nDataType=0x0007\nAccessType=ro\nDefaultValue=0x00000000",
+        "ParameterName=Vendor-ID\nObjectType=0x7\nDataType=0x0007\nAccessType=ro\nDefaultValue=0x0000029A",
+    );
+    let theirs = Device::parse("theirs.eds", &theirs, id(0x12)).unwrap();
+    b.device(0x12).slave = Slave::new(&theirs, id(0x12));
+    b.run();
+    assert_eq!(
+        b.error(),
+        "incl2 (node 18), object 0x1018sub1: vendor id (inclinometer.eds) is 0x29A, expected 0x0"
+    );
+}
+
+#[test]
+fn a_missing_device_and_a_late_one() {
+    let mut b = Bench::chair();
+    b.devices.retain(|d| d.slave.node() != id(0x31));
+    b.run();
+    assert_eq!(
+        b.error(),
+        "brake (node 49): no boot-up message within 2.0 s: missing or not powered"
+    );
+    let ok: Vec<_> = b
+        .boot
+        .reports()
+        .into_iter()
+        .filter(|r| r.outcome.is_ok())
+        .collect();
+    assert_eq!(ok.len(), 6, "the others boot");
+    // Powered 1.2 s late: within the wait, booted after it.
+    let mut b = Bench::chair();
+    b.device(0x02).power_on_s = Some(1.2);
+    b.run();
+    let right = b
+        .boot
+        .reports()
+        .into_iter()
+        .find(|r| r.name == "drive_right")
+        .unwrap();
+    let t = right.outcome.unwrap();
+    assert!(t > 1.2 && t < 1.5, "{t}");
+}
+
+#[test]
+fn an_sdo_abort_in_configuration_ends_that_nodes_boot() {
+    let mut b = Bench::chair();
+    b.device(0x11).slave.refuse(
+        Object {
+            index: 0x1017,
+            sub: 0,
+        },
+        0x0800_0020,
+    );
+    b.run();
+    assert_eq!(
+        b.error(),
+        "incl1 (node 17), object 0x1017sub0: SDO abort 0x08000020 (data cannot be transferred or stored to the application)"
+    );
+    // A drive that has no cyclic synchronous torque mode.
+    let mut b = Bench::chair();
+    b.device(0x01).slave.allow_only(
+        Object {
+            index: 0x6060,
+            sub: 0,
+        },
+        &[1, 3],
+    );
+    b.run();
+    assert_eq!(
+        b.error(),
+        "drive_left (node 1), object 0x6060sub0: SDO abort 0x06090030 (invalid value for parameter)"
+    );
+}
+
+#[test]
+fn a_node_whose_answers_are_lost_times_out_and_is_told_so() {
+    let mut b = Bench::chair();
+    // Its boot-up is heard, its SDO answers never.
+    b.mute = Some(0x5A2);
+    b.run();
+    assert_eq!(
+        b.error(),
+        "torque_right (node 34), object 0x1000sub0: no SDO answer in time"
+    );
+    // The client told the server it gave up.
+    let bus = &b.bus;
+    assert!(
+        bus.iter()
+            .map(|(_, f)| (0.0, *f))
+            .chain(b.log.iter().copied())
+            .any(|(_, f)| f.id == 0x622 && f.payload()[0] == 0x80),
+        "an abort to node 34"
+    );
+}

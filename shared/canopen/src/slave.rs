@@ -1,0 +1,651 @@
+//! A device's side of the bus (the simulated devices; CANopenNode's shape):
+//! an object dictionary from the device's description, NMT states with the
+//! boot-up message, a heartbeat producer (0x1017), an expedited SDO server
+//! with CiA 301's aborts, PDO mapping written over SDO the way CiA 301 has
+//! it done (disable the PDO, clear the count, write the entries, set the
+//! count, enable), receive PDOs written into the dictionary and synchronous
+//! transmit PDOs on SYNC. Sans-I/O: frames and time in, frames and events
+//! out. What the device does with its objects (a drive's torque, its
+//! state machine) is the caller's.
+
+use crate::eds::{Access, DataType, Device};
+use crate::nmt::{self, State};
+use crate::pdo::{COB_ID_INVALID, Field, Pdo, layout};
+use crate::sdo::Object;
+use crate::{CanFrame, NodeId, cob};
+use std::collections::BTreeMap;
+
+/// One object's value and what the description says of it.
+#[derive(Debug, Clone, PartialEq)]
+struct Value {
+    data_type: DataType,
+    access: Access,
+    mappable: bool,
+    value: i64,
+    default: i64,
+}
+
+/// What a frame did to the device, for its application.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Event {
+    /// An NMT command for it (after the device has applied it).
+    Nmt(nmt::Command),
+    /// A SYNC (its counter, if the producer sends one); transmit PDOs follow
+    /// from [`Slave::sync_frames`] once the application has updated its objects.
+    Sync { counter: Option<u8> },
+    /// Receive PDO `n` arrived and its objects were written.
+    Rpdo(u8),
+    /// An SDO download wrote this object.
+    Written(Object),
+}
+
+/// CiA 301 abort codes the server gives.
+pub mod abort {
+    pub const COMMAND_UNKNOWN: u32 = 0x0504_0001;
+    pub const UNSUPPORTED_ACCESS: u32 = 0x0601_0000;
+    pub const WRITE_ONLY: u32 = 0x0601_0001;
+    pub const READ_ONLY: u32 = 0x0601_0002;
+    pub const NO_OBJECT: u32 = 0x0602_0000;
+    pub const NOT_MAPPABLE: u32 = 0x0604_0041;
+    pub const PDO_TOO_LONG: u32 = 0x0604_0042;
+    pub const LENGTH_MISMATCH: u32 = 0x0607_0010;
+    pub const NO_SUB: u32 = 0x0609_0011;
+    pub const INVALID_VALUE: u32 = 0x0609_0030;
+}
+
+#[derive(Debug, Clone)]
+pub struct Slave {
+    node: NodeId,
+    objects: BTreeMap<Object, Value>,
+    /// `None` before boot-up (initialising) and while powered off.
+    state: Option<State>,
+    next_heartbeat_s: Option<f64>,
+    rpdos: Vec<Pdo>,
+    tpdos: Vec<Pdo>,
+    syncs: u32,
+    /// Values accepted for an object (a drive's modes), where restricted.
+    allowed: BTreeMap<Object, Vec<i64>>,
+    /// A download to this object is answered with this abort (fault injection).
+    refusals: BTreeMap<Object, u32>,
+}
+
+fn bytes_of(t: DataType) -> Option<usize> {
+    t.bits().map(|b| (b / 8) as usize)
+}
+
+fn sign_extend(raw: u64, t: DataType) -> i64 {
+    let bits = t.bits().unwrap_or(64);
+    if t.signed() && bits < 64 && (raw >> (bits - 1)) & 1 == 1 {
+        (raw | u64::MAX << bits) as i64
+    } else {
+        raw as i64
+    }
+}
+
+impl Slave {
+    /// The device `description` as node `node`, not yet booted.
+    pub fn new(description: &Device, node: NodeId) -> Self {
+        let objects = description
+            .objects()
+            .filter(|(_, e)| e.data_type.bits().is_some())
+            .map(|(o, e)| {
+                let v = e.default.unwrap_or(0);
+                (
+                    *o,
+                    Value {
+                        data_type: e.data_type,
+                        access: e.access,
+                        mappable: e.pdo_mappable,
+                        value: v,
+                        default: v,
+                    },
+                )
+            })
+            .collect();
+        let mut s = Self {
+            node,
+            objects,
+            state: None,
+            next_heartbeat_s: None,
+            rpdos: Vec::new(),
+            tpdos: Vec::new(),
+            syncs: 0,
+            allowed: BTreeMap::new(),
+            refusals: BTreeMap::new(),
+        };
+        s.rebuild_pdos();
+        s
+    }
+
+    pub fn node(&self) -> NodeId {
+        self.node
+    }
+
+    /// Its NMT state; `None` before it has booted.
+    pub fn state(&self) -> Option<State> {
+        self.state
+    }
+
+    pub fn get(&self, object: Object) -> Option<i64> {
+        self.objects.get(&object).map(|v| v.value)
+    }
+
+    /// Set an object's value (the application's side: a reading, a state).
+    pub fn set(&mut self, object: Object, value: i64) {
+        if let Some(v) = self.objects.get_mut(&object) {
+            v.value = value;
+        }
+    }
+
+    /// Accept only `values` for `object` over SDO (others: abort 0x06090030).
+    pub fn allow_only(&mut self, object: Object, values: &[i64]) {
+        self.allowed.insert(object, values.to_vec());
+    }
+
+    /// Answer every download to `object` with abort `code` (a fault).
+    pub fn refuse(&mut self, object: Object, code: u32) {
+        self.refusals.insert(object, code);
+    }
+
+    /// Power on (or reset): the communication objects (0x1000..0x1FFF, all
+    /// with `application` too) back to their defaults, the boot-up message
+    /// sent, pre-operational; heartbeats from now, if 0x1017 says so.
+    pub fn boot(&mut self, application: bool, now_s: f64, out: &mut dyn FnMut(CanFrame)) {
+        for (o, v) in &mut self.objects {
+            if application || (0x1000..0x2000).contains(&o.index) {
+                v.value = v.default;
+            }
+        }
+        self.rebuild_pdos();
+        self.syncs = 0;
+        self.state = Some(State::PreOperational);
+        out(CanFrame::new(cob::heartbeat(self.node), &[0x00]));
+        self.schedule_heartbeat(now_s);
+    }
+
+    fn heartbeat_period_s(&self) -> Option<f64> {
+        let ms = self.get(Object {
+            index: 0x1017,
+            sub: 0,
+        })?;
+        (ms > 0).then_some(ms as f64 * 1e-3)
+    }
+
+    fn schedule_heartbeat(&mut self, now_s: f64) {
+        self.next_heartbeat_s = self.heartbeat_period_s().map(|p| now_s + p);
+    }
+
+    /// The passing of time: the heartbeat when it is due.
+    pub fn poll(&mut self, now_s: f64, out: &mut dyn FnMut(CanFrame)) {
+        let (Some(state), Some(due)) = (self.state, self.next_heartbeat_s) else {
+            return;
+        };
+        if now_s + 1e-9 < due {
+            return;
+        }
+        let byte = match state {
+            State::BootUp => 0x00,
+            State::Stopped => 0x04,
+            State::Operational => 0x05,
+            State::PreOperational => 0x7F,
+        };
+        out(CanFrame::new(cob::heartbeat(self.node), &[byte]));
+        let period = self.heartbeat_period_s().unwrap_or(f64::INFINITY);
+        // On its own grid, not drifting by the poll's lateness.
+        let mut next = due + period;
+        if next <= now_s {
+            next = now_s + period;
+        }
+        self.next_heartbeat_s = Some(next);
+    }
+
+    /// A frame from the bus: what it did, and any answer through `out`.
+    pub fn on_frame(
+        &mut self,
+        f: &CanFrame,
+        now_s: f64,
+        out: &mut dyn FnMut(CanFrame),
+    ) -> Option<Event> {
+        let state = self.state?;
+        let p = f.payload();
+        if f.id == cob::NMT {
+            return self.on_nmt(p, now_s, out);
+        }
+        if f.id == cob::SYNC {
+            if state != State::Operational || p.len() > 1 {
+                return None;
+            }
+            self.syncs = self.syncs.wrapping_add(1);
+            return Some(Event::Sync {
+                counter: p.first().copied(),
+            });
+        }
+        if f.id == cob::sdo_rx(self.node) && state != State::Stopped {
+            return self.on_sdo(p, now_s, out);
+        }
+        if state == State::Operational {
+            for pdo in &self.rpdos {
+                if pdo.matches(f) == Ok(true) {
+                    let n = pdo.number;
+                    let writes: Vec<(Object, i64)> = pdo
+                        .fields
+                        .iter()
+                        .map(|x: &Field| (x.object, x.read(p)))
+                        .collect();
+                    for (o, v) in writes {
+                        self.set(o, v);
+                    }
+                    return Some(Event::Rpdo(n));
+                }
+            }
+        }
+        None
+    }
+
+    fn on_nmt(&mut self, p: &[u8], now_s: f64, out: &mut dyn FnMut(CanFrame)) -> Option<Event> {
+        if p.len() != 2 || (p[1] != 0 && p[1] != self.node.get()) {
+            return None;
+        }
+        let command = match p[0] {
+            0x01 => nmt::Command::Start,
+            0x02 => nmt::Command::Stop,
+            0x80 => nmt::Command::EnterPreOperational,
+            0x81 => nmt::Command::ResetNode,
+            0x82 => nmt::Command::ResetCommunication,
+            _ => return None,
+        };
+        let new = match command {
+            nmt::Command::Start => State::Operational,
+            nmt::Command::Stop => State::Stopped,
+            nmt::Command::EnterPreOperational => State::PreOperational,
+            nmt::Command::ResetNode => {
+                self.boot(true, now_s, out);
+                return Some(Event::Nmt(command));
+            }
+            nmt::Command::ResetCommunication => {
+                self.boot(false, now_s, out);
+                return Some(Event::Nmt(command));
+            }
+        };
+        let changed = self.state != Some(new);
+        self.state = Some(new);
+        // A new state is told at once (as CANopenNode does), the period
+        // counting from it: the master need not wait a period to hear it.
+        if changed && self.next_heartbeat_s.is_some() {
+            self.next_heartbeat_s = Some(now_s);
+            self.poll(now_s, out);
+        }
+        Some(Event::Nmt(command))
+    }
+
+    fn on_sdo(&mut self, p: &[u8], now_s: f64, out: &mut dyn FnMut(CanFrame)) -> Option<Event> {
+        if p.len() != 8 {
+            return None;
+        }
+        let object = Object {
+            index: u16::from_le_bytes([p[1], p[2]]),
+            sub: p[3],
+        };
+        let tx = cob::sdo_tx(self.node);
+        let reply = |cs: u8, data: [u8; 4]| {
+            let mut b = [0u8; 8];
+            b[0] = cs;
+            b[1..4].copy_from_slice(&p[1..4]);
+            b[4..].copy_from_slice(&data);
+            CanFrame::new(tx, &b)
+        };
+        let cs = p[0];
+        let outcome = match cs >> 5 {
+            2 => self.upload(object).map(|(len, data)| {
+                let n = (4 - len) as u8;
+                (reply(0x43 | (n << 2), data), None)
+            }),
+            1 if cs & 0x02 != 0 => {
+                let len = if cs & 0x01 != 0 {
+                    4 - usize::from((cs >> 2) & 0x03)
+                } else {
+                    4
+                };
+                self.download(object, &p[4..4 + len])
+                    .map(|()| (reply(0x60, [0; 4]), Some(Event::Written(object))))
+            }
+            // The client's abort ends nothing here (expedited only).
+            4 => return None,
+            _ => Err(abort::COMMAND_UNKNOWN),
+        };
+        match outcome {
+            Ok((frame, event)) => {
+                out(frame);
+                if object.index == 0x1017 && event.is_some() {
+                    // A new producer time counts from now.
+                    self.schedule_heartbeat(now_s);
+                }
+                event
+            }
+            Err(code) => {
+                out(reply(0x80, code.to_le_bytes()));
+                None
+            }
+        }
+    }
+
+    fn missing(&self, object: Object) -> u32 {
+        if self.objects.keys().any(|o| o.index == object.index) {
+            abort::NO_SUB
+        } else {
+            abort::NO_OBJECT
+        }
+    }
+
+    fn upload(&self, object: Object) -> Result<(usize, [u8; 4]), u32> {
+        let v = self
+            .objects
+            .get(&object)
+            .ok_or_else(|| self.missing(object))?;
+        if v.access == Access::WriteOnly {
+            return Err(abort::WRITE_ONLY);
+        }
+        let len = bytes_of(v.data_type).filter(|&n| n <= 4);
+        let Some(len) = len else {
+            return Err(abort::UNSUPPORTED_ACCESS);
+        };
+        let mut data = [0u8; 4];
+        data[..len].copy_from_slice(&v.value.to_le_bytes()[..len]);
+        Ok((len, data))
+    }
+
+    fn download(&mut self, object: Object, data: &[u8]) -> Result<(), u32> {
+        if let Some(code) = self.refusals.get(&object) {
+            return Err(*code);
+        }
+        let v = self
+            .objects
+            .get(&object)
+            .ok_or_else(|| self.missing(object))?;
+        if matches!(v.access, Access::ReadOnly | Access::Const) {
+            return Err(abort::READ_ONLY);
+        }
+        if bytes_of(v.data_type) != Some(data.len()) {
+            return Err(abort::LENGTH_MISMATCH);
+        }
+        let mut raw = [0u8; 8];
+        raw[..data.len()].copy_from_slice(data);
+        let value = sign_extend(u64::from_le_bytes(raw), v.data_type);
+        if let Some(values) = self.allowed.get(&object)
+            && !values.contains(&value)
+        {
+            return Err(abort::INVALID_VALUE);
+        }
+        self.check_pdo_write(object, value)?;
+        self.set(object, value);
+        if matches!(object.index, 0x1400..=0x1403 | 0x1800..=0x1803)
+            || matches!(object.index, 0x1600..=0x1603 | 0x1A00..=0x1A03) && object.sub == 0
+        {
+            self.rebuild_pdos();
+        }
+        Ok(())
+    }
+
+    /// CiA 301's rules for changing a PDO: its mapping only while it is
+    /// disabled, entries only while the count is 0, a count only over
+    /// entries that map existing, mappable objects within 8 bytes.
+    fn check_pdo_write(&self, object: Object, value: i64) -> Result<(), u32> {
+        let (transmit, number) = match object.index {
+            i @ 0x1600..=0x1603 => (false, (i - 0x1600) as u8 + 1),
+            i @ 0x1A00..=0x1A03 => (true, (i - 0x1A00) as u8 + 1),
+            _ => return Ok(()),
+        };
+        let comm = Pdo::communication_index(transmit, number);
+        let cob = self.get(Object {
+            index: comm,
+            sub: 1,
+        });
+        if cob.is_some_and(|c| c as u32 & COB_ID_INVALID == 0) {
+            return Err(abort::UNSUPPORTED_ACCESS);
+        }
+        let count_now = self
+            .get(Object {
+                index: object.index,
+                sub: 0,
+            })
+            .unwrap_or(0);
+        if object.sub != 0 {
+            return if count_now == 0 {
+                Ok(())
+            } else {
+                Err(abort::UNSUPPORTED_ACCESS)
+            };
+        }
+        let mut bits = 0;
+        for sub in 1..=value.clamp(0, 64) as u8 {
+            let raw = self
+                .get(Object {
+                    index: object.index,
+                    sub,
+                })
+                .ok_or(abort::NO_SUB)? as u32;
+            let mapped = Object {
+                index: (raw >> 16) as u16,
+                sub: (raw >> 8) as u8,
+            };
+            let target = self.objects.get(&mapped).ok_or(abort::NO_OBJECT)?;
+            if !target.mappable || target.data_type.bits() != Some(raw & 0xFF) {
+                return Err(abort::NOT_MAPPABLE);
+            }
+            bits += raw & 0xFF;
+        }
+        if bits > 64 {
+            return Err(abort::PDO_TOO_LONG);
+        }
+        Ok(())
+    }
+
+    /// The PDOs as the dictionary now sets them up (valid ones only).
+    fn rebuild_pdos(&mut self) {
+        let mut rpdos = Vec::new();
+        let mut tpdos = Vec::new();
+        for transmit in [false, true] {
+            for number in 1..=4u8 {
+                if let Some(p) = self.live_pdo(transmit, number) {
+                    if transmit {
+                        tpdos.push(p);
+                    } else {
+                        rpdos.push(p);
+                    }
+                }
+            }
+        }
+        self.rpdos = rpdos;
+        self.tpdos = tpdos;
+    }
+
+    fn live_pdo(&self, transmit: bool, number: u8) -> Option<Pdo> {
+        let comm = Pdo::communication_index(transmit, number);
+        let map = Pdo::mapping_index(transmit, number);
+        let get = |index, sub| self.get(Object { index, sub });
+        let cob = get(comm, 1)? as u32;
+        if cob & COB_ID_INVALID != 0 {
+            return None;
+        }
+        let count = get(map, 0)?;
+        let mut entries = Vec::new();
+        for sub in 1..=count.clamp(0, 64) as u8 {
+            let raw = get(map, sub)? as u32;
+            let o = Object {
+                index: (raw >> 16) as u16,
+                sub: (raw >> 8) as u8,
+            };
+            entries.push((o, raw & 0xFF));
+        }
+        let fields = layout(&entries, |o| {
+            self.objects.get(&o).is_some_and(|v| v.data_type.signed())
+        });
+        let mapping = crate::eds::Mapping { entries };
+        Some(Pdo {
+            transmit,
+            number,
+            cob_id: cob & 0x7FF,
+            transmission_type: get(comm, 2).map_or(1, |v| v as u8),
+            event_timer_ms: get(comm, 5).map_or(0, |v| v as u16),
+            mapping,
+            fields,
+        })
+    }
+
+    /// The receive PDOs as now set up (the application checks their deadlines).
+    pub fn rpdos(&self) -> &[Pdo] {
+        &self.rpdos
+    }
+
+    /// After a SYNC: the synchronous transmit PDOs due (transmission type n:
+    /// every n-th SYNC), from the objects' present values. Operational only.
+    pub fn sync_frames(&self, out: &mut dyn FnMut(CanFrame)) {
+        if self.state != Some(State::Operational) {
+            return;
+        }
+        for pdo in &self.tpdos {
+            let n = u32::from(pdo.transmission_type);
+            if !(1..=240).contains(&n) || !self.syncs.is_multiple_of(n) {
+                continue;
+            }
+            let mut values = [0i64; 8];
+            for (slot, f) in values.iter_mut().zip(&pdo.fields) {
+                *slot = self.get(f.object).unwrap_or(0);
+            }
+            out(pdo.pack(&values[..pdo.fields.len()]));
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn drive() -> Slave {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../config/canopen/hub-drive.eds");
+        let text = std::fs::read_to_string(path).unwrap();
+        let node = NodeId::new(1).unwrap();
+        Slave::new(&Device::parse("hub-drive.eds", &text, node).unwrap(), node)
+    }
+
+    fn o(index: u16, sub: u8) -> Object {
+        Object { index, sub }
+    }
+
+    /// One SDO request's answer (cs, data bytes 4..8).
+    fn ask(s: &mut Slave, req: [u8; 8]) -> (u8, u32) {
+        let mut got = Vec::new();
+        s.on_frame(&CanFrame::new(0x601, &req), 0.0, &mut |f| got.push(f));
+        assert_eq!(got.len(), 1, "one answer");
+        let p = got[0].payload();
+        assert_eq!((got[0].id, &p[1..4]), (0x581, &req[1..4]), "on its object");
+        (p[0], u32::from_le_bytes([p[4], p[5], p[6], p[7]]))
+    }
+
+    #[test]
+    fn the_sdo_server_answers_reads_and_writes_and_aborts_as_cia_301_says() {
+        let mut s = drive();
+        let mut frames = Vec::new();
+        s.boot(true, 0.0, &mut |f| frames.push(f));
+        assert_eq!(frames[0].payload(), [0x00], "boot-up");
+        // Read the rated torque (UNSIGNED32): four bytes indicated.
+        assert_eq!(
+            ask(&mut s, [0x40, 0x76, 0x60, 0, 0, 0, 0, 0]),
+            (0x43, 10_000)
+        );
+        // Read-only, missing object, missing sub, wrong length.
+        let write_u16 = |index: u16, sub| {
+            let i = index.to_le_bytes();
+            [0x2B, i[0], i[1], sub, 1, 0, 0, 0]
+        };
+        assert_eq!(ask(&mut s, write_u16(0x6041, 0)), (0x80, abort::READ_ONLY));
+        assert_eq!(ask(&mut s, write_u16(0x2000, 0)), (0x80, abort::NO_OBJECT));
+        assert_eq!(ask(&mut s, write_u16(0x1018, 7)), (0x80, abort::NO_SUB));
+        assert_eq!(
+            ask(&mut s, [0x2F, 0x40, 0x60, 0, 6, 0, 0, 0]),
+            (0x80, abort::LENGTH_MISMATCH),
+            "one byte to a 16-bit controlword"
+        );
+        assert_eq!(ask(&mut s, write_u16(0x6040, 0)), (0x60, 0));
+        assert_eq!(s.get(o(0x6040, 0)), Some(1));
+        // A mapping is changed only while its PDO is disabled.
+        assert_eq!(
+            ask(&mut s, [0x2F, 0x00, 0x1A, 0, 0, 0, 0, 0]),
+            (0x80, abort::UNSUPPORTED_ACCESS)
+        );
+        let disable = 0x8000_0181u32.to_le_bytes();
+        let req = [
+            0x23, 0x00, 0x18, 1, disable[0], disable[1], disable[2], disable[3],
+        ];
+        assert_eq!(ask(&mut s, req), (0x60, 0));
+        assert_eq!(ask(&mut s, [0x2F, 0x00, 0x1A, 0, 0, 0, 0, 0]).0, 0x60);
+        // Two 64-bit-long entries: too long; an unmappable object refused.
+        let entry = |raw: u32| {
+            let b = raw.to_le_bytes();
+            [0x23, 0x00, 0x1A, 1, b[0], b[1], b[2], b[3]]
+        };
+        assert_eq!(ask(&mut s, entry(0x6076_0020)).0, 0x60);
+        assert_eq!(
+            ask(&mut s, [0x2F, 0x00, 0x1A, 0, 1, 0, 0, 0]),
+            (0x80, abort::NOT_MAPPABLE),
+            "the rated torque is not mappable"
+        );
+    }
+
+    #[test]
+    fn pdos_flow_only_when_operational_and_heartbeats_keep_their_period() {
+        let mut s = drive();
+        let mut frames = Vec::new();
+        s.boot(true, 0.0, &mut |f| frames.push(f));
+        s.set(o(0x1017, 0), 100);
+        s.schedule_heartbeat(0.0);
+        let sync = CanFrame::new(0x080, &[]);
+        assert_eq!(
+            s.on_frame(&sync, 0.01, &mut |_| {}),
+            None,
+            "pre-operational"
+        );
+        s.on_frame(&CanFrame::new(0, &[0x01, 0x01]), 0.02, &mut |_| {});
+        assert_eq!(s.state(), Some(State::Operational));
+        assert_eq!(
+            s.on_frame(&sync, 0.03, &mut |_| {}),
+            Some(Event::Sync { counter: None })
+        );
+        s.set(o(0x6041, 0), 0x27);
+        frames.clear();
+        s.sync_frames(&mut |f| frames.push(f));
+        assert_eq!(
+            frames.len(),
+            1,
+            "TPDO 1 each SYNC; TPDO 2 not mapped for SYNC 1"
+        );
+        assert_eq!((frames[0].id, frames[0].payload()[0]), (0x181, 0x27));
+        let rpdo = CanFrame::new(0x201, &[0x0F, 0, 0xE8, 0x03]);
+        assert_eq!(s.on_frame(&rpdo, 0.04, &mut |_| {}), Some(Event::Rpdo(1)));
+        assert_eq!(s.get(o(0x6071, 0)), Some(1000));
+        // A stopped node takes no PDO and answers no SDO; it tells its new
+        // state at once, then every period from then.
+        frames.clear();
+        s.on_frame(&CanFrame::new(0, &[0x02, 0x00]), 0.05, &mut |f| {
+            frames.push(f)
+        });
+        assert_eq!(frames.len(), 1);
+        assert_eq!((frames[0].id, frames[0].payload()), (0x701, &[0x04][..]));
+        assert_eq!(s.on_frame(&rpdo, 0.06, &mut |_| {}), None);
+        frames.clear();
+        s.on_frame(&CanFrame::new(0, &[0x02, 0x00]), 0.07, &mut |f| {
+            frames.push(f)
+        });
+        assert!(frames.is_empty(), "stopped already: no news");
+        for ms in [100, 150, 200, 260, 350] {
+            s.poll(f64::from(ms) * 1e-3, &mut |f| frames.push(f));
+        }
+        let beats: Vec<_> = frames.iter().map(|f| (f.id, f.payload()[0])).collect();
+        assert_eq!(
+            beats,
+            [(0x701, 0x04), (0x701, 0x04), (0x701, 0x04)],
+            "stopped, at 0.15, 0.25 and 0.35 s"
+        );
+    }
+}

@@ -1,0 +1,133 @@
+//! `canprobe boot`: the chair's CANopen master (`canopen::master`) on a real
+//! socket: boot every device of a bus description, then SYNC cycles with
+//! each drive's command, reading back every synchronous transmit PDO.
+
+use can::Transport;
+use canopen::CanFrame;
+use canopen::bus::Bus;
+use canopen::master::Boot;
+use canopen::pdo::Pdo;
+use canopen::sdo::Object;
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+fn send_all(t: &mut dyn Transport, out: &mut Vec<CanFrame>) -> Result<(), String> {
+    for f in out.drain(..) {
+        t.send(&f).map_err(|e| e.to_string())?;
+    }
+    Ok(())
+}
+
+/// The value a command PDO carries for `object`: drives enabled with the
+/// given torque, the brake left engaged (its output 0).
+fn command_value(object: Object, torque_per_mille: i16) -> i64 {
+    match (object.index, object.sub) {
+        (0x6040, 0) => i64::from(canopen::cia402::controlword::ENABLE_OPERATION),
+        (0x6071, 0) => i64::from(torque_per_mille),
+        _ => 0,
+    }
+}
+
+pub fn run(
+    t: &mut dyn Transport,
+    bus_path: &Path,
+    cycles: u32,
+    period: Duration,
+    torque_per_mille: i16,
+) -> Result<(), String> {
+    let bus = Bus::load(bus_path)?;
+    let start = Instant::now();
+    let now = || start.elapsed().as_secs_f64();
+    let mut out = Vec::new();
+    let mut boot = Boot::new(bus.nodes.clone(), bus.times, now(), &mut |f| out.push(f));
+    send_all(t, &mut out)?;
+    while !boot.finished() {
+        if let Some(f) = t
+            .recv_timeout(Duration::from_millis(2))
+            .map_err(|e| e.to_string())?
+        {
+            boot.on_frame(&f, now(), &mut |f| out.push(f));
+        }
+        boot.poll(now(), &mut |f| out.push(f));
+        send_all(t, &mut out)?;
+    }
+    let mut longest = 0.0f64;
+    let mut failed = 0;
+    for r in boot.reports() {
+        match r.outcome {
+            Ok(s) => {
+                longest = longest.max(s);
+                println!("{} ({}): booted in {s:.3} s", r.name, r.node);
+            }
+            Err(e) => {
+                failed += 1;
+                println!("{e}");
+            }
+        }
+    }
+    if failed > 0 {
+        return Err(format!("{failed} device(s) did not boot"));
+    }
+    println!("boot: {longest:.3} s");
+
+    // Every SYNC's transmit PDOs, and the commands each way.
+    let mut tpdos = Vec::new();
+    let mut rpdos = Vec::new();
+    for n in &bus.nodes {
+        for k in 1..=4 {
+            if let Ok(Some(p)) = Pdo::of(&n.device, n.node, true, k)
+                && p.transmission_type == 1
+            {
+                tpdos.push((n.name.clone(), p));
+            }
+            if let Ok(Some(p)) = Pdo::of(&n.device, n.node, false, k) {
+                rpdos.push(p);
+            }
+        }
+    }
+    let mut last: Vec<Option<CanFrame>> = vec![None; tpdos.len()];
+    let mut missed = 0u32;
+    let mut next = Instant::now();
+    for k in 0..cycles {
+        let counter = (k % 240 + 1) as u8;
+        t.send(&CanFrame::new(canopen::cob::SYNC, &[counter]))
+            .map_err(|e| e.to_string())?;
+        let deadline = Instant::now() + period.mul_f64(0.8);
+        let mut seen = vec![false; tpdos.len()];
+        while seen.iter().any(|s| !s) {
+            let left = deadline.saturating_duration_since(Instant::now());
+            let Some(f) = t.recv_timeout(left).map_err(|e| e.to_string())? else {
+                break;
+            };
+            for (i, (_, p)) in tpdos.iter().enumerate() {
+                if p.matches(&f) == Ok(true) {
+                    seen[i] = true;
+                    last[i] = Some(f);
+                }
+            }
+        }
+        missed += seen.iter().filter(|s| !**s).count() as u32;
+        for p in &rpdos {
+            let values: Vec<i64> = p
+                .fields
+                .iter()
+                .map(|f| command_value(f.object, torque_per_mille))
+                .collect();
+            t.send(&p.pack(&values)).map_err(|e| e.to_string())?;
+        }
+        next += period;
+        std::thread::sleep(next.saturating_duration_since(Instant::now()));
+    }
+    for ((name, p), f) in tpdos.iter().zip(&last) {
+        let Some(f) = f else { continue };
+        for field in &p.fields {
+            println!("{name} {}={}", field.object, field.read(f.payload()));
+        }
+    }
+    if missed > 0 {
+        return Err(format!(
+            "{missed} transmit PDO(s) missing over {cycles} cycles"
+        ));
+    }
+    Ok(())
+}

@@ -1,0 +1,198 @@
+#!/usr/bin/env python3
+"""The chair's seven CANopen devices played by python-canopen's LocalNode
+(PyPI canopen 2.4.1, python-can's socketcan interface) from the chair's own
+EDS files: the independent other side of the chair's master (issue 26).
+
+python-canopen gives each device its object dictionary from the EDS, its
+SDO server (CiA 301's expedited and segmented transfers and aborts), its
+NMT state and its heartbeat producer (started when 0x1017 is written).
+What a device does is written here, apart from the Rust simulated devices:
+the CiA 402 state machine of a drive (controlword 0x6040 to statusword
+0x6041), the mode display 0x6061 following 0x6060, the boot-up on a reset,
+and the PDOs as the master mapped them (read from the dictionary at NMT
+start: raw bytes of the mapped objects in mapping order) on SYNC.
+
+Readings are fixed (given below), a drive's torque actual echoes its target
+torque, so the master's side can check every value it reads.
+
+Usage: canopen-devices.py --bus config/canopen/bus.toml [--interface vcan0] [--seconds 60]
+"""
+import argparse
+import os
+import struct
+import sys
+import time
+import tomllib
+
+import canopen
+
+# Readings the devices report: (index, sub) -> value.
+READINGS = {
+    "incl1": {(0x6010, 0): 250},          # 2.50 deg at resolution 0.01 deg
+    "incl2": {(0x6010, 0): -100},         # -1.00 deg
+    "torque_left": {(0x7130, 1): 1234},   # 12.34 N m at 2 decimal digits
+    "torque_right": {(0x7130, 1): -567},  # -5.67 N m
+    "drive_left": {(0x6064, 0): 123456, (0x606C, 0): 0},
+    "drive_right": {(0x6064, 0): -654321, (0x606C, 0): 0},
+}
+
+# CiA 402 (IEC 61800-7-201) states and the statusword each reports.
+STATUSWORD = {
+    "switch_on_disabled": 0x0040,
+    "ready_to_switch_on": 0x0021,
+    "switched_on": 0x0023,
+    "operation_enabled": 0x0027,
+    "quick_stop_active": 0x0007,
+    "fault": 0x0008,
+}
+
+
+def next_state(state, cw, last_cw):
+    """The drive's state after controlword `cw` (bits 0-3 and 7)."""
+    if state == "fault":
+        return "switch_on_disabled" if cw & 0x80 and not last_cw & 0x80 else "fault"
+    if cw & 0x02 == 0:                      # disable voltage
+        return "switch_on_disabled"
+    if cw & 0x06 == 0x02:                   # quick stop
+        return "quick_stop_active" if state in ("operation_enabled", "quick_stop_active") \
+            else "switch_on_disabled"
+    if cw & 0x07 == 0x06:                   # shutdown
+        return "ready_to_switch_on" if state != "quick_stop_active" else state
+    if cw & 0x0F == 0x07:                   # switch on (or disable operation)
+        return "switched_on" if state in ("ready_to_switch_on", "switched_on", "operation_enabled") else state
+    if cw & 0x0F == 0x0F:                   # enable operation
+        return "operation_enabled" if state in ("ready_to_switch_on", "switched_on", "operation_enabled") else state
+    return state
+
+
+class Device:
+    def __init__(self, network, name, node_id, eds, drive):
+        self.name = name
+        self.drive = drive
+        self.network = network
+        self.node = canopen.LocalNode(node_id, eds)
+        network.add_node(self.node)
+        self.node.add_write_callback(self.on_write)
+        network.subscribe(0, self.on_nmt)
+        network.subscribe(0x80, self.on_sync)
+        self.state = "switch_on_disabled"
+        self.last_cw = 0
+        self.started = False
+        self.tpdos = []
+        self.rpdos = {}
+        self.syncs = 0
+        for (index, sub), value in READINGS.get(name, {}).items():
+            self.set(index, sub, value)
+        if drive:
+            self.set(0x6041, 0, STATUSWORD[self.state])
+
+    def od(self, index, sub):
+        obj = self.node.object_dictionary[index]
+        return obj if isinstance(obj, canopen.objectdictionary.ODVariable) else obj[sub]
+
+    def set(self, index, sub, value):
+        self.node.set_data(index, sub, self.od(index, sub).encode_raw(value))
+
+    def get(self, index, sub):
+        return self.od(index, sub).decode_raw(self.node.get_data(index, sub))
+
+    def on_write(self, index, subindex, od, data):
+        if not self.drive:
+            return
+        if index == 0x6060:
+            self.node.data_store.setdefault(0x6061, {})[0] = bytes(data)
+        elif index == 0x6040:
+            cw, = struct.unpack("<H", data)
+            self.state = next_state(self.state, cw, self.last_cw)
+            self.last_cw = cw
+            self.node.data_store.setdefault(0x6041, {})[0] = struct.pack("<H", STATUSWORD[self.state])
+        elif index == 0x6071:
+            # The torque it gives is the torque it was told (an ideal drive).
+            self.node.data_store.setdefault(0x6077, {})[0] = bytes(data)
+
+    def on_nmt(self, can_id, data, timestamp):
+        if len(data) != 2 or data[1] not in (0, self.node.id):
+            return
+        command = data[0]
+        if command in (0x81, 0x82):
+            self.started = False
+            # Boot-up message, then pre-operational (python-canopen starts
+            # the heartbeat there from 0x1017).
+            self.node.nmt.send_command(0x82)
+            self.node.nmt.send_command(0x80)
+        elif command == 0x01:
+            self.map_pdos()
+            self.started = True
+        elif command in (0x02, 0x80):
+            self.started = False
+
+    def mapping(self, comm, mapping):
+        cob = self.get(comm, 1)
+        if cob & 0x80000000:
+            return None
+        entries = []
+        for sub in range(1, self.get(mapping, 0) + 1):
+            raw = self.get(mapping, sub)
+            entries.append((raw >> 16, (raw >> 8) & 0xFF, (raw & 0xFF) // 8))
+        return cob & 0x7FF, self.get(comm, 2), entries
+
+    def map_pdos(self):
+        """The PDOs as the master has mapped them over SDO."""
+        self.tpdos, self.rpdos = [], {}
+        for n in range(4):
+            if 0x1800 + n in self.node.object_dictionary:
+                m = self.mapping(0x1800 + n, 0x1A00 + n)
+                if m:
+                    self.tpdos.append(m)
+            if 0x1400 + n in self.node.object_dictionary:
+                m = self.mapping(0x1400 + n, 0x1600 + n)
+                if m:
+                    cob, _, entries = m
+                    self.rpdos[cob] = entries
+                    self.network.subscribe(cob, self.on_rpdo)
+
+    def on_rpdo(self, can_id, data, timestamp):
+        entries = self.rpdos.get(can_id)
+        if not self.started or entries is None or len(data) != sum(e[2] for e in entries):
+            return
+        at = 0
+        for index, sub, size in entries:
+            self.node.set_data(index, sub, bytes(data[at:at + size]))
+            at += size
+
+    def on_sync(self, can_id, data, timestamp):
+        if not self.started:
+            return
+        self.syncs += 1
+        for cob, kind, entries in self.tpdos:
+            if 1 <= kind <= 240 and self.syncs % kind == 0:
+                payload = b"".join(self.node.get_data(i, s)[:size] for i, s, size in entries)
+                self.network.send_message(cob, payload)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--bus", default="config/canopen/bus.toml")
+    ap.add_argument("--interface", default="vcan0")
+    ap.add_argument("--seconds", type=float, default=60.0)
+    ap.add_argument("--skip", action="append", default=[],
+                    help="a device (by name) not to play: missing from the bus")
+    args = ap.parse_args()
+    bus = tomllib.load(open(args.bus, "rb"))
+    folder = os.path.dirname(args.bus)
+    network = canopen.Network()
+    network.connect(interface="socketcan", channel=args.interface)
+    devices = [Device(network, d["name"], d["node"], os.path.join(folder, d["eds"]),
+                      d.get("profile") == "cst-drive")
+               for d in bus["device"] if d["name"] not in args.skip]
+    for d in devices:
+        # Power on: boot-up, pre-operational.
+        d.node.nmt.send_command(0x82)
+        d.node.nmt.send_command(0x80)
+    print(f"canopen-devices: {len(devices)} devices on {args.interface}", flush=True)
+    time.sleep(args.seconds)
+    network.disconnect()
+
+
+if __name__ == "__main__":
+    sys.exit(main())
