@@ -2,7 +2,9 @@
 //! boots Debian 12's kernel in qemu with vcan0 and runs `tools/vcan/guest-test`
 //! there (our transport with can-utils' candump and cansend; io and the plant
 //! over vcan0, bit-identical to `chair sim`; the chair's CANopen master
-//! booting python-canopen's devices and reading back every value they send).
+//! booting python-canopen's devices and reading back every value they send;
+//! the same devices' faults, an EMCY to Fault and a silent node, seen and
+//! recovered from by io's bus monitor).
 //! Where qemu or the kernel cannot
 //! be fetched, the harness exits non-zero and this test fails, saying why.
 
@@ -31,6 +33,15 @@ fn socketcan_transport_and_process_set_work_over_vcan_in_a_qemu_guest() {
         "PASS canopen: the master boots python-canopen's devices and runs 20 cycles",
         "PASS canopen: seven devices booted",
         "PASS canopen: every value python-canopen's devices send is read back",
+        "PASS canopen faults: the master boots the devices and runs through their faults",
+        "PASS canopen faults: python-canopen's EMCY 0x2310 is told",
+        "PASS canopen faults: the drive's Fault is seen in its statusword",
+        "PASS canopen faults: reset at rest, again after a second while the cause lasted",
+        "PASS canopen faults: the reset that took cleared the emergency",
+        "PASS canopen faults: the other drive was quick stopped and enabled again",
+        "PASS canopen faults: the faulted drive enabled again",
+        "PASS canopen faults: a silent inclinometer's heartbeat is lost",
+        "PASS canopen faults: and it is back when it beats again",
     ] {
         assert!(stdout.contains(check), "missing `{check}` in:\n{stdout}");
     }

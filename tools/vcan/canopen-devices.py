@@ -15,7 +15,13 @@ start: raw bytes of the mapped objects in mapping order) on SYNC.
 Readings are fixed (given below), a drive's torque actual echoes its target
 torque, so the master's side can check every value it reads.
 
-Usage: canopen-devices.py --bus config/canopen/bus.toml [--interface vcan0] [--seconds 60]
+Faults (`--fault NAME:KIND:AT_S:DURATION_S`, timed from the device's NMT
+start): `silent` (no heartbeat, no PDO, no command taken: a cut cable),
+`overcurrent` / `overtemp` (a drive goes to Fault with python-canopen's
+EMCY producer sending 0x2310 / 0x4310; a fault reset does not take while
+the cause lasts; one that takes sends the EMCY error reset).
+
+Usage: canopen-devices.py --bus config/canopen/bus.toml [--interface vcan0] [--seconds 60] [--fault ...]
 """
 import argparse
 import os
@@ -47,6 +53,10 @@ STATUSWORD = {
 }
 
 
+# Emergency code and error register (0x1001: bit 1 current, bit 3 temperature) per fault.
+EMCY = {"overcurrent": (0x2310, 0x03), "overtemp": (0x4310, 0x09)}
+
+
 def next_state(state, cw, last_cw):
     """The drive's state after controlword `cw` (bits 0-3 and 7)."""
     if state == "fault":
@@ -66,9 +76,14 @@ def next_state(state, cw, last_cw):
 
 
 class Device:
-    def __init__(self, network, name, node_id, eds, drive):
+    def __init__(self, network, name, node_id, eds, drive, faults):
         self.name = name
         self.drive = drive
+        # (kind, at_s, duration_s), timed from the NMT start.
+        self.faults = faults
+        self.started_at = None
+        self.silent = False
+        self.cause = None
         self.network = network
         self.node = canopen.LocalNode(node_id, eds)
         network.add_node(self.node)
@@ -103,8 +118,14 @@ class Device:
             self.node.data_store.setdefault(0x6061, {})[0] = bytes(data)
         elif index == 0x6040:
             cw, = struct.unpack("<H", data)
+            was = self.state
             self.state = next_state(self.state, cw, self.last_cw)
             self.last_cw = cw
+            if was == "fault" and self.state != "fault":
+                if self.cause:
+                    self.state = "fault"
+                else:
+                    self.node.emcy.reset()
             self.node.data_store.setdefault(0x6041, {})[0] = struct.pack("<H", STATUSWORD[self.state])
         elif index == 0x6071:
             # The torque it gives is the torque it was told (an ideal drive).
@@ -123,6 +144,7 @@ class Device:
         elif command == 0x01:
             self.map_pdos()
             self.started = True
+            self.started_at = time.monotonic()
         elif command in (0x02, 0x80):
             self.started = False
 
@@ -151,9 +173,26 @@ class Device:
                     self.rpdos[cob] = entries
                     self.network.subscribe(cob, self.on_rpdo)
 
+    def apply_faults(self):
+        """The faults active now: silence starts and ends, a drive's fault begins."""
+        t = time.monotonic() - self.started_at
+        active = [k for k, at, d in self.faults if at <= t < at + d]
+        silent = "silent" in active
+        if silent != self.silent:
+            self.silent = silent
+            if silent:
+                self.node.nmt.stop_heartbeat()
+            else:
+                self.node.nmt.start_heartbeat(self.get(0x1017, 0))
+        self.cause = next((k for k in active if k in EMCY), None)
+        if self.drive and self.cause and self.state != "fault":
+            self.state = "fault"
+            self.set(0x6041, 0, STATUSWORD[self.state])
+            self.node.emcy.send(*EMCY[self.cause])
+
     def on_rpdo(self, can_id, data, timestamp):
         entries = self.rpdos.get(can_id)
-        if not self.started or entries is None or len(data) != sum(e[2] for e in entries):
+        if not self.started or self.silent or entries is None or len(data) != sum(e[2] for e in entries):
             return
         at = 0
         for index, sub, size in entries:
@@ -162,6 +201,9 @@ class Device:
 
     def on_sync(self, can_id, data, timestamp):
         if not self.started:
+            return
+        self.apply_faults()
+        if self.silent:
             return
         self.syncs += 1
         for cob, kind, entries in self.tpdos:
@@ -177,14 +219,29 @@ def main():
     ap.add_argument("--seconds", type=float, default=60.0)
     ap.add_argument("--skip", action="append", default=[],
                     help="a device (by name) not to play: missing from the bus")
+    ap.add_argument("--fault", action="append", default=[], metavar="NAME:KIND:AT_S:DURATION_S",
+                    help="a device's fault (KIND: silent, overcurrent, overtemp), timed from its start")
     args = ap.parse_args()
+    faults = {}
+    for spec in args.fault:
+        try:
+            name, kind, at, duration = spec.split(":")
+            at, duration = float(at), float(duration)
+        except ValueError:
+            ap.error(f"--fault {spec}: expected NAME:KIND:AT_S:DURATION_S")
+        if kind not in ("silent", *EMCY):
+            ap.error(f"--fault {spec}: kind {kind} is none of silent, overcurrent, overtemp")
+        faults.setdefault(name, []).append((kind, at, duration))
     bus = tomllib.load(open(args.bus, "rb"))
     folder = os.path.dirname(args.bus)
     network = canopen.Network()
     network.connect(interface="socketcan", channel=args.interface)
     devices = [Device(network, d["name"], d["node"], os.path.join(folder, d["eds"]),
-                      d.get("profile") == "cst-drive")
+                      d.get("profile") == "cst-drive", faults.get(d["name"], []))
                for d in bus["device"] if d["name"] not in args.skip]
+    unknown = set(faults) - {d.name for d in devices}
+    if unknown:
+        ap.error(f"--fault names no device played: {', '.join(sorted(unknown))}")
     for d in devices:
         # Power on: boot-up, pre-operational.
         d.node.nmt.send_command(0x82)

@@ -54,6 +54,13 @@ pub fn faults() -> Vec<(FaultTarget, FaultKind)> {
     }
     v.push((T::TorqueLeft, K::TorqueStuck));
     v.push((T::Incl1, K::InclDisconnect));
+    // The CANopen devices' own faults: a node's heartbeat lost (a drive,
+    // the brake, a sensor), a drive's fault with its emergency.
+    for t in [T::DriveLeft, T::Brake, T::TorqueRight] {
+        v.push((t, K::NodeSilent));
+    }
+    v.push((T::DriveLeft, K::DriveOvercurrent));
+    v.push((T::DriveRight, K::DriveOvertemp));
     v
 }
 

@@ -259,6 +259,13 @@ impl CanCycle {
             }
             None => {}
         }
+        for event in self.io.bus_events() {
+            if event.is_fault() {
+                tracing::warn!(tick = c.tick, "CANopen: {event}");
+            } else {
+                tracing::info!(tick = c.tick, "CANopen: {event}");
+            }
+        }
         if c.command_missing {
             tracing::debug!(tick = c.tick, "no command in time: fallback motor frames");
         }

@@ -1,6 +1,6 @@
 //! From messages to a cycle's frames and back.
 
-use crate::{Codec, ErrorCounters, Signal, sync_counter};
+use crate::{BusEvent, BusMonitor, Codec, ErrorCounters, Signal, sync_counter};
 use msgs::{CanFrame, Header, Message, MotorCommand, SensorSample, SensorStatus};
 
 /// What a drive reports beside its position: its CiA 402 statusword and
@@ -113,25 +113,22 @@ pub struct DriveCommand {
     pub brake: bool,
 }
 
-/// The drives' controlword in operation: Enable operation (the boot has
-/// taken them there).
-const ENABLE_OPERATION: u16 = canopen::cia402::controlword::ENABLE_OPERATION;
-
-/// The three command PDOs of a tick (each drive's, the brake's). A torque
-/// the bus cannot carry (not finite, beyond the drive's max torque) becomes
-/// the safe command: zero torque, brake on.
+/// The three command PDOs of a tick (each drive's, with its controlword,
+/// and the brake's). A torque the bus cannot carry (not finite, beyond the
+/// drive's max torque) becomes the safe command: zero torque, brake on.
 pub fn command_frames(
     codec: &Codec,
     c: &MotorCommand,
+    controlwords: [u16; 2],
     errors: &mut ErrorCounters,
 ) -> [CanFrame; 3] {
     let frames = (
         codec.encode(&Signal::CommandLeft {
-            controlword: ENABLE_OPERATION,
+            controlword: controlwords[0],
             nm: c.tau_m_left_nm,
         }),
         codec.encode(&Signal::CommandRight {
-            controlword: ENABLE_OPERATION,
+            controlword: controlwords[1],
             nm: c.tau_m_right_nm,
         }),
         codec.encode(&Signal::Brake {
@@ -142,19 +139,24 @@ pub fn command_frames(
         (Ok(l), Ok(r), Ok(b)) => [l, r, b],
         _ => {
             errors.unencodable += 1;
-            safe_command_frames(codec)
+            fallback_command_frames(codec, true, controlwords)
         }
     }
 }
 
-/// Zero torque, brake on: what io sends when it has no valid command.
+/// Zero torque, the drives quick stopped, brake on: the safe command.
 pub fn safe_command_frames(codec: &Codec) -> [CanFrame; 3] {
-    fallback_command_frames(codec, true)
+    fallback_command_frames(codec, true, [canopen::cia402::controlword::QUICK_STOP; 2])
 }
 
-/// Zero torque, brake as given: io's fallback when no command came in time
-/// (the brake decided by `onboard::control::fallback_brake`).
-pub fn fallback_command_frames(codec: &Codec, brake: bool) -> [CanFrame; 3] {
+/// Zero torque with the controlwords and the brake as given: io's command
+/// when the controller's cannot drive (none came in time, or an actuator
+/// cannot act; the brake decided by `onboard::control::fallback_brake`).
+pub fn fallback_command_frames(
+    codec: &Codec,
+    brake: bool,
+    controlwords: [u16; 2],
+) -> [CanFrame; 3] {
     let f = |s| {
         codec
             .encode(&s)
@@ -162,11 +164,11 @@ pub fn fallback_command_frames(codec: &Codec, brake: bool) -> [CanFrame; 3] {
     };
     [
         f(Signal::CommandLeft {
-            controlword: ENABLE_OPERATION,
+            controlword: controlwords[0],
             nm: 0.0,
         }),
         f(Signal::CommandRight {
-            controlword: ENABLE_OPERATION,
+            controlword: controlwords[1],
             nm: 0.0,
         }),
         f(Signal::Brake { engaged: brake }),
@@ -217,11 +219,14 @@ impl CommandAssembler {
 
 /// The gateway's CAN logic (io side): SYNC out (with TIME after a gap), a
 /// cycle's frames in, one sensor sample out, the controller's command out as
-/// PDOs. Counts every rejected frame by kind.
+/// PDOs; the bus's devices watched in operation ([`BusMonitor`]): the
+/// drives' controlwords, and the motors driven only while every actuator
+/// can act. Counts every rejected frame by kind.
 #[derive(Debug, Clone)]
 pub struct Gateway {
     codec: Codec,
     sensors: SensorAssembler,
+    monitor: BusMonitor,
     errors: ErrorCounters,
     last_tick: Option<u64>,
 }
@@ -229,6 +234,7 @@ pub struct Gateway {
 impl Gateway {
     pub fn new(codec: Codec) -> Self {
         Self {
+            monitor: codec.monitor(),
             codec,
             sensors: SensorAssembler::default(),
             errors: ErrorCounters::default(),
@@ -241,6 +247,7 @@ impl Gateway {
     /// cycle, a restart, skipped ticks), so the devices know the gap.
     pub fn sync(&mut self, tick: u64, stamp_ns: u64) -> [Option<CanFrame>; 2] {
         self.sensors.begin(tick, stamp_ns);
+        self.monitor.begin(stamp_ns as f64 * 1e-9);
         let gap = self.last_tick.is_none_or(|t| t + 1 != tick);
         self.last_tick = Some(tick);
         let time = gap.then(|| {
@@ -260,7 +267,19 @@ impl Gateway {
     /// A frame from the devices; true once every sensor frame of the cycle is in.
     pub fn on_frame(&mut self, f: &CanFrame) -> bool {
         match self.codec.decode(f) {
+            Ok(Signal::Service { .. }) => {
+                self.monitor.on_frame(f);
+            }
             Ok(sig) => {
+                match sig {
+                    Signal::DriveLeft { statusword, .. } => {
+                        self.monitor.on_statusword(0, statusword)
+                    }
+                    Signal::DriveRight { statusword, .. } => {
+                        self.monitor.on_statusword(1, statusword)
+                    }
+                    _ => {}
+                }
                 self.sensors.accept(&sig);
             }
             Err(e) => self.errors.count(&e),
@@ -268,8 +287,16 @@ impl Gateway {
         self.sensors.is_complete()
     }
 
-    pub fn sample(&self) -> SensorSample {
-        self.sensors.sample()
+    /// The cycle's frames are in: the sample, with which actuators can act
+    /// (a device silent too long is lost now).
+    pub fn sample(&mut self) -> SensorSample {
+        self.monitor.end_of_intake();
+        let mut s = self.sensors.sample();
+        let [left, right, brake] = self.monitor.ready();
+        s.status.set(SensorStatus::DRIVE_LEFT, left);
+        s.status.set(SensorStatus::DRIVE_RIGHT, right);
+        s.status.set(SensorStatus::BRAKE, brake);
+        s
     }
 
     /// A frame still queued when the next cycle begins: too late for the
@@ -278,6 +305,11 @@ impl Gateway {
     /// sensor frame.
     pub fn on_late_frame(&mut self, f: &CanFrame) -> bool {
         match self.codec.decode(f) {
+            // Heartbeats and emergencies come when they come.
+            Ok(Signal::Service { .. }) => {
+                self.monitor.on_frame(f);
+                false
+            }
             Ok(sig) => matches!(
                 sig,
                 Signal::TorqueLeft { .. }
@@ -294,17 +326,37 @@ impl Gateway {
         }
     }
 
-    /// The frames for the controller's command, or the safe command when there is none.
-    pub fn command_frames(&mut self, cmd: Option<&MotorCommand>) -> [CanFrame; 3] {
+    /// The frames of this tick: the controller's command, where there is
+    /// one and every actuator can act; else zero torque and `fallback_brake`
+    /// (or the command's brake, if it closes it). Each drive's controlword
+    /// from its state (`at_rest`: the chair is still, so a drive in Fault
+    /// may be reset).
+    pub fn command_frames(
+        &mut self,
+        cmd: Option<&MotorCommand>,
+        fallback_brake: bool,
+        at_rest: bool,
+    ) -> [CanFrame; 3] {
+        let words = self.monitor.controlwords(at_rest);
         match cmd {
-            Some(c) => command_frames(&self.codec, c, &mut self.errors),
-            None => safe_command_frames(&self.codec),
+            Some(c) if self.monitor.may_drive() => {
+                command_frames(&self.codec, c, words, &mut self.errors)
+            }
+            Some(c) => {
+                fallback_command_frames(&self.codec, fallback_brake || c.brake_engaged(), words)
+            }
+            None => fallback_command_frames(&self.codec, fallback_brake, words),
         }
     }
 
-    /// Zero torque with the brake as given, for a tick without a command.
-    pub fn fallback_frames(&self, brake: bool) -> [CanFrame; 3] {
-        fallback_command_frames(&self.codec, brake)
+    /// What the bus monitor saw since the last call (for io's log).
+    pub fn take_events(&mut self) -> Vec<BusEvent> {
+        self.monitor.take_events()
+    }
+
+    /// Whether the motors may drive (every actuator can act).
+    pub fn may_drive(&self) -> bool {
+        self.monitor.may_drive()
     }
 
     pub fn errors(&self) -> ErrorCounters {

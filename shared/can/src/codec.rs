@@ -179,6 +179,12 @@ struct Brake {
 #[derive(Debug, Clone)]
 pub struct Codec {
     period_ms: f64,
+    /// Every device of the bus (name, node id), for the monitor.
+    nodes: Vec<(String, canopen::NodeId)>,
+    /// Where the drives and the brake are among them.
+    drive_at: [usize; 2],
+    brake_at: usize,
+    heartbeat_lost_s: f64,
     torque: [Scaled; 2],
     drive: [Drive; 2],
     incl: [Scaled; 2],
@@ -381,8 +387,13 @@ impl Codec {
                 "rate_hz = {rate_hz}: the TIME object counts ms, so at most 1000 Hz"
             ));
         }
+        let at = |name: &str| bus.nodes.iter().position(|n| n.name == name).unwrap_or(0);
         Ok(Self {
             period_ms: 1000.0 / rate_hz,
+            nodes: bus.nodes.iter().map(|n| (n.name.clone(), n.node)).collect(),
+            drive_at: [at("drive_left"), at("drive_right")],
+            brake_at: at("brake"),
+            heartbeat_lost_s: bus.heartbeat_lost_s,
             torque: [
                 torque_sensor("torque_left")?,
                 torque_sensor("torque_right")?,
@@ -391,6 +402,16 @@ impl Codec {
             incl: [inclinometer("incl1")?, inclinometer("incl2")?],
             brake: Brake { pdo, field },
         })
+    }
+
+    /// The master's watch over the bus's devices in operation.
+    pub fn monitor(&self) -> crate::BusMonitor {
+        crate::BusMonitor::new(
+            &self.nodes,
+            self.drive_at,
+            self.brake_at,
+            self.heartbeat_lost_s,
+        )
     }
 
     /// COB-IDs of the sensor PDOs, for fault injection: rim torque, drive

@@ -28,6 +28,8 @@ pub use assemble::{
 };
 
 mod codec;
+pub mod monitor;
+pub use monitor::{BusEvent, BusMonitor};
 mod shipped;
 pub use codec::{
     Codec, DecodeError, EncodeError, ErrorCounters, SYNC_COB_ID, Signal, TIME_COB_ID, is_service,

@@ -220,7 +220,7 @@ fn a_bad_command_becomes_the_safe_command() {
         ..Default::default()
     };
     let mut a = CommandAssembler::default();
-    for f in command_frames(&c, &cmd, &mut e) {
+    for f in command_frames(&c, &cmd, [0x0F; 2], &mut e) {
         assert!(a.accept(&c.decode(&f).unwrap()));
     }
     let d = a.take().unwrap();
@@ -288,7 +288,74 @@ fn a_late_sensor_frame_is_recognised_and_never_enters_the_next_cycle() {
     assert_eq!(g.errors().total(), 1, "a bad late frame is still counted");
     // The cycle that follows starts empty: nothing late was taken for it.
     let _ = g.sync(8, 80);
-    assert!(g.sample().status.is_empty());
+    assert!(!g.sample().status.intersects(SensorStatus::ALL));
+}
+
+/// io's side of a drive fault: the statusword says Fault, so the command's
+/// torque does not go out (zero, the brake as io decides), the other drive
+/// is quick stopped, and the sample tells which actuators cannot act.
+#[test]
+fn the_gateway_drives_only_while_every_actuator_can_act() {
+    use canopen::cia402::{State, controlword as cw};
+    let c = codec();
+    let mut g = Gateway::new(c.clone());
+    let mut e = ErrorCounters::default();
+    let cmd = MotorCommand {
+        tau_m_left_nm: 5.0,
+        tau_m_right_nm: 6.0,
+        ..Default::default()
+    };
+    let decoded = |frames: [CanFrame; 3]| frames.map(|f| c.decode(&f).unwrap());
+    let mut cycle = |g: &mut Gateway, tick: u64, left: State| {
+        let _ = g.sync(tick, tick * 10_000_000);
+        let s = SensorSample {
+            status: SensorStatus::ALL,
+            ..Default::default()
+        };
+        let drives = [left, State::OperationEnabled].map(|st| DriveStatus {
+            statusword: st.statusword(),
+            torque_nm: 0.0,
+        });
+        for f in sensor_frames(&c, &s, drives, &mut e).into_iter().flatten() {
+            g.on_frame(&f);
+        }
+        let sample = g.sample();
+        (sample, decoded(g.command_frames(Some(&cmd), false, false)))
+    };
+    let (sample, frames) = cycle(&mut g, 1, State::OperationEnabled);
+    assert!(sample.status.contains(SensorStatus::HEALTHY));
+    assert_eq!(
+        frames[0],
+        Signal::CommandLeft {
+            controlword: cw::ENABLE_OPERATION,
+            nm: 5.0
+        }
+    );
+    let (sample, frames) = cycle(&mut g, 2, State::Fault);
+    assert!(!sample.status.contains(SensorStatus::DRIVE_LEFT));
+    assert!(sample.status.contains(SensorStatus::DRIVE_RIGHT));
+    assert_eq!(
+        frames,
+        [
+            Signal::CommandLeft {
+                controlword: cw::DISABLE_VOLTAGE,
+                nm: 0.0
+            },
+            Signal::CommandRight {
+                controlword: cw::QUICK_STOP,
+                nm: 0.0
+            },
+            Signal::Brake { engaged: false },
+        ],
+        "moving on level ground: io's fallback coasts"
+    );
+    assert_eq!(
+        g.take_events()
+            .iter()
+            .map(|e| e.to_string())
+            .collect::<Vec<_>>(),
+        ["drive_left: drive in Fault"]
+    );
 }
 
 #[test]

@@ -15,6 +15,7 @@ use std::path::Path;
 struct BusFile {
     bitrate_kbit_s: u32,
     heartbeat_ms: u16,
+    heartbeat_lost_ms: u16,
     boot_up_timeout_s: f64,
     sdo_timeout_s: f64,
     start_timeout_s: f64,
@@ -44,6 +45,9 @@ pub enum Profile {
 pub struct Bus {
     pub bitrate_kbit_s: u32,
     pub times: BootTimes,
+    /// In operation, a device whose heartbeat has not come for this long
+    /// is lost (the master's heartbeat consumer time, s).
+    pub heartbeat_lost_s: f64,
     pub nodes: Vec<NodeConfig>,
 }
 
@@ -81,6 +85,12 @@ impl Bus {
             return Err(at(
                 "heartbeat_ms = 0: the master watches every device's heartbeat".into(),
             ));
+        }
+        if file.heartbeat_lost_ms <= file.heartbeat_ms {
+            return Err(at(format!(
+                "heartbeat_lost_ms = {} must exceed heartbeat_ms = {} (a beat's jitter is no loss)",
+                file.heartbeat_lost_ms, file.heartbeat_ms
+            )));
         }
         for (key, v) in [
             ("boot_up_timeout_s", file.boot_up_timeout_s),
@@ -133,6 +143,7 @@ impl Bus {
                 sdo_s: file.sdo_timeout_s,
                 start_s: file.start_timeout_s,
             },
+            heartbeat_lost_s: f64::from(file.heartbeat_lost_ms) / 1000.0,
             nodes,
         })
     }
@@ -284,6 +295,11 @@ mod tests {
         let e = attempt(&text.replace("bitrate_kbit_s = 250", "bitrate_kbit_s = 300"));
         assert!(
             e.contains("bitrate_kbit_s = 300 is none of CiA 301's"),
+            "{e}"
+        );
+        let e = attempt(&text.replace("heartbeat_lost_ms = 250", "heartbeat_lost_ms = 100"));
+        assert!(
+            e.contains("heartbeat_lost_ms = 100 must exceed heartbeat_ms = 100"),
             "{e}"
         );
         let e = attempt(&text.replace("\"brake.eds\"", "\"nowhere.eds\""));

@@ -73,7 +73,10 @@ pub fn towards_operation(state: State) -> Option<u16> {
     match state {
         State::NotReadyToSwitchOn | State::FaultReactionActive | State::OperationEnabled => None,
         State::Fault => Some(FAULT_RESET),
-        State::SwitchOnDisabled | State::QuickStopActive => Some(SHUTDOWN),
+        State::SwitchOnDisabled => Some(SHUTDOWN),
+        // Transition 12 (Disable voltage): the way out every quick stop
+        // option code allows (16, back to enabled, only some do).
+        State::QuickStopActive => Some(DISABLE_VOLTAGE),
         State::ReadyToSwitchOn => Some(SWITCH_ON),
         State::SwitchedOn => Some(ENABLE_OPERATION),
     }
@@ -158,6 +161,68 @@ impl Drive {
     /// Whether it applies torque.
     pub fn enabled(&self) -> bool {
         self.state == State::OperationEnabled
+    }
+}
+
+/// What the master wants of a drive this cycle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Want {
+    /// Operation enabled (from Fault only by a reset the caller allows).
+    Operation,
+    /// The safe stop: Quick stop (valid in every state; a drive in Fault
+    /// ignores it).
+    QuickStop,
+}
+
+/// The master's side of one drive in operation: each cycle, from the
+/// state its statusword said, the controlword to send. A fault reset is a
+/// rising edge of bit 7: a word without it goes first.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Enabler {
+    last: u16,
+}
+
+impl Default for Enabler {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Enabler {
+    /// After the boot, which left the drive in Operation enabled.
+    pub const fn new() -> Self {
+        Self {
+            last: controlword::ENABLE_OPERATION,
+        }
+    }
+
+    /// The controlword for this cycle. `state`: what this cycle's
+    /// statusword said (`None`: none came, or a pattern the profile does
+    /// not define: the last word again, never a new reset edge).
+    /// `reset`: a drive in Fault may be reset now.
+    pub fn controlword(&mut self, state: Option<State>, want: Want, reset: bool) -> u16 {
+        use controlword::*;
+        let held = self.last & !FAULT_RESET;
+        let cw = match (want, state) {
+            (Want::QuickStop, Some(State::Fault)) | (_, Some(State::FaultReactionActive)) => {
+                DISABLE_VOLTAGE
+            }
+            (Want::QuickStop, _) => QUICK_STOP,
+            (Want::Operation, None) => held,
+            (Want::Operation, Some(State::Fault)) if reset && self.last & FAULT_RESET == 0 => {
+                FAULT_RESET
+            }
+            (Want::Operation, Some(State::Fault)) => DISABLE_VOLTAGE,
+            (Want::Operation, Some(State::OperationEnabled)) => ENABLE_OPERATION,
+            (Want::Operation, Some(s)) => towards_operation(s).unwrap_or(DISABLE_VOLTAGE),
+        };
+        self.last = cw;
+        cw
+    }
+
+    /// The word sent last.
+    pub fn last(&self) -> u16 {
+        self.last
     }
 }
 
@@ -268,6 +333,72 @@ mod tests {
         assert_eq!(
             d.controlword(controlword::FAULT_RESET),
             State::SwitchOnDisabled
+        );
+    }
+
+    /// The master's enabler against the simulated drive: enabled, quick
+    /// stopped, faulted, reset on its edge, enabled again.
+    #[test]
+    fn the_enabler_brings_a_drive_back_through_quick_stop_and_fault() {
+        let mut d = Drive::new();
+        let mut e = Enabler::new();
+        let step = |d: &mut Drive, e: &mut Enabler, want, reset| {
+            let cw = e.controlword(Some(d.state()), want, reset);
+            d.controlword(cw)
+        };
+        for _ in 0..3 {
+            step(&mut d, &mut e, Want::Operation, false);
+        }
+        assert!(d.enabled());
+        assert_eq!(
+            step(&mut d, &mut e, Want::QuickStop, false),
+            State::QuickStopActive
+        );
+        assert_eq!(
+            step(&mut d, &mut e, Want::QuickStop, false),
+            State::QuickStopActive,
+            "the safe stop holds"
+        );
+        // Disable voltage (out of Quick stop active), then the three words.
+        for _ in 0..4 {
+            step(&mut d, &mut e, Want::Operation, false);
+        }
+        assert!(d.enabled(), "{:?}", d.state());
+        d.fault();
+        for _ in 0..5 {
+            assert_eq!(
+                step(&mut d, &mut e, Want::Operation, false),
+                State::Fault,
+                "no reset until allowed"
+            );
+        }
+        assert_eq!(
+            step(&mut d, &mut e, Want::Operation, true),
+            State::SwitchOnDisabled
+        );
+        for _ in 0..3 {
+            step(&mut d, &mut e, Want::Operation, true);
+        }
+        assert!(d.enabled());
+        // A reset that did not take (the cause persists): the edge again.
+        d.fault();
+        assert_eq!(
+            e.controlword(Some(State::Fault), Want::Operation, true),
+            0x80
+        );
+        assert_eq!(
+            e.controlword(Some(State::Fault), Want::Operation, true),
+            0x00
+        );
+        assert_eq!(
+            e.controlword(Some(State::Fault), Want::Operation, true),
+            0x80
+        );
+        // No statusword: the last word without its reset bit.
+        assert_eq!(e.controlword(None, Want::Operation, true), 0x00);
+        assert_eq!(
+            e.controlword(None, Want::QuickStop, true),
+            controlword::QUICK_STOP
         );
     }
 }

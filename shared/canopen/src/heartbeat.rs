@@ -47,6 +47,25 @@ impl Consumer {
         if self.lost { None } else { self.state }
     }
 
+    /// Start watching at `now_s` as if `state` had just been heard (the
+    /// boot heard it: from then on, silence is a loss).
+    pub fn assume(&mut self, state: State, now_s: f64) {
+        self.last_s = Some(now_s);
+        self.state = Some(state);
+        self.lost = false;
+    }
+
+    /// The watcher itself was not running until `now_s` (its process
+    /// stalled): the silence it did not see is not the node's, so a node
+    /// not yet lost gets a whole consumer time from now.
+    pub fn resume(&mut self, now_s: f64) {
+        if !self.lost
+            && let Some(last) = self.last_s.as_mut()
+        {
+            *last = last.max(now_s);
+        }
+    }
+
     /// A frame from the bus: `Some` if it is this node's heartbeat and says
     /// something new. A heartbeat of the wrong length is not one.
     pub fn on_frame(&mut self, frame: &CanFrame, now_s: f64) -> Option<Event> {

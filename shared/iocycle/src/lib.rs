@@ -15,9 +15,11 @@
 //! 4. The sensor sample goes to the chain; its command of tick k is awaited
 //!    for the rest of the wait (an older one is stale and ignored).
 //! 5. The command goes out as motor frames (unannounced: the next SYNC
-//!    wakes the devices), or, with none in time, zero
-//!    torque with io's own brake decision (`fallback_brake` on the encoders'
-//!    speed and the raw inclinometer).
+//!    wakes the devices), or, with none in time or an actuator that cannot
+//!    act (`can::monitor`: a device lost, a drive in Fault), zero torque
+//!    with io's own brake decision (`fallback_brake` on the encoders' speed
+//!    and the raw inclinometer). Each drive's controlword follows its
+//!    statusword: Operation enabled, the quick stop, a fault reset at rest.
 //!
 //! Pacing ([`IoCycle::pace`]): in real time the next SYNC is due on an
 //! absolute deadline; a cycle that ends past it is a deadline miss, and when
@@ -181,6 +183,12 @@ impl IoCycle {
         self.gateway.errors()
     }
 
+    /// What io's bus monitor saw since the last call: devices lost or
+    /// back, emergencies, drive faults and resets (each a log line).
+    pub fn bus_events(&mut self) -> Vec<can::BusEvent> {
+        self.gateway.take_events()
+    }
+
     fn wait(&self) -> Duration {
         if self.lost {
             self.p.lost_wait
@@ -295,16 +303,17 @@ impl IoCycle {
         // Lost is a chain that does not answer; a missing device frame is the
         // estimator's to flag.
         self.lost = !(heard && command.is_some());
-        // Step 5.
-        let frames = match &command {
-            Some(c) => self.gateway.command_frames(Some(c)),
-            None => {
-                self.counters.missing_commands += 1;
-                let brake =
-                    fallback_brake(&self.p.safety, self.speed.speed_mps(), slope_of(&sample));
-                self.gateway.fallback_frames(brake)
-            }
-        };
+        // Step 5. io's own brake decision stands where the controller's
+        // command cannot drive (none came, or an actuator cannot act).
+        if command.is_none() {
+            self.counters.missing_commands += 1;
+        }
+        let speed_mps = self.speed.speed_mps();
+        let brake = fallback_brake(&self.p.safety, speed_mps, slope_of(&sample));
+        let at_rest = speed_mps.is_finite() && speed_mps.abs() < self.p.safety.still_speed_mps;
+        let frames = self
+            .gateway
+            .command_frames(command.as_ref(), brake, at_rest);
         for f in frames {
             can.send(&f)?;
         }

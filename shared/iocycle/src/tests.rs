@@ -65,6 +65,10 @@ struct FakeBus {
     marks_bursts: bool,
     burst_end_at: Option<u64>,
     sent: Vec<CanFrame>,
+    /// SYNCs seen: every 10th brings the seven devices' heartbeats.
+    syncs: u64,
+    /// Node ids whose heartbeat does not come.
+    unheard: Vec<u8>,
 }
 
 impl FakeBus {
@@ -78,6 +82,8 @@ impl FakeBus {
             marks_bursts,
             burst_end_at: None,
             sent: Vec::new(),
+            syncs: 0,
+            unheard: Vec::new(),
         }
     }
 
@@ -87,9 +93,21 @@ impl FakeBus {
             incl2_rad: incl_rad,
             ..Default::default()
         };
-        can::sensor_frames(&self.codec, &s, Default::default(), &mut Default::default())
+        let enabled = can::DriveStatus {
+            statusword: canopen::cia402::State::OperationEnabled.statusword(),
+            torque_nm: 0.0,
+        };
+        let beats = self.syncs.is_multiple_of(10).then(|| {
+            can::shipped_bus()
+                .nodes
+                .iter()
+                .filter(|n| !self.unheard.contains(&n.node.get()))
+                .map(|n| CanFrame::new(0x700 + u32::from(n.node.get()), &[0x05]))
+        });
+        can::sensor_frames(&self.codec, &s, [enabled; 2], &mut Default::default())
             .into_iter()
             .flatten()
+            .chain(beats.into_iter().flatten())
             .filter(|f| !self.silent.contains(&f.id))
             .collect()
     }
@@ -105,6 +123,22 @@ impl FakeBus {
             })
             .expect("a brake frame went out")
     }
+
+    /// The controlwords of the last command frames, [left, right].
+    fn controlwords(&self) -> [u16; 2] {
+        let last = |right: bool| {
+            self.sent
+                .iter()
+                .rev()
+                .find_map(|f| match self.codec.decode(f) {
+                    Ok(Signal::CommandLeft { controlword, .. }) if !right => Some(controlword),
+                    Ok(Signal::CommandRight { controlword, .. }) if right => Some(controlword),
+                    _ => None,
+                })
+                .expect("a command frame went out")
+        };
+        [last(false), last(true)]
+    }
 }
 
 impl Transport for FakeBus {
@@ -113,6 +147,7 @@ impl Transport for FakeBus {
         if matches!(self.codec.decode(frame), Ok(Signal::Sync { .. })) {
             let at = self.clock.now_ns() + self.answer_ns;
             let frames = self.sensor_frames(0.0);
+            self.syncs += 1;
             self.burst_end_at = Some(at);
             for f in frames {
                 self.queue.push_back((at, f));
@@ -381,4 +416,32 @@ fn after_a_lost_cycle_lockstep_waits_only_the_real_time_wait_until_inputs_are_ba
         "{}",
         r.clock.now_ns() - start
     );
+}
+
+/// Scenario: the brake's node goes silent on a chair at rest. After the
+/// consumer time io tells the controller (no BRAKE bit), quick stops both
+/// drives and closes the brake itself whatever the command says; the
+/// event is there for the log.
+#[test]
+fn a_brake_whose_heartbeat_stops_gets_the_safe_stop_and_the_controller_is_told() {
+    use canopen::cia402::controlword::{ENABLE_OPERATION, QUICK_STOP};
+    let mut r = rig(false, 60, &[FAST; 60]);
+    for _ in 0..20 {
+        r.cycle();
+    }
+    assert!(!r.bus.braked(), "the controller's command: released");
+    assert_eq!(r.bus.controlwords(), [ENABLE_OPERATION; 2]);
+    let last = |r: &Rig| r.chain.published.last().copied().unwrap();
+    assert!(last(&r).status.contains(msgs::SensorStatus::HEALTHY));
+    assert!(r.io.bus_events().is_empty());
+    r.bus.unheard = vec![0x31];
+    for _ in 0..40 {
+        r.cycle();
+    }
+    assert!(!last(&r).status.contains(msgs::SensorStatus::BRAKE));
+    assert!(last(&r).status.contains(msgs::SensorStatus::DRIVE_LEFT));
+    assert!(r.bus.braked(), "at rest: io's fallback closes it");
+    assert_eq!(r.bus.controlwords(), [QUICK_STOP; 2]);
+    let events: Vec<_> = r.io.bus_events().iter().map(|e| e.to_string()).collect();
+    assert_eq!(events, ["brake: heartbeat lost"]);
 }

@@ -60,7 +60,8 @@ macro_rules! bit_set {
 }
 
 bit_set!(
-    /// Which readings of a cycle arrived and decoded as valid.
+    /// Which readings of a cycle arrived and decoded as valid, and which
+    /// actuators can act (io's CANopen monitor, `can::monitor`).
     SensorStatus, "chair::SensorStatus", {
         TORQUE_LEFT = 1 << 0,
         TORQUE_RIGHT = 1 << 1,
@@ -68,12 +69,26 @@ bit_set!(
         ENCODER_RIGHT = 1 << 3,
         INCL1 = 1 << 4,
         INCL2 = 1 << 5,
+        /// The left drive is up (heartbeat, operational), in Operation
+        /// enabled and without an emergency outstanding.
+        DRIVE_LEFT = 1 << 6,
+        DRIVE_RIGHT = 1 << 7,
+        /// The brake is up: it takes io's commands (one that does not holds).
+        BRAKE = 1 << 8,
     }
 );
 
 impl SensorStatus {
     /// Every reading present.
     pub const ALL: Self = Self { bits: 0b11_1111 };
+    /// Every actuator able to act.
+    pub const ACTUATORS: Self = Self {
+        bits: Self::DRIVE_LEFT.bits | Self::DRIVE_RIGHT.bits | Self::BRAKE.bits,
+    };
+    /// A healthy cycle: every reading in, every actuator able to act.
+    pub const HEALTHY: Self = Self {
+        bits: Self::ALL.bits | Self::ACTUATORS.bits,
+    };
 }
 
 bit_set!(
@@ -166,6 +181,10 @@ bit_set!(
         /// the model's error): the hands are taken as off until the rims
         /// read at rest again (`control::safety::rim_motion`).
         RIM_TORQUE_IMPLAUSIBLE = 1 << 14,
+        /// A drive or the brake cannot act (lost, not operational, in
+        /// Fault, an emergency outstanding): zero torque, the brake's
+        /// fallback rule (io quick stops the drives).
+        ACTUATOR_DOWN = 1 << 15,
     }
 );
 

@@ -220,6 +220,9 @@ impl SimulatedChair {
                 let t_s = tick as f64 * self.t_s;
                 let mut sample = self.sensors.sample(tick, stamp_ns, &self.plant);
                 self.faults.on_readings(t_s, &mut sample);
+                // A device's own faults first: a drive's emergency goes
+                // out before the status PDO that says Fault.
+                self.nodes.apply_faults(&self.faults, t_s, reply);
                 let drives = [0, 1].map(|i| DriveStatus {
                     statusword: self.nodes.statusword(i),
                     torque_nm: self.applied_nm[i],
@@ -296,7 +299,7 @@ impl SimulatedChair {
                         let side = usize::from(matches!(other, Signal::CommandRight { .. }));
                         let on = self.nodes.drive_operational()[side];
                         if on {
-                            self.nodes.controlword(side, controlword);
+                            self.nodes.controlword(side, controlword, reply);
                         }
                         on
                     }

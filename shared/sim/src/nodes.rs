@@ -6,8 +6,10 @@
 //! apply it: only operational devices do, only an enabled drive applies
 //! torque.
 
+use crate::faults::{DeviceFaults, FaultTarget};
 use canopen::bus::Bus;
 use canopen::cia402;
+use canopen::emcy::Emergency;
 use canopen::nmt::State;
 use canopen::sdo::Object;
 use canopen::slave::{Event, Slave};
@@ -16,6 +18,11 @@ use msgs::CanFrame;
 struct Node {
     slave: Slave,
     drive: Option<cia402::Drive>,
+    /// Its cable cut (`node-silent`): it sends nothing and takes nothing.
+    silent: bool,
+    /// A drive's fault whose cause lasts (its emergency code): a reset
+    /// does not take.
+    cause: Option<u16>,
 }
 
 /// The chair's devices by role, as indices into the bus's nodes.
@@ -65,7 +72,12 @@ impl SimNodes {
                     slave.allow_only(o(0x6060, 0), &[10]);
                 }
                 slave.boot(true, 0.0, &mut |_| {});
-                Node { slave, drive }
+                Node {
+                    slave,
+                    drive,
+                    silent: false,
+                    cause: None,
+                }
             })
             .collect();
         Ok(Self { nodes, roles })
@@ -73,7 +85,7 @@ impl SimNodes {
 
     /// A service frame (NMT, SDO) from the master, at `now_s`.
     pub fn on_service(&mut self, f: &CanFrame, now_s: f64, out: &mut dyn FnMut(CanFrame)) {
-        for n in &mut self.nodes {
+        for n in self.nodes.iter_mut().filter(|n| !n.silent) {
             let event = n.slave.on_frame(f, now_s, out);
             let Some(drive) = n.drive.as_mut() else {
                 continue;
@@ -101,13 +113,68 @@ impl SimNodes {
 
     /// The passing of time: heartbeats.
     pub fn poll(&mut self, now_s: f64, out: &mut dyn FnMut(CanFrame)) {
-        for n in &mut self.nodes {
+        for n in self.nodes.iter_mut().filter(|n| !n.silent) {
             n.slave.poll(now_s, out);
         }
     }
 
     fn operational(&self, i: usize) -> bool {
-        self.nodes[i].slave.state() == Some(State::Operational)
+        let n = &self.nodes[i];
+        !n.silent && n.slave.state() == Some(State::Operational)
+    }
+
+    /// The node a fault's target names, if it names a device.
+    fn node_of(&self, target: FaultTarget) -> Option<usize> {
+        use FaultTarget as T;
+        let r = &self.roles;
+        Some(match target {
+            T::TorqueLeft => r.torque[0],
+            T::TorqueRight => r.torque[1],
+            T::EncoderLeft | T::DriveLeft => r.drive[0],
+            T::EncoderRight | T::DriveRight => r.drive[1],
+            T::Incl1 => r.incl[0],
+            T::Incl2 => r.incl[1],
+            T::Brake => r.brake,
+            _ => return None,
+        })
+    }
+
+    /// This period's device faults (`node-silent`, a drive's fault with
+    /// its emergency), as `faults` has them at `t_s`. A drive whose fault
+    /// begins sends its emergency through `out`.
+    pub fn apply_faults(&mut self, faults: &DeviceFaults, t_s: f64, out: &mut dyn FnMut(CanFrame)) {
+        for target in FaultTarget::ALL {
+            if let Some(i) = self.node_of(target)
+                && !matches!(target, FaultTarget::EncoderLeft | FaultTarget::EncoderRight)
+            {
+                self.nodes[i].silent = faults.node_silent(t_s, target);
+            }
+        }
+        for (side, target) in [FaultTarget::DriveLeft, FaultTarget::DriveRight]
+            .into_iter()
+            .enumerate()
+        {
+            let n = &mut self.nodes[self.roles.drive[side]];
+            n.cause = faults.drive_fault(t_s, target);
+            let (Some(code), Some(d)) = (n.cause, n.drive.as_mut()) else {
+                continue;
+            };
+            if d.state() != cia402::State::Fault {
+                d.fault();
+                n.slave.set(o(0x6041, 0), i64::from(d.state().statusword()));
+                // 0x1001: bit 0 generic, bit 1 current, bit 3 temperature.
+                let register = if code == 0x4310 { 0x09 } else { 0x03 };
+                if !n.silent {
+                    out(Emergency {
+                        node: n.slave.node(),
+                        code,
+                        register,
+                        vendor: [0; 5],
+                    }
+                    .frame());
+                }
+            }
+        }
     }
 
     /// Whether each rim torque sensor, drive, inclinometer and the brake may
@@ -125,11 +192,28 @@ impl SimNodes {
         self.operational(self.roles.brake)
     }
 
-    /// A drive's controlword from its command PDO.
-    pub fn controlword(&mut self, side: usize, cw: u16) {
+    /// A drive's controlword from its command PDO. A fault reset that
+    /// takes sends the emergency's end (code 0); one while the cause lasts
+    /// does not take.
+    pub fn controlword(&mut self, side: usize, cw: u16, out: &mut dyn FnMut(CanFrame)) {
         let n = &mut self.nodes[self.roles.drive[side]];
         if let Some(d) = n.drive.as_mut() {
-            let s = d.controlword(cw);
+            let was = d.state();
+            let mut s = d.controlword(cw);
+            if was == cia402::State::Fault && s != cia402::State::Fault {
+                if n.cause.is_some() {
+                    d.fault();
+                    s = d.state();
+                } else {
+                    out(Emergency {
+                        node: n.slave.node(),
+                        code: 0,
+                        register: 0,
+                        vendor: [0; 5],
+                    }
+                    .frame());
+                }
+            }
             n.slave.set(o(0x6041, 0), i64::from(s.statusword()));
         }
     }

@@ -214,6 +214,9 @@ pub fn run(
         let c = io
             .cycle(&Frozen, &mut bus, &mut chain)
             .map_err(|e| SimError::Cycle(e.to_string()))?;
+        // The bus's events are io's log lines; the records carry their
+        // effect (the actuators' status bits, the safety reasons).
+        io.bus_events();
         let truth = bus
             .truth
             .take()

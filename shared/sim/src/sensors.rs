@@ -95,7 +95,7 @@ impl Sensors {
             incl2_rad: incl[1],
             encoder_left_counts: counts[0],
             encoder_right_counts: counts[1],
-            status: SensorStatus::ALL,
+            status: SensorStatus::HEALTHY,
             _reserved: 0,
         }
     }

@@ -1,8 +1,9 @@
 //! `canprobe boot`: the chair's CANopen master (`canopen::master`) on a real
 //! socket: boot every device of a bus description, then SYNC cycles with
-//! each drive's command, reading back every synchronous transmit PDO.
+//! io's watch over the bus (`can::BusMonitor`) and each drive's command,
+//! reading back every synchronous transmit PDO.
 
-use can::Transport;
+use can::{BusMonitor, Transport};
 use canopen::CanFrame;
 use canopen::bus::Bus;
 use canopen::master::Boot;
@@ -18,24 +19,38 @@ fn send_all(t: &mut dyn Transport, out: &mut Vec<CanFrame>) -> Result<(), String
     Ok(())
 }
 
-/// The value a command PDO carries for `object`: drives enabled with the
-/// given torque, the brake left engaged (its output 0).
-fn command_value(object: Object, torque_per_mille: i16) -> i64 {
+/// The value a command PDO carries for `object`: the drive's controlword
+/// and torque, the brake left engaged (its output 0).
+fn command_value(object: Object, controlword: u16, torque_per_mille: i16) -> i64 {
     match (object.index, object.sub) {
-        (0x6040, 0) => i64::from(canopen::cia402::controlword::ENABLE_OPERATION),
+        (0x6040, 0) => i64::from(controlword),
         (0x6071, 0) => i64::from(torque_per_mille),
         _ => 0,
     }
 }
 
-pub fn run(
-    t: &mut dyn Transport,
-    bus_path: &Path,
-    cycles: u32,
-    period: Duration,
-    torque_per_mille: i16,
-) -> Result<(), String> {
+/// The cycles after the boot.
+pub struct Cycles {
+    pub count: u32,
+    pub period: Duration,
+    pub torque_per_mille: i16,
+    pub allow_missing: bool,
+}
+
+pub fn run(t: &mut dyn Transport, bus_path: &Path, c: Cycles) -> Result<(), String> {
+    let (cycles, period, torque_per_mille) = (c.count, c.period, c.torque_per_mille);
     let bus = Bus::load(bus_path)?;
+    let named: Vec<_> = bus.nodes.iter().map(|n| (n.name.clone(), n.node)).collect();
+    let at = |name: &str| {
+        named.iter().position(|(n, _)| n == name).ok_or_else(|| {
+            format!(
+                "{}: no device {name} (io watches the chair's drives and brake)",
+                bus_path.display()
+            )
+        })
+    };
+    let drives = [at("drive_left")?, at("drive_right")?];
+    let mut monitor = BusMonitor::new(&named, drives, at("brake")?, bus.heartbeat_lost_s);
     let start = Instant::now();
     let now = || start.elapsed().as_secs_f64();
     let mut out = Vec::new();
@@ -81,15 +96,21 @@ pub fn run(
                 tpdos.push((n.name.clone(), p));
             }
             if let Ok(Some(p)) = Pdo::of(&n.device, n.node, false, k) {
-                rpdos.push(p);
+                rpdos.push((n.name.clone(), p));
             }
         }
     }
     let mut last: Vec<Option<CanFrame>> = vec![None; tpdos.len()];
     let mut missed = 0u32;
     let mut next = Instant::now();
+    let side_of = |name: &str| drives.iter().position(|d| named[*d].0 == name);
+    let statusword = Object {
+        index: 0x6041,
+        sub: 0,
+    };
     for k in 0..cycles {
         let counter = (k % 240 + 1) as u8;
+        monitor.begin(now());
         t.send(&CanFrame::new(canopen::cob::SYNC, &[counter]))
             .map_err(|e| e.to_string())?;
         let deadline = Instant::now() + period.mul_f64(0.8);
@@ -99,19 +120,37 @@ pub fn run(
             let Some(f) = t.recv_timeout(left).map_err(|e| e.to_string())? else {
                 break;
             };
-            for (i, (_, p)) in tpdos.iter().enumerate() {
+            if can::is_service(f.id) {
+                monitor.on_frame(&f);
+            }
+            for (i, (name, p)) in tpdos.iter().enumerate() {
                 if p.matches(&f) == Ok(true) {
                     seen[i] = true;
                     last[i] = Some(f);
+                    if let (Some(side), Some(field)) = (side_of(name), p.field(statusword)) {
+                        monitor.on_statusword(side, field.read(f.payload()) as u16);
+                    }
                 }
             }
         }
         missed += seen.iter().filter(|s| !**s).count() as u32;
-        for p in &rpdos {
+        monitor.end_of_intake();
+        // Nothing moves on the bench: the chair is at rest.
+        let words = monitor.controlwords(true);
+        let torque = if monitor.may_drive() {
+            torque_per_mille
+        } else {
+            0
+        };
+        for event in monitor.take_events() {
+            println!("event: {event}");
+        }
+        for (name, p) in &rpdos {
+            let word = side_of(name).map_or(0, |side| words[side]);
             let values: Vec<i64> = p
                 .fields
                 .iter()
-                .map(|f| command_value(f.object, torque_per_mille))
+                .map(|f| command_value(f.object, word, torque))
                 .collect();
             t.send(&p.pack(&values)).map_err(|e| e.to_string())?;
         }
@@ -124,7 +163,9 @@ pub fn run(
             println!("{name} {}={}", field.object, field.read(f.payload()));
         }
     }
-    if missed > 0 {
+    if missed > 0 && c.allow_missing {
+        println!("missing: {missed} transmit PDO(s) over {cycles} cycles");
+    } else if missed > 0 {
         return Err(format!(
             "{missed} transmit PDO(s) missing over {cycles} cycles"
         ));

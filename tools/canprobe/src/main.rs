@@ -41,9 +41,13 @@ enum Cmd {
     },
     /// Boot the devices of a bus description (reset, identity, heartbeat,
     /// PDO mapping, profile, start), print each one's outcome and boot time,
-    /// then run SYNC cycles: each drive commanded `--torque-per-mille`, and
-    /// the transmit PDOs of the last cycle printed as NAME 0xINDEXsubS=VALUE.
-    /// Fails if any device did not boot or any cycle missed a PDO.
+    /// then run SYNC cycles as io does: the devices watched (heartbeats,
+    /// emergencies, each drive's controlword from its statusword, printed
+    /// as `event: ...` when something changes), each drive commanded
+    /// `--torque-per-mille` while every actuator can act, and the transmit
+    /// PDOs of the last cycle printed as NAME 0xINDEXsubS=VALUE. Fails if
+    /// any device did not boot or (without `--allow-missing`) any cycle
+    /// missed a PDO.
     Boot {
         /// The bus description (its EDS files beside it)
         #[arg(long, default_value = "config/canopen/bus.toml")]
@@ -57,6 +61,9 @@ enum Cmd {
         /// Target torque sent to each drive (per mille of its rated torque)
         #[arg(long, default_value_t = 0)]
         torque_per_mille: i16,
+        /// A missing transmit PDO is no failure (a device's fault under test)
+        #[arg(long)]
+        allow_missing: bool,
     },
 }
 
@@ -87,12 +94,16 @@ fn main() -> ExitCode {
                 cycles,
                 period_ms,
                 torque_per_mille,
+                allow_missing,
             } => boot::run(
                 &mut t,
                 &bus,
-                cycles,
-                Duration::from_millis(period_ms.max(1)),
-                torque_per_mille,
+                boot::Cycles {
+                    count: cycles,
+                    period: Duration::from_millis(period_ms.max(1)),
+                    torque_per_mille,
+                    allow_missing,
+                },
             ),
             Cmd::Recv { count, timeout_s } => {
                 for _ in 0..count {

@@ -253,6 +253,7 @@ impl Controller {
             encoders_present: s
                 .status
                 .contains(SensorStatus::ENCODER_LEFT | SensorStatus::ENCODER_RIGHT),
+            actuators_ready: s.status.contains(SensorStatus::ACTUATORS),
             estimate_age_ticks,
         });
         // What drives the chair over the coming period, for the identifier:
@@ -410,7 +411,7 @@ mod tests {
         let mut ctl = Controller::new(cfg.onboard());
         let sample = |tick: u64| SensorSample {
             header: Header::new(SensorSample::VERSION, tick, 0),
-            status: SensorStatus::ALL,
+            status: SensorStatus::HEALTHY,
             ..Default::default()
         };
         let estimate = Estimate {

@@ -172,7 +172,7 @@ mod tests {
     fn sample(tick: u64) -> SensorSample {
         SensorSample {
             header: Header::new(SensorSample::VERSION, tick, 0),
-            status: msgs::SensorStatus::ALL,
+            status: msgs::SensorStatus::HEALTHY,
             ..Default::default()
         }
     }

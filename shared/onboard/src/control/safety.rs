@@ -40,6 +40,8 @@ pub struct SafetyInput {
     /// arrived (inclinometers are the estimator's business: see `INCL_LOST`).
     pub rim_torque_present: bool,
     pub encoders_present: bool,
+    /// Both drives and the brake can act (io's monitor of the bus).
+    pub actuators_ready: bool,
     /// Ticks between this cycle and the estimate used (0: this tick's own).
     pub estimate_age_ticks: u64,
 }
@@ -281,6 +283,9 @@ impl SafetyLayer {
         if i.estimate_age_ticks > u64::from(p.estimate_max_age_ticks) {
             reasons.insert(SafetyReason::ESTIMATE_STALE);
         }
+        if !i.actuators_ready {
+            reasons.insert(SafetyReason::ACTUATOR_DOWN);
+        }
         if self.rim_distrusted {
             reasons.insert(SafetyReason::RIM_TORQUE_IMPLAUSIBLE);
         }
@@ -298,7 +303,10 @@ impl SafetyLayer {
             // (the hands are unknown: with a person pushing, the hold's
             // torque lifted the front) and the brake's jolt presses the
             // casters down.
-            let other_faults = SafetyReason::NON_FINITE_INPUT.union(SafetyReason::ESTIMATE_STALE);
+            // (Nor can motors that cannot act stop a chair.)
+            let other_faults = SafetyReason::NON_FINITE_INPUT
+                .union(SafetyReason::ESTIMATE_STALE)
+                .union(SafetyReason::ACTUATOR_DOWN);
             let only_the_rim_torque = !reasons.intersects(other_faults)
                 && i.encoders_present
                 && i.flags.bits & EstimateFlags::UNUSABLE.bits & !EstimateFlags::RIM_TORQUE.bits

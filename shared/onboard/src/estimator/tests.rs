@@ -12,7 +12,7 @@ fn sample(tick: u64, incl1: f64, incl2: f64) -> SensorSample {
         incl2_rad: incl2 - dither * 1e-5,
         tau_h_left_nm: 0.05 * dither,
         tau_h_right_nm: -0.05 * dither,
-        status: SensorStatus::ALL,
+        status: SensorStatus::HEALTHY,
         ..Default::default()
     }
 }

@@ -1,7 +1,7 @@
 //! The devices' side of the faults: what a faulty sensor or CAN node does to
 //! the frames the simulated chair sends, on simulated time.
 
-use super::{FaultKind, FaultSpec};
+use super::{FaultKind, FaultSpec, FaultTarget};
 use crate::sensors::SensorReading;
 use msgs::{CanFrame, SensorSample};
 use rand::{Rng, SeedableRng};
@@ -48,6 +48,21 @@ impl DeviceFaults {
 
     pub fn is_empty(&self) -> bool {
         self.faults.is_empty() && self.delayed.is_empty()
+    }
+
+    /// Whether `target`'s CANopen device is silent at `t_s` (`node-silent`).
+    pub fn node_silent(&self, t_s: f64, target: FaultTarget) -> bool {
+        self.faults.iter().any(|a| {
+            a.spec.kind == FaultKind::NodeSilent && a.spec.target == target && a.spec.active_at(t_s)
+        })
+    }
+
+    /// The emergency code of a drive fault whose cause lasts at `t_s`, if one does.
+    pub fn drive_fault(&self, t_s: f64, target: FaultTarget) -> Option<u16> {
+        self.faults
+            .iter()
+            .filter(|a| a.spec.target == target && a.spec.active_at(t_s))
+            .find_map(|a| a.spec.kind.emergency_code())
     }
 
     /// Change the readings of a cycle, before they are encoded.

@@ -37,10 +37,19 @@ pub enum FaultKind {
     TorqueStuck,
     /// The inclinometer's frames stop (a cut cable).
     InclDisconnect,
+    /// A CANopen device falls silent, heartbeat and all, and takes no
+    /// frame (its cable cut); it comes back operational. A silent drive
+    /// gives no torque (its RPDO timeout), a silent brake holds.
+    NodeSilent,
+    /// A drive goes to Fault with the emergency 0x2310 (continuous
+    /// over-current); while the cause lasts a fault reset does not take.
+    DriveOvercurrent,
+    /// As `drive-overcurrent`, with 0x4310 (excess temperature).
+    DriveOvertemp,
 }
 
 impl FaultKind {
-    pub const ALL: [Self; 11] = [
+    pub const ALL: [Self; 14] = [
         Self::Kill,
         Self::Stall,
         Self::CanDrop,
@@ -52,6 +61,9 @@ impl FaultKind {
         Self::NoiseBurst,
         Self::TorqueStuck,
         Self::InclDisconnect,
+        Self::NodeSilent,
+        Self::DriveOvercurrent,
+        Self::DriveOvertemp,
     ];
 
     pub fn name(self) -> &'static str {
@@ -67,6 +79,9 @@ impl FaultKind {
             Self::NoiseBurst => "noise-burst",
             Self::TorqueStuck => "torque-stuck",
             Self::InclDisconnect => "incl-disconnect",
+            Self::NodeSilent => "node-silent",
+            Self::DriveOvercurrent => "drive-overcurrent",
+            Self::DriveOvertemp => "drive-overtemp",
         }
     }
 
@@ -100,6 +115,25 @@ impl FaultKind {
             }
             Self::TorqueStuck => &[TorqueLeft, TorqueRight],
             Self::InclDisconnect => &[Incl1, Incl2],
+            Self::NodeSilent => &[
+                TorqueLeft,
+                TorqueRight,
+                DriveLeft,
+                DriveRight,
+                Incl1,
+                Incl2,
+                Brake,
+            ],
+            Self::DriveOvercurrent | Self::DriveOvertemp => &[DriveLeft, DriveRight],
+        }
+    }
+
+    /// The emergency code a drive fault of this kind sends.
+    pub fn emergency_code(self) -> Option<u16> {
+        match self {
+            Self::DriveOvercurrent => Some(0x2310),
+            Self::DriveOvertemp => Some(0x4310),
+            _ => None,
         }
     }
 
@@ -109,7 +143,9 @@ impl FaultKind {
     }
 }
 
-/// Where it goes wrong: a service, a sensor (its readings and its CAN frames) or the bus.
+/// Where it goes wrong: a service, a sensor (its readings and its CAN
+/// frames), a CANopen device (a drive, the brake; a sensor's device is the
+/// sensor's target: a drive's encoder is its status PDO) or the bus.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum FaultTarget {
@@ -125,10 +161,13 @@ pub enum FaultTarget {
     Incl1,
     Incl2,
     Bus,
+    DriveLeft,
+    DriveRight,
+    Brake,
 }
 
 impl FaultTarget {
-    pub const ALL: [Self; 12] = [
+    pub const ALL: [Self; 15] = [
         Self::Io,
         Self::Estimator,
         Self::Controller,
@@ -141,6 +180,9 @@ impl FaultTarget {
         Self::Incl1,
         Self::Incl2,
         Self::Bus,
+        Self::DriveLeft,
+        Self::DriveRight,
+        Self::Brake,
     ];
 
     pub fn name(self) -> &'static str {
@@ -157,6 +199,9 @@ impl FaultTarget {
             Self::Incl1 => "incl1",
             Self::Incl2 => "incl2",
             Self::Bus => "bus",
+            Self::DriveLeft => "drive-left",
+            Self::DriveRight => "drive-right",
+            Self::Brake => "brake",
         }
     }
 

@@ -23,6 +23,7 @@ fn input(request: f64, tau_h: f64, speed: f64, slope_deg: f64) -> SafetyInput {
         flags: EstimateFlags::EMPTY,
         rim_torque_present: true,
         encoders_present: true,
+        actuators_ready: true,
         estimate_age_ticks: 0,
     }
 }
@@ -279,6 +280,29 @@ fn faulty_inputs_give_the_safe_state_and_it_is_counted_once() {
     assert!(out.brake);
 }
 
+/// A drive or the brake that cannot act (io's bus monitor): the safe stop
+/// without the motors, even where a rim torque's fault alone would have
+/// had them stop a rollback; it ends when they can act again.
+#[test]
+fn actuators_down_give_the_safe_stop_without_the_motors() {
+    let mut s = layer();
+    let mut down = input(10.0, 5.0, 0.0, 4.0);
+    down.actuators_ready = false;
+    let out = s.step(&down);
+    assert_eq!(out.state, SafetyState::SafeStop);
+    assert!(out.reasons.contains(SafetyReason::ACTUATOR_DOWN));
+    assert_eq!(out.tau_m_nm, [0.0; 2]);
+    assert!(out.brake, "at rest on a slope");
+    let mut rolling_back = on_slope(0.0, 0.0, -0.05, 10.0);
+    rolling_back.flags = EstimateFlags::TORQUE_STUCK;
+    rolling_back.actuators_ready = false;
+    let out = s.step(&rolling_back);
+    assert_eq!(out.tau_m_nm, [0.0; 2], "{out:?}");
+    assert!(out.brake);
+    let out = s.step(&input(10.0, 5.0, 0.0, 0.0));
+    assert_ne!(out.state, SafetyState::SafeStop, "{out:?}");
+}
+
 fn any_f64() -> impl Strategy<Value = f64> {
     prop_oneof![
         4 => -1e4..1e4f64,
@@ -317,6 +341,7 @@ proptest! {
                 flags: EstimateFlags { bits: flags & 0x3f },
                 rim_torque_present: present,
                 encoders_present: present,
+                actuators_ready: true,
                 estimate_age_ticks: age,
             });
             for t in out.tau_m_nm {
@@ -446,6 +471,7 @@ fn the_anti_tip_rule_cuts_the_motors_not_the_person_and_never_the_brakes() {
         slope_rad: th,
         rim_torque_present: true,
         encoders_present: true,
+        actuators_ready: true,
         ..SafetyInput::default()
     };
     let out = s.step(&input(30.0, 20.0));
@@ -481,6 +507,7 @@ fn with_the_front_seen_up_the_motors_give_nothing_forward() {
         flags: EstimateFlags::CASTER_LIFT,
         rim_torque_present: true,
         encoders_present: true,
+        actuators_ready: true,
         ..SafetyInput::default()
     };
     let out = s.step(&lifted(10.0));
@@ -515,6 +542,7 @@ fn on_slope(request: f64, tau_h: f64, speed: f64, slope_deg: f64) -> SafetyInput
         slope_rad: slope_deg.to_radians(),
         rim_torque_present: true,
         encoders_present: true,
+        actuators_ready: true,
         ..SafetyInput::default()
     }
 }

@@ -1,0 +1,385 @@
+//! The master in operation (io's side once the boot is done): a heartbeat
+//! consumer per device (CiA 301), the drives' emergencies, and each
+//! drive's controlword from the statusword it sent (CiA 402). Pure: frames
+//! and the caller's time in; the controlwords, which actuators can act, and
+//! what happened (for io's log) out.
+//!
+//! The rules:
+//! - A device is up while its heartbeat comes (within the bus's
+//!   `heartbeat_lost_ms`) and says operational. A boot-up message in
+//!   operation is a device that restarted: down until it is configured
+//!   again (a restarted io boots the bus).
+//! - A drive can act when it is up, in Operation enabled and has no
+//!   emergency outstanding; the brake when it is up. The motors may drive
+//!   only while all three can act: a drive down stops the other one too
+//!   (no chair driven on one wheel), and a brake that takes no command
+//!   holds (its output's error value), so the motors must not push on it.
+//! - While one cannot act, each drive not in Fault gets Quick stop (the
+//!   safe stop; io sends zero torque and its brake decision besides). A
+//!   drive in Fault is reset (the edge of bit 7) only with the chair at
+//!   rest, at most once per [`FAULT_RESET_INTERVAL_S`] and
+//!   [`FAULT_RESETS_MAX`] times a run: a fault that keeps coming back
+//!   (an over-current that is a short) keeps the chair stopped.
+//! - An emergency is cleared by the device's "error reset" (code 0) or by
+//!   its drive leaving Fault.
+
+use canopen::NodeId;
+use canopen::cia402::{Enabler, State as DriveState, Want};
+use canopen::emcy::Emergency;
+use canopen::heartbeat::{Consumer, Event as Beat};
+use canopen::nmt::State as NmtState;
+use msgs::CanFrame;
+
+/// Fault resets of one drive a run may try.
+pub const FAULT_RESETS_MAX: u32 = 3;
+/// Time between two fault resets of one drive (s).
+pub const FAULT_RESET_INTERVAL_S: f64 = 1.0;
+
+/// What io tells of the bus: each one a log line.
+#[derive(Debug, Clone, PartialEq)]
+pub enum BusEvent {
+    /// No heartbeat for longer than the consumer time.
+    Lost {
+        device: String,
+    },
+    /// Its heartbeat says a state other than operational.
+    NotOperational {
+        device: String,
+        state: NmtState,
+    },
+    /// A boot-up message in operation: the device restarted.
+    Restarted {
+        device: String,
+    },
+    /// Heard operational again after it was down.
+    Back {
+        device: String,
+    },
+    Emergency {
+        device: String,
+        code: u16,
+        meaning: &'static str,
+    },
+    EmergencyCleared {
+        device: String,
+    },
+    /// The drive's statusword says Fault (or its reaction).
+    DriveFault {
+        device: String,
+    },
+    /// A fault reset sent (the n-th of the run).
+    FaultReset {
+        device: String,
+        attempt: u32,
+    },
+    /// A drive in Operation enabled again after it was not.
+    DriveEnabled {
+        device: String,
+    },
+}
+
+impl BusEvent {
+    /// Whether it tells of a fault (a warning) rather than a recovery.
+    pub fn is_fault(&self) -> bool {
+        matches!(
+            self,
+            Self::Lost { .. }
+                | Self::NotOperational { .. }
+                | Self::Restarted { .. }
+                | Self::Emergency { .. }
+                | Self::DriveFault { .. }
+        )
+    }
+}
+
+impl std::fmt::Display for BusEvent {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Lost { device } => write!(f, "{device}: heartbeat lost"),
+            Self::NotOperational { device, state } => {
+                write!(f, "{device}: heartbeat says {}", state.name())
+            }
+            Self::Restarted { device } => write!(f, "{device}: booted again (boot-up message)"),
+            Self::Back { device } => write!(f, "{device}: operational again"),
+            Self::Emergency {
+                device,
+                code,
+                meaning,
+            } => write!(f, "{device}: emergency {code:#06x} ({meaning})"),
+            Self::EmergencyCleared { device } => write!(f, "{device}: emergency cleared"),
+            Self::DriveFault { device } => write!(f, "{device}: drive in Fault"),
+            Self::FaultReset { device, attempt } => write!(
+                f,
+                "{device}: fault reset {attempt} of {FAULT_RESETS_MAX}, the chair at rest"
+            ),
+            Self::DriveEnabled { device } => write!(f, "{device}: operation enabled"),
+        }
+    }
+}
+
+#[derive(Debug, Clone)]
+struct Watched {
+    name: String,
+    node: NodeId,
+    beat: Consumer,
+    /// Restarted (boot-up) and not configured since.
+    restarted: bool,
+    up: bool,
+}
+
+impl Watched {
+    fn is_up(&self) -> bool {
+        !self.restarted && self.beat.state() == Some(NmtState::Operational)
+    }
+}
+
+#[derive(Debug, Clone)]
+struct DriveLink {
+    /// Index into the watched nodes.
+    at: usize,
+    enabler: Enabler,
+    /// The state this cycle's statusword said.
+    state: Option<DriveState>,
+    /// Outstanding emergency code.
+    emergency: Option<u16>,
+    in_fault: bool,
+    enabled: bool,
+    resets: u32,
+    last_reset_s: f64,
+}
+
+/// The devices io watches in operation, and the drives it enables.
+#[derive(Debug, Clone)]
+pub struct BusMonitor {
+    nodes: Vec<Watched>,
+    drives: [DriveLink; 2],
+    brake: usize,
+    now_s: f64,
+    lost_after_s: f64,
+    started: bool,
+    events: Vec<BusEvent>,
+}
+
+impl BusMonitor {
+    /// Watch `nodes` (name, node id): `drives` and `brake` index them;
+    /// a device silent for `lost_after_s` is lost.
+    pub fn new(
+        nodes: &[(String, NodeId)],
+        drives: [usize; 2],
+        brake: usize,
+        lost_after_s: f64,
+    ) -> Self {
+        let link = |at| DriveLink {
+            at,
+            enabler: Enabler::new(),
+            state: None,
+            emergency: None,
+            in_fault: false,
+            enabled: true,
+            resets: 0,
+            last_reset_s: f64::NEG_INFINITY,
+        };
+        Self {
+            nodes: nodes
+                .iter()
+                .map(|(name, node)| Watched {
+                    name: name.clone(),
+                    node: *node,
+                    beat: Consumer::new(*node, lost_after_s),
+                    restarted: false,
+                    up: true,
+                })
+                .collect(),
+            drives: drives.map(link),
+            brake,
+            now_s: 0.0,
+            lost_after_s,
+            started: false,
+            events: Vec::new(),
+        }
+    }
+
+    /// A cycle begins at `now_s` (its SYNC). The first: the boot has just
+    /// heard every device operational, and from then on silence is a loss.
+    pub fn begin(&mut self, now_s: f64) {
+        // A gap of half the consumer time is io not running (a stall), not
+        // a cycle: what queued meanwhile is read stamped with the time
+        // before it, so each device not yet lost gets its consumer time
+        // from now (else every device is lost on io's return).
+        if self.started && now_s - self.now_s > self.lost_after_s / 2.0 {
+            for n in &mut self.nodes {
+                n.beat.resume(now_s);
+            }
+        }
+        self.now_s = now_s;
+        if !self.started {
+            self.started = true;
+            for n in &mut self.nodes {
+                n.beat.assume(NmtState::Operational, now_s);
+            }
+        }
+        for d in &mut self.drives {
+            d.state = None;
+        }
+    }
+
+    /// A service frame: true if it was a watched device's heartbeat or
+    /// emergency (taken here). Before the first cycle, none is.
+    pub fn on_frame(&mut self, f: &CanFrame) -> bool {
+        if !self.started {
+            // The boot's (its boot-up messages): the monitor starts after it.
+            return false;
+        }
+        let now_s = self.now_s;
+        for i in 0..self.nodes.len() {
+            let n = &mut self.nodes[i];
+            if let Some(event) = n.beat.on_frame(f, now_s) {
+                match event {
+                    Beat::BootUp => {
+                        n.restarted = true;
+                        self.events.push(BusEvent::Restarted {
+                            device: n.name.clone(),
+                        });
+                    }
+                    Beat::State(_) | Beat::Lost => {}
+                }
+                self.update_up(i);
+                return true;
+            }
+            if f.id == canopen::cob::heartbeat(n.node) {
+                return true;
+            }
+            if let Some(e) = Emergency::parse(f, n.node) {
+                let device = n.name.clone();
+                if let Some(d) = self.drives.iter_mut().find(|d| d.at == i) {
+                    d.emergency = (!e.is_reset()).then_some(e.code);
+                }
+                self.events.push(if e.is_reset() {
+                    BusEvent::EmergencyCleared { device }
+                } else {
+                    BusEvent::Emergency {
+                        device,
+                        code: e.code,
+                        meaning: e.meaning(),
+                    }
+                });
+                return true;
+            }
+        }
+        false
+    }
+
+    fn update_up(&mut self, i: usize) {
+        let n = &mut self.nodes[i];
+        let up = n.is_up();
+        if up == n.up {
+            return;
+        }
+        n.up = up;
+        let device = n.name.clone();
+        self.events.push(match (up, n.beat.state()) {
+            (true, _) => BusEvent::Back { device },
+            (false, None) => BusEvent::Lost { device },
+            (false, Some(_)) if n.restarted => return,
+            (false, Some(state)) => BusEvent::NotOperational { device, state },
+        });
+    }
+
+    /// A drive's statusword (`side` 0 left, 1 right) this cycle.
+    pub fn on_statusword(&mut self, side: usize, statusword: u16) {
+        let d = &mut self.drives[side];
+        let state = DriveState::from_statusword(statusword);
+        d.state = state;
+        let device = self.nodes[d.at].name.clone();
+        let in_fault = matches!(
+            state,
+            Some(DriveState::Fault | DriveState::FaultReactionActive)
+        );
+        if in_fault && !d.in_fault {
+            self.events.push(BusEvent::DriveFault {
+                device: device.clone(),
+            });
+        }
+        if d.in_fault && !in_fault && state.is_some() && d.emergency.take().is_some() {
+            self.events.push(BusEvent::EmergencyCleared {
+                device: device.clone(),
+            });
+        }
+        d.in_fault = in_fault;
+        let enabled = state == Some(DriveState::OperationEnabled);
+        if enabled && !d.enabled {
+            self.events.push(BusEvent::DriveEnabled { device });
+        }
+        d.enabled = enabled;
+    }
+
+    /// The frames of the cycle are in: a device silent too long is lost.
+    pub fn end_of_intake(&mut self) {
+        for i in 0..self.nodes.len() {
+            self.nodes[i].beat.poll(self.now_s);
+            self.update_up(i);
+        }
+    }
+
+    /// Whether the left drive, the right drive and the brake can act.
+    pub fn ready(&self) -> [bool; 3] {
+        let drive = |d: &DriveLink| {
+            self.nodes[d.at].is_up()
+                && d.emergency.is_none()
+                && d.state == Some(DriveState::OperationEnabled)
+        };
+        [
+            drive(&self.drives[0]),
+            drive(&self.drives[1]),
+            self.nodes[self.brake].is_up(),
+        ]
+    }
+
+    /// Whether the motors may drive: both drives and the brake can act.
+    pub fn may_drive(&self) -> bool {
+        self.ready().iter().all(|r| *r)
+    }
+
+    /// Each drive's controlword for this cycle; `at_rest`: the chair is
+    /// still (a drive in Fault may be reset).
+    pub fn controlwords(&mut self, at_rest: bool) -> [u16; 2] {
+        let down = !self.drives.iter().all(|d| self.nodes[d.at].is_up())
+            || !self.nodes[self.brake].is_up()
+            || self
+                .drives
+                .iter()
+                .any(|d| d.emergency.is_some() || d.in_fault);
+        let now_s = self.now_s;
+        let mut words = [0u16; 2];
+        for (side, w) in words.iter_mut().enumerate() {
+            let d = &mut self.drives[side];
+            let may_reset = at_rest
+                && self.nodes[d.at].is_up()
+                && d.resets < FAULT_RESETS_MAX
+                && now_s - d.last_reset_s >= FAULT_RESET_INTERVAL_S;
+            let want = if d.in_fault || !down {
+                Want::Operation
+            } else {
+                Want::QuickStop
+            };
+            *w = d.enabler.controlword(d.state, want, may_reset);
+            if *w & canopen::cia402::controlword::FAULT_RESET != 0 {
+                d.resets += 1;
+                d.last_reset_s = now_s;
+                self.events.push(BusEvent::FaultReset {
+                    device: self.nodes[d.at].name.clone(),
+                    attempt: d.resets,
+                });
+            }
+        }
+        words
+    }
+
+    /// What happened since the last call.
+    pub fn take_events(&mut self) -> Vec<BusEvent> {
+        std::mem::take(&mut self.events)
+    }
+}
+
+#[cfg(test)]
+mod tests;
