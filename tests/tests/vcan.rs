@@ -42,6 +42,12 @@ fn socketcan_transport_and_process_set_work_over_vcan_in_a_qemu_guest() {
         "PASS canopen faults: the faulted drive enabled again",
         "PASS canopen faults: a silent inclinometer's heartbeat is lost",
         "PASS canopen faults: and it is back when it beats again",
+        "PASS canopen boot faults: the boot fails",
+        "PASS canopen boot faults: three devices did not boot",
+        "PASS canopen boot faults: a device 2 s late boots",
+        "PASS canopen boot faults: a device past the boot-up timeout is named",
+        "PASS canopen boot faults: a wrong identity is refused by node and object",
+        "PASS canopen boot faults: an SDO abort in configuration is named by node and object",
     ] {
         assert!(stdout.contains(check), "missing `{check}` in:\n{stdout}");
     }

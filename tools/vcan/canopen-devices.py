@@ -19,7 +19,11 @@ Faults (`--fault NAME:KIND:AT_S:DURATION_S`, timed from the device's NMT
 start): `silent` (no heartbeat, no PDO, no command taken: a cut cable),
 `overcurrent` / `overtemp` (a drive goes to Fault with python-canopen's
 EMCY producer sending 0x2310 / 0x4310; a fault reset does not take while
-the cause lasts; one that takes sends the EMCY error reset).
+the cause lasts; one that takes sends the EMCY error reset). Boot faults:
+`--boot-delay NAME:S` (its boot-up message S seconds after each reset),
+`--product NAME:CODE` (another product code in 0x1018 sub 2: a wrong
+device), `--abort NAME:INDEX:SUB` (an SDO write there aborted with
+0x08000022, "the present device state").
 
 Usage: canopen-devices.py --bus config/canopen/bus.toml [--interface vcan0] [--seconds 60] [--fault ...]
 """
@@ -27,6 +31,7 @@ import argparse
 import os
 import struct
 import sys
+import threading
 import time
 import tomllib
 
@@ -76,9 +81,11 @@ def next_state(state, cw, last_cw):
 
 
 class Device:
-    def __init__(self, network, name, node_id, eds, drive, faults):
+    def __init__(self, network, name, node_id, eds, drive, faults, boot_delay=0.0, aborts=()):
         self.name = name
         self.drive = drive
+        self.boot_delay = boot_delay
+        self.aborts = set(aborts)
         # (kind, at_s, duration_s), timed from the NMT start.
         self.faults = faults
         self.started_at = None
@@ -112,6 +119,8 @@ class Device:
         return self.od(index, sub).decode_raw(self.node.get_data(index, sub))
 
     def on_write(self, index, subindex, od, data):
+        if (index, subindex) in self.aborts:
+            raise canopen.SdoAbortedError(0x08000022)
         if not self.drive:
             return
         if index == 0x6060:
@@ -137,16 +146,22 @@ class Device:
         command = data[0]
         if command in (0x81, 0x82):
             self.started = False
-            # Boot-up message, then pre-operational (python-canopen starts
-            # the heartbeat there from 0x1017).
-            self.node.nmt.send_command(0x82)
-            self.node.nmt.send_command(0x80)
+            if self.boot_delay > 0:
+                threading.Timer(self.boot_delay, self.boot).start()
+            else:
+                self.boot()
         elif command == 0x01:
             self.map_pdos()
             self.started = True
             self.started_at = time.monotonic()
         elif command in (0x02, 0x80):
             self.started = False
+
+    def boot(self):
+        """Boot-up message, then pre-operational (python-canopen starts
+        the heartbeat there from 0x1017)."""
+        self.node.nmt.send_command(0x82)
+        self.node.nmt.send_command(0x80)
 
     def mapping(self, comm, mapping):
         cob = self.get(comm, 1)
@@ -221,7 +236,27 @@ def main():
                     help="a device (by name) not to play: missing from the bus")
     ap.add_argument("--fault", action="append", default=[], metavar="NAME:KIND:AT_S:DURATION_S",
                     help="a device's fault (KIND: silent, overcurrent, overtemp), timed from its start")
+    ap.add_argument("--boot-delay", action="append", default=[], metavar="NAME:S",
+                    help="a device's boot-up message S seconds after each reset")
+    ap.add_argument("--product", action="append", default=[], metavar="NAME:CODE",
+                    help="a device with another product code (0x1018 sub 2)")
+    ap.add_argument("--abort", action="append", default=[], metavar="NAME:INDEX:SUB",
+                    help="a device that aborts an SDO write to INDEX sub SUB")
     args = ap.parse_args()
+
+    def pairs(option, values, parse):
+        out = {}
+        for spec in values:
+            try:
+                name, rest = spec.split(":", 1)
+                out.setdefault(name, []).append(parse(rest))
+            except ValueError:
+                ap.error(f"--{option} {spec}: expected {option.upper()} as its help says")
+        return out
+
+    delays = pairs("boot-delay", args.boot_delay, float)
+    products = pairs("product", args.product, lambda v: int(v, 0))
+    aborts = pairs("abort", args.abort, lambda v: tuple(int(x, 0) for x in v.split(":")))
     faults = {}
     for spec in args.fault:
         try:
@@ -237,11 +272,16 @@ def main():
     network = canopen.Network()
     network.connect(interface="socketcan", channel=args.interface)
     devices = [Device(network, d["name"], d["node"], os.path.join(folder, d["eds"]),
-                      d.get("profile") == "cst-drive", faults.get(d["name"], []))
+                      d.get("profile") == "cst-drive", faults.get(d["name"], []),
+                      boot_delay=sum(delays.get(d["name"], [])),
+                      aborts=aborts.get(d["name"], []))
                for d in bus["device"] if d["name"] not in args.skip]
-    unknown = set(faults) - {d.name for d in devices}
+    for d in devices:
+        for code in products.get(d.name, []):
+            d.set(0x1018, 2, code)
+    unknown = (set(faults) | set(delays) | set(products) | set(aborts)) - {d.name for d in devices}
     if unknown:
-        ap.error(f"--fault names no device played: {', '.join(sorted(unknown))}")
+        ap.error(f"a fault option names no device played: {', '.join(sorted(unknown))}")
     for d in devices:
         # Power on: boot-up, pre-operational.
         d.node.nmt.send_command(0x82)

@@ -59,6 +59,9 @@ pub fn faults() -> Vec<(FaultTarget, FaultKind)> {
     for t in [T::DriveLeft, T::Brake, T::TorqueRight] {
         v.push((t, K::NodeSilent));
     }
+    for t in [T::DriveRight, T::Incl2] {
+        v.push((t, K::NodeReset));
+    }
     v.push((T::DriveLeft, K::DriveOvercurrent));
     v.push((T::DriveRight, K::DriveOvertemp));
     v
@@ -68,7 +71,7 @@ pub fn faults() -> Vec<(FaultTarget, FaultKind)> {
 fn shape(target: FaultTarget, kind: FaultKind) -> (f64, f64) {
     let incl = matches!(target, FaultTarget::Incl1 | FaultTarget::Incl2);
     match kind {
-        FaultKind::Kill => (0.0, 0.0),
+        FaultKind::Kill | FaultKind::NodeReset => (0.0, 0.0),
         FaultKind::Stall => (0.5, 0.0),
         FaultKind::CanBabble => (1.0, 16.0),
         FaultKind::SensorBias if incl => (1.0, 3.0),

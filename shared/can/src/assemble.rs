@@ -227,6 +227,11 @@ pub struct Gateway {
     codec: Codec,
     sensors: SensorAssembler,
     monitor: BusMonitor,
+    /// Devices that restarted, each booted again alone (its index, its boot).
+    reboots: Vec<(usize, canopen::master::Boot)>,
+    /// Their frames (NMT, SDO requests), sent with the next SYNC.
+    service_out: Vec<CanFrame>,
+    now_s: f64,
     errors: ErrorCounters,
     last_tick: Option<u64>,
 }
@@ -235,6 +240,9 @@ impl Gateway {
     pub fn new(codec: Codec) -> Self {
         Self {
             monitor: codec.monitor(),
+            reboots: Vec::new(),
+            service_out: Vec::new(),
+            now_s: 0.0,
             codec,
             sensors: SensorAssembler::default(),
             errors: ErrorCounters::default(),
@@ -247,7 +255,10 @@ impl Gateway {
     /// cycle, a restart, skipped ticks), so the devices know the gap.
     pub fn sync(&mut self, tick: u64, stamp_ns: u64) -> [Option<CanFrame>; 2] {
         self.sensors.begin(tick, stamp_ns);
-        self.monitor.begin(stamp_ns as f64 * 1e-9);
+        let now_s = stamp_ns as f64 * 1e-9;
+        self.now_s = now_s;
+        self.monitor.begin(now_s);
+        self.run_reboots();
         let gap = self.last_tick.is_none_or(|t| t + 1 != tick);
         self.last_tick = Some(tick);
         let time = gap.then(|| {
@@ -264,12 +275,50 @@ impl Gateway {
         [time, Some(sync)]
     }
 
+    /// A restarted device is booted again alone; a boot that ended is
+    /// told to the monitor. Its frames go out with the next SYNC.
+    fn run_reboots(&mut self) {
+        let now_s = self.now_s;
+        let out = &mut self.service_out;
+        for i in self.monitor.restarted().collect::<Vec<_>>() {
+            if !self.reboots.iter().any(|(j, _)| *j == i) {
+                let boot = self.codec.reboot(i, now_s, &mut |f| out.push(f));
+                self.reboots.push((i, boot));
+            }
+        }
+        for (_, boot) in &mut self.reboots {
+            boot.poll(now_s, &mut |f| out.push(f));
+        }
+        let (done, running): (Vec<_>, Vec<_>) =
+            self.reboots.drain(..).partition(|(_, b)| b.finished());
+        self.reboots = running;
+        for (i, boot) in done {
+            let outcome = match boot.first_error() {
+                Some(e) => Err(e.to_string()),
+                None => Ok(boot.reports().first().and_then(|r| r.outcome.clone().ok()).unwrap_or(0.0)),
+            };
+            self.monitor.booted_again(i, outcome);
+        }
+    }
+
+    /// Service frames to send after this cycle's SYNC (a restarted
+    /// device's boot).
+    pub fn take_service_frames(&mut self) -> Vec<CanFrame> {
+        std::mem::take(&mut self.service_out)
+    }
+
+    fn on_service(&mut self, f: &CanFrame) {
+        self.monitor.on_frame(f);
+        let (now_s, out) = (self.now_s, &mut self.service_out);
+        for (_, boot) in &mut self.reboots {
+            boot.on_frame(f, now_s, &mut |r| out.push(r));
+        }
+    }
+
     /// A frame from the devices; true once every sensor frame of the cycle is in.
     pub fn on_frame(&mut self, f: &CanFrame) -> bool {
         match self.codec.decode(f) {
-            Ok(Signal::Service { .. }) => {
-                self.monitor.on_frame(f);
-            }
+            Ok(Signal::Service { .. }) => self.on_service(f),
             Ok(sig) => {
                 match sig {
                     Signal::DriveLeft { statusword, .. } => {
@@ -307,7 +356,7 @@ impl Gateway {
         match self.codec.decode(f) {
             // Heartbeats and emergencies come when they come.
             Ok(Signal::Service { .. }) => {
-                self.monitor.on_frame(f);
+                self.on_service(f);
                 false
             }
             Ok(sig) => matches!(

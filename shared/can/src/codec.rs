@@ -185,6 +185,9 @@ pub struct Codec {
     drive_at: [usize; 2],
     brake_at: usize,
     heartbeat_lost_s: f64,
+    /// The bus's devices as the master boots them, for one that restarts.
+    configs: Vec<NodeConfig>,
+    times: canopen::master::BootTimes,
     torque: [Scaled; 2],
     drive: [Drive; 2],
     incl: [Scaled; 2],
@@ -394,6 +397,8 @@ impl Codec {
             drive_at: [at("drive_left"), at("drive_right")],
             brake_at: at("brake"),
             heartbeat_lost_s: bus.heartbeat_lost_s,
+            configs: bus.nodes.clone(),
+            times: bus.times,
             torque: [
                 torque_sensor("torque_left")?,
                 torque_sensor("torque_right")?,
@@ -412,6 +417,11 @@ impl Codec {
             self.brake_at,
             self.heartbeat_lost_s,
         )
+    }
+
+    /// Boot the `i`-th device of the bus again alone (it restarted).
+    pub fn reboot(&self, i: usize, now_s: f64, out: &mut dyn FnMut(CanFrame)) -> canopen::master::Boot {
+        canopen::master::Boot::node(self.configs[i].clone(), self.times, now_s, out)
     }
 
     /// COB-IDs of the sensor PDOs, for fault injection: rim torque, drive

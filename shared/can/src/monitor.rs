@@ -7,8 +7,9 @@
 //! The rules:
 //! - A device is up while its heartbeat comes (within the bus's
 //!   `heartbeat_lost_ms`) and says operational. A boot-up message in
-//!   operation is a device that restarted: down until it is configured
-//!   again (a restarted io boots the bus).
+//!   operation is a device that restarted and lost its configuration:
+//!   down until it is booted again (the gateway boots it alone:
+//!   `canopen::master::Boot::node`).
 //! - A drive can act when it is up, in Operation enabled and has no
 //!   emergency outstanding; the brake when it is up. The motors may drive
 //!   only while all three can act: a drive down stops the other one too
@@ -47,9 +48,20 @@ pub enum BusEvent {
         device: String,
         state: NmtState,
     },
-    /// A boot-up message in operation: the device restarted.
+    /// A boot-up message in operation: the device restarted (io boots it
+    /// again alone).
     Restarted {
         device: String,
+    },
+    /// Booted again after its restart (seconds from its reset).
+    Reconfigured {
+        device: String,
+        boot_s: f64,
+    },
+    /// Its boot after the restart failed: down until it restarts again.
+    NotReconfigured {
+        device: String,
+        error: String,
     },
     /// Heard operational again after it was down.
     Back {
@@ -86,6 +98,7 @@ impl BusEvent {
             Self::Lost { .. }
                 | Self::NotOperational { .. }
                 | Self::Restarted { .. }
+                | Self::NotReconfigured { .. }
                 | Self::Emergency { .. }
                 | Self::DriveFault { .. }
         )
@@ -99,7 +112,15 @@ impl std::fmt::Display for BusEvent {
             Self::NotOperational { device, state } => {
                 write!(f, "{device}: heartbeat says {}", state.name())
             }
-            Self::Restarted { device } => write!(f, "{device}: booted again (boot-up message)"),
+            Self::Restarted { device } => {
+                write!(f, "{device}: restarted (boot-up message): booting it again")
+            }
+            Self::Reconfigured { device, boot_s } => {
+                write!(f, "{device}: booted again in {boot_s:.3} s")
+            }
+            Self::NotReconfigured { device, error } => {
+                write!(f, "{device}: not booted again: {error}")
+            }
             Self::Back { device } => write!(f, "{device}: operational again"),
             Self::Emergency {
                 device,
@@ -124,12 +145,14 @@ struct Watched {
     beat: Consumer,
     /// Restarted (boot-up) and not configured since.
     restarted: bool,
+    /// Its boot after a restart failed: down until it restarts again.
+    failed: bool,
     up: bool,
 }
 
 impl Watched {
     fn is_up(&self) -> bool {
-        !self.restarted && self.beat.state() == Some(NmtState::Operational)
+        !self.restarted && !self.failed && self.beat.state() == Some(NmtState::Operational)
     }
 }
 
@@ -187,6 +210,7 @@ impl BusMonitor {
                     node: *node,
                     beat: Consumer::new(*node, lost_after_s),
                     restarted: false,
+                    failed: false,
                     up: true,
                 })
                 .collect(),
@@ -235,12 +259,15 @@ impl BusMonitor {
             let n = &mut self.nodes[i];
             if let Some(event) = n.beat.on_frame(f, now_s) {
                 match event {
-                    Beat::BootUp => {
+                    // Once per restart: the boot that follows resets it again.
+                    Beat::BootUp if !n.restarted => {
                         n.restarted = true;
+                        n.failed = false;
                         self.events.push(BusEvent::Restarted {
                             device: n.name.clone(),
                         });
                     }
+                    Beat::BootUp => {}
                     Beat::State(_) | Beat::Lost => {}
                 }
                 self.update_up(i);
@@ -373,6 +400,31 @@ impl BusMonitor {
             }
         }
         words
+    }
+
+    /// The devices (indices) that restarted and are not configured again.
+    pub fn restarted(&self) -> impl Iterator<Item = usize> + '_ {
+        self.nodes
+            .iter()
+            .enumerate()
+            .filter(|(_, n)| n.restarted)
+            .map(|(i, _)| i)
+    }
+
+    /// A restarted device's boot ended: up again once its heartbeat says
+    /// operational, or (`Err`) down until it restarts again.
+    pub fn booted_again(&mut self, i: usize, outcome: Result<f64, String>) {
+        let n = &mut self.nodes[i];
+        n.restarted = false;
+        let device = n.name.clone();
+        self.events.push(match outcome {
+            Ok(boot_s) => BusEvent::Reconfigured { device, boot_s },
+            Err(error) => {
+                n.failed = true;
+                BusEvent::NotReconfigured { device, error }
+            }
+        });
+        self.update_up(i);
     }
 
     /// What happened since the last call.

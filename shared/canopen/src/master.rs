@@ -262,6 +262,18 @@ impl Boot {
         out: &mut dyn FnMut(CanFrame),
     ) -> Self {
         out(nmt::command(nmt::Command::ResetCommunication, None));
+        Self::after_reset(configs, times, now_s)
+    }
+
+    /// Boot one node again while the others run (it restarted and lost its
+    /// configuration): its communication reset (NMT addressed to it alone),
+    /// then its whole boot.
+    pub fn node(cfg: NodeConfig, times: BootTimes, now_s: f64, out: &mut dyn FnMut(CanFrame)) -> Self {
+        out(nmt::command(nmt::Command::ResetCommunication, Some(cfg.node)));
+        Self::after_reset(vec![cfg], times, now_s)
+    }
+
+    fn after_reset(configs: Vec<NodeConfig>, times: BootTimes, now_s: f64) -> Self {
         let nodes = configs
             .into_iter()
             .map(|cfg| NodeBoot {

@@ -244,6 +244,10 @@ impl IoCycle {
         for f in self.gateway.sync(tick, stamp_ns).into_iter().flatten() {
             can.send(&f)?;
         }
+        // A restarted device's boot (NMT, SDO), one step a cycle.
+        for f in self.gateway.take_service_frames() {
+            can.send(&f)?;
+        }
         can.flush()?;
         // Step 3.
         let wait = self.wait();

@@ -222,7 +222,7 @@ impl SimulatedChair {
                 self.faults.on_readings(t_s, &mut sample);
                 // A device's own faults first: a drive's emergency goes
                 // out before the status PDO that says Fault.
-                self.nodes.apply_faults(&self.faults, t_s, reply);
+                self.nodes.apply_faults(&mut self.faults, t_s, reply);
                 let drives = [0, 1].map(|i| DriveStatus {
                     statusword: self.nodes.statusword(i),
                     torque_nm: self.applied_nm[i],

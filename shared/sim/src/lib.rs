@@ -34,6 +34,8 @@ pub mod user;
 #[cfg(test)]
 mod estimation_tests;
 #[cfg(test)]
+mod bus_fault_tests;
+#[cfg(test)]
 pub(crate) mod testutil;
 
 pub use devices::SimError;

@@ -142,7 +142,17 @@ impl SimNodes {
     /// This period's device faults (`node-silent`, a drive's fault with
     /// its emergency), as `faults` has them at `t_s`. A drive whose fault
     /// begins sends its emergency through `out`.
-    pub fn apply_faults(&mut self, faults: &DeviceFaults, t_s: f64, out: &mut dyn FnMut(CanFrame)) {
+    pub fn apply_faults(
+        &mut self,
+        faults: &mut DeviceFaults,
+        t_s: f64,
+        out: &mut dyn FnMut(CanFrame),
+    ) {
+        for target in faults.resets_due(t_s) {
+            if let Some(i) = self.node_of(target) {
+                self.restart(i, t_s, out);
+            }
+        }
         for target in FaultTarget::ALL {
             if let Some(i) = self.node_of(target)
                 && !matches!(target, FaultTarget::EncoderLeft | FaultTarget::EncoderRight)
@@ -190,6 +200,24 @@ impl SimNodes {
     }
     pub fn brake_operational(&self) -> bool {
         self.operational(self.roles.brake)
+    }
+
+    /// The `i`-th device restarts (power glitch): its application and
+    /// dictionary reset, its boot-up message, pre-operational.
+    fn restart(&mut self, i: usize, now_s: f64, out: &mut dyn FnMut(CanFrame)) {
+        let n = &mut self.nodes[i];
+        if let Some(d) = n.drive.as_mut() {
+            *d = cia402::Drive::new();
+        }
+        let silent = n.silent;
+        n.slave.boot(true, now_s, &mut |f| {
+            if !silent {
+                out(f)
+            }
+        });
+        if let Some(d) = n.drive {
+            n.slave.set(o(0x6041, 0), i64::from(d.state().statusword()));
+        }
     }
 
     /// A drive's controlword from its command PDO. A fault reset that

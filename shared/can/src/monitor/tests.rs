@@ -242,10 +242,38 @@ fn a_brake_gone_pre_operational_or_a_device_booting_again_stops_the_motors() {
     assert!(b.m.on_frame(&CanFrame::new(0x711, &[0x00])));
     b.beat_byte[2] = 0x7F;
     b.run(0.5, false);
-    assert_eq!(b.events(), ["incl1: booted again (boot-up message)"]);
+    assert_eq!(
+        b.events(),
+        ["incl1: restarted (boot-up message): booting it again"]
+    );
+    assert_eq!(b.m.restarted().collect::<Vec<_>>(), [2]);
     // Not an actuator: the motors may drive on (its readings are missing,
     // which is the estimator's to flag).
     assert!(b.m.may_drive());
+    // Its boot's own reset and boot-up: no second restart.
+    assert!(b.m.on_frame(&CanFrame::new(0x711, &[0x00])));
+    b.beat_byte[2] = 0x05;
+    b.run(0.2, false);
+    assert!(b.events().is_empty(), "up only once booted again");
+    b.m.booted_again(2, Ok(0.31));
+    b.run(0.01, false);
+    assert_eq!(b.m.restarted().count(), 0);
+    assert_eq!(
+        b.events(),
+        ["incl1: booted again in 0.310 s", "incl1: operational again"]
+    );
+    // A boot that fails leaves it down until it restarts again.
+    b.m.on_frame(&CanFrame::new(0x711, &[0x00]));
+    b.m.booted_again(2, Err("no SDO answer in time".into()));
+    b.run(0.2, false);
+    assert_eq!(
+        b.events(),
+        [
+            "incl1: restarted (boot-up message): booting it again",
+            "incl1: not booted again: no SDO answer in time",
+        ]
+    );
+    assert_eq!(b.m.restarted().count(), 0);
 }
 
 /// io stalled for half a second (SIGSTOP): the heartbeats queued meanwhile

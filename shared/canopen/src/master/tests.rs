@@ -342,3 +342,41 @@ fn a_node_whose_answers_are_lost_times_out_and_is_told_so() {
         "an abort to node 34"
     );
 }
+
+/// A device that restarts while the chair runs (a power glitch: its
+/// dictionary back to the description's values, pre-operational) is booted
+/// again alone: its communication reset by an NMT command addressed to it,
+/// the others left operational and untouched.
+#[test]
+fn a_device_restarted_in_operation_is_booted_again_alone() {
+    let mut b = Bench::chair();
+    b.run();
+    assert!(b.boot.first_error().is_none());
+    let now = b.now_s;
+    let mut boot_up = Vec::new();
+    b.device(0x12).slave.boot(true, now, &mut |f| boot_up.push(f));
+    assert_eq!(b.device(0x12).slave.state(), Some(State::PreOperational));
+    let heartbeat = Object {
+        index: 0x1017,
+        sub: 0,
+    };
+    assert_ne!(b.device(0x12).slave.get(heartbeat), Some(100));
+    let incl2 = configs().into_iter().find(|c| c.name == "incl2").unwrap();
+    let mut sent = Vec::new();
+    b.boot = Boot::node(incl2, TIMES, now, &mut |f| sent.push(f));
+    assert_eq!(sent, [nmt::command(nmt::Command::ResetCommunication, Some(id(0x12)))]);
+    b.bus.extend(sent.into_iter().map(|f| (true, f)));
+    b.log.clear();
+    b.run();
+    let reports = b.boot.reports();
+    assert_eq!(reports.len(), 1);
+    assert!(reports[0].outcome.is_ok(), "{:?}", reports[0]);
+    assert_eq!(b.device(0x12).slave.get(heartbeat), Some(100));
+    for d in &b.devices {
+        assert_eq!(d.slave.state(), Some(State::Operational), "{}", d.slave.node());
+    }
+    // Only incl2 was spoken to: its NMT, its SDO requests.
+    for (_, f) in b.log.iter().filter(|(_, f)| f.id == 0 || (0x601..=0x67F).contains(&f.id)) {
+        assert!(f.id == 0x612 || f.payload()[1] == 0x12, "{f:?}");
+    }
+}

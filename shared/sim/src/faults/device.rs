@@ -21,6 +21,8 @@ struct Active {
     spec: FaultSpec,
     /// Value held by `sensor-stuck` / `torque-stuck`, taken when it began.
     held: Option<f64>,
+    /// An instantaneous fault (`node-reset`) carried out.
+    fired: bool,
 }
 
 impl DeviceFaults {
@@ -30,7 +32,11 @@ impl DeviceFaults {
             faults: specs
                 .iter()
                 .filter(|s| !s.kind.is_process_fault())
-                .map(|&spec| Active { spec, held: None })
+                .map(|&spec| Active {
+                    spec,
+                    held: None,
+                    fired: false,
+                })
                 .collect(),
             rng: ChaCha8Rng::seed_from_u64(seed ^ 0xFA17_5EED),
             delayed: Vec::new(),
@@ -42,7 +48,11 @@ impl DeviceFaults {
     /// Add a fault while running (`chair fault`).
     pub fn inject(&mut self, spec: FaultSpec) {
         if !spec.kind.is_process_fault() {
-            self.faults.push(Active { spec, held: None });
+            self.faults.push(Active {
+                spec,
+                held: None,
+                fired: false,
+            });
         }
     }
 
@@ -55,6 +65,18 @@ impl DeviceFaults {
         self.faults.iter().any(|a| {
             a.spec.kind == FaultKind::NodeSilent && a.spec.target == target && a.spec.active_at(t_s)
         })
+    }
+
+    /// The devices whose `node-reset` is due at `t_s` (each once).
+    pub fn resets_due(&mut self, t_s: f64) -> Vec<FaultTarget> {
+        let mut due = Vec::new();
+        for a in &mut self.faults {
+            if a.spec.kind == FaultKind::NodeReset && !a.fired && t_s >= a.spec.at_s {
+                a.fired = true;
+                due.push(a.spec.target);
+            }
+        }
+        due
     }
 
     /// The emergency code of a drive fault whose cause lasts at `t_s`, if one does.

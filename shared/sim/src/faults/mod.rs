@@ -41,6 +41,10 @@ pub enum FaultKind {
     /// frame (its cable cut); it comes back operational. A silent drive
     /// gives no torque (its RPDO timeout), a silent brake holds.
     NodeSilent,
+    /// A CANopen device restarts (a power glitch): its dictionary back to
+    /// its description's values, pre-operational, a drive switch on
+    /// disabled; io boots it again alone.
+    NodeReset,
     /// A drive goes to Fault with the emergency 0x2310 (continuous
     /// over-current); while the cause lasts a fault reset does not take.
     DriveOvercurrent,
@@ -49,7 +53,7 @@ pub enum FaultKind {
 }
 
 impl FaultKind {
-    pub const ALL: [Self; 14] = [
+    pub const ALL: [Self; 15] = [
         Self::Kill,
         Self::Stall,
         Self::CanDrop,
@@ -64,6 +68,7 @@ impl FaultKind {
         Self::NodeSilent,
         Self::DriveOvercurrent,
         Self::DriveOvertemp,
+        Self::NodeReset,
     ];
 
     pub fn name(self) -> &'static str {
@@ -80,6 +85,7 @@ impl FaultKind {
             Self::TorqueStuck => "torque-stuck",
             Self::InclDisconnect => "incl-disconnect",
             Self::NodeSilent => "node-silent",
+            Self::NodeReset => "node-reset",
             Self::DriveOvercurrent => "drive-overcurrent",
             Self::DriveOvertemp => "drive-overtemp",
         }
@@ -115,7 +121,7 @@ impl FaultKind {
             }
             Self::TorqueStuck => &[TorqueLeft, TorqueRight],
             Self::InclDisconnect => &[Incl1, Incl2],
-            Self::NodeSilent => &[
+            Self::NodeSilent | Self::NodeReset => &[
                 TorqueLeft,
                 TorqueRight,
                 DriveLeft,
@@ -139,7 +145,7 @@ impl FaultKind {
 
     /// Whether `duration_s` means something for this kind (a kill is instantaneous).
     pub fn has_duration(self) -> bool {
-        self != Self::Kill
+        !matches!(self, Self::Kill | Self::NodeReset)
     }
 }
 
