@@ -47,6 +47,7 @@ pub fn faults() -> Vec<(FaultTarget, FaultKind)> {
         }
     }
     v.push((T::Bus, K::CanBabble));
+    v.push((T::Bus, K::BusOff));
     for k in [K::SensorStuck, K::SensorBias, K::NoiseBurst] {
         for t in [T::TorqueRight, T::Incl2] {
             v.push((t, k));

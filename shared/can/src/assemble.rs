@@ -295,7 +295,11 @@ impl Gateway {
         for (i, boot) in done {
             let outcome = match boot.first_error() {
                 Some(e) => Err(e.to_string()),
-                None => Ok(boot.reports().first().and_then(|r| r.outcome.clone().ok()).unwrap_or(0.0)),
+                None => Ok(boot
+                    .reports()
+                    .first()
+                    .and_then(|r| r.outcome.clone().ok())
+                    .unwrap_or(0.0)),
             };
             self.monitor.booted_again(i, outcome);
         }
@@ -315,8 +319,25 @@ impl Gateway {
         }
     }
 
+    /// An error frame of io's controller: the monitor's, counted.
+    fn on_error_frame(&mut self, f: &CanFrame) {
+        use crate::error_frame::{ControllerEvent, controller_event};
+        if let Some(event) = controller_event(f) {
+            match event {
+                ControllerEvent::BusOff => self.errors.bus_off += 1,
+                ControllerEvent::ErrorPassive => self.errors.error_passive += 1,
+                _ => {}
+            }
+            self.monitor.on_controller(event);
+        }
+    }
+
     /// A frame from the devices; true once every sensor frame of the cycle is in.
     pub fn on_frame(&mut self, f: &CanFrame) -> bool {
+        if crate::error_frame::is_error_frame(f) {
+            self.on_error_frame(f);
+            return self.sensors.is_complete();
+        }
         match self.codec.decode(f) {
             Ok(Signal::Service { .. }) => self.on_service(f),
             Ok(sig) => {
@@ -353,6 +374,10 @@ impl Gateway {
     /// the next one). Decoded for the error counters; true if it was a
     /// sensor frame.
     pub fn on_late_frame(&mut self, f: &CanFrame) -> bool {
+        if crate::error_frame::is_error_frame(f) {
+            self.on_error_frame(f);
+            return false;
+        }
         match self.codec.decode(f) {
             // Heartbeats and emergencies come when they come.
             Ok(Signal::Service { .. }) => {

@@ -127,6 +127,12 @@ pub struct ErrorCounters {
     pub out_of_range: u64,
     /// Values that could not be encoded (not finite or beyond the range).
     pub unencodable: u64,
+    /// io's CAN controller went bus-off / error passive (socketcan's error
+    /// frames; not rejected frames, so not in [`Self::total`]).
+    #[serde(default)]
+    pub bus_off: u64,
+    #[serde(default)]
+    pub error_passive: u64,
 }
 
 impl ErrorCounters {
@@ -420,7 +426,12 @@ impl Codec {
     }
 
     /// Boot the `i`-th device of the bus again alone (it restarted).
-    pub fn reboot(&self, i: usize, now_s: f64, out: &mut dyn FnMut(CanFrame)) -> canopen::master::Boot {
+    pub fn reboot(
+        &self,
+        i: usize,
+        now_s: f64,
+        out: &mut dyn FnMut(CanFrame),
+    ) -> canopen::master::Boot {
         canopen::master::Boot::node(self.configs[i].clone(), self.times, now_s, out)
     }
 

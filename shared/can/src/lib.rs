@@ -28,6 +28,7 @@ pub use assemble::{
 };
 
 mod codec;
+pub mod error_frame;
 pub mod monitor;
 pub use monitor::{BusEvent, BusMonitor};
 mod shipped;

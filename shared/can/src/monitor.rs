@@ -23,7 +23,15 @@
 //!   (an over-current that is a short) keeps the chair stopped.
 //! - An emergency is cleared by the device's "error reset" (code 0) or by
 //!   its drive leaving Fault.
+//! - io's own CAN controller (socketcan's error frames, `error_frame`):
+//!   bus-off means nothing io sends arrives: no actuator can act until the
+//!   controller restarts or a device's frame comes in again (the devices'
+//!   own RPDO timeouts stop the drives and hold the brake meanwhile). Error
+//!   passive and warning are told (a bus degrading: a cable, a
+//!   termination) and the chair drives on, watched by the heartbeats and
+//!   each cycle's frames.
 
+use crate::error_frame::ControllerEvent;
 use canopen::NodeId;
 use canopen::cia402::{Enabler, State as DriveState, Want};
 use canopen::emcy::Emergency;
@@ -79,6 +87,10 @@ pub enum BusEvent {
     DriveFault {
         device: String,
     },
+    /// The CAN controller's own state (socketcan's error frames).
+    Controller {
+        event: ControllerEvent,
+    },
     /// A fault reset sent (the n-th of the run).
     FaultReset {
         device: String,
@@ -101,6 +113,11 @@ impl BusEvent {
                 | Self::NotReconfigured { .. }
                 | Self::Emergency { .. }
                 | Self::DriveFault { .. }
+                | Self::Controller {
+                    event: ControllerEvent::BusOff
+                        | ControllerEvent::ErrorPassive
+                        | ControllerEvent::ErrorWarning
+                }
         )
     }
 }
@@ -134,6 +151,17 @@ impl std::fmt::Display for BusEvent {
                 "{device}: fault reset {attempt} of {FAULT_RESETS_MAX}, the chair at rest"
             ),
             Self::DriveEnabled { device } => write!(f, "{device}: operation enabled"),
+            Self::Controller { event } => f.write_str(match event {
+                ControllerEvent::BusOff => {
+                    "bus-off: io's CAN controller left the bus (no command reaches a device)"
+                }
+                ControllerEvent::Restarted => "CAN controller restarted after bus-off",
+                ControllerEvent::ErrorPassive => {
+                    "CAN controller error passive (a failing cable or termination?): driving on, watched"
+                }
+                ControllerEvent::ErrorWarning => "CAN controller error warning level",
+                ControllerEvent::Active => "CAN controller error active again",
+            }),
         }
     }
 }
@@ -179,6 +207,8 @@ pub struct BusMonitor {
     brake: usize,
     now_s: f64,
     lost_after_s: f64,
+    /// io's controller is bus-off: nothing it sends arrives.
+    bus_off: bool,
     started: bool,
     events: Vec<BusEvent>,
 }
@@ -218,6 +248,7 @@ impl BusMonitor {
             brake,
             now_s: 0.0,
             lost_after_s,
+            bus_off: false,
             started: false,
             events: Vec::new(),
         }
@@ -256,6 +287,9 @@ impl BusMonitor {
         }
         let now_s = self.now_s;
         for i in 0..self.nodes.len() {
+            if f.id == canopen::cob::heartbeat(self.nodes[i].node) {
+                self.heard();
+            }
             let n = &mut self.nodes[i];
             if let Some(event) = n.beat.on_frame(f, now_s) {
                 match event {
@@ -312,8 +346,32 @@ impl BusMonitor {
         });
     }
 
+    /// An error frame of io's own CAN controller.
+    pub fn on_controller(&mut self, event: ControllerEvent) {
+        let news = match event {
+            // Each told once: a restart after the bus was heard again is old news.
+            ControllerEvent::BusOff => !std::mem::replace(&mut self.bus_off, true),
+            ControllerEvent::Restarted => std::mem::replace(&mut self.bus_off, false),
+            _ => true,
+        };
+        if news {
+            self.events.push(BusEvent::Controller { event });
+        }
+    }
+
+    /// A device's frame came in: the bus carries frames again.
+    fn heard(&mut self) {
+        if self.bus_off {
+            self.bus_off = false;
+            self.events.push(BusEvent::Controller {
+                event: ControllerEvent::Restarted,
+            });
+        }
+    }
+
     /// A drive's statusword (`side` 0 left, 1 right) this cycle.
     pub fn on_statusword(&mut self, side: usize, statusword: u16) {
+        self.heard();
         let d = &mut self.drives[side];
         let state = DriveState::from_statusword(statusword);
         d.state = state;
@@ -355,6 +413,9 @@ impl BusMonitor {
                 && d.emergency.is_none()
                 && d.state == Some(DriveState::OperationEnabled)
         };
+        if self.bus_off {
+            return [false; 3];
+        }
         [
             drive(&self.drives[0]),
             drive(&self.drives[1]),
@@ -370,7 +431,8 @@ impl BusMonitor {
     /// Each drive's controlword for this cycle; `at_rest`: the chair is
     /// still (a drive in Fault may be reset).
     pub fn controlwords(&mut self, at_rest: bool) -> [u16; 2] {
-        let down = !self.drives.iter().all(|d| self.nodes[d.at].is_up())
+        let down = self.bus_off
+            || !self.drives.iter().all(|d| self.nodes[d.at].is_up())
             || !self.nodes[self.brake].is_up()
             || self
                 .drives

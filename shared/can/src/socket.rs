@@ -3,7 +3,7 @@
 
 use crate::{Transport, TransportError};
 use msgs::CanFrame;
-use socketcan::{CanSocket, EmbeddedFrame, Frame, Socket, StandardId};
+use socketcan::{CanSocket, EmbeddedFrame, Frame, Socket, SocketOptions, StandardId};
 use std::time::Duration;
 
 pub struct SocketTransport {
@@ -16,6 +16,11 @@ impl SocketTransport {
         let socket = CanSocket::open(interface).map_err(|e| {
             TransportError(format!("cannot open socketcan interface {interface}: {e}"))
         })?;
+        // The controller's own state (bus-off, error passive, restarted)
+        // comes as error frames (crate::error_frame).
+        socket
+            .set_error_filter(crate::error_frame::ERR_MASK)
+            .map_err(|e| TransportError(format!("{interface}: error frames: {e}")))?;
         Ok(Self {
             socket,
             interface: interface.to_string(),
@@ -38,6 +43,10 @@ impl Transport for SocketTransport {
 
     fn recv_timeout(&mut self, timeout: Duration) -> Result<Option<CanFrame>, TransportError> {
         match self.socket.read_frame_timeout(timeout) {
+            // An error frame keeps its flag and class bits (its id word).
+            Ok(frame @ socketcan::CanFrame::Error(_)) => {
+                Ok(Some(CanFrame::new(frame.id_word(), frame.data())))
+            }
             Ok(frame) => Ok(Some(CanFrame::new(frame.raw_id(), frame.data()))),
             Err(e) if e.kind() == std::io::ErrorKind::TimedOut => Ok(None),
             Err(e) if e.kind() == std::io::ErrorKind::Interrupted => Ok(None),

@@ -268,8 +268,16 @@ impl Boot {
     /// Boot one node again while the others run (it restarted and lost its
     /// configuration): its communication reset (NMT addressed to it alone),
     /// then its whole boot.
-    pub fn node(cfg: NodeConfig, times: BootTimes, now_s: f64, out: &mut dyn FnMut(CanFrame)) -> Self {
-        out(nmt::command(nmt::Command::ResetCommunication, Some(cfg.node)));
+    pub fn node(
+        cfg: NodeConfig,
+        times: BootTimes,
+        now_s: f64,
+        out: &mut dyn FnMut(CanFrame),
+    ) -> Self {
+        out(nmt::command(
+            nmt::Command::ResetCommunication,
+            Some(cfg.node),
+        ));
         Self::after_reset(vec![cfg], times, now_s)
     }
 

@@ -6,8 +6,8 @@ use crate::faults::{FaultKind, FaultSpec, FaultTarget};
 use crate::load::load_run;
 use crate::record::TickRecord;
 use chair_config::ConfigDir;
-use onboard::params::ControlModeParam;
 use msgs::SafetyReason;
+use onboard::params::ControlModeParam;
 use std::path::PathBuf;
 
 fn run_with(target: FaultTarget, kind: FaultKind, duration_s: f64) -> Vec<TickRecord> {
@@ -39,7 +39,9 @@ fn outage(records: &[TickRecord]) -> (f64, f64, f64) {
     let last = records.iter().rev().find(|r| down(r)).unwrap();
     let resumed = records
         .iter()
-        .find(|r| r.t_s > last.t_s && (r.cmd_tau_m_left_nm.abs() + r.cmd_tau_m_right_nm.abs()) > 1.0)
+        .find(|r| {
+            r.t_s > last.t_s && (r.cmd_tau_m_left_nm.abs() + r.cmd_tau_m_right_nm.abs()) > 1.0
+        })
         .expect("assist resumes");
     (first.t_s, last.t_s, resumed.t_s)
 }
@@ -52,11 +54,23 @@ fn a_drive_in_fault_stops_both_motors_and_its_reset_at_rest_brings_them_back() {
     for r in records.iter().filter(|r| down(r)) {
         // The cycle it is seen in already sends zero (the record's torque
         // is the controller's command; the applied one lags a period).
-        assert_eq!([r.cmd_tau_m_left_nm, r.cmd_tau_m_right_nm], [0.0; 2], "{}", r.t_s);
+        assert_eq!(
+            [r.cmd_tau_m_left_nm, r.cmd_tau_m_right_nm],
+            [0.0; 2],
+            "{}",
+            r.t_s
+        );
     }
-    let applied_after = records.iter().filter(|r| r.t_s > first + 0.02 && r.t_s <= last);
+    let applied_after = records
+        .iter()
+        .filter(|r| r.t_s > first + 0.02 && r.t_s <= last);
     for r in applied_after {
-        assert_eq!([r.applied_tau_m_left_nm, r.applied_tau_m_right_nm], [0.0; 2], "{}", r.t_s);
+        assert_eq!(
+            [r.applied_tau_m_left_nm, r.applied_tau_m_right_nm],
+            [0.0; 2],
+            "{}",
+            r.t_s
+        );
     }
     // The cause lasts 1 s: the reset at rest after it (once a second) takes.
     assert!((4.0..5.2).contains(&last), "down until {last} s");
@@ -71,7 +85,11 @@ fn a_silent_brake_stops_the_motors_until_it_is_heard_again() {
     assert!((3.15..3.3).contains(&first), "lost at {first} s");
     assert!((4.0..4.15).contains(&last), "back at {last} s");
     for r in records.iter().filter(|r| r.t_s > 3.02 && r.t_s < 4.0) {
-        assert!(r.applied_brake != 0, "a brake that takes no command holds: {}", r.t_s);
+        assert!(
+            r.applied_brake != 0,
+            "a brake that takes no command holds: {}",
+            r.t_s
+        );
     }
 }
 
@@ -83,4 +101,24 @@ fn a_drive_that_restarts_is_booted_again_and_assist_resumes() {
     // The boot, one SDO transfer a cycle, then the drive enabled again.
     assert!(last < 3.8, "down until {last} s");
     assert!(resumed < 6.0, "assist resumed at {resumed} s");
+}
+
+#[test]
+fn bus_off_stops_the_motors_and_the_restart_brings_them_back() {
+    let records = run_with(FaultTarget::Bus, FaultKind::BusOff, 1.0);
+    let (first, last, resumed) = outage(&records);
+    assert!((3.0..3.03).contains(&first), "seen at {first} s");
+    assert!((3.95..4.1).contains(&last), "down until {last} s");
+    assert!(resumed < 6.0, "assist resumed at {resumed} s");
+    // Nothing reached the drives meanwhile: the motor driver's watchdog
+    // gave zero torque and closed the brake.
+    for r in records.iter().filter(|r| r.t_s > 3.1 && r.t_s < 4.0) {
+        assert_eq!(
+            [r.applied_tau_m_left_nm, r.applied_tau_m_right_nm],
+            [0.0; 2],
+            "{}",
+            r.t_s
+        );
+        assert!(r.applied_brake != 0, "{}", r.t_s);
+    }
 }

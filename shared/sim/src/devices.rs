@@ -106,6 +106,8 @@ pub struct SimulatedChair {
     /// send, only enabled drives apply torque.
     nodes: SimNodes,
     frames: Vec<CanFrame>,
+    /// io's controller off the bus (`bus-off`).
+    bus_off: bool,
 }
 /// A SYNC counter's overflow (CiA 301 0x1019): counters run 1..=240.
 const SYNC_OVERFLOW: u64 = 240;
@@ -159,6 +161,7 @@ impl SimulatedChair {
             last_counts: None,
             nodes: SimNodes::new(can::shipped_bus()).map_err(SimError::Bus)?,
             frames: Vec::with_capacity(80),
+            bus_off: false,
         })
     }
 
@@ -179,6 +182,11 @@ impl SimulatedChair {
         reply: &mut dyn FnMut(CanFrame),
         truth: &mut dyn FnMut(PlantTruth),
     ) {
+        if self.bus_off && !matches!(self.codec.decode(f), Ok(Signal::Sync { .. })) {
+            // io's controller is off the bus: what it sends reaches no device
+            // (its SYNC still clocks the simulated world).
+            return;
+        }
         if can::is_service(f.id) {
             // NMT and SDO: the devices' CANopen side, at the plant's time.
             let now_s = self.last_tick.map_or(0, |(t, _)| t) as f64 * self.t_s;
@@ -218,6 +226,24 @@ impl SimulatedChair {
                 self.last_tick = Some((tick, counter));
                 let stamp_ns = tick * self.period_ns;
                 let t_s = tick as f64 * self.t_s;
+                // `bus-off`: io's controller leaves the bus, its error frame
+                // first; the devices' frames do not reach it until the
+                // controller restarts (its error frame).
+                let bus_off = self.faults.bus_off(t_s);
+                if bus_off != self.bus_off {
+                    self.bus_off = bus_off;
+                    reply(if bus_off {
+                        can::error_frame::ControllerEvent::BusOff.frame()
+                    } else {
+                        can::error_frame::ControllerEvent::Restarted.frame()
+                    });
+                }
+                let mut gated = |f: CanFrame| {
+                    if !bus_off {
+                        reply(f)
+                    }
+                };
+                let reply: &mut dyn FnMut(CanFrame) = &mut gated;
                 let mut sample = self.sensors.sample(tick, stamp_ns, &self.plant);
                 self.faults.on_readings(t_s, &mut sample);
                 // A device's own faults first: a drive's emergency goes

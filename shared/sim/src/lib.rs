@@ -32,9 +32,9 @@ pub mod trial;
 pub mod user;
 
 #[cfg(test)]
-mod estimation_tests;
-#[cfg(test)]
 mod bus_fault_tests;
+#[cfg(test)]
+mod estimation_tests;
 #[cfg(test)]
 pub(crate) mod testutil;
 

@@ -123,6 +123,9 @@ pub fn run(t: &mut dyn Transport, bus_path: &Path, c: Cycles) -> Result<(), Stri
             if can::is_service(f.id) {
                 monitor.on_frame(&f);
             }
+            if let Some(event) = can::error_frame::controller_event(&f) {
+                monitor.on_controller(event);
+            }
             for (i, (name, p)) in tpdos.iter().enumerate() {
                 if p.matches(&f) == Ok(true) {
                     seen[i] = true;

@@ -292,3 +292,50 @@ fn io_not_running_for_a_while_is_no_devices_loss() {
     b.run(0.3, false);
     assert_eq!(b.events(), ["torque_left: heartbeat lost"]);
 }
+
+/// io's CAN controller goes bus-off: no actuator can act (nothing io sends
+/// arrives) until it restarts or a device is heard again; error passive is
+/// told and the chair drives on.
+#[test]
+fn bus_off_stops_the_motors_until_the_bus_carries_frames_again() {
+    use crate::error_frame::ControllerEvent;
+    let mut b = Bench::new();
+    b.run(0.5, false);
+    b.m.on_controller(ControllerEvent::ErrorPassive);
+    b.run(0.1, false);
+    assert!(b.m.may_drive(), "error passive: driving on");
+    b.m.on_controller(ControllerEvent::BusOff);
+    b.silent = (0..7).collect();
+    let words = b.run(0.1, false);
+    assert_eq!(b.m.ready(), [false; 3]);
+    assert_eq!(words, [cw::QUICK_STOP; 2]);
+    b.silent.clear();
+    b.run(0.2, false);
+    assert!(b.m.may_drive(), "{:?}", b.m.ready());
+    // The controller's restart after the bus was heard again: old news.
+    b.m.on_controller(ControllerEvent::Restarted);
+    b.run(0.01, false);
+    let events = b.events();
+    assert_eq!(events.len(), 3, "{events:?}");
+    assert_eq!(
+        events[0],
+        "CAN controller error passive (a failing cable or termination?): driving on, watched"
+    );
+    assert_eq!(
+        events[1],
+        "bus-off: io's CAN controller left the bus (no command reaches a device)"
+    );
+    assert_eq!(events[2], "CAN controller restarted after bus-off");
+    assert!(
+        BusEvent::Controller {
+            event: ControllerEvent::BusOff
+        }
+        .is_fault()
+    );
+    assert!(
+        !BusEvent::Controller {
+            event: ControllerEvent::Restarted
+        }
+        .is_fault()
+    );
+}

@@ -354,7 +354,9 @@ fn a_device_restarted_in_operation_is_booted_again_alone() {
     assert!(b.boot.first_error().is_none());
     let now = b.now_s;
     let mut boot_up = Vec::new();
-    b.device(0x12).slave.boot(true, now, &mut |f| boot_up.push(f));
+    b.device(0x12)
+        .slave
+        .boot(true, now, &mut |f| boot_up.push(f));
     assert_eq!(b.device(0x12).slave.state(), Some(State::PreOperational));
     let heartbeat = Object {
         index: 0x1017,
@@ -364,7 +366,13 @@ fn a_device_restarted_in_operation_is_booted_again_alone() {
     let incl2 = configs().into_iter().find(|c| c.name == "incl2").unwrap();
     let mut sent = Vec::new();
     b.boot = Boot::node(incl2, TIMES, now, &mut |f| sent.push(f));
-    assert_eq!(sent, [nmt::command(nmt::Command::ResetCommunication, Some(id(0x12)))]);
+    assert_eq!(
+        sent,
+        [nmt::command(
+            nmt::Command::ResetCommunication,
+            Some(id(0x12))
+        )]
+    );
     b.bus.extend(sent.into_iter().map(|f| (true, f)));
     b.log.clear();
     b.run();
@@ -373,10 +381,19 @@ fn a_device_restarted_in_operation_is_booted_again_alone() {
     assert!(reports[0].outcome.is_ok(), "{:?}", reports[0]);
     assert_eq!(b.device(0x12).slave.get(heartbeat), Some(100));
     for d in &b.devices {
-        assert_eq!(d.slave.state(), Some(State::Operational), "{}", d.slave.node());
+        assert_eq!(
+            d.slave.state(),
+            Some(State::Operational),
+            "{}",
+            d.slave.node()
+        );
     }
     // Only incl2 was spoken to: its NMT, its SDO requests.
-    for (_, f) in b.log.iter().filter(|(_, f)| f.id == 0 || (0x601..=0x67F).contains(&f.id)) {
+    for (_, f) in b
+        .log
+        .iter()
+        .filter(|(_, f)| f.id == 0 || (0x601..=0x67F).contains(&f.id))
+    {
         assert!(f.id == 0x612 || f.payload()[1] == 0x12, "{f:?}");
     }
 }

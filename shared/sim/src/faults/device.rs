@@ -67,6 +67,13 @@ impl DeviceFaults {
         })
     }
 
+    /// Whether io's controller is off the bus at `t_s` (`bus-off`).
+    pub fn bus_off(&self, t_s: f64) -> bool {
+        self.faults
+            .iter()
+            .any(|a| a.spec.kind == FaultKind::BusOff && a.spec.active_at(t_s))
+    }
+
     /// The devices whose `node-reset` is due at `t_s` (each once).
     pub fn resets_due(&mut self, t_s: f64) -> Vec<FaultTarget> {
         let mut due = Vec::new();

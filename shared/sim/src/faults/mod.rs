@@ -50,10 +50,13 @@ pub enum FaultKind {
     DriveOvercurrent,
     /// As `drive-overcurrent`, with 0x4310 (excess temperature).
     DriveOvertemp,
+    /// io's CAN controller goes bus-off (its error frame) for `duration_s`,
+    /// then restarts: nothing it sends arrives, nothing reaches it.
+    BusOff,
 }
 
 impl FaultKind {
-    pub const ALL: [Self; 15] = [
+    pub const ALL: [Self; 16] = [
         Self::Kill,
         Self::Stall,
         Self::CanDrop,
@@ -69,6 +72,7 @@ impl FaultKind {
         Self::DriveOvercurrent,
         Self::DriveOvertemp,
         Self::NodeReset,
+        Self::BusOff,
     ];
 
     pub fn name(self) -> &'static str {
@@ -86,6 +90,7 @@ impl FaultKind {
             Self::InclDisconnect => "incl-disconnect",
             Self::NodeSilent => "node-silent",
             Self::NodeReset => "node-reset",
+            Self::BusOff => "bus-off",
             Self::DriveOvercurrent => "drive-overcurrent",
             Self::DriveOvertemp => "drive-overtemp",
         }
@@ -115,7 +120,7 @@ impl FaultKind {
                 Incl1,
                 Incl2,
             ],
-            Self::CanBabble => &[Bus],
+            Self::CanBabble | Self::BusOff => &[Bus],
             Self::SensorStuck | Self::SensorBias | Self::NoiseBurst => {
                 &[TorqueLeft, TorqueRight, Incl1, Incl2]
             }
