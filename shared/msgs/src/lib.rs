@@ -156,11 +156,12 @@ pub struct SensorSample {
     /// Wheel encoder counts (wrapping), forward positive.
     pub encoder_left_counts: i32,
     pub encoder_right_counts: i32,
-    /// Which readings of this cycle arrived and were valid.
+    /// Which readings of this cycle arrived and were valid, and which
+    /// actuators can act (version 2: before, the readings only).
     pub status: SensorStatus,
     pub _reserved: u32,
 }
-message!(SensorSample, 1, 72);
+message!(SensorSample, 2, 72);
 
 /// What the estimator knows of the chair's motion and the road.
 #[repr(C)]

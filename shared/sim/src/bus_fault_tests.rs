@@ -98,6 +98,15 @@ fn a_drive_that_restarts_is_booted_again_and_assist_resumes() {
     let records = run_with(FaultTarget::DriveRight, FaultKind::NodeReset, 0.0);
     let (first, last, resumed) = outage(&records);
     assert!((3.0..3.03).contains(&first), "seen at {first} s");
+    // Moving up 4 degrees: the safe stop brakes, and the brake takes its
+    // command the next period though a drive takes none (not the driver's
+    // watchdog five periods later: a held chair rolled back meanwhile and
+    // the brake's jolt lifted an active setup's front).
+    let braked = records
+        .iter()
+        .find(|r| r.t_s >= first && r.applied_brake != 0)
+        .expect("braked");
+    assert!(braked.t_s - first < 0.015, "braked at {} s", braked.t_s);
     // The boot, one SDO transfer a cycle, then the drive enabled again.
     assert!(last < 3.8, "down until {last} s");
     assert!(resumed < 6.0, "assist resumed at {resumed} s");

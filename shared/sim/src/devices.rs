@@ -317,23 +317,22 @@ impl SimulatedChair {
                 truth(self.plant.truth_message(tick, stamp_ns));
             }
             other => {
-                // A device takes its command PDO only while operational; a
-                // drive's controlword moves its state machine.
-                let taken = match other {
-                    Signal::CommandLeft { controlword, .. }
-                    | Signal::CommandRight { controlword, .. } => {
-                        let side = usize::from(matches!(other, Signal::CommandRight { .. }));
-                        let on = self.nodes.drive_operational()[side];
-                        if on {
-                            self.nodes.controlword(side, controlword, reply);
-                        }
-                        on
+                // Each device takes its own command PDO: a drive's
+                // controlword moves its state machine only while it is
+                // operational, and what a device that is not operational
+                // would have done is decided in `advance` (no torque from
+                // a drive that is not enabled, a brake that is not
+                // operational holds), so one dead device does not keep the
+                // others' commands from being whole (the brake's above all).
+                if let Signal::CommandLeft { controlword, .. }
+                | Signal::CommandRight { controlword, .. } = other
+                {
+                    let side = usize::from(matches!(other, Signal::CommandRight { .. }));
+                    if self.nodes.drive_operational()[side] {
+                        self.nodes.controlword(side, controlword, reply);
                     }
-                    Signal::Brake { .. } => self.nodes.brake_operational(),
-                    _ => false,
-                };
-                if taken
-                    && self.commands.accept(&other)
+                }
+                if self.commands.accept(&other)
                     && let Some(c) = self.commands.take()
                 {
                     self.driver.command(c);

@@ -18,24 +18,24 @@ struct Bench {
     events: Vec<BusEvent>,
 }
 
-const NAMES: [&str; 7] = [
-    "drive_left",
-    "drive_right",
-    "incl1",
-    "incl2",
-    "torque_left",
-    "torque_right",
-    "brake",
-];
-const IDS: [u8; 7] = [0x01, 0x02, 0x11, 0x12, 0x21, 0x22, 0x31];
+/// The shipped bus's devices, in its order: the drives first, the brake last.
+fn shipped() -> Vec<(String, NodeId)> {
+    let nodes: Vec<_> = crate::shipped_bus()
+        .nodes
+        .iter()
+        .map(|n| (n.name.clone(), n.node))
+        .collect();
+    assert_eq!(nodes[0].0, "drive_left");
+    assert_eq!(nodes[1].0, "drive_right");
+    assert_eq!(nodes[2].0, "incl1");
+    assert_eq!(nodes[4].0, "torque_left");
+    assert_eq!(nodes[6].0, "brake");
+    nodes
+}
 
 impl Bench {
     fn new() -> Self {
-        let nodes: Vec<_> = NAMES
-            .iter()
-            .zip(IDS)
-            .map(|(n, id)| (n.to_string(), NodeId::new(id).unwrap()))
-            .collect();
+        let nodes = shipped();
         let mut drives = [Drive::new(), Drive::new()];
         for d in &mut drives {
             for w in [cw::SHUTDOWN, cw::SWITCH_ON, cw::ENABLE_OPERATION] {
@@ -61,9 +61,9 @@ impl Bench {
     fn cycle(&mut self, at_rest: bool) -> [u16; 2] {
         self.m.begin(self.now_s());
         if self.tick.is_multiple_of(10) {
-            for (i, id) in IDS.iter().enumerate() {
+            for (i, (_, id)) in shipped().iter().enumerate() {
                 if !self.silent.contains(&i) {
-                    let f = CanFrame::new(0x700 + u32::from(*id), &[self.beat_byte[i]]);
+                    let f = CanFrame::new(0x700 + u32::from(id.get()), &[self.beat_byte[i]]);
                     assert!(self.m.on_frame(&f));
                 }
             }
@@ -91,6 +91,14 @@ impl Bench {
             last = self.cycle(at_rest);
         }
         last
+    }
+
+    fn assert_both_enabled(&self) {
+        assert!(self.m.may_drive(), "{:?}", self.m.ready());
+        assert_eq!(
+            self.drives.map(|d| d.state()),
+            [DriveState::OperationEnabled; 2]
+        );
     }
 
     fn events(&mut self) -> Vec<String> {
@@ -132,11 +140,7 @@ fn a_drive_whose_heartbeat_stops_quick_stops_both_and_they_come_back_with_it() {
     assert_eq!(b.events(), ["drive_left: heartbeat lost"]);
     b.silent.clear();
     b.run(0.5, false);
-    assert!(b.m.may_drive(), "{:?}", b.m.ready());
-    assert_eq!(
-        b.drives.map(|d| d.state()),
-        [DriveState::OperationEnabled; 2]
-    );
+    b.assert_both_enabled();
     assert_eq!(
         b.events(),
         [
@@ -208,11 +212,7 @@ fn a_reset_that_clears_the_fault_brings_both_drives_back() {
     b.run(0.1, false);
     assert_eq!(b.drives[0].state(), DriveState::QuickStopActive);
     b.run(0.2, true);
-    assert!(b.m.may_drive(), "{:?}", b.m.ready());
-    assert_eq!(
-        b.drives.map(|d| d.state()),
-        [DriveState::OperationEnabled; 2]
-    );
+    b.assert_both_enabled();
     assert_eq!(
         b.events(),
         [
