@@ -477,3 +477,39 @@ fn the_stock_iox2_cli_lists_our_services_and_nodes() {
         );
     }
 }
+
+/// `chair run --external-devices` starts no plant: on a bus without the
+/// chair's devices io's boot refuses to run, naming every device it did not
+/// hear (a real chair with its cable unplugged), and the run fails.
+#[test]
+fn external_devices_missing_from_the_bus_are_each_named_and_the_run_fails() {
+    let d = tmp();
+    let o = chair(&[
+        "run",
+        "paper-estimation",
+        "--external-devices",
+        "--no-record",
+        "--set",
+        "scenario.duration_s=1.0",
+        "--set",
+        "supervision.io.restart=\"never\"",
+        "--out",
+        d.path().to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success(),
+        "a run without devices succeeded:\n{err}"
+    );
+    assert!(
+        err.contains("CANopen boot: 7 of 7 device(s) did not boot"),
+        "{err}"
+    );
+    for device in ["drive_left (node 1)", "incl2 (node 18)", "brake (node 49)"] {
+        assert!(
+            err.contains(&format!("{device}: no boot-up message within 5.0 s")),
+            "{device} not named:\n{err}"
+        );
+    }
+    assert!(!d.path().join("summary.json").exists());
+}

@@ -4,7 +4,9 @@
 //! over vcan0, bit-identical to `chair sim`; the chair's CANopen master
 //! booting python-canopen's devices and reading back every value they send;
 //! the same devices' faults, an EMCY to Fault and a silent node, seen and
-//! recovered from by io's bus monitor).
+//! recovered from by io's bus monitor; their boot faults; a drive of the
+//! chair, io with its estimator and controller, on them, commanding what it
+//! commanded the simulated devices for the same readings).
 //! Where qemu or the kernel cannot
 //! be fetched, the harness exits non-zero and this test fails, saying why.
 
@@ -51,6 +53,10 @@ fn socketcan_transport_and_process_set_work_over_vcan_in_a_qemu_guest() {
         "PASS canopen boot faults: a device past the boot-up timeout is named",
         "PASS canopen boot faults: a wrong identity is refused by node and object",
         "PASS canopen boot faults: an SDO abort in configuration is named by node and object",
+        "PASS canopen drive: chair run on python-canopen's devices",
+        "PASS canopen drive: as many SYNC and command frames as with the simulated devices",
+        "PASS canopen drive: every command frame the same as the simulated devices got",
+        "PASS canopen drive: the command stream = chair sim's",
     ] {
         assert!(stdout.contains(check), "missing `{check}` in:\n{stdout}");
     }

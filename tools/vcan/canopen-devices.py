@@ -13,7 +13,12 @@ and the PDOs as the master mapped them (read from the dictionary at NMT
 start: raw bytes of the mapped objects in mapping order) on SYNC.
 
 Readings are fixed (given below), a drive's torque actual echoes its target
-torque, so the master's side can check every value it reads.
+torque, so the master's side can check every value it reads; or, with
+`--replay CANDUMP`, each SYNC's readings are those the devices of a recorded
+run sent after the same SYNC (`candump -L` of a `chair run` with the lab's
+simulated devices on this bus): the mapped objects of each TPDO are set
+from the recorded frame, all but a drive's statusword (its own state
+machine's), and a frame the recorded device did not send is not sent.
 
 Faults (`--fault NAME:KIND:AT_S:DURATION_S`, timed from the device's NMT
 start): `silent` (no heartbeat, no PDO, no command taken: a cut cable),
@@ -25,7 +30,7 @@ the cause lasts; one that takes sends the EMCY error reset). Boot faults:
 device), `--abort NAME:INDEX:SUB` (an SDO write there aborted with
 0x08000022, "the present device state").
 
-Usage: canopen-devices.py --bus config/canopen/bus.toml [--interface vcan0] [--seconds 60] [--fault ...]
+Usage: canopen-devices.py --bus config/canopen/bus.toml [--interface vcan0] [--seconds 60] [--fault ...] [--replay CANDUMP]
 """
 import argparse
 import os
@@ -80,9 +85,62 @@ def next_state(state, cw, last_cw):
     return state
 
 
+def read_candump(path):
+    """A `candump -L` log as events: ("nmt", command, node), ("sync",) and
+    ("frame", cob, data), in order (remote and error frames left out)."""
+    events = []
+    with open(path) as f:
+        for line in f:
+            parts = line.split()
+            if len(parts) < 3 or "#" not in parts[2]:
+                continue
+            ident, _, data = parts[2].partition("#")
+            if len(ident) != 3 or data.startswith("R"):
+                continue
+            cob, payload = int(ident, 16), bytes.fromhex(data)
+            if cob == 0 and len(payload) == 2:
+                events.append(("nmt", payload[0], payload[1]))
+            elif cob == 0x80:
+                events.append(("sync",))
+            else:
+                events.append(("frame", cob, payload))
+    return events
+
+
+def recorded_cycles(events, node, start, cobs):
+    """The payloads of `cobs` after each SYNC of the `start`-th (0-based)
+    NMT start of `node` in `events`, up to its next reset: a list, one
+    {cob: payload} per SYNC."""
+    starts = 0
+    cycles = None
+    for e in events:
+        if e[0] == "nmt":
+            if e[2] not in (0, node):
+                continue
+            if cycles is not None and e[1] in (0x81, 0x82, 0x01):
+                break
+            if e[1] == 0x01:
+                if starts == start:
+                    cycles = []
+                starts += 1
+        elif cycles is None:
+            continue
+        elif e[0] == "sync":
+            cycles.append({})
+        elif e[1] in cobs and cycles:
+            cycles[-1][e[1]] = e[2]
+    return cycles or []
+
+
 class Device:
-    def __init__(self, network, name, node_id, eds, drive, faults, boot_delay=0.0, aborts=()):
+    def __init__(self, network, name, node_id, eds, drive, faults, boot_delay=0.0, aborts=(),
+                 recording=None):
         self.name = name
+        # Replayed readings: the recording's events, this device's NMT
+        # starts so far and the current start's cycles.
+        self.recording = recording
+        self.starts = 0
+        self.cycles = []
         self.drive = drive
         self.boot_delay = boot_delay
         self.aborts = set(aborts)
@@ -152,6 +210,11 @@ class Device:
                 self.boot()
         elif command == 0x01:
             self.map_pdos()
+            if self.recording is not None:
+                cobs = {cob for cob, _, _ in self.tpdos}
+                self.cycles = recorded_cycles(self.recording, self.node.id, self.starts, cobs)
+            self.starts += 1
+            self.syncs = 0
             self.started = True
             self.started_at = time.monotonic()
         elif command in (0x02, 0x80):
@@ -221,10 +284,28 @@ class Device:
         if self.silent:
             return
         self.syncs += 1
+        recorded = None
+        if self.recording is not None:
+            recorded = self.cycles[self.syncs - 1] if self.syncs <= len(self.cycles) else {}
         for cob, kind, entries in self.tpdos:
-            if 1 <= kind <= 240 and self.syncs % kind == 0:
-                payload = b"".join(self.node.get_data(i, s)[:size] for i, s, size in entries)
-                self.network.send_message(cob, payload)
+            if recorded is not None:
+                # The recorded device's SYNCs (every one, every 10th).
+                if cob not in recorded:
+                    continue
+                self.replay(entries, recorded[cob])
+            elif not (1 <= kind <= 240 and self.syncs % kind == 0):
+                continue
+            payload = b"".join(self.node.get_data(i, s)[:size] for i, s, size in entries)
+            self.network.send_message(cob, payload)
+
+    def replay(self, entries, data):
+        """A recorded TPDO's values into the mapped objects (a drive's
+        statusword stays its own)."""
+        at = 0
+        for index, sub, size in entries:
+            if (index, sub) != (0x6041, 0):
+                self.node.set_data(index, sub, bytes(data[at:at + size]))
+            at += size
 
 
 def main():
@@ -242,6 +323,8 @@ def main():
                     help="a device with another product code (0x1018 sub 2)")
     ap.add_argument("--abort", action="append", default=[], metavar="NAME:INDEX:SUB",
                     help="a device that aborts an SDO write to INDEX sub SUB")
+    ap.add_argument("--replay", metavar="CANDUMP",
+                    help="each SYNC's readings as a recorded run's devices sent them (candump -L)")
     args = ap.parse_args()
 
     def pairs(option, values, parse):
@@ -267,6 +350,14 @@ def main():
         if kind not in ("silent", *EMCY):
             ap.error(f"--fault {spec}: kind {kind} is none of silent, overcurrent, overtemp")
         faults.setdefault(name, []).append((kind, at, duration))
+    recording = None
+    if args.replay:
+        try:
+            recording = read_candump(args.replay)
+        except (OSError, ValueError) as e:
+            ap.error(f"--replay {args.replay}: {e}")
+        if not any(e[0] == "sync" for e in recording):
+            ap.error(f"--replay {args.replay}: no SYNC in it: not a recorded run")
     bus = tomllib.load(open(args.bus, "rb"))
     folder = os.path.dirname(args.bus)
     network = canopen.Network()
@@ -274,7 +365,7 @@ def main():
     devices = [Device(network, d["name"], d["node"], os.path.join(folder, d["eds"]),
                       d.get("profile") == "cst-drive", faults.get(d["name"], []),
                       boot_delay=sum(delays.get(d["name"], [])),
-                      aborts=aborts.get(d["name"], []))
+                      aborts=aborts.get(d["name"], []), recording=recording)
                for d in bus["device"] if d["name"] not in args.skip]
     for d in devices:
         for code in products.get(d.name, []):

@@ -124,6 +124,12 @@ enum Command {
         /// context switches (.proc.json) into --out (chair-bench chain)
         #[arg(long)]
         cycle_logs: bool,
+        /// The chair's devices are on the bus already (real ones, or
+        /// python-canopen's on vcan with can.transport="socketcan"): start no
+        /// plant; with no ground truth, write each mode's ticks and what the
+        /// chair did (its command stream) instead of an evaluation
+        #[arg(long, conflicts_with = "view")]
+        external_devices: bool,
     },
     /// Validate chair.toml (and a scenario, if given) with overrides, and report.
     Check {
@@ -328,6 +334,7 @@ fn run(cli: Cli) -> Result<()> {
             no_record,
             view,
             cycle_logs,
+            external_devices,
         } => {
             let stop = run::prepare(&dir)?;
             let config_dir = std::fs::canonicalize(&dir.0)?;
@@ -342,7 +349,13 @@ fn run(cli: Cli) -> Result<()> {
                 cycle_logs,
                 replay: None,
                 services_log: false,
+                external_devices,
             };
+            if external_devices {
+                let summary = run::run_against_devices(&rc, &opts)?;
+                println!("{}", serde_json::to_string_pretty(&summary)?);
+                return Ok(());
+            }
             let summary = run::run_scenario(&rc, &opts)?;
             print_summary(&summary, a.json)
         }

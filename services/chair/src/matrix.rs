@@ -153,6 +153,7 @@ pub fn run_matrix(o: &MatrixOptions) -> Result<(String, bool)> {
                     cycle_logs: false,
                     replay: None,
                     services_log: true,
+                    external_devices: false,
                 };
                 let summary =
                     run_scenario(&rc, &opts).with_context(|| format!("matrix run {name}"))?;

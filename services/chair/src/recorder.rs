@@ -23,6 +23,9 @@ pub struct Partial {
 
 pub struct Recorder {
     ticks: BTreeMap<u64, Partial>,
+    /// The plant's ground truth is published (not when the devices on the
+    /// bus are someone else's: a tick's truth is then unknown).
+    truth_published: bool,
     /// io's per-cycle timing, over every io that ran (a killed one never
     /// writes its report).
     pub cycles: CycleStats,
@@ -54,9 +57,10 @@ impl CycleStats {
 }
 
 impl Recorder {
-    pub fn new() -> Result<Self> {
+    pub fn new(truth_published: bool) -> Result<Self> {
         Ok(Self {
             ticks: BTreeMap::new(),
+            truth_published,
             cycles: CycleStats::new()?,
         })
     }
@@ -77,13 +81,17 @@ impl Recorder {
 
     /// Truth for every tick below `n`: nothing more will come for a faulty run.
     pub fn truth_up_to(&self, n: u64) -> bool {
-        (0..n).all(|t| self.ticks.get(&t).is_some_and(|p| p.truth.is_some()))
+        (0..n).all(|t| self.ticks.get(&t).is_some_and(|p| self.has_truth(p)))
+    }
+
+    fn has_truth(&self, p: &Partial) -> bool {
+        p.truth.is_some() || !self.truth_published
     }
 
     pub fn complete_up_to(&self, n: u64) -> bool {
         (0..n).all(|t| {
             self.ticks.get(&t).is_some_and(|p| {
-                p.truth.is_some()
+                self.has_truth(p)
                     && p.sensors.is_some()
                     && p.estimate.is_some()
                     && p.command.is_some()
@@ -93,7 +101,8 @@ impl Recorder {
     }
 
     /// Every tick's record. A healthy run has every part of every tick; a
-    /// faulty one may lack parts (marked in `missing`), never the truth.
+    /// faulty one may lack parts (marked in `missing`), never the truth
+    /// where it is published.
     pub fn records(&self, n: u64, rate_hz: f64, faulty: bool) -> Result<Vec<TickRecord>> {
         (0..n)
             .map(|t| {
@@ -102,7 +111,16 @@ impl Recorder {
                     .get(&t)
                     .with_context(|| format!("tick {t}: nothing recorded"))?;
                 let missing = |what: &str| format!("tick {t}: no {what} sample recorded");
-                let truth = p.truth.as_ref().with_context(|| missing("truth"))?;
+                let unknown;
+                let truth = match &p.truth {
+                    Some(truth) => truth,
+                    None if !self.truth_published => {
+                        let stamp_ns = p.sensors.map_or(0, |s| s.header.stamp_ns);
+                        unknown = PlantTruth::unknown(t, stamp_ns);
+                        &unknown
+                    }
+                    None => anyhow::bail!(missing("truth")),
+                };
                 if !faulty {
                     p.sensors.as_ref().with_context(|| missing("sensors"))?;
                     p.estimate.as_ref().with_context(|| missing("estimate"))?;

@@ -56,6 +56,7 @@ pub fn replay(
         cycle_logs: false,
         replay: Some(drive_log),
         services_log: true,
+        external_devices: false,
     };
     let o = run_mode(&rc, cfg.control.mode, &opts)?;
     Ok(o.run.records)

@@ -50,6 +50,9 @@ pub struct RunOptions<'a> {
     /// The services' log into `services.log` in `out` (many runs: the fault
     /// matrix) instead of the launcher's stderr.
     pub services_log: bool,
+    /// The devices on the bus are not the lab's plant (real ones, or
+    /// python-canopen's): no plant is started and no truth is known.
+    pub external_devices: bool,
 }
 
 /// Before any run: termination signals set the returned flag, iceoryx2 uses
@@ -115,6 +118,88 @@ pub fn run_scenario(rc: &RunConfig, opts: &RunOptions) -> Result<Summary> {
             .and_then(|c| recording::first_unrecorded(c, runs[0].records.len() as u64));
         crate::output::write_summary(opts.out, &summary)?;
     }
+    Ok(summary)
+}
+
+/// A run against devices that are not the lab's plant (`chair run
+/// --external-devices`): what the chair did, per mode, without the ground
+/// truth an evaluation needs.
+#[derive(serde::Serialize)]
+pub struct DevicesSummary {
+    pub scenario: String,
+    pub external_devices: bool,
+    pub by_mode: Vec<DevicesRun>,
+}
+
+#[derive(serde::Serialize)]
+pub struct DevicesRun {
+    pub mode: String,
+    pub ticks: usize,
+    /// Ticks whose command the controller sent in time (the rest io's own
+    /// zero torque).
+    pub ticks_with_command: usize,
+    pub command_stream_sha256: String,
+    pub safe_state_entries: u32,
+    /// io's report of the mode's run (its first io's).
+    pub io: service::files::IoReport,
+}
+
+/// Every mode of the scenario through the process set without a plant, on
+/// the devices already on the bus: each mode's ticks (`ticks.csv`, truth
+/// unknown) and the summary of what the chair did (`summary.json`).
+pub fn run_against_devices(rc: &RunConfig, opts: &RunOptions) -> Result<DevicesSummary> {
+    anyhow::ensure!(
+        opts.external_devices,
+        "run_against_devices without external devices"
+    );
+    std::fs::create_dir_all(opts.out)?;
+    if let Some(f) = rc
+        .scenario
+        .faults
+        .iter()
+        .find(|f| !f.kind.is_process_fault())
+    {
+        anyhow::bail!(
+            "scenario {}: its {} fault on {} is the plant's, and external devices have no plant",
+            rc.scenario.name,
+            f.kind.name(),
+            f.target.name()
+        );
+    }
+    let mut by_mode = Vec::new();
+    for (i, mode) in rc.scenario.modes.iter().enumerate() {
+        let o = run_mode(rc, *mode, opts)
+            .with_context(|| format!("scenario {}, mode {}", rc.scenario.name, mode.name()))?;
+        let name = if i == 0 {
+            "ticks.csv".to_string()
+        } else {
+            format!("ticks-{}.csv", mode.name())
+        };
+        crate::output::write_ticks(&opts.out.join(name), &o.run.records)?;
+        let report = part_path(&opts.out.join(format!("io-{}.json", mode.name())), 1);
+        by_mode.push(DevicesRun {
+            mode: mode.name().into(),
+            ticks: o.run.records.len(),
+            ticks_with_command: o
+                .run
+                .records
+                .iter()
+                .filter(|r| r.missing & Missing::COMMAND == 0)
+                .count(),
+            command_stream_sha256: o.run.command_stream_sha256.clone(),
+            safe_state_entries: o.run.safe_state_entries,
+            io: service::files::read_json(&report)?,
+        });
+    }
+    let summary = DevicesSummary {
+        scenario: rc.scenario.name.clone(),
+        external_devices: true,
+        by_mode,
+    };
+    let path = opts.out.join("summary.json");
+    std::fs::write(&path, serde_json::to_string_pretty(&summary)? + "\n")
+        .with_context(|| format!("writing {}", path.display()))?;
+    tracing::info!(file = %path.display(), "summary written");
     Ok(summary)
 }
 
@@ -209,7 +294,11 @@ pub fn run_mode(rc: &RunConfig, mode: ControlModeParam, opts: &RunOptions) -> Re
         .realtime
         .then(|| Duration::from_secs_f64(rc.chair.supervision.heartbeat_timeout_s));
     let roles = Roles {
-        essential: vec![ServiceId::Io, ServiceId::Plant],
+        essential: if opts.external_devices || opts.replay.is_some() {
+            vec![ServiceId::Io]
+        } else {
+            vec![ServiceId::Io, ServiceId::Plant]
+        },
         finishes: Some(ServiceId::Io),
     };
     let mut binaries = Binaries::beside_this_one()?;
@@ -225,7 +314,7 @@ pub fn run_mode(rc: &RunConfig, mode: ControlModeParam, opts: &RunOptions) -> Re
         period_s,
         heartbeat_timeout,
     )?;
-    let mut rec = Recorder::new()?;
+    let mut rec = Recorder::new(!opts.external_devices)?;
     let mut scheduled: Vec<FaultSpec> = rc
         .scenario
         .faults
@@ -235,8 +324,9 @@ pub fn run_mode(rc: &RunConfig, mode: ControlModeParam, opts: &RunOptions) -> Re
         .collect();
     let faulty = !rc.scenario.faults.is_empty() || rc.chair.faults.enabled;
     let result = (|| -> Result<(SimRun, TimingSummary)> {
-        // A replay has no simulated world: io publishes the recorded one.
-        let mut first = if opts.replay.is_some() {
+        // A replay has no simulated world: io publishes the recorded one;
+        // external devices are the world.
+        let mut first = if opts.replay.is_some() || opts.external_devices {
             vec![ServiceId::Estimator, ServiceId::Controller]
         } else {
             vec![

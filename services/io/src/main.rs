@@ -387,16 +387,9 @@ impl Replay {
             return Ok(Flow::Continue);
         };
         let tick = r.tick;
-        let t = r.truth.unwrap_or(PlantTruth {
-            header: Header::new(PlantTruth::VERSION, tick, s.header.stamp_ns),
-            x_m: f64::NAN,
-            v_mps: f64::NAN,
-            a_mps2: f64::NAN,
-            slope_rad: f64::NAN,
-            caster_load_n: f64::NAN,
-            caster_load_without_motors_n: f64::NAN,
-            ..PlantTruth::default()
-        });
+        let t = r
+            .truth
+            .unwrap_or_else(|| PlantTruth::unknown(tick, s.header.stamp_ns));
         self.truth.send_quietly(t)?;
         self.chain.publish(s)?;
         if self.chain.recv_command(self.budget)?.is_none() {

@@ -54,9 +54,12 @@ pub enum CycleError {
     Can(#[from] TransportError),
     #[error("{0}")]
     Chain(String),
-    /// A device did not boot (the first failure; every node's in the reports).
-    #[error("CANopen boot: {0}")]
-    Boot(canopen::master::BootError),
+    /// Devices did not boot: each one's failure, by node and object.
+    #[error("CANopen boot: {} of {total} device(s) did not boot: {}", .failed.len(), list(.failed))]
+    Boot {
+        failed: Vec<canopen::master::BootError>,
+        total: usize,
+    },
 }
 
 /// How io runs its cycle.
@@ -367,7 +370,7 @@ impl IoCycle {
 /// deadlines start then): boot every device of `bus` (`canopen::master`:
 /// reset, identity, heartbeat, PDO mapping, profile, start); any other
 /// frame goes through `gateway`'s checks and error counters. Each node's
-/// outcome, or the first failure. Where the clock does not move while io
+/// outcome, or every node's failure. Where the clock does not move while io
 /// waits (in process), the waits count as the boot's time, so a silent
 /// device times out there too.
 pub fn boot(
@@ -404,10 +407,24 @@ pub fn boot(
         waited_ns = waited_ns.max(clock.now_ns().saturating_sub(t0));
         boot.poll(now_s(waited_ns), &mut |f| out.push(f));
     }
-    match boot.first_error() {
-        Some(e) => Err(CycleError::Boot(e)),
-        None => Ok(boot.reports()),
+    let reports = boot.reports();
+    let failed: Vec<_> = reports
+        .iter()
+        .filter_map(|r| r.outcome.clone().err())
+        .collect();
+    if failed.is_empty() {
+        Ok(reports)
+    } else {
+        Err(CycleError::Boot {
+            failed,
+            total: reports.len(),
+        })
     }
+}
+
+fn list(errors: &[canopen::master::BootError]) -> String {
+    let each: Vec<String> = errors.iter().map(ToString::to_string).collect();
+    each.join("; ")
 }
 
 /// io's own slope: the first inclinometer present, raw.

@@ -310,6 +310,24 @@ pub struct PlantTruth {
 }
 message!(PlantTruth, 3, 152);
 
+impl PlantTruth {
+    /// Nothing known of the world: a drive on the chair, or devices that
+    /// are not the lab's plant (NaN where a number would be read as true).
+    pub fn unknown(tick: u64, stamp_ns: u64) -> Self {
+        Self {
+            header: Header::new(Self::VERSION, tick, stamp_ns),
+            x_m: f64::NAN,
+            v_mps: f64::NAN,
+            a_mps2: f64::NAN,
+            slope_rad: f64::NAN,
+            pitch_rad: f64::NAN,
+            caster_load_n: f64::NAN,
+            caster_load_without_motors_n: f64::NAN,
+            ..Self::default()
+        }
+    }
+}
+
 /// Liveness and counters of one service.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Pod, Zeroable)]
