@@ -10,10 +10,14 @@ use bus::{Bus, Subscriber, topics};
 use msgs::{
     ControllerTelemetry, CycleTiming, Estimate, Health, MotorCommand, PlantTruth, SensorSample,
 };
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 /// How often a recorder drains its buffers.
 pub const POLL: Duration = Duration::from_millis(10);
+
+/// The longest one drain takes (a heartbeat is due every second, and
+/// missed for 3 s the service is killed as hung).
+pub const DRAIN_BUDGET: Duration = Duration::from_millis(200);
 
 /// One sample of any recorded topic.
 #[derive(Debug, Clone, Copy)]
@@ -76,30 +80,38 @@ impl TopicRecorder {
         })
     }
 
-    /// Hand every waiting sample of every topic to `f`.
+    /// Hand the waiting samples of every topic to `f`, a sample of each in
+    /// turn, for at most [`DRAIN_BUDGET`]: a recorder slower than its topics
+    /// fill (an overloaded board) still returns to beat and flush; what its
+    /// buffers cannot hold meanwhile is lost and counted as dropped, never
+    /// anyone's time.
     pub fn drain(&self, f: &mut dyn FnMut(Sample)) -> Result<()> {
-        while let Some(v) = self.truth.try_recv()? {
-            f(Sample::Truth(v));
+        fn one<T: bus::Sample>(
+            sub: &Subscriber<T>,
+            f: &mut dyn FnMut(Sample),
+            wrap: fn(T) -> Sample,
+        ) -> Result<bool> {
+            Ok(match sub.try_recv()? {
+                Some(v) => {
+                    f(wrap(v));
+                    true
+                }
+                None => false,
+            })
         }
-        while let Some(v) = self.sensors.try_recv()? {
-            f(Sample::Sensors(v));
+        let until = Instant::now() + DRAIN_BUDGET;
+        loop {
+            let mut any = one(&self.truth, f, Sample::Truth)?;
+            any |= one(&self.sensors, f, Sample::Sensors)?;
+            any |= one(&self.estimate, f, Sample::Estimate)?;
+            any |= one(&self.command, f, Sample::Command)?;
+            any |= one(&self.control, f, Sample::Control)?;
+            any |= one(&self.timing, f, Sample::Timing)?;
+            any |= one(&self.health, f, Sample::Health)?;
+            if !any || Instant::now() >= until {
+                return Ok(());
+            }
         }
-        while let Some(v) = self.estimate.try_recv()? {
-            f(Sample::Estimate(v));
-        }
-        while let Some(v) = self.command.try_recv()? {
-            f(Sample::Command(v));
-        }
-        while let Some(v) = self.control.try_recv()? {
-            f(Sample::Control(v));
-        }
-        while let Some(v) = self.timing.try_recv()? {
-            f(Sample::Timing(v));
-        }
-        while let Some(v) = self.health.try_recv()? {
-            f(Sample::Health(v));
-        }
-        Ok(())
     }
 
     /// Sleep for `period`, at most [`POLL`], so the buffers never fill.
