@@ -347,8 +347,10 @@ fn a_logger_behind_in_real_time_reports_dropped_samples_and_blocks_nobody() {
     assert_eq!(v.len(), 4, "{out} {err}");
     let (count, first, last) = (v[0], v[2], v[3]);
     assert!(first < 100 && last > 3900, "{out}");
+    // The stall's 1500 samples of the topic overflow its 1024-sample buffer
+    // by 476 (492 were missing in one CI run): at least 400 must be gone.
     assert!(
-        count < 4000 - 500,
+        count <= 4000 - 400,
         "{out}: the stall's samples cannot all be there"
     );
 }
