@@ -32,6 +32,7 @@ fn socketcan_transport_and_process_set_work_over_vcan_in_a_qemu_guest() {
         "PASS cansend is received by canprobe",
         "PASS chair run over vcan0",
         "PASS run over vcan0 is bit-identical to chair sim",
+        "PASS candump recorded every SYNC of the run (1 s at 100 Hz)",
         "PASS canopen: the master boots python-canopen's devices and runs 20 cycles",
         "PASS canopen: seven devices booted",
         "PASS canopen: every value python-canopen's devices send is read back",

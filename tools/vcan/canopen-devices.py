@@ -21,10 +21,11 @@ from the recorded frame, all but a drive's statusword (its own state
 machine's), and a frame the recorded device did not send is not sent.
 
 Faults (`--fault NAME:KIND:AT_S:DURATION_S`, timed from the device's NMT
-start): `silent` (no heartbeat, no PDO, no command taken: a cut cable),
-`overcurrent` / `overtemp` (a drive goes to Fault with python-canopen's
-EMCY producer sending 0x2310 / 0x4310; a fault reset does not take while
-the cause lasts; one that takes sends the EMCY error reset). Boot faults:
+start): `silent` (no heartbeat, no PDO, no SDO or NMT answered, no
+command taken: a cut cable), `overcurrent` / `overtemp` (a drive goes to
+Fault with python-canopen's EMCY producer sending 0x2310 / 0x4310; a
+fault reset does not take while the cause lasts; one that takes sends the
+EMCY error reset). Boot faults:
 `--boot-delay NAME:S` (its boot-up message S seconds after each reset),
 `--product NAME:CODE` (another product code in 0x1018 sub 2: a wrong
 device), `--abort NAME:INDEX:SUB` (an SDO write there aborted with
@@ -199,7 +200,7 @@ class Device:
             self.node.data_store.setdefault(0x6077, {})[0] = bytes(data)
 
     def on_nmt(self, can_id, data, timestamp):
-        if len(data) != 2 or data[1] not in (0, self.node.id):
+        if self.silent or len(data) != 2 or data[1] not in (0, self.node.id):
             return
         command = data[0]
         if command in (0x81, 0x82):
@@ -258,9 +259,15 @@ class Device:
         silent = "silent" in active
         if silent != self.silent:
             self.silent = silent
+            # A cut cable: neither SDO nor NMT reaches the device.
+            sdo = (self.node.sdo.rx_cobid, self.node.sdo.on_request)
             if silent:
                 self.node.nmt.stop_heartbeat()
+                self.network.unsubscribe(*sdo)
+                self.network.unsubscribe(0, self.node.nmt.on_command)
             else:
+                self.network.subscribe(*sdo)
+                self.network.subscribe(0, self.node.nmt.on_command)
                 self.node.nmt.start_heartbeat(self.get(0x1017, 0))
         self.cause = next((k for k in active if k in EMCY), None)
         if self.drive and self.cause and self.state != "fault":

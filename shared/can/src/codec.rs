@@ -435,6 +435,12 @@ impl Codec {
         canopen::master::Boot::node(self.configs[i].clone(), self.times, now_s, out)
     }
 
+    /// An SDO client for the `i`-th device of the bus, with the bus's
+    /// SDO timeout.
+    pub fn sdo_client(&self, i: usize) -> canopen::sdo::Client {
+        canopen::sdo::Client::new(self.configs[i].node, self.times.sdo_s)
+    }
+
     /// COB-IDs of the sensor PDOs, for fault injection: rim torque, drive
     /// status (the encoder), inclinometer; `[left, right]` or `[1, 2]`.
     pub fn torque_cob_ids(&self) -> [u32; 2] {

@@ -7,9 +7,21 @@
 //! The rules:
 //! - A device is up while its heartbeat comes (within the bus's
 //!   `heartbeat_lost_ms`) and says operational. A boot-up message in
-//!   operation is a device that restarted and lost its configuration:
-//!   down until it is booted again (the gateway boots it alone:
-//!   `canopen::master::Boot::node`).
+//!   operation is a device that restarted and lost its configuration; a
+//!   heartbeat saying pre-operational or stopped is one whose restart went
+//!   unheard (it was silent meanwhile) or that left operational on its own
+//!   (CiA 301's error behaviour, 0x1029, takes a device to pre-operational
+//!   on a communication error). Either is down until it is booted again
+//!   (the gateway boots it alone: `canopen::master::Boot::node`). A boot
+//!   that fails is tried again after [`REBOOT_RETRY_FIRST_S`], the wait
+//!   doubling with each failure up to [`REBOOT_RETRY_MAX_S`]: a device that
+//!   was busy or briefly gone comes back, and one that stays away costs a
+//!   log line a minute, not one a cycle.
+//! - A device lost is asked by SDO whether it is there (its device type,
+//!   0x1000) on the same doubling waits: one that restarted while it could
+//!   not be heard comes back with its description's heartbeat, none, and
+//!   would stay lost for good. One that answers is booted again; one heard
+//!   again is simply back.
 //! - A drive can act when it is up, in Operation enabled and has no
 //!   emergency outstanding; the brake when it is up. The motors may drive
 //!   only while all three can act: a drive down stops the other one too
@@ -43,6 +55,11 @@ use msgs::CanFrame;
 pub const FAULT_RESETS_MAX: u32 = 3;
 /// Time between two fault resets of one drive (s).
 pub const FAULT_RESET_INTERVAL_S: f64 = 1.0;
+/// The wait before a failed boot of a device is tried again (s); doubled
+/// with each failure in a row.
+pub const REBOOT_RETRY_FIRST_S: f64 = 1.0;
+/// The longest wait between two boots of a device that keeps failing (s).
+pub const REBOOT_RETRY_MAX_S: f64 = 60.0;
 
 /// What io tells of the bus: each one a log line.
 #[derive(Debug, Clone, PartialEq)]
@@ -51,7 +68,8 @@ pub enum BusEvent {
     Lost {
         device: String,
     },
-    /// Its heartbeat says a state other than operational.
+    /// Its heartbeat says a state other than operational (io boots it
+    /// again).
     NotOperational {
         device: String,
         state: NmtState,
@@ -66,10 +84,21 @@ pub enum BusEvent {
         device: String,
         boot_s: f64,
     },
-    /// Its boot after the restart failed: down until it restarts again.
+    /// Its boot failed: down, and booted again after `retry_in_s`.
     NotReconfigured {
         device: String,
         error: String,
+        retry_in_s: f64,
+    },
+    /// A failed boot tried again (the `attempt`-th boot in a row).
+    BootRetry {
+        device: String,
+        attempt: u32,
+    },
+    /// Lost, yet it answered an SDO: alive without its heartbeat, so it
+    /// restarted unheard (io boots it again).
+    Unheard {
+        device: String,
     },
     /// Heard operational again after it was down.
     Back {
@@ -111,6 +140,7 @@ impl BusEvent {
                 | Self::NotOperational { .. }
                 | Self::Restarted { .. }
                 | Self::NotReconfigured { .. }
+                | Self::Unheard { .. }
                 | Self::Emergency { .. }
                 | Self::DriveFault { .. }
                 | Self::Controller {
@@ -127,7 +157,11 @@ impl std::fmt::Display for BusEvent {
         match self {
             Self::Lost { device } => write!(f, "{device}: heartbeat lost"),
             Self::NotOperational { device, state } => {
-                write!(f, "{device}: heartbeat says {}", state.name())
+                write!(
+                    f,
+                    "{device}: heartbeat says {}: booting it again",
+                    state.name()
+                )
             }
             Self::Restarted { device } => {
                 write!(f, "{device}: restarted (boot-up message): booting it again")
@@ -135,9 +169,21 @@ impl std::fmt::Display for BusEvent {
             Self::Reconfigured { device, boot_s } => {
                 write!(f, "{device}: booted again in {boot_s:.3} s")
             }
-            Self::NotReconfigured { device, error } => {
-                write!(f, "{device}: not booted again: {error}")
+            Self::NotReconfigured {
+                device,
+                error,
+                retry_in_s,
+            } => write!(
+                f,
+                "{device}: not booted again: {error}; next try in {retry_in_s:.0} s"
+            ),
+            Self::BootRetry { device, attempt } => {
+                write!(f, "{device}: booting it again (try {attempt})")
             }
+            Self::Unheard { device } => write!(
+                f,
+                "{device}: lost, yet it answers SDO (restarted unheard, no heartbeat): booting it again"
+            ),
             Self::Back { device } => write!(f, "{device}: operational again"),
             Self::Emergency {
                 device,
@@ -171,16 +217,37 @@ struct Watched {
     name: String,
     node: NodeId,
     beat: Consumer,
-    /// Restarted (boot-up) and not configured since.
-    restarted: bool,
-    /// Its boot after a restart failed: down until it restarts again.
-    failed: bool,
+    /// To be booted (it restarted, or left operational) and not
+    /// configured since.
+    booting: bool,
+    /// Boots of it that failed in a row.
+    failures: u32,
+    /// After a failed boot: when it is booted again.
+    retry_at_s: Option<f64>,
+    /// Lost: when it is next asked whether it is there, and how many asks
+    /// went unanswered.
+    ask_at_s: Option<f64>,
+    asks: u32,
     up: bool,
+}
+
+/// The wait after `n` failures (or unanswered asks) in a row.
+fn backoff_s(n: u32) -> f64 {
+    (REBOOT_RETRY_FIRST_S * 2f64.powi(n.min(16) as i32)).min(REBOOT_RETRY_MAX_S)
 }
 
 impl Watched {
     fn is_up(&self) -> bool {
-        !self.restarted && !self.failed && self.beat.state() == Some(NmtState::Operational)
+        !self.booting
+            && self.retry_at_s.is_none()
+            && self.beat.state() == Some(NmtState::Operational)
+    }
+
+    /// Down until booted again (no retry pending: a boot-up or a word of
+    /// its state starts one at once).
+    fn boot_now(&mut self) {
+        self.booting = true;
+        self.retry_at_s = None;
     }
 }
 
@@ -211,6 +278,8 @@ pub struct BusMonitor {
     bus_off: bool,
     started: bool,
     events: Vec<BusEvent>,
+    /// Lost devices to ask now (indices), the gateway's to send.
+    asks_due: Vec<usize>,
 }
 
 impl BusMonitor {
@@ -239,8 +308,11 @@ impl BusMonitor {
                     name: name.clone(),
                     node: *node,
                     beat: Consumer::new(*node, lost_after_s),
-                    restarted: false,
-                    failed: false,
+                    booting: false,
+                    failures: 0,
+                    retry_at_s: None,
+                    ask_at_s: None,
+                    asks: 0,
                     up: true,
                 })
                 .collect(),
@@ -251,6 +323,7 @@ impl BusMonitor {
             bus_off: false,
             started: false,
             events: Vec::new(),
+            asks_due: Vec::new(),
         }
     }
 
@@ -276,6 +349,41 @@ impl BusMonitor {
         for d in &mut self.drives {
             d.state = None;
         }
+        for (i, n) in self.nodes.iter_mut().enumerate() {
+            if n.retry_at_s.is_some_and(|at| now_s >= at) {
+                n.boot_now();
+                self.events.push(BusEvent::BootRetry {
+                    device: n.name.clone(),
+                    attempt: n.failures + 1,
+                });
+            }
+            if n.ask_at_s.is_some_and(|at| now_s >= at) {
+                n.asks += 1;
+                n.ask_at_s = Some(now_s + backoff_s(n.asks));
+                self.asks_due.push(i);
+            }
+        }
+    }
+
+    /// The lost devices to ask now whether they are there.
+    pub fn take_asks(&mut self) -> Vec<usize> {
+        std::mem::take(&mut self.asks_due)
+    }
+
+    /// A lost device answered an SDO: it is there without its heartbeat
+    /// (restarted unheard), so it is booted again. Nothing if it is no
+    /// longer lost (heard meanwhile) or already booting.
+    pub fn answered(&mut self, i: usize) {
+        let n = &mut self.nodes[i];
+        if n.ask_at_s.is_none() || n.booting {
+            return;
+        }
+        n.ask_at_s = None;
+        n.failures = 0;
+        n.boot_now();
+        self.events.push(BusEvent::Unheard {
+            device: n.name.clone(),
+        });
     }
 
     /// A service frame: true if it was a watched device's heartbeat or
@@ -291,18 +399,34 @@ impl BusMonitor {
                 self.heard();
             }
             let n = &mut self.nodes[i];
+            if f.id == canopen::cob::heartbeat(n.node) {
+                // Heard: not lost, nothing to ask.
+                n.ask_at_s = None;
+            }
             if let Some(event) = n.beat.on_frame(f, now_s) {
+                // Each told once: the boot that follows resets it again
+                // (its boot-up) and hears it pre-operational.
                 match event {
-                    // Once per restart: the boot that follows resets it again.
-                    Beat::BootUp if !n.restarted => {
-                        n.restarted = true;
-                        n.failed = false;
+                    Beat::BootUp if !n.booting => {
+                        // Restarted by itself: a new start, not a retry.
+                        n.failures = 0;
+                        n.boot_now();
                         self.events.push(BusEvent::Restarted {
                             device: n.name.clone(),
                         });
                     }
-                    Beat::BootUp => {}
-                    Beat::State(_) | Beat::Lost => {}
+                    Beat::State(state)
+                        if state != NmtState::Operational
+                            && !n.booting
+                            && n.retry_at_s.is_none() =>
+                    {
+                        n.boot_now();
+                        self.events.push(BusEvent::NotOperational {
+                            device: n.name.clone(),
+                            state,
+                        });
+                    }
+                    Beat::BootUp | Beat::State(_) | Beat::Lost => {}
                 }
                 self.update_up(i);
                 return true;
@@ -340,9 +464,15 @@ impl BusMonitor {
         let device = n.name.clone();
         self.events.push(match (up, n.beat.state()) {
             (true, _) => BusEvent::Back { device },
-            (false, None) => BusEvent::Lost { device },
-            (false, Some(_)) if n.restarted => return,
-            (false, Some(state)) => BusEvent::NotOperational { device, state },
+            (false, None) => {
+                if !n.booting {
+                    n.ask_at_s = Some(self.now_s + backoff_s(0));
+                    n.asks = 0;
+                }
+                BusEvent::Lost { device }
+            }
+            // Heard, not up: booting, told where that began.
+            (false, Some(_)) => return,
         });
     }
 
@@ -464,26 +594,38 @@ impl BusMonitor {
         words
     }
 
-    /// The devices (indices) that restarted and are not configured again.
-    pub fn restarted(&self) -> impl Iterator<Item = usize> + '_ {
+    /// The devices (indices) to boot again now: restarted, not
+    /// operational, or due for another try, and not configured since.
+    pub fn to_boot(&self) -> impl Iterator<Item = usize> + '_ {
         self.nodes
             .iter()
             .enumerate()
-            .filter(|(_, n)| n.restarted)
+            .filter(|(_, n)| n.booting)
             .map(|(i, _)| i)
     }
 
-    /// A restarted device's boot ended: up again once its heartbeat says
-    /// operational, or (`Err`) down until it restarts again.
+    /// A device's boot ended: up again once its heartbeat says
+    /// operational, or (`Err`) down and tried again after a wait that
+    /// doubles with each failure in a row.
     pub fn booted_again(&mut self, i: usize, outcome: Result<f64, String>) {
+        let now_s = self.now_s;
         let n = &mut self.nodes[i];
-        n.restarted = false;
+        n.booting = false;
         let device = n.name.clone();
         self.events.push(match outcome {
-            Ok(boot_s) => BusEvent::Reconfigured { device, boot_s },
+            Ok(boot_s) => {
+                n.failures = 0;
+                BusEvent::Reconfigured { device, boot_s }
+            }
             Err(error) => {
-                n.failed = true;
-                BusEvent::NotReconfigured { device, error }
+                let retry_in_s = backoff_s(n.failures);
+                n.failures += 1;
+                n.retry_at_s = Some(now_s + retry_in_s);
+                BusEvent::NotReconfigured {
+                    device,
+                    error,
+                    retry_in_s,
+                }
             }
         });
         self.update_up(i);

@@ -11,18 +11,30 @@ use onboard::params::ControlModeParam;
 use std::path::PathBuf;
 
 fn run_with(target: FaultTarget, kind: FaultKind, duration_s: f64) -> Vec<TickRecord> {
+    run_with_faults(&[fault(3.0, target, kind, duration_s)], None)
+}
+
+fn fault(at_s: f64, target: FaultTarget, kind: FaultKind, duration_s: f64) -> FaultSpec {
+    FaultSpec {
+        at_s,
+        target,
+        kind,
+        duration_s,
+        magnitude: 0.0,
+    }
+}
+
+/// The scenario with `faults`, for its own 6 s or `duration_s`.
+fn run_with_faults(faults: &[FaultSpec], duration_s: Option<f64>) -> Vec<TickRecord> {
     let dir = ConfigDir(PathBuf::from(concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/../../config"
     )));
     let mut rc = load_run(&dir, "matrix-slope-push", &[]).expect("the shipped scenario");
-    rc.scenario.faults = vec![FaultSpec {
-        at_s: 3.0,
-        target,
-        kind,
-        duration_s,
-        magnitude: 0.0,
-    }];
+    rc.scenario.faults = faults.to_vec();
+    if let Some(d) = duration_s {
+        rc.scenario.duration_s = d;
+    }
     crate::run::run(&rc.chair, &rc.scenario, ControlModeParam::Adaptive)
         .expect("the run")
         .records
@@ -110,6 +122,46 @@ fn a_drive_that_restarts_is_booted_again_and_assist_resumes() {
     // The boot, one SDO transfer a cycle, then the drive enabled again.
     assert!(last < 3.8, "down until {last} s");
     assert!(resumed < 6.0, "assist resumed at {resumed} s");
+}
+
+/// A drive restarts, and its cable fails while io configures it again:
+/// that boot fails (an SDO answer missing), and the next try a second
+/// later, the cable back, brings the drive and the assist back.
+#[test]
+fn a_drive_whose_boot_fails_is_booted_again_a_second_later() {
+    let records = run_with_faults(
+        &[
+            fault(3.0, FaultTarget::DriveRight, FaultKind::NodeReset, 0.0),
+            fault(3.1, FaultTarget::DriveRight, FaultKind::NodeSilent, 1.0),
+        ],
+        Some(8.0),
+    );
+    let (first, last, resumed) = outage(&records);
+    assert!((3.0..3.03).contains(&first), "seen at {first} s");
+    // The first boot fails at about 3.6 s (0.5 s without an SDO answer);
+    // the next one begins a second later and takes about 0.6 s.
+    assert!((4.5..5.5).contains(&last), "down until {last} s");
+    assert!(resumed < 7.0, "assist resumed at {resumed} s");
+}
+
+/// A drive restarts while its cable is cut: its boot-up unheard, it comes
+/// back pre-operational without a heartbeat (its description's 0x1017 is
+/// 0). io, asking the lost drive by SDO, finds it and boots it again.
+#[test]
+fn a_drive_that_restarts_unheard_is_found_by_asking_and_booted_again() {
+    let records = run_with_faults(
+        &[
+            fault(3.0, FaultTarget::DriveRight, FaultKind::NodeSilent, 1.0),
+            fault(3.5, FaultTarget::DriveRight, FaultKind::NodeReset, 0.0),
+        ],
+        Some(8.0),
+    );
+    let (first, last, resumed) = outage(&records);
+    assert!((3.0..3.03).contains(&first), "seen at {first} s");
+    // Lost at about 3.2 s, asked at 4.2 s (not heard since 4.0 s), then
+    // its boot.
+    assert!((4.2..5.2).contains(&last), "down until {last} s");
+    assert!(resumed < 7.0, "assist resumed at {resumed} s");
 }
 
 #[test]

@@ -226,6 +226,9 @@ fn a_reset_that_clears_the_fault_brings_both_drives_back() {
     );
 }
 
+/// A brake heard pre-operational (its restart unheard, or its own error
+/// behaviour) stops the motors and is booted again: its word that it is
+/// operational is not enough, its configuration may be gone.
 #[test]
 fn a_brake_gone_pre_operational_or_a_device_booting_again_stops_the_motors() {
     let mut b = Bench::new();
@@ -233,11 +236,27 @@ fn a_brake_gone_pre_operational_or_a_device_booting_again_stops_the_motors() {
     b.beat_byte[6] = 0x7F;
     b.run(0.2, false);
     assert_eq!(b.m.ready(), [false, false, false]);
-    assert_eq!(b.events(), ["brake: heartbeat says pre-operational"]);
+    assert_eq!(
+        b.events(),
+        ["brake: heartbeat says pre-operational: booting it again"]
+    );
+    assert_eq!(b.m.to_boot().collect::<Vec<_>>(), [6]);
     b.beat_byte[6] = 0x05;
     b.run(0.5, false);
+    assert!(!b.m.may_drive(), "up only once booted again");
+    b.m.booted_again(6, Ok(0.28));
+    b.run(0.5, false);
     assert!(b.m.may_drive());
-    b.events();
+    // The drives quick stopped meanwhile are enabled again.
+    assert_eq!(
+        b.events(),
+        [
+            "brake: booted again in 0.280 s",
+            "brake: operational again",
+            "drive_left: operation enabled",
+            "drive_right: operation enabled",
+        ]
+    );
     // An inclinometer's boot-up in operation: it lost its configuration.
     assert!(b.m.on_frame(&CanFrame::new(0x711, &[0x00])));
     b.beat_byte[2] = 0x7F;
@@ -246,7 +265,7 @@ fn a_brake_gone_pre_operational_or_a_device_booting_again_stops_the_motors() {
         b.events(),
         ["incl1: restarted (boot-up message): booting it again"]
     );
-    assert_eq!(b.m.restarted().collect::<Vec<_>>(), [2]);
+    assert_eq!(b.m.to_boot().collect::<Vec<_>>(), [2]);
     // Not an actuator: the motors may drive on (its readings are missing,
     // which is the estimator's to flag).
     assert!(b.m.may_drive());
@@ -257,23 +276,144 @@ fn a_brake_gone_pre_operational_or_a_device_booting_again_stops_the_motors() {
     assert!(b.events().is_empty(), "up only once booted again");
     b.m.booted_again(2, Ok(0.31));
     b.run(0.01, false);
-    assert_eq!(b.m.restarted().count(), 0);
+    assert_eq!(b.m.to_boot().count(), 0);
     assert_eq!(
         b.events(),
         ["incl1: booted again in 0.310 s", "incl1: operational again"]
     );
-    // A boot that fails leaves it down until it restarts again.
-    b.m.on_frame(&CanFrame::new(0x711, &[0x00]));
-    b.m.booted_again(2, Err("no SDO answer in time".into()));
-    b.run(0.2, false);
+}
+
+/// A boot that fails leaves the device down and is tried again a second
+/// later, the wait doubling with each failure up to a minute; a boot that
+/// takes, or the device's own restart, starts the count again.
+#[test]
+fn a_boot_that_fails_is_tried_again_each_time_a_little_later() {
+    let mut b = Bench::new();
+    b.run(0.5, false);
+    b.m.on_frame(&CanFrame::new(0x731, &[0x00]));
+    b.beat_byte[6] = 0x7F;
+    b.run(0.1, false);
+    let fail = |b: &mut Bench| {
+        assert_eq!(b.m.to_boot().collect::<Vec<_>>(), [6]);
+        b.m.booted_again(6, Err("no SDO answer in time".into()));
+        b.run(0.01, false);
+    };
+    fail(&mut b);
     assert_eq!(
         b.events(),
         [
-            "incl1: restarted (boot-up message): booting it again",
-            "incl1: not booted again: no SDO answer in time",
+            "brake: restarted (boot-up message): booting it again",
+            "brake: not booted again: no SDO answer in time; next try in 1 s",
         ]
     );
-    assert_eq!(b.m.restarted().count(), 0);
+    // Heard meanwhile (pre-operational, then even operational): still down,
+    // and no boot before its time.
+    b.beat_byte[6] = 0x05;
+    b.run(0.97, false);
+    assert_eq!(b.m.to_boot().count(), 0);
+    assert!(!b.m.may_drive());
+    assert!(b.events().is_empty());
+    b.run(0.02, false);
+    assert_eq!(b.events(), ["brake: booting it again (try 2)"]);
+    // Each failure in a row waits twice as long, a minute at most.
+    let mut waits = Vec::new();
+    for _ in 0..8 {
+        fail(&mut b);
+        let mut waited = 0.01f64;
+        while b.m.to_boot().count() == 0 {
+            b.run(0.01, false);
+            waited += 0.01;
+        }
+        waits.push(waited.round() as u32);
+    }
+    assert_eq!(waits, [2, 4, 8, 16, 32, 60, 60, 60]);
+    assert!(
+        b.events()
+            .contains(&"brake: booting it again (try 10)".into())
+    );
+    // A boot that takes ends the count: the next failure waits a second.
+    b.m.booted_again(6, Ok(0.3));
+    b.run(0.2, false);
+    assert!(b.m.may_drive());
+    b.beat_byte[6] = 0x7F;
+    b.run(0.1, false);
+    fail(&mut b);
+    let told = b.events();
+    assert_eq!(
+        told[told.len() - 2..],
+        [
+            "brake: heartbeat says pre-operational: booting it again",
+            "brake: not booted again: no SDO answer in time; next try in 1 s",
+        ]
+    );
+    // Its own restart while a try waits: booted at once, a new count.
+    b.run(0.5, false);
+    b.m.on_frame(&CanFrame::new(0x731, &[0x00]));
+    b.run(0.01, false);
+    assert_eq!(b.m.to_boot().collect::<Vec<_>>(), [6]);
+    assert_eq!(
+        b.events(),
+        ["brake: restarted (boot-up message): booting it again"]
+    );
+    fail(&mut b);
+    assert!(b.events()[0].ends_with("next try in 1 s"));
+}
+
+/// A device lost is asked whether it is there a second later, then after
+/// 2, 4, ... s; heard again it is simply back, and one that answers the ask
+/// (it restarted while it could not be heard: no heartbeat) is booted again.
+#[test]
+fn a_lost_device_is_asked_whether_it_is_there_and_booted_again_if_it_answers() {
+    let mut b = Bench::new();
+    b.run(1.0, false);
+    b.silent = vec![3];
+    b.run(0.3, false);
+    assert_eq!(b.events(), ["incl2: heartbeat lost"]);
+    let mut asked_at = Vec::new();
+    for _ in 0..800 {
+        b.run(0.01, false);
+        if b.m.take_asks() == [3] {
+            asked_at.push((b.now_s() * 10.0).round() / 10.0);
+        }
+    }
+    // Lost at 1.16 s (its last beat at 0.9 s, 250 ms): asked 1, 3 and
+    // 7 s later.
+    assert_eq!(asked_at, [2.2, 4.2, 8.2]);
+    // Heard again: back, and asked no more.
+    b.silent.clear();
+    b.run(0.2, false);
+    assert_eq!(b.events(), ["incl2: operational again"]);
+    b.run(20.0, false);
+    assert!(b.m.take_asks().is_empty());
+    b.m.answered(3);
+    assert!(
+        b.events().is_empty(),
+        "an answer late for a device heard again"
+    );
+    // Lost again; this time it answers: restarted unheard, booted again.
+    b.silent = vec![3];
+    b.run(1.5, false);
+    assert_eq!(b.m.take_asks(), [3]);
+    b.m.answered(3);
+    b.run(0.01, false);
+    assert_eq!(b.m.to_boot().collect::<Vec<_>>(), [3]);
+    assert_eq!(
+        b.events(),
+        [
+            "incl2: heartbeat lost",
+            "incl2: lost, yet it answers SDO (restarted unheard, no heartbeat): booting it again",
+        ]
+    );
+    b.m.answered(3);
+    assert!(b.events().is_empty(), "told once");
+    b.silent.clear();
+    b.m.booted_again(3, Ok(0.4));
+    b.run(0.2, false);
+    assert_eq!(
+        b.events(),
+        ["incl2: booted again in 0.400 s", "incl2: operational again"]
+    );
+    assert!(b.m.take_asks().is_empty());
 }
 
 /// io stalled for half a second (SIGSTOP): the heartbeats queued meanwhile
