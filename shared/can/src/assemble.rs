@@ -287,19 +287,18 @@ impl Gateway {
     fn run_reboots(&mut self) {
         let now_s = self.now_s;
         let out = &mut self.service_out;
-        for i in self.monitor.to_boot().collect::<Vec<_>>() {
+        for i in self.monitor.to_boot() {
             if !self.reboots.iter().any(|(j, _)| *j == i) {
                 let boot = self.codec.reboot(i, now_s, &mut |f| out.push(f));
                 self.reboots.push((i, boot));
             }
         }
-        for (_, boot) in &mut self.reboots {
+        let monitor = &mut self.monitor;
+        self.reboots.retain_mut(|(i, boot)| {
             boot.poll(now_s, &mut |f| out.push(f));
-        }
-        let (done, running): (Vec<_>, Vec<_>) =
-            self.reboots.drain(..).partition(|(_, b)| b.finished());
-        self.reboots = running;
-        for (i, boot) in done {
+            if !boot.finished() {
+                return true;
+            }
             let outcome = match boot.first_error() {
                 Some(e) => Err(e.to_string()),
                 None => Ok(boot
@@ -308,8 +307,9 @@ impl Gateway {
                     .and_then(|r| r.outcome.clone().ok())
                     .unwrap_or(0.0)),
             };
-            self.monitor.booted_again(i, outcome);
-        }
+            monitor.booted_again(*i, outcome);
+            false
+        });
     }
 
     /// Lost devices the monitor says to ask are sent an SDO read of their

@@ -395,14 +395,13 @@ impl BusMonitor {
         }
         let now_s = self.now_s;
         for i in 0..self.nodes.len() {
-            if f.id == canopen::cob::heartbeat(self.nodes[i].node) {
+            let is_beat = f.id == canopen::cob::heartbeat(self.nodes[i].node);
+            if is_beat {
                 self.heard();
+                // Heard: not lost, nothing to ask.
+                self.nodes[i].ask_at_s = None;
             }
             let n = &mut self.nodes[i];
-            if f.id == canopen::cob::heartbeat(n.node) {
-                // Heard: not lost, nothing to ask.
-                n.ask_at_s = None;
-            }
             if let Some(event) = n.beat.on_frame(f, now_s) {
                 // Each told once: the boot that follows resets it again
                 // (its boot-up) and hears it pre-operational.
@@ -431,7 +430,7 @@ impl BusMonitor {
                 self.update_up(i);
                 return true;
             }
-            if f.id == canopen::cob::heartbeat(n.node) {
+            if is_beat {
                 return true;
             }
             if let Some(e) = Emergency::parse(f, n.node) {
