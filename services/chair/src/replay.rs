@@ -337,9 +337,7 @@ fn scenario_of(
         duration_s: end.max(cfg.period_s()),
         seed: 0,
         modes: vec![cfg.control.mode],
-        road: sim::plant::RoadParams {
-            points: vec![[0.0, 0.0], [1.0, 0.0]],
-        },
+        road: sim::plant::RoadParams::grades(vec![[0.0, 0.0], [1.0, 0.0]]),
         user: sim::scenario::UserParams::None,
         evaluation: Default::default(),
         rig: None,

@@ -75,12 +75,18 @@ impl SensorAssembler {
                 s.tau_h_right_nm = nm;
                 SensorStatus::TORQUE_RIGHT
             }
-            Signal::DriveLeft { counts, .. } => {
+            Signal::DriveLeft {
+                counts, torque_nm, ..
+            } => {
                 s.encoder_left_counts = counts;
+                s.tau_m_left_nm = torque_nm;
                 SensorStatus::ENCODER_LEFT
             }
-            Signal::DriveRight { counts, .. } => {
+            Signal::DriveRight {
+                counts, torque_nm, ..
+            } => {
                 s.encoder_right_counts = counts;
+                s.tau_m_right_nm = torque_nm;
                 SensorStatus::ENCODER_RIGHT
             }
             Signal::Incl1 { rad } => {

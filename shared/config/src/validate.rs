@@ -154,6 +154,12 @@ pub fn tip_setup(prefix: &str, t: &onboard::params::SetupParams) -> R {
         0.1,
         1.0,
     )?;
+    within(
+        &format!("{prefix}.caster_radius_m"),
+        t.caster_radius_m,
+        0.02,
+        0.15,
+    )?;
     positive(
         &format!("{prefix}.pitch_inertia_kgm2"),
         t.pitch_inertia_kgm2,
@@ -415,6 +421,12 @@ pub fn validate_chair(c: &ChairConfig) -> R {
         0.0,
         c.safety.anti_tip.caster_margin_n,
     )?;
+    within(
+        "safety.anti_tip.setup_error_m",
+        c.safety.anti_tip.setup_error_m,
+        0.0,
+        0.3,
+    )?;
     let p = &c.estimator.pitch;
     positive(
         "estimator.pitch.road_curvature_deg_per_m",
@@ -429,6 +441,7 @@ pub fn validate_chair(c: &ChairConfig) -> R {
     non_negative("estimator.pitch.drift_dps", p.drift_dps)?;
     positive("estimator.pitch.lift_deg", p.lift_deg)?;
     positive("estimator.pitch.lift_max_s", p.lift_max_s)?;
+    within("estimator.pitch.max_break_deg", p.max_break_deg, 0.0, 30.0)?;
 
     positive("driver.watchdog_s", c.driver.watchdog_s)?;
     positive("driver.torque_max_nm", c.driver.torque_max_nm)?;

@@ -119,6 +119,11 @@ bit_set!(
         /// was within the last half second: what the hands do is unknown
         /// (the speed and the slope are not: their inputs are others).
         TORQUE_FAULT = 1 << 8,
+        /// The front casters landed this tick, soon after the lift began
+        /// and before the chair had travelled half a wheelbase: the lift
+        /// was one (a rise of the road under the casters, a crease or a
+        /// lip, is not told so: `onboard::estimator::RoadPitch`).
+        CASTER_LANDED = 1 << 9,
     }
 );
 

@@ -160,8 +160,13 @@ pub struct SensorSample {
     /// actuators can act (version 2: before, the readings only).
     pub status: SensorStatus,
     pub _reserved: u32,
+    /// The torque each drive applied over the last period (its torque
+    /// actual, CiA 402 0x6077), forward positive (version 3): what the
+    /// estimator judges a lift of the front by, with the rims' torque.
+    pub tau_m_left_nm: f64,
+    pub tau_m_right_nm: f64,
 }
-message!(SensorSample, 2, 72);
+message!(SensorSample, 3, 88);
 
 /// What the estimator knows of the chair's motion and the road.
 #[repr(C)]

@@ -97,6 +97,37 @@ pub fn caster_load_n(
         - tau_total_nm * lift_per_nm(c)
 }
 
+/// The moment pitching the frame up about the rear axle (N m, nose up
+/// positive) with its front `pitch_rad` off the road and nothing on the
+/// casters, the wheels getting `tau_total_nm` in all (`sim::plant::tip`'s
+/// moment with the axle's acceleration by eq. (2)): negative, the front
+/// falls back; positive, it stays up or goes on up. At `pitch_rad` 0 it is
+/// `-caster_load_n * L`.
+pub fn lift_moment_nm(
+    chair: &ChairParams,
+    com_ahead_m: f64,
+    slope_rad: f64,
+    pitch_rad: f64,
+    speed_mps: f64,
+    tau_total_nm: f64,
+) -> f64 {
+    let c = chair;
+    let h = c.setup.com_above_axle_m;
+    let weight_n = c.mass_kg * c.gravity_mps2 * slope_rad.cos();
+    let rolling = if speed_mps.abs() < ROLLING_MPS {
+        0.0
+    } else {
+        speed_mps.signum()
+    };
+    let resist_n = c.viscous_nspm * speed_mps + c.rolling_mu * weight_n * rolling;
+    // M (g sin th + a) by eq. (2): what accelerates the chair along the road.
+    let along_n = tau_total_nm / c.wheel_radius_m - resist_n;
+    let (sin, cos) = pitch_rad.sin_cos();
+    -weight_n * (com_ahead_m * cos - h * sin)
+        + along_n * (com_ahead_m * sin + h * cos)
+        + tau_total_nm
+}
+
 /// The torque that holds the chair at rest on `slope_rad` (N m, both wheels).
 pub fn hold_nm(chair: &ChairParams, slope_rad: f64) -> f64 {
     chair.mass_kg * chair.gravity_mps2 * chair.wheel_radius_m * slope_rad.sin()
@@ -138,4 +169,25 @@ pub fn com_ahead_balanced_m(
     let weight_n = chair.mass_kg * chair.gravity_mps2 * slope_rad.cos();
     // The load is linear in d: N(d) = N(0) + weight d / L.
     -caster_load_n(chair, 0.0, slope_rad, speed_mps, tau_total_nm) * l / weight_n
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::testutil::chair_config;
+
+    #[test]
+    fn the_lift_moment_level_with_the_road_is_the_casters_load_over_the_base() {
+        let c = chair_config().chair;
+        for (slope, v, tau) in [(0.0, 0.0, 0.0), (0.1, 0.8, 40.0), (0.15, -0.3, 60.0)] {
+            let n = caster_load_n(&c, 0.12, slope, v, tau);
+            let m = lift_moment_nm(&c, 0.12, slope, 0.0, v, tau);
+            assert!((m + n * c.setup.caster_base_m).abs() < 1e-9, "{m} {n}");
+        }
+        // Up past the balance (atan(d / h)) the weight holds it up.
+        let d = 0.12;
+        let balance = (d / c.setup.com_above_axle_m).atan();
+        assert!(lift_moment_nm(&c, d, 0.0, balance - 0.05, 0.0, 0.0) < 0.0);
+        assert!(lift_moment_nm(&c, d, 0.0, balance + 0.05, 0.0, 0.0) > 0.0);
+    }
 }

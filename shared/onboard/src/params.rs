@@ -70,9 +70,17 @@ pub struct SetupParams {
     pub pitch_inertia_kgm2: f64,
     /// Where the anti-tippers (or the ground) stop the pitch.
     pub max_pitch_deg: f64,
+    /// The front casters' radius: how they roll over a lip or a crease.
+    #[serde(default = "SetupParams::default_caster_radius_m")]
+    pub caster_radius_m: f64,
 }
 
 impl SetupParams {
+    /// A 6 inch caster (assumption: manual chairs ride on 3-8 inch ones).
+    pub fn default_caster_radius_m() -> f64 {
+        0.076
+    }
+
     /// The rear static tip angle with the wheels held: the slope on which the
     /// centre of mass stands over the wheels' contact, `tan = d / (h + R)`.
     pub fn static_tip_deg(&self, wheel_radius_m: f64) -> f64 {
@@ -249,6 +257,18 @@ pub struct PitchParams {
     pub lift_deg: f64,
     /// A lift seen longer than this is taken for road after all.
     pub lift_max_s: f64,
+    /// The steepest grade break the chair is rated to meet (a crease): its
+    /// casters roll onto it first and the frame turns by it over the
+    /// wheelbase, so past a lift the hands cannot explain the road follows
+    /// at up to this over `chair.setup.caster_base_m` per metre.
+    #[serde(default = "PitchParams::default_max_break_deg")]
+    pub max_break_deg: f64,
+}
+
+impl PitchParams {
+    fn default_max_break_deg() -> f64 {
+        15.0
+    }
 }
 
 /// Constant-acceleration Kalman filter on the encoder position (speed, acceleration).
@@ -529,4 +549,16 @@ pub struct AntiTipParams {
     /// held at rest would keep more than that (`safety::stop_keep_n`).
     pub descent_speed_mps: f64,
     pub descent_floor_n: f64,
+    /// How far the real setup may lie behind the measured one
+    /// (`chair.setup.com_ahead_of_axle_m` less this): what the estimator
+    /// holds a lift must be explainable by, and the least the setup learnt
+    /// from lifts goes down to.
+    #[serde(default = "AntiTipParams::default_setup_error_m")]
+    pub setup_error_m: f64,
+}
+
+impl AntiTipParams {
+    fn default_setup_error_m() -> f64 {
+        0.06
+    }
 }

@@ -30,9 +30,10 @@ pub fn zero_inclinometers(
         seed,
     );
     let mut position = |slope_deg: f64| -> Result<Vec<[f64; 2]>, SimError> {
-        let road = Road::new(&RoadParams {
-            points: vec![[0.0, slope_deg], [1.0, slope_deg]],
-        })?;
+        let road = Road::new(&RoadParams::grades(vec![
+            [0.0, slope_deg],
+            [1.0, slope_deg],
+        ]))?;
         let plant = Plant::new(
             &cfg.chair,
             [&cfg.sensors.incl1, &cfg.sensors.incl2],

@@ -28,10 +28,7 @@ fn worst_errors(cfg: &ChairConfig, slope_deg: f64, settle_s: f64) -> (f64, f64) 
     let mut plant = Plant::new(
         &cfg.chair,
         [&cfg.sensors.incl1, &cfg.sensors.incl2],
-        Road::new(&RoadParams {
-            points: vec![[0.0, slope_deg]],
-        })
-        .unwrap(),
+        Road::new(&RoadParams::grades(vec![[0.0, slope_deg]])).unwrap(),
         cfg.period_s(),
     )
     .unwrap();

@@ -97,6 +97,9 @@ impl Sensors {
             encoder_right_counts: counts[1],
             status: SensorStatus::HEALTHY,
             _reserved: 0,
+            // What the drives applied over the last period.
+            tau_m_left_nm: s.tau_m_nm[0],
+            tau_m_right_nm: s.tau_m_nm[1],
         }
     }
 }

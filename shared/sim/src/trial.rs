@@ -125,13 +125,24 @@ fn no_error() -> Dist {
     Dist::Fixed(0.0)
 }
 
-/// Level ground, a transition, then a constant slope.
+/// Level ground, a gutter's counter slope (none by default), a
+/// transition (0: a crease), then a constant slope, a lip at its foot.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RoadDist {
     pub level_m: Dist,
     pub transition_m: Dist,
     pub slope_deg: Dist,
+    /// The gutter before the ramp: its grade (a counter slope falls towards
+    /// the ramp: negative before an uphill one) and its length, met and
+    /// left over creases.
+    #[serde(default = "no_error")]
+    pub gutter_deg: Dist,
+    #[serde(default = "no_error")]
+    pub gutter_m: Dist,
+    /// A lip where the ramp begins: a step up (positive) or down (m).
+    #[serde(default = "no_error")]
+    pub lip_m: Dist,
 }
 
 /// The inclinometers zeroed at installation (`crate::calibration`): still
@@ -194,6 +205,9 @@ impl TrialSpec {
             ("road.level_m", r.level_m),
             ("road.transition_m", r.transition_m),
             ("road.slope_deg", r.slope_deg),
+            ("road.gutter_deg", r.gutter_deg),
+            ("road.gutter_m", r.gutter_m),
+            ("road.lip_m", r.lip_m),
         ] {
             d.check(key)?;
         }
@@ -276,6 +290,9 @@ pub struct Sampled {
     pub level_m: f64,
     pub transition_m: f64,
     pub slope_deg: f64,
+    pub gutter_deg: f64,
+    pub gutter_m: f64,
+    pub lip_m: f64,
     /// The floor the inclinometers were zeroed on (NaN: not zeroed).
     pub calibration_floor_deg: f64,
     pub wheel_radius_err_pct: f64,
@@ -308,7 +325,7 @@ fn drawn(spec: &TrialSpec, index: usize, draw: &mut dyn FnMut(Dist) -> f64) -> S
     let incl_bias_deg = draw(c.incl_bias_deg);
     let torque_noise_nm = draw(c.torque_noise_nm);
     let level_m = draw(r.level_m);
-    let transition_m = draw(r.transition_m).max(0.01);
+    let transition_m = draw(r.transition_m).max(0.0);
     let slope_deg = draw(r.slope_deg);
     let mut user = person(spec, draw);
     let calibration_floor_deg = spec
@@ -321,6 +338,9 @@ fn drawn(spec: &TrialSpec, index: usize, draw: &mut dyn FnMut(Dist) -> f64) -> S
         c.setup.as_ref().map_or((f64::NAN, f64::NAN), |t| {
             (draw(t.com_ahead_of_axle_m), draw(t.com_above_axle_m))
         });
+    let gutter_deg = draw(r.gutter_deg);
+    let gutter_m = draw(r.gutter_m).max(0.0);
+    let lip_m = draw(r.lip_m);
     Sampled {
         index,
         user,
@@ -332,6 +352,9 @@ fn drawn(spec: &TrialSpec, index: usize, draw: &mut dyn FnMut(Dist) -> f64) -> S
         level_m,
         transition_m,
         slope_deg,
+        gutter_deg,
+        gutter_m,
+        lip_m,
         calibration_floor_deg,
         wheel_radius_err_pct,
         com_ahead_of_axle_m,
@@ -376,6 +399,23 @@ impl Sampled {
         Ok(c)
     }
 
+    /// The road of this run: level, the gutter (if any) between creases,
+    /// the transition up to the slope, a lip at the ramp's foot.
+    pub fn road(&self) -> RoadParams {
+        let mut points = vec![[0.0, 0.0], [self.level_m, 0.0]];
+        let mut foot = self.level_m;
+        if self.gutter_m > 0.0 && self.gutter_deg != 0.0 {
+            foot += self.gutter_m;
+            points.extend([[self.level_m, self.gutter_deg], [foot, self.gutter_deg]]);
+        }
+        points.push([foot + self.transition_m, self.slope_deg]);
+        let mut road = RoadParams::grades(points);
+        if self.lip_m != 0.0 {
+            road.lips.push([foot, self.lip_m]);
+        }
+        road
+    }
+
     /// The scenario of this run (its evaluation windows are found from the
     /// records afterwards: [`windows`]).
     pub fn scenario(&self, spec: &TrialSpec) -> Scenario {
@@ -385,13 +425,7 @@ impl Sampled {
             duration_s: spec.duration_s,
             seed: spec.seed.wrapping_add(self.index as u64),
             modes: spec.modes.clone(),
-            road: RoadParams {
-                points: vec![
-                    [0.0, 0.0],
-                    [self.level_m, 0.0],
-                    [self.level_m + self.transition_m, self.slope_deg],
-                ],
-            },
+            road: self.road(),
             user: UserParams::Propulsion(self.user.clone()),
             evaluation: EvaluationParams::default(),
             rig: None,

@@ -410,7 +410,7 @@ fn write_rows(path: &Path, spec: &TrialSpec, results: &[(Sampled, Vec<RunFigures
 
 /// trial.csv's first columns: the run, then what was sampled (in
 /// [`row_values`]'s order).
-pub const SAMPLED_COLUMNS: [&str; 20] = [
+pub const SAMPLED_COLUMNS: [&str; 23] = [
     "run",
     "mass_kg",
     "viscous_nspm",
@@ -431,6 +431,9 @@ pub const SAMPLED_COLUMNS: [&str; 20] = [
     "calibration_floor_deg",
     "com_ahead_of_axle_m",
     "com_above_axle_m",
+    "gutter_deg",
+    "gutter_m",
+    "lip_m",
 ];
 
 /// trial.csv's columns: the run, what was sampled, each mode's figures.
@@ -476,6 +479,9 @@ fn row_values(s: &Sampled, figures: &[RunFigures]) -> Vec<f64> {
         s.calibration_floor_deg,
         s.com_ahead_of_axle_m,
         s.com_above_axle_m,
+        s.gutter_deg,
+        s.gutter_m,
+        s.lip_m,
     ];
     for f in figures {
         values.extend(f.values());

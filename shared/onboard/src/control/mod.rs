@@ -255,6 +255,8 @@ impl Controller {
                 .contains(SensorStatus::ENCODER_LEFT | SensorStatus::ENCODER_RIGHT),
             actuators_ready: s.status.contains(SensorStatus::ACTUATORS),
             estimate_age_ticks,
+            accel_mps2: est.accel_mps2,
+            tau_m_applied_nm: s.tau_m_left_nm + s.tau_m_right_nm,
         });
         // What drives the chair over the coming period, for the identifier:
         // eq. (2) holds with the brake open, and the command is known exactly

@@ -25,7 +25,7 @@ use crate::params::{AntiTipParams, ChairParams, SafetyParams};
 use msgs::{EstimateFlags, SafetyReason, SafetyState};
 use rim_motion::{MotionTick, RimMotion};
 
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SafetyInput {
     /// What the control law asks of the motors, [left, right].
     pub tau_m_request_nm: [f64; 2],
@@ -44,6 +44,32 @@ pub struct SafetyInput {
     pub actuators_ready: bool,
     /// Ticks between this cycle and the estimate used (0: this tick's own).
     pub estimate_age_ticks: u64,
+    /// The estimate's acceleration, and the torque the drives applied over
+    /// the last period (both together): the grade the wheels roll on, by
+    /// eq. (2), against the frame's (`wheel_grade`).
+    pub accel_mps2: f64,
+    pub tau_m_applied_nm: f64,
+}
+
+impl Default for SafetyInput {
+    /// Nothing asked, nothing measured, and the acceleration unknown (so
+    /// the grade the wheels roll on is the frame's).
+    fn default() -> Self {
+        Self {
+            tau_m_request_nm: [0.0; 2],
+            tau_h_nm: [0.0; 2],
+            speed_mps: 0.0,
+            position_m: 0.0,
+            slope_rad: 0.0,
+            flags: EstimateFlags::EMPTY,
+            rim_torque_present: false,
+            encoders_present: false,
+            actuators_ready: false,
+            estimate_age_ticks: 0,
+            accel_mps2: f64::NAN,
+            tau_m_applied_nm: 0.0,
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -88,8 +114,12 @@ pub struct SafetyLayer {
     runaway_s: f64,
     safe_state_entries: u32,
     /// The anti-tip rule's setup: the centre of mass ahead of the axle,
-    /// lowered by every lift its prediction missed (`learn_from_lift`).
+    /// lowered by every lift its prediction missed (`learn_from_lift`),
+    /// never below `tip_ahead_least_m`; and what a lift seen now would
+    /// teach, once the estimator tells it was one (it landed).
     tip_ahead_m: f64,
+    tip_ahead_least_m: f64,
+    lift_lesson_m: Option<f64>,
     /// The total torque on the wheels over the last `LIFT_LOOKBACK_S`, and
     /// whether the motors pushed forward then (a ring).
     recent_torque: Recent<(f64, bool)>,
@@ -109,7 +139,41 @@ pub struct SafetyLayer {
     rim_distrusted: bool,
     /// The last output was for a slope too steep (`STEEP_SLOPE`).
     steep_output: bool,
+    /// The slope estimate of the last tick and how fast the frame turns
+    /// nose up (rad/s, low-passed over `FRAME_RATE_S`).
+    last_slope_rad: Option<f64>,
+    frame_rate_radps: f64,
+    /// The sine of the grade the rear wheels roll on by eq. (2), low-passed
+    /// over `FRAME_RATE_S` (None: not rolling freely, or not known).
+    wheel_grade_sin: Option<f64>,
+    /// The frame's slope where the chair was, sampled every
+    /// `GRADE_SAMPLE_M` of travel (`[position, slope]`, a ring).
+    grades: Recent<[f64; 2]>,
 }
+
+/// The frame's slope is remembered along the path this finely (m), over
+/// `GRADES_KEPT` samples (more than a wheelbase either way).
+const GRADE_SAMPLE_M: f64 = 0.02;
+const GRADES_KEPT: usize = 128;
+
+/// A change of the frame's slope beyond this within a wheelbase of the
+/// chair is a grade change under it: the road's curvature there, not a
+/// rounded ramp's (degrees).
+const GRADE_CHANGE_DEG: f64 = 1.0;
+
+/// The frame's rate is followed over this long (the slope estimate's
+/// noise, a few hundredths of a degree a tick, is a degree a second).
+const FRAME_RATE_S: f64 = 0.05;
+
+/// How far a frame turning nose up onto a ramp may carry its front up by
+/// its own momentum once the rear wheels reach the ramp and its turn stops
+/// (half of what counts as the front up): the casters' load, less the
+/// margin, must stop it within this (`turning_margin_n`).
+const TURN_LIFT_DEG: f64 = 0.25;
+
+/// Rolling faster than this the grade the wheels roll on is told by eq. (2)
+/// (slower, the rolling friction's direction is in doubt).
+const ROLLING_FREELY_MPS: f64 = 0.05;
 
 /// Once too steep to hold on, a slope is one the chair can be held on again
 /// when it could be held with the margin on one this much steeper (the
@@ -180,6 +244,9 @@ impl SafetyLayer {
             runaway_s: 0.0,
             safe_state_entries: 0,
             tip_ahead_m: chair.setup.com_ahead_of_axle_m,
+            tip_ahead_least_m: (chair.setup.com_ahead_of_axle_m - p.anti_tip.setup_error_m)
+                .max(0.0),
+            lift_lesson_m: None,
             recent_torque: Recent::new(LIFT_LOOKBACK_S, t_s, (0.0, false)),
             was_lifted: false,
             since_hand_lift_s: f64::INFINITY,
@@ -190,6 +257,13 @@ impl SafetyLayer {
             rim_motion: RimMotion::new(t_s),
             rim_distrusted: false,
             steep_output: false,
+            last_slope_rad: None,
+            frame_rate_radps: 0.0,
+            wheel_grade_sin: None,
+            grades: Recent {
+                values: vec![[f64::NAN; 2]; GRADES_KEPT],
+                next: 0,
+            },
         }
     }
 
@@ -203,6 +277,9 @@ impl SafetyLayer {
 
     pub fn step(&mut self, i: &SafetyInput) -> SafetyOutput {
         self.learn_from_lift(i);
+        self.follow_frame_rate(i);
+        self.follow_wheel_grade(i);
+        self.remember_grade(i);
         self.update_too_steep(i);
         // A non-finite speed counts as rolling back fast (the safe stop has it anyway).
         self.recent_speed.push(if i.speed_mps.is_finite() {
@@ -262,6 +339,7 @@ impl SafetyLayer {
             && !self.braked
             && !self.steep_output
             && !self.too_steep
+            && !self.across_grade_change(i)
     }
 
     fn decide(&mut self, i: &SafetyInput) -> SafetyOutput {
@@ -546,7 +624,8 @@ impl SafetyLayer {
 
 impl SafetyLayer {
     /// The casters' load with the frame down when the wheels get
-    /// `tau_total` in all, by the setup the rule uses (`dynamics::caster_load_n`).
+    /// `tau_total` in all, by the setup the rule uses (`dynamics::caster_load_n`),
+    /// less what the frame's tilt beyond the wheels' grade takes off it.
     fn caster_load_n(&self, i: &SafetyInput, tau_total: f64) -> f64 {
         caster_load_n(
             &self.chair,
@@ -554,7 +633,79 @@ impl SafetyLayer {
             i.slope_rad,
             i.speed_mps,
             tau_total,
-        )
+        ) - self.grade_shortfall_n(i)
+    }
+
+    /// The frame's slope along the path, a sample each `GRADE_SAMPLE_M`.
+    fn remember_grade(&mut self, i: &SafetyInput) {
+        if !(i.position_m.is_finite() && i.slope_rad.is_finite()) {
+            return;
+        }
+        let last = self.grades.values[(self.grades.next + GRADES_KEPT - 1) % GRADES_KEPT];
+        if !last[0].is_finite() || (i.position_m - last[0]).abs() >= GRADE_SAMPLE_M {
+            self.grades.push([i.position_m, i.slope_rad]);
+        }
+    }
+
+    /// The frame's slope changed by more than `GRADE_CHANGE_DEG` over the
+    /// path within a wheelbase of where the chair is: its rear wheels and
+    /// its casters may stand on different grades.
+    fn across_grade_change(&self, i: &SafetyInput) -> bool {
+        let base = self.chair.setup.caster_base_m;
+        let (lo, hi) = self
+            .grades
+            .iter()
+            .filter(|[x, _]| (x - i.position_m).abs() <= base)
+            .fold((i.slope_rad, i.slope_rad), |(lo, hi), [_, th]| {
+                (lo.min(*th), hi.max(*th))
+            });
+        hi - lo > GRADE_CHANGE_DEG.to_radians()
+    }
+
+    /// The grade the rear wheels roll on by eq. (2): what the wheels got
+    /// (the hands', the drives' applied torque) against the chair's
+    /// acceleration and resistance. Known only rolling with the brake open
+    /// (at rest the friction holds what it holds).
+    fn follow_wheel_grade(&mut self, i: &SafetyInput) {
+        let c = &self.chair;
+        let tau = i.tau_h_nm[0] + i.tau_h_nm[1] + i.tau_m_applied_nm;
+        let rolling = i.speed_mps.abs() > ROLLING_FREELY_MPS && !self.braked;
+        let known = [tau, i.accel_mps2, i.speed_mps, i.slope_rad]
+            .iter()
+            .all(|v| v.is_finite());
+        if !(rolling && known) {
+            self.wheel_grade_sin = None;
+            return;
+        }
+        let weight = c.mass_kg * c.gravity_mps2;
+        let resist = c.viscous_nspm * i.speed_mps
+            + c.rolling_mu * weight * i.slope_rad.cos() * i.speed_mps.signum();
+        let sin = ((tau / c.wheel_radius_m - resist - c.mass_kg * i.accel_mps2) / weight)
+            .clamp(-1.0, 1.0);
+        let k = (self.t_s / FRAME_RATE_S).min(1.0);
+        let last = self.wheel_grade_sin.unwrap_or(sin);
+        self.wheel_grade_sin = Some(last + k * (sin - last));
+    }
+
+    /// What the casters carry less when the frame is tilted further back
+    /// than the grade its rear wheels roll on (N): the weight's share along
+    /// the frame that no deceleration balances, `M g (sin th - sin th_w)`,
+    /// at the centre of mass's height, beyond the model's error. Onto a
+    /// ramp the casters tilt the frame before the rear wheels climb; at a
+    /// ramp's foot the rear wheels roll onto the level first: braking a
+    /// chair rolling back there as on the ramp lifted its front (issue 33).
+    fn grade_shortfall_n(&self, i: &SafetyInput) -> f64 {
+        let Some(wheels) = self.wheel_grade_sin else {
+            return 0.0;
+        };
+        let c = &self.chair;
+        let weight = c.mass_kg * c.gravity_mps2;
+        // The model's error (assumptions, as the rim torque's motion check
+        // has them): rolling resistance 0.006 of the weight, viscous 10 N
+        // s/m, acceleration 0.1 m/s^2.
+        let error_n = 0.006 * weight + 10.0 * i.speed_mps.abs() + 0.1 * c.mass_kg;
+        let beyond = weight * (i.slope_rad.sin() - wheels) - error_n;
+        (beyond.max(0.0) * c.setup.com_above_axle_m / c.setup.caster_base_m).max(0.0)
     }
 
     fn remember_torque(&mut self, tau_total: f64, motors_forward: bool) {
@@ -567,12 +718,28 @@ impl SafetyLayer {
     /// lifted it at most, so the centre of mass sits no further ahead than
     /// that torque balances (`N = 0`); the rule keeps 10 % below that from
     /// now on (until the controller restarts: the setup should be measured
-    /// again). A lift by hand with the motors idle teaches nothing.
+    /// again), but never below the measured setup less its error
+    /// (`anti_tip.setup_error_m`). Learnt only once the estimator tells the
+    /// lift was one (`CASTER_LANDED`: the front came down soon, before the
+    /// chair had rolled half a wheelbase): a crease or a lip under the
+    /// casters pitches the frame as a lift does, and taught a standard
+    /// setup it was an active one (issue 33). A lift by hand with the
+    /// motors idle teaches nothing.
     fn learn_from_lift(&mut self, i: &SafetyInput) {
         let lifted = i.flags.contains(EstimateFlags::CASTER_LIFT);
         let onset = lifted && !self.was_lifted;
         self.was_lifted = lifted;
-        if !onset || !self.p.anti_tip.enabled {
+        if !self.p.anti_tip.enabled {
+            return;
+        }
+        if i.flags.contains(EstimateFlags::CASTER_LANDED) {
+            if let Some(lesson) = self.lift_lesson_m.take() {
+                self.tip_ahead_m = self.tip_ahead_m.min(lesson.max(self.tip_ahead_least_m));
+            }
+        } else if !lifted {
+            self.lift_lesson_m = None;
+        }
+        if !onset {
             return;
         }
         let Some(peak) = self
@@ -586,7 +753,7 @@ impl SafetyLayer {
         };
         let balanced = com_ahead_balanced_m(&self.chair, i.slope_rad, i.speed_mps, peak);
         if balanced.is_finite() {
-            self.tip_ahead_m = self.tip_ahead_m.min(0.9 * balanced).max(0.0);
+            self.lift_lesson_m = Some((0.9 * balanced).max(0.0));
         }
     }
 
@@ -599,7 +766,9 @@ impl SafetyLayer {
             speed_mps: 0.0,
             ..*i
         };
-        self.caster_load_n(&held, hold_nm(&self.chair, i.slope_rad))
+        // At rest the frame's tilt over the wheels' grade takes nothing
+        // off: the hold is what the wheels' own grade asks.
+        self.caster_load_n(&held, hold_nm(&self.chair, i.slope_rad)) + self.grade_shortfall_n(i)
     }
 
     /// Facing up a slope the chair cannot be held on with its casters
@@ -751,10 +920,38 @@ impl SafetyLayer {
     fn caster_margin_n(&self, i: &SafetyInput, tau_total: f64) -> f64 {
         let a = &self.p.anti_tip;
         if a.enabled {
-            self.caster_load_n(i, tau_total) - a.caster_margin_n
+            self.caster_load_n(i, tau_total) - a.caster_margin_n - self.turning_margin_n(i)
         } else {
             f64::NAN
         }
+    }
+
+    /// How fast the frame turns nose up (the slope estimate's rate): the
+    /// casters rolling onto a ramp first turn it, and when the rear wheels
+    /// reach the ramp its turn stops at once.
+    fn follow_frame_rate(&mut self, i: &SafetyInput) {
+        let rate = match self.last_slope_rad {
+            Some(last) if i.slope_rad.is_finite() => (i.slope_rad - last) / self.t_s,
+            _ => 0.0,
+        };
+        self.last_slope_rad = i.slope_rad.is_finite().then_some(i.slope_rad);
+        let k = (self.t_s / FRAME_RATE_S).min(1.0);
+        self.frame_rate_radps += k * (rate - self.frame_rate_radps);
+    }
+
+    /// The load the casters need beyond the margin to stop a frame turning
+    /// nose up once its turn stops (the rear wheels on the ramp), within
+    /// `TURN_LIFT_DEG`: its energy `I w^2 / 2` over that angle and the
+    /// wheelbase (N). At 1 m/s onto an 8 degree crease (0.33 rad/s) about
+    /// 150 N: rolling fast onto a ramp the front floated while the motors
+    /// pushed at the margin (issue 33).
+    fn turning_margin_n(&self, i: &SafetyInput) -> f64 {
+        let w = self.frame_rate_radps;
+        if w <= 0.0 || i.speed_mps <= 0.0 {
+            return 0.0;
+        }
+        let t = &self.chair.setup;
+        t.pitch_inertia_kgm2 * w * w / (2.0 * TURN_LIFT_DEG.to_radians() * t.caster_base_m)
     }
 
     /// The anti-tip rule: the motors' common-mode torque is cut so that the

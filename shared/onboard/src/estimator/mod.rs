@@ -14,11 +14,11 @@ mod wheel_scale;
 
 pub use kalman::{MotionFilter, SlopeKalman};
 pub use odometry::{EncoderSpeed, Odometry};
-pub use pitch::{RoadAndPitch, RoadPitch};
+pub use pitch::{LiftTorque, RoadAndPitch, RoadPitch};
 pub use slope::{EncoderCompensated, PairAssessment, TwoSensor, assess_pair};
 pub use wheel_scale::WheelScale;
 
-use crate::dynamics::caster_load_n;
+use crate::dynamics::{caster_load_n, lift_moment_nm};
 use crate::lti::LtiError;
 use crate::params::{ChairParams, EstimatorMode, OnboardParams};
 use msgs::{Estimate, EstimateFlags, Header, Message, SensorSample, SensorStatus};
@@ -115,6 +115,12 @@ pub struct Estimator {
     road_pitch: RoadPitch,
     /// For the hands' lift of the front (`dynamics::caster_load_n`).
     chair: ChairParams,
+    /// The setup a lift must be explainable by: the measured one less
+    /// `safety.anti_tip.setup_error_m`; and the torque on the wheels (rims
+    /// and drives) of the last `pitch::LIFT_SHOWS_WITHIN_S`, a ring.
+    setup_low_m: f64,
+    recent_torque_nm: Vec<f64>,
+    recent_next: usize,
     disagree_rad: f64,
     disagree_ticks: u32,
     disagree_count: u32,
@@ -197,7 +203,19 @@ impl Estimator {
                 e.kalman.incl_noise_deg.to_radians(),
                 cfg.chair.gravity_mps2,
             ),
-            road_pitch: RoadPitch::new(&e.pitch, cfg.safety.anti_tip.land_s, t_s),
+            road_pitch: RoadPitch::new(
+                &e.pitch,
+                cfg.safety.anti_tip.land_s,
+                t_s,
+                cfg.chair.setup.caster_base_m,
+            ),
+            setup_low_m: (cfg.chair.setup.com_ahead_of_axle_m - cfg.safety.anti_tip.setup_error_m)
+                .max(0.0),
+            recent_torque_nm: vec![
+                0.0;
+                (pitch::LIFT_SHOWS_WITHIN_S / t_s).ceil().max(1.0) as usize
+            ],
+            recent_next: 0,
             chair: cfg.chair.clone(),
             disagree_rad: e.disagree_deg.to_radians(),
             disagree_ticks: (e.disagree_s / t_s).ceil() as u32,
@@ -350,6 +368,7 @@ impl Estimator {
             slope_rad: slope,
             pitch_rad: pitch,
             lifted,
+            landed,
             ..
         } = {
             // By the road as last told and this tick's speed: the hands
@@ -366,9 +385,33 @@ impl Estimator {
             {
                 self.road_pitch.expect_lift(v);
             }
-            self.road_pitch.step(slope, x, yaw, settling)
+            // The torque on the wheels, the drives' with the rims': could
+            // it have lifted the front lately, could it hold it up now at
+            // the pitch seen, were the setup as far behind the measured
+            // one as it may be?
+            let tau_total = tau_h_total + s.tau_m_left_nm + s.tau_m_right_nm;
+            self.recent_torque_nm[self.recent_next] = tau_total;
+            self.recent_next = (self.recent_next + 1) % self.recent_torque_nm.len();
+            let lately = self
+                .recent_torque_nm
+                .iter()
+                .copied()
+                .fold(f64::NEG_INFINITY, f64::max);
+            let d = self.setup_low_m;
+            let pitch_seen = (slope - road).max(0.0);
+            // (A torque not known is one that could lift and hold it.)
+            let torque = if tau_total.is_finite() && lately.is_finite() {
+                LiftTorque {
+                    could_lift: lift_moment_nm(&self.chair, d, road, 0.0, v, lately) >= 0.0,
+                    holds: lift_moment_nm(&self.chair, d, road, pitch_seen, v, tau_total) >= 0.0,
+                }
+            } else {
+                LiftTorque::ANY
+            };
+            self.road_pitch.step(slope, x, yaw, settling, torque)
         };
         flags.set(EstimateFlags::CASTER_LIFT, lifted);
+        flags.set(EstimateFlags::CASTER_LANDED, landed);
 
         Estimate {
             header: Header::new(Estimate::VERSION, s.header.tick, s.header.stamp_ns),

@@ -1,17 +1,35 @@
-//! A lifted front told from a change of road (issue 17). The inclinometers
-//! sit on the frame, so with the front casters up they read road + pitch:
-//! taken for road, the lift would ask the controller for more uphill torque,
-//! which lifts the front further. The road's slope changes only as the chair
-//! travels along it (at most `road_curvature` per metre) or turns on it
-//! (at most `tan(turn_slope)` per radian), the frame's pitch also at rest: the slope estimate is followed at that rate, and what it
-//! moves beyond is the frame's pitch. Past `lift` the front is up: the road
-//! is held until the pitch falls back to half of it (the casters landed), or
-//! for at most `lift_max_s` (then the reading is the road after all: a ramp
-//! steeper than allowed, met while the front was thought up). While the
-//! hands' torque alone lifts the front from rest (by the setup:
-//! `expect_lift`), and for the frame's time to land after, the road is held
-//! even rolling. The slope reported is the reading itself unless the road
-//! is held: the follower's lag never reaches the controller.
+//! A lifted front told from a change of road (issue 17) and from a road as
+//! built (issue 33). The inclinometers sit on the frame, so with the front
+//! casters up they read road + pitch: taken for road, the lift would ask
+//! the controller for more uphill torque, which lifts the front further.
+//! The road's slope changes only as the chair travels along it (at most
+//! `road_curvature` per metre) or turns on it (at most `tan(turn_slope)`
+//! per radian of heading), the frame's pitch also at rest: the slope
+//! estimate is followed at that rate, and what it moves beyond is the
+//! frame's pitch. Past `lift` the front is up: the road is held until the
+//! pitch falls back to half of it (the casters landed: the lift was one),
+//! or for at most `lift_max_s`. While the hands' torque alone lifts the
+//! front from rest (by the setup: `expect_lift`), and for the frame's time
+//! to land after, the road is held even rolling. The slope reported is the
+//! reading itself unless the road is held: the follower's lag never reaches
+//! the controller.
+//!
+//! A road as built breaks its grade at a crease: the casters roll onto the
+//! ramp first and the frame turns by the break over the wheelbase, faster
+//! per metre than a rounded road (a 15 degree break over 0.42 m is 36
+//! degrees per metre), and a lip under the casters pitches the frame by
+//! its rise over the wheelbase within centimetres. Such a rise is taken for
+//! a lift at first; but a front that is up falls back within a fraction of
+//! a second unless the hands hold it up (the motors give nothing forward
+//! while it is seen up). So a lift the hands could not hold up, even with
+//! the setup `setup_error_m` behind the measured one (`front_held`), that
+//! has not landed within `land_s` and the readings' lag is the road after
+//! all: the reading is taken for road at once, and the road follows a
+//! grade break's rate (`max_break` over the wheelbase) for the next
+//! wheelbase travelled, the rest of the break. Only a lift that landed
+//! soon, before the chair had travelled half a wheelbase (a lip pitches the
+//! frame until the rear wheels reach it, a wheelbase on), is told as one
+//! (`landed`): what the safety layer may learn the setup from.
 
 use crate::params::PitchParams;
 
@@ -25,6 +43,37 @@ pub struct RoadAndPitch {
     pub road_rad: f64,
     pub pitch_rad: f64,
     pub lifted: bool,
+    /// A lift ended this tick with the casters landing soon after it
+    /// began: it was one (`RoadPitch`'s doc).
+    pub landed: bool,
+}
+
+/// What the torque on the wheels says of a lift (`RoadPitch::step`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LiftTorque {
+    /// The torque of the last `LIFT_SHOWS_WITHIN_S` could have lifted the
+    /// front (a rise seen now may be a lift).
+    pub could_lift: bool,
+    /// The torque now could hold a lifted front up at the pitch seen.
+    pub holds: bool,
+}
+
+impl LiftTorque {
+    /// Either way: a lift is possible and held (the rules of a rounded
+    /// road alone).
+    pub const ANY: Self = Self {
+        could_lift: true,
+        holds: true,
+    };
+}
+
+/// A lift being seen: since when, from where, and how long nothing the
+/// hands do has explained it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Lift {
+    ticks: u32,
+    onset_m: f64,
+    unexplained_ticks: u32,
 }
 
 #[derive(Debug, Clone)]
@@ -34,11 +83,13 @@ pub struct RoadPitch {
     drift_rad_per_tick: f64,
     lift_rad: f64,
     lift_max_ticks: u32,
+    /// A grade break's rate over the wheelbase (rad/m), and the wheelbase.
+    break_rad_per_m: f64,
+    base_m: f64,
     /// Road slope, odometry position and heading of the last step (None:
     /// restart).
     last: Option<(f64, f64, f64)>,
-    /// Ticks the front has been seen up (0: down).
-    lifted_ticks: u32,
+    lift: Option<Lift>,
     /// Ticks left in which the hands may hold the front up (`expect_lift`).
     expected_ticks: u32,
     land_ticks: u32,
@@ -48,6 +99,12 @@ pub struct RoadPitch {
     expected_for_ticks: u32,
     rise_seen: bool,
     confirm_ticks: u32,
+    /// A lift nothing explains for this long is the road's; one that lands
+    /// within `lands_within_ticks` was one.
+    unexplained_max_ticks: u32,
+    lands_within_ticks: u32,
+    /// Travel left over which the road follows a grade break's rate (m).
+    break_left_m: f64,
 }
 
 /// A lift by hand is expected only from below this speed (`expect_lift`).
@@ -55,25 +112,35 @@ const EXPECT_BELOW_MPS: f64 = 0.3;
 
 /// A lift shows on the slope estimate within this long (its lag behind the
 /// frame: the inclinometers' dynamics and F_theta, about 0.15 s).
-const LIFT_SHOWS_WITHIN_S: f64 = 0.25;
+pub const LIFT_SHOWS_WITHIN_S: f64 = 0.25;
+
+/// A lift that lands is told as one only if it lands within this long of
+/// its onset (a real lift the hands do not hold falls in a fraction of a
+/// second; one held longer is held by hand: no question of the setup).
+const LANDS_WITHIN_S: f64 = 1.0;
 
 impl RoadPitch {
     /// `land_s`: after the hands stop lifting the front (by the
-    /// prediction), the frame's time to land.
-    pub fn new(p: &PitchParams, land_s: f64, t_s: f64) -> Self {
+    /// prediction), the frame's time to land. `base_m`: the wheelbase.
+    pub fn new(p: &PitchParams, land_s: f64, t_s: f64, base_m: f64) -> Self {
         Self {
             curvature_rad_per_m: p.road_curvature_deg_per_m.to_radians(),
             turn_rad_per_rad: p.turn_slope_deg.to_radians().tan(),
             drift_rad_per_tick: p.drift_dps.to_radians() * t_s,
             lift_rad: p.lift_deg.to_radians(),
             lift_max_ticks: (p.lift_max_s / t_s).ceil() as u32,
+            break_rad_per_m: p.max_break_deg.to_radians() / base_m.max(0.05),
+            base_m,
             last: None,
-            lifted_ticks: 0,
+            lift: None,
             expected_ticks: 0,
             land_ticks: (land_s / t_s).ceil() as u32,
             expected_for_ticks: 0,
             rise_seen: false,
             confirm_ticks: (LIFT_SHOWS_WITHIN_S / t_s).ceil() as u32,
+            unexplained_max_ticks: ((land_s + LIFT_SHOWS_WITHIN_S) / t_s).ceil() as u32,
+            lands_within_ticks: (LANDS_WITHIN_S / t_s).ceil() as u32,
+            break_left_m: 0.0,
         }
     }
 
@@ -99,33 +166,57 @@ impl RoadPitch {
     /// Forget the road (a filter restart: the slope estimate starts over).
     pub fn restart(&mut self) {
         self.last = None;
-        self.lifted_ticks = 0;
+        self.lift = None;
         self.expected_ticks = 0;
         self.expected_for_ticks = 0;
         self.rise_seen = false;
+        self.break_left_m = 0.0;
     }
 
     /// One tick: `slope_rad` the compensated slope (road + pitch),
     /// `position_m` and `heading_rad` the odometry. While `settling` (the
     /// estimator warming up) the slope is taken for road as it is.
+    /// `torque`: whether the torque on the wheels lately could have lifted
+    /// the front, and whether the torque now could hold a lifted front up
+    /// (both by the setup's lower bound).
     pub fn step(
         &mut self,
         slope_rad: f64,
         position_m: f64,
         heading_rad: f64,
         settling: bool,
+        torque: LiftTorque,
     ) -> RoadAndPitch {
+        let mut landed = false;
+        let front_held = torque.holds;
         let (road, holding) = match self.last {
             Some((road, last_position, last_heading)) if !settling => {
                 let travelled = (position_m - last_position).abs();
                 let turned = (heading_rad - last_heading).abs();
+                // A rise nothing could have lifted the front by is the
+                // road's at a grade break's rate; so is the rest of a
+                // break after a lift taken for road.
+                let on_break = if torque.could_lift {
+                    travelled.min(self.break_left_m)
+                } else {
+                    travelled
+                };
+                self.break_left_m = (self.break_left_m - travelled).max(0.0);
                 let allowed = self.curvature_rad_per_m * travelled
+                    + self.break_rad_per_m * on_break
                     + self.turn_rad_per_rad * turned
                     + self.drift_rad_per_tick;
-                self.follow(road, slope_rad, allowed)
+                self.follow(
+                    road,
+                    slope_rad,
+                    allowed,
+                    position_m,
+                    front_held,
+                    &mut landed,
+                )
             }
             _ => {
-                self.lifted_ticks = 0;
+                self.lift = None;
                 (slope_rad, false)
             }
         };
@@ -134,20 +225,47 @@ impl RoadPitch {
             slope_rad: if holding { road } else { slope_rad },
             road_rad: road,
             pitch_rad: slope_rad - road,
-            lifted: self.lifted_ticks > 0,
+            lifted: self.lift.is_some(),
+            landed,
         }
     }
 
     /// The road followed one tick, and whether it holds the slope (the
     /// front up, or expected up).
-    fn follow(&mut self, road: f64, slope_rad: f64, allowed_rad: f64) -> (f64, bool) {
-        if self.lifted_ticks > 0 {
-            let landed = slope_rad - road < 0.5 * self.lift_rad;
-            if landed || self.lifted_ticks >= self.lift_max_ticks {
-                self.lifted_ticks = 0;
+    fn follow(
+        &mut self,
+        road: f64,
+        slope_rad: f64,
+        allowed_rad: f64,
+        position_m: f64,
+        front_held: bool,
+        landed: &mut bool,
+    ) -> (f64, bool) {
+        if let Some(lift) = &mut self.lift {
+            if slope_rad - road < 0.5 * self.lift_rad {
+                *landed = lift.ticks <= self.lands_within_ticks
+                    && (position_m - lift.onset_m).abs() < 0.5 * self.base_m;
+                self.lift = None;
                 return (slope_rad, false);
             }
-            self.lifted_ticks += 1;
+            lift.unexplained_ticks = if front_held {
+                0
+            } else {
+                lift.unexplained_ticks + 1
+            };
+            if lift.unexplained_ticks >= self.unexplained_max_ticks {
+                // Nothing holds it up and it has not come down: the road
+                // rose under the casters (a crease, a lip). The rest of the
+                // break follows at its rate.
+                self.lift = None;
+                self.break_left_m = self.base_m;
+                return (slope_rad, false);
+            }
+            if lift.ticks >= self.lift_max_ticks {
+                self.lift = None;
+                return (slope_rad, false);
+            }
+            lift.ticks += 1;
             return (road, true);
         }
         // Expected up: the road holds. A push the prediction got wrong (a
@@ -171,9 +289,13 @@ impl RoadPitch {
         };
         let road = road + (slope_rad - road).clamp(-allowed, allowed);
         if slope_rad - road > self.lift_rad {
-            self.lifted_ticks = 1;
+            self.lift = Some(Lift {
+                ticks: 1,
+                onset_m: position_m,
+                unexplained_ticks: 0,
+            });
         }
-        (road, hold || self.lifted_ticks > 0)
+        (road, hold || self.lift.is_some())
     }
 }
 
@@ -188,21 +310,22 @@ mod tests {
             drift_dps: 0.5,
             lift_deg: 1.0,
             lift_max_s: 3.0,
+            max_break_deg: 15.0,
         }
     }
 
     #[test]
     fn a_ramp_driven_onto_is_road_and_a_wheelie_at_rest_is_pitch() {
         let t_s = 0.01;
-        let mut r = RoadPitch::new(&params(), 0.5, t_s);
-        r.step(0.0, 0.0, 0.0, true);
+        let mut r = RoadPitch::new(&params(), 0.5, t_s, 0.42);
+        r.step(0.0, 0.0, 0.0, true, LiftTorque::ANY);
         // Onto 8 deg over 0.5 m at 0.8 m/s: 16 deg/m, within the allowance.
         let mut x = 0.0;
-        let mut last = r.step(0.0, x, 0.0, false);
+        let mut last = r.step(0.0, x, 0.0, false, LiftTorque::ANY);
         for _ in 0..200 {
             x += 0.8 * t_s;
             let road = (16.0 * x).min(8.0).to_radians();
-            last = r.step(road, x, 0.0, false);
+            last = r.step(road, x, 0.0, false, LiftTorque::ANY);
             assert!(!last.lifted, "{x} m: {last:?}");
             assert!(last.pitch_rad.abs() < 0.1f64.to_radians(), "{last:?}");
         }
@@ -211,7 +334,7 @@ mod tests {
         let mut seen = 0;
         for k in 1..=240 {
             let pitch = (10.0 * (f64::from(k) / 40.0).min(1.0)).to_radians();
-            last = r.step(8f64.to_radians() + pitch, x, 0.0, false);
+            last = r.step(8f64.to_radians() + pitch, x, 0.0, false, LiftTorque::ANY);
             seen += u32::from(last.lifted);
             // Reported: the road once the lift is seen, before that at most
             // the detection threshold off it.
@@ -224,20 +347,20 @@ mod tests {
         assert!(seen >= 230, "lifted {seen} of 240 ticks");
         assert!((last.pitch_rad - 10f64.to_radians()).abs() < 0.05f64.to_radians());
         // It lands: down again at once.
-        last = r.step(8f64.to_radians(), x, 0.0, false);
+        last = r.step(8f64.to_radians(), x, 0.0, false, LiftTorque::ANY);
         assert!(!last.lifted, "{last:?}");
     }
 
     #[test]
     fn a_lift_held_beyond_its_longest_is_taken_for_road() {
         let t_s = 0.01;
-        let mut r = RoadPitch::new(&params(), 0.5, t_s);
-        r.step(0.0, 0.0, 0.0, true);
+        let mut r = RoadPitch::new(&params(), 0.5, t_s, 0.42);
+        r.step(0.0, 0.0, 0.0, true, LiftTorque::ANY);
         let step = 5f64.to_radians();
-        let mut last = r.step(step, 0.0, 0.0, false);
+        let mut last = r.step(step, 0.0, 0.0, false, LiftTorque::ANY);
         assert!(last.lifted);
         for _ in 0..300 {
-            last = r.step(step, 0.0, 0.0, false);
+            last = r.step(step, 0.0, 0.0, false, LiftTorque::ANY);
         }
         assert!(!last.lifted, "{last:?}");
         assert_eq!(last.road_rad, step);
@@ -246,8 +369,8 @@ mod tests {
     #[test]
     fn a_wheelie_rolling_forward_is_pitch_while_the_hands_lift() {
         let t_s = 0.01;
-        let mut r = RoadPitch::new(&params(), 0.5, t_s);
-        r.step(4f64.to_radians(), 0.0, 0.0, true);
+        let mut r = RoadPitch::new(&params(), 0.5, t_s, 0.42);
+        r.step(4f64.to_radians(), 0.0, 0.0, true, LiftTorque::ANY);
         // From rest up 5 deg in 0.4 s, rolling on to 0.5 m/s: the road's
         // allowance would have taken most of it.
         let mut x = 0.0;
@@ -257,32 +380,40 @@ mod tests {
             x += v * t_s;
             r.expect_lift(v);
             let pitch = (5.0 * f64::from(k) / 40.0).to_radians();
-            last = Some(r.step(4f64.to_radians() + pitch, x, 0.0, false));
+            last = Some(r.step(4f64.to_radians() + pitch, x, 0.0, false, LiftTorque::ANY));
         }
         let last = last.unwrap();
         assert!(last.lifted, "{last:?}");
         assert!((last.slope_rad - 4f64.to_radians()).abs() < 0.05f64.to_radians());
         // Without the hands' prediction the same rise is mostly taken for road.
-        let mut r = RoadPitch::new(&params(), 0.5, t_s);
-        r.step(4f64.to_radians(), 0.0, 0.0, true);
+        let mut r = RoadPitch::new(&params(), 0.5, t_s, 0.42);
+        r.step(4f64.to_radians(), 0.0, 0.0, true, LiftTorque::ANY);
         let mut x = 0.0;
         let mut road = 0.0;
         for k in 1..=40 {
             x += 0.5 * t_s;
             let pitch = (5.0 * f64::from(k) / 40.0).to_radians();
-            road = r.step(4f64.to_radians() + pitch, x, 0.0, false).road_rad;
+            road = r
+                .step(4f64.to_radians() + pitch, x, 0.0, false, LiftTorque::ANY)
+                .road_rad;
         }
         assert!(road > 6f64.to_radians(), "{}", road.to_degrees());
         // Predicted while rolling onto a ramp (a user leaning into hard
         // strokes): the road's.
-        let mut r = RoadPitch::new(&params(), 0.5, t_s);
-        r.step(0.0, 0.0, 0.0, true);
+        let mut r = RoadPitch::new(&params(), 0.5, t_s, 0.42);
+        r.step(0.0, 0.0, 0.0, true, LiftTorque::ANY);
         let mut x = 0.0;
         let mut last = None;
         for _ in 0..100 {
             x += 0.5 * t_s;
             r.expect_lift(0.5);
-            last = Some(r.step((16.0 * x).min(8.0).to_radians(), x, 0.0, false));
+            last = Some(r.step(
+                (16.0 * x).min(8.0).to_radians(),
+                x,
+                0.0,
+                false,
+                LiftTorque::ANY,
+            ));
         }
         let last = last.unwrap();
         assert!(!last.lifted, "{last:?}");
@@ -294,16 +425,16 @@ mod tests {
         // A chair held on 4 deg; a transient (a filter restart, a bad frame)
         // pulls the reading down 6 deg for 0.2 s, then it is back.
         let t_s = 0.01;
-        let mut r = RoadPitch::new(&params(), 0.5, t_s);
+        let mut r = RoadPitch::new(&params(), 0.5, t_s, 0.42);
         let on = 4f64.to_radians();
-        r.step(on, 0.0, 0.0, true);
+        r.step(on, 0.0, 0.0, true, LiftTorque::ANY);
         for k in 0..100 {
             let reading = if (10..30).contains(&k) {
                 on - 6f64.to_radians()
             } else {
                 on
             };
-            let e = r.step(reading, 0.0, 0.0, false);
+            let e = r.step(reading, 0.0, 0.0, false, LiftTorque::ANY);
             if reading == on {
                 assert!(
                     (e.slope_rad - on).abs() < 0.2f64.to_radians(),
@@ -319,14 +450,14 @@ mod tests {
         // on the spot towards it at 27 deg/s: the slope ahead rises 0.5 deg
         // in 0.5 s without a metre travelled (trial steep, run 226).
         let t_s = 0.01;
-        let mut r = RoadPitch::new(&params(), 0.5, t_s);
+        let mut r = RoadPitch::new(&params(), 0.5, t_s, 0.42);
         let plane = 7f64.to_radians();
         let ahead = |heading: f64| (plane.tan() * heading.cos()).atan();
         let mut heading = 37f64.to_radians();
-        r.step(ahead(heading), 0.0, heading, true);
+        r.step(ahead(heading), 0.0, heading, true, LiftTorque::ANY);
         for _ in 0..100 {
             heading -= 27f64.to_radians() * t_s;
-            let e = r.step(ahead(heading), 0.0, heading, false);
+            let e = r.step(ahead(heading), 0.0, heading, false, LiftTorque::ANY);
             assert!(!e.lifted, "{e:?}");
             assert!((e.slope_rad - ahead(heading)).abs() < 1e-9, "{e:?}");
         }
@@ -335,7 +466,9 @@ mod tests {
         for k in 1..=40 {
             heading -= 27f64.to_radians() * t_s;
             let pitch = (10.0 * f64::from(k) / 40.0).to_radians();
-            seen |= r.step(ahead(heading) + pitch, 0.0, heading, false).lifted;
+            seen |= r
+                .step(ahead(heading) + pitch, 0.0, heading, false, LiftTorque::ANY)
+                .lifted;
         }
         assert!(seen);
     }

@@ -1,14 +1,19 @@
 //! The simulated chair: eq. (2) for the forward motion with Table I, a yaw
 //! degree of freedom driven by the difference of the wheel torques, rolling
-//! friction with stiction, a parking brake, a road whose slope varies with
-//! distance, and the inclinometers' continuous dynamics. Integrated with a
-//! step finer than the control period; inputs are held over each period.
+//! friction with stiction, a parking brake, the road as built (grades,
+//! creases, lips, cross slope, roughness) under its rear wheels and casters,
+//! and the inclinometers' continuous dynamics. Integrated with a step finer
+//! than the control period; inputs are held over each period.
 
 mod rig;
 mod road;
+mod roughness;
+mod stance;
 mod tip;
 pub use rig::{Rig, RigKind, RigMotion, RigParams};
-pub use road::{Road, RoadError, RoadParams};
+pub use road::{MAX_LIP_M, Road, RoadError, RoadParams};
+pub use roughness::{RoughnessClass, RoughnessParams};
+pub use stance::{Stance, Wheelbase};
 pub use tip::{Pitch, TipParams, TipSpec};
 
 pub use onboard::dynamics::{LongitudinalStep, longitudinal_step};
@@ -66,10 +71,16 @@ pub struct PlantState {
     pub a_mps2: f64,
     pub yaw_rad: f64,
     pub yaw_rate_radps: f64,
+    /// Where the rear axle is above the road (x along its axis).
     pub world_x_m: f64,
     pub world_y_m: f64,
-    /// Pitch of the chair (road slope seen along the heading).
+    /// Pitch of the frame with its casters down: the road under its rear
+    /// wheels and casters, seen along the heading (`Stance::frame_rad`).
     pub slope_rad: f64,
+    /// The grade the rear axle climbs (`Stance::path_rad`), and the road's
+    /// tilt across the chair.
+    pub path_rad: f64,
+    pub roll_rad: f64,
     pub tau_h_nm: [f64; 2],
     /// Motor torque actually applied over the last period.
     pub tau_m_nm: [f64; 2],
@@ -120,6 +131,9 @@ impl InclinometerDynamics {
 pub struct Plant {
     p: ChairParams,
     road: Road,
+    wheelbase: Wheelbase,
+    /// Where the chair stands now.
+    stance: Stance,
     period_s: f64,
     h: f64,
     state: PlantState,
@@ -144,6 +158,8 @@ impl Plant {
         let mut plant = Self {
             p: p.clone(),
             road,
+            wheelbase: Self::wheelbase_of(p),
+            stance: Stance::default(),
             period_s,
             h,
             state: PlantState::default(),
@@ -155,7 +171,7 @@ impl Plant {
             pitch: None,
             periods: 0,
         };
-        plant.state.slope_rad = plant.pitch(0.0, 0.0);
+        plant.stand();
         plant.state.world_x_m = 0.0;
         plant.state.caster_load_n = f64::NAN;
         plant.state.caster_load_without_motors_n = f64::NAN;
@@ -170,7 +186,30 @@ impl Plant {
         self.pitch = Some(Pitch::new(tip));
         // The chair as built has this setup (what the person feels by).
         self.p.setup = *tip;
+        self.wheelbase = Self::wheelbase_of(&self.p);
+        self.stand();
+        let th = self.state.slope_rad;
+        self.incl.iter_mut().for_each(|s| s.settle(th));
         self
+    }
+
+    fn wheelbase_of(p: &ChairParams) -> Wheelbase {
+        Wheelbase {
+            rear_radius_m: p.wheel_radius_m,
+            caster_radius_m: p.setup.caster_radius_m,
+            base_m: p.setup.caster_base_m,
+        }
+    }
+
+    /// Stand the chair where it is now (its stance and the slope it reads).
+    fn stand(&mut self) {
+        let s = &mut self.state;
+        self.stance = self
+            .road
+            .stance(&self.wheelbase, s.world_x_m, s.world_y_m, s.yaw_rad);
+        s.slope_rad = self.stance.frame_rad;
+        s.path_rad = self.stance.path_rad;
+        s.roll_rad = self.stance.roll_rad;
     }
 
     /// Clamp the chair on an identification bench: from now on the bench,
@@ -238,10 +277,6 @@ impl Plant {
         caster_load_n(p, d, s.slope_rad, s.v_mps, 0.0) / lift_per_nm(p)
     }
 
-    fn pitch(&self, world_x: f64, yaw: f64) -> f64 {
-        (self.road.slope_at(world_x).tan() * yaw.cos()).atan()
-    }
-
     /// Sample the human at the current instant (call once after construction).
     pub fn start(&mut self, human: &mut dyn Human) {
         human.see_heading(self.state.yaw_rad, self.state.yaw_rate_radps);
@@ -252,7 +287,7 @@ impl Plant {
 
     /// Advance one control period with the motor driver's input held.
     pub fn advance(&mut self, input: DriveInput, human: &mut dyn Human) {
-        let p = &self.p;
+        let p = self.p.clone();
         let (r, g, m) = (p.wheel_radius_m, p.gravity_mps2, p.mass_kg);
         // The driver's own protection: no drive torque with the brake closed or on garbage.
         let valid = input.tau_m_nm.iter().all(|t| t.is_finite());
@@ -263,12 +298,18 @@ impl Plant {
         }
         let substeps = (self.period_s / self.h).round() as u32;
         let mut tau_h = self.state.tau_h_nm;
+        let (d, h_com) = (p.setup.com_ahead_of_axle_m, p.setup.com_above_axle_m);
         for i in 0..substeps {
             let s = &mut self.state;
-            let th = s.slope_rad;
+            let st = self.stance;
+            let th = st.frame_rad;
+            // Gravity along the rear axle's path: its own grade, and the
+            // front's share of the weight lifted as the frame turns (the
+            // casters climbing onto a ramp or a lip).
+            let grade_sin = st.path_rad.sin() + (d * th.cos() - h_com * th.sin()) * st.frame_per_m;
             let tau = [tau_h[0] + tau_m[0], tau_h[1] + tau_m[1]];
-            let f_drive = (tau[0] + tau[1]) / r - m * g * th.sin();
-            let mut cap = p.rolling_mu * m * g * th.cos();
+            let f_drive = (tau[0] + tau[1]) / r - m * g * grade_sin;
+            let mut cap = p.rolling_mu * m * g * st.path_rad.cos();
             if brake {
                 cap += p.brake_torque_nm / r;
             }
@@ -289,31 +330,47 @@ impl Plant {
             // and motors, or with the brake closed what holds the chair.
             let (tau_frame, tau_motors) = if brake {
                 // The brake's torque: what stops the chair and holds it.
-                (r * m * (g * th.sin() + step.a), 0.0)
+                (r * m * (g * grade_sin + step.a), 0.0)
             } else {
                 (tau[0] + tau[1], tau_m[0] + tau_m[1])
             };
-            if let Some(pitch) = &mut self.pitch {
-                pitch.step(m, g, th, step.a, tau_frame, tau_motors, r, self.h);
-                s.pitch_rad = pitch.pitch_rad;
-                s.caster_load_n = pitch.caster_load_n;
-                s.caster_load_without_motors_n = pitch.load_without_motors_n;
-            }
             let yaw_mid = s.yaw_rad + 0.5 * dyaw;
-            s.world_x_m += step.dx * yaw_mid.cos();
-            s.world_y_m += step.dx * yaw_mid.sin();
+            // The axle's path climbs: it covers less ground than it rolls.
+            let ground_m = step.dx * st.path_rad.cos();
+            s.world_x_m += ground_m * yaw_mid.cos();
+            s.world_y_m += ground_m * yaw_mid.sin();
             s.x_m += step.dx;
             s.v_mps = step.v;
             s.a_mps2 = step.a;
             s.yaw_rad += dyaw;
             s.yaw_rate_radps = w;
+            self.stand();
+            let s = &mut self.state;
+            let now = self.stance;
+            if let Some(pitch) = &mut self.pitch {
+                // The rear axle's path turning up (a crease under the rear
+                // wheels): its acceleration across the path.
+                let a_normal = step.v * (now.path_rad - st.path_rad) / self.h;
+                pitch.step(
+                    m,
+                    g,
+                    [th, now.frame_rad],
+                    now.path_rad,
+                    [step.a, a_normal],
+                    tau_frame,
+                    tau_motors,
+                    r,
+                    self.h,
+                );
+                s.pitch_rad = pitch.pitch_rad;
+                s.caster_load_n = pitch.caster_load_n;
+                s.caster_load_without_motors_n = pitch.load_without_motors_n;
+            }
             // The inclinometers are on the frame: a lifted front reads as a steeper slope.
             for sensor in &mut self.incl {
-                sensor.advance(th + s.pitch_rad, step.a);
+                sensor.advance(now.frame_rad + s.pitch_rad, step.a);
             }
-            let s = &mut self.state;
             s.t_s = (self.periods as f64 + f64::from(i + 1) / f64::from(substeps)) * self.period_s;
-            s.slope_rad = (self.road.slope_at(s.world_x_m).tan() * s.yaw_rad.cos()).atan();
             // The human is sampled once per instant; the last sample is the next period's first.
             let lift_nm = self.lift_torque_nm();
             let s = &mut self.state;

@@ -19,7 +19,7 @@ fn plant(points: Vec<[f64; 2]>) -> Plant {
     Plant::new(
         &cfg.chair,
         [&cfg.sensors.incl1, &cfg.sensors.incl2],
-        Road::new(&RoadParams { points }).unwrap(),
+        Road::new(&RoadParams::grades(points)).unwrap(),
         0.01,
     )
     .unwrap()
@@ -177,4 +177,50 @@ fn longitudinal_step_is_exact_for_constant_force_and_stops_at_zero() {
         s.v,
         from_rest.v
     );
+}
+
+/// The largest pitch of an active setup's frame (d 0.108 m) rolling over
+/// a lip of `rise_m` pushed by `push_nm`, and its speed on reaching it.
+fn over_a_lip(rise_m: f64, push_nm: f64) -> (f64, f64) {
+    let cfg = chair_config();
+    let mut road = RoadParams::grades(vec![[0.0, 0.0]]);
+    road.lips = vec![[5.0, rise_m]];
+    let mut chair = cfg.chair.clone();
+    chair.setup.com_ahead_of_axle_m = 0.108;
+    let mut p = Plant::new(
+        &chair,
+        [&cfg.sensors.incl1, &cfg.sensors.incl2],
+        Road::new(&road).unwrap(),
+        0.01,
+    )
+    .unwrap()
+    .with_tip(&chair.setup);
+    p.start(&mut Push(push_nm));
+    let (mut v, mut highest) = (0.0, 0.0f64);
+    while p.state().world_x_m < 6.0 {
+        p.advance(DriveInput::default(), &mut Push(push_nm));
+        let s = p.state();
+        if s.world_x_m < 4.5 {
+            v = s.v_mps;
+        }
+        highest = highest.max(s.pitch_rad.to_degrees());
+    }
+    (highest, v)
+}
+
+#[test]
+fn a_lip_at_walking_speed_bumps_the_front_and_it_lands() {
+    // 2 cm at 1 m/s: a bump of a fraction of a degree (a rigid disc on
+    // the edge would throw the frame up at 1 rad/s: over, for this setup).
+    let (walking, v) = over_a_lip(0.02, 12.0);
+    assert!((0.9..1.2).contains(&v), "{v}");
+    assert!(walking > 0.05 && walking < 1.0, "{walking} deg");
+    // Twice as fast, a bigger bump; it still lands.
+    let (fast, v) = over_a_lip(0.02, 25.0);
+    assert!(v > 1.8, "{v}");
+    assert!(fast > walking && fast < 10.0, "{fast} deg");
+    // Half a centimetre at a slow push: hardly anything.
+    let (slow, v) = over_a_lip(0.005, 8.0);
+    assert!(v < 0.7, "{v}");
+    assert!(slow < 0.1, "{slow} deg");
 }

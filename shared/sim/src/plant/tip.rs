@@ -51,6 +51,7 @@ impl TipSpec {
                 .pitch_inertia_kgm2
                 .unwrap_or(configured.pitch_inertia_kgm2),
             max_pitch_deg: self.max_pitch_deg.unwrap_or(configured.max_pitch_deg),
+            caster_radius_m: configured.caster_radius_m,
         }
     }
 }
@@ -80,66 +81,99 @@ impl Pitch {
         }
     }
 
-    /// The moment about the axle at pitch `phi` (casters' force apart).
-    fn moment(&self, m: f64, g: f64, slope: f64, a: f64, tau: f64, phi: f64) -> f64 {
+    /// The moment about the axle at pitch `phi` off the frame's pitch with
+    /// its casters down, `ground` (casters' force apart), the axle
+    /// accelerating at `a` along its path at `path` and at `a_normal` across
+    /// it (its path turning up: onto a ramp the rear wheels' path kinks,
+    /// and the centre of mass ahead of them lags, nose down).
+    #[allow(clippy::too_many_arguments)]
+    fn moment(
+        &self,
+        m: f64,
+        g: f64,
+        ground: f64,
+        path: f64,
+        [a, a_normal]: [f64; 2],
+        tau: f64,
+        phi: f64,
+    ) -> f64 {
         let (d, h) = (self.p.com_ahead_of_axle_m, self.p.com_above_axle_m);
-        -m * g * slope.cos() * (d * phi.cos() - h * phi.sin())
-            + m * (g * slope.sin() + a) * (d * phi.sin() + h * phi.cos())
+        // Against the path the axle accelerates along.
+        let off_path = phi + (ground - path);
+        -m * g * ground.cos() * (d * phi.cos() - h * phi.sin())
+            + m * g * ground.sin() * (d * phi.sin() + h * phi.cos())
+            + m * a * (d * off_path.sin() + h * off_path.cos())
+            - m * a_normal * (d * off_path.cos() - h * off_path.sin())
             + tau
     }
 
-    /// The casters' load with the frame down, for mass `m`, on `slope`, the
-    /// axle accelerating at `a`, the frame putting `tau` on the wheels.
-    pub fn caster_load(&self, m: f64, g: f64, slope: f64, a: f64, tau: f64) -> f64 {
-        -self.moment(m, g, slope, a, tau, 0.0) / self.p.caster_base_m
+    /// The casters' load with the frame down at `ground`, for mass `m`, the
+    /// axle accelerating at `a` along `path`, the frame putting `tau` on
+    /// the wheels.
+    #[allow(clippy::too_many_arguments)]
+    pub fn caster_load(&self, m: f64, g: f64, ground: f64, path: f64, a: f64, tau: f64) -> f64 {
+        -self.moment(m, g, ground, path, [a, 0.0], tau, 0.0) / self.p.caster_base_m
     }
 
-    /// One integration step of `dt`, the motors' share of `tau` being
+    /// One integration step of `dt`, the frame's pitch with its casters
+    /// seated going from `ground[0]` to `ground[1]` over it (the road under
+    /// the casters and the rear wheels), the motors' share of `tau` being
     /// `tau_motors` (with `r` the wheels' radius: without them the chair
-    /// would also accelerate `tau_motors / (m r)` less).
+    /// would also accelerate `tau_motors / (m r)` less). The casters are a
+    /// stiff, critically damped contact that only pushes
+    /// ([`CASTER_STIFFNESS_N_PER_M`]), preloaded by the casters' load at
+    /// rest on level ground: a lip or a crease under them lifts the frame
+    /// through it (a rigid contact would throw the frame up with the rate
+    /// of the caster's first touch on an edge), and where the road falls
+    /// away faster than the frame falls they leave it.
     #[allow(clippy::too_many_arguments)]
     pub fn step(
         &mut self,
         m: f64,
         g: f64,
-        slope: f64,
-        a: f64,
+        ground: [f64; 2],
+        path: f64,
+        [a, a_normal]: [f64; 2],
         tau: f64,
         tau_motors: f64,
         r: f64,
         dt: f64,
     ) {
+        let [was, now] = ground;
+        let l = self.p.caster_base_m;
         self.load_without_motors_n = -self.moment(
             m,
             g,
-            slope,
-            a - tau_motors / (m * r),
+            now,
+            path,
+            [a - tau_motors / (m * r), a_normal],
             tau - tau_motors,
             self.pitch_rad,
-        ) / self.p.caster_base_m;
-        let down = self.pitch_rad <= 0.0 && self.rate_radps <= 0.0;
-        let load = self.caster_load(m, g, slope, a, tau);
-        if down && load >= 0.0 {
-            self.caster_load_n = load;
-            self.pitch_rad = 0.0;
-            self.rate_radps = 0.0;
-            return;
-        }
-        self.caster_load_n = 0.0;
-        let accel = self.moment(m, g, slope, a, tau, self.pitch_rad) / self.p.pitch_inertia_kgm2;
+        ) / l;
+        // The frame's rate is its own; the ground turns under it at this.
+        let ground_rate = (now - was) / dt;
+        let seated_n = m * g * self.p.com_ahead_of_axle_m / l;
+        let k = CASTER_STIFFNESS_N_PER_M;
+        let c = 2.0 * (k * self.p.pitch_inertia_kgm2).sqrt() / l;
+        let off_rate = self.rate_radps - ground_rate;
+        let load = (seated_n - l * (k * self.pitch_rad + c * off_rate)).max(0.0);
+        self.caster_load_n = load;
+        let accel = (self.moment(m, g, now, path, [a, a_normal], tau, self.pitch_rad) + load * l)
+            / self.p.pitch_inertia_kgm2;
         self.rate_radps += accel * dt;
-        self.pitch_rad += self.rate_radps * dt;
+        self.pitch_rad += (self.rate_radps - ground_rate) * dt;
         let max = self.p.max_pitch_deg.to_radians();
-        if self.pitch_rad <= 0.0 {
-            // The casters land, without bounce.
-            self.pitch_rad = 0.0;
-            self.rate_radps = 0.0;
-        } else if self.pitch_rad >= max {
+        if self.pitch_rad >= max {
             self.pitch_rad = max;
-            self.rate_radps = self.rate_radps.min(0.0);
+            self.rate_radps = self.rate_radps.min(ground_rate);
         }
     }
 }
+
+/// The front casters' stiffness against the ground, both together (N/m):
+/// solid polyurethane tyres and their forks (assumption). The frame sits
+/// 0.01 degrees lower for each 100 N more on them.
+pub const CASTER_STIFFNESS_N_PER_M: f64 = 1.5e6;
 
 #[cfg(test)]
 mod tests {
@@ -152,6 +186,7 @@ mod tests {
             caster_base_m: 0.42,
             pitch_inertia_kgm2: 12.0,
             max_pitch_deg: 30.0,
+            caster_radius_m: 0.076,
         })
     }
 
@@ -165,8 +200,8 @@ mod tests {
         let hold = |th: f64| m * g * r * th.sin();
         let below = tip - 0.01;
         let above = tip + 0.01;
-        assert!(p.caster_load(m, g, below, 0.0, hold(below)) > 0.0);
-        assert!(p.caster_load(m, g, above, 0.0, hold(above)) < 0.0);
+        assert!(p.caster_load(m, g, below, below, 0.0, hold(below)) > 0.0);
+        assert!(p.caster_load(m, g, above, above, 0.0, hold(above)) < 0.0);
     }
 
     #[test]
@@ -176,10 +211,10 @@ mod tests {
         let mut p = setup(0.12);
         let th = 8f64.to_radians();
         let hold = m * g * 0.3 * th.sin();
-        assert!((p.caster_load(m, g, th, 0.0, hold) - 59.7).abs() < 0.5);
+        assert!((p.caster_load(m, g, th, th, 0.0, hold) - 59.7).abs() < 0.5);
         // 25 N m more lift them: 40 N m for 0.2 s.
         for _ in 0..200 {
-            p.step(m, g, th, 0.0, hold + 40.0, 40.0, 0.3, 0.001);
+            p.step(m, g, [th; 2], th, [0.0; 2], hold + 40.0, 40.0, 0.3, 0.001);
         }
         assert!(p.pitch_rad > 0.005, "{p:?}");
         assert_eq!(p.caster_load_n, 0.0);
@@ -187,9 +222,21 @@ mod tests {
         assert!(p.load_without_motors_n > 0.0, "{p:?}");
         // Let go: the chair rolls back freely (no torque, a = -g sin th).
         for _ in 0..2000 {
-            p.step(m, g, th, -g * th.sin(), 0.0, 0.0, 0.3, 0.001);
+            p.step(
+                m,
+                g,
+                [th; 2],
+                th,
+                [-g * th.sin(), 0.0],
+                0.0,
+                0.0,
+                0.3,
+                0.001,
+            );
         }
-        assert_eq!(p.pitch_rad, 0.0, "{p:?}");
+        // Seated again on the casters' stiffness (the load on them now
+        // less than on level ground: hundredths of a degree).
+        assert!(p.pitch_rad.abs() < 0.05f64.to_radians(), "{p:?}");
         assert!(p.caster_load_n > 0.0);
     }
 }

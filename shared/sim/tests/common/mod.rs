@@ -31,9 +31,11 @@ pub fn stroke_user() -> StrokeUser {
 }
 
 pub fn plant(cfg: &ChairConfig) -> Plant {
-    let road = Road::new(&RoadParams {
-        points: vec![[0.0, 0.0], [3.0, 0.0], [3.5, 4.0]],
-    })
+    let road = Road::new(&RoadParams::grades(vec![
+        [0.0, 0.0],
+        [3.0, 0.0],
+        [3.5, 4.0],
+    ]))
     .unwrap();
     Plant::new(
         &cfg.chair,

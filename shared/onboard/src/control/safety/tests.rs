@@ -25,6 +25,9 @@ fn input(request: f64, tau_h: f64, speed: f64, slope_deg: f64) -> SafetyInput {
         encoders_present: true,
         actuators_ready: true,
         estimate_age_ticks: 0,
+        // Unknown: the grade the wheels roll on is the frame's.
+        accel_mps2: f64::NAN,
+        tau_m_applied_nm: 0.0,
     }
 }
 
@@ -343,6 +346,8 @@ proptest! {
                 encoders_present: present,
                 actuators_ready: true,
                 estimate_age_ticks: age,
+                accel_mps2: f64::NAN,
+                tau_m_applied_nm: rl + rr,
             });
             for t in out.tau_m_nm {
                 prop_assert!(t.is_finite());
