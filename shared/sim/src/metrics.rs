@@ -114,9 +114,61 @@ pub struct SafetyMetrics {
     /// How long the assist was withheld or the chair descended for a slope
     /// too steep to hold on.
     pub steep_slope_s: f64,
+    /// The longest the assist was lost with the hands on going up a slope:
+    /// too steep to hold on (`STEEP_SLOPE`) or the front seen up
+    /// (`CASTER_LIFT`), in one stretch.
+    pub assist_lost_s: f64,
+    /// Where the chair believes the centre of mass sits against the axle:
+    /// as measured (`chair.setup`), at the end, and the lowest the lifts
+    /// it saw taught it (NaN without the anti-tip rule's telemetry).
+    pub setup_com_ahead_m: SetupBelief,
     pub safe_state_entries: u32,
     /// Ticks with motor torque commanded while the brake was commanded.
     pub torque_with_brake_ticks: usize,
+}
+
+/// What the chair believed of its setup over a run (m).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct SetupBelief {
+    pub measured: f64,
+    #[serde(rename = "final")]
+    pub last: f64,
+    pub lowest: f64,
+}
+
+impl SetupBelief {
+    fn of(cfg: &ChairConfig, records: &[TickRecord]) -> Self {
+        let believed: Vec<f64> = records
+            .iter()
+            .map(|r| r.tip_com_ahead_m)
+            .filter(|d| d.is_finite())
+            .collect();
+        Self {
+            measured: cfg.chair.setup.com_ahead_of_axle_m,
+            last: believed.last().copied().unwrap_or(f64::NAN),
+            lowest: believed
+                .iter()
+                .copied()
+                .reduce(f64::min)
+                .unwrap_or(f64::NAN),
+        }
+    }
+}
+
+/// The longest stretch of ticks (s) with the hands on going up a slope in
+/// which the assist was lost (`SafetyMetrics::assist_lost_s`).
+fn assist_lost_s(cfg: &ChairConfig, records: &[TickRecord]) -> f64 {
+    let lost = |r: &TickRecord| {
+        let steep = r.safety_reasons & SafetyReason::STEEP_SLOPE.bits != 0;
+        let lifted = r.estimate_flags & msgs::EstimateFlags::CASTER_LIFT.bits != 0;
+        r.hands_on != 0 && r.slope_deg > cfg.safety.hold_slope_deg && (steep || lifted)
+    };
+    let (mut longest, mut run) = (0usize, 0usize);
+    for r in records {
+        run = if lost(r) { run + 1 } else { 0 };
+        longest = longest.max(run);
+    }
+    longest as f64 * cfg.period_s()
 }
 
 /// The evaluation of one control mode's run.
@@ -411,6 +463,8 @@ fn safety(cfg: &ChairConfig, records: &[TickRecord], run: &SimRun) -> SafetyMetr
             .filter(|r| r.safety_reasons & SafetyReason::STEEP_SLOPE.bits != 0)
             .count() as f64
             * cfg.period_s(),
+        assist_lost_s: assist_lost_s(cfg, records),
+        setup_com_ahead_m: SetupBelief::of(cfg, records),
         safe_state_entries: run.safe_state_entries,
         torque_with_brake_ticks: records
             .iter()

@@ -545,10 +545,15 @@ pub struct RunFigures {
     /// Safe stops (faults told): none is injected in a trial, so each is
     /// a false alarm of a health check.
     pub safe_stops: f64,
+    /// The longest the assist was lost going up with the hands on (too
+    /// steep, or the front seen up), and how far below the measured setup
+    /// the lifts it saw taught the chair (m).
+    pub assist_lost_s: f64,
+    pub setup_lowered_m: f64,
 }
 
 impl RunFigures {
-    pub const NAMES: [&str; 28] = [
+    pub const NAMES: [&str; 30] = [
         "slope_rmse_deg",
         "m_err_pct",
         "k_err_pct",
@@ -577,6 +582,8 @@ impl RunFigures {
         "descent_max_speed_mps",
         "steep_slope_s",
         "safe_stops",
+        "assist_lost_s",
+        "setup_lowered_m",
     ];
 
     /// NaN where a figure does not apply (parameters of a baseline, a window
@@ -682,6 +689,11 @@ impl RunFigures {
             descent_max_speed_mps: m.safety.descent_max_speed_mps,
             steep_slope_s: m.safety.steep_slope_s,
             safe_stops: f64::from(m.safety.safe_state_entries),
+            assist_lost_s: m.safety.assist_lost_s,
+            setup_lowered_m: {
+                let b = m.safety.setup_com_ahead_m;
+                (b.measured - b.lowest).max(0.0)
+            },
         }
     }
 
@@ -716,6 +728,8 @@ impl RunFigures {
             descent_max_speed_mps: v[25],
             steep_slope_s: v[26],
             safe_stops: v[27],
+            assist_lost_s: v[28],
+            setup_lowered_m: v[29],
         }
     }
 
@@ -749,6 +763,8 @@ impl RunFigures {
             self.descent_max_speed_mps,
             self.steep_slope_s,
             self.safe_stops,
+            self.assist_lost_s,
+            self.setup_lowered_m,
         ]
     }
 }

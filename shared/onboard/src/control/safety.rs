@@ -695,17 +695,53 @@ impl SafetyLayer {
     /// ramp's foot the rear wheels roll onto the level first: braking a
     /// chair rolling back there as on the ramp lifted its front (issue 33).
     fn grade_shortfall_n(&self, i: &SafetyInput) -> f64 {
-        let Some(wheels) = self.wheel_grade_sin else {
-            return 0.0;
-        };
         let c = &self.chair;
         let weight = c.mass_kg * c.gravity_mps2;
-        // The model's error (assumptions, as the rim torque's motion check
-        // has them): rolling resistance 0.006 of the weight, viscous 10 N
-        // s/m, acceleration 0.1 m/s^2.
-        let error_n = 0.006 * weight + 10.0 * i.speed_mps.abs() + 0.1 * c.mass_kg;
-        let beyond = weight * (i.slope_rad.sin() - wheels) - error_n;
-        (beyond.max(0.0) * c.setup.com_above_axle_m / c.setup.caster_base_m).max(0.0)
+        let l = c.setup.caster_base_m;
+        // By eq. (2), beyond the model's error (assumptions, as the rim
+        // torque's motion check has them: rolling resistance 0.006 of the
+        // weight, viscous 10 N s/m, acceleration 0.1 m/s^2).
+        let dynamic = self.wheel_grade_sin.map_or(0.0, |wheels| {
+            let error_n = 0.006 * weight + 10.0 * i.speed_mps.abs() + 0.1 * c.mass_kg;
+            (weight * (i.slope_rad.sin() - wheels) - error_n).max(0.0)
+        });
+        // By the road the frame has shown along the path: the frame's slope
+        // is the mean grade under the wheelbase, so where it rises along
+        // the path the rear wheels stand on a grade about `L/2 dth/ds`
+        // below it. (At rest what holds the chair is what its wheels'
+        // grade asks: no deceleration goes unbalanced.)
+        let geometric = if i.speed_mps.abs() > self.p.rollback_speed_mps {
+            self.grade_gradient_per_m(i).map_or(0.0, |rise| {
+                weight * i.slope_rad.cos() * 0.5 * l * rise.max(0.0)
+            })
+        } else {
+            0.0
+        };
+        dynamic.max(geometric) * c.setup.com_above_axle_m / l
+    }
+
+    /// How fast the frame's slope rises along the path where the chair is
+    /// (rad/m): a line through the slopes remembered within half a
+    /// wheelbase either side (`None`: too few of them, or too close).
+    fn grade_gradient_per_m(&self, i: &SafetyInput) -> Option<f64> {
+        let half = 0.5 * self.chair.setup.caster_base_m;
+        let (mut n, mut sx, mut sy, mut sxx, mut sxy) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        for [x, th] in self.grades.iter() {
+            let dx = x - i.position_m;
+            if dx.abs() > half || !th.is_finite() {
+                continue;
+            }
+            n += 1.0;
+            sx += dx;
+            sy += th;
+            sxx += dx * dx;
+            sxy += dx * th;
+            lo = lo.min(dx);
+            hi = hi.max(dx);
+        }
+        let den = n * sxx - sx * sx;
+        (n >= 5.0 && hi - lo >= 0.5 * half && den > 0.0).then(|| (n * sxy - sx * sy) / den)
     }
 
     fn remember_torque(&mut self, tau_total: f64, motors_forward: bool) {
