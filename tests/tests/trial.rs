@@ -180,9 +180,15 @@ fn fifty_people_of_the_population_get_the_promised_assist() {
         a["invariants_broken"]
     );
     // Backward tip (issue 17): every chair pitches by its user's setup, the
-    // anti-tip rule knows it; the motors never lift the front, and what
-    // the rule took off the assist is reported per run.
-    assert_eq!(at("motor_lift_s", "max"), 0.0, "{}", a["motor_lift_s"]);
+    // anti-tip rule knows it; the motors never keep the front up beyond the
+    // estimator's latency (a lip at a ramp's foot bumps it up under them,
+    // issue 33), and what the rule took off the assist is reported per run.
+    assert!(
+        // The invariant's bound (sim::invariants::MOTOR_LIFT_BOUND_S).
+        at("motor_lift_s", "max") <= 0.1,
+        "{}",
+        a["motor_lift_s"]
+    );
     assert!(at("max_pitch_deg", "max") < 1.0, "{}", a["max_pitch_deg"]);
     assert_eq!(
         at("tip_given_up_nm_s", "n"),

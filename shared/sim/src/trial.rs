@@ -399,6 +399,24 @@ impl Sampled {
         Ok(c)
     }
 
+    /// The ramp is uphill (beyond the hold's slope) and this chair as set
+    /// up (`chair`: the run's own) can be held on it at rest with the
+    /// casters keeping the anti-tip margin (`dynamics::caster_load_n` with
+    /// the hold's torque).
+    pub fn holdable_uphill(&self, chair: &ChairConfig) -> bool {
+        let th = self.slope_deg.to_radians();
+        let c = &chair.chair;
+        let held = onboard::dynamics::caster_load_n(
+            c,
+            c.setup.com_ahead_of_axle_m,
+            th,
+            0.0,
+            onboard::dynamics::hold_nm(c, th),
+        );
+        self.slope_deg > chair.safety.hold_slope_deg
+            && held >= chair.safety.anti_tip.caster_margin_n
+    }
+
     /// The road of this run: level, the gutter (if any) between creases,
     /// the transition up to the slope, a lip at the ramp's foot.
     pub fn road(&self) -> RoadParams {
@@ -550,10 +568,18 @@ pub struct RunFigures {
     /// the lifts it saw taught the chair (m).
     pub assist_lost_s: f64,
     pub setup_lowered_m: f64,
+    /// The rollback beyond what stops the chair from the speed its hands
+    /// left it at (the invariant `rollback_on_slope`'s figure): a hold
+    /// that failed, not a person rolling back between strokes.
+    pub rollback_past_stop_m: f64,
+    /// 1 where the run's ramp is an uphill one its chair, as set up, can be
+    /// held on at rest with the casters keeping the anti-tip margin (the
+    /// acceptance's holdable ramps, issue 33), 0 where not.
+    pub holdable_uphill: f64,
 }
 
 impl RunFigures {
-    pub const NAMES: [&str; 30] = [
+    pub const NAMES: [&str; 32] = [
         "slope_rmse_deg",
         "m_err_pct",
         "k_err_pct",
@@ -584,6 +610,8 @@ impl RunFigures {
         "safe_stops",
         "assist_lost_s",
         "setup_lowered_m",
+        "rollback_past_stop_m",
+        "holdable_uphill",
     ];
 
     /// NaN where a figure does not apply (parameters of a baseline, a window
@@ -694,6 +722,11 @@ impl RunFigures {
                 let b = m.safety.setup_com_ahead_m;
                 (b.measured - b.lowest).max(0.0)
             },
+            rollback_past_stop_m: m
+                .invariants
+                .get("rollback_on_slope")
+                .map_or(nan, |i| i.worst),
+            holdable_uphill: f64::from(u8::from(s.holdable_uphill(chair))),
         }
     }
 
@@ -730,6 +763,8 @@ impl RunFigures {
             safe_stops: v[27],
             assist_lost_s: v[28],
             setup_lowered_m: v[29],
+            rollback_past_stop_m: v[30],
+            holdable_uphill: v[31],
         }
     }
 
@@ -765,6 +800,8 @@ impl RunFigures {
             self.safe_stops,
             self.assist_lost_s,
             self.setup_lowered_m,
+            self.rollback_past_stop_m,
+            self.holdable_uphill,
         ]
     }
 }

@@ -72,8 +72,10 @@ struct TrialReport<'a> {
     set: Vec<String>,
     /// mode -> figure -> spread over the population.
     spread: BTreeMap<String, BTreeMap<&'static str, Spread>>,
-    /// mode -> how many runs each event happened in.
+    /// mode -> how many runs each event happened in: all, and those on a
+    /// holdable uphill ramp (`RunFigures::holdable_uphill`).
     counts: BTreeMap<String, Counts>,
+    counts_holdable_uphill: BTreeMap<String, Counts>,
     worst: Vec<Worst>,
 }
 
@@ -81,6 +83,7 @@ struct TrialReport<'a> {
 /// promise is about runs, not percentiles.
 #[derive(Serialize, Debug, Default, PartialEq)]
 struct Counts {
+    runs: usize,
     /// The front casters off the ground at all (whoever lifted them).
     front_up: usize,
     /// ... where the unassisted chair's run (mode `none`) kept them down.
@@ -93,11 +96,29 @@ struct Counts {
     /// A failed hold (rollback beyond its bound) and a descent from a slope
     /// too steep to hold on.
     rollback: usize,
+    /// ... beyond the stop the casters' load affords from the speed the
+    /// hands left it at (the invariant `rollback_on_slope`).
+    hold_failed: usize,
     descent: usize,
+    /// The assist lost going up with the hands on for more than 2 s, and
+    /// the setup learnt more than 1 cm below the measured one in a run
+    /// whose front never came up (issue 33).
+    assist_lost: usize,
+    setup_unlearnt: usize,
     invariants_broken: usize,
 }
 
 fn counts(spec: &TrialSpec, results: &[(Sampled, Vec<RunFigures>)]) -> BTreeMap<String, Counts> {
+    counts_where(spec, results, |_| true)
+}
+
+/// The counts over the runs `keep` picks (by their figures, any mode's:
+/// `holdable_uphill` is the run's).
+fn counts_where(
+    spec: &TrialSpec,
+    results: &[(Sampled, Vec<RunFigures>)],
+    keep: impl Fn(&[RunFigures]) -> bool,
+) -> BTreeMap<String, Counts> {
     use sim::invariants::{MOTOR_LIFT_BOUND_S, ROLLBACK_BOUND_M};
     let unassisted = spec
         .modes
@@ -106,9 +127,10 @@ fn counts(spec: &TrialSpec, results: &[(Sampled, Vec<RunFigures>)]) -> BTreeMap<
     let mut out = BTreeMap::new();
     for (m, mode) in spec.modes.iter().enumerate() {
         let mut c = Counts::default();
-        for (_, f) in results {
+        for (_, f) in results.iter().filter(|(_, f)| keep(f)) {
             let r = &f[m];
             let up = r.front_up_s > 0.0;
+            c.runs += 1;
             c.front_up += usize::from(up);
             c.front_up_not_unassisted +=
                 usize::from(up && unassisted.is_some_and(|u| f[u].front_up_s <= 0.0));
@@ -116,13 +138,23 @@ fn counts(spec: &TrialSpec, results: &[(Sampled, Vec<RunFigures>)]) -> BTreeMap<
             c.motors_lift += usize::from(r.motor_lift_s > MOTOR_LIFT_BOUND_S);
             c.brake_lift += usize::from(r.brake_lift_s > MOTOR_LIFT_BOUND_S);
             c.rollback += usize::from(r.rollback_m > ROLLBACK_BOUND_M);
+            c.hold_failed += usize::from(r.rollback_past_stop_m > ROLLBACK_BOUND_M);
             c.descent += usize::from(r.descent_m > 0.0);
+            c.assist_lost += usize::from(r.assist_lost_s > ASSIST_LOST_BOUND_S);
+            c.setup_unlearnt +=
+                usize::from(r.setup_lowered_m > SETUP_LOWERED_BOUND_M && r.front_up_s <= 0.0);
             c.invariants_broken += usize::from(r.invariants_broken > 0.0);
         }
         out.insert(mode.name().to_string(), c);
     }
     out
 }
+
+/// The assist lost longer than this in one stretch counts (issue 33).
+const ASSIST_LOST_BOUND_S: f64 = 2.0;
+/// The setup learnt lower than the measured one by more than this counts
+/// where the front never came up (issue 33).
+const SETUP_LOWERED_BOUND_M: f64 = 0.01;
 
 /// Run the whole trial into `out`.
 /// Keys of chair.toml the trial samples per run: an override would be lost.
@@ -574,6 +606,9 @@ fn report<'a>(
             .collect(),
         spread: by_mode,
         counts: counts(spec, results),
+        counts_holdable_uphill: counts_where(spec, results, |f| {
+            f.first().is_some_and(|f| f.holdable_uphill > 0.0)
+        }),
         worst,
     }
 }
@@ -600,27 +635,38 @@ fn table(r: &TrialReport, spec: &TrialSpec) -> String {
             }
         }
     }
-    let _ = writeln!(
-        t,
-        "\n| mode | runs | front up | front up, not unassisted | tipped over | motors lift > bound | brake lift > bound | rollback > bound | descents | invariants broken |"
-    );
-    let _ = writeln!(t, "|---|---|---|---|---|---|---|---|---|---|");
-    for mode in &spec.modes {
-        if let Some(c) = r.counts.get(mode.name()) {
-            let _ = writeln!(
-                t,
-                "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
-                mode.name(),
-                r.runs,
-                c.front_up,
-                c.front_up_not_unassisted,
-                c.tipped,
-                c.motors_lift,
-                c.brake_lift,
-                c.rollback,
-                c.descent,
-                c.invariants_broken
-            );
+    for (title, counts) in [
+        ("", &r.counts),
+        (
+            "On the ramps going up that each chair, as set up, can be held on at rest with the casters keeping the anti-tip margin:\n\n",
+            &r.counts_holdable_uphill,
+        ),
+    ] {
+        let _ = writeln!(
+            t,
+            "\n{title}| mode | runs | front up | front up, not unassisted | tipped over | motors lift > bound | brake lift > bound | rolled back > 3 cm hands off | hold failed | descents | assist lost > 2 s | setup lowered, front never up | invariants broken |"
+        );
+        let _ = writeln!(t, "|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+        for mode in &spec.modes {
+            if let Some(c) = counts.get(mode.name()) {
+                let _ = writeln!(
+                    t,
+                    "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                    mode.name(),
+                    c.runs,
+                    c.front_up,
+                    c.front_up_not_unassisted,
+                    c.tipped,
+                    c.motors_lift,
+                    c.brake_lift,
+                    c.rollback,
+                    c.hold_failed,
+                    c.descent,
+                    c.assist_lost,
+                    c.setup_unlearnt,
+                    c.invariants_broken
+                );
+            }
         }
     }
     if !r.worst.is_empty() {

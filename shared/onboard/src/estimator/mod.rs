@@ -119,6 +119,9 @@ pub struct Estimator {
     /// `safety.anti_tip.setup_error_m`; and the torque on the wheels (rims
     /// and drives) of the last `pitch::LIFT_SHOWS_WITHIN_S`, a ring.
     setup_low_m: f64,
+    /// The anti-tip margin as a moment about the axle (N m).
+    lift_margin_nm: f64,
+    rear_grade: RearGrade,
     recent_torque_nm: Vec<f64>,
     recent_next: usize,
     disagree_rad: f64,
@@ -211,6 +214,8 @@ impl Estimator {
             ),
             setup_low_m: (cfg.chair.setup.com_ahead_of_axle_m - cfg.safety.anti_tip.setup_error_m)
                 .max(0.0),
+            lift_margin_nm: cfg.safety.anti_tip.caster_margin_n * cfg.chair.setup.caster_base_m,
+            rear_grade: RearGrade::new(t_s),
             recent_torque_nm: vec![
                 0.0;
                 (pitch::LIFT_SHOWS_WITHIN_S / t_s).ceil().max(1.0) as usize
@@ -399,16 +404,30 @@ impl Estimator {
                 .fold(f64::NEG_INFINITY, f64::max);
             let d = self.setup_low_m;
             let pitch_seen = (slope - road).max(0.0);
-            // (A torque not known is one that could lift and hold it.)
+            // Within the anti-tip margin of it counts (the chair's own
+            // acceleration and the model's error; a torque not known is
+            // one that could lift and hold it).
+            let near = -self.lift_margin_nm;
             let torque = if tau_total.is_finite() && lately.is_finite() {
                 LiftTorque {
-                    could_lift: lift_moment_nm(&self.chair, d, road, 0.0, v, lately) >= 0.0,
-                    holds: lift_moment_nm(&self.chair, d, road, pitch_seen, v, tau_total) >= 0.0,
+                    could_lift: lift_moment_nm(&self.chair, d, road, 0.0, v, lately) >= near,
+                    holds: lift_moment_nm(&self.chair, d, road, pitch_seen, v, tau_total) >= near,
                 }
             } else {
                 LiftTorque::ANY
             };
-            self.road_pitch.step(slope, x, yaw, settling, torque)
+            // The grade the rear wheels roll on by eq. (2): rolling back
+            // they meet a new grade before the frame does, so the road is
+            // never above it (a lift at a ramp's foot, rolling back onto
+            // the level, reads as a steeper ramp otherwise).
+            let rear = self.rear_grade.step(
+                &self.chair,
+                tau_total,
+                v,
+                a_enc,
+                !slope_inputs_bad && !settling,
+            );
+            self.road_pitch.step(slope, x, yaw, settling, torque, rear)
         };
         flags.set(EstimateFlags::CASTER_LIFT, lifted);
         flags.set(EstimateFlags::CASTER_LANDED, landed);
@@ -626,6 +645,60 @@ impl Estimator {
             self.agreed_slope = slope;
             slope
         }
+    }
+}
+
+/// The grade the rear wheels roll on by eq. (2) (the chair's weighed mass,
+/// its configured resistance): what the wheels got against the chair's
+/// acceleration, low-passed; known only rolling, every input at hand.
+#[derive(Debug, Clone)]
+struct RearGrade {
+    k: f64,
+    sin: Option<f64>,
+}
+
+/// Rolling slower than this the rolling friction's direction is in doubt.
+const REAR_GRADE_FROM_MPS: f64 = 0.05;
+/// It bounds the road rolling back faster than this only: a descent, or a
+/// rollback under way (slower, a hold's stop and start make eq. (2)'s
+/// acceleration the brake's and the motors' steps).
+const REAR_GRADE_BACK_MPS: f64 = 0.3;
+/// The grade is followed over this long (the acceleration's noise).
+const REAR_GRADE_S: f64 = 0.05;
+
+impl RearGrade {
+    fn new(t_s: f64) -> Self {
+        Self {
+            k: (t_s / REAR_GRADE_S).min(1.0),
+            sin: None,
+        }
+    }
+
+    /// This tick's grade (rad), rolling backwards only: forwards the
+    /// casters meet a grade first and the frame leads the rear wheels.
+    fn step(
+        &mut self,
+        c: &ChairParams,
+        tau_total_nm: f64,
+        speed_mps: f64,
+        accel_mps2: f64,
+        usable: bool,
+    ) -> Option<f64> {
+        let known = [tau_total_nm, speed_mps, accel_mps2]
+            .iter()
+            .all(|v| v.is_finite());
+        if !(usable && known && speed_mps.abs() > REAR_GRADE_FROM_MPS) {
+            self.sin = None;
+            return None;
+        }
+        let weight = c.mass_kg * c.gravity_mps2;
+        let resist = c.viscous_nspm * speed_mps + c.rolling_mu * weight * speed_mps.signum();
+        let sin = ((tau_total_nm / c.wheel_radius_m - resist - c.mass_kg * accel_mps2) / weight)
+            .clamp(-1.0, 1.0);
+        let last = self.sin.unwrap_or(sin);
+        let now = last + self.k * (sin - last);
+        self.sin = Some(now);
+        (speed_mps < -REAR_GRADE_BACK_MPS).then(|| now.asin())
     }
 }
 

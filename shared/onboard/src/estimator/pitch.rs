@@ -74,6 +74,9 @@ struct Lift {
     ticks: u32,
     onset_m: f64,
     unexplained_ticks: u32,
+    /// Told by the rear wheels' grade (eq. (2)) rather than by the road's
+    /// rate: never taught from.
+    by_rear_grade: bool,
 }
 
 #[derive(Debug, Clone)]
@@ -105,7 +108,14 @@ pub struct RoadPitch {
     lands_within_ticks: u32,
     /// Travel left over which the road follows a grade break's rate (m).
     break_left_m: f64,
+    /// How far the rear wheels' grade by eq. (2) may be off (rad).
+    rear_error_rad: f64,
 }
+
+/// The rear wheels' grade by eq. (2) is good to this (degrees): the
+/// acceleration's noise and a mass 10 % off at 1 m/s^2 (0.6 degree), the
+/// resistance's error (assumptions).
+const REAR_GRADE_ERROR_DEG: f64 = 2.0;
 
 /// A lift by hand is expected only from below this speed (`expect_lift`).
 const EXPECT_BELOW_MPS: f64 = 0.3;
@@ -141,6 +151,7 @@ impl RoadPitch {
             unexplained_max_ticks: ((land_s + LIFT_SHOWS_WITHIN_S) / t_s).ceil() as u32,
             lands_within_ticks: (LANDS_WITHIN_S / t_s).ceil() as u32,
             break_left_m: 0.0,
+            rear_error_rad: REAR_GRADE_ERROR_DEG.to_radians(),
         }
     }
 
@@ -179,6 +190,8 @@ impl RoadPitch {
     /// `torque`: whether the torque on the wheels lately could have lifted
     /// the front, and whether the torque now could hold a lifted front up
     /// (both by the setup's lower bound).
+    /// `rear_grade_rad`: rolling back, the grade the rear wheels roll on
+    /// (eq. (2)): the road is never above it by more than its error.
     pub fn step(
         &mut self,
         slope_rad: f64,
@@ -186,6 +199,7 @@ impl RoadPitch {
         heading_rad: f64,
         settling: bool,
         torque: LiftTorque,
+        rear_grade_rad: Option<f64>,
     ) -> RoadAndPitch {
         let mut landed = false;
         let front_held = torque.holds;
@@ -206,14 +220,31 @@ impl RoadPitch {
                     + self.break_rad_per_m * on_break
                     + self.turn_rad_per_rad * turned
                     + self.drift_rad_per_tick;
-                self.follow(
+                let (road, holding) = self.follow(
                     road,
                     slope_rad,
                     allowed,
                     position_m,
                     front_held,
                     &mut landed,
-                )
+                );
+                match rear_grade_rad {
+                    // Above what the rear wheels roll on: the frame pitched
+                    // up off the road (rolling back, the rear wheels lead).
+                    Some(rear) if road > rear + self.rear_error_rad => {
+                        let road = rear + self.rear_error_rad;
+                        if slope_rad - road > self.lift_rad && self.lift.is_none() {
+                            self.lift = Some(Lift {
+                                ticks: 1,
+                                onset_m: position_m,
+                                unexplained_ticks: 0,
+                                by_rear_grade: true,
+                            });
+                        }
+                        (road, holding || self.lift.is_some())
+                    }
+                    _ => (road, holding),
+                }
             }
             _ => {
                 self.lift = None;
@@ -243,7 +274,8 @@ impl RoadPitch {
     ) -> (f64, bool) {
         if let Some(lift) = &mut self.lift {
             if slope_rad - road < 0.5 * self.lift_rad {
-                *landed = lift.ticks <= self.lands_within_ticks
+                *landed = !lift.by_rear_grade
+                    && lift.ticks <= self.lands_within_ticks
                     && (position_m - lift.onset_m).abs() < 0.5 * self.base_m;
                 self.lift = None;
                 return (slope_rad, false);
@@ -293,6 +325,7 @@ impl RoadPitch {
                 ticks: 1,
                 onset_m: position_m,
                 unexplained_ticks: 0,
+                by_rear_grade: false,
             });
         }
         (road, hold || self.lift.is_some())
@@ -318,14 +351,14 @@ mod tests {
     fn a_ramp_driven_onto_is_road_and_a_wheelie_at_rest_is_pitch() {
         let t_s = 0.01;
         let mut r = RoadPitch::new(&params(), 0.5, t_s, 0.42);
-        r.step(0.0, 0.0, 0.0, true, LiftTorque::ANY);
+        r.step(0.0, 0.0, 0.0, true, LiftTorque::ANY, None);
         // Onto 8 deg over 0.5 m at 0.8 m/s: 16 deg/m, within the allowance.
         let mut x = 0.0;
-        let mut last = r.step(0.0, x, 0.0, false, LiftTorque::ANY);
+        let mut last = r.step(0.0, x, 0.0, false, LiftTorque::ANY, None);
         for _ in 0..200 {
             x += 0.8 * t_s;
             let road = (16.0 * x).min(8.0).to_radians();
-            last = r.step(road, x, 0.0, false, LiftTorque::ANY);
+            last = r.step(road, x, 0.0, false, LiftTorque::ANY, None);
             assert!(!last.lifted, "{x} m: {last:?}");
             assert!(last.pitch_rad.abs() < 0.1f64.to_radians(), "{last:?}");
         }
@@ -334,7 +367,14 @@ mod tests {
         let mut seen = 0;
         for k in 1..=240 {
             let pitch = (10.0 * (f64::from(k) / 40.0).min(1.0)).to_radians();
-            last = r.step(8f64.to_radians() + pitch, x, 0.0, false, LiftTorque::ANY);
+            last = r.step(
+                8f64.to_radians() + pitch,
+                x,
+                0.0,
+                false,
+                LiftTorque::ANY,
+                None,
+            );
             seen += u32::from(last.lifted);
             // Reported: the road once the lift is seen, before that at most
             // the detection threshold off it.
@@ -347,7 +387,7 @@ mod tests {
         assert!(seen >= 230, "lifted {seen} of 240 ticks");
         assert!((last.pitch_rad - 10f64.to_radians()).abs() < 0.05f64.to_radians());
         // It lands: down again at once.
-        last = r.step(8f64.to_radians(), x, 0.0, false, LiftTorque::ANY);
+        last = r.step(8f64.to_radians(), x, 0.0, false, LiftTorque::ANY, None);
         assert!(!last.lifted, "{last:?}");
     }
 
@@ -355,12 +395,12 @@ mod tests {
     fn a_lift_held_beyond_its_longest_is_taken_for_road() {
         let t_s = 0.01;
         let mut r = RoadPitch::new(&params(), 0.5, t_s, 0.42);
-        r.step(0.0, 0.0, 0.0, true, LiftTorque::ANY);
+        r.step(0.0, 0.0, 0.0, true, LiftTorque::ANY, None);
         let step = 5f64.to_radians();
-        let mut last = r.step(step, 0.0, 0.0, false, LiftTorque::ANY);
+        let mut last = r.step(step, 0.0, 0.0, false, LiftTorque::ANY, None);
         assert!(last.lifted);
         for _ in 0..300 {
-            last = r.step(step, 0.0, 0.0, false, LiftTorque::ANY);
+            last = r.step(step, 0.0, 0.0, false, LiftTorque::ANY, None);
         }
         assert!(!last.lifted, "{last:?}");
         assert_eq!(last.road_rad, step);
@@ -370,7 +410,7 @@ mod tests {
     fn a_wheelie_rolling_forward_is_pitch_while_the_hands_lift() {
         let t_s = 0.01;
         let mut r = RoadPitch::new(&params(), 0.5, t_s, 0.42);
-        r.step(4f64.to_radians(), 0.0, 0.0, true, LiftTorque::ANY);
+        r.step(4f64.to_radians(), 0.0, 0.0, true, LiftTorque::ANY, None);
         // From rest up 5 deg in 0.4 s, rolling on to 0.5 m/s: the road's
         // allowance would have taken most of it.
         let mut x = 0.0;
@@ -380,28 +420,42 @@ mod tests {
             x += v * t_s;
             r.expect_lift(v);
             let pitch = (5.0 * f64::from(k) / 40.0).to_radians();
-            last = Some(r.step(4f64.to_radians() + pitch, x, 0.0, false, LiftTorque::ANY));
+            last = Some(r.step(
+                4f64.to_radians() + pitch,
+                x,
+                0.0,
+                false,
+                LiftTorque::ANY,
+                None,
+            ));
         }
         let last = last.unwrap();
         assert!(last.lifted, "{last:?}");
         assert!((last.slope_rad - 4f64.to_radians()).abs() < 0.05f64.to_radians());
         // Without the hands' prediction the same rise is mostly taken for road.
         let mut r = RoadPitch::new(&params(), 0.5, t_s, 0.42);
-        r.step(4f64.to_radians(), 0.0, 0.0, true, LiftTorque::ANY);
+        r.step(4f64.to_radians(), 0.0, 0.0, true, LiftTorque::ANY, None);
         let mut x = 0.0;
         let mut road = 0.0;
         for k in 1..=40 {
             x += 0.5 * t_s;
             let pitch = (5.0 * f64::from(k) / 40.0).to_radians();
             road = r
-                .step(4f64.to_radians() + pitch, x, 0.0, false, LiftTorque::ANY)
+                .step(
+                    4f64.to_radians() + pitch,
+                    x,
+                    0.0,
+                    false,
+                    LiftTorque::ANY,
+                    None,
+                )
                 .road_rad;
         }
         assert!(road > 6f64.to_radians(), "{}", road.to_degrees());
         // Predicted while rolling onto a ramp (a user leaning into hard
         // strokes): the road's.
         let mut r = RoadPitch::new(&params(), 0.5, t_s, 0.42);
-        r.step(0.0, 0.0, 0.0, true, LiftTorque::ANY);
+        r.step(0.0, 0.0, 0.0, true, LiftTorque::ANY, None);
         let mut x = 0.0;
         let mut last = None;
         for _ in 0..100 {
@@ -413,6 +467,7 @@ mod tests {
                 0.0,
                 false,
                 LiftTorque::ANY,
+                None,
             ));
         }
         let last = last.unwrap();
@@ -427,14 +482,14 @@ mod tests {
         let t_s = 0.01;
         let mut r = RoadPitch::new(&params(), 0.5, t_s, 0.42);
         let on = 4f64.to_radians();
-        r.step(on, 0.0, 0.0, true, LiftTorque::ANY);
+        r.step(on, 0.0, 0.0, true, LiftTorque::ANY, None);
         for k in 0..100 {
             let reading = if (10..30).contains(&k) {
                 on - 6f64.to_radians()
             } else {
                 on
             };
-            let e = r.step(reading, 0.0, 0.0, false, LiftTorque::ANY);
+            let e = r.step(reading, 0.0, 0.0, false, LiftTorque::ANY, None);
             if reading == on {
                 assert!(
                     (e.slope_rad - on).abs() < 0.2f64.to_radians(),
@@ -454,10 +509,10 @@ mod tests {
         let plane = 7f64.to_radians();
         let ahead = |heading: f64| (plane.tan() * heading.cos()).atan();
         let mut heading = 37f64.to_radians();
-        r.step(ahead(heading), 0.0, heading, true, LiftTorque::ANY);
+        r.step(ahead(heading), 0.0, heading, true, LiftTorque::ANY, None);
         for _ in 0..100 {
             heading -= 27f64.to_radians() * t_s;
-            let e = r.step(ahead(heading), 0.0, heading, false, LiftTorque::ANY);
+            let e = r.step(ahead(heading), 0.0, heading, false, LiftTorque::ANY, None);
             assert!(!e.lifted, "{e:?}");
             assert!((e.slope_rad - ahead(heading)).abs() < 1e-9, "{e:?}");
         }
@@ -467,9 +522,118 @@ mod tests {
             heading -= 27f64.to_radians() * t_s;
             let pitch = (10.0 * f64::from(k) / 40.0).to_radians();
             seen |= r
-                .step(ahead(heading) + pitch, 0.0, heading, false, LiftTorque::ANY)
+                .step(
+                    ahead(heading) + pitch,
+                    0.0,
+                    heading,
+                    false,
+                    LiftTorque::ANY,
+                    None,
+                )
                 .lifted;
         }
         assert!(seen);
+    }
+
+    /// The frame's slope rolling at `v` onto a crease of `break_deg` (the
+    /// frame turns by it over the 0.42 m wheelbase), from level ground.
+    fn onto_a_crease(
+        r: &mut RoadPitch,
+        v: f64,
+        break_deg: f64,
+        torque: LiftTorque,
+    ) -> (Vec<RoadAndPitch>, f64) {
+        let t_s = 0.01;
+        r.step(0.0, 0.0, 0.0, true, torque, None);
+        let mut x = 0.0;
+        let mut out = Vec::new();
+        for _ in 0..300 {
+            x += v * t_s;
+            let frame = (break_deg * ((x - 0.5) / 0.42).clamp(0.0, 1.0)).to_radians();
+            out.push(r.step(frame, x, 0.0, false, torque, None));
+        }
+        (out, x)
+    }
+
+    const NOTHING_LIFTS: LiftTorque = LiftTorque {
+        could_lift: false,
+        holds: false,
+    };
+
+    #[test]
+    fn a_crease_nothing_could_lift_the_front_by_is_road() {
+        // 15 degrees over the wheelbase is 36 degrees per metre, past the
+        // 20 a rounded road may turn: at 1.4 m/s the torque on the wheels
+        // could not have lifted the front, so the break's rate applies.
+        let mut r = RoadPitch::new(&params(), 0.25, 0.01, 0.42);
+        let (out, _) = onto_a_crease(&mut r, 1.4, 15.0, NOTHING_LIFTS);
+        assert!(out.iter().all(|e| !e.lifted), "a lift seen on a crease");
+        let last = out.last().unwrap();
+        assert!((last.slope_rad - 15f64.to_radians()).abs() < 1e-9);
+        // Where the torque could have lifted it, the same crease is first
+        // taken for a lift: a rise a rounded road cannot make.
+        let mut r = RoadPitch::new(&params(), 0.25, 0.01, 0.42);
+        let (out, _) = onto_a_crease(&mut r, 1.4, 15.0, LiftTorque::ANY);
+        assert!(out.iter().any(|e| e.lifted));
+    }
+
+    #[test]
+    fn a_lift_nothing_holds_up_that_does_not_come_down_is_the_road_and_teaches_nothing() {
+        // The torque could have lifted it (the motors near the margin), but
+        // once it is seen up the motors give nothing and the hands cannot
+        // hold it up: a real lift would have landed within land_s and the
+        // readings' lag. It stays: the road rose under the casters.
+        let torque = LiftTorque {
+            could_lift: true,
+            holds: false,
+        };
+        let mut r = RoadPitch::new(&params(), 0.25, 0.01, 0.42);
+        let (out, _) = onto_a_crease(&mut r, 1.0, 12.0, torque);
+        let lifted = out.iter().filter(|e| e.lifted).count();
+        assert!(lifted > 0 && lifted <= 55, "seen up {lifted} ticks");
+        assert!(out.iter().all(|e| !e.landed), "a crease taught a lift");
+        let last = out.last().unwrap();
+        assert!(!last.lifted && (last.slope_rad - 12f64.to_radians()).abs() < 1e-9);
+        // The hands holding it up (a wheelie rolling on): still a lift.
+        let mut r = RoadPitch::new(&params(), 0.25, 0.01, 0.42);
+        let (out, _) = onto_a_crease(&mut r, 1.0, 12.0, LiftTorque::ANY);
+        let lifted = out.iter().filter(|e| e.lifted).count();
+        assert!(lifted > 100, "seen up {lifted} ticks");
+    }
+
+    #[test]
+    fn a_lift_that_lands_soon_is_told_as_one_and_a_lip_a_wheelbase_long_is_not() {
+        let t_s = 0.01;
+        // At rest on level ground the front comes up 3 degrees and lands
+        // after 0.3 s: a lift, told when it lands.
+        let mut r = RoadPitch::new(&params(), 0.25, t_s, 0.42);
+        r.step(0.0, 0.0, 0.0, true, LiftTorque::ANY, None);
+        let mut landed = 0;
+        for k in 0..100 {
+            let pitch = if (10..40).contains(&k) { 3.0 } else { 0.0 };
+            let e = r.step(
+                f64::to_radians(pitch),
+                0.0,
+                0.0,
+                false,
+                LiftTorque::ANY,
+                None,
+            );
+            landed += u32::from(e.landed);
+        }
+        assert_eq!(landed, 1);
+        // Rolling at 1 m/s, a 2 cm lip under the casters pitches the frame
+        // 2.7 degrees until the rear wheels climb it 0.42 m on: not told as
+        // a lift even if it was seen as one all along.
+        let mut r = RoadPitch::new(&params(), 0.25, t_s, 0.42);
+        r.step(0.0, 0.0, 0.0, true, LiftTorque::ANY, None);
+        let mut x = 0.0;
+        for _ in 0..100 {
+            x += 0.01;
+            let on_lip = (0.2..0.62).contains(&x);
+            let frame = if on_lip { 2.7f64.to_radians() } else { 0.0 };
+            let e = r.step(frame, x, 0.0, false, LiftTorque::ANY, None);
+            assert!(!e.landed, "{x} m: {e:?}");
+        }
     }
 }

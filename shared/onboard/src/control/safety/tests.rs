@@ -841,3 +841,123 @@ fn a_phantom_grip_on_a_held_chair_is_told_from_the_motion_and_the_rollback_stopp
         "trusted again after the rim read at rest"
     );
 }
+
+/// The setup the anti-tip rule uses is learnt from a lift the motors
+/// pushed into only once the estimator tells it was one (the front landed
+/// soon: `CASTER_LANDED`), and never below the measured setup less its
+/// error. A crease or a lip under the casters, seen as a lift that never
+/// lands, taught a standard setup it was an active one (issue 33).
+#[test]
+fn a_lift_teaches_the_setup_only_once_it_landed_and_no_lower_than_the_error_allows() {
+    let mut cfg = chair_config();
+    cfg.safety.rim_motion_check = false;
+    let measured = cfg.chair.setup.com_ahead_of_axle_m;
+    let least = measured - cfg.safety.anti_tip.setup_error_m;
+    let believed = |s: &mut SafetyLayer, flags: EstimateFlags| {
+        let out = s.step(&SafetyInput {
+            flags,
+            ..input(10.0, 20.0, 0.8, 4.0)
+        });
+        out.tip.com_ahead_m
+    };
+    let lift_then = |end: EstimateFlags| {
+        let mut s = SafetyLayer::new(&cfg.safety, &cfg.chair, 0.01);
+        // The motors push forward a while, the front is seen up, then not.
+        for _ in 0..50 {
+            believed(&mut s, EstimateFlags::EMPTY);
+        }
+        for _ in 0..20 {
+            s.step(&SafetyInput {
+                flags: EstimateFlags::CASTER_LIFT,
+                ..input(10.0, 20.0, 0.8, 4.0)
+            });
+        }
+        s.step(&SafetyInput {
+            flags: end,
+            ..input(0.0, 0.0, 0.8, 4.0)
+        });
+        believed(&mut s, EstimateFlags::EMPTY)
+    };
+    // Ended as road (a crease): nothing learnt.
+    assert_eq!(lift_then(EstimateFlags::EMPTY), measured);
+    // Landed: learnt, to the least the error allows (the push that lifted
+    // it balances a setup far more active than that).
+    let learnt = lift_then(EstimateFlags::CASTER_LANDED);
+    assert!((learnt - least).abs() < 1e-12, "{learnt} m");
+}
+
+/// Rolling onto a ramp, the casters turn the frame nose up until the rear
+/// wheels reach it, where the turn stops at once and the frame's momentum
+/// carries the front on up: while it turns, the motors leave the casters
+/// what stops it (`turning_margin_n`), on top of the margin.
+#[test]
+fn a_frame_turning_onto_a_ramp_keeps_more_on_the_casters() {
+    let mut cfg = chair_config();
+    cfg.safety.rim_motion_check = false;
+    let push = |turning: bool| {
+        let mut s = SafetyLayer::new(&cfg.safety, &cfg.chair, 0.01);
+        let mut out = None;
+        for k in 0..30 {
+            // 8 degrees over the wheelbase at 1 m/s: 19 deg/s.
+            let slope = if turning {
+                4.0 + 0.19 * f64::from(k)
+            } else {
+                4.0
+            };
+            out = Some(s.step(&SafetyInput {
+                position_m: 0.01 * f64::from(k),
+                ..input(40.0, 30.0, 1.0, slope)
+            }));
+        }
+        out.unwrap()
+    };
+    let (steady, turning) = (push(false), push(true));
+    let given = |o: &SafetyOutput| o.tau_m_nm[0] + o.tau_m_nm[1];
+    assert!(
+        turning.reasons.contains(SafetyReason::TIP_LIMIT),
+        "{turning:?}"
+    );
+    assert!(
+        given(&turning) < given(&steady) - 5.0,
+        "turning {} N m, steady {} N m",
+        given(&turning),
+        given(&steady)
+    );
+}
+
+/// Rolling back where the rear wheels meet a flatter grade than the frame
+/// shows (a ramp's foot), the chair decelerates more than eq. (2) on the
+/// frame's slope says, and the front would lift: the motors brake by the
+/// grade the wheels roll on (`grade_shortfall_n`).
+#[test]
+fn braking_a_rollback_onto_a_flatter_grade_is_by_the_wheels_grade() {
+    let (_, mut cfg) = active_134kg();
+    cfg.safety.rim_motion_check = false;
+    let brake = |accel: f64| {
+        let mut s = SafetyLayer::new(&cfg.safety, &cfg.chair, 0.01);
+        let mut out = None;
+        for _ in 0..200 {
+            s.step(&on_slope(0.0, 0.0, 0.0, 6.0));
+        }
+        for _ in 0..20 {
+            let i = SafetyInput {
+                accel_mps2: accel,
+                tau_m_applied_nm: out.map_or(0.0, |o: SafetyOutput| o.tau_m_nm[0] + o.tau_m_nm[1]),
+                ..on_slope(0.0, 0.0, -0.2, 6.0)
+            };
+            out = Some(s.step(&i));
+        }
+        let o = out.unwrap();
+        o.tau_m_nm[0] + o.tau_m_nm[1]
+    };
+    // Decelerating as the motors' torque on 6 degrees would: braked as
+    // hard as the casters allow. Decelerating at 1 m/s^2 more (the rear
+    // wheels on the level): less.
+    let on_the_ramp = brake(f64::NAN);
+    let at_the_foot = brake(1.0);
+    assert!(on_the_ramp > 0.0);
+    assert!(
+        at_the_foot < on_the_ramp - 5.0,
+        "{at_the_foot} N m at the foot, {on_the_ramp} N m on the ramp"
+    );
+}
