@@ -252,6 +252,20 @@ pub fn run_mode(rc: &RunConfig, mode: ControlModeParam, opts: &RunOptions) -> Re
     }
     let recording = opts.out.join(recording::recording_name(rc, mode));
     let report = opts.out.join(format!("io-{}.json", mode.name()));
+    // The ticks process faults come due at (as `launch.step` sees them due):
+    // io holds after each so the fault lands within the run.
+    let hold_after: Vec<String> = rc
+        .scenario
+        .faults
+        .iter()
+        .filter(|f| f.kind.is_process_fault())
+        .map(|f| {
+            (0..ticks)
+                .find(|t| *t as f64 * period_s >= f.at_s)
+                .unwrap_or(ticks)
+        })
+        .map(|t| t.to_string())
+        .collect();
     let start_args = {
         let (recording, report) = (recording.clone(), report.clone());
         move |id: ServiceId, generation: u32| -> Vec<String> {
@@ -270,6 +284,10 @@ pub fn run_mode(rc: &RunConfig, mode: ControlModeParam, opts: &RunOptions) -> Re
                     ]);
                     if let Some(log) = opts.replay {
                         a.extend(["--replay".into(), log.display().to_string()]);
+                    }
+                    if !hold_after.is_empty() {
+                        a.push("--hold-after".into());
+                        a.push(hold_after.join(","));
                     }
                 }
                 _ => {}

@@ -46,7 +46,18 @@ struct Args {
     /// samples and truth, one tick at a time in lockstep, instead of the CAN cycle
     #[arg(long, value_name = "DRIVE_LOG")]
     replay: Option<PathBuf>,
+    /// Lockstep only: after each of these ticks, hold for a moment, so the
+    /// supervisor injects a process fault due then within the run however
+    /// fast the run goes or however loaded the machine is (`chair run`
+    /// passes its scenario's process faults)
+    #[arg(long, value_delimiter = ',', value_name = "TICK")]
+    hold_after: Vec<u64>,
 }
+
+/// How long io holds after a tick a process fault is due at (`--hold-after`):
+/// the rest of the chain waits on io meanwhile, so the supervisor has the
+/// machine to itself.
+const FAULT_HOLD: Duration = Duration::from_millis(100);
 
 fn main() -> std::process::ExitCode {
     service::task::main::<IoTask>()
@@ -74,6 +85,8 @@ struct CanCycle {
     no_command: Episode,
     /// Cycles with a sensor frame missing.
     frames_missing: Episode,
+    /// Ticks to hold after (lockstep; sorted).
+    hold_after: Vec<u64>,
 }
 
 /// A recorded drive through the chain: per tick, the recorded truth (a
@@ -230,6 +243,13 @@ impl CanCycle {
             // An episode ends after a second without it.
             no_command: Episode::new(ctx.cfg.rate_hz.round() as u64),
             frames_missing: Episode::new(ctx.cfg.rate_hz.round() as u64),
+            hold_after: if realtime {
+                Vec::new()
+            } else {
+                let mut t = args.hold_after.clone();
+                t.sort_unstable();
+                t
+            },
         })
     }
 
@@ -238,6 +258,10 @@ impl CanCycle {
             return Ok(Flow::Done);
         }
         let c = self.io.cycle(&self.clock, &mut self.can, &mut self.chain)?;
+        if self.hold_after.binary_search(&c.tick).is_ok() {
+            tracing::debug!(tick = c.tick, "holding for a process fault due now");
+            std::thread::sleep(FAULT_HOLD);
+        }
         if c.skipped_before > 0 {
             tracing::warn!(
                 tick = c.tick,

@@ -390,8 +390,11 @@ fn unrecorded_ticks(records: &[TickRecord], rec: &RecordingCoverage, restarts: &
     let recorded = |t: u64| rec.ranges.iter().any(|[a, b]| (*a..=*b).contains(&t));
     records
         .iter()
-        // Ticks with nothing but truth (io down) cannot be recorded by anyone.
-        .filter(|r| r.missing & Missing::SENSORS == 0)
+        // Ticks with nothing but truth (io down) cannot be recorded by anyone;
+        // a tick a service published nothing for (down near the run's end)
+        // lies past what a logger's progress file claims, which is the
+        // newest tick of every topic alive (`telemetry::Written`).
+        .filter(|r| r.missing == 0)
         .filter(|r| !recorded(r.tick) && !logger_down(r.tick))
         .count() as u64
 }
@@ -639,6 +642,27 @@ mod tests {
         };
         let inv = check(&chair_config(), &records, &events);
         assert!(inv["recording_gaps_outside_logger_downtime"].held);
+    }
+
+    #[test]
+    fn ticks_past_a_progress_file_are_gaps_unless_a_service_published_nothing_for_them() {
+        let mut records: Vec<_> = (0..100).map(record).collect();
+        let events = RunEvents {
+            restarts: vec![],
+            recording: Some(RecordingCoverage {
+                ranges: vec![[0, 92]],
+                flush_bound_ticks: 1,
+            }),
+        };
+        let gaps = |records: &[TickRecord]| {
+            check(&chair_config(), records, &events)["recording_gaps_outside_logger_downtime"].worst
+        };
+        assert_eq!(gaps(&records), 7.0);
+        // The estimator died at tick 93: its topic holds the logger's span back.
+        for r in &mut records[93..] {
+            r.missing = Missing::ESTIMATE;
+        }
+        assert_eq!(gaps(&records), 0.0);
     }
 
     #[test]

@@ -99,9 +99,9 @@ pub fn gather(dir: &Path) -> Result<Merged> {
 }
 
 /// A row's run index and its figures per mode (the columns after the
-/// sampled inputs, 27 per mode).
+/// sampled inputs, `RunFigures::NAMES` per mode).
 fn parse_row(record: &csv::StringRecord, runs: usize) -> Result<(usize, Vec<RunFigures>)> {
-    const SAMPLED: usize = 19;
+    const SAMPLED: usize = super::SAMPLED_COLUMNS.len();
     let n = RunFigures::NAMES.len();
     let index: usize = record
         .get(0)

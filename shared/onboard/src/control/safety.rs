@@ -203,6 +203,13 @@ const MOTORS_STOP_SHARE: f64 = 0.9;
 /// Below this common-mode torque the motors are not pushing (sensor noise).
 const MOTORS_PUSHING_NM: f64 = 0.5;
 
+/// An estimate whose slope and acceleration the grade rules do not follow:
+/// the estimator converging after a start, or its inclinometers lost or
+/// suspect.
+const UNTRUSTED_SLOPE: EstimateFlags = EstimateFlags::WARMING_UP
+    .union(EstimateFlags::INCL_LOST)
+    .union(EstimateFlags::INCL_SUSPECT);
+
 /// How far back a lift the estimator sees began: the inclinometers' and
 /// the slope filter's lag, with room.
 const LIFT_LOOKBACK_S: f64 = 0.3;
@@ -229,6 +236,10 @@ impl<T: Copy> Recent<T> {
 
     fn iter(&self) -> impl Iterator<Item = &T> {
         self.values.iter()
+    }
+
+    fn fill(&mut self, v: T) {
+        self.values.fill(v);
     }
 }
 
@@ -637,8 +648,17 @@ impl SafetyLayer {
     }
 
     /// The frame's slope along the path, a sample each `GRADE_SAMPLE_M`.
+    /// Only trusted slopes: an estimator starting over (restarted, or its
+    /// inclinometers lost or suspect) forgets the path, whose slopes while
+    /// it converged would read as a grade change; one merely late or held
+    /// over a lift adds nothing.
     fn remember_grade(&mut self, i: &SafetyInput) {
-        if !(i.position_m.is_finite() && i.slope_rad.is_finite()) {
+        if i.flags.intersects(UNTRUSTED_SLOPE) {
+            self.grades.fill([f64::NAN; 2]);
+            return;
+        }
+        let held = i.flags.contains(EstimateFlags::CASTER_LIFT) || i.estimate_age_ticks > 0;
+        if held || !(i.position_m.is_finite() && i.slope_rad.is_finite()) {
             return;
         }
         let last = self.grades.values[(self.grades.next + GRADES_KEPT - 1) % GRADES_KEPT];
@@ -672,7 +692,8 @@ impl SafetyLayer {
         let rolling = i.speed_mps.abs() > ROLLING_FREELY_MPS && !self.braked;
         let known = [tau, i.accel_mps2, i.speed_mps, i.slope_rad]
             .iter()
-            .all(|v| v.is_finite());
+            .all(|v| v.is_finite())
+            && !i.flags.intersects(UNTRUSTED_SLOPE);
         if !(rolling && known) {
             self.wheel_grade_sin = None;
             return;

@@ -113,9 +113,12 @@ pub struct RoadPitch {
 }
 
 /// The rear wheels' grade by eq. (2) is good to this (degrees): the
-/// acceleration's noise and a mass 10 % off at 1 m/s^2 (0.6 degree), the
-/// resistance's error (assumptions).
-const REAR_GRADE_ERROR_DEG: f64 = 2.0;
+/// acceleration's noise, a mass 10 % off at 1 m/s^2 (0.6 degree), the
+/// resistance's error and the lag of the filtered acceleration behind a
+/// grade break (an assumption, set between 2.0, which reads a ramp's foot
+/// as a lift on tip-iso-12-standard, and 3.0, which lets a lift on
+/// tip-iso-12-active pass as road).
+const REAR_GRADE_ERROR_DEG: f64 = 2.5;
 
 /// A lift by hand is expected only from below this speed (`expect_lift`).
 const EXPECT_BELOW_MPS: f64 = 0.3;

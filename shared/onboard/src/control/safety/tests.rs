@@ -961,3 +961,51 @@ fn braking_a_rollback_onto_a_flatter_grade_is_by_the_wheels_grade() {
         "{at_the_foot} N m at the foot, {on_the_ramp} N m on the ramp"
     );
 }
+
+/// An estimator that starts over (killed and restarted) converges through
+/// slopes the road never had; the path's grades are forgotten while it
+/// warms up, so the hold that follows brakes as on the plain slope it is
+/// (a warming estimate read as a crease refused the hold: 37 mm of
+/// rollback in the fault matrix).
+#[test]
+fn an_estimator_starting_over_leaves_no_grade_change_behind() {
+    let (_, mut cfg) = active_134kg();
+    cfg.safety.rim_motion_check = false;
+    let brake = |warming: bool| {
+        let mut s = SafetyLayer::new(&cfg.safety, &cfg.chair, 0.01);
+        for _ in 0..200 {
+            s.step(&on_slope(0.0, 0.0, 0.0, 6.0));
+        }
+        let mut x = 0.5;
+        let mut out = None;
+        for k in 0..80 {
+            x -= 0.002;
+            let converging = warming && k < 50;
+            let i = SafetyInput {
+                position_m: x,
+                flags: if converging {
+                    EstimateFlags::WARMING_UP
+                } else {
+                    EstimateFlags::EMPTY
+                },
+                tau_m_applied_nm: out.map_or(0.0, |o: SafetyOutput| o.tau_m_nm[0] + o.tau_m_nm[1]),
+                ..on_slope(
+                    0.0,
+                    0.0,
+                    -0.2,
+                    if converging {
+                        20.0 - 0.28 * f64::from(k)
+                    } else {
+                        6.0
+                    },
+                )
+            };
+            out = Some(s.step(&i));
+        }
+        let o = out.unwrap();
+        o.tau_m_nm[0] + o.tau_m_nm[1]
+    };
+    let plain = brake(false);
+    assert!(plain > 5.0, "{plain} N m");
+    assert_eq!(brake(true), plain);
+}
