@@ -253,19 +253,19 @@ pub fn run_mode(rc: &RunConfig, mode: ControlModeParam, opts: &RunOptions) -> Re
     let recording = opts.out.join(recording::recording_name(rc, mode));
     let report = opts.out.join(format!("io-{}.json", mode.name()));
     // The ticks process faults come due at (as `launch.step` sees them due):
-    // io holds after each so the fault lands within the run.
+    // in lockstep io stops after each until the fault is carried out, so it
+    // lands at its tick (the whole run may take less time than the
+    // supervisor waits to be scheduled). Not in real time, where time flows.
+    let holds = !opts.realtime && opts.replay.is_none();
     let hold_after: Vec<String> = rc
         .scenario
         .faults
         .iter()
-        .filter(|f| f.kind.is_process_fault())
-        .map(|f| {
-            (0..ticks)
-                .find(|t| *t as f64 * period_s >= f.at_s)
-                .unwrap_or(ticks)
-        })
+        .filter(|f| holds && f.kind.is_process_fault())
+        .filter_map(|f| (0..ticks).find(|t| *t as f64 * period_s >= f.at_s))
         .map(|t| t.to_string())
         .collect();
+    let io_holds = !hold_after.is_empty();
     let start_args = {
         let (recording, report) = (recording.clone(), report.clone());
         move |id: ServiceId, generation: u32| -> Vec<String> {
@@ -365,13 +365,25 @@ pub fn run_mode(rc: &RunConfig, mode: ControlModeParam, opts: &RunOptions) -> Re
             interrupted(&opts.stop)?;
             launch.step(&mut |s| rec.see(s), |sup, now_tick| {
                 // Faults due by simulated time, and any requested by `chair fault`.
+                let (mut any_due, mut io_targeted) = (false, false);
                 scheduled.retain(|f| {
                     let due = now_tick as f64 * period_s >= f.at_s;
                     if due && let Some(f) = process_fault(f) {
                         sup.inject(&f);
+                        any_due = true;
+                        io_targeted |= f.service == ServiceId::Io;
                     }
                     !due
                 });
+                // io stopped itself at the fault's tick: let it go on (a
+                // killed or stalled io is the fault's).
+                if io_holds
+                    && any_due
+                    && !io_targeted
+                    && !sup.release_held(ServiceId::Io, IO_HOLD_WITHIN)
+                {
+                    tracing::warn!(tick = now_tick, "io did not stop for a process fault due");
+                }
                 match &fault_requests {
                     Some(requests) => sup.inject_requested(requests),
                     None => Ok(()),
@@ -455,6 +467,9 @@ fn date_readiness_by_first_output(run: &mut SimRun) {
 }
 
 /// The supervisor's part of a scenario's fault (kill, stall).
+/// How long the supervisor waits for io to stop itself at a fault's tick.
+const IO_HOLD_WITHIN: Duration = Duration::from_secs(2);
+
 fn process_fault(f: &FaultSpec) -> Option<ProcessFault> {
     let kind = match f.kind {
         FaultKind::Kill => ProcessFaultKind::Kill,

@@ -46,18 +46,14 @@ struct Args {
     /// samples and truth, one tick at a time in lockstep, instead of the CAN cycle
     #[arg(long, value_name = "DRIVE_LOG")]
     replay: Option<PathBuf>,
-    /// Lockstep only: after each of these ticks, hold for a moment, so the
-    /// supervisor injects a process fault due then within the run however
-    /// fast the run goes or however loaded the machine is (`chair run`
-    /// passes its scenario's process faults)
+    /// Lockstep under a supervisor only: after the first cycle at or past
+    /// each of these ticks, stop (SIGSTOP to itself) until the supervisor,
+    /// having carried out the process fault due then, continues it; so the
+    /// fault lands at its tick however fast the run goes or however loaded
+    /// the machine is (`chair run` passes its scenario's process faults)
     #[arg(long, value_delimiter = ',', value_name = "TICK")]
     hold_after: Vec<u64>,
 }
-
-/// How long io holds after a tick a process fault is due at (`--hold-after`):
-/// the rest of the chain waits on io meanwhile, so the supervisor has the
-/// machine to itself.
-const FAULT_HOLD: Duration = Duration::from_millis(100);
 
 fn main() -> std::process::ExitCode {
     service::task::main::<IoTask>()
@@ -85,7 +81,7 @@ struct CanCycle {
     no_command: Episode,
     /// Cycles with a sensor frame missing.
     frames_missing: Episode,
-    /// Ticks to hold after (lockstep; sorted).
+    /// Ticks to hold after (lockstep), the next last.
     hold_after: Vec<u64>,
 }
 
@@ -243,11 +239,18 @@ impl CanCycle {
             // An episode ends after a second without it.
             no_command: Episode::new(ctx.cfg.rate_hz.round() as u64),
             frames_missing: Episode::new(ctx.cfg.rate_hz.round() as u64),
+            // A restarted io holds only for faults still to come.
             hold_after: if realtime {
                 Vec::new()
             } else {
-                let mut t = args.hold_after.clone();
+                let mut t: Vec<u64> = args
+                    .hold_after
+                    .iter()
+                    .copied()
+                    .filter(|t| *t >= args.first_tick)
+                    .collect();
                 t.sort_unstable();
+                t.reverse();
                 t
             },
         })
@@ -258,9 +261,13 @@ impl CanCycle {
             return Ok(Flow::Done);
         }
         let c = self.io.cycle(&self.clock, &mut self.can, &mut self.chain)?;
-        if self.hold_after.binary_search(&c.tick).is_ok() {
-            tracing::debug!(tick = c.tick, "holding for a process fault due now");
-            std::thread::sleep(FAULT_HOLD);
+        if self.hold_after.last().is_some_and(|t| *t <= c.tick) {
+            while self.hold_after.last().is_some_and(|t| *t <= c.tick) {
+                self.hold_after.pop();
+            }
+            tracing::debug!(tick = c.tick, "stopped for the process fault due now");
+            // SAFETY: raise(3) on this process; the supervisor continues it.
+            unsafe { libc::raise(libc::SIGSTOP) };
         }
         if c.skipped_before > 0 {
             tracing::warn!(

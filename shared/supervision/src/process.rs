@@ -51,6 +51,8 @@ pub trait Processes {
     fn try_exit(&mut self, child: &mut Self::Child) -> Result<Option<Exit>>;
     /// Kill it and wait for it.
     fn kill(&mut self, child: &mut Self::Child);
+    /// Whether it is stopped (SIGSTOP, by us or by itself).
+    fn stopped(&mut self, child: &Self::Child) -> bool;
 }
 
 /// Real processes: `chair-NAME` beside this executable, their stderr the
@@ -134,5 +136,16 @@ impl Processes for Binaries {
     fn kill(&mut self, child: &mut Self::Child) {
         let _ = child.kill();
         let _ = child.wait();
+    }
+
+    fn stopped(&mut self, child: &Self::Child) -> bool {
+        // /proc/PID/stat: "pid (comm) S ...", the state after the last ')'.
+        std::fs::read_to_string(format!("/proc/{}/stat", child.id()))
+            .ok()
+            .and_then(|stat| {
+                let rest = &stat[stat.rfind(')')? + 1..];
+                rest.split_whitespace().next().map(|st| st == "T" || st == "t")
+            })
+            .unwrap_or(false)
     }
 }

@@ -194,6 +194,27 @@ impl<P: Processes, C: Clock> Supervisor<P, C> {
         }
     }
 
+    /// Let go of `id` where it stopped itself to wait for a fault
+    /// (`chair-io --hold-after`): once it is stopped, SIGCONT; a service
+    /// down, or stalled by a fault, is left as it is. `false` when it did
+    /// not stop within `within` (it was let go all the same).
+    pub fn release_held(&mut self, id: ServiceId, within: Duration) -> bool {
+        let Some(s) = self.services.iter().find(|s| s.id == id) else {
+            return true;
+        };
+        let (Some(child), None) = (&s.child, s.stalled_until_ns) else {
+            return true;
+        };
+        let until = std::time::Instant::now() + within;
+        let mut stopped = self.procs.stopped(child);
+        while !stopped && std::time::Instant::now() < until {
+            std::thread::sleep(Duration::from_micros(200));
+            stopped = self.procs.stopped(child);
+        }
+        self.procs.signal(child, libc::SIGCONT);
+        stopped
+    }
+
     /// Carry out every process fault asked for on the `faults` topic
     /// (`chair fault`; a device's faults are the devices' business).
     pub fn inject_requested(

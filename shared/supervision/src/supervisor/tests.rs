@@ -105,6 +105,10 @@ impl Processes for FakeProcs {
         };
     }
 
+    fn stopped(&mut self, pid: &u32) -> bool {
+        self.table.borrow()[pid].1 == State::Stopped
+    }
+
     fn try_exit(&mut self, pid: &mut u32) -> Result<Option<Exit>> {
         Ok(match self.table.borrow()[pid].1 {
             State::Exited(e) => Some(e),
