@@ -365,24 +365,25 @@ pub fn run_mode(rc: &RunConfig, mode: ControlModeParam, opts: &RunOptions) -> Re
             interrupted(&opts.stop)?;
             launch.step(&mut |s| rec.see(s), |sup, now_tick| {
                 // Faults due by simulated time, and any requested by `chair fault`.
-                let (mut any_due, mut io_targeted) = (false, false);
-                scheduled.retain(|f| {
-                    let due = now_tick as f64 * period_s >= f.at_s;
-                    if due && let Some(f) = process_fault(f) {
-                        sup.inject(&f);
-                        any_due = true;
-                        io_targeted |= f.service == ServiceId::Io;
-                    }
-                    !due
-                });
-                // io stopped itself at the fault's tick: let it go on (a
-                // killed or stalled io is the fault's).
-                if io_holds
-                    && any_due
-                    && !io_targeted
-                    && !sup.release_held(ServiceId::Io, IO_HOLD_WITHIN)
-                {
+                let due = |f: &FaultSpec| now_tick as f64 * period_s >= f.at_s;
+                let due_now: Vec<ProcessFault> = scheduled
+                    .iter()
+                    .filter(|f| due(f))
+                    .filter_map(process_fault)
+                    .collect();
+                scheduled.retain(|f| !due(f));
+                // In lockstep io stops itself at the fault's tick: the fault
+                // is carried out once it has, and io then goes on (a killed
+                // io is gone, a stalled one continues when the stall ends).
+                let held = io_holds && !due_now.is_empty();
+                if held && !sup.await_stopped(ServiceId::Io, IO_HOLD_WITHIN) {
                     tracing::warn!(tick = now_tick, "io did not stop for a process fault due");
+                }
+                for f in &due_now {
+                    sup.inject(f);
+                }
+                if held {
+                    sup.resume(ServiceId::Io);
                 }
                 match &fault_requests {
                     Some(requests) => sup.inject_requested(requests),

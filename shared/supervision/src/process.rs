@@ -144,7 +144,9 @@ impl Processes for Binaries {
             .ok()
             .and_then(|stat| {
                 let rest = &stat[stat.rfind(')')? + 1..];
-                rest.split_whitespace().next().map(|st| st == "T" || st == "t")
+                rest.split_whitespace()
+                    .next()
+                    .map(|st| st == "T" || st == "t")
             })
             .unwrap_or(false)
     }

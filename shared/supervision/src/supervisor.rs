@@ -194,25 +194,38 @@ impl<P: Processes, C: Clock> Supervisor<P, C> {
         }
     }
 
-    /// Let go of `id` where it stopped itself to wait for a fault
-    /// (`chair-io --hold-after`): once it is stopped, SIGCONT; a service
-    /// down, or stalled by a fault, is left as it is. `false` when it did
-    /// not stop within `within` (it was let go all the same).
-    pub fn release_held(&mut self, id: ServiceId, within: Duration) -> bool {
-        let Some(s) = self.services.iter().find(|s| s.id == id) else {
-            return true;
-        };
-        let (Some(child), None) = (&s.child, s.stalled_until_ns) else {
+    /// Wait until `id` has stopped itself for a fault due
+    /// (`chair-io --hold-after`), for at most `within`; `false` if it did
+    /// not. A service not running counts as stopped.
+    pub fn await_stopped(&mut self, id: ServiceId, within: Duration) -> bool {
+        let Some(child) = self
+            .services
+            .iter()
+            .find(|s| s.id == id)
+            .and_then(|s| s.child.as_ref())
+        else {
             return true;
         };
         let until = std::time::Instant::now() + within;
-        let mut stopped = self.procs.stopped(child);
-        while !stopped && std::time::Instant::now() < until {
+        loop {
+            if self.procs.stopped(child) {
+                return true;
+            }
+            if std::time::Instant::now() >= until {
+                return false;
+            }
             std::thread::sleep(Duration::from_micros(200));
-            stopped = self.procs.stopped(child);
         }
-        self.procs.signal(child, libc::SIGCONT);
-        stopped
+    }
+
+    /// Continue `id` after [`Self::await_stopped`] (SIGCONT); one stalled by
+    /// a fault stays stopped until the stall is over.
+    pub fn resume(&mut self, id: ServiceId) {
+        if let Some(s) = self.services.iter().find(|s| s.id == id)
+            && let (Some(child), None) = (&s.child, s.stalled_until_ns)
+        {
+            self.procs.signal(child, libc::SIGCONT);
+        }
     }
 
     /// Carry out every process fault asked for on the `faults` topic

@@ -311,3 +311,39 @@ fn nothing_restarts_once_a_stop_began_and_a_stubborn_service_is_killed() {
     );
     assert_eq!(b.procs.signals_to(ServiceId::Io), [libc::SIGTERM]);
 }
+
+/// In lockstep io stops itself at a fault's tick; the supervisor waits
+/// for that, carries the fault out and continues io, unless the fault
+/// stalled io, whose own SIGCONT comes when the stall is over.
+#[test]
+fn io_held_for_a_fault_is_continued_unless_the_fault_stalls_it() {
+    let mut b = bench(5, lab_roles());
+    let none = Duration::ZERO;
+    assert!(!b.sup.await_stopped(ServiceId::Io, none), "running");
+    let hold = |b: &Bench| {
+        for (id, state) in b.procs.table.borrow_mut().values_mut() {
+            if *id == ServiceId::Io {
+                *state = State::Stopped;
+            }
+        }
+    };
+    hold(&b);
+    assert!(b.sup.await_stopped(ServiceId::Io, none));
+    b.sup.resume(ServiceId::Io);
+    assert_eq!(b.procs.signals_to(ServiceId::Io), [libc::SIGCONT]);
+    hold(&b);
+    b.sup.inject(&ProcessFault {
+        service: ServiceId::Io,
+        kind: ProcessFaultKind::Stall { duration_s: 0.5 },
+    });
+    b.sup.resume(ServiceId::Io);
+    assert_eq!(
+        b.procs.signals_to(ServiceId::Io),
+        [libc::SIGCONT, libc::SIGSTOP]
+    );
+    b.run_ms(520).unwrap();
+    assert_eq!(
+        b.procs.signals_to(ServiceId::Io),
+        [libc::SIGCONT, libc::SIGSTOP, libc::SIGCONT]
+    );
+}
