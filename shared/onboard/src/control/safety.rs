@@ -19,11 +19,13 @@
 //! motors with the brake closed.
 
 mod rim_motion;
+mod road_under;
 
 use crate::dynamics::{caster_load_n, com_ahead_balanced_m, hold_nm, lift_per_nm};
 use crate::params::{AntiTipParams, ChairParams, SafetyParams};
 use msgs::{EstimateFlags, SafetyReason, SafetyState};
 use rim_motion::{MotionTick, RimMotion};
+use road_under::RoadUnder;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SafetyInput {
@@ -143,23 +145,9 @@ pub struct SafetyLayer {
     /// nose up (rad/s, low-passed over `FRAME_RATE_S`).
     last_slope_rad: Option<f64>,
     frame_rate_radps: f64,
-    /// The sine of the grade the rear wheels roll on by eq. (2), low-passed
-    /// over `FRAME_RATE_S` (None: not rolling freely, or not known).
-    wheel_grade_sin: Option<f64>,
-    /// The frame's slope where the chair was, sampled every
-    /// `GRADE_SAMPLE_M` of travel (`[position, slope]`, a ring).
-    grades: Recent<[f64; 2]>,
+    /// The grades under the chair (`road_under`).
+    road: RoadUnder,
 }
-
-/// The frame's slope is remembered along the path this finely (m), over
-/// `GRADES_KEPT` samples (more than a wheelbase either way).
-const GRADE_SAMPLE_M: f64 = 0.02;
-const GRADES_KEPT: usize = 128;
-
-/// A change of the frame's slope beyond this within a wheelbase of the
-/// chair is a grade change under it: the road's curvature there, not a
-/// rounded ramp's (degrees).
-const GRADE_CHANGE_DEG: f64 = 1.0;
 
 /// The frame's rate is followed over this long (the slope estimate's
 /// noise, a few hundredths of a degree a tick, is a degree a second).
@@ -170,10 +158,6 @@ const FRAME_RATE_S: f64 = 0.05;
 /// (half of what counts as the front up): the casters' load, less the
 /// margin, must stop it within this (`turning_margin_n`).
 const TURN_LIFT_DEG: f64 = 0.25;
-
-/// Rolling faster than this the grade the wheels roll on is told by eq. (2)
-/// (slower, the rolling friction's direction is in doubt).
-const ROLLING_FREELY_MPS: f64 = 0.05;
 
 /// Once too steep to hold on, a slope is one the chair can be held on again
 /// when it could be held with the margin on one this much steeper (the
@@ -202,13 +186,6 @@ const MOTORS_STOP_SHARE: f64 = 0.9;
 
 /// Below this common-mode torque the motors are not pushing (sensor noise).
 const MOTORS_PUSHING_NM: f64 = 0.5;
-
-/// An estimate whose slope and acceleration the grade rules do not follow:
-/// the estimator converging after a start, or its inclinometers lost or
-/// suspect.
-const UNTRUSTED_SLOPE: EstimateFlags = EstimateFlags::WARMING_UP
-    .union(EstimateFlags::INCL_LOST)
-    .union(EstimateFlags::INCL_SUSPECT);
 
 /// How far back a lift the estimator sees began: the inclinometers' and
 /// the slope filter's lag, with room.
@@ -270,11 +247,7 @@ impl SafetyLayer {
             steep_output: false,
             last_slope_rad: None,
             frame_rate_radps: 0.0,
-            wheel_grade_sin: None,
-            grades: Recent {
-                values: vec![[f64::NAN; 2]; GRADES_KEPT],
-                next: 0,
-            },
+            road: RoadUnder::new(chair, t_s),
         }
     }
 
@@ -289,8 +262,7 @@ impl SafetyLayer {
     pub fn step(&mut self, i: &SafetyInput) -> SafetyOutput {
         self.learn_from_lift(i);
         self.follow_frame_rate(i);
-        self.follow_wheel_grade(i);
-        self.remember_grade(i);
+        self.road.observe(i, self.braked);
         self.update_too_steep(i);
         // A non-finite speed counts as rolling back fast (the safe stop has it anyway).
         self.recent_speed.push(if i.speed_mps.is_finite() {
@@ -350,7 +322,7 @@ impl SafetyLayer {
             && !self.braked
             && !self.steep_output
             && !self.too_steep
-            && !self.across_grade_change(i)
+            && !self.road.across_grade_change(i)
     }
 
     fn decide(&mut self, i: &SafetyInput) -> SafetyOutput {
@@ -644,125 +616,7 @@ impl SafetyLayer {
             i.slope_rad,
             i.speed_mps,
             tau_total,
-        ) - self.grade_shortfall_n(i)
-    }
-
-    /// The frame's slope along the path, a sample each `GRADE_SAMPLE_M`.
-    /// Only trusted slopes: an estimator starting over (restarted, or its
-    /// inclinometers lost or suspect) forgets the path, whose slopes while
-    /// it converged would read as a grade change; one merely late or held
-    /// over a lift adds nothing.
-    fn remember_grade(&mut self, i: &SafetyInput) {
-        if i.flags.intersects(UNTRUSTED_SLOPE) {
-            self.grades.fill([f64::NAN; 2]);
-            return;
-        }
-        let held = i.flags.contains(EstimateFlags::CASTER_LIFT) || i.estimate_age_ticks > 0;
-        if held || !(i.position_m.is_finite() && i.slope_rad.is_finite()) {
-            return;
-        }
-        let last = self.grades.values[(self.grades.next + GRADES_KEPT - 1) % GRADES_KEPT];
-        if !last[0].is_finite() || (i.position_m - last[0]).abs() >= GRADE_SAMPLE_M {
-            self.grades.push([i.position_m, i.slope_rad]);
-        }
-    }
-
-    /// The frame's slope changed by more than `GRADE_CHANGE_DEG` over the
-    /// path within a wheelbase of where the chair is: its rear wheels and
-    /// its casters may stand on different grades.
-    fn across_grade_change(&self, i: &SafetyInput) -> bool {
-        let base = self.chair.setup.caster_base_m;
-        let (lo, hi) = self
-            .grades
-            .iter()
-            .filter(|[x, _]| (x - i.position_m).abs() <= base)
-            .fold((i.slope_rad, i.slope_rad), |(lo, hi), [_, th]| {
-                (lo.min(*th), hi.max(*th))
-            });
-        hi - lo > GRADE_CHANGE_DEG.to_radians()
-    }
-
-    /// The grade the rear wheels roll on by eq. (2): what the wheels got
-    /// (the hands', the drives' applied torque) against the chair's
-    /// acceleration and resistance. Known only rolling with the brake open
-    /// (at rest the friction holds what it holds).
-    fn follow_wheel_grade(&mut self, i: &SafetyInput) {
-        let c = &self.chair;
-        let tau = i.tau_h_nm[0] + i.tau_h_nm[1] + i.tau_m_applied_nm;
-        let rolling = i.speed_mps.abs() > ROLLING_FREELY_MPS && !self.braked;
-        let known = [tau, i.accel_mps2, i.speed_mps, i.slope_rad]
-            .iter()
-            .all(|v| v.is_finite())
-            && !i.flags.intersects(UNTRUSTED_SLOPE);
-        if !(rolling && known) {
-            self.wheel_grade_sin = None;
-            return;
-        }
-        let weight = c.mass_kg * c.gravity_mps2;
-        let resist = c.viscous_nspm * i.speed_mps
-            + c.rolling_mu * weight * i.slope_rad.cos() * i.speed_mps.signum();
-        let sin = ((tau / c.wheel_radius_m - resist - c.mass_kg * i.accel_mps2) / weight)
-            .clamp(-1.0, 1.0);
-        let k = (self.t_s / FRAME_RATE_S).min(1.0);
-        let last = self.wheel_grade_sin.unwrap_or(sin);
-        self.wheel_grade_sin = Some(last + k * (sin - last));
-    }
-
-    /// What the casters carry less when the frame is tilted further back
-    /// than the grade its rear wheels roll on (N): the weight's share along
-    /// the frame that no deceleration balances, `M g (sin th - sin th_w)`,
-    /// at the centre of mass's height, beyond the model's error. Onto a
-    /// ramp the casters tilt the frame before the rear wheels climb; at a
-    /// ramp's foot the rear wheels roll onto the level first: braking a
-    /// chair rolling back there as on the ramp lifted its front (issue 33).
-    fn grade_shortfall_n(&self, i: &SafetyInput) -> f64 {
-        let c = &self.chair;
-        let weight = c.mass_kg * c.gravity_mps2;
-        let l = c.setup.caster_base_m;
-        // By eq. (2), beyond the model's error (assumptions, as the rim
-        // torque's motion check has them: rolling resistance 0.006 of the
-        // weight, viscous 10 N s/m, acceleration 0.1 m/s^2).
-        let dynamic = self.wheel_grade_sin.map_or(0.0, |wheels| {
-            let error_n = 0.006 * weight + 10.0 * i.speed_mps.abs() + 0.1 * c.mass_kg;
-            (weight * (i.slope_rad.sin() - wheels) - error_n).max(0.0)
-        });
-        // By the road the frame has shown along the path: the frame's slope
-        // is the mean grade under the wheelbase, so where it rises along
-        // the path the rear wheels stand on a grade about `L/2 dth/ds`
-        // below it. (At rest what holds the chair is what its wheels'
-        // grade asks: no deceleration goes unbalanced.)
-        let geometric = if i.speed_mps.abs() > self.p.rollback_speed_mps {
-            self.grade_gradient_per_m(i).map_or(0.0, |rise| {
-                weight * i.slope_rad.cos() * 0.5 * l * rise.max(0.0)
-            })
-        } else {
-            0.0
-        };
-        dynamic.max(geometric) * c.setup.com_above_axle_m / l
-    }
-
-    /// How fast the frame's slope rises along the path where the chair is
-    /// (rad/m): a line through the slopes remembered within half a
-    /// wheelbase either side (`None`: too few of them, or too close).
-    fn grade_gradient_per_m(&self, i: &SafetyInput) -> Option<f64> {
-        let half = 0.5 * self.chair.setup.caster_base_m;
-        let (mut n, mut sx, mut sy, mut sxx, mut sxy) = (0.0, 0.0, 0.0, 0.0, 0.0);
-        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-        for [x, th] in self.grades.iter() {
-            let dx = x - i.position_m;
-            if dx.abs() > half || !th.is_finite() {
-                continue;
-            }
-            n += 1.0;
-            sx += dx;
-            sy += th;
-            sxx += dx * dx;
-            sxy += dx * th;
-            lo = lo.min(dx);
-            hi = hi.max(dx);
-        }
-        let den = n * sxx - sx * sx;
-        (n >= 5.0 && hi - lo >= 0.5 * half && den > 0.0).then(|| (n * sxy - sx * sy) / den)
+        ) - self.road.shortfall_n(i, self.p.rollback_speed_mps)
     }
 
     fn remember_torque(&mut self, tau_total: f64, motors_forward: bool) {
@@ -825,7 +679,8 @@ impl SafetyLayer {
         };
         // At rest the frame's tilt over the wheels' grade takes nothing
         // off: the hold is what the wheels' own grade asks.
-        self.caster_load_n(&held, hold_nm(&self.chair, i.slope_rad)) + self.grade_shortfall_n(i)
+        self.caster_load_n(&held, hold_nm(&self.chair, i.slope_rad))
+            + self.road.shortfall_n(i, self.p.rollback_speed_mps)
     }
 
     /// Facing up a slope the chair cannot be held on with its casters

@@ -928,7 +928,7 @@ fn a_frame_turning_onto_a_ramp_keeps_more_on_the_casters() {
 /// Rolling back where the rear wheels meet a flatter grade than the frame
 /// shows (a ramp's foot), the chair decelerates more than eq. (2) on the
 /// frame's slope says, and the front would lift: the motors brake by the
-/// grade the wheels roll on (`grade_shortfall_n`).
+/// grade the wheels roll on (`RoadUnder::shortfall_n`).
 #[test]
 fn braking_a_rollback_onto_a_flatter_grade_is_by_the_wheels_grade() {
     let (_, mut cfg) = active_134kg();
