@@ -162,7 +162,8 @@ fn a_setup_measured_wrong_is_corrected_by_the_first_lift() {
     // within the second a lift must to teach the setup (`CASTER_LANDED`),
     // so it never learns, and goes over at 7 s. Only the adaptive one is
     // held to the story until that is fixed.
-    for mode in ["adaptive"] {
+    {
+        let mode = "adaptive";
         // One lift before the rule learns (5.6-6.5 degrees on the light feel).
         assert!(pitch(&s, mode) < 8.0, "{mode}: {} deg", pitch(&s, mode));
         // The front up in all for at most 4.5 s of the 30 (0.9 s adaptive
