@@ -79,6 +79,10 @@ fn a_killed_estimator_while_pushing_uphill_never_spikes_and_assist_resumes() {
     assert!(num(&s, "invariants.assist_resumes_after_restart.worst") <= 0.5);
     let restarts = s["restarts"].as_array().unwrap();
     assert_eq!(restarts[0]["service"], "estimator");
+    // Killed at its tick (4.0 s: io stops there until the supervisor has
+    // carried the fault out), however fast the lockstep run went.
+    let down = restarts[0]["down_tick"].as_u64().unwrap();
+    assert!((400..=405).contains(&down), "killed at tick {down}");
     // The safe stop was entered (and left): the outage was real.
     assert!(num(&s, "safety.safe_state_entries") >= 1.0);
 }
