@@ -105,6 +105,17 @@ pub fn num(v: &Value, path: &str) -> f64 {
         .unwrap_or_else(|| panic!("`{path}` is not a number: {cur}"))
 }
 
+/// The invariants a mode of a run's summary broke, each with its figures.
+pub fn broken_invariants(s: &Value, mode: &str) -> Vec<String> {
+    s["by_mode"][mode]["invariants"]
+        .as_object()
+        .unwrap_or_else(|| panic!("summary has no invariants for {mode}"))
+        .iter()
+        .filter(|(_, i)| i["held"] != true)
+        .map(|(name, i)| format!("{name}: {i}"))
+        .collect()
+}
+
 /// The pid of a running process whose command line contains every `needle`.
 pub fn pid_of(needle: &[&str]) -> Option<i32> {
     std::fs::read_dir("/proc").ok()?.flatten().find_map(|e| {

@@ -1,7 +1,7 @@
 //! The physics core's acceptance criteria, each as a scenario run end to end
 //! through the `chair` binary and judged from its `summary.json`.
 
-use system_tests::{chair, num, sim};
+use system_tests::{broken_invariants, chair, num, sim};
 
 fn tmp() -> tempfile::TempDir {
     tempfile::tempdir().unwrap()
@@ -137,13 +137,7 @@ fn steep_descent_beyond_the_motors_is_held_by_the_brake() {
     let m_err = num(&s, "params.M_err_pct");
     assert!(m_err < 20.0, "M_hat {} kg", num(&s, "params.M_kg"));
     for mode in ["adaptive", "proportional", "none"] {
-        let invariants = &s["by_mode"][mode]["invariants"];
-        let broken: Vec<_> = invariants
-            .as_object()
-            .unwrap()
-            .iter()
-            .filter(|(_, i)| i["held"] != true)
-            .collect();
+        let broken = broken_invariants(&s, mode);
         assert!(broken.is_empty(), "{mode}: {broken:?}");
     }
     let mut r = csv::Reader::from_path(d.path().join("ticks.csv")).unwrap();

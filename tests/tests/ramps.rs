@@ -6,19 +6,9 @@
 //! never lowered by it, and the chair is held hands off.
 
 use serde_json::Value;
-use system_tests::{num, sim};
+use system_tests::{broken_invariants, num, sim};
 
 const MODES: [&str; 3] = ["adaptive", "proportional", "none"];
-
-fn broken(s: &Value, mode: &str) -> Vec<String> {
-    s["by_mode"][mode]["invariants"]
-        .as_object()
-        .unwrap()
-        .iter()
-        .filter(|(_, i)| i["held"] != true)
-        .map(|(name, i)| format!("{name}: {i}"))
-        .collect()
-}
 
 fn safety(s: &Value, mode: &str, key: &str) -> f64 {
     num(s, &format!("by_mode.{mode}.safety.{key}"))
@@ -28,7 +18,7 @@ fn safety(s: &Value, mode: &str, key: &str) -> f64 {
 /// believed as measured, and the hands-off hold keeps the chair still.
 fn road_as_built_is_driven_safely(s: &Value, scenario: &str) {
     for mode in MODES {
-        let b = broken(s, mode);
+        let b = broken_invariants(s, mode);
         assert!(b.is_empty(), "{scenario} {mode}: {b:?}");
         assert_eq!(
             safety(s, mode, "safe_state_entries"),

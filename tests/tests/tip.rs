@@ -6,7 +6,7 @@
 //! do; a wheelie by hand is seen and the slope estimate keeps the road's.
 
 use serde_json::Value;
-use system_tests::{num, sim};
+use system_tests::{broken_invariants, num, sim};
 
 const MODES: [&str; 3] = ["adaptive", "proportional", "none"];
 
@@ -16,16 +16,6 @@ fn pitch(s: &Value, mode: &str) -> f64 {
 
 fn motor_lift<'a>(s: &'a Value, mode: &str) -> &'a Value {
     &s["by_mode"][mode]["invariants"]["no_caster_lift_by_motors"]
-}
-
-fn held_everything(s: &Value, mode: &str) -> Vec<String> {
-    s["by_mode"][mode]["invariants"]
-        .as_object()
-        .unwrap()
-        .iter()
-        .filter(|(_, i)| i["held"] != true)
-        .map(|(name, i)| format!("{name}: {i}"))
-        .collect()
 }
 
 /// Every ISO-like scenario: with the rule every mode holds every invariant
@@ -47,7 +37,7 @@ fn on_eight_degrees_the_anti_tip_rule_keeps_an_active_users_casters_down() {
             &["--set", "safety.anti_tip.enabled=false"],
         );
         for mode in MODES {
-            let broken = held_everything(&on, mode);
+            let broken = broken_invariants(&on, mode);
             assert!(broken.is_empty(), "{scenario} {mode}: {broken:?}");
             // The hands, and the brake closing on a chair rolling back, may
             // pitch an active setup a little; the motors never.
@@ -104,7 +94,7 @@ fn a_wheelie_by_hand_is_reported_and_the_slope_stays_the_roads() {
         ("none", "ticks-none.csv"),
     ] {
         assert!(pitch(&s, mode) > 3.0, "{mode}: the hands lift the front");
-        assert!(held_everything(&s, mode).is_empty(), "{mode}");
+        assert!(broken_invariants(&s, mode).is_empty(), "{mode}");
         let mut rows = csv::Reader::from_path(d.path().join(file)).unwrap();
         let header = rows.headers().unwrap().clone();
         let col = |name: &str| header.iter().position(|h| h == name).unwrap();
@@ -214,7 +204,7 @@ fn on_ten_and_twelve_degrees_the_hold_and_the_rollback_stop_never_lift_the_front
             if scenario == "tip-let-go-10deg" && mode == "proportional" {
                 continue;
             }
-            let broken = held_everything(&s, mode);
+            let broken = broken_invariants(&s, mode);
             assert!(broken.is_empty(), "{scenario} {mode}: {broken:?}");
             // The frame's own bump off the ramp's foot aside (the rear
             // wheels reach the level first: issue 33's plant). Open (issue

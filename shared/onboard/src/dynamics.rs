@@ -171,6 +171,66 @@ pub fn com_ahead_balanced_m(
     -caster_load_n(chair, 0.0, slope_rad, speed_mps, tau_total_nm) * l / weight_n
 }
 
+/// The grade the rear wheels roll on by eq. (2): what the wheels got (the
+/// hands' and the drives' torque) against the chair's acceleration and its
+/// resistance, low-passed over `WheelGrade::FOLLOW_S`. Known only while
+/// rolling (at rest the friction holds what it holds) with every input at
+/// hand. The estimator bounds the road by it rolling back; the anti-tip
+/// rule takes what it says off the casters.
+#[derive(Debug, Clone)]
+pub struct WheelGrade {
+    k: f64,
+    sin: Option<f64>,
+}
+
+impl WheelGrade {
+    /// Rolling slower than this the rolling friction's direction is in doubt.
+    pub const FROM_MPS: f64 = 0.05;
+    /// Followed over this long (the acceleration's noise).
+    pub const FOLLOW_S: f64 = 0.05;
+
+    pub fn new(t_s: f64) -> Self {
+        Self {
+            k: (t_s / Self::FOLLOW_S).min(1.0),
+            sin: None,
+        }
+    }
+
+    /// This tick's sine of the grade (`None`: not rolling, an input not
+    /// known, or not `usable`). `cos_slope` weighs the rolling friction.
+    pub fn step(
+        &mut self,
+        c: &ChairParams,
+        tau_total_nm: f64,
+        speed_mps: f64,
+        accel_mps2: f64,
+        cos_slope: f64,
+        usable: bool,
+    ) -> Option<f64> {
+        let known = [tau_total_nm, speed_mps, accel_mps2, cos_slope]
+            .iter()
+            .all(|v| v.is_finite());
+        if !(usable && known && speed_mps.abs() > Self::FROM_MPS) {
+            self.sin = None;
+            return None;
+        }
+        let weight = c.mass_kg * c.gravity_mps2;
+        let resist =
+            c.viscous_nspm * speed_mps + c.rolling_mu * weight * cos_slope * speed_mps.signum();
+        let sin = ((tau_total_nm / c.wheel_radius_m - resist - c.mass_kg * accel_mps2) / weight)
+            .clamp(-1.0, 1.0);
+        let last = self.sin.unwrap_or(sin);
+        let now = last + self.k * (sin - last);
+        self.sin = Some(now);
+        Some(now)
+    }
+
+    /// The last tick's, if known.
+    pub fn sin(&self) -> Option<f64> {
+        self.sin
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -18,7 +18,7 @@ pub use pitch::{LiftTorque, RoadAndPitch, RoadPitch};
 pub use slope::{EncoderCompensated, PairAssessment, TwoSensor, assess_pair};
 pub use wheel_scale::WheelScale;
 
-use crate::dynamics::{caster_load_n, lift_moment_nm};
+use crate::dynamics::{WheelGrade, caster_load_n, lift_moment_nm};
 use crate::lti::LtiError;
 use crate::params::{ChairParams, EstimatorMode, OnboardParams};
 use msgs::{Estimate, EstimateFlags, Header, Message, SensorSample, SensorStatus};
@@ -121,7 +121,7 @@ pub struct Estimator {
     setup_low_m: f64,
     /// The anti-tip margin as a moment about the axle (N m).
     lift_margin_nm: f64,
-    rear_grade: RearGrade,
+    rear_grade: WheelGrade,
     recent_torque_nm: Vec<f64>,
     recent_next: usize,
     disagree_rad: f64,
@@ -215,7 +215,7 @@ impl Estimator {
             setup_low_m: (cfg.chair.setup.com_ahead_of_axle_m - cfg.safety.anti_tip.setup_error_m)
                 .max(0.0),
             lift_margin_nm: cfg.safety.anti_tip.caster_margin_n * cfg.chair.setup.caster_base_m,
-            rear_grade: RearGrade::new(t_s),
+            rear_grade: WheelGrade::new(t_s),
             recent_torque_nm: vec![
                 0.0;
                 (pitch::LIFT_SHOWS_WITHIN_S / t_s).ceil().max(1.0) as usize
@@ -420,13 +420,20 @@ impl Estimator {
             // they meet a new grade before the frame does, so the road is
             // never above it (a lift at a ramp's foot, rolling back onto
             // the level, reads as a steeper ramp otherwise).
-            let rear = self.rear_grade.step(
-                &self.chair,
-                tau_total,
-                v,
-                a_enc,
-                !slope_inputs_bad && !settling,
-            );
+            // (Its rolling friction is weighed as on the level: the
+            // slope is what is being told.)
+            let rear = self
+                .rear_grade
+                .step(
+                    &self.chair,
+                    tau_total,
+                    v,
+                    a_enc,
+                    1.0,
+                    !slope_inputs_bad && !settling,
+                )
+                .filter(|_| v < -REAR_GRADE_BACK_MPS)
+                .map(f64::asin);
             self.road_pitch.step(slope, x, yaw, settling, torque, rear)
         };
         flags.set(EstimateFlags::CASTER_LIFT, lifted);
@@ -648,59 +655,11 @@ impl Estimator {
     }
 }
 
-/// The grade the rear wheels roll on by eq. (2) (the chair's weighed mass,
-/// its configured resistance): what the wheels got against the chair's
-/// acceleration, low-passed; known only rolling, every input at hand.
-#[derive(Debug, Clone)]
-struct RearGrade {
-    k: f64,
-    sin: Option<f64>,
-}
-
-/// Rolling slower than this the rolling friction's direction is in doubt.
-const REAR_GRADE_FROM_MPS: f64 = 0.05;
 /// It bounds the road rolling back faster than this only: a descent, or a
 /// rollback under way (slower, a hold's stop and start make eq. (2)'s
-/// acceleration the brake's and the motors' steps).
+/// acceleration the brake's and the motors' steps). Forwards the casters
+/// meet a grade first and the frame leads the rear wheels.
 const REAR_GRADE_BACK_MPS: f64 = 0.3;
-/// The grade is followed over this long (the acceleration's noise).
-const REAR_GRADE_S: f64 = 0.05;
-
-impl RearGrade {
-    fn new(t_s: f64) -> Self {
-        Self {
-            k: (t_s / REAR_GRADE_S).min(1.0),
-            sin: None,
-        }
-    }
-
-    /// This tick's grade (rad), rolling backwards only: forwards the
-    /// casters meet a grade first and the frame leads the rear wheels.
-    fn step(
-        &mut self,
-        c: &ChairParams,
-        tau_total_nm: f64,
-        speed_mps: f64,
-        accel_mps2: f64,
-        usable: bool,
-    ) -> Option<f64> {
-        let known = [tau_total_nm, speed_mps, accel_mps2]
-            .iter()
-            .all(|v| v.is_finite());
-        if !(usable && known && speed_mps.abs() > REAR_GRADE_FROM_MPS) {
-            self.sin = None;
-            return None;
-        }
-        let weight = c.mass_kg * c.gravity_mps2;
-        let resist = c.viscous_nspm * speed_mps + c.rolling_mu * weight * speed_mps.signum();
-        let sin = ((tau_total_nm / c.wheel_radius_m - resist - c.mass_kg * accel_mps2) / weight)
-            .clamp(-1.0, 1.0);
-        let last = self.sin.unwrap_or(sin);
-        let now = last + self.k * (sin - last);
-        self.sin = Some(now);
-        (speed_mps < -REAR_GRADE_BACK_MPS).then(|| now.asin())
-    }
-}
 
 /// The inclinometers' readings to use (the last good one where this one is
 /// bad) and whether each was good.

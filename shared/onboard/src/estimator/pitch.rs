@@ -79,6 +79,18 @@ struct Lift {
     by_rear_grade: bool,
 }
 
+impl Lift {
+    /// A lift seen first this tick at `onset_m`.
+    fn begun(onset_m: f64, by_rear_grade: bool) -> Self {
+        Self {
+            ticks: 1,
+            onset_m,
+            unexplained_ticks: 0,
+            by_rear_grade,
+        }
+    }
+}
+
 #[derive(Debug, Clone)]
 pub struct RoadPitch {
     curvature_rad_per_m: f64,
@@ -237,12 +249,7 @@ impl RoadPitch {
                     Some(rear) if road > rear + self.rear_error_rad => {
                         let road = rear + self.rear_error_rad;
                         if slope_rad - road > self.lift_rad && self.lift.is_none() {
-                            self.lift = Some(Lift {
-                                ticks: 1,
-                                onset_m: position_m,
-                                unexplained_ticks: 0,
-                                by_rear_grade: true,
-                            });
+                            self.lift = Some(Lift::begun(position_m, true));
                         }
                         (road, holding || self.lift.is_some())
                     }
@@ -324,12 +331,7 @@ impl RoadPitch {
         };
         let road = road + (slope_rad - road).clamp(-allowed, allowed);
         if slope_rad - road > self.lift_rad {
-            self.lift = Some(Lift {
-                ticks: 1,
-                onset_m: position_m,
-                unexplained_ticks: 0,
-                by_rear_grade: false,
-            });
+            self.lift = Some(Lift::begun(position_m, false));
         }
         (road, hold || self.lift.is_some())
     }

@@ -11,7 +11,8 @@
 //! (`shortfall_n`); the rim torque's motion check stands aside across a
 //! grade change (`across_grade_change`).
 
-use super::{FRAME_RATE_S, Recent, SafetyInput};
+use super::{Recent, SafetyInput};
+use crate::dynamics::WheelGrade;
 use crate::params::ChairParams;
 use msgs::EstimateFlags;
 
@@ -25,10 +26,6 @@ const GRADES_KEPT: usize = 128;
 /// rounded ramp's (degrees).
 const GRADE_CHANGE_DEG: f64 = 1.0;
 
-/// Rolling faster than this the grade the wheels roll on is told by eq. (2)
-/// (slower, the rolling friction's direction is in doubt).
-const ROLLING_FREELY_MPS: f64 = 0.05;
-
 /// An estimate whose slope and acceleration the grade rules do not follow:
 /// the estimator converging after a start, or its inclinometers lost or
 /// suspect.
@@ -40,10 +37,8 @@ const UNTRUSTED_SLOPE: EstimateFlags = EstimateFlags::WARMING_UP
 #[derive(Debug, Clone)]
 pub(super) struct RoadUnder {
     chair: ChairParams,
-    t_s: f64,
-    /// The sine of the grade the rear wheels roll on by eq. (2), low-passed
-    /// over `FRAME_RATE_S` (None: not rolling freely, or not known).
-    wheel_grade_sin: Option<f64>,
+    /// The grade the rear wheels roll on by eq. (2).
+    wheel_grade: WheelGrade,
     /// The frame's slope where the chair was, sampled every
     /// `GRADE_SAMPLE_M` of travel (`[position, slope]`, a ring).
     grades: Recent<[f64; 2]>,
@@ -53,8 +48,7 @@ impl RoadUnder {
     pub(super) fn new(chair: &ChairParams, t_s: f64) -> Self {
         Self {
             chair: chair.clone(),
-            t_s,
-            wheel_grade_sin: None,
+            wheel_grade: WheelGrade::new(t_s),
             grades: Recent {
                 values: vec![[f64::NAN; 2]; GRADES_KEPT],
                 next: 0,
@@ -108,25 +102,16 @@ impl RoadUnder {
     /// acceleration and resistance. Known only rolling with the brake open
     /// (at rest the friction holds what it holds).
     fn follow_wheel_grade(&mut self, i: &SafetyInput, braked: bool) {
-        let c = &self.chair;
         let tau = i.tau_h_nm[0] + i.tau_h_nm[1] + i.tau_m_applied_nm;
-        let rolling = i.speed_mps.abs() > ROLLING_FREELY_MPS && !braked;
-        let known = [tau, i.accel_mps2, i.speed_mps, i.slope_rad]
-            .iter()
-            .all(|v| v.is_finite())
-            && !i.flags.intersects(UNTRUSTED_SLOPE);
-        if !(rolling && known) {
-            self.wheel_grade_sin = None;
-            return;
-        }
-        let weight = c.mass_kg * c.gravity_mps2;
-        let resist = c.viscous_nspm * i.speed_mps
-            + c.rolling_mu * weight * i.slope_rad.cos() * i.speed_mps.signum();
-        let sin = ((tau / c.wheel_radius_m - resist - c.mass_kg * i.accel_mps2) / weight)
-            .clamp(-1.0, 1.0);
-        let k = (self.t_s / FRAME_RATE_S).min(1.0);
-        let last = self.wheel_grade_sin.unwrap_or(sin);
-        self.wheel_grade_sin = Some(last + k * (sin - last));
+        let usable = !braked && !i.flags.intersects(UNTRUSTED_SLOPE);
+        self.wheel_grade.step(
+            &self.chair,
+            tau,
+            i.speed_mps,
+            i.accel_mps2,
+            i.slope_rad.cos(),
+            usable,
+        );
     }
 
     /// What the casters carry less when the frame is tilted further back
@@ -143,7 +128,7 @@ impl RoadUnder {
         // By eq. (2), beyond the model's error (assumptions, as the rim
         // torque's motion check has them: rolling resistance 0.006 of the
         // weight, viscous 10 N s/m, acceleration 0.1 m/s^2).
-        let dynamic = self.wheel_grade_sin.map_or(0.0, |wheels| {
+        let dynamic = self.wheel_grade.sin().map_or(0.0, |wheels| {
             let error_n = 0.006 * weight + 10.0 * i.speed_mps.abs() + 0.1 * c.mass_kg;
             (weight * (i.slope_rad.sin() - wheels) - error_n).max(0.0)
         });
