@@ -133,6 +133,9 @@ pub struct SafetyLayer {
     /// The last output closed the brake, and the motors' common-mode torque.
     braked: bool,
     last_common_nm: f64,
+    /// Ticks the motors have braked a rollback at their cap in a row
+    /// (`stop_with_motors`).
+    at_cap_ticks: usize,
     /// The speed estimates of the last `CREEP_TIME_S` (a ring, m/s): a
     /// rollback the estimate's noise and lag hide from one tick.
     recent_speed: Recent<f64>,
@@ -173,6 +176,11 @@ const JOLT_PITCH_DEG: f64 = 0.25;
 /// chair's 3.4 cm/s rollback, the brake closed, and its jolt lifted the
 /// front 0.9 deg.
 const CREEP_TIME_S: f64 = 0.25;
+
+/// Rolling back this much faster than `CREEP_TIME_S` ago with the motors
+/// at their cap throughout, the chair is not being stopped (the speed
+/// estimate's noise is a few mm/s).
+const GAINING_BACK_MPS: f64 = 0.005;
 
 /// The fastest a chair still going up may be braked (`brake_may_stop`):
 /// a stop from 5 cm/s is gentle, and a 180 kg chair its motors could not
@@ -218,6 +226,11 @@ impl<T: Copy> Recent<T> {
     fn fill(&mut self, v: T) {
         self.values.fill(v);
     }
+
+    /// The value pushed longest ago (the span's start).
+    fn oldest(&self) -> T {
+        self.values[self.next]
+    }
 }
 
 impl SafetyLayer {
@@ -241,6 +254,7 @@ impl SafetyLayer {
             too_steep: false,
             braked: false,
             last_common_nm: 0.0,
+            at_cap_ticks: 0,
             recent_speed: Recent::new(CREEP_TIME_S, t_s, 0.0),
             rim_motion: RimMotion::new(t_s),
             rim_distrusted: false,
@@ -282,7 +296,12 @@ impl SafetyLayer {
             .rim_motion
             .judge(&self.chair, &now, self.p.hands_off_nm)
             .distrusted;
+        let before = self.at_cap_ticks;
         let out = self.decide(i);
+        if self.at_cap_ticks == before {
+            // No motor stop this tick (`not_stopping` counts each one).
+            self.at_cap_ticks = 0;
+        }
         self.braked = out.brake;
         self.last_common_nm = out.tau_m_nm[0] + out.tau_m_nm[1];
         self.steep_output = out.reasons.contains(SafetyReason::STEEP_SLOPE);
@@ -429,8 +448,17 @@ impl SafetyLayer {
         // Up a slope the motors cannot hold, the brake closes as the chair
         // comes to rest: caught rolling back at 3.5 cm/s, its jolt lifted a
         // heavy chair's front 0.8 degrees.
-        let beyond_motors =
-            on_slope && i.slope_rad > 0.0 && motors_cannot_hold && self.brake_may_stop(i);
+        // So too where the casters' margin lets them give less than holds
+        // it (`stop_with_motors`): caught only rolling back, a 56 kg active
+        // setup on 10.9 degrees was at 6 cm/s by the estimate, too fast for
+        // the brake, and rolled 7 cm under motors that only slowed it.
+        let beyond_motors = on_slope
+            && i.slope_rad > 0.0
+            && (motors_cannot_hold
+                || (p.anti_tip.enabled
+                    && !self.too_steep_to_hold()
+                    && self.stop_cap_nm(i, tau_h_total) < hold))
+            && self.brake_may_stop(i);
 
         // Only a trusted estimate may say "level" and release the brake of a
         // chair held with the hands off; hands on release it always. Level
@@ -753,6 +781,10 @@ impl SafetyLayer {
         // was a second jolt).
         let at_rest = i.speed_mps.abs() < self.p.still_speed_mps;
         let mut cap = self.stop_cap_nm(i, tau_h_total);
+        // The most the casters' margin lets the motors give does not even
+        // hold the chair (a setup near its tip, the rear wheels on a grade
+        // below the frame's): rolling, they only slow its roll back.
+        let short_of_hold = cap < hold;
         if lifted {
             // The front is up (a jolt, a setup wrong): braking keeps it up,
             // and holding it there tipped a heavy chair over. Let the
@@ -770,9 +802,18 @@ impl SafetyLayer {
         // its torque then steps from theirs, not from nothing (from nothing,
         // at 2 cm/s, the jolt lifted a heavy chair's front a degree).
         let braced = self.last_common_nm >= 0.9 * cap.min(full);
+        let not_stopping = self.not_stopping(i, braced);
+        // Where the motors cannot hold it within the margin, or at their
+        // cap have not stopped it (a lip's edge under the rear wheels asks
+        // more than the slope: the fault-free ramps trial rolled a 154 kg
+        // chair back off one, 5 cm, at 40 N m a wheel), the brake does
+        // while slow enough: at rest it asks only what the wheels' grade
+        // does of the casters.
+        let motors_fail = !motors_hold || short_of_hold || not_stopping;
         if (self.braked && (at_rest || brake_may_stop) && !lifted)
-            || (holdable && brake_may_stop && (settled || (!motors_hold && braced && !lifted)))
+            || (holdable && brake_may_stop && (settled || (motors_fail && braced && !lifted)))
         {
+            self.at_cap_ticks = 0;
             return None;
         }
         if cap < full {
@@ -793,6 +834,21 @@ impl SafetyLayer {
                 com_ahead_m: self.tip_ahead_m,
             },
         })
+    }
+
+    /// The motors have braked a rollback at their cap for `CREEP_TIME_S`
+    /// and the chair rolls back faster than when they began: they are not
+    /// stopping it. (Counts this tick's output as at the cap if the last
+    /// one was.)
+    fn not_stopping(&mut self, i: &SafetyInput, braced: bool) -> bool {
+        let rolling_back = i.speed_mps < -self.p.still_speed_mps;
+        self.at_cap_ticks = if braced && rolling_back {
+            self.at_cap_ticks + 1
+        } else {
+            0
+        };
+        self.at_cap_ticks >= self.recent_speed.values.len()
+            && i.speed_mps < self.recent_speed.oldest() - GAINING_BACK_MPS
     }
 
     /// Whether the parking brake may stop the chair at its speed. Locking

@@ -67,8 +67,8 @@ impl LiftTorque {
     };
 }
 
-/// A lift being seen: since when, from where, and how long nothing the
-/// hands do has explained it.
+/// A lift being seen: since when, from where, and for how many of its
+/// ticks nothing the hands did explained it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Lift {
     ticks: u32,
@@ -290,11 +290,14 @@ impl RoadPitch {
                 self.lift = None;
                 return (slope_rad, false);
             }
-            lift.unexplained_ticks = if front_held {
-                0
-            } else {
-                lift.unexplained_ticks + 1
-            };
+            // Counted over the whole lift, not since the hands last held
+            // it: a crease under the casters read as a lift while pushing
+            // was held across the strokes that followed, each of which
+            // could have held a front up, and the hold gave nothing while
+            // the chair rolled back 11 cm between them (ramps trial).
+            if !front_held {
+                lift.unexplained_ticks += 1;
+            }
             if lift.unexplained_ticks >= self.unexplained_max_ticks {
                 // Nothing holds it up and it has not come down: the road
                 // rose under the casters (a crease, a lip). The rest of the
@@ -394,6 +397,42 @@ mod tests {
         // It lands: down again at once.
         last = r.step(8f64.to_radians(), x, 0.0, false, LiftTorque::ANY, None);
         assert!(!last.lifted, "{last:?}");
+    }
+
+    /// A crease under the casters taken for a lift while pushing: each
+    /// later stroke could hold a front up, but only while it lasts. The
+    /// ticks between strokes that nothing held it count together, and
+    /// once they exceed the frame's time to land and the readings' lag the
+    /// rise is the road's, though no one gap is that long.
+    #[test]
+    fn a_lift_nothing_holds_between_strokes_is_the_road_after_all() {
+        let t_s = 0.01;
+        let land_s = 0.25;
+        let mut r = RoadPitch::new(&params(), land_s, t_s, 0.42);
+        r.step(0.0, 0.0, 0.0, true, LiftTorque::ANY, None);
+        let held = LiftTorque::ANY;
+        let free = LiftTorque {
+            could_lift: true,
+            holds: false,
+        };
+        let rise = 3f64.to_radians();
+        let last = r.step(rise, 0.0, 0.0, false, held, None);
+        assert!(last.lifted);
+        // Strokes of 0.3 s, gaps of 0.3 s (each shorter than land_s plus
+        // the lag, 0.5 s), the chair at rest.
+        let mut gone_at = None;
+        for k in 0..300 {
+            let torque = if (k / 30) % 2 == 0 { free } else { held };
+            let last = r.step(rise, 0.0, 0.0, false, torque, None);
+            if !last.lifted {
+                gone_at = Some(k);
+                break;
+            }
+        }
+        let k = gone_at.expect("taken for road");
+        let unexplained_ticks = ((land_s + LIFT_SHOWS_WITHIN_S) / t_s).ceil() as usize;
+        // The first gap and most of the second.
+        assert!(k < 2 * unexplained_ticks, "tick {k}");
     }
 
     #[test]

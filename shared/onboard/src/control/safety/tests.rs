@@ -1009,3 +1009,86 @@ fn an_estimator_starting_over_leaves_no_grade_change_behind() {
     assert!(plain > 5.0, "{plain} N m");
     assert_eq!(brake(true), plain);
 }
+
+/// Scenario with fake time: hands off on 8 degrees, the rear wheels on a
+/// lip's edge (which asks more of the wheels than the slope does), the
+/// motors at their cap and the chair still gaining speed backwards: after
+/// `CREEP_TIME_S` of it the brake closes, while the chair is still slow
+/// enough for its jolt. A chair the motors are stopping is left to them
+/// until it has been still for `hold_after_s`.
+#[test]
+fn motors_at_their_cap_that_do_not_stop_a_rollback_give_way_to_the_brake() {
+    let (_, mut cfg) = active_134kg();
+    cfg.chair.mass_kg = 90.0;
+    cfg.chair.setup.com_ahead_of_axle_m = 0.16;
+    cfg.chair.setup.com_above_axle_m = 0.35;
+    let creep_ticks = (CREEP_TIME_S / 0.01).ceil() as usize;
+    let run = |speed_at: &dyn Fn(usize) -> f64| {
+        let mut s = SafetyLayer::new(&cfg.safety, &cfg.chair, 0.01);
+        // Let go rolling back just past the rollback's threshold: the hold.
+        let mut out = s.step(&on_slope(0.0, 0.0, -0.032, 8.0));
+        assert_eq!(out.state, SafetyState::Hold, "{out:?}");
+        for k in 0..60 {
+            let i = SafetyInput {
+                tau_m_applied_nm: out.tau_m_nm[0] + out.tau_m_nm[1],
+                ..on_slope(0.0, 0.0, speed_at(k), 8.0)
+            };
+            out = s.step(&i);
+            if out.brake {
+                return Some((k, out));
+            }
+            assert_eq!(out.state, SafetyState::Hold, "{k}: {out:?}");
+            assert!(out.tau_m_nm[0] > 0.0, "{k}: the motors brake it: {out:?}");
+        }
+        None
+    };
+    // From 1.1 cm/s back, 0.5 mm/s faster each tick at the motors' cap.
+    let (k, out) = run(&|k| -0.011 - 0.0005 * k as f64).expect("the brake closes");
+    assert!(
+        k + 1 >= creep_ticks,
+        "tick {k}: not before the creep window"
+    );
+    assert_eq!(out.tau_m_nm, [0.0; 2]);
+    // Slowing down under them: the motors go on.
+    assert_eq!(run(&|k| -0.03 + 0.0003 * k as f64).map(|(k, _)| k), None);
+}
+
+/// Scenario with fake time: hands off, slowing down going up onto a
+/// ramp whose grade rises under the chair (the casters on it first: the
+/// frame's slope rising along the path, 4 to 7 degrees over 0.35 m, where
+/// this chair can be held at rest), so that rolling, the casters' margin
+/// lets the motors give less than holds it: the brake catches it as it
+/// comes to rest, still going up, as where the motors cannot hold the
+/// slope at all. On a plain slope it stops and the brake waits
+/// `hold_after_s`.
+#[test]
+fn a_chair_the_margin_leaves_short_of_its_hold_is_braked_as_it_stops_going_up() {
+    let (_, cfg) = active_134kg();
+    let margin = cfg.safety.anti_tip.caster_margin_n;
+    assert!(held_load(&cfg, 6.9) > margin, "holdable at rest");
+    let first_brake = |rising: bool| {
+        let mut s = SafetyLayer::new(&cfg.safety, &cfg.chair, 0.01);
+        let mut x = 0.0;
+        for k in 0..400 {
+            // 0.2 m/s to 0.25 m, then slowing at 0.2 m/s^2.
+            let v = if k < 125 {
+                0.2
+            } else {
+                (0.2 - 0.002 * f64::from(k - 125)).max(0.0)
+            };
+            x += v * 0.01;
+            let slope_deg = if rising { 4.0 + 3.0 * x / 0.35 } else { 6.9 };
+            let i = SafetyInput {
+                position_m: x,
+                ..on_slope(0.0, 0.0, v, slope_deg)
+            };
+            if s.step(&i).brake {
+                return Some(v);
+            }
+        }
+        None
+    };
+    let v = first_brake(true).expect("braked");
+    assert!(v > 0.0 && v <= 0.05, "{v} m/s");
+    assert_eq!(first_brake(false), Some(0.0), "once still for hold_after_s");
+}
