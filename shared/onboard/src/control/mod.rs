@@ -246,6 +246,7 @@ impl Controller {
             speed_mps: est.speed_mps,
             position_m: est.position_m,
             slope_rad: est.slope_rad,
+            yaw_rad: est.yaw_rad,
             flags: est.flags,
             rim_torque_present: s
                 .status

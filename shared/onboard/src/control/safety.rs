@@ -37,6 +37,8 @@ pub struct SafetyInput {
     /// The odometry's position (m), for the rim torque's motion check.
     pub position_m: f64,
     pub slope_rad: f64,
+    /// The odometry's heading (rad): the frame's slope is along it.
+    pub yaw_rad: f64,
     pub flags: EstimateFlags,
     /// This cycle's push-rim torque readings and wheel encoder readings
     /// arrived (inclinometers are the estimator's business: see `INCL_LOST`).
@@ -63,6 +65,7 @@ impl Default for SafetyInput {
             speed_mps: 0.0,
             position_m: 0.0,
             slope_rad: 0.0,
+            yaw_rad: 0.0,
             flags: EstimateFlags::EMPTY,
             rim_torque_present: false,
             encoders_present: false,

@@ -15,11 +15,20 @@ use super::{Recent, SafetyInput};
 use crate::dynamics::WheelGrade;
 use crate::params::ChairParams;
 use msgs::EstimateFlags;
+use std::f64::consts::{PI, TAU};
 
 /// The frame's slope is remembered along the path this finely (m), over
 /// `GRADES_KEPT` samples (more than a wheelbase either way).
 const GRADE_SAMPLE_M: f64 = 0.02;
 const GRADES_KEPT: usize = 128;
+
+/// The frame's slopes are along the heading: those remembered facing more
+/// than this away from where the chair faces now are not of its path (a
+/// chair stuck on a ramp turned 60 degrees and back on the spot, and the
+/// slopes it showed turning back, 5 to 11 degrees over 0.2 m, read as a
+/// crease under it: the hold braked its rollback for 40 N on the casters
+/// that were not missing, 5 cm past the stop, ramps trial).
+const SAME_HEADING_DEG: f64 = 10.0;
 
 /// A change of the frame's slope beyond this within a wheelbase of the
 /// chair is a grade change under it: the road's curvature there, not a
@@ -40,8 +49,8 @@ pub(super) struct RoadUnder {
     /// The grade the rear wheels roll on by eq. (2).
     wheel_grade: WheelGrade,
     /// The frame's slope where the chair was, sampled every
-    /// `GRADE_SAMPLE_M` of travel (`[position, slope]`, a ring).
-    grades: Recent<[f64; 2]>,
+    /// `GRADE_SAMPLE_M` of travel (`[position, slope, heading]`, a ring).
+    grades: Recent<[f64; 3]>,
 }
 
 impl RoadUnder {
@@ -50,7 +59,7 @@ impl RoadUnder {
             chair: chair.clone(),
             wheel_grade: WheelGrade::new(t_s),
             grades: Recent {
-                values: vec![[f64::NAN; 2]; GRADES_KEPT],
+                values: vec![[f64::NAN; 3]; GRADES_KEPT],
                 next: 0,
             },
         }
@@ -69,7 +78,7 @@ impl RoadUnder {
     /// over a lift adds nothing.
     fn remember_grade(&mut self, i: &SafetyInput) {
         if i.flags.intersects(UNTRUSTED_SLOPE) {
-            self.grades.fill([f64::NAN; 2]);
+            self.grades.fill([f64::NAN; 3]);
             return;
         }
         let held = i.flags.contains(EstimateFlags::CASTER_LIFT) || i.estimate_age_ticks > 0;
@@ -78,8 +87,19 @@ impl RoadUnder {
         }
         let last = self.grades.values[(self.grades.next + GRADES_KEPT - 1) % GRADES_KEPT];
         if !last[0].is_finite() || (i.position_m - last[0]).abs() >= GRADE_SAMPLE_M {
-            self.grades.push([i.position_m, i.slope_rad]);
+            self.grades.push([i.position_m, i.slope_rad, i.yaw_rad]);
         }
+    }
+
+    /// The slopes remembered facing as the chair does now (within
+    /// `SAME_HEADING_DEG`), `[position, slope]`.
+    fn along_heading(&self, i: &SafetyInput) -> impl Iterator<Item = [f64; 2]> + '_ {
+        let heading = i.yaw_rad;
+        let same = SAME_HEADING_DEG.to_radians();
+        self.grades.iter().filter_map(move |&[x, th, yaw]| {
+            let turned = (yaw - heading + PI).rem_euclid(TAU) - PI;
+            (!heading.is_finite() || turned.abs() <= same).then_some([x, th])
+        })
     }
 
     /// The frame's slope changed by more than `GRADE_CHANGE_DEG` over the
@@ -88,11 +108,10 @@ impl RoadUnder {
     pub(super) fn across_grade_change(&self, i: &SafetyInput) -> bool {
         let base = self.chair.setup.caster_base_m;
         let (lo, hi) = self
-            .grades
-            .iter()
+            .along_heading(i)
             .filter(|[x, _]| (x - i.position_m).abs() <= base)
             .fold((i.slope_rad, i.slope_rad), |(lo, hi), [_, th]| {
-                (lo.min(*th), hi.max(*th))
+                (lo.min(th), hi.max(th))
             });
         hi - lo > GRADE_CHANGE_DEG.to_radians()
     }
@@ -154,7 +173,7 @@ impl RoadUnder {
         let half = 0.5 * self.chair.setup.caster_base_m;
         let (mut n, mut sx, mut sy, mut sxx, mut sxy) = (0.0, 0.0, 0.0, 0.0, 0.0);
         let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-        for [x, th] in self.grades.iter() {
+        for [x, th] in self.along_heading(i) {
             let dx = x - i.position_m;
             if dx.abs() > half || !th.is_finite() {
                 continue;

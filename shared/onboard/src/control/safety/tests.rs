@@ -20,6 +20,7 @@ fn input(request: f64, tau_h: f64, speed: f64, slope_deg: f64) -> SafetyInput {
         speed_mps: speed,
         position_m: 0.0,
         slope_rad: slope_deg.to_radians(),
+        yaw_rad: 0.0,
         flags: EstimateFlags::EMPTY,
         rim_torque_present: true,
         encoders_present: true,
@@ -341,6 +342,8 @@ proptest! {
                 speed_mps: v,
                 position_m: x,
                 slope_rad: th,
+                // Any value, as the position (the tuple is full).
+                yaw_rad: x,
                 flags: EstimateFlags { bits: flags & 0x3f },
                 rim_torque_present: present,
                 encoders_present: present,
@@ -1091,4 +1094,62 @@ fn a_chair_the_margin_leaves_short_of_its_hold_is_braked_as_it_stops_going_up() 
     let v = first_brake(true).expect("braked");
     assert!(v > 0.0 && v <= 0.05, "{v} m/s");
     assert_eq!(first_brake(false), Some(0.0), "once still for hold_after_s");
+}
+
+/// A chair stuck on a ramp that turns across it and back on the spot shows
+/// the slope along its heading fall and rise without travelling: those
+/// slopes are not of its path, and the hold that follows brakes as on the
+/// plain ramp (read as a crease under it, they cut the stop by 40 N of
+/// the casters' load that was there: ramps trial).
+#[test]
+fn slopes_seen_facing_elsewhere_leave_no_grade_change_behind() {
+    let (_, mut cfg) = active_134kg();
+    cfg.safety.rim_motion_check = false;
+    let brake = |turned: bool| {
+        let mut s = SafetyLayer::new(&cfg.safety, &cfg.chair, 0.01);
+        for _ in 0..200 {
+            s.step(&on_slope(0.0, 0.0, 0.0, 6.0));
+        }
+        // Turning back from 60 degrees across the ramp while rolling 0.2 m
+        // up it: the slope along the heading rises from 3 to 6 degrees.
+        let mut x = 0.0;
+        for k in 0..100 {
+            x += 0.002;
+            let yaw = if turned {
+                60f64.to_radians() * (1.0 - f64::from(k) / 100.0)
+            } else {
+                0.0
+            };
+            let i = SafetyInput {
+                position_m: x,
+                yaw_rad: yaw,
+                ..on_slope(
+                    0.0,
+                    10.0,
+                    0.2,
+                    (6f64.to_radians().tan() * yaw.cos()).atan().to_degrees(),
+                )
+            };
+            s.step(&i);
+        }
+        let mut out = None;
+        for _ in 0..30 {
+            x -= 0.002;
+            let i = SafetyInput {
+                position_m: x,
+                tau_m_applied_nm: out.map_or(0.0, |o: SafetyOutput| o.tau_m_nm[0] + o.tau_m_nm[1]),
+                ..on_slope(0.0, 0.0, -0.2, 6.0)
+            };
+            out = Some(s.step(&i));
+        }
+        let o = out.unwrap();
+        o.tau_m_nm[0] + o.tau_m_nm[1]
+    };
+    let plain = brake(false);
+    assert!(plain > 5.0, "{plain} N m");
+    let turned = brake(true);
+    assert!(
+        (turned - plain).abs() < 1.0,
+        "{turned} N m after the turn, {plain} N m"
+    );
 }
