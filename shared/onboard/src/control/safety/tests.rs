@@ -1153,3 +1153,36 @@ fn slopes_seen_facing_elsewhere_leave_no_grade_change_behind() {
         "{turned} N m after the turn, {plain} N m"
     );
 }
+
+/// The hands braking a rollback up a slope (a forward torque while it
+/// rolls back: a push losing the climb) get the motors' help to stop it,
+/// whatever the law asked (here nothing, as unassisted), within the
+/// casters' margin and never with the brake; hands driving it back (a
+/// backward torque) or going up get nothing of it.
+#[test]
+fn hands_braking_a_rollback_get_the_motors_help_to_stop_it() {
+    let (mut s, cfg) = active_134kg();
+    let c = cfg.chair.clone();
+    let out = s.step(&on_slope(0.0, 10.0, -0.1, 6.0));
+    assert!(out.reasons.contains(SafetyReason::ROLLBACK), "{out:?}");
+    assert!(!out.brake);
+    let common = out.tau_m_nm[0] + out.tau_m_nm[1];
+    assert!(common > 10.0, "{out:?}");
+    let load = crate::dynamics::caster_load_n(
+        &c,
+        c.setup.com_ahead_of_axle_m,
+        6f64.to_radians(),
+        -0.1,
+        10.0 + common,
+    );
+    assert!(
+        load >= cfg.safety.anti_tip.caster_margin_n - 1e-6,
+        "the casters keep the margin: {load} N"
+    );
+    let (mut s, _) = active_134kg();
+    let back = s.step(&on_slope(0.0, -10.0, -0.1, 6.0));
+    assert_eq!(back.tau_m_nm, [0.0; 2], "{back:?}");
+    let (mut s, _) = active_134kg();
+    let up = s.step(&on_slope(0.0, 10.0, 0.1, 6.0));
+    assert_eq!(up.tau_m_nm, [0.0; 2], "{up:?}");
+}
