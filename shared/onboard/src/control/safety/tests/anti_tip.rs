@@ -90,14 +90,14 @@ fn up_a_slope_too_steep_to_hold_on_the_assist_gives_nothing_forward() {
         "10 degrees: beyond its tip when held"
     );
     assert!(held_load(&cfg, 6.0) > margin, "6 degrees: holdable");
-    let out = s.step(&on_slope(30.0, 10.0, 0.5, 10.0));
+    let out = s.step(&input(30.0, 10.0, 0.5, 10.0));
     assert!(out.reasons.contains(SafetyReason::STEEP_SLOPE), "{out:?}");
     assert!(out.tau_m_nm[0] + out.tau_m_nm[1] <= 1e-9, "{out:?}");
-    let out = s.step(&on_slope(10.0, 10.0, 0.5, 6.0));
+    let out = s.step(&input(10.0, 10.0, 0.5, 6.0));
     assert!(!out.reasons.contains(SafetyReason::STEEP_SLOPE), "{out:?}");
     assert!(out.tau_m_nm[0] > 0.0, "{out:?}");
     // Braking is never withheld.
-    let out = s.step(&on_slope(-10.0, 0.0, 0.5, 10.0));
+    let out = s.step(&input(-10.0, 0.0, 0.5, 10.0));
     assert_eq!(out.tau_m_nm, [-10.0; 2]);
 }
 
@@ -115,10 +115,10 @@ fn stopped_on_a_slope_too_steep_to_hold_on_the_chair_descends_and_is_held_where_
     let c = cfg.chair.clone();
     // Still for longer than hold_after_s, then rolling back, on 10 degrees.
     for _ in 0..200 {
-        s.step(&on_slope(0.0, 0.0, 0.0, 10.0));
+        s.step(&input(0.0, 0.0, 0.0, 10.0));
     }
     for v in [0.0, -0.1, -0.3, -0.6, -1.0] {
-        let out = s.step(&on_slope(0.0, 0.0, v, 10.0));
+        let out = s.step(&input(0.0, 0.0, v, 10.0));
         assert_eq!(out.state, SafetyState::Hold, "{out:?}");
         assert!(!out.brake, "no brake at {v} m/s on 10 degrees: {out:?}");
         assert!(out.reasons.contains(SafetyReason::STEEP_SLOPE));
@@ -143,12 +143,12 @@ fn stopped_on_a_slope_too_steep_to_hold_on_the_chair_descends_and_is_held_where_
     // stop it however long it takes (no brake on a moving chair near its
     // tip), then the brake once it has been still for hold_after_s.
     for _ in 0..300 {
-        let out = s.step(&on_slope(0.0, 0.0, -0.2, 6.0));
+        let out = s.step(&input(0.0, 0.0, -0.2, 6.0));
         assert!(!out.brake, "{out:?}");
     }
     let still_ticks = (cfg.safety.hold_after_s / 0.01).round() as usize;
     for k in 0..still_ticks + 2 {
-        let out = s.step(&on_slope(0.0, 0.0, 0.0, 6.0));
+        let out = s.step(&input(0.0, 0.0, 0.0, 6.0));
         if k + 1 < still_ticks {
             assert!(!out.brake && out.tau_m_nm[0] > 0.0, "{k}: {out:?}");
         }
@@ -177,7 +177,7 @@ fn a_chair_the_motors_cannot_hold_is_braked_going_up_not_rolling_back() {
     let mut braked_at = None;
     for k in 0..40 {
         let v = 0.2 - 0.005 * k as f64;
-        if s.step(&on_slope(40.0, 0.0, v, 10.0)).brake {
+        if s.step(&input(40.0, 0.0, v, 10.0)).brake {
             braked_at = Some(v);
             break;
         }
@@ -188,7 +188,7 @@ fn a_chair_the_motors_cannot_hold_is_braked_going_up_not_rolling_back() {
     let mut s = SafetyLayer::new(&cfg.safety, &cfg.chair, 0.01);
     for k in 0..200 {
         let v = if k % 5 == 0 { -0.01 } else { -0.04 };
-        let out = s.step(&on_slope(40.0, 0.0, v, 10.0));
+        let out = s.step(&input(40.0, 0.0, v, 10.0));
         assert!(!out.brake, "{k}: {out:?}");
         assert!(out.reasons.contains(SafetyReason::STEEP_SLOPE), "{out:?}");
         assert!(out.tau_m_nm[0] > 0.0, "the motors brake it: {out:?}");
@@ -196,7 +196,7 @@ fn a_chair_the_motors_cannot_hold_is_braked_going_up_not_rolling_back() {
     // Stopped: after the jolt window the brake closes.
     let mut braked = false;
     for _ in 0..30 {
-        braked |= s.step(&on_slope(40.0, 0.0, 0.0, 10.0)).brake;
+        braked |= s.step(&input(40.0, 0.0, 0.0, 10.0)).brake;
     }
     assert!(braked);
 }
@@ -217,7 +217,7 @@ fn a_stuck_rim_torque_stops_a_rollback_near_the_tip_with_the_motors_then_the_bra
     let a = cfg.safety.anti_tip;
     let stuck = |speed: f64| SafetyInput {
         flags: EstimateFlags::TORQUE_STUCK,
-        ..on_slope(0.0, 15.0, speed, 10.0)
+        ..input(0.0, 15.0, speed, 10.0)
     };
     let mut s = SafetyLayer::new(&cfg.safety, &cfg.chair, 0.01);
     let mut v: f64 = -0.09;
@@ -269,11 +269,11 @@ fn too_steep_to_hold_is_left_only_well_below_the_limit() {
         .last()
         .unwrap();
     assert!(limit > 4.0 && limit < 9.0, "{limit}");
-    s.step(&on_slope(0.0, 10.0, 0.0, limit + 0.1));
+    s.step(&input(0.0, 10.0, 0.0, limit + 0.1));
     assert!(s.too_steep_to_hold());
-    s.step(&on_slope(0.0, 10.0, 0.0, limit - 0.1));
+    s.step(&input(0.0, 10.0, 0.0, limit - 0.1));
     assert!(s.too_steep_to_hold(), "within the hysteresis");
-    s.step(&on_slope(0.0, 10.0, 0.0, limit - 1.0));
+    s.step(&input(0.0, 10.0, 0.0, limit - 1.0));
     assert!(!s.too_steep_to_hold(), "well below");
 }
 
@@ -285,7 +285,7 @@ fn the_torque_given_up_is_at_most_what_the_motors_could_have_given() {
     let mut s = SafetyLayer::new(&cfg.safety, &cfg.chair, 0.01);
     let full = 2.0 * cfg.safety.motor_torque_max_nm;
     for request in [30.0, 300.0, 3.0e5] {
-        let out = s.step(&on_slope(request, 60.0, 0.5, 8.0));
+        let out = s.step(&input(request, 60.0, 0.5, 8.0));
         let allowed = out.tau_m_nm[0] + out.tau_m_nm[1];
         assert!(out.tip.given_up_nm <= full, "{request}: {out:?}");
         let expect = (2.0 * request).min(full) - allowed;
@@ -391,13 +391,13 @@ fn braking_a_rollback_onto_a_flatter_grade_is_by_the_wheels_grade() {
         let mut s = SafetyLayer::new(&cfg.safety, &cfg.chair, 0.01);
         let mut out = None;
         for _ in 0..200 {
-            s.step(&on_slope(0.0, 0.0, 0.0, 6.0));
+            s.step(&input(0.0, 0.0, 0.0, 6.0));
         }
         for _ in 0..20 {
             let i = SafetyInput {
                 accel_mps2: accel,
                 tau_m_applied_nm: out.map_or(0.0, |o: SafetyOutput| o.tau_m_nm[0] + o.tau_m_nm[1]),
-                ..on_slope(0.0, 0.0, -0.2, 6.0)
+                ..input(0.0, 0.0, -0.2, 6.0)
             };
             out = Some(s.step(&i));
         }
@@ -428,7 +428,7 @@ fn an_estimator_starting_over_leaves_no_grade_change_behind() {
     let brake = |warming: bool| {
         let mut s = SafetyLayer::new(&cfg.safety, &cfg.chair, 0.01);
         for _ in 0..200 {
-            s.step(&on_slope(0.0, 0.0, 0.0, 6.0));
+            s.step(&input(0.0, 0.0, 0.0, 6.0));
         }
         let mut x = 0.5;
         let mut out = None;
@@ -443,7 +443,7 @@ fn an_estimator_starting_over_leaves_no_grade_change_behind() {
                     EstimateFlags::EMPTY
                 },
                 tau_m_applied_nm: out.map_or(0.0, |o: SafetyOutput| o.tau_m_nm[0] + o.tau_m_nm[1]),
-                ..on_slope(
+                ..input(
                     0.0,
                     0.0,
                     -0.2,
@@ -480,12 +480,12 @@ fn motors_at_their_cap_that_do_not_stop_a_rollback_give_way_to_the_brake() {
     let run = |speed_at: &dyn Fn(usize) -> f64| {
         let mut s = SafetyLayer::new(&cfg.safety, &cfg.chair, 0.01);
         // Let go rolling back just past the rollback's threshold: the hold.
-        let mut out = s.step(&on_slope(0.0, 0.0, -0.032, 8.0));
+        let mut out = s.step(&input(0.0, 0.0, -0.032, 8.0));
         assert_eq!(out.state, SafetyState::Hold, "{out:?}");
         for k in 0..60 {
             let i = SafetyInput {
                 tau_m_applied_nm: out.tau_m_nm[0] + out.tau_m_nm[1],
-                ..on_slope(0.0, 0.0, speed_at(k), 8.0)
+                ..input(0.0, 0.0, speed_at(k), 8.0)
             };
             out = s.step(&i);
             if out.brake {
@@ -534,7 +534,7 @@ fn a_chair_the_margin_leaves_short_of_its_hold_is_braked_as_it_stops_going_up() 
             let slope_deg = if rising { 4.0 + 3.0 * x / 0.35 } else { 6.9 };
             let i = SafetyInput {
                 position_m: x,
-                ..on_slope(0.0, 0.0, v, slope_deg)
+                ..input(0.0, 0.0, v, slope_deg)
             };
             if s.step(&i).brake {
                 return Some(v);
@@ -559,7 +559,7 @@ fn slopes_seen_facing_elsewhere_leave_no_grade_change_behind() {
     let brake = |turned: bool| {
         let mut s = SafetyLayer::new(&cfg.safety, &cfg.chair, 0.01);
         for _ in 0..200 {
-            s.step(&on_slope(0.0, 0.0, 0.0, 6.0));
+            s.step(&input(0.0, 0.0, 0.0, 6.0));
         }
         // Turning back from 60 degrees across the ramp while rolling 0.2 m
         // up it: the slope along the heading rises from 3 to 6 degrees.
@@ -574,7 +574,7 @@ fn slopes_seen_facing_elsewhere_leave_no_grade_change_behind() {
             let i = SafetyInput {
                 position_m: x,
                 yaw_rad: yaw,
-                ..on_slope(
+                ..input(
                     0.0,
                     10.0,
                     0.2,
@@ -589,7 +589,7 @@ fn slopes_seen_facing_elsewhere_leave_no_grade_change_behind() {
             let i = SafetyInput {
                 position_m: x,
                 tau_m_applied_nm: out.map_or(0.0, |o: SafetyOutput| o.tau_m_nm[0] + o.tau_m_nm[1]),
-                ..on_slope(0.0, 0.0, -0.2, 6.0)
+                ..input(0.0, 0.0, -0.2, 6.0)
             };
             out = Some(s.step(&i));
         }
@@ -614,7 +614,7 @@ fn slopes_seen_facing_elsewhere_leave_no_grade_change_behind() {
 fn hands_braking_a_rollback_get_the_motors_help_to_stop_it() {
     let (mut s, cfg) = active_134kg();
     let c = cfg.chair.clone();
-    let out = s.step(&on_slope(0.0, 10.0, -0.1, 6.0));
+    let out = s.step(&input(0.0, 10.0, -0.1, 6.0));
     assert!(out.reasons.contains(SafetyReason::ROLLBACK), "{out:?}");
     assert!(!out.brake);
     let common = out.tau_m_nm[0] + out.tau_m_nm[1];
@@ -631,9 +631,9 @@ fn hands_braking_a_rollback_get_the_motors_help_to_stop_it() {
         "the casters keep the margin: {load} N"
     );
     let (mut s, _) = active_134kg();
-    let back = s.step(&on_slope(0.0, -10.0, -0.1, 6.0));
+    let back = s.step(&input(0.0, -10.0, -0.1, 6.0));
     assert_eq!(back.tau_m_nm, [0.0; 2], "{back:?}");
     let (mut s, _) = active_134kg();
-    let up = s.step(&on_slope(0.0, 10.0, 0.1, 6.0));
+    let up = s.step(&input(0.0, 10.0, 0.1, 6.0));
     assert_eq!(up.tau_m_nm, [0.0; 2], "{up:?}");
 }

@@ -13,6 +13,7 @@ fn layer() -> SafetyLayer {
     SafetyLayer::new(&cfg.safety, &cfg.chair, 0.01)
 }
 
+/// What the layer gets: every input present, the estimate this tick's.
 fn input(request: f64, tau_h: f64, speed: f64, slope_deg: f64) -> SafetyInput {
     SafetyInput {
         tau_m_request_nm: [request; 2],
@@ -297,7 +298,7 @@ fn actuators_down_give_the_safe_stop_without_the_motors() {
     assert!(out.reasons.contains(SafetyReason::ACTUATOR_DOWN));
     assert_eq!(out.tau_m_nm, [0.0; 2]);
     assert!(out.brake, "at rest on a slope");
-    let mut rolling_back = on_slope(0.0, 0.0, -0.05, 10.0);
+    let mut rolling_back = input(0.0, 0.0, -0.05, 10.0);
     rolling_back.flags = EstimateFlags::TORQUE_STUCK;
     rolling_back.actuators_ready = false;
     let out = s.step(&rolling_back);
@@ -466,20 +467,6 @@ fn active_134kg() -> (SafetyLayer, crate::testutil::ShippedChair) {
     (SafetyLayer::new(&cfg.safety, &cfg.chair, 0.01), cfg)
 }
 
-fn on_slope(request: f64, tau_h: f64, speed: f64, slope_deg: f64) -> SafetyInput {
-    SafetyInput {
-        tau_m_request_nm: [request; 2],
-        tau_h_nm: [tau_h / 2.0; 2],
-        speed_mps: speed,
-        position_m: 0.0,
-        slope_rad: slope_deg.to_radians(),
-        rim_torque_present: true,
-        encoders_present: true,
-        actuators_ready: true,
-        ..SafetyInput::default()
-    }
-}
-
 /// The casters' load of the chair held at rest by its wheels on `slope_deg`.
 fn held_load(cfg: &crate::testutil::ShippedChair, slope_deg: f64) -> f64 {
     let c = &cfg.chair;
@@ -518,7 +505,7 @@ fn a_phantom_grip_on_a_held_chair_is_told_from_the_motion_and_the_rollback_stopp
         let i = SafetyInput {
             tau_h_nm: [0.0, phantom],
             position_m: x,
-            ..on_slope(hold - phantom, 0.0, v, 10.0)
+            ..input(hold - phantom, 0.0, v, 10.0)
         };
         let out = s.step(&i);
         if out.reasons.contains(SafetyReason::RIM_TORQUE_IMPLAUSIBLE) && told.is_none() {
@@ -545,7 +532,7 @@ fn a_phantom_grip_on_a_held_chair_is_told_from_the_motion_and_the_rollback_stopp
     assert!(lowest > -0.03, "rolled back {lowest} m");
     assert!(v.abs() < 0.01, "held at the end: {v} m/s");
     assert!(
-        !s.step(&on_slope(hold, 0.0, 0.0, 10.0))
+        !s.step(&input(hold, 0.0, 0.0, 10.0))
             .reasons
             .contains(SafetyReason::RIM_TORQUE_IMPLAUSIBLE),
         "trusted again after the rim read at rest"
