@@ -484,25 +484,8 @@ impl SafetyLayer {
         }
 
         let mut tau = i.tau_m_request_nm;
-        // The hands brake a rollback up a slope (a forward torque, rolling
-        // back: a push losing the climb, or a grip): the motors help them
-        // stop it, as hard as the stop of the hold would, whatever the law
-        // asked, within the casters' margin (the anti-tip rule below). Left
-        // to the hands, unassisted chairs rolled back at 0.3 m/s, too fast
-        // for the brake once let go, and rolled on under the hold for
-        // decimetres, their rear wheels meeting the ramp's foot with a jolt
-        // that lifted the front under the motors (ramps trial, issue 33).
-        if self.hands_on && rolling_back && tau_h_total > 0.0 && p.anti_tip.enabled && !degraded {
-            let stop_nm = self
-                .stop_cap_nm(i, tau_h_total)
-                .min(2.0 * p.motor_torque_max_nm);
-            let common = tau[0] + tau[1];
-            if common < stop_nm {
-                let shift = 0.5 * (stop_nm - common);
-                tau[0] += shift;
-                tau[1] += shift;
-                reasons.insert(SafetyReason::ROLLBACK);
-            }
+        if self.hands_on && rolling_back && !degraded {
+            self.help_the_hands_stop_a_rollback(i, tau_h_total, &mut tau, &mut reasons);
         }
         // Degraded, the fallback law (proportional to the rim torque) cannot
         // hold a chair the hands have let go of: moving down a slope, the

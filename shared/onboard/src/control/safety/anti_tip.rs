@@ -256,6 +256,36 @@ impl SafetyLayer {
             && i.speed_mps < self.recent_speed.oldest() - GAINING_BACK_MPS
     }
 
+    /// The hands brake a rollback up a slope (a forward torque, rolling
+    /// back: a push losing the climb, or a grip): the motors help them stop
+    /// it, as hard as the stop of the hold would, whatever the law asked,
+    /// within the casters' margin (`keep_the_casters_down`, after this).
+    /// Left to the hands, unassisted chairs rolled back at 0.3 m/s, too fast
+    /// for the brake once let go, and rolled on under the hold for
+    /// decimetres, their rear wheels meeting the ramp's foot with a jolt
+    /// that lifted the front under the motors (ramps trial, issue 33).
+    pub(super) fn help_the_hands_stop_a_rollback(
+        &self,
+        i: &SafetyInput,
+        tau_h_total: f64,
+        tau: &mut [f64; 2],
+        reasons: &mut SafetyReason,
+    ) {
+        if tau_h_total <= 0.0 || !self.p.anti_tip.enabled {
+            return;
+        }
+        let stop_nm = self
+            .stop_cap_nm(i, tau_h_total)
+            .min(2.0 * self.p.motor_torque_max_nm);
+        let common = tau[0] + tau[1];
+        if common < stop_nm {
+            let shift = 0.5 * (stop_nm - common);
+            tau[0] += shift;
+            tau[1] += shift;
+            reasons.insert(SafetyReason::ROLLBACK);
+        }
+    }
+
     /// Whether the parking brake may stop the chair at its speed. Locking
     /// the wheels of a chair rolling back gives the frame the nose-up
     /// angular impulse `M v (h + R)`, which the casters' load held at rest
