@@ -4,7 +4,8 @@
 //! on it.
 
 use crate::eds::Device;
-use crate::master::{BootTimes, NodeConfig, cst_drive_profile};
+use crate::master::{BootTimes, NodeConfig, cst_drive_profile, read_profile};
+use crate::sdo::Object;
 use crate::pdo::Pdo;
 use crate::{NodeId, cob};
 use serde::Deserialize;
@@ -19,6 +20,9 @@ struct BusFile {
     boot_up_timeout_s: f64,
     sdo_timeout_s: f64,
     start_timeout_s: f64,
+    /// 0: SYNCs without a counter; 2..=240: with one, written to every
+    /// device's 0x1019.
+    sync_counter_overflow: u8,
     device: Vec<DeviceEntry>,
 }
 
@@ -38,6 +42,10 @@ struct DeviceEntry {
 pub enum Profile {
     /// CiA 402 in cyclic synchronous torque, enabled at boot.
     CstDrive,
+    /// CiA 410: its resolution (0x6000) read at boot.
+    Inclinometer,
+    /// CiA 404: its decimal digits (0x6132 sub 1) read at boot.
+    AnalogInput,
 }
 
 /// The bus: its devices as the master boots them.
@@ -48,6 +56,8 @@ pub struct Bus {
     /// In operation, a device whose heartbeat has not come for this long
     /// is lost (the master's heartbeat consumer time, s).
     pub heartbeat_lost_s: f64,
+    /// 0: SYNCs carry no counter; else the counter's overflow (0x1019).
+    pub sync_counter_overflow: u8,
     pub nodes: Vec<NodeConfig>,
 }
 
@@ -101,6 +111,12 @@ impl Bus {
                 return Err(at(format!("{key} = {v} must be positive")));
             }
         }
+        let overflow = file.sync_counter_overflow;
+        if overflow == 1 || overflow > 240 {
+            return Err(at(format!(
+                "sync_counter_overflow = {overflow}: CiA 301 allows 0 (no counter) or 2..=240"
+            )));
+        }
         let mut nodes: Vec<NodeConfig> = Vec::new();
         for d in &file.device {
             let node = NodeId::new(d.node)
@@ -118,23 +134,48 @@ impl Bus {
                 .map_err(|e| at(format!("device {}: cannot read {}: {e}", d.name, d.eds)))?;
             let device = Device::parse(&d.eds, &eds, node)
                 .map_err(|e| at(format!("device {}: {e}", d.name)))?;
-            // Every PDO it has must be one a frame carries.
-            for transmit in [false, true] {
-                for n in 1..=4 {
-                    Pdo::of(&device, node, transmit, n)
-                        .map_err(|e| at(format!("device {}: {e}", d.name)))?;
-                }
+            // A PDO that cannot be used is left disabled at boot; it stops
+            // only what needs it (`can::Codec` names it then).
+            if overflow != 0 && device.entry(Object { index: 0x1019, sub: 0 }).is_none() {
+                return Err(at(format!(
+                    "device {}: {} has no 0x1019 (synchronous counter overflow), so it takes only SYNCs without a counter: set sync_counter_overflow = 0",
+                    d.name, d.eds
+                )));
             }
+            let o = |index, sub| Object { index, sub };
             nodes.push(NodeConfig {
                 name: d.name.clone(),
                 node,
                 device,
                 heartbeat_ms: file.heartbeat_ms,
+                sync_counter_overflow: overflow,
                 profile: match d.profile {
                     Some(Profile::CstDrive) => cst_drive_profile(),
+                    Some(Profile::Inclinometer) => read_profile(&[(o(0x6000, 0), "resolution")]),
+                    Some(Profile::AnalogInput) => {
+                        read_profile(&[(o(0x6132, 1), "AI decimal digits PV")])
+                    }
                     None => Vec::new(),
                 },
             });
+        }
+        // Two producers of one CAN id would garble each other's frames.
+        let mut producers: Vec<(u32, String)> = Vec::new();
+        for n in &nodes {
+            for k in Pdo::numbers(&n.device, true) {
+                if let Ok(Some(p)) = Pdo::of(&n.device, n.node, true, k)
+                    && p.valid
+                {
+                    let who = format!("{} TPDO {k}", n.name);
+                    if let Some((_, other)) = producers.iter().find(|(id, _)| *id == p.cob_id) {
+                        return Err(at(format!(
+                            "{who} and {other} both send on CAN id 0x{:03X}",
+                            p.cob_id
+                        )));
+                    }
+                    producers.push((p.cob_id, who));
+                }
+            }
         }
         Ok(Self {
             bitrate_kbit_s: file.bitrate_kbit_s,
@@ -144,6 +185,7 @@ impl Bus {
                 start_s: file.start_timeout_s,
             },
             heartbeat_lost_s: f64::from(file.heartbeat_lost_ms) / 1000.0,
+            sync_counter_overflow: overflow,
             nodes,
         })
     }
@@ -156,18 +198,22 @@ impl Bus {
     /// The cyclic traffic at `sync_hz` (a SYNC with its counter, the
     /// synchronous PDOs each way, every device's heartbeat).
     pub fn cyclic_load(&self, sync_hz: f64) -> Load {
+        let counter = self.sync_counter_overflow != 0;
         let mut frames = vec![LoadLine {
-            what: "SYNC (counter)".into(),
+            what: if counter { "SYNC (counter)" } else { "SYNC" }.into(),
             cob_id: cob::SYNC,
-            dlc: 1,
+            dlc: u8::from(counter),
             per_s: sync_hz,
         }];
         for n in &self.nodes {
             for transmit in [false, true] {
-                for k in 1..=4 {
+                for k in Pdo::numbers(&n.device, transmit) {
                     let Ok(Some(p)) = Pdo::of(&n.device, n.node, transmit, k) else {
                         continue;
                     };
+                    if !p.valid {
+                        continue;
+                    }
                     let every = f64::from(p.transmission_type.clamp(1, 240));
                     frames.push(LoadLine {
                         what: format!(
@@ -314,11 +360,51 @@ mod tests {
                 .replacen("DefaultValue=3\nPDOMapping=0\n\n[1A00sub1]", "DefaultValue=4\nPDOMapping=0\n\n[1A00sub1]", 1),
         )
         .unwrap();
-        let e = attempt(&text.replacen("\"hub-drive.eds\"", "\"long.eds\"", 1));
+        // It stops only what needs that PDO (the codec says so), not the bus.
+        let p = dir.join("bus.toml");
+        std::fs::write(&p, text.replacen("\"hub-drive.eds\"", "\"long.eds\"", 1)).unwrap();
+        let bus = Bus::load(&p).unwrap();
+        let left = bus.node("drive_left").unwrap();
+        let e = Pdo::of(&left.device, left.node, true, 1).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "long.eds: TPDO 1 (1A00) maps 96 bits: over a frame's 8 bytes"
+        );
+        // The SYNC counter: CiA 301's values, and every device able to take it.
+        let e = attempt(&text.replace("sync_counter_overflow = 240", "sync_counter_overflow = 1"));
         assert!(
-            e.contains(
-                "device drive_left: long.eds: TPDO 1 (1A00) maps 96 bits: over a frame's 8 bytes"
-            ),
+            e.contains("sync_counter_overflow = 1: CiA 301 allows 0 (no counter) or 2..=240"),
+            "{e}"
+        );
+        let brake = std::fs::read_to_string(dir.join("brake.eds")).unwrap();
+        let at = brake.find("[1019]").unwrap();
+        let end = at + brake[at..].find("\n\n").unwrap();
+        std::fs::write(dir.join("old-brake.eds"), format!("{}{}", &brake[..at], &brake[end..]))
+            .unwrap();
+        let e = attempt(&text.replace("\"brake.eds\"", "\"old-brake.eds\""));
+        assert!(
+            e.contains("device brake: old-brake.eds has no 0x1019 (synchronous counter overflow)"),
+            "{e}"
+        );
+        let no_counter = text
+            .replace("sync_counter_overflow = 240", "sync_counter_overflow = 0")
+            .replace("\"brake.eds\"", "\"old-brake.eds\"");
+        std::fs::write(&p, no_counter).unwrap();
+        let bus = Bus::load(&p).unwrap();
+        assert_eq!(bus.cyclic_load(100.0).frames[0].dlc, 0, "a SYNC without counter");
+        // Two devices sending on one CAN id.
+        let incl = std::fs::read_to_string(dir.join("inclinometer.eds")).unwrap();
+        std::fs::write(
+            dir.join("clash.eds"),
+            incl.replace("DefaultValue=$NODEID+0x180", "DefaultValue=0x191"),
+        )
+        .unwrap();
+        let e = attempt(&text.replace(
+            "name = \"incl2\"\nnode = 0x12\neds = \"inclinometer.eds\"",
+            "name = \"incl2\"\nnode = 0x12\neds = \"clash.eds\"",
+        ));
+        assert!(
+            e.contains("incl2 TPDO 1 and incl1 TPDO 1 both send on CAN id 0x191"),
             "{e}"
         );
         std::fs::remove_dir_all(&dir).ok();

@@ -1,18 +1,25 @@
 //! The master's boot of its devices (CiA 301 with CiA 302's order), sans-I/O:
 //! every node is reset (NMT reset communication) and its boot-up awaited,
 //! then over SDO its identity checked against its description (device type
-//! 0x1000, vendor and product 0x1018), its heartbeat set (0x1017), its PDOs
-//! mapped as its description has them (disabled, count cleared, entries,
-//! count, transmission type, event timer, enabled), its profile's settings
-//! written and read back (a drive's mode, its state machine to Operation
-//! enabled), and it is started (NMT start) and heard operational. Nodes
-//! boot side by side, each on its own SDO channel; the first failure of a
-//! node ends its boot with an error naming it and the object.
+//! 0x1000, vendor and product 0x1018, where the file gives them), its
+//! heartbeat set (0x1017), its SYNC counter overflow (0x1019, the bus's,
+//! where it has the object), a DCF's values written (`ParameterValue` of
+//! every writable object), its PDOs mapped as configured (disabled, count
+//! cleared, entries, count, transmission type, event timer, enabled; a PDO
+//! shipped disabled, mapping nothing or unusable is left disabled), its
+//! profile's settings written and read back (a drive's mode, target torque
+//! 0, its state machine to Operation enabled, each transition awaited on
+//! the statusword until a deadline), its scaling objects read (what the
+//! device says, not its file, is what the chair computes with), and it is
+//! started (NMT start) and heard operational. Nodes boot side by side,
+//! each on its own SDO channel; the first failure of a node ends its boot
+//! with an error naming it and the object.
 
 use crate::eds::Device;
 use crate::heartbeat::{self, Consumer};
 use crate::nmt::{self, State};
 use crate::pdo::{COB_ID_INVALID, Pdo, mapping_entry};
+use std::collections::BTreeMap;
 use crate::sdo::{Client, Done, Object, SdoError};
 use crate::{CanFrame, NodeId, cia402};
 
@@ -59,9 +66,27 @@ pub enum Step {
         value: i64,
         bytes: usize,
     },
+    /// Read `object` until it holds `expect`, every [`AWAIT_POLL_S`], for
+    /// at most `within_s` (a drive's state machine takes its time).
+    Await {
+        object: Object,
+        expect: Expect,
+        what: String,
+        within_s: f64,
+    },
+    /// Read `object` and keep what the device says (its scaling): the
+    /// node's report carries it, and the chair computes with it.
+    Read { object: Object, what: String },
     /// NMT start, then its heartbeat's word that it is operational.
     Start,
 }
+
+/// How often an awaited object is read again.
+pub const AWAIT_POLL_S: f64 = 0.01;
+
+/// How long a CiA 402 transition is awaited. CiA 402 sets no bound; 0.5 s
+/// is an assumption: ten times the 50 ms the strict simulated drives take.
+pub const DRIVE_TRANSITION_S: f64 = 0.5;
 
 /// What the master expects of a node and sets up at its boot.
 #[derive(Debug, Clone)]
@@ -72,6 +97,9 @@ pub struct NodeConfig {
     pub device: Device,
     /// Its producer heartbeat time (ms), written to 0x1017.
     pub heartbeat_ms: u16,
+    /// The SYNC counter's overflow written to 0x1019 (the bus's; 0: SYNCs
+    /// without a counter), where the device has the object.
+    pub sync_counter_overflow: u8,
     /// Profile steps after the PDOs and before the start.
     pub profile: Vec<Step>,
 }
@@ -80,22 +108,38 @@ const fn o(index: u16, sub: u8) -> Object {
     Object { index, sub }
 }
 
-/// A CiA 402 drive's profile steps: cyclic synchronous torque (mode 10,
-/// 0x6060, read back in 0x6061), then Shutdown, Switch on and Enable
-/// operation, each state read back in the statusword.
+/// A CiA 402 drive's profile steps: its rated and max torque read (the
+/// torque scale), cyclic synchronous torque (mode 10, 0x6060, awaited in
+/// 0x6061), target torque 0 (reset communication keeps 0x6071: a drive
+/// booted again would be enabled with its last command), then Shutdown,
+/// Switch on and Enable operation, each state awaited in the statusword.
 pub fn cst_drive_profile() -> Vec<Step> {
     use cia402::State::*;
     use cia402::controlword::*;
     let mut steps = vec![
+        Step::Read {
+            object: o(0x6076, 0),
+            what: "motor rated torque".into(),
+        },
+        Step::Read {
+            object: o(0x6072, 0),
+            what: "max torque".into(),
+        },
         Step::Write {
             object: o(0x6060, 0),
             value: 10,
             bytes: 1,
         },
-        Step::Check {
+        Step::Await {
             object: o(0x6061, 0),
             expect: Expect::Equals(10),
             what: "modes of operation display (cyclic synchronous torque)".into(),
+            within_s: DRIVE_TRANSITION_S,
+        },
+        Step::Write {
+            object: o(0x6071, 0),
+            value: 0,
+            bytes: 2,
         },
     ];
     for (word, state) in [
@@ -108,13 +152,26 @@ pub fn cst_drive_profile() -> Vec<Step> {
             value: i64::from(word),
             bytes: 2,
         });
-        steps.push(Step::Check {
+        steps.push(Step::Await {
             object: o(0x6041, 0),
             expect: Expect::Drive(state),
             what: "statusword".into(),
+            within_s: DRIVE_TRANSITION_S,
         });
     }
     steps
+}
+
+/// A sensor's profile: its scaling objects read (CiA 410's resolution
+/// 0x6000, CiA 404's decimal digits 0x6132 sub 1).
+pub fn read_profile(objects: &[(Object, &str)]) -> Vec<Step> {
+    objects
+        .iter()
+        .map(|&(object, what)| Step::Read {
+            object,
+            what: what.into(),
+        })
+        .collect()
 }
 
 /// Why a node's boot failed.
@@ -124,6 +181,12 @@ pub struct BootError {
     pub node: NodeId,
     pub object: Option<Object>,
     pub what: String,
+}
+
+/// The objects a DCF sets that the master writes in its own steps (the
+/// PDOs, the heartbeat, the SYNC counter), or that no device takes.
+fn written_elsewhere(object: Object) -> bool {
+    matches!(object.index, 0x1017 | 0x1019 | 0x1400..=0x1BFF)
 }
 
 impl std::fmt::Display for BootError {
@@ -152,26 +215,48 @@ pub fn steps(cfg: &NodeConfig) -> Vec<Step> {
             })
     };
     s.extend(identity(o(0x1000, 0), "device type"));
-    s.push(Step::Check {
-        object: o(0x1018, 1),
-        expect: Expect::Equals(i64::from(d.vendor_id)),
-        what: format!("vendor id ({})", d.file),
-    });
-    s.push(Step::Check {
-        object: o(0x1018, 2),
-        expect: Expect::Equals(i64::from(d.product_code)),
-        what: format!("product code ({})", d.file),
-    });
+    for (sub, id, what) in [
+        (1, d.vendor_id, "vendor id"),
+        (2, d.product_code, "product code"),
+    ] {
+        if let Some(v) = id {
+            s.push(Step::Check {
+                object: o(0x1018, sub),
+                expect: Expect::Equals(i64::from(v)),
+                what: format!("{what} ({})", d.file),
+            });
+        }
+    }
     s.push(Step::Write {
         object: o(0x1017, 0),
         value: i64::from(cfg.heartbeat_ms),
         bytes: 2,
     });
+    if d.entry(o(0x1019, 0)).is_some() {
+        s.push(Step::Write {
+            object: o(0x1019, 0),
+            value: i64::from(cfg.sync_counter_overflow),
+            bytes: 1,
+        });
+    }
+    // A DCF's values (python-canopen's `load_configuration`: every
+    // writable object with a value; the PDOs in their own steps).
+    for (object, e) in d.objects() {
+        if let (Some(v), true, false) = (
+            e.parameter_value,
+            e.access.writable(),
+            written_elsewhere(*object),
+        ) {
+            s.push(Step::Write {
+                object: *object,
+                value: v,
+                bytes: e.data_type.bits().map_or(4, |b| b.div_ceil(8) as usize),
+            });
+        }
+    }
     for transmit in [false, true] {
-        for n in 1..=4 {
-            if let Ok(Some(p)) = Pdo::of(d, cfg.node, transmit, n) {
-                s.extend(pdo_steps(d, &p));
-            }
+        for n in Pdo::numbers(d, transmit) {
+            s.extend(pdo_steps(d, cfg.node, transmit, n));
         }
     }
     s.extend(cfg.profile.iter().cloned());
@@ -179,18 +264,35 @@ pub fn steps(cfg: &NodeConfig) -> Vec<Step> {
     s
 }
 
-/// CiA 301's order for (re)mapping a PDO.
-fn pdo_steps(d: &Device, p: &Pdo) -> Vec<Step> {
-    let comm = Pdo::communication_index(p.transmit, p.number);
-    let map = Pdo::mapping_index(p.transmit, p.number);
+/// CiA 301's order for (re)mapping PDO `n`: disabled, its count cleared,
+/// its entries, its count, its transmission type and event timer, enabled.
+/// One configured disabled, mapping nothing, or that cannot be used (its
+/// description's error) is only disabled: a strict device refuses to
+/// enable an empty PDO, and a PDO nobody reads must not load the bus.
+fn pdo_steps(d: &Device, node: NodeId, transmit: bool, n: u16) -> Vec<Step> {
+    let comm = Pdo::communication_index(transmit, n);
     let write = |object, value: i64, bytes| Step::Write {
         object,
         value,
         bytes,
     };
-    let cob = i64::from(p.cob_id);
+    let p = match Pdo::of(d, node, transmit, n) {
+        Ok(Some(p)) if p.valid => p,
+        _ => {
+            // What the device holds after its reset, disabled (a strict
+            // device refuses a new CAN id while valid, not a disabling).
+            return match d.entry(o(comm, 1)).and_then(|e| e.default) {
+                Some(held) if held as u32 & COB_ID_INVALID == 0 => {
+                    let held = held as u32 & (0x7FF | crate::pdo::COB_ID_NO_RTR);
+                    vec![write(o(comm, 1), i64::from(held | COB_ID_INVALID), 4)]
+                }
+                _ => Vec::new(),
+            };
+        }
+    };
+    let map = Pdo::mapping_index(p.transmit, p.number);
     let mut s = vec![
-        write(o(comm, 1), cob | i64::from(COB_ID_INVALID), 4),
+        write(o(comm, 1), i64::from(p.cob_word_valid(false)), 4),
         write(o(map, 0), 0, 1),
     ];
     for (i, &(object, bits)) in p.mapping.entries.iter().enumerate() {
@@ -205,7 +307,7 @@ fn pdo_steps(d: &Device, p: &Pdo) -> Vec<Step> {
     if d.entry(o(comm, 5)).is_some() {
         s.push(write(o(comm, 5), i64::from(p.event_timer_ms), 2));
     }
-    s.push(write(o(comm, 1), cob, 4));
+    s.push(write(o(comm, 1), i64::from(p.cob_word_valid(true)), 4));
     s
 }
 
@@ -220,6 +322,10 @@ struct NodeBoot {
     heartbeat: Consumer,
     outcome: Option<Result<f64, BootError>>,
     reboots: u32,
+    /// An awaited object's next read (none in flight until then).
+    read_again_s: Option<f64>,
+    /// What [`Step::Read`] read.
+    read: BTreeMap<Object, i64>,
 }
 
 /// Boot-ups during its configuration after which a node is given up.
@@ -243,6 +349,8 @@ pub struct NodeReport {
     pub node: NodeId,
     /// From the reset to its start (s), or why it did not boot.
     pub outcome: Result<f64, BootError>,
+    /// The scaling objects read at its boot, as the device holds them.
+    pub read: BTreeMap<Object, i64>,
 }
 
 /// The boot of every node.
@@ -294,6 +402,8 @@ impl Boot {
                 heartbeat: Consumer::new(cfg.node, f64::INFINITY),
                 outcome: None,
                 reboots: 0,
+                read_again_s: None,
+                read: BTreeMap::new(),
                 cfg,
             })
             .collect();
@@ -320,6 +430,7 @@ impl Boot {
                     .outcome
                     .clone()
                     .unwrap_or_else(|| Err(n.error(None, "boot not finished".into()))),
+                read: n.read.clone(),
             })
             .collect()
     }
@@ -366,13 +477,16 @@ impl NodeBoot {
     fn advance(&mut self, now_s: f64, started_s: f64, out: &mut dyn FnMut(CanFrame)) {
         self.at += 1;
         self.since_s = now_s;
+        self.read_again_s = None;
         let request = match self.steps.get(self.at) {
             None => {
                 self.outcome = Some(Ok(now_s - started_s));
                 return;
             }
             Some(Step::AwaitBootUp) => return,
-            Some(Step::Check { object, .. }) => self.sdo.upload(*object, now_s),
+            Some(
+                Step::Check { object, .. } | Step::Await { object, .. } | Step::Read { object, .. },
+            ) => self.sdo.upload(*object, now_s),
             Some(Step::Write {
                 object,
                 value,
@@ -423,6 +537,7 @@ impl NodeBoot {
                         );
                     } else {
                         self.sdo = Client::new(self.cfg.node, self.sdo.timeout_s());
+                        self.read.clear();
                         self.at = 0;
                         self.advance(now_s, started_s, out);
                     }
@@ -449,6 +564,23 @@ impl NodeBoot {
                     );
                 }
             }
+            (Ok(Done::Uploaded { data, .. }), Some(Step::Await { expect, .. })) => {
+                if expect.holds(value_of(&data)) {
+                    self.advance(now_s, started_s, out);
+                } else {
+                    // Not there yet: read again (poll tells the deadline).
+                    self.read_again_s = Some(now_s + AWAIT_POLL_S);
+                }
+            }
+            (Ok(Done::Uploaded { object, data }), Some(Step::Read { .. })) => {
+                let signed = self
+                    .cfg
+                    .device
+                    .entry(object)
+                    .is_some_and(|e| e.data_type.signed());
+                self.read.insert(object, signed_value_of(&data, signed));
+                self.advance(now_s, started_s, out);
+            }
             (Ok(Done::Downloaded { .. }), Some(Step::Write { .. })) => {
                 self.advance(now_s, started_s, out)
             }
@@ -472,6 +604,29 @@ impl NodeBoot {
             return;
         }
         let waited = now_s - self.since_s;
+        match self.steps.get(self.at).cloned() {
+            Some(Step::Await {
+                object,
+                expect,
+                what,
+                within_s,
+            }) if self.read_again_s.is_some_and(|t| now_s >= t) => {
+                self.read_again_s = None;
+                if waited > within_s {
+                    self.fail(
+                        Some(object),
+                        format!("{what} not {expect} within {within_s:.2} s"),
+                    );
+                    return;
+                }
+                match self.sdo.upload(object, now_s) {
+                    Ok(frame) => out(frame),
+                    Err(e) => self.fail(sdo_object(&e), sdo_what(&e)),
+                }
+                return;
+            }
+            _ => {}
+        }
         match self.steps.get(self.at) {
             Some(Step::AwaitBootUp) if waited > times.boot_up_s => self.fail(
                 None,
@@ -519,6 +674,17 @@ fn value_of(data: &[u8]) -> i64 {
     let mut raw = [0u8; 8];
     raw[..data.len().min(8)].copy_from_slice(&data[..data.len().min(8)]);
     u64::from_le_bytes(raw) as i64
+}
+
+/// An uploaded value, sign-extended from its length where `signed`.
+fn signed_value_of(data: &[u8], signed: bool) -> i64 {
+    let v = value_of(data);
+    let bits = (data.len().min(8) * 8) as u32;
+    if signed && bits > 0 && bits < 64 && (v >> (bits - 1)) & 1 == 1 {
+        v | (-1i64 << bits)
+    } else {
+        v
+    }
 }
 
 #[cfg(test)]

@@ -13,6 +13,25 @@ use crate::{CanFrame, NodeId};
 
 /// The COB-ID's bit 31: the PDO is not valid (disabled).
 pub const COB_ID_INVALID: u32 = 0x8000_0000;
+/// Bit 30: no RTR allowed on this PDO (kept as the file ships it).
+pub const COB_ID_NO_RTR: u32 = 0x4000_0000;
+/// Bit 29: a 29-bit CAN id (the chair's bus has 11-bit ids only).
+pub const COB_ID_EXTENDED: u32 = 0x2000_0000;
+/// The bits an 11-bit COB-ID must leave clear (CANopenNode refuses a
+/// COB-ID with any of them, 0x3FFFF800).
+const COB_ID_BEYOND_11_BITS: u32 = 0x1FFF_F800;
+
+/// Whether `id` is one CiA 301 reserves for other services (NMT, SDO,
+/// heartbeat, LSS...), so no PDO may use it (CANopenNode's
+/// `CO_IS_RESTRICTED_CAN_ID`).
+pub fn restricted_can_id(id: u32) -> bool {
+    id <= 0x7F
+        || (0x101..=0x180).contains(&id)
+        || (0x581..=0x5FF).contains(&id)
+        || (0x601..=0x67F).contains(&id)
+        || (0x6E0..=0x6FF).contains(&id)
+        || id >= 0x701
+}
 
 /// Where one mapped object sits in a PDO's bytes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -73,10 +92,17 @@ impl Field {
 pub struct Pdo {
     /// Transmit (device to master) or receive.
     pub transmit: bool,
-    /// 1..=4.
-    pub number: u8,
-    /// Without [`COB_ID_INVALID`].
+    /// 1..=512.
+    pub number: u16,
+    /// The CAN id its frames carry (the COB-ID's 11 bits): frames are
+    /// matched on it.
     pub cob_id: u32,
+    /// The COB-ID as configured, flag bits and all ([`COB_ID_INVALID`],
+    /// [`COB_ID_NO_RTR`]): what the master writes back.
+    pub cob_word: u32,
+    /// Valid as configured (bit 31 clear) and mapping something: the
+    /// master enables it; otherwise it is left disabled.
+    pub valid: bool,
     /// 1..=240: synchronous, every n-th SYNC; 254/255 event-driven.
     pub transmission_type: u8,
     /// The event timer (ms, 0: none); on a receive PDO its deadline.
@@ -87,35 +113,86 @@ pub struct Pdo {
 
 impl Pdo {
     /// The communication parameter's index (0x1400.. receive, 0x1800.. transmit).
-    pub fn communication_index(transmit: bool, number: u8) -> u16 {
-        (if transmit { 0x1800 } else { 0x1400 }) + u16::from(number.saturating_sub(1))
+    pub fn communication_index(transmit: bool, number: u16) -> u16 {
+        (if transmit { 0x1800 } else { 0x1400 }) + number.saturating_sub(1)
     }
 
     /// The mapping parameter's index (0x1600.. receive, 0x1A00.. transmit).
-    pub fn mapping_index(transmit: bool, number: u8) -> u16 {
-        (if transmit { 0x1A00 } else { 0x1600 }) + u16::from(number.saturating_sub(1))
+    pub fn mapping_index(transmit: bool, number: u16) -> u16 {
+        (if transmit { 0x1A00 } else { 0x1600 }) + number.saturating_sub(1)
     }
 
-    /// PDO `number` of `device` as its description sets it up; `None` where
-    /// it has no such PDO. The COB-ID defaults to the predefined connection
-    /// set's for `node`.
+    /// The numbers of the PDOs `device` describes (a mapping parameter or
+    /// a communication parameter), receive or transmit, in order.
+    pub fn numbers(device: &Device, transmit: bool) -> Vec<u16> {
+        let mut n: Vec<u16> = device
+            .objects()
+            .filter_map(|(o, _)| {
+                let (comm, map) = (
+                    Self::communication_index(transmit, 1),
+                    Self::mapping_index(transmit, 1),
+                );
+                [comm, map]
+                    .into_iter()
+                    .find(|base| (*base..*base + 0x200).contains(&o.index))
+                    .map(|base| o.index - base + 1)
+            })
+            .collect();
+        n.dedup();
+        n.sort_unstable();
+        n.dedup();
+        n
+    }
+
+    /// PDO `number` of `device` as it is configured (a DCF's values, else
+    /// its defaults); `None` where it has no such PDO. A COB-ID not given
+    /// is the predefined connection set's for `node` (PDOs 1..=4; others
+    /// have none, so are disabled). Errors: a COB-ID the bus cannot carry
+    /// (a 29-bit id, bits beyond the 11-bit id, an id CiA 301 reserves),
+    /// a mapping that cannot be, both naming the object.
     pub fn of(
         device: &Device,
         node: NodeId,
         transmit: bool,
-        number: u8,
+        number: u16,
     ) -> Result<Option<Self>, EdsError> {
         let Some(mapping) = device.mapping(transmit, number)? else {
             return Ok(None);
         };
         let index = Self::communication_index(transmit, number);
-        let value = |sub| device.entry(Object { index, sub }).and_then(|e| e.default);
-        let default_cob = if transmit {
-            crate::cob::tpdo(number, node)
-        } else {
-            crate::cob::rpdo(number, node)
+        let value = |sub| device.value(Object { index, sub });
+        let kind = if transmit { "TPDO" } else { "RPDO" };
+        let err = |what: String| EdsError {
+            file: device.file.clone(),
+            what: format!("{kind} {number} ({index:04X}sub1): {what}"),
         };
-        let cob_id = value(1).map_or(default_cob, |v| v as u32 & !COB_ID_INVALID);
+        let predefined = match (transmit, u8::try_from(number)) {
+            (true, Ok(n @ 1..=4)) => Some(crate::cob::tpdo(n, node)),
+            (false, Ok(n @ 1..=4)) => Some(crate::cob::rpdo(n, node)),
+            _ => None,
+        };
+        let cob_word = match (value(1), predefined) {
+            (Some(v), _) => v as u32,
+            (None, Some(id)) => id,
+            (None, None) => COB_ID_INVALID,
+        };
+        let cob_id = cob_word & 0x7FF;
+        let configured_valid = cob_word & COB_ID_INVALID == 0;
+        if cob_word & COB_ID_EXTENDED != 0 {
+            return Err(err(format!(
+                "COB-ID 0x{cob_word:08X} is a 29-bit id; the bus has 11-bit ids"
+            )));
+        }
+        if cob_word & COB_ID_BEYOND_11_BITS != 0 {
+            return Err(err(format!(
+                "COB-ID 0x{cob_word:08X} has bits set beyond the 11-bit id"
+            )));
+        }
+        if configured_valid && restricted_can_id(cob_id) {
+            return Err(err(format!(
+                "COB-ID 0x{cob_word:08X}: CAN id 0x{cob_id:03X} is reserved by CiA 301"
+            )));
+        }
         let transmission_type = value(2).map_or(1, |v| v as u8);
         let event_timer_ms = value(5).map_or(0, |v| v as u16);
         let fields = fields(device, &mapping);
@@ -123,11 +200,23 @@ impl Pdo {
             transmit,
             number,
             cob_id,
+            cob_word,
+            valid: configured_valid && !mapping.entries.is_empty(),
             transmission_type,
             event_timer_ms,
             mapping,
             fields,
         }))
+    }
+
+    /// The COB-ID to write with the valid bit set as `valid` says, the
+    /// other flag bits as configured.
+    pub fn cob_word_valid(&self, valid: bool) -> u32 {
+        if valid {
+            self.cob_word & !COB_ID_INVALID
+        } else {
+            self.cob_word | COB_ID_INVALID
+        }
     }
 
     /// Its frame's data length: the mapping's bits in whole bytes.

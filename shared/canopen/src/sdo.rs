@@ -227,16 +227,20 @@ impl Client {
             index: u16::from_le_bytes([p[1], p[2]]),
             sub: p[3],
         };
+        let cs = p[0];
+        if cs == ABORT {
+            // An abort ends the one transfer in flight, whatever object it
+            // names: a server that cannot parse a request aborts with its
+            // own multiplexer (often 0), and waiting would only time out.
+            self.pending = None;
+            let code = u32::from_le_bytes([p[4], p[5], p[6], p[7]]);
+            return Some((Err(SdoError::Abort { node, object, code }), None));
+        }
         if answered != object {
             // An answer to another transfer (a late one): not ours; keep waiting.
             return None;
         }
         self.pending = None;
-        let cs = p[0];
-        if cs == ABORT {
-            let code = u32::from_le_bytes([p[4], p[5], p[6], p[7]]);
-            return Some((Err(SdoError::Abort { node, object, code }), None));
-        }
         let out = match (pending, cs >> 5) {
             (Pending::Download(..), 3) => Ok(Done::Downloaded { object }),
             (Pending::Upload(..), 2) if cs & 0x02 != 0 => {
@@ -301,6 +305,34 @@ mod tests {
 
     fn answer(bytes: [u8; 8]) -> CanFrame {
         CanFrame::new(0x580 + u32::from(NODE), &bytes)
+    }
+
+    /// Issue 34, deviation 7: a server that aborts naming another object
+    /// (CANopenNode answers a request it cannot parse with its own
+    /// multiplexer) ends the transfer at once; it used to be dropped, and
+    /// the client waited for its timeout.
+    #[test]
+    fn an_abort_naming_another_object_ends_the_transfer_in_flight() {
+        let mut c = client();
+        c.upload(IDENTITY_VENDOR, 0.0).unwrap();
+        let abort = answer([0x80, 0x00, 0x00, 0x00, 0x01, 0x00, 0x04, 0x05]);
+        let (done, reply) = c.on_frame(&abort).expect("the abort is this transfer's");
+        assert_eq!(
+            done,
+            Err(SdoError::Abort {
+                node: NodeId::new(NODE).unwrap(),
+                object: IDENTITY_VENDOR,
+                code: 0x0504_0001
+            })
+        );
+        assert!(reply.is_none() && !c.busy(), "no abort answers an abort");
+        // A late answer naming another object is still not ours.
+        c.upload(IDENTITY_VENDOR, 0.0).unwrap();
+        assert!(
+            c.on_frame(&answer([0x43, 0x00, 0x10, 0, 1, 2, 3, 4]))
+                .is_none()
+        );
+        assert!(c.busy());
     }
 
     #[test]

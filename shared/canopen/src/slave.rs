@@ -7,10 +7,21 @@
 //! transmit PDOs on SYNC. Sans-I/O: frames and time in, frames and events
 //! out. What the device does with its objects (a drive's torque, its
 //! state machine) is the caller's.
+//!
+//! It is as strict as CANopenNode (`301/CO_SYNC.c`, `301/CO_PDO.c`), so
+//! the master is tested against what a strict device refuses: a SYNC
+//! whose length is not what 0x1019 says is dropped with EMCY 0x8240;
+//! 0x1019 takes 0 or 2..=240, and only while 0x1006 is 0; a PDO's COB-ID
+//! keeps bits 11..=29 clear, avoids CiA 301's reserved ids, changes its
+//! CAN id only while disabled and is enabled only with something mapped;
+//! a mapping changes only while its PDO is disabled, its entries only
+//! while its count is 0, each entry an existing, mappable object of at
+//! least its length, whole bytes, within 8 bytes in all.
 
 use crate::eds::{Access, DataType, Device};
 use crate::nmt::{self, State};
-use crate::pdo::{COB_ID_INVALID, Field, Pdo, layout};
+use crate::emcy::Emergency;
+use crate::pdo::{COB_ID_INVALID, Field, Pdo, layout, restricted_can_id};
 use crate::sdo::Object;
 use crate::{CanFrame, NodeId, cob};
 use std::collections::BTreeMap;
@@ -34,7 +45,7 @@ pub enum Event {
     /// from [`Slave::sync_frames`] once the application has updated its objects.
     Sync { counter: Option<u8> },
     /// Receive PDO `n` arrived and its objects were written.
-    Rpdo(u8),
+    Rpdo(u16),
     /// An SDO download wrote this object.
     Written(Object),
 }
@@ -51,7 +62,12 @@ pub mod abort {
     pub const LENGTH_MISMATCH: u32 = 0x0607_0010;
     pub const NO_SUB: u32 = 0x0609_0011;
     pub const INVALID_VALUE: u32 = 0x0609_0030;
+    /// Data cannot be transferred because of the device's present state.
+    pub const DEVICE_STATE: u32 = 0x0800_0022;
 }
+
+/// The EMCY error code of a SYNC of the wrong length (CiA 301 Table 21).
+pub const EMCY_SYNC_LENGTH: u16 = 0x8240;
 
 #[derive(Debug, Clone)]
 pub struct Slave {
@@ -67,6 +83,8 @@ pub struct Slave {
     allowed: BTreeMap<Object, Vec<i64>>,
     /// A download to this object is answered with this abort (fault injection).
     refusals: BTreeMap<Object, u32>,
+    /// A SYNC of the wrong length was told (EMCY) and no right one since.
+    sync_length_told: bool,
 }
 
 fn bytes_of(t: DataType) -> Option<usize> {
@@ -112,6 +130,7 @@ impl Slave {
             syncs: 0,
             allowed: BTreeMap::new(),
             refusals: BTreeMap::new(),
+            sync_length_told: false,
         };
         s.rebuild_pdos();
         s
@@ -212,7 +231,30 @@ impl Slave {
             return self.on_nmt(p, now_s, out);
         }
         if f.id == cob::SYNC {
-            if state != State::Operational || p.len() > 1 {
+            if state == State::Stopped {
+                return None;
+            }
+            // A counter exactly where 0x1019 asks for one (CO_SYNC.c).
+            let overflow = self.get(o(0x1019, 0)).unwrap_or(0);
+            let expected = usize::from(overflow != 0);
+            if p.len() != expected {
+                if !self.sync_length_told {
+                    self.sync_length_told = true;
+                    let mut vendor = [0u8; 5];
+                    vendor[0] = p.len() as u8;
+                    out(Emergency {
+                        node: self.node,
+                        code: EMCY_SYNC_LENGTH,
+                        // Generic and communication error.
+                        register: 0x11,
+                        vendor,
+                    }
+                    .frame());
+                }
+                return None;
+            }
+            self.sync_length_told = false;
+            if state != State::Operational {
                 return None;
             }
             self.syncs = self.syncs.wrapping_add(1);
@@ -376,12 +418,57 @@ impl Slave {
         {
             return Err(abort::INVALID_VALUE);
         }
+        self.check_sync_write(object, value)?;
+        self.check_cob_write(object, value)?;
         self.check_pdo_write(object, value)?;
         self.set(object, value);
-        if matches!(object.index, 0x1400..=0x1403 | 0x1800..=0x1803)
-            || matches!(object.index, 0x1600..=0x1603 | 0x1A00..=0x1A03) && object.sub == 0
+        if matches!(object.index, 0x1400..=0x15FF | 0x1800..=0x19FF)
+            || matches!(object.index, 0x1600..=0x17FF | 0x1A00..=0x1BFF) && object.sub == 0
         {
             self.rebuild_pdos();
+        }
+        Ok(())
+    }
+
+    /// The SYNC counter's overflow: 0 (no counter) or 2..=240, written
+    /// only while no communication cycle period runs (CO_SYNC.c).
+    fn check_sync_write(&self, object: Object, value: i64) -> Result<(), u32> {
+        if object != o(0x1019, 0) {
+            return Ok(());
+        }
+        if value == 1 || value > 240 {
+            return Err(abort::INVALID_VALUE);
+        }
+        if self.get(o(0x1006, 0)).unwrap_or(0) != 0 {
+            return Err(abort::DEVICE_STATE);
+        }
+        Ok(())
+    }
+
+    /// A PDO's COB-ID (sub 1 of 0x1400.., 0x1800..) as CO_PDO.c takes it.
+    fn check_cob_write(&self, object: Object, value: i64) -> Result<(), u32> {
+        let (transmit, number) = match object.index {
+            i @ 0x1400..=0x15FF => (false, i - 0x1400 + 1),
+            i @ 0x1800..=0x19FF => (true, i - 0x1800 + 1),
+            _ => return Ok(()),
+        };
+        if object.sub != 1 {
+            return Ok(());
+        }
+        let new = value as u32;
+        let old = self.get(object).map_or(COB_ID_INVALID, |v| v as u32);
+        let valid = |c: u32| c & COB_ID_INVALID == 0;
+        if new & 0x3FFF_F800 != 0 {
+            return Err(abort::INVALID_VALUE);
+        }
+        if valid(new) {
+            let count = self
+                .get(o(Pdo::mapping_index(transmit, number), 0))
+                .unwrap_or(0);
+            let moved = valid(old) && old & 0x7FF != new & 0x7FF;
+            if restricted_can_id(new & 0x7FF) || moved || count == 0 {
+                return Err(abort::INVALID_VALUE);
+            }
         }
         Ok(())
     }
@@ -391,8 +478,8 @@ impl Slave {
     /// entries that map existing, mappable objects within 8 bytes.
     fn check_pdo_write(&self, object: Object, value: i64) -> Result<(), u32> {
         let (transmit, number) = match object.index {
-            i @ 0x1600..=0x1603 => (false, (i - 0x1600) as u8 + 1),
-            i @ 0x1A00..=0x1A03 => (true, (i - 0x1A00) as u8 + 1),
+            i @ 0x1600..=0x17FF => (false, i - 0x1600 + 1),
+            i @ 0x1A00..=0x1BFF => (true, i - 0x1A00 + 1),
             _ => return Ok(()),
         };
         let comm = Pdo::communication_index(transmit, number);
@@ -410,11 +497,14 @@ impl Slave {
             })
             .unwrap_or(0);
         if object.sub != 0 {
-            return if count_now == 0 {
-                Ok(())
-            } else {
-                Err(abort::UNSUPPORTED_ACCESS)
-            };
+            if count_now != 0 {
+                return Err(abort::UNSUPPORTED_ACCESS);
+            }
+            // Each entry is checked as it is written (CO_PDO.c's PDOconfigMap).
+            return self.entry_bits(value as u32).map(|_| ());
+        }
+        if value > 64 {
+            return Err(abort::PDO_TOO_LONG);
         }
         let mut bits = 0;
         for sub in 1..=value.clamp(0, 64) as u8 {
@@ -423,29 +513,57 @@ impl Slave {
                     index: object.index,
                     sub,
                 })
-                .ok_or(abort::NO_SUB)? as u32;
-            let mapped = Object {
-                index: (raw >> 16) as u16,
-                sub: (raw >> 8) as u8,
-            };
-            let target = self.objects.get(&mapped).ok_or(abort::NO_OBJECT)?;
-            if !target.mappable || target.data_type.bits() != Some(raw & 0xFF) {
-                return Err(abort::NOT_MAPPABLE);
-            }
-            bits += raw & 0xFF;
+                .ok_or(abort::PDO_TOO_LONG)? as u32;
+            bits += self.entry_bits(raw)?;
         }
         if bits > 64 {
             return Err(abort::PDO_TOO_LONG);
         }
+        if value > 0 && bits == 0 {
+            return Err(abort::INVALID_VALUE);
+        }
         Ok(())
+    }
+
+    /// A mapping entry's length, if it can be mapped: 0 (nothing), a dummy
+    /// (a data type's index), or an existing, mappable object at most its
+    /// length, in whole bytes.
+    fn entry_bits(&self, raw: u32) -> Result<u32, u32> {
+        let bits = raw & 0xFF;
+        let mapped = Object {
+            index: (raw >> 16) as u16,
+            sub: (raw >> 8) as u8,
+        };
+        if bits > 64 {
+            return Err(abort::PDO_TOO_LONG);
+        }
+        if mapped.index < 0x20 && mapped.sub == 0 {
+            return Ok(bits);
+        }
+        let target = self.objects.get(&mapped).ok_or_else(|| self.missing(mapped))?;
+        let size = target.data_type.bits().unwrap_or(0);
+        if !target.mappable || bits > size || !bits.is_multiple_of(8) {
+            return Err(abort::NOT_MAPPABLE);
+        }
+        Ok(bits)
     }
 
     /// The PDOs as the dictionary now sets them up (valid ones only).
     fn rebuild_pdos(&mut self) {
         let mut rpdos = Vec::new();
         let mut tpdos = Vec::new();
-        for transmit in [false, true] {
-            for number in 1..=4u8 {
+        let mut numbers: Vec<(bool, u16)> = self
+            .objects
+            .keys()
+            .filter_map(|o| match (o.index, o.sub) {
+                (i @ 0x1400..=0x15FF, 1) => Some((false, i - 0x1400 + 1)),
+                (i @ 0x1800..=0x19FF, 1) => Some((true, i - 0x1800 + 1)),
+                _ => None,
+            })
+            .collect();
+        numbers.sort_unstable();
+        for (transmit, number) in numbers {
+            {
                 if let Some(p) = self.live_pdo(transmit, number) {
                     if transmit {
                         tpdos.push(p);
@@ -459,7 +577,7 @@ impl Slave {
         self.tpdos = tpdos;
     }
 
-    fn live_pdo(&self, transmit: bool, number: u8) -> Option<Pdo> {
+    fn live_pdo(&self, transmit: bool, number: u16) -> Option<Pdo> {
         let comm = Pdo::communication_index(transmit, number);
         let map = Pdo::mapping_index(transmit, number);
         let get = |index, sub| self.get(Object { index, sub });
@@ -485,6 +603,8 @@ impl Slave {
             transmit,
             number,
             cob_id: cob & 0x7FF,
+            cob_word: cob,
+            valid: true,
             transmission_type: get(comm, 2).map_or(1, |v| v as u8),
             event_timer_ms: get(comm, 5).map_or(0, |v| v as u16),
             mapping,
@@ -517,6 +637,10 @@ impl Slave {
     }
 }
 
+const fn o(index: u16, sub: u8) -> Object {
+    Object { index, sub }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -527,10 +651,6 @@ mod tests {
         let text = std::fs::read_to_string(path).unwrap();
         let node = NodeId::new(1).unwrap();
         Slave::new(&Device::parse("hub-drive.eds", &text, node).unwrap(), node)
-    }
-
-    fn o(index: u16, sub: u8) -> Object {
-        Object { index, sub }
     }
 
     /// One SDO request's answer (cs, data bytes 4..8).
@@ -585,11 +705,97 @@ mod tests {
             let b = raw.to_le_bytes();
             [0x23, 0x00, 0x1A, 1, b[0], b[1], b[2], b[3]]
         };
-        assert_eq!(ask(&mut s, entry(0x6076_0020)).0, 0x60);
         assert_eq!(
-            ask(&mut s, [0x2F, 0x00, 0x1A, 0, 1, 0, 0, 0]),
+            ask(&mut s, entry(0x6076_0020)),
             (0x80, abort::NOT_MAPPABLE),
-            "the rated torque is not mappable"
+            "the rated torque is not mappable: refused as the entry is written"
+        );
+        assert_eq!(
+            ask(&mut s, entry(0x6064_0028)),
+            (0x80, abort::NOT_MAPPABLE),
+            "40 bits of a 32-bit object"
+        );
+    }
+
+    fn write(s: &mut Slave, index: u16, sub: u8, value: u32, bytes: u8) -> (u8, u32) {
+        let i = index.to_le_bytes();
+        let v = value.to_le_bytes();
+        let cs = 0x23 | ((4 - bytes) << 2);
+        ask(s, [cs, i[0], i[1], sub, v[0], v[1], v[2], v[3]])
+    }
+
+    /// What CANopenNode refuses, this device refuses (issue 34).
+    #[test]
+    fn a_strict_device_refuses_what_canopennode_refuses() {
+        let mut s = drive();
+        s.boot(true, 0.0, &mut |_| {});
+        // 0x1019: 0 or 2..=240, and only while 0x1006 is 0.
+        assert_eq!(write(&mut s, 0x1019, 0, 1, 1), (0x80, abort::INVALID_VALUE));
+        assert_eq!(write(&mut s, 0x1019, 0, 241, 1), (0x80, abort::INVALID_VALUE));
+        assert_eq!(write(&mut s, 0x1019, 0, 240, 1).0, 0x60);
+        // A PDO's COB-ID: no bits 11..=29, no reserved id, no new CAN id
+        // while valid, not enabled with nothing mapped.
+        assert_eq!(
+            write(&mut s, 0x1800, 1, 0x0000_0981, 4),
+            (0x80, abort::INVALID_VALUE),
+            "bit 11"
+        );
+        assert_eq!(
+            write(&mut s, 0x1800, 1, 0x0000_0182, 4),
+            (0x80, abort::INVALID_VALUE),
+            "a new CAN id while valid"
+        );
+        assert_eq!(write(&mut s, 0x1800, 1, 0x4000_0181, 4).0, 0x60, "bit 30 is kept");
+        assert_eq!(write(&mut s, 0x1800, 1, 0x8000_0181, 4).0, 0x60, "disabled");
+        assert_eq!(
+            write(&mut s, 0x1800, 1, 0x0000_0701, 4),
+            (0x80, abort::INVALID_VALUE),
+            "a heartbeat's id"
+        );
+        assert_eq!(write(&mut s, 0x1A00, 0, 0, 1).0, 0x60);
+        assert_eq!(
+            write(&mut s, 0x1800, 1, 0x0000_0182, 4),
+            (0x80, abort::INVALID_VALUE),
+            "nothing mapped"
+        );
+        assert_eq!(
+            write(&mut s, 0x1A00, 0, 1, 1).0,
+            0x60,
+            "its first entry, still there, maps the statusword"
+        );
+        assert_eq!(write(&mut s, 0x1800, 1, 0x0000_0182, 4).0, 0x60, "a new id, enabled");
+        assert_eq!(s.tpdos[0].cob_id, 0x182);
+    }
+
+    /// A SYNC of the length 0x1019 does not ask for is dropped and told
+    /// once by EMCY 0x8240 (CO_SYNC.c).
+    #[test]
+    fn a_sync_of_the_wrong_length_is_dropped_and_told_once() {
+        let mut s = drive();
+        s.boot(true, 0.0, &mut |_| {});
+        s.on_frame(&CanFrame::new(0, &[0x01, 0x01]), 0.0, &mut |_| {});
+        let mut out = Vec::new();
+        let with_counter = CanFrame::new(0x080, &[7]);
+        assert_eq!(s.on_frame(&with_counter, 0.01, &mut |f| out.push(f)), None);
+        assert_eq!(s.on_frame(&with_counter, 0.02, &mut |f| out.push(f)), None);
+        assert_eq!(out.len(), 1, "told once");
+        let e = Emergency::parse(&out[0], s.node()).unwrap();
+        assert_eq!((e.code, e.vendor[0]), (EMCY_SYNC_LENGTH, 1));
+        let plain = CanFrame::new(0x080, &[]);
+        assert_eq!(
+            s.on_frame(&plain, 0.03, &mut |_| {}),
+            Some(Event::Sync { counter: None })
+        );
+        // With 0x1019 = 240 (written in pre-operational) only a counter does.
+        s.on_frame(&CanFrame::new(0, &[0x80, 0x01]), 0.04, &mut |_| {});
+        write(&mut s, 0x1019, 0, 240, 1);
+        s.on_frame(&CanFrame::new(0, &[0x01, 0x01]), 0.05, &mut |_| {});
+        out.clear();
+        assert_eq!(s.on_frame(&plain, 0.06, &mut |f| out.push(f)), None);
+        assert_eq!(out.len(), 1, "told again after a right one");
+        assert_eq!(
+            s.on_frame(&with_counter, 0.07, &mut |_| {}),
+            Some(Event::Sync { counter: Some(7) })
         );
     }
 

@@ -46,6 +46,7 @@ fn configs() -> Vec<NodeConfig> {
             node: id(n),
             device: description(file, id(n)),
             heartbeat_ms: 100,
+            sync_counter_overflow: 240,
             profile: if drive { cst_drive_profile() } else { vec![] },
         })
         .collect()
