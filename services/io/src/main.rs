@@ -213,9 +213,19 @@ impl CanCycle {
         let mut can = can;
         let started = Instant::now();
         let mut gateway = Gateway::new(codec);
-        for r in io_cycle::boot(&clock, &mut can, &bus, &mut gateway)? {
+        let mut bus = bus;
+        for r in io_cycle::boot(&clock, &mut can, &mut bus, &mut gateway)? {
             if let Ok(s) = r.outcome {
                 tracing::debug!(device = %r.name, node = r.node.get(), boot_s = s, "device booted");
+            }
+            // A device whose scale is not its file's is computed with as it
+            // says; told, since its file is then wrong.
+            let file = bus.node(&r.name).map(|n| &n.device);
+            for (object, v) in &r.read {
+                let default = file.and_then(|d| d.entry(*object)).and_then(|e| e.default);
+                if default != Some(*v) {
+                    tracing::info!(device = %r.name, %object, read = v, file_default = ?default, "device scaling differs from its description; using the device's");
+                }
             }
         }
         tracing::info!(

@@ -1,6 +1,6 @@
 //! From messages to a cycle's frames and back.
 
-use crate::{BusEvent, BusMonitor, Codec, ErrorCounters, Signal, sync_counter};
+use crate::{BusEvent, BusMonitor, Codec, ErrorCounters, Signal};
 use msgs::{CanFrame, Header, Message, MotorCommand, SensorSample, SensorStatus};
 
 /// What a drive reports beside its position: its CiA 402 statusword and
@@ -261,6 +261,13 @@ impl Gateway {
         }
     }
 
+    /// Compute with what the devices of `bus` said at boot (their scaling
+    /// objects): the codec made again from it.
+    pub fn rescale(&mut self, bus: &canopen::bus::Bus) -> Result<(), String> {
+        self.codec = self.codec.rescaled(bus)?;
+        Ok(())
+    }
+
     /// Begin cycle `tick` (acquired at `stamp_ns`): the frames to send, a
     /// TIME before the SYNC where the ticks do not follow on (io's first
     /// cycle, a restart, skipped ticks), so the devices know the gap.
@@ -281,7 +288,7 @@ impl Gateway {
         let sync = self
             .codec
             .encode(&Signal::Sync {
-                counter: sync_counter(tick),
+                counter: self.codec.sync_counter(tick),
             })
             .expect("a counter always encodes");
         [time, Some(sync)]

@@ -14,18 +14,22 @@ use serde::{Deserialize, Serialize};
 pub const TIME_COB_ID: u32 = 0x100;
 /// The SYNC object's COB-ID.
 pub const SYNC_COB_ID: u32 = canopen::cob::SYNC;
-/// The SYNC counter's overflow value (CiA 301 0x1019; 240 is the largest).
-const SYNC_OVERFLOW: u64 = 240;
 const MS_PER_DAY: u64 = 86_400_000;
 
-/// The SYNC counter of `tick` (1..=240).
-pub fn sync_counter(tick: u64) -> u8 {
-    (tick % SYNC_OVERFLOW) as u8 + 1
+/// The SYNC counter of `tick` for a counter that overflows at `overflow`
+/// (CiA 301 0x1019: 1..=overflow); 0, no counter, where `overflow` is 0.
+pub fn sync_counter(tick: u64, overflow: u8) -> u8 {
+    if overflow == 0 {
+        0
+    } else {
+        (tick % u64::from(overflow)) as u8 + 1
+    }
 }
 
 /// A decoded frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Signal {
+    /// A SYNC; `counter` 0 where the bus's SYNCs carry none.
     Sync {
         counter: u8,
     },
@@ -185,6 +189,13 @@ struct Brake {
 #[derive(Debug, Clone)]
 pub struct Codec {
     period_ms: f64,
+    /// The SYNC counter's overflow (0: SYNCs without a counter).
+    sync_overflow: u8,
+    /// What it was made with, to be made again with what the devices said
+    /// at boot ([`Self::rescaled`]).
+    params: CanParams,
+    rate_hz: f64,
+    commanded_max_nm: f64,
     /// Every device of the bus (name, node id), for the monitor.
     nodes: Vec<(String, canopen::NodeId)>,
     /// Where the drives and the brake are among them.
@@ -216,23 +227,34 @@ fn mapped(
     object: Object,
     what: &str,
 ) -> Result<(Pdo, Field), String> {
-    for k in 1..=4 {
-        if let Some(p) = Pdo::of(&n.device, n.node, transmit, k).map_err(|e| e.to_string())?
-            && let Some(f) = p.field(object).copied()
-        {
-            return Ok((p, f));
+    // A PDO that cannot be used matters only if nothing else maps it.
+    let mut unusable = Vec::new();
+    for k in Pdo::numbers(&n.device, transmit) {
+        match Pdo::of(&n.device, n.node, transmit, k) {
+            Ok(Some(p)) if p.valid => {
+                if let Some(f) = p.field(object).copied() {
+                    return Ok((p, f));
+                }
+            }
+            Ok(_) => {}
+            Err(e) => unusable.push(e.to_string()),
         }
     }
-    Err(format!(
-        "{}: object {object} ({what}) is mapped on no {}PDO",
+    let mut e = format!(
+        "{}: object {object} ({what}) is mapped on no enabled {}PDO",
         n.name,
         if transmit { "T" } else { "R" }
-    ))
+    );
+    if !unusable.is_empty() {
+        e += &format!(" (unusable: {})", unusable.join("; "));
+    }
+    Err(e)
 }
 
-fn default_of(d: &Device, object: Object, what: &str) -> Result<i64, String> {
-    d.entry(object)
-        .and_then(|e| e.default)
+/// What `object` holds: as read from the device at boot, a DCF's value,
+/// else its file's default.
+fn value_of(d: &Device, object: Object, what: &str) -> Result<i64, String> {
+    d.value(object)
         .ok_or_else(|| format!("{}: object {object} ({what}) has no value", d.file))
 }
 
@@ -296,12 +318,11 @@ fn drive(n: &NodeConfig) -> Result<Drive, String> {
             n.name
         )
     })?;
-    let rated_mnm = default_of(&n.device, o(0x6076, 0), "motor rated torque")?;
+    let rated_mnm = value_of(&n.device, o(0x6076, 0), "motor rated torque")?;
     let step_nm = rated_mnm as f64 / 1e6;
     let max_per_mille = n
         .device
-        .entry(o(0x6072, 0))
-        .and_then(|e| e.default)
+        .value(o(0x6072, 0))
         .map_or(field_max(&target), |v| v as f64);
     let max_nm = max_per_mille * step_nm;
     if max_nm.is_nan() || max_nm <= 0.0 || max_per_mille > field_max(&target) {
@@ -355,7 +376,7 @@ impl Codec {
     ) -> Result<Self, String> {
         let torque_sensor = |name| -> Result<Scaled, String> {
             let n = node(bus, name)?;
-            let digits = default_of(&n.device, o(0x6132, 1), "AI decimal digits PV")?;
+            let digits = value_of(&n.device, o(0x6132, 1), "AI decimal digits PV")?;
             scaled(
                 n,
                 o(0x7130, 1),
@@ -367,7 +388,7 @@ impl Codec {
         };
         let inclinometer = |name| -> Result<Scaled, String> {
             let n = node(bus, name)?;
-            let resolution = default_of(&n.device, o(0x6000, 0), "resolution")?;
+            let resolution = value_of(&n.device, o(0x6000, 0), "resolution")?;
             scaled(
                 n,
                 o(0x6010, 0),
@@ -399,6 +420,10 @@ impl Codec {
         let at = |name: &str| bus.nodes.iter().position(|n| n.name == name).unwrap_or(0);
         Ok(Self {
             period_ms: 1000.0 / rate_hz,
+            sync_overflow: bus.sync_counter_overflow,
+            params: p.clone(),
+            rate_hz,
+            commanded_max_nm,
             nodes: bus.nodes.iter().map(|n| (n.name.clone(), n.node)).collect(),
             drive_at: [at("drive_left"), at("drive_right")],
             brake_at: at("brake"),
@@ -413,6 +438,22 @@ impl Codec {
             incl: [inclinometer("incl1")?, inclinometer("incl2")?],
             brake: Brake { pdo, field },
         })
+    }
+
+    /// The codec of `bus` as its devices' boot found them (the scaling
+    /// objects they hold, where they differ from their files).
+    pub fn rescaled(&self, bus: &Bus) -> Result<Self, String> {
+        Self::new(bus, &self.params, self.rate_hz, self.commanded_max_nm)
+    }
+
+    /// The counter of the SYNC of `tick` (0 where SYNCs carry none).
+    pub fn sync_counter(&self, tick: u64) -> u8 {
+        sync_counter(tick, self.sync_overflow)
+    }
+
+    /// The SYNC counter's overflow (0: none).
+    pub fn sync_overflow(&self) -> u8 {
+        self.sync_overflow
     }
 
     /// The master's watch over the bus's devices in operation.
@@ -490,7 +531,16 @@ impl Codec {
             Ok(frame_of(p, &[(*f, i64::from(v))]))
         };
         match *s {
-            Signal::Sync { counter } => Ok(CanFrame::new(SYNC_COB_ID, &[counter])),
+            Signal::Sync { counter } => match (self.sync_overflow, counter) {
+                (0, 0) => Ok(CanFrame::new(SYNC_COB_ID, &[])),
+                (n, c) if n != 0 && (1..=n).contains(&c) => {
+                    Ok(CanFrame::new(SYNC_COB_ID, &[counter]))
+                }
+                (n, c) => Err(EncodeError::OutOfRange {
+                    value: f64::from(c),
+                    range: f64::from(n),
+                }),
+            },
             Signal::Time { tick } => {
                 let total_ms = (tick as f64 * self.period_ms).round() as u64;
                 let ms = ((total_ms % MS_PER_DAY) as u32).to_le_bytes();
@@ -553,9 +603,13 @@ impl Codec {
             ranged(sc.field.read(d) as f64 * sc.step, sc.range)
         };
         if id == SYNC_COB_ID {
+            if self.sync_overflow == 0 {
+                dlc(0)?;
+                return Ok(Signal::Sync { counter: 0 });
+            }
             dlc(1)?;
             let counter = d[0];
-            if !(1..=SYNC_OVERFLOW as u8).contains(&counter) {
+            if !(1..=self.sync_overflow).contains(&counter) {
                 return Err(DecodeError::OutOfRange {
                     id,
                     value: f64::from(counter),

@@ -125,9 +125,10 @@ fn frames_are_the_pdos_the_descriptions_map() {
     // A day and 10 ms in: 10 ms after midnight of day 1.
     let f = c.encode(&Signal::Time { tick: 8_640_001 }).unwrap();
     assert_eq!((f.id, f.payload()), (0x100, &[10, 0, 0, 0, 1, 0][..]));
-    assert_eq!(sync_counter(0), 1);
-    assert_eq!(sync_counter(239), 240);
-    assert_eq!(sync_counter(240), 1);
+    assert_eq!(sync_counter(0, 240), 1);
+    assert_eq!(sync_counter(239, 240), 240);
+    assert_eq!(sync_counter(240, 240), 1);
+    assert_eq!(sync_counter(240, 0), 0, "no counter");
 }
 
 #[test]
@@ -431,6 +432,66 @@ fn a_bus_that_does_not_fit_the_chair_is_told_why() {
         Codec::new(shipped_bus(), &p, 100.0, 60.0).unwrap_err(),
         "safety.motor_torque_max_nm = 60 exceeds what drive_left accepts (max torque 0x6072: 50 N m)"
     );
+}
+
+/// Issue 34, deviation 6: the torque scale the drive said at boot (0x6076,
+/// 0x6072 read over SDO) is the one commands are sent in, not its file's.
+#[test]
+fn commands_go_in_the_scale_the_drive_said_at_boot() {
+    let c = codec();
+    let command = |c: &Codec| {
+        let f = c
+            .encode(&Signal::CommandRight {
+                controlword: 0x0F,
+                nm: 10.0,
+            })
+            .unwrap();
+        i16::from_le_bytes([f.payload()[2], f.payload()[3]])
+    };
+    assert_eq!(command(&c), 1000, "10 N m at the file's 0.01 N m per mille");
+    let mut bus = shipped_bus().clone();
+    let o = |index| canopen::sdo::Object { index, sub: 0 };
+    let right = bus
+        .nodes
+        .iter_mut()
+        .find(|n| n.name == "drive_right")
+        .unwrap();
+    right.device.set_read(o(0x6076), 20_000).unwrap();
+    right.device.set_read(o(0x6072), 2_500).unwrap();
+    let rescaled = c.rescaled(&bus).unwrap();
+    assert_eq!(
+        command(&rescaled),
+        500,
+        "a 20 N m rated drive: 0.02 N m per mille"
+    );
+    // Its max torque then 50 N m still; at 1500 per mille 30 N m: below
+    // what the controller sends, refused.
+    let right = bus
+        .nodes
+        .iter_mut()
+        .find(|n| n.name == "drive_right")
+        .unwrap();
+    right.device.set_read(o(0x6072), 1_500).unwrap();
+    assert_eq!(
+        c.rescaled(&bus).unwrap_err(),
+        "safety.motor_torque_max_nm = 40 exceeds what drive_right accepts (max torque 0x6072: 30 N m)"
+    );
+}
+
+/// Issue 34, deviation 1: a bus whose SYNCs carry no counter (its devices
+/// have no 0x1019) sends and takes SYNCs of no bytes.
+#[test]
+fn a_bus_without_a_sync_counter_sends_empty_syncs() {
+    let mut bus = shipped_bus().clone();
+    bus.sync_counter_overflow = 0;
+    let c = Codec::new(&bus, &params(), 100.0, 40.0).unwrap();
+    assert_eq!(c.sync_counter(17), 0);
+    let f = c.encode(&Signal::Sync { counter: 0 }).unwrap();
+    assert_eq!((f.id, f.dlc), (0x080, 0));
+    assert_eq!(c.decode(&f), Ok(Signal::Sync { counter: 0 }));
+    assert!(c.decode(&CanFrame::new(0x080, &[1])).is_err());
+    assert!(c.encode(&Signal::Sync { counter: 3 }).is_err());
+    assert!(codec().decode(&f).is_err(), "the shipped bus has a counter");
 }
 
 proptest! {

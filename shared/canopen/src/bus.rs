@@ -5,8 +5,8 @@
 
 use crate::eds::Device;
 use crate::master::{BootTimes, NodeConfig, cst_drive_profile, read_profile};
-use crate::sdo::Object;
 use crate::pdo::Pdo;
+use crate::sdo::Object;
 use crate::{NodeId, cob};
 use serde::Deserialize;
 use std::path::Path;
@@ -136,7 +136,14 @@ impl Bus {
                 .map_err(|e| at(format!("device {}: {e}", d.name)))?;
             // A PDO that cannot be used is left disabled at boot; it stops
             // only what needs it (`can::Codec` names it then).
-            if overflow != 0 && device.entry(Object { index: 0x1019, sub: 0 }).is_none() {
+            if overflow != 0
+                && device
+                    .entry(Object {
+                        index: 0x1019,
+                        sub: 0,
+                    })
+                    .is_none()
+            {
                 return Err(at(format!(
                     "device {}: {} has no 0x1019 (synchronous counter overflow), so it takes only SYNCs without a counter: set sync_counter_overflow = 0",
                     d.name, d.eds
@@ -379,8 +386,11 @@ mod tests {
         let brake = std::fs::read_to_string(dir.join("brake.eds")).unwrap();
         let at = brake.find("[1019]").unwrap();
         let end = at + brake[at..].find("\n\n").unwrap();
-        std::fs::write(dir.join("old-brake.eds"), format!("{}{}", &brake[..at], &brake[end..]))
-            .unwrap();
+        std::fs::write(
+            dir.join("old-brake.eds"),
+            format!("{}{}", &brake[..at], &brake[end..]),
+        )
+        .unwrap();
         let e = attempt(&text.replace("\"brake.eds\"", "\"old-brake.eds\""));
         assert!(
             e.contains("device brake: old-brake.eds has no 0x1019 (synchronous counter overflow)"),
@@ -391,7 +401,11 @@ mod tests {
             .replace("\"brake.eds\"", "\"old-brake.eds\"");
         std::fs::write(&p, no_counter).unwrap();
         let bus = Bus::load(&p).unwrap();
-        assert_eq!(bus.cyclic_load(100.0).frames[0].dlc, 0, "a SYNC without counter");
+        assert_eq!(
+            bus.cyclic_load(100.0).frames[0].dlc,
+            0,
+            "a SYNC without counter"
+        );
         // Two devices sending on one CAN id.
         let incl = std::fs::read_to_string(dir.join("inclinometer.eds")).unwrap();
         std::fs::write(

@@ -158,13 +158,16 @@ pub struct Entry {
     /// A DCF's `ParameterValue` (or a CompactSubObj's `[....Value]`): the
     /// value this device is configured with, integers as [`Self::default`].
     pub parameter_value: Option<i64>,
+    /// What the master read from the device at its boot (its scaling).
+    pub read: Option<i64>,
     pub pdo_mappable: bool,
 }
 
 impl Entry {
-    /// What the device holds once configured: the DCF's value, else the default.
+    /// What the device holds: as read at boot, else the DCF's value, else
+    /// the default.
     pub fn value(&self) -> Option<i64> {
-        self.parameter_value.or(self.default)
+        self.read.or(self.parameter_value).or(self.default)
     }
 }
 
@@ -237,7 +240,11 @@ fn wide(text: &str, node: NodeId) -> Option<i128> {
             .to_ascii_uppercase()
             .replace("$NODEID", "")
             .replace('+', "");
-        let offset = if rest.is_empty() { 0 } else { wide(&rest, node)? };
+        let offset = if rest.is_empty() {
+            0
+        } else {
+            wide(&rest, node)?
+        };
         return Some(i128::from(node.get()) + offset);
     }
     let (neg, t) = match t.strip_prefix('-') {
@@ -347,6 +354,7 @@ impl Device {
                             default: Some(i64::from(n)),
                             default_real: None,
                             parameter_value: None,
+                            read: None,
                             pdo_mappable: false,
                         },
                     );
@@ -421,35 +429,36 @@ impl Device {
         };
         // A value of an integer or REAL type; other types' values (strings,
         // domains) are the application's.
-        let read = |key: &str, text: Option<&str>| -> Result<(Option<i64>, Option<f64>), EdsError> {
-            let Some(t) = text.map(str::trim).filter(|t| !t.is_empty()) else {
-                return Ok((None, None));
-            };
-            if data_type.real() {
-                let v: f64 = t
-                    .parse()
-                    .ok()
-                    .or_else(|| {
-                        // A REAL written as its bit pattern.
-                        let bits = wide(t, node)?;
-                        Some(if data_type == DataType::Real32 {
-                            f64::from(f32::from_bits(u32::try_from(bits).ok()?))
-                        } else {
-                            f64::from_bits(u64::try_from(bits).ok()?)
+        let read =
+            |key: &str, text: Option<&str>| -> Result<(Option<i64>, Option<f64>), EdsError> {
+                let Some(t) = text.map(str::trim).filter(|t| !t.is_empty()) else {
+                    return Ok((None, None));
+                };
+                if data_type.real() {
+                    let v: f64 = t
+                        .parse()
+                        .ok()
+                        .or_else(|| {
+                            // A REAL written as its bit pattern.
+                            let bits = wide(t, node)?;
+                            Some(if data_type == DataType::Real32 {
+                                f64::from(f32::from_bits(u32::try_from(bits).ok()?))
+                            } else {
+                                f64::from_bits(u64::try_from(bits).ok()?)
+                            })
                         })
-                    })
-                    .ok_or_else(|| at(format!("{key} {t:?} is not a number")))?;
-                return Ok((None, Some(v)));
-            }
-            if !data_type.integer() {
-                return Ok((None, None));
-            }
-            let wide_value =
-                wide(t, node).ok_or_else(|| at(format!("{key} {t:?} is not a number")))?;
-            let v = fitted(wide_value, data_type)
-                .ok_or_else(|| at(format!("{key} {t} does not fit a {data_type:?}")))?;
-            Ok((Some(v), None))
-        };
+                        .ok_or_else(|| at(format!("{key} {t:?} is not a number")))?;
+                    return Ok((None, Some(v)));
+                }
+                if !data_type.integer() {
+                    return Ok((None, None));
+                }
+                let wide_value =
+                    wide(t, node).ok_or_else(|| at(format!("{key} {t:?} is not a number")))?;
+                let v = fitted(wide_value, data_type)
+                    .ok_or_else(|| at(format!("{key} {t} does not fit a {data_type:?}")))?;
+                Ok((Some(v), None))
+            };
         let (default, default_real) = read("DefaultValue", k.default)?;
         let (parameter_value, _) = read("ParameterValue", k.parameter_value)?;
         let pdo_mappable = k
@@ -463,6 +472,7 @@ impl Device {
             default,
             default_real,
             parameter_value,
+            read: None,
             pdo_mappable,
         })
     }
@@ -488,17 +498,13 @@ impl Device {
         self.entry(object).and_then(Entry::value)
     }
 
-    /// Set what `object` holds, as a DCF's `ParameterValue` would (the
-    /// bus file's settings, or what the master read from the device).
-    pub fn set_value(&mut self, object: Object, value: i64) -> Result<(), EdsError> {
-        let e = self
-            .objects
-            .get_mut(&object)
-            .ok_or_else(|| EdsError {
-                file: self.file.clone(),
-                what: format!("object {object} is not in the description"),
-            })?;
-        e.parameter_value = Some(value);
+    /// Keep what the master read of `object` from the device at its boot.
+    pub fn set_read(&mut self, object: Object, value: i64) -> Result<(), EdsError> {
+        let e = self.objects.get_mut(&object).ok_or_else(|| EdsError {
+            file: self.file.clone(),
+            what: format!("object {object} is not in the description"),
+        })?;
+        e.read = Some(value);
         Ok(())
     }
 
@@ -724,7 +730,12 @@ mod tests {
             "[2000]\nParameterName=Vendor thing\nDataType=0x0099\nAccessType=rw\nDefaultValue=0x3\n",
         ))
         .unwrap();
-        let thing = d.entry(Object { index: 0x2000, sub: 0 }).unwrap();
+        let thing = d
+            .entry(Object {
+                index: 0x2000,
+                sub: 0,
+            })
+            .unwrap();
         assert_eq!((thing.data_type, thing.default), (DataType::Domain, None));
         let e = parse(&eds(
             "[2000]\nParameterName=Small\nDataType=0x0005\nAccessType=rw\nDefaultValue=300\n",

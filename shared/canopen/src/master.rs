@@ -19,9 +19,9 @@ use crate::eds::Device;
 use crate::heartbeat::{self, Consumer};
 use crate::nmt::{self, State};
 use crate::pdo::{COB_ID_INVALID, Pdo, mapping_entry};
-use std::collections::BTreeMap;
 use crate::sdo::{Client, Done, Object, SdoError};
 use crate::{CanFrame, NodeId, cia402};
+use std::collections::BTreeMap;
 
 /// What is checked in a value read back.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

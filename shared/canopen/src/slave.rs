@@ -19,8 +19,8 @@
 //! least its length, whole bytes, within 8 bytes in all.
 
 use crate::eds::{Access, DataType, Device};
-use crate::nmt::{self, State};
 use crate::emcy::Emergency;
+use crate::nmt::{self, State};
 use crate::pdo::{COB_ID_INVALID, Field, Pdo, layout, restricted_can_id};
 use crate::sdo::Object;
 use crate::{CanFrame, NodeId, cob};
@@ -540,7 +540,10 @@ impl Slave {
         if mapped.index < 0x20 && mapped.sub == 0 {
             return Ok(bits);
         }
-        let target = self.objects.get(&mapped).ok_or_else(|| self.missing(mapped))?;
+        let target = self
+            .objects
+            .get(&mapped)
+            .ok_or_else(|| self.missing(mapped))?;
         let size = target.data_type.bits().unwrap_or(0);
         if !target.mappable || bits > size || !bits.is_multiple_of(8) {
             return Err(abort::NOT_MAPPABLE);
@@ -731,7 +734,10 @@ mod tests {
         s.boot(true, 0.0, &mut |_| {});
         // 0x1019: 0 or 2..=240, and only while 0x1006 is 0.
         assert_eq!(write(&mut s, 0x1019, 0, 1, 1), (0x80, abort::INVALID_VALUE));
-        assert_eq!(write(&mut s, 0x1019, 0, 241, 1), (0x80, abort::INVALID_VALUE));
+        assert_eq!(
+            write(&mut s, 0x1019, 0, 241, 1),
+            (0x80, abort::INVALID_VALUE)
+        );
         assert_eq!(write(&mut s, 0x1019, 0, 240, 1).0, 0x60);
         // A PDO's COB-ID: no bits 11..=29, no reserved id, no new CAN id
         // while valid, not enabled with nothing mapped.
@@ -745,7 +751,11 @@ mod tests {
             (0x80, abort::INVALID_VALUE),
             "a new CAN id while valid"
         );
-        assert_eq!(write(&mut s, 0x1800, 1, 0x4000_0181, 4).0, 0x60, "bit 30 is kept");
+        assert_eq!(
+            write(&mut s, 0x1800, 1, 0x4000_0181, 4).0,
+            0x60,
+            "bit 30 is kept"
+        );
         assert_eq!(write(&mut s, 0x1800, 1, 0x8000_0181, 4).0, 0x60, "disabled");
         assert_eq!(
             write(&mut s, 0x1800, 1, 0x0000_0701, 4),
@@ -763,7 +773,11 @@ mod tests {
             0x60,
             "its first entry, still there, maps the statusword"
         );
-        assert_eq!(write(&mut s, 0x1800, 1, 0x0000_0182, 4).0, 0x60, "a new id, enabled");
+        assert_eq!(
+            write(&mut s, 0x1800, 1, 0x0000_0182, 4).0,
+            0x60,
+            "a new id, enabled"
+        );
         assert_eq!(s.tpdos[0].cob_id, 0x182);
     }
 

@@ -60,6 +60,10 @@ pub enum CycleError {
         failed: Vec<canopen::master::BootError>,
         total: usize,
     },
+    /// The devices booted, but what they said of their scaling does not fit
+    /// the chair (a drive whose max torque is below what it is sent).
+    #[error("CANopen boot: the devices' scaling: {0}")]
+    Scaling(String),
 }
 
 /// How io runs its cycle.
@@ -370,13 +374,15 @@ impl IoCycle {
 /// deadlines start then): boot every device of `bus` (`canopen::master`:
 /// reset, identity, heartbeat, PDO mapping, profile, start); any other
 /// frame goes through `gateway`'s checks and error counters. Each node's
-/// outcome, or every node's failure. Where the clock does not move while io
-/// waits (in process), the waits count as the boot's time, so a silent
-/// device times out there too.
+/// outcome, or every node's failure. What the devices said of their
+/// scaling at boot is kept in `bus` and the gateway's codec made again
+/// with it: the chair computes with the device's torque scale, not its
+/// file's. Where the clock does not move while io waits (in process), the
+/// waits count as the boot's time, so a silent device times out there too.
 pub fn boot(
     clock: &dyn Clock,
     can: &mut dyn Transport,
-    bus: &canopen::bus::Bus,
+    bus: &mut canopen::bus::Bus,
     gateway: &mut Gateway,
 ) -> Result<Vec<canopen::master::NodeReport>, CycleError> {
     const STEP: Duration = Duration::from_millis(1);
@@ -413,6 +419,14 @@ pub fn boot(
         .filter_map(|r| r.outcome.clone().err())
         .collect();
     if failed.is_empty() {
+        for (r, n) in reports.iter().zip(bus.nodes.iter_mut()) {
+            for (&object, &v) in &r.read {
+                n.device
+                    .set_read(object, v)
+                    .map_err(|e| CycleError::Scaling(e.to_string()))?;
+            }
+        }
+        gateway.rescale(bus).map_err(CycleError::Scaling)?;
         Ok(reports)
     } else {
         Err(CycleError::Boot {

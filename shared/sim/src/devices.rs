@@ -109,9 +109,6 @@ pub struct SimulatedChair {
     /// io's controller off the bus (`bus-off`).
     bus_off: bool,
 }
-/// A SYNC counter's overflow (CiA 301 0x1019): counters run 1..=240.
-const SYNC_OVERFLOW: u64 = 240;
-
 impl SimulatedChair {
     pub fn new(cfg: &ChairConfig, scenario: &Scenario) -> Result<Self, SimError> {
         let t_s = cfg.period_s();
@@ -204,15 +201,16 @@ impl SimulatedChair {
             Signal::Time { tick } => self.time_tick = Some(tick),
             Signal::Sync { counter } => {
                 // The tick: the TIME object's where io sent one (after a
-                // gap), else the counter's step from the last SYNC.
+                // gap), else the counter's step from the last SYNC (one
+                // step where SYNCs carry no counter).
+                let overflow = u64::from(self.codec.sync_overflow());
                 let tick = match (self.time_tick.take(), self.last_tick) {
                     (Some(t), _) => t,
+                    (None, Some((last, _))) if overflow == 0 => last + 1,
                     (None, Some((last, c))) => {
-                        last + (u64::from(counter) + SYNC_OVERFLOW - u64::from(c) - 1)
-                            % SYNC_OVERFLOW
-                            + 1
+                        last + (u64::from(counter) + overflow - u64::from(c) - 1) % overflow + 1
                     }
-                    (None, None) => u64::from(counter) - 1,
+                    (None, None) => u64::from(counter).saturating_sub(1),
                 };
                 self.commands.on_sync();
                 if let Some((last, _)) = self.last_tick {

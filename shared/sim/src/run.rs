@@ -206,8 +206,13 @@ pub fn run(
     )
     .map_err(SimError::Bus)?;
     let mut gateway = Gateway::new(codec);
-    io_cycle::boot(&Frozen, &mut bus, can::shipped_bus(), &mut gateway)
-        .map_err(|e| SimError::Cycle(e.to_string()))?;
+    io_cycle::boot(
+        &Frozen,
+        &mut bus,
+        &mut can::shipped_bus().clone(),
+        &mut gateway,
+    )
+    .map_err(|e| SimError::Cycle(e.to_string()))?;
     let mut io = IoCycle::new(params, gateway, &Frozen);
     let mut records = Vec::with_capacity(ticks as usize);
     while !io.finished() {

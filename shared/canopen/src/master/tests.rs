@@ -58,6 +58,11 @@ struct Device_ {
     slave: Slave,
     power_on_s: Option<f64>,
     drive: Option<cia402::Drive>,
+    /// How long a drive takes to show a CiA 402 transition in its
+    /// statusword (0: at once).
+    transition_s: f64,
+    /// A statusword it shows from then.
+    shows: Option<(f64, u16)>,
 }
 
 struct Bench {
@@ -93,6 +98,8 @@ impl Bench {
                 slave: Slave::new(&description(file, id(n)), id(n)),
                 power_on_s: Some(0.0),
                 drive: drive.then(cia402::Drive::new),
+                transition_s: 0.0,
+                shows: None,
             })
             .collect();
         Self::new(configs(), devices)
@@ -111,6 +118,18 @@ impl Bench {
             let now = self.now_s;
             let mut from_devices = Vec::new();
             for d in &mut self.devices {
+                if let Some((t, sw)) = d.shows
+                    && t <= now + 1e-9
+                {
+                    d.shows = None;
+                    d.slave.set(
+                        Object {
+                            index: 0x6041,
+                            sub: 0,
+                        },
+                        i64::from(sw),
+                    );
+                }
                 if d.power_on_s.is_some_and(|t| t <= now) {
                     d.power_on_s = None;
                     d.slave.boot(true, now, &mut |f| from_devices.push(f));
@@ -135,13 +154,17 @@ impl Bench {
                             if o.index == 0x6040 {
                                 let cw = d.slave.get(o).unwrap() as u16;
                                 let s = drive.controlword(cw);
-                                d.slave.set(
-                                    Object {
-                                        index: 0x6041,
-                                        sub: 0,
-                                    },
-                                    i64::from(s.statusword()),
-                                );
+                                d.shows = Some((now + d.transition_s, s.statusword()));
+                                if d.transition_s == 0.0 {
+                                    d.slave.set(
+                                        Object {
+                                            index: 0x6041,
+                                            sub: 0,
+                                        },
+                                        i64::from(s.statusword()),
+                                    );
+                                    d.shows = None;
+                                }
                             }
                         }
                     }
@@ -398,3 +421,5 @@ fn a_device_restarted_in_operation_is_booted_again_alone() {
         assert!(f.id == 0x612 || f.payload()[1] == 0x12, "{f:?}");
     }
 }
+
+mod strict;
