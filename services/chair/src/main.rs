@@ -8,6 +8,7 @@
 mod bus_load;
 mod columnar;
 mod doc;
+mod eds;
 mod fault_cmd;
 mod fleet;
 mod matrix;
@@ -252,6 +253,17 @@ enum Command {
         #[arg(long, value_name = "FILE")]
         doc: Option<PathBuf>,
     },
+    /// Read device files (EDS or DCF, CiA 306) as the master boots them:
+    /// per file its identity, its number of objects and each PDO (COB-ID,
+    /// valid, RTR, transmission type, mapped objects and bits), or the error
+    /// naming file, object and reason; non-zero exit if a file cannot be read
+    Eds {
+        #[arg(required = true, value_name = "FILE")]
+        files: Vec<PathBuf>,
+        /// The node id `$NODEID` stands for
+        #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u8).range(1..=127))]
+        node: u8,
+    },
     /// The columns of ticks.parquet and trial.parquet (name, Arrow type, unit)
     Schema {
         /// Also write them into this markdown file between its marks (docs/DATA.md)
@@ -363,6 +375,7 @@ fn run(cli: Cli) -> Result<()> {
             match scenario {
                 Some(s) => {
                     let rc = sim::load::load_run(&dir, &s, &set)?;
+                    check_bus(&dir, &rc.chair)?;
                     println!(
                         "ok: {} with {} ({} control mode(s), estimator {})",
                         rc.scenario_path.display(),
@@ -373,6 +386,7 @@ fn run(cli: Cli) -> Result<()> {
                 }
                 None => {
                     let c = chair_config::load_chair(&dir.chair_file(), &set)?;
+                    check_bus(&dir, &c)?;
                     println!(
                         "ok: {} ({} Hz, estimator {}, control {})",
                         dir.chair_file().display(),
@@ -534,6 +548,26 @@ fn run(cli: Cli) -> Result<()> {
             }
             Ok(())
         }
+        Command::Eds { files, node } => {
+            let node = canopen::NodeId::new(node).expect("clap keeps it to 1..=127");
+            let mut failed = 0;
+            for f in &files {
+                match eds::describe(f, node) {
+                    Ok(report) => print!("{report}"),
+                    Err(e) => {
+                        eprintln!("error: {e}");
+                        failed += 1;
+                    }
+                }
+            }
+            if failed > 0 {
+                anyhow::bail!(
+                    "{failed} of {} device file(s) could not be read",
+                    files.len()
+                );
+            }
+            Ok(())
+        }
         Command::Schema { doc } => {
             let tables = schema::schema_doc()?;
             print!("{tables}");
@@ -552,4 +586,21 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
     }
+}
+
+/// The bus io boots, loaded and fitted to the chair as io does it (every
+/// device file read, the PDOs the chair uses found and scaled).
+fn check_bus(dir: &chair_config::ConfigDir, cfg: &chair_config::ChairConfig) -> anyhow::Result<()> {
+    let path = dir.0.join(&cfg.can.bus);
+    let bus = canopen::bus::Bus::load(&path).map_err(|e| anyhow::anyhow!(e))?;
+    let codec =
+        can::Codec::before_boot(&bus, &cfg.can, cfg.rate_hz, cfg.safety.motor_torque_max_nm)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    if let Err(e) = codec.fits() {
+        println!(
+            "note: {}: by the devices' files, {e}; io reads the drives' own scale at boot and stops there if they agree with their files",
+            path.display()
+        );
+    }
+    Ok(())
 }

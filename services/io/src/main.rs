@@ -207,8 +207,11 @@ impl CanCycle {
         // The bus io is the master of, as its configuration folder describes it.
         let bus_path = ctx.args.config.join(&cfg.can.bus);
         let bus = canopen::bus::Bus::load(&bus_path).map_err(|e| anyhow::anyhow!(e))?;
-        let codec = Codec::new(&bus, &cfg.can, cfg.rate_hz, cfg.safety.motor_torque_max_nm)
+        let codec = Codec::before_boot(&bus, &cfg.can, cfg.rate_hz, cfg.safety.motor_torque_max_nm)
             .map_err(|e| anyhow::anyhow!("{}: {e}", bus_path.display()))?;
+        if let Err(e) = codec.fits() {
+            tracing::warn!(bus = %bus_path.display(), "by the devices' files, {e}: the drives are asked at boot");
+        }
         // The devices booted before the first cycle's deadline is set.
         let mut can = can;
         let started = Instant::now();

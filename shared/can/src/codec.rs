@@ -367,8 +367,37 @@ impl Codec {
     /// The codec of `bus` for the chair's devices (drive_left/right,
     /// torque_left/right, incl1/2, brake) at `rate_hz`, with `p`'s
     /// plausibility ranges; `commanded_max_nm` is the most the controller
-    /// sends, which the drives must carry.
+    /// sends, which the drives must carry ([`Self::fits`]).
     pub fn new(
+        bus: &Bus,
+        p: &CanParams,
+        rate_hz: f64,
+        commanded_max_nm: f64,
+    ) -> Result<Self, String> {
+        let c = Self::before_boot(bus, p, rate_hz, commanded_max_nm)?;
+        c.fits()?;
+        Ok(c)
+    }
+
+    /// Whether the drives carry what the controller sends: their max torque
+    /// (0x6072 of their rated torque 0x6076) at least `commanded_max_nm`.
+    pub fn fits(&self) -> Result<(), String> {
+        for (d, name) in self.drive.iter().zip(["drive_left", "drive_right"]) {
+            if self.commanded_max_nm > d.max_nm {
+                return Err(format!(
+                    "safety.motor_torque_max_nm = {} exceeds what {name} accepts (max torque 0x6072: {} N m)",
+                    self.commanded_max_nm, d.max_nm
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// [`Self::new`] before the devices have said their scale: whether the
+    /// drives carry what is sent is known only from what they say at boot
+    /// (a drive's file may rate it otherwise; [`Self::fits`] then, through
+    /// [`Self::rescaled`]).
+    pub fn before_boot(
         bus: &Bus,
         p: &CanParams,
         rate_hz: f64,
@@ -402,14 +431,6 @@ impl Codec {
             drive(node(bus, "drive_left")?)?,
             drive(node(bus, "drive_right")?)?,
         ];
-        for (d, name) in drives.iter().zip(["drive_left", "drive_right"]) {
-            if commanded_max_nm > d.max_nm {
-                return Err(format!(
-                    "safety.motor_torque_max_nm = {commanded_max_nm} exceeds what {name} accepts (max torque 0x6072: {} N m)",
-                    d.max_nm
-                ));
-            }
-        }
         let b = node(bus, "brake")?;
         let (pdo, field) = mapped(b, false, o(0x6200, 1), "write output")?;
         if !(rate_hz.is_finite() && rate_hz > 0.0 && rate_hz <= 1000.0) {

@@ -34,6 +34,11 @@ struct DeviceEntry {
     eds: String,
     #[serde(default)]
     profile: Option<Profile>,
+    /// Objects configured for this device beyond its file (as a DCF's
+    /// `ParameterValue`: written at boot), by section name: `"1A00sub1" =
+    /// 0x60410010`, `"1800sub1" = "$NODEID+0x40000180"`.
+    #[serde(default)]
+    set: std::collections::BTreeMap<String, toml::Value>,
 }
 
 /// What the master sets up beyond CiA 301.
@@ -132,8 +137,23 @@ impl Bus {
             }
             let eds = eds(&d.eds)
                 .map_err(|e| at(format!("device {}: cannot read {}: {e}", d.name, d.eds)))?;
-            let device = Device::parse(&d.eds, &eds, node)
+            let mut device = Device::parse(&d.eds, &eds, node)
                 .map_err(|e| at(format!("device {}: {e}", d.name)))?;
+            for (object, value) in &d.set {
+                let text = match value {
+                    toml::Value::Integer(i) => i.to_string(),
+                    toml::Value::String(s) => s.clone(),
+                    other => {
+                        return Err(at(format!(
+                            "device {}: set.{object} = {other}: an integer or a string such as \"$NODEID+0x180\"",
+                            d.name
+                        )));
+                    }
+                };
+                device
+                    .configure(object, &text, node)
+                    .map_err(|e| at(format!("device {}: set.{object}: {e}", d.name)))?;
+            }
             // A PDO that cannot be used is left disabled at boot; it stops
             // only what needs it (`can::Codec` names it then).
             if overflow != 0

@@ -498,6 +498,39 @@ impl Device {
         self.entry(object).and_then(Entry::value)
     }
 
+    /// Configure `object` (its section's name: `1A00sub1`, `6072`) to hold
+    /// `value` (as CiA 306 writes integers, `$NODEID` for `node`), as a
+    /// DCF's `ParameterValue` would: the bus file's settings for a device.
+    pub fn configure(&mut self, object: &str, value: &str, node: NodeId) -> Result<(), EdsError> {
+        let err = |what: String| EdsError {
+            file: self.file.clone(),
+            what,
+        };
+        let o = object_of_section(object.trim_start_matches("0x").trim_start_matches("0X"))
+            .ok_or_else(|| {
+                err(format!(
+                    "{object:?} names no object (write it as 1A00sub1 or 6072)"
+                ))
+            })?;
+        let e = self
+            .objects
+            .get_mut(&o)
+            .ok_or_else(|| err(format!("object {o} is not in the description")))?;
+        if !e.data_type.integer() {
+            return Err(err(format!("object {o} ({}) is not an integer", e.name)));
+        }
+        let v = wide(value, node)
+            .ok_or_else(|| err(format!("object {o}: {value:?} is not a number")))?;
+        let v = fitted(v, e.data_type).ok_or_else(|| {
+            err(format!(
+                "object {o}: {value} does not fit a {:?}",
+                e.data_type
+            ))
+        })?;
+        e.parameter_value = Some(v);
+        Ok(())
+    }
+
     /// Keep what the master read of `object` from the device at its boot.
     pub fn set_read(&mut self, object: Object, value: i64) -> Result<(), EdsError> {
         let e = self.objects.get_mut(&object).ok_or_else(|| EdsError {
@@ -555,11 +588,7 @@ impl Device {
                 )));
             }
             if is_dummy(mapped) {
-                let size = u32::from(mapped.index)
-                    .try_into()
-                    .ok()
-                    .and_then(DataType::from_code)
-                    .and_then(DataType::bits);
+                let size = DataType::from_code(u32::from(mapped.index)).and_then(DataType::bits);
                 if size.is_none_or(|s| bits > s) {
                     return Err(self.err(format!(
                         "{kind} {n} maps dummy entry {mapped} as {bits} bits: no such data type of that length"
@@ -860,6 +889,57 @@ mod tests {
             .unwrap()
             .default;
         assert_eq!(cob, Some(0x191), "TPDO 1 on $NODEID+0x180");
+    }
+
+    /// CiA 306 as vendors write it: a dummy entry and a 1-bit BOOLEAN in a
+    /// mapping, an UNSIGNED64 of all ones, a CompactSubObj array with its
+    /// DCF values, a DOMAIN without DataType, no identity in [DeviceInfo].
+    #[test]
+    fn what_vendor_files_hold_is_read() {
+        let text = eds(
+            "[2001]\nParameterName=Ready\nDataType=0x0001\nAccessType=ro\nPDOMapping=1\n\n\
+[2002]\nParameterName=Big\nDataType=0x001B\nAccessType=rw\nDefaultValue=0xFFFFFFFFFFFFFFFF\n\n\
+[2003]\nParameterName=Gains\nObjectType=0x8\nCompactSubObj=2\nDataType=0x0003\nAccessType=rw\nDefaultValue=-5\nPDOMapping=0\n\n\
+[2003Value]\nNrOfEntries=1\n2=0x7FFF\n\n\
+[2004]\nParameterName=Blob\nObjectType=0x2\nAccessType=rw\n\n\
+[1A01sub0]\nParameterName=Count\nDataType=0x0005\nAccessType=rw\nDefaultValue=3\n\n\
+[1A01sub1]\nParameterName=Map 1\nDataType=0x0007\nAccessType=rw\nDefaultValue=0x20010001\n\n\
+[1A01sub2]\nParameterName=Map 2\nDataType=0x0007\nAccessType=rw\nDefaultValue=0x00050007\n\n\
+[1A01sub3]\nParameterName=Map 3\nDataType=0x0007\nAccessType=rw\nDefaultValue=0x60770010\n\n",
+        )
+        .replace("VendorNumber=0x0000029A\n", "")
+        .replace("ProductNumber=0x00000402\n", "");
+        let d = parse(&text).unwrap();
+        assert_eq!(
+            (d.vendor_id, d.product_code),
+            (Some(0x29A), Some(0x402)),
+            "from 0x1018"
+        );
+        let o = |index, sub| Object { index, sub };
+        assert_eq!(d.value(o(0x2002, 0)), Some(-1), "all ones: u64::MAX's bits");
+        assert_eq!(d.value(o(0x2003, 0)), Some(2));
+        assert_eq!(d.value(o(0x2003, 1)), Some(-5));
+        assert_eq!(d.value(o(0x2003, 2)), Some(0x7FFF), "its DCF value");
+        assert_eq!(d.entry(o(0x2003, 2)).unwrap().default, Some(-5));
+        assert_eq!(d.entry(o(0x2004, 0)).unwrap().data_type, DataType::Domain);
+        let m = d.mapping(true, 2).unwrap().unwrap();
+        assert_eq!(
+            m.entries,
+            vec![(o(0x2001, 0), 1), (o(0x0005, 0), 7), (o(0x6077, 0), 16)]
+        );
+        assert!(is_dummy(m.entries[1].0));
+        let f = crate::pdo::fields(&d, &m);
+        assert_eq!((f[2].offset_bits, f[2].bits, f[2].signed), (8, 16, true));
+        // A dummy longer than its type.
+        let bad = text.replace("0x00050007", "0x00050009");
+        assert!(
+            parse(&bad)
+                .unwrap()
+                .mapping(true, 2)
+                .unwrap_err()
+                .to_string()
+                .contains("maps dummy entry 0x0005sub0 as 9 bits")
+        );
     }
 
     #[test]

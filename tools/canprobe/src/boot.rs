@@ -73,6 +73,9 @@ pub fn run(t: &mut dyn Transport, bus_path: &Path, c: Cycles) -> Result<(), Stri
             Ok(s) => {
                 longest = longest.max(s);
                 println!("{} ({}): booted in {s:.3} s", r.name, r.node);
+                for (object, v) in &r.read {
+                    println!("boot: {} read {object} = {v}", r.name);
+                }
             }
             Err(e) => {
                 failed += 1;
@@ -89,14 +92,19 @@ pub fn run(t: &mut dyn Transport, bus_path: &Path, c: Cycles) -> Result<(), Stri
     let mut tpdos = Vec::new();
     let mut rpdos = Vec::new();
     for n in &bus.nodes {
-        for k in 1..=4 {
-            if let Ok(Some(p)) = Pdo::of(&n.device, n.node, true, k)
-                && p.transmission_type == 1
-            {
-                tpdos.push((n.name.clone(), p));
-            }
-            if let Ok(Some(p)) = Pdo::of(&n.device, n.node, false, k) {
-                rpdos.push((n.name.clone(), p));
+        for transmit in [true, false] {
+            for k in Pdo::numbers(&n.device, transmit) {
+                let Ok(Some(p)) = Pdo::of(&n.device, n.node, transmit, k) else {
+                    continue;
+                };
+                if !p.valid {
+                    continue;
+                }
+                if !transmit {
+                    rpdos.push((n.name.clone(), p));
+                } else if p.transmission_type == 1 {
+                    tpdos.push((n.name.clone(), p));
+                }
             }
         }
     }
@@ -109,9 +117,10 @@ pub fn run(t: &mut dyn Transport, bus_path: &Path, c: Cycles) -> Result<(), Stri
         sub: 0,
     };
     for k in 0..cycles {
-        let counter = (k % 240 + 1) as u8;
+        let counter = can::sync_counter(u64::from(k), bus.sync_counter_overflow);
+        let payload: &[u8] = if counter == 0 { &[] } else { &[counter] };
         monitor.begin(now());
-        t.send(&CanFrame::new(canopen::cob::SYNC, &[counter]))
+        t.send(&CanFrame::new(canopen::cob::SYNC, payload))
             .map_err(|e| e.to_string())?;
         let deadline = Instant::now() + period.mul_f64(0.8);
         let mut seen = vec![false; tpdos.len()];

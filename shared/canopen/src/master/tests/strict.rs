@@ -43,7 +43,7 @@ impl Bench {
     }
 }
 
-/// 1. Every SYNC carries a counter, so every device is told it will
+/// Deviation 1: Every SYNC carries a counter, so every device is told it will
 /// (0x1019); a strict device left at 0x1019 = 0 drops such a SYNC with
 /// EMCY 0x8240, and would never send a PDO.
 #[test]
@@ -64,7 +64,7 @@ fn every_device_is_told_the_sync_counter_it_will_get() {
     }
 }
 
-/// 2. A vendor's TPDO COB-ID with bit 30 (no RTR), as python-canopen's
+/// Deviation 2: A vendor's TPDO COB-ID with bit 30 (no RTR), as python-canopen's
 /// e35.eds ships it: written back with its flag, its frames matched on the
 /// 11-bit id. The old master kept bit 30 in the id it matched frames on,
 /// and the device read as silent.
@@ -97,7 +97,7 @@ fn a_cob_id_with_its_flag_bits_is_kept_and_its_frames_matched_on_11_bits() {
     assert_eq!(p.matches(&frames[0]), Ok(true));
 }
 
-/// 3. A PDO shipped disabled stays disabled, and one that maps nothing is
+/// Deviation 3: A PDO shipped disabled stays disabled, and one that maps nothing is
 /// never enabled: a strict device refuses that (abort 0x06090030), and the
 /// old master's boot failed there.
 #[test]
@@ -135,7 +135,7 @@ fn pdos_shipped_disabled_or_empty_are_left_disabled() {
     );
 }
 
-/// 4. A drive takes its time for each CiA 402 transition: the master reads
+/// Deviation 4: A drive takes its time for each CiA 402 transition: the master reads
 /// the statusword again until it shows the state, up to a deadline. The
 /// old master read it once at once, and failed any real drive.
 #[test]
@@ -161,7 +161,7 @@ fn each_drive_transition_is_awaited_until_its_deadline() {
     );
 }
 
-/// 5. Reset communication keeps a drive's 0x6000 range, its last target
+/// Deviation 5: Reset communication keeps a drive's 0x6000 range, its last target
 /// torque too: booted again after a restart, it is given 0 before it is
 /// enabled. The old master enabled it with its last command.
 #[test]
@@ -192,7 +192,7 @@ fn a_drive_booted_again_is_enabled_with_a_target_torque_of_zero() {
     );
 }
 
-/// 6. A drive rated otherwise than its file says is computed with as it
+/// Deviation 6: A drive rated otherwise than its file says is computed with as it
 /// says: its rated and max torque are read at boot and reported. The old
 /// master took the file's word for them.
 #[test]
