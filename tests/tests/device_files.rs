@@ -30,7 +30,7 @@ fn chair_eds_reads_the_public_device_files_and_names_what_it_cannot_read() {
     succeeded(&o, "chair eds on the public files");
     let out = String::from_utf8_lossy(&o.stdout);
     assert!(
-        out.contains("e35.eds: \"example\" by \"Manufacturer\", vendor 0x00000065, product 0x00000019; 995 objects (as node 32)"),
+        out.contains("e35.eds: \"example\" by \"Manufacturer\", vendor 0x000000FF, product 0x00000001; 995 objects (as node 32)\n  note: [DeviceInfo] VendorNumber = 0x65, but 0x1018 sub 1 holds 0xFF"),
         "{out}"
     );
     assert!(

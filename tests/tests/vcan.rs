@@ -6,7 +6,9 @@
 //! the same devices' faults, an EMCY to Fault and a silent node, seen and
 //! recovered from by io's bus monitor; their boot faults; a drive of the
 //! chair, io with its estimator and controller, on them, commanding what it
-//! commanded the simulated devices for the same readings).
+//! commanded the simulated devices for the same readings; the devices as
+//! strict as CANopenNode, and the same drive on hub drives built from
+//! python-canopen's own e35.eds, changed only by a bus file).
 //! Where qemu or the kernel cannot
 //! be fetched, the harness exits non-zero and this test fails, saying why.
 
@@ -60,6 +62,12 @@ fn socketcan_transport_and_process_set_work_over_vcan_in_a_qemu_guest() {
         "PASS canopen boot faults: an SDO abort in configuration is named by node and object",
         "PASS canopen drive: chair run on python-canopen's devices",
         "PASS candump dropped no frame of run-python.candump",
+        "PASS canopen e35: chair run on drives built from python-canopen's e35.eds",
+        "PASS candump dropped no frame of run-e35.candump",
+        "PASS canopen e35: the command stream = chair sim's",
+        "PASS canopen e35: SYNCs without counter",
+        "PASS canopen e35: every device took every SYNC",
+        "PASS canopen e35: io computes with the drives' rated torque, told as unlike their file",
         "PASS canopen drive: as many SYNC and command frames as with the simulated devices",
         "PASS canopen drive: every command frame the same as the simulated devices got",
         "PASS canopen drive: the command stream = chair sim's",

@@ -28,6 +28,9 @@ pub fn describe(path: &Path, node: NodeId) -> Result<String, String> {
         d.objects().count(),
         node.get()
     );
+    for note in &d.notes {
+        let _ = writeln!(out, "  note: {note}");
+    }
     let mut any = false;
     for transmit in [false, true] {
         let kind = if transmit { "TPDO" } else { "RPDO" };

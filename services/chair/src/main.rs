@@ -541,7 +541,7 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::BusLoad { doc } => {
             let cfg = chair_config::load_chair(&dir.chair_file(), &[])?;
-            let table = bus_load::table(&dir.0.join("canopen/bus.toml"), 1.0 / cfg.period_s())?;
+            let table = bus_load::table(&dir.0.join(&cfg.can.bus), 1.0 / cfg.period_s())?;
             print!("{table}");
             if let Some(doc) = doc {
                 doc::write_between_marks(&doc, "bus-load", "`chair bus-load`", &table)?;

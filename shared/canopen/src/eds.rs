@@ -200,11 +200,13 @@ pub struct Device {
     pub file: String,
     pub vendor_name: String,
     pub product_name: String,
-    /// 0x1018 sub 1 and 2: `[DeviceInfo]`'s numbers, else the identity
-    /// object's defaults; `None` where the file says neither (nothing to
-    /// check at boot).
+    /// 0x1018 sub 1 and 2: the identity object's values, else
+    /// `[DeviceInfo]`'s numbers; `None` where the file says neither
+    /// (nothing to check at boot).
     pub vendor_id: Option<u32>,
     pub product_code: Option<u32>,
+    /// Where the file contradicts itself (its identity), for `chair eds`.
+    pub notes: Vec<String>,
     objects: BTreeMap<Object, Entry>,
 }
 
@@ -381,19 +383,33 @@ impl Device {
                 other => return Err(at(format!("unknown ObjectType 0x{other:X}"))),
             }
         }
-        // The identity: [DeviceInfo]'s numbers, else 0x1018's.
-        let number = |key: &str, sub: u8| -> Result<Option<u32>, EdsError> {
+        // The identity: what the device's own 0x1018 holds (it answers
+        // that), else [DeviceInfo]'s numbers; where both are given and
+        // differ, the file contradicts itself, and says so.
+        let mut notes = Vec::new();
+        let mut number = |key: &str, sub: u8| -> Result<Option<u32>, EdsError> {
             let of_1018 = objects
                 .get(&Object { index: 0x1018, sub })
                 .and_then(Entry::value)
                 .and_then(|v| u32::try_from(v).ok());
-            match info.get(key).map(str::trim) {
-                None | Some("") => Ok(of_1018),
-                Some(t) => integer(t, node)
-                    .and_then(|v| u32::try_from(v).ok())
-                    .map(Some)
-                    .ok_or_else(|| err(format!("[DeviceInfo] {key} = {t:?} is not a number"))),
+            let of_info = match info.get(key).map(str::trim) {
+                None | Some("") => None,
+                Some(t) => Some(
+                    integer(t, node)
+                        .and_then(|v| u32::try_from(v).ok())
+                        .ok_or_else(|| {
+                            err(format!("[DeviceInfo] {key} = {t:?} is not a number"))
+                        })?,
+                ),
+            };
+            if let (Some(a), Some(b)) = (of_1018, of_info)
+                && a != b
+            {
+                notes.push(format!(
+                    "[DeviceInfo] {key} = 0x{b:X}, but 0x1018 sub {sub} holds 0x{a:X}: the device answers 0x{a:X}"
+                ));
             }
+            Ok(of_1018.or(of_info))
         };
         let vendor_id = number("VendorNumber", 1)?;
         let product_code = number("ProductNumber", 2)?;
@@ -403,6 +419,7 @@ impl Device {
             product_name: info.get("ProductName").unwrap_or("").to_string(),
             vendor_id,
             product_code,
+            notes,
             objects,
         })
     }

@@ -50,7 +50,14 @@ fn strings(v: &[&str]) -> Vec<String> {
 #[test]
 fn python_canopens_e35_a_cia_402_drive() {
     let d = read("python-canopen/e35.eds", 0x20);
-    assert_eq!((d.vendor_id, d.product_code), (Some(0x65), Some(0x19)));
+    // [DeviceInfo] says vendor 0x65, product 0x19; its 0x1018, which the
+    // device answers, 0xFF and 1.
+    assert_eq!((d.vendor_id, d.product_code), (Some(0xFF), Some(1)));
+    assert_eq!(d.notes.len(), 2, "{:?}", d.notes);
+    assert_eq!(
+        d.notes[0],
+        "[DeviceInfo] VendorNumber = 0x65, but 0x1018 sub 1 holds 0xFF: the device answers 0xFF"
+    );
     assert_eq!(d.objects().count(), 995);
     assert!(d.entry(o(0x1019, 0)).is_none(), "SYNCs without counter");
     let t = pdos(&d, 0x20, true);

@@ -467,8 +467,10 @@ pub fn validate_chair(c: &ChairConfig) -> R {
             "must name a socketcan interface",
         ));
     }
-    // What the drives accept (their max torque 0x6072) is their
-    // description's: checked where the bus is read (`can::Codec::new`).
+    // What the drives accept (their max torque 0x6072 of their rated
+    // torque 0x6076) is what they say at boot: checked there
+    // (`can::Codec::fits` after `Gateway::rescale`); `chair check` notes a
+    // description that says less.
 
     if !["error", "warn", "info", "debug", "trace"].contains(&c.logging.level.as_str()) {
         return Err(ConfigError::invalid(
