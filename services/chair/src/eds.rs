@@ -10,6 +10,30 @@ use canopen::pdo::{COB_ID_INVALID, COB_ID_NO_RTR, Pdo};
 use std::fmt::Write;
 use std::path::Path;
 
+/// `chair eds FILES --node N`: each file's report on stdout, each one that
+/// cannot be read on stderr; an error if any could not be.
+pub fn run(files: &[std::path::PathBuf], node: u8) -> anyhow::Result<()> {
+    let node =
+        NodeId::new(node).ok_or_else(|| anyhow::anyhow!("--node {node}: a node id is 1..=127"))?;
+    let mut failed = 0;
+    for f in files {
+        match describe(f, node) {
+            Ok(report) => print!("{report}"),
+            Err(e) => {
+                eprintln!("error: {e}");
+                failed += 1;
+            }
+        }
+    }
+    if failed > 0 {
+        anyhow::bail!(
+            "{failed} of {} device file(s) could not be read",
+            files.len()
+        );
+    }
+    Ok(())
+}
+
 /// The report of `path` read as node `node`, or why it cannot be read.
 pub fn describe(path: &Path, node: NodeId) -> Result<String, String> {
     let text = std::fs::read_to_string(path)

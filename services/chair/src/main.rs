@@ -548,26 +548,7 @@ fn run(cli: Cli) -> Result<()> {
             }
             Ok(())
         }
-        Command::Eds { files, node } => {
-            let node = canopen::NodeId::new(node).expect("clap keeps it to 1..=127");
-            let mut failed = 0;
-            for f in &files {
-                match eds::describe(f, node) {
-                    Ok(report) => print!("{report}"),
-                    Err(e) => {
-                        eprintln!("error: {e}");
-                        failed += 1;
-                    }
-                }
-            }
-            if failed > 0 {
-                anyhow::bail!(
-                    "{failed} of {} device file(s) could not be read",
-                    files.len()
-                );
-            }
-            Ok(())
-        }
+        Command::Eds { files, node } => eds::run(&files, node),
         Command::Schema { doc } => {
             let tables = schema::schema_doc()?;
             print!("{tables}");

@@ -232,14 +232,10 @@ impl CommandAssembler {
 pub struct Gateway {
     codec: Codec,
     sensors: SensorAssembler,
+    /// The master in operation (`canopen::master::Master`, booting a
+    /// restarted device again, asking a lost one) and the chair's drives.
     monitor: BusMonitor,
-    /// Devices booted again alone (restarted, or not operational): its
-    /// index, its boot.
-    reboots: Vec<(usize, canopen::master::Boot)>,
-    /// Lost devices asked whether they are there (its index, the SDO read
-    /// of its device type under way).
-    asks: Vec<(usize, canopen::sdo::Client)>,
-    /// Their frames (NMT, SDO requests), sent with the next SYNC.
+    /// The master's frames (NMT, SDO requests), sent with the next SYNC.
     service_out: Vec<CanFrame>,
     now_s: f64,
     errors: ErrorCounters,
@@ -250,8 +246,6 @@ impl Gateway {
     pub fn new(codec: Codec) -> Self {
         Self {
             monitor: codec.monitor(),
-            reboots: Vec::new(),
-            asks: Vec::new(),
             service_out: Vec::new(),
             now_s: 0.0,
             codec,
@@ -276,8 +270,7 @@ impl Gateway {
         let now_s = stamp_ns as f64 * 1e-9;
         self.now_s = now_s;
         self.monitor.begin(now_s);
-        self.run_asks();
-        self.run_reboots();
+        self.service_out.extend(self.monitor.take_frames());
         let gap = self.last_tick.is_none_or(|t| t + 1 != tick);
         self.last_tick = Some(tick);
         let time = gap.then(|| {
@@ -294,66 +287,6 @@ impl Gateway {
         [time, Some(sync)]
     }
 
-    /// A device the monitor says to boot (restarted, not operational, due
-    /// for another try) is booted again alone; a boot that ended is told to
-    /// the monitor. Its frames go out with the next SYNC.
-    fn run_reboots(&mut self) {
-        let now_s = self.now_s;
-        let out = &mut self.service_out;
-        for i in self.monitor.to_boot() {
-            if !self.reboots.iter().any(|(j, _)| *j == i) {
-                let boot = self.codec.reboot(i, now_s, &mut |f| out.push(f));
-                self.reboots.push((i, boot));
-            }
-        }
-        let monitor = &mut self.monitor;
-        self.reboots.retain_mut(|(i, boot)| {
-            boot.poll(now_s, &mut |f| out.push(f));
-            if !boot.finished() {
-                return true;
-            }
-            let outcome = match boot.first_error() {
-                Some(e) => Err(e.to_string()),
-                None => Ok(boot
-                    .reports()
-                    .first()
-                    .and_then(|r| r.outcome.clone().ok())
-                    .unwrap_or(0.0)),
-            };
-            monitor.booted_again(*i, outcome);
-            false
-        });
-    }
-
-    /// Lost devices the monitor says to ask are sent an SDO read of their
-    /// device type (0x1000); an ask unanswered in time ends (with the
-    /// abort CiA 301 has the client send), and the monitor asks again later.
-    fn run_asks(&mut self) {
-        let now_s = self.now_s;
-        let out = &mut self.service_out;
-        for i in self.monitor.take_asks() {
-            if !self.asks.iter().any(|(j, _)| *j == i) {
-                let mut client = self.codec.sdo_client(i);
-                let device_type = canopen::sdo::Object {
-                    index: 0x1000,
-                    sub: 0,
-                };
-                if let Ok(f) = client.upload(device_type, now_s) {
-                    out.push(f);
-                    self.asks.push((i, client));
-                }
-            }
-        }
-        self.asks
-            .retain_mut(|(_, client)| match client.poll(now_s) {
-                Some((_, abort)) => {
-                    out.push(abort);
-                    false
-                }
-                None => true,
-            });
-    }
-
     /// Service frames to send after this cycle's SYNC (a restarted
     /// device's boot, an ask of a lost one).
     pub fn take_service_frames(&mut self) -> Vec<CanFrame> {
@@ -362,21 +295,7 @@ impl Gateway {
 
     fn on_service(&mut self, f: &CanFrame) {
         self.monitor.on_frame(f);
-        let (now_s, out) = (self.now_s, &mut self.service_out);
-        for (_, boot) in &mut self.reboots {
-            boot.on_frame(f, now_s, &mut |r| out.push(r));
-        }
-        // Any answer, an abort too, says the device is there.
-        let monitor = &mut self.monitor;
-        self.asks
-            .retain_mut(|(i, client)| match client.on_frame(f) {
-                Some((_, reply)) => {
-                    out.extend(reply);
-                    monitor.answered(*i);
-                    false
-                }
-                None => true,
-            });
+        self.service_out.extend(self.monitor.take_frames());
     }
 
     /// An error frame of io's controller: the monitor's, counted.

@@ -196,8 +196,6 @@ pub struct Codec {
     params: CanParams,
     rate_hz: f64,
     commanded_max_nm: f64,
-    /// Every device of the bus (name, node id), for the monitor.
-    nodes: Vec<(String, canopen::NodeId)>,
     /// Where the drives and the brake are among them.
     drive_at: [usize; 2],
     brake_at: usize,
@@ -445,7 +443,6 @@ impl Codec {
             params: p.clone(),
             rate_hz,
             commanded_max_nm,
-            nodes: bus.nodes.iter().map(|n| (n.name.clone(), n.node)).collect(),
             drive_at: [at("drive_left"), at("drive_right")],
             brake_at: at("brake"),
             heartbeat_lost_s: bus.heartbeat_lost_s,
@@ -477,30 +474,17 @@ impl Codec {
         self.sync_overflow
     }
 
-    /// The master's watch over the bus's devices in operation.
+    /// io's watch over the bus's devices in operation: the CiA 301
+    /// master's (booting a restarted device again, asking a lost one) and
+    /// the chair's drives and brake.
     pub fn monitor(&self) -> crate::BusMonitor {
-        crate::BusMonitor::new(
-            &self.nodes,
+        crate::BusMonitor::booting(
+            self.configs.clone(),
+            self.times,
             self.drive_at,
             self.brake_at,
             self.heartbeat_lost_s,
         )
-    }
-
-    /// Boot the `i`-th device of the bus again alone (it restarted).
-    pub fn reboot(
-        &self,
-        i: usize,
-        now_s: f64,
-        out: &mut dyn FnMut(CanFrame),
-    ) -> canopen::master::Boot {
-        canopen::master::Boot::node(self.configs[i].clone(), self.times, now_s, out)
-    }
-
-    /// An SDO client for the `i`-th device of the bus, with the bus's
-    /// SDO timeout.
-    pub fn sdo_client(&self, i: usize) -> canopen::sdo::Client {
-        canopen::sdo::Client::new(self.configs[i].node, self.times.sdo_s)
     }
 
     /// COB-IDs of the sensor PDOs, for fault injection: rim torque, drive

@@ -1,27 +1,17 @@
-//! The master in operation (io's side once the boot is done): a heartbeat
-//! consumer per device (CiA 301), the drives' emergencies, and each
-//! drive's controlword from the statusword it sent (CiA 402). Pure: frames
-//! and the caller's time in; the controlwords, which actuators can act, and
-//! what happened (for io's log) out.
+//! io's watch over the chair's bus in operation, once the boot is done:
+//! the devices (through `canopen::master::Master`), the drives'
+//! emergencies, and each drive's controlword from the statusword it sent
+//! (CiA 402). Pure: frames and the caller's time in; the controlwords,
+//! which actuators can act, the frames the master sends, and what happened
+//! (for io's log) out.
 //!
-//! The rules:
-//! - A device is up while its heartbeat comes (within the bus's
-//!   `heartbeat_lost_ms`) and says operational. A boot-up message in
-//!   operation is a device that restarted and lost its configuration; a
-//!   heartbeat saying pre-operational or stopped is one whose restart went
-//!   unheard (it was silent meanwhile) or that left operational on its own
-//!   (CiA 301's error behaviour, 0x1029, takes a device to pre-operational
-//!   on a communication error). Either is down until it is booted again
-//!   (the gateway boots it alone: `canopen::master::Boot::node`). A boot
-//!   that fails is tried again after [`REBOOT_RETRY_FIRST_S`], the wait
-//!   doubling with each failure up to [`REBOOT_RETRY_MAX_S`]: a device that
-//!   was busy or briefly gone comes back, and one that stays away costs a
-//!   log line a minute, not one a cycle.
-//! - A device lost is asked by SDO whether it is there (its device type,
-//!   0x1000) on the same doubling waits: one that restarted while it could
-//!   not be heard comes back with its description's heartbeat, none, and
-//!   would stay lost for good. One that answers is booted again; one heard
-//!   again is simply back.
+//! The devices themselves (up while heard operational, booted again when
+//! they restart or leave operational, a failed boot tried again after a
+//! doubling wait, a lost one asked whether it is there) are the CiA 301
+//! master's in operation, `canopen::master::Master`: one master for boot
+//! and operation, as CANopenNode and python-canopen have it. Here, the
+//! chair's own rules on top:
+//!
 //! - A drive can act when it is up, in Operation enabled and has no
 //!   emergency outstanding; the brake when it is up. The motors may drive
 //!   only while all three can act: a drive down stops the other one too
@@ -47,19 +37,16 @@ use crate::error_frame::ControllerEvent;
 use canopen::NodeId;
 use canopen::cia402::{Enabler, State as DriveState, Want};
 use canopen::emcy::Emergency;
-use canopen::heartbeat::{Consumer, Event as Beat};
+use canopen::master::{BootTimes, Heard, Master, NodeConfig, NodeEvent};
 use canopen::nmt::State as NmtState;
 use msgs::CanFrame;
+
+pub use canopen::master::{REBOOT_RETRY_FIRST_S, REBOOT_RETRY_MAX_S};
 
 /// Fault resets of one drive a run may try.
 pub const FAULT_RESETS_MAX: u32 = 3;
 /// Time between two fault resets of one drive (s).
 pub const FAULT_RESET_INTERVAL_S: f64 = 1.0;
-/// The wait before a failed boot of a device is tried again (s); doubled
-/// with each failure in a row.
-pub const REBOOT_RETRY_FIRST_S: f64 = 1.0;
-/// The longest wait between two boots of a device that keeps failing (s).
-pub const REBOOT_RETRY_MAX_S: f64 = 60.0;
 
 /// What io tells of the bus: each one a log line.
 #[derive(Debug, Clone, PartialEq)]
@@ -152,6 +139,29 @@ impl BusEvent {
     }
 }
 
+impl From<NodeEvent> for BusEvent {
+    fn from(e: NodeEvent) -> Self {
+        match e {
+            NodeEvent::Lost { device } => Self::Lost { device },
+            NodeEvent::NotOperational { device, state } => Self::NotOperational { device, state },
+            NodeEvent::Restarted { device } => Self::Restarted { device },
+            NodeEvent::Reconfigured { device, boot_s } => Self::Reconfigured { device, boot_s },
+            NodeEvent::NotReconfigured {
+                device,
+                error,
+                retry_in_s,
+            } => Self::NotReconfigured {
+                device,
+                error,
+                retry_in_s,
+            },
+            NodeEvent::BootRetry { device, attempt } => Self::BootRetry { device, attempt },
+            NodeEvent::Unheard { device } => Self::Unheard { device },
+            NodeEvent::Back { device } => Self::Back { device },
+        }
+    }
+}
+
 impl std::fmt::Display for BusEvent {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
@@ -213,45 +223,6 @@ impl std::fmt::Display for BusEvent {
 }
 
 #[derive(Debug, Clone)]
-struct Watched {
-    name: String,
-    node: NodeId,
-    beat: Consumer,
-    /// To be booted (it restarted, or left operational) and not
-    /// configured since.
-    booting: bool,
-    /// Boots of it that failed in a row.
-    failures: u32,
-    /// After a failed boot: when it is booted again.
-    retry_at_s: Option<f64>,
-    /// Lost: when it is next asked whether it is there, and how many asks
-    /// went unanswered.
-    ask_at_s: Option<f64>,
-    asks: u32,
-    up: bool,
-}
-
-/// The wait after `n` failures (or unanswered asks) in a row.
-fn backoff_s(n: u32) -> f64 {
-    (REBOOT_RETRY_FIRST_S * 2f64.powi(n.min(16) as i32)).min(REBOOT_RETRY_MAX_S)
-}
-
-impl Watched {
-    fn is_up(&self) -> bool {
-        !self.booting
-            && self.retry_at_s.is_none()
-            && self.beat.state() == Some(NmtState::Operational)
-    }
-
-    /// Down until booted again (no retry pending: a boot-up or a word of
-    /// its state starts one at once).
-    fn boot_now(&mut self) {
-        self.booting = true;
-        self.retry_at_s = None;
-    }
-}
-
-#[derive(Debug, Clone)]
 struct DriveLink {
     /// Index into the watched nodes.
     at: usize,
@@ -269,28 +240,41 @@ struct DriveLink {
 /// The devices io watches in operation, and the drives it enables.
 #[derive(Debug, Clone)]
 pub struct BusMonitor {
-    nodes: Vec<Watched>,
+    master: Master,
     drives: [DriveLink; 2],
     brake: usize,
     now_s: f64,
-    lost_after_s: f64,
     /// io's controller is bus-off: nothing it sends arrives.
     bus_off: bool,
-    started: bool,
     events: Vec<BusEvent>,
-    /// Lost devices to ask now (indices), the gateway's to send.
-    asks_due: Vec<usize>,
 }
 
 impl BusMonitor {
     /// Watch `nodes` (name, node id): `drives` and `brake` index them;
-    /// a device silent for `lost_after_s` is lost.
+    /// a device silent for `lost_after_s` is lost. The boots again and
+    /// the asks are the caller's ([`Self::to_boot`], [`Self::take_asks`]).
     pub fn new(
         nodes: &[(String, NodeId)],
         drives: [usize; 2],
         brake: usize,
         lost_after_s: f64,
     ) -> Self {
+        Self::over(Master::watching(nodes, lost_after_s), drives, brake)
+    }
+
+    /// Watch the devices of `configs` with a master that boots them again
+    /// and asks the lost ones by itself ([`Self::take_frames`]).
+    pub fn booting(
+        configs: Vec<NodeConfig>,
+        times: BootTimes,
+        drives: [usize; 2],
+        brake: usize,
+        lost_after_s: f64,
+    ) -> Self {
+        Self::over(Master::new(configs, times, lost_after_s), drives, brake)
+    }
+
+    fn over(master: Master, drives: [usize; 2], brake: usize) -> Self {
         let link = |at| DriveLink {
             at,
             enabler: Enabler::new(),
@@ -302,139 +286,63 @@ impl BusMonitor {
             last_reset_s: f64::NEG_INFINITY,
         };
         Self {
-            nodes: nodes
-                .iter()
-                .map(|(name, node)| Watched {
-                    name: name.clone(),
-                    node: *node,
-                    beat: Consumer::new(*node, lost_after_s),
-                    booting: false,
-                    failures: 0,
-                    retry_at_s: None,
-                    ask_at_s: None,
-                    asks: 0,
-                    up: true,
-                })
-                .collect(),
+            master,
             drives: drives.map(link),
             brake,
             now_s: 0.0,
-            lost_after_s,
             bus_off: false,
-            started: false,
             events: Vec::new(),
-            asks_due: Vec::new(),
         }
+    }
+
+    /// The master's news, in order, after each call into it.
+    fn drain(&mut self) {
+        self.events
+            .extend(self.master.take_events().into_iter().map(BusEvent::from));
     }
 
     /// A cycle begins at `now_s` (its SYNC). The first: the boot has just
     /// heard every device operational, and from then on silence is a loss.
     pub fn begin(&mut self, now_s: f64) {
-        // A gap of half the consumer time is io not running (a stall), not
-        // a cycle: what queued meanwhile is read stamped with the time
-        // before it, so each device not yet lost gets its consumer time
-        // from now (else every device is lost on io's return).
-        if self.started && now_s - self.now_s > self.lost_after_s / 2.0 {
-            for n in &mut self.nodes {
-                n.beat.resume(now_s);
-            }
-        }
         self.now_s = now_s;
-        if !self.started {
-            self.started = true;
-            for n in &mut self.nodes {
-                n.beat.assume(NmtState::Operational, now_s);
-            }
-        }
         for d in &mut self.drives {
             d.state = None;
         }
-        for (i, n) in self.nodes.iter_mut().enumerate() {
-            if n.retry_at_s.is_some_and(|at| now_s >= at) {
-                n.boot_now();
-                self.events.push(BusEvent::BootRetry {
-                    device: n.name.clone(),
-                    attempt: n.failures + 1,
-                });
-            }
-            if n.ask_at_s.is_some_and(|at| now_s >= at) {
-                n.asks += 1;
-                n.ask_at_s = Some(now_s + backoff_s(n.asks));
-                self.asks_due.push(i);
-            }
-        }
+        self.master.begin(now_s);
+        self.drain();
     }
 
     /// The lost devices to ask now whether they are there.
     pub fn take_asks(&mut self) -> Vec<usize> {
-        std::mem::take(&mut self.asks_due)
+        self.master.take_asks()
     }
 
-    /// A lost device answered an SDO: it is there without its heartbeat
-    /// (restarted unheard), so it is booted again. Nothing if it is no
-    /// longer lost (heard meanwhile) or already booting.
+    /// A lost device answered an SDO: it is booted again.
     pub fn answered(&mut self, i: usize) {
-        let n = &mut self.nodes[i];
-        if n.ask_at_s.is_none() || n.booting {
-            return;
-        }
-        n.ask_at_s = None;
-        n.failures = 0;
-        n.boot_now();
-        self.events.push(BusEvent::Unheard {
-            device: n.name.clone(),
-        });
+        self.master.answered(i);
+        self.drain();
     }
 
     /// A service frame: true if it was a watched device's heartbeat or
     /// emergency (taken here). Before the first cycle, none is.
     pub fn on_frame(&mut self, f: &CanFrame) -> bool {
-        if !self.started {
+        if !self.master.started() {
             // The boot's (its boot-up messages): the monitor starts after it.
             return false;
         }
-        let now_s = self.now_s;
-        for i in 0..self.nodes.len() {
-            let is_beat = f.id == canopen::cob::heartbeat(self.nodes[i].node);
-            if is_beat {
-                self.heard();
-                // Heard: not lost, nothing to ask.
-                self.nodes[i].ask_at_s = None;
-            }
-            let n = &mut self.nodes[i];
-            if let Some(event) = n.beat.on_frame(f, now_s) {
-                // Each told once: the boot that follows resets it again
-                // (its boot-up) and hears it pre-operational.
-                match event {
-                    Beat::BootUp if !n.booting => {
-                        // Restarted by itself: a new start, not a retry.
-                        n.failures = 0;
-                        n.boot_now();
-                        self.events.push(BusEvent::Restarted {
-                            device: n.name.clone(),
-                        });
-                    }
-                    Beat::State(state)
-                        if state != NmtState::Operational
-                            && !n.booting
-                            && n.retry_at_s.is_none() =>
-                    {
-                        n.boot_now();
-                        self.events.push(BusEvent::NotOperational {
-                            device: n.name.clone(),
-                            state,
-                        });
-                    }
-                    Beat::BootUp | Beat::State(_) | Beat::Lost => {}
-                }
-                self.update_up(i);
-                return true;
-            }
-            if is_beat {
-                return true;
-            }
-            if let Some(e) = Emergency::parse(f, n.node) {
-                let device = n.name.clone();
+        let beat =
+            (0..self.master.len()).any(|i| f.id == canopen::cob::heartbeat(self.master.node(i)));
+        if beat {
+            self.heard();
+        }
+        let heard = self.master.on_frame(f);
+        self.drain();
+        if heard == Heard::Heartbeat {
+            return true;
+        }
+        for i in 0..self.master.len() {
+            if let Some(e) = Emergency::parse(f, self.master.node(i)) {
+                let device = self.master.name(i).to_string();
                 if let Some(d) = self.drives.iter_mut().find(|d| d.at == i) {
                     d.emergency = (!e.is_reset()).then_some(e.code);
                 }
@@ -451,28 +359,6 @@ impl BusMonitor {
             }
         }
         false
-    }
-
-    fn update_up(&mut self, i: usize) {
-        let n = &mut self.nodes[i];
-        let up = n.is_up();
-        if up == n.up {
-            return;
-        }
-        n.up = up;
-        let device = n.name.clone();
-        self.events.push(match (up, n.beat.state()) {
-            (true, _) => BusEvent::Back { device },
-            (false, None) => {
-                if !n.booting {
-                    n.ask_at_s = Some(self.now_s + backoff_s(0));
-                    n.asks = 0;
-                }
-                BusEvent::Lost { device }
-            }
-            // Heard, not up: booting, told where that began.
-            (false, Some(_)) => return,
-        });
     }
 
     /// An error frame of io's own CAN controller.
@@ -504,7 +390,7 @@ impl BusMonitor {
         let d = &mut self.drives[side];
         let state = DriveState::from_statusword(statusword);
         d.state = state;
-        let device = self.nodes[d.at].name.clone();
+        let device = self.master.name(d.at).to_string();
         let in_fault = matches!(
             state,
             Some(DriveState::Fault | DriveState::FaultReactionActive)
@@ -529,16 +415,14 @@ impl BusMonitor {
 
     /// The frames of the cycle are in: a device silent too long is lost.
     pub fn end_of_intake(&mut self) {
-        for i in 0..self.nodes.len() {
-            self.nodes[i].beat.poll(self.now_s);
-            self.update_up(i);
-        }
+        self.master.end_of_intake();
+        self.drain();
     }
 
     /// Whether the left drive, the right drive and the brake can act.
     pub fn ready(&self) -> [bool; 3] {
         let drive = |d: &DriveLink| {
-            self.nodes[d.at].is_up()
+            self.master.is_up(d.at)
                 && d.emergency.is_none()
                 && d.state == Some(DriveState::OperationEnabled)
         };
@@ -548,7 +432,7 @@ impl BusMonitor {
         [
             drive(&self.drives[0]),
             drive(&self.drives[1]),
-            self.nodes[self.brake].is_up(),
+            self.master.is_up(self.brake),
         ]
     }
 
@@ -561,8 +445,8 @@ impl BusMonitor {
     /// still (a drive in Fault may be reset).
     pub fn controlwords(&mut self, at_rest: bool) -> [u16; 2] {
         let down = self.bus_off
-            || !self.drives.iter().all(|d| self.nodes[d.at].is_up())
-            || !self.nodes[self.brake].is_up()
+            || !self.drives.iter().all(|d| self.master.is_up(d.at))
+            || !self.master.is_up(self.brake)
             || self
                 .drives
                 .iter()
@@ -572,7 +456,7 @@ impl BusMonitor {
         for (side, w) in words.iter_mut().enumerate() {
             let d = &mut self.drives[side];
             let may_reset = at_rest
-                && self.nodes[d.at].is_up()
+                && self.master.is_up(d.at)
                 && d.resets < FAULT_RESETS_MAX
                 && now_s - d.last_reset_s >= FAULT_RESET_INTERVAL_S;
             let want = if d.in_fault || !down {
@@ -585,7 +469,7 @@ impl BusMonitor {
                 d.resets += 1;
                 d.last_reset_s = now_s;
                 self.events.push(BusEvent::FaultReset {
-                    device: self.nodes[d.at].name.clone(),
+                    device: self.master.name(d.at).to_string(),
                     attempt: d.resets,
                 });
             }
@@ -596,38 +480,19 @@ impl BusMonitor {
     /// The devices (indices) to boot again now: restarted, not
     /// operational, or due for another try, and not configured since.
     pub fn to_boot(&self) -> impl Iterator<Item = usize> + '_ {
-        self.nodes
-            .iter()
-            .enumerate()
-            .filter(|(_, n)| n.booting)
-            .map(|(i, _)| i)
+        self.master.to_boot()
     }
 
-    /// A device's boot ended: up again once its heartbeat says
-    /// operational, or (`Err`) down and tried again after a wait that
-    /// doubles with each failure in a row.
+    /// A device's boot ended (where the caller boots: [`Self::new`]).
     pub fn booted_again(&mut self, i: usize, outcome: Result<f64, String>) {
-        let now_s = self.now_s;
-        let n = &mut self.nodes[i];
-        n.booting = false;
-        let device = n.name.clone();
-        self.events.push(match outcome {
-            Ok(boot_s) => {
-                n.failures = 0;
-                BusEvent::Reconfigured { device, boot_s }
-            }
-            Err(error) => {
-                let retry_in_s = backoff_s(n.failures);
-                n.failures += 1;
-                n.retry_at_s = Some(now_s + retry_in_s);
-                BusEvent::NotReconfigured {
-                    device,
-                    error,
-                    retry_in_s,
-                }
-            }
-        });
-        self.update_up(i);
+        self.master.booted_again(i, outcome);
+        self.drain();
+    }
+
+    /// The master's frames to send after this cycle's SYNC (a device's
+    /// boot again, an ask of a lost one: [`Self::booting`]).
+    pub fn take_frames(&mut self) -> Vec<CanFrame> {
+        self.master.take_frames()
     }
 
     /// What happened since the last call.

@@ -15,6 +15,9 @@
 //! each on its own SDO channel; the first failure of a node ends its boot
 //! with an error naming it and the object.
 
+mod operation;
+pub use operation::{Heard, Master, NodeEvent, REBOOT_RETRY_FIRST_S, REBOOT_RETRY_MAX_S};
+
 use crate::eds::Device;
 use crate::heartbeat::{self, Consumer};
 use crate::nmt::{self, State};

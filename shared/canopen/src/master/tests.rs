@@ -422,4 +422,5 @@ fn a_device_restarted_in_operation_is_booted_again_alone() {
     }
 }
 
+mod operation;
 mod strict;
