@@ -311,6 +311,13 @@ impl Load {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::cia402;
+    use crate::master::bench::{Bench, Device_};
+    use crate::slave::Slave;
+
+    fn o(index: u16, sub: u8) -> Object {
+        Object { index, sub }
+    }
 
     fn shipped() -> Bus {
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/canopen/bus.toml");
@@ -442,5 +449,103 @@ mod tests {
             "{e}"
         );
         std::fs::remove_dir_all(&dir).ok();
+    }
+
+    /// Both drives built from python-canopen's e35.eds (its TPDO COB-IDs with
+    /// bit 30, its disabled PDOs, its node-0x20 DCF values, no 0x1019), changed
+    /// only by the bus file (tools/vcan/e35/bus.toml), rated 10 N m where the
+    /// file says 0.31: the strict devices boot, mapped as the chair needs, and
+    /// the rating read is the drives'.
+    #[test]
+    fn drives_from_python_canopens_e35_boot_as_the_bus_file_sets_them() {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+        let e35 = root.join("shared/canopen/tests/fixtures/python-canopen/e35.eds");
+        let bus_path = root.join("tools/vcan/e35/bus.toml");
+        let bus = Bus::parse(
+            &bus_path,
+            &std::fs::read_to_string(&bus_path).unwrap(),
+            &|name| {
+                let path = if name == "e35.eds" {
+                    e35.clone()
+                } else {
+                    root.join("config/canopen").join(name)
+                };
+                std::fs::read_to_string(path).map_err(|e| e.to_string())
+            },
+        )
+        .unwrap();
+        assert_eq!(bus.sync_counter_overflow, 0);
+        let rated = std::fs::read_to_string(&e35)
+            .unwrap()
+            .replace("DefaultValue=0x136", "DefaultValue=10000");
+        let devices = bus
+            .nodes
+            .iter()
+            .map(|n| {
+                let is_drive = n.name.starts_with("drive");
+                let d = if is_drive {
+                    Device::parse("e35.eds", &rated, n.node).unwrap()
+                } else {
+                    n.device.clone()
+                };
+                Device_ {
+                    slave: Slave::new(&d, n.node),
+                    power_on_s: Some(0.0),
+                    drive: is_drive.then(cia402::Drive::new),
+                    transition_s: if is_drive { 0.05 } else { 0.0 },
+                    shows: None,
+                }
+            })
+            .collect();
+        let mut b = Bench::new(bus.nodes.clone(), devices);
+        b.run();
+        assert!(
+            b.boot.finished() && b.boot.first_error().is_none(),
+            "{:?}",
+            b.boot.first_error()
+        );
+        let drive = b.device(0x02);
+        assert!(drive.drive.unwrap().enabled());
+        assert_eq!(
+            drive.slave.get(o(0x1800, 1)),
+            Some(0x4000_0182),
+            "bit 30 kept"
+        );
+        assert_eq!(
+            drive.slave.get(o(0x1802, 1)),
+            Some(0xC000_0382),
+            "TPDO 3 off"
+        );
+        assert_eq!(
+            drive.slave.get(o(0x1803, 1)),
+            Some(0xC000_0482),
+            "TPDO 4 maps nothing: off"
+        );
+        assert_eq!(
+            drive.slave.get(o(0x1401, 1)),
+            Some(0x8000_0302),
+            "RPDO 2 as shipped: off"
+        );
+        assert_eq!(
+            drive.slave.get(o(0x1014, 0)),
+            Some(0x82),
+            "its own EMCY id, not node 0x20's"
+        );
+        assert_eq!(drive.slave.get(o(0x6072, 0)), Some(5000));
+        let cob: Vec<u32> = drive.slave.rpdos().iter().map(|p| p.cob_id).collect();
+        assert_eq!(cob, [0x202]);
+        let read = b
+            .boot
+            .reports()
+            .into_iter()
+            .find(|r| r.name == "drive_right")
+            .unwrap()
+            .read;
+        assert_eq!(
+            read.get(&o(0x6076, 0)),
+            Some(&10_000),
+            "the drive's rating, not its file's 0x136"
+        );
+        assert_eq!(read.get(&o(0x6072, 0)), Some(&5_000));
     }
 }

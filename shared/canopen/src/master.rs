@@ -691,4 +691,6 @@ fn signed_value_of(data: &[u8], signed: bool) -> i64 {
 }
 
 #[cfg(test)]
+pub(crate) mod bench;
+#[cfg(test)]
 mod tests;
