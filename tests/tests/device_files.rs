@@ -90,7 +90,7 @@ fn chair_check_loads_the_bus_and_refuses_a_broken_device_file() {
     // The inclinometers' TPDO maps an object the file no longer has.
     let incl = config.join("canopen/inclinometer.eds");
     let text = std::fs::read_to_string(&incl).unwrap();
-    std::fs::write(&incl, text.replace("[6010]", "[6011]")).unwrap();
+    std::fs::write(&incl, text.replace("[6010]", "[2FFF]")).unwrap();
     let o = check();
     assert!(!o.status.success());
     let err = String::from_utf8_lossy(&o.stderr);

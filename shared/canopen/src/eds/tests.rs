@@ -296,6 +296,24 @@ fn what_vendor_files_hold_is_read() {
     );
 }
 
+/// Issue 35: an object described twice was the later one, silently.
+#[test]
+fn an_object_described_twice_is_refused() {
+    let twice =
+        eds("[6077]\nParameterName=Torque again\nDataType=0x0004\nAccessType=ro\nPDOMapping=1\n");
+    let e = parse(&twice).unwrap_err();
+    assert_eq!(e.to_string(), "drive.eds: [6077] is in the file twice");
+    // Also when the two sections are spelled differently.
+    let twice = eds(
+        "[1a00sub1]\nParameterName=Mapping 1\nDataType=0x0007\nAccessType=rw\nDefaultValue=0x60410010\n",
+    );
+    let e = parse(&twice).unwrap_err().to_string();
+    assert_eq!(
+        e.to_ascii_lowercase(),
+        "drive.eds: [1a00sub1] is in the file twice"
+    );
+}
+
 #[test]
 fn integers_are_read_as_cia_306_writes_them() {
     let n = NodeId::new(5).unwrap();
