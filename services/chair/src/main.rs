@@ -11,6 +11,7 @@ mod doc;
 mod eds;
 mod fault_cmd;
 mod fleet;
+mod guard;
 mod matrix;
 mod output;
 mod pushrim;
@@ -335,6 +336,7 @@ fn run(cli: Cli) -> Result<()> {
     let dir = config_dir(cli.config);
     match cli.command {
         Command::Sim(a) => {
+            guard::out_apart_from(&a.out, &[("the configuration folder", &dir.0)])?;
             let rc = sim::load::load_run(&dir, &a.scenario, &a.set)?;
             let summary = output::simulate(&rc, &dir.0, &a.out)
                 .with_context(|| format!("scenario {}", rc.scenario.name))?;
@@ -348,6 +350,7 @@ fn run(cli: Cli) -> Result<()> {
             cycle_logs,
             external_devices,
         } => {
+            guard::out_apart_from(&a.out, &[("the configuration folder", &dir.0)])?;
             let stop = run::prepare(&dir)?;
             let config_dir = std::fs::canonicalize(&dir.0)?;
             let rc = sim::load::load_run(&dir, &a.scenario, &a.set)?;
@@ -472,6 +475,13 @@ fn run(cli: Cli) -> Result<()> {
                     recording.display()
                 );
             }
+            guard::out_apart_from(
+                &out,
+                &[
+                    ("the recording", &recording),
+                    ("the configuration folder", &dir.0),
+                ],
+            )?;
             replay::run(
                 &dir,
                 &replay::ReplayOptions {
