@@ -125,20 +125,19 @@ impl Pdo {
     /// The numbers of the PDOs `device` describes (a mapping parameter or
     /// a communication parameter), receive or transmit, in order.
     pub fn numbers(device: &Device, transmit: bool) -> Vec<u16> {
+        let bases = [
+            Self::communication_index(transmit, 1),
+            Self::mapping_index(transmit, 1),
+        ];
         let mut n: Vec<u16> = device
             .objects()
             .filter_map(|(o, _)| {
-                let (comm, map) = (
-                    Self::communication_index(transmit, 1),
-                    Self::mapping_index(transmit, 1),
-                );
-                [comm, map]
+                bases
                     .into_iter()
                     .find(|base| (*base..*base + 0x200).contains(&o.index))
                     .map(|base| o.index - base + 1)
             })
             .collect();
-        n.dedup();
         n.sort_unstable();
         n.dedup();
         n

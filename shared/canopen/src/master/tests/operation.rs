@@ -59,6 +59,20 @@ impl Running {
         }
     }
 
+    /// The kinds of what was told, in order (`Lost`, `Back`...).
+    fn kinds(&self) -> Vec<String> {
+        self.events
+            .iter()
+            .map(|e| {
+                format!("{e:?}")
+                    .split_whitespace()
+                    .next()
+                    .unwrap()
+                    .to_string()
+            })
+            .collect()
+    }
+
     fn index(&self, name: &str) -> usize {
         (0..self.master.len())
             .find(|&i| self.master.name(i) == name)
@@ -84,19 +98,8 @@ fn a_device_that_restarts_is_booted_again_alone_and_back() {
     }
     assert!(!r.master.is_up(incl2), "down until booted again");
     r.cycles(50);
-    let told: Vec<String> = r
-        .events
-        .iter()
-        .map(|e| {
-            format!("{e:?}")
-                .split_whitespace()
-                .next()
-                .unwrap()
-                .to_string()
-        })
-        .collect();
     assert_eq!(
-        told,
+        r.kinds(),
         ["Restarted", "Reconfigured", "Back"],
         "{:?}",
         r.events
@@ -132,19 +135,8 @@ fn a_device_restarted_unheard_is_asked_and_booted_again_when_it_answers() {
     );
     // Asked a second after it was lost, it answers its SDO.
     r.cycles(150);
-    let names: Vec<String> = r
-        .events
-        .iter()
-        .map(|e| {
-            format!("{e:?}")
-                .split_whitespace()
-                .next()
-                .unwrap()
-                .to_string()
-        })
-        .collect();
     assert_eq!(
-        names,
+        r.kinds(),
         ["Lost", "Unheard", "Reconfigured", "Back"],
         "{:?}",
         r.events
