@@ -174,15 +174,24 @@ pub fn run(dir: &ConfigDir, o: &FleetOptions) -> Result<()> {
     }
     // Each replay writes a drive log of its own: inside the fleet's folder
     // they would be replayed as the fleet's next time.
-    std::fs::create_dir_all(o.out).with_context(|| format!("creating {}", o.out.display()))?;
-    let (fleet_abs, out_abs) = (o.fleet.canonicalize()?, o.out.canonicalize()?);
-    if out_abs.starts_with(&fleet_abs) {
-        bail!(
-            "--out {} is inside the fleet's folder {}: its replays' drive logs would join the fleet",
-            o.out.display(),
-            o.fleet.display()
-        );
-    }
+    crate::guard::out_apart_from(
+        o.out,
+        &[
+            ("the fleet's folder", o.fleet),
+            ("the configuration folder", &dir.0),
+        ],
+    )?;
+    // Shards write their own files whole into the folder they share; the
+    // whole fleet's folder is written beside and renamed into place.
+    let folder = match o.shard {
+        None => Some(crate::run_folder::Staged::begin(o.out)?),
+        Some(_) => {
+            std::fs::create_dir_all(o.out)
+                .with_context(|| format!("creating {}", o.out.display()))?;
+            None
+        }
+    };
+    let into = folder.as_ref().map_or(o.out, |f| f.path());
     let indices: Vec<usize> = match o.shard {
         Some(sh) => sh.runs(logs.len()).collect(),
         None => (0..logs.len()).collect(),
@@ -202,7 +211,7 @@ pub fn run(dir: &ConfigDir, o: &FleetOptions) -> Result<()> {
         .map(|i| {
             let rel = &logs[i];
             let drive = rel.display().to_string();
-            let out = o.out.join("drives").join(rel.with_extension(""));
+            let out = into.join("drives").join(rel.with_extension(""));
             let opts = ReplayOptions {
                 recording: &o.fleet.join(rel),
                 out: &out,
@@ -247,8 +256,15 @@ pub fn run(dir: &ConfigDir, o: &FleetOptions) -> Result<()> {
         );
         return Ok(());
     }
-    finish(o.out, &name, &set, o.tolerance_nm, &rows)?;
-    println!("{} drive logs in {took:.1} s", rows.len());
+    let folder = folder.context("the whole fleet's folder")?;
+    finish(folder.path(), &name, &set, o.tolerance_nm, &rows)?;
+    folder.commit()?;
+    println!(
+        "{} drive logs in {took:.1} s: {}, {}",
+        rows.len(),
+        o.out.join("fleet.csv").display(),
+        o.out.join("fleet.json").display()
+    );
     Ok(())
 }
 
@@ -282,7 +298,12 @@ pub fn merge(out: &Path) -> Result<()> {
         }
     }
     finish(out, &first.fleet, &first.set, first.tolerance_nm, &rows)?;
-    println!("{} drive logs merged from {count} shards", rows.len());
+    println!(
+        "{} drive logs merged from {count} shards: {}, {}",
+        rows.len(),
+        out.join("fleet.csv").display(),
+        out.join("fleet.json").display()
+    );
     Ok(())
 }
 
@@ -341,11 +362,6 @@ fn finish(
         (serde_json::to_string_pretty(&summary)? + "\n").as_bytes(),
     )?;
     print!("{}", table(&summary));
-    println!(
-        "{}, {}",
-        out.join("fleet.csv").display(),
-        out.join("fleet.json").display()
-    );
     Ok(())
 }
 

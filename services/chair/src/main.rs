@@ -22,6 +22,7 @@ mod replay_set;
 mod report;
 mod resolved;
 mod run;
+mod run_folder;
 mod schema;
 mod shard;
 mod timing;
@@ -338,8 +339,10 @@ fn run(cli: Cli) -> Result<()> {
         Command::Sim(a) => {
             guard::out_apart_from(&a.out, &[("the configuration folder", &dir.0)])?;
             let rc = sim::load::load_run(&dir, &a.scenario, &a.set)?;
-            let summary = output::simulate(&rc, &dir.0, &a.out)
+            let folder = run_folder::Staged::begin(&a.out)?;
+            let summary = output::simulate(&rc, &dir.0, folder.path())
                 .with_context(|| format!("scenario {}", rc.scenario.name))?;
+            folder.commit()?;
             print_summary(&summary, a.json)
         }
         Command::Run {
@@ -354,12 +357,18 @@ fn run(cli: Cli) -> Result<()> {
             let stop = run::prepare(&dir)?;
             let config_dir = std::fs::canonicalize(&dir.0)?;
             let rc = sim::load::load_run(&dir, &a.scenario, &a.set)?;
+            // io boots this bus: a device file it cannot read is told here,
+            // by the file the user gave, not as io's restarts running out.
+            if let Some(note) = check_bus(&dir, &rc.chair)? {
+                tracing::info!("{note}");
+            }
+            let folder = run_folder::Staged::begin(&a.out)?;
             let opts = run::RunOptions {
                 config_dir: &config_dir,
                 realtime,
                 record: !no_record,
                 view,
-                out: &a.out,
+                out: folder.path(),
                 stop,
                 cycle_logs,
                 replay: None,
@@ -368,17 +377,21 @@ fn run(cli: Cli) -> Result<()> {
             };
             if external_devices {
                 let summary = run::run_against_devices(&rc, &opts)?;
+                folder.commit()?;
                 println!("{}", serde_json::to_string_pretty(&summary)?);
                 return Ok(());
             }
             let summary = run::run_scenario(&rc, &opts)?;
+            folder.commit()?;
             print_summary(&summary, a.json)
         }
         Command::Check { scenario, set } => {
             match scenario {
                 Some(s) => {
                     let rc = sim::load::load_run(&dir, &s, &set)?;
-                    check_bus(&dir, &rc.chair)?;
+                    if let Some(note) = check_bus(&dir, &rc.chair)? {
+                        println!("note: {note}");
+                    }
                     println!(
                         "ok: {} with {} ({} control mode(s), estimator {})",
                         rc.scenario_path.display(),
@@ -389,7 +402,9 @@ fn run(cli: Cli) -> Result<()> {
                 }
                 None => {
                     let c = chair_config::load_chair(&dir.chair_file(), &set)?;
-                    check_bus(&dir, &c)?;
+                    if let Some(note) = check_bus(&dir, &c)? {
+                        println!("note: {note}");
+                    }
                     println!(
                         "ok: {} ({} Hz, estimator {}, control {})",
                         dir.chair_file().display(),
@@ -409,14 +424,18 @@ fn run(cli: Cli) -> Result<()> {
             set,
         } => {
             let stop = run::prepare(&dir)?;
+            guard::out_apart_from(&out, &[("the configuration folder", &dir.0)])?;
+            let folder = run_folder::Staged::begin(&out)?;
             let (table, all_held) = matrix::run_matrix(&matrix::MatrixOptions {
                 dir: &dir,
                 overrides: &set,
-                out: &out,
+                out: folder.path(),
                 times: times as usize,
                 only: only.as_deref(),
                 stop,
             })?;
+            // Broken invariants are results: the folder is kept.
+            folder.commit()?;
             print!("{table}");
             if let Some(doc) = &doc {
                 matrix::write_doc(doc, &table)?;
@@ -482,18 +501,20 @@ fn run(cli: Cli) -> Result<()> {
                     ("the configuration folder", &dir.0),
                 ],
             )?;
+            let folder = run_folder::Staged::begin(&out)?;
             replay::run(
                 &dir,
                 &replay::ReplayOptions {
                     recording: &recording,
-                    out: &out,
+                    out: folder.path(),
                     set: &set,
                     process_set,
                     tolerance_nm,
                     font: &font,
                     figures: true,
                 },
-            )
+            )?;
+            folder.commit()
         }
         Command::Report { run_dir, font } => {
             // True parameter values for Fig. 9 come from the configuration.
@@ -532,7 +553,21 @@ fn run(cli: Cli) -> Result<()> {
                 _,
             ) => trial::merge(&shards, doc.as_deref(), &font),
             (None, Some(file)) => match (run, shard) {
-                (Some(index), _) => trial::run_alone(&dir, &file, index, runs, &set, &out),
+                _ if let Err(e) = guard::out_apart_from(
+                    &out,
+                    &[
+                        ("the configuration folder", &dir.0),
+                        ("the trial file", &file),
+                    ],
+                ) =>
+                {
+                    Err(e)
+                }
+                (Some(index), _) => {
+                    let folder = run_folder::Staged::begin(&out)?;
+                    trial::run_alone(&dir, &file, index, runs, &set, folder.path())?;
+                    folder.commit()
+                }
                 (None, shard) => {
                     let share = match shard {
                         Some(text) => trial::Share::Shard(shard::Shard::parse(&text, &|v| {
@@ -580,18 +615,21 @@ fn run(cli: Cli) -> Result<()> {
 }
 
 /// The bus io boots, loaded and fitted to the chair as io does it (every
-/// device file read, the PDOs the chair uses found and scaled).
-fn check_bus(dir: &chair_config::ConfigDir, cfg: &chair_config::ChairConfig) -> anyhow::Result<()> {
+/// device file read, the PDOs the chair uses found and scaled); a note
+/// where the drives' files say they cannot carry the chair's torque.
+fn check_bus(
+    dir: &chair_config::ConfigDir,
+    cfg: &chair_config::ChairConfig,
+) -> anyhow::Result<Option<String>> {
     let path = dir.0.join(&cfg.can.bus);
     let bus = canopen::bus::Bus::load(&path).map_err(|e| anyhow::anyhow!(e))?;
     let codec =
         can::Codec::before_boot(&bus, &cfg.can, cfg.rate_hz, cfg.safety.motor_torque_max_nm)
             .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-    if let Err(e) = codec.fits() {
-        println!(
-            "note: {}: by the devices' files, {e}; io reads the drives' own scale at boot and stops there if they agree with their files",
+    Ok(codec.fits().err().map(|e| {
+        format!(
+            "{}: by the devices' files, {e}; io reads the drives' own scale at boot and stops there if they agree with their files",
             path.display()
-        );
-    }
-    Ok(())
+        )
+    }))
 }

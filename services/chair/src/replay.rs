@@ -261,7 +261,10 @@ fn write(
             .find(|(name, ..)| *name == s.signal)
             .map(|(.., get)| *get)
             .expect("a compared signal");
-        let file = o.out.join(format!("replay-{}.png", s.signal));
+        // Named within the run folder: the folder is written elsewhere and
+        // renamed into place.
+        let name = format!("replay-{}.png", s.signal);
+        let file = o.out.join(&name);
         crate::report::overlay(
             &file,
             s.signal,
@@ -269,7 +272,7 @@ fn write(
             was.iter().map(|r| (r.t_s, get(r))).collect(),
             now.iter().map(|r| (r.t_s, get(r))).collect(),
         )?;
-        figures.push(file.display().to_string());
+        figures.push(name);
     }
     let commands = sim::replay::compare_commands(&was, &now);
     let report = ReplayReport {

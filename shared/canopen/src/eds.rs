@@ -313,18 +313,23 @@ impl Device {
             .section(Some("DeviceInfo"))
             .ok_or_else(|| err("no [DeviceInfo] section".into()))?;
         let mut objects: BTreeMap<Object, Entry> = BTreeMap::new();
+        // A section twice is two descriptions of one object: which the
+        // vendor meant is not for the reader to guess (told before either
+        // is read, so the message is about the repetition).
         let mut sections = std::collections::BTreeSet::new();
+        for name in ini.iter().filter_map(|(name, _)| name) {
+            if let Some(object) = object_of_section(name) {
+                let is_sub = name.to_ascii_lowercase().contains("sub");
+                if !sections.insert((object, is_sub)) {
+                    return Err(err(format!("[{name}] is in the file twice")));
+                }
+            }
+        }
         for (name, props) in ini.iter() {
             let Some(name) = name else { continue };
             let Some(object) = object_of_section(name) else {
                 continue;
             };
-            // A section twice is two descriptions of one object: which the
-            // vendor meant is not for the reader to guess.
-            let is_sub = name.to_ascii_lowercase().contains("sub");
-            if !sections.insert((object, is_sub)) {
-                return Err(err(format!("[{name}] is in the file twice")));
-            }
             let param = props.get("ParameterName").unwrap_or("").to_string();
             let at = |what: String| err(format!("object {object} ({param}): {what}"));
             let object_type_text = props.get("ObjectType").unwrap_or("0x7");

@@ -28,12 +28,23 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
+/// Where a supervised service leaves its error when it fails (set by the
+/// supervisor for each process it starts): the supervisor's last message,
+/// and so the journal and the exit, then say why it failed, not only that
+/// it was restarted too often.
+pub const ERROR_FILE_ENV: &str = "CHAIR_ERROR_FILE";
+
 /// The end of a process: on failure the error is logged (on plain stderr
-/// when the log had not started) and the exit code is non-zero.
+/// when the log had not started), left for the supervisor
+/// ([`ERROR_FILE_ENV`]), and the exit code is non-zero.
 pub fn exit_code(name: &str, result: Result<()>) -> std::process::ExitCode {
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
+            if let Some(file) = std::env::var_os(ERROR_FILE_ENV) {
+                // Best effort: the log line below says it either way.
+                let _ = std::fs::write(file, format!("{e:#}"));
+            }
             if tracing::dispatcher::has_been_set() {
                 tracing::error!("failed: {e:#}");
             } else {

@@ -53,7 +53,14 @@ pub trait Processes {
     fn kill(&mut self, child: &mut Self::Child);
     /// Whether it is stopped (SIGSTOP, by us or by itself).
     fn stopped(&mut self, child: &Self::Child) -> bool;
+    /// The error the last instance of `id` failed with, if it said one.
+    fn last_error(&mut self, _id: ServiceId) -> Option<String> {
+        None
+    }
 }
+
+/// The longest error kept of a failed service (a line of the journal).
+const ERROR_MAX_BYTES: u64 = 4096;
 
 /// Real processes: `chair-NAME` beside this executable, their stderr the
 /// supervisor's (journald on the chair) or appended to a file.
@@ -61,6 +68,9 @@ pub trait Processes {
 pub struct Binaries {
     dir: PathBuf,
     stderr_to: Option<PathBuf>,
+    /// Each service's error file ([`service::ERROR_FILE_ENV`]), removed
+    /// with the supervisor.
+    errors: tempfile::TempDir,
 }
 
 impl Binaries {
@@ -73,7 +83,15 @@ impl Binaries {
                 .context("executable has no folder")?
                 .to_path_buf(),
             stderr_to: None,
+            errors: tempfile::Builder::new()
+                .prefix("chair-errors-")
+                .tempdir()
+                .context("creating a folder for the services' errors")?,
         })
+    }
+
+    fn error_file(&self, id: ServiceId) -> PathBuf {
+        self.errors.path().join(format!("{}.error", id.name()))
     }
 
     /// Every service's log appended to `file` instead of the supervisor's stderr.
@@ -96,6 +114,10 @@ impl Processes for Binaries {
         }
         let mut cmd = Command::new(&path);
         cmd.args(args);
+        // A new instance: an earlier one's error is not its.
+        let error_file = self.error_file(id);
+        let _ = std::fs::remove_file(&error_file);
+        cmd.env(service::ERROR_FILE_ENV, &error_file);
         if let Some(file) = &self.stderr_to {
             let log = std::fs::OpenOptions::new()
                 .create(true)
@@ -136,6 +158,18 @@ impl Processes for Binaries {
     fn kill(&mut self, child: &mut Self::Child) {
         let _ = child.kill();
         let _ = child.wait();
+    }
+
+    fn last_error(&mut self, id: ServiceId) -> Option<String> {
+        use std::io::Read;
+        let mut text = String::new();
+        std::fs::File::open(self.error_file(id))
+            .ok()?
+            .take(ERROR_MAX_BYTES)
+            .read_to_string(&mut text)
+            .ok()?;
+        let text = text.trim();
+        (!text.is_empty()).then(|| text.to_string())
     }
 
     fn stopped(&mut self, child: &Self::Child) -> bool {

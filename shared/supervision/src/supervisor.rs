@@ -276,7 +276,17 @@ impl<P: Processes, C: Clock> Supervisor<P, C> {
             if self.roles.finishes == Some(id) && exit.success() {
                 continue;
             }
-            tracing::warn!(service = name, %exit, tick = now_tick, "service exited");
+            let cause = if exit.success() {
+                None
+            } else {
+                self.procs.last_error(id)
+            };
+            match &cause {
+                Some(error) => {
+                    tracing::warn!(service = name, %exit, tick = now_tick, %error, "service exited")
+                }
+                None => tracing::warn!(service = name, %exit, tick = now_tick, "service exited"),
+            }
             // Its subscriptions would hold lockstep publishers back forever.
             bus::cleanup_dead_nodes();
             let decision = s.budget.on_exit(!exit.success(), now, self.stopping);
@@ -309,10 +319,11 @@ impl<P: Processes, C: Clock> Supervisor<P, C> {
                         } => format!("{max_restarts} restarts within {window_s} s already spent"),
                         _ => "its policy does not restart it".into(),
                     };
+                    let error = cause.map_or(String::new(), |c| format!("; it failed with: {c}"));
                     if self.roles.essential.contains(&id) {
-                        bail!("chair-{name} exited ({exit}) and is not restarted: {why}");
+                        bail!("chair-{name} exited ({exit}) and is not restarted: {why}{error}");
                     }
-                    tracing::error!(service = name, "stays down: {why}");
+                    tracing::error!(service = name, "stays down: {why}{error}");
                 }
             }
         }

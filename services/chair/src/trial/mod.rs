@@ -221,7 +221,15 @@ pub fn run(
         spec.validate()?;
     }
     let base = base_chair(dir, set)?;
-    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    // A shard writes its own file whole into the folder the shards share;
+    // the whole trial writes its folder beside and renames it into place.
+    let folder = match share {
+        Share::All => Some(crate::run_folder::Staged::begin(out)?),
+        Share::Shard(_) => {
+            std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+            None
+        }
+    };
     let indices: Vec<usize> = match share {
         Share::All => (0..spec.runs).collect(),
         Share::Shard(sh) => sh.runs(spec.runs).collect(),
@@ -273,7 +281,21 @@ pub fn run(
         spec.modes.len(),
         started.elapsed().as_secs_f64()
     );
-    finish(&spec, &results, trial_file, runs, set, out, doc, &took)
+    let folder = folder.context("the whole trial's folder")?;
+    let written = Written {
+        into: folder.path(),
+        out,
+    };
+    finish(&spec, &results, trial_file, runs, set, &written, doc, &took)?;
+    folder.commit()
+}
+
+/// Where a trial's files go (`into`) and the folder they are told as
+/// (`out`, the user's): the same for a merge, apart while the whole trial's
+/// folder is written beside its destination.
+struct Written<'a> {
+    into: &'a Path,
+    out: &'a Path,
 }
 
 /// Gather a sharded trial's shards in `dir` into its trial.csv, trial.json
@@ -312,7 +334,20 @@ pub fn merge(dir: &Path, doc: Option<&Path>, font: &Path) -> Result<()> {
         merged.shards,
         started.elapsed().as_secs_f64()
     );
-    finish(&spec, &results, &trial_file, runs, &set, dir, doc, &took)
+    let written = Written {
+        into: dir,
+        out: dir,
+    };
+    finish(
+        &spec,
+        &results,
+        &trial_file,
+        runs,
+        &set,
+        &written,
+        doc,
+        &took,
+    )
 }
 
 /// The trial's files from its results (every run, in order).
@@ -323,16 +358,17 @@ fn finish(
     trial_file: &Path,
     runs: Option<usize>,
     set: &[Override],
-    out: &Path,
+    written: &Written,
     doc: Option<&Path>,
     took: &str,
 ) -> Result<()> {
-    write_rows(&out.join("trial.csv"), spec, results)?;
-    figure::draw(&out.join("trial.png"), &spec.modes, results)?;
+    let (into, out) = (written.into, written.out);
+    write_rows(&into.join("trial.csv"), spec, results)?;
+    figure::draw(&into.join("trial.png"), &spec.modes, results)?;
     let report = report(spec, results, trial_file, runs, set, out);
-    std::fs::write(
-        out.join("trial.json"),
-        serde_json::to_string_pretty(&report)? + "\n",
+    crate::whole::write_whole(
+        &into.join("trial.json"),
+        (serde_json::to_string_pretty(&report)? + "\n").as_bytes(),
     )?;
     let table = table(&report, spec);
     print!("{table}");

@@ -312,6 +312,10 @@ fn an_object_described_twice_is_refused() {
         e.to_ascii_lowercase(),
         "drive.eds: [1a00sub1] is in the file twice"
     );
+    // Also when the first of the two would not read by itself.
+    let twice = format!("[6077]\n{}", eds(""));
+    let e = parse(&twice).unwrap_err().to_string();
+    assert!(e.ends_with("[6077] is in the file twice"), "{e}");
 }
 
 #[test]

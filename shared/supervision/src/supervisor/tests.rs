@@ -45,6 +45,8 @@ struct FakeProcs {
     stubborn: Rc<RefCell<Vec<ServiceId>>>,
     /// Each start: the service (its arguments are the launch's business).
     spawned: Rc<RefCell<Vec<ServiceId>>>,
+    /// What a service said it failed with (its error file).
+    errors: Rc<RefCell<Vec<(ServiceId, String)>>>,
 }
 
 impl FakeProcs {
@@ -53,6 +55,16 @@ impl FakeProcs {
         for (sid, state) in self.table.borrow_mut().values_mut() {
             if *sid == id && *state == State::Running {
                 *state = State::Exited(Exit::Signal(libc::SIGSEGV));
+            }
+        }
+    }
+
+    /// The running instance of `id` fails with `error` (exit code 1).
+    fn fail(&self, id: ServiceId, error: &str) {
+        self.errors.borrow_mut().push((id, error.into()));
+        for (sid, state) in self.table.borrow_mut().values_mut() {
+            if *sid == id && *state == State::Running {
+                *state = State::Exited(Exit::Code(1));
             }
         }
     }
@@ -118,6 +130,15 @@ impl Processes for FakeProcs {
 
     fn kill(&mut self, pid: &mut u32) {
         self.signal(pid, libc::SIGKILL);
+    }
+
+    fn last_error(&mut self, id: ServiceId) -> Option<String> {
+        self.errors
+            .borrow()
+            .iter()
+            .rev()
+            .find(|(s, _)| *s == id)
+            .map(|(_, e)| e.clone())
     }
 }
 
@@ -231,6 +252,19 @@ fn an_essential_service_down_for_good_ends_the_supervision_naming_it() {
     let e = b.run_ms(10).unwrap_err().to_string();
     assert!(e.contains("chair-io exited (signal 11)"), "{e}");
     assert!(e.contains("0 restarts within 60 s already spent"), "{e}");
+}
+
+#[test]
+fn an_essential_service_failing_for_good_ends_the_supervision_with_its_own_error() {
+    let mut b = bench(0, lab_roles());
+    b.procs
+        .fail(ServiceId::Io, "bus.toml: device drive_left: no DataType");
+    let e = b.run_ms(10).unwrap_err().to_string();
+    assert!(e.contains("chair-io exited (exit code 1)"), "{e}");
+    assert!(
+        e.contains("it failed with: bus.toml: device drive_left: no DataType"),
+        "{e}"
+    );
 }
 
 #[test]
