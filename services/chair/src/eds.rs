@@ -36,7 +36,7 @@ pub fn run(files: &[std::path::PathBuf], node: u8) -> anyhow::Result<()> {
 
 /// The report of `path` read as node `node`, or why it cannot be read.
 pub fn describe(path: &Path, node: NodeId) -> Result<String, String> {
-    let text = std::fs::read_to_string(path)
+    let text = bounded::read_text(path, bounded::TEXT_MAX_BYTES)
         .map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
     let name = path.display().to_string();
     let d = Device::parse(&name, &text, node).map_err(|e| e.to_string())?;

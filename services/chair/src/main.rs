@@ -343,7 +343,8 @@ fn run(cli: Cli) -> Result<()> {
             let summary = output::simulate(&rc, &dir.0, folder.path())
                 .with_context(|| format!("scenario {}", rc.scenario.name))?;
             folder.commit()?;
-            print_summary(&summary, a.json)
+            print_summary(&summary, a.json)?;
+            output::finite(&summary)
         }
         Command::Run {
             args: a,
@@ -383,7 +384,8 @@ fn run(cli: Cli) -> Result<()> {
             }
             let summary = run::run_scenario(&rc, &opts)?;
             folder.commit()?;
-            print_summary(&summary, a.json)
+            print_summary(&summary, a.json)?;
+            output::finite(&summary)
         }
         Command::Check { scenario, set } => {
             match scenario {

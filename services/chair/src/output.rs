@@ -79,6 +79,20 @@ pub fn write_outputs(
     Ok(summary)
 }
 
+/// A run whose figures are not numbers is an error (a non-zero exit), not
+/// a table of NaN that reads as a result (issue 35, item 5).
+pub fn finite(summary: &Summary) -> Result<()> {
+    let bad = summary.not_finite();
+    if !bad.is_empty() {
+        anyhow::bail!(
+            "scenario {}: the run's figures are not finite numbers ({}): the simulation broke down; its folder is kept for a look",
+            summary.scenario,
+            bad.join("; ")
+        );
+    }
+    Ok(())
+}
+
 pub fn write_summary(out: &Path, summary: &Summary) -> Result<()> {
     let path = out.join("summary.json");
     std::fs::write(&path, serde_json::to_string_pretty(summary)? + "\n")
@@ -186,4 +200,37 @@ pub fn table(s: &Summary) -> String {
         );
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_run_whose_figures_are_not_numbers_is_an_error() {
+        let dir = chair_config::ConfigDir(std::path::PathBuf::from(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../config"
+        )));
+        let set: Vec<chair_config::Override> = ["scenario.duration_s=0.3"]
+            .iter()
+            .map(|s| s.parse().unwrap())
+            .collect();
+        let rc = sim::load::load_run(&dir, "paper-estimation", &set).unwrap();
+        let runs: Vec<SimRun> = rc
+            .scenario
+            .modes
+            .iter()
+            .map(|m| sim::run::run(&rc.chair, &rc.scenario, *m).unwrap())
+            .collect();
+        let mut summary = summarise(&rc.chair, &rc.scenario, &runs).unwrap();
+        finite(&summary).unwrap();
+        let mode = summary.by_mode.keys().next().unwrap().clone();
+        summary.by_mode.get_mut(&mode).unwrap().safety.max_speed_mps = f64::NAN;
+        let e = finite(&summary).unwrap_err().to_string();
+        assert!(
+            e.contains(&format!("{mode}: safety.max_speed_mps = NaN")),
+            "{e}"
+        );
+    }
 }

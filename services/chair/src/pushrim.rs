@@ -68,8 +68,8 @@ fn parse_named(s: &str) -> Result<(String, PathBuf), String> {
 
 /// A SmartWheel CSV file.
 pub fn read_smartwheel(path: &Path) -> Result<Recording> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let text = bounded::read_text(path, bounded::TEXT_MAX_BYTES)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     Recording::parse_smartwheel(&text)
         .map_err(|e| anyhow::anyhow!("{}: not a SmartWheel CSV file: {e}", path.display()))
 }
@@ -80,8 +80,8 @@ fn read_record(path: &Path, wheel_radius_m: f64) -> Result<Recording> {
     let ticks = if path.is_dir() {
         path.join("ticks.csv")
     } else {
-        let head =
-            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        let head = bounded::read_text(path, bounded::TEXT_MAX_BYTES)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
         if !head.starts_with("tick,") {
             return read_smartwheel(path);
         }

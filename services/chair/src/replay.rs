@@ -118,7 +118,8 @@ pub fn run(dir: &ConfigDir, o: &ReplayOptions) -> Result<()> {
 /// Replay one drive log into `o.out` (its run folder and replay.json).
 pub fn replay(dir: &ConfigDir, o: &ReplayOptions) -> Result<ReplayReport> {
     let path = drive_log_path(o.recording)?;
-    let bytes = std::fs::read(&path).with_context(|| format!("reading {}", path.display()))?;
+    let bytes = bounded::read(&path, bounded::LOG_MAX_BYTES)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     let log = DriveLog::read(&bytes).with_context(|| format!("{}", path.display()))?;
     let recorded_cfg = chair_config::chair_from_str(
         &path.join("chair.toml"),

@@ -90,13 +90,20 @@ pub fn one_complete_job<M: Description>(
         let path = entry?.path();
         let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("");
         if name.starts_with(&format!("{prefix}shard-")) && name.ends_with(".json") {
-            let text = std::fs::read_to_string(&path)
-                .with_context(|| format!("reading {}", path.display()))?;
-            found.push(
-                serde_json::from_str(&text).with_context(|| {
-                    format!("{}: not a {job} shard's description", path.display())
-                })?,
-            );
+            let text = bounded::read_text(&path, bounded::TEXT_MAX_BYTES)
+                .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+            let m: M = serde_json::from_str(&text)
+                .with_context(|| format!("{}: not a {job} shard's description", path.display()))?;
+            // A shard's file copied over another's names one shard and holds another.
+            let named = format!("{prefix}{}.json", m.shard().stem());
+            if name != named {
+                bail!(
+                    "{}: holds shard {}'s description, which is written as {named}: a copy of another shard's file?",
+                    path.display(),
+                    m.shard()
+                );
+            }
+            found.push(m);
         }
     }
     if found.is_empty() {
@@ -115,7 +122,13 @@ pub fn one_complete_job<M: Description>(
     }
     let missing: Vec<String> = (0..first.count)
         .filter(|k| !found.iter().any(|m| m.shard().index == *k))
-        .map(|k| format!("{k}/{}", first.count))
+        .map(|k| {
+            let shard = Shard {
+                index: k,
+                count: first.count,
+            };
+            format!("{shard} (no {prefix}{}.json)", shard.stem())
+        })
         .collect();
     if !missing.is_empty() {
         bail!("{}: shards missing: {}", dir.display(), missing.join(", "));
@@ -203,7 +216,23 @@ mod tests {
         write_job(d.path(), "a", 0, 3);
         write_job(d.path(), "a", 2, 3);
         let e = complete(d.path()).unwrap_err().to_string();
-        assert!(e.ends_with("shards missing: 1/3"), "{e}");
+        assert!(
+            e.ends_with("shards missing: 1/3 (no x-shard-1-of-3.json)"),
+            "{e}"
+        );
+        // Issue 35, item 8: shard 0's file copied over shard 1's was told
+        // as shard 1 missing, though its file was there.
+        std::fs::copy(
+            d.path().join("x-shard-0-of-3.json"),
+            d.path().join("x-shard-1-of-3.json"),
+        )
+        .unwrap();
+        let e = complete(d.path()).unwrap_err().to_string();
+        assert!(
+            e.contains("x-shard-1-of-3.json: holds shard 0/3's description")
+                && e.contains("a copy of another shard's file?"),
+            "{e}"
+        );
         write_job(d.path(), "b", 1, 3);
         let e = complete(d.path()).unwrap_err().to_string();
         assert!(e.contains("shards of different test jobs"), "{e}");

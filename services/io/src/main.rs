@@ -405,7 +405,8 @@ impl CanCycle {
 
 impl Replay {
     fn start(ctx: &mut Context, args: &Args, log: &std::path::Path) -> Result<Self> {
-        let bytes = std::fs::read(log).with_context(|| format!("reading {}", log.display()))?;
+        let bytes = bounded::read(log, bounded::LOG_MAX_BYTES)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", log.display()))?;
         let drive =
             drive_log::DriveLog::read(&bytes).with_context(|| format!("{}", log.display()))?;
         let (mut ticks, _) = drive_log::by_tick(&drive.entries);

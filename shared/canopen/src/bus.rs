@@ -72,11 +72,11 @@ pub const BIT_RATES_KBIT_S: [u32; 8] = [10, 20, 50, 125, 250, 500, 800, 1000];
 impl Bus {
     /// Read the bus description at `path`; the EDS files it names are beside it.
     pub fn load(path: &Path) -> Result<Self, String> {
-        let text = std::fs::read_to_string(path)
+        let text = bounded::read_text(path, bounded::TEXT_MAX_BYTES)
             .map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
         let dir = path.parent().unwrap_or(Path::new(".")).to_path_buf();
         Self::parse(path, &text, &|name| {
-            std::fs::read_to_string(dir.join(name)).map_err(|e| e.to_string())
+            bounded::read_text(&dir.join(name), bounded::TEXT_MAX_BYTES)
         })
     }
 

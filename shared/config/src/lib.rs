@@ -26,6 +26,8 @@ pub enum ConfigError {
         path: PathBuf,
         source: std::io::Error,
     },
+    #[error("cannot read {path}: it {reason}")]
+    Read { path: PathBuf, reason: String },
     #[error("{path}: not valid TOML: {message}")]
     Syntax { path: PathBuf, message: String },
     #[error("{origin}: `{key}`: {message}")]
@@ -34,7 +36,7 @@ pub enum ConfigError {
         key: String,
         message: String,
     },
-    #[error("unknown key `{key}` in {origin}{hint}")]
+    #[error("cannot set `{key}`: {origin} has no such key{hint}")]
     UnknownKey {
         origin: String,
         key: String,
@@ -104,10 +106,12 @@ impl ConfigDir {
     }
 }
 
+/// A configuration or scenario file's text (a regular file of at most
+/// [`bounded::TEXT_MAX_BYTES`]).
 pub fn read(path: &Path) -> Result<String, ConfigError> {
-    std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
+    bounded::read_text(path, bounded::TEXT_MAX_BYTES).map_err(|reason| ConfigError::Read {
         path: path.to_path_buf(),
-        source,
+        reason,
     })
 }
 
@@ -128,6 +132,11 @@ pub fn typed<T: serde::de::DeserializeOwned>(
     serde_path_to_error::deserialize(value).map_err(|e| {
         let key = e.path().to_string();
         let message = e.inner().to_string();
+        // toml's own "in `KEY`" repeats the key this error names first.
+        let message = match message.rsplit_once("\nin `") {
+            Some((first, _)) => first.trim_end().to_string(),
+            None => message,
+        };
         ConfigError::Schema {
             origin: origin.to_string(),
             key,

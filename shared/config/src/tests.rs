@@ -82,8 +82,12 @@ fn two_sensor_mode_with_the_sensors_swapped_is_refused_as_unstable() {
 
 #[test]
 fn an_unknown_key_is_named_with_the_keys_that_exist() {
+    // Issue 35, item 8: an override's key is not "in" the file it misses from.
     let e = err_text(&["control.kp=1"]);
-    assert!(e.contains("unknown key `control.kp`"), "{e}");
+    assert!(
+        e.contains("cannot set `control.kp`: ") && e.contains("has no such key"),
+        "{e}"
+    );
     assert!(e.contains("k_p"), "{e}");
     let text = shipped_text().replace("[control]\n", "[control]\nsurprise = 1\n");
     let e = chair_from_str(Path::new("chair.toml"), &text, &[])
@@ -112,6 +116,23 @@ fn non_finite_numbers_are_refused() {
     );
     let e = err_text(&["control.gamma=[1.0, inf, 1.0]"]);
     assert!(e.contains("control.gamma[1]"), "{e}");
+}
+
+/// Issue 35, item 5: a mass of 1e308 passed `chair check`, ran, and gave NaN.
+#[test]
+fn numbers_whose_products_overflow_are_refused() {
+    let e = err_text(&["chair.mass_kg=1e308"]);
+    assert!(
+        e.contains("chair.mass_kg") && e.contains("too large to compute with"),
+        "{e}"
+    );
+    let e = err_text(&["chair.mass_kg=5000.0"]);
+    assert!(
+        e.contains("chair.mass_kg") && e.contains("[0, 1000]"),
+        "{e}"
+    );
+    let e = err_text(&["sensors.torque.range_nm=1e11"]);
+    assert!(e.contains("sensors.torque.range_nm"), "{e}");
 }
 
 #[test]

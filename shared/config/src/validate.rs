@@ -11,12 +11,32 @@ use onboard::params::{EstimatorMode, InclinometerParams};
 
 type R = Result<(), ConfigError>;
 
-/// TOML admits `nan` and `inf`; no physical parameter here may be either.
+/// The largest magnitude any number of a configuration may have: far past
+/// every physical parameter, and far enough from `f64::MAX` that products
+/// of a few of them stay finite (a mass of 1e308 ran, and gave NaN).
+pub const LARGEST_NUMBER: f64 = 1e12;
+
+/// TOML admits `nan` and `inf`; no physical parameter here may be either,
+/// nor beyond [`LARGEST_NUMBER`].
 pub fn finite_numbers(t: &toml::Table, prefix: &str) -> R {
     fn walk(v: &toml::Value, key: &str) -> R {
         match v {
             toml::Value::Float(f) if !f.is_finite() => {
                 Err(ConfigError::invalid(key, f, "must be a finite number"))
+            }
+            toml::Value::Float(f) if f.abs() > LARGEST_NUMBER => Err(ConfigError::invalid(
+                key,
+                format!("{f:e}"),
+                format!("is too large to compute with (at most {LARGEST_NUMBER:e} in magnitude)"),
+            )),
+            toml::Value::Integer(i) if (*i as f64).abs() > LARGEST_NUMBER => {
+                Err(ConfigError::invalid(
+                    key,
+                    i,
+                    format!(
+                        "is too large to compute with (at most {LARGEST_NUMBER:e} in magnitude)"
+                    ),
+                ))
             }
             toml::Value::Table(t) => finite_numbers(t, key),
             toml::Value::Array(a) => a
@@ -196,21 +216,33 @@ pub fn validate_chair(c: &ChairConfig) -> R {
         )?;
     }
     let ch = &c.chair;
+    // The upper bounds are far past any chair (assumptions of this design:
+    // they refuse nonsense and values whose products overflow, not chairs).
     positive("chair.mass_kg", ch.mass_kg)?;
-    non_negative("chair.viscous_nspm", ch.viscous_nspm)?;
+    within("chair.mass_kg", ch.mass_kg, 0.0, 1000.0)?;
+    within("chair.viscous_nspm", ch.viscous_nspm, 0.0, 1000.0)?;
     within("chair.rolling_mu", ch.rolling_mu, 0.0, 0.5)?;
     positive("chair.wheel_radius_m", ch.wheel_radius_m)?;
+    within("chair.wheel_radius_m", ch.wheel_radius_m, 0.0, 1.0)?;
     positive("chair.track_width_m", ch.track_width_m)?;
+    within("chair.track_width_m", ch.track_width_m, 0.0, 3.0)?;
     positive("chair.yaw_inertia_kgm2", ch.yaw_inertia_kgm2)?;
-    non_negative("chair.yaw_damping_nms", ch.yaw_damping_nms)?;
+    within("chair.yaw_inertia_kgm2", ch.yaw_inertia_kgm2, 0.0, 1000.0)?;
+    within("chair.yaw_damping_nms", ch.yaw_damping_nms, 0.0, 1e4)?;
     within("chair.gravity_mps2", ch.gravity_mps2, 1.0, 20.0)?;
-    non_negative("chair.brake_torque_nm", ch.brake_torque_nm)?;
+    within("chair.brake_torque_nm", ch.brake_torque_nm, 0.0, 1e4)?;
     within("chair.substeps", f64::from(ch.substeps), 1.0, 1000.0)?;
 
     let s = &c.sensors;
-    non_negative("sensors.torque.noise_nm", s.torque.noise_nm)?;
-    non_negative("sensors.torque.resolution_nm", s.torque.resolution_nm)?;
+    within("sensors.torque.noise_nm", s.torque.noise_nm, 0.0, 100.0)?;
+    within(
+        "sensors.torque.resolution_nm",
+        s.torque.resolution_nm,
+        0.0,
+        100.0,
+    )?;
     positive("sensors.torque.range_nm", s.torque.range_nm)?;
+    within("sensors.torque.range_nm", s.torque.range_nm, 0.0, 1e4)?;
     within("sensors.torque.bias_nm", s.torque.bias_nm, -50.0, 50.0)?;
     within(
         "sensors.encoder.counts_per_rev",

@@ -253,6 +253,34 @@ pub struct Summary {
     pub by_mode: BTreeMap<String, ModeSummary>,
 }
 
+impl Summary {
+    /// The figures of every mode that are not finite numbers, by name
+    /// (`MODE: FIGURE`): the chair's safety figures and every invariant's
+    /// worst value, which every run has. A run with any is an error: a NaN
+    /// compares as neither held nor broken.
+    pub fn not_finite(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        for (mode, m) in &self.by_mode {
+            let s = &m.safety;
+            for (name, v) in [
+                ("safety.max_abs_tau_m_nm", s.max_abs_tau_m_nm),
+                ("safety.max_speed_mps", s.max_speed_mps),
+                ("safety.rollback_m", s.rollback_m),
+            ] {
+                if !v.is_finite() {
+                    out.push(format!("{mode}: {name} = {v}"));
+                }
+            }
+            for (name, i) in &m.invariants {
+                if !i.worst.is_finite() {
+                    out.push(format!("{mode}: invariant {name}: worst {}", i.worst));
+                }
+            }
+        }
+        out
+    }
+}
+
 /// The estimate counts as settled once it stays in the band this long.
 pub const SETTLE_HOLD_S: f64 = 1.0;
 

@@ -19,10 +19,21 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 
+/// Draws of a normal tried for one within its bounds.
+const SAMPLE_TRIES: i32 = 64;
+
+/// The largest share of a normal's draws that may end clamped at a bound: a
+/// distribution mostly outside its bounds is not what its author meant.
+const CLAMPED_SHARE_MAX: f64 = 1e-3;
+
 /// A parameter of the population: a fixed value, uniform on `[lo, hi]`, or
 /// normal with `[mean, sd]`, resampled until `within = [lo, hi]`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(untagged, deny_unknown_fields)]
+#[serde(
+    untagged,
+    deny_unknown_fields,
+    expecting = "expected a number, { uniform = [lo, hi] } or { normal = [mean, sd], within = [lo, hi] }"
+)]
 pub enum Dist {
     Fixed(f64),
     Uniform { uniform: [f64; 2] },
@@ -40,12 +51,43 @@ impl Dist {
             } => {
                 let n = Normal::new(mean, sd.max(0.0)).expect("sd checked");
                 // Bounded retries, then the nearest bound: never a hang.
-                (0..64)
+                (0..SAMPLE_TRIES)
                     .map(|_| n.sample(rng))
                     .find(|v| (lo..=hi).contains(v))
                     .unwrap_or_else(|| mean.clamp(lo, hi))
             }
         }
+    }
+
+    /// Its typical value: the fixed one, a uniform's middle, a normal's
+    /// mean (within its bounds).
+    fn middle(&self) -> f64 {
+        match *self {
+            Self::Fixed(v) => v,
+            Self::Uniform { uniform: [lo, hi] } => 0.5 * (lo + hi),
+            Self::Normal {
+                normal: [mean, _],
+                within: [lo, hi],
+            } => mean.clamp(lo, hi),
+        }
+    }
+
+    /// The share of a normal's draws [`Dist::sample`] ends at a bound (all
+    /// of its retries outside `within`): 0 for the others.
+    fn clamped_share(&self) -> f64 {
+        let Self::Normal {
+            normal: [mean, sd],
+            within: [lo, hi],
+        } = *self
+        else {
+            return 0.0;
+        };
+        if sd == 0.0 {
+            return if (lo..=hi).contains(&mean) { 0.0 } else { 1.0 };
+        }
+        let cdf = |x: f64| 0.5 * libm::erfc(-(x - mean) / (sd * std::f64::consts::SQRT_2));
+        let inside = (cdf(hi) - cdf(lo)).clamp(0.0, 1.0);
+        (1.0 - inside).powi(SAMPLE_TRIES)
     }
 
     /// The values it can take.
@@ -67,11 +109,45 @@ impl Dist {
         if !finite || !sd_ok || lo > hi {
             return Err(ConfigError::invalid(
                 key,
-                format!("{self:?}"),
+                self.text(),
                 "needs finite bounds with lo <= hi (and sd >= 0)",
             ));
         }
+        if let Self::Normal {
+            normal: [mean, _], ..
+        } = self
+            && !(lo..=hi).contains(mean)
+        {
+            return Err(ConfigError::invalid(
+                key,
+                self.text(),
+                format!("its mean {mean} lies outside its bounds [{lo}, {hi}]"),
+            ));
+        }
+        let clamped = self.clamped_share();
+        if clamped > CLAMPED_SHARE_MAX {
+            return Err(ConfigError::invalid(
+                key,
+                self.text(),
+                format!(
+                    "{:.1} % of its draws would end clamped at a bound: its bounds hold too little of it",
+                    100.0 * clamped
+                ),
+            ));
+        }
         Ok(())
+    }
+
+    /// As a trial file writes it.
+    pub fn text(&self) -> String {
+        match self {
+            Self::Fixed(v) => format!("{v:?}"),
+            Self::Uniform { uniform: [lo, hi] } => format!("{{ uniform = [{lo:?}, {hi:?}] }}"),
+            Self::Normal {
+                normal: [m, sd],
+                within: [lo, hi],
+            } => format!("{{ normal = [{m:?}, {sd:?}], within = [{lo:?}, {hi:?}] }}"),
+        }
     }
 }
 
@@ -184,10 +260,47 @@ impl TrialSpec {
         if self.modes.is_empty() {
             return Err(ConfigError::invalid("modes", "[]", "needs a control mode"));
         }
+        for (key, d) in self.dists() {
+            d.check(key)?;
+        }
+        // Lengths and times a run has no use for below zero (a negative
+        // `hands_free_s` ran as none, a negative transition as a crease).
+        for (key, d) in self.dists() {
+            let lo = d.range()[0];
+            let never_negative = [
+                "user.hands_free_s",
+                "road.level_m",
+                "road.transition_m",
+                "road.gutter_m",
+            ];
+            if never_negative.contains(&key) && lo < 0.0 {
+                return Err(ConfigError::invalid(
+                    key,
+                    d.text(),
+                    format!("can draw {lo}, and it must not be negative"),
+                ));
+            }
+        }
+        if let Some(c) = &self.calibration {
+            c.floor_slope_deg.check("calibration.floor_slope_deg")?;
+            if !(1.0..=60.0).contains(&c.still_s) {
+                return Err(ConfigError::invalid(
+                    "calibration.still_s",
+                    c.still_s,
+                    "must be 1 to 60 s (a reversal needs at least 1 s still per position)",
+                ));
+            }
+        }
+        // Every run's scenario must load.
+        self.each_bound(&mut |s| validate_scenario(&s.scenario(self)))
+    }
+
+    /// Every distribution of the trial by its key, in the order of the file.
+    pub fn dists(&self) -> Vec<(&'static str, Dist)> {
         let u = &self.user;
         let c = &self.chair;
         let r = &self.road;
-        for (key, d) in [
+        let mut v = vec![
             ("user.cadence_hz", u.cadence_hz),
             ("user.contact_fraction", u.contact_fraction),
             ("user.target_speed_mps", u.target_speed_mps),
@@ -202,54 +315,101 @@ impl TrialSpec {
             ("chair.incl_bias_deg", c.incl_bias_deg),
             ("chair.torque_noise_nm", c.torque_noise_nm),
             ("chair.wheel_radius_err_pct", c.wheel_radius_err_pct),
+        ];
+        if let Some(t) = &c.setup {
+            v.push(("chair.setup.com_ahead_of_axle_m", t.com_ahead_of_axle_m));
+            v.push(("chair.setup.com_above_axle_m", t.com_above_axle_m));
+        }
+        v.extend([
             ("road.level_m", r.level_m),
             ("road.transition_m", r.transition_m),
             ("road.slope_deg", r.slope_deg),
             ("road.gutter_deg", r.gutter_deg),
             ("road.gutter_m", r.gutter_m),
             ("road.lip_m", r.lip_m),
-        ] {
-            d.check(key)?;
-        }
-        if let Some(t) = &c.setup {
-            t.com_ahead_of_axle_m
-                .check("chair.setup.com_ahead_of_axle_m")?;
-            t.com_above_axle_m.check("chair.setup.com_above_axle_m")?;
-        }
+        ]);
         if let Some(c) = &self.calibration {
-            c.floor_slope_deg.check("calibration.floor_slope_deg")?;
-            if !(1.0..=60.0).contains(&c.still_s) {
-                return Err(ConfigError::invalid(
-                    "calibration.still_s",
-                    c.still_s,
-                    "must be 1 to 60 s (a reversal needs at least 1 s still per position)",
-                ));
+            v.push(("calibration.floor_slope_deg", c.floor_slope_deg));
+        }
+        v
+    }
+
+    /// `check` on the runs at the ends of the ranges: each distribution at
+    /// its lowest and highest value with the others at their middles, then
+    /// all at their lowest and all at their highest. An error names the
+    /// trial's key and the value drawn.
+    fn each_bound(
+        &self,
+        check: &mut dyn FnMut(&Sampled) -> Result<(), ConfigError>,
+    ) -> Result<(), ConfigError> {
+        // The typical run first: a fixed value at fault is told as itself.
+        check(&drawn(self, 0, &mut |_, d| d.middle())).map_err(|e| {
+            ConfigError::invalid(
+                "the trial",
+                "its typical run (every distribution at its middle)",
+                e.to_string(),
+            )
+        })?;
+        for (key, d) in self.dists() {
+            if matches!(d, Dist::Fixed(_)) {
+                continue;
+            }
+            for bound in d.range() {
+                let s = drawn(self, 0, &mut |k, e| {
+                    if k == key { bound } else { e.middle() }
+                });
+                check(&s).map_err(|e| {
+                    ConfigError::invalid(key, d.text(), format!("can draw {bound}, and then {e}"))
+                })?;
             }
         }
-        // Every run's scenario must load: try the extremes of the ranges.
-        for corner in [0.0, 1.0] {
-            let pick = |d: Dist| {
-                let [lo, hi] = d.range();
-                lo + (hi - lo) * corner
-            };
-            let s = drawn(self, 0, &mut |d| pick(d));
-            validate_scenario(&s.scenario(self))?;
+        for (end, at) in [("lowest", 0), ("highest", 1)] {
+            let s = drawn(self, 0, &mut |_, d| d.range()[at]);
+            check(&s).map_err(|e| {
+                ConfigError::invalid(
+                    "the trial",
+                    format!("every distribution at its {end}"),
+                    e.to_string(),
+                )
+            })?;
         }
         Ok(())
     }
+
+    /// Every chair the trial can draw, on `base` (chair.toml with its
+    /// overrides), checked with the ranges chair.toml is checked with: a
+    /// bad trial fails at once, not after an hour.
+    pub fn validate_on(&self, base: &ChairConfig) -> Result<(), ConfigError> {
+        self.each_bound(&mut |s| {
+            let mut s = s.clone();
+            // Zeroing is a drive of its own; its floor is checked above.
+            s.calibration_floor_deg = f64::NAN;
+            for mode in &self.modes {
+                let c = s
+                    .chair(base, *mode)
+                    .map_err(|e| ConfigError::invalid("the trial's chair", "", e.to_string()))?;
+                chair_config::validate_chair(&c)?;
+                crate::load::held_in_memory(&c, &s.scenario(self))?;
+            }
+            Ok(())
+        })
+    }
 }
 
-/// A person of the trial, each of the user's parameters drawn by `draw` in
-/// the order of [`UserDist`]'s fields.
-fn person(spec: &TrialSpec, draw: &mut dyn FnMut(Dist) -> f64) -> PropulsionUserParams {
+/// A person of the trial, each of the user's parameters drawn by `draw`
+/// (given its key) in the order of [`UserDist`]'s fields.
+fn person(
+    spec: &TrialSpec,
+    draw: &mut dyn FnMut(&'static str, Dist) -> f64,
+) -> PropulsionUserParams {
     let u = &spec.user;
-    let cadence_hz = draw(u.cadence_hz);
-    let contact_fraction = draw(u.contact_fraction);
-    let target_speed_mps = draw(u.target_speed_mps);
-    let strength_nm = draw(u.strength_nm);
-    let comfort_effort = draw(u.comfort_effort);
-    let reaction_s = draw(u.reaction_s);
-    let hands_free_s = draw(u.hands_free_s);
+    let cadence_hz = draw("user.cadence_hz", u.cadence_hz);
+    let contact_fraction = draw("user.contact_fraction", u.contact_fraction);
+    let target_speed_mps = draw("user.target_speed_mps", u.target_speed_mps);
+    let strength_nm = draw("user.strength_nm", u.strength_nm);
+    let comfort_effort = draw("user.comfort_effort", u.comfort_effort);
+    let reaction_s = draw("user.reaction_s", u.reaction_s);
+    let hands_free_s = draw("user.hands_free_s", u.hands_free_s);
     PropulsionUserParams {
         cadence_hz,
         contact_fraction,
@@ -310,37 +470,43 @@ pub struct Sampled {
 pub fn sample(spec: &TrialSpec, index: usize) -> Sampled {
     let mut rng = ChaCha8Rng::seed_from_u64(spec.seed);
     rng.set_stream(index as u64);
-    drawn(spec, index, &mut |d: Dist| d.sample(&mut rng))
+    drawn(spec, index, &mut |_, d: Dist| d.sample(&mut rng))
 }
 
 /// Run `index` with every parameter drawn by `draw` (a generator, or the
 /// corners of the ranges when validating), in a fixed order: adding a
 /// parameter at the end keeps the others.
-fn drawn(spec: &TrialSpec, index: usize, draw: &mut dyn FnMut(Dist) -> f64) -> Sampled {
+fn drawn(
+    spec: &TrialSpec,
+    index: usize,
+    draw: &mut dyn FnMut(&'static str, Dist) -> f64,
+) -> Sampled {
     let c = &spec.chair;
     let r = &spec.road;
-    let mass_kg = draw(c.mass_kg);
-    let viscous_nspm = draw(c.viscous_nspm);
-    let rolling_mu = draw(c.rolling_mu);
-    let incl_bias_deg = draw(c.incl_bias_deg);
-    let torque_noise_nm = draw(c.torque_noise_nm);
-    let level_m = draw(r.level_m);
-    let transition_m = draw(r.transition_m).max(0.0);
-    let slope_deg = draw(r.slope_deg);
+    let mass_kg = draw("chair.mass_kg", c.mass_kg);
+    let viscous_nspm = draw("chair.viscous_nspm", c.viscous_nspm);
+    let rolling_mu = draw("chair.rolling_mu", c.rolling_mu);
+    let incl_bias_deg = draw("chair.incl_bias_deg", c.incl_bias_deg);
+    let torque_noise_nm = draw("chair.torque_noise_nm", c.torque_noise_nm);
+    let level_m = draw("road.level_m", r.level_m);
+    let transition_m = draw("road.transition_m", r.transition_m).max(0.0);
+    let slope_deg = draw("road.slope_deg", r.slope_deg);
     let mut user = person(spec, draw);
-    let calibration_floor_deg = spec
-        .calibration
-        .as_ref()
-        .map_or(f64::NAN, |c| draw(c.floor_slope_deg));
-    let wheel_radius_err_pct = draw(c.wheel_radius_err_pct);
-    user.asymmetry = draw(spec.user.asymmetry);
+    let calibration_floor_deg = spec.calibration.as_ref().map_or(f64::NAN, |c| {
+        draw("calibration.floor_slope_deg", c.floor_slope_deg)
+    });
+    let wheel_radius_err_pct = draw("chair.wheel_radius_err_pct", c.wheel_radius_err_pct);
+    user.asymmetry = draw("user.asymmetry", spec.user.asymmetry);
     let (com_ahead_of_axle_m, com_above_axle_m) =
         c.setup.as_ref().map_or((f64::NAN, f64::NAN), |t| {
-            (draw(t.com_ahead_of_axle_m), draw(t.com_above_axle_m))
+            (
+                draw("chair.setup.com_ahead_of_axle_m", t.com_ahead_of_axle_m),
+                draw("chair.setup.com_above_axle_m", t.com_above_axle_m),
+            )
         });
-    let gutter_deg = draw(r.gutter_deg);
-    let gutter_m = draw(r.gutter_m).max(0.0);
-    let lip_m = draw(r.lip_m);
+    let gutter_deg = draw("road.gutter_deg", r.gutter_deg);
+    let gutter_m = draw("road.gutter_m", r.gutter_m).max(0.0);
+    let lip_m = draw("road.lip_m", r.lip_m);
     Sampled {
         index,
         user,

@@ -29,8 +29,8 @@ struct Cli {
     /// The effort channel (triceps): column name or 1-based index
     #[arg(long)]
     effort: String,
-    /// iEMG window
-    #[arg(long, default_value_t = 50.0)]
+    /// iEMG window, 1 to 1000 ms
+    #[arg(long, default_value_t = 50.0, value_parser = window_ms)]
     window_ms: f64,
     /// Strokes dropped at the start
     #[arg(long, default_value_t = 1)]
@@ -47,6 +47,19 @@ struct Cli {
         default_value = "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf"
     )]
     font: PathBuf,
+}
+
+/// A window of 0 found 303 strokes in noise (issue 35): an integration
+/// window from 1 ms (a few samples at the usual 1-2 kHz) to 1 s (longer
+/// than a stroke's push).
+fn window_ms(text: &str) -> Result<f64, String> {
+    let ms: f64 = text
+        .parse()
+        .map_err(|_| format!("{text:?} is not a number"))?;
+    if !(1.0..=1000.0).contains(&ms) {
+        return Err(format!("must be 1 to 1000 ms, not {ms}"));
+    }
+    Ok(ms)
 }
 
 fn parse_condition(s: &str) -> Result<(String, PathBuf), String> {
@@ -67,9 +80,10 @@ fn main() -> std::process::ExitCode {
 }
 
 /// Time column and the two named channels of a CSV.
-fn read(path: &PathBuf, grip: &str, effort: &str) -> Result<(Vec<f64>, Vec<f64>, Vec<f64>)> {
-    let mut r =
-        csv::Reader::from_path(path).with_context(|| format!("reading {}", path.display()))?;
+fn read(path: &std::path::Path, grip: &str, effort: &str) -> Result<(Vec<f64>, Vec<f64>, Vec<f64>)> {
+    let bytes = bounded::read(path, bounded::TEXT_MAX_BYTES)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    let mut r = csv::Reader::from_reader(bytes.as_slice());
     let header = r.headers()?.clone();
     let col = |want: &str| -> Result<usize> {
         if let Ok(i) = want.parse::<usize>()

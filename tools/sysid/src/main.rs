@@ -41,13 +41,13 @@ enum Cmd {
         order: u32,
         #[arg(long, default_value_t = 1.0)]
         amplitude: f64,
-        #[arg(long, default_value_t = 4096)]
+        #[arg(long, default_value_t = 4096, value_parser = sample_count)]
         samples: usize,
         /// Samples each bit is held
-        #[arg(long, default_value_t = 1)]
+        #[arg(long, default_value_t = 1, value_parser = sample_count)]
         hold: usize,
         /// Sample period
-        #[arg(long, default_value_t = 0.01)]
+        #[arg(long, default_value_t = 0.01, value_parser = period)]
         period_s: f64,
         #[arg(long)]
         out: PathBuf,
@@ -66,9 +66,9 @@ enum Cmd {
         amplitude: Option<f64>,
         #[arg(long, default_value_t = 12)]
         order: u32,
-        #[arg(long, default_value_t = 4096)]
+        #[arg(long, default_value_t = 4096, value_parser = sample_count)]
         samples: usize,
-        #[arg(long, default_value_t = 4)]
+        #[arg(long, default_value_t = 4, value_parser = sample_count)]
         hold: usize,
         #[arg(long, default_value_t = 1)]
         seed: u64,
@@ -100,10 +100,36 @@ enum Cmd {
         /// Write the model as a chair.toml line here
         #[arg(long)]
         toml: Option<PathBuf>,
-        /// The chair.toml key of the line: g_theta or g_accel
-        #[arg(long, default_value = "g_theta")]
+        /// The chair.toml key of the line
+        #[arg(long, default_value = "g_theta", value_parser = ["g_theta", "g_accel"])]
         key: String,
     },
+}
+
+/// The most samples an experiment or a PRBS holds (each sample is kept in
+/// memory, several times over in a fit): 10^7, over a day at 100 Hz.
+const MAX_SAMPLES: usize = 10_000_000;
+
+fn sample_count(text: &str) -> Result<usize, String> {
+    let n: usize = text
+        .parse()
+        .map_err(|_| format!("{text:?} is not a whole number"))?;
+    if !(1..=MAX_SAMPLES).contains(&n) {
+        return Err(format!("must be 1 to {MAX_SAMPLES}, not {n}"));
+    }
+    Ok(n)
+}
+
+fn period(text: &str) -> Result<f64, String> {
+    let s: f64 = text
+        .parse()
+        .map_err(|_| format!("{text:?} is not a number"))?;
+    if !(s.is_finite() && s > 0.0 && s <= 10.0) {
+        return Err(format!(
+            "must be a period of more than 0 and at most 10 s, not {s}"
+        ));
+    }
+    Ok(s)
 }
 
 fn main() -> std::process::ExitCode {
@@ -138,9 +164,10 @@ struct Columns<'a> {
 /// `t_s` column, else the first. `u` and `y` name columns
 /// (default: the second and third); a column named `*_deg` is read in
 /// radians, as the models are.
-fn read_csv(path: &PathBuf, cols: &Columns) -> Result<(Vec<f64>, Vec<f64>, Vec<f64>)> {
-    let mut r =
-        csv::Reader::from_path(path).with_context(|| format!("reading {}", path.display()))?;
+fn read_csv(path: &std::path::Path, cols: &Columns) -> Result<(Vec<f64>, Vec<f64>, Vec<f64>)> {
+    let bytes = bounded::read(path, bounded::TEXT_MAX_BYTES)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    let mut r = csv::Reader::from_reader(bytes.as_slice());
     let header = r
         .headers()
         .with_context(|| format!("{}: no header", path.display()))?

@@ -19,15 +19,19 @@ use std::path::Path;
 
 /// Read and check a trial file.
 pub fn load(path: &Path) -> Result<TrialSpec> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let text = bounded::read_text(path, bounded::TEXT_MAX_BYTES)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     parse(&text, path)
 }
 
 /// Check a trial file's text (`path` names it in errors).
 pub fn parse(text: &str, path: &Path) -> Result<TrialSpec> {
-    let spec: TrialSpec =
-        toml::from_str(text).map_err(|e| anyhow::anyhow!("{}: {}", path.display(), e.message()))?;
+    // As chair.toml is read: the key at fault named, every number finite
+    // and of a size that computes.
+    let table = chair_config::parse_table(path, text)?;
+    chair_config::validate::finite_numbers(&table, "")
+        .with_context(|| format!("{}", path.display()))?;
+    let spec: TrialSpec = chair_config::typed(&path.display().to_string(), table)?;
     spec.validate()
         .with_context(|| format!("{}", path.display()))?;
     Ok(spec)
@@ -213,14 +217,16 @@ pub fn run(
     if share == Share::All {
         plotfont::register(font)?;
     }
-    let text = std::fs::read_to_string(trial_file)
-        .with_context(|| format!("reading {}", trial_file.display()))?;
+    let text = bounded::read_text(trial_file, bounded::TEXT_MAX_BYTES)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", trial_file.display()))?;
     let mut spec = parse(&text, trial_file)?;
     if let Some(n) = runs {
         spec.runs = n;
         spec.validate()?;
     }
     let base = base_chair(dir, set)?;
+    spec.validate_on(&base)
+        .with_context(|| format!("{}", trial_file.display()))?;
     // A shard writes its own file whole into the folder the shards share;
     // the whole trial writes its folder beside and renames it into place.
     let folder = match share {
@@ -421,6 +427,8 @@ pub fn run_alone(
         );
     }
     let base = base_chair(dir, set)?;
+    spec.validate_on(&base)
+        .with_context(|| format!("{}", trial_file.display()))?;
     let s = sample(&spec, index);
     let scenario = s.scenario(&spec);
     std::fs::create_dir_all(out)?;

@@ -86,8 +86,16 @@ pub fn gather(dir: &Path) -> Result<Merged> {
         .into_iter()
         .enumerate()
         .map(|(i, r)| {
-            r.map(|f| (i, f))
-                .with_context(|| format!("run {i}: in no shard"))
+            r.map(|f| (i, f)).with_context(|| {
+                let shard = Shard {
+                    index: i % count,
+                    count,
+                };
+                format!(
+                    "run {i}: not in {}, whose run it is",
+                    dir.join(format!("{}.csv", shard.stem())).display()
+                )
+            })
         })
         .collect::<Result<Vec<_>>>()?;
     Ok(Merged {

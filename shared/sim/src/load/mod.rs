@@ -84,7 +84,7 @@ fn load_recorded(base: &Path, user: &UserParams) -> Result<Option<TorqueProfile>
                 path: file.clone(),
                 reason,
             };
-            let text = std::fs::read_to_string(&file).map_err(|e| bad(e.to_string()))?;
+            let text = bounded::read_text(&file, bounded::TEXT_MAX_BYTES).map_err(&bad)?;
             let rec = crate::pushrim::Recording::parse_smartwheel(&text).map_err(bad)?;
             if !(from_s.is_finite() && *from_s >= 0.0 && *from_s < rec.duration_s()) {
                 return Err(bad(format!(
@@ -104,7 +104,8 @@ pub fn load_profile(path: &Path) -> Result<TorqueProfile, ConfigError> {
         path: path.to_path_buf(),
         reason,
     };
-    let mut reader = csv::Reader::from_path(path).map_err(|e| bad(e.to_string()))?;
+    let text = bounded::read(path, bounded::TEXT_MAX_BYTES).map_err(&bad)?;
+    let mut reader = csv::Reader::from_reader(text.as_slice());
     let mut p = TorqueProfile::default();
     for (i, row) in reader.deserialize::<(f64, f64, f64)>().enumerate() {
         let (t, l, r) = row.map_err(|e| bad(format!("row {}: {e}", i + 2)))?;
@@ -122,6 +123,28 @@ pub fn load_profile(path: &Path) -> Result<TorqueProfile, ConfigError> {
         return Err(bad("no rows".into()));
     }
     Ok(p)
+}
+
+/// The most ticks a run may have: every tick of every mode is held in
+/// memory (about 0.5 KB each), so 20 minutes at 1 kHz is about 0.6 GB a
+/// mode. `duration_s = 86400` was accepted and ran out of memory.
+pub const MAX_TICKS: u64 = 1_200_000;
+
+/// A run no longer than [`MAX_TICKS`].
+pub fn held_in_memory(chair: &ChairConfig, scenario: &Scenario) -> Result<(), ConfigError> {
+    let ticks = crate::run::ticks_of(chair, scenario);
+    if ticks > MAX_TICKS {
+        return Err(ConfigError::invalid(
+            "duration_s",
+            scenario.duration_s,
+            format!(
+                "is {ticks} ticks at rate_hz = {}; a run holds its ticks in memory and has at most {MAX_TICKS} ({} s at this rate)",
+                chair.rate_hz,
+                MAX_TICKS as f64 / chair.rate_hz
+            ),
+        ));
+    }
+    Ok(())
 }
 
 /// A run's whole configuration.
@@ -146,6 +169,7 @@ pub fn load_run(
     if let Some(t) = &scenario.tip {
         chair_config::validate::tip_setup("tip", &t.real(&chair.chair.setup))?;
     }
+    held_in_memory(&chair, &scenario)?;
     Ok(RunConfig {
         chair,
         scenario,
