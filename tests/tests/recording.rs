@@ -160,7 +160,7 @@ fn the_viewer_serves_decimated_live_telemetry_with_its_blueprint() {
             "--set",
             &format!("viewer.port={port}"),
         ],
-        d.path(),
+        &d.path().join("run"),
     );
     let prefix = format!("chair-run-{}-adaptive", launcher.id());
     let deadline = Instant::now() + Duration::from_secs(30);
@@ -260,7 +260,7 @@ fn a_killed_viewer_is_restarted_and_serves_again() {
             "--set",
             &format!("viewer.port={port}"),
         ],
-        d.path(),
+        &d.path().join("run"),
     );
     let prefix = format!("chair-run-{}-adaptive", launcher.id());
     let wait_for = |what: &str, pred: &dyn Fn(Option<i32>) -> bool| {
@@ -296,7 +296,7 @@ fn a_killed_viewer_is_restarted_and_serves_again() {
     assert!(n > 20, "only {n} samples after the restart: {out} {err}");
     assert!(first_tick >= 100, "samples from before the kill: {out}");
     assert!(last_tick > 1000, "the stream stopped early: {out}");
-    let s = summary(d.path());
+    let s = summary(&d.path().join("run"));
     assert_eq!(s["restarts"][0]["service"], "viewer", "{}", s["restarts"]);
     for (name, i) in s["invariants"].as_object().unwrap() {
         assert_eq!(i["held"], true, "invariant {name} broke: {i}");
@@ -322,10 +322,10 @@ fn a_logger_behind_in_real_time_reports_dropped_samples_and_blocks_nobody() {
         "--set",
         "rate_hz=1000",
         "--out",
-        d.path().to_str().unwrap(),
+        d.path().join("run").to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let s = summary(d.path());
+    let s = summary(&d.path().join("run"));
     let dropped = s["recording_dropped_samples"].as_u64().unwrap();
     // Five topics at 1 kHz for 1.5 s, less what 1024-sample buffers keep
     // (about 2400 here; fewer when a loaded machine skips ticks). The stall
@@ -338,7 +338,7 @@ fn a_logger_behind_in_real_time_reports_dropped_samples_and_blocks_nobody() {
     let missing = s["timing"]["missing_commands"].as_u64().unwrap();
     assert!(missing < 750, "{missing} of 4000 commands missing");
     // The recording still reads back, beginning to end.
-    let (out, err) = slope_ticks(&d.path().join("recording.rrd"));
+    let (out, err) = slope_ticks(&d.path().join("run/recording.rrd"));
     // COUNT, FIRST, LAST (the boolean is skipped, the blueprint count too).
     let v: Vec<i64> = out
         .split_whitespace()

@@ -245,7 +245,31 @@ fn a_trial_in_four_shards_merges_into_the_unsharded_trial() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("shards missing: 3/4"), "{err}");
     assert!(!sharded.path().join("trial.csv").exists());
+    // Issue 35, item 8: shard 2's description copied over shard 3's is told
+    // as a copy, not as shard 3 missing.
+    let merge = || chair(&["trial", "merge", sharded.path().to_str().unwrap()]);
+    let at = |name: &str| sharded.path().join(name);
+    std::fs::copy(at("shard-2-of-4.json"), at("shard-3-of-4.json")).unwrap();
+    let err = String::from_utf8_lossy(&merge().stderr).into_owned();
+    assert!(
+        err.contains("shard-3-of-4.json: holds shard 2/4's description"),
+        "{err}"
+    );
     shard(3, &[]);
+    // A shard's rows lost: the run is named with the file it belongs in.
+    let rows = read("shard-3-of-4.csv");
+    let header_only = rows.split(|b| *b == b'\n').next().unwrap().to_vec();
+    std::fs::write(
+        at("shard-3-of-4.csv"),
+        [header_only, b"\n".to_vec()].concat(),
+    )
+    .unwrap();
+    let err = String::from_utf8_lossy(&merge().stderr).into_owned();
+    assert!(
+        err.contains("run 3: not in ") && err.contains("shard-3-of-4.csv, whose run it is"),
+        "{err}"
+    );
+    std::fs::write(at("shard-3-of-4.csv"), rows).unwrap();
     let o = chair(&["trial", "merge", sharded.path().to_str().unwrap()]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let merged = std::fs::read_to_string(sharded.path().join("trial.csv")).unwrap();

@@ -339,6 +339,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Sim(a) => {
             guard::out_apart_from(&a.out, &[("the configuration folder", &dir.0)])?;
             let rc = sim::load::load_run(&dir, &a.scenario, &a.set)?;
+            guard::out_apart_from(&a.out, &[("the scenario", &rc.scenario_path)])?;
             let folder = run_folder::Staged::begin(&a.out)?;
             let summary = output::simulate(&rc, &dir.0, folder.path())
                 .with_context(|| format!("scenario {}", rc.scenario.name))?;
@@ -358,6 +359,7 @@ fn run(cli: Cli) -> Result<()> {
             let stop = run::prepare(&dir)?;
             let config_dir = std::fs::canonicalize(&dir.0)?;
             let rc = sim::load::load_run(&dir, &a.scenario, &a.set)?;
+            guard::out_apart_from(&a.out, &[("the scenario", &rc.scenario_path)])?;
             // io boots this bus: a device file it cannot read is told here,
             // by the file the user gave, not as io's restarts running out.
             if let Some(note) = check_bus(&dir, &rc.chair)? {

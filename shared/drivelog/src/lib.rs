@@ -374,6 +374,35 @@ mod tests {
         w.into_inner()
     }
 
+    proptest::proptest! {
+        #![proptest_config(proptest::test_runner::Config { cases: 2000, rng_seed: proptest::test_runner::RngSeed::Fixed(35), ..Default::default() })]
+
+        /// Issue 35: any bytes give a log (up to its damage) or an error,
+        /// never a panic; what is read is no more than the bytes hold.
+        #[test]
+        fn arbitrary_bytes_never_panic(bytes in proptest::collection::vec(proptest::prelude::any::<u8>(), 0..600)) {
+            if let Ok(d) = DriveLog::read(&bytes) {
+                proptest::prop_assert!(d.entries.len() <= bytes.len() / 7);
+            }
+            let mut with_magic = MAGIC.to_vec();
+            with_magic.extend_from_slice(&bytes);
+            let _ = DriveLog::read(&with_magic);
+        }
+
+        /// A real log with a byte changed or cut anywhere: read up to the
+        /// damage, or an error.
+        #[test]
+        fn a_log_changed_anywhere_never_panics(at in 0usize..4000, to in proptest::prelude::any::<u8>(), cut in 0usize..4000) {
+            let mut bytes = log(20);
+            let i = at % bytes.len();
+            bytes[i] = to;
+            bytes.truncate(bytes.len() - cut % bytes.len());
+            if let Ok(d) = DriveLog::read(&bytes) {
+                proptest::prop_assert!(d.entries.len() <= 40);
+            }
+        }
+    }
+
     #[test]
     fn every_bit_of_every_message_round_trips() {
         let bytes = log(50);

@@ -80,7 +80,11 @@ fn main() -> std::process::ExitCode {
 }
 
 /// Time column and the two named channels of a CSV.
-fn read(path: &std::path::Path, grip: &str, effort: &str) -> Result<(Vec<f64>, Vec<f64>, Vec<f64>)> {
+fn read(
+    path: &std::path::Path,
+    grip: &str,
+    effort: &str,
+) -> Result<(Vec<f64>, Vec<f64>, Vec<f64>)> {
     let bytes = bounded::read(path, bounded::TEXT_MAX_BYTES)
         .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     let mut r = csv::Reader::from_reader(bytes.as_slice());

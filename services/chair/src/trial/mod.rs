@@ -7,6 +7,8 @@
 
 mod figure;
 pub mod shard;
+#[cfg(test)]
+mod tests;
 
 use anyhow::{Context, Result, bail};
 use chair_config::{ChairConfig, ConfigDir, Override};

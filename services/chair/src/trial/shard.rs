@@ -108,7 +108,10 @@ pub fn gather(dir: &Path) -> Result<Merged> {
 
 /// A row's run index and its figures per mode (the columns after the
 /// sampled inputs, `RunFigures::NAMES` per mode).
-fn parse_row(record: &csv::StringRecord, runs: usize) -> Result<(usize, Vec<RunFigures>)> {
+pub(super) fn parse_row(
+    record: &csv::StringRecord,
+    runs: usize,
+) -> Result<(usize, Vec<RunFigures>)> {
     // The run itself is the first of `SAMPLED_COLUMNS`.
     const SAMPLED: usize = super::SAMPLED_COLUMNS.len() - 1;
     let n = RunFigures::NAMES.len();

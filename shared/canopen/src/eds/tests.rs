@@ -329,3 +329,26 @@ fn integers_are_read_as_cia_306_writes_them() {
     assert_eq!(integer("0x600+$NODEID", n), Some(0x605));
     assert_eq!(integer("junk", n), None);
 }
+
+proptest::proptest! {
+    #![proptest_config(proptest::test_runner::Config { cases: 2000, rng_seed: proptest::test_runner::RngSeed::Fixed(35), ..Default::default() })]
+
+    /// Issue 35: any text is a device or an error, never a panic.
+    #[test]
+    fn arbitrary_text_never_panics(text in "\\PC{0,400}") {
+        let _ = parse(&text);
+        let _ = parse(&format!("[DeviceInfo]\n{text}"));
+    }
+
+    /// The shipped drive's file with one line cut and mangled: a device or
+    /// an error, never a panic.
+    #[test]
+    fn a_shipped_file_mangled_anywhere_never_panics(line in 0usize..2000, cut in 0usize..40, junk in "[ -~]{0,16}") {
+        let shipped = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/canopen/hub-drive.eds")).unwrap();
+        let mut lines: Vec<String> = shipped.lines().map(str::to_string).collect();
+        let i = line % lines.len();
+        let keep = lines[i].len().min(cut);
+        lines[i] = format!("{}{}", &lines[i][..keep], junk);
+        let _ = parse(&lines.join("\n"));
+    }
+}

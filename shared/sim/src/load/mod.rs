@@ -104,23 +104,28 @@ pub fn load_profile(path: &Path) -> Result<TorqueProfile, ConfigError> {
         path: path.to_path_buf(),
         reason,
     };
-    let text = bounded::read(path, bounded::TEXT_MAX_BYTES).map_err(&bad)?;
-    let mut reader = csv::Reader::from_reader(text.as_slice());
+    let bytes = bounded::read(path, bounded::TEXT_MAX_BYTES).map_err(&bad)?;
+    parse_profile(&bytes).map_err(bad)
+}
+
+/// A torque profile's CSV (see [`load_profile`]); an error names the row.
+pub fn parse_profile(bytes: &[u8]) -> Result<TorqueProfile, String> {
+    let mut reader = csv::Reader::from_reader(bytes);
     let mut p = TorqueProfile::default();
     for (i, row) in reader.deserialize::<(f64, f64, f64)>().enumerate() {
-        let (t, l, r) = row.map_err(|e| bad(format!("row {}: {e}", i + 2)))?;
+        let (t, l, r) = row.map_err(|e| format!("row {}: {e}", i + 2))?;
         if ![t, l, r].iter().all(|v| v.is_finite()) {
-            return Err(bad(format!("row {}: values must be finite", i + 2)));
+            return Err(format!("row {}: values must be finite", i + 2));
         }
         if p.time_s.last().is_some_and(|last| t <= *last) {
-            return Err(bad(format!("row {}: time must increase", i + 2)));
+            return Err(format!("row {}: time must increase", i + 2));
         }
         p.time_s.push(t);
         p.left_nm.push(l);
         p.right_nm.push(r);
     }
     if p.time_s.is_empty() {
-        return Err(bad("no rows".into()));
+        return Err("no rows".into());
     }
     Ok(p)
 }

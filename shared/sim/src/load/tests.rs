@@ -168,8 +168,58 @@ fn a_person_beyond_a_persons_strength_is_refused_by_key() {
     assert!(e.contains("user.strength_nm") && e.contains("150"), "{e}");
 }
 
+/// The SmartWheel recording the real-push scenarios push with.
+fn smartwheel_sample() -> &'static str {
+    static TEXT: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+    TEXT.get_or_init(|| {
+        std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../data/pushrim/kineticstoolkit/sample_swl_overground_propulsion_withrubber.csv"
+        ))
+        .unwrap()
+    })
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 2000, rng_seed: proptest::test_runner::RngSeed::Fixed(11), ..ProptestConfig::default() })]
+
+    /// Issue 35: any bytes are a torque profile or an error naming the row.
+    #[test]
+    fn arbitrary_profiles_never_panic(text in "[0-9.,eE+\\-\n a-z]{0,300}") {
+        if let Ok(p) = parse_profile(text.as_bytes()) {
+            prop_assert!(p.time_s.windows(2).all(|w| w[0] < w[1]));
+            prop_assert!(p.time_s.len() <= text.len());
+        }
+    }
+
+    /// Any text is a SmartWheel recording or an error; the shipped one with
+    /// a line mangled too.
+    #[test]
+    fn arbitrary_smartwheel_files_never_panic(text in "\\PC{0,300}", line in 0usize..20_000, junk in "[ -~]{0,12}") {
+        let _ = crate::pushrim::Recording::parse_smartwheel(&text);
+        let shipped = smartwheel_sample();
+        let mut lines: Vec<&str> = shipped.lines().take(300).collect();
+        let i = line % lines.len();
+        lines[i] = &junk;
+        let _ = crate::pushrim::Recording::parse_smartwheel(&lines.join("\n"));
+    }
+
+    /// A shipped scenario with one line cut and mangled: a scenario or an
+    /// error, never a panic.
+    #[test]
+    fn a_mangled_scenario_never_panics(which in 0usize..64, line in 0usize..200, cut in 0usize..40, junk in "[ -~]{0,14}") {
+        let names = repo_config().scenario_names();
+        let name = &names[which % names.len()];
+        let text = std::fs::read_to_string(repo_config().scenario_file(name)).unwrap();
+        let mut lines: Vec<String> = text.lines().map(str::to_string).collect();
+        let i = line % lines.len();
+        let keep = lines[i].len().min(cut);
+        lines[i] = format!("{}{}", &lines[i][..keep], junk);
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("s.toml");
+        std::fs::write(&p, lines.join("\n")).unwrap();
+        let _ = load_scenario(&repo_config(), p.to_str().unwrap());
+    }
 
     /// Any fault table, however wrong: a scenario or an error, never a panic.
     #[test]
