@@ -257,7 +257,8 @@ pub fn run(dir: &ConfigDir, o: &FleetOptions) -> Result<()> {
         return Ok(());
     }
     let folder = folder.context("the whole fleet's folder")?;
-    finish(folder.path(), &name, &set, o.tolerance_nm, &rows)?;
+    finish(folder.path(), &name, &set, o.tolerance_nm, &rows)
+        .map_err(|e| folder.told_as_dest(e))?;
     folder.commit()?;
     println!(
         "{} drive logs in {took:.1} s: {}, {}",

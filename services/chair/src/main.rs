@@ -340,10 +340,10 @@ fn run(cli: Cli) -> Result<()> {
             guard::out_apart_from(&a.out, &[("the configuration folder", &dir.0)])?;
             let rc = sim::load::load_run(&dir, &a.scenario, &a.set)?;
             guard::out_apart_from(&a.out, &[("the scenario", &rc.scenario_path)])?;
-            let folder = run_folder::Staged::begin(&a.out)?;
-            let summary = output::simulate(&rc, &dir.0, folder.path())
-                .with_context(|| format!("scenario {}", rc.scenario.name))?;
-            folder.commit()?;
+            let summary = run_folder::write(&a.out, |out| {
+                output::simulate(&rc, &dir.0, out)
+                    .with_context(|| format!("scenario {}", rc.scenario.name))
+            })?;
             print_summary(&summary, a.json)?;
             output::finite(&summary)
         }
@@ -365,13 +365,13 @@ fn run(cli: Cli) -> Result<()> {
             if let Some(note) = check_bus(&dir, &rc.chair)? {
                 tracing::info!("{note}");
             }
-            let folder = run_folder::Staged::begin(&a.out)?;
+            // Written into the folder `run_folder::write` gives.
             let opts = run::RunOptions {
                 config_dir: &config_dir,
                 realtime,
                 record: !no_record,
                 view,
-                out: folder.path(),
+                out: &a.out,
                 stop,
                 cycle_logs,
                 replay: None,
@@ -379,13 +379,15 @@ fn run(cli: Cli) -> Result<()> {
                 external_devices,
             };
             if external_devices {
-                let summary = run::run_against_devices(&rc, &opts)?;
-                folder.commit()?;
+                let summary = run_folder::write(&a.out, |out| {
+                    run::run_against_devices(&rc, &run::RunOptions { out, ..opts })
+                })?;
                 println!("{}", serde_json::to_string_pretty(&summary)?);
                 return Ok(());
             }
-            let summary = run::run_scenario(&rc, &opts)?;
-            folder.commit()?;
+            let summary = run_folder::write(&a.out, |out| {
+                run::run_scenario(&rc, &run::RunOptions { out, ..opts })
+            })?;
             print_summary(&summary, a.json)?;
             output::finite(&summary)
         }
@@ -429,17 +431,17 @@ fn run(cli: Cli) -> Result<()> {
         } => {
             let stop = run::prepare(&dir)?;
             guard::out_apart_from(&out, &[("the configuration folder", &dir.0)])?;
-            let folder = run_folder::Staged::begin(&out)?;
-            let (table, all_held) = matrix::run_matrix(&matrix::MatrixOptions {
-                dir: &dir,
-                overrides: &set,
-                out: folder.path(),
-                times: times as usize,
-                only: only.as_deref(),
-                stop,
-            })?;
             // Broken invariants are results: the folder is kept.
-            folder.commit()?;
+            let (table, all_held) = run_folder::write(&out, |out| {
+                matrix::run_matrix(&matrix::MatrixOptions {
+                    dir: &dir,
+                    overrides: &set,
+                    out,
+                    times: times as usize,
+                    only: only.as_deref(),
+                    stop,
+                })
+            })?;
             print!("{table}");
             if let Some(doc) = &doc {
                 matrix::write_doc(doc, &table)?;
@@ -505,20 +507,20 @@ fn run(cli: Cli) -> Result<()> {
                     ("the configuration folder", &dir.0),
                 ],
             )?;
-            let folder = run_folder::Staged::begin(&out)?;
-            replay::run(
-                &dir,
-                &replay::ReplayOptions {
-                    recording: &recording,
-                    out: folder.path(),
-                    set: &set,
-                    process_set,
-                    tolerance_nm,
-                    font: &font,
-                    figures: true,
-                },
-            )?;
-            folder.commit()
+            run_folder::write(&out, |out| {
+                replay::run(
+                    &dir,
+                    &replay::ReplayOptions {
+                        recording: &recording,
+                        out,
+                        set: &set,
+                        process_set,
+                        tolerance_nm,
+                        font: &font,
+                        figures: true,
+                    },
+                )
+            })
         }
         Command::Report { run_dir, font } => {
             // True parameter values for Fig. 9 come from the configuration.
@@ -567,11 +569,9 @@ fn run(cli: Cli) -> Result<()> {
                 {
                     Err(e)
                 }
-                (Some(index), _) => {
-                    let folder = run_folder::Staged::begin(&out)?;
-                    trial::run_alone(&dir, &file, index, runs, &set, folder.path())?;
-                    folder.commit()
-                }
+                (Some(index), _) => run_folder::write(&out, |out| {
+                    trial::run_alone(&dir, &file, index, runs, &set, out)
+                }),
                 (None, shard) => {
                     let share = match shard {
                         Some(text) => trial::Share::Shard(shard::Shard::parse(&text, &|v| {

@@ -33,6 +33,16 @@ fn replaceable(dir: &Path) -> Result<bool> {
     Ok(RUN_FILES.iter().any(|f| dir.join(f).is_file()))
 }
 
+/// Write the run folder `dest` with `fill` (given the folder to write
+/// into) and put it in place; an error names `dest` as the user gave it,
+/// never the folder it was written in.
+pub fn write<T>(dest: &Path, fill: impl FnOnce(&Path) -> Result<T>) -> Result<T> {
+    let folder = Staged::begin(dest)?;
+    let value = fill(folder.path()).map_err(|e| folder.told_as_dest(e))?;
+    folder.commit()?;
+    Ok(value)
+}
+
 /// A run folder being written: everything goes to [`Staged::path`], and
 /// [`Staged::commit`] puts it at its destination. Dropped uncommitted (the
 /// command failed), it is removed and the destination is as it was.
@@ -104,6 +114,18 @@ impl Staged {
     /// Where the run folder is written until it is committed.
     pub fn path(&self) -> &Path {
         &self.work
+    }
+
+    /// `e` with the folder it was written in named as its destination (the
+    /// path the user gave).
+    pub fn told_as_dest(&self, e: anyhow::Error) -> anyhow::Error {
+        let text = format!("{e:#}");
+        let work = self.work.display().to_string();
+        if text.contains(&work) {
+            anyhow::anyhow!(text.replace(&work, &self.dest.display().to_string()))
+        } else {
+            e
+        }
     }
 
     /// Put the written folder at its destination, replacing an earlier run
@@ -218,6 +240,23 @@ mod tests {
         s.commit().unwrap();
         assert_eq!(files(&dest), ["summary.json", "ticks.csv"]);
         assert_eq!(files(&tmp.path().join("runs")), ["a"]);
+    }
+
+    #[test]
+    fn an_error_names_the_destination_not_the_folder_it_was_written_in() {
+        let tmp = tempfile::tempdir().unwrap();
+        let dest = tmp.path().join("run");
+        let e = write(&dest, |out| -> Result<()> {
+            anyhow::bail!("writing {}: disk full", out.join("summary.json").display())
+        })
+        .unwrap_err()
+        .to_string();
+        assert_eq!(
+            e,
+            format!("writing {}: disk full", dest.join("summary.json").display())
+        );
+        assert!(!dest.exists());
+        assert_eq!(files(tmp.path()), Vec::<String>::new());
     }
 
     #[test]

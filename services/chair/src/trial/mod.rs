@@ -294,7 +294,8 @@ pub fn run(
         into: folder.path(),
         out,
     };
-    finish(&spec, &results, trial_file, runs, set, &written, doc, &took)?;
+    finish(&spec, &results, trial_file, runs, set, &written, doc, &took)
+        .map_err(|e| folder.told_as_dest(e))?;
     folder.commit()
 }
 
@@ -372,7 +373,11 @@ fn finish(
 ) -> Result<()> {
     let (into, out) = (written.into, written.out);
     write_rows(&into.join("trial.csv"), spec, results)?;
-    figure::draw(&into.join("trial.png"), &spec.modes, results)?;
+    // Drawn beside and renamed (the backend takes its format from the name).
+    let png = into.join("trial.png");
+    let drawing = into.join("trial.partial.png");
+    figure::draw(&drawing, &spec.modes, results)?;
+    std::fs::rename(&drawing, &png).with_context(|| format!("renaming to {}", png.display()))?;
     let report = report(spec, results, trial_file, runs, set, out);
     crate::whole::write_whole(
         &into.join("trial.json"),
@@ -476,14 +481,14 @@ fn write_rows(path: &Path, spec: &TrialSpec, results: &[(Sampled, Vec<RunFigures
         &path.with_extension("parquet"),
         &crate::columnar::trial_batch(&header, &rows)?,
     )?;
-    let mut w =
-        csv::Writer::from_path(path).with_context(|| format!("creating {}", path.display()))?;
+    // Whole: a merge writes into the shards' folder, where a merge killed
+    // halfway must leave the old file or none.
+    let mut w = csv::Writer::from_writer(Vec::new());
     w.write_record(&header)?;
     for (s, figures) in results {
         w.write_record(csv_row(s, figures))?;
     }
-    w.flush()?;
-    Ok(())
+    crate::whole::write_whole(path, &w.into_inner().context("trial.csv's rows")?)
 }
 
 /// trial.csv's first columns: the run, then what was sampled (in
