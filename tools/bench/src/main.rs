@@ -80,6 +80,13 @@ enum Cmd {
         #[arg(long, default_value_t = 2000)]
         count: u64,
     },
+    /// A busy process beside the chain (started by chain --load): spins on
+    /// a core for at most SECONDS, and ends with chair-bench
+    #[command(hide = true)]
+    Busy {
+        #[arg(long)]
+        seconds: f64,
+    },
     /// The echo side (started by pingpong)
     #[command(hide = true)]
     Echo {
@@ -174,6 +181,10 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Cmd::Timers { periods_us, count } => timers(&periods_us, count),
+        Cmd::Busy { seconds } => {
+            chain::load::spin(seconds);
+            Ok(())
+        }
         Cmd::Echo {
             transport,
             wake,

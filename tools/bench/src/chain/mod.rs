@@ -12,6 +12,7 @@
 //! jitter and each service's CPU, RSS and context switches (/proc), and
 //! writes `chain.json`, `chain.md` and `chain-cdf.png` into `--out`.
 
+pub mod load;
 mod report;
 
 pub use report::{cdf_png, to_json, to_markdown};
@@ -238,6 +239,11 @@ pub struct Options {
     /// Lockstep speed runs per variant (0: none)
     #[arg(long, default_value_t = 3)]
     pub lockstep_repeats: u32,
+    /// Busy processes beside the chain, one set of cases per count (0: the
+    /// board idle): each spins on a core for the whole run on the normal
+    /// scheduler, as a web server or a logger at full tilt would
+    #[arg(long, value_delimiter = ',', default_value = "0")]
+    pub load: Vec<u32>,
     /// Also run every case with SCHED_FIFO priorities and locked memory
     #[arg(long)]
     pub with_fifo: bool,
@@ -272,6 +278,8 @@ pub struct Case {
     pub rate_hz: u32,
     pub chain: Variant,
     pub rt: bool,
+    /// Busy processes beside the chain in each of its runs.
+    pub load: u32,
     pub runs: u32,
     pub ticks: u64,
     pub misses: u64,
@@ -289,11 +297,12 @@ fn histogram() -> Histogram<u64> {
 }
 
 impl Case {
-    fn new(rate_hz: u32, chain: &Variant, rt: bool) -> Self {
+    fn new(rate_hz: u32, chain: &Variant, rt: bool, load: u32) -> Self {
         Self {
             rate_hz,
             chain: chain.clone(),
             rt,
+            load,
             runs: 0,
             ticks: 0,
             misses: 0,
@@ -315,10 +324,15 @@ impl Case {
 
     pub fn label(&self) -> String {
         format!(
-            "{} {} Hz{}",
+            "{} {} Hz{}{}",
             self.chain,
             self.rate_hz,
-            if self.rt { " FIFO" } else { "" }
+            if self.rt { " FIFO" } else { "" },
+            if self.load > 0 {
+                format!(" load {}", self.load)
+            } else {
+                String::new()
+            }
         )
     }
 
@@ -394,7 +408,19 @@ fn run_once(chair: &Path, o: &Options, case: &mut Case, dir: &Path) -> Result<()
                 .args(["--set", &format!("realtime.{service}.lock_memory=true")]);
         }
     }
-    let summary = summary_of(cmd, "chair run")?;
+    // The load lives exactly as long as the run.
+    let mut busy = load::Busy::start(case.load, o.duration_s + 30.0)?;
+    let summary = summary_of(cmd, "chair run");
+    let alive = busy.running();
+    drop(busy);
+    let summary = summary?;
+    if alive < case.load as usize {
+        bail!(
+            "{} of {} busy processes ended before the run did: it ran under less load than asked",
+            case.load as usize - alive,
+            case.load
+        );
+    }
     let mode = summary["mode"]
         .as_str()
         .or_else(|| summary["modes"][0].as_str())
@@ -543,19 +569,22 @@ pub fn run(o: &Options) -> Result<Vec<Case>> {
     while i < rates.len() {
         let rate = rates[i];
         let mut here: Vec<Case> = Vec::new();
-        for &rt in &settings {
-            for v in &o.chains {
-                here.push(Case::new(rate, v, rt));
+        for &load in &o.load {
+            for &rt in &settings {
+                for v in &o.chains {
+                    here.push(Case::new(rate, v, rt, load));
+                }
             }
         }
         // Alternate variants run by run, so drift of the machine hits all.
         for rep in 0..o.repeats {
             for case in here.iter_mut() {
                 let dir = o.out.join("runs").join(format!(
-                    "{}-{}{}-{rep}",
+                    "{}-{}{}-load{}-{rep}",
                     rate,
                     case.chain.tag(),
-                    if case.rt { "-fifo" } else { "" }
+                    if case.rt { "-fifo" } else { "" },
+                    case.load
                 ));
                 eprintln!(
                     "chain: {} run {}/{} ({} s)",
@@ -570,7 +599,7 @@ pub fn run(o: &Options) -> Result<Vec<Case>> {
         }
         let past_knee = here
             .iter()
-            .filter(|c| !c.rt)
+            .filter(|c| !c.rt && c.load == o.load[0])
             .all(|c| c.miss_fraction() > o.knee_miss_fraction);
         cases.extend(here);
         i += 1;
@@ -593,11 +622,12 @@ fn next_rate(rate: u32) -> u32 {
     }
 }
 
-/// The highest rate at which `chain` (without FIFO) kept its deadlines.
+/// The highest rate at which `chain` (without FIFO, on an idle board) kept
+/// its deadlines.
 pub fn knee(cases: &[Case], chain: &Variant, threshold: f64) -> Option<u32> {
     cases
         .iter()
-        .filter(|c| c.chain == *chain && !c.rt && c.miss_fraction() <= threshold)
+        .filter(|c| c.chain == *chain && !c.rt && c.load == 0 && c.miss_fraction() <= threshold)
         .map(|c| c.rate_hz)
         .max()
 }

@@ -20,7 +20,8 @@ pub fn to_json(cases: &[Case], lockstep: &[Lockstep], o: &Options) -> serde_json
                 .collect();
             serde_json::json!({
                 "rate_hz": c.rate_hz, "transport": c.chain.transport, "wait": c.chain.wait,
-                "fifo": c.rt, "runs": c.runs,
+                "fifo": c.rt, "scheduler": if c.rt { "SCHED_FIFO" } else { "SCHED_OTHER" },
+                "load_busy_processes": c.load, "runs": c.runs,
                 "ticks": c.ticks, "deadline_misses": c.misses, "miss_fraction": c.miss_fraction(),
                 "miss_causes": c.miss_causes,
                 "end_to_end_us": pct(&c.e2e_ns), "sync_jitter_us": pct(&c.jitter_ns),
@@ -82,18 +83,19 @@ pub fn to_markdown(cases: &[Case], lockstep: &[Lockstep], o: &Options) -> String
     let _ = writeln!(s, "End to end, SYNC sent to motor frames sent (us):\n");
     let _ = writeln!(
         s,
-        "| rate | transport | wait | FIFO | p50 | p90 | p99 | p99.9 | max | missed deadlines | SYNC jitter p99 |"
+        "| rate | transport | wait | FIFO | load | p50 | p90 | p99 | p99.9 | max | missed deadlines | SYNC jitter p99 |"
     );
-    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|---|---|");
     for c in cases {
         let h = &c.e2e_ns;
         let _ = writeln!(
             s,
-            "| {} Hz | {} | {} | {} | {:.0} | {:.0} | {:.0} | {:.0} | {:.0} | {} / {} ({:.3} %) | {:.0} |",
+            "| {} Hz | {} | {} | {} | {} | {:.0} | {:.0} | {:.0} | {:.0} | {:.0} | {} / {} ({:.3} %) | {:.0} |",
             c.rate_hz,
             c.chain.transport,
             c.chain.wait,
             if c.rt { "yes" } else { "no" },
+            c.load,
             us(h, 0.5),
             us(h, 0.9),
             us(h, 0.99),
@@ -107,21 +109,21 @@ pub fn to_markdown(cases: &[Case], lockstep: &[Lockstep], o: &Options) -> String
     }
     let _ = writeln!(
         s,
-        "\nRatio to the Unix-socket chain woken by events (same rate and settings), end to end:\n"
+        "\nRatio to the Unix-socket chain woken by events (same rate, scheduler and load), end to end:\n"
     );
-    let _ = writeln!(s, "| rate | variant | FIFO | p50 | p99 |");
-    let _ = writeln!(s, "|---|---|---|---|---|");
+    let _ = writeln!(s, "| rate | variant | FIFO | load | p50 | p99 |");
+    let _ = writeln!(s, "|---|---|---|---|---|---|");
     for c in cases.iter().filter(|c| !c.chain.is_baseline()) {
-        if let Some(u) = cases
-            .iter()
-            .find(|u| u.chain.is_baseline() && u.rate_hz == c.rate_hz && u.rt == c.rt)
-        {
+        if let Some(u) = cases.iter().find(|u| {
+            u.chain.is_baseline() && u.rate_hz == c.rate_hz && u.rt == c.rt && u.load == c.load
+        }) {
             let _ = writeln!(
                 s,
-                "| {} Hz | {} | {} | {:.2} | {:.2} |",
+                "| {} Hz | {} | {} | {} | {:.2} | {:.2} |",
                 c.rate_hz,
                 c.chain,
                 if c.rt { "yes" } else { "no" },
+                c.load,
                 us(&c.e2e_ns, 0.5) / us(&u.e2e_ns, 0.5),
                 us(&c.e2e_ns, 0.99) / us(&u.e2e_ns, 0.99)
             );
