@@ -119,7 +119,8 @@ fn the_package_runs_the_chain_at_real_time_priorities_and_the_developer_does_not
     }
     // Without the deploy file's lines, the package's file is the shipped one
     // without its [realtime] header and keys.
-    let realtime = std::fs::read_to_string(repo_root().join("config/deploy/realtime.toml")).unwrap();
+    let realtime =
+        std::fs::read_to_string(repo_root().join("config/deploy/realtime.toml")).unwrap();
     let without_deploy = text.replacen(&realtime, "", 1);
     let mut in_table = false;
     let without_table: String = shipped
