@@ -43,6 +43,36 @@ pub fn write<T>(dest: &Path, fill: impl FnOnce(&Path) -> Result<T>) -> Result<T>
     Ok(value)
 }
 
+/// Remove the partial folders `prefix`PID in `parent` whose writer is gone
+/// (killed with SIGKILL, the machine's power cut): nobody will finish them.
+/// A writer still running keeps its own.
+fn remove_abandoned(parent: &Path, prefix: &str) {
+    let Ok(entries) = std::fs::read_dir(parent) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let name = e.file_name();
+        let Some(pid) = name
+            .to_str()
+            .and_then(|n| n.strip_prefix(prefix))
+            .and_then(|p| p.strip_suffix(".old").unwrap_or(p).parse::<u32>().ok())
+        else {
+            continue;
+        };
+        if !Path::new(&format!("/proc/{pid}")).exists() {
+            let path = e.path();
+            match std::fs::remove_dir_all(&path) {
+                Ok(()) => {
+                    tracing::info!(folder = %path.display(), "removed a run folder whose writer is gone")
+                }
+                Err(err) => {
+                    tracing::warn!(folder = %path.display(), error = %err, "could not remove an abandoned run folder")
+                }
+            }
+        }
+    }
+}
+
 /// A run folder being written: everything goes to [`Staged::path`], and
 /// [`Staged::commit`] puts it at its destination. Dropped uncommitted (the
 /// command failed), it is removed and the destination is as it was.
@@ -89,10 +119,9 @@ impl Staged {
         };
         std::fs::create_dir_all(&parent)
             .with_context(|| format!("--out {}: creating {}", dest.display(), parent.display()))?;
-        let mut work_name = std::ffi::OsString::from(".");
-        work_name.push(name);
-        work_name.push(format!(".partial-{}", std::process::id()));
-        let work = parent.join(work_name);
+        let prefix = format!(".{}.partial-", name.to_string_lossy());
+        remove_abandoned(&parent, &prefix);
+        let work = parent.join(format!("{prefix}{}", std::process::id()));
         if work.exists() {
             std::fs::remove_dir_all(&work)
                 .with_context(|| format!("removing the stale {}", work.display()))?;
@@ -257,6 +286,23 @@ mod tests {
         );
         assert!(!dest.exists());
         assert_eq!(files(tmp.path()), Vec::<String>::new());
+    }
+
+    #[test]
+    fn a_partial_folder_whose_writer_is_gone_is_removed_and_a_live_ones_kept() {
+        let tmp = tempfile::tempdir().unwrap();
+        // No process has pid 4194304 (past Linux's pid_max); pid 1 runs.
+        for gone in [".run.partial-4194304", ".run.partial-4194304.old"] {
+            std::fs::create_dir(tmp.path().join(gone)).unwrap();
+        }
+        std::fs::create_dir(tmp.path().join(".run.partial-1")).unwrap();
+        std::fs::create_dir(tmp.path().join(".other.partial-4194304")).unwrap();
+        let s = Staged::begin(&tmp.path().join("run")).unwrap();
+        s.commit().unwrap();
+        assert_eq!(
+            files(tmp.path()),
+            [".other.partial-4194304", ".run.partial-1", "run"]
+        );
     }
 
     #[test]
