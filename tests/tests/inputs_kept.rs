@@ -20,12 +20,7 @@ fn chair_in(cwd: &std::path::Path, args: &[&str]) -> std::process::Output {
 fn a_run_folder_over_the_configuration_or_the_recording_is_refused() {
     let tmp = tempfile::tempdir().unwrap();
     let root = tmp.path();
-    let copy = Command::new("cp")
-        .args(["-r", repo_root().join("config").to_str().unwrap()])
-        .arg(root.join("config"))
-        .output()
-        .unwrap();
-    succeeded(&copy, "cp -r config");
+    config_copy(root);
     let chair_toml = std::fs::read(root.join("config/chair.toml")).unwrap();
 
     // `--out .` with ./config the configuration folder (chair's default).
@@ -106,6 +101,14 @@ fn config_copy(root: &std::path::Path) -> std::path::PathBuf {
     dir
 }
 
+/// The configuration's drive description made unreadable (no entry has a
+/// data type): what io cannot boot.
+fn break_drive_file(config: &std::path::Path) {
+    let eds = config.join("canopen/hub-drive.eds");
+    let text = std::fs::read_to_string(&eds).unwrap();
+    std::fs::write(&eds, text.replace("DataType=", "DataTyp=")).unwrap();
+}
+
 fn stderr(o: &std::process::Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
@@ -167,9 +170,7 @@ fn a_run_folder_is_replaced_whole_and_a_failed_run_leaves_the_earlier_one() {
             )
         })
         .collect();
-    let eds = root.join("config/canopen/hub-drive.eds");
-    let text = std::fs::read_to_string(&eds).unwrap();
-    std::fs::write(&eds, text.replace("DataType=", "DataTyp=")).unwrap();
+    break_drive_file(&root.join("config"));
     let o = chair_in(
         root,
         &[
@@ -378,9 +379,7 @@ fn values_that_overflow_special_files_and_unbounded_sizes_are_refused() {
 fn the_supervisor_ends_with_the_failing_services_own_error() {
     let tmp = tempfile::tempdir().unwrap();
     let config = config_copy(tmp.path());
-    let eds = config.join("canopen/hub-drive.eds");
-    let text = std::fs::read_to_string(&eds).unwrap();
-    std::fs::write(&eds, text.replace("DataType=", "DataTyp=")).unwrap();
+    break_drive_file(&config);
     let mut sup = Command::new(bin("chair-supervisor"))
         .arg("--config")
         .arg(&config)
