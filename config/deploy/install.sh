@@ -5,12 +5,11 @@
 set -euo pipefail
 src=${1:?folder with chair-supervisor, chair-io, chair-estimator, chair-controller, chair-logger, chair-viewer}
 here=$(cd "$(dirname "$0")/../.." && pwd)
-install -d /opt/chair/bin /opt/chair/config
+install -d /opt/chair/bin
 for b in chair-supervisor chair-io chair-estimator chair-controller chair-logger chair-viewer; do
     install -m 0755 "$src/$b" /opt/chair/bin/
 done
-cp "$here/config/chair.toml" "$here/config/iceoryx2.toml" /opt/chair/config/
-sed -i 's/^transport = "sim"/transport = "socketcan"/' /opt/chair/config/chair.toml
+"$here/config/deploy/stage-config" /
 install -m 0644 "$here/config/deploy/chair.sysusers" /usr/lib/sysusers.d/chair.conf
 systemd-sysusers /usr/lib/sysusers.d/chair.conf
 install -m 0644 "$here/config/deploy/chair.service" /etc/systemd/system/chair.service

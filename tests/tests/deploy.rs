@@ -46,7 +46,7 @@ fn the_unit_runs_the_supervisor_as_its_user_with_notify_and_a_watchdog() {
         "NotifyAccess=main",
         "WatchdogSec=5s",
         "Restart=on-failure",
-        "ExecStart=/opt/chair/bin/chair-supervisor --config /opt/chair/config",
+        "ExecStart=/opt/chair/bin/chair-supervisor --config /opt/chair/config/deploy",
         "User=chair",
         "NoNewPrivileges=yes",
         "ProtectSystem=strict",
@@ -71,32 +71,50 @@ fn the_unit_runs_the_supervisor_as_its_user_with_notify_and_a_watchdog() {
     );
 }
 
-/// Issue 40: the package's chair.toml, as tools/board/build makes it, runs
-/// the chain SCHED_FIFO at priorities along it (io, then the controller,
-/// then the estimator) with memory locked, keeps every other key and
-/// comment of config/chair.toml, and loads; the developer's chair.toml keeps
-/// the normal scheduler.
-#[test]
-fn the_package_runs_the_chain_at_real_time_priorities_and_the_developer_does_not() {
-    let tmp = tempfile::tempdir().unwrap();
-    let config = tmp.path().join("config");
-    let cp = Command::new("cp")
-        .args(["-r", repo_root().join("config").to_str().unwrap()])
-        .arg(&config)
-        .output()
-        .unwrap();
-    assert!(cp.status.success());
-    let chair_toml = config.join("chair.toml");
-    let o = Command::new(repo_root().join("config/deploy/apply-realtime"))
-        .arg(&chair_toml)
-        .arg(repo_root().join("config/deploy/realtime.toml"))
+/// The configuration `chair --config DIR check --resolved` prints for DIR.
+fn resolved(dir: &std::path::Path) -> toml::Table {
+    let o = Command::new(system_tests::bin("chair"))
+        .arg("--config")
+        .arg(dir)
+        .args(["check", "--resolved"])
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let text = std::fs::read_to_string(&chair_toml).unwrap();
-    let shipped = std::fs::read_to_string(repo_root().join("config/chair.toml")).unwrap();
-    let table = |t: &str| -> toml::Table { t.parse().unwrap() };
-    let (deployed, developer) = (table(&text), table(&shipped));
+    String::from_utf8(o.stdout).unwrap().parse().unwrap()
+}
+
+/// Every dotted key whose value differs between `a` and `b`.
+fn differing_keys(a: &toml::Table, b: &toml::Table, prefix: &str, out: &mut Vec<String>) {
+    for (k, va) in a {
+        let key = format!("{prefix}{k}");
+        match (va, b.get(k)) {
+            (toml::Value::Table(ta), Some(toml::Value::Table(tb))) => {
+                differing_keys(ta, tb, &format!("{key}."), out)
+            }
+            (va, Some(vb)) if va == vb => {}
+            _ => out.push(key),
+        }
+    }
+}
+
+/// Issue 40: the package's configuration, staged as tools/board/build and
+/// install.sh stage it (config/deploy/stage-config), runs the chain
+/// time-triggered at one SCHED_FIFO priority with memory locked on the real
+/// bus, and differs from the
+/// developer's config/chair.toml in nothing else; the developer's keeps the
+/// normal scheduler. The repository's config/deploy is the same folder.
+#[test]
+fn the_package_runs_the_chain_at_real_time_priorities_and_the_developer_does_not() {
+    let root = tempfile::tempdir().unwrap();
+    let o = Command::new(repo_root().join("config/deploy/stage-config"))
+        .arg(root.path())
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let staged = root.path().join("opt/chair/config/deploy");
+    let deployed = resolved(&staged);
+    let developer = resolved(&repo_root().join("config"));
+    assert_eq!(resolved(&repo_root().join("config/deploy")), deployed);
     let prio = |t: &toml::Table, s: &str| {
         let r = &t["realtime"][s];
         (
@@ -104,44 +122,39 @@ fn the_package_runs_the_chain_at_real_time_priorities_and_the_developer_does_not
             r["lock_memory"].as_bool().unwrap(),
         )
     };
-    assert_eq!(prio(&deployed, "io"), (80, true));
-    assert_eq!(prio(&deployed, "controller"), (79, true));
-    assert_eq!(prio(&deployed, "estimator"), (78, true));
+    // One priority for the time-triggered chain: a poller above its
+    // producer would starve it.
+    assert_eq!(deployed["ipc"]["wait"].as_str(), Some("time-triggered"));
+    for s in ["io", "controller", "estimator"] {
+        assert_eq!(prio(&deployed, s), (80, true), "the package's {s}");
+    }
     for s in ["io", "controller", "estimator"] {
         assert_eq!(prio(&developer, s), (0, false), "the developer's {s}");
     }
-    // Only [realtime] changed: every other table is the shipped one, and
-    // the comments outside it are kept.
-    for (key, value) in &developer {
-        if key != "realtime" {
-            assert_eq!(&deployed[key], value, "[{key}]");
-        }
+    let mut changed = Vec::new();
+    differing_keys(&developer, &deployed, "", &mut changed);
+    changed.sort();
+    assert_eq!(
+        changed,
+        [
+            "can.transport",
+            "ipc.wait",
+            "realtime.controller.fifo_priority",
+            "realtime.controller.lock_memory",
+            "realtime.estimator.fifo_priority",
+            "realtime.estimator.lock_memory",
+            "realtime.io.fifo_priority",
+            "realtime.io.lock_memory",
+        ]
+    );
+    assert_eq!(deployed["can"]["transport"].as_str(), Some("socketcan"));
+    // The package's own files are whole: the staged links lead to the
+    // staged base's files, not the repository's.
+    for link in ["iceoryx2.toml", "canopen"] {
+        let target = std::fs::canonicalize(staged.join(link)).unwrap();
+        assert!(
+            target.starts_with(std::fs::canonicalize(root.path()).unwrap()),
+            "{link}"
+        );
     }
-    // Without the deploy file's lines, the package's file is the shipped one
-    // without its [realtime] header and keys.
-    let realtime =
-        std::fs::read_to_string(repo_root().join("config/deploy/realtime.toml")).unwrap();
-    let without_deploy = text.replacen(&realtime, "", 1);
-    let mut in_table = false;
-    let without_table: String = shipped
-        .lines()
-        .filter(|l| {
-            if *l == "[realtime]" {
-                in_table = true;
-                return false;
-            }
-            in_table &= l.contains('=') && !l.starts_with('#');
-            !in_table
-        })
-        .map(|l| format!("{l}\n"))
-        .collect();
-    assert_eq!(without_deploy, without_table);
-    // The package's configuration loads (its real-time keys in range).
-    let o = Command::new(system_tests::bin("chair"))
-        .arg("--config")
-        .arg(&config)
-        .arg("check")
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }

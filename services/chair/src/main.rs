@@ -136,9 +136,15 @@ enum Command {
     },
     /// Validate chair.toml (and a scenario, if given) with overrides, and report.
     Check {
+        /// A scenario (name or file) whose `[set]` is applied too
         scenario: Option<String>,
+        /// Set a chair.toml key (repeatable), as `chair sim --set` does
         #[arg(long = "set", value_name = "KEY=VALUE", value_parser = parse_override)]
         set: Vec<Override>,
+        /// Print the configuration the chair would run with (every base,
+        /// scenario `[set]` and `--set` applied) as TOML, instead of the report
+        #[arg(long)]
+        resolved: bool,
     },
     /// List the scenarios with their descriptions.
     Scenarios,
@@ -391,35 +397,47 @@ fn run(cli: Cli) -> Result<()> {
             print_summary(&summary, a.json)?;
             output::finite(&summary)
         }
-        Command::Check { scenario, set } => {
-            match scenario {
+        Command::Check {
+            scenario,
+            set,
+            resolved,
+        } => {
+            let (chair, what) = match scenario {
                 Some(s) => {
                     let rc = sim::load::load_run(&dir, &s, &set)?;
-                    if let Some(note) = check_bus(&dir, &rc.chair)? {
-                        println!("note: {note}");
-                    }
-                    println!(
-                        "ok: {} with {} ({} control mode(s), estimator {})",
+                    let what = format!(
+                        "{} with {} ({} control mode(s), estimator {})",
                         rc.scenario_path.display(),
                         dir.chair_file().display(),
                         rc.scenario.modes.len(),
                         rc.chair.estimator.mode.name()
                     );
+                    (rc.chair, what)
                 }
                 None => {
                     let c = chair_config::load_chair(&dir.chair_file(), &set)?;
-                    if let Some(note) = check_bus(&dir, &c)? {
-                        println!("note: {note}");
-                    }
-                    println!(
-                        "ok: {} ({} Hz, estimator {}, control {})",
+                    let what = format!(
+                        "{} ({} Hz, estimator {}, control {})",
                         dir.chair_file().display(),
                         c.rate_hz,
                         c.estimator.mode.name(),
                         c.control.mode.name()
                     );
+                    (c, what)
                 }
+            };
+            let note = check_bus(&dir, &chair)?;
+            if resolved {
+                print!(
+                    "{}",
+                    toml::to_string(&chair).context("the configuration as TOML")?
+                );
+                return Ok(());
             }
+            if let Some(note) = note {
+                println!("note: {note}");
+            }
+            println!("ok: {what}");
             Ok(())
         }
         Command::FaultMatrix {

@@ -151,7 +151,14 @@ pub fn chair_from_str(
     text: &str,
     overrides: &[Override],
 ) -> Result<ChairConfig, ConfigError> {
-    let mut table = parse_table(origin, text)?;
+    chair_from_table(origin, parse_table(origin, text)?, overrides)
+}
+
+fn chair_from_table(
+    origin: &Path,
+    mut table: toml::Table,
+    overrides: &[Override],
+) -> Result<ChairConfig, ConfigError> {
     for o in overrides {
         o.apply(&mut table, &origin.display().to_string())?;
     }
@@ -161,9 +168,43 @@ pub fn chair_from_str(
     Ok(cfg)
 }
 
+/// The key of a chair.toml that is a change of another: `base = "../chair.toml"`.
+pub const BASE_KEY: &str = "base";
+
 /// Load `chair.toml` with overrides applied in order, and validate it.
+///
+/// A file with [`BASE_KEY`] is a change of the chair.toml it names (relative
+/// to its own folder): every other key it holds is set in that file as an
+/// override would be, so it can change only keys the base has (a typo is
+/// refused, never added), and the base names no base of its own. The
+/// package's configuration is such a file (`config/deploy/chair.toml`): what
+/// the chair as installed changes, and nothing else, over the one chair.toml.
 pub fn load_chair(path: &Path, overrides: &[Override]) -> Result<ChairConfig, ConfigError> {
-    chair_from_str(path, &read(path)?, overrides)
+    let mut table = parse_table(path, &read(path)?)?;
+    let Some(base) = table.remove(BASE_KEY) else {
+        return chair_from_table(path, table, overrides);
+    };
+    let bad = |reason: &str| ConfigError::Schema {
+        origin: path.display().to_string(),
+        key: BASE_KEY.into(),
+        message: reason.into(),
+    };
+    let base = base
+        .as_str()
+        .ok_or_else(|| bad("expected the path of the chair.toml this file changes, as a string"))?;
+    let base_path = path.parent().unwrap_or(Path::new(".")).join(base);
+    let mut base_table = parse_table(&base_path, &read(&base_path)?)?;
+    if base_table.contains_key(BASE_KEY) {
+        return Err(bad(&format!(
+            "{} names a base of its own; a change is made over one full chair.toml",
+            base_path.display()
+        )));
+    }
+    let origin = format!("{} (the base of {})", base_path.display(), path.display());
+    for o in Override::from_table(&table, "") {
+        o.apply(&mut base_table, &origin)?;
+    }
+    chair_from_table(path, base_table, overrides)
 }
 
 #[cfg(test)]

@@ -208,3 +208,61 @@ proptest! {
         }
     }
 }
+
+/// A chair.toml written in `dir` as `text` (and its folder made).
+fn write_file(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::create_dir_all(p.parent().unwrap()).unwrap();
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+#[test]
+fn a_change_of_a_base_sets_only_what_it_names_over_the_base() {
+    let t = tempfile::tempdir().unwrap();
+    write_file(t.path(), "chair.toml", &shipped_text());
+    let change = write_file(
+        t.path(),
+        "site/chair.toml",
+        "base = \"../chair.toml\"\n[control]\nk_p = 120.0\n\
+         [realtime]\nio = { fifo_priority = 80, cpu = -1, lock_memory = true }\n",
+    );
+    let cfg = load_chair(&change, &[]).unwrap();
+    let plain = load_chair(&t.path().join("chair.toml"), &[]).unwrap();
+    assert_eq!(cfg.control.k_p, 120.0);
+    assert_eq!(cfg.realtime.io.fifo_priority, 80);
+    assert!(cfg.realtime.io.lock_memory);
+    // Everything else is the base's, and overrides still come last.
+    assert_eq!(cfg.chair.mass_kg, plain.chair.mass_kg);
+    assert_eq!(cfg.realtime.controller.fifo_priority, 0);
+    let o: Override = "control.k_p=90".parse().unwrap();
+    assert_eq!(load_chair(&change, &[o]).unwrap().control.k_p, 90.0);
+}
+
+#[test]
+fn a_change_is_refused_where_it_names_a_key_its_base_lacks_or_a_base_of_a_base() {
+    let t = tempfile::tempdir().unwrap();
+    write_file(t.path(), "chair.toml", &shipped_text());
+    let typo = write_file(
+        t.path(),
+        "a/chair.toml",
+        "base = \"../chair.toml\"\n[control]\nk_pp = 1.0\n",
+    );
+    let e = load_chair(&typo, &[]).unwrap_err().to_string();
+    assert!(e.contains("cannot set `control.k_pp`"), "{e}");
+    assert!(e.contains("the base of"), "{e}");
+    let chained = write_file(t.path(), "b/chair.toml", "base = \"../a/chair.toml\"\n");
+    let e = load_chair(&chained, &[]).unwrap_err().to_string();
+    assert!(e.contains("names a base of its own"), "{e}");
+    let missing = write_file(t.path(), "c/chair.toml", "base = \"../none.toml\"\n");
+    let e = load_chair(&missing, &[]).unwrap_err().to_string();
+    assert!(e.contains("none.toml"), "{e}");
+    let number = write_file(t.path(), "d/chair.toml", "base = 3\n");
+    let e = load_chair(&number, &[]).unwrap_err().to_string();
+    assert!(e.contains("`base`"), "{e}");
+    // A base given in text (a recording's header) is no file to read.
+    let e = chair_from_str(Path::new("x.toml"), "base = \"../chair.toml\"\n", &[])
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("base"), "{e}");
+}

@@ -87,6 +87,21 @@ enum Cmd {
         #[arg(long)]
         seconds: f64,
     },
+    /// A lone timer at the chain's ticks (started by chain): prints each
+    /// wake's lateness in ns
+    #[command(hide = true)]
+    Floor {
+        #[arg(long)]
+        rate_hz: u32,
+        #[arg(long)]
+        seconds: f64,
+        #[arg(long, default_value_t = 0.0)]
+        warmup_s: f64,
+        #[arg(long, default_value_t = 0)]
+        fifo_priority: i32,
+        #[arg(long)]
+        lock_memory: bool,
+    },
     /// The echo side (started by pingpong)
     #[command(hide = true)]
     Echo {
@@ -167,13 +182,14 @@ fn run(cli: Cli) -> Result<()> {
             } else {
                 Vec::new()
             };
-            let cases = chain::run(&o)?;
-            let md = chain::to_markdown(&cases, &lockstep, &o);
+            let (cases, floors) = chain::run(&o)?;
+            let md = chain::to_markdown(&cases, &floors, &lockstep, &o);
             print!("{md}");
             std::fs::write(o.out.join("chain.md"), &md)?;
             std::fs::write(
                 o.out.join("chain.json"),
-                serde_json::to_string_pretty(&chain::to_json(&cases, &lockstep, &o))? + "\n",
+                serde_json::to_string_pretty(&chain::to_json(&cases, &floors, &lockstep, &o))?
+                    + "\n",
             )?;
             let png = o.out.join("chain-cdf.png");
             chain::cdf_png(&cases, &png, &o.font)?;
@@ -185,6 +201,13 @@ fn run(cli: Cli) -> Result<()> {
             chain::load::spin(seconds);
             Ok(())
         }
+        Cmd::Floor {
+            rate_hz,
+            seconds,
+            warmup_s,
+            fifo_priority,
+            lock_memory,
+        } => chain::floor::wake(rate_hz, seconds, warmup_s, fifo_priority, lock_memory),
         Cmd::Echo {
             transport,
             wake,

@@ -38,6 +38,9 @@ enum Cmd {
         /// Give up after this many seconds without a frame
         #[arg(long, default_value_t = 10.0)]
         timeout_s: f64,
+        /// Begin each line with the frame's arrival (us since recv began)
+        #[arg(long)]
+        timestamps: bool,
     },
     /// Boot the devices of a bus description (reset, identity, heartbeat,
     /// PDO mapping, profile, start), print each one's outcome and boot time,
@@ -105,13 +108,21 @@ fn main() -> ExitCode {
                     allow_missing,
                 },
             ),
-            Cmd::Recv { count, timeout_s } => {
+            Cmd::Recv {
+                count,
+                timeout_s,
+                timestamps,
+            } => {
+                let began = std::time::Instant::now();
                 for _ in 0..count {
                     let f = t
                         .recv_timeout(Duration::from_secs_f64(timeout_s))
                         .map_err(|e| e.to_string())?
                         .ok_or("timed out")?;
                     let hex: String = f.payload().iter().map(|b| format!("{b:02X}")).collect();
+                    if timestamps {
+                        print!("{} ", began.elapsed().as_micros());
+                    }
                     println!("{:03X}#{hex}", f.id);
                 }
                 Ok(())

@@ -12,9 +12,11 @@
 //! jitter and each service's CPU, RSS and context switches (/proc), and
 //! writes `chain.json`, `chain.md` and `chain-cdf.png` into `--out`.
 
+pub mod floor;
 pub mod load;
 mod report;
 
+pub use floor::Floor;
 pub use report::{cdf_png, to_json, to_markdown};
 
 use anyhow::{Context, Result, bail};
@@ -277,17 +279,32 @@ pub struct Options {
 pub struct Case {
     pub rate_hz: u32,
     pub chain: Variant,
+    /// The bench's own SCHED_FIFO priorities (`--with-fifo`); otherwise the
+    /// configuration's `[realtime]` as it is.
     pub rt: bool,
+    /// The scheduler the chain ran on, as read: "normal", or "FIFO" with
+    /// io/controller/estimator/plant's priorities and whose they are.
+    pub scheduler: String,
     /// Busy processes beside the chain in each of its runs.
     pub load: u32,
     pub runs: u32,
     pub ticks: u64,
     pub misses: u64,
+    /// Missed deadlines whose longest part is onboard: neither io's own
+    /// wake (late, or a tick skipped after one: the machine's, see
+    /// [`Floor`]) nor the simulated plant's wake and step ([`OFFBOARD`]).
+    pub onboard_misses: u64,
     /// Missed deadlines by the part of the cycle that took longest in them.
     pub miss_causes: BTreeMap<String, u64>,
     pub e2e_ns: Histogram<u64>,
+    /// End to end less the plant's step: the simulated devices' own time
+    /// (on the chair, hardware answering the SYNC), so what is left is the
+    /// onboard software's and its IPC's.
+    pub onboard_ns: Histogram<u64>,
     pub jitter_ns: Histogram<u64>,
     pub hops_ns: Vec<Histogram<u64>>,
+    /// Host steal over its runs (ms, [`floor::steal_ms`]).
+    pub steal_ms: f64,
     /// Per service: the /proc figures of each run.
     pub proc: BTreeMap<String, Vec<serde_json::Value>>,
 }
@@ -297,17 +314,28 @@ fn histogram() -> Histogram<u64> {
 }
 
 impl Case {
-    fn new(rate_hz: u32, chain: &Variant, rt: bool, load: u32) -> Self {
+    fn new(rate_hz: u32, chain: &Variant, rt: bool, load: u32, configured: &Priorities) -> Self {
+        let scheduler = if rt {
+            format!("{} (bench)", Priorities::bench(chain).text())
+        } else if configured.is_fifo() {
+            format!("{} (configured)", configured.text())
+        } else {
+            "normal".into()
+        };
         Self {
             rate_hz,
             chain: chain.clone(),
             rt,
+            scheduler,
             load,
             runs: 0,
             ticks: 0,
             misses: 0,
+            onboard_misses: 0,
             miss_causes: BTreeMap::new(),
             e2e_ns: histogram(),
+            onboard_ns: histogram(),
+            steal_ms: 0.0,
             jitter_ns: histogram(),
             hops_ns: HOPS.iter().map(|_| histogram()).collect(),
             proc: BTreeMap::new(),
@@ -327,7 +355,10 @@ impl Case {
             "{} {} Hz{}{}",
             self.chain,
             self.rate_hz,
-            if self.rt { " FIFO" } else { "" },
+            match self.scheduler.as_str() {
+                "normal" => String::new(),
+                s => format!(" {s}"),
+            },
             if self.load > 0 {
                 format!(" load {}", self.load)
             } else {
@@ -387,30 +418,42 @@ impl Log {
 }
 
 /// Run the chain once and add what it measured to `case`.
-fn run_once(chair: &Path, o: &Options, case: &mut Case, dir: &Path) -> Result<()> {
+fn run_once(
+    chair: &Path,
+    o: &Options,
+    configured: &Priorities,
+    case: &mut Case,
+    dir: &Path,
+) -> Result<()> {
     let mut cmd = chair_run(chair, o, &o.scenario, &case.chain, dir);
     cmd.args(["--realtime", "--cycle-logs"])
         .args(["--set", &format!("rate_hz={}", case.rate_hz)])
         .args(["--set", &format!("scenario.duration_s={}", o.duration_s)]);
-    if case.rt {
-        // Woken by events: priorities along the chain. Polling: one priority
-        // for all, so a poll's yield lets the producer it waits for run (a
-        // higher-priority poller would starve it). Memory locked; no pinning
-        // (the scheduler spreads the chain over the cores).
-        let polls = case.chain.wait == "time-triggered";
-        for (service, prio) in [
-            ("io", 80),
-            ("controller", if polls { 80 } else { 79 }),
-            ("estimator", if polls { 80 } else { 78 }),
-            ("plant", if polls { 80 } else { 77 }),
+    let prio = if case.rt {
+        Priorities::bench(&case.chain)
+    } else {
+        configured.clone()
+    };
+    // The plant stands in for the devices, which answer in hardware: where
+    // the chain runs FIFO it does too (the bench's priorities set it; a
+    // configuration's, which knows no plant on the chair, gets its lowest).
+    if case.rt || prio.is_fifo() {
+        let [io, controller, estimator, plant] = prio.0;
+        for (service, p) in [
+            ("io", io),
+            ("controller", controller),
+            ("estimator", estimator),
+            ("plant", plant),
         ] {
-            cmd.args(["--set", &format!("realtime.{service}.fifo_priority={prio}")])
+            cmd.args(["--set", &format!("realtime.{service}.fifo_priority={p}")])
                 .args(["--set", &format!("realtime.{service}.lock_memory=true")]);
         }
     }
     // The load lives exactly as long as the run.
     let mut busy = load::Busy::start(case.load, o.duration_s + 30.0)?;
+    let steal_before = floor::steal_ms();
     let summary = summary_of(cmd, "chair run");
+    case.steal_ms += floor::steal_ms() - steal_before;
     let alive = busy.running();
     drop(busy);
     let summary = summary?;
@@ -481,6 +524,12 @@ fn run_once(chair: &Path, o: &Options, case: &mut Case, dir: &Path) -> Result<()
                 parts.push((h.name, d));
             }
         }
+        let plant_step = parts
+            .iter()
+            .find(|(n, _)| *n == "plant step")
+            .map_or(0, |(_, d)| *d);
+        case.onboard_ns
+            .saturating_record(sent.saturating_sub(sync).saturating_sub(plant_step));
         let deadline = nominal + period_ns;
         if sent > deadline {
             case.misses += 1;
@@ -489,6 +538,7 @@ fn run_once(chair: &Path, o: &Options, case: &mut Case, dir: &Path) -> Result<()
                 .max_by_key(|(_, d)| *d)
                 .map_or("unknown", |(n, _)| n);
             *case.miss_causes.entry(cause.to_string()).or_default() += 1;
+            case.onboard_misses += u64::from(!OFFBOARD.contains(&cause));
         }
     }
     case.runs += 1;
@@ -517,10 +567,99 @@ fn chair_run(chair: &Path, o: &Options, scenario: &str, chain: &Variant, dir: &P
         cmd.arg("--config").arg(c);
     }
     cmd.args(["--no-record", "--json", "--out"]).arg(dir);
+    // The bench drives the simulated plant whatever bus the configuration
+    // names (the package's is the real one).
+    cmd.args(["--set", "can.transport=\"sim\""]);
     for set in chain.overrides().iter().chain(&o.set) {
         cmd.args(["--set", set]);
     }
     cmd
+}
+
+/// Causes of a missed deadline that are not the onboard chain's: io woken
+/// late by its timer (or skipping the tick after such a wake), and the
+/// simulated plant (the devices, hardware on the chair) waking on the SYNC
+/// and stepping.
+pub const OFFBOARD: [&str; 4] = [
+    "SYNC late (io woke late)",
+    "tick skipped",
+    "SYNC io->plant (CAN)",
+    "plant step",
+];
+
+/// SCHED_FIFO priorities of io, controller, estimator and the plant, in
+/// that order (0: the normal scheduler).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Priorities(pub [i64; 4]);
+
+impl Priorities {
+    /// The bench's own (`--with-fifo`). Woken by events: priorities along
+    /// the chain. Polling: one priority for all, so a poll's yield lets the
+    /// producer it waits for run (a higher-priority poller would starve it).
+    pub fn bench(chain: &Variant) -> Self {
+        if chain.wait == "time-triggered" {
+            Self([80, 80, 80, 80])
+        } else {
+            Self([80, 79, 78, 77])
+        }
+    }
+
+    /// The configuration's `[realtime]` (`chair check --resolved`, with the
+    /// bench's `--set`s), the plant at the chain's lowest where the chain
+    /// runs FIFO.
+    pub fn configured(chair: &Path, o: &Options) -> Result<Self> {
+        let mut cmd = Command::new(chair);
+        if let Some(c) = &o.config {
+            cmd.arg("--config").arg(c);
+        }
+        cmd.args(["check", "--resolved"]);
+        for set in &o.set {
+            cmd.args(["--set", set]);
+        }
+        let out = cmd.output().context("starting chair check --resolved")?;
+        if !out.status.success() {
+            bail!(
+                "chair check --resolved failed:\n{}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+        }
+        let table: toml::Table = String::from_utf8_lossy(&out.stdout)
+            .parse()
+            .context("chair check --resolved printed no TOML")?;
+        let prio = |s: &str| {
+            table["realtime"][s]["fifo_priority"]
+                .as_integer()
+                .with_context(|| format!("realtime.{s}.fifo_priority"))
+        };
+        let chain = [prio("io")?, prio("controller")?, prio("estimator")?];
+        Ok(Self::with_plant(chain, prio("plant")?))
+    }
+
+    /// The chain's priorities with the plant's: the configured one on the
+    /// normal scheduler; where the chain runs FIFO, its one priority if it
+    /// has one, else just below its lowest (woken last, as a device would
+    /// answer after the SYNC).
+    fn with_plant(chain: [i64; 3], plant: i64) -> Self {
+        let lowest = chain.iter().copied().min().unwrap_or(0);
+        let plant = if lowest <= 0 {
+            plant
+        } else if chain.iter().all(|&p| p == lowest) {
+            lowest
+        } else {
+            lowest - 1
+        };
+        Self([chain[0], chain[1], chain[2], plant])
+    }
+
+    /// The chain (io, controller, estimator) on SCHED_FIFO.
+    pub fn is_fifo(&self) -> bool {
+        self.0[..3].iter().all(|&p| p > 0)
+    }
+
+    pub fn text(&self) -> String {
+        let [io, c, e, p] = self.0;
+        format!("FIFO {io}/{c}/{e}, plant {p}")
+    }
 }
 
 /// Run `cmd` (a `chair run --json`) and return its summary.
@@ -555,8 +694,9 @@ fn chair_binary() -> Result<PathBuf> {
 }
 
 /// Run every case; returns them in the order measured.
-pub fn run(o: &Options) -> Result<Vec<Case>> {
+pub fn run(o: &Options) -> Result<(Vec<Case>, Vec<Floor>)> {
     let chair = chair_binary()?;
+    let configured = Priorities::configured(&chair, o)?;
     std::fs::create_dir_all(&o.out).with_context(|| format!("creating {}", o.out.display()))?;
     let settings: Vec<bool> = match (o.with_fifo, o.fifo_only) {
         (_, true) => vec![true],
@@ -564,16 +704,21 @@ pub fn run(o: &Options) -> Result<Vec<Case>> {
         _ => vec![false],
     };
     let mut cases: Vec<Case> = Vec::new();
+    let mut floors: Vec<Floor> = Vec::new();
     let mut rates = o.rates.clone();
     let mut i = 0;
     while i < rates.len() {
         let rate = rates[i];
         let mut here: Vec<Case> = Vec::new();
+        let mut floors_here: Vec<Floor> = Vec::new();
         for &load in &o.load {
             for &rt in &settings {
                 for v in &o.chains {
-                    here.push(Case::new(rate, v, rt, load));
+                    here.push(Case::new(rate, v, rt, load, &configured));
                 }
+                // The lone timer at io's priority: the bench's io is at 80.
+                let io = if rt { 80 } else { configured.0[0] };
+                floors_here.push(Floor::new(rate, load, rt, io));
             }
         }
         // Alternate variants run by run, so drift of the machine hits all.
@@ -593,10 +738,29 @@ pub fn run(o: &Options) -> Result<Vec<Case>> {
                     o.repeats,
                     o.duration_s
                 );
-                run_once(&chair, o, case, &dir)
+                run_once(&chair, o, &configured, case, &dir)
                     .with_context(|| format!("{} run {}", case.label(), rep + 1))?;
             }
+            for f in floors_here.iter_mut() {
+                eprintln!(
+                    "floor: a lone timer at {} Hz, FIFO {}, load {}, run {}/{}",
+                    f.rate_hz,
+                    f.fifo_priority,
+                    f.load,
+                    rep + 1,
+                    o.repeats
+                );
+                let mut busy = load::Busy::start(f.load, o.duration_s + 30.0)?;
+                let done = f.run_once(o.duration_s, o.warmup_s, f.fifo_priority > 0);
+                let alive = busy.running();
+                drop(busy);
+                done?;
+                if alive < f.load as usize {
+                    bail!("busy processes ended before the lone timer did");
+                }
+            }
         }
+        floors.extend(floors_here);
         let past_knee = here
             .iter()
             .filter(|c| !c.rt && c.load == o.load[0])
@@ -610,7 +774,7 @@ pub fn run(o: &Options) -> Result<Vec<Case>> {
             }
         }
     }
-    Ok(cases)
+    Ok((cases, floors))
 }
 
 /// The next rate of the knee search (chair.toml allows up to 10 kHz).
@@ -684,4 +848,30 @@ pub fn lockstep(o: &Options, scenario: &str) -> Result<Vec<Lockstep>> {
         }
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_plant_runs_with_a_fifo_chain_at_its_one_priority_or_below_its_lowest() {
+        assert_eq!(Priorities::with_plant([80, 80, 80], 0).0, [80, 80, 80, 80]);
+        assert_eq!(Priorities::with_plant([80, 79, 78], 0).0, [80, 79, 78, 77]);
+        assert_eq!(Priorities::with_plant([0, 0, 0], 0).0, [0, 0, 0, 0]);
+        assert!(!Priorities::with_plant([80, 0, 78], 0).is_fifo());
+        let bench = Priorities::bench(&"iceoryx2/time-triggered".parse().unwrap());
+        assert_eq!(bench.text(), "FIFO 80/80/80, plant 80");
+    }
+
+    #[test]
+    fn the_floor_counts_the_wakes_later_than_a_bound() {
+        let mut f = Floor::new(1000, 0, false, 80);
+        for ns in [10_000, 600_000, 1_200_000, 5_000_000] {
+            f.lateness_ns.record(ns).unwrap();
+        }
+        assert_eq!(f.later_than(500_000), 3);
+        assert_eq!(f.later_than(1_000_000), 2);
+        assert_eq!(f.later_than(10_000_000), 0);
+    }
 }

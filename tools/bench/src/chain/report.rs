@@ -3,7 +3,12 @@
 
 use super::*;
 
-pub fn to_json(cases: &[Case], lockstep: &[Lockstep], o: &Options) -> serde_json::Value {
+pub fn to_json(
+    cases: &[Case],
+    floors: &[Floor],
+    lockstep: &[Lockstep],
+    o: &Options,
+) -> serde_json::Value {
     let pct = |h: &Histogram<u64>| {
         serde_json::json!({
             "p50": us(h, 0.5), "p90": us(h, 0.9), "p99": us(h, 0.99),
@@ -20,11 +25,11 @@ pub fn to_json(cases: &[Case], lockstep: &[Lockstep], o: &Options) -> serde_json
                 .collect();
             serde_json::json!({
                 "rate_hz": c.rate_hz, "transport": c.chain.transport, "wait": c.chain.wait,
-                "fifo": c.rt, "scheduler": if c.rt { "SCHED_FIFO" } else { "SCHED_OTHER" },
+                "bench_fifo": c.rt, "scheduler": c.scheduler,
                 "load_busy_processes": c.load, "runs": c.runs,
                 "ticks": c.ticks, "deadline_misses": c.misses, "miss_fraction": c.miss_fraction(),
-                "miss_causes": c.miss_causes,
-                "end_to_end_us": pct(&c.e2e_ns), "sync_jitter_us": pct(&c.jitter_ns),
+                "miss_causes": c.miss_causes, "onboard_misses": c.onboard_misses, "host_steal_ms": c.steal_ms,
+                "end_to_end_us": pct(&c.e2e_ns), "onboard_us": pct(&c.onboard_ns), "sync_jitter_us": pct(&c.jitter_ns),
                 "hops_us": hops, "proc": c.proc,
             })
         })
@@ -34,6 +39,13 @@ pub fn to_json(cases: &[Case], lockstep: &[Lockstep], o: &Options) -> serde_json
         "warmup_s": o.warmup_s, "knee_miss_fraction": o.knee_miss_fraction,
         "one_hop_p99_us": o.one_hop_p99_us, "machine": machine(),
         "cases": v,
+        "floors": floors.iter().map(|f| serde_json::json!({
+            "rate_hz": f.rate_hz, "load_busy_processes": f.load, "bench_fifo": f.rt,
+            "fifo_priority": f.fifo_priority, "lateness_us": pct(&f.lateness_ns),
+            "later_than_half_a_period": f.later_than(500_000_000 / u64::from(f.rate_hz.max(1))),
+            "later_than_a_period": f.later_than(1_000_000_000 / u64::from(f.rate_hz.max(1))),
+            "host_steal_ms": f.steal_ms,
+        })).collect::<Vec<_>>(),
         "lockstep": lockstep.iter().map(|l| serde_json::json!({
             "transport": l.chain.transport, "wait": l.chain.wait,
             "scenario": o.lockstep_scenario, "ticks": l.ticks,
@@ -68,7 +80,7 @@ pub fn machine() -> String {
     )
 }
 
-pub fn to_markdown(cases: &[Case], lockstep: &[Lockstep], o: &Options) -> String {
+pub fn to_markdown(cases: &[Case], floors: &[Floor], lockstep: &[Lockstep], o: &Options) -> String {
     use std::fmt::Write;
     let mut s = String::new();
     let _ = writeln!(s, "Machine: {}\n", machine());
@@ -77,58 +89,83 @@ pub fn to_markdown(cases: &[Case], lockstep: &[Lockstep], o: &Options) -> String
         "Scenario `{}`, {} s per run, {} runs per case alternating the variants, first {} s of each run left out.\n",
         o.scenario, o.duration_s, o.repeats, o.warmup_s
     );
+    let _ = writeln!(
+        s,
+        "Configuration: `{}` (its bus set to the simulated plant's).\n",
+        o.config
+            .as_ref()
+            .map_or("chair's default".into(), |c| c.display().to_string())
+    );
     if !o.set.is_empty() {
         let _ = writeln!(s, "Set in every run: `{}`.\n", o.set.join("`, `"));
     }
-    let _ = writeln!(s, "End to end, SYNC sent to motor frames sent (us):\n");
     let _ = writeln!(
         s,
-        "| rate | transport | wait | FIFO | load | p50 | p90 | p99 | p99.9 | max | missed deadlines | SYNC jitter p99 |"
+        "End to end, SYNC sent to motor frames sent (us); onboard: less the plant's step; onboard misses: \
+         those whose longest part was neither io woken late (or a tick skipped after) nor the plant's wake \
+         on the SYNC or its step:\n"
     );
-    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(
+        s,
+        "| rate | transport | wait | scheduler | load | p50 | p90 | p99 | p99.9 | max | onboard p99 | missed deadlines | onboard misses | SYNC jitter p99 |"
+    );
+    let _ = writeln!(
+        s,
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+    );
     for c in cases {
         let h = &c.e2e_ns;
         let _ = writeln!(
             s,
-            "| {} Hz | {} | {} | {} | {} | {:.0} | {:.0} | {:.0} | {:.0} | {:.0} | {} / {} ({:.3} %) | {:.0} |",
+            "| {} Hz | {} | {} | {} | {} | {:.0} | {:.0} | {:.0} | {:.0} | {:.0} | {:.0} | {} / {} ({:.3} %) | {} ({:.3} %) | {:.0} |",
             c.rate_hz,
             c.chain.transport,
             c.chain.wait,
-            if c.rt { "yes" } else { "no" },
+            c.scheduler,
             c.load,
             us(h, 0.5),
             us(h, 0.9),
             us(h, 0.99),
             us(h, 0.999),
             max_us(h),
+            us(&c.onboard_ns, 0.99),
             c.misses,
             c.ticks,
             100.0 * c.miss_fraction(),
+            c.onboard_misses,
+            100.0 * c.onboard_misses as f64 / c.ticks.max(1) as f64,
             us(&c.jitter_ns, 0.99)
         );
     }
     let _ = writeln!(
         s,
-        "\nRatio to the Unix-socket chain woken by events (same rate, scheduler and load), end to end:\n"
+        "\nRatio to the Unix-socket chain woken by events (same rate, scheduler setting and load), end to end, \
+         and onboard (end to end less the plant's step: the simulated devices' time, hardware's on the chair):\n"
     );
-    let _ = writeln!(s, "| rate | variant | FIFO | load | p50 | p99 |");
-    let _ = writeln!(s, "|---|---|---|---|---|---|");
+    let _ = writeln!(
+        s,
+        "| rate | variant | scheduler | load | p50 | p99 | onboard p50 | onboard p99 |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|");
     for c in cases.iter().filter(|c| !c.chain.is_baseline()) {
         if let Some(u) = cases.iter().find(|u| {
             u.chain.is_baseline() && u.rate_hz == c.rate_hz && u.rt == c.rt && u.load == c.load
         }) {
             let _ = writeln!(
                 s,
-                "| {} Hz | {} | {} | {} | {:.2} | {:.2} |",
+                "| {} Hz | {} | {} | {} | {:.2} | {:.2} | {:.2} | {:.2} |",
                 c.rate_hz,
                 c.chain,
-                if c.rt { "yes" } else { "no" },
+                c.scheduler,
                 c.load,
                 us(&c.e2e_ns, 0.5) / us(&u.e2e_ns, 0.5),
-                us(&c.e2e_ns, 0.99) / us(&u.e2e_ns, 0.99)
+                us(&c.e2e_ns, 0.99) / us(&u.e2e_ns, 0.99),
+                us(&c.onboard_ns, 0.5) / us(&u.onboard_ns, 0.5),
+                us(&c.onboard_ns, 0.99) / us(&u.onboard_ns, 0.99)
             );
         }
     }
+    floor_table(&mut s, cases, floors);
     for t in &o.chains {
         match knee(cases, t, o.knee_miss_fraction) {
             Some(r) => {
@@ -333,4 +370,56 @@ pub fn cdf_png(cases: &[Case], path: &Path, font: &Path) -> Result<()> {
         .draw()?;
     root.present()?;
     Ok(())
+}
+
+/// The lone timer's lateness beside the chain's misses, per (rate, load,
+/// scheduler): what of the misses the machine itself costs.
+fn floor_table(s: &mut String, cases: &[Case], floors: &[Floor]) {
+    use std::fmt::Write;
+    if floors.is_empty() {
+        return;
+    }
+    let _ = writeln!(
+        s,
+        "\nThe machine's floor: a lone process waking at the chain's ticks at io's priority (as io sleeps, \
+         clock_nanosleep to absolute ticks; memory locked where io's is), beside the same load, as many \
+         runs as each case; its lateness (us), and its wakes later than half a period and than a whole \
+         one (a deadline no chain can keep), the time the hypervisor gave the machine's vCPUs to others \
+         meanwhile (/proc/stat steal), beside the fewest deadlines a chain of that setting missed and \
+         the steal over its runs:\n"
+    );
+    let _ = writeln!(
+        s,
+        "| rate | io's priority | load | p50 | p99 | p99.9 | max | wakes | > half a period | > a period | steal ms | fewest chain misses | its steal ms |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    for f in floors {
+        let period_ns = 1_000_000_000 / u64::from(f.rate_hz.max(1));
+        let fewest = cases
+            .iter()
+            .filter(|c| c.rate_hz == f.rate_hz && c.load == f.load && c.rt == f.rt)
+            .min_by_key(|c| c.misses);
+        let h = &f.lateness_ns;
+        let _ = writeln!(
+            s,
+            "| {} Hz | {} | {} | {:.0} | {:.0} | {:.0} | {:.0} | {} | {} | {} | {:.0} | {} | {} |",
+            f.rate_hz,
+            if f.fifo_priority > 0 {
+                format!("FIFO {}", f.fifo_priority)
+            } else {
+                "normal".into()
+            },
+            f.load,
+            us(h, 0.5),
+            us(h, 0.99),
+            us(h, 0.999),
+            max_us(h),
+            h.len(),
+            f.later_than(period_ns / 2),
+            f.later_than(period_ns),
+            f.steal_ms,
+            fewest.map_or("-".into(), |c| format!("{} ({})", c.misses, c.chain)),
+            fewest.map_or("-".into(), |c| format!("{:.0}", c.steal_ms)),
+        );
+    }
 }
