@@ -3,7 +3,8 @@
 
 use serde_json::Value;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
 
 /// The workspace's target folder for the profile the tests were built in.
 fn target_dir() -> PathBuf {
@@ -156,4 +157,70 @@ pub fn succeeded(o: &Output, what: &str) {
         String::from_utf8_lossy(&o.stdout),
         String::from_utf8_lossy(&o.stderr)
     );
+}
+
+/// The project's Python, with the stock rerun-sdk (tools/test installs 0.36.3 in .venv).
+pub fn python() -> PathBuf {
+    let p = repo_root().join(".venv/bin/python");
+    assert!(
+        p.exists(),
+        "{} missing: tools/test installs rerun-sdk 0.36.3 there",
+        p.display()
+    );
+    p
+}
+
+/// The stock CLI receiving the viewer service's live stream on `port` into `file`.
+pub fn receive_live(port: u16, file: &Path) -> std::process::Child {
+    Command::new(repo_root().join(".venv/bin/rerun"))
+        .args([
+            "--bind",
+            "127.0.0.1",
+            "--port",
+            &(port + 1).to_string(),
+            "--save",
+        ])
+        .arg(file)
+        .arg(format!("rerun+http://127.0.0.1:{port}/proxy"))
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect(".venv/bin/rerun (tools/test installs rerun-sdk 0.36.3)")
+}
+
+/// After the run: waits for the receiver to save, then reads back the
+/// `/slope/estimate` ticks of `file` ([`slope_ticks`]).
+pub fn live_ticks(mut receiver: std::process::Child, file: &Path) -> (String, String) {
+    // The stream ends when the viewer service stops; give the CLI a moment to save.
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while receiver.try_wait().unwrap().is_none() && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let _ = receiver.kill();
+    let _ = receiver.wait();
+    slope_ticks(file)
+}
+
+/// The ticks of `/slope/estimate` in a recording, read with the stock
+/// rerun-sdk: prints "COUNT ALL_EVERY_4TH BLUEPRINTS FIRST LAST"; returns
+/// stdout and stderr.
+pub fn slope_ticks(file: &Path) -> (String, String) {
+    let script = r#"
+import sys, rerun.experimental as rx
+r = rx.RrdReader(sys.argv[1])
+st = r.stream().collect()
+df = st.reader(index="tick", contents=["/slope/estimate"]).to_pandas()
+ticks = [int(t) for t, v in zip(df["tick"], df["/slope/estimate:Scalars:scalars"]) if v is not None]
+print(len(ticks), all(t % 4 == 0 for t in ticks), len(r.blueprints()), min(ticks, default=-1), max(ticks, default=-1))
+"#;
+    let o = Command::new(python())
+        .arg("-c")
+        .arg(script)
+        .arg(file)
+        .output()
+        .unwrap();
+    (
+        String::from_utf8_lossy(&o.stdout).into_owned(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
 }

@@ -5,7 +5,10 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
-use system_tests::{bin, chair, level_push_scenario, pid_of, repo_root, sim, summary};
+use system_tests::{
+    bin, chair, level_push_scenario, live_ticks, pid_of, python, receive_live, repo_root, sim,
+    slope_ticks, summary,
+};
 
 /// `chair run ARGS --out OUT` in the background, quiet, with the repository's config.
 fn spawn_run(args: &[&str], out: &Path) -> std::process::Child {
@@ -22,16 +25,6 @@ fn spawn_run(args: &[&str], out: &Path) -> std::process::Child {
         .stderr(Stdio::null())
         .spawn()
         .unwrap()
-}
-
-fn python() -> PathBuf {
-    let p = repo_root().join(".venv/bin/python");
-    assert!(
-        p.exists(),
-        "{} missing: tools/test installs rerun-sdk 0.36.3 there",
-        p.display()
-    );
-    p
 }
 
 fn check(rrd: &Path, ticks: &Path, prefix: bool) -> String {
@@ -182,61 +175,6 @@ fn the_viewer_serves_decimated_live_telemetry_with_its_blueprint() {
         "not decimated to every 4th tick (100 Hz -> 25 Hz)"
     );
     assert_eq!(it.next(), Some("1"), "no blueprint in the live stream");
-}
-
-/// The stock CLI receiving the viewer service's live stream on `port` into `file`.
-fn receive_live(port: u16, file: &Path) -> std::process::Child {
-    Command::new(repo_root().join(".venv/bin/rerun"))
-        .args([
-            "--bind",
-            "127.0.0.1",
-            "--port",
-            &(port + 1).to_string(),
-            "--save",
-        ])
-        .arg(file)
-        .arg(format!("rerun+http://127.0.0.1:{port}/proxy"))
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect(".venv/bin/rerun (tools/test installs rerun-sdk 0.36.3)")
-}
-
-/// After the run: waits for the receiver to save, then reads back the
-/// `/slope/estimate` ticks of `file` ([`slope_ticks`]).
-fn live_ticks(mut receiver: std::process::Child, file: &Path) -> (String, String) {
-    // The stream ends when the viewer service stops; give the CLI a moment to save.
-    let deadline = Instant::now() + Duration::from_secs(20);
-    while receiver.try_wait().unwrap().is_none() && Instant::now() < deadline {
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    let _ = receiver.kill();
-    let _ = receiver.wait();
-    slope_ticks(file)
-}
-
-/// The ticks of `/slope/estimate` in a recording, read with the stock
-/// rerun-sdk: prints "COUNT ALL_EVERY_4TH BLUEPRINTS FIRST LAST"; returns
-/// stdout and stderr.
-fn slope_ticks(file: &Path) -> (String, String) {
-    let script = r#"
-import sys, rerun.experimental as rx
-r = rx.RrdReader(sys.argv[1])
-st = r.stream().collect()
-df = st.reader(index="tick", contents=["/slope/estimate"]).to_pandas()
-ticks = [int(t) for t, v in zip(df["tick"], df["/slope/estimate:Scalars:scalars"]) if v is not None]
-print(len(ticks), all(t % 4 == 0 for t in ticks), len(r.blueprints()), min(ticks, default=-1), max(ticks, default=-1))
-"#;
-    let o = Command::new(python())
-        .arg("-c")
-        .arg(script)
-        .arg(file)
-        .output()
-        .unwrap();
-    (
-        String::from_utf8_lossy(&o.stdout).into_owned(),
-        String::from_utf8_lossy(&o.stderr).into_owned(),
-    )
 }
 
 /// A viewer killed mid-drive is restarted by its policy, serves again on its

@@ -16,8 +16,9 @@
 //! `--recording FILE`, not rotating recordings) to
 //! `FILE.progress.json` (`{"first_tick":..,"flushed_tick":..}`, replaced
 //! atomically), so the supervisor knows what a killed logger's file holds.
-//! In real time the logger runs SCHED_IDLE: it only takes a core the control
-//! chain leaves idle.
+//! In real time the logger runs SCHED_IDLE where the chain is on the normal
+//! scheduler (it only takes a core the chain leaves idle), and normal where
+//! the chain runs SCHED_FIFO (`service::recorder::yield_to_the_control_path`).
 //!
 //! Beside each `.rrd` it writes the drive log (`.drive`, crate `drive-log`):
 //! the sensor samples, estimates, commands and controller telemetry byte for
@@ -159,7 +160,7 @@ impl Task for LoggerTask {
     fn start(ctx: &mut Context, args: Args) -> Result<Self> {
         if ctx.args.realtime {
             // Before rerun starts its threads: they inherit the policy.
-            service::recorder::yield_to_the_control_path();
+            service::recorder::yield_to_the_control_path(&ctx.cfg.realtime);
         }
         let r = &ctx.cfg.recording;
         let start_unix_s = std::time::SystemTime::now()

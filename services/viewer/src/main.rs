@@ -30,7 +30,7 @@ impl Task for ViewerTask {
 
     fn start(ctx: &mut Context, _args: service::task::NoArgs) -> Result<Self> {
         if ctx.args.realtime {
-            service::recorder::yield_to_the_control_path();
+            service::recorder::yield_to_the_control_path(&ctx.cfg.realtime);
         }
         let v = ctx.cfg.viewer.clone();
         let memory_limit = MemoryLimit::parse(&v.memory_limit)

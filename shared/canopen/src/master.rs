@@ -114,8 +114,12 @@ const fn o(index: u16, sub: u8) -> Object {
 /// A CiA 402 drive's profile steps: its rated and max torque read (the
 /// torque scale), cyclic synchronous torque (mode 10, 0x6060, awaited in
 /// 0x6061), target torque 0 (reset communication keeps 0x6071: a drive
-/// booted again would be enabled with its last command), then Shutdown,
-/// Switch on and Enable operation, each state awaited in the statusword.
+/// booted again would be enabled with its last command), then from
+/// whatever state the last run left it in (Quick stop active after a safe
+/// stop, Fault after the master's heartbeat was lost, still enabled)
+/// Disable voltage and a Fault reset's rising edge, which is Disable
+/// voltage too outside Fault, to Switch on disabled; then Shutdown, Switch
+/// on and Enable operation, each state awaited in the statusword.
 pub fn cst_drive_profile() -> Vec<Step> {
     use cia402::State::*;
     use cia402::controlword::*;
@@ -145,7 +149,13 @@ pub fn cst_drive_profile() -> Vec<Step> {
             bytes: 2,
         },
     ];
+    steps.push(Step::Write {
+        object: o(0x6040, 0),
+        value: i64::from(DISABLE_VOLTAGE),
+        bytes: 2,
+    });
     for (word, state) in [
+        (FAULT_RESET, SwitchOnDisabled),
         (SHUTDOWN, ReadyToSwitchOn),
         (SWITCH_ON, SwitchedOn),
         (ENABLE_OPERATION, OperationEnabled),

@@ -46,10 +46,24 @@ impl Sample {
     }
 }
 
-/// Run this process (and the threads it starts afterwards) only when a core
-/// would otherwise idle: for recorders in real time, so the control chain
-/// always wins a core the moment it wakes.
-pub fn yield_to_the_control_path() {
+/// Where a recorder (the logger, the viewer) runs in real time, by the
+/// configuration's `[realtime]`: on the normal scheduler when the chain
+/// (io, estimator, controller) runs SCHED_FIFO, which preempts it anyway;
+/// only when a core would otherwise idle (SCHED_IDLE) when the chain is on
+/// the normal scheduler too, so the chain still wins a core the moment it
+/// wakes. Below other normal work a recorder starves as soon as anything
+/// else wants the cores: with a busy process per core, a SCHED_IDLE logger
+/// took 8 s to start and was killed as hung 3 s later, its recording lost
+/// (tests/tests/under_load.rs, issue 40). Call before starting threads:
+/// they inherit the policy.
+pub fn yield_to_the_control_path(rt: &chair_config::RealtimeParams) {
+    let chain_fifo = [&rt.io, &rt.estimator, &rt.controller]
+        .iter()
+        .all(|s| s.fifo_priority > 0);
+    if chain_fifo {
+        tracing::info!("the chain runs SCHED_FIFO: recording on the normal scheduler");
+        return;
+    }
     let param = libc::sched_param { sched_priority: 0 };
     // SAFETY: plain syscall on the calling thread with a valid parameter.
     if unsafe { libc::sched_setscheduler(0, libc::SCHED_IDLE, &param) } != 0 {

@@ -45,6 +45,9 @@ struct Supervised<Child> {
     /// How many times the service has been started.
     generation: u32,
     started_at_ns: u64,
+    /// This instance was sent SIGKILL as hung: a process starved of the CPU
+    /// takes its time to die too, and is not killed (nor told of) again.
+    killed_as_hung: bool,
     /// Down and not to be restarted (its policy, or its budget spent).
     down_for_good: bool,
 }
@@ -115,6 +118,7 @@ impl<P: Processes, C: Clock> Supervisor<P, C> {
                 s.child = Some(child);
                 s.generation += 1;
                 s.started_at_ns = now;
+                s.killed_as_hung = false;
                 s.down_for_good = false;
             }
             None => {
@@ -131,6 +135,7 @@ impl<P: Processes, C: Clock> Supervisor<P, C> {
                     awaiting_ready: None,
                     generation: 1,
                     started_at_ns: now,
+                    killed_as_hung: false,
                     down_for_good: false,
                 });
             }
@@ -151,10 +156,10 @@ impl<P: Processes, C: Clock> Supervisor<P, C> {
     /// any other (restart by policy). A service stalled by a fault is left alone.
     pub fn kill_if_silent(&mut self, id: ServiceId, last_heard_ns: Option<u64>, timeout: Duration) {
         let now = self.clock.now_ns();
-        let Some(s) = self.services.iter().find(|s| s.id == id) else {
+        let Some(s) = self.services.iter_mut().find(|s| s.id == id) else {
             return;
         };
-        let (Some(child), None) = (&s.child, s.stalled_until_ns) else {
+        let (Some(child), None, false) = (&s.child, s.stalled_until_ns, s.killed_as_hung) else {
             return;
         };
         let heard = last_heard_ns.map_or(s.started_at_ns, |h| h.max(s.started_at_ns));
@@ -166,6 +171,7 @@ impl<P: Processes, C: Clock> Supervisor<P, C> {
                 "no heartbeat: killing it as hung"
             );
             self.procs.signal(child, libc::SIGKILL);
+            s.killed_as_hung = true;
         }
     }
 

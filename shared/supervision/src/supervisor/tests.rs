@@ -324,6 +324,13 @@ fn a_service_heard_recently_is_left_alone_and_a_silent_one_killed() {
     assert!(b.procs.signals_to(ServiceId::Controller).is_empty());
     b.sup.kill_if_silent(ServiceId::Controller, None, timeout);
     assert_eq!(b.procs.signals_to(ServiceId::Controller), [libc::SIGKILL]);
+    // Killed once: a process starved of the CPU takes its time to die, and
+    // is neither killed nor told of again meanwhile (once every 10 ms, before).
+    for _ in 0..10 {
+        b.clock.advance_ms(10);
+        b.sup.kill_if_silent(ServiceId::Controller, None, timeout);
+    }
+    assert_eq!(b.procs.signals_to(ServiceId::Controller), [libc::SIGKILL]);
 }
 
 #[test]

@@ -147,7 +147,7 @@ fn each_drive_transition_is_awaited_until_its_deadline() {
     b.run();
     b.booted();
     let t = b.report("drive_left").outcome.unwrap();
-    assert!(t > 0.15, "three transitions of 50 ms: {t} s");
+    assert!(t > 0.2, "four transitions of 50 ms: {t} s");
     assert!(b.device(0x01).drive.unwrap().enabled());
     // One that never gets there is told, with the state it was asked for.
     let mut b = Bench::chair();
@@ -156,9 +156,51 @@ fn each_drive_transition_is_awaited_until_its_deadline() {
     assert_eq!(
         b.error(),
         format!(
-            "drive_right (node 2), object 0x6041sub0: statusword not a statusword of ReadyToSwitchOn within {DRIVE_TRANSITION_S:.2} s"
+            "drive_right (node 2), object 0x6041sub0: statusword not a statusword of SwitchOnDisabled within {DRIVE_TRANSITION_S:.2} s"
         )
     );
+}
+
+/// A drive's CiA 402 state outlives the master: `systemctl stop` leaves it
+/// in Quick stop active (the safe stop), a lost master's heartbeat in
+/// Fault, a killed io enabled. The boot brings it to Switch on disabled
+/// first, from each; the old boot's Shutdown left Quick stop active and
+/// Fault where they were, and a chair stopped and started again could not
+/// boot its drives (found by the board test, issue 40).
+#[test]
+fn a_drive_left_in_any_state_by_the_last_run_is_booted() {
+    use cia402::controlword::*;
+    let left_by: [(&str, &dyn Fn(&mut cia402::Drive)); 4] = [
+        ("switch on disabled", &|_| {}),
+        ("operation enabled", &|d| {
+            for w in [SHUTDOWN, SWITCH_ON, ENABLE_OPERATION] {
+                d.controlword(w);
+            }
+        }),
+        ("quick stop active", &|d| {
+            for w in [SHUTDOWN, SWITCH_ON, ENABLE_OPERATION, QUICK_STOP] {
+                d.controlword(w);
+            }
+        }),
+        ("fault", &|d| {
+            d.controlword(FAULT_RESET);
+            d.fault();
+        }),
+    ];
+    for (state, leave) in left_by {
+        let mut b = Bench::chair();
+        for n in [0x01, 0x02] {
+            leave(b.device(n).drive.as_mut().unwrap());
+        }
+        b.run();
+        b.booted();
+        for n in [0x01, 0x02] {
+            assert!(
+                b.device(n).drive.unwrap().enabled(),
+                "a drive left in {state} is not enabled"
+            );
+        }
+    }
 }
 
 /// Deviation 5: Reset communication keeps a drive's 0x6000 range, its last target
