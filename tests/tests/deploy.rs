@@ -53,6 +53,8 @@ fn the_unit_runs_the_supervisor_as_its_user_with_notify_and_a_watchdog() {
         "CapabilityBoundingSet=",
         "StateDirectory=chair",
         "LimitRTPRIO=90",
+        // The supervisor stops its set in order: SIGTERM for it alone.
+        "KillMode=mixed",
     ] {
         assert!(settings.contains(&want), "chair.service lacks {want}");
     }

@@ -2,7 +2,7 @@
 //! 0.36.3 (installed by tools/test into .venv) equals `ticks.csv` tick by tick,
 //! and survives a SIGKILL of the logger itself.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 use system_tests::{

@@ -170,27 +170,32 @@ fn each_drive_transition_is_awaited_until_its_deadline() {
 #[test]
 fn a_drive_left_in_any_state_by_the_last_run_is_booted() {
     use cia402::controlword::*;
-    let left_by: [(&str, &dyn Fn(&mut cia402::Drive)); 4] = [
-        ("switch on disabled", &|_| {}),
-        ("operation enabled", &|d| {
-            for w in [SHUTDOWN, SWITCH_ON, ENABLE_OPERATION] {
-                d.controlword(w);
-            }
-        }),
-        ("quick stop active", &|d| {
-            for w in [SHUTDOWN, SWITCH_ON, ENABLE_OPERATION, QUICK_STOP] {
-                d.controlword(w);
-            }
-        }),
-        ("fault", &|d| {
-            d.controlword(FAULT_RESET);
-            d.fault();
-        }),
+    const ENABLED: [u16; 3] = [SHUTDOWN, SWITCH_ON, ENABLE_OPERATION];
+    // (the state, the controlwords that lead there, then a fault of its own)
+    let left_by: [(&str, &[u16], bool); 4] = [
+        ("switch on disabled", &[], false),
+        ("operation enabled", &ENABLED, false),
+        (
+            "quick stop active",
+            &[SHUTDOWN, SWITCH_ON, ENABLE_OPERATION, QUICK_STOP],
+            false,
+        ),
+        ("fault", &ENABLED, true),
     ];
-    for (state, leave) in left_by {
+    for (state, words, fault) in left_by {
         let mut b = Bench::chair();
         for n in [0x01, 0x02] {
-            leave(b.device(n).drive.as_mut().unwrap());
+            let drive = b.device(n).drive.as_mut().unwrap();
+            for &w in words {
+                drive.controlword(w);
+            }
+            if fault {
+                drive.fault();
+            }
+            assert_eq!(
+                format!("{:?}", drive.state()).to_lowercase(),
+                state.replace(' ', "")
+            );
         }
         b.run();
         b.booted();
