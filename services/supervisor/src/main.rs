@@ -175,7 +175,14 @@ fn supervise(
         }
         // Up: from now on a service down for good stops the watchdog's pings.
         launch.sup.set_roles(Roles::default());
-        let status = launch.verdict(timeout).unwrap_or_else(|e| e);
+        // The chain's health decides the watchdog's pings; the recorders'
+        // is told in the status (supervision::verdict_of).
+        let chain: Vec<ServiceId> = set
+            .iter()
+            .copied()
+            .filter(|&s| s != ServiceId::Logger)
+            .collect();
+        let status = launch.verdict(timeout, &chain).unwrap_or_else(|e| e);
         watchdog.ready(&status);
         tracing::info!(%status, "the set is up");
         while !stop.load(Ordering::Relaxed) {
@@ -183,7 +190,7 @@ fn supervise(
                 Some(requests) => sup.inject_requested(requests),
                 None => Ok(()),
             })?;
-            watchdog.step(launch.sup.clock().now_ns(), launch.verdict(timeout));
+            watchdog.step(launch.sup.clock().now_ns(), launch.verdict(timeout, &chain));
         }
         tracing::info!("stop requested");
         Ok(())

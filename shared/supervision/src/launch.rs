@@ -164,30 +164,110 @@ impl<'a, P: Processes, C: Clock> Launch<'a, P, C> {
         }
     }
 
-    /// Whether the set is healthy: every service started is running and
-    /// heard within `timeout`, none is down for good. `Ok` says what runs,
-    /// `Err` what does not.
-    pub fn verdict(&self, timeout: Duration) -> Result<String, String> {
+    /// Whether the set is healthy: every service of `chain` started is
+    /// running and heard within `timeout`, none down for good. `Ok` says
+    /// what runs (and what of the others does not), `Err` what of the chain
+    /// does not. See [`verdict_of`].
+    pub fn verdict(&self, timeout: Duration, chain: &[ServiceId]) -> Result<String, String> {
         let now = self.now_ns();
-        let mut up = Vec::new();
-        let mut problems = Vec::new();
         let gone = self.sup.down_for_good();
-        for (id, running) in self.sup.running() {
-            let name = id.name();
-            if gone.contains(&id) {
-                problems.push(format!("{name} down for good"));
-            } else if !running {
-                problems.push(format!("{name} restarting"));
-            } else if !self.watch.fresh(id, now, timeout) {
-                problems.push(format!("{name} silent"));
-            } else {
+        let states: Vec<(ServiceId, Health)> = self
+            .sup
+            .running()
+            .map(|(id, running)| {
+                let h = if gone.contains(&id) {
+                    Health::DownForGood
+                } else if !running {
+                    Health::Restarting
+                } else if !self.watch.fresh(id, now, timeout) {
+                    Health::Silent
+                } else {
+                    Health::Up
+                };
+                (id, h)
+            })
+            .collect();
+        verdict_of(&states, chain)
+    }
+}
+
+/// A supervised service as its supervisor sees it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Health {
+    Up,
+    Restarting,
+    Silent,
+    DownForGood,
+}
+
+/// The set's verdict from each service's health: `Err` (no watchdog pings,
+/// so systemd restarts the unit whole) only for a service of `chain`; the
+/// others (the logger, the viewer) are restarted by their policy and told
+/// in the status, but never take the chain down with them. A logger
+/// starved beside busy processes on the emulated board went silent, was
+/// restarted slowly, and its silence stopped the pings: systemd restarted
+/// the whole unit, the chain braked (tools/board/guest-test, issue 40).
+pub fn verdict_of(states: &[(ServiceId, Health)], chain: &[ServiceId]) -> Result<String, String> {
+    let mut up = Vec::new();
+    let (mut chain_problems, mut other_problems) = (Vec::new(), Vec::new());
+    for &(id, h) in states {
+        let name = id.name();
+        let problem = match h {
+            Health::Up => {
                 up.push(name);
+                continue;
             }
-        }
-        if problems.is_empty() {
-            Ok(format!("running: {}", up.join(", ")))
+            Health::Restarting => format!("{name} restarting"),
+            Health::Silent => format!("{name} silent"),
+            Health::DownForGood => format!("{name} down for good"),
+        };
+        if chain.contains(&id) {
+            chain_problems.push(problem);
         } else {
-            Err(problems.join(", "))
+            other_problems.push(problem);
+        }
+    }
+    if !chain_problems.is_empty() {
+        chain_problems.extend(other_problems);
+        return Err(chain_problems.join(", "));
+    }
+    let mut status = format!("running: {}", up.join(", "));
+    if !other_problems.is_empty() {
+        status.push_str(&format!("; {}", other_problems.join(", ")));
+    }
+    Ok(status)
+}
+
+#[cfg(test)]
+mod verdict_tests {
+    use super::*;
+    use ServiceId as S;
+
+    const CHAIN: [ServiceId; 3] = [S::Estimator, S::Controller, S::Io];
+
+    #[test]
+    fn a_recorder_in_trouble_is_told_and_the_chain_in_trouble_stops_the_pings() {
+        let all_up = [
+            (S::Estimator, Health::Up),
+            (S::Logger, Health::Up),
+            (S::Io, Health::Up),
+        ];
+        assert_eq!(
+            verdict_of(&all_up, &CHAIN),
+            Ok("running: estimator, logger, io".into())
+        );
+        for h in [Health::Silent, Health::Restarting, Health::DownForGood] {
+            let logger = [
+                (S::Estimator, Health::Up),
+                (S::Logger, h),
+                (S::Io, Health::Up),
+            ];
+            let v = verdict_of(&logger, &CHAIN).expect("a recorder never stops the pings");
+            assert!(v.starts_with("running: estimator, io; logger "), "{v}");
+            let io = [(S::Estimator, Health::Up), (S::Logger, h), (S::Io, h)];
+            let e = verdict_of(&io, &CHAIN).expect_err("the chain's trouble stops them");
+            assert!(e.starts_with("logger ") || e.starts_with("io "), "{e}");
+            assert!(e.contains("io "), "{e}");
         }
     }
 }

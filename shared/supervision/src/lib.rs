@@ -15,7 +15,7 @@ pub mod watch;
 pub mod watchdog;
 
 pub use fault::{ProcessFault, ProcessFaultKind};
-pub use launch::Launch;
+pub use launch::{Health, Launch, verdict_of};
 pub use process::{Binaries, Exit, Processes};
 pub use supervisor::{Action, RestartRecord, Roles, Supervisor, part_path};
 pub use watch::Watch;

@@ -1,11 +1,13 @@
 //! systemd's view of the set (sd_notify(3), unit `Type=notify`): READY=1
 //! once every service is up, WATCHDOG=1 every half `WatchdogSec` while the
 //! set is healthy (every service running with a fresh heartbeat), STATUS=
-//! whenever the verdict changes, STOPPING=1 at the stop. A set that is not
-//! healthy gets no pings: a hung supervisor and a service that stays down
-//! past its restart budget end the same way, systemd stops the unit after
-//! `WatchdogSec` and restarts it whole (`Restart=on-failure`). Outside
-//! systemd (no `NOTIFY_SOCKET`) nothing is sent.
+//! whenever the verdict changes, STOPPING=1 at the stop. A set whose chain
+//! (io, estimator, controller) is not healthy gets no pings: a hung
+//! supervisor and a chain service that stays down past its restart budget
+//! end the same way, systemd stops the unit after `WatchdogSec` and
+//! restarts it whole (`Restart=on-failure`); a recorder in trouble is told
+//! in the status only (`launch::verdict_of`). Outside systemd (no
+//! `NOTIFY_SOCKET`) nothing is sent.
 
 use sd_notify::NotifyState;
 
