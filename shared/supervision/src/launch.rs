@@ -238,6 +238,15 @@ pub fn verdict_of(states: &[(ServiceId, Health)], chain: &[ServiceId]) -> Result
     Ok(status)
 }
 
+
+/// The error of a run stopped by SIGINT or SIGTERM.
+pub fn interrupted(stop: &AtomicBool) -> Result<()> {
+    if stop.load(Ordering::Relaxed) {
+        bail!("interrupted");
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod verdict_tests {
     use super::*;
@@ -270,12 +279,4 @@ mod verdict_tests {
             assert!(e.contains("io "), "{e}");
         }
     }
-}
-
-/// The error of a run stopped by SIGINT or SIGTERM.
-pub fn interrupted(stop: &AtomicBool) -> Result<()> {
-    if stop.load(Ordering::Relaxed) {
-        bail!("interrupted");
-    }
-    Ok(())
 }
