@@ -238,7 +238,6 @@ pub fn verdict_of(states: &[(ServiceId, Health)], chain: &[ServiceId]) -> Result
     Ok(status)
 }
 
-
 /// The error of a run stopped by SIGINT or SIGTERM.
 pub fn interrupted(stop: &AtomicBool) -> Result<()> {
     if stop.load(Ordering::Relaxed) {
