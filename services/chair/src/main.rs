@@ -401,45 +401,7 @@ fn run(cli: Cli) -> Result<()> {
             scenario,
             set,
             resolved,
-        } => {
-            let (chair, what) = match scenario {
-                Some(s) => {
-                    let rc = sim::load::load_run(&dir, &s, &set)?;
-                    let what = format!(
-                        "{} with {} ({} control mode(s), estimator {})",
-                        rc.scenario_path.display(),
-                        dir.chair_file().display(),
-                        rc.scenario.modes.len(),
-                        rc.chair.estimator.mode.name()
-                    );
-                    (rc.chair, what)
-                }
-                None => {
-                    let c = chair_config::load_chair(&dir.chair_file(), &set)?;
-                    let what = format!(
-                        "{} ({} Hz, estimator {}, control {})",
-                        dir.chair_file().display(),
-                        c.rate_hz,
-                        c.estimator.mode.name(),
-                        c.control.mode.name()
-                    );
-                    (c, what)
-                }
-            };
-            let note = check_bus(&dir, &chair)?;
-            if resolved {
-                print!(
-                    "{}",
-                    toml::to_string(&chair).context("the configuration as TOML")?
-                );
-                return Ok(());
-            }
-            if let Some(note) = note {
-                println!("note: {note}");
-            }
-            println!("ok: {what}");
-            Ok(())
-        }
+        } => check(&dir, scenario.as_deref(), &set, resolved),
         Command::FaultMatrix {
             out,
             times,
@@ -654,4 +616,46 @@ fn check_bus(
             path.display()
         )
     }))
+}
+
+/// `chair check`: the configuration (with a scenario's `[set]`, if given)
+/// loaded and its bus checked, then reported, or printed resolved.
+fn check(dir: &ConfigDir, scenario: Option<&str>, set: &[Override], resolved: bool) -> Result<()> {
+    let (chair, what) = match scenario {
+        Some(s) => {
+            let rc = sim::load::load_run(dir, s, set)?;
+            let what = format!(
+                "{} with {} ({} control mode(s), estimator {})",
+                rc.scenario_path.display(),
+                dir.chair_file().display(),
+                rc.scenario.modes.len(),
+                rc.chair.estimator.mode.name()
+            );
+            (rc.chair, what)
+        }
+        None => {
+            let c = chair_config::load_chair(&dir.chair_file(), set)?;
+            let what = format!(
+                "{} ({} Hz, estimator {}, control {})",
+                dir.chair_file().display(),
+                c.rate_hz,
+                c.estimator.mode.name(),
+                c.control.mode.name()
+            );
+            (c, what)
+        }
+    };
+    let note = check_bus(dir, &chair)?;
+    if resolved {
+        print!(
+            "{}",
+            toml::to_string(&chair).context("the configuration as TOML")?
+        );
+        return Ok(());
+    }
+    if let Some(note) = note {
+        println!("note: {note}");
+    }
+    println!("ok: {what}");
+    Ok(())
 }

@@ -136,3 +136,19 @@ pub fn wake(
     out.flush()?;
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_floor_counts_the_wakes_later_than_a_bound() {
+        let mut f = Floor::new(1000, 0, false, 80);
+        for ns in [10_000, 600_000, 1_200_000, 5_000_000] {
+            f.lateness_ns.record(ns).unwrap();
+        }
+        assert_eq!(f.later_than(500_000), 3);
+        assert_eq!(f.later_than(1_000_000), 2);
+        assert_eq!(f.later_than(10_000_000), 0);
+    }
+}

@@ -12,11 +12,15 @@
 //! jitter and each service's CPU, RSS and context switches (/proc), and
 //! writes `chain.json`, `chain.md` and `chain-cdf.png` into `--out`.
 
+mod cycle;
 pub mod floor;
 pub mod load;
+mod priorities;
 mod report;
 
+use cycle::run_once;
 pub use floor::Floor;
+pub use priorities::Priorities;
 pub use report::{cdf_png, to_json, to_markdown};
 
 use anyhow::{Context, Result, bail};
@@ -292,7 +296,7 @@ pub struct Case {
     pub misses: u64,
     /// Missed deadlines whose longest part is onboard: neither io's own
     /// wake (late, or a tick skipped after one: the machine's, see
-    /// [`Floor`]) nor the simulated plant's wake and step ([`OFFBOARD`]).
+    /// [`Floor`]) nor the simulated plant's wake and step ([`cycle::OFFBOARD`]).
     pub onboard_misses: u64,
     /// Missed deadlines by the part of the cycle that took longest in them.
     pub miss_causes: BTreeMap<String, u64>,
@@ -384,167 +388,6 @@ impl Case {
     }
 }
 
-/// One service's cycle log: the column of each event, rows by tick.
-struct Log {
-    columns: Vec<String>,
-    rows: BTreeMap<u64, Vec<u64>>,
-}
-
-fn read_log(path: &Path) -> Result<Log> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    let mut lines = text.lines();
-    let header = lines.next().context("empty cycle log")?;
-    let columns: Vec<String> = header.split(',').skip(1).map(str::to_string).collect();
-    let mut rows = BTreeMap::new();
-    for (i, line) in lines.enumerate() {
-        let mut f = line.split(',');
-        let tick: u64 = f
-            .next()
-            .and_then(|v| v.parse().ok())
-            .with_context(|| format!("{} line {}", path.display(), i + 2))?;
-        let v: Vec<u64> = f.map(|x| x.parse().unwrap_or(0)).collect();
-        rows.insert(tick, v);
-    }
-    Ok(Log { columns, rows })
-}
-
-impl Log {
-    fn at(&self, tick: u64, event: &str) -> Option<u64> {
-        let i = self.columns.iter().position(|c| c == event)?;
-        let v = *self.rows.get(&tick)?.get(i)?;
-        (v != 0).then_some(v)
-    }
-}
-
-/// Run the chain once and add what it measured to `case`.
-fn run_once(
-    chair: &Path,
-    o: &Options,
-    configured: &Priorities,
-    case: &mut Case,
-    dir: &Path,
-) -> Result<()> {
-    let mut cmd = chair_run(chair, o, &o.scenario, &case.chain, dir);
-    cmd.args(["--realtime", "--cycle-logs"])
-        .args(["--set", &format!("rate_hz={}", case.rate_hz)])
-        .args(["--set", &format!("scenario.duration_s={}", o.duration_s)]);
-    let prio = if case.rt {
-        Priorities::bench(&case.chain)
-    } else {
-        configured.clone()
-    };
-    // The plant stands in for the devices, which answer in hardware: where
-    // the chain runs FIFO it does too (the bench's priorities set it; a
-    // configuration's, which knows no plant on the chair, gets its lowest).
-    if case.rt || prio.is_fifo() {
-        let [io, controller, estimator, plant] = prio.0;
-        for (service, p) in [
-            ("io", io),
-            ("controller", controller),
-            ("estimator", estimator),
-            ("plant", plant),
-        ] {
-            cmd.args(["--set", &format!("realtime.{service}.fifo_priority={p}")])
-                .args(["--set", &format!("realtime.{service}.lock_memory=true")]);
-        }
-    }
-    // The load lives exactly as long as the run.
-    let mut busy = load::Busy::start(case.load, o.duration_s + 30.0)?;
-    let steal_before = floor::steal_ms();
-    let summary = summary_of(cmd, "chair run");
-    case.steal_ms += floor::steal_ms() - steal_before;
-    let alive = busy.running();
-    drop(busy);
-    let summary = summary?;
-    if alive < case.load as usize {
-        bail!(
-            "{} of {} busy processes ended before the run did: it ran under less load than asked",
-            case.load as usize - alive,
-            case.load
-        );
-    }
-    let mode = summary["mode"]
-        .as_str()
-        .or_else(|| summary["modes"][0].as_str())
-        .unwrap_or("adaptive")
-        .to_string();
-    let mut logs = BTreeMap::new();
-    for s in SERVICES {
-        let base = dir.join(format!("cycles-{s}-{mode}.csv"));
-        logs.insert(s, read_log(&base)?);
-        let mut json = base.clone().into_os_string();
-        json.push(".proc.json");
-        let p: serde_json::Value = serde_json::from_str(
-            &std::fs::read_to_string(&json).with_context(|| format!("reading {json:?}"))?,
-        )?;
-        case.proc.entry(s.to_string()).or_default().push(p);
-    }
-    let io = &logs["io"];
-    let period_ns = (1e9 / f64::from(case.rate_hz)).round() as u64;
-    let first = *io.rows.keys().next().context("io logged no cycle")?;
-    let last = *io.rows.keys().last().expect("not empty");
-    let from = first + (o.warmup_s * f64::from(case.rate_hz)) as u64;
-    // io's deadlines: its first SYNC's nominal time plus a period per tick
-    // (SYNCs are only ever late, so the earliest offset is the nominal one).
-    let t0 = io
-        .rows
-        .keys()
-        .filter_map(|&k| {
-            io.at(k, "sync")
-                .map(|t| t as i128 - (k as i128) * period_ns as i128)
-        })
-        .min()
-        .context("no SYNC logged")?;
-    let mut last_sync = None;
-    for k in from..=last {
-        case.ticks += 1;
-        let (Some(sync), Some(sent)) = (io.at(k, "sync"), io.at(k, "frames_sent")) else {
-            // A tick io never ran (skipped after an overrun) is a miss.
-            case.misses += 1;
-            *case.miss_causes.entry("tick skipped".into()).or_default() += 1;
-            last_sync = None;
-            continue;
-        };
-        case.e2e_ns.saturating_record(sent.saturating_sub(sync));
-        if let Some(prev) = last_sync {
-            let dt = sync.saturating_sub(prev) as i64 - period_ns as i64;
-            case.jitter_ns.saturating_record(dt.unsigned_abs());
-        }
-        last_sync = Some(sync);
-        let mut parts: Vec<(&str, u64)> = Vec::with_capacity(HOPS.len() + 1);
-        let nominal = (t0 + (k as i128) * period_ns as i128) as u64;
-        parts.push(("SYNC late (io woke late)", sync.saturating_sub(nominal)));
-        for (h, hist) in HOPS.iter().zip(case.hops_ns.iter_mut()) {
-            let a = logs[h.from.0].at(k, h.from.1);
-            let b = logs[h.to.0].at(k, h.to.1);
-            if let (Some(a), Some(b)) = (a, b) {
-                let d = b.saturating_sub(a);
-                hist.saturating_record(d);
-                parts.push((h.name, d));
-            }
-        }
-        let plant_step = parts
-            .iter()
-            .find(|(n, _)| *n == "plant step")
-            .map_or(0, |(_, d)| *d);
-        case.onboard_ns
-            .saturating_record(sent.saturating_sub(sync).saturating_sub(plant_step));
-        let deadline = nominal + period_ns;
-        if sent > deadline {
-            case.misses += 1;
-            let cause = parts
-                .iter()
-                .max_by_key(|(_, d)| *d)
-                .map_or("unknown", |(n, _)| n);
-            *case.miss_causes.entry(cause.to_string()).or_default() += 1;
-            case.onboard_misses += u64::from(!OFFBOARD.contains(&cause));
-        }
-    }
-    case.runs += 1;
-    Ok(())
-}
-
 fn us(h: &Histogram<u64>, q: f64) -> f64 {
     if h.is_empty() {
         f64::NAN
@@ -574,92 +417,6 @@ fn chair_run(chair: &Path, o: &Options, scenario: &str, chain: &Variant, dir: &P
         cmd.args(["--set", set]);
     }
     cmd
-}
-
-/// Causes of a missed deadline that are not the onboard chain's: io woken
-/// late by its timer (or skipping the tick after such a wake), and the
-/// simulated plant (the devices, hardware on the chair) waking on the SYNC
-/// and stepping.
-pub const OFFBOARD: [&str; 4] = [
-    "SYNC late (io woke late)",
-    "tick skipped",
-    "SYNC io->plant (CAN)",
-    "plant step",
-];
-
-/// SCHED_FIFO priorities of io, controller, estimator and the plant, in
-/// that order (0: the normal scheduler).
-#[derive(Clone, Debug, PartialEq)]
-pub struct Priorities(pub [i64; 4]);
-
-impl Priorities {
-    /// The bench's own (`--with-fifo`). Woken by events: priorities along
-    /// the chain. Polling: one priority for all, so a poll's yield lets the
-    /// producer it waits for run (a higher-priority poller would starve it).
-    pub fn bench(chain: &Variant) -> Self {
-        if chain.wait == "time-triggered" {
-            Self([80, 80, 80, 80])
-        } else {
-            Self([80, 79, 78, 77])
-        }
-    }
-
-    /// The configuration's `[realtime]` (`chair check --resolved`, with the
-    /// bench's `--set`s), the plant at the chain's lowest where the chain
-    /// runs FIFO.
-    pub fn configured(chair: &Path, o: &Options) -> Result<Self> {
-        let mut cmd = Command::new(chair);
-        if let Some(c) = &o.config {
-            cmd.arg("--config").arg(c);
-        }
-        cmd.args(["check", "--resolved"]);
-        for set in &o.set {
-            cmd.args(["--set", set]);
-        }
-        let out = cmd.output().context("starting chair check --resolved")?;
-        if !out.status.success() {
-            bail!(
-                "chair check --resolved failed:\n{}",
-                String::from_utf8_lossy(&out.stderr)
-            );
-        }
-        let table: toml::Table = String::from_utf8_lossy(&out.stdout)
-            .parse()
-            .context("chair check --resolved printed no TOML")?;
-        let prio = |s: &str| {
-            table["realtime"][s]["fifo_priority"]
-                .as_integer()
-                .with_context(|| format!("realtime.{s}.fifo_priority"))
-        };
-        let chain = [prio("io")?, prio("controller")?, prio("estimator")?];
-        Ok(Self::with_plant(chain, prio("plant")?))
-    }
-
-    /// The chain's priorities with the plant's: the configured one on the
-    /// normal scheduler; where the chain runs FIFO, its one priority if it
-    /// has one, else just below its lowest (woken last, as a device would
-    /// answer after the SYNC).
-    fn with_plant(chain: [i64; 3], plant: i64) -> Self {
-        let lowest = chain.iter().copied().min().unwrap_or(0);
-        let plant = if lowest <= 0 {
-            plant
-        } else if chain.iter().all(|&p| p == lowest) {
-            lowest
-        } else {
-            lowest - 1
-        };
-        Self([chain[0], chain[1], chain[2], plant])
-    }
-
-    /// The chain (io, controller, estimator) on SCHED_FIFO.
-    pub fn is_fifo(&self) -> bool {
-        self.0[..3].iter().all(|&p| p > 0)
-    }
-
-    pub fn text(&self) -> String {
-        let [io, c, e, p] = self.0;
-        format!("FIFO {io}/{c}/{e}, plant {p}")
-    }
 }
 
 /// Run `cmd` (a `chair run --json`) and return its summary.
@@ -848,30 +605,4 @@ pub fn lockstep(o: &Options, scenario: &str) -> Result<Vec<Lockstep>> {
         }
     }
     Ok(out)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn the_plant_runs_with_a_fifo_chain_at_its_one_priority_or_below_its_lowest() {
-        assert_eq!(Priorities::with_plant([80, 80, 80], 0).0, [80, 80, 80, 80]);
-        assert_eq!(Priorities::with_plant([80, 79, 78], 0).0, [80, 79, 78, 77]);
-        assert_eq!(Priorities::with_plant([0, 0, 0], 0).0, [0, 0, 0, 0]);
-        assert!(!Priorities::with_plant([80, 0, 78], 0).is_fifo());
-        let bench = Priorities::bench(&"iceoryx2/time-triggered".parse().unwrap());
-        assert_eq!(bench.text(), "FIFO 80/80/80, plant 80");
-    }
-
-    #[test]
-    fn the_floor_counts_the_wakes_later_than_a_bound() {
-        let mut f = Floor::new(1000, 0, false, 80);
-        for ns in [10_000, 600_000, 1_200_000, 5_000_000] {
-            f.lateness_ns.record(ns).unwrap();
-        }
-        assert_eq!(f.later_than(500_000), 3);
-        assert_eq!(f.later_than(1_000_000), 2);
-        assert_eq!(f.later_than(10_000_000), 0);
-    }
 }

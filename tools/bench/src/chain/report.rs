@@ -137,34 +137,7 @@ pub fn to_markdown(cases: &[Case], floors: &[Floor], lockstep: &[Lockstep], o: &
             us(&c.jitter_ns, 0.99)
         );
     }
-    let _ = writeln!(
-        s,
-        "\nRatio to the Unix-socket chain woken by events (same rate, scheduler setting and load), end to end, \
-         and onboard (end to end less the plant's step: the simulated devices' time, hardware's on the chair):\n"
-    );
-    let _ = writeln!(
-        s,
-        "| rate | variant | scheduler | load | p50 | p99 | onboard p50 | onboard p99 |"
-    );
-    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|");
-    for c in cases.iter().filter(|c| !c.chain.is_baseline()) {
-        if let Some(u) = cases.iter().find(|u| {
-            u.chain.is_baseline() && u.rate_hz == c.rate_hz && u.rt == c.rt && u.load == c.load
-        }) {
-            let _ = writeln!(
-                s,
-                "| {} Hz | {} | {} | {} | {:.2} | {:.2} | {:.2} | {:.2} |",
-                c.rate_hz,
-                c.chain,
-                c.scheduler,
-                c.load,
-                us(&c.e2e_ns, 0.5) / us(&u.e2e_ns, 0.5),
-                us(&c.e2e_ns, 0.99) / us(&u.e2e_ns, 0.99),
-                us(&c.onboard_ns, 0.5) / us(&u.onboard_ns, 0.5),
-                us(&c.onboard_ns, 0.99) / us(&u.onboard_ns, 0.99)
-            );
-        }
-    }
+    ratio_table(&mut s, cases);
     floor_table(&mut s, cases, floors);
     for t in &o.chains {
         match knee(cases, t, o.knee_miss_fraction) {
@@ -421,5 +394,39 @@ fn floor_table(s: &mut String, cases: &[Case], floors: &[Floor]) {
             fewest.map_or("-".into(), |c| format!("{} ({})", c.misses, c.chain)),
             fewest.map_or("-".into(), |c| format!("{:.0}", c.steal_ms)),
         );
+    }
+}
+
+/// Each variant's percentiles over the Unix-socket chain's of the same
+/// rate, scheduler setting and load: end to end and onboard.
+fn ratio_table(s: &mut String, cases: &[Case]) {
+    use std::fmt::Write;
+    let _ = writeln!(
+        s,
+        "\nRatio to the Unix-socket chain woken by events (same rate, scheduler setting and load), end to end, \
+         and onboard (end to end less the plant's step: the simulated devices' time, hardware's on the chair):\n"
+    );
+    let _ = writeln!(
+        s,
+        "| rate | variant | scheduler | load | p50 | p99 | onboard p50 | onboard p99 |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|");
+    for c in cases.iter().filter(|c| !c.chain.is_baseline()) {
+        if let Some(u) = cases.iter().find(|u| {
+            u.chain.is_baseline() && u.rate_hz == c.rate_hz && u.rt == c.rt && u.load == c.load
+        }) {
+            let _ = writeln!(
+                s,
+                "| {} Hz | {} | {} | {} | {:.2} | {:.2} | {:.2} | {:.2} |",
+                c.rate_hz,
+                c.chain,
+                c.scheduler,
+                c.load,
+                us(&c.e2e_ns, 0.5) / us(&u.e2e_ns, 0.5),
+                us(&c.e2e_ns, 0.99) / us(&u.e2e_ns, 0.99),
+                us(&c.onboard_ns, 0.5) / us(&u.onboard_ns, 0.5),
+                us(&c.onboard_ns, 0.99) / us(&u.onboard_ns, 0.99)
+            );
+        }
     }
 }
