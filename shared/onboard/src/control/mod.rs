@@ -139,6 +139,9 @@ impl Controller {
 
     /// One cycle with an estimate `estimate_age_ticks` older than the sensors
     /// (0: of the same tick); beyond the safety bound it is not used at all.
+    /// Its stages, in order: the reference readied, stepped by the hands,
+    /// the control law's request, the safety layer, what the next tick needs
+    /// kept, the reference brought back to the chair, the messages.
     pub fn step_with_estimate_age(
         &mut self,
         s: &SensorSample,
@@ -146,10 +149,49 @@ impl Controller {
         estimate_age_ticks: u64,
     ) -> (MotorCommand, ControllerTelemetry) {
         let tau_h = [s.tau_h_left_nm, s.tau_h_right_nm];
-        // At the start, and after an outage of io (ticks skipped), the
-        // reference restarts from the chair instead of chasing where it
-        // would have gone meanwhile.
-        let tick = s.header.tick;
+        let previous_tick = self.ready_the_reference(s.header.tick, est, tau_h);
+        // Adapt only while the motors give what the law asks: a tracking
+        // error imposed by saturation or the governor would wind phi_hat up
+        // (25 degrees down with the motors at their limit: M_hat 86 -> 206 kg
+        // in 0.8 s).
+        let engaged = matches!(
+            self.safety.state(),
+            SafetyState::Assist | SafetyState::Limited
+        ) && !self.last_limited;
+        let d = self.reference.step(
+            if tau_h.iter().all(|t| t.is_finite()) {
+                tau_h
+            } else {
+                [0.0; 2]
+            },
+            self.t_s,
+        );
+        // On a degraded input (an estimate held over, warming up after a restart,
+        // one inclinometer lost) the slope is not trusted: the assist falls back
+        // to the rim torque alone, which never opposes the user's push.
+        let degraded = est.flags.intersects(EstimateFlags::DEGRADING) || estimate_age_ticks > 0;
+        let (request, out) = self.request(
+            s,
+            est,
+            &d,
+            previous_tick,
+            estimate_age_ticks,
+            degraded,
+            engaged,
+        );
+        let safe = self
+            .safety
+            .step(&safety_input(s, est, request, estimate_age_ticks));
+        self.keep(&safe, degraded);
+        self.follow_the_chair(&safe, &d, est);
+        self.messages(s, &d, &out, &safe, estimate_age_ticks)
+    }
+
+    /// At the start, and after an outage of io (ticks skipped), the
+    /// reference restarts from the chair instead of chasing where it would
+    /// have gone meanwhile; with the hands off it rests where the chair
+    /// stops. The tick before this one, if any.
+    fn ready_the_reference(&mut self, tick: u64, est: &Estimate, tau_h: [f64; 2]) -> Option<u64> {
         let resumed = self
             .last_tick
             .is_none_or(|last| tick.saturating_sub(last) > self.max_gap_ticks);
@@ -172,28 +214,23 @@ impl Controller {
                 est.speed_mps.abs() < self.still_speed_mps,
             );
         }
-        // Adapt only while the motors give what the law asks: a tracking
-        // error imposed by saturation or the governor would wind phi_hat up
-        // (25 degrees down with the motors at their limit: M_hat 86 -> 206 kg
-        // in 0.8 s).
-        let engaged = matches!(
-            self.safety.state(),
-            SafetyState::Assist | SafetyState::Limited
-        ) && !self.last_limited;
-        let d = self.reference.step(
-            if tau_h.iter().all(|t| t.is_finite()) {
-                tau_h
-            } else {
-                [0.0; 2]
-            },
-            self.t_s,
-        );
-        let (r, w) = (self.wheel_radius_m, self.track_width_m);
-        let mut out = AdaptiveOutput::default();
-        // On a degraded input (an estimate held over, warming up after a restart,
-        // one inclinometer lost) the slope is not trusted: the assist falls back
-        // to the rim torque alone, which never opposes the user's push.
-        let degraded = est.flags.intersects(EstimateFlags::DEGRADING) || estimate_age_ticks > 0;
+        previous_tick
+    }
+
+    /// What the mode's law asks of the motors, [left, right], and the
+    /// adaptive law's view (default outside it).
+    #[allow(clippy::too_many_arguments)]
+    fn request(
+        &mut self,
+        s: &SensorSample,
+        est: &Estimate,
+        d: &Desired,
+        previous_tick: Option<u64>,
+        estimate_age_ticks: u64,
+        degraded: bool,
+        engaged: bool,
+    ) -> ([f64; 2], AdaptiveOutput) {
+        let tau_h = [s.tau_h_left_nm, s.tau_h_right_nm];
         // An estimate held over (a tick or three late, trusted otherwise):
         // the law's last command holds, as over any missed sample. The rim
         // torque alone gives nothing to a chair the motors hold on a slope
@@ -201,20 +238,24 @@ impl Controller {
         // roll back at 4.7 cm/s, and the safe stop's brake jolted its front
         // up 0.8 degrees.
         let held_over = estimate_age_ticks > 0 && !est.flags.intersects(EstimateFlags::DEGRADING);
-        let request = match self.mode {
-            ControlModeParam::None => [0.0; 2],
-            ControlModeParam::Proportional => tau_h.map(|t| self.proportional_gain * t),
-            ControlModeParam::Adaptive if held_over => self.last_command_nm,
-            ControlModeParam::Adaptive if degraded => tau_h.map(|t| {
-                if t.is_finite() {
-                    self.proportional_gain * t
-                } else {
-                    0.0
-                }
-            }),
+        let none = AdaptiveOutput::default();
+        match self.mode {
+            ControlModeParam::None => ([0.0; 2], none),
+            ControlModeParam::Proportional => (tau_h.map(|t| self.proportional_gain * t), none),
+            ControlModeParam::Adaptive if held_over => (self.last_command_nm, none),
+            ControlModeParam::Adaptive if degraded => (
+                tau_h.map(|t| {
+                    if t.is_finite() {
+                        self.proportional_gain * t
+                    } else {
+                        0.0
+                    }
+                }),
+                none,
+            ),
             ControlModeParam::Adaptive => {
                 self.identify(s, est, tau_h, previous_tick);
-                out = self.adaptive.step(
+                let out = self.adaptive.step(
                     est.position_m,
                     est.speed_mps,
                     d.x_m,
@@ -224,41 +265,33 @@ impl Controller {
                     self.t_s,
                     engaged && self.law != AdaptationLaw::LeastSquares,
                 );
-                let tau_m_common = out.tau_nm - (tau_h[0] + tau_h[1]);
-                // Differential: the yaw the level-ground chair would have, tracked by PD.
-                let e_yaw = est.yaw_rad - d.yaw_rad;
-                let e_yaw_rate = est.yaw_rate_radps - d.yaw_rate_radps;
-                let tau_diff = 2.0 * r / w
-                    * (self.yaw_inertia_kgm2 * d.yaw_accel_radps2
-                        + self.yaw_damping_nms * d.yaw_rate_radps)
-                    - self.yaw_k_p * e_yaw
-                    - self.yaw_k_d * e_yaw_rate;
-                let tau_m_diff = tau_diff - (tau_h[1] - tau_h[0]);
-                [
-                    0.5 * (tau_m_common - tau_m_diff),
-                    0.5 * (tau_m_common + tau_m_diff),
-                ]
+                (self.split_by_yaw(est, d, tau_h, out.tau_nm), out)
             }
-        };
-        let safe = self.safety.step(&SafetyInput {
-            tau_m_request_nm: request,
-            tau_h_nm: tau_h,
-            speed_mps: est.speed_mps,
-            position_m: est.position_m,
-            slope_rad: est.slope_rad,
-            yaw_rad: est.yaw_rad,
-            flags: est.flags,
-            rim_torque_present: s
-                .status
-                .contains(SensorStatus::TORQUE_LEFT | SensorStatus::TORQUE_RIGHT),
-            encoders_present: s
-                .status
-                .contains(SensorStatus::ENCODER_LEFT | SensorStatus::ENCODER_RIGHT),
-            actuators_ready: s.status.contains(SensorStatus::ACTUATORS),
-            estimate_age_ticks,
-            accel_mps2: est.accel_mps2,
-            tau_m_applied_nm: s.tau_m_left_nm + s.tau_m_right_nm,
-        });
+        }
+    }
+
+    /// The adaptive law's total torque on the wheels as each motor's share:
+    /// the common mode less the hands', and the differential that tracks,
+    /// by PD, the yaw the level-ground chair would have.
+    fn split_by_yaw(&self, est: &Estimate, d: &Desired, tau_h: [f64; 2], tau_nm: f64) -> [f64; 2] {
+        let (r, w) = (self.wheel_radius_m, self.track_width_m);
+        let tau_m_common = tau_nm - (tau_h[0] + tau_h[1]);
+        let e_yaw = est.yaw_rad - d.yaw_rad;
+        let e_yaw_rate = est.yaw_rate_radps - d.yaw_rate_radps;
+        let tau_diff = 2.0 * r / w
+            * (self.yaw_inertia_kgm2 * d.yaw_accel_radps2
+                + self.yaw_damping_nms * d.yaw_rate_radps)
+            - self.yaw_k_p * e_yaw
+            - self.yaw_k_d * e_yaw_rate;
+        let tau_m_diff = tau_diff - (tau_h[1] - tau_h[0]);
+        [
+            0.5 * (tau_m_common - tau_m_diff),
+            0.5 * (tau_m_common + tau_m_diff),
+        ]
+    }
+
+    /// What the next tick needs of this one's output.
+    fn keep(&mut self, safe: &SafetyOutput, degraded: bool) {
         // What drives the chair over the coming period, for the identifier:
         // eq. (2) holds with the brake open, and the command is known exactly
         // whatever limited it (torque limit, governor) unless it stopped the law.
@@ -274,6 +307,10 @@ impl Controller {
                 | SafetyReason::DOWNHILL_LIMIT
                 | SafetyReason::TIP_LIMIT,
         );
+    }
+
+    /// The reference brought back to the chair where it must not lead it.
+    fn follow_the_chair(&mut self, safe: &SafetyOutput, d: &Desired, est: &Estimate) {
         // Held below the reference by the speed governor: the reference
         // follows the chair. Left to run ahead (a light reference chair
         // downhill at its cruise), it wound the tracking error up and the
@@ -316,6 +353,17 @@ impl Controller {
             // from its speed when assist resumes (above).
             _ => self.reference.resync(est.position_m, 0.0, est.yaw_rad, 0.0),
         }
+    }
+
+    /// The tick's command and telemetry.
+    fn messages(
+        &self,
+        s: &SensorSample,
+        d: &Desired,
+        out: &AdaptiveOutput,
+        safe: &SafetyOutput,
+        estimate_age_ticks: u64,
+    ) -> (MotorCommand, ControllerTelemetry) {
         let header = Header::new(MotorCommand::VERSION, s.header.tick, s.header.stamp_ns);
         let mode: ControlMode = self.mode.to_msg();
         let cmd = MotorCommand {
@@ -393,6 +441,34 @@ impl Controller {
             usable: usable && !est.flags.intersects(EstimateFlags::DEGRADING),
         });
         self.adaptive.set_phi_hat(self.identifier.phi_hat());
+    }
+}
+
+/// What the safety layer is given of this tick.
+fn safety_input(
+    s: &SensorSample,
+    est: &Estimate,
+    request: [f64; 2],
+    estimate_age_ticks: u64,
+) -> SafetyInput {
+    SafetyInput {
+        tau_m_request_nm: request,
+        tau_h_nm: [s.tau_h_left_nm, s.tau_h_right_nm],
+        speed_mps: est.speed_mps,
+        position_m: est.position_m,
+        slope_rad: est.slope_rad,
+        yaw_rad: est.yaw_rad,
+        flags: est.flags,
+        rim_torque_present: s
+            .status
+            .contains(SensorStatus::TORQUE_LEFT | SensorStatus::TORQUE_RIGHT),
+        encoders_present: s
+            .status
+            .contains(SensorStatus::ENCODER_LEFT | SensorStatus::ENCODER_RIGHT),
+        actuators_ready: s.status.contains(SensorStatus::ACTUATORS),
+        estimate_age_ticks,
+        accel_mps2: est.accel_mps2,
+        tau_m_applied_nm: s.tau_m_left_nm + s.tau_m_right_nm,
     }
 }
 

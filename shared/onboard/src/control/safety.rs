@@ -21,12 +21,13 @@
 mod anti_tip;
 mod rim_motion;
 mod road_under;
+mod rules;
 
-use crate::dynamics::hold_nm;
 use crate::params::{ChairParams, SafetyParams};
 use msgs::{EstimateFlags, SafetyReason, SafetyState};
 use rim_motion::{MotionTick, RimMotion};
 use road_under::RoadUnder;
+use rules::{Shaping, Situation};
 
 pub use anti_tip::stop_keep_n;
 
@@ -163,11 +164,6 @@ pub struct SafetyLayer {
 /// chair's 3.4 cm/s rollback, the brake closed, and its jolt lifted the
 /// front 0.9 deg.
 const CREEP_TIME_S: f64 = 0.25;
-
-/// Forwards downhill, the motors are not waited for where the hold takes
-/// more than this share of their torque: what is left slows the chair by
-/// a fraction of a m/s^2 (0.2 for 135 kg), seconds of travel.
-const MOTORS_STOP_SHARE: f64 = 0.9;
 
 /// Below this common-mode torque the motors are not pushing (sensor noise).
 const MOTORS_PUSHING_NM: f64 = 0.5;
@@ -321,242 +317,119 @@ impl SafetyLayer {
             && !self.road.across_grade_change(i)
     }
 
+    /// One tick of the rules (`rules`): a fault's safe stop, else the
+    /// state machine's move, then the hold's output or the assist's.
     fn decide(&mut self, i: &SafetyInput) -> SafetyOutput {
-        let p = self.p;
+        let faults = self.faults(i);
+        if !faults.is_empty() {
+            return self.safe_stop(i, faults);
+        }
+        let s = self.situation(i);
         let mut reasons = SafetyReason::EMPTY;
-        let finite = i.speed_mps.is_finite()
-            && i.slope_rad.is_finite()
-            && i.tau_h_nm.iter().all(|v| v.is_finite())
-            && i.tau_m_request_nm.iter().all(|v| v.is_finite());
-        if !finite {
-            reasons.insert(SafetyReason::NON_FINITE_INPUT);
-        }
-        if i.flags.intersects(EstimateFlags::UNUSABLE) {
-            reasons.insert(SafetyReason::ESTIMATE_FAULT);
-        }
-        if !(i.rim_torque_present && i.encoders_present) {
-            reasons.insert(SafetyReason::SENSOR_MISSING);
-        }
-        if i.estimate_age_ticks > u64::from(p.estimate_max_age_ticks) {
-            reasons.insert(SafetyReason::ESTIMATE_STALE);
-        }
-        if !i.actuators_ready {
-            reasons.insert(SafetyReason::ACTUATOR_DOWN);
-        }
-        if self.rim_distrusted {
-            reasons.insert(SafetyReason::RIM_TORQUE_IMPLAUSIBLE);
-        }
-        if !reasons.is_empty() {
-            if self.state != SafetyState::SafeStop {
-                self.safe_state_entries += 1;
-            }
-            self.state = SafetyState::SafeStop;
-            // A rim torque's fault (stuck, corrupted, missing) leaves the
-            // speed and the slope trusted: a chair rolling back near its tip
-            // is stopped by the motors within the casters' margin, the hands
-            // taken as off, and braked once slow, as in the hold. The brake
-            // at once, at 9 cm/s back on 10 degrees, jolted an active
-            // setup's front past its tip. Going up, the motors give nothing
-            // (the hands are unknown: with a person pushing, the hold's
-            // torque lifted the front) and the brake's jolt presses the
-            // casters down.
-            // (Nor can motors that cannot act stop a chair.)
-            let other_faults = SafetyReason::NON_FINITE_INPUT
-                .union(SafetyReason::ESTIMATE_STALE)
-                .union(SafetyReason::ACTUATOR_DOWN);
-            let only_the_rim_torque = !reasons.intersects(other_faults)
-                && i.encoders_present
-                && i.flags.bits & EstimateFlags::UNUSABLE.bits & !EstimateFlags::RIM_TORQUE.bits
-                    == 0;
-            if only_the_rim_torque
-                && i.speed_mps < 0.0
-                && let Some(out) = self.stop_with_motors(i, 0.0, reasons)
-            {
-                return out;
-            }
-            // Brake when slow or on a slope (or when the slope is unknown);
-            // otherwise coast: viscous friction stops the chair without a jolt.
-            return SafetyOutput {
-                tau_m_nm: [0.0; 2],
-                brake: fallback_brake(&p, i.speed_mps, Some(i.slope_rad)),
-                state: self.state,
-                reasons,
-                tip: TipView::default(),
-            };
-        }
-        let degraded = i.flags.intersects(EstimateFlags::DEGRADING) || i.estimate_age_ticks > 0;
-
-        let tau_h_total = i.tau_h_nm[0] + i.tau_h_nm[1];
-        if tau_h_total.abs() > p.hands_on_nm {
-            self.hands_on = true;
-        } else if tau_h_total.abs() < p.hands_off_nm {
-            self.hands_on = false;
-        }
-        if i.speed_mps.abs() < p.still_speed_mps {
-            self.still_s += self.t_s;
-        } else {
-            self.still_s = 0.0;
-        }
-        let on_slope = i.slope_rad.abs() > p.hold_slope_deg.to_radians();
-        // Moving down the slope, either way round. Backwards down an uphill
-        // slope the brake closes at once; forwards down one only when the
-        // motors have shown they cannot stop the chair (a brake at speed is
-        // a jolt), or when degraded and slow.
-        let downhill_motion =
-            on_slope && i.speed_mps * i.slope_rad < 0.0 && i.speed_mps.abs() > p.rollback_speed_mps;
-        let rolling_back = downhill_motion && i.slope_rad > 0.0;
-        // Forwards down a slope the motors cannot hold the chair on, they
-        // have nothing to show: a heavy chair let go on 10 degrees ran 10 cm
-        // past its coast while they tried (braking forwards presses the
-        // casters down, it lifts nothing).
-        // Nor where they would hold it with little to spare: with a tenth
-        // of their torque left to slow a 135 kg chair let go at 1.5 m/s on
-        // 11.3 degrees, it ran 31 mm past its coast in the wait (steep trial).
-        let hold = hold_nm(&self.chair, i.slope_rad.abs());
-        let motors_cannot_hold = hold >= 2.0 * p.motor_torque_max_nm;
-        let motors_cannot_stop = hold >= MOTORS_STOP_SHARE * 2.0 * p.motor_torque_max_nm;
-        let running_away = downhill_motion
-            && (self.runaway_s >= p.runaway_after_s || (i.slope_rad < 0.0 && motors_cannot_stop));
-        // Degraded, the governor brings a hands-off chair moving down a slope
-        // to rest (below); slow enough, the brake takes over, as in the safe
-        // stop (the fallback law has no hold of its own).
-        let slowed_degraded =
-            degraded && downhill_motion && i.speed_mps.abs() < p.safe_brake_speed_mps;
-        // Up a slope the motors cannot hold, the brake closes as the chair
-        // comes to rest: caught rolling back at 3.5 cm/s, its jolt lifted a
-        // heavy chair's front 0.8 degrees.
-        // So too where the casters' margin lets them give less than holds
-        // it (`stop_with_motors`): caught only rolling back, a 56 kg active
-        // setup on 10.9 degrees was at 6 cm/s by the estimate, too fast for
-        // the brake, and rolled 7 cm under motors that only slowed it.
-        let beyond_motors = on_slope
-            && i.slope_rad > 0.0
-            && (motors_cannot_hold
-                || (p.anti_tip.enabled
-                    && !self.too_steep_to_hold()
-                    && self.stop_cap_nm(i, tau_h_total) < hold))
-            && self.brake_may_stop(i);
-
-        // Only a trusted estimate may say "level" and release the brake of a
-        // chair held with the hands off; hands on release it always. Level
-        // is half the hold's slope: on a slope at the threshold the
-        // estimate's noise let a heavy chair go and caught it again, 0.1 m
-        // back in 20 s.
-        let level = i.slope_rad.abs() < 0.5 * p.hold_slope_deg.to_radians() && !degraded;
-        match self.state {
-            SafetyState::Hold | SafetyState::SafeStop if self.hands_on || level => {
-                self.state = SafetyState::Assist;
-            }
-            SafetyState::SafeStop => self.state = SafetyState::Hold,
-            SafetyState::Assist | SafetyState::Limited | SafetyState::Degraded
-                if !self.hands_on
-                    && on_slope
-                    && (self.still_s >= p.hold_after_s
-                        || rolling_back
-                        || running_away
-                        || slowed_degraded
-                        || beyond_motors) =>
-            {
-                self.state = SafetyState::Hold;
-                reasons.insert(if rolling_back {
-                    SafetyReason::ROLLBACK
-                } else if running_away {
-                    SafetyReason::RUNAWAY
-                } else {
-                    SafetyReason::HILL_HOLD
-                });
-            }
-            _ => {}
+        if let Some((to, reason)) = rules::transition(self.state, &s) {
+            self.state = to;
+            reasons.insert(reason);
         }
         if self.state == SafetyState::Hold {
-            self.runaway_s = 0.0;
-            reasons.insert(SafetyReason::HILL_HOLD);
-            if let Some(out) = self.stop_with_motors(i, tau_h_total, reasons) {
-                return out;
-            }
-            return SafetyOutput {
-                tau_m_nm: [0.0; 2],
-                brake: true,
-                state: self.state,
-                reasons,
-                tip: TipView::default(),
-            };
+            return self.hold(i, s.tau_h_total, reasons);
         }
+        self.assist(i, &s, reasons)
+    }
 
-        let mut tau = i.tau_m_request_nm;
-        if self.hands_on && rolling_back && !degraded {
-            self.help_the_hands_stop_a_rollback(i, tau_h_total, &mut tau, &mut reasons);
+    /// The safe stop for `reasons` (each a fault of `rules::FAULTS`).
+    fn safe_stop(&mut self, i: &SafetyInput, reasons: SafetyReason) -> SafetyOutput {
+        if self.state != SafetyState::SafeStop {
+            self.safe_state_entries += 1;
         }
-        // Degraded, the fallback law (proportional to the rim torque) cannot
-        // hold a chair the hands have let go of: moving down a slope, the
-        // governor brings it to rest (and hill hold then closes the brake).
-        let stop_it = degraded && !self.hands_on && downhill_motion;
-        let limited = self.govern_speed(i, tau_h_total, stop_it, &mut tau, &mut reasons);
-        let tip_cut = self.keep_the_casters_down(i, tau_h_total, &mut tau, &mut reasons);
-        let limited = tip_cut > 0.0 || limited;
-        let full = p.motor_torque_max_nm;
-        // Degraded limits what drives the chair, not what brakes it when the
-        // speed is trusted (a halved limit let a user pushing down 6 degrees
-        // on a lost inclinometer reach 1.87 m/s).
-        // An estimate merely held over (a tick or three late) degrades what
-        // the speed says, not the slope: the law's held command keeps its
-        // limit (halved, a chair held on 10 degrees rolled back).
-        if degraded {
-            reasons.insert(SafetyReason::DEGRADED_INPUT);
+        self.state = SafetyState::SafeStop;
+        // A rim torque's fault (stuck, corrupted, missing) leaves the
+        // speed and the slope trusted: a chair rolling back near its tip
+        // is stopped by the motors within the casters' margin, the hands
+        // taken as off, and braked once slow, as in the hold. The brake
+        // at once, at 9 cm/s back on 10 degrees, jolted an active
+        // setup's front past its tip. Going up, the motors give nothing
+        // (the hands are unknown: with a person pushing, the hold's
+        // torque lifted the front) and the brake's jolt presses the
+        // casters down.
+        // (Nor can motors that cannot act stop a chair.)
+        let other_faults = SafetyReason::NON_FINITE_INPUT
+            .union(SafetyReason::ESTIMATE_STALE)
+            .union(SafetyReason::ACTUATOR_DOWN);
+        let only_the_rim_torque = !reasons.intersects(other_faults)
+            && i.encoders_present
+            && i.flags.bits & EstimateFlags::UNUSABLE.bits & !EstimateFlags::RIM_TORQUE.bits == 0;
+        if only_the_rim_torque
+            && i.speed_mps < 0.0
+            && let Some(out) = self.stop_with_motors(i, 0.0, reasons)
+        {
+            return out;
         }
-        let drive_max = if i.flags.intersects(EstimateFlags::DEGRADING) {
-            full * p.degraded_torque_fraction
-        } else {
-            full
+        // Brake when slow or on a slope (or when the slope is unknown);
+        // otherwise coast: viscous friction stops the chair without a jolt.
+        SafetyOutput {
+            tau_m_nm: [0.0; 2],
+            brake: fallback_brake(&self.p, i.speed_mps, Some(i.slope_rad)),
+            state: self.state,
+            reasons,
+            tip: TipView::default(),
+        }
+    }
+
+    /// The hold: the motors stop the chair where they may, else the brake.
+    fn hold(
+        &mut self,
+        i: &SafetyInput,
+        tau_h_total: f64,
+        mut reasons: SafetyReason,
+    ) -> SafetyOutput {
+        self.runaway_s = 0.0;
+        reasons.insert(SafetyReason::HILL_HOLD);
+        if let Some(out) = self.stop_with_motors(i, tau_h_total, reasons) {
+            return out;
+        }
+        SafetyOutput {
+            tau_m_nm: [0.0; 2],
+            brake: true,
+            state: self.state,
+            reasons,
+            tip: TipView::default(),
+        }
+    }
+
+    /// The assist: the request through `rules::ASSIST_STAGES`, the state by
+    /// what they did.
+    fn assist(&mut self, i: &SafetyInput, s: &Situation, reasons: SafetyReason) -> SafetyOutput {
+        let mut o = Shaping {
+            tau: i.tau_m_request_nm,
+            reasons,
+            limited: false,
+            tip_cut_nm: 0.0,
         };
-        // The common-mode torque asked for brakes the motion harder than the
-        // motors can (after the governor, which asks for braking itself).
-        let common = tau[0] + tau[1];
-        let braking_saturated = common * i.speed_mps < 0.0 && common.abs() > 2.0 * full;
-        self.runaway_s = if !self.hands_on && downhill_motion && braking_saturated {
-            self.runaway_s + self.t_s
-        } else {
-            0.0
-        };
-        // Which way "braking" is comes from the speed estimate: not to be
-        // trusted while the estimator warms up (after an encoder gap it was
-        // 2.5 m/s off, and full torque "against" it drove the push) or when
-        // the estimate is an old one.
-        let speed_trusted =
-            !i.flags.contains(EstimateFlags::WARMING_UP) && i.estimate_age_ticks == 0;
-        let moving = i.speed_mps.abs() >= p.still_speed_mps;
-        for t in &mut tau {
-            let max = if speed_trusted && moving && *t * i.speed_mps < 0.0 {
-                full
-            } else {
-                drive_max
-            };
-            if t.abs() > max {
-                reasons.insert(SafetyReason::TORQUE_LIMIT);
-                *t = t.clamp(-max, max);
-            }
+        for stage in &rules::ASSIST_STAGES {
+            (stage.apply)(self, i, s, &mut o);
         }
-        self.state = if degraded {
+        let tau = o.tau;
+        self.state = if s.degraded {
             SafetyState::Degraded
-        } else if limited {
+        } else if o.limited {
             SafetyState::Limited
         } else {
             SafetyState::Assist
         };
         let tip = TipView {
-            margin_n: self.caster_margin_n(i, tau_h_total + tau[0] + tau[1]),
-            given_up_nm: tip_cut,
+            margin_n: self.caster_margin_n(i, s.tau_h_total + tau[0] + tau[1]),
+            given_up_nm: o.tip_cut_nm,
             com_ahead_m: self.tip_ahead_m,
         };
         self.remember_torque(
-            tau_h_total + tau[0] + tau[1],
+            s.tau_h_total + tau[0] + tau[1],
             tau[0] + tau[1] > MOTORS_PUSHING_NM,
         );
         SafetyOutput {
             tau_m_nm: tau,
             brake: false,
             state: self.state,
-            reasons,
+            reasons: o.reasons,
             tip,
         }
     }

@@ -540,3 +540,4 @@ fn a_phantom_grip_on_a_held_chair_is_told_from_the_motion_and_the_rollback_stopp
 }
 
 mod anti_tip;
+mod rules;
