@@ -145,6 +145,10 @@ enum Command {
         /// scenario `[set]` and `--set` applied) as TOML, instead of the report
         #[arg(long)]
         resolved: bool,
+        /// Print the range each number of chair.toml must lie within (a
+        /// markdown table, as docs/INPUTS.md shows it), instead of the report
+        #[arg(long, conflicts_with_all = ["resolved", "scenario", "set"])]
+        ranges: bool,
     },
     /// List the scenarios with their descriptions.
     Scenarios,
@@ -397,10 +401,15 @@ fn run(cli: Cli) -> Result<()> {
             print_summary(&summary, a.json)?;
             output::finite(&summary)
         }
+        Command::Check { ranges: true, .. } => {
+            print!("{}", chair_config::validate::ranges_markdown());
+            Ok(())
+        }
         Command::Check {
             scenario,
             set,
             resolved,
+            ranges: false,
         } => check(&dir, scenario.as_deref(), &set, resolved),
         Command::FaultMatrix {
             out,

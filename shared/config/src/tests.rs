@@ -266,3 +266,19 @@ fn a_change_is_refused_where_it_names_a_key_its_base_lacks_or_a_base_of_a_base()
         .to_string();
     assert!(e.contains("base"), "{e}");
 }
+
+/// docs/INPUTS.md shows the ranges `validate_chair` checks, as `chair
+/// check --ranges` prints them.
+#[test]
+fn the_ranges_in_the_docs_are_those_checked() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/INPUTS.md");
+    let doc = std::fs::read_to_string(&path).unwrap();
+    let begin = "<!-- begin: chair check --ranges -->\n";
+    let start = doc.find(begin).expect("the begin mark") + begin.len();
+    let end = doc.find("<!-- end: chair check --ranges -->").expect("the end mark");
+    assert_eq!(
+        &doc[start..end],
+        crate::validate::ranges_markdown(),
+        "regenerate the block with `chair check --ranges`"
+    );
+}
