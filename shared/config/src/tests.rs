@@ -275,7 +275,9 @@ fn the_ranges_in_the_docs_are_those_checked() {
     let doc = std::fs::read_to_string(&path).unwrap();
     let begin = "<!-- begin: chair check --ranges -->\n";
     let start = doc.find(begin).expect("the begin mark") + begin.len();
-    let end = doc.find("<!-- end: chair check --ranges -->").expect("the end mark");
+    let end = doc
+        .find("<!-- end: chair check --ranges -->")
+        .expect("the end mark");
     assert_eq!(
         &doc[start..end],
         crate::validate::ranges_markdown(),
