@@ -18,6 +18,7 @@ use chair_config::ConfigDir;
 use msgs::{FaultRequest, ServiceId};
 use onboard::params::ControlModeParam;
 use service::Monotonic;
+use service::args::{CommonArgs, IoArgs, LoggerArgs};
 use sim::faults::{FaultKind, FaultSpec};
 use sim::load::RunConfig;
 use sim::metrics::{Summary, TimingSummary};
@@ -239,74 +240,21 @@ pub fn run_mode(rc: &RunConfig, mode: ControlModeParam, opts: &RunOptions) -> Re
         Some((&rc.scenario, &rc.scenario_path)),
     )?
     .context("the scenario's resolved file")?;
-    let mut common: Vec<String> = vec![
-        "--config".into(),
-        config.display().to_string(),
-        "--scenario".into(),
-        scenario_file.display().to_string(),
-        "--prefix".into(),
-        prefix.clone(),
-    ];
-    if opts.realtime {
-        common.push("--realtime".into());
+    let common = CommonArgs {
+        config,
+        scenario: Some(scenario_file.display().to_string()),
+        prefix,
+        realtime: opts.realtime,
+        ..CommonArgs::default()
     }
-    let recording = opts.out.join(recording::recording_name(rc, mode));
-    let report = opts.out.join(format!("io-{}.json", mode.name()));
-    // The ticks process faults come due at (as `launch.step` sees them due):
-    // in lockstep io stops after each until the fault is carried out, so it
-    // lands at its tick (the whole run may take less time than the
-    // supervisor waits to be scheduled). Not in real time, where time flows.
-    let holds = !opts.realtime && opts.replay.is_none();
-    let hold_after: Vec<String> = rc
-        .scenario
-        .faults
-        .iter()
-        .filter(|f| holds && f.kind.is_process_fault())
-        .filter_map(|f| (0..ticks).find(|t| *t as f64 * period_s >= f.at_s))
-        .map(|t| t.to_string())
-        .collect();
-    let io_holds = !hold_after.is_empty();
-    let start_args = {
-        let (recording, report) = (recording.clone(), report.clone());
-        move |id: ServiceId, generation: u32| -> Vec<String> {
-            let mut a = Vec::new();
-            match id {
-                ServiceId::Logger => a.extend([
-                    "--recording".into(),
-                    part_path(&recording, generation).display().to_string(),
-                ]),
-                ServiceId::Io => {
-                    a.extend([
-                        "--ticks".into(),
-                        ticks.to_string(),
-                        "--report".into(),
-                        part_path(&report, generation).display().to_string(),
-                    ]);
-                    if let Some(log) = opts.replay {
-                        a.extend(["--replay".into(), log.display().to_string()]);
-                    }
-                    if !hold_after.is_empty() {
-                        a.push("--hold-after".into());
-                        a.push(hold_after.join(","));
-                    }
-                }
-                _ => {}
-            }
-            let logged = [
-                ServiceId::Io,
-                ServiceId::Plant,
-                ServiceId::Estimator,
-                ServiceId::Controller,
-            ];
-            if opts.cycle_logs && logged.contains(&id) {
-                let file = format!("cycles-{}-{}.csv", id.name(), mode.name());
-                a.extend([
-                    "--cycle-log".into(),
-                    opts.out.join(file).display().to_string(),
-                ]);
-            }
-            a
-        }
+    .to_args();
+    let args = ServiceArgs {
+        ticks,
+        recording: opts.out.join(recording::recording_name(rc, mode)),
+        report: opts.out.join(format!("io-{}.json", mode.name())),
+        replay: opts.replay.map(Path::to_path_buf),
+        hold_after: process_fault_ticks(rc, ticks, opts),
+        cycle_logs: opts.cycle_logs.then(|| (opts.out.to_path_buf(), mode)),
     };
     let heartbeat_timeout = opts
         .realtime
@@ -324,102 +272,34 @@ pub fn run_mode(rc: &RunConfig, mode: ControlModeParam, opts: &RunOptions) -> Re
         binaries = binaries.logging_to(opts.out.join("services.log"));
     }
     let sup = Supervisor::new(&rc.chair.supervision, roles, binaries, Monotonic::default());
+    let (recording, report) = (args.recording.clone(), args.report.clone());
+    let io_holds = !args.hold_after.is_empty();
     let mut launch = Launch::new(
         sup,
         &bus,
         common,
-        Box::new(start_args),
+        Box::new(move |id, generation| args.of(id, generation)),
         period_s,
         heartbeat_timeout,
     )?;
-    let mut rec = Recorder::new(!opts.external_devices)?;
-    let mut scheduled: Vec<FaultSpec> = rc
-        .scenario
-        .faults
-        .iter()
-        .filter(|f| f.kind.is_process_fault())
-        .copied()
-        .collect();
-    let faulty = !rc.scenario.faults.is_empty() || rc.chair.faults.enabled;
-    let result = (|| -> Result<(SimRun, TimingSummary)> {
-        // A replay has no simulated world: io publishes the recorded one;
-        // external devices are the world.
-        let mut first = if opts.replay.is_some() || opts.external_devices {
-            vec![ServiceId::Estimator, ServiceId::Controller]
-        } else {
-            vec![
-                ServiceId::Plant,
-                ServiceId::Estimator,
-                ServiceId::Controller,
-            ]
-        };
-        if opts.view {
-            first.push(ServiceId::Viewer);
-        }
-        if opts.record {
-            first.push(ServiceId::Logger);
-        }
-        launch.bring_up(&first, &opts.stop, &mut |s| rec.see(s))?;
-        tracing::info!(mode = mode.name(), ticks, "services ready; io started");
-        loop {
-            interrupted(&opts.stop)?;
-            launch.step(&mut |s| rec.see(s), |sup, now_tick| {
-                // Faults due by simulated time, and any requested by `chair fault`.
-                let due = |f: &FaultSpec| now_tick as f64 * period_s >= f.at_s;
-                let due_now: Vec<ProcessFault> = scheduled
-                    .iter()
-                    .filter(|f| due(f))
-                    .filter_map(process_fault)
-                    .collect();
-                scheduled.retain(|f| !due(f));
-                // In lockstep io stops itself at the fault's tick: the fault
-                // is carried out once it has, and io then goes on (a killed
-                // io is gone, a stalled one continues when the stall ends).
-                let held = io_holds && !due_now.is_empty();
-                if held && !sup.await_stopped(ServiceId::Io, IO_HOLD_WITHIN) {
-                    tracing::warn!(tick = now_tick, "io did not stop for a process fault due");
-                }
-                for f in &due_now {
-                    sup.inject(f);
-                }
-                if held {
-                    sup.resume(ServiceId::Io);
-                }
-                match &fault_requests {
-                    Some(requests) => sup.inject_requested(requests),
-                    None => Ok(()),
-                }
-            })?;
-            if launch.sup.exited_cleanly(ServiceId::Io) {
-                break;
-            }
-        }
-        launch.sup.begin_stop();
-        // io is done: collect what is still in flight.
-        let settle_by = Instant::now() + Duration::from_secs(5);
-        // Parts of ticks may be lost to a fault, or in real time to a cycle
-        // that overran its deadline (io skips the ticks it fell behind by).
-        let may_lack_parts = faulty || opts.realtime;
-        while !rec.complete_up_to(ticks) && Instant::now() < settle_by {
-            if may_lack_parts && rec.truth_up_to(ticks) {
-                // Parts lost to a fault never come; one more drain for the stragglers.
-                std::thread::sleep(Duration::from_millis(50));
-                launch.drain(Duration::ZERO, &mut |s| rec.see(s))?;
-                break;
-            }
-            launch.drain(Duration::from_millis(20), &mut |s| rec.see(s))?;
-        }
-        let may_lack_parts = may_lack_parts || !launch.sup.records.is_empty();
-        let records = rec.records(ticks, rc.chair.rate_hz, may_lack_parts)?;
-        let reports: Vec<PathBuf> = (1..=launch.sup.starts(ServiceId::Io).max(1))
-            .map(|g| part_path(&report, g))
-            .collect();
-        let timing = timing::timing_of(&rec.cycles, &reports, ticks as f64 / rc.chair.rate_hz)?;
-        let mut run = SimRun::from_records(mode, records);
-        run.events.restarts = launch.sup.records.iter().map(restart_event).collect();
-        date_readiness_by_first_output(&mut run);
-        Ok((run, timing))
-    })();
+    let mut drive = ModeDrive {
+        rc,
+        mode,
+        opts,
+        ticks,
+        io_holds,
+        report,
+        rec: Recorder::new(!opts.external_devices)?,
+        scheduled: rc
+            .scenario
+            .faults
+            .iter()
+            .filter(|f| f.kind.is_process_fault())
+            .copied()
+            .collect(),
+        fault_requests: fault_requests.as_ref(),
+    };
+    let result = drive.drive(&mut launch);
     launch.sup.stop_all();
     let starts = |id| launch.sup.starts(id);
     let parts: Vec<PathBuf> = (1..=starts(ServiceId::Logger))
@@ -442,6 +322,196 @@ pub fn run_mode(rc: &RunConfig, mode: ControlModeParam, opts: &RunOptions) -> Re
         timing,
         recording_parts: parts,
     })
+}
+
+/// The ticks process faults come due at (as `launch.step` sees them due):
+/// in lockstep io stops after each until the fault is carried out, so it
+/// lands at its tick (the whole run may take less time than the
+/// supervisor waits to be scheduled). Not in real time, where time flows.
+fn process_fault_ticks(rc: &RunConfig, ticks: u64, opts: &RunOptions) -> Vec<u64> {
+    let holds = !opts.realtime && opts.replay.is_none();
+    let period_s = rc.chair.period_s();
+    rc.scenario
+        .faults
+        .iter()
+        .filter(|f| holds && f.kind.is_process_fault())
+        .filter_map(|f| (0..ticks).find(|t| *t as f64 * period_s >= f.at_s))
+        .collect()
+}
+
+/// What each service of a mode's set is started with beyond the common
+/// arguments (its generation: the n-th start, restarts writing parts).
+struct ServiceArgs {
+    ticks: u64,
+    recording: PathBuf,
+    report: PathBuf,
+    replay: Option<PathBuf>,
+    hold_after: Vec<u64>,
+    /// Where the chain's services write their cycles, and for which mode.
+    cycle_logs: Option<(PathBuf, ControlModeParam)>,
+}
+
+impl ServiceArgs {
+    fn of(&self, id: ServiceId, generation: u32) -> Vec<String> {
+        let mut a = match id {
+            ServiceId::Logger => LoggerArgs {
+                recording: Some(part_path(&self.recording, generation)),
+                ..LoggerArgs::default()
+            }
+            .to_args(),
+            ServiceId::Io => IoArgs {
+                ticks: Some(self.ticks),
+                report: Some(part_path(&self.report, generation)),
+                replay: self.replay.clone(),
+                hold_after: self.hold_after.clone(),
+                first_tick: None,
+            }
+            .to_args(),
+            _ => Vec::new(),
+        };
+        let chain = [
+            ServiceId::Io,
+            ServiceId::Plant,
+            ServiceId::Estimator,
+            ServiceId::Controller,
+        ];
+        if let Some((out, mode)) = &self.cycle_logs
+            && chain.contains(&id)
+        {
+            let file = format!("cycles-{}-{}.csv", id.name(), mode.name());
+            a.extend(CommonArgs::cycle_log_arg(&out.join(file)));
+        }
+        a
+    }
+}
+
+/// The launch of a mode's set: its own binaries, the monotonic clock.
+type SetLaunch<'a> = Launch<'a, Binaries, Monotonic>;
+
+/// One mode's set from its bring-up to its last tick's records.
+struct ModeDrive<'a> {
+    rc: &'a RunConfig,
+    mode: ControlModeParam,
+    opts: &'a RunOptions<'a>,
+    ticks: u64,
+    /// io stops at each process fault's tick (`process_fault_ticks`).
+    io_holds: bool,
+    /// io's report (its first part).
+    report: PathBuf,
+    rec: Recorder,
+    /// The scenario's process faults not yet carried out.
+    scheduled: Vec<FaultSpec>,
+    fault_requests: Option<&'a bus::Subscriber<FaultRequest>>,
+}
+
+impl ModeDrive<'_> {
+    fn drive(&mut self, launch: &mut SetLaunch) -> Result<(SimRun, TimingSummary)> {
+        self.bring_up(launch)?;
+        loop {
+            interrupted(&self.opts.stop)?;
+            self.step(launch)?;
+            if launch.sup.exited_cleanly(ServiceId::Io) {
+                break;
+            }
+        }
+        launch.sup.begin_stop();
+        self.collect(launch)
+    }
+
+    fn bring_up(&mut self, launch: &mut SetLaunch) -> Result<()> {
+        let opts = self.opts;
+        // A replay has no simulated world: io publishes the recorded one;
+        // external devices are the world.
+        let mut first = if opts.replay.is_some() || opts.external_devices {
+            vec![ServiceId::Estimator, ServiceId::Controller]
+        } else {
+            vec![
+                ServiceId::Plant,
+                ServiceId::Estimator,
+                ServiceId::Controller,
+            ]
+        };
+        if opts.view {
+            first.push(ServiceId::Viewer);
+        }
+        if opts.record {
+            first.push(ServiceId::Logger);
+        }
+        let rec = &mut self.rec;
+        launch.bring_up(&first, &opts.stop, &mut |s| rec.see(s))?;
+        tracing::info!(
+            mode = self.mode.name(),
+            ticks = self.ticks,
+            "services ready; io started"
+        );
+        Ok(())
+    }
+
+    /// One turn of the launcher: samples in, faults due carried out.
+    fn step(&mut self, launch: &mut SetLaunch) -> Result<()> {
+        let period_s = self.rc.chair.period_s();
+        let (scheduled, io_holds, requests) =
+            (&mut self.scheduled, self.io_holds, self.fault_requests);
+        let rec = &mut self.rec;
+        launch.step(&mut |s| rec.see(s), |sup, now_tick| {
+            // Faults due by simulated time, and any requested by `chair fault`.
+            let due = |f: &FaultSpec| now_tick as f64 * period_s >= f.at_s;
+            let due_now: Vec<ProcessFault> = scheduled
+                .iter()
+                .filter(|f| due(f))
+                .filter_map(process_fault)
+                .collect();
+            scheduled.retain(|f| !due(f));
+            // In lockstep io stops itself at the fault's tick: the fault
+            // is carried out once it has, and io then goes on (a killed
+            // io is gone, a stalled one continues when the stall ends).
+            let held = io_holds && !due_now.is_empty();
+            if held && !sup.await_stopped(ServiceId::Io, IO_HOLD_WITHIN) {
+                tracing::warn!(tick = now_tick, "io did not stop for a process fault due");
+            }
+            for f in &due_now {
+                sup.inject(f);
+            }
+            if held {
+                sup.resume(ServiceId::Io);
+            }
+            match requests {
+                Some(requests) => sup.inject_requested(requests),
+                None => Ok(()),
+            }
+        })?;
+        Ok(())
+    }
+
+    /// io is done: what is still in flight collected, the run and its timing.
+    fn collect(&mut self, launch: &mut SetLaunch) -> Result<(SimRun, TimingSummary)> {
+        let (rc, opts, ticks) = (self.rc, self.opts, self.ticks);
+        let rec = &mut self.rec;
+        let settle_by = Instant::now() + Duration::from_secs(5);
+        // Parts of ticks may be lost to a fault, or in real time to a cycle
+        // that overran its deadline (io skips the ticks it fell behind by).
+        let faulty = !rc.scenario.faults.is_empty() || rc.chair.faults.enabled;
+        let may_lack_parts = faulty || opts.realtime;
+        while !rec.complete_up_to(ticks) && Instant::now() < settle_by {
+            if may_lack_parts && rec.truth_up_to(ticks) {
+                // Parts lost to a fault never come; one more drain for the stragglers.
+                std::thread::sleep(Duration::from_millis(50));
+                launch.drain(Duration::ZERO, &mut |s| rec.see(s))?;
+                break;
+            }
+            launch.drain(Duration::from_millis(20), &mut |s| rec.see(s))?;
+        }
+        let may_lack_parts = may_lack_parts || !launch.sup.records.is_empty();
+        let records = rec.records(ticks, rc.chair.rate_hz, may_lack_parts)?;
+        let reports: Vec<PathBuf> = (1..=launch.sup.starts(ServiceId::Io).max(1))
+            .map(|g| part_path(&self.report, g))
+            .collect();
+        let timing = timing::timing_of(&rec.cycles, &reports, ticks as f64 / rc.chair.rate_hz)?;
+        let mut run = SimRun::from_records(self.mode, records);
+        run.events.restarts = launch.sup.records.iter().map(restart_event).collect();
+        date_readiness_by_first_output(&mut run);
+        Ok((run, timing))
+    }
 }
 
 /// The launcher notices readiness on its own poll, dated by the newest tick

@@ -18,29 +18,11 @@ use msgs::{
     ControllerTelemetry, Estimate, Header, Message, ModeChange, MotorCommand, SensorSample,
 };
 use onboard::control::{Controller, EstimateSource, Paired, Pairing, step_paired};
+use service::args::ControllerArgs;
 use service::cycle_log::CycleLog;
 use service::deadline::NoSensors;
 use service::{Context, ControllerDeadlines, Flow, Monotonic, ServiceId, Silence, Task, state};
 use std::time::Duration;
-
-#[derive(clap::Args)]
-struct Args {
-    /// Parameter estimates M,K,muM to start from (a restarted controller
-    /// carries on from what the previous one last published)
-    #[arg(long, value_name = "M,K,MU_M", value_parser = parse_phi)]
-    resume_phi: Option<[f64; 3]>,
-}
-
-fn parse_phi(s: &str) -> Result<[f64; 3], String> {
-    let v: Vec<f64> = s
-        .split(',')
-        .map(|x| x.trim().parse::<f64>().map_err(|e| format!("{x:?}: {e}")))
-        .collect::<Result<_, _>>()?;
-    match v[..] {
-        [m, k, mu] if v.iter().all(|x| x.is_finite()) => Ok([m, k, mu]),
-        _ => Err(format!("expected three finite numbers M,K,muM, got {s:?}")),
-    }
-}
 
 fn main() -> std::process::ExitCode {
     service::task::main::<ControllerTask>()
@@ -65,9 +47,9 @@ struct ControllerTask {
 impl Task for ControllerTask {
     const ID: ServiceId = ServiceId::Controller;
     const ABOUT: &'static str = "Adaptive assist, baselines and safety layer";
-    type Args = Args;
+    type Args = ControllerArgs;
 
-    fn start(ctx: &mut Context, args: Args) -> Result<Self> {
+    fn start(ctx: &mut Context, args: ControllerArgs) -> Result<Self> {
         let mut controller = Controller::new(ctx.cfg.onboard());
         if let Some(phi) = args.resume_phi {
             controller.resume(phi);

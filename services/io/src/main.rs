@@ -24,36 +24,13 @@ use drive_log::RecordedTick;
 use hdrhistogram::Histogram;
 use io_cycle::{Chain, CycleError, IoCycle, IoParams};
 use msgs::{CycleTiming, Header, Message, MotorCommand, PlantTruth, SensorSample};
+use service::args::IoArgs;
 use service::cycle_log::{CycleLog, monotonic_ns};
 use service::episode::{Edge, Episode};
 use service::files::{IoReport, Percentiles};
 use service::{Context, Flow, Monotonic, ServiceId, Task, state};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
-
-#[derive(clap::Args)]
-struct Args {
-    /// Stop after this many cycles [default: the scenario's duration; forever without a scenario]
-    #[arg(long)]
-    ticks: Option<u64>,
-    /// Write timing and error counters as JSON here on exit
-    #[arg(long, value_name = "FILE")]
-    report: Option<PathBuf>,
-    /// First tick to send (a restarted io carries on where the last one stopped)
-    #[arg(long, default_value_t = 0)]
-    first_tick: u64,
-    /// Replay (`chair replay --process-set`): publish this drive log's sensor
-    /// samples and truth, one tick at a time in lockstep, instead of the CAN cycle
-    #[arg(long, value_name = "DRIVE_LOG")]
-    replay: Option<PathBuf>,
-    /// Lockstep under a supervisor only: after the first cycle at or past
-    /// each of these ticks, stop (SIGSTOP to itself) until the supervisor,
-    /// having carried out the process fault due then, continues it; so the
-    /// fault lands at its tick however fast the run goes or however loaded
-    /// the machine is (`chair run` passes its scenario's process faults)
-    #[arg(long, value_delimiter = ',', value_name = "TICK")]
-    hold_after: Vec<u64>,
-}
 
 fn main() -> std::process::ExitCode {
     service::task::main::<IoTask>()
@@ -117,9 +94,9 @@ fn bus_chain(ctx: &Context) -> Result<BusChain> {
 impl Task for IoTask {
     const ID: ServiceId = ServiceId::Io;
     const ABOUT: &'static str = "Clock master and CAN gateway";
-    type Args = Args;
+    type Args = IoArgs;
 
-    fn start(ctx: &mut Context, args: Args) -> Result<Self> {
+    fn start(ctx: &mut Context, args: IoArgs) -> Result<Self> {
         Ok(match &args.replay {
             Some(log) => Self::Replay(Box::new(Replay::start(ctx, &args, log)?)),
             None => Self::Cycle(Box::new(CanCycle::start(ctx, &args)?)),
@@ -161,7 +138,7 @@ impl Task for IoTask {
 }
 
 impl CanCycle {
-    fn start(ctx: &mut Context, args: &Args) -> Result<Self> {
+    fn start(ctx: &mut Context, args: &IoArgs) -> Result<Self> {
         let realtime = ctx.args.realtime;
         let period_ns = (ctx.cfg.period_s() * 1e9).round() as u64;
         let period = Duration::from_nanos(period_ns);
@@ -193,7 +170,7 @@ impl CanCycle {
             safety: cfg.safety,
             metres_per_count: std::f64::consts::TAU * cfg.chair.wheel_radius_m
                 / f64::from(cfg.sensors.encoder.counts_per_rev.max(1)),
-            first_tick: args.first_tick,
+            first_tick: args.first_tick.unwrap_or(0),
             ticks,
         };
         // Time-triggered: io wakes this long before its SYNC is due and polls
@@ -260,7 +237,7 @@ impl CanCycle {
                     .hold_after
                     .iter()
                     .copied()
-                    .filter(|t| *t >= args.first_tick)
+                    .filter(|t| *t >= args.first_tick.unwrap_or(0))
                     .collect();
                 t.sort_unstable();
                 t.reverse();
@@ -404,7 +381,7 @@ impl CanCycle {
 }
 
 impl Replay {
-    fn start(ctx: &mut Context, args: &Args, log: &std::path::Path) -> Result<Self> {
+    fn start(ctx: &mut Context, args: &IoArgs, log: &std::path::Path) -> Result<Self> {
         let bytes = bounded::read(log, bounded::LOG_MAX_BYTES)
             .map_err(|e| anyhow::anyhow!("{}: {e}", log.display()))?;
         let drive =

@@ -28,31 +28,13 @@
 
 use anyhow::{Context as _, Result};
 use rerun::RecordingStreamBuilder;
+use service::args::LoggerArgs;
 use service::files::LoggerProgress;
 use service::recorder::TopicRecorder;
 use service::{Context, Flow, ServiceId, Task, state};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use telemetry::Writer;
-
-#[derive(clap::Args)]
-struct Args {
-    /// The recording to write (one file, for a simulated run)
-    #[arg(
-        long,
-        value_name = "FILE",
-        required_unless_present = "rotate_dir",
-        conflicts_with = "rotate_dir"
-    )]
-    recording: Option<PathBuf>,
-    /// On the chair: rotating recordings in this folder, by size, with the
-    /// retention of chair.toml's [recording]
-    #[arg(long, value_name = "DIR")]
-    rotate_dir: Option<PathBuf>,
-    /// Longest time between flushes to the file (the loss bound after a crash)
-    #[arg(long, default_value_t = 100)]
-    flush_ms: u64,
-}
 
 /// The drive log beside a recording.
 type DriveLog = drive_log::LogWriter<std::io::BufWriter<std::fs::File>>;
@@ -155,9 +137,9 @@ struct LoggerTask {
 impl Task for LoggerTask {
     const ID: ServiceId = ServiceId::Logger;
     const ABOUT: &'static str = "Records every topic into a Rerun .rrd file";
-    type Args = Args;
+    type Args = LoggerArgs;
 
-    fn start(ctx: &mut Context, args: Args) -> Result<Self> {
+    fn start(ctx: &mut Context, args: LoggerArgs) -> Result<Self> {
         if ctx.args.realtime {
             // Before rerun starts its threads: they inherit the policy.
             service::recorder::yield_to_the_control_path(&ctx.cfg.realtime);
@@ -211,7 +193,11 @@ impl Task for LoggerTask {
             drive,
             logger,
             topics: TopicRecorder::new(&ctx.bus)?,
-            flush_every: Duration::from_millis(args.flush_ms.max(1)),
+            flush_every: Duration::from_millis(
+                args.flush_ms
+                    .unwrap_or(service::args::LoggerArgs::FLUSH_MS)
+                    .max(1),
+            ),
             last_flush: Instant::now(),
             written: telemetry::Written::new(ctx.cfg.rate_hz),
             samples: 0,

@@ -17,6 +17,7 @@ use clap::Parser;
 use msgs::{FaultRequest, ServiceId};
 use onboard::time::Clock;
 use service::Monotonic;
+use service::args::{CommonArgs, LoggerArgs};
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -124,18 +125,22 @@ fn supervise(
     } else {
         None
     };
-    let common: Vec<String> = vec![
-        "--config".into(),
-        config.display().to_string(),
-        "--prefix".into(),
-        prefix.clone(),
-        "--realtime".into(),
-    ];
+    let common = CommonArgs {
+        config: config.into(),
+        prefix: prefix.clone(),
+        realtime: true,
+        ..CommonArgs::default()
+    }
+    .to_args();
     let rotate_dir = chair.recording.directory.clone();
     let start_args = move |id: ServiceId, _generation: u32| -> Vec<String> {
         if id == ServiceId::Logger {
             // Rotating recordings of every drive (chair.toml [recording]).
-            vec!["--rotate-dir".into(), rotate_dir.clone()]
+            LoggerArgs {
+                rotate_dir: Some(rotate_dir.clone().into()),
+                ..LoggerArgs::default()
+            }
+            .to_args()
         } else {
             Vec::new()
         }

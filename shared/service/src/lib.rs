@@ -4,6 +4,7 @@
 //! runs ([`Task`], [`task::main`]): a service is then its ports and a short
 //! cycle around the physics core.
 
+pub mod args;
 pub mod clock;
 pub mod cycle_log;
 pub mod deadline;
@@ -14,6 +15,7 @@ pub mod realtime;
 pub mod recorder;
 pub mod task;
 
+pub use args::CommonArgs;
 pub use clock::Monotonic;
 pub use deadline::{ControllerDeadlines, InputBudget};
 pub use task::{Flow, Task};
@@ -23,7 +25,6 @@ use bus::{Bus, BusConfig, Publisher, topics};
 use chair_config::{ChairConfig, ConfigDir, Override, ScenarioFile};
 pub use msgs::ServiceId;
 use msgs::{Header, Health, Message};
-use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
@@ -100,35 +101,6 @@ pub mod state {
     pub const STOPPING: u8 = 3;
     /// io only: the scenario's last tick has gone out.
     pub const DONE: u8 = 4;
-}
-
-/// The command line every service takes (the launcher passes the same to all).
-#[derive(clap::Args, Debug, Clone)]
-pub struct CommonArgs {
-    /// Folder with chair.toml, iceoryx2.toml and scenarios/
-    #[arg(long, value_name = "DIR")]
-    pub config: PathBuf,
-    /// Scenario (simulation); omit on the chair's hardware
-    #[arg(long)]
-    pub scenario: Option<String>,
-    /// Override a configuration key (repeatable), validated like the file
-    #[arg(long = "set", value_name = "KEY=VALUE", value_parser = parse_override)]
-    pub set: Vec<Override>,
-    /// Prefix of every iceoryx2 service name of this run
-    #[arg(long, default_value = "chair")]
-    pub prefix: String,
-    /// Real time (SYNC on absolute deadlines); without it, lockstep
-    #[arg(long)]
-    pub realtime: bool,
-    /// Write each cycle's event instants here (CSV) and this process's CPU,
-    /// memory and context switches to FILE.proc.json on exit (chair-bench)
-    #[arg(long, value_name = "FILE")]
-    pub cycle_log: Option<PathBuf>,
-}
-
-fn parse_override(s: &str) -> Result<Override, String> {
-    s.parse()
-        .map_err(|e: chair_config::ConfigError| e.to_string())
 }
 
 /// The bus transport chair.toml asks for.

@@ -5,6 +5,7 @@
 //! instant it drained it (CLOCK_MONOTONIC, or a test's).
 
 use msgs::ServiceId;
+use service::args::{ControllerArgs, IoArgs};
 use service::recorder::Sample;
 use std::collections::VecDeque;
 use std::time::Duration;
@@ -117,12 +118,16 @@ impl Watch {
                 let first = self.newest.map_or(0, |(t, at)| {
                     t + 1 + (now_ns.saturating_sub(at) as f64 * 1e-9 / period_s) as u64
                 });
-                vec!["--first-tick".into(), first.to_string()]
+                IoArgs {
+                    first_tick: Some(first),
+                    ..IoArgs::default()
+                }
+                .to_args()
             }
-            ServiceId::Controller if generation > 1 => self
-                .last_phi
-                .map(|[m, k, mu]| vec!["--resume-phi".into(), format!("{m},{k},{mu}")])
-                .unwrap_or_default(),
+            ServiceId::Controller if generation > 1 => ControllerArgs {
+                resume_phi: self.last_phi,
+            }
+            .to_args(),
             _ => Vec::new(),
         }
     }

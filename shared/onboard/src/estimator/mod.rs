@@ -8,6 +8,7 @@ pub mod calibration;
 mod kalman;
 mod odometry;
 mod pitch;
+mod readings;
 mod rim_jump;
 mod slope;
 mod wheel_scale;
@@ -22,6 +23,7 @@ use crate::dynamics::{WheelGrade, caster_load_n, lift_moment_nm};
 use crate::lti::LtiError;
 use crate::params::{ChairParams, EstimatorMode, OnboardParams};
 use msgs::{Estimate, EstimateFlags, Header, Message, SensorSample, SensorStatus};
+use readings::{Inclinometers, LastGood, StuckDetector};
 
 /// After the warm-up the slope filter may still be settling from a restart
 /// of a rolling chair: seen 0.5 s beyond it after corrupted encoder frames,
@@ -32,64 +34,21 @@ const PITCH_SETTLE_S: f64 = 1.0;
 /// A rim torque read well again is trusted after this long (`TORQUE_FAULT`).
 const TORQUE_FAULT_HOLD_S: f64 = 0.5;
 
-/// Counts how long a reading has stayed bit-identical. A live sensor whose
-/// noise exceeds its resolution step never repeats itself for long; a stuck one
-/// (frozen electronics, a dead ADC) repeats forever.
-#[derive(Debug, Clone, Copy, Default)]
-struct StuckDetector {
-    last: Option<f64>,
-    repeats: u32,
-}
-
-impl StuckDetector {
-    /// Returns true once the reading has repeated more than `limit` times.
-    fn update(&mut self, v: f64, present: bool, limit: u32) -> bool {
-        if !present {
-            return false;
-        }
-        if self.last == Some(v) {
-            self.repeats = self.repeats.saturating_add(1);
-        } else {
-            self.repeats = 0;
-        }
-        self.last = Some(v);
-        self.repeats > limit
-    }
-}
-
-/// The last good value of a reading, substituted when the current one is bad.
-#[derive(Debug, Clone, Copy, Default)]
-struct LastGood {
-    value: f64,
-    /// Periods since the last good reading (0: none yet).
-    periods_since: u64,
-    seen: bool,
-}
-
-impl LastGood {
-    /// Returns the value to use and whether the reading was good: present,
-    /// finite, within `range` and at most `max_step` per period away from
-    /// the last good one.
-    fn take(
-        &mut self,
-        v: f64,
-        present: bool,
-        range: f64,
-        max_step: f64,
-        periods: u64,
-    ) -> (f64, bool) {
-        self.periods_since = self.periods_since.saturating_add(periods);
-        let reachable = !self.seen
-            || (v - self.value).abs() <= max_step * self.periods_since.min(1 << 20) as f64;
-        if present && v.is_finite() && v.abs() < range && reachable {
-            self.value = v;
-            self.periods_since = 0;
-            self.seen = true;
-            (v, true)
-        } else {
-            (self.value, false)
-        }
-    }
+/// What `road_and_pitch` is told of a tick.
+struct PitchInput {
+    slope_rad: f64,
+    position_m: f64,
+    yaw_rad: f64,
+    speed_mps: f64,
+    /// The encoders' acceleration (scaled).
+    accel_enc_mps2: f64,
+    tau_h_total_nm: f64,
+    /// The rims' and the drives' torque on the wheels.
+    tau_total_nm: f64,
+    /// The slope's inputs (encoders, inclinometers) present and plausible.
+    inputs_trusted: bool,
+    /// The filters' transient after a (re)start or a bad input.
+    settling: bool,
 }
 
 pub struct Estimator {
@@ -375,67 +334,17 @@ impl Estimator {
             lifted,
             landed,
             ..
-        } = {
-            // By the road as last told and this tick's speed: the hands
-            // alone lift the front (the motors never do, by the anti-tip
-            // rule).
-            let road = self.road_pitch.road_rad().unwrap_or(slope);
-            if caster_load_n(
-                &self.chair,
-                self.chair.setup.com_ahead_of_axle_m,
-                road,
-                v,
-                tau_h_total,
-            ) < 0.0
-            {
-                self.road_pitch.expect_lift(v);
-            }
-            // The torque on the wheels, the drives' with the rims': could
-            // it have lifted the front lately, could it hold it up now at
-            // the pitch seen, were the setup as far behind the measured
-            // one as it may be?
-            let tau_total = tau_h_total + s.tau_m_left_nm + s.tau_m_right_nm;
-            self.recent_torque_nm[self.recent_next] = tau_total;
-            self.recent_next = (self.recent_next + 1) % self.recent_torque_nm.len();
-            let lately = self
-                .recent_torque_nm
-                .iter()
-                .copied()
-                .fold(f64::NEG_INFINITY, f64::max);
-            let d = self.setup_low_m;
-            let pitch_seen = (slope - road).max(0.0);
-            // Within the anti-tip margin of it counts (the chair's own
-            // acceleration and the model's error; a torque not known is
-            // one that could lift and hold it).
-            let near = -self.lift_margin_nm;
-            let torque = if tau_total.is_finite() && lately.is_finite() {
-                LiftTorque {
-                    could_lift: lift_moment_nm(&self.chair, d, road, 0.0, v, lately) >= near,
-                    holds: lift_moment_nm(&self.chair, d, road, pitch_seen, v, tau_total) >= near,
-                }
-            } else {
-                LiftTorque::ANY
-            };
-            // The grade the rear wheels roll on by eq. (2): rolling back
-            // they meet a new grade before the frame does, so the road is
-            // never above it (a lift at a ramp's foot, rolling back onto
-            // the level, reads as a steeper ramp otherwise).
-            // (Its rolling friction is weighed as on the level: the
-            // slope is what is being told.)
-            let rear = self
-                .rear_grade
-                .step(
-                    &self.chair,
-                    tau_total,
-                    v,
-                    a_enc,
-                    1.0,
-                    !slope_inputs_bad && !settling,
-                )
-                .filter(|_| v < -REAR_GRADE_BACK_MPS)
-                .map(f64::asin);
-            self.road_pitch.step(slope, x, yaw, settling, torque, rear)
-        };
+        } = self.road_and_pitch(&PitchInput {
+            slope_rad: slope,
+            position_m: x,
+            yaw_rad: yaw,
+            speed_mps: v,
+            accel_enc_mps2: a_enc,
+            tau_h_total_nm: tau_h_total,
+            tau_total_nm: tau_h_total + s.tau_m_left_nm + s.tau_m_right_nm,
+            inputs_trusted: !slope_inputs_bad,
+            settling,
+        });
         flags.set(EstimateFlags::CASTER_LIFT, lifted);
         flags.set(EstimateFlags::CASTER_LANDED, landed);
 
@@ -456,95 +365,77 @@ impl Estimator {
         }
     }
 
-    /// Judges this sample's torque and inclinometer readings (present, in
-    /// range, a step a sensor can make, not stuck) and flags what is wrong.
-    fn assess_readings(
-        &mut self,
-        s: &SensorSample,
-        periods: u64,
-        flags: &mut EstimateFlags,
-    ) -> Inclinometers {
-        let st = s.status;
-        let step = self.incl_max_step_rad;
-        let (y1, ok1) = self.last_incl[0].take(
-            s.incl1_rad,
-            st.contains(SensorStatus::INCL1),
-            self.incl_range_rad,
-            step,
-            periods,
-        );
-        let (y2, ok2) = self.last_incl[1].take(
-            s.incl2_rad,
-            st.contains(SensorStatus::INCL2),
-            self.incl_range_rad,
-            step,
-            periods,
-        );
-        // A push-rim torque may change as fast as a hand grips.
-        let (tau_l, okl) = self.last_torque[0].take(
-            s.tau_h_left_nm,
-            st.contains(SensorStatus::TORQUE_LEFT),
-            self.torque_range_nm,
-            f64::INFINITY,
-            periods,
-        );
-        let (tau_r, okr) = self.last_torque[1].take(
-            s.tau_h_right_nm,
-            st.contains(SensorStatus::TORQUE_RIGHT),
-            self.torque_range_nm,
-            f64::INFINITY,
-            periods,
-        );
-        let n = self.stuck_ticks;
-        let stuck1 = self.incl_stuck[0].update(s.incl1_rad, st.contains(SensorStatus::INCL1), n);
-        let stuck2 = self.incl_stuck[1].update(s.incl2_rad, st.contains(SensorStatus::INCL2), n);
-        let ok1 = ok1 && !stuck1;
-        let ok2 = ok2 && !stuck2;
-        let torque_stuck = [
-            (s.tau_h_left_nm, SensorStatus::TORQUE_LEFT),
-            (s.tau_h_right_nm, SensorStatus::TORQUE_RIGHT),
-        ]
-        .iter()
-        .zip(&mut self.torque_stuck)
-        .fold(false, |any, ((v, bit), d)| {
-            d.update(*v, st.contains(*bit), n) || any
-        });
-        flags.set(EstimateFlags::TORQUE_STUCK, torque_stuck);
-        // A rim torque missing, out of range or stuck: the hands are unknown
-        // until it has read well for `TORQUE_FAULT_HOLD_S` (a corrupted frame
-        // every few ticks is one fault: the safe stop came and went with
-        // each, and its brake jolted an active setup's front up).
-        // (A reading missing is not ok.)
-        // A rim torque that jumps further than a hand moves it (a bias, a
-        // stuck value, noise): distrusted until it reads at rest again.
-        // (Across skipped ticks, as far as a hand could move it meanwhile.)
-        let max_step = self.rim_jump_max_step_nm * periods.min(1 << 20) as f64;
-        let at_rest_ticks = self.torque_fault_hold_ticks;
-        let [jump_l, jump_r] = &mut self.rim_jump;
-        let jumped = jump_l.update(okl.then_some(tau_l), max_step, at_rest_ticks)
-            | jump_r.update(okr.then_some(tau_r), max_step, at_rest_ticks);
-        let torque_bad = !okl || !okr || torque_stuck || jumped;
-        self.torque_fault_ticks = if torque_bad {
-            self.torque_fault_hold_ticks
-        } else {
-            self.torque_fault_ticks.saturating_sub(1)
-        };
-        flags.set(EstimateFlags::TORQUE_FAULT, self.torque_fault_ticks > 0);
-        let encoders = SensorStatus::ENCODER_LEFT | SensorStatus::ENCODER_RIGHT;
-        let incl_present = st.intersects(SensorStatus::INCL1 | SensorStatus::INCL2);
-        flags.set(
-            EstimateFlags::INPUT_MISSING,
-            !st.contains(encoders) || !incl_present,
-        );
-        // No usable inclinometer at all (an encoder's jump: `odometry_step`).
-        flags.set(EstimateFlags::IMPLAUSIBLE, incl_present && !ok1 && !ok2);
-        // One inclinometer lost: the other carries on alone (degraded).
-        flags.set(EstimateFlags::INCL_LOST, ok1 != ok2);
-        Inclinometers {
-            y: [y1 - self.incl_offset_rad[0], y2 - self.incl_offset_rad[1]],
-            ok: [ok1, ok2],
-            tau_h_total: tau_l + tau_r,
+    /// The road and the frame's pitch told apart (`road_pitch`), with
+    /// what could lift the front: the hands alone by the road as last told
+    /// (the motors never do, by the anti-tip rule), the torque on the
+    /// wheels lately and now, and the grade the rear wheels roll on.
+    fn road_and_pitch(&mut self, i: &PitchInput) -> RoadAndPitch {
+        // By the road as last told and this tick's speed: the hands
+        // alone lift the front (the motors never do, by the anti-tip
+        // rule).
+        let road = self.road_pitch.road_rad().unwrap_or(i.slope_rad);
+        if caster_load_n(
+            &self.chair,
+            self.chair.setup.com_ahead_of_axle_m,
+            road,
+            i.speed_mps,
+            i.tau_h_total_nm,
+        ) < 0.0
+        {
+            self.road_pitch.expect_lift(i.speed_mps);
         }
+        // The torque on the wheels, the drives' with the rims': could
+        // it have lifted the front lately, could it hold it up now at
+        // the pitch seen, were the setup as far behind the measured
+        // one as it may be?
+        let (tau_total, v) = (i.tau_total_nm, i.speed_mps);
+        self.recent_torque_nm[self.recent_next] = tau_total;
+        self.recent_next = (self.recent_next + 1) % self.recent_torque_nm.len();
+        let lately = self
+            .recent_torque_nm
+            .iter()
+            .copied()
+            .fold(f64::NEG_INFINITY, f64::max);
+        let d = self.setup_low_m;
+        let pitch_seen = (i.slope_rad - road).max(0.0);
+        // Within the anti-tip margin of it counts (the chair's own
+        // acceleration and the model's error; a torque not known is
+        // one that could lift and hold it).
+        let near = -self.lift_margin_nm;
+        let torque = if tau_total.is_finite() && lately.is_finite() {
+            LiftTorque {
+                could_lift: lift_moment_nm(&self.chair, d, road, 0.0, v, lately) >= near,
+                holds: lift_moment_nm(&self.chair, d, road, pitch_seen, v, tau_total) >= near,
+            }
+        } else {
+            LiftTorque::ANY
+        };
+        // The grade the rear wheels roll on by eq. (2): rolling back
+        // they meet a new grade before the frame does, so the road is
+        // never above it (a lift at a ramp's foot, rolling back onto
+        // the level, reads as a steeper ramp otherwise).
+        // (Its rolling friction is weighed as on the level: the
+        // slope is what is being told.)
+        let rear = self
+            .rear_grade
+            .step(
+                &self.chair,
+                tau_total,
+                v,
+                i.accel_enc_mps2,
+                1.0,
+                i.inputs_trusted && !i.settling,
+            )
+            .filter(|_| v < -REAR_GRADE_BACK_MPS)
+            .map(f64::asin);
+        self.road_pitch.step(
+            i.slope_rad,
+            i.position_m,
+            i.yaw_rad,
+            i.settling,
+            torque,
+            rear,
+        )
     }
 
     /// The wheels' counters this sample: used when present and plausible.
@@ -660,15 +551,6 @@ impl Estimator {
 /// acceleration the brake's and the motors' steps). Forwards the casters
 /// meet a grade first and the frame leads the rear wheels.
 const REAR_GRADE_BACK_MPS: f64 = 0.3;
-
-/// The inclinometers' readings to use (the last good one where this one is
-/// bad) and whether each was good.
-struct Inclinometers {
-    y: [f64; 2],
-    ok: [bool; 2],
-    /// The hands' torque (the last good readings), for the pitch.
-    tau_h_total: f64,
-}
 
 /// This sample's wheel odometry.
 struct Wheels {
