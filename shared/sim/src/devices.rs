@@ -199,143 +199,155 @@ impl SimulatedChair {
         };
         match sig {
             Signal::Time { tick } => self.time_tick = Some(tick),
-            Signal::Sync { counter } => {
-                // The tick: the TIME object's where io sent one (after a
-                // gap), else the counter's step from the last SYNC (one
-                // step where SYNCs carry no counter).
-                let overflow = u64::from(self.codec.sync_overflow());
-                let tick = match (self.time_tick.take(), self.last_tick) {
-                    (Some(t), _) => t,
-                    (None, Some((last, _))) if overflow == 0 => last + 1,
-                    (None, Some((last, c))) => {
-                        last + (u64::from(counter) + overflow - u64::from(c) - 1) % overflow + 1
-                    }
-                    (None, None) => u64::from(counter).saturating_sub(1),
-                };
-                self.commands.on_sync();
-                if let Some((last, _)) = self.last_tick {
-                    // Bounded, so a corrupted TIME cannot stall the bus.
-                    for skipped in last + 1..tick.min(last + 1 + MAX_CATCH_UP_TICKS) {
-                        self.advance();
-                        truth(self.plant.truth_message(skipped, skipped * self.period_ns));
-                    }
-                    self.advance();
-                }
-                self.last_tick = Some((tick, counter));
-                let stamp_ns = tick * self.period_ns;
-                let t_s = tick as f64 * self.t_s;
-                // `bus-off`: io's controller leaves the bus, its error frame
-                // first; the devices' frames do not reach it until the
-                // controller restarts (its error frame).
-                let bus_off = self.faults.bus_off(t_s);
-                if bus_off != self.bus_off {
-                    self.bus_off = bus_off;
-                    reply(if bus_off {
-                        can::error_frame::ControllerEvent::BusOff.frame()
-                    } else {
-                        can::error_frame::ControllerEvent::Restarted.frame()
-                    });
-                }
-                let mut gated = |f: CanFrame| {
-                    if !bus_off {
-                        reply(f)
-                    }
-                };
-                let reply: &mut dyn FnMut(CanFrame) = &mut gated;
-                let mut sample = self.sensors.sample(tick, stamp_ns, &self.plant);
-                self.faults.on_readings(t_s, &mut sample);
-                // A device's own faults first: a drive's emergency goes
-                // out before the status PDO that says Fault.
-                self.nodes.apply_faults(&mut self.faults, t_s, reply);
-                let drives = [0, 1].map(|i| DriveStatus {
-                    statusword: self.nodes.statusword(i),
-                    torque_nm: self.applied_nm[i],
-                });
-                self.frames.clear();
-                // Only operational devices send their process data.
-                let sending = {
-                    let [t, d, n] = [
-                        self.nodes.torque_operational(),
-                        self.nodes.drive_operational(),
-                        self.nodes.incl_operational(),
-                    ];
-                    [t[0], t[1], d[0], d[1], n[0], n[1]]
-                };
-                self.frames.extend(
-                    sensor_frames(&self.codec, &sample, drives, &mut self.errors)
-                        .into_iter()
-                        .zip(sending)
-                        .filter_map(|(f, on)| f.filter(|_| on)),
-                );
-                if !self.faults.is_empty() {
-                    let torque = self.codec.torque_cob_ids();
-                    let drive = self.codec.drive_status_cob_ids();
-                    let incl = self.codec.incl_cob_ids();
-                    let id_of = |r: SensorReading| match r {
-                        SensorReading::TorqueLeft => torque[0],
-                        SensorReading::TorqueRight => torque[1],
-                        SensorReading::EncoderLeft => drive[0],
-                        SensorReading::EncoderRight => drive[1],
-                        SensorReading::Incl1 => incl[0],
-                        SensorReading::Incl2 => incl[1],
-                    };
-                    self.faults.on_frames(t_s, &mut self.frames, &id_of);
-                }
-                for frame in self.frames.drain(..) {
+            Signal::Sync { counter } => self.on_sync(counter, reply, truth),
+            other => self.on_command(other, reply),
+        }
+    }
+
+    /// A SYNC: the skipped periods and this one advanced, the devices'
+    /// cycle sent.
+    fn on_sync(
+        &mut self,
+        counter: u8,
+        reply: &mut dyn FnMut(CanFrame),
+        truth: &mut dyn FnMut(PlantTruth),
+    ) {
+        // The tick: the TIME object's where io sent one (after a
+        // gap), else the counter's step from the last SYNC (one
+        // step where SYNCs carry no counter).
+        let overflow = u64::from(self.codec.sync_overflow());
+        let tick = match (self.time_tick.take(), self.last_tick) {
+            (Some(t), _) => t,
+            (None, Some((last, _))) if overflow == 0 => last + 1,
+            (None, Some((last, c))) => {
+                last + (u64::from(counter) + overflow - u64::from(c) - 1) % overflow + 1
+            }
+            (None, None) => u64::from(counter).saturating_sub(1),
+        };
+        self.commands.on_sync();
+        if let Some((last, _)) = self.last_tick {
+            // Bounded, so a corrupted TIME cannot stall the bus.
+            for skipped in last + 1..tick.min(last + 1 + MAX_CATCH_UP_TICKS) {
+                self.advance();
+                truth(self.plant.truth_message(skipped, skipped * self.period_ns));
+            }
+            self.advance();
+        }
+        self.last_tick = Some((tick, counter));
+        let stamp_ns = tick * self.period_ns;
+        let t_s = tick as f64 * self.t_s;
+        // `bus-off`: io's controller leaves the bus, its error frame
+        // first; the devices' frames do not reach it until the
+        // controller restarts (its error frame).
+        let bus_off = self.faults.bus_off(t_s);
+        if bus_off != self.bus_off {
+            self.bus_off = bus_off;
+            reply(if bus_off {
+                can::error_frame::ControllerEvent::BusOff.frame()
+            } else {
+                can::error_frame::ControllerEvent::Restarted.frame()
+            });
+        }
+        let mut gated = |f: CanFrame| {
+            if !bus_off {
+                reply(f)
+            }
+        };
+        let reply: &mut dyn FnMut(CanFrame) = &mut gated;
+        let mut sample = self.sensors.sample(tick, stamp_ns, &self.plant);
+        self.faults.on_readings(t_s, &mut sample);
+        // A device's own faults first: a drive's emergency goes
+        // out before the status PDO that says Fault.
+        self.nodes.apply_faults(&mut self.faults, t_s, reply);
+        let drives = [0, 1].map(|i| DriveStatus {
+            statusword: self.nodes.statusword(i),
+            torque_nm: self.applied_nm[i],
+        });
+        self.frames.clear();
+        // Only operational devices send their process data.
+        let sending = {
+            let [t, d, n] = [
+                self.nodes.torque_operational(),
+                self.nodes.drive_operational(),
+                self.nodes.incl_operational(),
+            ];
+            [t[0], t[1], d[0], d[1], n[0], n[1]]
+        };
+        self.frames.extend(
+            sensor_frames(&self.codec, &sample, drives, &mut self.errors)
+                .into_iter()
+                .zip(sending)
+                .filter_map(|(f, on)| f.filter(|_| on)),
+        );
+        if !self.faults.is_empty() {
+            let torque = self.codec.torque_cob_ids();
+            let drive = self.codec.drive_status_cob_ids();
+            let incl = self.codec.incl_cob_ids();
+            let id_of = |r: SensorReading| match r {
+                SensorReading::TorqueLeft => torque[0],
+                SensorReading::TorqueRight => torque[1],
+                SensorReading::EncoderLeft => drive[0],
+                SensorReading::EncoderRight => drive[1],
+                SensorReading::Incl1 => incl[0],
+                SensorReading::Incl2 => incl[1],
+            };
+            self.faults.on_frames(t_s, &mut self.frames, &id_of);
+        }
+        for frame in self.frames.drain(..) {
+            reply(frame);
+        }
+        // The drives' velocity, every n-th SYNC (counts/s over the
+        // last period, as their encoders saw it).
+        let counts = [sample.encoder_left_counts, sample.encoder_right_counts];
+        let per_s = |i: usize| {
+            let last = self.last_counts.unwrap_or(counts)[i];
+            (f64::from(counts[i].wrapping_sub(last)) / self.t_s).round() as i32
+        };
+        let velocity = [per_s(0), per_s(1)];
+        self.last_counts = Some(counts);
+        if self.codec.velocity_due(counter) {
+            let on = self.nodes.drive_operational();
+            for (s, on) in [
+                Signal::VelocityLeft {
+                    counts_per_s: velocity[0],
+                },
+                Signal::VelocityRight {
+                    counts_per_s: velocity[1],
+                },
+            ]
+            .into_iter()
+            .zip(on)
+            {
+                if let (true, Ok(frame)) = (on, self.codec.encode(&s)) {
                     reply(frame);
                 }
-                // The drives' velocity, every n-th SYNC (counts/s over the
-                // last period, as their encoders saw it).
-                let counts = [sample.encoder_left_counts, sample.encoder_right_counts];
-                let per_s = |i: usize| {
-                    let last = self.last_counts.unwrap_or(counts)[i];
-                    (f64::from(counts[i].wrapping_sub(last)) / self.t_s).round() as i32
-                };
-                let velocity = [per_s(0), per_s(1)];
-                self.last_counts = Some(counts);
-                if self.codec.velocity_due(counter) {
-                    let on = self.nodes.drive_operational();
-                    for (s, on) in [
-                        Signal::VelocityLeft {
-                            counts_per_s: velocity[0],
-                        },
-                        Signal::VelocityRight {
-                            counts_per_s: velocity[1],
-                        },
-                    ]
-                    .into_iter()
-                    .zip(on)
-                    {
-                        if let (true, Ok(frame)) = (on, self.codec.encode(&s)) {
-                            reply(frame);
-                        }
-                    }
-                }
-                self.nodes.poll(t_s, reply);
-                truth(self.plant.truth_message(tick, stamp_ns));
             }
-            other => {
-                // Each device takes its own command PDO: a drive's
-                // controlword moves its state machine only while it is
-                // operational, and what a device that is not operational
-                // would have done is decided in `advance` (no torque from
-                // a drive that is not enabled, a brake that is not
-                // operational holds), so one dead device does not keep the
-                // others' commands from being whole (the brake's above all).
-                if let Signal::CommandLeft { controlword, .. }
-                | Signal::CommandRight { controlword, .. } = other
-                {
-                    let side = usize::from(matches!(other, Signal::CommandRight { .. }));
-                    if self.nodes.drive_operational()[side] {
-                        self.nodes.controlword(side, controlword, reply);
-                    }
-                }
-                if self.commands.accept(&other)
-                    && let Some(c) = self.commands.take()
-                {
-                    self.driver.command(c);
-                }
+        }
+        self.nodes.poll(t_s, reply);
+        truth(self.plant.truth_message(tick, stamp_ns));
+    }
+
+    /// A command PDO (or the brake's): each device takes its own.
+    fn on_command(&mut self, other: Signal, reply: &mut dyn FnMut(CanFrame)) {
+        // Each device takes its own command PDO: a drive's
+        // controlword moves its state machine only while it is
+        // operational, and what a device that is not operational
+        // would have done is decided in `advance` (no torque from
+        // a drive that is not enabled, a brake that is not
+        // operational holds), so one dead device does not keep the
+        // others' commands from being whole (the brake's above all).
+        if let Signal::CommandLeft { controlword, .. } | Signal::CommandRight { controlword, .. } =
+            other
+        {
+            let side = usize::from(matches!(other, Signal::CommandRight { .. }));
+            if self.nodes.drive_operational()[side] {
+                self.nodes.controlword(side, controlword, reply);
             }
+        }
+        if self.commands.accept(&other)
+            && let Some(c) = self.commands.take()
+        {
+            self.driver.command(c);
         }
     }
 

@@ -81,8 +81,23 @@ pub fn machine() -> String {
 }
 
 pub fn to_markdown(cases: &[Case], floors: &[Floor], lockstep: &[Lockstep], o: &Options) -> String {
-    use std::fmt::Write;
     let mut s = String::new();
+    header(&mut s, o);
+    e2e_table(&mut s, cases);
+    ratio_table(&mut s, cases);
+    floor_table(&mut s, cases, floors);
+    knees(&mut s, cases, o);
+    hop_table(&mut s, cases);
+    against_one_hop(&mut s, cases, o);
+    cost_table(&mut s, cases);
+    lockstep_table(&mut s, lockstep, o);
+    miss_causes(&mut s, cases);
+    s
+}
+
+/// The run's machine, scenario and configuration.
+fn header(s: &mut String, o: &Options) {
+    use std::fmt::Write;
     let _ = writeln!(s, "Machine: {}\n", machine());
     let _ = writeln!(
         s,
@@ -99,6 +114,11 @@ pub fn to_markdown(cases: &[Case], floors: &[Floor], lockstep: &[Lockstep], o: &
     if !o.set.is_empty() {
         let _ = writeln!(s, "Set in every run: `{}`.\n", o.set.join("`, `"));
     }
+}
+
+/// Each case's end-to-end latency and misses.
+fn e2e_table(s: &mut String, cases: &[Case]) {
+    use std::fmt::Write;
     let _ = writeln!(
         s,
         "End to end, SYNC sent to motor frames sent (us); onboard: less the plant's step; onboard misses: \
@@ -137,8 +157,11 @@ pub fn to_markdown(cases: &[Case], floors: &[Floor], lockstep: &[Lockstep], o: &
             us(&c.jitter_ns, 0.99)
         );
     }
-    ratio_table(&mut s, cases);
-    floor_table(&mut s, cases, floors);
+}
+
+/// The highest rate each chain kept its deadlines at.
+fn knees(s: &mut String, cases: &[Case], o: &Options) {
+    use std::fmt::Write;
     for t in &o.chains {
         match knee(cases, t, o.knee_miss_fraction) {
             Some(r) => {
@@ -157,6 +180,11 @@ pub fn to_markdown(cases: &[Case], floors: &[Floor], lockstep: &[Lockstep], o: &
             }
         }
     }
+}
+
+/// Each hop's latency per case.
+fn hop_table(s: &mut String, cases: &[Case]) {
+    use std::fmt::Write;
     let _ = writeln!(s, "\nPer hop, p50 / p99 (us):\n");
     let _ = write!(s, "| hop |");
     for c in cases {
@@ -176,6 +204,11 @@ pub fn to_markdown(cases: &[Case], floors: &[Floor], lockstep: &[Lockstep], o: &
         }
         let _ = writeln!(s);
     }
+}
+
+/// The chain against the one-hop ping-pong of this run.
+fn against_one_hop(s: &mut String, cases: &[Case], o: &Options) {
+    use std::fmt::Write;
     if !o.one_hop_p99_us.is_empty() {
         let _ = writeln!(
             s,
@@ -204,6 +237,11 @@ pub fn to_markdown(cases: &[Case], floors: &[Floor], lockstep: &[Lockstep], o: &
             }
         }
     }
+}
+
+/// Each service's CPU, memory and context switches per case.
+fn cost_table(s: &mut String, cases: &[Case]) {
+    use std::fmt::Write;
     let _ = writeln!(
         s,
         "\nCost per service (mean over runs; CPU in % of one core, RSS at the end, context switches per second):\n"
@@ -239,6 +277,11 @@ pub fn to_markdown(cases: &[Case], floors: &[Floor], lockstep: &[Lockstep], o: &
             c.label()
         );
     }
+}
+
+/// How much faster than real time the lockstep set ran.
+fn lockstep_table(s: &mut String, lockstep: &[Lockstep], o: &Options) {
+    use std::fmt::Write;
     if !lockstep.is_empty() {
         let _ = writeln!(
             s,
@@ -259,6 +302,11 @@ pub fn to_markdown(cases: &[Case], floors: &[Floor], lockstep: &[Lockstep], o: &
             );
         }
     }
+}
+
+/// What took longest in the cycles that missed.
+fn miss_causes(s: &mut String, cases: &[Case]) {
+    use std::fmt::Write;
     let causes: Vec<&Case> = cases.iter().filter(|c| c.misses > 0).collect();
     if !causes.is_empty() {
         let _ = writeln!(
@@ -274,7 +322,6 @@ pub fn to_markdown(cases: &[Case], floors: &[Floor], lockstep: &[Lockstep], o: &
             let _ = writeln!(s, "- {}: {}", c.label(), list.join(", "));
         }
     }
-    s
 }
 
 /// The end-to-end latency CDF of every case, log time axis.
