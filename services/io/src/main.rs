@@ -140,8 +140,6 @@ impl Task for IoTask {
 impl CanCycle {
     fn start(ctx: &mut Context, args: &IoArgs) -> Result<Self> {
         let realtime = ctx.args.realtime;
-        let period_ns = (ctx.cfg.period_s() * 1e9).round() as u64;
-        let period = Duration::from_nanos(period_ns);
         let ticks = match args.ticks {
             Some(n) => Some(n),
             None => ctx.run_ticks()?,
@@ -159,20 +157,7 @@ impl CanCycle {
         // Read by recorders only: published without waking anyone.
         let timing = ctx.bus.publisher::<CycleTiming>(&topics::TIMING)?;
         let cfg = &ctx.cfg;
-        let lockstep_budget = Duration::from_secs_f64(cfg.supervision.lockstep_budget_ms * 1e-3);
-        let params = IoParams {
-            period_ns,
-            realtime,
-            sensor_window_fraction: cfg.can.sensor_window_fraction,
-            healthy_wait: if realtime { period } else { lockstep_budget },
-            lost_wait: period,
-            lockstep_gap: lockstep_budget,
-            safety: cfg.safety,
-            metres_per_count: std::f64::consts::TAU * cfg.chair.wheel_radius_m
-                / f64::from(cfg.sensors.encoder.counts_per_rev.max(1)),
-            first_tick: args.first_tick.unwrap_or(0),
-            ticks,
-        };
+        let params = IoParams::of(cfg, realtime, args.first_tick.unwrap_or(0), ticks);
         // Time-triggered: io wakes this long before its SYNC is due and polls
         // the clock until it is (the timer's lateness never delays the SYNC).
         let clock = Monotonic {

@@ -92,6 +92,39 @@ pub struct IoParams {
     pub ticks: Option<u64>,
 }
 
+impl IoParams {
+    /// io's parameters from the chair's configuration: in real time it
+    /// waits a period for its inputs; in lockstep the long budget (a
+    /// healthy run on a busy machine never loses one), and a period once
+    /// inputs are lost, so an outage lasts as long in simulated time as in
+    /// wall time.
+    pub fn of(
+        cfg: &chair_config::ChairConfig,
+        realtime: bool,
+        first_tick: u64,
+        ticks: Option<u64>,
+    ) -> Self {
+        let period_ns = (cfg.period_s() * 1e9).round() as u64;
+        let period = Duration::from_nanos(period_ns);
+        let lockstep_budget = Duration::from_secs_f64(cfg.supervision.lockstep_budget_ms * 1e-3);
+        Self {
+            period_ns,
+            realtime,
+            sensor_window_fraction: cfg.can.sensor_window_fraction,
+            healthy_wait: if realtime { period } else { lockstep_budget },
+            lost_wait: period,
+            lockstep_gap: lockstep_budget,
+            safety: cfg.safety,
+            metres_per_count: cfg
+                .sensors
+                .encoder
+                .metres_per_count(cfg.chair.wheel_radius_m),
+            first_tick,
+            ticks,
+        }
+    }
+}
+
 /// What io counts over its run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct IoCounters {

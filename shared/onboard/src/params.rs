@@ -140,6 +140,13 @@ pub struct EncoderParams {
     pub counts_per_rev: u32,
 }
 
+impl EncoderParams {
+    /// How far the chair rolls per count on wheels of `wheel_radius_m`.
+    pub fn metres_per_count(&self, wheel_radius_m: f64) -> f64 {
+        std::f64::consts::TAU * wheel_radius_m / f64::from(self.counts_per_rev.max(1))
+    }
+}
+
 /// One inclinometer: `y = G_th(s) th + G_A(s) x''` plus noise, bias and quantisation.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -169,7 +169,6 @@ pub fn run(
 ) -> Result<SimRun, SimError> {
     let mut cfg = cfg.clone();
     cfg.control.mode = mode;
-    let period_ns = (cfg.period_s() * 1e9).round() as u64;
     let ticks = ticks_of(&cfg, scenario);
     let mut chair = SimulatedChair::new(&cfg, scenario)?;
     let mut bus = InProcessBus {
@@ -184,20 +183,7 @@ pub fn run(
         tick: None,
         command: None,
     };
-    let budget = Duration::from_secs_f64(cfg.supervision.lockstep_budget_ms * 1e-3);
-    let params = IoParams {
-        period_ns,
-        realtime: false,
-        sensor_window_fraction: cfg.can.sensor_window_fraction,
-        healthy_wait: budget,
-        lost_wait: Duration::from_nanos(period_ns),
-        lockstep_gap: budget,
-        safety: cfg.safety,
-        metres_per_count: std::f64::consts::TAU * cfg.chair.wheel_radius_m
-            / f64::from(cfg.sensors.encoder.counts_per_rev.max(1)),
-        first_tick: 0,
-        ticks: Some(ticks),
-    };
+    let params = IoParams::of(&cfg, false, 0, Some(ticks));
     let codec = Codec::new(
         can::shipped_bus(),
         &cfg.can,

@@ -51,8 +51,7 @@ impl Sensors {
     pub fn new(p: &SensorParams, wheel_radius_m: f64, track_width_m: f64, seed: u64) -> Self {
         Self {
             incl: [Incl::new(&p.incl1), Incl::new(&p.incl2)],
-            metres_per_count: std::f64::consts::TAU * wheel_radius_m
-                / f64::from(p.encoder.counts_per_rev.max(1)),
+            metres_per_count: p.encoder.metres_per_count(wheel_radius_m),
             track_width_m,
             p: p.clone(),
             rng: ChaCha8Rng::seed_from_u64(seed),

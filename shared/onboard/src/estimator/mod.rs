@@ -120,8 +120,7 @@ impl Estimator {
         let t_s = cfg.period_s();
         let e = &cfg.estimator;
         let s = &cfg.sensors;
-        let metres_per_count = std::f64::consts::TAU * cfg.chair.wheel_radius_m
-            / f64::from(s.encoder.counts_per_rev.max(1));
+        let metres_per_count = s.encoder.metres_per_count(cfg.chair.wheel_radius_m);
         // Quantisation noise of one count, as a standard deviation.
         let position_noise = metres_per_count / 12f64.sqrt();
         let two_sensor = if e.mode == EstimatorMode::TwoSensor {

@@ -58,6 +58,38 @@ pub fn evaluate_run(
     evaluate(cfg, &scenario, run)
 }
 
+/// Declares the run's figures once: the struct, and from its fields
+/// `NAMES` (the CSV's columns), `values` and `from_values` (a shard's row
+/// read back) in the fields' order.
+macro_rules! figures {
+    (
+        $(#[$meta:meta])*
+        pub struct $name:ident {
+            $( $(#[$field_meta:meta])* pub $field:ident: f64, )*
+        }
+    ) => {
+        $(#[$meta])*
+        pub struct $name {
+            $( $(#[$field_meta])* pub $field: f64, )*
+        }
+
+        impl $name {
+            pub const NAMES: [&str; [$(stringify!($field)),*].len()] = [$(stringify!($field)),*];
+
+            /// The figures from `values()`' order (a shard's row read back).
+            pub fn from_values(v: &[f64; Self::NAMES.len()]) -> Self {
+                let [$($field),*] = *v;
+                Self { $($field),* }
+            }
+
+            pub fn values(&self) -> [f64; Self::NAMES.len()] {
+                [$(self.$field),*]
+            }
+        }
+    };
+}
+
+figures! {
 /// The figures of one mode's run that the trial compares.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct RunFigures {
@@ -128,43 +160,9 @@ pub struct RunFigures {
     /// acceptance's holdable ramps, issue 33), 0 where not.
     pub holdable_uphill: f64,
 }
+}
 
 impl RunFigures {
-    pub const NAMES: [&str; 32] = [
-        "slope_rmse_deg",
-        "m_err_pct",
-        "k_err_pct",
-        "k_err_nspm",
-        "mu_m_err_pct",
-        "mu_m_identified",
-        "resistance_err_pct",
-        "effort_ratio",
-        "speed_ratio",
-        "limited_share",
-        "effort_ratio_free",
-        "speed_ratio_free",
-        "level_speed_mps",
-        "drift_m",
-        "max_speed_mps",
-        "max_abs_tau_m_nm",
-        "max_pitch_deg",
-        "motor_lift_s",
-        "tip_given_up_nm_s",
-        "invariants_broken",
-        "front_up_s",
-        "brake_lift_s",
-        "tipped",
-        "rollback_m",
-        "descent_m",
-        "descent_max_speed_mps",
-        "steep_slope_s",
-        "safe_stops",
-        "assist_lost_s",
-        "setup_lowered_m",
-        "rollback_past_stop_m",
-        "holdable_uphill",
-    ];
-
     /// NaN where a figure does not apply (parameters of a baseline, a window
     /// too short for the effort ratio, no hands-free episode).
     /// `chair` is the run's own (its sensors' offsets and their zeroing).
@@ -280,81 +278,6 @@ impl RunFigures {
             holdable_uphill: f64::from(u8::from(s.holdable_uphill(chair))),
         }
     }
-
-    /// The figures from `values()`' order (a shard's row read back).
-    pub fn from_values(v: &[f64; Self::NAMES.len()]) -> Self {
-        Self {
-            slope_rmse_deg: v[0],
-            m_err_pct: v[1],
-            k_err_pct: v[2],
-            k_err_nspm: v[3],
-            mu_m_err_pct: v[4],
-            mu_m_identified: v[5],
-            resistance_err_pct: v[6],
-            effort_ratio: v[7],
-            speed_ratio: v[8],
-            limited_share: v[9],
-            effort_ratio_free: v[10],
-            speed_ratio_free: v[11],
-            level_speed_mps: v[12],
-            drift_m: v[13],
-            max_speed_mps: v[14],
-            max_abs_tau_m_nm: v[15],
-            max_pitch_deg: v[16],
-            motor_lift_s: v[17],
-            tip_given_up_nm_s: v[18],
-            invariants_broken: v[19],
-            front_up_s: v[20],
-            brake_lift_s: v[21],
-            tipped: v[22],
-            rollback_m: v[23],
-            descent_m: v[24],
-            descent_max_speed_mps: v[25],
-            steep_slope_s: v[26],
-            safe_stops: v[27],
-            assist_lost_s: v[28],
-            setup_lowered_m: v[29],
-            rollback_past_stop_m: v[30],
-            holdable_uphill: v[31],
-        }
-    }
-
-    pub fn values(&self) -> [f64; Self::NAMES.len()] {
-        [
-            self.slope_rmse_deg,
-            self.m_err_pct,
-            self.k_err_pct,
-            self.k_err_nspm,
-            self.mu_m_err_pct,
-            self.mu_m_identified,
-            self.resistance_err_pct,
-            self.effort_ratio,
-            self.speed_ratio,
-            self.limited_share,
-            self.effort_ratio_free,
-            self.speed_ratio_free,
-            self.level_speed_mps,
-            self.drift_m,
-            self.max_speed_mps,
-            self.max_abs_tau_m_nm,
-            self.max_pitch_deg,
-            self.motor_lift_s,
-            self.tip_given_up_nm_s,
-            self.invariants_broken,
-            self.front_up_s,
-            self.brake_lift_s,
-            self.tipped,
-            self.rollback_m,
-            self.descent_m,
-            self.descent_max_speed_mps,
-            self.steep_slope_s,
-            self.safe_stops,
-            self.assist_lost_s,
-            self.setup_lowered_m,
-            self.rollback_past_stop_m,
-            self.holdable_uphill,
-        ]
-    }
 }
 
 /// p5, p50, p95 and max of the finite values (nearest rank), and how many.
@@ -381,4 +304,22 @@ pub fn spread(values: &[f64]) -> Option<Spread> {
         p95: at(0.95),
         max: v[v.len() - 1],
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::RunFigures;
+
+    #[test]
+    fn a_row_of_figures_reads_back_by_name_and_order() {
+        let v: [f64; RunFigures::NAMES.len()] = std::array::from_fn(|i| i as f64 + 0.5);
+        let f = RunFigures::from_values(&v);
+        assert_eq!(f.values(), v);
+        assert_eq!(f.slope_rmse_deg, 0.5, "the first field, the first column");
+        assert_eq!(f.holdable_uphill, v[v.len() - 1]);
+        let json = serde_json::to_value(f).unwrap();
+        for (name, value) in RunFigures::NAMES.iter().zip(v) {
+            assert_eq!(json[name], value, "{name}");
+        }
+    }
 }
