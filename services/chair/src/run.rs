@@ -59,19 +59,7 @@ pub struct RunOptions<'a> {
 /// Before any run: termination signals set the returned flag, iceoryx2 uses
 /// the shipped config, and what dead processes left is cleaned.
 pub fn prepare(dir: &ConfigDir) -> Result<Arc<AtomicBool>> {
-    let stop = Arc::new(AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(sig, Arc::clone(&stop))?;
-    }
-    let iox = dir.0.join("iceoryx2.toml");
-    if iox.exists() {
-        bus::use_iceoryx2_config(&iox)?;
-    }
-    let dead = bus::cleanup_dead_nodes();
-    if dead > 0 {
-        tracing::info!(dead, "cleaned up iceoryx2 resources of dead processes");
-    }
-    Ok(stop)
+    service::prepare_launcher(&dir.0)
 }
 
 /// Open the stock Rerun viewer on the live telemetry, if it is installed.

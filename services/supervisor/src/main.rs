@@ -19,7 +19,6 @@ use onboard::time::Clock;
 use service::Monotonic;
 use service::args::{CommonArgs, LoggerArgs};
 use std::path::PathBuf;
-use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 use supervision::launch::{READY_WITHIN, interrupted};
@@ -58,6 +57,11 @@ const FIRST: [ServiceId; 3] = [
     ServiceId::Logger,
 ];
 
+/// The whole set: the first, then io.
+fn the_set() -> Vec<ServiceId> {
+    FIRST.iter().copied().chain([ServiceId::Io]).collect()
+}
+
 fn main() -> std::process::ExitCode {
     let args = Args::parse();
     service::exit_code("chair-supervisor", run(&args))
@@ -79,18 +83,7 @@ fn run(args: &Args) -> Result<()> {
             "can.transport = \"sim\": io talks to a simulated chair (chair-plant) over iceoryx2, not to a CAN bus"
         );
     }
-    let stop = Arc::new(AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(sig, Arc::clone(&stop))?;
-    }
-    let iox = args.config.join("iceoryx2.toml");
-    if iox.exists() {
-        bus::use_iceoryx2_config(&iox)?;
-    }
-    let dead = bus::cleanup_dead_nodes();
-    if dead > 0 {
-        tracing::info!(dead, "cleaned up iceoryx2 resources of dead processes");
-    }
+    let stop = service::prepare_launcher(&args.config)?;
     // The resolved configuration of this start, read by every service:
     // systemd's RuntimeDirectory (/run/chair), else a temporary folder.
     let runtime = std::env::var_os("RUNTIME_DIRECTORY")
@@ -146,7 +139,7 @@ fn supervise(
         }
     };
     let timeout = Duration::from_secs_f64(chair.supervision.heartbeat_timeout_s);
-    let set: Vec<ServiceId> = FIRST.iter().copied().chain([ServiceId::Io]).collect();
+    let set = the_set();
     // While the set comes up, a service that cannot start ends the start.
     let coming_up = Roles {
         essential: set.clone(),
@@ -167,39 +160,13 @@ fn supervise(
         Some(timeout),
     )?;
     let mut watchdog = Watchdog::from_env(launch.sup.clock().now_ns());
-    let result = (|| -> Result<()> {
-        let none = &mut |_: &service::recorder::Sample| {};
-        launch.bring_up(&FIRST, stop, none)?;
-        let ready_by = launch.sup.clock().now_ns() + READY_WITHIN.as_nanos() as u64;
-        while !launch.watch.ready(ServiceId::Io) {
-            interrupted(stop)?;
-            launch.step(none, |_, _| Ok(()))?;
-            if launch.sup.clock().now_ns() > ready_by {
-                bail!("io not ready within {} s", READY_WITHIN.as_secs());
-            }
-        }
-        // Up: from now on a service down for good stops the watchdog's pings.
-        launch.sup.set_roles(Roles::default());
-        // The chain's health decides the watchdog's pings; the recorders'
-        // is told in the status (supervision::verdict_of).
-        let chain: Vec<ServiceId> = set
-            .iter()
-            .copied()
-            .filter(|&s| s != ServiceId::Logger)
-            .collect();
-        let status = launch.verdict(timeout, &chain).unwrap_or_else(|e| e);
-        watchdog.ready(&status);
-        tracing::info!(%status, "the set is up");
-        while !stop.load(Ordering::Relaxed) {
-            launch.step(none, |sup, _| match &fault_requests {
-                Some(requests) => sup.inject_requested(requests),
-                None => Ok(()),
-            })?;
-            watchdog.step(launch.sup.clock().now_ns(), launch.verdict(timeout, &chain));
-        }
-        tracing::info!("stop requested");
-        Ok(())
-    })();
+    let result = watch_the_set(
+        &mut launch,
+        &mut watchdog,
+        stop,
+        timeout,
+        fault_requests.as_ref(),
+    );
     watchdog.stopping();
     launch.sup.stop_all();
     let gone = launch.sup.down_for_good();
@@ -213,5 +180,49 @@ fn supervise(
         bail!("stopped with {} down for good", names.join(", "));
     }
     tracing::info!("stopped");
+    Ok(())
+}
+
+/// The set brought up (io last), then watched until a stop is asked: each
+/// service restarted by its policy, `chair fault`'s requests carried out,
+/// and systemd told how the chain is.
+fn watch_the_set(
+    launch: &mut Launch<Binaries, Monotonic>,
+    watchdog: &mut Watchdog,
+    stop: &AtomicBool,
+    timeout: Duration,
+    fault_requests: Option<&bus::Subscriber<FaultRequest>>,
+) -> Result<()> {
+    let set = the_set();
+    let none = &mut |_: &service::recorder::Sample| {};
+    launch.bring_up(&FIRST, stop, none)?;
+    let ready_by = launch.sup.clock().now_ns() + READY_WITHIN.as_nanos() as u64;
+    while !launch.watch.ready(ServiceId::Io) {
+        interrupted(stop)?;
+        launch.step(none, |_, _| Ok(()))?;
+        if launch.sup.clock().now_ns() > ready_by {
+            bail!("io not ready within {} s", READY_WITHIN.as_secs());
+        }
+    }
+    // Up: from now on a service down for good stops the watchdog's pings.
+    launch.sup.set_roles(Roles::default());
+    // The chain's health decides the watchdog's pings; the recorders'
+    // is told in the status (supervision::verdict_of).
+    let chain: Vec<ServiceId> = set
+        .iter()
+        .copied()
+        .filter(|&s| s != ServiceId::Logger)
+        .collect();
+    let status = launch.verdict(timeout, &chain).unwrap_or_else(|e| e);
+    watchdog.ready(&status);
+    tracing::info!(%status, "the set is up");
+    while !stop.load(Ordering::Relaxed) {
+        launch.step(none, |sup, _| match &fault_requests {
+            Some(requests) => sup.inject_requested(requests),
+            None => Ok(()),
+        })?;
+        watchdog.step(launch.sup.clock().now_ns(), launch.verdict(timeout, &chain));
+    }
+    tracing::info!("stop requested");
     Ok(())
 }

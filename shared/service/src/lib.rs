@@ -103,6 +103,37 @@ pub mod state {
     pub const DONE: u8 = 4;
 }
 
+/// A stop flag that SIGINT and SIGTERM set.
+pub fn stop_on_signals() -> Result<Arc<AtomicBool>> {
+    let stop = Arc::new(AtomicBool::new(false));
+    for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(signal, Arc::clone(&stop)).context("signal handler")?;
+    }
+    Ok(stop)
+}
+
+/// iceoryx2 takes the configuration folder's `iceoryx2.toml`, where it has one.
+pub fn use_folders_iceoryx2(config: &std::path::Path) -> Result<()> {
+    let iox = config.join("iceoryx2.toml");
+    if iox.exists() {
+        bus::use_iceoryx2_config(&iox)?;
+    }
+    Ok(())
+}
+
+/// Before a launcher (`chair run`, `chair-supervisor`) starts a set: its
+/// stop flag, iceoryx2 as the folder configures it, and what dead
+/// processes left in iceoryx2 cleaned.
+pub fn prepare_launcher(config: &std::path::Path) -> Result<Arc<AtomicBool>> {
+    let stop = stop_on_signals()?;
+    use_folders_iceoryx2(config)?;
+    let dead = bus::cleanup_dead_nodes();
+    if dead > 0 {
+        tracing::info!(dead, "cleaned up iceoryx2 resources of dead processes");
+    }
+    Ok(stop)
+}
+
 /// The bus transport chair.toml asks for.
 pub fn transport(cfg: &ChairConfig) -> bus::Transport {
     match cfg.ipc.transport {
@@ -171,14 +202,8 @@ impl Context {
         cfg: ChairConfig,
         scenario: Option<ScenarioFile>,
     ) -> Result<Self> {
-        let stop = Arc::new(AtomicBool::new(false));
-        for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-            signal_hook::flag::register(signal, Arc::clone(&stop)).context("signal handler")?;
-        }
-        let iox = args.config.join("iceoryx2.toml");
-        if iox.exists() {
-            bus::use_iceoryx2_config(&iox)?;
-        }
+        let stop = stop_on_signals()?;
+        use_folders_iceoryx2(&args.config)?;
         if args.realtime
             && let Some(rt) = cfg.realtime.of(id)
         {
