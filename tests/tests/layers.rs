@@ -88,7 +88,7 @@ fn the_algorithms_depend_on_nothing_but_messages_and_maths() {
         "sim",
         "chair-config",
         "can",
-        "bus",
+        "ipc",
         "service",
         "iceoryx2",
         "libc",

@@ -245,7 +245,7 @@ fn a_second_controller_is_refused_by_the_ipc_layer() {
         .unwrap();
     // Wait until the first one's node is alive.
     let deadline = Instant::now() + Duration::from_secs(10);
-    while !bus::census(false)
+    while !ipc::census(false)
         .alive
         .iter()
         .any(|n| n == &format!("{prefix}/controller"))
@@ -293,7 +293,7 @@ fn processes_mentioning(needle: &str) -> Vec<u32> {
 }
 
 fn nodes_with(prefix: &str) -> (usize, usize) {
-    let c = bus::census(false);
+    let c = ipc::census(false);
     let f = |v: &Vec<String>| v.iter().filter(|n| n.starts_with(prefix)).count();
     (f(&c.alive), f(&c.dead))
 }
@@ -362,17 +362,17 @@ fn a_malformed_can_frame_is_counted_and_does_not_disturb_the_run() {
     let prefix = format!("chair-run-{}-adaptive", launcher.id());
     wait_for_nodes(&prefix, 5);
     // Another device on the bus sends garbage towards io.
-    let injector = bus::Bus::open(
+    let injector = ipc::Bus::open(
         "test-injector",
-        &bus::BusConfig {
+        &ipc::BusConfig {
             prefix: prefix.clone(),
             lockstep: true,
-            transport: bus::Transport::default(),
+            transport: ipc::Transport::default(),
         },
     )
     .unwrap();
     let up = injector
-        .publisher::<msgs::CanFrame>(&bus::topics::CAN_UP)
+        .publisher::<msgs::CanFrame>(&ipc::topics::CAN_UP)
         .unwrap();
     let mut wrong_dlc = msgs::CanFrame::new(0x181, &[1, 2, 3]);
     wrong_dlc.dlc = 3;

@@ -391,17 +391,17 @@ fn the_supervisor_fails_clearly_without_a_can_interface() {
 #[test]
 fn a_service_waiting_for_input_keeps_beating() {
     let prefix = format!("beat-test-{}", std::process::id());
-    let listener = bus::Bus::open(
+    let listener = ipc::Bus::open(
         "beat-test",
-        &bus::BusConfig {
+        &ipc::BusConfig {
             prefix: prefix.clone(),
             lockstep: false,
-            transport: bus::Transport::default(),
+            transport: ipc::Transport::default(),
         },
     )
     .unwrap();
     let health = listener
-        .quiet_subscriber::<msgs::Health>(&bus::topics::HEALTH)
+        .quiet_subscriber::<msgs::Health>(&ipc::topics::HEALTH)
         .unwrap();
     let estimator = Killed(
         Command::new(bin("chair-estimator"))

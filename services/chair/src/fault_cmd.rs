@@ -2,7 +2,7 @@
 //! (refused unless `faults.enabled`).
 
 use anyhow::{Context, Result, bail};
-use bus::{Bus, BusConfig};
+use ipc::{Bus, BusConfig};
 use msgs::FaultRequest;
 use sim::faults::{FaultKind, FaultSpec, FaultTarget};
 use std::time::{Duration, Instant};
@@ -49,7 +49,7 @@ pub fn inject_fault(
     }
     let iox = dir.0.join("iceoryx2.toml");
     if iox.exists() {
-        bus::use_iceoryx2_config(&iox)?;
+        ipc::use_iceoryx2_config(&iox)?;
     }
     // The faults topic is the same in real time and lockstep (always lossy).
     let bus = Bus::open(
@@ -60,7 +60,7 @@ pub fn inject_fault(
             transport: service::transport(cfg),
         },
     )?;
-    let publisher = bus.publisher::<FaultRequest>(&bus::topics::FAULTS)?;
+    let publisher = bus.publisher::<FaultRequest>(&ipc::topics::FAULTS)?;
     let index = |i: Option<usize>| i.map_or(0, |i| i as u8);
     let request = FaultRequest {
         header: msgs::Header::new(<FaultRequest as msgs::Message>::VERSION, 0, 0),

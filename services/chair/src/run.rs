@@ -13,8 +13,8 @@
 use crate::recorder::Recorder;
 use crate::{recording, resolved, timing};
 use anyhow::{Context, Result};
-use bus::{Bus, BusConfig};
 use chair_config::ConfigDir;
+use ipc::{Bus, BusConfig};
 use msgs::{FaultRequest, ServiceId};
 use onboard::params::ControlModeParam;
 use service::Monotonic;
@@ -210,7 +210,7 @@ pub fn run_mode(rc: &RunConfig, mode: ControlModeParam, opts: &RunOptions) -> Re
     };
     let bus = Bus::open(&format!("{prefix}/chair"), &bus_cfg)?;
     let fault_requests = if rc.chair.faults.enabled {
-        Some(bus.quiet_subscriber::<FaultRequest>(&bus::topics::FAULTS)?)
+        Some(bus.quiet_subscriber::<FaultRequest>(&ipc::topics::FAULTS)?)
     } else {
         None
     };
@@ -296,7 +296,7 @@ pub fn run_mode(rc: &RunConfig, mode: ControlModeParam, opts: &RunOptions) -> Re
     drop(launch);
     drop(fault_requests);
     drop(bus);
-    let dead = bus::cleanup_dead_nodes();
+    let dead = ipc::cleanup_dead_nodes();
     if dead > 0 {
         tracing::debug!(dead, "removed resources of dead nodes");
     }
@@ -389,7 +389,7 @@ struct ModeDrive<'a> {
     rec: Recorder,
     /// The scenario's process faults not yet carried out.
     scheduled: Vec<FaultSpec>,
-    fault_requests: Option<&'a bus::Subscriber<FaultRequest>>,
+    fault_requests: Option<&'a ipc::Subscriber<FaultRequest>>,
 }
 
 impl ModeDrive<'_> {

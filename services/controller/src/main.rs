@@ -13,7 +13,7 @@
 //! tested on fake time, run by `chair sim`).
 
 use anyhow::{Context as _, Result};
-use bus::topics;
+use ipc::topics;
 use msgs::{
     ControllerTelemetry, Estimate, Header, Message, ModeChange, MotorCommand, SensorSample,
 };
@@ -30,13 +30,13 @@ fn main() -> std::process::ExitCode {
 
 struct ControllerTask {
     controller: Controller,
-    commands: bus::Publisher<MotorCommand>,
-    telemetry: bus::Publisher<ControllerTelemetry>,
-    modes: bus::Publisher<ModeChange>,
-    sensors: bus::Subscriber<SensorSample>,
+    commands: ipc::Publisher<MotorCommand>,
+    telemetry: ipc::Publisher<ControllerTelemetry>,
+    modes: ipc::Publisher<ModeChange>,
+    sensors: ipc::Subscriber<SensorSample>,
     source: BusEstimates,
     deadlines: ControllerDeadlines,
-    waiter: bus::Waiter,
+    waiter: ipc::Waiter,
     silence_of: Silence,
     pairing: Pairing,
     last_state: Option<u8>,
@@ -79,7 +79,7 @@ impl Task for ControllerTask {
                 ctx.args.realtime,
                 period,
                 budget,
-                bus::monotonic_ns(),
+                ipc::monotonic_ns(),
             ),
             waiter: ctx.waiter(),
             silence_of: Silence::default(),
@@ -99,13 +99,13 @@ impl Task for ControllerTask {
     }
 
     fn cycle(&mut self, ctx: &mut Context) -> Result<Flow> {
-        let deadline = self.deadlines.deadline_ns(bus::monotonic_ns());
+        let deadline = self.deadlines.deadline_ns(ipc::monotonic_ns());
         let next_tick = self.deadlines.next_tick();
         let estimate_ready = self
             .source
             .0
             .wait_until(&self.waiter, next_tick, deadline)?;
-        let woke = bus::monotonic_ns();
+        let woke = ipc::monotonic_ns();
         let mut newest = newest_of(&self.sensors, &mut ctx.stale_inputs)?;
         if newest.is_none() && estimate_ready {
             // Kept as the last estimate, so the wait is not woken again by it.
@@ -139,7 +139,7 @@ impl Task for ControllerTask {
             let at = if estimate_ready {
                 woke
             } else {
-                bus::monotonic_ns()
+                ipc::monotonic_ns()
             };
             self.waiter.arrived(k, at);
             self.cycle_log.mark_at(k, 1, at);
@@ -188,7 +188,7 @@ impl Task for ControllerTask {
 /// The newest sensor sample waiting (io has moved on from older ones:
 /// each one skipped counts as a stale input).
 fn newest_of(
-    sensors: &bus::Subscriber<SensorSample>,
+    sensors: &ipc::Subscriber<SensorSample>,
     stale_inputs: &mut u64,
 ) -> Result<Option<SensorSample>> {
     let mut newest = None;
@@ -202,14 +202,14 @@ fn newest_of(
 }
 
 /// The estimate topic as the pairing's source.
-struct BusEstimates(bus::Subscriber<Estimate>);
+struct BusEstimates(ipc::Subscriber<Estimate>);
 
 impl EstimateSource for BusEstimates {
-    type Error = bus::BusError;
-    fn try_recv(&mut self) -> Result<Option<Estimate>, bus::BusError> {
+    type Error = ipc::BusError;
+    fn try_recv(&mut self) -> Result<Option<Estimate>, ipc::BusError> {
         self.0.try_recv()
     }
-    fn recv_timeout(&mut self, timeout: Duration) -> Result<Option<Estimate>, bus::BusError> {
+    fn recv_timeout(&mut self, timeout: Duration) -> Result<Option<Estimate>, ipc::BusError> {
         self.0.recv_timeout(timeout)
     }
 }

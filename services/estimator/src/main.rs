@@ -4,7 +4,7 @@
 //! Reports silence on its input.
 
 use anyhow::Result;
-use bus::topics;
+use ipc::topics;
 use msgs::{Estimate, EstimateFlags, SensorSample};
 use onboard::estimator::Estimator;
 use service::cycle_log::CycleLog;
@@ -18,11 +18,11 @@ fn main() -> std::process::ExitCode {
 
 struct EstimatorTask {
     estimator: Estimator,
-    sensors: bus::Subscriber<SensorSample>,
-    estimates: bus::Publisher<Estimate>,
+    sensors: ipc::Subscriber<SensorSample>,
+    estimates: ipc::Publisher<Estimate>,
     /// Silence longer than a few periods is reported (once per episode).
     silence: Duration,
-    waiter: bus::Waiter,
+    waiter: ipc::Waiter,
     next_tick: Option<u64>,
     silence_of: Silence,
     cycle_log: CycleLog,
@@ -62,17 +62,17 @@ impl Task for EstimatorTask {
     }
 
     fn cycle(&mut self, ctx: &mut Context) -> Result<Flow> {
-        let deadline = bus::monotonic_ns() + self.silence.as_nanos() as u64;
+        let deadline = ipc::monotonic_ns() + self.silence.as_nanos() as u64;
         if !self
             .sensors
             .wait_until(&self.waiter, self.next_tick, deadline)?
-            && bus::monotonic_ns() >= deadline
+            && ipc::monotonic_ns() >= deadline
         {
             self.silence_of.missed(ctx, "sensor sample");
         }
         while let Some(s) = self.sensors.try_recv()? {
             let k = s.header.tick;
-            let at = bus::monotonic_ns();
+            let at = ipc::monotonic_ns();
             self.waiter.arrived(k, at);
             self.next_tick = Some(k + 1);
             self.cycle_log.mark_at(k, 0, at);

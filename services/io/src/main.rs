@@ -18,11 +18,11 @@
 //! through them.
 
 use anyhow::{Context as _, Result};
-use bus::{CanSide, topics};
 use can::{Codec, Gateway, Transport, TransportKind};
 use drive_log::RecordedTick;
 use hdrhistogram::Histogram;
 use io_cycle::{Chain, CycleError, IoCycle, IoParams};
+use ipc::{CanSide, topics};
 use msgs::{CycleTiming, Header, Message, MotorCommand, PlantTruth, SensorSample};
 use service::args::IoArgs;
 use service::cycle_log::{CycleLog, monotonic_ns};
@@ -48,7 +48,7 @@ struct CanCycle {
     clock: Monotonic,
     can: PolledCan,
     chain: BusChain,
-    timing: bus::Publisher<CycleTiming>,
+    timing: ipc::Publisher<CycleTiming>,
     latency_us: Histogram<u64>,
     jitter_us: Histogram<u64>,
     cycle_log: CycleLog,
@@ -69,7 +69,7 @@ struct CanCycle {
 struct Replay {
     ticks: std::vec::IntoIter<RecordedTick>,
     chain: BusChain,
-    truth: bus::Publisher<PlantTruth>,
+    truth: ipc::Publisher<PlantTruth>,
     budget: Duration,
     report: Option<PathBuf>,
     started: Instant,
@@ -162,8 +162,8 @@ impl CanCycle {
         // the clock until it is (the timer's lateness never delays the SYNC).
         let clock = Monotonic {
             lead_ns: match service::wait_strategy(&ctx.cfg) {
-                bus::WaitStrategy::TimeTriggered { lead, .. } => lead.as_nanos() as u64,
-                bus::WaitStrategy::Event => 0,
+                ipc::WaitStrategy::TimeTriggered { lead, .. } => lead.as_nanos() as u64,
+                ipc::WaitStrategy::Event => 0,
             },
         };
         // The bus io is the master of, as its configuration folder describes it.
@@ -430,11 +430,11 @@ impl Replay {
 
 /// The chain over the bus: sensor samples out, the controller's commands in.
 struct BusChain {
-    sensors: bus::Publisher<SensorSample>,
-    commands: bus::Subscriber<MotorCommand>,
+    sensors: ipc::Publisher<SensorSample>,
+    commands: ipc::Subscriber<MotorCommand>,
     /// The command is due right after the sensors go out: time-triggered,
     /// io polls for it (no wake-up), then waits for the event.
-    waiter: bus::Waiter,
+    waiter: ipc::Waiter,
 }
 
 /// The CAN transport with the time-triggered wait in front: the devices'
@@ -442,7 +442,7 @@ struct BusChain {
 /// system call (the simulated bus's shared memory) is polled first.
 struct PolledCan {
     inner: Box<dyn Transport>,
-    waiter: bus::Waiter,
+    waiter: ipc::Waiter,
 }
 
 impl Transport for PolledCan {

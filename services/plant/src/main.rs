@@ -6,8 +6,8 @@
 //! goes to its own topic for evaluation.
 
 use anyhow::{Context as _, Result};
-use bus::{CanSide, topics};
 use can::{Transport, TransportKind};
+use ipc::{CanSide, topics};
 use msgs::{CanFrame, FaultRequest, PlantTruth};
 use service::cycle_log::CycleLog;
 use service::{Context, Flow, ServiceId, Task, state};
@@ -26,16 +26,16 @@ struct PlantTask {
     chair: SimulatedChair,
     scenario: String,
     can: Box<dyn Transport>,
-    truth: bus::Publisher<PlantTruth>,
+    truth: ipc::Publisher<PlantTruth>,
     /// `chair fault` requests, heard only when fault injection is enabled.
-    faults: Option<bus::Subscriber<FaultRequest>>,
+    faults: Option<ipc::Subscriber<FaultRequest>>,
     replies: Vec<CanFrame>,
     truths: Vec<PlantTruth>,
     pending: Vec<CanFrame>,
     last_tick: u64,
     sync_id: u32,
     cycle_log: CycleLog,
-    waiter: bus::Waiter,
+    waiter: ipc::Waiter,
     next_tick: Option<u64>,
 }
 
@@ -100,18 +100,18 @@ impl Task for PlantTask {
         // Time-triggered: asleep (on the event too) until shortly before the
         // next SYNC is due, then polling. io's motor frames of the last tick
         // wake nobody: they wait for the SYNC's wake-up.
-        let deadline = bus::monotonic_ns() + WAIT_NS;
+        let deadline = ipc::monotonic_ns() + WAIT_NS;
         let mut early = None;
         if let Some(w) = self.waiter.plan(self.next_tick, deadline) {
-            let now = bus::monotonic_ns();
-            if w.from_ns > now + bus::MIN_SLEEP_NS {
+            let now = ipc::monotonic_ns();
+            if w.from_ns > now + ipc::MIN_SLEEP_NS {
                 early = can.recv_timeout(Duration::from_nanos(w.from_ns - now))?;
             }
             if early.is_none() {
                 self.waiter.spin(w.until_ns, || can.ready() != Some(false));
             }
         }
-        let left = deadline.saturating_sub(bus::monotonic_ns());
+        let left = deadline.saturating_sub(ipc::monotonic_ns());
         let frame = match early {
             Some(f) => f,
             None => match can.recv_timeout(Duration::from_nanos(left))? {
@@ -119,7 +119,7 @@ impl Task for PlantTask {
                 None => return Ok(Flow::Continue),
             },
         };
-        let received_ns = bus::monotonic_ns();
+        let received_ns = ipc::monotonic_ns();
         // Everything already waiting. After an outage of the simulation (the
         // plant stopped) several SYNCs wait: the world advances through every
         // one of them, but the sensors answer only the newest, as sensors on

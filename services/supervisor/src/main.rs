@@ -11,9 +11,9 @@
 //! simulated world and no Rerun (only its logger child does).
 
 use anyhow::{Context as _, Result, bail};
-use bus::{Bus, BusConfig};
 use chair_config::Override;
 use clap::Parser;
+use ipc::{Bus, BusConfig};
 use msgs::{FaultRequest, ServiceId};
 use onboard::time::Clock;
 use service::Monotonic;
@@ -114,7 +114,7 @@ fn supervise(
     // Process faults asked for by `chair fault`, only where enabled (tests, the bench).
     let fault_requests = if chair.faults.enabled {
         tracing::warn!("fault injection enabled (faults.enabled = true)");
-        Some(bus.quiet_subscriber::<FaultRequest>(&bus::topics::FAULTS)?)
+        Some(bus.quiet_subscriber::<FaultRequest>(&ipc::topics::FAULTS)?)
     } else {
         None
     };
@@ -173,7 +173,7 @@ fn supervise(
     drop(launch);
     drop(fault_requests);
     drop(bus);
-    bus::cleanup_dead_nodes();
+    ipc::cleanup_dead_nodes();
     result.context("the chair's set")?;
     if !gone.is_empty() {
         let names: Vec<&str> = gone.iter().map(|s| s.name()).collect();
@@ -191,7 +191,7 @@ fn watch_the_set(
     watchdog: &mut Watchdog,
     stop: &AtomicBool,
     timeout: Duration,
-    fault_requests: Option<&bus::Subscriber<FaultRequest>>,
+    fault_requests: Option<&ipc::Subscriber<FaultRequest>>,
 ) -> Result<()> {
     let set = the_set();
     let none = &mut |_: &service::recorder::Sample| {};

@@ -14,16 +14,16 @@ pub struct Monotonic {
 
 impl Clock for Monotonic {
     fn now_ns(&self) -> u64 {
-        bus::monotonic_ns()
+        ipc::monotonic_ns()
     }
 
     /// Sleep until the absolute time `t_ns` (no drift accumulates; a signal
     /// does not cut it short).
     fn sleep_until_ns(&self, t_ns: u64) {
         let wake = t_ns.saturating_sub(self.lead_ns);
-        while !bus::sleep_until_ns(wake) {}
+        while !ipc::sleep_until_ns(wake) {}
         if self.lead_ns > 0 {
-            bus::spin_until(t_ns);
+            ipc::spin_until(t_ns);
         }
     }
 }

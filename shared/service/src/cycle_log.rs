@@ -14,7 +14,7 @@ use anyhow::{Context as _, Result};
 use std::path::{Path, PathBuf};
 
 /// CLOCK_MONOTONIC in ns (the SYNC stamps' clock).
-pub use bus::monotonic_ns;
+pub use ipc::monotonic_ns;
 
 /// Memory of the process (/proc/self/status), KiB.
 #[derive(Debug, Clone, Copy, Default, serde::Serialize)]

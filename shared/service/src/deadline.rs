@@ -19,7 +19,7 @@
 //!
 //! [`Silence`]: crate::Silence
 
-use bus::Due;
+use ipc::Due;
 use std::time::Duration;
 
 /// How long a service waits for an input. Real time: a fixed share of the

@@ -21,8 +21,8 @@ pub use deadline::{ControllerDeadlines, InputBudget};
 pub use task::{Flow, Task};
 
 use anyhow::{Context as _, Result};
-use bus::{Bus, BusConfig, Publisher, topics};
 use chair_config::{ChairConfig, ConfigDir, Override, ScenarioFile};
+use ipc::{Bus, BusConfig, Publisher, topics};
 pub use msgs::ServiceId;
 use msgs::{Header, Health, Message};
 use std::sync::Arc;
@@ -116,7 +116,7 @@ pub fn stop_on_signals() -> Result<Arc<AtomicBool>> {
 pub fn use_folders_iceoryx2(config: &std::path::Path) -> Result<()> {
     let iox = config.join("iceoryx2.toml");
     if iox.exists() {
-        bus::use_iceoryx2_config(&iox)?;
+        ipc::use_iceoryx2_config(&iox)?;
     }
     Ok(())
 }
@@ -127,7 +127,7 @@ pub fn use_folders_iceoryx2(config: &std::path::Path) -> Result<()> {
 pub fn prepare_launcher(config: &std::path::Path) -> Result<Arc<AtomicBool>> {
     let stop = stop_on_signals()?;
     use_folders_iceoryx2(config)?;
-    let dead = bus::cleanup_dead_nodes();
+    let dead = ipc::cleanup_dead_nodes();
     if dead > 0 {
         tracing::info!(dead, "cleaned up iceoryx2 resources of dead processes");
     }
@@ -135,22 +135,22 @@ pub fn prepare_launcher(config: &std::path::Path) -> Result<Arc<AtomicBool>> {
 }
 
 /// The bus transport chair.toml asks for.
-pub fn transport(cfg: &ChairConfig) -> bus::Transport {
+pub fn transport(cfg: &ChairConfig) -> ipc::Transport {
     match cfg.ipc.transport {
-        chair_config::IpcTransport::Iceoryx2 => bus::Transport::Iceoryx2,
-        chair_config::IpcTransport::Unix => bus::Transport::UnixSocket,
+        chair_config::IpcTransport::Iceoryx2 => ipc::Transport::Iceoryx2,
+        chair_config::IpcTransport::Unix => ipc::Transport::UnixSocket,
     }
 }
 
 /// How the services wait for their inputs in real time, as chair.toml asks. Lead and
 /// window are used up to half a period each: a longer lead would poll
 /// through the cycle before, a longer window into the next input's.
-pub fn wait_strategy(cfg: &ChairConfig) -> bus::WaitStrategy {
+pub fn wait_strategy(cfg: &ChairConfig) -> ipc::WaitStrategy {
     let half_period_us = 0.5e6 / cfg.rate_hz;
     let us = |v: f64| Duration::from_secs_f64(v.clamp(0.0, half_period_us) * 1e-6);
     match cfg.ipc.wait {
-        chair_config::IpcWait::Event => bus::WaitStrategy::Event,
-        chair_config::IpcWait::TimeTriggered => bus::WaitStrategy::TimeTriggered {
+        chair_config::IpcWait::Event => ipc::WaitStrategy::Event,
+        chair_config::IpcWait::TimeTriggered => ipc::WaitStrategy::TimeTriggered {
             lead: us(cfg.ipc.poll_lead_us),
             window: us(cfg.ipc.poll_window_us),
         },
@@ -214,8 +214,8 @@ impl Context {
             lockstep: !args.realtime,
             transport: transport(&cfg),
         };
-        if args.realtime && wait_strategy(&cfg) != bus::WaitStrategy::Event {
-            bus::tight_timers();
+        if args.realtime && wait_strategy(&cfg) != ipc::WaitStrategy::Event {
+            ipc::tight_timers();
         }
         let bus = Bus::open(&format!("{}/{}", args.prefix, id.name()), &bus_cfg)?;
         let health = bus.publisher::<Health>(&topics::HEALTH)?;
@@ -267,21 +267,21 @@ impl Context {
     /// `[ipc] wait` on the chain's period; in lockstep, where every input is
     /// due as soon as the chain has moved on, a poll of `lockstep_poll_us`
     /// at once (0: the event wait alone).
-    pub fn waiter(&self) -> bus::Waiter {
+    pub fn waiter(&self) -> ipc::Waiter {
         let period_ns = (self.cfg.period_s() * 1e9).round() as u64;
         if self.args.realtime {
-            return bus::Waiter::new(wait_strategy(&self.cfg), Some(period_ns));
+            return ipc::Waiter::new(wait_strategy(&self.cfg), Some(period_ns));
         }
         let poll = Duration::from_secs_f64(self.cfg.ipc.lockstep_poll_us.max(0.0) * 1e-6);
         let strategy = if poll.is_zero() {
-            bus::WaitStrategy::Event
+            ipc::WaitStrategy::Event
         } else {
-            bus::WaitStrategy::TimeTriggered {
+            ipc::WaitStrategy::TimeTriggered {
                 lead: Duration::ZERO,
                 window: poll,
             }
         };
-        bus::Waiter::new(strategy, None)
+        ipc::Waiter::new(strategy, None)
     }
 
     /// The scenario file, required by simulation-only services.

@@ -6,7 +6,7 @@
 //! hold a second at 1 kHz; a poll period of [`POLL`] leaves a wide margin.
 
 use anyhow::Result;
-use bus::{Bus, Subscriber, topics};
+use ipc::{Bus, Subscriber, topics};
 use msgs::{
     ControllerTelemetry, CycleTiming, Estimate, Health, MotorCommand, PlantTruth, SensorSample,
 };
@@ -100,7 +100,7 @@ impl TopicRecorder {
     /// buffers cannot hold meanwhile is lost and counted as dropped, never
     /// anyone's time.
     pub fn drain(&self, f: &mut dyn FnMut(Sample)) -> Result<()> {
-        fn one<T: bus::Sample>(
+        fn one<T: ipc::Sample>(
             sub: &Subscriber<T>,
             f: &mut dyn FnMut(Sample),
             wrap: fn(T) -> Sample,

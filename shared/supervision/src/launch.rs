@@ -9,7 +9,7 @@ use crate::process::Processes;
 use crate::supervisor::{Action, Supervisor};
 use crate::watch::Watch;
 use anyhow::{Result, bail};
-use bus::Bus;
+use ipc::Bus;
 use msgs::ServiceId;
 use onboard::time::Clock;
 use service::recorder::{Sample, TopicRecorder};

@@ -238,7 +238,7 @@ impl<P: Processes, C: Clock> Supervisor<P, C> {
     /// (`chair fault`; a device's faults are the devices' business).
     pub fn inject_requested(
         &mut self,
-        requests: &bus::Subscriber<msgs::FaultRequest>,
+        requests: &ipc::Subscriber<msgs::FaultRequest>,
     ) -> Result<()> {
         while let Some(r) = requests.try_recv()? {
             if let Some(f) = ProcessFault::from_request(&r) {
@@ -294,7 +294,7 @@ impl<P: Processes, C: Clock> Supervisor<P, C> {
                 None => tracing::warn!(service = name, %exit, tick = now_tick, "service exited"),
             }
             // Its subscriptions would hold lockstep publishers back forever.
-            bus::cleanup_dead_nodes();
+            ipc::cleanup_dead_nodes();
             let decision = s.budget.on_exit(!exit.success(), now, self.stopping);
             self.records.push(RestartRecord {
                 service: id,

@@ -18,10 +18,10 @@ mod chain;
 mod semaphore;
 
 use anyhow::{Context, Result, bail};
-use bus::topics::Topic;
-use bus::{Bus, BusConfig};
 use clap::{Parser, Subcommand, ValueEnum};
 use hdrhistogram::Histogram;
+use ipc::topics::Topic;
+use ipc::{Bus, BusConfig};
 use std::io::{Read, Write};
 use std::os::unix::net::{UnixListener, UnixStream};
 use std::path::PathBuf;
@@ -228,16 +228,16 @@ fn run(cli: Cli) -> Result<()> {
 
 /// Lateness of `count` absolute sleeps per period, as the services sleep.
 fn timers(periods_us: &[u64], count: u64) -> Result<()> {
-    bus::tight_timers();
+    ipc::tight_timers();
     println!("Timer lateness (woke minus asked), microseconds, {count} sleeps per period:\n");
     println!("| period | p50 | p90 | p99 | p99.9 | max |");
     println!("|---|---|---|---|---|---|");
     for &p in periods_us {
         let mut h = Histogram::<u64>::new_with_bounds(1, 10_000_000_000, 3)?;
-        let mut t = bus::monotonic_ns() + p * 1000;
+        let mut t = ipc::monotonic_ns() + p * 1000;
         for _ in 0..count {
-            while !bus::sleep_until_ns(t) {}
-            h.saturating_record(bus::monotonic_ns().saturating_sub(t));
+            while !ipc::sleep_until_ns(t) {}
+            h.saturating_record(ipc::monotonic_ns().saturating_sub(t));
             t += p * 1000;
         }
         let q = |x: f64| h.value_at_quantile(x) as f64 / 1000.0;
@@ -470,7 +470,7 @@ fn open_bus(name: &str, side: &str) -> Result<Bus> {
         &BusConfig {
             prefix: name.to_string(),
             lockstep: false,
-            transport: bus::Transport::Iceoryx2,
+            transport: ipc::Transport::Iceoryx2,
         },
     )?)
 }

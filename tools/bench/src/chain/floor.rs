@@ -114,16 +114,16 @@ pub fn wake(
             anyhow::bail!("mlockall refused: {}", std::io::Error::last_os_error());
         }
     }
-    bus::tight_timers();
+    ipc::tight_timers();
     let period_ns = (1e9 / f64::from(rate_hz.max(1))).round() as u64;
     let ticks = (seconds * f64::from(rate_hz)) as u64;
     let skip = (warmup_s * f64::from(rate_hz)) as u64;
     let mut late = Vec::with_capacity(ticks as usize);
-    let t0 = bus::monotonic_ns() + period_ns;
+    let t0 = ipc::monotonic_ns() + period_ns;
     for k in 0..ticks {
         let due = t0 + k * period_ns;
-        while !bus::sleep_until_ns(due) {}
-        let woke = bus::monotonic_ns();
+        while !ipc::sleep_until_ns(due) {}
+        let woke = ipc::monotonic_ns();
         if k >= skip {
             late.push(woke.saturating_sub(due));
         }

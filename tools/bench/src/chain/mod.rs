@@ -142,7 +142,7 @@ impl std::str::FromStr for Variant {
             ),
             None => (rest, None),
         };
-        transport.parse::<bus::Transport>()?;
+        transport.parse::<ipc::Transport>()?;
         if !matches!(wait, "event" | "time-triggered") {
             return Err(format!(
                 "unknown wait {wait:?} in {s:?}: event or time-triggered"
