@@ -1,5 +1,5 @@
 use super::*;
-use msgs::{MotorCommand, SensorSample, SensorStatus};
+use msgs::{CanFrame, MotorCommand, SensorSample, SensorStatus};
 use proptest::prelude::*;
 
 /// The shipped `[can]` of `config/chair.toml` (never a copy).
