@@ -7,7 +7,7 @@
 //! the logger, and the invariants of every run. One table row per fault; the
 //! command fails if any invariant broke in any run.
 
-use crate::run::{RunOptions, run_scenario};
+use crate::process_set::{RunOptions, run_scenario};
 use anyhow::{Context, Result};
 use chair_config::{ConfigDir, Override};
 use serde::Serialize;

@@ -2,7 +2,7 @@
 //! seeded times (lockstep process set), the invariants reported.
 
 use super::parse_override;
-use crate::{matrix, run as process_set, run_folder};
+use crate::{matrix, process_set, run_folder};
 use anyhow::Result;
 use chair_config::{ConfigDir, Override};
 use std::path::PathBuf;

@@ -3,7 +3,8 @@
 //! a folder of drive logs (a fleet's) replayed each, and its shards merged.
 
 use super::{DEFAULT_FONT, parse_override};
-use crate::{fleet, guard, run_folder, shard};
+use crate::replay::fleet;
+use crate::{guard, run_folder, share};
 use anyhow::{Context, Result};
 use chair_config::{ConfigDir, Override};
 use clap::Subcommand;
@@ -65,7 +66,7 @@ pub fn main(dir: &ConfigDir, a: Args) -> Result<()> {
         .context("chair replay: give a drive log, or `merge DIR`")?;
     let shard = a
         .shard
-        .map(|text| shard::Shard::parse(&text, &|v| std::env::var(v).ok()))
+        .map(|text| share::Shard::parse(&text, &|v| std::env::var(v).ok()))
         .transpose()?;
     if fleet::is_fleet(&recording) {
         if a.process_set {

@@ -2,7 +2,7 @@
 //! plant as separate processes over iceoryx2 and CAN), evaluated as `sim`.
 
 use super::{ScenarioArgs, check_bus, print_summary};
-use crate::{guard, output, run as process_set, run_folder};
+use crate::{guard, output, process_set, run_folder};
 use anyhow::Result;
 use chair_config::ConfigDir;
 

@@ -3,7 +3,7 @@
 //! again alone; a shard of it; its shards merged.
 
 use super::{DEFAULT_FONT, parse_override};
-use crate::{guard, run_folder, shard, trial};
+use crate::{guard, run_folder, share, trial};
 use anyhow::Result;
 use chair_config::{ConfigDir, Override};
 use clap::Subcommand;
@@ -87,7 +87,7 @@ pub fn main(dir: &ConfigDir, a: Args) -> Result<()> {
         });
     }
     let share = match &a.shard {
-        Some(text) => trial::Share::Shard(shard::Shard::parse(text, &|v| std::env::var(v).ok())?),
+        Some(text) => trial::Share::Shard(share::Shard::parse(text, &|v| std::env::var(v).ok())?),
         None => trial::Share::All,
     };
     trial::run(

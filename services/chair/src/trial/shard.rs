@@ -4,10 +4,10 @@
 //! rows) and `shard-K-of-N.json` (the trial it ran) into the output folder,
 //! each by a rename so a retried shard replaces itself whole. `merge`
 //! gathers every shard of one trial back into the rows of an unsharded run.
-//! K comes from `--shard K/N` or the batch engine ([`crate::shard`]).
+//! K comes from `--shard K/N` or the batch engine ([`crate::share`]).
 
 use super::csv_row;
-pub use crate::shard::Shard;
+pub use crate::share::Shard;
 use crate::whole::write_whole;
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
@@ -57,7 +57,7 @@ pub struct Merged {
 /// Read every `shard-K-of-N` in `dir`: all N of one trial, each run once.
 pub fn gather(dir: &Path) -> Result<Merged> {
     let first: Meta =
-        crate::shard::one_complete_job(dir, "", "trial", "run chair trial --shard first")?;
+        crate::share::one_complete_job(dir, "", "trial", "run chair trial --shard first")?;
     let count = first.shard.count;
     let mut header: Option<Vec<String>> = None;
     let mut rows: Vec<Option<Vec<RunFigures>>> = vec![None; first.runs];
@@ -145,11 +145,11 @@ pub(super) fn parse_row(
     Ok((index, figures))
 }
 
-impl crate::shard::Description for Meta {
-    fn shard(&self) -> crate::shard::Shard {
+impl crate::share::Description for Meta {
+    fn shard(&self) -> crate::share::Shard {
         self.shard
     }
-    fn with_shard(&self, shard: crate::shard::Shard) -> Self {
+    fn with_shard(&self, shard: crate::share::Shard) -> Self {
         Self {
             shard,
             ..self.clone()

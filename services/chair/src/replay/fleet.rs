@@ -10,7 +10,7 @@
 //! cannot be replayed is a row with its error, not the fleet's end.
 
 use crate::replay::{ReplayOptions, ReplayReport};
-use crate::shard::Shard;
+use crate::share::Shard;
 use crate::whole::write_whole;
 use anyhow::{Context, Result, bail};
 use chair_config::{ConfigDir, Override};
@@ -271,7 +271,7 @@ pub fn run(dir: &ConfigDir, o: &FleetOptions) -> Result<()> {
 
 /// Gather a sharded fleet replay's shards in `out` into fleet.csv and fleet.json.
 pub fn merge(out: &Path) -> Result<()> {
-    let first: Meta = crate::shard::one_complete_job(
+    let first: Meta = crate::share::one_complete_job(
         out,
         "fleet-",
         "fleet replay",
@@ -397,11 +397,11 @@ fn table(s: &Summary) -> String {
     t
 }
 
-impl crate::shard::Description for Meta {
-    fn shard(&self) -> crate::shard::Shard {
+impl crate::share::Description for Meta {
+    fn shard(&self) -> crate::share::Shard {
         self.shard
     }
-    fn with_shard(&self, shard: crate::shard::Shard) -> Self {
+    fn with_shard(&self, shard: crate::share::Shard) -> Self {
         Self {
             shard,
             ..self.clone()

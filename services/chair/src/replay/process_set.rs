@@ -5,7 +5,7 @@
 //! estimate, as lockstep does; a real-time drive whose controller reused
 //! older estimates is replayed bit for bit only in one process.
 
-use crate::run::{RunOptions, prepare, run_mode};
+use crate::process_set::{RunOptions, prepare, run_mode};
 use anyhow::{Result, bail};
 use chair_config::{ChairConfig, ConfigDir};
 use sim::record::TickRecord;

@@ -10,10 +10,14 @@
 //! and what dead processes leave in iceoryx2 is cleaned before a run starts
 //! and when one dies.
 
-use crate::recorder::Recorder;
-use crate::{recording, resolved, timing};
+pub mod intake;
+pub mod recording;
+mod timing;
+
+use crate::resolved;
 use anyhow::{Context, Result};
 use chair_config::ConfigDir;
+use intake::Recorder;
 use ipc::{Bus, BusConfig};
 use msgs::{FaultRequest, ServiceId};
 use onboard::params::ControlModeParam;

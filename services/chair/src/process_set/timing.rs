@@ -2,7 +2,7 @@
 //! of every io instance that ran (a killed io writes no report), counters
 //! summed over the reports of the instances that exited.
 
-use crate::recorder::CycleStats;
+use crate::process_set::intake::CycleStats;
 use anyhow::{Result, bail};
 use service::files::{IoReport, read_json};
 use sim::metrics::{LatencyUs, TimingSummary};

@@ -7,6 +7,9 @@
 //! one; what differs between the recording's build and configuration and
 //! this one's) and an overlay figure of every signal that changed.
 
+pub mod fleet;
+mod process_set;
+
 use crate::output;
 use anyhow::{Context, Result, bail};
 use chair_config::{ChairConfig, ConfigDir, Override};
@@ -172,7 +175,14 @@ pub fn replay(dir: &ConfigDir, o: &ReplayOptions) -> Result<ReplayReport> {
     let scenario = scenario_of(o.out, &log.header, &cfg, &recorded)?;
     let started = std::time::Instant::now();
     let (now, replayed) = if o.process_set {
-        let now = crate::replay_set::replay(dir, &cfg, &recorded, scenario.clone(), &path, o.out)?;
+        let now = crate::replay::process_set::replay(
+            dir,
+            &cfg,
+            &recorded,
+            scenario.clone(),
+            &path,
+            o.out,
+        )?;
         (now, None)
     } else {
         let replayed = sim::replay::replay(&cfg, &recorded).context("the estimator's filters")?;
