@@ -105,7 +105,9 @@ fn the_algorithms_depend_on_nothing_but_messages_and_maths() {
 }
 
 /// The top-level modules of a crate's `src/` and, for each, the crate modules
-/// it names (`crate::x`, or `super::x` from a file one level down).
+/// it names: `crate::x` (and `super::x` from a module's own file, where
+/// `super` is the crate), each name of a `crate::{x, y::z}` group, and an
+/// item the crate's root re-exports (`pub use x::Item`) as its module `x`.
 fn module_graph(src: &Path) -> BTreeMap<String, BTreeSet<String>> {
     let mut files: Vec<(String, PathBuf)> = Vec::new();
     for entry in std::fs::read_dir(src).unwrap().flatten() {
@@ -120,25 +122,126 @@ fn module_graph(src: &Path) -> BTreeMap<String, BTreeSet<String>> {
         }
     }
     let modules: BTreeSet<String> = files.iter().map(|(m, _)| m.clone()).collect();
+    let reexported = reexports(src, &modules);
     let mut graph: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
     for (module, file) in &files {
         if is_test_file(file) {
             continue;
         }
         let text = std::fs::read_to_string(file).unwrap();
+        // In `src/x.rs` and `src/x/mod.rs`, `super` is the crate.
+        let super_is_crate =
+            file.parent() == Some(src) || file.file_name().is_some_and(|n| n == "mod.rs");
         let edges = graph.entry(module.clone()).or_default();
-        for (i, _) in text.match_indices("crate::") {
-            let rest = &text[i + "crate::".len()..];
-            let name: String = rest
-                .chars()
-                .take_while(|c| c.is_alphanumeric() || *c == '_')
-                .collect();
-            if name != *module && modules.contains(&name) && !in_test_code(&text, i) {
-                edges.insert(name);
+        let prefixes: &[&str] = if super_is_crate {
+            &["crate::", "super::"]
+        } else {
+            &["crate::"]
+        };
+        for prefix in prefixes {
+            for (i, _) in text.match_indices(prefix) {
+                if in_test_code(&text, i)
+                    || text[..i].ends_with(|c: char| c.is_alphanumeric() || c == '_')
+                {
+                    continue;
+                }
+                for name in names_at(&text[i + prefix.len()..]) {
+                    let target = if modules.contains(&name) {
+                        Some(name)
+                    } else {
+                        reexported.get(&name).cloned()
+                    };
+                    if let Some(t) = target.filter(|t| t != module) {
+                        edges.insert(t);
+                    }
+                }
             }
         }
     }
     graph
+}
+
+/// The first name of a path (`x` of `x::y`), or of each path of a group
+/// (`{x, y::z, w as v}`).
+fn names_at(rest: &str) -> Vec<String> {
+    let ident = |t: &str| -> String {
+        t.trim_start()
+            .chars()
+            .take_while(|c| c.is_alphanumeric() || *c == '_')
+            .collect()
+    };
+    let Some(group) = rest.strip_prefix('{') else {
+        return vec![ident(rest)];
+    };
+    let (mut depth, mut start, mut names) = (0usize, 0usize, Vec::new());
+    for (k, c) in group.char_indices() {
+        match c {
+            '{' => depth += 1,
+            '}' if depth == 0 => {
+                names.push(ident(&group[start..k]));
+                break;
+            }
+            '}' => depth -= 1,
+            ',' if depth == 0 => {
+                names.push(ident(&group[start..k]));
+                start = k + 1;
+            }
+            _ => {}
+        }
+    }
+    names.into_iter().filter(|n| !n.is_empty()).collect()
+}
+
+/// What the crate's root (`lib.rs` or `main.rs`) re-exports from its own
+/// modules: each item's name and the module it comes from.
+fn reexports(src: &Path, modules: &BTreeSet<String>) -> BTreeMap<String, String> {
+    let mut out = BTreeMap::new();
+    for root in ["lib.rs", "main.rs"] {
+        let Ok(text) = std::fs::read_to_string(src.join(root)) else {
+            continue;
+        };
+        let text = text.split("#[cfg(test)]").next().unwrap_or("").to_string();
+        for stmt in text.split(';') {
+            let stmt = stmt.trim();
+            let Some(path) = stmt
+                .strip_prefix("pub use ")
+                .or_else(|| stmt.strip_prefix("pub(crate) use "))
+            else {
+                continue;
+            };
+            let path = path
+                .trim_start_matches("self::")
+                .trim_start_matches("crate::");
+            let module: String = path
+                .chars()
+                .take_while(|c| c.is_alphanumeric() || *c == '_')
+                .collect();
+            if !modules.contains(&module) {
+                continue;
+            }
+            let items = &path[module.len()..];
+            let items = items.trim_start_matches("::");
+            let names: Vec<String> = match items.strip_prefix('{') {
+                Some(group) => group
+                    .trim_end_matches('}')
+                    .split(',')
+                    .map(|i| i.rsplit([':', ' ']).next().unwrap_or("").trim().to_string())
+                    .collect(),
+                None => vec![
+                    items
+                        .rsplit([':', ' '])
+                        .next()
+                        .unwrap_or("")
+                        .trim()
+                        .to_string(),
+                ],
+            };
+            for n in names.into_iter().filter(|n| !n.is_empty() && n != "*") {
+                out.insert(n, module.clone());
+            }
+        }
+    }
+    out
 }
 
 fn walk(dir: &Path) -> Vec<PathBuf> {
@@ -215,6 +318,34 @@ fn no_crate_has_an_import_cycle_among_its_modules() {
         }
     }
     assert!(checked >= 15, "only {checked} crates found");
+}
+
+#[test]
+fn the_graph_sees_groups_and_re_exports() {
+    assert_eq!(names_at("{a, b::c, d as e}; x"), ["a", "b", "d"]);
+    assert_eq!(names_at("{a::{b, c}, d}"), ["a", "d"]);
+    assert_eq!(names_at("x::y"), ["x"]);
+    let dir = tempfile::tempdir().unwrap();
+    let src = dir.path();
+    std::fs::write(
+        src.join("lib.rs"),
+        "mod a;\nmod b;\npub use a::{Alpha, Beta};\npub use b::Gamma;\n",
+    )
+    .unwrap();
+    std::fs::write(
+        src.join("a.rs"),
+        "use crate::Gamma;\npub struct Alpha;\npub struct Beta;\n",
+    )
+    .unwrap();
+    std::fs::write(
+        src.join("b.rs"),
+        "use crate::{Alpha, lib};\npub struct Gamma;\n",
+    )
+    .unwrap();
+    let g = module_graph(src);
+    assert!(g["a"].contains("b"), "{g:?}");
+    assert!(g["b"].contains("a"), "{g:?}");
+    assert_eq!(cycle(&g).map(|c| c.len()), Some(3), "{g:?}");
 }
 
 #[test]
