@@ -51,7 +51,7 @@ fn what_runs_on_the_chair_links_no_simulated_world_and_no_lab_tools() {
     for package in ON_CHAIR {
         let deps = dependencies(package);
         assert!(deps.contains("service"), "{package}: {deps:?}");
-        for forbidden in ["sim", "plotters", "chair"] {
+        for forbidden in ["sim", "evaluation", "plotters", "chair"] {
             assert!(
                 !deps.contains(forbidden),
                 "{package} depends on {forbidden}"
@@ -73,7 +73,7 @@ fn what_runs_on_the_chair_links_no_simulated_world_and_no_lab_tools() {
     }
     // The supervision links no telemetry either.
     let supervision = dependencies("supervision");
-    for forbidden in ["sim", "rerun", "plotters", "rayon"] {
+    for forbidden in ["sim", "evaluation", "rerun", "plotters", "rayon"] {
         assert!(
             !supervision.contains(forbidden),
             "supervision depends on {forbidden}"
@@ -86,6 +86,7 @@ fn the_algorithms_depend_on_nothing_but_messages_and_maths() {
     let onboard = dependencies("onboard");
     for forbidden in [
         "sim",
+        "evaluation",
         "chair-config",
         "can",
         "ipc",

@@ -184,7 +184,7 @@ fn fifty_people_of_the_population_get_the_promised_assist() {
     // estimator's latency (a lip at a ramp's foot bumps it up under them,
     // issue 33), and what the rule took off the assist is reported per run.
     assert!(
-        // The invariant's bound (sim::invariants::MOTOR_LIFT_BOUND_S).
+        // The invariant's bound (evaluation::invariants::MOTOR_LIFT_BOUND_S).
         at("motor_lift_s", "max") <= 0.1,
         "{}",
         a["motor_lift_s"]

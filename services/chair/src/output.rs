@@ -1,8 +1,8 @@
 //! Running a scenario's modes and writing `summary.json` and `ticks.csv`.
 
 use anyhow::{Context, Result};
+use evaluation::metrics::{ModeSummary, ParamMetrics, Summary, TimingSummary, summarise};
 use sim::load::RunConfig;
-use sim::metrics::{ModeSummary, ParamMetrics, Summary, TimingSummary, summarise};
 use sim::{SimRun, TickRecord};
 use std::fmt::Write as _;
 use std::path::Path;

@@ -49,7 +49,7 @@ pub fn schema_doc() -> Result<String> {
         .map(|s| s.to_string())
         .collect();
     header.extend(
-        sim::trial::RunFigures::NAMES
+        evaluation::trial::RunFigures::NAMES
             .iter()
             .map(|n| format!("MODE_{n}")),
     );

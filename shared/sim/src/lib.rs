@@ -1,5 +1,5 @@
-//! The simulated world and its evaluation, around the chair's own code
-//! (`onboard`): nothing here runs on the chair. Pure code: no I/O but loading
+//! The simulated world around the chair's own code (`onboard`): nothing
+//! here runs on the chair; its evaluation is the `evaluation` crate's. Pure code: no I/O but loading
 //! scenario files (`load`), no clocks, no allocation per step.
 //!
 //! - [`plant`]: eq. (2) of the paper with a yaw degree of freedom, the road, stiction, brake.
@@ -8,17 +8,14 @@
 //! - [`devices`]: the CAN nodes of the simulated chair (the plant service's logic).
 //! - [`faults`]: scheduled faults and what faulty sensors and CAN nodes do.
 //! - [`scenario`], [`load`]: what a simulated drive is, read from `config/scenarios/`.
-//! - [`run`], [`record`], [`metrics`], [`effort`]: the in-process simulation, what it
-//!   records of each tick, and its evaluation.
-//! - [`invariants`]: what every run must hold, whatever faults it suffered.
+//! - [`run`], [`record`], [`events`]: the in-process simulation, what it
+//!   records of each tick, and what happened around them.
 
 pub mod calibration;
 pub mod devices;
-pub mod effort;
+pub mod events;
 pub mod faults;
-pub mod invariants;
 pub mod load;
-pub mod metrics;
 pub mod nodes;
 pub mod plant;
 pub mod prbs;
@@ -28,7 +25,6 @@ pub mod replay;
 pub mod run;
 pub mod scenario;
 pub mod sensors;
-pub mod trial;
 pub mod user;
 
 #[cfg(test)]

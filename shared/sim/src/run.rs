@@ -27,7 +27,7 @@ pub struct SimRun {
     pub final_identified: u8,
     pub safe_state_entries: u32,
     /// Restarts and recording coverage, from the supervisor (none in `chair sim`).
-    pub events: crate::invariants::RunEvents,
+    pub events: crate::events::RunEvents,
 }
 
 impl SimRun {

@@ -250,7 +250,7 @@ pub struct EvaluationParams {
     pub uphill_window_s: Option<[f64; 2]>,
     /// Strokes that count in each effort window (the paper's: skip 1, keep 4).
     #[serde(default)]
-    pub strokes: crate::effort::Selection,
+    pub strokes: Selection,
 }
 
 impl Default for EvaluationParams {
@@ -260,11 +260,39 @@ impl Default for EvaluationParams {
             settle_band_deg: 0.2,
             level_window_s: None,
             uphill_window_s: None,
-            strokes: crate::effort::Selection::default(),
+            strokes: Selection::default(),
         }
     }
 }
 
 fn is_zero(v: &f64) -> bool {
     *v == 0.0
+}
+
+/// Which strokes of a condition count.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Selection {
+    /// Strokes dropped at the start of the condition.
+    pub skip: usize,
+    /// Strokes kept after those.
+    pub keep: usize,
+}
+
+impl Default for Selection {
+    /// The paper's: the first stroke dropped, the next four kept.
+    fn default() -> Self {
+        Self { skip: 1, keep: 4 }
+    }
+}
+
+impl Selection {
+    /// The strokes that count, in order.
+    pub fn apply<T: Copy>(&self, all: &[T]) -> Vec<T> {
+        all.iter()
+            .skip(self.skip)
+            .take(self.keep)
+            .copied()
+            .collect()
+    }
 }

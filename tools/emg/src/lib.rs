@@ -15,10 +15,10 @@
 //!   rest) and the next `keep` (4) are kept.
 //!
 //! sigma_RMS, the selection and the comparison of conditions are
-//! [`sim::effort`]'s, the same code that judges a simulated run's
+//! [`evaluation::effort`]'s, the same code that judges a simulated run's
 //! `effort.*` from its rim torque.
 
-pub use sim::effort::{Condition, Phase, Selection, mean_sd, sigma_rms};
+pub use evaluation::effort::{Condition, Phase, Selection, mean_sd, sigma_rms};
 
 pub mod synthetic;
 

@@ -38,7 +38,7 @@ pub struct ScenarioArgs {
     pub json: bool,
 }
 
-pub fn print_summary(summary: &::sim::metrics::Summary, json: bool) -> Result<()> {
+pub fn print_summary(summary: &::evaluation::metrics::Summary, json: bool) -> Result<()> {
     if json {
         println!("{}", serde_json::to_string_pretty(summary)?);
     } else {

@@ -17,6 +17,7 @@ mod timing;
 use crate::resolved;
 use anyhow::{Context, Result};
 use chair_config::ConfigDir;
+use evaluation::metrics::{Summary, TimingSummary};
 use intake::Recorder;
 use ipc::{Bus, BusConfig};
 use msgs::{FaultRequest, ServiceId};
@@ -25,7 +26,6 @@ use service::Monotonic;
 use service::args::{CommonArgs, IoArgs, LoggerArgs};
 use sim::faults::{FaultKind, FaultSpec};
 use sim::load::RunConfig;
-use sim::metrics::{Summary, TimingSummary};
 use sim::{Missing, SimRun, ticks_of};
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -548,8 +548,8 @@ fn process_fault(f: &FaultSpec) -> Option<ProcessFault> {
 }
 
 /// A restart as the invariants read it.
-fn restart_event(r: &RestartRecord) -> sim::invariants::Restart {
-    sim::invariants::Restart {
+fn restart_event(r: &RestartRecord) -> sim::events::Restart {
+    sim::events::Restart {
         service: r.service,
         down_tick: r.down_tick,
         ready_tick: r.ready_tick,

@@ -5,7 +5,7 @@
 use msgs::ServiceId;
 use onboard::params::ControlModeParam;
 use service::files::{LoggerProgress, read_json};
-use sim::invariants::{RecordingCoverage, Restart};
+use sim::events::{RecordingCoverage, Restart};
 use sim::load::RunConfig;
 use std::path::{Path, PathBuf};
 

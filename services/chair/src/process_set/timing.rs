@@ -4,8 +4,8 @@
 
 use crate::process_set::intake::CycleStats;
 use anyhow::{Result, bail};
+use evaluation::metrics::{LatencyUs, TimingSummary};
 use service::files::{IoReport, read_json};
-use sim::metrics::{LatencyUs, TimingSummary};
 use std::path::PathBuf;
 
 /// Deadline misses and missing commands are at least what the per-cycle

@@ -4,9 +4,9 @@
 
 use super::RunFigures;
 use anyhow::Result;
+use evaluation::trial::Sampled;
 use onboard::params::ControlModeParam;
 use plotters::prelude::*;
-use sim::trial::Sampled;
 use std::path::Path;
 
 /// The figures drawn, in panel order.

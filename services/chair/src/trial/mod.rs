@@ -1,4 +1,4 @@
-//! `chair trial TRIAL.toml`: the population's runs (`sim::trial`), each
+//! `chair trial TRIAL.toml`: the population's runs (`evaluation::trial`), each
 //! `chair sim` in process, on every core, with a progress bar; writes
 //! `trial.csv` (one row per run: every sampled input, every figure of every
 //! mode), `trial.json` (p5, p50, p95, max of every figure per mode),
@@ -13,9 +13,9 @@ mod tests;
 
 use anyhow::{Context, Result, bail};
 use chair_config::{ChairConfig, ConfigDir, Override};
+use evaluation::trial::{RunFigures, Sampled, TrialSpec, evaluate_run, sample};
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
-use sim::trial::{RunFigures, Sampled, TrialSpec, evaluate_run, sample};
 use std::path::Path;
 
 use report::{report, table};
@@ -347,7 +347,7 @@ pub fn run_alone(
     for (mode, chair) in spec.modes.iter().zip(&chairs) {
         runs.push(sim::run::run(chair, &scenario, *mode)?);
     }
-    let (level, uphill) = sim::trial::windows(&runs[0].records, &s);
+    let (level, uphill) = evaluation::trial::windows(&runs[0].records, &s);
     let mut scenario = scenario;
     scenario.evaluation.level_window_s = level;
     scenario.evaluation.uphill_window_s = uphill;

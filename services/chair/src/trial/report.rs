@@ -4,8 +4,8 @@
 
 use super::set_args;
 use chair_config::Override;
+use evaluation::trial::{RunFigures, Sampled, Spread, TrialSpec, spread};
 use serde::Serialize;
-use sim::trial::{RunFigures, Sampled, Spread, TrialSpec, spread};
 use std::collections::BTreeMap;
 use std::path::Path;
 
@@ -74,7 +74,7 @@ fn counts_where(
     results: &[(Sampled, Vec<RunFigures>)],
     keep: impl Fn(&[RunFigures]) -> bool,
 ) -> BTreeMap<String, Counts> {
-    use sim::invariants::{MOTOR_LIFT_BOUND_S, ROLLBACK_BOUND_M};
+    use evaluation::invariants::{MOTOR_LIFT_BOUND_S, ROLLBACK_BOUND_M};
     let unassisted = spec
         .modes
         .iter()

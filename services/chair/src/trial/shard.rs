@@ -10,8 +10,8 @@ use super::csv_row;
 pub use crate::share::Shard;
 use crate::whole::write_whole;
 use anyhow::{Context, Result, bail};
+use evaluation::trial::{RunFigures, Sampled};
 use serde::{Deserialize, Serialize};
-use sim::trial::{RunFigures, Sampled};
 use std::path::{Path, PathBuf};
 
 /// What a shard ran: enough to merge it without the trial file.

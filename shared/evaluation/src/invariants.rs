@@ -3,11 +3,12 @@
 //! events. Each is reported with its bound, the worst value seen, and whether
 //! it held; `summary.json` lists them under `invariants`.
 
-use crate::record::{Missing, TickRecord};
 use chair_config::ChairConfig;
 use msgs::{ControlMode, SafetyState, ServiceId};
 use onboard::params::{ReferenceDynamics, ReferenceParams};
 use serde::Serialize;
+use sim::events::{RecordingCoverage, Restart, RunEvents};
+use sim::record::{Missing, TickRecord};
 use std::collections::BTreeMap;
 
 /// Largest rollback on a slope the chair may allow (with the hands off).
@@ -40,32 +41,6 @@ impl Invariant {
             held: worst <= bound,
         }
     }
-}
-
-/// A service the supervisor restarted: it went down at `down_tick` and the new
-/// one reported ready at `ready_tick` (`None`: never, within the run).
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct Restart {
-    pub service: ServiceId,
-    pub down_tick: u64,
-    pub ready_tick: Option<u64>,
-}
-
-/// What the recording holds, as the logger reported it: the tick ranges it
-/// wrote, inclusive.
-#[derive(Debug, Clone, PartialEq, Serialize, Default)]
-pub struct RecordingCoverage {
-    pub ranges: Vec<[u64; 2]>,
-    /// The logger flushes at least this often (in ticks): a killed logger's
-    /// file lacks at most this many ticks before its death.
-    pub flush_bound_ticks: u64,
-}
-
-/// What happened around the records: restarts, and the recording if any.
-#[derive(Debug, Clone, PartialEq, Default)]
-pub struct RunEvents {
-    pub restarts: Vec<Restart>,
-    pub recording: Option<RecordingCoverage>,
 }
 
 pub type Invariants = BTreeMap<String, Invariant>;

@@ -3,13 +3,13 @@
 //! Every figure of `summary.json` is computed here.
 
 use crate::effort;
-use crate::record::TickRecord;
-use crate::run::SimRun;
-use crate::scenario::Scenario;
 use chair_config::ChairConfig;
 use msgs::SafetyReason;
 use onboard::params::ControlModeParam;
 use serde::Serialize;
+use sim::record::TickRecord;
+use sim::run::SimRun;
+use sim::scenario::Scenario;
 use std::collections::BTreeMap;
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -189,7 +189,7 @@ pub struct ModeSummary {
     pub invariants: crate::invariants::Invariants,
     /// Services the supervisor restarted during the run.
     #[serde(skip_serializing_if = "Vec::is_empty")]
-    pub restarts: Vec<crate::invariants::Restart>,
+    pub restarts: Vec<sim::events::Restart>,
     pub ticks: u64,
     pub command_stream_sha256: String,
 }

@@ -3,11 +3,11 @@
 
 use super::Sampled;
 use crate::metrics::{ModeSummary, evaluate};
-use crate::record::TickRecord;
-use crate::run::SimRun;
-use crate::scenario::Scenario;
 use chair_config::ChairConfig;
 use serde::Serialize;
+use sim::record::TickRecord;
+use sim::run::SimRun;
+use sim::scenario::Scenario;
 
 /// The effort windows of a run, from what happened: level ground from
 /// [`CRUISE_FROM_S`] (the start from rest behind) until the slope begins, the

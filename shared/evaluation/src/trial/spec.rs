@@ -3,13 +3,13 @@
 //! by the scenario's and the configuration's ranges).
 
 use super::{Sampled, drawn};
-use crate::load::validate_scenario;
 use chair_config::{ChairConfig, ConfigError};
 use onboard::params::ControlModeParam;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
+use sim::load::validate_scenario;
 
 /// Draws of a normal tried for one within its bounds.
 const SAMPLE_TRIES: i32 = 64;
@@ -213,7 +213,7 @@ pub struct RoadDist {
     pub lip_m: Dist,
 }
 
-/// The inclinometers zeroed at installation (`crate::calibration`): still
+/// The inclinometers zeroed at installation (`sim::calibration`): still
 /// for `still_s` facing each way on a floor of `floor_slope_deg`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -381,7 +381,7 @@ impl TrialSpec {
                     .chair(base, *mode)
                     .map_err(|e| ConfigError::invalid("the trial's chair", "", e.to_string()))?;
                 chair_config::validate_chair(&c)?;
-                crate::load::held_in_memory(&c, &s.scenario(self))?;
+                sim::load::held_in_memory(&c, &s.scenario(self))?;
             }
             Ok(())
         })

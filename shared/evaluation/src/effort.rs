@@ -8,35 +8,9 @@
 //! simulated push-rim torque with the phases of the simulated hand contact. So
 //! a simulation and an experiment are judged alike.
 
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 
-/// Which strokes of a condition count.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Selection {
-    /// Strokes dropped at the start of the condition.
-    pub skip: usize,
-    /// Strokes kept after those.
-    pub keep: usize,
-}
-
-impl Default for Selection {
-    /// The paper's: the first stroke dropped, the next four kept.
-    fn default() -> Self {
-        Self { skip: 1, keep: 4 }
-    }
-}
-
-impl Selection {
-    /// The strokes that count, in order.
-    pub fn apply<T: Copy>(&self, all: &[T]) -> Vec<T> {
-        all.iter()
-            .skip(self.skip)
-            .take(self.keep)
-            .copied()
-            .collect()
-    }
-}
+pub use sim::scenario::Selection;
 
 /// One propulsion phase: first and last sample index, both included.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -11,14 +11,14 @@ mod spec;
 pub use figures::*;
 pub use spec::*;
 
-use crate::devices::SimError;
-use crate::plant::RoadParams;
-use crate::scenario::{EvaluationParams, PropulsionUserParams, Scenario, UserParams};
 use chair_config::ChairConfig;
 use onboard::params::ControlModeParam;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
+use sim::devices::SimError;
+use sim::plant::RoadParams;
+use sim::scenario::{EvaluationParams, PropulsionUserParams, Scenario, UserParams};
 /// A person of the trial, each of the user's parameters drawn by `draw`
 /// (given its key) in the order of [`UserDist`]'s fields.
 fn person(
@@ -177,7 +177,7 @@ impl Sampled {
             c.chair.setup.com_above_axle_m = self.com_above_axle_m;
         }
         if self.calibration_floor_deg.is_finite() {
-            let z = crate::calibration::zero_inclinometers(
+            let z = sim::calibration::zero_inclinometers(
                 &c,
                 self.calibration_floor_deg,
                 self.calibration_still_s,
@@ -242,7 +242,7 @@ impl Sampled {
             tip: self
                 .com_ahead_of_axle_m
                 .is_finite()
-                .then(crate::plant::TipSpec::default),
+                .then(sim::plant::TipSpec::default),
         }
     }
 }
