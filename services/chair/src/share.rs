@@ -76,6 +76,24 @@ pub trait Description: DeserializeOwned + Clone + PartialEq {
     fn with_shard(&self, shard: Shard) -> Self;
 }
 
+/// `Description` for a job's description whose `shard` field is its shard.
+macro_rules! shard_description {
+    ($t:ty) => {
+        impl crate::share::Description for $t {
+            fn shard(&self) -> crate::share::Shard {
+                self.shard
+            }
+            fn with_shard(&self, shard: crate::share::Shard) -> Self {
+                Self {
+                    shard,
+                    ..self.clone()
+                }
+            }
+        }
+    };
+}
+pub(crate) use shard_description;
+
 /// The descriptions `{prefix}shard-K-of-N.json` in `dir` of one sharded
 /// job: all N there and alike but for their shard. Returns one of them;
 /// `job` names the job in errors and `hint` says how shards are made.

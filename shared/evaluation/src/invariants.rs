@@ -392,7 +392,7 @@ const DRIVING_NM: f64 = 0.5;
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::testutil::chair_config;
+    use sim::testutil::chair_config;
 
     fn record(tick: u64) -> TickRecord {
         TickRecord {

@@ -12,6 +12,3 @@ pub mod effort;
 pub mod invariants;
 pub mod metrics;
 pub mod trial;
-
-#[cfg(test)]
-pub(crate) mod testutil;

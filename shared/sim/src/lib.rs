@@ -31,8 +31,10 @@ pub mod user;
 mod bus_fault_tests;
 #[cfg(test)]
 mod estimation_tests;
-#[cfg(test)]
-pub(crate) mod testutil;
+/// The shipped chair for unit tests (here, and `evaluation`'s with the
+/// `testutil` feature).
+#[cfg(any(test, feature = "testutil"))]
+pub mod testutil;
 
 pub use devices::SimError;
 pub use plant::RoadError;

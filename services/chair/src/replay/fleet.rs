@@ -397,14 +397,4 @@ fn table(s: &Summary) -> String {
     t
 }
 
-impl crate::share::Description for Meta {
-    fn shard(&self) -> crate::share::Shard {
-        self.shard
-    }
-    fn with_shard(&self, shard: crate::share::Shard) -> Self {
-        Self {
-            shard,
-            ..self.clone()
-        }
-    }
-}
+crate::share::shard_description!(Meta);

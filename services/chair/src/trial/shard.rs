@@ -145,14 +145,4 @@ pub(super) fn parse_row(
     Ok((index, figures))
 }
 
-impl crate::share::Description for Meta {
-    fn shard(&self) -> crate::share::Shard {
-        self.shard
-    }
-    fn with_shard(&self, shard: crate::share::Shard) -> Self {
-        Self {
-            shard,
-            ..self.clone()
-        }
-    }
-}
+crate::share::shard_description!(Meta);
