@@ -151,19 +151,19 @@ fn inclinometer(key: &str, p: &InclinometerParams) -> R {
             "must have relative degree 2 or more (the encoder path applies s^2 G_A to position)",
         ));
     }
-    ranges::check(key, &ranges::INCLINOMETER, p)
+    ranges::check(key, &ranges::ranges().inclinometer, p)
 }
 
 /// Where a setup puts the centre of mass against the rear axle and how far
 /// the casters are: the chair's configured setup and a scenario's true one.
 pub fn tip_setup(prefix: &str, t: &onboard::params::SetupParams) -> R {
-    ranges::check(prefix, &ranges::SETUP, t)
+    ranges::check(prefix, &ranges::ranges().setup, t)
 }
 
 /// The whole configuration: its ranges (`ranges::CHAIR`), then what a
 /// range cannot say.
 pub fn validate_chair(c: &ChairConfig) -> R {
-    ranges::check("", ranges::CHAIR, c)?;
+    ranges::check("", &ranges::ranges().chair, c)?;
     per_service(c)?;
     inclinometer("sensors.incl1", &c.sensors.incl1)?;
     inclinometer("sensors.incl2", &c.sensors.incl2)?;
