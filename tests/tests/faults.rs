@@ -136,18 +136,15 @@ fn chair_fault_injects_only_when_enabled() {
     );
 
     let d = tempfile::tempdir().unwrap();
-    let launcher = Command::new(bin("chair"))
-        .args(["run", "matrix-slope-hands-off", "--no-record", "--out"])
-        .arg(d.path())
-        .args(["--set", "faults.enabled=true"])
-        .args(["--set", "scenario.duration_s=60"])
-        .args(["--set", "supervision.lockstep_budget_ms=30"])
-        .arg("--config")
-        .arg(repo_root().join("config"))
-        .env("RUST_LOG", "warn")
-        .stdout(Stdio::null())
-        .spawn()
-        .unwrap();
+    let launcher = launch_hands_off(
+        d.path(),
+        &[],
+        &[
+            "faults.enabled=true",
+            "scenario.duration_s=60",
+            "supervision.lockstep_budget_ms=30",
+        ],
+    );
     let prefix = format!("chair-run-{}-adaptive", launcher.id());
     let deadline = Instant::now() + Duration::from_secs(20);
     let injected = loop {
@@ -261,6 +258,25 @@ fn a_hung_controller_is_found_by_its_heartbeat_and_restarted() {
     );
 }
 
+/// `chair run matrix-slope-hands-off` (with `flags`, no recording, each of
+/// `sets`) into `out`, started: its stdout dropped, its log at warn.
+fn launch_hands_off(out: &std::path::Path, flags: &[&str], sets: &[&str]) -> std::process::Child {
+    let mut cmd = Command::new(bin("chair"));
+    cmd.args(["run", "matrix-slope-hands-off"])
+        .args(flags)
+        .args(["--no-record", "--out"])
+        .arg(out);
+    for set in sets {
+        cmd.args(["--set", set]);
+    }
+    cmd.arg("--config")
+        .arg(repo_root().join("config"))
+        .env("RUST_LOG", "warn")
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap()
+}
+
 /// `chair run matrix-slope-hands-off --realtime` with `sets`; the process
 /// named `service` is stopped (SIGSTOP) `after` its start, and continued
 /// `stopped_for` later (never, with None). Returns the run's summary.
@@ -271,25 +287,7 @@ fn realtime_hands_off_with_a_stop(
     stopped_for: Option<Duration>,
 ) -> Value {
     let d = tempfile::tempdir().unwrap();
-    let mut cmd = Command::new(bin("chair"));
-    cmd.args([
-        "run",
-        "matrix-slope-hands-off",
-        "--realtime",
-        "--no-record",
-        "--out",
-    ])
-    .arg(d.path());
-    for set in sets {
-        cmd.args(["--set", set]);
-    }
-    let mut launcher = cmd
-        .arg("--config")
-        .arg(repo_root().join("config"))
-        .env("RUST_LOG", "warn")
-        .stdout(Stdio::null())
-        .spawn()
-        .unwrap();
+    let mut launcher = launch_hands_off(d.path(), &["--realtime"], sets);
     let prefix = format!("chair-run-{}-adaptive", launcher.id());
     let deadline = Instant::now() + Duration::from_secs(20);
     let pid = loop {

@@ -24,19 +24,7 @@ fn a_run_folder_over_the_configuration_or_the_recording_is_refused() {
     let chair_toml = std::fs::read(root.join("config/chair.toml")).unwrap();
 
     // `--out .` with ./config the configuration folder (chair's default).
-    let o = chair_in(
-        root,
-        &[
-            "--config",
-            "config",
-            "sim",
-            "paper-estimation",
-            "--out",
-            ".",
-            "--set",
-            "chair.mass_kg=120",
-        ],
-    );
+    let o = paper_in(root, "sim", ".", &["--set", "chair.mass_kg=120"]);
     assert!(!o.status.success());
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(
@@ -50,19 +38,7 @@ fn a_run_folder_over_the_configuration_or_the_recording_is_refused() {
     assert!(!root.join("summary.json").exists(), "nothing written");
 
     // A recorded drive replayed into its own folder.
-    let o = chair_in(
-        root,
-        &[
-            "--config",
-            "config",
-            "run",
-            "paper-estimation",
-            "--out",
-            "run",
-            "--set",
-            "scenario.duration_s=0.5",
-        ],
-    );
+    let o = paper_in(root, "run", "run", &["--set", "scenario.duration_s=0.5"]);
     succeeded(&o, "chair run");
     let drive = std::fs::read(root.join("run/recording.drive")).unwrap();
     let summary = std::fs::read(root.join("run/summary.json")).unwrap();
@@ -109,6 +85,13 @@ fn break_drive_file(config: &std::path::Path) {
     std::fs::write(&eds, text.replace("DataType=", "DataTyp=")).unwrap();
 }
 
+/// `chair --config config CMD paper-estimation --out OUT EXTRA...` in `root`.
+fn paper_in(root: &std::path::Path, cmd: &str, out: &str, extra: &[&str]) -> std::process::Output {
+    let mut args = vec!["--config", "config", cmd, "paper-estimation", "--out", out];
+    args.extend_from_slice(extra);
+    chair_in(root, &args)
+}
+
 fn stderr(o: &std::process::Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
@@ -128,18 +111,7 @@ fn a_run_folder_is_replaced_whole_and_a_failed_run_leaves_the_earlier_one() {
     let tmp = tempfile::tempdir().unwrap();
     let root = tmp.path();
     config_copy(root);
-    let sim = |out: &str, extra: &[&str]| {
-        let mut args = vec![
-            "--config",
-            "config",
-            "sim",
-            "paper-estimation",
-            "--out",
-            out,
-        ];
-        args.extend_from_slice(extra);
-        chair_in(root, &args)
-    };
+    let sim = |out: &str, extra: &[&str]| paper_in(root, "sim", out, extra);
     // Three modes, then one: no stale ticks of the other two.
     let o = sim(
         "run",
@@ -171,17 +143,7 @@ fn a_run_folder_is_replaced_whole_and_a_failed_run_leaves_the_earlier_one() {
         })
         .collect();
     break_drive_file(&root.join("config"));
-    let o = chair_in(
-        root,
-        &[
-            "--config",
-            "config",
-            "run",
-            "paper-estimation",
-            "--out",
-            "run",
-        ],
-    );
+    let o = paper_in(root, "run", "run", &[]);
     assert!(!o.status.success());
     let err = stderr(&o);
     // The user's own file, not the run folder's copy of it.
@@ -205,17 +167,7 @@ fn a_run_folder_is_replaced_whole_and_a_failed_run_leaves_the_earlier_one() {
     assert_eq!(listing(&root.join("notes")), ["thesis.tex"]);
 
     // A folder that cannot be made is named.
-    let o = chair_in(
-        root,
-        &[
-            "--config",
-            "config",
-            "sim",
-            "paper-estimation",
-            "--out",
-            "/proc/xyz",
-        ],
-    );
+    let o = paper_in(root, "sim", "/proc/xyz", &[]);
     assert!(!o.status.success());
     assert!(stderr(&o).contains("/proc/xyz"), "{}", stderr(&o));
 }

@@ -45,8 +45,8 @@ fn check(rrd: &Path, ticks: &Path, prefix: bool) -> String {
     out
 }
 
-#[test]
-fn the_recording_read_back_with_rerun_sdk_equals_ticks_csv() {
+/// `hands-free-hold` on the process set, recorded, into a fresh folder.
+fn recorded_hands_free_hold() -> tempfile::TempDir {
     let d = tempfile::tempdir().unwrap();
     let o = chair(&[
         "run",
@@ -55,6 +55,12 @@ fn the_recording_read_back_with_rerun_sdk_equals_ticks_csv() {
         d.path().to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    d
+}
+
+#[test]
+fn the_recording_read_back_with_rerun_sdk_equals_ticks_csv() {
+    let d = recorded_hands_free_hold();
     let s: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(d.path().join("summary.json")).unwrap())
             .unwrap();
@@ -361,14 +367,7 @@ fn recordings_rotate_by_size_and_the_oldest_are_deleted() {
 /// picture has plots in it (tools/screenshot; Mesa's software Vulkan).
 #[test]
 fn the_stock_viewer_renders_a_recording_on_our_blueprint() {
-    let d = tempfile::tempdir().unwrap();
-    let o = chair(&[
-        "run",
-        "hands-free-hold",
-        "--out",
-        d.path().to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let d = recorded_hands_free_hold();
     let shot = d.path().join("shot.png");
     let o = Command::new(repo_root().join("tools/screenshot"))
         .arg(d.path().join("recording.rrd"))
