@@ -263,24 +263,20 @@ fn values_that_overflow_special_files_and_unbounded_sizes_are_refused() {
     );
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("o");
-    let o = system_tests::chair(&[
-        "sim",
-        "paper-estimation",
-        "--out",
-        out.to_str().unwrap(),
-        "--set",
-        "chair.mass_kg=1e308",
-    ]);
+    let sim_with = |set: &str| {
+        system_tests::chair(&[
+            "sim",
+            "paper-estimation",
+            "--out",
+            out.to_str().unwrap(),
+            "--set",
+            set,
+        ])
+    };
+    let o = sim_with("chair.mass_kg=1e308");
     assert!(!o.status.success(), "a mass of 1e308 ran");
 
-    let o = system_tests::chair(&[
-        "sim",
-        "paper-estimation",
-        "--out",
-        out.to_str().unwrap(),
-        "--set",
-        "scenario.duration_s=86400",
-    ]);
+    let o = sim_with("scenario.duration_s=86400");
     assert!(!o.status.success());
     assert!(
         stderr(&o).contains("holds its ticks in memory"),
@@ -399,8 +395,15 @@ fn messages_say_what_was_wrong_with_what() {
         stderr(&o)
     );
 
-    let o = Command::new(bin("chair-emg"))
-        .args([
+    // A usage error (exit status 2) that says what is wrong.
+    let usage = |tool: &str, args: &[&str], says: &str| {
+        let o = Command::new(bin(tool)).args(args).output().unwrap();
+        assert_eq!(o.status.code(), Some(2), "{tool} {args:?}");
+        assert!(stderr(&o).contains(says), "{}", stderr(&o));
+    };
+    usage(
+        "chair-emg",
+        &[
             "a=a.csv",
             "--grip",
             "1",
@@ -408,23 +411,12 @@ fn messages_say_what_was_wrong_with_what() {
             "2",
             "--window-ms",
             "0",
-        ])
-        .output()
-        .unwrap();
-    assert_eq!(o.status.code(), Some(2));
-    assert!(
-        stderr(&o).contains("must be 1 to 1000 ms"),
-        "{}",
-        stderr(&o)
+        ],
+        "must be 1 to 1000 ms",
     );
-    let o = Command::new(bin("chair-sysid"))
-        .args(["fit", "x.csv", "--key", "NAME"])
-        .output()
-        .unwrap();
-    assert_eq!(o.status.code(), Some(2));
-    assert!(
-        stderr(&o).contains("[possible values: g_theta, g_accel]"),
-        "{}",
-        stderr(&o)
+    usage(
+        "chair-sysid",
+        &["fit", "x.csv", "--key", "NAME"],
+        "[possible values: g_theta, g_accel]",
     );
 }

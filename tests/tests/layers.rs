@@ -51,7 +51,7 @@ fn what_runs_on_the_chair_links_no_simulated_world_and_no_lab_tools() {
     for package in ON_CHAIR {
         let deps = dependencies(package);
         assert!(deps.contains("service"), "{package}: {deps:?}");
-        for forbidden in ["sim", "evaluation", "plotters", "chair"] {
+        for forbidden in ["sim", "evaluation", "lab", "plotters", "chair"] {
             assert!(
                 !deps.contains(forbidden),
                 "{package} depends on {forbidden}"

@@ -108,13 +108,7 @@ fn config_dir(flag: Option<PathBuf>) -> ConfigDir {
 
 fn main() -> std::process::ExitCode {
     service::log::init("chair", "info");
-    match run(Cli::parse()) {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("error: {e:#}");
-            std::process::ExitCode::FAILURE
-        }
-    }
+    lab::end(run(Cli::parse()))
 }
 
 fn run(cli: Cli) -> Result<()> {

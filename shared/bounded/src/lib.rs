@@ -77,6 +77,29 @@ fn size(bytes: u64) -> String {
     }
 }
 
+/// Cell `column` of data row `row` of the CSV file `path` (both from 0;
+/// the message counts from 1, the header being row 1) as a finite number,
+/// or what is wrong with it: a cell missing, not a number, not finite.
+pub fn finite_cell(
+    path: &Path,
+    row: usize,
+    column: usize,
+    cell: Option<&str>,
+) -> Result<f64, String> {
+    let (row, column) = (row + 2, column + 1);
+    let cell = cell.ok_or_else(|| format!("{} row {row}: no column {column}", path.display()))?;
+    let at = format!("{} row {row} column {column}", path.display());
+    let v: f64 = cell
+        .trim()
+        .parse()
+        .map_err(|e| format!("{at}: {cell:?}: {e}"))?;
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(format!("{at}: not finite"))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -112,5 +135,21 @@ mod tests {
         assert_eq!(read_text(&f, 3000).unwrap().len(), 3000);
         std::fs::write(&f, [0xff, 0xfe]).unwrap();
         assert!(read_text(&f, 10).unwrap_err().contains("not UTF-8"));
+    }
+
+    #[test]
+    fn a_cell_is_a_finite_number_or_says_where_it_is_not() {
+        let p = Path::new("run.csv");
+        assert_eq!(finite_cell(p, 0, 1, Some(" 2.5 ")), Ok(2.5));
+        assert_eq!(
+            finite_cell(p, 3, 2, None).unwrap_err(),
+            "run.csv row 5: no column 3"
+        );
+        let e = finite_cell(p, 0, 0, Some("x")).unwrap_err();
+        assert!(e.starts_with("run.csv row 2 column 1: \"x\": "), "{e}");
+        assert_eq!(
+            finite_cell(p, 0, 0, Some("inf")).unwrap_err(),
+            "run.csv row 2 column 1: not finite"
+        );
     }
 }

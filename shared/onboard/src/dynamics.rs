@@ -86,6 +86,14 @@ pub fn caster_load_n(
 ) -> f64 {
     let c = chair;
     let t = &c.setup;
+    let (weight_n, resist_n) = weight_and_resistance_n(c, slope_rad, speed_mps);
+    (weight_n * com_ahead_m + t.com_above_axle_m * resist_n) / t.caster_base_m
+        - tau_total_nm * lift_per_nm(c)
+}
+
+/// The weight's component normal to the road and the resistance to
+/// rolling at `speed_mps` (viscous, and rolling friction while rolling), N.
+fn weight_and_resistance_n(c: &ChairParams, slope_rad: f64, speed_mps: f64) -> (f64, f64) {
     let weight_n = c.mass_kg * c.gravity_mps2 * slope_rad.cos();
     let rolling = if speed_mps.abs() < ROLLING_MPS {
         0.0
@@ -93,8 +101,7 @@ pub fn caster_load_n(
         speed_mps.signum()
     };
     let resist_n = c.viscous_nspm * speed_mps + c.rolling_mu * weight_n * rolling;
-    (weight_n * com_ahead_m + t.com_above_axle_m * resist_n) / t.caster_base_m
-        - tau_total_nm * lift_per_nm(c)
+    (weight_n, resist_n)
 }
 
 /// The moment pitching the frame up about the rear axle (N m, nose up
@@ -113,13 +120,7 @@ pub fn lift_moment_nm(
 ) -> f64 {
     let c = chair;
     let h = c.setup.com_above_axle_m;
-    let weight_n = c.mass_kg * c.gravity_mps2 * slope_rad.cos();
-    let rolling = if speed_mps.abs() < ROLLING_MPS {
-        0.0
-    } else {
-        speed_mps.signum()
-    };
-    let resist_n = c.viscous_nspm * speed_mps + c.rolling_mu * weight_n * rolling;
+    let (weight_n, resist_n) = weight_and_resistance_n(c, slope_rad, speed_mps);
     // M (g sin th + a) by eq. (2): what accelerates the chair along the road.
     let along_n = tau_total_nm / c.wheel_radius_m - resist_n;
     let (sin, cos) = pitch_rad.sin_cos();

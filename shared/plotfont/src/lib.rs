@@ -4,6 +4,10 @@
 use anyhow::{Context, Result};
 use std::path::Path;
 
+/// The font a figure is drawn in unless `--font` says otherwise (Debian's
+/// `fonts-dejavu-core`).
+pub const DEFAULT_FONT: &str = "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf";
+
 /// Register the TrueType file `font` as plotters' "sans-serif".
 pub fn register(font: &Path) -> Result<()> {
     let bytes = std::fs::read(font)

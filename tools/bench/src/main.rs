@@ -135,13 +135,7 @@ const PONG: Topic = Topic {
 };
 
 fn main() -> std::process::ExitCode {
-    match run(Cli::parse()) {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("error: {e:#}");
-            std::process::ExitCode::FAILURE
-        }
-    }
+    lab::end(run(Cli::parse()))
 }
 
 fn run(cli: Cli) -> Result<()> {

@@ -44,7 +44,7 @@ struct Cli {
     /// TrueType font for the chart's text
     #[arg(
         long,
-        default_value = "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf"
+        default_value = plotfont::DEFAULT_FONT
     )]
     font: PathBuf,
 }
@@ -70,13 +70,7 @@ fn parse_condition(s: &str) -> Result<(String, PathBuf), String> {
 }
 
 fn main() -> std::process::ExitCode {
-    match run(Cli::parse()) {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("error: {e:#}");
-            std::process::ExitCode::FAILURE
-        }
-    }
+    lab::end(run(Cli::parse()))
 }
 
 /// Time column and the two named channels of a CSV.
@@ -111,21 +105,7 @@ fn read(
     for (i, rec) in r.records().enumerate() {
         let rec = rec.with_context(|| format!("{} row {}", path.display(), i + 2))?;
         let num = |j: usize| -> Result<f64> {
-            let s = rec
-                .get(j)
-                .with_context(|| format!("{} row {}: too few columns", path.display(), i + 2))?;
-            let v: f64 = s.trim().parse().with_context(|| {
-                format!("{} row {} column {}: {s:?}", path.display(), i + 2, j + 1)
-            })?;
-            if !v.is_finite() {
-                bail!(
-                    "{} row {} column {}: not finite",
-                    path.display(),
-                    i + 2,
-                    j + 1
-                );
-            }
-            Ok(v)
+            bounded::finite_cell(path, i, j, rec.get(j)).map_err(anyhow::Error::msg)
         };
         t.push(num(0)?);
         gv.push(num(g)?);

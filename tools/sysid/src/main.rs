@@ -133,13 +133,7 @@ fn period(text: &str) -> Result<f64, String> {
 }
 
 fn main() -> std::process::ExitCode {
-    match run(Cli::parse()) {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("error: {e:#}");
-            std::process::ExitCode::FAILURE
-        }
-    }
+    lab::end(run(Cli::parse()))
 }
 
 fn write_csv(path: &PathBuf, header: &[&str], rows: impl Iterator<Item = Vec<f64>>) -> Result<()> {
@@ -206,27 +200,7 @@ fn read_csv(path: &std::path::Path, cols: &Columns) -> Result<(Vec<f64>, Vec<f64
     for (i, rec) in r.records().enumerate() {
         let rec = rec.with_context(|| format!("{} row {}", path.display(), i + 2))?;
         let num = |j: usize| -> Result<f64> {
-            let cell = rec.get(j).with_context(|| {
-                format!("{} row {}: no column {}", path.display(), i + 2, j + 1)
-            })?;
-            let v: f64 = cell.trim().parse().with_context(|| {
-                format!(
-                    "{} row {} column {}: {:?}",
-                    path.display(),
-                    i + 2,
-                    j + 1,
-                    cell
-                )
-            })?;
-            if !v.is_finite() {
-                bail!(
-                    "{} row {} column {}: not finite",
-                    path.display(),
-                    i + 2,
-                    j + 1
-                );
-            }
-            Ok(v)
+            bounded::finite_cell(path, i, j, rec.get(j)).map_err(anyhow::Error::msg)
         };
         let time = num(jt)?;
         if time + 1e-9 < cols.from_s {

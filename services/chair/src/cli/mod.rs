@@ -18,8 +18,7 @@ use anyhow::Result;
 use chair_config::Override;
 use std::path::PathBuf;
 
-/// The font the figures' text is drawn in, unless told otherwise.
-pub const DEFAULT_FONT: &str = "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf";
+pub use plotfont::DEFAULT_FONT;
 
 /// What `sim` and `run` share.
 #[derive(clap::Args)]

@@ -270,7 +270,7 @@ pub struct Options {
     pub out: PathBuf,
     #[arg(
         long,
-        default_value = "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf"
+        default_value = plotfont::DEFAULT_FONT
     )]
     pub font: PathBuf,
     /// One-hop ping-pong p99 (64 B, event-woken) paced at each measured rate
