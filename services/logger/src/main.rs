@@ -30,7 +30,7 @@ use anyhow::{Context as _, Result};
 use rerun::RecordingStreamBuilder;
 use service::args::LoggerArgs;
 use service::files::LoggerProgress;
-use service::recorder::TopicRecorder;
+use service::recorder::{STOP_DRAIN, TopicRecorder};
 use service::{Context, Flow, ServiceId, Task, state};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -238,9 +238,14 @@ impl Task for LoggerTask {
     }
 
     fn stop(mut self, _ctx: &mut Context) -> Result<u64> {
-        // Whatever arrived before the stop request.
-        if let Err(e) = self.take() {
-            tracing::error!("{e:#}: the last samples are not all in the recording");
+        // Whatever arrived before the stop request, all of it.
+        match self.take_within(STOP_DRAIN) {
+            Ok(true) => {}
+            Ok(false) => tracing::error!(
+                within_s = STOP_DRAIN.as_secs_f64(),
+                "the last samples are not all in the recording: more waited than the stop leaves time for"
+            ),
+            Err(e) => tracing::error!("{e:#}: the last samples are not all in the recording"),
         }
         self.flush()?;
         tracing::info!(
@@ -257,6 +262,12 @@ impl LoggerTask {
     /// Every sample waiting into the drive log and the recording; the first
     /// failure is returned once all were taken.
     fn take(&mut self) -> Result<()> {
+        self.take_within(service::recorder::DRAIN_BUDGET)
+            .map(|_| ())
+    }
+
+    /// [`Self::take`] for at most `within`; whether every sample was taken.
+    fn take_within(&mut self, within: Duration) -> Result<bool> {
         let mut failure = None;
         let (drive, logger, written, samples) = (
             &mut self.drive,
@@ -264,20 +275,23 @@ impl LoggerTask {
             &mut self.written,
             &mut self.samples,
         );
-        self.topics.drain(&mut |s| {
-            *samples += 1;
-            written.see(&s);
-            let logged = drive_entry(&s)
-                .map_or(Ok(()), |e| drive.write(&e))
-                .context("writing the drive log")
-                .and_then(|()| logger.log(&s));
-            if let Err(e) = logged
-                && failure.is_none()
-            {
-                failure = Some(e);
-            }
-        })?;
-        failure.map_or(Ok(()), |e| Err(e.context("logging a sample")))
+        let all = self.topics.drain_within(
+            &mut |s| {
+                *samples += 1;
+                written.see(&s);
+                let logged = drive_entry(&s)
+                    .map_or(Ok(()), |e| drive.write(&e))
+                    .context("writing the drive log")
+                    .and_then(|()| logger.log(&s));
+                if let Err(e) = logged
+                    && failure.is_none()
+                {
+                    failure = Some(e);
+                }
+            },
+            within,
+        )?;
+        failure.map_or(Ok(all), |e| Err(e.context("logging a sample")))
     }
 
     /// Recording and drive log to the OS, then the progress file.

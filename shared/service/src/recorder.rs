@@ -19,6 +19,11 @@ pub const POLL: Duration = Duration::from_millis(10);
 /// missed for 3 s the service is killed as hung).
 pub const DRAIN_BUDGET: Duration = Duration::from_millis(200);
 
+/// How long a recorder's stop may drain what waits
+/// ([`TopicRecorder::drain_within`]): below the supervisor's `STOP_WITHIN`,
+/// after which it kills.
+pub const STOP_DRAIN: Duration = Duration::from_secs(2);
+
 /// One sample of any recorded topic.
 #[derive(Debug, Clone, Copy)]
 pub enum Sample {
@@ -100,6 +105,15 @@ impl TopicRecorder {
     /// buffers cannot hold meanwhile is lost and counted as dropped, never
     /// anyone's time.
     pub fn drain(&self, f: &mut dyn FnMut(Sample)) -> Result<()> {
+        self.drain_within(f, DRAIN_BUDGET).map(|_| ())
+    }
+
+    /// [`Self::drain`] for at most `budget`: whether every waiting sample
+    /// was taken. At the stop the set's producers have stopped, so the
+    /// buffers only empty, and a recorder a loaded machine left a second
+    /// behind needs more than one [`DRAIN_BUDGET`] (the logger's recording
+    /// lost the run's last 0.65 s under a fresh-clone CI).
+    pub fn drain_within(&self, f: &mut dyn FnMut(Sample), budget: Duration) -> Result<bool> {
         fn one<T: ipc::Sample>(
             sub: &Subscriber<T>,
             f: &mut dyn FnMut(Sample),
@@ -113,7 +127,7 @@ impl TopicRecorder {
                 None => false,
             })
         }
-        let until = Instant::now() + DRAIN_BUDGET;
+        let until = Instant::now() + budget;
         loop {
             let mut any = one(&self.truth, f, Sample::Truth)?;
             any |= one(&self.sensors, f, Sample::Sensors)?;
@@ -122,8 +136,11 @@ impl TopicRecorder {
             any |= one(&self.control, f, Sample::Control)?;
             any |= one(&self.timing, f, Sample::Timing)?;
             any |= one(&self.health, f, Sample::Health)?;
-            if !any || Instant::now() >= until {
-                return Ok(());
+            if !any {
+                return Ok(true);
+            }
+            if Instant::now() >= until {
+                return Ok(false);
             }
         }
     }

@@ -72,6 +72,10 @@ pub struct Supervisor<P: Processes, C: Clock> {
 /// How long services have to stop after SIGTERM before they are killed.
 pub const STOP_WITHIN: Duration = Duration::from_secs(3);
 
+// A recorder's stop drains what waits for up to `STOP_DRAIN`, then flushes
+// (half a second here): the kill must not cut that short.
+const _: () = assert!(STOP_WITHIN.as_millis() >= service::recorder::STOP_DRAIN.as_millis() + 500);
+
 impl<P: Processes, C: Clock> Supervisor<P, C> {
     pub fn new(params: &SupervisionParams, roles: Roles, procs: P, clock: C) -> Self {
         Self {
