@@ -277,6 +277,20 @@ impl SafetyLayer {
         }
         self.braked = out.brake;
         self.last_common_nm = out.tau_m_nm[0] + out.tau_m_nm[1];
+        // Every tick, so the span is the last `LIFT_LOOKBACK_S` whatever the
+        // state; only the assist's torque counts as the motors pushing. Kept
+        // by the assist alone, a lift the estimator read on a braked chair
+        // at rest (its frame across a crease, 0.7 s into a hold) was taught
+        // by the pushes before the hold, and the setup lowered 3.5 cm with
+        // the front never up (ramps trial run 441, issue 33).
+        let assisting = matches!(
+            out.state,
+            SafetyState::Assist | SafetyState::Limited | SafetyState::Degraded
+        );
+        self.remember_torque(
+            i.tau_h_nm[0] + i.tau_h_nm[1] + self.last_common_nm,
+            assisting && self.last_common_nm > MOTORS_PUSHING_NM,
+        );
         self.steep_output = out.reasons.contains(SafetyReason::STEEP_SLOPE);
         self.rim_motion.keep(MotionTick {
             tau_m_nm: self.last_common_nm,
@@ -421,10 +435,6 @@ impl SafetyLayer {
             given_up_nm: o.tip_cut_nm,
             com_ahead_m: self.tip_ahead_m,
         };
-        self.remember_torque(
-            s.tau_h_total + tau[0] + tau[1],
-            tau[0] + tau[1] > MOTORS_PUSHING_NM,
-        );
         SafetyOutput {
             tau_m_nm: tau,
             brake: false,

@@ -340,6 +340,42 @@ fn a_lift_teaches_the_setup_only_once_it_landed_and_no_lower_than_the_error_allo
     assert!((learnt - least).abs() < 1e-12, "{learnt} m");
 }
 
+/// A lift seen on a chair held at rest teaches nothing, however hard the
+/// motors pushed before the hold: what lifted it is what the wheels got in
+/// the last `LIFT_LOOKBACK_S`, the hold's included. A frame at rest across
+/// a crease, read as a lift 0.7 s into a hold, was taught by the pushes
+/// before it and the setup lowered 3.5 cm, the front never up (ramps trial
+/// run 441, issue 33).
+#[test]
+fn a_lift_seen_in_a_hold_is_not_taught_by_the_push_before_it() {
+    let mut cfg = chair_config();
+    cfg.safety.rim_motion_check = false;
+    let measured = cfg.chair.setup.com_ahead_of_axle_m;
+    let mut s = SafetyLayer::new(&cfg.safety, &cfg.chair, 0.01);
+    // Up 8 degrees, as hard as the rule lets the motors push.
+    for _ in 0..50 {
+        s.step(&input(40.0, 20.0, 0.8, 8.0));
+    }
+    // Let go, it rolls back: the hold at once, and the chair stopped.
+    s.step(&input(0.0, 0.0, -0.1, 8.0));
+    assert_eq!(s.state(), SafetyState::Hold);
+    for _ in 0..70 {
+        s.step(&input(0.0, 0.0, 0.0, 8.0));
+    }
+    for _ in 0..20 {
+        s.step(&SafetyInput {
+            flags: EstimateFlags::CASTER_LIFT,
+            ..input(0.0, 0.0, 0.0, 8.0)
+        });
+    }
+    s.step(&SafetyInput {
+        flags: EstimateFlags::CASTER_LANDED,
+        ..input(0.0, 0.0, 0.0, 8.0)
+    });
+    let out = s.step(&input(10.0, 20.0, 0.8, 8.0));
+    assert_eq!(out.tip.com_ahead_m, measured);
+}
+
 /// Rolling onto a ramp, the casters turn the frame nose up until the rear
 /// wheels reach it, where the turn stops at once and the frame's momentum
 /// carries the front on up: while it turns, the motors leave the casters
