@@ -26,10 +26,10 @@ spec:
           resources:
             requests:
               cpu: "1"
-              memory: 512Mi
+              memory: 128Mi
             limits:
               cpu: "1"
-              memory: 512Mi
+              memory: 128Mi
           securityContext:
             allowPrivilegeEscalation: false
             readOnlyRootFilesystem: true

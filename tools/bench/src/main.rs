@@ -1,6 +1,9 @@
 //! `chair-bench chain`: the real process chain against the same chain over
 //! Unix sockets, from 100 Hz up to its knee (see `chain.rs`).
 //!
+//! `chair-bench merge`: the peak memory and time of `chair trial merge`
+//! as the trial grows (see `merge.rs`).
+//!
 //! `chair-bench pingpong`: one hop between two processes, iceoryx2 (through
 //! our bus layer, as the services use it) against a Unix domain socket, for
 //! 64-byte and 4 KiB payloads, each woken by an event (the process sleeps in
@@ -15,6 +18,7 @@
 //! ```
 
 mod chain;
+mod merge;
 mod semaphore;
 
 use anyhow::{Context, Result, bail};
@@ -70,6 +74,9 @@ enum Cmd {
     /// The real chain (io, estimator, controller, plant) in real time, over
     /// iceoryx2 and over Unix sockets alternately, per rate up to the knee
     Chain(Box<chain::Options>),
+    /// The peak memory and time of `chair trial merge` as the trial grows,
+    /// beside a baseline binary on the same shards
+    Merge(merge::Options),
     /// How late a timer wakes a sleeping process (clock_nanosleep to an
     /// absolute instant, timer slack 1 ns): the floor of any wait that sleeps
     Timers {
@@ -145,6 +152,7 @@ fn run(cli: Cli) -> Result<()> {
             gap_us,
             json,
         } => pingpong(iterations, Duration::from_micros(gap_us), json),
+        Cmd::Merge(o) => merge::run(&o),
         Cmd::Chain(mut o) => {
             if o.rates.is_empty() || o.repeats == 0 || o.duration_s <= o.warmup_s {
                 bail!("need at least one rate, one repeat and --duration-s above --warmup-s");

@@ -1,10 +1,8 @@
 //! `trial.png`: the population's distributions of the key figures, the
 //! control modes side by side (empirical CDFs: the share of runs at or below
-//! each value).
+//! each value), drawn from the columns of `trial.parquet`.
 
-use super::RunFigures;
 use anyhow::Result;
-use evaluation::trial::Sampled;
 use onboard::params::ControlModeParam;
 use plotters::prelude::*;
 use std::path::Path;
@@ -25,44 +23,64 @@ const COLORS: [RGBColor; 3] = [
     RGBColor(90, 90, 90),
 ];
 
+/// Points along each curve: the share of runs at or below each of this
+/// many values evenly over the panel's range, counted in one pass of the
+/// column (a 500-pixel panel draws no finer; memory flat in the runs).
+const STEPS: usize = 2000;
+
+/// Draw `trial.png` at `path` from the figures' columns (`column` feeds
+/// every run's value of `MODE_FIGURE` once a call).
 pub fn draw(
     path: &Path,
     modes: &[ControlModeParam],
-    results: &[(Sampled, Vec<RunFigures>)],
+    column: &mut super::rows::Columns,
 ) -> Result<()> {
     let root = BitMapBackend::new(path, (1500, 900)).into_drawing_area();
     root.fill(&WHITE)?;
     let areas = root.split_evenly((2, 3));
     for ((name, label), area) in PANELS.iter().zip(&areas) {
-        let k = RunFigures::NAMES
+        let names: Vec<String> = modes
             .iter()
-            .position(|n| n == name)
-            .expect("a figure of RunFigures");
-        let curves: Vec<(ControlModeParam, Vec<f64>)> = modes
-            .iter()
-            .enumerate()
-            .map(|(m, mode)| {
-                let mut v: Vec<f64> = results
-                    .iter()
-                    .map(|(_, f)| f[m].values()[k])
-                    .filter(|x| x.is_finite())
-                    .collect();
-                v.sort_by(f64::total_cmp);
-                (*mode, v)
-            })
-            .filter(|(_, v)| !v.is_empty())
+            .map(|m| format!("{}_{name}", m.name()))
             .collect();
-        let hi = curves
-            .iter()
-            .filter_map(|(_, v)| v.last().copied())
-            .fold(f64::MIN, f64::max);
-        let lo = curves
-            .iter()
-            .filter_map(|(_, v)| v.first().copied())
-            .fold(f64::MAX, f64::min);
+        let (mut lo, mut hi) = (f64::MAX, f64::MIN);
+        for n in &names {
+            column(n, &mut |x| {
+                if x.is_finite() {
+                    lo = lo.min(x);
+                    hi = hi.max(x);
+                }
+            })?;
+        }
         // The values are finite: a flat distribution has nothing to draw.
-        if curves.is_empty() || hi <= lo {
+        if hi <= lo {
             continue;
+        }
+        let width = (hi - lo) / STEPS as f64;
+        let mut curves: Vec<(ControlModeParam, Vec<(f64, f64)>)> = Vec::new();
+        for (mode, n) in modes.iter().zip(&names) {
+            let mut bins = vec![0u64; STEPS];
+            let mut count = 0u64;
+            column(n, &mut |x| {
+                if x.is_finite() {
+                    let b = (((x - lo) / width) as usize).min(STEPS - 1);
+                    bins[b] += 1;
+                    count += 1;
+                }
+            })?;
+            if count == 0 {
+                continue;
+            }
+            let mut below = 0u64;
+            let points = bins
+                .iter()
+                .enumerate()
+                .map(|(b, c)| {
+                    below += c;
+                    (lo + (b + 1) as f64 * width, below as f64 / count as f64)
+                })
+                .collect();
+            curves.push((*mode, points));
         }
         let mut c = ChartBuilder::on(area)
             .caption(*label, ("sans-serif", 20))
@@ -74,11 +92,10 @@ pub fn draw(
             .y_desc("share of runs")
             .label_style(("sans-serif", 14))
             .draw()?;
-        for (mode, v) in &curves {
+        for (mode, points) in &curves {
             let color = COLORS[modes.iter().position(|m| m == mode).unwrap_or(0) % 3];
-            let n = v.len() as f64;
             c.draw_series(LineSeries::new(
-                v.iter().enumerate().map(|(i, x)| (*x, (i + 1) as f64 / n)),
+                points.iter().copied(),
                 color.stroke_width(2),
             ))?
             .label(mode.name())

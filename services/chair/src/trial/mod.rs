@@ -7,6 +7,7 @@
 
 mod figure;
 mod report;
+mod rows;
 pub mod shard;
 #[cfg(test)]
 mod tests;
@@ -193,8 +194,18 @@ pub fn run(
         into: folder.path(),
         out,
     };
-    finish(&spec, &results, trial_file, runs, set, &written, doc, &took)
-        .map_err(|e| folder.told_as_dest(e))?;
+    let mut rows = results.into_iter().map(Ok);
+    finish(
+        &spec,
+        &mut rows,
+        trial_file,
+        runs,
+        set,
+        &written,
+        doc,
+        &|| took.clone(),
+    )
+    .map_err(|e| folder.told_as_dest(e))?;
     folder.commit()
 }
 
@@ -207,48 +218,47 @@ struct Written<'a> {
 }
 
 /// Gather a sharded trial's shards in `dir` into its trial.csv, trial.json
-/// and trial.png, as the unsharded run writes them.
+/// and trial.png, as the unsharded run writes them: the shards' rows read
+/// in the trial's order and written as they are read, nothing of a run kept
+/// (issue 39: memory flat in the number of people).
 pub fn merge(dir: &Path, doc: Option<&Path>, font: &Path) -> Result<()> {
     plotfont::register(font)?;
     let started = std::time::Instant::now();
-    let merged = shard::gather(dir)?;
-    let trial_file = std::path::PathBuf::from(&merged.meta.trial_file);
+    let shards = shard::Shards::open(dir)?;
+    let meta = shards.meta.clone();
+    let trial_file = std::path::PathBuf::from(&meta.trial_file);
     let spec = {
-        let mut spec = parse(&merged.meta.trial_text, &trial_file)?;
-        spec.runs = merged.meta.runs;
+        let mut spec = parse(&meta.trial_text, &trial_file)?;
+        spec.runs = meta.runs;
         spec
     };
-    let set: Vec<Override> = merged
-        .meta
+    let set: Vec<Override> = meta
         .set
         .iter()
         .map(|s| s.parse())
         .collect::<Result<_, _>>()
         .map_err(|e| anyhow::anyhow!("a shard's --set: {e}"))?;
-    if csv_header(&spec) != merged.header {
+    if csv_header(&spec) != shards.header {
         bail!("the shards' columns are not this build's trial.csv columns");
     }
-    let results: Vec<(Sampled, Vec<RunFigures>)> = merged
-        .rows
-        .iter()
-        .map(|(index, figures)| (sample(&spec, *index), figures.clone()))
-        .collect();
-    let runs =
-        (spec.runs != parse(&merged.meta.trial_text, &trial_file)?.runs).then_some(spec.runs);
-    let took = format!(
-        "{} runs x {} modes merged from {} shards in {:.0} s",
-        spec.runs,
-        spec.modes.len(),
-        merged.shards,
-        started.elapsed().as_secs_f64()
-    );
+    let count = meta.shard.count;
+    let runs = (spec.runs != parse(&meta.trial_text, &trial_file)?.runs).then_some(spec.runs);
+    let took = || {
+        format!(
+            "{} runs x {} modes merged from {count} shards in {:.0} s",
+            spec.runs,
+            spec.modes.len(),
+            started.elapsed().as_secs_f64()
+        )
+    };
     let written = Written {
         into: dir,
         out: dir,
     };
+    let mut rows = shards.map(|row| row.map(|(index, figures)| (sample(&spec, index), figures)));
     finish(
         &spec,
-        &results,
+        &mut rows,
         &trial_file,
         runs,
         &set,
@@ -258,31 +268,62 @@ pub fn merge(dir: &Path, doc: Option<&Path>, font: &Path) -> Result<()> {
     )
 }
 
-/// The trial's files from its results (every run, in order).
+/// The trial's files from its rows (every run, in order), written as they
+/// come: trial.csv and trial.parquet, then the spreads and trial.png from
+/// the Parquet file's columns, one at a time.
 #[allow(clippy::too_many_arguments)]
 fn finish(
     spec: &TrialSpec,
-    results: &[(Sampled, Vec<RunFigures>)],
+    rows: &mut dyn Iterator<Item = Result<(Sampled, Vec<RunFigures>)>>,
     trial_file: &Path,
     runs: Option<usize>,
     set: &[Override],
     written: &Written,
     doc: Option<&Path>,
-    took: &str,
+    took: &dyn Fn() -> String,
 ) -> Result<()> {
     let (into, out) = (written.into, written.out);
-    write_rows(&into.join("trial.csv"), spec, results)?;
+    let csv_path = into.join("trial.csv");
+    let parquet = csv_path.with_extension("parquet");
+    let mut tally = report::Tally::new(spec);
+    let mut sink = rows::RowSink::create(&csv_path, &csv_header(spec))?;
+    let streamed = (|| -> Result<()> {
+        for row in rows {
+            let (s, figures) = row?;
+            sink.push(
+                s.index as u64,
+                &csv_row(&s, &figures),
+                &row_values(&s, &figures),
+            )?;
+            tally.add(&s, &figures);
+        }
+        Ok(())
+    })();
+    if let Err(e) = streamed {
+        sink.abandon();
+        return Err(e);
+    }
+    sink.finish()?;
+    let mut column =
+        |name: &str, feed: &mut dyn FnMut(f64)| rows::read_column(&parquet, name, feed);
     // Drawn beside and renamed (the backend takes its format from the name).
     let png = into.join("trial.png");
     let drawing = into.join("trial.partial.png");
-    figure::draw(&drawing, &spec.modes, results)?;
+    figure::draw(&drawing, &spec.modes, &mut column)?;
     std::fs::rename(&drawing, &png).with_context(|| format!("renaming to {}", png.display()))?;
-    let report = report(spec, results, trial_file, runs, set, out);
+    let mut spread_of = |name: &str| {
+        evaluation::trial::spread_in_passes(|feed| {
+            rows::read_column(&parquet, name, feed).map_err(|e| format!("{e:#}"))
+        })
+        .map_err(|e| anyhow::anyhow!("the spread of {name}: {e}"))
+    };
+    let report = report(spec, tally, &mut spread_of, trial_file, runs, set, out)?;
     crate::whole::write_whole(
         &into.join("trial.json"),
         (serde_json::to_string_pretty(&report)? + "\n").as_bytes(),
     )?;
     let table = table(&report, spec);
+    let took = took();
     print!("{table}");
     println!(
         "{took}: {}, {}",
@@ -367,27 +408,6 @@ pub fn run_alone(
     let summary = crate::output::write_outputs(&rc, out, &runs, None)?;
     print!("{}", crate::output::table(&summary));
     Ok(())
-}
-
-/// trial.csv at `path` and the same rows as trial.parquet beside it.
-fn write_rows(path: &Path, spec: &TrialSpec, results: &[(Sampled, Vec<RunFigures>)]) -> Result<()> {
-    let header = csv_header(spec);
-    let rows: Vec<(u64, Vec<f64>)> = results
-        .iter()
-        .map(|(s, figures)| (s.index as u64, row_values(s, figures)))
-        .collect();
-    crate::columnar::write(
-        &path.with_extension("parquet"),
-        &crate::columnar::trial_batch(&header, &rows)?,
-    )?;
-    // Whole: a merge writes into the shards' folder, where a merge killed
-    // halfway must leave the old file or none.
-    let mut w = csv::Writer::from_writer(Vec::new());
-    w.write_record(&header)?;
-    for (s, figures) in results {
-        w.write_record(csv_row(s, figures))?;
-    }
-    crate::whole::write_whole(path, &w.into_inner().context("trial.csv's rows")?)
 }
 
 /// trial.csv's first columns: the run, then what was sampled (in

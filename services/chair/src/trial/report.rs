@@ -4,7 +4,7 @@
 
 use super::set_args;
 use chair_config::Override;
-use evaluation::trial::{RunFigures, Sampled, Spread, TrialSpec, spread};
+use evaluation::trial::{RunFigures, Sampled, Spread, TrialSpec};
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -63,144 +63,177 @@ struct Counts {
     invariants_broken: usize,
 }
 
-fn counts(spec: &TrialSpec, results: &[(Sampled, Vec<RunFigures>)]) -> BTreeMap<String, Counts> {
-    counts_where(spec, results, |_| true)
-}
-
-/// The counts over the runs `keep` picks (by their figures, any mode's:
-/// `holdable_uphill` is the run's).
-fn counts_where(
-    spec: &TrialSpec,
-    results: &[(Sampled, Vec<RunFigures>)],
-    keep: impl Fn(&[RunFigures]) -> bool,
-) -> BTreeMap<String, Counts> {
-    use evaluation::invariants::{MOTOR_LIFT_BOUND_S, ROLLBACK_BOUND_M};
-    let unassisted = spec
-        .modes
-        .iter()
-        .position(|m| *m == onboard::params::ControlModeParam::None);
-    let mut out = BTreeMap::new();
-    for (m, mode) in spec.modes.iter().enumerate() {
-        let mut c = Counts::default();
-        for (_, f) in results.iter().filter(|(_, f)| keep(f)) {
-            let r = &f[m];
-            let up = r.front_up_s > 0.0;
-            c.runs += 1;
-            c.front_up += usize::from(up);
-            c.front_up_not_unassisted +=
-                usize::from(up && unassisted.is_some_and(|u| f[u].front_up_s <= 0.0));
-            c.tipped += usize::from(r.tipped > 0.0);
-            c.motors_lift += usize::from(r.motor_lift_s > MOTOR_LIFT_BOUND_S);
-            c.brake_lift += usize::from(r.brake_lift_s > MOTOR_LIFT_BOUND_S);
-            c.rollback += usize::from(r.rollback_m > ROLLBACK_BOUND_M);
-            c.hold_failed += usize::from(r.rollback_past_stop_m > ROLLBACK_BOUND_M);
-            c.descent += usize::from(r.descent_m > 0.0);
-            c.assist_lost += usize::from(r.assist_lost_s > ASSIST_LOST_BOUND_S);
-            c.setup_unlearnt +=
-                usize::from(r.setup_lowered_m > SETUP_LOWERED_BOUND_M && r.front_up_s <= 0.0);
-            c.invariants_broken += usize::from(r.invariants_broken > 0.0);
-        }
-        out.insert(mode.name().to_string(), c);
-    }
-    out
-}
-
 /// The assist lost longer than this in one stretch counts (issue 33).
 const ASSIST_LOST_BOUND_S: f64 = 2.0;
 /// The setup learnt lower than the measured one by more than this counts
 /// where the front never came up (issue 33).
 const SETUP_LOWERED_BOUND_M: f64 = 0.01;
 
+impl Counts {
+    /// Count run `f`'s mode `m` (`unassisted`: the mode `none`'s place).
+    fn add(&mut self, f: &[RunFigures], m: usize, unassisted: Option<usize>) {
+        use evaluation::invariants::{MOTOR_LIFT_BOUND_S, ROLLBACK_BOUND_M};
+        let r = &f[m];
+        let up = r.front_up_s > 0.0;
+        self.runs += 1;
+        self.front_up += usize::from(up);
+        self.front_up_not_unassisted +=
+            usize::from(up && unassisted.is_some_and(|u| f[u].front_up_s <= 0.0));
+        self.tipped += usize::from(r.tipped > 0.0);
+        self.motors_lift += usize::from(r.motor_lift_s > MOTOR_LIFT_BOUND_S);
+        self.brake_lift += usize::from(r.brake_lift_s > MOTOR_LIFT_BOUND_S);
+        self.rollback += usize::from(r.rollback_m > ROLLBACK_BOUND_M);
+        self.hold_failed += usize::from(r.rollback_past_stop_m > ROLLBACK_BOUND_M);
+        self.descent += usize::from(r.descent_m > 0.0);
+        self.assist_lost += usize::from(r.assist_lost_s > ASSIST_LOST_BOUND_S);
+        self.setup_unlearnt +=
+            usize::from(r.setup_lowered_m > SETUP_LOWERED_BOUND_M && r.front_up_s <= 0.0);
+        self.invariants_broken += usize::from(r.invariants_broken > 0.0);
+    }
+}
+
+/// The adaptive assist's figures whose worst run is listed, and of them
+/// the events, listed only where they happened.
+const WORST_OF: [&str; 9] = [
+    "invariants_broken",
+    "m_err_pct",
+    "k_err_pct",
+    "drift_m",
+    "slope_rmse_deg",
+    "tipped",
+    "motor_lift_s",
+    "brake_lift_s",
+    "descent_max_speed_mps",
+];
+const EVENTS: [&str; 5] = [
+    "invariants_broken",
+    "tipped",
+    "motor_lift_s",
+    "brake_lift_s",
+    "descent_max_speed_mps",
+];
+
+/// Per figure of `WORST_OF` (in `RunFigures::NAMES`' order): its place,
+/// its name, and the worst run so far with its value (the last of equals,
+/// as `max_by` picks).
+type WorstSoFar = (usize, &'static str, Option<(usize, f64)>);
+
+/// What a trial's report counts, run by run as the rows go by (nothing
+/// of a run kept but the worst): the events per mode, over all runs and
+/// the holdable uphill ones, and the adaptive assist's worst runs.
+pub(super) struct Tally {
+    modes: Vec<String>,
+    unassisted: Option<usize>,
+    adaptive: Option<usize>,
+    runs: usize,
+    counts: Vec<Counts>,
+    counts_holdable_uphill: Vec<Counts>,
+    worst: Vec<WorstSoFar>,
+}
+
+impl Tally {
+    pub(super) fn new(spec: &TrialSpec) -> Self {
+        use onboard::params::ControlModeParam;
+        let n = spec.modes.len();
+        Self {
+            modes: spec.modes.iter().map(|m| m.name().to_string()).collect(),
+            unassisted: spec.modes.iter().position(|m| *m == ControlModeParam::None),
+            adaptive: spec
+                .modes
+                .iter()
+                .position(|m| *m == ControlModeParam::Adaptive),
+            runs: 0,
+            counts: (0..n).map(|_| Counts::default()).collect(),
+            counts_holdable_uphill: (0..n).map(|_| Counts::default()).collect(),
+            worst: RunFigures::NAMES
+                .iter()
+                .enumerate()
+                .filter(|(_, name)| WORST_OF.contains(name))
+                .map(|(k, name)| (k, *name, None))
+                .collect(),
+        }
+    }
+
+    pub(super) fn add(&mut self, s: &Sampled, f: &[RunFigures]) {
+        self.runs += 1;
+        // `holdable_uphill` is the run's (the first mode's says it).
+        let holdable = f.first().is_some_and(|f| f.holdable_uphill > 0.0);
+        for m in 0..self.modes.len() {
+            self.counts[m].add(f, m, self.unassisted);
+            if holdable {
+                self.counts_holdable_uphill[m].add(f, m, self.unassisted);
+            }
+        }
+        let Some(m) = self.adaptive else { return };
+        let values = f[m].values();
+        for (k, name, worst) in &mut self.worst {
+            let v = values[*k];
+            let listed = v.is_finite() && (!EVENTS.contains(name) || v > 0.0);
+            if listed && worst.is_none_or(|(_, w)| v.total_cmp(&w).is_ge()) {
+                *worst = Some((s.index, v));
+            }
+        }
+    }
+}
+
+/// Where a report's spreads come from: each mode's figure as a column
+/// read in passes (`evaluation::trial::spread_in_passes`).
+pub(super) type SpreadOf<'a> = dyn FnMut(&str) -> anyhow::Result<Option<Spread>> + 'a;
+
 pub(super) fn report<'a>(
     spec: &'a TrialSpec,
-    results: &[(Sampled, Vec<RunFigures>)],
+    tally: Tally,
+    spread_of: &mut SpreadOf,
     trial_file: &Path,
     runs: Option<usize>,
     set: &[Override],
     out: &Path,
-) -> TrialReport<'a> {
+) -> anyhow::Result<TrialReport<'a>> {
     let mut by_mode = BTreeMap::new();
-    let mut worst = Vec::new();
-    for (m, mode) in spec.modes.iter().enumerate() {
+    for mode in &spec.modes {
         let mut figures = BTreeMap::new();
-        for (k, name) in RunFigures::NAMES.iter().enumerate() {
-            let values: Vec<f64> = results.iter().map(|(_, f)| f[m].values()[k]).collect();
-            if let Some(s) = spread(&values) {
-                figures.insert(*name, s);
+        for name in RunFigures::NAMES {
+            if let Some(s) = spread_of(&format!("{}_{name}", mode.name()))? {
+                figures.insert(name, s);
             }
         }
         by_mode.insert(mode.name().to_string(), figures);
     }
-    // The adaptive assist's worst runs by what it promises.
-    if let Some(m) = spec
-        .modes
+    let worst = tally
+        .worst
         .iter()
-        .position(|m| *m == onboard::params::ControlModeParam::Adaptive)
-    {
-        for (k, name) in RunFigures::NAMES.iter().enumerate() {
-            if !matches!(
-                *name,
-                "invariants_broken"
-                    | "m_err_pct"
-                    | "k_err_pct"
-                    | "drift_m"
-                    | "slope_rmse_deg"
-                    | "tipped"
-                    | "motor_lift_s"
-                    | "brake_lift_s"
-                    | "descent_max_speed_mps"
-            ) {
-                continue;
-            }
-            // The worst run of an event is only worth listing where it happened.
-            let event = matches!(
-                *name,
-                "invariants_broken"
-                    | "tipped"
-                    | "motor_lift_s"
-                    | "brake_lift_s"
-                    | "descent_max_speed_mps"
-            );
-            let listed = |v: f64| v.is_finite() && (!event || v > 0.0);
-            let Some((s, f)) = results
-                .iter()
-                .filter(|(_, f)| listed(f[m].values()[k]))
-                .max_by(|a, b| a.1[m].values()[k].total_cmp(&b.1[m].values()[k]))
-            else {
-                continue;
-            };
-            worst.push(Worst {
-                run: s.index,
-                mode: "adaptive".into(),
-                figure: name,
-                value: f[m].values()[k],
-                command: format!(
-                    "target/release/chair trial {}{}{} --run {} --out {}",
-                    trial_file.display(),
-                    // A run past the file's own runs exists only with them.
-                    runs.map_or(String::new(), |n| format!(" --runs {n}")),
-                    set_args(set),
-                    s.index,
-                    out.join(format!("run-{}", s.index)).display()
-                ),
-            });
-        }
-    }
-    TrialReport {
+        .filter_map(|(_, name, w)| w.map(|(run, value)| (name, run, value)))
+        .map(|(name, run, value)| Worst {
+            run,
+            mode: "adaptive".into(),
+            figure: name,
+            value,
+            command: format!(
+                "target/release/chair trial {}{}{} --run {run} --out {}",
+                trial_file.display(),
+                // A run past the file's own runs exists only with them.
+                runs.map_or(String::new(), |n| format!(" --runs {n}")),
+                set_args(set),
+                out.join(format!("run-{run}")).display()
+            ),
+        })
+        .collect();
+    let by_name = |counts: Vec<Counts>| -> BTreeMap<String, Counts> {
+        tally.modes.iter().cloned().zip(counts).collect()
+    };
+    Ok(TrialReport {
         trial: &spec.name,
-        runs: results.len(),
+        runs: tally.runs,
         seed: spec.seed,
         set: set
             .iter()
             .map(|o| format!("{}={}", o.key, o.value))
             .collect(),
         spread: by_mode,
-        counts: counts(spec, results),
-        counts_holdable_uphill: counts_where(spec, results, |f| {
-            f.first().is_some_and(|f| f.holdable_uphill > 0.0)
-        }),
+        counts: by_name(tally.counts),
+        counts_holdable_uphill: by_name(tally.counts_holdable_uphill),
         worst,
-    }
+    })
 }
 
 pub(super) fn table(r: &TrialReport, spec: &TrialSpec) -> String {

@@ -45,65 +45,115 @@ pub fn write(
     Ok(csv_path)
 }
 
-/// Every shard of one trial, read back.
-pub struct Merged {
+/// Every shard of one trial, read back row by row in the trial's order
+/// (run `i` is row `i / N` of shard `i % N`, as `write` leaves them), each
+/// run once and none missing: an iterator of the runs' figures.
+pub struct Shards {
     pub meta: Meta,
-    pub shards: usize,
     pub header: Vec<String>,
-    /// Every run of the trial, in order: its index and its figures per mode.
-    pub rows: Vec<(usize, Vec<RunFigures>)>,
+    readers: Vec<(PathBuf, csv::Reader<std::fs::File>)>,
+    next: usize,
+    record: csv::StringRecord,
 }
 
-/// Read every `shard-K-of-N` in `dir`: all N of one trial, each run once.
-pub fn gather(dir: &Path) -> Result<Merged> {
-    let first: Meta =
-        crate::share::one_complete_job(dir, "", "trial", "run chair trial --shard first")?;
-    let count = first.shard.count;
-    let mut header: Option<Vec<String>> = None;
-    let mut rows: Vec<Option<Vec<RunFigures>>> = vec![None; first.runs];
-    for k in 0..count {
-        let path = dir.join(format!("{}.csv", Shard { index: k, count }.stem()));
-        let mut r =
-            csv::Reader::from_path(&path).with_context(|| format!("reading {}", path.display()))?;
-        let h: Vec<String> = r.headers()?.iter().map(str::to_string).collect();
-        if header.as_ref().is_some_and(|x| *x != h) {
-            bail!("{}: its columns differ from shard 0's", path.display());
-        }
-        for record in r.records() {
-            let record = record.with_context(|| format!("reading {}", path.display()))?;
-            let (index, figures) = parse_row(&record, first.runs)
-                .with_context(|| format!("{}: a row", path.display()))?;
-            if index % count != k {
-                bail!("{}: run {index} is not shard {k}/{count}'s", path.display());
+impl Shards {
+    /// Open every `shard-K-of-N` in `dir`: all N of one trial, the same
+    /// columns in each.
+    pub fn open(dir: &Path) -> Result<Self> {
+        let meta: Meta =
+            crate::share::one_complete_job(dir, "", "trial", "run chair trial --shard first")?;
+        let count = meta.shard.count;
+        let mut header: Option<Vec<String>> = None;
+        let mut readers = Vec::with_capacity(count);
+        for k in 0..count {
+            let path = dir.join(format!("{}.csv", Shard { index: k, count }.stem()));
+            let mut r = csv::Reader::from_path(&path)
+                .with_context(|| format!("reading {}", path.display()))?;
+            let h: Vec<String> = r.headers()?.iter().map(str::to_string).collect();
+            if header.as_ref().is_some_and(|x| *x != h) {
+                bail!("{}: its columns differ from shard 0's", path.display());
             }
-            if rows[index].replace(figures).is_some() {
-                bail!("{}: run {index} twice", path.display());
-            }
+            header = Some(h);
+            readers.push((path, r));
         }
-        header = Some(h);
-    }
-    let rows = rows
-        .into_iter()
-        .enumerate()
-        .map(|(i, r)| {
-            r.map(|f| (i, f)).with_context(|| {
-                let shard = Shard {
-                    index: i % count,
-                    count,
-                };
-                format!(
-                    "run {i}: not in {}, whose run it is",
-                    dir.join(format!("{}.csv", shard.stem())).display()
-                )
-            })
+        Ok(Self {
+            meta,
+            header: header.unwrap_or_default(),
+            readers,
+            next: 0,
+            record: csv::StringRecord::new(),
         })
-        .collect::<Result<Vec<_>>>()?;
-    Ok(Merged {
-        meta: first,
-        shards: count,
-        header: header.unwrap_or_default(),
-        rows,
-    })
+    }
+
+    /// Run `index`'s row, read from its shard.
+    fn read(&mut self, index: usize) -> Result<(usize, Vec<RunFigures>)> {
+        let count = self.meta.shard.count;
+        let runs = self.meta.runs;
+        let (path, reader) = &mut self.readers[index % count];
+        let missing = || format!("run {index}: not in {}, whose run it is", path.display());
+        if !reader
+            .read_record(&mut self.record)
+            .with_context(|| format!("reading {}", path.display()))?
+        {
+            bail!("{}", missing());
+        }
+        let (got, figures) =
+            parse_row(&self.record, runs).with_context(|| format!("{}: a row", path.display()))?;
+        if got % count != index % count {
+            bail!(
+                "{}: run {got} is not shard {}/{count}'s",
+                path.display(),
+                index % count
+            );
+        }
+        if got < index {
+            bail!("{}: run {got} twice, or out of order", path.display());
+        }
+        if got > index {
+            bail!("{}", missing());
+        }
+        Ok((got, figures))
+    }
+
+    /// After the last run: no shard holds a row more.
+    fn check_ended(&mut self) -> Result<()> {
+        for (path, reader) in &mut self.readers {
+            if reader
+                .read_record(&mut self.record)
+                .with_context(|| format!("reading {}", path.display()))?
+            {
+                let extra = parse_row(&self.record, usize::MAX)
+                    .map_or_else(|_| "a row".to_string(), |(i, _)| format!("run {i}"));
+                bail!(
+                    "{}: {extra} beyond the trial's {} runs, or twice",
+                    path.display(),
+                    self.meta.runs
+                );
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Iterator for Shards {
+    type Item = Result<(usize, Vec<RunFigures>)>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        if self.next > self.meta.runs {
+            return None;
+        }
+        let index = self.next;
+        self.next += 1;
+        if index == self.meta.runs {
+            return self.check_ended().err().map(Err);
+        }
+        let row = self.read(index);
+        if row.is_err() {
+            // One error ends the merge.
+            self.next = self.meta.runs + 1;
+        }
+        Some(row)
+    }
 }
 
 /// A row's run index and its figures per mode (the columns after the

@@ -280,32 +280,6 @@ impl RunFigures {
     }
 }
 
-/// p5, p50, p95 and max of the finite values (nearest rank), and how many.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct Spread {
-    pub n: usize,
-    pub p5: f64,
-    pub p50: f64,
-    pub p95: f64,
-    pub max: f64,
-}
-
-pub fn spread(values: &[f64]) -> Option<Spread> {
-    let mut v: Vec<f64> = values.iter().copied().filter(|x| x.is_finite()).collect();
-    if v.is_empty() {
-        return None;
-    }
-    v.sort_by(f64::total_cmp);
-    let at = |q: f64| v[((q * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1];
-    Some(Spread {
-        n: v.len(),
-        p5: at(0.05),
-        p50: at(0.5),
-        p95: at(0.95),
-        max: v[v.len() - 1],
-    })
-}
-
 #[cfg(test)]
 mod tests {
     use super::RunFigures;

@@ -7,9 +7,11 @@
 
 mod figures;
 mod spec;
+mod spread;
 
 pub use figures::*;
 pub use spec::*;
+pub use spread::*;
 
 use chair_config::ChairConfig;
 use onboard::params::ControlModeParam;

@@ -35,6 +35,15 @@ const SAME_HEADING_DEG: f64 = 10.0;
 /// rounded ramp's (degrees).
 const GRADE_CHANGE_DEG: f64 = 1.0;
 
+/// The rear wheels' grade read rolling is kept for the chair slowing to
+/// rest within this of where it was last read (m): eq. (2) is blind
+/// below `WheelGrade::FROM_MPS`, and a 152 kg chair rolling back off a
+/// ramp's foot, its rear wheels on the level, was braked as on the ramp
+/// once slower than that (its motors' 80 N m lifted the front, ramps
+/// trial run 469). Half a wheelbase's tenth: a crease passes under the
+/// wheels in no less.
+const KEEP_GRADE_M: f64 = 0.02;
+
 /// An estimate whose slope and acceleration the grade rules do not follow:
 /// the estimator converging after a start, or its inclinometers lost or
 /// suspect.
@@ -48,6 +57,9 @@ pub(super) struct RoadUnder {
     chair: ChairParams,
     /// The grade the rear wheels roll on by eq. (2).
     wheel_grade: WheelGrade,
+    /// Its last reading and where the chair was then (`[sin, position]`),
+    /// kept within `KEEP_GRADE_M` of there.
+    wheel_grade_kept: Option<[f64; 2]>,
     /// The frame's slope where the chair was, sampled every
     /// `GRADE_SAMPLE_M` of travel (`[position, slope, heading]`, a ring).
     grades: Recent<[f64; 3]>,
@@ -58,6 +70,7 @@ impl RoadUnder {
         Self {
             chair: chair.clone(),
             wheel_grade: WheelGrade::new(t_s),
+            wheel_grade_kept: None,
             grades: Recent {
                 values: vec![[f64::NAN; 3]; GRADES_KEPT],
                 next: 0,
@@ -118,12 +131,13 @@ impl RoadUnder {
 
     /// The grade the rear wheels roll on by eq. (2): what the wheels got
     /// (the hands', the drives' applied torque) against the chair's
-    /// acceleration and resistance. Known only rolling with the brake open
-    /// (at rest the friction holds what it holds).
+    /// acceleration and resistance. Read only rolling with the brake open
+    /// (at rest the friction holds what it holds), and kept while the chair
+    /// slows to rest within `KEEP_GRADE_M` (the grade under it is the same).
     fn follow_wheel_grade(&mut self, i: &SafetyInput, braked: bool) {
         let tau = i.tau_h_nm[0] + i.tau_h_nm[1] + i.tau_m_applied_nm;
         let usable = !braked && !i.flags.intersects(UNTRUSTED_SLOPE);
-        self.wheel_grade.step(
+        let read = self.wheel_grade.step(
             &self.chair,
             tau,
             i.speed_mps,
@@ -131,6 +145,13 @@ impl RoadUnder {
             i.slope_rad.cos(),
             usable,
         );
+        self.wheel_grade_kept = match (read, self.wheel_grade_kept) {
+            (Some(sin), _) => Some([sin, i.position_m]),
+            (None, Some([sin, at])) if usable && (i.position_m - at).abs() <= KEEP_GRADE_M => {
+                Some([sin, at])
+            }
+            _ => None,
+        };
     }
 
     /// What the casters carry less when the frame is tilted further back
@@ -147,7 +168,7 @@ impl RoadUnder {
         // By eq. (2), beyond the model's error (assumptions, as the rim
         // torque's motion check has them: rolling resistance 0.006 of the
         // weight, viscous 10 N s/m, acceleration 0.1 m/s^2).
-        let dynamic = self.wheel_grade.sin().map_or(0.0, |wheels| {
+        let dynamic = self.wheel_grade_kept.map_or(0.0, |[wheels, _]| {
             let error_n = 0.006 * weight + 10.0 * i.speed_mps.abs() + 0.1 * c.mass_kg;
             (weight * (i.slope_rad.sin() - wheels) - error_n).max(0.0)
         });
