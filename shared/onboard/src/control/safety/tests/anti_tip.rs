@@ -452,6 +452,54 @@ fn braking_a_rollback_onto_a_flatter_grade_is_by_the_wheels_grade() {
     );
 }
 
+/// Slowing to rest at a ramp's foot, below the speed eq. (2) reads the
+/// wheels' grade at, the grade read while rolling is kept for as long as
+/// the chair is within `KEEP_GRADE_M` of where it was read: the stop goes
+/// on by the level under the wheels, not by the frame's slope (a 152 kg
+/// chair's motors went from 60 to 80 N m there and lifted its front:
+/// ramps trial run 469). Rolled on past it, the grade is not known.
+#[test]
+fn a_rollback_slowing_to_rest_at_a_ramps_foot_keeps_the_wheels_grade() {
+    let (_, mut cfg) = active_134kg();
+    cfg.safety.rim_motion_check = false;
+    let brake = |slow_from_m: f64| {
+        let mut s = SafetyLayer::new(&cfg.safety, &cfg.chair, 0.01);
+        for _ in 0..200 {
+            s.step(&input(0.0, 0.0, 0.0, 6.0));
+        }
+        let mut out: Option<SafetyOutput> = None;
+        let applied = |o: &Option<SafetyOutput>| o.map_or(0.0, |o| o.tau_m_nm[0] + o.tau_m_nm[1]);
+        // Rolling back onto the level under the rear wheels: decelerating
+        // 1 m/s^2 beyond what the frame's 6 degrees would give.
+        for k in 0..20 {
+            let i = SafetyInput {
+                position_m: -0.002 * f64::from(k),
+                accel_mps2: 1.0,
+                tau_m_applied_nm: applied(&out),
+                ..input(0.0, 0.0, -0.2, 6.0)
+            };
+            out = Some(s.step(&i));
+        }
+        // Slower than eq. (2) reads, `slow_from_m` further back.
+        for k in 0..5 {
+            let i = SafetyInput {
+                position_m: -0.04 - slow_from_m - 0.001 * f64::from(k),
+                accel_mps2: 0.5,
+                tau_m_applied_nm: applied(&out),
+                ..input(0.0, 0.0, -0.04, 6.0)
+            };
+            out = Some(s.step(&i));
+        }
+        applied(&out)
+    };
+    let kept = brake(0.0);
+    let forgotten = brake(0.05);
+    assert!(
+        kept < forgotten - 5.0,
+        "{kept} N m where the grade is kept, {forgotten} N m 5 cm on"
+    );
+}
+
 /// An estimator that starts over (killed and restarted) converges through
 /// slopes the road never had; the path's grades are forgotten while it
 /// warms up, so the hold that follows brakes as on the plain slope it is
