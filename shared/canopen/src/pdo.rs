@@ -47,10 +47,18 @@ impl Field {
     /// The value in `data` (a PDO's payload, long enough).
     pub fn read(&self, data: &[u8]) -> i64 {
         let mut raw: u64 = 0;
-        for i in 0..self.bits {
-            let at = self.offset_bits + i;
-            let bit = (data[(at / 8) as usize] >> (at % 8)) & 1;
-            raw |= u64::from(bit) << i;
+        if let Some((first, bytes)) = self.whole_bytes() {
+            // Mapped on byte boundaries (every profile's objects are):
+            // the bytes themselves, little-endian.
+            for (k, b) in data[first..first + bytes].iter().enumerate() {
+                raw |= u64::from(*b) << (8 * k);
+            }
+        } else {
+            for i in 0..self.bits {
+                let at = self.offset_bits + i;
+                let bit = (data[(at / 8) as usize] >> (at % 8)) & 1;
+                raw |= u64::from(bit) << i;
+            }
         }
         if self.signed && self.bits < 64 && raw >> (self.bits - 1) & 1 == 1 {
             raw |= u64::MAX << self.bits;
@@ -61,6 +69,12 @@ impl Field {
     /// Put `value`'s low `bits` into `data`.
     pub fn write(&self, data: &mut [u8], value: i64) {
         let raw = value as u64;
+        if let Some((first, bytes)) = self.whole_bytes() {
+            for (k, b) in data[first..first + bytes].iter_mut().enumerate() {
+                *b = (raw >> (8 * k)) as u8;
+            }
+            return;
+        }
         for i in 0..self.bits {
             let at = self.offset_bits + i;
             let byte = &mut data[(at / 8) as usize];
@@ -71,6 +85,13 @@ impl Field {
                 *byte &= !mask;
             }
         }
+    }
+
+    /// The field's first byte and its length in bytes, where it starts
+    /// and ends on byte boundaries (at most 8 bytes).
+    fn whole_bytes(&self) -> Option<(usize, usize)> {
+        (self.offset_bits % 8 == 0 && self.bits % 8 == 0 && self.bits > 0 && self.bits <= 64)
+            .then(|| ((self.offset_bits / 8) as usize, (self.bits / 8) as usize))
     }
 
     /// Whether `value` fits the field's type.
@@ -316,6 +337,42 @@ mod tests {
             .join("../../config/canopen/hub-drive.eds");
         let text = std::fs::read_to_string(path).unwrap();
         Device::parse("hub-drive.eds", &text, NodeId::new(node).unwrap()).unwrap()
+    }
+
+    use proptest::strategy::Strategy as _;
+
+    proptest::proptest! {
+        /// Byte-aligned fields are read and written a byte at a time: the
+        /// same bits as bit by bit, the bytes around them untouched.
+        #[test]
+        fn fields_read_and_write_the_same_bits_as_bit_by_bit(
+            offset_bits in proptest::prop_oneof![0u32..64, (0u32..8).prop_map(|b| 8 * b)],
+            bits in proptest::prop_oneof![1u32..=64, (1u32..=8).prop_map(|b| 8 * b)],
+            signed: bool,
+            value: i64, data: [u8; 8],
+        ) {
+            proptest::prop_assume!(offset_bits + bits <= 64);
+            let f = Field { object: o(0x6000, 1), offset_bits, bits, signed };
+            let mut fast = data;
+            f.write(&mut fast, value);
+            let mut slow = data;
+            let raw = value as u64;
+            for i in 0..bits {
+                let at = offset_bits + i;
+                let mask = 1u8 << (at % 8);
+                if raw >> i & 1 == 1 { slow[(at / 8) as usize] |= mask } else { slow[(at / 8) as usize] &= !mask }
+            }
+            proptest::prop_assert_eq!(fast, slow);
+            let mut want: u64 = 0;
+            for i in 0..bits {
+                let at = offset_bits + i;
+                want |= u64::from((data[(at / 8) as usize] >> (at % 8)) & 1) << i;
+            }
+            if signed && bits < 64 && want >> (bits - 1) & 1 == 1 {
+                want |= u64::MAX << bits;
+            }
+            proptest::prop_assert_eq!(f.read(&data), want as i64);
+        }
     }
 
     #[test]

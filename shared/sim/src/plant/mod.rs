@@ -132,8 +132,9 @@ pub struct Plant {
     p: ChairParams,
     road: Road,
     wheelbase: Wheelbase,
-    /// Where the chair stands now.
+    /// Where the chair stands now, and where that is (`[x, y, yaw]`).
     stance: Stance,
+    stood_at: Option<[f64; 3]>,
     period_s: f64,
     h: f64,
     state: PlantState,
@@ -160,6 +161,7 @@ impl Plant {
             road,
             wheelbase: Self::wheelbase_of(p),
             stance: Stance::default(),
+            stood_at: None,
             period_s,
             h,
             state: PlantState::default(),
@@ -187,6 +189,8 @@ impl Plant {
         // The chair as built has this setup (what the person feels by).
         self.p.setup = *tip;
         self.wheelbase = Self::wheelbase_of(&self.p);
+        // A new wheelbase stands anew.
+        self.stood_at = None;
         self.stand();
         let th = self.state.slope_rad;
         self.incl.iter_mut().for_each(|s| s.settle(th));
@@ -202,11 +206,20 @@ impl Plant {
     }
 
     /// Stand the chair where it is now (its stance and the slope it reads).
+    /// A chair that has not moved (at rest, braked: a third of a trial's
+    /// ticks) stands as it stood: the stance is a function of where it is.
     fn stand(&mut self) {
         let s = &mut self.state;
-        self.stance = self
-            .road
-            .stance(&self.wheelbase, s.world_x_m, s.world_y_m, s.yaw_rad);
+        let at = [s.world_x_m, s.world_y_m, s.yaw_rad];
+        let same = self
+            .stood_at
+            .is_some_and(|was| was.iter().zip(at).all(|(a, b)| a.to_bits() == b.to_bits()));
+        if !same {
+            self.stance = self
+                .road
+                .stance(&self.wheelbase, s.world_x_m, s.world_y_m, s.yaw_rad);
+            self.stood_at = Some(at);
+        }
         s.slope_rad = self.stance.frame_rad;
         s.path_rad = self.stance.path_rad;
         s.roll_rad = self.stance.roll_rad;

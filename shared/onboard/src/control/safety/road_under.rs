@@ -60,6 +60,11 @@ pub(super) struct RoadUnder {
     /// Its last reading and where the chair was then (`[sin, position]`),
     /// kept within `KEEP_GRADE_M` of there.
     wheel_grade_kept: Option<[f64; 2]>,
+    /// The last `shortfall_n` asked and what it gave (`[speed, slope,
+    /// position, yaw, rollback speed]`'s bits): the anti-tip rule asks it
+    /// of one tick's input several times, and it reads every slope kept.
+    /// Forgotten by `observe`, which changes what it reads.
+    last_shortfall: std::cell::Cell<Option<([u64; 5], f64)>>,
     /// The frame's slope where the chair was, sampled every
     /// `GRADE_SAMPLE_M` of travel (`[position, slope, heading]`, a ring).
     grades: Recent<[f64; 3]>,
@@ -71,6 +76,7 @@ impl RoadUnder {
             chair: chair.clone(),
             wheel_grade: WheelGrade::new(t_s),
             wheel_grade_kept: None,
+            last_shortfall: std::cell::Cell::new(None),
             grades: Recent {
                 values: vec![[f64::NAN; 3]; GRADES_KEPT],
                 next: 0,
@@ -80,6 +86,7 @@ impl RoadUnder {
 
     /// Follow this tick's estimate (`braked`: the brake was commanded).
     pub(super) fn observe(&mut self, i: &SafetyInput, braked: bool) {
+        self.last_shortfall.set(None);
         self.follow_wheel_grade(i, braked);
         self.remember_grade(i);
     }
@@ -162,6 +169,25 @@ impl RoadUnder {
     /// ramp's foot the rear wheels roll onto the level first: braking a
     /// chair rolling back there as on the ramp lifted its front (issue 33).
     pub(super) fn shortfall_n(&self, i: &SafetyInput, rollback_speed_mps: f64) -> f64 {
+        let key = [
+            i.speed_mps,
+            i.slope_rad,
+            i.position_m,
+            i.yaw_rad,
+            rollback_speed_mps,
+        ]
+        .map(f64::to_bits);
+        if let Some((k, v)) = self.last_shortfall.get() {
+            if k == key {
+                return v;
+            }
+        }
+        let v = self.shortfall_now_n(i, rollback_speed_mps);
+        self.last_shortfall.set(Some((key, v)));
+        v
+    }
+
+    fn shortfall_now_n(&self, i: &SafetyInput, rollback_speed_mps: f64) -> f64 {
         let c = &self.chair;
         let weight = c.mass_kg * c.gravity_mps2;
         let l = c.setup.caster_base_m;
