@@ -66,8 +66,12 @@ impl Road {
         let mut ahead = w.base_m;
         // Newton's method on |chord|^2 = base^2 + dz0^2 (written so that
         // level ground gives 0 exactly).
+        // The casters' axle where the last step was taken from: a step too
+        // small to move `ahead` (most solves end so) leaves it as it was.
+        let mut last = (f64::NAN, 0.0, 0.0);
         for _ in 0..8 {
             let (z_caster, m_caster) = self.caster_axle(&sight, ahead, w.caster_radius_m);
+            last = (ahead, z_caster, m_caster);
             let dz = z_caster - z_rear;
             let f = (ahead - w.base_m) * (ahead + w.base_m) + (dz - dz0) * (dz + dz0);
             let step = f / (2.0 * (ahead + dz * m_caster));
@@ -76,7 +80,11 @@ impl Road {
                 break;
             }
         }
-        let (z_caster, m_caster) = self.caster_axle(&sight, ahead, w.caster_radius_m);
+        let (z_caster, m_caster) = if last.0.to_bits() == ahead.to_bits() {
+            (last.1, last.2)
+        } else {
+            self.caster_axle(&sight, ahead, w.caster_radius_m)
+        };
         let dz = z_caster - z_rear;
         // The chord's angle against its angle on level ground.
         let (cross, dot) = (w.base_m * dz - dz0 * ahead, w.base_m * ahead + dz0 * dz);

@@ -70,6 +70,32 @@ pub struct Pitch {
     pub load_without_motors_n: f64,
 }
 
+/// The sines and cosines of the frame's moment: the ground's, the pitch
+/// off it, and the pitch against the axle's path.
+struct Angles {
+    ground_cos: f64,
+    ground_sin: f64,
+    phi_cos: f64,
+    phi_sin: f64,
+    off_path_cos: f64,
+    off_path_sin: f64,
+}
+
+impl Angles {
+    fn of(ground: f64, path: f64, phi: f64) -> Self {
+        // Against the path the axle accelerates along.
+        let off_path = phi + (ground - path);
+        Self {
+            ground_cos: ground.cos(),
+            ground_sin: ground.sin(),
+            phi_cos: phi.cos(),
+            phi_sin: phi.sin(),
+            off_path_cos: off_path.cos(),
+            off_path_sin: off_path.sin(),
+        }
+    }
+}
+
 impl Pitch {
     pub fn new(p: &TipParams) -> Self {
         Self {
@@ -93,17 +119,20 @@ impl Pitch {
         g: f64,
         ground: f64,
         path: f64,
-        [a, a_normal]: [f64; 2],
+        accel: [f64; 2],
         tau: f64,
         phi: f64,
     ) -> f64 {
+        self.moment_at(m, g, &Angles::of(ground, path, phi), accel, tau)
+    }
+
+    /// [`Self::moment`] with its angles' sines and cosines taken once.
+    fn moment_at(&self, m: f64, g: f64, t: &Angles, [a, a_normal]: [f64; 2], tau: f64) -> f64 {
         let (d, h) = (self.p.com_ahead_of_axle_m, self.p.com_above_axle_m);
-        // Against the path the axle accelerates along.
-        let off_path = phi + (ground - path);
-        -m * g * ground.cos() * (d * phi.cos() - h * phi.sin())
-            + m * g * ground.sin() * (d * phi.sin() + h * phi.cos())
-            + m * a * (d * off_path.sin() + h * off_path.cos())
-            - m * a_normal * (d * off_path.cos() - h * off_path.sin())
+        -m * g * t.ground_cos * (d * t.phi_cos - h * t.phi_sin)
+            + m * g * t.ground_sin * (d * t.phi_sin + h * t.phi_cos)
+            + m * a * (d * t.off_path_sin + h * t.off_path_cos)
+            - m * a_normal * (d * t.off_path_cos - h * t.off_path_sin)
             + tau
     }
 
@@ -141,14 +170,14 @@ impl Pitch {
     ) {
         let [was, now] = ground;
         let l = self.p.caster_base_m;
-        self.load_without_motors_n = -self.moment(
+        // Both moments of the step at the same angles.
+        let angles = Angles::of(now, path, self.pitch_rad);
+        self.load_without_motors_n = -self.moment_at(
             m,
             g,
-            now,
-            path,
+            &angles,
             [a - tau_motors / (m * r), a_normal],
             tau - tau_motors,
-            self.pitch_rad,
         ) / l;
         // The frame's rate is its own; the ground turns under it at this.
         let ground_rate = (now - was) / dt;
@@ -158,7 +187,7 @@ impl Pitch {
         let off_rate = self.rate_radps - ground_rate;
         let load = (seated_n - l * (k * self.pitch_rad + c * off_rate)).max(0.0);
         self.caster_load_n = load;
-        let accel = (self.moment(m, g, now, path, [a, a_normal], tau, self.pitch_rad) + load * l)
+        let accel = (self.moment_at(m, g, &angles, [a, a_normal], tau) + load * l)
             / self.p.pitch_inertia_kgm2;
         self.rate_radps += accel * dt;
         self.pitch_rad += (self.rate_radps - ground_rate) * dt;
