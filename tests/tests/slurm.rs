@@ -59,10 +59,10 @@ impl Cluster {
     fn wait_state(&self, id: &str, states: &[&str], limit: Duration) -> String {
         let start = Instant::now();
         loop {
-            if let Some(s) = self.job_field(id, "JobState") {
-                if states.contains(&s.as_str()) {
-                    return s;
-                }
+            if let Some(s) = self.job_field(id, "JobState")
+                && states.contains(&s.as_str())
+            {
+                return s;
             }
             if start.elapsed() > limit {
                 panic!(

@@ -90,8 +90,9 @@ impl Field {
     /// The field's first byte and its length in bytes, where it starts
     /// and ends on byte boundaries (at most 8 bytes).
     fn whole_bytes(&self) -> Option<(usize, usize)> {
-        (self.offset_bits % 8 == 0 && self.bits % 8 == 0 && self.bits > 0 && self.bits <= 64)
-            .then(|| ((self.offset_bits / 8) as usize, (self.bits / 8) as usize))
+        let aligned = self.offset_bits.is_multiple_of(8) && self.bits.is_multiple_of(8);
+        (aligned && self.bits > 0 && self.bits <= 64)
+            .then_some(((self.offset_bits / 8) as usize, (self.bits / 8) as usize))
     }
 
     /// Whether `value` fits the field's type.

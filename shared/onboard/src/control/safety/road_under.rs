@@ -177,10 +177,10 @@ impl RoadUnder {
             rollback_speed_mps,
         ]
         .map(f64::to_bits);
-        if let Some((k, v)) = self.last_shortfall.get() {
-            if k == key {
-                return v;
-            }
+        if let Some((k, v)) = self.last_shortfall.get()
+            && k == key
+        {
+            return v;
         }
         let v = self.shortfall_now_n(i, rollback_speed_mps);
         self.last_shortfall.set(Some((key, v)));
