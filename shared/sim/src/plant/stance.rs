@@ -47,6 +47,42 @@ struct Sight {
 const ENVELOP_M: f64 = 0.076;
 const ENVELOP_POINTS: usize = 9;
 
+/// The vertices a caster's nine discs see, seen once each (a rounded
+/// ramp's 2 cm vertices under its 0.3 m span are fewer; a rough road's
+/// 1 cm samples may be more: those are seen as they are needed).
+const SEEN_KEPT: usize = 64;
+
+/// The profile's vertices `from..to` seen along a sight, kept.
+struct SeenBuffer {
+    from: usize,
+    count: usize,
+    seen: [(f64, f64); SEEN_KEPT],
+}
+
+impl SeenBuffer {
+    fn new(road: &Road, s: &Sight, from: usize, to: usize) -> Self {
+        let to = to.min(road.vertices());
+        let count = to.saturating_sub(from);
+        let mut seen = [(0.0, 0.0); SEEN_KEPT];
+        let count = if count <= SEEN_KEPT {
+            for (k, v) in seen.iter_mut().take(count).enumerate() {
+                *v = road.seen(s, from + k);
+            }
+            count
+        } else {
+            0
+        };
+        Self { from, count, seen }
+    }
+
+    fn get(&self, road: &Road, s: &Sight, i: usize) -> (f64, f64) {
+        match i.checked_sub(self.from) {
+            Some(k) if k < self.count => self.seen[k],
+            _ => road.seen(s, i),
+        }
+    }
+}
+
 /// Below this the chair crosses the road along its contour: the profile
 /// along its heading is the road's local plane.
 const ALONG_CONTOUR_COS: f64 = 1e-6;
@@ -135,11 +171,14 @@ impl Road {
         if first >= end || s.cos.abs() < ALONG_CONTOUR_COS {
             return self.axle(s, ahead, radius);
         }
+        // The nine discs see the same vertices: each seen once.
+        let buffer = SeenBuffer::new(self, s, first.saturating_sub(1), end + 1);
+        let seen = |i: usize| buffer.get(self, s, i);
         let mut z = 0.0;
         let mut m = 0.0;
         for k in 0..ENVELOP_POINTS {
             let u = (k as f64 / (ENVELOP_POINTS - 1) as f64 - 0.5) * 2.0 * ENVELOP_M;
-            let (zk, mk) = self.axle(s, ahead + u, radius);
+            let (zk, mk) = self.axle_by(s, ahead + u, radius, &seen);
             z += zk;
             m += mk;
         }
@@ -151,6 +190,18 @@ impl Road {
     /// the sight's point, and the slope of the axle's path there (the
     /// profile's envelope: the highest the disc can sit touching it).
     fn axle(&self, s: &Sight, ahead: f64, radius: f64) -> (f64, f64) {
+        self.axle_by(s, ahead, radius, &|i| self.seen(s, i))
+    }
+
+    /// [`Self::axle`] with the vertices as `seen` gives them (the same as
+    /// [`Self::seen`]'s, perhaps kept from an earlier call).
+    fn axle_by(
+        &self,
+        s: &Sight,
+        ahead: f64,
+        radius: f64,
+        seen: &dyn Fn(usize) -> (f64, f64),
+    ) -> (f64, f64) {
         if s.cos.abs() < ALONG_CONTOUR_COS {
             // Along the contour: the road's plane across the heading.
             let slope = self.cross_tan_at(s.x) * s.sin;
@@ -175,8 +226,8 @@ impl Road {
         let seg_from = first.saturating_sub(1);
         let seg_to = end.min(n - 1);
         for j in seg_from..seg_to {
-            let (w0, z0) = self.seen(s, j);
-            let (w1, z1) = self.seen(s, j + 1);
+            let (w0, z0) = seen(j);
+            let (w1, z1) = seen(j + 1);
             let dw = w1 - w0;
             if dw.abs() < 1e-12 {
                 continue; // a lip's step: its edge is a vertex
@@ -191,7 +242,7 @@ impl Road {
         }
         // The vertices within the disc's span: a disc on an edge.
         for i in first..end {
-            let (w, z) = self.seen(s, i);
+            let (w, z) = seen(i);
             let reach2 = radius * radius - (w - ahead) * (w - ahead);
             if reach2 >= 0.0 {
                 let up = reach2.sqrt();
