@@ -540,4 +540,5 @@ fn a_phantom_grip_on_a_held_chair_is_told_from_the_motion_and_the_rollback_stopp
 }
 
 mod anti_tip;
+mod road_under;
 mod rules;
