@@ -45,12 +45,20 @@ pub fn trial_schema(header: &[String]) -> Schema {
     )
 }
 
+/// How every Parquet file is written: Snappy-compressed, in row groups
+/// of at most `row_group` rows (`None`: the library's default, 1 Mi).
+pub fn properties(row_group: Option<usize>) -> WriterProperties {
+    let b = WriterProperties::builder().set_compression(Compression::SNAPPY);
+    match row_group {
+        Some(n) => b.set_max_row_group_row_count(Some(n)),
+        None => b,
+    }
+    .build()
+}
+
 /// Write `batch` to `path` as Parquet, whole (`whole::write_whole`).
 pub fn write(path: &Path, batch: &RecordBatch) -> Result<()> {
-    let props = WriterProperties::builder()
-        .set_compression(Compression::SNAPPY)
-        .build();
-    let mut w = ArrowWriter::try_new(Vec::new(), batch.schema(), Some(props))
+    let mut w = ArrowWriter::try_new(Vec::new(), batch.schema(), Some(properties(None)))
         .context("starting the Parquet writer")?;
     w.write(batch)
         .with_context(|| format!("encoding {}", path.display()))?;

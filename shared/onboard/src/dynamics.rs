@@ -225,11 +225,6 @@ impl WheelGrade {
         self.sin = Some(now);
         Some(now)
     }
-
-    /// The last tick's, if known.
-    pub fn sin(&self) -> Option<f64> {
-        self.sin
-    }
 }
 
 #[cfg(test)]

@@ -10,8 +10,6 @@ use arrow_array::{Array, ArrayRef, Float64Array, RecordBatch, UInt64Array};
 use parquet::arrow::ArrowWriter;
 use parquet::arrow::ProjectionMask;
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
-use parquet::basic::Compression;
-use parquet::file::properties::WriterProperties;
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
@@ -20,12 +18,6 @@ use std::sync::Arc;
 /// Runs per Parquet row group (and per batch read back): 8192 rows of a
 /// three-mode trial's 119 columns are 8 MB unencoded.
 pub const ROW_GROUP: usize = 8192;
-
-fn partial(path: &Path) -> PathBuf {
-    let mut p = path.as_os_str().to_owned();
-    p.push(".partial");
-    PathBuf::from(p)
-}
 
 /// `trial.csv` and `trial.parquet` being written.
 pub struct RowSink {
@@ -45,7 +37,7 @@ impl RowSink {
     pub fn create(csv_path: &Path, header: &[String]) -> Result<Self> {
         let parquet_path = csv_path.with_extension("parquet");
         let open = |p: &Path| -> Result<BufWriter<File>> {
-            let tmp = partial(p);
+            let tmp = crate::whole::partial(p);
             Ok(BufWriter::new(
                 File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?,
             ))
@@ -53,10 +45,7 @@ impl RowSink {
         let mut csv = csv::Writer::from_writer(open(csv_path)?);
         csv.write_record(header)?;
         let schema = Arc::new(crate::columnar::trial_schema(header));
-        let props = WriterProperties::builder()
-            .set_compression(Compression::SNAPPY)
-            .set_max_row_group_row_count(Some(ROW_GROUP))
-            .build();
+        let props = crate::columnar::properties(Some(ROW_GROUP));
         let parquet = ArrowWriter::try_new(open(&parquet_path)?, schema.clone(), Some(props))
             .context("starting the Parquet writer")?;
         Ok(Self {
@@ -119,7 +108,7 @@ impl RowSink {
                 .map_err(|e| anyhow::anyhow!("{}: {}", path.display(), e.error()))?;
             file.sync_all()
                 .with_context(|| format!("writing {}", path.display()))?;
-            std::fs::rename(partial(path), path)
+            std::fs::rename(crate::whole::partial(path), path)
                 .with_context(|| format!("renaming to {}", path.display()))?;
         }
         Ok(())
@@ -127,7 +116,10 @@ impl RowSink {
 
     /// Remove what a failed trial left half written.
     pub fn abandon(self) {
-        let (csv, parquet) = (partial(&self.csv_path), partial(&self.parquet_path));
+        let (csv, parquet) = (
+            crate::whole::partial(&self.csv_path),
+            crate::whole::partial(&self.parquet_path),
+        );
         drop(self);
         let _ = std::fs::remove_file(csv);
         let _ = std::fs::remove_file(parquet);

@@ -1,8 +1,8 @@
 //! A figure's spread over the population: p5, p50, p95 and max by nearest
-//! rank, from the values in memory ([`spread`]) or from a column read
-//! again and again ([`spread_in_passes`]: exact, in memory that does not
-//! grow with the number of runs: what `chair trial merge` of 10^5 or 10^6
-//! people uses).
+//! rank, from a column read again and again ([`spread_in_passes`]: exact,
+//! in memory that does not grow with the number of runs, what `chair trial`
+//! and `chair trial merge` of 10^5 or 10^6 people use), checked against
+//! the sort of the values in memory.
 
 use serde::Serialize;
 
@@ -24,7 +24,10 @@ fn rank(q: f64, n: usize) -> usize {
     ((q * n as f64).ceil() as usize).clamp(1, n)
 }
 
-pub fn spread(values: &[f64]) -> Option<Spread> {
+/// The spread by sorting the values in memory: what [`spread_in_passes`]
+/// is checked against, bit for bit.
+#[cfg(test)]
+pub(crate) fn spread(values: &[f64]) -> Option<Spread> {
     let mut v: Vec<f64> = values.iter().copied().filter(|x| x.is_finite()).collect();
     if v.is_empty() {
         return None;

@@ -4,30 +4,44 @@
 
 use super::*;
 
+/// The 134 kg active setup's layer (the rim torque's motion check off),
+/// settled 2 s at rest on 6 degrees.
+fn settled_on_six_degrees() -> SafetyLayer {
+    let (_, mut cfg) = active_134kg();
+    cfg.safety.rim_motion_check = false;
+    let mut s = SafetyLayer::new(&cfg.safety, &cfg.chair, 0.01);
+    for _ in 0..200 {
+        s.step(&input(0.0, 0.0, 0.0, 6.0));
+    }
+    s
+}
+
+/// Step `inputs` in turn, each told the torque the motors applied of the
+/// output before; the motors' torque of the last (N m, both wheels).
+fn motors_through(s: &mut SafetyLayer, inputs: impl IntoIterator<Item = SafetyInput>) -> f64 {
+    let mut applied = 0.0;
+    for i in inputs {
+        let o = s.step(&SafetyInput {
+            tau_m_applied_nm: applied,
+            ..i
+        });
+        applied = o.tau_m_nm[0] + o.tau_m_nm[1];
+    }
+    applied
+}
+
 /// Rolling back where the rear wheels meet a flatter grade than the frame
 /// shows (a ramp's foot), the chair decelerates more than eq. (2) on the
 /// frame's slope says, and the front would lift: the motors brake by the
 /// grade the wheels roll on (`RoadUnder::shortfall_n`).
 #[test]
 fn braking_a_rollback_onto_a_flatter_grade_is_by_the_wheels_grade() {
-    let (_, mut cfg) = active_134kg();
-    cfg.safety.rim_motion_check = false;
     let brake = |accel: f64| {
-        let mut s = SafetyLayer::new(&cfg.safety, &cfg.chair, 0.01);
-        let mut out = None;
-        for _ in 0..200 {
-            s.step(&input(0.0, 0.0, 0.0, 6.0));
-        }
-        for _ in 0..20 {
-            let i = SafetyInput {
-                accel_mps2: accel,
-                tau_m_applied_nm: out.map_or(0.0, |o: SafetyOutput| o.tau_m_nm[0] + o.tau_m_nm[1]),
-                ..input(0.0, 0.0, -0.2, 6.0)
-            };
-            out = Some(s.step(&i));
-        }
-        let o = out.unwrap();
-        o.tau_m_nm[0] + o.tau_m_nm[1]
+        let rolling = SafetyInput {
+            accel_mps2: accel,
+            ..input(0.0, 0.0, -0.2, 6.0)
+        };
+        motors_through(&mut settled_on_six_degrees(), [rolling; 20])
     };
     // Decelerating as the motors' torque on 6 degrees would: braked as
     // hard as the casters allow. Decelerating at 1 m/s^2 more (the rear
@@ -49,37 +63,21 @@ fn braking_a_rollback_onto_a_flatter_grade_is_by_the_wheels_grade() {
 /// ramps trial run 469). Rolled on past it, the grade is not known.
 #[test]
 fn a_rollback_slowing_to_rest_at_a_ramps_foot_keeps_the_wheels_grade() {
-    let (_, mut cfg) = active_134kg();
-    cfg.safety.rim_motion_check = false;
     let brake = |slow_from_m: f64| {
-        let mut s = SafetyLayer::new(&cfg.safety, &cfg.chair, 0.01);
-        for _ in 0..200 {
-            s.step(&input(0.0, 0.0, 0.0, 6.0));
-        }
-        let mut out: Option<SafetyOutput> = None;
-        let applied = |o: &Option<SafetyOutput>| o.map_or(0.0, |o| o.tau_m_nm[0] + o.tau_m_nm[1]);
         // Rolling back onto the level under the rear wheels: decelerating
-        // 1 m/s^2 beyond what the frame's 6 degrees would give.
-        for k in 0..20 {
-            let i = SafetyInput {
-                position_m: -0.002 * f64::from(k),
-                accel_mps2: 1.0,
-                tau_m_applied_nm: applied(&out),
-                ..input(0.0, 0.0, -0.2, 6.0)
-            };
-            out = Some(s.step(&i));
-        }
-        // Slower than eq. (2) reads, `slow_from_m` further back.
-        for k in 0..5 {
-            let i = SafetyInput {
-                position_m: -0.04 - slow_from_m - 0.001 * f64::from(k),
-                accel_mps2: 0.5,
-                tau_m_applied_nm: applied(&out),
-                ..input(0.0, 0.0, -0.04, 6.0)
-            };
-            out = Some(s.step(&i));
-        }
-        applied(&out)
+        // 1 m/s^2 beyond what the frame's 6 degrees would give; then slower
+        // than eq. (2) reads, `slow_from_m` further back.
+        let rolling = (0..20).map(|k| SafetyInput {
+            position_m: -0.002 * f64::from(k),
+            accel_mps2: 1.0,
+            ..input(0.0, 0.0, -0.2, 6.0)
+        });
+        let slowing = (0..5).map(|k| SafetyInput {
+            position_m: -0.04 - slow_from_m - 0.001 * f64::from(k),
+            accel_mps2: 0.5,
+            ..input(0.0, 0.0, -0.04, 6.0)
+        });
+        motors_through(&mut settled_on_six_degrees(), rolling.chain(slowing))
     };
     let kept = brake(0.0);
     let forgotten = brake(0.05);
@@ -96,26 +94,16 @@ fn a_rollback_slowing_to_rest_at_a_ramps_foot_keeps_the_wheels_grade() {
 /// rollback in the fault matrix).
 #[test]
 fn an_estimator_starting_over_leaves_no_grade_change_behind() {
-    let (_, mut cfg) = active_134kg();
-    cfg.safety.rim_motion_check = false;
     let brake = |warming: bool| {
-        let mut s = SafetyLayer::new(&cfg.safety, &cfg.chair, 0.01);
-        for _ in 0..200 {
-            s.step(&input(0.0, 0.0, 0.0, 6.0));
-        }
-        let mut x = 0.5;
-        let mut out = None;
-        for k in 0..80 {
-            x -= 0.002;
+        let rolling = (0..80).map(|k| {
             let converging = warming && k < 50;
-            let i = SafetyInput {
-                position_m: x,
+            SafetyInput {
+                position_m: 0.5 - 0.002 * f64::from(k + 1),
                 flags: if converging {
                     EstimateFlags::WARMING_UP
                 } else {
                     EstimateFlags::EMPTY
                 },
-                tau_m_applied_nm: out.map_or(0.0, |o: SafetyOutput| o.tau_m_nm[0] + o.tau_m_nm[1]),
                 ..input(
                     0.0,
                     0.0,
@@ -126,11 +114,9 @@ fn an_estimator_starting_over_leaves_no_grade_change_behind() {
                         6.0
                     },
                 )
-            };
-            out = Some(s.step(&i));
-        }
-        let o = out.unwrap();
-        o.tau_m_nm[0] + o.tau_m_nm[1]
+            }
+        });
+        motors_through(&mut settled_on_six_degrees(), rolling)
     };
     let plain = brake(false);
     assert!(plain > 5.0, "{plain} N m");
@@ -144,25 +130,18 @@ fn an_estimator_starting_over_leaves_no_grade_change_behind() {
 /// the casters' load that was there: ramps trial).
 #[test]
 fn slopes_seen_facing_elsewhere_leave_no_grade_change_behind() {
-    let (_, mut cfg) = active_134kg();
-    cfg.safety.rim_motion_check = false;
     let brake = |turned: bool| {
-        let mut s = SafetyLayer::new(&cfg.safety, &cfg.chair, 0.01);
-        for _ in 0..200 {
-            s.step(&input(0.0, 0.0, 0.0, 6.0));
-        }
+        let mut s = settled_on_six_degrees();
         // Turning back from 60 degrees across the ramp while rolling 0.2 m
         // up it: the slope along the heading rises from 3 to 6 degrees.
-        let mut x = 0.0;
         for k in 0..100 {
-            x += 0.002;
             let yaw = if turned {
                 60f64.to_radians() * (1.0 - f64::from(k) / 100.0)
             } else {
                 0.0
             };
-            let i = SafetyInput {
-                position_m: x,
+            s.step(&SafetyInput {
+                position_m: 0.002 * f64::from(k + 1),
                 yaw_rad: yaw,
                 ..input(
                     0.0,
@@ -170,21 +149,13 @@ fn slopes_seen_facing_elsewhere_leave_no_grade_change_behind() {
                     0.2,
                     (6f64.to_radians().tan() * yaw.cos()).atan().to_degrees(),
                 )
-            };
-            s.step(&i);
+            });
         }
-        let mut out = None;
-        for _ in 0..30 {
-            x -= 0.002;
-            let i = SafetyInput {
-                position_m: x,
-                tau_m_applied_nm: out.map_or(0.0, |o: SafetyOutput| o.tau_m_nm[0] + o.tau_m_nm[1]),
-                ..input(0.0, 0.0, -0.2, 6.0)
-            };
-            out = Some(s.step(&i));
-        }
-        let o = out.unwrap();
-        o.tau_m_nm[0] + o.tau_m_nm[1]
+        let rolling = (0..30).map(|k| SafetyInput {
+            position_m: 0.2 - 0.002 * f64::from(k + 1),
+            ..input(0.0, 0.0, -0.2, 6.0)
+        });
+        motors_through(&mut s, rolling)
     };
     let plain = brake(false);
     assert!(plain > 5.0, "{plain} N m");
